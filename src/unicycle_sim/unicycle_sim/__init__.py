@@ -1,0 +1,1 @@
+"""Package unicycle_sim (see package.xml for what it holds)."""

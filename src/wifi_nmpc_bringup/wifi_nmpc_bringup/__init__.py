@@ -1,0 +1,1 @@
+"""Scenarios, batch experiments, orchestration, recording, replay and analysis."""

@@ -1,0 +1,93 @@
+"""Fixtures shared by the whole suite.
+
+Tests that start ROS 2 processes take ``ros_env`` (an environment with a
+ROS_DOMAIN_ID no other test of this session uses) and ``processes`` (starts
+processes in that environment and stops every one of them at teardown, with
+SIGINT first, then escalation).
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import sys
+from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
+
+import pytest
+
+from wifi_nmpc_common.processes import ManagedProcess, start_process, stop_process
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+# Fast DDS maps domain ids to UDP ports; ids up to 232 are valid on Linux.
+_DOMAIN_LOW, _DOMAIN_HIGH = 1, 232
+
+
+@pytest.fixture(scope="session")
+def repo_root() -> Path:
+    """The repository's top directory."""
+    return REPO_ROOT
+
+
+@pytest.fixture(scope="session")
+def _domain_ids() -> Iterator[int]:
+    # Start at a pid-dependent offset so two pytest runs on one machine rarely collide.
+    span = _DOMAIN_HIGH - _DOMAIN_LOW + 1
+    start = os.getpid() % span
+    return (_DOMAIN_LOW + (start + i) % span for i in itertools.count())
+
+
+@pytest.fixture
+def ros_domain_id(_domain_ids: Iterator[int]) -> int:
+    """A ROS_DOMAIN_ID of this test alone."""
+    return next(_domain_ids)
+
+
+@pytest.fixture
+def ros_env(ros_domain_id: int) -> dict[str, str]:
+    """The process environment with this test's ROS_DOMAIN_ID, discovery on loopback."""
+    if not os.environ.get("AMENT_PREFIX_PATH"):
+        pytest.fail(
+            "AMENT_PREFIX_PATH is not set: run the tests through `make test` "
+            "(or `source env.sh` first)"
+        )
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(ros_domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+class ProcessPool:
+    """Starts processes for one test and stops all of them at its end."""
+
+    def __init__(self, env: Mapping[str, str], log_dir: Path) -> None:
+        self.env = dict(env)
+        self.log_dir = log_dir
+        self.started: list[ManagedProcess] = []
+
+    def start(self, name: str, command: Sequence[str], **extra_env: str) -> ManagedProcess:
+        """Start ``command`` with the test's environment (plus ``extra_env``)."""
+        env = {**self.env, **extra_env}
+        process = start_process(name, command, env=env, log_path=self.log_dir / f"{name}.log")
+        self.started.append(process)
+        return process
+
+    def python(self, name: str, *args: str) -> ManagedProcess:
+        """Start the venv's Python with ``args``."""
+        return self.start(name, [sys.executable, *args])
+
+    def stop_all(self) -> None:
+        """Stop every process started by this pool (SIGINT, then escalation)."""
+        for process in reversed(self.started):
+            stop_process(process)
+
+
+@pytest.fixture
+def processes(ros_env: dict[str, str], tmp_path: Path) -> Iterator[ProcessPool]:
+    """A :class:`ProcessPool` in this test's ROS domain, cleaned up at teardown."""
+    pool = ProcessPool(ros_env, tmp_path / "process_logs")
+    try:
+        yield pool
+    finally:
+        pool.stop_all()
