@@ -23,6 +23,13 @@ setup(
     description="Scenarios, experiments, orchestration, recording, replay and analysis.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "experiment = wifi_nmpc_bringup.experiment:main",
+            "orchestrate = wifi_nmpc_bringup.orchestrate:main",
+            "recorder_node = wifi_nmpc_bringup.recorder_node:main",
+            "replay = wifi_nmpc_bringup.ros_replay:main",
+            "analyse = wifi_nmpc_bringup.analysis:main",
+            "recover_bag = wifi_nmpc_bringup.bag_recovery:main",
+        ],
     },
 )
