@@ -1,0 +1,197 @@
+"""The world of the reference experiment: reference path, circular obstacles, robot disc.
+
+Definitions (``../shared/DESIGN.md``, shared definitions):
+
+- violation: the robot's disc (radius ``robot_radius``) overlaps an obstacle's
+  disc, i.e. ``distance(centre, obstacle) < obstacle.radius + robot_radius``;
+- collision: the robot's centre is inside an obstacle's disc,
+  ``distance < obstacle.radius``.
+
+Both are strict inequalities: touching is neither.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from unicycle_sim.reference import Lemniscate, ReferenceConfig
+from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.validation import (
+    reject_unknown_keys,
+    require_mapping,
+    require_non_negative,
+    require_number,
+    require_positive,
+)
+
+FloatArray = NDArray[np.float64]
+
+# The paper's three obstacles (r = 0.15 m) on the a = 1.5 m lemniscate: one at the
+# crossing (origin), one on each lobe at path parameter s = pi/4 and s = 3 pi/4.
+DEFAULT_OBSTACLES: tuple[tuple[float, float, float], ...] = (
+    (0.0, 0.0, 0.15),
+    (math.sqrt(0.5), 0.5, 0.15),
+    (-math.sqrt(0.5), -0.5, 0.15),
+)
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A circular obstacle: centre ``(x, y)`` [m] and ``radius`` [m]."""
+
+    x: float
+    y: float
+    radius: float
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], field: str = "world.obstacles[0]") -> Obstacle:
+        """Validate ``{x, y, radius}``; unknown keys are rejected."""
+        require_mapping(field, data)
+        reject_unknown_keys(field, data, ("x", "y", "radius"))
+        for key in ("x", "y", "radius"):
+            if key not in data:
+                raise ConfigError(f"{field}.{key}", "is required")
+        return cls(
+            x=require_number(f"{field}.x", data["x"]),
+            y=require_number(f"{field}.y", data["y"]),
+            radius=require_positive(f"{field}.radius", data["radius"]),
+        )
+
+    def to_dict(self) -> dict[str, float]:
+        """Plain mapping that :meth:`from_dict` reads back."""
+        return {"x": self.x, "y": self.y, "radius": self.radius}
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        """``(x, y, radius)``, the form the controllers take."""
+        return (self.x, self.y, self.radius)
+
+    def distance(self, px: float, py: float) -> float:
+        """Distance from ``(px, py)`` to the obstacle's centre [m]."""
+        return math.hypot(px - self.x, py - self.y)
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Section ``world`` of a scenario.
+
+    Attributes:
+        robot_radius: radius of the robot's disc [m] (the paper does not give
+            one; 0.1 m by default).
+        reference: the reference path and timing.
+        obstacles: circular obstacles.
+    """
+
+    robot_radius: float = 0.1
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    obstacles: tuple[Obstacle, ...] = tuple(Obstacle(*spec) for spec in DEFAULT_OBSTACLES)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], field: str = "world") -> WorldConfig:
+        """Validate ``data`` and build the config; unknown keys are rejected."""
+        require_mapping(field, data)
+        reject_unknown_keys(field, data, ("robot_radius", "reference", "obstacles"))
+        defaults = cls()
+        reference = (
+            ReferenceConfig.from_dict(
+                require_mapping(f"{field}.reference", data["reference"]), f"{field}.reference"
+            )
+            if "reference" in data
+            else defaults.reference
+        )
+        obstacles = defaults.obstacles
+        if "obstacles" in data:
+            raw = data["obstacles"]
+            if raw is None:
+                raw = []
+            if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence):
+                raise ConfigError(f"{field}.obstacles", f"must be a list, got {raw!r}")
+            obstacles = tuple(
+                Obstacle.from_dict(item, f"{field}.obstacles[{i}]") for i, item in enumerate(raw)
+            )
+        return cls(
+            robot_radius=require_non_negative(
+                f"{field}.robot_radius", data.get("robot_radius", defaults.robot_radius)
+            ),
+            reference=reference,
+            obstacles=obstacles,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping that :meth:`from_dict` reads back."""
+        return {
+            "robot_radius": self.robot_radius,
+            "reference": self.reference.to_dict(),
+            "obstacles": [obstacle.to_dict() for obstacle in self.obstacles],
+        }
+
+
+class World:
+    """Reference, obstacles and robot disc, with the violation and collision checks."""
+
+    def __init__(self, config: WorldConfig | None = None) -> None:
+        self.config = config if config is not None else WorldConfig()
+        self.obstacles: tuple[Obstacle, ...] = self.config.obstacles
+        self.robot_radius: float = self.config.robot_radius
+        self.reference = Lemniscate(self.config.reference)
+        self._centres = np.array([[o.x, o.y] for o in self.obstacles], dtype=float).reshape(-1, 2)
+        self._radii = np.array([o.radius for o in self.obstacles], dtype=float)
+
+    def obstacle_tuples(self) -> list[tuple[float, float, float]]:
+        """Obstacles as ``(x, y, radius)`` tuples, the controllers' form."""
+        return [obstacle.as_tuple() for obstacle in self.obstacles]
+
+    def clearance(self, state: FloatArray | Sequence[float]) -> float:
+        """Smallest gap between the robot's disc and any obstacle's disc [m] (inf if none).
+
+        Negative when they overlap (a violation).
+        """
+        if not self.obstacles:
+            return math.inf
+        px, py = float(state[0]), float(state[1])
+        return min(o.distance(px, py) - o.radius - self.robot_radius for o in self.obstacles)
+
+    def violates(self, state: FloatArray | Sequence[float]) -> bool:
+        """True if the robot's disc overlaps an obstacle's disc (strictly)."""
+        px, py = float(state[0]), float(state[1])
+        return any(o.distance(px, py) < o.radius + self.robot_radius for o in self.obstacles)
+
+    def collides(self, state: FloatArray | Sequence[float]) -> bool:
+        """True if the robot's centre is strictly inside an obstacle's disc."""
+        px, py = float(state[0]), float(state[1])
+        return any(o.distance(px, py) < o.radius for o in self.obstacles)
+
+    def violation_mask(self, positions: FloatArray) -> NDArray[np.bool_]:
+        """Per-row violation flags for ``(n, >=2)`` positions or states."""
+        return violation_mask(positions, self._centres, self._radii, self.robot_radius)
+
+    def collision_mask(self, positions: FloatArray) -> NDArray[np.bool_]:
+        """Per-row collision flags for ``(n, >=2)`` positions or states."""
+        return violation_mask(positions, self._centres, self._radii, 0.0)
+
+
+def violation_mask(
+    positions: FloatArray, centres: FloatArray, radii: FloatArray, robot_radius: float
+) -> NDArray[np.bool_]:
+    """Rows of ``positions`` (n, >=2) whose disc of ``robot_radius`` overlaps an obstacle.
+
+    Args:
+        positions: (n, 2) or (n, 3) positions/states [m].
+        centres: (m, 2) obstacle centres [m].
+        radii: (m,) obstacle radii [m].
+        robot_radius: radius of the robot's disc [m]; 0 gives the collision test.
+    """
+    positions = np.asarray(positions, dtype=float)
+    centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+    if centres.shape[0] == 0:
+        return np.zeros(positions.shape[0], dtype=bool)
+    offsets = positions[:, None, :2] - centres[None, :, :]
+    distances = np.sqrt(np.sum(offsets * offsets, axis=-1))
+    limits = np.asarray(radii, dtype=float)[None, :] + robot_radius
+    result: NDArray[np.bool_] = np.any(distances < limits, axis=1)
+    return result
