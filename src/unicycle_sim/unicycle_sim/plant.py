@@ -1,0 +1,338 @@
+"""The unicycle plant with delayed, reordered and lost commands (pure core).
+
+Semantics (``../shared/DESIGN.md``, delayed input, paper eq. 2):
+
+- command ``seq`` is computed and sent at ``send_time`` and takes effect at its
+  ``arrival_time``; it holds until a newer command takes effect;
+- a command that arrives after a newer one (higher ``seq``) has taken effect is
+  stale and is discarded; a lost command is simply never submitted;
+- command timeout, as ros2_controllers' diff_drive_controller
+  (``cmd_vel_timeout``, default 0.5 s): when no command has taken effect for
+  ``command_timeout`` seconds the plant brakes to ``[0, 0]``; the next command
+  that takes effect ends the braking. Only commands that take effect refresh
+  the timer (a discarded stale one does not). Before the first command the
+  input is ``[0, 0]``.
+
+Between events the input is constant and the state advances by the exact arc
+(:func:`unicycle_sim.dynamics.arc_step`). Optional noise, drawn from the
+generator passed in:
+
+- process noise: a Wiener increment added to the state over each integrated
+  segment, standard deviation ``process_noise_density * sqrt(duration)``
+  per component ([m/sqrt(s)], [m/sqrt(s)], [rad/sqrt(s)]);
+- odometry noise: Gaussian noise on :meth:`UnicyclePlant.measure`
+  (standard deviations [m], [m], [rad]).
+
+With all noise zero the plant draws no random numbers at all.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from unicycle_sim.dynamics import arc_step
+from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
+from wifi_nmpc_common.validation import (
+    reject_unknown_keys,
+    require_mapping,
+    require_non_negative,
+    require_positive,
+    require_vector,
+)
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Section ``plant`` of a scenario.
+
+    Attributes:
+        command_timeout: brake when no command took effect for this long [s]
+            (diff_drive_controller's ``cmd_vel_timeout``); ``None`` disables it.
+        initial_state: ``[px, py, theta]`` at ``t = 0`` ([m], [m], [rad]);
+            ``None`` starts on the reference at ``t = 0``.
+        initial_offset: added to the initial state ([m], [m], [rad]).
+        process_noise_density: ``[x, y, theta]`` Wiener intensities
+            ([m/sqrt(s)], [m/sqrt(s)], [rad/sqrt(s)]).
+        odometry_noise_std: ``[x, y, theta]`` measurement noise ([m], [m], [rad]).
+    """
+
+    command_timeout: float | None = 0.5
+    initial_state: tuple[float, float, float] | None = None
+    initial_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    process_noise_density: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    odometry_noise_std: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    _KEYS = (
+        "command_timeout",
+        "initial_state",
+        "initial_offset",
+        "process_noise_density",
+        "odometry_noise_std",
+    )
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], field: str = "plant") -> PlantConfig:
+        """Validate ``data`` and build the config; unknown keys are rejected."""
+        require_mapping(field, data)
+        reject_unknown_keys(field, data, cls._KEYS)
+        defaults = cls()
+        timeout_raw = data.get("command_timeout", defaults.command_timeout)
+        timeout = (
+            None
+            if timeout_raw is None
+            else require_positive(f"{field}.command_timeout", timeout_raw)
+        )
+        initial_raw = data.get("initial_state")
+        initial = None if initial_raw is None else _triple(f"{field}.initial_state", initial_raw)
+        offset = _triple(f"{field}.initial_offset", data.get("initial_offset", (0.0, 0.0, 0.0)))
+        process = _non_negative_triple(
+            f"{field}.process_noise_density",
+            data.get("process_noise_density", defaults.process_noise_density),
+        )
+        odometry = _non_negative_triple(
+            f"{field}.odometry_noise_std",
+            data.get("odometry_noise_std", defaults.odometry_noise_std),
+        )
+        return cls(
+            command_timeout=timeout,
+            initial_state=initial,
+            initial_offset=offset,
+            process_noise_density=process,
+            odometry_noise_std=odometry,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping that :meth:`from_dict` reads back."""
+        return {
+            "command_timeout": self.command_timeout,
+            "initial_state": None if self.initial_state is None else list(self.initial_state),
+            "initial_offset": list(self.initial_offset),
+            "process_noise_density": list(self.process_noise_density),
+            "odometry_noise_std": list(self.odometry_noise_std),
+        }
+
+    def start_state(self, reference_start: Sequence[float]) -> FloatArray:
+        """The initial state: ``initial_state`` (or the reference's) plus the offset."""
+        base = self.initial_state if self.initial_state is not None else reference_start
+        start: FloatArray = np.asarray(base, dtype=float)[:3] + np.asarray(
+            self.initial_offset, dtype=float
+        )
+        return start
+
+
+def _triple(field: str, value: object) -> tuple[float, float, float]:
+    x, y, theta = require_vector(field, value, 3)
+    return (x, y, theta)
+
+
+def _non_negative_triple(field: str, value: object) -> tuple[float, float, float]:
+    x, y, theta = _triple(field, value)
+    for index, item in enumerate((x, y, theta)):
+        require_non_negative(f"{field}[{index}]", item)
+    return (x, y, theta)
+
+
+class PlantError(WifiNmpcError):
+    """The plant was asked something impossible (time going backwards, bad command)."""
+
+
+@dataclass(frozen=True)
+class AppliedCommand:
+    """A command that took effect: when, which, and what [s], [-], [m/s], [rad/s]."""
+
+    time: float
+    seq: int
+    send_time: float
+    v: float
+    omega: float
+
+
+@dataclass(order=True)
+class _Pending:
+    arrival_time: float
+    seq: int
+    send_time: float = field(compare=False)
+    v: float = field(compare=False)
+    omega: float = field(compare=False)
+
+
+class UnicyclePlant:
+    """Exact unicycle integration with delayed-command semantics.
+
+    Args:
+        config: timeout and noise settings.
+        initial_state: ``[px, py, theta]`` at ``start_time``.
+        rng: generator for process and odometry noise (unused when both are 0).
+        start_time: the plant's clock at construction [s].
+    """
+
+    def __init__(
+        self,
+        config: PlantConfig,
+        initial_state: Sequence[float] | FloatArray,
+        rng: np.random.Generator | None = None,
+        start_time: float = 0.0,
+    ) -> None:
+        state = np.asarray(initial_state, dtype=float)
+        if state.shape != (3,) or not np.all(np.isfinite(state)):
+            raise ConfigError("plant.initial_state", f"must be 3 finite numbers, got {state}")
+        self.config = config
+        self._rng = rng if rng is not None else np.random.default_rng(0)
+        self._px, self._py, self._theta = (float(value) for value in state)
+        self._time = float(start_time)
+        self._v = 0.0
+        self._omega = 0.0
+        self._applied_seq = -1
+        self._last_effect_time: float | None = None
+        self._braked = False
+        self._pending: list[_Pending] = []
+        self._process_sigma = tuple(float(s) for s in config.process_noise_density)
+        self._has_process_noise = any(s > 0.0 for s in self._process_sigma)
+        self._odometry_sigma = np.asarray(config.odometry_noise_std, dtype=float)
+        self._has_odometry_noise = bool(np.any(self._odometry_sigma > 0.0))
+        self.applied: list[AppliedCommand] = []
+        self.discarded: list[int] = []
+        self.timeouts: list[float] = []
+
+    # -- state -----------------------------------------------------------------------
+    @property
+    def state(self) -> FloatArray:
+        """True state ``[px, py, theta]`` at :attr:`time`."""
+        return np.array((self._px, self._py, self._theta))
+
+    @property
+    def time(self) -> float:
+        """The plant's current time [s]."""
+        return self._time
+
+    @property
+    def applied_input(self) -> FloatArray:
+        """Input ``[v, omega]`` being applied now ([m/s], [rad/s])."""
+        return np.array((self._v, self._omega))
+
+    @property
+    def applied_seq(self) -> int:
+        """``seq`` of the command in effect (-1 before the first one)."""
+        return self._applied_seq
+
+    @property
+    def braked(self) -> bool:
+        """True while the command timeout holds the robot at ``[0, 0]``."""
+        return self._braked
+
+    def measure(self) -> FloatArray:
+        """Odometry: the state plus optional Gaussian noise ([m], [m], [rad])."""
+        measurement = self.state
+        if self._has_odometry_noise:
+            measurement = measurement + self._rng.normal(0.0, 1.0, 3) * self._odometry_sigma
+        return measurement
+
+    # -- commands --------------------------------------------------------------------
+    def submit(
+        self, seq: int, send_time: float, arrival_time: float, v: float, omega: float
+    ) -> None:
+        """Queue a delivered command; it takes effect at ``arrival_time`` [s].
+
+        Args:
+            seq: sequence number (control step) of the command; higher is newer.
+            send_time: when the controller sent it [s] (kept for records).
+            arrival_time: when it reaches the plant [s], not before :attr:`time`.
+            v: linear velocity [m/s]; omega: angular velocity [rad/s].
+
+        Raises:
+            PlantError: ``arrival_time`` lies in the plant's past or a value is not finite.
+        """
+        if not (math.isfinite(arrival_time) and math.isfinite(v) and math.isfinite(omega)):
+            raise PlantError(f"command {seq}: arrival_time, v and omega must be finite")
+        if arrival_time < self._time:
+            raise PlantError(
+                f"command {seq} arrives at {arrival_time:.6f} s, before the plant's time "
+                f"{self._time:.6f} s; advance the plant only up to the next arrival"
+            )
+        heapq.heappush(
+            self._pending, _Pending(float(arrival_time), int(seq), float(send_time), v, omega)
+        )
+
+    def apply_now(self, seq: int, v: float, omega: float, send_time: float | None = None) -> bool:
+        """Apply a command arriving at the plant's current time (the graph's path).
+
+        Returns:
+            True if it took effect, False if it was stale and discarded.
+        """
+        return self._take_effect(
+            _Pending(self._time, int(seq), self._time if send_time is None else send_time, v, omega)
+        )
+
+    def _take_effect(self, command: _Pending) -> bool:
+        if command.seq <= self._applied_seq:
+            self.discarded.append(command.seq)
+            return False
+        self._applied_seq = command.seq
+        self._v = float(command.v)
+        self._omega = float(command.omega)
+        self._last_effect_time = command.arrival_time
+        self._braked = False
+        self.applied.append(
+            AppliedCommand(
+                command.arrival_time, command.seq, command.send_time, self._v, self._omega
+            )
+        )
+        return True
+
+    # -- time ------------------------------------------------------------------------
+    def _timeout_time(self) -> float:
+        if self.config.command_timeout is None or self._braked or self._last_effect_time is None:
+            return math.inf
+        return self._last_effect_time + self.config.command_timeout
+
+    def _integrate(self, duration: float) -> None:
+        if duration <= 0.0:
+            return
+        self._px, self._py, self._theta = arc_step(
+            self._px, self._py, self._theta, self._v, self._omega, duration
+        )
+        if self._has_process_noise:
+            noise = self._rng.normal(0.0, 1.0, 3) * math.sqrt(duration)
+            self._px += float(noise[0]) * self._process_sigma[0]
+            self._py += float(noise[1]) * self._process_sigma[1]
+            self._theta += float(noise[2]) * self._process_sigma[2]
+
+    def advance_to(self, time: float) -> None:
+        """Integrate exactly up to ``time`` [s], applying every event on the way.
+
+        Events in time order: commands taking effect at their arrival time
+        (ties broken by ``seq``), stale ones discarded, and the timeout brake.
+        A command arriving exactly at ``time`` takes effect (it is applied
+        before this call returns).
+
+        Raises:
+            PlantError: ``time`` lies before :attr:`time`.
+        """
+        if time < self._time:
+            raise PlantError(f"cannot advance backwards from {self._time:.6f} s to {time:.6f} s")
+        while True:
+            next_arrival = self._pending[0].arrival_time if self._pending else math.inf
+            timeout = self._timeout_time()
+            event_time = min(next_arrival, timeout)
+            if event_time > time:
+                break
+            self._integrate(event_time - self._time)
+            self._time = event_time
+            if timeout <= next_arrival and timeout == event_time:
+                self._v = 0.0
+                self._omega = 0.0
+                self._braked = True
+                self.timeouts.append(event_time)
+                continue
+            self._take_effect(heapq.heappop(self._pending))
+        self._integrate(time - self._time)
+        self._time = float(time)
