@@ -1,0 +1,137 @@
+"""Message types by name and QoS profiles from plain values (ROS layer, imports rclpy).
+
+Shared by the link emulator (carries any type as serialized bytes), the
+recorder and the replay: a type given as ``geometry_msgs/msg/Twist`` is
+imported with importlib; QoS profiles convert to and from the dict form of
+rosbag2 (version 9) metadata.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping
+from typing import Any
+
+from rclpy.duration import Duration
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+from wifi_nmpc_common.errors import ConfigError
+
+RELIABILITY_CHOICES = ("reliable", "best_effort")
+DURABILITY_CHOICES = ("volatile", "transient_local")
+
+
+def message_class(type_name: str, field: str = "message_type") -> Any:
+    """Import the message class named ``pkg/msg/Type`` (or ``pkg/Type``).
+
+    Raises:
+        ConfigError: naming ``field`` when the name is malformed or not importable.
+    """
+    parts = type_name.strip().split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3 or parts[1] != "msg" or not all(parts):
+        raise ConfigError(field, f"must name a message type as pkg/msg/Type, got {type_name!r}")
+    package, _, name = parts
+    try:
+        module = importlib.import_module(f"{package}.msg")
+        cls = getattr(module, name)
+    except (ImportError, AttributeError) as error:
+        raise ConfigError(field, f"no message type {type_name!r} is installed") from error
+    return cls
+
+
+def type_name_of(msg_class: Any) -> str:
+    """``pkg/msg/Type`` of a message class."""
+    package = msg_class.__module__.split(".")[0]
+    return f"{package}/msg/{msg_class.__name__}"
+
+
+def make_qos(
+    reliability: str = "reliable", depth: int = 10, durability: str = "volatile"
+) -> QoSProfile:
+    """A keep-last QoS profile from plain values (``best_effort``/``reliable``)."""
+    if reliability not in RELIABILITY_CHOICES:
+        raise ConfigError("qos.reliability", f"must be one of {list(RELIABILITY_CHOICES)}")
+    if durability not in DURABILITY_CHOICES:
+        raise ConfigError("qos.durability", f"must be one of {list(DURABILITY_CHOICES)}")
+    if depth < 1:
+        raise ConfigError("qos.depth", f"must be an integer in [1, inf), got {depth}")
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=int(depth),
+        reliability=(
+            ReliabilityPolicy.RELIABLE
+            if reliability == "reliable"
+            else ReliabilityPolicy.BEST_EFFORT
+        ),
+        durability=(
+            DurabilityPolicy.VOLATILE
+            if durability == "volatile"
+            else DurabilityPolicy.TRANSIENT_LOCAL
+        ),
+    )
+
+
+def _duration_dict(duration: Duration) -> dict[str, int]:
+    nanoseconds = int(duration.nanoseconds)
+    # rmw reports "infinite" as a huge value; rosbag2 writes it as sec/nsec too.
+    return {"sec": nanoseconds // 1_000_000_000, "nsec": nanoseconds % 1_000_000_000}
+
+
+def _policy_name(policy: Any) -> str:
+    return str(policy.name).lower()
+
+
+def qos_to_dict(qos: QoSProfile) -> dict[str, Any]:
+    """A QoS profile as rosbag2 v9 metadata writes it (``offered_qos_profiles``)."""
+    return {
+        "history": _policy_name(qos.history),
+        "depth": int(qos.depth),
+        "reliability": _policy_name(qos.reliability),
+        "durability": _policy_name(qos.durability),
+        "deadline": _duration_dict(qos.deadline),
+        "lifespan": _duration_dict(qos.lifespan),
+        "liveliness": _policy_name(qos.liveliness),
+        "liveliness_lease_duration": _duration_dict(qos.liveliness_lease_duration),
+        "avoid_ros_namespace_conventions": bool(qos.avoid_ros_namespace_conventions),
+    }
+
+
+def qos_from_dict(data: Mapping[str, Any]) -> QoSProfile:
+    """Inverse of :func:`qos_to_dict` (history, depth, reliability, durability, liveliness)."""
+
+    def policy(enum: Any, key: str, default: str) -> Any:
+        value = str(data.get(key, default)).upper()
+        return getattr(enum, value, getattr(enum, default.upper()))
+
+    return QoSProfile(
+        history=policy(HistoryPolicy, "history", "keep_last"),
+        depth=max(1, int(data.get("depth", 10) or 10)),
+        reliability=policy(ReliabilityPolicy, "reliability", "reliable"),
+        durability=policy(DurabilityPolicy, "durability", "volatile"),
+        liveliness=policy(LivelinessPolicy, "liveliness", "automatic"),
+    )
+
+
+def subscription_qos_for(offered: list[QoSProfile], depth: int = 100) -> QoSProfile:
+    """A QoS that matches every offered profile (what ``ros2 bag record`` picks).
+
+    Reliable only when every publisher offers reliable, transient-local only
+    when every publisher offers it; otherwise best effort / volatile.
+    """
+    reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    transient = bool(offered) and all(
+        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered
+    )
+    return make_qos(
+        "reliable" if reliable else "best_effort",
+        depth,
+        "transient_local" if transient else "volatile",
+    )
