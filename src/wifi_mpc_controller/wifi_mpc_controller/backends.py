@@ -1,0 +1,241 @@
+"""Solver backends, selectable by name, all built once and warm-started per call.
+
+* ``ipopt``: the paper's baseline, made fair: the NLP is built once (multiple
+  shooting, expanded to SX), warm-started with the shifted previous solution,
+  no printing.
+* ``fatrop``: CasADi's structure-exploiting interior-point solver on the same
+  stage-ordered multiple-shooting NLP (``structure_detection: auto``).
+* ``rti``: real-time iteration. The condensed (single-shooting) problem is
+  linearised at the shifted previous plan with the Gauss-Newton Hessian
+  J_r^T J_r of the least-squares cost, and one QP (qrqp or osqp) is solved per
+  tick (``rti_iterations`` > 1 gives a plain SQP). Linearisation and QP are one
+  CasADi Function built once; per call only numbers move.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from wifi_mpc_controller.ocp import StageModel, multiple_shooting, single_shooting
+
+FloatArray = NDArray[np.float64]
+
+_HESSIAN_REGULARISATION = 1e-8
+_QP_FEASIBILITY_TOLERANCE = 1e-6  # largest constraint violation of an accepted QP answer
+
+
+@dataclass
+class Plan:
+    """A predicted trajectory: states (N+1, nz), inputs (N, 2), slacks (N, ns)."""
+
+    states: FloatArray
+    inputs: FloatArray
+    slacks: FloatArray
+
+
+@dataclass
+class BackendOutcome:
+    """What a backend returns: success flag, status text, cost and the plan."""
+
+    success: bool
+    status: str
+    cost: float
+    plan: Plan
+
+
+class Backend(Protocol):
+    """A solver of the OCP of a :class:`StageModel`."""
+
+    name: str
+
+    def solve(self, parameters: FloatArray, guess: Plan) -> BackendOutcome:
+        """Solve for ``parameters`` starting from ``guess``."""
+
+
+class _MultipleShootingLayout:
+    """Index arrays mapping a :class:`Plan` to the multiple-shooting vector."""
+
+    def __init__(self, model: StageModel) -> None:
+        n, nz, nu, ns = model.horizon, model.nz, model.nu, model.ns
+        block = nz + nu + ns
+        self.size = n * block + nz
+        base = np.arange(n)[:, None] * block
+        self.z_index = np.vstack([base + np.arange(nz), [n * block + np.arange(nz)]])
+        self.u_index = base + nz + np.arange(nu)
+        self.s_index = base + nz + nu + np.arange(ns)
+
+    def pack(self, plan: Plan) -> FloatArray:
+        w = np.empty(self.size)
+        w[self.z_index] = plan.states
+        w[self.u_index] = plan.inputs
+        w[self.s_index] = plan.slacks
+        return w
+
+    def unpack(self, w: FloatArray) -> Plan:
+        return Plan(states=w[self.z_index], inputs=w[self.u_index], slacks=w[self.s_index])
+
+
+class NlpBackend:
+    """IPOPT or fatrop on the stage-ordered multiple-shooting NLP."""
+
+    def __init__(self, model: StageModel, solver: str) -> None:
+        self.name = solver
+        self.model = model
+        problem = multiple_shooting(model)
+        self.layout = _MultipleShootingLayout(model)
+        nlp = {"x": problem.w, "p": problem.p, "f": problem.cost, "g": problem.g}
+        iterations = model.config.max_iterations
+        options: dict[str, Any] = {"expand": True, "print_time": False}
+        if solver == "ipopt":
+            options["ipopt"] = {
+                "print_level": 0,
+                "sb": "yes",
+                "max_iter": iterations,
+            }
+        else:
+            options["structure_detection"] = "auto"
+            options["debug"] = False
+            options["fatrop"] = {"print_level": 0, "max_iter": iterations}
+        self.solver = ca.nlpsol(f"{solver}_ocp", solver, nlp, options)
+        self.bounds = {
+            "lbx": problem.lbw,
+            "ubx": problem.ubw,
+            "lbg": problem.lbg,
+            "ubg": problem.ubg,
+        }
+
+    def solve(self, parameters: FloatArray, guess: Plan) -> BackendOutcome:
+        """Solve the NLP from the packed guess (primal warm start)."""
+        solution = self.solver(x0=self.layout.pack(guess), p=parameters, **self.bounds)
+        stats = self.solver.stats()
+        w = np.asarray(solution["x"], dtype=float).ravel()
+        return BackendOutcome(
+            success=bool(stats.get("success", False)),
+            status=str(stats.get("return_status", "unknown")),
+            cost=float(solution["f"]),
+            plan=self.layout.unpack(w),
+        )
+
+
+class RtiBackend:
+    """Real-time iteration: one Gauss-Newton SQP step of the condensed problem per call."""
+
+    name = "rti"
+
+    def __init__(self, model: StageModel) -> None:
+        self.model = model
+        config = model.config
+        problem = single_shooting(model)
+        n, nu, ns = model.horizon, model.nu, model.ns
+        block = nu + ns
+        base = np.arange(n)[:, None] * block
+        self.u_index = base + np.arange(nu)
+        self.s_index = base + nu + np.arange(ns)
+        self.size = n * block
+        w, p = problem.w, problem.p
+        jacobian_residual = ca.jacobian(problem.residual, w)
+        hessian = 2.0 * ca.mtimes(jacobian_residual.T, jacobian_residual)
+        gradient = ca.gradient(problem.cost, w)
+        if ns:
+            hessian = hessian + ca.hessian(problem.slack_cost_total, w)[0]
+        hessian = hessian + _HESSIAN_REGULARISATION * ca.SX.eye(self.size)
+        jacobian_constraints = ca.jacobian(problem.g, w)
+        linearise = ca.Function(
+            "rti_linearise",
+            [w, p],
+            [hessian, gradient, problem.g, jacobian_constraints],
+        ).expand()
+        evaluate = ca.Function("rti_evaluate", [w, p], [problem.cost, problem.states])
+        qp_structure = {
+            "h": hessian.sparsity(),
+            "a": jacobian_constraints.sparsity(),
+        }
+        if config.rti_qp_solver == "qrqp":
+            qp_options: dict[str, Any] = {
+                "print_iter": False,
+                "print_header": False,
+                "print_info": False,
+                "error_on_fail": False,
+                "max_iter": 100,
+            }
+        else:
+            qp_options = {
+                "error_on_fail": False,
+                "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polish": True},
+            }
+        self.qp = ca.conic("rti_qp", config.rti_qp_solver, qp_structure, qp_options)
+        w_in = ca.MX.sym("w", self.size)
+        p_in = ca.MX.sym("p", p.shape[0])
+        lbw = ca.DM(problem.lbw)
+        ubw = ca.DM(problem.ubw)
+        lbg = ca.DM(problem.lbg)
+        ubg = ca.DM(problem.ubg)
+        h_val, g_val, c_val, a_val = linearise(w_in, p_in)
+        solution = self.qp(
+            h=h_val,
+            g=g_val,
+            a=a_val,
+            lba=lbg - c_val,
+            uba=ubg - c_val,
+            lbx=lbw - w_in,
+            ubx=ubw - w_in,
+        )
+        step = solution["x"]
+        w_next = w_in + step
+        cost_next, states_next = evaluate(w_next, p_in)
+        # primal infeasibility of the QP's answer: the QP status of an embedded conic is
+        # not observable from the outer Function, so success is judged by the answer
+        row_values = ca.mtimes(a_val, step)
+        violation = ca.mmax(
+            ca.vertcat(
+                ca.fmax(lbg - c_val - row_values, 0),
+                ca.fmax(row_values - (ubg - c_val), 0),
+                ca.fmax(lbw - w_next, 0),
+                ca.fmax(w_next - ubw, 0),
+                ca.DM.zeros(1),
+            )
+        )
+        self.step = ca.Function(
+            "rti_step",
+            [w_in, p_in],
+            [w_next, cost_next, states_next, ca.norm_inf(step), violation],
+        )
+        self.iterations = config.rti_iterations
+
+    def solve(self, parameters: FloatArray, guess: Plan) -> BackendOutcome:
+        """Run ``rti_iterations`` QP steps from the shifted guess."""
+        w = np.empty(self.size)
+        w[self.u_index] = guess.inputs
+        w[self.s_index] = guess.slacks
+        success = True
+        status = "Solve_Succeeded"
+        cost = float("nan")
+        states: FloatArray = guess.states
+        for _ in range(self.iterations):
+            w_dm, cost_dm, states_dm, step_dm, violation_dm = self.step(w, parameters)
+            violation = float(violation_dm)
+            success = violation <= _QP_FEASIBILITY_TOLERANCE
+            status = "QP_Solved" if success else f"QP_Infeasible (violation {violation:.2e})"
+            w = np.asarray(w_dm, dtype=float).ravel()
+            cost = float(cost_dm)
+            states = np.asarray(states_dm, dtype=float).T
+            if not success or not np.all(np.isfinite(w)):
+                success = False
+                break
+            if float(step_dm) < 1e-10:
+                break
+        plan = Plan(states=states, inputs=w[self.u_index], slacks=w[self.s_index])
+        return BackendOutcome(success=success, status=status, cost=cost, plan=plan)
+
+
+def make_backend(model: StageModel) -> Backend:
+    """The backend ``model.config.backend`` names, built once."""
+    name = model.config.backend
+    if name == "rti":
+        return RtiBackend(model)
+    return NlpBackend(model, name)

@@ -1,0 +1,220 @@
+"""Configuration of the NMPC / delay-compensated NMPC / Tube-MPC (section ``controller``).
+
+Defaults are the paper's (section IV-A, VI-A): N = 10, h = 0.1 s,
+Q = diag(10, 10, 1), R = diag(1, 0.5), v_max = 0.8 m/s. The paper does not give
+omega_max; the default 2.0 rad/s is our choice (a typical small differential-drive
+robot) and is documented in ``docs/controller.md``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.validation import (
+    reject_unknown_keys,
+    require_choice,
+    require_int,
+    require_mapping,
+    require_non_negative,
+    require_number,
+    require_positive,
+    require_range,
+)
+
+VARIANTS = ("nmpc", "delay_compensated", "tube")
+BACKENDS = ("rti", "ipopt", "fatrop")
+INTEGRATORS = ("euler", "rk4")
+TIGHTENINGS = ("state", "paper")
+INPUT_COSTS = ("deviation", "absolute")
+RTI_QP_SOLVERS = ("qrqp", "osqp")
+
+Matrix = tuple[tuple[float, ...], ...]
+
+_PSD_TOLERANCE = 1e-12
+
+
+def _as_matrix(field: str, value: object, size: int) -> Matrix:
+    """Read a weight: a list of ``size`` diagonal entries or a ``size`` x ``size`` matrix."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        raise ConfigError(
+            field, f"must be a list of {size} diagonal entries or a {size}x{size} matrix"
+        )
+    if len(value) != size:
+        raise ConfigError(field, f"must have {size} rows (or {size} diagonal entries)")
+    if all(not isinstance(item, Sequence) for item in value):
+        diagonal = [require_number(f"{field}[{i}]", item) for i, item in enumerate(value)]
+        matrix = np.diag(diagonal)
+    else:
+        rows = []
+        for i, row in enumerate(value):
+            if isinstance(row, (str, bytes)) or not isinstance(row, Sequence) or len(row) != size:
+                raise ConfigError(f"{field}[{i}]", f"must be a row of {size} numbers")
+            rows.append([require_number(f"{field}[{i}][{j}]", item) for j, item in enumerate(row)])
+        matrix = np.array(rows, dtype=float)
+    if not np.allclose(matrix, matrix.T, atol=1e-12):
+        raise ConfigError(field, "must be symmetric")
+    smallest = float(np.min(np.linalg.eigvalsh(matrix)))
+    if smallest < -_PSD_TOLERANCE:
+        raise ConfigError(
+            field, f"must be positive semidefinite, smallest eigenvalue is {smallest:g}"
+        )
+    return tuple(tuple(float(x) for x in row) for row in matrix)
+
+
+def _matrix_to_list(matrix: Matrix) -> list[list[float]]:
+    return [list(row) for row in matrix]
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything the OCP builder and the controllers need (section ``controller``).
+
+    Attributes:
+        variant: ``nmpc`` (paper IV-A), ``delay_compensated`` (IV-B, state augmented
+            with the previously applied input) or ``tube`` (IV-C).
+        horizon: prediction horizon N [steps], >= 1.
+        dt: control period and prediction step h [s].
+        Q: state weight on [px, py, theta] error (3x3, PSD).
+        R: input weight (2x2, PSD) on ``u - u_ref`` (``input_cost: deviation``,
+            default) or on ``u`` itself (``input_cost: absolute``, the paper's
+            literal stage cost, which biases the speed down).
+        Q_terminal: terminal weight on the final state error (3x3, PSD); default Q.
+        v_max: |v| <= v_max [m/s].
+        omega_max: |omega| <= omega_max [rad/s] (paper silent; default 2.0).
+        backend: solver backend, ``rti`` (default, fastest), ``ipopt`` or ``fatrop``.
+        integrator: ``euler`` (the paper's) or ``rk4`` discretisation of eq. (1).
+        nominal_delay: delay the delay-compensated variant predicts [s], in [0, dt).
+        tau_max: largest delay the delay-compensated variant guards the first
+            predicted state against [s], >= nominal_delay (P99 of the latency).
+        delta_p99: P99(|d - d_bar|) used by the tube [s], in [0, dt).
+        tightening: ``state`` (default, derived from the deviation a held input
+            causes) or ``paper`` (epsilon = L_u * delta_P99 on both inputs).
+        obstacle_slack_weight: 0 = hard obstacle constraints; > 0 = soft with an
+            exact L1 penalty of this weight plus a quadratic term [1/m].
+        max_iterations: iteration limit of the NLP backends (ipopt, fatrop).
+        rti_qp_solver: QP solver of the RTI backend (``qrqp`` or ``osqp``).
+        rti_iterations: SQP iterations per tick of the RTI backend (1 = real-time iteration).
+    """
+
+    variant: str = "nmpc"
+    horizon: int = 10
+    dt: float = 0.1
+    Q: Matrix = ((10.0, 0.0, 0.0), (0.0, 10.0, 0.0), (0.0, 0.0, 1.0))
+    R: Matrix = ((1.0, 0.0), (0.0, 0.5))
+    Q_terminal: Matrix | None = None
+    v_max: float = 0.8
+    omega_max: float = 2.0
+    backend: str = "rti"
+    integrator: str = "euler"
+    input_cost: str = "deviation"
+    nominal_delay: float = 0.0
+    tau_max: float = 0.0
+    delta_p99: float = 0.0
+    tightening: str = "state"
+    obstacle_slack_weight: float = 1000.0
+    max_iterations: int = 200
+    rti_qp_solver: str = "qrqp"
+    rti_iterations: int = 1
+
+    @property
+    def terminal_weight(self) -> Matrix:
+        """The terminal weight in use: ``Q_terminal`` or, when unset, ``Q``."""
+        return self.Q if self.Q_terminal is None else self.Q_terminal
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], field: str = "controller") -> ControllerConfig:
+        """Validate ``data`` (unknown keys rejected) and build the config.
+
+        Raises:
+            ConfigError: naming the dotted field and its allowed range.
+        """
+        data = require_mapping(field, data)
+        known = [f for f in cls.__dataclass_fields__]
+        reject_unknown_keys(field, data, known)
+        defaults = cls()
+
+        def get(name: str) -> Any:
+            return data.get(name, getattr(defaults, name))
+
+        def path(name: str) -> str:
+            return f"{field}.{name}" if field else name
+
+        variant = require_choice(path("variant"), get("variant"), VARIANTS)
+        horizon = require_int(path("horizon"), get("horizon"), low=1, high=500)
+        dt = require_positive(path("dt"), get("dt"))
+        q_matrix = _as_matrix(path("Q"), get("Q"), 3)
+        r_matrix = _as_matrix(path("R"), get("R"), 2)
+        raw_terminal = data.get("Q_terminal")
+        q_terminal = (
+            None if raw_terminal is None else _as_matrix(path("Q_terminal"), raw_terminal, 3)
+        )
+        v_max = require_positive(path("v_max"), get("v_max"))
+        omega_max = require_positive(path("omega_max"), get("omega_max"))
+        backend = require_choice(path("backend"), get("backend"), BACKENDS)
+        integrator = require_choice(path("integrator"), get("integrator"), INTEGRATORS)
+        input_cost = require_choice(path("input_cost"), get("input_cost"), INPUT_COSTS)
+        nominal_delay = require_range(
+            path("nominal_delay"), get("nominal_delay"), 0.0, dt, high_open=True
+        )
+        tau_max = require_non_negative(path("tau_max"), get("tau_max"))
+        if tau_max < nominal_delay:
+            raise ConfigError(
+                path("tau_max"),
+                f"must be in [nominal_delay, inf) = [{nominal_delay:g}, inf), got {tau_max:g}",
+            )
+        delta_p99 = require_range(path("delta_p99"), get("delta_p99"), 0.0, dt, high_open=True)
+        tightening = require_choice(path("tightening"), get("tightening"), TIGHTENINGS)
+        slack = require_non_negative(path("obstacle_slack_weight"), get("obstacle_slack_weight"))
+        max_iterations = require_int(path("max_iterations"), get("max_iterations"), 1, 100000)
+        rti_qp_solver = require_choice(path("rti_qp_solver"), get("rti_qp_solver"), RTI_QP_SOLVERS)
+        rti_iterations = require_int(path("rti_iterations"), get("rti_iterations"), 1, 100)
+        return cls(
+            variant=variant,
+            horizon=horizon,
+            dt=dt,
+            Q=q_matrix,
+            R=r_matrix,
+            Q_terminal=q_terminal,
+            v_max=v_max,
+            omega_max=omega_max,
+            backend=backend,
+            integrator=integrator,
+            input_cost=input_cost,
+            nominal_delay=nominal_delay,
+            tau_max=tau_max,
+            delta_p99=delta_p99,
+            tightening=tightening,
+            obstacle_slack_weight=slack,
+            max_iterations=max_iterations,
+            rti_qp_solver=rti_qp_solver,
+            rti_iterations=rti_iterations,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form that :meth:`from_dict` reads back to an equal config."""
+        return {
+            "variant": self.variant,
+            "horizon": self.horizon,
+            "dt": self.dt,
+            "Q": _matrix_to_list(self.Q),
+            "R": _matrix_to_list(self.R),
+            "Q_terminal": None if self.Q_terminal is None else _matrix_to_list(self.Q_terminal),
+            "v_max": self.v_max,
+            "omega_max": self.omega_max,
+            "backend": self.backend,
+            "integrator": self.integrator,
+            "input_cost": self.input_cost,
+            "nominal_delay": self.nominal_delay,
+            "tau_max": self.tau_max,
+            "delta_p99": self.delta_p99,
+            "tightening": self.tightening,
+            "obstacle_slack_weight": self.obstacle_slack_weight,
+            "max_iterations": self.max_iterations,
+            "rti_qp_solver": self.rti_qp_solver,
+            "rti_iterations": self.rti_iterations,
+        }

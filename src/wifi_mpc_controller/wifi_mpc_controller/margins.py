@@ -1,0 +1,113 @@
+"""Constraint tightening of the Tube-MPC (paper IV-C), derived from delta_P99.
+
+Two rules, selected by ``ControllerConfig.tightening``:
+
+``paper`` (labelled, the paper's literal rule, eq. 6):
+    epsilon = L_u * delta_P99 with L_u = ||B(x)||_inf = 1, subtracted from both
+    input limits: v_max - epsilon [m/s], omega_max - epsilon [rad/s]. The paper
+    mixes units here (delta_P99 is in seconds, the limits in m/s and rad/s), and
+    it leaves the obstacle (state) constraints untightened. Kept for comparison.
+
+``state`` (default, derived from the deviation a held previous input causes):
+    While a command is late by up to Delta <= delta_P99 relative to the nominal
+    delay, the plant runs the previous input u_prev instead of the planned u.
+    Over that window the two motions differ by at most
+
+    * heading:  e_theta = |omega_prev - omega| * Delta <= 2 omega_max delta_P99 [rad]
+    * position: |v_prev b(theta_prev) - v b(theta)| * Delta <= 2 v_max delta_P99 [m]
+      (b(theta) = [cos theta, sin theta], unit length),
+
+    and for the rest of the step (at most h) both run the same input with a
+    heading apart by e_theta, which moves the positions apart by at most
+    v_max * e_theta * h (|b(a) - b(c)| <= |a - c|). The one-step position
+    deviation is therefore bounded by
+
+        e_p = 2 v_max delta_P99 (1 + omega_max h)   [m],
+
+    which is the obstacle margin: every predicted position keeps e_p more
+    clearance. The controller re-plans from the measured state each step, so
+    the deviation does not accumulate along the plan (a constant tube). The
+    inputs are tightened by the headroom needed to remove that deviation within
+    one step, so the plan re-computed from the deviated state stays feasible:
+
+        v margin     = e_p / h                  [m/s]
+        omega margin = 2 omega_max delta_P99 / h [rad/s].
+
+    The tightened set is non-empty only while delta_P99 < h / (2 (1 + omega_max h))
+    (v) and delta_P99 < h / 2 (omega): the same form as the paper's feasibility
+    condition (8), delta_P99 < h / (2 L_u). Beyond it the input margins are
+    clipped so that ``MIN_INPUT_FRACTION`` of each limit remains, and the result
+    is flagged ``clipped``.
+
+Both margins vanish at delta_P99 = 0 and grow with it. Non-tube variants use no
+margins.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from wifi_mpc_controller.config import ControllerConfig
+
+MIN_INPUT_FRACTION = 0.1
+"""Fraction of each input limit kept when a margin would empty the input set."""
+
+UNICYCLE_L_U = 1.0
+"""||B(x)||_inf of the unicycle input Jacobian (see analysis.input_lipschitz_bound)."""
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Tightening used by one controller.
+
+    Attributes:
+        obstacle: extra clearance added to every obstacle radius [m].
+        v: subtracted from v_max [m/s].
+        omega: subtracted from omega_max [rad/s].
+        clipped: an input margin was clipped to keep the input set non-empty.
+    """
+
+    obstacle: float = 0.0
+    v: float = 0.0
+    omega: float = 0.0
+    clipped: bool = False
+
+    def to_dict(self) -> dict[str, float]:
+        """The form carried in ``ControlResult.margins``."""
+        return {"obstacle": self.obstacle, "v": self.v, "omega": self.omega}
+
+
+def state_rule_margins(
+    delta_p99: float, dt: float, v_max: float, omega_max: float
+) -> tuple[float, float, float]:
+    """Unclipped margins of the ``state`` rule: (obstacle [m], v [m/s], omega [rad/s])."""
+    heading_deviation = 2.0 * omega_max * delta_p99
+    position_deviation = 2.0 * v_max * delta_p99 * (1.0 + omega_max * dt)
+    return position_deviation, position_deviation / dt, heading_deviation / dt
+
+
+def paper_rule_margins(delta_p99: float, l_u: float = UNICYCLE_L_U) -> tuple[float, float, float]:
+    """Unclipped margins of the paper's rule: (0 [m], epsilon, epsilon), epsilon = L_u delta_P99."""
+    epsilon = l_u * delta_p99
+    return 0.0, epsilon, epsilon
+
+
+def tube_margins(config: ControllerConfig) -> Margins:
+    """The margins ``config`` asks for (zero unless ``variant == "tube"``)."""
+    if config.variant != "tube" or config.delta_p99 == 0.0:
+        return Margins()
+    if config.tightening == "paper":
+        obstacle, v_margin, omega_margin = paper_rule_margins(config.delta_p99)
+    else:
+        obstacle, v_margin, omega_margin = state_rule_margins(
+            config.delta_p99, config.dt, config.v_max, config.omega_max
+        )
+    v_cap = (1.0 - MIN_INPUT_FRACTION) * config.v_max
+    omega_cap = (1.0 - MIN_INPUT_FRACTION) * config.omega_max
+    clipped = v_margin > v_cap or omega_margin > omega_cap
+    return Margins(
+        obstacle=obstacle,
+        v=min(v_margin, v_cap),
+        omega=min(omega_margin, omega_cap),
+        clipped=clipped,
+    )

@@ -1,0 +1,323 @@
+"""One OCP builder for the unicycle (paper eq. 1 and 5), shared by every backend.
+
+The optimal control problem, for k = 0 .. N-1:
+
+    min  sum_k |x_k - xr_k|_Q^2 + |u_k - ur_k|_R^2  +  |x_N - xr_N|_Qf^2
+         + w_s sum (s + s^2)                                  (slack, if soft)
+    s.t. z_{k+1} = F(z_k, u_k)                                (Euler or RK4 of eq. 1)
+         |v_k| <= v_max - m_v,  |omega_k| <= omega_max - m_omega
+         |p_{k+1} - o_i| - (r_i + r_robot + m_o) + s_{k,i} >= 0,  s >= 0 (s = 0 if hard)
+         z_0 = z_init
+
+``z`` is the state [px, py, theta] or, for the delay-compensated variant (paper
+IV-B), the state augmented with the input the plant is running,
+[px, py, theta, v_last, omega_last]: the new command lands after the nominal
+delay d, so each step runs the old input for d and the new one for h - d.
+The obstacle constraint of stage k is written on F(z_k, u_k) (= z_{k+1}), so
+every constraint involves one stage only: this is the stage-wise structure
+fatrop needs, and it constrains x_1 .. x_N (x_0 is given). The
+delay-compensated variant adds, at stage 0, the same obstacle constraint on the
+first state reached when the command lands only after tau_max.
+
+Two transcriptions of the same problem:
+* multiple shooting, variables ordered [z_0, u_0, s_0, z_1, u_1, s_1, ..., z_N]
+  and constraints stage by stage (IPOPT, fatrop);
+* single shooting (states eliminated, variables [u_0, s_0, ..., u_{N-1},
+  s_{N-1}]), the condensed form the real-time iteration solves.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from wifi_mpc_controller.config import ControllerConfig
+from wifi_mpc_controller.margins import Margins
+
+FloatArray = NDArray[np.float64]
+
+STATE_SIZE = 3
+INPUT_SIZE = 2
+_DISTANCE_EPS = 1e-9  # [m^2] keeps the distance smooth at an obstacle's centre
+
+
+def unicycle_rhs(state: ca.SX, control: ca.SX) -> ca.SX:
+    """Paper eq. (1): d/dt [px, py, theta] = B(theta) [v, omega]."""
+    return ca.vertcat(control[0] * ca.cos(state[2]), control[0] * ca.sin(state[2]), control[1])
+
+
+def integrate(state: ca.SX, control: ca.SX, duration: float, integrator: str) -> ca.SX:
+    """One step of length ``duration`` [s] with constant input: Euler or classical RK4."""
+    if duration == 0.0:
+        return state
+    if integrator == "euler":
+        return state + duration * unicycle_rhs(state, control)
+    k1 = unicycle_rhs(state, control)
+    k2 = unicycle_rhs(state + 0.5 * duration * k1, control)
+    k3 = unicycle_rhs(state + 0.5 * duration * k2, control)
+    k4 = unicycle_rhs(state + duration * k3, control)
+    return state + duration / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def matrix_square_root(matrix: FloatArray) -> FloatArray:
+    """S with S^T S = matrix, for a symmetric PSD matrix (eigen-decomposition)."""
+    values, vectors = np.linalg.eigh(matrix)
+    root: FloatArray = (vectors * np.sqrt(np.clip(values, 0.0, None))) @ vectors.T
+    return root
+
+
+@dataclass(frozen=True)
+class ObstacleSet:
+    """Circular obstacles as arrays: centres (n, 2) [m] and clearance radii (n,) [m].
+
+    The clearance radius is obstacle radius + robot radius + obstacle margin.
+    """
+
+    centres: FloatArray
+    clearance: FloatArray
+
+    @property
+    def count(self) -> int:
+        """Number of obstacles."""
+        return int(self.centres.shape[0])
+
+
+def make_obstacle_set(
+    obstacles: Sequence[tuple[float, float, float]], robot_radius: float, margin: float
+) -> ObstacleSet:
+    """Build the array form of ``obstacles`` = [(x, y, r), ...] [m]."""
+    data = np.asarray(list(obstacles), dtype=float).reshape(-1, 3)
+    return ObstacleSet(centres=data[:, :2].copy(), clearance=data[:, 2] + robot_radius + margin)
+
+
+class StageModel:
+    """The symbolic stage functions of the OCP (built once per controller)."""
+
+    def __init__(self, config: ControllerConfig, obstacles: ObstacleSet, margins: Margins) -> None:
+        self.config = config
+        self.obstacles = obstacles
+        self.margins = margins
+        self.horizon = config.horizon
+        self.delay_compensated = config.variant == "delay_compensated"
+        self.nz = STATE_SIZE + (INPUT_SIZE if self.delay_compensated else 0)
+        self.nu = INPUT_SIZE
+        self.ns = obstacles.count if config.obstacle_slack_weight > 0.0 else 0
+        self.guard_active = (
+            self.delay_compensated
+            and obstacles.count > 0
+            and config.tau_max > config.nominal_delay
+            and config.tau_max < config.dt
+        )
+        z = ca.SX.sym("z", self.nz)
+        u = ca.SX.sym("u", self.nu)
+        s = ca.SX.sym("s", self.ns)
+        z_next = self._step(z, u, config.nominal_delay)
+        self.step = ca.Function("step", [z, u], [z_next])
+        self.obstacle_count = obstacles.count
+        clearance = self._clearance(z_next[:2], s)
+        self.stage_constraint = ca.Function("stage_constraint", [z, u, s], [clearance])
+        if self.guard_active:
+            guard_next = self._step(z, u, config.tau_max)
+            guard = ca.vertcat(clearance, self._clearance(guard_next[:2], s))
+        else:
+            guard = clearance
+        self.first_stage_constraint = ca.Function("first_stage_constraint", [z, u, s], [guard])
+
+    def _step(self, z: ca.SX, u: ca.SX, delay: float) -> ca.SX:
+        dt = self.config.dt
+        integrator = self.config.integrator
+        if not self.delay_compensated:
+            return integrate(z, u, dt, integrator)
+        held = integrate(z[:STATE_SIZE], z[STATE_SIZE:], delay, integrator)
+        return ca.vertcat(integrate(held, u, dt - delay, integrator), u)
+
+    def _clearance(self, position: ca.SX, slack: ca.SX) -> ca.SX:
+        rows = []
+        for i in range(self.obstacles.count):
+            offset = position - ca.DM(self.obstacles.centres[i])
+            distance = ca.sqrt(ca.sumsqr(offset) + _DISTANCE_EPS)
+            row = distance - float(self.obstacles.clearance[i])
+            if self.ns:
+                row = row + slack[i]
+            rows.append(row)
+        return ca.vertcat(*rows) if rows else ca.SX(0, 1)
+
+    # ---- bounds -------------------------------------------------------------
+    def input_bounds(self) -> tuple[FloatArray, FloatArray]:
+        """Tightened input box (lower, upper), each (2,) [m/s, rad/s]."""
+        v_limit = self.config.v_max - self.margins.v
+        omega_limit = self.config.omega_max - self.margins.omega
+        upper = np.array([v_limit, omega_limit])
+        return -upper, upper
+
+    # ---- cost ---------------------------------------------------------------
+    def stage_residual(self, z: ca.SX, u: ca.SX, x_ref: ca.SX, u_ref: ca.SX) -> ca.SX:
+        """Least-squares residual of one stage (its square norm is the stage cost)."""
+        q_root = matrix_square_root(np.array(self.config.Q))
+        r_root = matrix_square_root(np.array(self.config.R))
+        u_error = u - u_ref if self.config.input_cost == "deviation" else u
+        return ca.vertcat(ca.DM(q_root) @ (z[:STATE_SIZE] - x_ref), ca.DM(r_root) @ u_error)
+
+    def terminal_residual(self, z: ca.SX, x_ref: ca.SX) -> ca.SX:
+        """Least-squares residual of the terminal cost."""
+        root = matrix_square_root(np.array(self.config.terminal_weight))
+        return ca.DM(root) @ (z[:STATE_SIZE] - x_ref)
+
+    def slack_cost(self, s: ca.SX) -> ca.SX:
+        """Exact L1 plus quadratic penalty of the slacks."""
+        if not self.ns:
+            return ca.SX(0)
+        weight = self.config.obstacle_slack_weight
+        return weight * (ca.sum1(s) + ca.sumsqr(s))
+
+    def parameter_size(self) -> int:
+        """Length of the parameter vector [z_init, x_ref (N+1)x3, u_ref Nx2]."""
+        return self.nz + (self.horizon + 1) * STATE_SIZE + self.horizon * INPUT_SIZE
+
+    def split_parameters(self, p: ca.SX) -> tuple[ca.SX, list[ca.SX], list[ca.SX]]:
+        """(z_init, [x_ref_k], [u_ref_k]) views of the parameter vector."""
+        z_init = p[: self.nz]
+        offset = self.nz
+        x_refs = []
+        for _ in range(self.horizon + 1):
+            x_refs.append(p[offset : offset + STATE_SIZE])
+            offset += STATE_SIZE
+        u_refs = []
+        for _ in range(self.horizon):
+            u_refs.append(p[offset : offset + INPUT_SIZE])
+            offset += INPUT_SIZE
+        return z_init, x_refs, u_refs
+
+    def stage_constraint_size(self, stage: int) -> int:
+        """Number of obstacle rows of ``stage``."""
+        if stage == 0 and self.guard_active:
+            return 2 * self.obstacle_count
+        return self.obstacle_count
+
+    def constraint_at(self, stage: int, z: ca.SX, u: ca.SX, s: ca.SX) -> ca.SX:
+        """Obstacle rows of ``stage`` (>= 0 when satisfied)."""
+        function = self.first_stage_constraint if stage == 0 else self.stage_constraint
+        return function(z, u, s)
+
+
+@dataclass
+class Transcription:
+    """A transcribed NLP: variables, parameters, cost, residual, constraints and bounds."""
+
+    w: ca.SX
+    p: ca.SX
+    cost: ca.SX
+    residual: ca.SX
+    slack_cost_total: ca.SX
+    g: ca.SX
+    lbw: FloatArray
+    ubw: FloatArray
+    lbg: FloatArray
+    ubg: FloatArray
+    states: ca.SX  # (nz, N+1) predicted states as expressions of w and p
+
+
+def multiple_shooting(model: StageModel) -> Transcription:
+    """Stage-ordered multiple-shooting NLP (fatrop's structure, also used by IPOPT)."""
+    n = model.horizon
+    p = ca.SX.sym("p", model.parameter_size())
+    z_init, x_refs, u_refs = model.split_parameters(p)
+    u_low, u_high = model.input_bounds()
+    w_parts: list[ca.SX] = []
+    lbw: list[float] = []
+    ubw: list[float] = []
+    g_parts: list[ca.SX] = []
+    lbg: list[float] = []
+    ubg: list[float] = []
+    residuals: list[ca.SX] = []
+    slack_terms: list[ca.SX] = []
+    zs = [ca.SX.sym(f"z{k}", model.nz) for k in range(n + 1)]
+    for k in range(n):
+        u = ca.SX.sym(f"u{k}", model.nu)
+        s = ca.SX.sym(f"s{k}", model.ns)
+        w_parts += [zs[k], u, s]
+        lbw += [-np.inf] * model.nz + list(u_low) + [0.0] * model.ns
+        ubw += [np.inf] * model.nz + list(u_high) + [np.inf] * model.ns
+        if k == 0:
+            g_parts.append(zs[0] - z_init)
+            lbg += [0.0] * model.nz
+            ubg += [0.0] * model.nz
+        rows = model.stage_constraint_size(k)
+        if rows:
+            g_parts.append(model.constraint_at(k, zs[k], u, s))
+            lbg += [0.0] * rows
+            ubg += [np.inf] * rows
+        g_parts.append(zs[k + 1] - model.step(zs[k], u))
+        lbg += [0.0] * model.nz
+        ubg += [0.0] * model.nz
+        residuals.append(model.stage_residual(zs[k], u, x_refs[k], u_refs[k]))
+        slack_terms.append(model.slack_cost(s))
+    w_parts.append(zs[n])
+    lbw += [-np.inf] * model.nz
+    ubw += [np.inf] * model.nz
+    residuals.append(model.terminal_residual(zs[n], x_refs[n]))
+    residual = ca.vertcat(*residuals)
+    slack_cost_total = ca.sum1(ca.vertcat(*slack_terms)) if slack_terms else ca.SX(0)
+    return Transcription(
+        w=ca.vertcat(*w_parts),
+        p=p,
+        cost=ca.sumsqr(residual) + slack_cost_total,
+        residual=residual,
+        slack_cost_total=slack_cost_total,
+        g=ca.vertcat(*g_parts),
+        lbw=np.array(lbw),
+        ubw=np.array(ubw),
+        lbg=np.array(lbg),
+        ubg=np.array(ubg),
+        states=ca.horzcat(*zs),
+    )
+
+
+def single_shooting(model: StageModel) -> Transcription:
+    """Condensed NLP: states eliminated, variables [u_0, s_0, ..., u_{N-1}, s_{N-1}]."""
+    n = model.horizon
+    p = ca.SX.sym("p", model.parameter_size())
+    z_init, x_refs, u_refs = model.split_parameters(p)
+    u_low, u_high = model.input_bounds()
+    w_parts: list[ca.SX] = []
+    lbw: list[float] = []
+    ubw: list[float] = []
+    g_parts: list[ca.SX] = []
+    residuals: list[ca.SX] = []
+    slack_terms: list[ca.SX] = []
+    z = z_init
+    states = [z]
+    for k in range(n):
+        u = ca.SX.sym(f"u{k}", model.nu)
+        s = ca.SX.sym(f"s{k}", model.ns)
+        w_parts += [u, s]
+        lbw += list(u_low) + [0.0] * model.ns
+        ubw += list(u_high) + [np.inf] * model.ns
+        if model.stage_constraint_size(k):
+            g_parts.append(model.constraint_at(k, z, u, s))
+        residuals.append(model.stage_residual(z, u, x_refs[k], u_refs[k]))
+        slack_terms.append(model.slack_cost(s))
+        z = model.step(z, u)
+        states.append(z)
+    residuals.append(model.terminal_residual(z, x_refs[n]))
+    residual = ca.vertcat(*residuals)
+    g = ca.vertcat(*g_parts) if g_parts else ca.SX(0, 1)
+    slack_cost_total = ca.sum1(ca.vertcat(*slack_terms)) if slack_terms else ca.SX(0)
+    rows = int(g.shape[0])
+    return Transcription(
+        w=ca.vertcat(*w_parts),
+        p=p,
+        cost=ca.sumsqr(residual) + slack_cost_total,
+        residual=residual,
+        slack_cost_total=slack_cost_total,
+        g=g,
+        lbw=np.array(lbw),
+        ubw=np.array(ubw),
+        lbg=np.zeros(rows),
+        ubg=np.full(rows, np.inf),
+        states=ca.horzcat(*states),
+    )
