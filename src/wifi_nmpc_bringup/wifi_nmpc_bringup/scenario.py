@@ -1,0 +1,316 @@
+"""Scenario files: every parameter of one experimental condition in one YAML file.
+
+A scenario names the link, controller, plant and world configurations (each
+validated by its own package's ``from_dict``), the horizon of the run, the seed
+and the number of rollouts. The same files drive the batch experiments
+(:mod:`wifi_nmpc_bringup.batch`) and the ROS graph (section ``graph``, whose
+keys the graph code defines; see :func:`load_scenario`).
+
+Top-level keys (``docs/experiments.md`` lists every nested key)::
+
+    name: S2                # [-] short name, used in file names and tables
+    description: "..."      # free text
+    seed: 2                 # [-] integer >= 0; every random draw flows from it
+    steps: 200              # [-] control steps of one rollout, >= 1
+    dt: 0.1                 # [s] control period h (controller.dt must agree)
+    rollouts: 8             # [-] rollouts of the batch experiment, >= 1
+    link: {...}             # wifi6_link_emulator LinkConfig (enabled: false = ideal)
+    controller: {...}       # wifi_mpc_controller ControllerConfig, plus
+                            #   calibrate: true -> nominal_delay, tau_max, delta_p99
+                            #   computed from the link model before the run
+    plant: {...}            # unicycle_sim PlantConfig
+    world: {...}            # unicycle_sim WorldConfig
+    batch: {...}            # batch-loop settings (BatchConfig below), optional
+    graph: {...}            # ROS graph settings, optional (graph code validates)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from unicycle_sim.plant import PlantConfig
+from unicycle_sim.reference import Lemniscate
+from unicycle_sim.world import WorldConfig
+from wifi6_link_emulator.config import LinkConfig
+from wifi_mpc_controller.config import ControllerConfig
+from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.validation import (
+    reject_unknown_keys,
+    require_bool,
+    require_int,
+    require_mapping,
+    require_non_negative,
+    require_positive,
+)
+
+SCENARIO_DIRECTORY = Path(__file__).resolve().parent.parent / "scenarios"
+"""The scenario files shipped with the package (S1, S2, S3, S4, S4d)."""
+
+PAPER_CONDITIONS = ("S1", "S2", "S3", "S4", "S4d")
+
+TOP_LEVEL_KEYS = (
+    "name",
+    "description",
+    "seed",
+    "steps",
+    "dt",
+    "rollouts",
+    "link",
+    "controller",
+    "plant",
+    "world",
+    "batch",
+    "graph",
+)
+
+_DT_TOLERANCE = 1e-12
+
+
+@dataclass(frozen=True)
+class BatchConfig:
+    """Section ``batch``: how the one-process closed loop times its commands.
+
+    Attributes:
+        compute_time: time from the measurement at ``t_k`` to sending the command
+            [s] (fixed, deterministic bit for bit), or ``"measured"`` to use each
+            solve's wall time (realistic, not bit-for-bit reproducible).
+        calibration_packets: packets sent through the link model (at the control
+            timeline) to calibrate the tube when ``controller.calibrate`` is true.
+        lap_tolerance: a rollout completes the lap when its final position
+            error and its closest approach to each lobe tip are below this [m].
+    """
+
+    compute_time: float | str = 0.005
+    calibration_packets: int = 2000
+    lap_tolerance: float = 0.5
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], field: str = "batch") -> BatchConfig:
+        """Validate ``data`` and build the config; unknown keys are rejected."""
+        require_mapping(field, data)
+        reject_unknown_keys(field, data, ("compute_time", "calibration_packets", "lap_tolerance"))
+        defaults = cls()
+        raw = data.get("compute_time", defaults.compute_time)
+        compute_time: float | str
+        if isinstance(raw, str):
+            if raw != "measured":
+                raise ConfigError(
+                    f"{field}.compute_time",
+                    f"must be 'measured' or a number of seconds in [0, inf), got {raw!r}",
+                )
+            compute_time = raw
+        else:
+            compute_time = require_non_negative(f"{field}.compute_time", raw)
+        return cls(
+            compute_time=compute_time,
+            calibration_packets=require_int(
+                f"{field}.calibration_packets",
+                data.get("calibration_packets", defaults.calibration_packets),
+                low=10,
+                high=10_000_000,
+            ),
+            lap_tolerance=require_positive(
+                f"{field}.lap_tolerance", data.get("lap_tolerance", defaults.lap_tolerance)
+            ),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping that :meth:`from_dict` reads back."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One experimental condition, validated (see the module docstring for the keys)."""
+
+    name: str
+    description: str
+    seed: int
+    steps: int
+    dt: float
+    rollouts: int
+    link: LinkConfig
+    controller: ControllerConfig
+    plant: PlantConfig
+    world: WorldConfig
+    calibrate: bool = False
+    batch: BatchConfig = field(default_factory=BatchConfig)
+    graph: Any = None
+    source: str = ""
+
+    @property
+    def duration(self) -> float:
+        """Length of one rollout, ``steps * dt`` [s]."""
+        return self.steps * self.dt
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping (YAML/JSON-ready) that :func:`scenario_from_dict` reads back."""
+        controller = dict(self.controller.to_dict())
+        controller["calibrate"] = self.calibrate
+        data: dict[str, Any] = {
+            "name": self.name,
+            "description": self.description,
+            "seed": self.seed,
+            "steps": self.steps,
+            "dt": self.dt,
+            "rollouts": self.rollouts,
+            "link": self.link.to_dict(),
+            "controller": controller,
+            "plant": self.plant.to_dict(),
+            "world": self.world.to_dict(),
+            "batch": self.batch.to_dict(),
+        }
+        if self.graph is not None:
+            to_dict = getattr(self.graph, "to_dict", None)
+            data["graph"] = to_dict() if callable(to_dict) else dict(self.graph)
+        return data
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with top-level fields changed (``rollouts``, ``steps``, ``controller``...)."""
+        return dataclasses.replace(self, **changes)
+
+    def with_controller(self, **changes: Any) -> Scenario:
+        """A copy whose controller config has ``changes`` applied (re-validated)."""
+        data = {**self.controller.to_dict(), **changes}
+        return dataclasses.replace(self, controller=ControllerConfig.from_dict(data))
+
+
+def _parse_graph(value: object) -> Any:
+    """Validate section ``graph`` with the graph code's ``GraphConfig`` when it exists.
+
+    The graph keys belong to the ROS-graph work (``wifi_nmpc_bringup.graph_config``);
+    without that module the section is kept as a validated plain mapping.
+    """
+    mapping = require_mapping("graph", value)
+    try:
+        module = importlib.import_module("wifi_nmpc_bringup.graph_config")
+    except ModuleNotFoundError as error:
+        if error.name != "wifi_nmpc_bringup.graph_config":
+            raise
+        return dict(mapping)
+    graph_config = getattr(module, "GraphConfig", None)
+    from_dict = getattr(graph_config, "from_dict", None)
+    if from_dict is None:
+        return dict(mapping)
+    return from_dict(mapping, "graph")
+
+
+def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
+    """Validate a scenario mapping (as read from YAML) and build the :class:`Scenario`.
+
+    Raises:
+        ConfigError: naming the dotted field and the allowed values.
+    """
+    require_mapping("", data)
+    reject_unknown_keys("", data, TOP_LEVEL_KEYS)
+    for key in ("name", "seed", "steps", "dt", "link", "controller"):
+        if key not in data:
+            raise ConfigError(key, "is required")
+    name = data["name"]
+    if not isinstance(name, str) or not name or any(c in name for c in "/\\ \t\n"):
+        raise ConfigError(
+            "name", f"must be a non-empty string without spaces or slashes, got {name!r}"
+        )
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ConfigError("description", f"must be a string, got {description!r}")
+    seed = require_int("seed", data["seed"], low=0, high=2**32 - 1)
+    steps = require_int("steps", data["steps"], low=1, high=1_000_000)
+    dt = require_positive("dt", data["dt"])
+    rollouts = require_int("rollouts", data.get("rollouts", 8), low=1, high=100_000)
+
+    link = LinkConfig.from_dict(require_mapping("link", data["link"]), "link")
+
+    controller_data = dict(require_mapping("controller", data["controller"]))
+    calibrate = require_bool("controller.calibrate", controller_data.pop("calibrate", False))
+    controller_data.setdefault("dt", dt)
+    controller = ControllerConfig.from_dict(controller_data, "controller")
+    if abs(controller.dt - dt) > _DT_TOLERANCE:
+        raise ConfigError(
+            "controller.dt", f"must equal the scenario's dt = {dt:g} s, got {controller.dt:g}"
+        )
+    plant = PlantConfig.from_dict(require_mapping("plant", data.get("plant", {})), "plant")
+    world = WorldConfig.from_dict(require_mapping("world", data.get("world", {})), "world")
+    batch = BatchConfig.from_dict(require_mapping("batch", data.get("batch", {})), "batch")
+    graph = _parse_graph(data["graph"]) if data.get("graph") is not None else None
+
+    reference = Lemniscate(world.reference)
+    peak_speed = reference.peak_speed()
+    if peak_speed > controller.v_max:
+        raise ConfigError(
+            "world.reference.period",
+            f"the reference's peak speed {peak_speed:.3f} m/s exceeds controller.v_max = "
+            f"{controller.v_max:g} m/s; lengthen the period or shrink a",
+        )
+    peak_turn = reference.peak_turn_rate()
+    if peak_turn > controller.omega_max:
+        raise ConfigError(
+            "world.reference.period",
+            f"the reference's peak turn rate {peak_turn:.3f} rad/s exceeds "
+            f"controller.omega_max = {controller.omega_max:g} rad/s",
+        )
+    return Scenario(
+        name=name,
+        description=description,
+        seed=seed,
+        steps=steps,
+        dt=dt,
+        rollouts=rollouts,
+        link=link,
+        controller=controller,
+        plant=plant,
+        world=world,
+        calibrate=calibrate,
+        batch=batch,
+        graph=graph,
+        source=source,
+    )
+
+
+def scenario_path(name_or_path: str | Path) -> Path:
+    """Resolve a scenario file: an existing path, or a shipped name like ``S2``."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    shipped = SCENARIO_DIRECTORY / f"{name_or_path}.yaml"
+    if shipped.is_file():
+        return shipped
+    available = ", ".join(shipped_scenarios())
+    raise ConfigError(
+        "scenario",
+        f"no file {str(name_or_path)!r} and no shipped scenario of that name ({available})",
+    )
+
+
+def shipped_scenarios() -> list[str]:
+    """Names of the scenario files shipped in :data:`SCENARIO_DIRECTORY`."""
+    return sorted(path.stem for path in SCENARIO_DIRECTORY.glob("*.yaml"))
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file (a path, or a shipped name such as ``S4``).
+
+    Raises:
+        ConfigError: the file is missing, not YAML, or a value is invalid; the
+            message names the file and the dotted field.
+    """
+    resolved = scenario_path(path)
+    try:
+        data = yaml.safe_load(resolved.read_text(encoding="utf-8"))
+    except yaml.YAMLError as error:
+        raise ConfigError(str(resolved), f"is not valid YAML: {error}") from error
+    if not isinstance(data, Mapping):
+        raise ConfigError(str(resolved), "must hold a mapping of scenario keys at top level")
+    try:
+        return scenario_from_dict(data, source=str(resolved))
+    except ConfigError as error:
+        raise ConfigError(
+            f"{resolved.name}: {error.field}", str(error).split(": ", 1)[-1]
+        ) from error

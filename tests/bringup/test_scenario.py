@@ -1,0 +1,115 @@
+"""Scenario files: the shipped conditions load, bad files fail with clear errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from wifi_nmpc_bringup.scenario import (
+    PAPER_CONDITIONS,
+    load_scenario,
+    scenario_from_dict,
+    shipped_scenarios,
+)
+from wifi_nmpc_common.errors import ConfigError
+
+
+def test_the_five_conditions_ship_and_load() -> None:
+    assert set(PAPER_CONDITIONS) <= set(shipped_scenarios())
+    scenarios = {name: load_scenario(name) for name in PAPER_CONDITIONS}
+    assert not scenarios["S1"].link.enabled
+    assert scenarios["S2"].link.twt.wake_interval == pytest.approx(0.1)
+    assert scenarios["S3"].link.twt.wake_interval == pytest.approx(0.19)
+    assert scenarios["S4"].controller.variant == "tube" and scenarios["S4"].calibrate
+    assert scenarios["S4d"].link.contention.n_stations == 32
+    for scenario in scenarios.values():
+        assert scenario.steps == 200 and scenario.dt == pytest.approx(0.1)
+        assert scenario.rollouts == 8
+        assert len(scenario.world.obstacles) == 3
+    assert len({s.seed for s in scenarios.values()}) == 5
+
+
+@pytest.mark.parametrize("name", PAPER_CONDITIONS)
+def test_round_trip(name: str) -> None:
+    scenario = load_scenario(name)
+    again = scenario_from_dict(scenario.to_dict())
+    assert again.to_dict() == scenario.to_dict()
+
+
+def _base() -> dict[str, Any]:
+    data: dict[str, Any] = load_scenario("S2").to_dict()
+    return data
+
+
+def _write(tmp_path: Path, data: object) -> Path:
+    path = tmp_path / "scenario.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("change", "pattern"),
+    [
+        (lambda d: d.pop("seed"), r"seed: is required"),
+        (lambda d: d.update(seed=-1), r"seed: must be an integer in \[0, 4294967295\]"),
+        (lambda d: d.update(steps=0), r"steps: must be an integer in \[1, "),
+        (lambda d: d.update(dt=0.0), r"dt: must be in \(0, inf\)"),
+        (lambda d: d.update(colour="red"), r"colour: unknown key"),
+        (lambda d: d.update(name="a b"), r"name: must be a non-empty string"),
+        (lambda d: d["link"]["twt"].update(wake_interval=-0.1), r"link\.twt\.wake_interval"),
+        (lambda d: d["controller"].update(variant="magic"), r"controller\.variant: must be one of"),
+        (
+            lambda d: d["controller"].update(dt=0.05),
+            r"controller\.dt: must equal the scenario's dt",
+        ),
+        (lambda d: d["controller"].update(calibrate="yes"), r"controller\.calibrate: must be true"),
+        (lambda d: d["plant"].update(command_timeout=-1), r"plant\.command_timeout"),
+        (lambda d: d["world"]["obstacles"][2].update(radius=0), r"world\.obstacles\[2\]\.radius"),
+        (lambda d: d["world"]["reference"].update(period=5.0), r"world\.reference\.period: the"),
+        (lambda d: d["batch"].update(compute_time="fast"), r"batch\.compute_time: must be"),
+        (lambda d: d.update(graph=[1, 2]), r"graph: must be a mapping"),
+    ],
+)
+def test_validation_errors_name_the_field(tmp_path: Path, change: Any, pattern: str) -> None:
+    data = _base()
+    change(data)
+    with pytest.raises(ConfigError, match=pattern):
+        load_scenario(_write(tmp_path, data))
+
+
+def test_error_names_the_file(tmp_path: Path) -> None:
+    data = _base()
+    data["steps"] = "many"
+    with pytest.raises(ConfigError, match=r"scenario\.yaml: steps: must be an integer"):
+        load_scenario(_write(tmp_path, data))
+
+
+def test_not_yaml_and_not_a_mapping(tmp_path: Path) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text("name: [unclosed", encoding="utf-8")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_scenario(path)
+    with pytest.raises(ConfigError, match="must hold a mapping"):
+        load_scenario(_write(tmp_path, [1, 2, 3]))
+
+
+def test_unknown_scenario_name() -> None:
+    with pytest.raises(ConfigError, match=r"scenario: no file 'S9'.*S1, S2"):
+        load_scenario("S9")
+
+
+def test_graph_section_is_passed_through(tmp_path: Path) -> None:
+    data = _base()
+    data["graph"] = {}
+    scenario = load_scenario(_write(tmp_path, data))
+    assert scenario.graph is not None
+
+
+def test_with_controller_revalidates() -> None:
+    scenario = load_scenario("S4")
+    assert scenario.with_controller(delta_p99=0.003).controller.delta_p99 == 0.003
+    with pytest.raises(ConfigError, match="delta_p99"):
+        scenario.with_controller(delta_p99=0.5)
