@@ -7,7 +7,7 @@
   stage-ordered multiple-shooting NLP (``structure_detection: auto``).
 * ``rti``: real-time iteration. The condensed (single-shooting) problem is
   linearised at the shifted previous plan with the Gauss-Newton Hessian
-  J_r^T J_r of the least-squares cost, and one QP (qrqp or osqp) is solved per
+  J_r^T J_r of the least-squares cost, and one QP (daqp by default; qpoases, qrqp, osqp, piqp) is solved per
   tick (``rti_iterations`` > 1 gives a plain SQP). Linearisation and QP are one
   CasADi Function built once; per call only numbers move.
 """
@@ -163,14 +163,23 @@ class RtiBackend:
                 "error_on_fail": False,
                 "max_iter": 100,
             }
-        else:
+        elif config.rti_qp_solver == "osqp":
             qp_options = {
                 "error_on_fail": False,
                 "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polish": True},
             }
+        elif config.rti_qp_solver == "qpoases":
+            qp_options = {"error_on_fail": False, "printLevel": "none"}
+        elif config.rti_qp_solver == "piqp":
+            qp_options = {"error_on_fail": False, "piqp": {"verbose": False}}
+        else:
+            qp_options = {"error_on_fail": False}
         self.qp = ca.conic("rti_qp", config.rti_qp_solver, qp_structure, qp_options)
         w_in = ca.MX.sym("w", self.size)
         p_in = ca.MX.sym("p", p.shape[0])
+        rows = int(problem.g.shape[0])
+        lam_x_in = ca.MX.sym("lam_x", self.size)
+        lam_a_in = ca.MX.sym("lam_a", rows)
         lbw = ca.DM(problem.lbw)
         ubw = ca.DM(problem.ubw)
         lbg = ca.DM(problem.lbg)
@@ -184,6 +193,8 @@ class RtiBackend:
             uba=ubg - c_val,
             lbx=lbw - w_in,
             ubx=ubw - w_in,
+            lam_x0=lam_x_in,
+            lam_a0=lam_a_in,
         )
         step = solution["x"]
         w_next = w_in + step
@@ -202,10 +213,39 @@ class RtiBackend:
         )
         self.step = ca.Function(
             "rti_step",
-            [w_in, p_in],
-            [w_next, cost_next, states_next, ca.norm_inf(step), violation],
+            [w_in, p_in, lam_x_in, lam_a_in],
+            [
+                w_next,
+                cost_next,
+                states_next,
+                ca.norm_inf(step),
+                violation,
+                solution["lam_x"],
+                solution["lam_a"],
+            ],
         )
         self.iterations = config.rti_iterations
+        # the QP's multipliers of the last solve, shifted one stage for the next
+        # (an active-set QP then starts from the previous active set)
+        row_counts = [model.stage_constraint_size(k) for k in range(n)]
+        row_starts = np.concatenate([[0], np.cumsum(row_counts)]).astype(int)
+        self._lam_x_shift = np.concatenate(
+            [np.arange(block, self.size), self.size - block + np.arange(block)]
+        )
+        shift_rows: list[int] = []
+        for k in range(n):
+            source = min(k + 1, n - 1)
+            count = row_counts[k]
+            source_rows = np.arange(row_starts[source], row_starts[source] + row_counts[source])
+            shift_rows += list(source_rows[:count]) + [-1] * (count - min(count, len(source_rows)))
+        self._lam_a_shift = np.array(shift_rows, dtype=int)
+        self._lam_x = np.zeros(self.size)
+        self._lam_a = np.zeros(rows)
+
+    def _shifted_duals(self) -> tuple[FloatArray, FloatArray]:
+        lam_x = self._lam_x[self._lam_x_shift]
+        lam_a = np.where(self._lam_a_shift >= 0, self._lam_a[np.maximum(self._lam_a_shift, 0)], 0.0)
+        return lam_x, lam_a
 
     def solve(self, parameters: FloatArray, guess: Plan) -> BackendOutcome:
         """Run ``rti_iterations`` QP steps from the shifted guess."""
@@ -216,8 +256,13 @@ class RtiBackend:
         status = "Solve_Succeeded"
         cost = float("nan")
         states: FloatArray = guess.states
+        lam_x, lam_a = self._shifted_duals()
         for _ in range(self.iterations):
-            w_dm, cost_dm, states_dm, step_dm, violation_dm = self.step(w, parameters)
+            w_dm, cost_dm, states_dm, step_dm, violation_dm, lam_x_dm, lam_a_dm = self.step(
+                w, parameters, lam_x, lam_a
+            )
+            lam_x = np.asarray(lam_x_dm, dtype=float).ravel()
+            lam_a = np.asarray(lam_a_dm, dtype=float).ravel()
             violation = float(violation_dm)
             success = violation <= _QP_FEASIBILITY_TOLERANCE
             status = "QP_Solved" if success else f"QP_Infeasible (violation {violation:.2e})"
@@ -229,6 +274,11 @@ class RtiBackend:
                 break
             if float(step_dm) < 1e-10:
                 break
+        if success:
+            self._lam_x, self._lam_a = lam_x, lam_a
+        else:
+            self._lam_x = np.zeros_like(self._lam_x)
+            self._lam_a = np.zeros_like(self._lam_a)
         plan = Plan(states=states, inputs=w[self.u_index], slacks=w[self.s_index])
         return BackendOutcome(success=success, status=status, cost=cost, plan=plan)
 

@@ -31,7 +31,7 @@ BACKENDS = ("rti", "ipopt", "fatrop")
 INTEGRATORS = ("euler", "rk4")
 TIGHTENINGS = ("state", "paper")
 INPUT_COSTS = ("deviation", "absolute")
-RTI_QP_SOLVERS = ("qrqp", "osqp")
+RTI_QP_SOLVERS = ("daqp", "qpoases", "qrqp", "osqp", "piqp")
 
 Matrix = tuple[tuple[float, ...], ...]
 
@@ -97,7 +97,7 @@ class ControllerConfig:
         obstacle_slack_weight: 0 = hard obstacle constraints; > 0 = soft with an
             exact L1 penalty of this weight plus a quadratic term [1/m].
         max_iterations: iteration limit of the NLP backends (ipopt, fatrop).
-        rti_qp_solver: QP solver of the RTI backend (``qrqp`` or ``osqp``).
+        rti_qp_solver: QP solver of the RTI backend (``daqp`` default, ``qpoases``, ``qrqp``, ``osqp``, ``piqp``).
         rti_iterations: SQP iterations per tick of the RTI backend (1 = real-time iteration).
     """
 
@@ -118,7 +118,7 @@ class ControllerConfig:
     tightening: str = "state"
     obstacle_slack_weight: float = 1000.0
     max_iterations: int = 200
-    rti_qp_solver: str = "qrqp"
+    rti_qp_solver: str = "daqp"
     rti_iterations: int = 1
 
     @property

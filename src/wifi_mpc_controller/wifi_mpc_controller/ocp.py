@@ -3,10 +3,10 @@
 The optimal control problem, for k = 0 .. N-1:
 
     min  sum_k |x_k - xr_k|_Q^2 + |u_k - ur_k|_R^2  +  |x_N - xr_N|_Qf^2
-         + w_s sum (s + s^2)                                  (slack, if soft)
+         + w_s sum_k (s_k + s_k^2)                            (slack [m], if soft)
     s.t. z_{k+1} = F(z_k, u_k)                                (Euler or RK4 of eq. 1)
          |v_k| <= v_max - m_v,  |omega_k| <= omega_max - m_omega
-         |p_{k+1} - o_i| - (r_i + r_robot + m_o) + s_{k,i} >= 0,  s >= 0 (s = 0 if hard)
+         |p_{k+1} - o_i| - (r_i + r_robot + m_o) + s_k >= 0,  s_k >= 0 (s = 0 if hard)
          z_0 = z_init
 
 ``z`` is the state [px, py, theta] or, for the delay-compensated variant (paper
@@ -105,7 +105,9 @@ class StageModel:
         self.delay_compensated = config.variant == "delay_compensated"
         self.nz = STATE_SIZE + (INPUT_SIZE if self.delay_compensated else 0)
         self.nu = INPUT_SIZE
-        self.ns = obstacles.count if config.obstacle_slack_weight > 0.0 else 0
+        # one slack per stage, shared by that stage's obstacle rows (an L-infinity exact
+        # penalty: as exact as one slack per row, with fewer variables)
+        self.ns = 1 if config.obstacle_slack_weight > 0.0 and obstacles.count > 0 else 0
         self.guard_active = (
             self.delay_compensated
             and obstacles.count > 0
@@ -142,7 +144,7 @@ class StageModel:
             distance = ca.sqrt(ca.sumsqr(offset) + _DISTANCE_EPS)
             row = distance - float(self.obstacles.clearance[i])
             if self.ns:
-                row = row + slack[i]
+                row = row + slack[0]
             rows.append(row)
         return ca.vertcat(*rows) if rows else ca.SX(0, 1)
 
