@@ -1,0 +1,324 @@
+"""EDCA/DCF contention: a vectorised slotted simulator, Bianchi's fixed point, delay tables.
+
+Simulator semantics (one row = one independent contention episode, one column
+= one station): every station waits AIFS after the medium goes idle and counts
+down its backoff counter (uniform in [0, CW_i], CW_i = min((CWmin+1) 2^i - 1,
+CWmax) after i failures); the stations whose counter reaches 0 transmit. One
+transmitter: success unless the frame is in error (PER), channel busy for the
+exchange (PPDU + SIFS + ACK). Several: a collision, busy for the PPDU + ACK
+timeout. A failed station doubles its CW and redraws; after ``retry_limit``
+attempts the frame is dropped. Stations that did not transmit freeze and, at
+the AIFS slot boundary after the busy medium, decrement once (the EDCA
+slot-boundary rule, which is also the slot model of Bianchi's Markov chain).
+
+Modes: *episode* (each station has one frame, all start together: the wake
+window start of a shared TWT schedule, or a lone arrival) and *saturated*
+(every station always has a frame; used against Bianchi).
+
+A :class:`ContentionModel` keeps, per number of contenders k and channel state,
+a table of access delays sorted ascending; samplers index it with a uniform
+``u`` (so burst models can correlate the draws).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+
+from wifi6_link_emulator.config import ContentionConfig, LinkConfig
+from wifi6_link_emulator.phy import Airtime, airtime, psdu_bytes
+
+_NO_COUNTER = np.iinfo(np.int64).max
+
+
+@dataclass(frozen=True)
+class EdcaParameters:
+    """Channel-access parameters of one access category (or the custom range)."""
+
+    aifsn: int
+    cw_min: int
+    cw_max: int
+    slot: float
+    """[s]"""
+    sifs: float
+    """[s]"""
+
+    @property
+    def aifs(self) -> float:
+        """AIFS = SIFS + AIFSN x slot [s] (AIFSN 2: DIFS)."""
+        return self.sifs + self.aifsn * self.slot
+
+    def contention_windows(self, stages: int) -> NDArray[np.int64]:
+        """CW of backoff stage 0..stages-1: min((CWmin + 1) 2^i - 1, CWmax)."""
+        i = np.minimum(np.arange(stages), 30)
+        windows: NDArray[np.int64] = np.minimum((self.cw_min + 1) * 2**i - 1, self.cw_max)
+        return windows.astype(np.int64)
+
+    @classmethod
+    def from_config(cls, contention: ContentionConfig, air: Airtime) -> EdcaParameters:
+        """Parameters of ``contention`` with the PHY's slot and SIFS."""
+        return cls(contention.aifsn, contention.cw_min, contention.cw_max, air.slot, air.sifs)
+
+
+@dataclass(frozen=True)
+class ContentionRun:
+    """Outcome of :func:`simulate_contention`."""
+
+    service: NDArray[np.float64]
+    """Per frame: time from contention start (head of line) to the end of its last attempt [s]."""
+    dropped: NDArray[np.bool_]
+    attempts: NDArray[np.int64]
+    n_attempts: int
+    """Transmission attempts counted (saturated: after the warm-up)."""
+    n_collided: int
+    """Attempts that collided with another station's."""
+
+    @property
+    def collision_probability(self) -> float:
+        """Conditional collision probability of an attempt (Bianchi's p)."""
+        return self.n_collided / self.n_attempts if self.n_attempts else float("nan")
+
+
+def simulate_contention(
+    n_stations: int,
+    edca: EdcaParameters,
+    success_time: float,
+    failure_time: float,
+    per: float,
+    retry_limit: int,
+    rng: np.random.Generator,
+    n_rows: int,
+    saturated: bool = False,
+    n_rounds: int = 0,
+    warm_up_rounds: int = 0,
+) -> ContentionRun:
+    """Simulate ``n_rows`` independent contention episodes of ``n_stations`` (vectorised).
+
+    ``success_time``/``failure_time``: busy time of a successful / failed attempt [s].
+    Saturated mode runs ``n_rounds`` transmission events per row and records
+    frames finishing after ``warm_up_rounds``.
+    """
+    R, K = n_rows, n_stations
+    # number of backoff values per stage (beyond 30 doublings every CW is capped)
+    windows = edca.contention_windows(min(max(retry_limit, 1), 32)) + 1
+    stage = np.zeros((R, K), dtype=np.int64)
+    counter = rng.integers(0, windows[0], size=(R, K))
+    active = np.ones((R, K), dtype=bool)
+    hol = np.zeros((R, K))
+    attempts = np.zeros((R, K), dtype=np.int64)
+    t = np.zeros(R)
+    services: list[NDArray[np.float64]] = []
+    drops: list[NDArray[np.bool_]] = []
+    tries: list[NDArray[np.int64]] = []
+    n_attempts = 0
+    n_collided = 0
+    rounds = 0
+    while True:
+        if saturated:
+            if rounds >= n_rounds:
+                break
+        elif not active.any():
+            break
+        masked = np.where(active, counter, _NO_COUNTER)
+        mins = masked.min(axis=1)
+        live = mins < _NO_COUNTER
+        idle_slots = np.where(live, mins, 0)
+        t = t + np.where(live, edca.aifs + idle_slots * edca.slot, 0.0)
+        counter = counter - idle_slots[:, None]
+        tx = active & (counter == 0)
+        n_tx = tx.sum(axis=1)
+        channel_ok = rng.random(R) >= per
+        ok = (n_tx == 1) & channel_ok
+        t_end = t + np.where(ok, success_time, failure_time)
+        attempts = attempts + tx
+        if rounds >= warm_up_rounds:
+            n_attempts += int(n_tx.sum())
+            n_collided += int(n_tx[n_tx > 1].sum())
+        success = tx & ok[:, None]
+        failed = tx & ~ok[:, None]
+        drop = failed & (attempts >= retry_limit)
+        finished = success | drop
+        if finished.any() and rounds >= warm_up_rounds:
+            rows, cols = np.nonzero(finished)
+            services.append(t_end[rows] - hol[rows, cols])
+            drops.append(drop[rows, cols])
+            tries.append(attempts[rows, cols])
+        stage = np.where(failed, stage + 1, stage)
+        if saturated:
+            hol = np.where(finished, t_end[:, None], hol)
+            stage = np.where(finished, 0, stage)
+            attempts = np.where(finished, 0, attempts)
+        else:
+            active = active & ~finished
+        redraw = tx & active
+        if redraw.any():
+            high = windows[np.minimum(stage[redraw], windows.size - 1)]
+            counter[redraw] = rng.integers(0, high)
+        busy_rows = n_tx > 0
+        frozen = active & ~tx & busy_rows[:, None] & (counter > 0)
+        counter = np.where(frozen, counter - 1, counter)
+        t = np.where(busy_rows, t_end, t)
+        rounds += 1
+    if services:
+        service = np.concatenate(services)
+        dropped = np.concatenate(drops)
+        attempt_counts = np.concatenate(tries)
+    else:
+        service, dropped, attempt_counts = np.zeros(0), np.zeros(0, bool), np.zeros(0, np.int64)
+    return ContentionRun(service, dropped, attempt_counts, n_attempts, n_collided)
+
+
+def bianchi_fixed_point(
+    n_stations: int,
+    contention_windows: NDArray[np.int64] | list[int],
+    retry_limit: int | None = None,
+) -> tuple[float, float]:
+    """Bianchi's (2000) saturation fixed point: (tau, p) for ``n_stations``.
+
+    ``contention_windows`` are CW_0..CW_m (W_i = CW_i + 1 backoff values). With
+    ``retry_limit`` None the last stage repeats (Bianchi's chain); otherwise a
+    frame leaves after ``retry_limit`` attempts (Wu et al. 2002).
+    """
+    w = np.asarray(contention_windows, dtype=np.float64) + 1.0
+    if n_stations == 1:
+        p = 0.0
+        if retry_limit is None:
+            return 2.0 / (w[0] + 1.0), p
+        return 2.0 / (w[0] + 1.0), p
+
+    def tau_of(p: float) -> float:
+        if retry_limit is None:
+            m = w.size - 1
+            weights = np.array([p**i for i in range(m)] + [p**m / (1.0 - p)])
+            windows = w
+        else:
+            stages = np.arange(retry_limit)
+            weights = p**stages
+            windows = w[np.minimum(stages, w.size - 1)]
+        return float(weights.sum() / np.sum(weights * (windows + 1.0) / 2.0))
+
+    def gap(p: float) -> float:
+        return p - (1.0 - (1.0 - tau_of(p)) ** (n_stations - 1))
+
+    p = float(brentq(gap, 1e-12, 1.0 - 1e-9, xtol=1e-12))
+    return tau_of(p), p
+
+
+@dataclass(frozen=True)
+class DelayTable:
+    """Sorted access-delay samples of one (contenders, channel state) case."""
+
+    service: NDArray[np.float64]
+    """Ascending; dropped frames last [s]."""
+    dropped: NDArray[np.bool_]
+    attempts: NDArray[np.int64]
+
+    def lookup(
+        self, u: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.int64]]:
+        """Samples at quantiles ``u`` in [0, 1)."""
+        idx = np.minimum((u * self.service.size).astype(np.int64), self.service.size - 1)
+        return self.service[idx], self.dropped[idx], self.attempts[idx]
+
+
+class ContentionModel:
+    """Access-delay distributions of a link configuration, built lazily and cached.
+
+    ``table(k, state)`` is the delay of a frame contending with ``k - 1`` other
+    stations that all start together (or, with saturated other traffic, the
+    saturated service time of ``n_stations``); ``state`` 1 is the bad state of
+    the Gilbert-Elliott channel. Sharing one model between configurations that
+    differ only in TWT/traffic settings reuses the tables.
+    """
+
+    def __init__(
+        self, config: LinkConfig, rng: np.random.Generator, samples_per_table: int = 4096
+    ) -> None:
+        from wifi6_link_emulator.channel import packet_error_rate
+
+        self.config = config
+        self.airtime = airtime(config.phy)
+        self.edca = EdcaParameters.from_config(config.contention, self.airtime)
+        self._rng = rng
+        self._samples = samples_per_table
+        frame = psdu_bytes(config.phy.payload_bytes, config.phy.mac_header_bytes)
+        per_good = packet_error_rate(config.channel, config.phy, frame, rng)
+        per_bad = per_good
+        if config.burst.model == "gilbert_elliott":
+            per_bad = packet_error_rate(
+                config.channel, config.phy, frame, rng, snr_offset_db=config.burst.bad_snr_drop_db
+            )
+        self.per = (per_good, per_bad)
+        self._tables: dict[tuple[int, int], DelayTable] = {}
+
+    def key(self) -> tuple[object, ...]:
+        """What the tables depend on (configs with equal keys may share a model)."""
+        c = self.config
+        return (c.phy, c.contention, c.channel, c.burst.model, c.burst.bad_snr_drop_db)
+
+    def single_access_time(self) -> float:
+        """Mean access delay of a lone frame without errors: AIFS + CWmin/2 slots + exchange [s]."""
+        return self.edca.aifs + 0.5 * self.edca.cw_min * self.edca.slot + self.airtime.exchange
+
+    def table(self, k: int, state: int = 0) -> DelayTable:
+        """Delay table for ``k`` contenders in channel ``state`` (built on first use)."""
+        saturated = self.config.contention.other_traffic == "saturated"
+        if saturated:
+            k = self.config.contention.n_stations
+        key = (k, state)
+        cached = self._tables.get(key)
+        if cached is not None:
+            return cached
+        retry_limit = self.config.contention.retry_limit
+        air = self.airtime
+        if saturated:
+            rows = 64
+            warm_up = 4 * k
+            run = simulate_contention(
+                k,
+                self.edca,
+                air.exchange,
+                air.failed_exchange,
+                self.per[state],
+                retry_limit,
+                self._rng,
+                rows,
+                saturated=True,
+                n_rounds=math.ceil(self._samples / rows) + warm_up,
+                warm_up_rounds=warm_up,
+            )
+        else:
+            run = simulate_contention(
+                k,
+                self.edca,
+                air.exchange,
+                air.failed_exchange,
+                self.per[state],
+                retry_limit,
+                self._rng,
+                math.ceil(self._samples / k),
+            )
+        order = np.lexsort((run.service, run.dropped))
+        table = DelayTable(run.service[order], run.dropped[order], run.attempts[order])
+        self._tables[key] = table
+        return table
+
+    def draw(
+        self, k: NDArray[np.int64], u: NDArray[np.float64], state: NDArray[np.int64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.int64]]:
+        """Vectorised draw of (service [s], dropped, attempts) for each packet."""
+        service = np.empty(k.shape)
+        dropped = np.empty(k.shape, dtype=bool)
+        attempts = np.empty(k.shape, dtype=np.int64)
+        if self.config.contention.other_traffic == "saturated":
+            k = np.full_like(k, self.config.contention.n_stations)
+        combo = k * 2 + state
+        for value in np.unique(combo):
+            sel = combo == value
+            s, d, a = self.table(int(value) // 2, int(value) % 2).lookup(u[sel])
+            service[sel], dropped[sel], attempts[sel] = s, d, a
+        return service, dropped, attempts

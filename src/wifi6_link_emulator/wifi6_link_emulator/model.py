@@ -1,0 +1,165 @@
+"""The vectorised per-packet latency sampler (paper eq. 4 plus queueing).
+
+``d = d_queue + d_TWT + d_backoff + d_PHY + d_imp`` for a train of control
+packets of one station, arriving at ``k h + compute_time`` (or the arrival
+times given):
+
+1. TWT wait from the arrival time and the shared schedule (:mod:`.twt`).
+2. Other stations contending with it: at a wake-window start the stations of
+   the shared schedule that buffered a frame during the doze time
+   (``Binomial(n - 1, q)``, ``q`` from their traffic model), elsewhere only the
+   ones whose frame happens to be in service (``q = 1 - exp(-load * T_access)``).
+3. Access delay (backoff, collisions, retries, drop) drawn from the
+   :class:`~.contention.ContentionModel` table at a quantile ``u`` from the
+   burst model; ``d_PHY`` is the successful exchange, the rest is ``backoff``.
+4. ``d_imp``: AGC settling per attempt.
+5. Queueing behind the station's own previous frame (Lindley recursion,
+   vectorised with a running maximum).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from wifi6_link_emulator.burst import BurstProcess
+from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.contention import ContentionModel
+from wifi6_link_emulator.twt import twt_wait
+
+COMPONENTS = ("queue", "twt", "backoff", "phy", "impairment")
+
+
+@dataclass(frozen=True)
+class LatencySamples:
+    """Per-packet outcome of :meth:`LatencyModel.sample`."""
+
+    arrival: NDArray[np.float64]
+    """Arrival time of each packet at the MAC [s]."""
+    delay: NDArray[np.float64]
+    """Total delay [s], NaN where dropped."""
+    dropped: NDArray[np.bool_]
+    components: dict[str, NDArray[np.float64]]
+    """"queue", "twt", "backoff", "phy", "impairment" [s] (NaN where dropped)."""
+    contenders: NDArray[np.int64]
+    """Stations contending for the channel with the packet (itself included)."""
+    attempts: NDArray[np.int64]
+
+
+def other_station_probability(
+    config: LinkConfig, at_window_start: NDArray[np.bool_], access_time: float
+) -> NDArray[np.float64]:
+    """Probability that another station has a frame contending with ours.
+
+    At a wake-window start: a frame arrived during the doze time ``T_d``
+    (periodic: ``min(1, load T_d)``, Poisson: ``1 - exp(-load T_d)``). Elsewhere
+    (inside a window, or without TWT): ``1 - exp(-load * access_time)``.
+    """
+    contention = config.contention
+    load = contention.other_load_hz
+    if contention.other_traffic == "saturated":
+        return np.ones(at_window_start.shape)
+    busy = -np.expm1(-load * access_time)
+    doze = config.twt.wake_interval - config.twt.wake_duration
+    if contention.other_traffic == "periodic":
+        start = min(1.0, load * doze)
+    else:
+        start = float(-np.expm1(-load * doze))
+    return np.where(at_window_start, start, busy)
+
+
+def queue_delays(start: NDArray[np.float64], service: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Wait behind earlier frames of a FIFO: ``c_k = max(start_k, c_{k-1}) + s_k`` [s].
+
+    Vectorised: ``c_k = S_k + max_{j<=k}(start_j - S_{j-1})`` with ``S`` the
+    cumulative service. Returns ``c_k - s_k - start_k`` (>= 0).
+    """
+    cumulative = np.cumsum(service)
+    previous = cumulative - service
+    completion = cumulative + np.maximum.accumulate(start - previous)
+    queued: NDArray[np.float64] = np.maximum(completion - service - start, 0.0)
+    return queued
+
+
+class LatencyModel:
+    """I.i.d./vectorised sampler of the link latency for sweeps and the batch loop."""
+
+    def __init__(
+        self,
+        config: LinkConfig,
+        rng: np.random.Generator,
+        contention: ContentionModel | None = None,
+    ) -> None:
+        self.config = config
+        self._rng = rng
+        if contention is not None and contention.key() != ContentionModel(config, rng, 16).key():
+            raise ValueError("contention model was built for another PHY/contention/channel")
+        self.contention = contention if contention is not None else ContentionModel(config, rng)
+        self._burst = BurstProcess(config.burst, rng)
+
+    def arrival_times(self, n_packets: int) -> NDArray[np.float64]:
+        """The control timeline ``k h + compute_time`` (+ jitter) of ``n_packets`` [s]."""
+        traffic = self.config.traffic
+        t: NDArray[np.float64] = (
+            np.arange(n_packets) * traffic.control_period + traffic.compute_time
+        )
+        if traffic.compute_jitter > 0.0:
+            t = np.maximum(t + self._rng.normal(0.0, traffic.compute_jitter, n_packets), 0.0)
+        return t
+
+    def sample(self, n_packets: int, arrival_times: ArrayLike | None = None) -> LatencySamples:
+        """Latency of ``n_packets`` (on the control timeline, or at ``arrival_times`` [s])."""
+        arrival = (
+            self.arrival_times(n_packets)
+            if arrival_times is None
+            else np.asarray(arrival_times, dtype=np.float64).ravel()
+        )
+        n = arrival.size
+        if not self.config.enabled:
+            zeros = np.zeros(n)
+            return LatencySamples(
+                arrival,
+                zeros.copy(),
+                np.zeros(n, dtype=bool),
+                {name: zeros.copy() for name in COMPONENTS},
+                np.ones(n, dtype=np.int64),
+                np.zeros(n, dtype=np.int64),
+            )
+        order = np.argsort(arrival, kind="stable")
+        sorted_arrival = arrival[order]
+        wait = twt_wait(sorted_arrival, self.config.twt)
+        q = other_station_probability(
+            self.config, wait.at_window_start, self.contention.single_access_time()
+        )
+        others = self._rng.binomial(self.config.contention.n_stations - 1, q)
+        k = (1 + others).astype(np.int64)
+        u, state = self._burst.sample(n)
+        service, dropped, attempts = self.contention.draw(k, u, state)
+        access_start = sorted_arrival + wait.wait
+        queue = queue_delays(access_start, service)
+        phy = np.full(n, self.contention.airtime.exchange)
+        imp = attempts * (self.config.channel.agc_settling_us * 1e-6)
+        backoff = service - phy
+        delay = queue + wait.wait + service + imp
+        parts = {
+            "queue": queue,
+            "twt": wait.wait,
+            "backoff": backoff,
+            "phy": phy,
+            "impairment": imp,
+        }
+        inverse = np.empty_like(order)
+        inverse[order] = np.arange(n)
+        nan_if_dropped = {
+            name: np.where(dropped, np.nan, value)[inverse] for name, value in parts.items()
+        }
+        return LatencySamples(
+            arrival,
+            np.where(dropped, np.nan, delay)[inverse],
+            dropped[inverse],
+            nan_if_dropped,
+            k[inverse],
+            attempts[inverse],
+        )

@@ -1,0 +1,92 @@
+"""Event-driven link: takes each packet's real arrival time and keeps the link's state.
+
+For the link emulator node and the batch closed loop. State kept between calls:
+the time the station's previous frame leaves the MAC (a new frame queues
+behind it), the burst model's state, and the TWT schedule (fixed on the
+link's clock, so the resonance comes from the real send times). Per call the
+same physics as :class:`~.model.LatencyModel` (shared tables).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wifi6_link_emulator.burst import BurstProcess
+from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.contention import ContentionModel
+from wifi6_link_emulator.model import COMPONENTS, other_station_probability
+from wifi6_link_emulator.twt import twt_wait
+
+
+@dataclass(frozen=True)
+class PacketOutcome:
+    """Fate of one packet: delivered at ``arrival_time + delay`` or dropped."""
+
+    delivered: bool
+    delay: float
+    """[s], NaN if dropped."""
+    components: dict[str, float] = field(default_factory=dict)
+    """"queue", "twt", "backoff", "phy", "impairment" [s]."""
+    contenders: int = 1
+    attempts: int = 0
+
+
+class LinkScheduler:
+    """Stateful per-packet link model driven by real arrival times [s]."""
+
+    def __init__(
+        self,
+        config: LinkConfig,
+        rng: np.random.Generator,
+        contention: ContentionModel | None = None,
+    ) -> None:
+        self.config = config
+        self._rng = rng
+        self.contention = contention if contention is not None else ContentionModel(config, rng)
+        self._burst = BurstProcess(config.burst, rng)
+        self._busy_until = -np.inf
+        self._access_time = self.contention.single_access_time()
+
+    @property
+    def busy_until(self) -> float:
+        """Time at which the station's MAC is free again [s]."""
+        return float(self._busy_until)
+
+    def reset(self) -> None:
+        """Forget the queue (a new run on a new clock)."""
+        self._busy_until = -np.inf
+
+    def transmit(self, arrival_time: float) -> PacketOutcome:
+        """Send a packet handed to the MAC at ``arrival_time`` [s] (the link's clock)."""
+        if not self.config.enabled:
+            return PacketOutcome(True, 0.0, dict.fromkeys(COMPONENTS, 0.0), 1, 0)
+        arrival = float(arrival_time)
+        start = max(arrival, self._busy_until)
+        queue = start - arrival
+        wait = twt_wait(np.array([start]), self.config.twt)
+        twt = float(wait.wait[0])
+        q = float(
+            other_station_probability(self.config, wait.at_window_start, self._access_time)[0]
+        )
+        k = 1 + int(self._rng.binomial(self.config.contention.n_stations - 1, q))
+        u, state = self._burst.step()
+        table = self.contention.table(k, state)
+        service_a, dropped_a, attempts_a = table.lookup(np.array([u]))
+        service, dropped, attempts = float(service_a[0]), bool(dropped_a[0]), int(attempts_a[0])
+        access_start = start + twt
+        self._busy_until = access_start + service
+        if dropped:
+            nan = float("nan")
+            return PacketOutcome(False, nan, dict.fromkeys(COMPONENTS, nan), k, attempts)
+        phy = self.contention.airtime.exchange
+        imp = attempts * self.config.channel.agc_settling_us * 1e-6
+        parts = {
+            "queue": queue,
+            "twt": twt,
+            "backoff": service - phy,
+            "phy": phy,
+            "impairment": imp,
+        }
+        return PacketOutcome(True, queue + twt + service + imp, parts, k, attempts)

@@ -1,0 +1,65 @@
+"""Target Wake Time schedule: wake windows of ``wake_duration`` every ``wake_interval``.
+
+Window m covers ``[phase + m * interval, phase + m * interval + duration)``. A
+packet that arrives inside a window is sent at once; one that arrives in the
+doze part waits for the next window start, where every station of the shared
+schedule wakes and contends together. All times [s].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from wifi6_link_emulator.config import TwtConfig
+
+# arrivals within this of a window start count as "at the start" (float rounding) [s]
+WINDOW_START_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class TwtWait:
+    """Result of :func:`twt_wait` for an array of arrival times."""
+
+    wait: NDArray[np.float64]
+    """Time until the packet may be sent [s] (0 inside a window)."""
+    at_window_start: NDArray[np.bool_]
+    """True where the packet is released at a window start (it waited, or arrived there)."""
+    window_start: NDArray[np.float64]
+    """Start of the wake window in which the packet is sent [s]."""
+
+
+def twt_wait(arrival_times: ArrayLike, config: TwtConfig) -> TwtWait:
+    """TWT wait of packets arriving at ``arrival_times`` [s] (vectorised)."""
+    t = np.asarray(arrival_times, dtype=np.float64)
+    if not config.enabled or config.wake_duration >= config.wake_interval:
+        zeros = np.zeros_like(t)
+        return TwtWait(zeros, np.zeros(t.shape, dtype=bool), t.copy())
+    interval = config.wake_interval
+    rel = t - config.phase
+    index = np.floor(rel / interval)
+    offset = rel - index * interval
+    # rounding: an arrival a hair before the next start belongs to that start
+    wrap = offset > interval - WINDOW_START_TOLERANCE
+    index = np.where(wrap, index + 1.0, index)
+    offset = np.where(wrap, 0.0, offset)
+    inside = offset < config.wake_duration
+    start = config.phase + index * interval
+    wait = np.where(inside, 0.0, interval - offset)
+    window_start = np.where(inside, start, start + interval)
+    at_start = ~inside | (offset <= WINDOW_START_TOLERANCE)
+    return TwtWait(wait, at_start, window_start)
+
+
+def twt_wait_cdf(wait: ArrayLike, config: TwtConfig) -> NDArray[np.float64]:
+    """Closed-form CDF of the TWT wait [s] for an arrival phase uniform over the interval.
+
+    This is the law of a non-harmonic interval: P(W = 0) = duration / interval
+    and W is uniform on (0, interval - duration] otherwise.
+    """
+    w = np.asarray(wait, dtype=np.float64)
+    interval, duration = config.wake_interval, config.wake_duration
+    cdf = (duration + np.clip(w, 0.0, interval - duration)) / interval
+    return np.where(w < 0.0, 0.0, cdf)
