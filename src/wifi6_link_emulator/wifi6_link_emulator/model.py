@@ -102,11 +102,11 @@ class LatencyModel:
     def arrival_times(self, n_packets: int) -> NDArray[np.float64]:
         """The control timeline ``k h + compute_time`` (+ jitter) of ``n_packets`` [s]."""
         traffic = self.config.traffic
-        t: NDArray[np.float64] = (
-            np.arange(n_packets) * traffic.control_period + traffic.compute_time
-        )
+        ticks = np.arange(n_packets, dtype=np.float64)
+        t = np.asarray(ticks * traffic.control_period + traffic.compute_time, dtype=np.float64)
         if traffic.compute_jitter > 0.0:
-            t = np.maximum(t + self._rng.normal(0.0, traffic.compute_jitter, n_packets), 0.0)
+            jitter = self._rng.normal(0.0, traffic.compute_jitter, n_packets)
+            t = np.asarray(np.maximum(t + jitter, 0.0), dtype=np.float64)
         return t
 
     def sample(self, n_packets: int, arrival_times: ArrayLike | None = None) -> LatencySamples:
