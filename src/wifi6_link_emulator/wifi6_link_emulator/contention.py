@@ -255,9 +255,10 @@ class ContentionModel:
         self.per = (per_good, per_bad)
         self._tables: dict[tuple[int, int], DelayTable] = {}
 
-    def key(self) -> tuple[object, ...]:
+    @staticmethod
+    def key_of(config: LinkConfig) -> tuple[object, ...]:
         """What the tables depend on (configs with equal keys may share a model)."""
-        c = self.config
+        c = config
         return (c.phy, c.contention, c.channel, c.burst.model, c.burst.bad_snr_drop_db)
 
     def single_access_time(self) -> float:

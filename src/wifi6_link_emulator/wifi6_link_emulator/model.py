@@ -94,7 +94,9 @@ class LatencyModel:
     ) -> None:
         self.config = config
         self._rng = rng
-        if contention is not None and contention.key() != ContentionModel(config, rng, 16).key():
+        if contention is not None and ContentionModel.key_of(contention.config) != (
+            ContentionModel.key_of(config)
+        ):
             raise ValueError("contention model was built for another PHY/contention/channel")
         self.contention = contention if contention is not None else ContentionModel(config, rng)
         self._burst = BurstProcess(config.burst, rng)

@@ -44,6 +44,10 @@ class LinkScheduler:
     ) -> None:
         self.config = config
         self._rng = rng
+        if contention is not None and ContentionModel.key_of(contention.config) != (
+            ContentionModel.key_of(config)
+        ):
+            raise ValueError("contention model was built for another PHY/contention/channel")
         self.contention = contention if contention is not None else ContentionModel(config, rng)
         self._burst = BurstProcess(config.burst, rng)
         self._busy_until = -np.inf
