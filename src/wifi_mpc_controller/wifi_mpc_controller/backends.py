@@ -99,6 +99,9 @@ class NlpBackend:
             }
         else:
             options["structure_detection"] = "auto"
+            options["equality"] = [
+                bool(lo == hi) for lo, hi in zip(problem.lbg, problem.ubg, strict=True)
+            ]
             options["debug"] = False
             options["fatrop"] = {"print_level": 0, "max_iter": iterations}
         self.solver = ca.nlpsol(f"{solver}_ocp", solver, nlp, options)
@@ -111,7 +114,19 @@ class NlpBackend:
 
     def solve(self, parameters: FloatArray, guess: Plan) -> BackendOutcome:
         """Solve the NLP from the packed guess (primal warm start)."""
-        solution = self.solver(x0=self.layout.pack(guess), p=parameters, **self.bounds)
+        nz = self.model.nz
+        lbx = self.bounds["lbx"].copy()
+        ubx = self.bounds["ubx"].copy()
+        lbx[:nz] = parameters[:nz]
+        ubx[:nz] = parameters[:nz]
+        solution = self.solver(
+            x0=self.layout.pack(guess),
+            p=parameters,
+            lbx=lbx,
+            ubx=ubx,
+            lbg=self.bounds["lbg"],
+            ubg=self.bounds["ubg"],
+        )
         stats = self.solver.stats()
         w = np.asarray(solution["x"], dtype=float).ravel()
         return BackendOutcome(

@@ -224,10 +224,15 @@ class Transcription:
 
 
 def multiple_shooting(model: StageModel) -> Transcription:
-    """Stage-ordered multiple-shooting NLP (fatrop's structure, also used by IPOPT)."""
+    """Stage-ordered multiple-shooting NLP (fatrop's structure, also used by IPOPT).
+
+    z_0 = z_init is not a constraint row here: the solver fixes z_0 by setting its
+    bounds to z_init at each call (fatrop's structure detection reads an equality
+    row on z_0 as a dynamics gap).
+    """
     n = model.horizon
     p = ca.SX.sym("p", model.parameter_size())
-    z_init, x_refs, u_refs = model.split_parameters(p)
+    _, x_refs, u_refs = model.split_parameters(p)
     u_low, u_high = model.input_bounds()
     w_parts: list[ca.SX] = []
     lbw: list[float] = []
@@ -244,18 +249,15 @@ def multiple_shooting(model: StageModel) -> Transcription:
         w_parts += [zs[k], u, s]
         lbw += [-np.inf] * model.nz + list(u_low) + [0.0] * model.ns
         ubw += [np.inf] * model.nz + list(u_high) + [np.inf] * model.ns
-        if k == 0:
-            g_parts.append(zs[0] - z_init)
-            lbg += [0.0] * model.nz
-            ubg += [0.0] * model.nz
+        # fatrop's order: the gap-closing rows of a stage first, then its path rows
+        g_parts.append(zs[k + 1] - model.step(zs[k], u))
+        lbg += [0.0] * model.nz
+        ubg += [0.0] * model.nz
         rows = model.stage_constraint_size(k)
         if rows:
             g_parts.append(model.constraint_at(k, zs[k], u, s))
             lbg += [0.0] * rows
             ubg += [np.inf] * rows
-        g_parts.append(zs[k + 1] - model.step(zs[k], u))
-        lbg += [0.0] * model.nz
-        ubg += [0.0] * model.nz
         residuals.append(model.stage_residual(zs[k], u, x_refs[k], u_refs[k]))
         slack_terms.append(model.slack_cost(s))
     w_parts.append(zs[n])

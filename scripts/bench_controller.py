@@ -1,0 +1,125 @@
+"""Benchmark every controller backend on the reference closed loop, in one run.
+
+Lemniscate a = 1.5 m (unicycle_sim.reference), the three r = 0.15 m obstacles of
+unicycle_sim.world, 200 steps at h = 0.1 s, no link delay (S1-like); plant =
+unicycle_sim.dynamics.integrate_arc (exact arc). Prints median / P99 / max solve
+time and tracking RMSE per backend, the P99 ratio against IPOPT and the RMSE
+difference.
+
+    python scripts/bench_controller.py [--steps 200] [--backends rti fatrop ipopt]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from wifi_mpc_controller.config import BACKENDS, ControllerConfig
+from wifi_mpc_controller.controller import make_controller
+from wifi_mpc_controller.rollout import LoopRecord, run_closed_loop
+from wifi_nmpc_common.errors import WifiNmpcError
+
+
+@dataclass(frozen=True)
+class BackendFigures:
+    """Figures of one backend's closed loop."""
+
+    backend: str
+    median: float  # [s]
+    p99: float  # [s]
+    max: float  # [s]
+    rmse: float  # [m]
+    violation_rate: float
+    failures: int
+
+
+def benchmark(backends: Sequence[str], steps: int, variant: str = "nmpc") -> list[BackendFigures]:
+    """Run the reference closed loop once per backend and collect the figures."""
+    try:
+        from unicycle_sim.dynamics import integrate_arc
+        from unicycle_sim.world import World
+    except ImportError as error:  # pragma: no cover - the sibling package is part of the repo
+        raise WifiNmpcError(f"unicycle_sim is not importable: {error}") from error
+    world = World()
+    reference = world.reference
+    initial_state = reference.state(0.0)
+    figures = []
+    for backend in backends:
+        config = ControllerConfig.from_dict({"backend": backend, "variant": variant})
+        controller = make_controller(
+            config, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
+        )
+        # one untimed warm-up call builds any lazily initialised solver memory
+        run_closed_loop(controller, reference.states, reference.inputs, initial_state, 1)
+        record: LoopRecord = run_closed_loop(
+            controller,
+            reference.states,
+            reference.inputs,
+            initial_state,
+            steps,
+            plant_step=lambda x, v, w, t: np.asarray(integrate_arc(x, v, w, t), dtype=float),
+        )
+        violations = np.mean([world.violates(state) for state in record.states[1:]])
+        times = record.solve_times
+        figures.append(
+            BackendFigures(
+                backend=backend,
+                median=float(np.median(times)),
+                p99=float(np.percentile(times, 99)),
+                max=float(np.max(times)),
+                rmse=record.rmse,
+                violation_rate=float(violations),
+                failures=int(np.sum(~record.success)),
+            )
+        )
+    return figures
+
+
+def format_table(figures: Sequence[BackendFigures]) -> str:
+    """The benchmark table, with ratios against IPOPT when it ran."""
+    lines = [
+        f"{'backend':<8} {'median ms':>10} {'P99 ms':>9} {'max ms':>9} {'RMSE m':>8} "
+        f"{'viol %':>7} {'fails':>6} {'P99 vs ipopt':>13} {'RMSE vs ipopt':>14}"
+    ]
+    baseline = next((f for f in figures if f.backend == "ipopt"), None)
+    for f in figures:
+        ratio = f"{baseline.p99 / f.p99:.1f}x faster" if baseline else "-"
+        rmse_delta = f"{100 * (f.rmse / baseline.rmse - 1):+.1f} %" if baseline else "-"
+        lines.append(
+            f"{f.backend:<8} {1e3 * f.median:>10.3f} {1e3 * f.p99:>9.3f} {1e3 * f.max:>9.3f} "
+            f"{f.rmse:>8.4f} {100 * f.violation_rate:>7.1f} {f.failures:>6d} "
+            f"{ratio:>13} {rmse_delta:>14}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse arguments, run the benchmark, print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=200, help="closed-loop steps (>= 1)")
+    parser.add_argument("--backends", nargs="+", default=["rti", "fatrop", "ipopt"])
+    parser.add_argument("--variant", default="nmpc", help="nmpc | delay_compensated | tube")
+    args = parser.parse_args(argv)
+    if args.steps < 1:
+        print("bench_controller: --steps must be an integer in [1, inf)", file=sys.stderr)
+        return 2
+    unknown = [b for b in args.backends if b not in BACKENDS]
+    if unknown:
+        print(f"bench_controller: --backends must be in {list(BACKENDS)}", file=sys.stderr)
+        return 2
+    try:
+        figures = benchmark(args.backends, args.steps, args.variant)
+    except WifiNmpcError as error:
+        print(f"bench_controller: {error}", file=sys.stderr)
+        return 2
+    print(f"reference closed loop: lemniscate a=1.5 m, 3 obstacles, {args.steps} steps, h=0.1 s")
+    print(format_table(figures))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
