@@ -7,9 +7,10 @@
   stage-ordered multiple-shooting NLP (``structure_detection: auto``).
 * ``rti``: real-time iteration. The condensed (single-shooting) problem is
   linearised at the shifted previous plan with the Gauss-Newton Hessian
-  J_r^T J_r of the least-squares cost, and one QP (daqp by default; qpoases, qrqp, osqp, piqp) is solved per
-  tick (``rti_iterations`` > 1 gives a plain SQP). Linearisation and QP are one
-  CasADi Function built once; per call only numbers move.
+  J_r^T J_r of the least-squares cost, and one QP (daqp by default; qpoases,
+  qrqp, osqp, piqp) is solved per tick (``rti_iterations`` > 1 gives a plain
+  SQP). Linearisation and QP are one CasADi Function built once; per call only
+  numbers move, and the QP's multipliers are warm-started (shifted one stage).
 """
 
 from __future__ import annotations

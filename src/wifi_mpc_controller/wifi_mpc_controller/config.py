@@ -97,7 +97,8 @@ class ControllerConfig:
         obstacle_slack_weight: 0 = hard obstacle constraints; > 0 = soft with an
             exact L1 penalty of this weight plus a quadratic term [1/m].
         max_iterations: iteration limit of the NLP backends (ipopt, fatrop).
-        rti_qp_solver: QP solver of the RTI backend (``daqp`` default, ``qpoases``, ``qrqp``, ``osqp``, ``piqp``).
+        rti_qp_solver: QP solver of the RTI backend: ``daqp`` (default), ``qpoases``,
+            ``qrqp``, ``osqp`` or ``piqp``.
         rti_iterations: SQP iterations per tick of the RTI backend (1 = real-time iteration).
     """
 

@@ -96,7 +96,7 @@ def run_closed_loop(
     states = [state.copy()]
     inputs, times, success, fallbacks = [], [], [], []
     for k in range(steps):
-        horizon_times = (k + np.arange(n + 1)) * dt
+        horizon_times = (k + np.arange(n + 1, dtype=float)) * dt
         result = controller.solve(
             state,
             reference_states(horizon_times),
@@ -116,7 +116,7 @@ def run_closed_loop(
     return LoopRecord(
         states=np.array(states),
         inputs=np.array(inputs),
-        reference=reference_states(np.arange(steps + 1) * dt),
+        reference=reference_states(np.arange(steps + 1, dtype=float) * dt),
         solve_times=np.array(times),
         success=np.array(success, dtype=bool),
         fallbacks=tuple(fallbacks),
