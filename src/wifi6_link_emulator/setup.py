@@ -22,6 +22,9 @@ setup(
     description="IEEE 802.11ax latency model, characterisation tool and link emulator node.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["link_emulator_node = wifi6_link_emulator.link_emulator_node:main"],
+        "console_scripts": [
+            "link_emulator_node = wifi6_link_emulator.link_emulator_node:main",
+            "characterise = wifi6_link_emulator.characterise:main",
+        ],
     },
 )
