@@ -1,0 +1,86 @@
+"""Benchmark of the latency model: sampler throughput and the two sweeps.
+
+    python scripts/bench_latency.py [--packets 1000000] [--repeats 3]
+
+Prints packets/s of the vectorised sampler (target >= 1,000,000), the wall
+time of the Table I sweep (7 points x 2000 packets, target < 1 s) and of the
+full Fig. 2 sweep (5 ms steps, 8 and 32 STAs, target < 5 s), each including
+the construction of the contention tables, best of ``--repeats``; and the
+per-call time of the event-driven scheduler. The machine is shared: figures
+are noisy; targets are reported, never asserted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable, Sequence
+
+from wifi6_link_emulator.characterise import run_sweep, sweep_intervals_ms
+from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.model import LatencyModel
+from wifi6_link_emulator.scheduler import LinkScheduler
+from wifi_nmpc_common.rng import child_rng
+
+
+def best_time(work: Callable[[], object], repeats: int) -> float:
+    """Smallest wall time of ``repeats`` runs of ``work`` [s]."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        work()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def table_i_sweep(base: LinkConfig, seed: int) -> None:
+    """The 7 points of Table I, 2000 packets each."""
+    run_sweep(base, [50, 100, 190, 200], [8], 2000, seed)
+    run_sweep(base, [50, 100, 190], [32], 2000, seed)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--packets", type=int, default=1_000_000)
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args(argv)
+    base = LinkConfig.from_dict({})
+
+    model = LatencyModel(base, child_rng(1, "bench", "sampler"))
+    cold = best_time(lambda: model.sample(2000), 1)  # builds the tables it needs
+    warm = best_time(lambda: model.sample(args.packets), args.repeats)
+    rate = args.packets / warm
+    print(
+        f"sampler: {args.packets} packets in {warm:.3f} s = {rate:,.0f} packets/s "
+        f"(target >= 1,000,000: {'ok' if rate >= 1e6 else 'MISSED'}); "
+        f"first 2000 incl. table build {cold * 1e3:.1f} ms"
+    )
+
+    t1 = best_time(lambda: table_i_sweep(base, 1), args.repeats)
+    print(
+        f"Table I sweep (7 points x 2000): {t1:.3f} s "
+        f"(target < 1 s: {'ok' if t1 < 1 else 'MISSED'})"
+    )
+
+    intervals = sweep_intervals_ms(50, 200, 5)
+    t2 = best_time(lambda: run_sweep(base, intervals, [8, 32], 2000, 1), args.repeats)
+    print(
+        f"Fig. 2 sweep ({2 * len(intervals)} points x 2000): {t2:.3f} s "
+        f"(target < 5 s: {'ok' if t2 < 5 else 'MISSED'})"
+    )
+
+    scheduler = LinkScheduler(base.updated({"twt": {"wake_interval": 0.19}}), child_rng(1, "bench"))
+    for k in range(200):  # warm the tables
+        scheduler.transmit(0.1 * k)
+    calls = 20000
+    start = time.perf_counter()
+    for k in range(200, 200 + calls):
+        scheduler.transmit(0.1 * k)
+    per_call = (time.perf_counter() - start) / calls
+    print(f"scheduler: {per_call * 1e6:.1f} us per transmit() ({1 / per_call:,.0f} calls/s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
