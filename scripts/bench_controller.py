@@ -29,16 +29,25 @@ class BackendFigures:
     """Figures of one backend's closed loop."""
 
     backend: str
-    median: float  # [s]
-    p99: float  # [s]
-    max: float  # [s]
+    median: float  # [s] of the per-step minimum over repeats
+    p99: float  # [s] of the per-step minimum over repeats
+    max: float  # [s] of the per-step minimum over repeats
+    raw_p99: float  # [s] over every call of every repeat (includes preemption)
     rmse: float  # [m]
     violation_rate: float
     failures: int
 
 
-def benchmark(backends: Sequence[str], steps: int, variant: str = "nmpc") -> list[BackendFigures]:
-    """Run the reference closed loop once per backend and collect the figures."""
+def benchmark(
+    backends: Sequence[str], steps: int, variant: str = "nmpc", repeats: int = 3
+) -> list[BackendFigures]:
+    """Run the reference closed loop ``repeats`` times per backend and collect the figures.
+
+    The loop is deterministic (no delay, no noise, warm starts reset), so every
+    repeat solves the same sequence of problems; the per-step minimum over the
+    repeats removes preemption by other processes on a shared machine. The raw
+    P99 over all calls is reported next to it.
+    """
     try:
         from unicycle_sim.dynamics import integrate_arc
         from unicycle_sim.world import World
@@ -55,22 +64,30 @@ def benchmark(backends: Sequence[str], steps: int, variant: str = "nmpc") -> lis
         )
         # one untimed warm-up call builds any lazily initialised solver memory
         run_closed_loop(controller, reference.states, reference.inputs, initial_state, 1)
-        record: LoopRecord = run_closed_loop(
-            controller,
-            reference.states,
-            reference.inputs,
-            initial_state,
-            steps,
-            plant_step=lambda x, v, w, t: np.asarray(integrate_arc(x, v, w, t), dtype=float),
-        )
+        records: list[LoopRecord] = [
+            run_closed_loop(
+                controller,
+                reference.states,
+                reference.inputs,
+                initial_state,
+                steps,
+                plant_step=lambda x, v, w, t: np.asarray(integrate_arc(x, v, w, t), dtype=float),
+            )
+            for _ in range(repeats)
+        ]
+        record = records[0]
+        if any(not np.allclose(r.states, record.states, atol=1e-9) for r in records[1:]):
+            raise WifiNmpcError(f"backend {backend}: repeats of the closed loop differ")
+        all_times = np.concatenate([r.solve_times for r in records])
         violations = np.mean([world.violates(state) for state in record.states[1:]])
-        times = record.solve_times
+        times = np.min(np.vstack([r.solve_times for r in records]), axis=0)
         figures.append(
             BackendFigures(
                 backend=backend,
                 median=float(np.median(times)),
                 p99=float(np.percentile(times, 99)),
                 max=float(np.max(times)),
+                raw_p99=float(np.percentile(all_times, 99)),
                 rmse=record.rmse,
                 violation_rate=float(violations),
                 failures=int(np.sum(~record.success)),
@@ -83,7 +100,7 @@ def format_table(figures: Sequence[BackendFigures]) -> str:
     """The benchmark table, with ratios against IPOPT when it ran."""
     lines = [
         f"{'backend':<8} {'median ms':>10} {'P99 ms':>9} {'max ms':>9} {'RMSE m':>8} "
-        f"{'viol %':>7} {'fails':>6} {'P99 vs ipopt':>13} {'RMSE vs ipopt':>14}"
+        f"{'viol %':>7} {'fails':>6} {'P99 vs ipopt':>13} {'RMSE vs ipopt':>14} {'raw P99 ms':>11}"
     ]
     baseline = next((f for f in figures if f.backend == "ipopt"), None)
     for f in figures:
@@ -92,7 +109,7 @@ def format_table(figures: Sequence[BackendFigures]) -> str:
         lines.append(
             f"{f.backend:<8} {1e3 * f.median:>10.3f} {1e3 * f.p99:>9.3f} {1e3 * f.max:>9.3f} "
             f"{f.rmse:>8.4f} {100 * f.violation_rate:>7.1f} {f.failures:>6d} "
-            f"{ratio:>13} {rmse_delta:>14}"
+            f"{ratio:>13} {rmse_delta:>14} {1e3 * f.raw_p99:>11.3f}"
         )
     return "\n".join(lines)
 
@@ -103,20 +120,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=200, help="closed-loop steps (>= 1)")
     parser.add_argument("--backends", nargs="+", default=["rti", "fatrop", "ipopt"])
     parser.add_argument("--variant", default="nmpc", help="nmpc | delay_compensated | tube")
+    parser.add_argument("--repeats", type=int, default=3, help="repeats per backend (>= 1)")
     args = parser.parse_args(argv)
     if args.steps < 1:
         print("bench_controller: --steps must be an integer in [1, inf)", file=sys.stderr)
+        return 2
+    if args.repeats < 1:
+        print("bench_controller: --repeats must be an integer in [1, inf)", file=sys.stderr)
         return 2
     unknown = [b for b in args.backends if b not in BACKENDS]
     if unknown:
         print(f"bench_controller: --backends must be in {list(BACKENDS)}", file=sys.stderr)
         return 2
     try:
-        figures = benchmark(args.backends, args.steps, args.variant)
+        figures = benchmark(args.backends, args.steps, args.variant, args.repeats)
     except WifiNmpcError as error:
         print(f"bench_controller: {error}", file=sys.stderr)
         return 2
-    print(f"reference closed loop: lemniscate a=1.5 m, 3 obstacles, {args.steps} steps, h=0.1 s")
+    print(
+        f"reference closed loop: lemniscate a=1.5 m, 3 obstacles, {args.steps} steps, h=0.1 s, "
+        f"variant {args.variant}; solve times: per-step minimum over {args.repeats} repeats"
+    )
     print(format_table(figures))
     return 0
 

@@ -57,6 +57,9 @@ class Backend(Protocol):
     def solve(self, parameters: FloatArray, guess: Plan) -> BackendOutcome:
         """Solve for ``parameters`` starting from ``guess``."""
 
+    def reset(self) -> None:
+        """Forget any warm-start data kept between calls."""
+
 
 class _MultipleShootingLayout:
     """Index arrays mapping a :class:`Plan` to the multiple-shooting vector."""
@@ -112,6 +115,9 @@ class NlpBackend:
             "lbg": problem.lbg,
             "ubg": problem.ubg,
         }
+
+    def reset(self) -> None:
+        """Nothing kept between calls (the primal guess comes from the controller)."""
 
     def solve(self, parameters: FloatArray, guess: Plan) -> BackendOutcome:
         """Solve the NLP from the packed guess (primal warm start)."""
@@ -227,19 +233,24 @@ class RtiBackend:
                 ca.DM.zeros(1),
             )
         )
-        self.step = ca.Function(
-            "rti_step",
-            [w_in, p_in, lam_x_in, lam_a_in],
-            [
-                w_next,
-                cost_next,
-                states_next,
-                ca.norm_inf(step),
-                violation,
-                solution["lam_x"],
-                solution["lam_a"],
-            ],
+        # one packed input and one packed output: a single conversion each way per call
+        packed_in = ca.vertcat(w_in, p_in, lam_x_in, lam_a_in)
+        packed_out = ca.vertcat(
+            w_next,
+            cost_next,
+            ca.norm_inf(step),
+            violation,
+            solution["lam_x"],
+            solution["lam_a"],
+            ca.vec(states_next),
         )
+        inner = ca.Function("rti_step_inner", [w_in, p_in, lam_x_in, lam_a_in], [packed_out])
+        packed_symbol = ca.MX.sym("packed", packed_in.shape[0])
+        splits = np.cumsum([0, self.size, p.shape[0], self.size, rows]).tolist()
+        pieces = ca.vertsplit(packed_symbol, splits)
+        self.step = ca.Function("rti_step", [packed_symbol], [inner(*pieces)])
+        self._out_splits = np.cumsum([self.size, 1, 1, 1, self.size, rows]).tolist()
+        self._states_shape = (n + 1, model.nz)
         self.iterations = config.rti_iterations
         # the QP's multipliers of the last solve, shifted one stage for the next
         # (an active-set QP then starts from the previous active set)
@@ -258,6 +269,11 @@ class RtiBackend:
         self._lam_x = np.zeros(self.size)
         self._lam_a = np.zeros(rows)
 
+    def reset(self) -> None:
+        """Forget the multipliers of the last QP."""
+        self._lam_x = np.zeros_like(self._lam_x)
+        self._lam_a = np.zeros_like(self._lam_a)
+
     def _shifted_duals(self) -> tuple[FloatArray, FloatArray]:
         lam_x = self._lam_x[self._lam_x_shift]
         lam_a = np.where(self._lam_a_shift >= 0, self._lam_a[np.maximum(self._lam_a_shift, 0)], 0.0)
@@ -274,21 +290,20 @@ class RtiBackend:
         states: FloatArray = guess.states
         lam_x, lam_a = self._shifted_duals()
         for _ in range(self.iterations):
-            w_dm, cost_dm, states_dm, step_dm, violation_dm, lam_x_dm, lam_a_dm = self.step(
-                w, parameters, lam_x, lam_a
+            packed = np.concatenate([w, parameters, lam_x, lam_a])
+            out = np.asarray(self.step(packed), dtype=float).ravel()
+            w, cost_arr, step_arr, violation_arr, lam_x, lam_a, states_flat = np.split(
+                out, self._out_splits
             )
-            lam_x = np.asarray(lam_x_dm, dtype=float).ravel()
-            lam_a = np.asarray(lam_a_dm, dtype=float).ravel()
-            violation = float(violation_dm)
+            cost = float(cost_arr[0])
+            violation = float(violation_arr[0])
+            states = states_flat.reshape(self._states_shape)  # ca.vec is column-major
             success = violation <= _QP_FEASIBILITY_TOLERANCE
             status = "QP_Solved" if success else f"QP_Infeasible (violation {violation:.2e})"
-            w = np.asarray(w_dm, dtype=float).ravel()
-            cost = float(cost_dm)
-            states = np.asarray(states_dm, dtype=float).T
             if not success or not np.all(np.isfinite(w)):
                 success = False
                 break
-            if float(step_dm) < 1e-10:
+            if float(step_arr[0]) < 1e-10:
                 break
         if success:
             self._lam_x, self._lam_a = lam_x, lam_a

@@ -34,6 +34,8 @@ from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 
 FloatArray = NDArray[np.float64]
 
+_TWO_PI = 2.0 * math.pi
+
 FALLBACK_NONE = ""
 FALLBACK_SHIFTED = "shifted_plan"
 FALLBACK_BRAKE = "brake"
@@ -121,9 +123,10 @@ class Controller:
         return self.config.horizon
 
     def reset(self) -> None:
-        """Forget the previous plan (next call starts cold)."""
+        """Forget the previous plan and the solver's warm-start data (next call starts cold)."""
         self._plan = None
         self._plan_age = 0
+        self.backend.reset()
 
     # ---- per-tick call -----------------------------------------------------
     def solve(
@@ -147,17 +150,14 @@ class Controller:
         x_ref = _array("reference_states", reference_states, (n + 1, STATE_SIZE)).copy()
         u_ref = _array("reference_inputs", reference_inputs, (n, INPUT_SIZE))
         u_last = _array("u_prev", u_prev, (INPUT_SIZE,))
-        if not (
-            np.all(np.isfinite(x))
-            and np.all(np.isfinite(x_ref))
-            and np.all(np.isfinite(u_ref))
-            and np.all(np.isfinite(u_last))
-        ):
+        if not np.isfinite(x.sum() + x_ref.sum() + u_ref.sum() + u_last.sum()):
             self.reset()
             return self._brake(x, start, "invalid_input: non-finite state, reference or u_prev")
         # headings: make the reference continuous and within pi of the measured heading
-        x_ref[:, 2] = np.unwrap(x_ref[:, 2])
-        x_ref[:, 2] += 2.0 * math.pi * round((x[2] - x_ref[0, 2]) / (2.0 * math.pi))
+        headings = x_ref[:, 2]
+        jumps = np.diff(headings)
+        headings[1:] -= _TWO_PI * np.cumsum(np.round(jumps / _TWO_PI))
+        headings += _TWO_PI * round((x[2] - headings[0]) / _TWO_PI)
         z_init = np.concatenate([x, u_last]) if self.model.delay_compensated else x
         parameters = np.concatenate([z_init, x_ref.ravel(), u_ref.ravel()])
         guess = self._warm_start(z_init, x_ref, u_ref)

@@ -1,18 +1,246 @@
-"""ROS 2 node ``controller`` (thin: parameters in, core calls, messages out)."""
+"""ROS 2 node ``controller``: NMPC / delay-compensated NMPC / Tube-MPC at period h.
+
+A timer at h on the node's clock (simulated time with ``use_sim_time``) solves
+:meth:`wifi_mpc_controller.controller.Controller.solve` for the latest
+odometry against the time-indexed reference, whose time origin t0 is the
+header stamp of the latched ``/reference_path``. The first solve (tick 0)
+happens at the first odometry stamped t0. Odometry older than
+``max_odom_age`` [s] at a tick is waited for (up to ``odom_wait_timeout``
+wall seconds), so in simulated time each tick uses the state of that tick.
+
+Out: the command (geometry_msgs/Twist on ``/wifi/cmd_vel_tx``), sent
+``send_offset`` [s] after the tick on the node clock (0: at once), and one
+``/controller/status`` (diagnostic_msgs/DiagnosticArray) per tick: header
+stamp = tick time, one status ``controller`` (level OK, WARN on a fallback,
+ERROR on brake; message = solver status) whose key/values are ``tick``,
+``tick_time``, ``send_time``, ``odom_stamp`` [s], ``solve_time`` [s],
+``success``, ``fallback``, ``cost``, ``v`` [m/s], ``omega`` [rad/s],
+``margin_obstacle`` [m], ``margin_v`` [m/s], ``margin_omega`` [rad/s].
+"""
 
 from __future__ import annotations
 
-from rclpy.node import Node
+import math
+import time
+from typing import Any
 
+import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry, Path
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from unicycle_sim.world import World, WorldConfig
+from wifi_mpc_controller.config import ControllerConfig
+from wifi_mpc_controller.controller import ControlResult, make_controller
+from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.ros_node import run_node
+from wifi_nmpc_common.ros_params import (
+    declare_float,
+    declare_string,
+    read_scenario_sections,
+)
+from wifi_nmpc_common.ros_types import RELIABILITY_CHOICES, make_qos
+
+NS = 1_000_000_000
+
+
+def _ns(stamp: TimeMsg) -> int:
+    return int(stamp.sec) * NS + int(stamp.nanosec)
+
+
+def _yaw(odometry: Odometry) -> float:
+    q = odometry.pose.pose.orientation
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
 class ControllerNode(Node):
-    """Placeholder node: joins the graph under the name ``controller``."""
+    """Runs the MPC at period h and sends its command over the (emulated) link."""
 
     def __init__(self) -> None:
         super().__init__("controller")
-        self.get_logger().info("started")
+        scenario_file = declare_string(
+            self, "scenario_file", "", "scenario YAML: sections controller, world, dt"
+        )
+        self._max_odom_age = declare_float(
+            self, "max_odom_age", 0.05, 0.0, 10.0, "odometry older than this is waited for [s]"
+        )
+        self._odom_wait_timeout = declare_float(
+            self, "odom_wait_timeout", 0.05, 0.0, 60.0, "wall time to wait for fresh odometry [s]"
+        )
+        self._send_offset = declare_float(
+            self, "send_offset", 0.0, 0.0, 1.0, "send the command this long after the tick [s]"
+        )
+        odom_topic = declare_string(self, "odom_topic", "/odom", "odometry in")
+        cmd_reliability = declare_string(
+            self, "cmd_reliability", "reliable", "QoS of the command out", RELIABILITY_CHOICES
+        )
+        sections = read_scenario_sections(self, scenario_file)
+        controller_section = dict(sections.get("controller") or {})
+        if controller_section.pop("calibrate", False):
+            raise ConfigError(
+                "controller.calibrate",
+                "the node needs calibrated figures; run it from a resolved scenario "
+                "(wifi_nmpc_bringup.params writes one) or set calibrate: false",
+            )
+        if "dt" in sections:
+            controller_section.setdefault("dt", sections["dt"])
+        self.config = ControllerConfig.from_dict(controller_section, "controller")
+        world = World(WorldConfig.from_dict(sections.get("world") or {}, "world"))
+        self.reference = world.reference
+        self.controller = make_controller(
+            self.config, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
+        )
+        self._dt = float(self.config.dt)
+        self._horizon = int(self.config.horizon)
+
+        latched = QoSProfile(
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        self._cmd_pub = self.create_publisher(
+            Twist, "/wifi/cmd_vel_tx", make_qos(cmd_reliability, 10)
+        )
+        self._status_pub = self.create_publisher(
+            DiagnosticArray, "/controller/status", QoSProfile(depth=100)
+        )
+        self.create_subscription(Odometry, odom_topic, self._on_odom, QoSProfile(depth=10))
+        self.create_subscription(Path, "/reference_path", self._on_path, latched)
+        self._t0_ns: int | None = None
+        self._odom: tuple[int, np.ndarray] | None = None
+        self._pending_tick: int | None = None
+        self._pending_since = 0.0
+        self._ticks = 0
+        self._u_prev = np.zeros(2)
+        self._send_timers: list[Any] = []
+        self.create_timer(self._dt, self._on_timer)
+        self.create_timer(0.005, self._check_wait, clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f"ready; {self.config.variant} / {self.config.backend}, N = {self._horizon}, "
+            f"h = {self._dt:g} s, margins {self.controller.margins.to_dict()}"
+        )
+
+    # -- inputs ---------------------------------------------------------------------------
+    def _on_path(self, message: Path) -> None:
+        t0 = _ns(message.header.stamp)
+        if self._t0_ns != t0:
+            self._t0_ns = t0
+            self.get_logger().info(f"reference time origin t0 = {t0 / NS:.3f} s")
+
+    def _on_odom(self, message: Odometry) -> None:
+        state = np.array(
+            [message.pose.pose.position.x, message.pose.pose.position.y, _yaw(message)]
+        )
+        stamp = _ns(message.header.stamp)
+        self._odom = (stamp, state)
+        if self._ticks == 0 and self._pending_tick is None and stamp == self._t0_ns:
+            self._request_tick(stamp)  # tick 0 at t0
+        self._try_solve()
+
+    def _on_timer(self) -> None:
+        if self._t0_ns is None or self._odom is None or self._ticks == 0:
+            return
+        self._request_tick(self.get_clock().now().nanoseconds)
+
+    def _request_tick(self, tick_ns: int) -> None:
+        if self._pending_tick is not None:
+            self.get_logger().warning(
+                f"tick at {self._pending_tick / NS:.3f} s skipped: no fresh odometry"
+            )
+        self._pending_tick = tick_ns
+        self._pending_since = time.monotonic()
+        self._try_solve()
+
+    def _check_wait(self) -> None:
+        if self._pending_tick is not None:
+            self._try_solve()
+
+    def _try_solve(self) -> None:
+        if self._pending_tick is None or self._odom is None or self._t0_ns is None:
+            return
+        stamp, _ = self._odom
+        fresh = stamp >= self._pending_tick - round(self._max_odom_age * NS)
+        if not fresh:
+            if time.monotonic() - self._pending_since < self._odom_wait_timeout:
+                return
+            self.get_logger().warning(
+                f"tick {self._pending_tick / NS:.3f} s: odometry is "
+                f"{(self._pending_tick - stamp) / 1e6:.1f} ms old; solving with it"
+            )
+        tick_ns, self._pending_tick = self._pending_tick, None
+        self._solve(tick_ns)
+
+    # -- the control step -----------------------------------------------------------------
+    def _solve(self, tick_ns: int) -> None:
+        assert self._odom is not None and self._t0_ns is not None
+        odom_ns, state = self._odom
+        t = (tick_ns - self._t0_ns) / NS
+        tick = round(t / self._dt)
+        times = t + self._dt * np.arange(self._horizon + 1)
+        result = self.controller.solve(
+            state,
+            self.reference.states(times),
+            self.reference.inputs(times[:-1]),
+            self._u_prev,
+        )
+        self._u_prev = np.array(result.u, dtype=float)
+        self._ticks += 1
+        send_ns = tick_ns + round(self._send_offset * NS)
+        command = Twist()
+        command.linear.x = float(result.u[0])
+        command.angular.z = float(result.u[1])
+        self._publish_status(tick, tick_ns, send_ns, odom_ns, result)
+        if send_ns <= self.get_clock().now().nanoseconds:
+            self._cmd_pub.publish(command)
+            return
+        holder: list[Any] = []
+
+        def send() -> None:
+            self._cmd_pub.publish(command)
+            holder[0].cancel()
+            self.destroy_timer(holder[0])
+
+        holder.append(self.create_timer(self._send_offset, send))
+
+    def _publish_status(
+        self, tick: int, tick_ns: int, send_ns: int, odom_ns: int, result: ControlResult
+    ) -> None:
+        status = DiagnosticStatus()
+        status.name = "controller"
+        status.hardware_id = "wifi_mpc_controller"
+        if result.fallback == "brake":
+            status.level = DiagnosticStatus.ERROR
+        elif result.fallback:
+            status.level = DiagnosticStatus.WARN
+        else:
+            status.level = DiagnosticStatus.OK
+        status.message = str(result.status)
+        margins = result.margins or {}
+        values = {
+            "tick": str(tick),
+            "tick_time": f"{tick_ns / NS:.9f}",
+            "send_time": f"{send_ns / NS:.9f}",
+            "odom_stamp": f"{odom_ns / NS:.9f}",
+            "solve_time": f"{result.solve_time:.9f}",
+            "success": "true" if result.success else "false",
+            "fallback": result.fallback,
+            "cost": f"{result.cost:.9g}",
+            "v": f"{float(result.u[0]):.9g}",
+            "omega": f"{float(result.u[1]):.9g}",
+            "margin_obstacle": f"{float(margins.get('obstacle', 0.0)):.9g}",
+            "margin_v": f"{float(margins.get('v', 0.0)):.9g}",
+            "margin_omega": f"{float(margins.get('omega', 0.0)):.9g}",
+        }
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        message = DiagnosticArray()
+        message.header.stamp = TimeMsg(sec=tick_ns // NS, nanosec=tick_ns % NS)
+        message.status = [status]
+        self._status_pub.publish(message)
 
 
 def main(args: list[str] | None = None) -> None:
