@@ -22,6 +22,9 @@ setup(
     description="NMPC, delay-compensated NMPC and Tube-MPC with a controller node.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": ["controller_node = wifi_mpc_controller.controller_node:main"],
+        "console_scripts": [
+            "controller_node = wifi_mpc_controller.controller_node:main",
+            "design = wifi_mpc_controller.design:main",
+        ],
     },
 )
