@@ -8,11 +8,13 @@
 2. Channel: an exponential power-delay profile with the RMS delay spread of
    TGn/TGax model D (50 ns), 10 ns taps, Rayleigh taps; per realisation the
    per-subcarrier SNRs are combined by the capacity effective-SNR mapping
-   ``SNR_eff = 2^mean(log2(1 + SNR_k)) - 1``.
-3. AWGN PER: a logistic waterfall anchored at the SNR the standard's minimum
-   receiver sensitivity implies (10 % PER at a 4096-byte PSDU, Table 27-51:
-   ``SNR = sensitivity + 174 - 10 log10(B) - NF 10 - implementation loss 5``)
-   with a 0.5 dB slope, scaled to the frame length per bit.
+   ``SNR_eff = 2^mean(log2(1 + SNR_k)) - 1``; ``rx_antennas`` independent
+   branches are combined by MRC (default 2: a commodity 2x2 Wi-Fi 6 client).
+3. AWGN PER: a waterfall anchored at the SNR the standard's minimum receiver
+   sensitivity implies (10 % PER at a 4096-byte PSDU, Table 27-51:
+   ``SNR = sensitivity + 174 - 10 log10(B) - NF 10 - implementation loss 5``).
+   The post-decoding bit error rate falls one decade per dB from its value at
+   that threshold (capped at 0.5); ``PER = 1 - (1 - BER)^(8 L)``.
 
 The packet error rate is averaged over ``channel_realisations`` channel draws
 (block fading, independent per attempt). See docs/latency_model.md.
@@ -35,7 +37,7 @@ SENSITIVITY_NOISE_FIGURE_DB = 10.0
 SENSITIVITY_IMPLEMENTATION_LOSS_DB = 5.0
 SENSITIVITY_PSDU_BYTES = 4096
 SENSITIVITY_PER = 0.1
-WATERFALL_SLOPE_DB = 0.5
+WATERFALL_DB_PER_DECADE = 1.0
 TAP_SPACING_NS = 10.0
 
 
@@ -52,15 +54,12 @@ def awgn_snr_threshold_db(mcs: int) -> float:
 
 def awgn_per(snr_db: ArrayLike, mcs: int, frame_bytes: int) -> NDArray[np.float64]:
     """Packet error rate in AWGN of a ``frame_bytes`` PSDU at ``snr_db`` [dB]."""
-    x = (np.asarray(snr_db, dtype=np.float64) - awgn_snr_threshold_db(mcs)) / WATERFALL_SLOPE_DB
-    odds = (1.0 - SENSITIVITY_PER) / SENSITIVITY_PER
-    per_ref = 1.0 / (1.0 + odds * np.exp(np.clip(x, -700.0, 700.0)))
-    return np.asarray(
-        -np.expm1(
-            np.log1p(-np.clip(per_ref, 0.0, 1.0 - 1e-16)) * frame_bytes / SENSITIVITY_PSDU_BYTES
-        ),
-        dtype=np.float64,
-    )
+    gap_db = np.asarray(snr_db, dtype=np.float64) - awgn_snr_threshold_db(mcs)
+    bits_ref = 8.0 * SENSITIVITY_PSDU_BYTES
+    # per-bit error at the threshold, so that the reference PSDU has 10 % PER there
+    ber_threshold = -math.expm1(math.log1p(-SENSITIVITY_PER) / bits_ref)
+    ber = np.minimum(0.5, ber_threshold * 10.0 ** (-gap_db / WATERFALL_DB_PER_DECADE))
+    return np.asarray(-np.expm1(8.0 * frame_bytes * np.log1p(-ber)), dtype=np.float64)
 
 
 def impairment_error_power(channel: ChannelConfig, phy: PhyConfig) -> dict[str, float]:
@@ -102,18 +101,26 @@ def rms_delay_spread_ns(power: NDArray[np.float64]) -> float:
 
 
 def effective_snr_db(
-    snr_db: float, delay_spread_ns: float, bandwidth_mhz: int, n: int, rng: np.random.Generator
+    snr_db: float,
+    delay_spread_ns: float,
+    bandwidth_mhz: int,
+    n: int,
+    rng: np.random.Generator,
+    rx_antennas: int = 1,
 ) -> NDArray[np.float64]:
-    """Capacity-ESM effective SNR [dB] of ``n`` Rayleigh realisations of the profile."""
+    """Capacity-ESM effective SNR [dB] of ``n`` Rayleigh realisations of the profile.
+
+    With ``rx_antennas`` > 1 the receiver combines independent branches (MRC):
+    the per-subcarrier gain is the sum of the branch gains.
+    """
     power = exponential_pdp(delay_spread_ns)
-    taps = (rng.standard_normal((n, power.size)) + 1j * rng.standard_normal((n, power.size))) * (
-        np.sqrt(power / 2.0)
-    )
+    shape = (n * rx_antennas, power.size)
+    taps = (rng.standard_normal(shape) + 1j * rng.standard_normal(shape)) * np.sqrt(power / 2.0)
     n_sd = DATA_SUBCARRIERS[bandwidth_mhz]
     freqs = (np.arange(n_sd) - n_sd / 2.0) * SUBCARRIER_SPACING
     delays = np.arange(power.size) * TAP_SPACING_NS * 1e-9
     steering = np.exp(-2j * np.pi * np.outer(delays, freqs))
-    gains = np.abs(taps @ steering) ** 2
+    gains = (np.abs(taps @ steering) ** 2).reshape(n, rx_antennas, -1).sum(axis=1)
     snr = 10.0 ** (snr_db / 10.0) * gains
     capacity = np.mean(np.log2(1.0 + snr), axis=1)
     return np.asarray(10.0 * np.log10(np.maximum(np.exp2(capacity) - 1.0, 1e-30)), dtype=np.float64)
@@ -133,6 +140,11 @@ def packet_error_rate(
     if channel.per_model == "awgn":
         return float(awgn_per(snr, phy.mcs, frame_bytes))
     eff = effective_snr_db(
-        snr, channel.delay_spread_ns, phy.bandwidth_mhz, channel.channel_realisations, rng
+        snr,
+        channel.delay_spread_ns,
+        phy.bandwidth_mhz,
+        channel.channel_realisations,
+        rng,
+        channel.rx_antennas,
     )
     return float(np.mean(awgn_per(eff, phy.mcs, frame_bytes)))

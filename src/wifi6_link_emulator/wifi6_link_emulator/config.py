@@ -231,6 +231,8 @@ class ChannelConfig:
     """RMS delay spread of the power-delay profile [ns] (model D: 50)."""
     channel_realisations: int = 2000
     """Channel realisations averaged for the packet error rate."""
+    rx_antennas: int = 2
+    """Receive antennas combined by MRC (1-8); SNR is per antenna."""
     phase_noise_deg: float = 1.0
     """RMS phase noise [deg]."""
     cfo_ppm: float = 10.0
@@ -264,11 +266,13 @@ class ChannelConfig:
             16,
             1_000_000,
         )
+        rx = require_int(f"{field}.rx_antennas", data.get("rx_antennas", d.rx_antennas), 1, 8)
         return cls(
             snr_db=num("snr_db", -10.0, 60.0),
             per_model=per_model,
             delay_spread_ns=num("delay_spread_ns", 0.0, 1000.0),
             channel_realisations=realisations,
+            rx_antennas=rx,
             phase_noise_deg=num("phase_noise_deg", 0.0, 30.0),
             cfo_ppm=num("cfo_ppm", 0.0, 100.0),
             cfo_residual=num("cfo_residual", 0.0, 1.0),

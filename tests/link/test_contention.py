@@ -1,0 +1,91 @@
+"""EDCA contention simulator against Bianchi's fixed point and simple closed forms."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.contention import (
+    ContentionModel,
+    EdcaParameters,
+    bianchi_fixed_point,
+    simulate_contention,
+)
+from wifi6_link_emulator.phy import airtime
+
+AIR = airtime(LinkConfig.from_dict({}).phy)
+BE = EdcaParameters(aifsn=3, cw_min=15, cw_max=1023, slot=9e-6, sifs=16e-6)
+
+
+def test_access_category_parameters() -> None:
+    config = LinkConfig.from_dict({"contention": {"access_category": "BE"}})
+    edca = EdcaParameters.from_config(config.contention, AIR)
+    assert math.isclose(edca.aifs, 43e-6)
+    assert list(edca.contention_windows(8)) == [15, 31, 63, 127, 255, 511, 1023, 1023]
+    paper = EdcaParameters.from_config(LinkConfig.from_dict({}).contention, AIR)
+    assert math.isclose(paper.aifs, 34e-6)  # DIFS
+    assert list(paper.contention_windows(5)) == [16, 33, 67, 128, 128]
+
+
+@pytest.mark.parametrize("n", [8, 32])
+def test_saturated_collision_probability_matches_bianchi(n: int) -> None:
+    rng = np.random.default_rng(2024 + n)
+    run = simulate_contention(
+        n,
+        BE,
+        AIR.exchange,
+        AIR.failed_exchange,
+        0.0,
+        10_000,
+        rng,
+        n_rows=32,
+        saturated=True,
+        n_rounds=3000,
+        warm_up_rounds=300,
+    )
+    _, p = bianchi_fixed_point(n, BE.contention_windows(7))
+    assert run.n_attempts > 50_000
+    assert abs(run.collision_probability - p) < 0.015, (run.collision_probability, p)
+
+
+def test_bianchi_fixed_point_values() -> None:
+    # Bianchi's chain: tau = 2(1-2p) / ((1-2p)(W+1) + pW(1-(2p)^m)), p = 1 - (1-tau)^(n-1)
+    tau, p = bianchi_fixed_point(10, [31 * 2**i + 2**i - 1 for i in range(6)])
+    w, m = 32, 5
+    closed = 2 * (1 - 2 * p) / ((1 - 2 * p) * (w + 1) + p * w * (1 - (2 * p) ** m))
+    assert math.isclose(tau, closed, rel_tol=1e-9)
+    assert math.isclose(p, 1 - (1 - tau) ** 9, rel_tol=1e-9)
+    assert bianchi_fixed_point(1, [15])[1] == 0.0
+
+
+def test_single_station_backoff_is_uniform_over_cw_min() -> None:
+    rng = np.random.default_rng(1)
+    run = simulate_contention(1, BE, AIR.exchange, AIR.failed_exchange, 0.0, 7, rng, 20000)
+    backoff_slots = (run.service - BE.aifs - AIR.exchange) / BE.slot
+    assert run.collision_probability == 0.0 and not run.dropped.any()
+    assert np.allclose(backoff_slots, np.round(backoff_slots), atol=1e-6)
+    assert backoff_slots.min() > -1e-6 and backoff_slots.max() < 15 + 1e-6
+    assert abs(backoff_slots.mean() - 7.5) < 0.1
+
+
+def test_frame_errors_cause_retries_and_drops() -> None:
+    rng = np.random.default_rng(3)
+    run = simulate_contention(1, BE, AIR.exchange, AIR.failed_exchange, 0.5, 4, rng, 20000)
+    # attempts ~ truncated geometric; a drop after 4 failures: 0.5^4
+    assert abs(run.dropped.mean() - 0.5**4) < 0.01
+    assert (run.attempts[run.dropped] == 4).all()
+    delivered_mean = sum(j * 0.5**j for j in range(1, 5)) / (1 - 0.5**4)
+    assert abs(run.attempts[~run.dropped].mean() - delivered_mean) < 0.03
+    always = simulate_contention(1, BE, AIR.exchange, AIR.failed_exchange, 1.0, 7, rng, 100)
+    assert always.dropped.all()
+
+
+def test_more_contenders_wait_longer() -> None:
+    model = ContentionModel(LinkConfig.from_dict({}), np.random.default_rng(4))
+    means = [float(np.mean(model.table(k).service[~model.table(k).dropped])) for k in (1, 8, 32)]
+    assert means[0] < means[1] < means[2]
+    # all k stations start together: the mean is about half the k exchanges
+    assert means[2] > 16 * AIR.exchange
