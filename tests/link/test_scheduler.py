@@ -1,0 +1,59 @@
+"""LinkScheduler: real arrival times, state between calls, agreement with the sampler."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.model import LatencyModel
+from wifi6_link_emulator.scheduler import LinkScheduler
+from wifi6_link_emulator.statistics import latency_statistics
+from wifi_nmpc_common.rng import child_rng
+
+
+def test_disabled_link_is_ideal() -> None:
+    out = LinkScheduler(
+        LinkConfig.from_dict({"enabled": False}), np.random.default_rng(0)
+    ).transmit(1.23)
+    assert out.delivered and out.delay == 0.0
+
+
+def test_twt_wait_comes_from_the_arrival_time() -> None:
+    config = LinkConfig.from_dict({"twt": {"wake_interval": 0.1, "wake_duration": 0.01}})
+    scheduler = LinkScheduler(config, np.random.default_rng(1))
+    out = scheduler.transmit(0.03)  # doze: waits for the window at 0.1
+    assert math.isclose(out.components["twt"], 0.07)
+    assert out.delivered and out.delay >= 0.07 + out.components["phy"]
+    inside = scheduler.transmit(1.005)
+    assert inside.components["twt"] == 0.0
+
+
+def test_a_packet_queues_behind_the_previous_one() -> None:
+    config = LinkConfig.from_dict({"twt": {"enabled": False}, "contention": {"n_stations": 1}})
+    scheduler = LinkScheduler(config, np.random.default_rng(2))
+    first = scheduler.transmit(0.0)
+    second = scheduler.transmit(1e-6)
+    assert second.components["queue"] > 0
+    assert math.isclose(second.components["queue"], scheduler_start_gap(first, 1e-6), rel_tol=1e-9)
+    scheduler.reset()
+    assert scheduler.transmit(0.0).components["queue"] == 0.0
+
+
+def scheduler_start_gap(first: object, arrival: float) -> float:
+    # the first frame occupies the MAC for everything but the receiver's AGC settling
+    comps = first.components  # type: ignore[attr-defined]
+    return comps["twt"] + comps["backoff"] + comps["phy"] - arrival
+
+
+def test_matches_the_sampler_statistically() -> None:
+    config = LinkConfig.from_dict({"twt": {"wake_interval": 0.19}})
+    scheduler = LinkScheduler(config, child_rng(4, "sched"))
+    delays = [scheduler.transmit(0.1 * k).delay for k in range(2000)]
+    s_sched = latency_statistics(delays)
+    samples = LatencyModel(config, child_rng(4, "model")).sample(2000)
+    s_model = latency_statistics(samples.delay, samples.dropped)
+    assert abs(s_sched.mean - s_model.mean) < 5e-3
+    assert abs(s_sched.delta_p99 - s_model.delta_p99) < 5e-3
+    assert 80e-3 < s_sched.delta_p99 < 100e-3
