@@ -132,8 +132,8 @@ def table_i_markdown(result: Characterisation) -> str:
         "delta_P99 = P99(|d - d_bar|)); the paper's values beside ours.",
         "",
         "| SP (ms) | STAs | mean (ms) | P99 (ms) | delta_P99 (ms) | loss | "
-        "paper mean (ms) | paper P99 (ms) | paper P99_dev (ms) |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "paper mean (ms) | paper P99 (ms) | paper P99_dev (ms) | delta_P99 ours/paper |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for sp, n, p_mean, p_p99, p_dev in PAPER_TABLE_I:
         try:
@@ -142,7 +142,8 @@ def table_i_markdown(result: Characterisation) -> str:
             continue
         lines.append(
             f"| {sp} | {n} | {_ms(s.mean)} | {_ms(s.p99)} | {_ms(s.delta_p99)} | "
-            f"{s.loss_rate:.2%} | {p_mean:.2f} | {p_p99:.2f} | {p_dev:.2f} |"
+            f"{s.loss_rate:.2%} | {p_mean:.2f} | {p_p99:.2f} | {p_dev:.2f} | "
+            f"{s.delta_p99 * 1e3 / p_dev:.2f} |"
         )
     lines.append("")
     for n in sorted({p.n_stations for p in result.points}):

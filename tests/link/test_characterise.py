@@ -1,0 +1,86 @@
+"""The characterisation tool: outputs, seed reproducibility, CLI errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from wifi6_link_emulator.characterise import (
+    characterise,
+    main,
+    run_sweep,
+    sweep_intervals_ms,
+    table_i_markdown,
+)
+from wifi6_link_emulator.config import LinkConfig
+
+
+def test_grid_includes_table_i_intervals() -> None:
+    assert sweep_intervals_ms(50, 200, 40) == [50, 90, 100, 130, 170, 190, 200]
+
+
+def test_outputs_and_resonance(tmp_path: Path) -> None:
+    result, paths = characterise(
+        LinkConfig.from_dict({}), tmp_path, seed=3, n_packets=2000, step_ms=50
+    )
+    names = {p.name for p in paths}
+    assert names == {
+        "sweep.csv",
+        "sweep.json",
+        "table1.md",
+        "fig1_latency_cdf.png",
+        "fig2_delta_p99.png",
+    }
+    assert all(p.stat().st_size > 0 for p in paths)
+    rows = list(csv.DictReader((tmp_path / "sweep.csv").open()))
+    assert len(rows) == 2 * len(sweep_intervals_ms(50, 200, 50))
+    document = json.loads((tmp_path / "sweep.json").read_text())
+    assert document["seed"] == 3 and LinkConfig.from_dict(document["config"]) == result.config
+    assert result.resonance_ratio(8) >= 20
+    assert 80e-3 < result.point(190, 8).statistics.delta_p99 < 100e-3
+    assert result.point(100, 32).statistics.mean > result.point(100, 8).statistics.mean
+    table = (tmp_path / "table1.md").read_text()
+    assert "paper P99_dev" in table and "| 190 | 8 |" in table
+
+
+def test_same_seed_same_numbers() -> None:
+    base = LinkConfig.from_dict({})
+    a = run_sweep(base, [100, 190], [8], 500, 11)
+    b = run_sweep(base, [100, 190], [8], 500, 11)
+    assert table_i_markdown(a) == table_i_markdown(b)
+
+
+@pytest.mark.parametrize(
+    ("argv", "parameter"),
+    [
+        (["--step-ms", "0"], "--step-ms"),
+        (["--packets", "0"], "--packets"),
+        (["--min-ms", "0"], "--min-ms"),
+        (["--min-ms", "100", "--max-ms", "50"], "--max-ms"),
+        (["--stations", "0"], "--stations"),
+    ],
+)
+def test_cli_bad_input_exits_2_with_one_line(
+    argv: list[str], parameter: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main([*argv, "--out", str(tmp_path), "--no-figures"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and parameter in err[0] and "must be" in err[0]
+
+
+def test_cli_bad_config_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    config = tmp_path / "link.yaml"
+    config.write_text("link:\n  twt:\n    wake_interval: -0.1\n")
+    assert main(["--config", str(config), "--out", str(tmp_path), "--no-figures"]) == 2
+    assert "link.twt.wake_interval" in capsys.readouterr().err
+
+
+def test_cli_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert (
+        main(["--step-ms", "50", "--packets", "300", "--out", str(tmp_path), "--no-figures"]) == 0
+    )
+    out = capsys.readouterr().out
+    assert "Resonance ratio" in out and "wrote" in out
