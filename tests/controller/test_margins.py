@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -21,11 +23,11 @@ def test_margins_grow_with_delta_and_vanish_at_zero(rule: str) -> None:
     assert margins[0].obstacle == margins[0].v == margins[0].omega == 0.0
     v = [m.v for m in margins]
     omega = [m.omega for m in margins]
-    assert all(b > a for a, b in zip(v, v[1:], strict=False))
-    assert all(b > a for a, b in zip(omega, omega[1:], strict=False))
+    assert all(b > a for a, b in itertools.pairwise(v))
+    assert all(b > a for a, b in itertools.pairwise(omega))
     obstacle = [m.obstacle for m in margins]
     if rule == "state":
-        assert all(b > a for a, b in zip(obstacle, obstacle[1:], strict=False))
+        assert all(b > a for a, b in itertools.pairwise(obstacle))
     else:
         assert obstacle == [0.0] * len(deltas)  # the paper tightens inputs only
 
