@@ -120,7 +120,7 @@ class PlantConfig:
             "odometry_noise_std": list(self.odometry_noise_std),
         }
 
-    def start_state(self, reference_start: Sequence[float]) -> FloatArray:
+    def start_state(self, reference_start: Sequence[float] | FloatArray) -> FloatArray:
         """The initial state: ``initial_state`` (or the reference's) plus the offset."""
         base = self.initial_state if self.initial_state is not None else reference_start
         start: FloatArray = np.asarray(base, dtype=float)[:3] + np.asarray(

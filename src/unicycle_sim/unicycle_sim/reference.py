@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from wifi_nmpc_common.validation import (
     reject_unknown_keys,
@@ -93,18 +93,18 @@ class Lemniscate:
         self.parameter_rate = 2.0 * math.pi / self.period  # ds/dt [rad/s]
 
     # -- path geometry in the parameter s ---------------------------------------------
-    def parameter(self, times: FloatArray | float) -> FloatArray:
+    def parameter(self, times: ArrayLike) -> FloatArray:
         """Path parameter ``s`` [rad] at ``times`` [s]."""
         return self.phase + self.parameter_rate * np.asarray(times, dtype=float)
 
-    def point(self, s: FloatArray | float) -> FloatArray:
+    def point(self, s: ArrayLike) -> FloatArray:
         """Positions ``(..., 2)`` [m] at path parameters ``s`` [rad]."""
         s = np.asarray(s, dtype=float)
         sin, cos = np.sin(s), np.cos(s)
         denominator = 1.0 + sin * sin
         return np.stack((self.a * cos / denominator, self.a * sin * cos / denominator), axis=-1)
 
-    def derivatives(self, s: FloatArray | float) -> tuple[FloatArray, FloatArray]:
+    def derivatives(self, s: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """First and second derivatives ``(..., 2)`` of the position by ``s`` [m/rad, m/rad^2]."""
         s = np.asarray(s, dtype=float)
         sin, cos = np.sin(s), np.cos(s)
@@ -125,7 +125,7 @@ class Lemniscate:
         return first, second
 
     # -- time-indexed reference -------------------------------------------------------
-    def states(self, times: FloatArray | list[float]) -> FloatArray:
+    def states(self, times: ArrayLike) -> FloatArray:
         """Reference states ``(n, 3)`` ``[px, py, theta]`` at ``times`` (n,) [s]."""
         s = self.parameter(np.atleast_1d(np.asarray(times, dtype=float)))
         position = self.point(s)
@@ -139,7 +139,7 @@ class Lemniscate:
         row: FloatArray = self.states(np.array([time]))[0]
         return row
 
-    def inputs(self, times: FloatArray | list[float]) -> FloatArray:
+    def inputs(self, times: ArrayLike) -> FloatArray:
         """Feed-forward inputs ``(n, 2)`` ``[v, omega]`` ([m/s], [rad/s]) at ``times`` [s].
 
         ``v`` is the speed along the path and ``omega = curvature * v``, the

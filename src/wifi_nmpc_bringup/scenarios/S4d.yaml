@@ -24,6 +24,7 @@ controller:
   omega_max: 2.0                # [rad/s] paper silent
   backend: rti
   integrator: rk4
+  obstacle_slack_weight: 10.0   # soft obstacle constraints (L1 exact penalty): hard ones deadlock behind on-path obstacles
 plant:
   command_timeout: 0.5          # [s] brake when no command took effect for this long (diff_drive_controller default)
   initial_state: null           # null: start on the reference at t = 0, (1.5, 0, pi/2)

@@ -1,0 +1,388 @@
+"""The batch closed loop: controller + 802.11ax link model + plant in one process.
+
+One rollout of a scenario, on one simulated clock (``t_k = k * dt``):
+
+1. the plant advances exactly to ``t_k`` (commands take effect at their
+   arrival times, stale ones are discarded, the timeout brakes);
+2. the controller reads the odometry measurement and solves against the
+   time-indexed reference over its horizon;
+3. the command is sent at ``t_k + compute_time`` (``batch.compute_time``: a
+   fixed value, deterministic bit for bit, or ``"measured"``: the solve's wall
+   time), passes :meth:`LinkScheduler.transmit` at that instant, so the TWT
+   phase of the control timeline decides its wait, and is submitted to the
+   plant with arrival time ``send_time + delay`` (a lost command is not).
+
+Every random draw comes from the scenario seed through ``child_rng(seed,
+"rollout", r, <component>)``, so a rollout is reproducible on its own,
+whatever ran before it in the same process.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from unicycle_sim.plant import UnicyclePlant
+from unicycle_sim.world import World
+from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.contention import ContentionModel, DelayTable
+from wifi6_link_emulator.scheduler import LinkScheduler
+from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
+from wifi_mpc_controller.controller import ControlResult, make_controller
+from wifi_nmpc_bringup.metrics import RolloutMetrics, rollout_metrics
+from wifi_nmpc_bringup.scenario import Scenario
+from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.rng import child_rng
+
+FloatArray = NDArray[np.float64]
+
+
+class SolvingController(Protocol):
+    """What the loop needs of a controller (``wifi_mpc_controller.controller.Controller``)."""
+
+    def solve(
+        self,
+        state: FloatArray,
+        reference_states: FloatArray,
+        reference_inputs: FloatArray,
+        u_prev: FloatArray,
+    ) -> ControlResult:
+        """One control step."""
+
+    def reset(self) -> None:
+        """Forget the warm start."""
+
+
+@dataclass
+class RolloutResult:
+    """Everything one rollout produced, as arrays over the run.
+
+    Attributes:
+        scenario: scenario name; rollout: index; seed: the scenario seed.
+        times: (steps+1,) sample times ``t_k`` [s].
+        states: (steps+1, 3) true plant state at ``t_k`` [m, m, rad].
+        reference: (steps+1, 3) reference state at ``t_k``.
+        measurements: (steps, 3) what the controller read at ``t_k``.
+        commands: (steps, 2) command computed at ``t_k`` [m/s, rad/s].
+        applied: (steps+1, 2) input in effect at ``t_k`` [m/s, rad/s].
+        applied_seq: (steps+1,) seq of the command in effect at ``t_k`` (-1: none).
+        solve_times: (steps,) wall time of each solve [s].
+        send_times: (steps,) when each command was sent [s].
+        delays: (steps,) link delay of each command [s] (NaN: lost).
+        delivered: (steps,) the command reached the plant.
+        success, fallback: per-step solver flags.
+        margins: tightening the controller used.
+        loop_wall_time: wall time of the whole rollout loop [s].
+        metrics: the rollout's metrics (samples ``t_1 .. t_steps``).
+    """
+
+    scenario: str
+    rollout: int
+    seed: int
+    times: FloatArray
+    states: FloatArray
+    reference: FloatArray
+    measurements: FloatArray
+    commands: FloatArray
+    applied: FloatArray
+    applied_seq: NDArray[np.int64]
+    solve_times: FloatArray
+    send_times: FloatArray
+    delays: FloatArray
+    delivered: NDArray[np.bool_]
+    success: NDArray[np.bool_]
+    fallback: list[str]
+    margins: dict[str, float]
+    loop_wall_time: float
+    discarded: int
+    timeouts: int
+    metrics: RolloutMetrics
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def solver_time_total(self) -> float:
+        """Sum of the solve times [s]."""
+        return float(np.sum(self.solve_times))
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Latency figures the tube / delay compensation are calibrated with.
+
+    Attributes:
+        statistics: latency statistics of the calibration packets.
+        nominal_delay: ``d_bar`` written into the controller [s].
+        tau_max: P99 delay written into the controller [s].
+        delta_p99: ``P99(|d - d_bar|)`` written into the controller [s].
+        packets: packets sent; compute_time: their offset after each tick [s].
+    """
+
+    statistics: LatencyStatistics
+    nominal_delay: float
+    tau_max: float
+    delta_p99: float
+    packets: int
+    compute_time: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping (JSON-ready)."""
+        return {
+            "statistics": self.statistics.to_dict(),
+            "nominal_delay": self.nominal_delay,
+            "tau_max": self.tau_max,
+            "delta_p99": self.delta_p99,
+            "packets": self.packets,
+            "compute_time": self.compute_time,
+        }
+
+
+class SeededContentionModel(ContentionModel):
+    """A :class:`ContentionModel` whose lazily built tables do not depend on call order.
+
+    The base class draws every delay table from one generator, so the content
+    of table ``(k, state)`` depends on which tables were built before it; a
+    model shared by several rollouts would make a rollout's result depend on
+    the rollouts that ran before it in the same worker. Here each table is
+    drawn from its own stream ``child_rng(seed, "link", "tables", k, state)``
+    (set on the base class's generator attribute just before the build), so
+    sharing one model is the same as building a fresh one per rollout.
+    """
+
+    def __init__(self, config: LinkConfig, seed: int) -> None:
+        super().__init__(config, child_rng(seed, "link", "tables"))
+        self._table_seed = seed
+        self._saturated = config.contention.other_traffic == "saturated"
+        self._stations = config.contention.n_stations
+
+    def table(self, k: int, state: int = 0) -> DelayTable:
+        """Delay table for ``k`` contenders in channel ``state``, from its own stream."""
+        key = (self._stations if self._saturated else k, state)
+        if key not in self._tables:
+            self._rng = child_rng(self._table_seed, "link", "tables", *key)
+        return super().table(k, state)
+
+
+def build_contention_model(link: LinkConfig, seed: int) -> ContentionModel:
+    """The link's contention delay tables for ``seed`` (see :class:`SeededContentionModel`)."""
+    return SeededContentionModel(link, seed)
+
+
+def nominal_compute_time(scenario: Scenario) -> float:
+    """The send offset used for calibration: the fixed compute time, or 0 if measured [s]."""
+    compute = scenario.batch.compute_time
+    return 0.0 if isinstance(compute, str) else float(compute)
+
+
+def calibrate(scenario: Scenario, contention: ContentionModel | None = None) -> Calibration:
+    """Send ``batch.calibration_packets`` through the link model on the control timeline.
+
+    Packet ``k`` arrives at ``k * dt + compute_time``, the instants the closed
+    loop sends at, so TWT phase effects are in the statistics. The generator is
+    ``child_rng(seed, "calibration", "link")``: independent of every rollout.
+    """
+    packets = scenario.batch.calibration_packets
+    compute = nominal_compute_time(scenario)
+    if not scenario.link.enabled:
+        delays = np.zeros(packets)
+        dropped = np.zeros(packets, dtype=bool)
+    else:
+        scheduler = LinkScheduler(
+            scenario.link,
+            child_rng(scenario.seed, "calibration", "link"),
+            contention or build_contention_model(scenario.link, scenario.seed),
+        )
+        delays = np.empty(packets)
+        dropped = np.zeros(packets, dtype=bool)
+        for k in range(packets):
+            outcome = scheduler.transmit(k * scenario.dt + compute)
+            dropped[k] = not outcome.delivered
+            delays[k] = outcome.delay if outcome.delivered else math.nan
+    statistics = latency_statistics(delays, dropped)
+    return Calibration(
+        statistics=statistics,
+        nominal_delay=float(statistics.d_bar),
+        tau_max=float(statistics.p99),
+        delta_p99=float(statistics.delta_p99),
+        packets=packets,
+        compute_time=compute,
+    )
+
+
+def calibrated_scenario(
+    scenario: Scenario, contention: ContentionModel | None = None
+) -> tuple[Scenario, Calibration | None]:
+    """Apply the link calibration to the controller when ``controller.calibrate`` is set.
+
+    Raises:
+        ConfigError: the calibrated figures are outside the controller's ranges
+            (for example ``delta_p99 >= dt``: the tube is not defined there).
+    """
+    if not scenario.calibrate:
+        return scenario, None
+    calibration = calibrate(scenario, contention)
+    try:
+        updated = scenario.with_controller(
+            nominal_delay=calibration.nominal_delay,
+            tau_max=calibration.tau_max,
+            delta_p99=calibration.delta_p99,
+        )
+    except ConfigError as error:
+        raise ConfigError(
+            "controller.calibrate",
+            f"the link's calibrated latency does not fit the controller ({error})",
+        ) from error
+    return updated.replace(calibrate=False), calibration
+
+
+def lap_checkpoints(world: World) -> FloatArray:
+    """The lobe tips of the lemniscate, ``(+-a, 0)``: a lap passes both [m]."""
+    a = world.reference.a
+    return np.array([[a, 0.0], [-a, 0.0]])
+
+
+def build_controller(scenario: Scenario) -> SolvingController:
+    """The scenario's controller, built once (reuse it across rollouts; it is reset)."""
+    world = World(scenario.world)
+    return make_controller(
+        scenario.controller, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
+    )
+
+
+def run_rollout(
+    scenario: Scenario,
+    rollout: int,
+    controller: SolvingController | None = None,
+    contention: ContentionModel | None = None,
+) -> RolloutResult:
+    """Run rollout ``rollout`` of ``scenario`` (already calibrated) and measure it.
+
+    Args:
+        scenario: the condition; ``controller.calibrate`` must already be applied
+            (see :func:`calibrated_scenario`).
+        rollout: rollout index; it selects the random streams.
+        controller: a controller built for ``scenario`` (reset here); built if None.
+        contention: the scenario's :func:`build_contention_model` (built if None).
+    """
+    if scenario.calibrate:
+        raise ConfigError("controller.calibrate", "apply calibrated_scenario() before running")
+    world = World(scenario.world)
+    reference = world.reference
+    if controller is None:
+        controller = build_controller(scenario)
+    controller.reset()
+    steps, dt = scenario.steps, scenario.dt
+    horizon = scenario.controller.horizon
+    compute = scenario.batch.compute_time
+    measured = isinstance(compute, str)
+    fixed_compute = 0.0 if measured else float(compute)
+
+    plant = UnicyclePlant(
+        scenario.plant,
+        scenario.plant.start_state(reference.state(0.0)),
+        child_rng(scenario.seed, "rollout", rollout, "plant"),
+    )
+    link_enabled = bool(scenario.link.enabled)
+    scheduler = None
+    if link_enabled:
+        if contention is None:
+            contention = build_contention_model(scenario.link, scenario.seed)
+        scheduler = LinkScheduler(
+            scenario.link, child_rng(scenario.seed, "rollout", rollout, "link"), contention
+        )
+
+    times = np.arange(steps + 1, dtype=float) * dt
+    # The reference over every horizon, evaluated once: row k + j is t_k + j*dt.
+    reference_table = reference.states(np.arange(steps + horizon + 1, dtype=float) * dt)
+    reference_inputs = reference.inputs(np.arange(steps + horizon, dtype=float) * dt)
+
+    states = np.empty((steps + 1, 3))
+    applied = np.empty((steps + 1, 2))
+    applied_seq = np.empty(steps + 1, dtype=np.int64)
+    measurements = np.empty((steps, 3))
+    commands = np.empty((steps, 2))
+    solve_times = np.empty(steps)
+    send_times = np.empty(steps)
+    delays = np.full(steps, math.nan)
+    delivered = np.zeros(steps, dtype=bool)
+    success = np.zeros(steps, dtype=bool)
+    fallback: list[str] = []
+    margins: dict[str, float] = {}
+    u_prev = np.zeros(2)
+
+    start = time.perf_counter()
+    for k in range(steps):
+        t_k = k * dt
+        plant.advance_to(t_k)
+        states[k] = plant.state
+        applied[k] = plant.applied_input
+        applied_seq[k] = plant.applied_seq
+        measurement = plant.measure()
+        measurements[k] = measurement
+        result = controller.solve(
+            measurement,
+            reference_table[k : k + horizon + 1],
+            reference_inputs[k : k + horizon],
+            u_prev,
+        )
+        u = result.u
+        commands[k] = u
+        solve_times[k] = result.solve_time
+        success[k] = result.success
+        fallback.append(result.fallback)
+        margins = result.margins
+        send_time = t_k + (result.solve_time if measured else fixed_compute)
+        send_times[k] = send_time
+        if scheduler is None:
+            delay, ok = 0.0, True
+        else:
+            outcome = scheduler.transmit(send_time)
+            delay, ok = float(outcome.delay), bool(outcome.delivered)
+        if ok:
+            delays[k] = delay
+            delivered[k] = True
+            plant.submit(k, send_time, send_time + delay, float(u[0]), float(u[1]))
+        u_prev = np.array(u, dtype=float)
+    plant.advance_to(steps * dt)
+    states[steps] = plant.state
+    applied[steps] = plant.applied_input
+    applied_seq[steps] = plant.applied_seq
+    loop_wall_time = time.perf_counter() - start
+
+    reference_states = reference_table[: steps + 1]
+    metrics = rollout_metrics(
+        states[1:],
+        reference_states[1:],
+        np.array(world.obstacle_tuples()).reshape(-1, 3),
+        world.robot_radius,
+        solve_times,
+        checkpoints=lap_checkpoints(world),
+        lap_tolerance=scenario.batch.lap_tolerance,
+    )
+    return RolloutResult(
+        scenario=scenario.name,
+        rollout=rollout,
+        seed=scenario.seed,
+        times=times,
+        states=states,
+        reference=reference_states,
+        measurements=measurements,
+        commands=commands,
+        applied=applied,
+        applied_seq=applied_seq,
+        solve_times=solve_times,
+        send_times=send_times,
+        delays=delays,
+        delivered=delivered,
+        success=success,
+        fallback=fallback,
+        margins=dict(margins),
+        loop_wall_time=loop_wall_time,
+        discarded=len(plant.discarded),
+        timeouts=len(plant.timeouts),
+        metrics=metrics,
+    )
