@@ -57,7 +57,7 @@ def test_plan_satisfies_tightened_constraints(
     omega_limit = config.omega_max - result.margins["omega"]
     assert np.all(np.abs(result.predicted_inputs[:, 0]) <= v_limit + 1e-6)
     assert np.all(np.abs(result.predicted_inputs[:, 1]) <= omega_limit + 1e-6)
-    clearance = OBSTACLE[2] + ROBOT_RADIUS + obstacle_margin
+    clearance = OBSTACLE[2] + ROBOT_RADIUS + obstacle_margin + config.clearance_buffer
     distances = np.hypot(
         result.predicted_states[1:, 0] - OBSTACLE[0], result.predicted_states[1:, 1] - OBSTACLE[1]
     )

@@ -96,6 +96,9 @@ class ControllerConfig:
             causes) or ``paper`` (epsilon = L_u * delta_P99 on both inputs).
         obstacle_slack_weight: 0 = hard obstacle constraints; > 0 = soft with an
             exact L1 penalty of this weight plus a quadratic term [1/m].
+        clearance_buffer: extra clearance on every obstacle [m] (default 5 mm): absorbs
+            solver tolerance and the Euler-vs-exact-arc mismatch, so a plan that
+            touches a constraint does not count as a violation of the true disc.
         max_iterations: iteration limit of the NLP backends (ipopt, fatrop).
         rti_qp_solver: QP solver of the RTI backend: ``daqp`` (default), ``qpoases``,
             ``qrqp``, ``osqp`` or ``piqp``.
@@ -118,6 +121,7 @@ class ControllerConfig:
     delta_p99: float = 0.0
     tightening: str = "state"
     obstacle_slack_weight: float = 1000.0
+    clearance_buffer: float = 0.005
     max_iterations: int = 200
     rti_qp_solver: str = "daqp"
     rti_iterations: int = 1
@@ -171,6 +175,9 @@ class ControllerConfig:
         delta_p99 = require_range(path("delta_p99"), get("delta_p99"), 0.0, dt, high_open=True)
         tightening = require_choice(path("tightening"), get("tightening"), TIGHTENINGS)
         slack = require_non_negative(path("obstacle_slack_weight"), get("obstacle_slack_weight"))
+        clearance_buffer = require_range(
+            path("clearance_buffer"), get("clearance_buffer"), 0.0, 1.0
+        )
         max_iterations = require_int(path("max_iterations"), get("max_iterations"), 1, 100000)
         rti_qp_solver = require_choice(path("rti_qp_solver"), get("rti_qp_solver"), RTI_QP_SOLVERS)
         rti_iterations = require_int(path("rti_iterations"), get("rti_iterations"), 1, 100)
@@ -191,6 +198,7 @@ class ControllerConfig:
             delta_p99=delta_p99,
             tightening=tightening,
             obstacle_slack_weight=slack,
+            clearance_buffer=clearance_buffer,
             max_iterations=max_iterations,
             rti_qp_solver=rti_qp_solver,
             rti_iterations=rti_iterations,
@@ -215,6 +223,7 @@ class ControllerConfig:
             "delta_p99": self.delta_p99,
             "tightening": self.tightening,
             "obstacle_slack_weight": self.obstacle_slack_weight,
+            "clearance_buffer": self.clearance_buffer,
             "max_iterations": self.max_iterations,
             "rti_qp_solver": self.rti_qp_solver,
             "rti_iterations": self.rti_iterations,

@@ -110,7 +110,9 @@ class Controller:
         self.obstacles = _validate_obstacles(obstacles, float(robot_radius))
         self.robot_radius = float(robot_radius)
         self.margins: Margins = tube_margins(config)
-        obstacle_set = make_obstacle_set(self.obstacles, self.robot_radius, self.margins.obstacle)
+        obstacle_set = make_obstacle_set(
+            self.obstacles, self.robot_radius, self.margins.obstacle + config.clearance_buffer
+        )
         self.model = StageModel(config, obstacle_set, self.margins)
         self.backend: Backend = make_backend(self.model)
         self._plan: Plan | None = None
