@@ -42,7 +42,7 @@ def test_small_experiment_writes_tables_and_figures(tmp_path: Path) -> None:
 def test_pool_gives_the_same_results_as_one_process() -> None:
     scenarios = prepare_scenarios(["S2", "S4"], rollouts=3, steps=25)
     serial = run_experiment(scenarios, workers=1)
-    pooled = run_experiment(scenarios, workers=2, chunk_size=1)
+    pooled = run_experiment(scenarios, workers=2)
     for a, b in zip(serial.conditions, pooled.conditions, strict=True):
         assert [r.rollout for r in b.rollouts] == [0, 1, 2]
         for ra, rb in zip(a.rollouts, b.rollouts, strict=True):

@@ -31,6 +31,7 @@ from unicycle_sim.plant import UnicyclePlant
 from unicycle_sim.world import World
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel, DelayTable
+from wifi6_link_emulator.model import LatencyModel
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
 from wifi_mpc_controller.controller import ControlResult, make_controller
@@ -182,26 +183,21 @@ def calibrate(scenario: Scenario, contention: ContentionModel | None = None) -> 
     """Send ``batch.calibration_packets`` through the link model on the control timeline.
 
     Packet ``k`` arrives at ``k * dt + compute_time``, the instants the closed
-    loop sends at, so TWT phase effects are in the statistics. The generator is
-    ``child_rng(seed, "calibration", "link")``: independent of every rollout.
+    loop sends at, so TWT phase effects are in the statistics. The link's
+    vectorised sampler (:class:`LatencyModel`, same physics and queueing as the
+    scheduler) draws them at once from ``child_rng(seed, "calibration", "link")``:
+    independent of every rollout.
     """
     packets = scenario.batch.calibration_packets
     compute = nominal_compute_time(scenario)
-    if not scenario.link.enabled:
-        delays = np.zeros(packets)
-        dropped = np.zeros(packets, dtype=bool)
-    else:
-        scheduler = LinkScheduler(
-            scenario.link,
-            child_rng(scenario.seed, "calibration", "link"),
-            contention or build_contention_model(scenario.link, scenario.seed),
-        )
-        delays = np.empty(packets)
-        dropped = np.zeros(packets, dtype=bool)
-        for k in range(packets):
-            outcome = scheduler.transmit(k * scenario.dt + compute)
-            dropped[k] = not outcome.delivered
-            delays[k] = outcome.delay if outcome.delivered else math.nan
+    arrivals = np.arange(packets, dtype=float) * scenario.dt + compute
+    model = LatencyModel(
+        scenario.link,
+        child_rng(scenario.seed, "calibration", "link"),
+        contention or build_contention_model(scenario.link, scenario.seed),
+    )
+    samples = model.sample(packets, arrival_times=arrivals)
+    delays, dropped = samples.delay, samples.dropped
     statistics = latency_statistics(delays, dropped)
     return Calibration(
         statistics=statistics,

@@ -4,8 +4,9 @@
     experiment --rollouts 2 --scenarios S1 S4 --output results/experiments/quick
 
 For each scenario: calibrate the tube from the link model (``controller.calibrate``),
-run the rollouts across a process pool (each task runs a chunk of rollouts of one
-scenario with one controller built once and reset per rollout), then write
+run the rollouts across worker processes (:mod:`wifi_nmpc_bringup.workers`: one job
+per rollout, each worker builds each controller once and resets it per rollout),
+then write
 
 - ``table2.md`` / ``table2.csv``: mean ± std over rollouts of violation rate,
   collision rate, RMSE, P99 solver time, beside the paper's Table II;
@@ -27,7 +28,6 @@ import os
 import sys
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -35,15 +35,10 @@ from typing import Any, TextIO
 import numpy as np
 
 from unicycle_sim.world import World
-from wifi6_link_emulator.contention import ContentionModel
 from wifi_nmpc_bringup import figures
 from wifi_nmpc_bringup.batch import (
     Calibration,
     RolloutResult,
-    build_contention_model,
-    build_controller,
-    calibrated_scenario,
-    run_rollout,
 )
 from wifi_nmpc_bringup.metrics import (
     ConditionSummary,
@@ -56,6 +51,7 @@ from wifi_nmpc_bringup.scenario import (
     load_scenario,
     scenario_from_dict,
 )
+from wifi_nmpc_bringup.workers import Job, Prepared, WorkerCaches, WorkerPool, run_job
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 
 EXIT_BAD_INPUT = 2
@@ -68,57 +64,6 @@ PAPER_TABLE_II: dict[str, dict[str, float]] = {
     "S4": {"violation_rate": 0.111, "violation_std": 0.008, "rmse": 0.191, "solver_p99": 0.0572},
     "S4d": {"violation_rate": 0.115, "violation_std": 0.003, "rmse": 0.189, "solver_p99": 0.0572},
 }
-
-
-@dataclass(frozen=True)
-class Prepared:
-    """A scenario ready to run: calibrated controller section and the link's tables."""
-
-    scenario: dict[str, Any]
-    calibration: Calibration | None
-    contention: ContentionModel | None
-    time: float
-
-
-def prepare_task(scenario_data: dict[str, Any]) -> Prepared:
-    """Worker entry: calibrate the controller (the link's tables it builds are kept)."""
-    start = time.perf_counter()
-    scenario = scenario_from_dict(scenario_data)
-    contention = (
-        build_contention_model(scenario.link, scenario.seed) if scenario.link.enabled else None
-    )
-    calibrated, calibration = calibrated_scenario(scenario, contention)
-    return Prepared(calibrated.to_dict(), calibration, contention, time.perf_counter() - start)
-
-
-@dataclass(frozen=True)
-class Task:
-    """A chunk of rollouts of one prepared scenario for one worker."""
-
-    scenario: dict[str, Any]
-    rollouts: tuple[int, ...]
-    contention: ContentionModel | None
-
-
-@dataclass
-class TaskOutcome:
-    """What a worker sends back: the rollouts and its own timing [s]."""
-
-    results: list[RolloutResult]
-    build_time: float
-    task_wall_time: float
-
-
-def run_task(task: Task) -> TaskOutcome:
-    """Worker entry: build the controller once, run the chunk's rollouts."""
-    start = time.perf_counter()
-    scenario = scenario_from_dict(task.scenario)
-    controller = build_controller(scenario)
-    build_time = time.perf_counter() - start
-    results = [
-        run_rollout(scenario, rollout, controller, task.contention) for rollout in task.rollouts
-    ]
-    return TaskOutcome(results, build_time, time.perf_counter() - start)
 
 
 @dataclass
@@ -203,82 +148,70 @@ class Progress:
         self.stream.flush()
 
 
-def _chunks(rollouts: int, chunk_size: int) -> list[tuple[int, ...]]:
-    indices = list(range(rollouts))
-    return [tuple(indices[i : i + chunk_size]) for i in range(0, rollouts, chunk_size)]
-
-
 def run_experiment(
     scenarios: Sequence[Scenario],
     workers: int = 2,
-    chunk_size: int | None = None,
     progress: TextIO | None = None,
 ) -> ExperimentResult:
-    """Calibrate and run every scenario's rollouts, in a process pool when ``workers > 1``.
+    """Calibrate and run every scenario's rollouts, across ``workers`` processes.
+
+    Calibrations go first (so they overlap the rollouts of the scenarios that
+    need none); then one job per rollout goes to whichever worker is free.
+    With ``workers == 1`` everything runs in this process. The results do not
+    depend on the number of workers or on the order jobs ran in.
 
     Args:
         scenarios: the conditions (their ``rollouts`` say how many).
         workers: processes; 1 runs in this process.
-        chunk_size: rollouts per task; default spreads each scenario over the workers.
         progress: stream for the progress line (None: silent).
     """
     if workers < 1:
         raise ConfigError("workers", f"must be an integer in [1, inf), got {workers}")
     start = time.perf_counter()
-    count = len(scenarios)
-    prepared: list[Prepared | None] = [None] * count
+    prepared: list[Prepared | None] = [None] * len(scenarios)
     collected: list[list[RolloutResult]] = [[] for _ in scenarios]
     bar = Progress(sum(s.rollouts for s in scenarios), progress, start)
     totals = {"build": 0.0, "prepare": 0.0}
 
-    def tasks_of(index: int, ready: Prepared) -> list[Task]:
-        size = chunk_size or max(1, math.ceil(scenarios[index].rollouts / workers))
+    def rollout_jobs(index: int, ready: Prepared) -> list[tuple[Any, Job]]:
         return [
-            Task(ready.scenario, chunk, ready.contention)
-            for chunk in _chunks(scenarios[index].rollouts, size)
+            (("rollout", index), ("rollout", ready.scenario, rollout))
+            for rollout in range(scenarios[index].rollouts)
         ]
 
-    def take(index: int, outcome: TaskOutcome) -> None:
-        collected[index].extend(outcome.results)
-        totals["build"] += outcome.build_time
-        bar.advance(len(outcome.results), scenarios[index].name)
+    first: list[tuple[Any, Job]] = []
+    for index, scenario in enumerate(scenarios):
+        if scenario.calibrate:
+            first.append((("prepare", index), ("prepare", scenario.to_dict())))
+    for index, scenario in enumerate(scenarios):
+        if not scenario.calibrate:
+            ready = Prepared(scenario.to_dict(), None, 0.0)
+            prepared[index] = ready
+            first.extend(rollout_jobs(index, ready))
 
-    def needs_preparation(scenario: Scenario) -> bool:
-        return scenario.calibrate
+    def handle(tag: tuple[str, int], payload: Any, queue: Callable[[Any, Job], None]) -> None:
+        kind, index = tag
+        if kind == "prepare":
+            prepared[index] = payload
+            totals["prepare"] += payload.time
+            for job_tag, job in rollout_jobs(index, payload):
+                queue(job_tag, job)
+        else:
+            result, build_time = payload
+            collected[index].append(result)
+            totals["build"] += build_time
+            bar.advance(1, scenarios[index].name)
 
     if workers == 1:
-        for index, scenario in enumerate(scenarios):
-            ready = prepare_task(scenario.to_dict())
-            prepared[index] = ready
-            totals["prepare"] += ready.time
-            for task in tasks_of(index, ready):
-                take(index, run_task(task))
+        caches = WorkerCaches()
+        queue = list(first)
+        while queue:
+            tag, job = queue.pop(0)
+            handle(tag, run_job(job, caches), lambda t, j: queue.append((t, j)))
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            pending: dict[Future[Any], tuple[str, int]] = {}
-            # Preparations first (link tables, calibration), so they overlap the
-            # rollouts of the scenarios that need none.
-            for index, scenario in enumerate(scenarios):
-                if needs_preparation(scenario):
-                    pending[pool.submit(prepare_task, scenario.to_dict())] = ("prepare", index)
-            for index, scenario in enumerate(scenarios):
-                if not needs_preparation(scenario):
-                    ready = Prepared(scenario.to_dict(), None, None, 0.0)
-                    prepared[index] = ready
-                    for task in tasks_of(index, ready):
-                        pending[pool.submit(run_task, task)] = ("run", index)
-            while pending:
-                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for future in finished:
-                    kind, index = pending.pop(future)
-                    if kind == "prepare":
-                        ready = future.result()
-                        prepared[index] = ready
-                        totals["prepare"] += ready.time
-                        for task in tasks_of(index, ready):
-                            pending[pool.submit(run_task, task)] = ("run", index)
-                    else:
-                        take(index, future.result())
+        with WorkerPool(workers) as pool:
+            for tag, payload in pool.run(first):
+                handle(tag, payload, pool.push)
     wall_time = time.perf_counter() - start
     calibrated: list[tuple[Scenario, Calibration | None]] = []
     for done in prepared:

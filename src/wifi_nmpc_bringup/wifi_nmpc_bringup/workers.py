@@ -1,0 +1,197 @@
+"""Worker processes of the batch experiment, each keeping its own build caches.
+
+A worker is a forked process running :func:`worker_loop` on one end of a pipe.
+It keeps, in the loop's own frame (no module-level state), the controllers
+(one per distinct controller/world configuration, reset before each rollout)
+and the link's contention tables (one per link configuration and seed; their
+content does not depend on call order, see
+:class:`wifi_nmpc_bringup.batch.SeededContentionModel`). So a rollout's result
+is the same whichever worker runs it and whatever ran there before, while
+each worker builds each solver only once.
+
+Jobs are plain picklable tuples:
+
+- ``("prepare", scenario_dict)`` -> :class:`Prepared` (calibrated scenario);
+- ``("rollout", scenario_dict, rollout)`` -> ``(RolloutResult, build_time)``.
+
+:class:`WorkerPool` hands jobs to whichever worker is free (dynamic balance,
+one rollout at a time, so the progress line moves per rollout).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import multiprocessing
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from typing import Any
+
+from wifi6_link_emulator.contention import ContentionModel
+from wifi_nmpc_bringup.batch import (
+    Calibration,
+    SolvingController,
+    build_contention_model,
+    build_controller,
+    calibrated_scenario,
+    run_rollout,
+)
+from wifi_nmpc_bringup.scenario import Scenario, scenario_from_dict
+from wifi_nmpc_common.errors import WifiNmpcError
+
+Job = tuple[Any, ...]
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """A scenario ready to run: its calibrated form and the calibration used."""
+
+    scenario: dict[str, Any]
+    calibration: Calibration | None
+    time: float
+
+
+class WorkerError(WifiNmpcError):
+    """A worker process died or could not run a job."""
+
+
+class WorkerCaches:
+    """The builds one worker reuses between jobs (held by :func:`worker_loop`)."""
+
+    def __init__(self) -> None:
+        self.scenarios: dict[str, Scenario] = {}
+        self.controllers: dict[str, SolvingController] = {}
+        self.tables: dict[str, ContentionModel] = {}
+
+    def scenario(self, data: dict[str, Any]) -> Scenario:
+        """The validated scenario of ``data`` (parsed once)."""
+        key = json.dumps(data, sort_keys=True, default=str)
+        if key not in self.scenarios:
+            self.scenarios[key] = scenario_from_dict(data)
+        return self.scenarios[key]
+
+    def controller(self, scenario: Scenario) -> tuple[SolvingController, float]:
+        """The scenario's controller (built once per configuration) and the build time [s]."""
+        key = json.dumps(
+            [scenario.controller.to_dict(), scenario.world.to_dict()], sort_keys=True, default=str
+        )
+        if key in self.controllers:
+            return self.controllers[key], 0.0
+        start = time.perf_counter()
+        self.controllers[key] = build_controller(scenario)
+        return self.controllers[key], time.perf_counter() - start
+
+    def contention(self, scenario: Scenario) -> ContentionModel | None:
+        """The link's contention tables for the scenario's seed (None: ideal link)."""
+        if not scenario.link.enabled:
+            return None
+        key = json.dumps([scenario.link.to_dict(), scenario.seed], sort_keys=True, default=str)
+        if key not in self.tables:
+            self.tables[key] = build_contention_model(scenario.link, scenario.seed)
+        return self.tables[key]
+
+
+def run_job(job: Job, caches: WorkerCaches) -> Any:
+    """Run one job (see the module docstring) with the worker's caches."""
+    kind = job[0]
+    if kind == "prepare":
+        start = time.perf_counter()
+        scenario = caches.scenario(job[1])
+        calibrated, calibration = calibrated_scenario(scenario, caches.contention(scenario))
+        return Prepared(calibrated.to_dict(), calibration, time.perf_counter() - start)
+    if kind == "rollout":
+        scenario = caches.scenario(job[1])
+        controller, build_time = caches.controller(scenario)
+        result = run_rollout(scenario, int(job[2]), controller, caches.contention(scenario))
+        return result, build_time
+    raise WorkerError(f"unknown job kind {kind!r}")
+
+
+def worker_loop(connection: Connection) -> None:
+    """Body of a worker process: answer jobs until ``None`` arrives."""
+    caches = WorkerCaches()
+    while True:
+        try:
+            job = connection.recv()
+        except EOFError:
+            return
+        if job is None:
+            return
+        try:
+            connection.send(("ok", run_job(job, caches)))
+        except Exception as error:  # sent back to the parent, which re-raises it
+            connection.send(("error", error))
+
+
+class WorkerPool:
+    """``workers`` forked processes running :func:`worker_loop`; jobs go to free workers."""
+
+    def __init__(self, workers: int) -> None:
+        context = multiprocessing.get_context("fork")
+        self._connections: list[Connection] = []
+        self._processes: list[Any] = []
+        for index in range(workers):
+            parent_end, child_end = context.Pipe()
+            process = context.Process(
+                target=worker_loop, args=(child_end,), name=f"experiment-worker-{index}"
+            )
+            process.start()
+            child_end.close()
+            self._connections.append(parent_end)
+            self._processes.append(process)
+
+    def run(self, first_jobs: list[tuple[Any, Job]]) -> Iterator[tuple[Any, Any]]:
+        """Run jobs; yield ``(tag, result)`` as they finish.
+
+        The caller may push more jobs with :meth:`push` while iterating (e.g.
+        a scenario's rollouts once its calibration is back).
+        """
+        self._queue = list(first_jobs)
+        busy: dict[Connection, Any] = {}
+        idle = list(self._connections)
+        while self._queue or busy:
+            while idle and self._queue:
+                connection = idle.pop(0)
+                tag, job = self._queue.pop(0)
+                connection.send(job)
+                busy[connection] = tag
+            ready = wait(list(busy))
+            for item in ready:
+                connection = next(c for c in busy if c is item)
+                tag = busy.pop(connection)
+                try:
+                    status, payload = connection.recv()
+                except EOFError as error:
+                    raise WorkerError(f"a worker died while running {tag!r}") from error
+                idle.append(connection)
+                if status == "error":
+                    raise payload
+                yield tag, payload
+
+    def push(self, tag: Any, job: Job, front: bool = False) -> None:
+        """Queue one more job (during :meth:`run`)."""
+        if front:
+            self._queue.insert(0, (tag, job))
+        else:
+            self._queue.append((tag, job))
+
+    def close(self) -> None:
+        """Stop the workers (by their handles) and wait for them."""
+        for connection in self._connections:
+            with contextlib.suppress(BrokenPipeError, OSError):
+                connection.send(None)
+        for process in self._processes:
+            process.join(timeout=5.0)
+            if process.is_alive():
+                process.terminate()
+                process.join()
+        for connection in self._connections:
+            connection.close()
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
