@@ -47,6 +47,17 @@ def scheduler_start_gap(first: object, arrival: float) -> float:
     return comps["twt"] + comps["backoff"] + comps["phy"] - arrival
 
 
+def test_a_frame_queued_in_the_doze_goes_out_in_the_same_window() -> None:
+    config = LinkConfig.from_dict({"twt": {"wake_interval": 0.19, "wake_duration": 0.005}})
+    scheduler = LinkScheduler(config, np.random.default_rng(3))
+    first = scheduler.transmit(0.2)  # waits for the window at 0.38
+    second = scheduler.transmit(0.3)  # also waits for 0.38, then behind the first
+    assert math.isclose(first.components["twt"], 0.18)
+    assert math.isclose(second.components["twt"], 0.08)
+    assert second.components["queue"] > 0
+    assert second.delay < 0.1  # not pushed to the window after
+
+
 def test_matches_the_sampler_statistically() -> None:
     config = LinkConfig.from_dict({"twt": {"wake_interval": 0.19}})
     scheduler = LinkScheduler(config, child_rng(4, "sched"))

@@ -5,16 +5,16 @@ packets of one station, arriving at ``k h + compute_time`` (or the arrival
 times given):
 
 1. TWT wait from the arrival time and the shared schedule (:mod:`.twt`).
-2. Other stations contending with it: at a wake-window start the stations of
-   the shared schedule that buffered a frame during the doze time
-   (``Binomial(n - 1, q)``, ``q`` from their traffic model), elsewhere only the
-   ones whose frame happens to be in service (``q = 1 - exp(-load * T_access)``).
+2. Frames contending with it (:func:`contending_frames`): at a wake-window
+   start the frames the stations of the shared schedule buffered during the
+   doze time, elsewhere only the ones in service at that moment.
 3. Access delay (backoff, collisions, retries, drop) drawn from the
    :class:`~.contention.ContentionModel` table at a quantile ``u`` from the
    burst model; ``d_PHY`` is the successful exchange, the rest is ``backoff``.
 4. ``d_imp``: AGC settling per attempt.
 5. Queueing behind the station's own previous frame (Lindley recursion,
-   vectorised with a running maximum).
+   vectorised with a running maximum); a queued frame goes out in the same
+   service period (the station stays awake while it has buffered frames).
 """
 
 from __future__ import annotations
@@ -48,26 +48,44 @@ class LatencySamples:
     attempts: NDArray[np.int64]
 
 
-def other_station_probability(
-    config: LinkConfig, at_window_start: NDArray[np.bool_], access_time: float
-) -> NDArray[np.float64]:
-    """Probability that another station has a frame contending with ours.
+# frames buffered per other station at a window start are capped at this (long dozes) [1]
+MAX_BUFFERED_PER_STATION = 4
 
-    At a wake-window start: a frame arrived during the doze time ``T_d``
-    (periodic: ``min(1, load T_d)``, Poisson: ``1 - exp(-load T_d)``). Elsewhere
-    (inside a window, or without TWT): ``1 - exp(-load * access_time)``.
+
+def contending_frames(
+    config: LinkConfig,
+    at_window_start: NDArray[np.bool_],
+    access_time: float,
+    rng: np.random.Generator,
+) -> NDArray[np.int64]:
+    """Frames contending with ours, ours included (the ``k`` of the delay tables).
+
+    At a wake-window start every other station of the shared schedule brings
+    the frames it buffered during the doze time ``T_d = SP - wake duration``:
+    periodic traffic ``floor(x)`` or ``ceil(x)`` frames (``x = load T_d``),
+    Poisson traffic ``Poisson(x)``, capped at ``MAX_BUFFERED_PER_STATION`` each;
+    a station with several frames counts as several contenders. Elsewhere
+    (inside a window, or without TWT) another station contends only if its
+    frame is in service: ``Binomial(n - 1, 1 - exp(-load * access_time))``.
+    Saturated others: ``n`` contenders always.
     """
     contention = config.contention
+    others = contention.n_stations - 1
+    shape = at_window_start.shape
+    if contention.other_traffic == "saturated" or others == 0:
+        return np.full(shape, contention.n_stations, dtype=np.int64)
     load = contention.other_load_hz
-    if contention.other_traffic == "saturated":
-        return np.ones(at_window_start.shape)
-    busy = -np.expm1(-load * access_time)
+    busy = rng.binomial(others, -np.expm1(-load * access_time), size=shape)
     doze = config.twt.wake_interval - config.twt.wake_duration
+    x = min(load * doze, float(MAX_BUFFERED_PER_STATION))
     if contention.other_traffic == "periodic":
-        start = min(1.0, load * doze)
+        whole = int(np.floor(x))
+        start = others * whole + rng.binomial(others, x - whole, size=shape)
     else:
-        start = float(-np.expm1(-load * doze))
-    return np.where(at_window_start, start, busy)
+        per_station = rng.poisson(x, size=(*shape, others))
+        start = np.minimum(per_station, MAX_BUFFERED_PER_STATION).sum(axis=-1)
+    frames = 1 + np.where(at_window_start, start, busy)
+    return np.asarray(frames, dtype=np.int64)
 
 
 def queue_delays(start: NDArray[np.float64], service: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -132,11 +150,9 @@ class LatencyModel:
         order = np.argsort(arrival, kind="stable")
         sorted_arrival = arrival[order]
         wait = twt_wait(sorted_arrival, self.config.twt)
-        q = other_station_probability(
-            self.config, wait.at_window_start, self.contention.single_access_time()
+        k = contending_frames(
+            self.config, wait.at_window_start, self.contention.single_access_time(), self._rng
         )
-        others = self._rng.binomial(self.config.contention.n_stations - 1, q)
-        k = (1 + others).astype(np.int64)
         u, state = self._burst.sample(n)
         service, dropped, attempts = self.contention.draw(k, u, state)
         access_start = sorted_arrival + wait.wait

@@ -2,9 +2,10 @@
 
 For the link emulator node and the batch closed loop. State kept between calls:
 the time the station's previous frame leaves the MAC (a new frame queues
-behind it), the burst model's state, and the TWT schedule (fixed on the
-link's clock, so the resonance comes from the real send times). Per call the
-same physics as :class:`~.model.LatencyModel` (shared tables).
+behind it and goes out in the same TWT service period: a station stays awake
+while it has buffered frames), the burst model's state, and the TWT schedule
+(fixed on the link's clock, so the resonance comes from the real send times).
+Per call the same physics as :class:`~.model.LatencyModel` (shared tables).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 from wifi6_link_emulator.burst import BurstProcess
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
-from wifi6_link_emulator.model import COMPONENTS, other_station_probability
+from wifi6_link_emulator.model import COMPONENTS, contending_frames
 from wifi6_link_emulator.twt import twt_wait
 
 
@@ -67,20 +68,19 @@ class LinkScheduler:
         if not self.config.enabled:
             return PacketOutcome(True, 0.0, dict.fromkeys(COMPONENTS, 0.0), 1, 0)
         arrival = float(arrival_time)
-        start = max(arrival, self._busy_until)
-        queue = start - arrival
-        wait = twt_wait(np.array([start]), self.config.twt)
+        wait = twt_wait(np.array([arrival]), self.config.twt)
         twt = float(wait.wait[0])
-        q = float(
-            other_station_probability(self.config, wait.at_window_start, self._access_time)[0]
+        # behind the station's previous frame: sent in the same service period
+        # (the station stays awake while it has buffered frames)
+        queue = max(0.0, self._busy_until - (arrival + twt))
+        k = int(
+            contending_frames(self.config, wait.at_window_start, self._access_time, self._rng)[0]
         )
-        k = 1 + int(self._rng.binomial(self.config.contention.n_stations - 1, q))
         u, state = self._burst.step()
         table = self.contention.table(k, state)
         service_a, dropped_a, attempts_a = table.lookup(np.array([u]))
         service, dropped, attempts = float(service_a[0]), bool(dropped_a[0]), int(attempts_a[0])
-        access_start = start + twt
-        self._busy_until = access_start + service
+        self._busy_until = arrival + twt + queue + service
         if dropped:
             nan = float("nan")
             return PacketOutcome(False, nan, dict.fromkeys(COMPONENTS, nan), k, attempts)
