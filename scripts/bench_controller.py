@@ -39,7 +39,11 @@ class BackendFigures:
 
 
 def benchmark(
-    backends: Sequence[str], steps: int, variant: str = "nmpc", repeats: int = 3
+    backends: Sequence[str],
+    steps: int,
+    variant: str = "nmpc",
+    repeats: int = 3,
+    overrides: dict[str, object] | None = None,
 ) -> list[BackendFigures]:
     """Run the reference closed loop ``repeats`` times per backend and collect the figures.
 
@@ -58,7 +62,9 @@ def benchmark(
     initial_state = reference.state(0.0)
     figures = []
     for backend in backends:
-        config = ControllerConfig.from_dict({"backend": backend, "variant": variant})
+        config = ControllerConfig.from_dict(
+            {"backend": backend, "variant": variant, **(overrides or {})}
+        )
         controller = make_controller(
             config, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
         )
@@ -121,6 +127,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--backends", nargs="+", default=["rti", "fatrop", "ipopt"])
     parser.add_argument("--variant", default="nmpc", help="nmpc | delay_compensated | tube")
     parser.add_argument("--repeats", type=int, default=3, help="repeats per backend (>= 1)")
+    parser.add_argument(
+        "--slack-weight", type=float, help="obstacle_slack_weight (default: the config's)"
+    )
+    parser.add_argument("--integrator", help="euler | rk4 (default: the config's)")
     args = parser.parse_args(argv)
     if args.steps < 1:
         print("bench_controller: --steps must be an integer in [1, inf)", file=sys.stderr)
@@ -133,13 +143,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench_controller: --backends must be in {list(BACKENDS)}", file=sys.stderr)
         return 2
     try:
-        figures = benchmark(args.backends, args.steps, args.variant, args.repeats)
+        overrides: dict[str, object] = {}
+        if args.slack_weight is not None:
+            overrides["obstacle_slack_weight"] = args.slack_weight
+        if args.integrator is not None:
+            overrides["integrator"] = args.integrator
+        figures = benchmark(args.backends, args.steps, args.variant, args.repeats, overrides)
     except WifiNmpcError as error:
         print(f"bench_controller: {error}", file=sys.stderr)
         return 2
     print(
         f"reference closed loop: lemniscate a=1.5 m, 3 obstacles, {args.steps} steps, h=0.1 s, "
-        f"variant {args.variant}; solve times: per-step minimum over {args.repeats} repeats"
+        f"variant {args.variant} {overrides or ''}; solve times: per-step minimum over "
+        f"{args.repeats} repeats"
     )
     print(format_table(figures))
     return 0

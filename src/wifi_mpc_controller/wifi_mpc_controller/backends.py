@@ -252,6 +252,7 @@ class RtiBackend:
         self._out_splits = np.cumsum([self.size, 1, 1, 1, self.size, rows]).tolist()
         self._states_shape = (n + 1, model.nz)
         self.iterations = config.rti_iterations
+        self.step_tolerance = config.rti_step_tolerance
         # the QP's multipliers of the last solve, shifted one stage for the next
         # (an active-set QP then starts from the previous active set)
         row_counts = [model.stage_constraint_size(k) for k in range(n)]
@@ -303,7 +304,7 @@ class RtiBackend:
             if not success or not np.all(np.isfinite(w)):
                 success = False
                 break
-            if float(step_arr[0]) < 1e-10:
+            if float(step_arr[0]) < self.step_tolerance:
                 break
         if success:
             self._lam_x, self._lam_a = lam_x, lam_a

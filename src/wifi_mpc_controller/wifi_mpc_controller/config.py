@@ -102,7 +102,10 @@ class ControllerConfig:
         max_iterations: iteration limit of the NLP backends (ipopt, fatrop).
         rti_qp_solver: QP solver of the RTI backend: ``daqp`` (default), ``qpoases``,
             ``qrqp``, ``osqp`` or ``piqp``.
-        rti_iterations: SQP iterations per tick of the RTI backend (1 = real-time iteration).
+        rti_iterations: most SQP iterations per tick of the RTI backend (1 = real-time
+            iteration, the default).
+        rti_step_tolerance: further iterations stop once the step's largest entry is
+            below this [input units]; 0 runs all ``rti_iterations``.
     """
 
     variant: str = "nmpc"
@@ -125,6 +128,7 @@ class ControllerConfig:
     max_iterations: int = 200
     rti_qp_solver: str = "daqp"
     rti_iterations: int = 1
+    rti_step_tolerance: float = 1e-10
 
     @property
     def terminal_weight(self) -> Matrix:
@@ -181,6 +185,9 @@ class ControllerConfig:
         max_iterations = require_int(path("max_iterations"), get("max_iterations"), 1, 100000)
         rti_qp_solver = require_choice(path("rti_qp_solver"), get("rti_qp_solver"), RTI_QP_SOLVERS)
         rti_iterations = require_int(path("rti_iterations"), get("rti_iterations"), 1, 100)
+        rti_step_tolerance = require_non_negative(
+            path("rti_step_tolerance"), get("rti_step_tolerance")
+        )
         return cls(
             variant=variant,
             horizon=horizon,
@@ -202,6 +209,7 @@ class ControllerConfig:
             max_iterations=max_iterations,
             rti_qp_solver=rti_qp_solver,
             rti_iterations=rti_iterations,
+            rti_step_tolerance=rti_step_tolerance,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -227,4 +235,5 @@ class ControllerConfig:
             "max_iterations": self.max_iterations,
             "rti_qp_solver": self.rti_qp_solver,
             "rti_iterations": self.rti_iterations,
+            "rti_step_tolerance": self.rti_step_tolerance,
         }
