@@ -44,6 +44,7 @@ def benchmark(
     variant: str = "nmpc",
     repeats: int = 3,
     overrides: dict[str, object] | None = None,
+    delay: float = 0.0,
 ) -> list[BackendFigures]:
     """Run the reference closed loop ``repeats`` times per backend and collect the figures.
 
@@ -77,6 +78,7 @@ def benchmark(
                 reference.inputs,
                 initial_state,
                 steps,
+                delays=np.full(steps, delay) if delay > 0.0 else None,
                 plant_step=lambda x, v, w, t: np.asarray(integrate_arc(x, v, w, t), dtype=float),
             )
             for _ in range(repeats)
@@ -131,6 +133,15 @@ def main(argv: list[str] | None = None) -> int:
         "--slack-weight", type=float, help="obstacle_slack_weight (default: the config's)"
     )
     parser.add_argument("--integrator", help="euler | rk4 (default: the config's)")
+    parser.add_argument(
+        "--delay",
+        type=float,
+        default=0.0,
+        help="constant command delay [s] in [0, h): each command lands after it "
+        "(the previous one runs until then); use with --variant delay_compensated "
+        "and --nominal-delay",
+    )
+    parser.add_argument("--nominal-delay", type=float, help="controller nominal_delay [s]")
     args = parser.parse_args(argv)
     if args.steps < 1:
         print("bench_controller: --steps must be an integer in [1, inf)", file=sys.stderr)
@@ -148,13 +159,22 @@ def main(argv: list[str] | None = None) -> int:
             overrides["obstacle_slack_weight"] = args.slack_weight
         if args.integrator is not None:
             overrides["integrator"] = args.integrator
-        figures = benchmark(args.backends, args.steps, args.variant, args.repeats, overrides)
+        if args.nominal_delay is not None:
+            overrides["nominal_delay"] = args.nominal_delay
+            overrides["tau_max"] = args.nominal_delay
+        if not 0.0 <= args.delay < 0.1:
+            print("bench_controller: --delay must be in [0, 0.1) [s]", file=sys.stderr)
+            return 2
+        figures = benchmark(
+            args.backends, args.steps, args.variant, args.repeats, overrides, args.delay
+        )
     except WifiNmpcError as error:
         print(f"bench_controller: {error}", file=sys.stderr)
         return 2
     print(
         f"reference closed loop: lemniscate a=1.5 m, 3 obstacles, {args.steps} steps, h=0.1 s, "
-        f"variant {args.variant} {overrides or ''}; solve times: per-step minimum over "
+        f"delay {args.delay:g} s, variant {args.variant} {overrides or ''}; "
+        "solve times: per-step minimum over "
         f"{args.repeats} repeats"
     )
     print(format_table(figures))

@@ -99,6 +99,8 @@ def test_design_command(capsys: pytest.CaptureFixture[str]) -> None:
     assert "FEASIBLE" in out and "INFEASIBLE" in out
     assert main(["--d-bar", "0.002", "--delta-p99", "0.06", "--p", "0.2"]) == 0
     assert "INFEASIBLE" in capsys.readouterr().out
+    assert main(["--d-bar", "0.002", "--delta-p99", "0.002", "--l-ctrl"]) == 0
+    assert "L_ctrl (eq. 7" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize(

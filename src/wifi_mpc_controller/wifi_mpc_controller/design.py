@@ -233,9 +233,57 @@ def link_model_figures(
     )
 
 
-def run_design(figures: Sequence[LatencyFigures], config: ControllerConfig) -> str:
+def closed_loop_gain_line(
+    latency: LatencyFigures, config: ControllerConfig, seed: int, steps: int = 200
+) -> str:
+    """L_ctrl (eq. 7) measured on the reference lemniscate (unicycle_sim) without obstacles.
+
+    Delays: d_bar + U(-delta_P99, delta_P99), clipped to [0, 0.99 h], drawn from
+    ``child_rng(seed, "design", "l_ctrl")``; the controller is the NMPC of
+    ``config`` (RTI backend).
+    """
+    try:
+        from unicycle_sim.reference import Lemniscate
+    except ImportError as error:
+        return f"L_ctrl: not measured (unicycle_sim not available: {error})"
+    import numpy as np
+
+    from wifi_mpc_controller.analysis import measure_closed_loop_gain
+    from wifi_mpc_controller.controller import make_controller
+    from wifi_nmpc_common.rng import child_rng
+
+    rng = child_rng(seed, "design", "l_ctrl")
+    delays = np.clip(
+        latency.d_bar + rng.uniform(-latency.delta_p99, latency.delta_p99, size=steps),
+        0.0,
+        0.99 * config.dt,
+    )
+    reference = Lemniscate()
+    controller = make_controller(config)
+    gain = measure_closed_loop_gain(
+        controller, reference.states, reference.inputs, reference.state(0.0), delays
+    )
+    return (
+        f"L_ctrl (eq. 7, ||x_k+1 - x*_k+1|| / (||w_k|| h), {steps} steps on the lemniscate): "
+        f"P99 {gain.l_ctrl:.3f}, max {gain.l_ctrl_max:.3f}; closed-loop amplification of the "
+        f"one-step deviation {gain.amplification:.2f} (paper: L_ctrl ~ 15.6, units unstated)"
+    )
+
+
+def run_design(
+    figures: Sequence[LatencyFigures],
+    config: ControllerConfig,
+    measure_l_ctrl: bool = False,
+    seed: int = 1,
+) -> str:
     """The reports of every entry of ``figures``, as one text."""
-    return "\n\n".join(format_report(make_report(f, config), config) for f in figures)
+    texts = []
+    for latency in figures:
+        text = format_report(make_report(latency, config), config)
+        if measure_l_ctrl:
+            text += "\n" + closed_loop_gain_line(latency, config, seed)
+        texts.append(text)
+    return "\n\n".join(texts)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -250,6 +298,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--link-config", type=Path, help="YAML with a link section")
     parser.add_argument("--packets", type=int, default=2000, help="packets to sample")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument(
+        "--l-ctrl", action="store_true", help="measure L_ctrl from closed-loop rollouts"
+    )
     parser.add_argument("--dt", type=float, default=0.1, help="control period h [s]")
     parser.add_argument("--horizon", type=int, default=10, help="N")
     parser.add_argument("--omega-max", type=float, default=2.0, help="[rad/s]")
@@ -301,7 +352,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         if not figures:
             raise ConfigError("arguments", "give --paper, --d-bar and --delta-p99, or --stas")
-        print(run_design(figures, config))
+        print(run_design(figures, config, measure_l_ctrl=args.l_ctrl, seed=args.seed))
     except WifiNmpcError as error:
         print(f"design: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
