@@ -89,3 +89,15 @@ def test_more_contenders_wait_longer() -> None:
     assert means[0] < means[1] < means[2]
     # all k stations start together: the mean is about half the k exchanges
     assert means[2] > 16 * AIR.exchange
+
+
+def test_tables_do_not_depend_on_build_order() -> None:
+    config = LinkConfig.from_dict({})
+    first = ContentionModel(config, np.random.default_rng(12))
+    second = ContentionModel(config, np.random.default_rng(12))
+    a5 = first.table(5).service
+    first.table(3)
+    second.table(3)
+    second.table(9)
+    assert np.array_equal(second.table(5).service, a5)
+    assert first.table(3).service.mean() < first.table(5).service.mean()

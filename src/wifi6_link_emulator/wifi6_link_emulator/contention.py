@@ -243,7 +243,6 @@ class ContentionModel:
         self.config = config
         self.airtime = airtime(config.phy)
         self.edca = EdcaParameters.from_config(config.contention, self.airtime)
-        self._rng = rng
         self._samples = samples_per_table
         frame = psdu_bytes(config.phy.payload_bytes, config.phy.mac_header_bytes)
         per_good = packet_error_rate(config.channel, config.phy, frame, rng)
@@ -253,6 +252,9 @@ class ContentionModel:
                 config.channel, config.phy, frame, rng, snr_offset_db=config.burst.bad_snr_drop_db
             )
         self.per = (per_good, per_bad)
+        # each table draws from its own stream derived from (entropy, k, state), so
+        # a table's content never depends on which tables were built before it
+        self._table_entropy = int(rng.integers(0, 2**63 - 1))
         self._tables: dict[tuple[int, int], DelayTable] = {}
 
     @staticmethod
@@ -276,6 +278,7 @@ class ContentionModel:
             return cached
         retry_limit = self.config.contention.retry_limit
         air = self.airtime
+        rng = np.random.default_rng(np.random.SeedSequence([self._table_entropy, k, state]))
         if saturated:
             rows = 64
             warm_up = 4 * k
@@ -286,7 +289,7 @@ class ContentionModel:
                 air.failed_exchange,
                 self.per[state],
                 retry_limit,
-                self._rng,
+                rng,
                 rows,
                 saturated=True,
                 n_rounds=math.ceil(self._samples / rows) + warm_up,
@@ -300,7 +303,7 @@ class ContentionModel:
                 air.failed_exchange,
                 self.per[state],
                 retry_limit,
-                self._rng,
+                rng,
                 math.ceil(self._samples / k),
             )
         order = np.lexsort((run.service, run.dropped))
