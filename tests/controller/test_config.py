@@ -43,7 +43,7 @@ def test_round_trip() -> None:
         ({"dt": 0.0}, "controller.dt"),
         ({"backend": "snopt"}, "controller.backend"),
         ({"variant": "lqr"}, "controller.variant"),
-        ({"nominal_delay": 0.1}, "controller.nominal_delay"),
+        ({"nominal_delay": -0.1}, "controller.nominal_delay"),
         ({"nominal_delay": 0.02, "tau_max": 0.01}, "controller.tau_max"),
         ({"delta_p99": float("nan")}, "controller.delta_p99"),
         ({"horizn": 10}, "controller.horizn"),

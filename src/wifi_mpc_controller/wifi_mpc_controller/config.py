@@ -88,10 +88,14 @@ class ControllerConfig:
         omega_max: |omega| <= omega_max [rad/s] (paper silent; default 2.0).
         backend: solver backend, ``rti`` (default, fastest), ``ipopt`` or ``fatrop``.
         integrator: ``euler`` (the paper's) or ``rk4`` discretisation of eq. (1).
-        nominal_delay: delay the delay-compensated variant predicts [s], in [0, dt).
+        nominal_delay: delay the delay-compensated variant predicts [s], >= 0; the
+            model holds the previous input for min(nominal_delay, dt) of each step
+            (a delay of a whole step or more: the new command acts from the next step).
         tau_max: largest delay the delay-compensated variant guards the first
             predicted state against [s], >= nominal_delay (P99 of the latency).
-        delta_p99: P99(|d - d_bar|) used by the tube [s], in [0, dt).
+        delta_p99: P99(|d - d_bar|) used by the tube [s], >= 0 (the ``state`` rule is
+            derived for delta_p99 < dt; beyond, and whenever an input set would
+            empty, the input margins are clipped and flagged).
         tightening: ``state`` (default, derived from the deviation a held input
             causes) or ``paper`` (epsilon = L_u * delta_P99 on both inputs).
         obstacle_slack_weight: 0 = hard obstacle constraints; > 0 = soft with an
@@ -167,16 +171,14 @@ class ControllerConfig:
         backend = require_choice(path("backend"), get("backend"), BACKENDS)
         integrator = require_choice(path("integrator"), get("integrator"), INTEGRATORS)
         input_cost = require_choice(path("input_cost"), get("input_cost"), INPUT_COSTS)
-        nominal_delay = require_range(
-            path("nominal_delay"), get("nominal_delay"), 0.0, dt, high_open=True
-        )
+        nominal_delay = require_non_negative(path("nominal_delay"), get("nominal_delay"))
         tau_max = require_non_negative(path("tau_max"), get("tau_max"))
         if tau_max < nominal_delay:
             raise ConfigError(
                 path("tau_max"),
                 f"must be in [nominal_delay, inf) = [{nominal_delay:g}, inf), got {tau_max:g}",
             )
-        delta_p99 = require_range(path("delta_p99"), get("delta_p99"), 0.0, dt, high_open=True)
+        delta_p99 = require_non_negative(path("delta_p99"), get("delta_p99"))
         tightening = require_choice(path("tightening"), get("tightening"), TIGHTENINGS)
         slack = require_non_negative(path("obstacle_slack_weight"), get("obstacle_slack_weight"))
         clearance_buffer = require_range(

@@ -134,8 +134,9 @@ class StageModel:
         integrator = self.config.integrator
         if not self.delay_compensated:
             return integrate(z, u, dt, integrator)
-        held = integrate(z[:STATE_SIZE], z[STATE_SIZE:], delay, integrator)
-        return ca.vertcat(integrate(held, u, dt - delay, integrator), u)
+        hold = min(delay, dt)  # a delay of a step or more: the new input acts next step
+        held = integrate(z[:STATE_SIZE], z[STATE_SIZE:], hold, integrator)
+        return ca.vertcat(integrate(held, u, dt - hold, integrator), u)
 
     def _clearance(self, position: ca.SX, slack: ca.SX) -> ca.SX:
         rows = []
