@@ -1,18 +1,459 @@
-"""ROS 2 node ``plant`` (thin: parameters in, core calls, messages out)."""
+"""ROS 2 node ``plant``: the unicycle robot, its world, and (optionally) the clock.
+
+Integrates :class:`unicycle_sim.plant.UnicyclePlant` exactly, applies each
+``/cmd_vel`` Twist at the time it arrives, brakes on command timeout (the
+core's ``plant.command_timeout``), and publishes
+
+- ``/odom`` (nav_msgs/Odometry): the odometry measurement at ``odom_rate``;
+- ``/plant/ground_truth`` (nav_msgs/Odometry): the true state at the same instants;
+- ``/obstacles`` (visualization_msgs/MarkerArray) and ``/reference_path``
+  (nav_msgs/Path, header stamp = the reference's time origin t0), latched;
+- ``/clock`` (rosgraph_msgs/Clock) when ``publish_clock`` is true.
+
+A Twist with a non-finite field, a non-planar component (linear.y/z,
+angular.x/y) or a speed beyond ``max_linear_speed`` / ``max_angular_speed``
+is rejected with a warning and never reaches the plant.
+
+Time: the run starts (t0, plant time 0) once ``wait_for_subscribers`` nodes
+subscribe to the odometry and a publisher feeds ``/cmd_vel``. In real time the
+plant follows the node's clock. With ``publish_clock`` the node owns simulated
+time and runs a **lockstep**: it advances the clock event by event (control
+ticks k*h, odometry instants, send instants, deliveries announced on
+``/wifi/latency``) and waits (up to ``lockstep_timeout`` wall seconds) at a
+tick for the controller's status, at a send instant for the link's record of
+that command, and at a delivery for the Twist itself, so the graph cannot
+outrun the controller and runs as fast as the nodes answer.
+"""
 
 from __future__ import annotations
 
-from rclpy.node import Node
+import bisect
+import math
+import time
+from typing import Any
 
+import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry, Path
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
+from visualization_msgs.msg import Marker, MarkerArray
+
+from unicycle_sim.plant import PlantConfig, UnicyclePlant
+from unicycle_sim.world import World, WorldConfig
+from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.ros_node import run_node
+from wifi_nmpc_common.ros_params import (
+    declare_bool,
+    declare_float,
+    declare_int,
+    declare_string,
+    read_scenario_sections,
+)
+from wifi_nmpc_common.ros_types import RELIABILITY_CHOICES, make_qos
+
+NS = 1_000_000_000
+_STATUS_TICK_KEY = "tick"
+_STATUS_SEND_KEY = "send_time"
+
+
+def _stamp(ns: int) -> TimeMsg:
+    return TimeMsg(sec=ns // NS, nanosec=ns % NS)
+
+
+def _stamp_ns(stamp: TimeMsg) -> int:
+    return int(stamp.sec) * NS + int(stamp.nanosec)
+
+
+def twist_problem(message: Twist, max_linear: float, max_angular: float) -> str:
+    """Why a Twist cannot drive a unicycle, or "" if it can."""
+    values = (
+        message.linear.x,
+        message.linear.y,
+        message.linear.z,
+        message.angular.x,
+        message.angular.y,
+        message.angular.z,
+    )
+    if not all(math.isfinite(v) for v in values):
+        return f"non-finite component in {values}"
+    if any(abs(v) > 1e-9 for v in (message.linear.y, message.linear.z)) or any(
+        abs(v) > 1e-9 for v in (message.angular.x, message.angular.y)
+    ):
+        return "non-planar component (linear.y/z or angular.x/y not 0)"
+    if abs(message.linear.x) > max_linear:
+        return f"linear.x = {message.linear.x:g} m/s beyond max_linear_speed {max_linear:g}"
+    if abs(message.angular.z) > max_angular:
+        return f"angular.z = {message.angular.z:g} rad/s beyond max_angular_speed {max_angular:g}"
+    return ""
 
 
 class PlantNode(Node):
-    """Placeholder node: joins the graph under the name ``plant``."""
+    """The simulated robot: exact unicycle, delayed commands, odometry, world, clock."""
 
     def __init__(self) -> None:
         super().__init__("plant")
-        self.get_logger().info("started")
+        scenario_file = declare_string(
+            self, "scenario_file", "", "scenario YAML: sections plant, world, dt, seed"
+        )
+        seed = declare_int(self, "seed", -1, -1, 2**31 - 1, "random seed; -1: the scenario's")
+        rollout = declare_int(self, "rollout", 0, 0, 1_000_000, "rollout index (random stream)")
+        self._odom_rate = declare_float(
+            self, "odom_rate", 50.0, 0.1, 1000.0, "odometry publish rate [Hz]"
+        )
+        self._marker_period = declare_float(
+            self, "marker_period", 1.0, 0.05, 3600.0, "obstacles/path republish period [s]"
+        )
+        self._end_time = declare_float(
+            self, "end_time", 0.0, 0.0, 1e6, "stop after this plant time [s]; 0: run until stopped"
+        )
+        self._publish_clock = declare_bool(
+            self, "publish_clock", False, "own /clock: simulated time in lockstep"
+        )
+        self._lockstep_timeout = declare_float(
+            self, "lockstep_timeout", 2.0, 0.01, 60.0, "wall time to wait for an event [s]"
+        )
+        self._wait_for_subscribers = declare_int(
+            self, "wait_for_subscribers", 1, 0, 100, "odometry subscribers needed to start"
+        )
+        self._max_linear = declare_float(
+            self, "max_linear_speed", 5.0, 0.0, 100.0, "largest accepted |linear.x| [m/s]"
+        )
+        self._max_angular = declare_float(
+            self, "max_angular_speed", 10.0, 0.0, 100.0, "largest accepted |angular.z| [rad/s]"
+        )
+        cmd_reliability = declare_string(
+            self, "cmd_reliability", "best_effort", "QoS of /cmd_vel", RELIABILITY_CHOICES
+        )
+        self._frame = declare_string(self, "frame_id", "odom", "fixed frame")
+        self._child_frame = declare_string(self, "child_frame_id", "base_link", "robot frame")
+        sections = read_scenario_sections(self, scenario_file)
+        plant_config = PlantConfig.from_dict(sections.get("plant") or {}, "plant")
+        world_config = WorldConfig.from_dict(sections.get("world") or {}, "world")
+        dt = float(sections.get("dt", 0.1))
+        self._dt_ns = round(dt * NS)
+        if self._dt_ns <= 0:
+            raise ConfigError("dt", f"must be in (0, inf) s, got {dt:g}")
+        base_seed = seed if seed >= 0 else int(sections.get("seed", 0))
+        self.world = World(world_config)
+        reference = self.world.reference
+        self.plant = UnicyclePlant(
+            plant_config,
+            plant_config.start_state(reference.state(0.0)),
+            child_rng(base_seed, "rollout", rollout, "plant"),
+        )
+        self._reference_period = float(world_config.reference.period)
+
+        odom_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        self._odom_pub = self.create_publisher(Odometry, "/odom", odom_qos)
+        self._truth_pub = self.create_publisher(Odometry, "/plant/ground_truth", odom_qos)
+        self._obstacle_pub = self.create_publisher(MarkerArray, "/obstacles", latched)
+        self._path_pub = self.create_publisher(Path, "/reference_path", latched)
+        self._clock_pub = (
+            self.create_publisher(Clock, "/clock", QoSProfile(depth=100))
+            if self._publish_clock
+            else None
+        )
+        self.create_subscription(Twist, "/cmd_vel", self._on_cmd, make_qos(cmd_reliability, 10))
+        self._cmd_seq = 0
+        self._last_odom_ns = -1
+        self.rejected = 0
+        self._started = False
+        self._t0_ns = 0
+        self._finished = False
+        steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        if self._publish_clock:
+            # lockstep bookkeeping
+            self._sim_ns = 0
+            self._last_status_tick = -1
+            self._status_send_ns: dict[int, int] = {}
+            self._records_seen = 0
+            self._cmds_received = 0
+            self._deliveries: list[int] = []  # due times [ns] of announced deliveries
+            self._deliveries_passed = 0
+            self._next_tick = 0
+            self._next_odom_ns = 0
+            self._odom_period_ns = max(1, round(NS / self._odom_rate))
+            self._waiting: tuple[str, int] | None = None
+            self._pending_send: tuple[int, int] | None = None
+            self._wait_deadline = 0.0
+            self._handshake_next = 0.0
+            self.create_subscription(
+                DiagnosticArray, "/controller/status", self._on_status, QoSProfile(depth=100)
+            )
+            self.create_subscription(
+                Float64MultiArray, "/wifi/latency", self._on_record, QoSProfile(depth=1000)
+            )
+            self.create_timer(0.0005, self._lockstep, clock=steady)
+        else:
+            self.create_timer(1.0 / self._odom_rate, self._realtime_tick)
+        self._marker_timer = self.create_timer(
+            self._marker_period, self._publish_world, clock=steady
+        )
+        mode = "lockstep simulated time (owns /clock)" if self._publish_clock else "node clock"
+        self.get_logger().info(
+            f"ready; {mode}; dt {dt:g} s; odom {self._odom_rate:g} Hz; "
+            f"end_time {self._end_time:g} s; waiting for {self._wait_for_subscribers} subscriber(s)"
+        )
+
+    # -- helpers --------------------------------------------------------------------------
+    def _now_ns(self) -> int:
+        if self._publish_clock:
+            return self._sim_ns
+        return self.get_clock().now().nanoseconds
+
+    def _plant_time(self, ns: int) -> float:
+        return (ns - self._t0_ns) / NS
+
+    def _ready_to_start(self) -> bool:
+        if self.count_subscribers("/odom") < self._wait_for_subscribers:
+            return False
+        return self._wait_for_subscribers == 0 or self.count_publishers("/cmd_vel") >= 1
+
+    def _odometry(self, state: Any, ns: int) -> Odometry:
+        message = Odometry()
+        message.header.stamp = _stamp(ns)
+        message.header.frame_id = self._frame
+        message.child_frame_id = self._child_frame
+        message.pose.pose.position.x = float(state[0])
+        message.pose.pose.position.y = float(state[1])
+        message.pose.pose.orientation.z = math.sin(float(state[2]) / 2.0)
+        message.pose.pose.orientation.w = math.cos(float(state[2]) / 2.0)
+        v, omega = self.plant.applied_input
+        message.twist.twist.linear.x = float(v)
+        message.twist.twist.angular.z = float(omega)
+        return message
+
+    def _publish_odometry(self, ns: int) -> None:
+        self._last_odom_ns = ns
+        self._truth_pub.publish(self._odometry(self.plant.state, ns))
+        self._odom_pub.publish(self._odometry(self.plant.measure(), ns))
+
+    def _publish_world(self) -> None:
+        stamp = _stamp(self._t0_ns if self._started else self._now_ns())
+        markers = MarkerArray()
+        for index, obstacle in enumerate(self.world.obstacles):
+            marker = Marker()
+            marker.header.frame_id = self._frame
+            marker.header.stamp = stamp
+            marker.ns = "obstacles"
+            marker.id = index
+            marker.type = Marker.CYLINDER
+            marker.action = Marker.ADD
+            marker.pose.position.x = float(obstacle.x)
+            marker.pose.position.y = float(obstacle.y)
+            marker.pose.orientation.w = 1.0
+            marker.scale.x = marker.scale.y = 2.0 * float(obstacle.radius)
+            marker.scale.z = 0.3
+            marker.color.r, marker.color.a = 1.0, 0.8
+            markers.markers.append(marker)
+        self._obstacle_pub.publish(markers)
+        path = Path()
+        path.header.frame_id = self._frame
+        path.header.stamp = stamp  # the reference's time origin t0
+        times = np.arange(0.0, self._reference_period + 1e-9, self._dt_ns / NS)
+        for t, state in zip(times, self.world.reference.states(times), strict=True):
+            pose = PoseStamped()
+            pose.header.frame_id = self._frame
+            pose.header.stamp = _stamp(self._t0_ns + round(float(t) * NS))
+            pose.pose.position.x = float(state[0])
+            pose.pose.position.y = float(state[1])
+            pose.pose.orientation.z = math.sin(float(state[2]) / 2.0)
+            pose.pose.orientation.w = math.cos(float(state[2]) / 2.0)
+            path.poses.append(pose)
+        self._path_pub.publish(path)
+
+    def _start(self, ns: int) -> None:
+        self._started = True
+        self._t0_ns = ns
+        self._publish_world()
+        self.get_logger().info(f"started: t0 = {ns / NS:.3f} s")
+
+    def _log_progress(self) -> None:
+        x, y, _ = self.plant.state
+        self.get_logger().info(
+            f"progress: t = {self.plant.time:.1f} s, x = {x:+.2f} m, y = {y:+.2f} m, "
+            f"{self._cmd_seq} commands, {len(self.plant.timeouts)} timeouts"
+        )
+
+    def _finish(self) -> None:
+        if self._finished:
+            return
+        self._finished = True
+        self.get_logger().info(
+            f"finished at plant time {self.plant.time:.3f} s: {self._cmd_seq} commands applied "
+            f"or discarded, {self.rejected} rejected, {len(self.plant.timeouts)} timeouts"
+        )
+        self.context.try_shutdown()
+
+    # -- commands -------------------------------------------------------------------------
+    def _on_cmd(self, message: Twist) -> None:
+        problem = twist_problem(message, self._max_linear, self._max_angular)
+        if problem:
+            self.rejected += 1
+            self.get_logger().warning(f"rejected /cmd_vel: {problem}")
+            if self._publish_clock:
+                self._cmds_received += 1
+            return
+        if not self._started or self._finished:
+            return
+        t = max(self._plant_time(self._now_ns()), self.plant.time)
+        self.plant.advance_to(t)
+        self.plant.apply_now(self._cmd_seq, float(message.linear.x), float(message.angular.z))
+        self._cmd_seq += 1
+        if self._publish_clock:
+            self._cmds_received += 1
+
+    # -- real time --------------------------------------------------------------------------
+    def _realtime_tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        if not self._started:
+            if not self._ready_to_start():
+                return
+            self._start(now)
+        t = self._plant_time(now)
+        if math.floor(t / 2.0) > math.floor(self.plant.time / 2.0):
+            self._log_progress()
+        self.plant.advance_to(max(t, self.plant.time))
+        self._publish_odometry(now)
+        if self._end_time > 0.0 and t >= self._end_time:
+            self._finish()
+
+    # -- lockstep simulated time ------------------------------------------------------------
+    def _on_status(self, message: DiagnosticArray) -> None:
+        for status in message.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if _STATUS_TICK_KEY in values:
+                tick = int(values[_STATUS_TICK_KEY])
+                self._last_status_tick = max(self._last_status_tick, tick)
+                if _STATUS_SEND_KEY in values:
+                    self._status_send_ns[tick] = round(float(values[_STATUS_SEND_KEY]) * NS)
+
+    def _on_record(self, message: Float64MultiArray) -> None:
+        data = list(message.data)
+        if len(data) < 6 or int(data[0]) != 0:
+            return  # only the command link (index 0) gates the lockstep
+        self._records_seen += 1
+        if data[4] < 0.5 and math.isfinite(data[5]):
+            due = round(data[5] * NS)
+            if due >= self._sim_ns:
+                # zero delay (due now) too: the lockstep waits for that Twist before going on
+                bisect.insort(self._deliveries, due)
+            else:
+                self.get_logger().warning(f"delivery at {due / NS:.6f} s announced too late")
+
+    def _publish_clock_at(self, ns: int) -> None:
+        assert self._clock_pub is not None
+        message = Clock()
+        message.clock = _stamp(ns)
+        self._clock_pub.publish(message)
+
+    def _wait_done(self) -> bool:
+        if self._waiting is None:
+            return True
+        kind, value = self._waiting
+        if kind == "status":
+            return self._last_status_tick >= value
+        if kind == "record":
+            return self._records_seen >= value
+        return self._cmds_received >= value  # "delivery"
+
+    def _lockstep(self) -> None:
+        wall = time.monotonic()
+        if not self._started:
+            # handshake: keep clock 0 and odometry 0 coming until the controller answered tick 0
+            if not self._ready_to_start():
+                return
+            self._start(0)
+            self._waiting = ("status", 0)
+            self._wait_deadline = wall + 30.0
+            self._next_tick = 1
+            self._next_odom_ns = self._odom_period_ns
+        if self._finished:
+            return
+        if (
+            self._waiting == ("status", 0)
+            and self._last_status_tick < 0
+            and wall >= self._handshake_next
+        ):
+            self._publish_odometry(0)
+            self._publish_clock_at(0)
+            self._handshake_next = wall + 0.2
+        if not self._wait_done():
+            if wall < self._wait_deadline:
+                return
+            self.get_logger().warning(
+                f"lockstep: no {self._waiting} within {self._lockstep_timeout:g} s at "
+                f"t = {self._sim_ns / NS:.3f} s; going on"
+            )
+            if self._waiting is not None and self._waiting[0] == "delivery":
+                self._cmds_received = max(self._cmds_received, self._waiting[1])
+        if self._waiting is not None and self._waiting[0] == "status":
+            # the tick was answered: its command leaves at the announced send time
+            tick = self._waiting[1]
+            send_ns = self._status_send_ns.pop(tick, self._sim_ns)
+            self._pending_send = (max(send_ns, self._sim_ns), tick)
+        self._waiting = None
+        # the next event
+        tick_ns = self._next_tick * self._dt_ns
+        send = self._pending_send
+        candidates = [tick_ns, self._next_odom_ns]
+        if send is not None:
+            candidates.append(send[0])
+        if self._deliveries:
+            candidates.append(self._deliveries[0])
+        end_ns = round(self._end_time * NS) if self._end_time > 0.0 else None
+        event_ns = min(candidates)
+        if end_ns is not None and event_ns > end_ns:
+            self._advance(end_ns)
+            if self._last_odom_ns != end_ns:
+                self._publish_odometry(end_ns)
+            self._publish_clock_at(end_ns)
+            self._finish()
+            return
+        self._advance(event_ns)
+        self._wait_deadline = wall + self._lockstep_timeout
+        if self._deliveries and self._deliveries[0] == event_ns:
+            # deliveries first: the link publishes when it sees the clock reach them
+            count = 0
+            while self._deliveries and self._deliveries[0] == event_ns:
+                self._deliveries.pop(0)
+                count += 1
+            self._deliveries_passed += count
+            self._publish_clock_at(event_ns)
+            self._waiting = ("delivery", self._deliveries_passed)
+            return
+        if send is not None and send[0] == event_ns:
+            self._pending_send = None
+            self._publish_clock_at(event_ns)
+            self._waiting = ("record", send[1] + 1)
+            return
+        if event_ns in (self._next_odom_ns, tick_ns):
+            self._publish_odometry(event_ns)
+            while self._next_odom_ns <= event_ns:
+                self._next_odom_ns += self._odom_period_ns
+        self._publish_clock_at(event_ns)
+        if event_ns == tick_ns:
+            self._waiting = ("status", self._next_tick)
+            if self._next_tick % 20 == 0:
+                self._log_progress()
+            self._next_tick += 1
+
+    def _advance(self, ns: int) -> None:
+        self._sim_ns = ns
+        self.plant.advance_to(max(ns / NS, self.plant.time))
 
 
 def main(args: list[str] | None = None) -> None:

@@ -1,18 +1,371 @@
-"""ROS 2 node ``link_emulator`` (thin: parameters in, core calls, messages out)."""
+"""ROS 2 node ``link_emulator``: an emulated 802.11ax hop for any message type.
+
+Each link takes messages from ``<link>.input_topic`` as serialized bytes (the
+type comes from ``<link>.message_type`` or, when empty, from the graph), asks
+the latency model (:class:`wifi6_link_emulator.scheduler.LinkScheduler`) for
+the packet's fate at its actual arrival time on the node's clock (so the TWT
+phase is the real one), and republishes the same bytes on
+``<link>.output_topic`` at ``arrival + delay``, or drops it. Messages are never
+reordered except where the model's delays reorder them.
+
+Every packet gives one record on ``record_topic`` (``std_msgs/Float64MultiArray``)::
+
+    data = [link_index, seq, arrival_time, delay, dropped, delivery_time]
+    # arrival_time, delivery_time [s] on the link's model timeline: the node's clock
+    # minus its origin (0 with use_sim_time, the node's start time in real time);
+    # delay [s] (NaN if dropped); dropped 0/1; link_index: position in ``links``;
+    # seq: 0, 1, ... per link
+
+Timing: with ``use_sim_time`` deliveries happen in the ``/clock`` callback
+when the clock reaches them (deterministic); in real time a delivery thread
+sleeps until shortly before the due time and spins the rest (see
+``scripts/bench_link_emulator.py`` for the measured accuracy).
+"""
 
 from __future__ import annotations
 
-from rclpy.node import Node
+import heapq
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
 
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.scheduler import LinkScheduler
+from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.ros_node import run_node
+from wifi_nmpc_common.ros_params import (
+    declare_float,
+    declare_int,
+    declare_string,
+    declare_string_list,
+    read_scenario_sections,
+    use_sim_time,
+)
+from wifi_nmpc_common.ros_types import RELIABILITY_CHOICES, make_qos, message_class
+
+RECORD_FIELDS = ("link_index", "seq", "arrival_time", "delay", "dropped", "delivery_time")
+_SPIN_WINDOW_NS = 400_000  # the delivery thread spins the last 0.4 ms before a due time
+_LINK_DEFAULTS = {
+    "cmd": ("/wifi/cmd_vel_tx", "/cmd_vel", "geometry_msgs/msg/Twist"),
+    "odom": ("/odom", "/wifi/odom_rx", "nav_msgs/msg/Odometry"),
+}
+
+
+@dataclass(order=True)
+class _Delivery:
+    due_ns: int
+    order: int
+    link: Any = field(compare=False)
+    data: bytes = field(compare=False)
+
+
+class _Link:
+    """One emulated hop: subscription, scheduler, publisher and counters."""
+
+    def __init__(
+        self, index: int, name: str, input_topic: str, output_topic: str, type_name: str
+    ) -> None:
+        self.index = index
+        self.name = name
+        self.input_topic = input_topic
+        self.output_topic = output_topic
+        self.type_name = type_name
+        self.scheduler: LinkScheduler | None = None
+        self.enabled = True
+        self.publisher: Any = None
+        self.subscription: Any = None
+        self.output_qos: QoSProfile = make_qos("best_effort", 10)
+        self.input_qos: QoSProfile = make_qos("reliable", 10)
+        self.seq = 0
+        self.delivered = 0
+        self.dropped = 0
+
+
+def _contention_tables(config: LinkConfig, seed: int) -> Any:
+    """The batch loop's seeded contention tables, so a graph run reproduces a batch run.
+
+    ``wifi_nmpc_bringup.batch.build_contention_model`` draws each delay table
+    from its own stream of the scenario seed; without bringup installed the
+    scheduler builds its own tables from the link's stream (same statistics).
+    """
+    try:
+        from wifi_nmpc_bringup.batch import build_contention_model
+    except ImportError:
+        return None
+    return build_contention_model(config, seed)
 
 
 class LinkEmulatorNode(Node):
-    """Placeholder node: joins the graph under the name ``link_emulator``."""
+    """Carries messages over emulated 802.11ax links with model delays and losses."""
 
     def __init__(self) -> None:
         super().__init__("link_emulator")
-        self.get_logger().info("started")
+        scenario_file = declare_string(
+            self, "scenario_file", "", "scenario YAML; its `link` section is the model"
+        )
+        seed = declare_int(
+            self, "seed", -1, -1, 2**31 - 1, "random seed; -1 takes the scenario's seed"
+        )
+        rollout = declare_int(
+            self, "rollout", 0, 0, 1_000_000, "rollout index selecting the random stream"
+        )
+        link_names = declare_string_list(
+            self, "links", ["cmd"], "names of the links to emulate (each has <name>.* parameters)"
+        )
+        record_topic = declare_string(
+            self, "record_topic", "/wifi/latency", "topic of the per-packet records"
+        )
+        self._max_queue = declare_int(
+            self, "max_queue", 10_000, 1, 10_000_000, "packets in flight before new ones drop"
+        )
+        self._settle = declare_float(
+            self,
+            "sim_settle",
+            0.003,
+            0.0,
+            1.0,
+            "simulated time: wall time a packet waits before its arrival is stamped, so the "
+            "/clock update that released it has been seen [s]",
+        )
+        sections = read_scenario_sections(self, scenario_file)
+        link_section = sections.get("link", {})
+        config = LinkConfig.from_dict(link_section if link_section is not None else {}, "link")
+        base_seed = seed if seed >= 0 else int(sections.get("seed", 0))
+        if not link_names:
+            raise ConfigError("link_emulator.links", "must name at least one link")
+        self._sim_time = use_sim_time(self)
+        self._origin_ns = 0 if self._sim_time else self.get_clock().now().nanoseconds
+        self._links: list[_Link] = []
+        for index, name in enumerate(link_names):
+            default_in, default_out, default_type = _LINK_DEFAULTS.get(
+                name, (f"/wifi/{name}_tx", f"/wifi/{name}_rx", "")
+            )
+            link = _Link(
+                index,
+                name,
+                declare_string(self, f"{name}.input_topic", default_in, "topic into the link"),
+                declare_string(self, f"{name}.output_topic", default_out, "topic out of the link"),
+                declare_string(
+                    self,
+                    f"{name}.message_type",
+                    default_type,
+                    "pkg/msg/Type carried; empty: taken from the graph",
+                ),
+            )
+            reliability = declare_string(
+                self,
+                f"{name}.reliability",
+                "best_effort",
+                "QoS reliability of the link's output",
+                RELIABILITY_CHOICES,
+            )
+            input_reliability = declare_string(
+                self,
+                f"{name}.input_reliability",
+                "reliable",
+                "QoS reliability of the link's input subscription",
+                RELIABILITY_CHOICES,
+            )
+            depth = declare_int(self, f"{name}.depth", 10, 1, 10_000, "QoS history depth")
+            link.enabled = bool(config.enabled)
+            if link.enabled:
+                # the same streams as the batch loop: child_rng(seed, "rollout", r, "link")
+                # for the command link, and its order-independent contention tables
+                stream = ("rollout", rollout, "link") if index == 0 else ("rollout", rollout, name)
+                link.scheduler = LinkScheduler(
+                    config, child_rng(base_seed, *stream), _contention_tables(config, base_seed)
+                )
+            self._links.append(link)
+            link.output_qos = make_qos(reliability, depth)
+            link.input_qos = make_qos(input_reliability, depth)
+            if link.type_name:
+                self._connect(link, link.type_name)
+        self._record_publisher = self.create_publisher(
+            Float64MultiArray,
+            record_topic,
+            QoSProfile(
+                depth=1000,
+                reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.VOLATILE,
+            ),
+        )
+        self._layout_dim = [
+            MultiArrayDimension(label=",".join(RECORD_FIELDS), size=len(RECORD_FIELDS), stride=1)
+        ]
+        self._queue: list[_Delivery] = []
+        self._order = 0
+        self._lock = threading.Condition()
+        self._running = True
+        self._thread: threading.Thread | None = None
+        if any(not link.type_name for link in self._links):
+            self._graph_timer = self.create_timer(0.2, self._resolve_types)
+        self._sim_clock_ns = 0
+        self._arrivals: list[tuple[float, _Link, bytes]] = []
+        if self._sim_time:
+            self._clock_sub = self.create_subscription(Clock, "/clock", self._on_clock, 100)
+            self.create_timer(
+                0.0005, self._stamp_arrivals, clock=RosClock(clock_type=ClockType.STEADY_TIME)
+            )
+        else:
+            self._thread = threading.Thread(target=self._deliver_loop, daemon=True)
+            self._thread.start()
+        summary = ", ".join(f"{k.name}: {k.input_topic} -> {k.output_topic}" for k in self._links)
+        state = "enabled" if config.enabled else "ideal (disabled)"
+        self.get_logger().info(f"ready; model {state}; {summary}")
+
+    # -- set-up -------------------------------------------------------------------------
+    def _connect(self, link: _Link, type_name: str) -> None:
+        cls = message_class(type_name, field=f"link_emulator.{link.name}.message_type")
+        link.type_name = type_name
+        link.publisher = self.create_publisher(cls, link.output_topic, link.output_qos)
+        link.subscription = self.create_subscription(
+            cls,
+            link.input_topic,
+            lambda data, link=link: self._on_message(link, data),
+            link.input_qos,
+            raw=True,
+        )
+
+    def _resolve_types(self) -> None:
+        topics = dict(self.get_topic_names_and_types())
+        pending = [link for link in self._links if not link.type_name]
+        for link in pending:
+            types = topics.get(link.input_topic)
+            if types:
+                self._connect(link, types[0])
+                self.get_logger().info(f"{link.name}: carrying {types[0]} (from the graph)")
+        if all(link.type_name for link in self._links):
+            self._graph_timer.cancel()
+
+    # -- packets ----------------------------------------------------------------------
+    def _on_message(self, link: _Link, data: bytes) -> None:
+        if self._sim_time and self._settle > 0.0:
+            # In simulated time the message that released this packet (a /clock update)
+            # may reach us after the packet itself; wait a little wall time, then stamp.
+            self._arrivals.append((time.monotonic() + self._settle, link, bytes(data)))
+            return
+        self._arrive(link, data, self.get_clock().now().nanoseconds)
+
+    def _stamp_arrivals(self) -> None:
+        wall = time.monotonic()
+        if not self._arrivals or self._arrivals[0][0] > wall:
+            return
+        self._drain_clock()
+        while self._arrivals and self._arrivals[0][0] <= wall:
+            _, link, data = self._arrivals.pop(0)
+            now_ns = max(self.get_clock().now().nanoseconds, self._sim_clock_ns)
+            self._arrive(link, data, now_ns)
+
+    def _drain_clock(self) -> None:
+        """Take /clock updates that reached us but wait in the executor's queue."""
+        while True:
+            with self._clock_sub.handle:
+                taken = self._clock_sub.handle.take_message(Clock, False)
+            if taken is None:
+                return
+            self._on_clock(taken[0])
+
+    def _arrive(self, link: _Link, data: bytes, now_ns: int) -> None:
+        arrival = (now_ns - self._origin_ns) * 1e-9
+        seq = link.seq
+        link.seq += 1
+        if link.scheduler is None:
+            delivered, delay = True, 0.0
+        else:
+            outcome = link.scheduler.transmit(arrival)
+            delivered, delay = bool(outcome.delivered), float(outcome.delay)
+        if delivered and not math.isfinite(delay):
+            delivered = False
+        if delivered and len(self._queue) >= self._max_queue:
+            delivered = False
+        due_ns = now_ns + round(delay * 1e9) if delivered else now_ns
+        self._publish_record(link, seq, now_ns, delay if delivered else math.nan, due_ns)
+        if not delivered:
+            link.dropped += 1
+            return
+        if due_ns <= now_ns:
+            self._publish(link, data)
+            return
+        with self._lock:
+            heapq.heappush(self._queue, _Delivery(due_ns, self._order, link, bytes(data)))
+            self._order += 1
+            self._lock.notify()
+
+    def _publish_record(
+        self, link: _Link, seq: int, arrival_ns: int, delay: float, due_ns: int
+    ) -> None:
+        record = Float64MultiArray()
+        record.layout.dim = self._layout_dim
+        dropped = 0.0 if math.isfinite(delay) else 1.0
+        record.data = [
+            float(link.index),
+            float(seq),
+            (arrival_ns - self._origin_ns) * 1e-9,
+            delay,
+            dropped,
+            (due_ns - self._origin_ns) * 1e-9 if not dropped else math.nan,
+        ]
+        self._record_publisher.publish(record)
+
+    def _publish(self, link: _Link, data: bytes) -> None:
+        link.publisher.publish(data)
+        link.delivered += 1
+
+    def _deliver_due(self, now_ns: int) -> None:
+        while True:
+            with self._lock:
+                if not self._queue or self._queue[0].due_ns > now_ns:
+                    return
+                item = heapq.heappop(self._queue)
+            self._publish(item.link, item.data)
+
+    def _on_clock(self, message: Clock) -> None:
+        now_ns = message.clock.sec * 1_000_000_000 + message.clock.nanosec
+        self._sim_clock_ns = max(self._sim_clock_ns, now_ns)
+        self._deliver_due(now_ns)
+
+    def _deliver_loop(self) -> None:
+        clock = self.get_clock()
+        while self._running:
+            with self._lock:
+                while self._running and not self._queue:
+                    self._lock.wait(0.5)
+                if not self._running:
+                    return
+                due_ns = self._queue[0].due_ns
+                wait_ns = due_ns - clock.now().nanoseconds
+                if wait_ns > _SPIN_WINDOW_NS:
+                    # woken early by a new packet with an earlier due time, or sleep most of it
+                    self._lock.wait((wait_ns - _SPIN_WINDOW_NS) * 1e-9)
+                    continue
+            while clock.now().nanoseconds < due_ns:
+                time.sleep(0)
+            self._deliver_due(clock.now().nanoseconds)
+
+    def destroy_node(self) -> None:
+        """Stop the delivery thread, report the counters, destroy the node."""
+        self._running = False
+        with self._lock:
+            self._lock.notify_all()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+        for link in self._links:
+            print(
+                f"[link_emulator] {link.name}: {link.seq} packets, {link.delivered} delivered, "
+                f"{link.dropped} dropped, {len(self._queue)} in flight at exit",
+                flush=True,
+            )
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> None:

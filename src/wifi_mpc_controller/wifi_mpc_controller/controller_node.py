@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
@@ -33,6 +32,7 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
 
 from unicycle_sim.world import World, WorldConfig
 from wifi_mpc_controller.config import ControllerConfig
@@ -43,6 +43,7 @@ from wifi_nmpc_common.ros_params import (
     declare_float,
     declare_string,
     read_scenario_sections,
+    use_sim_time,
 )
 from wifi_nmpc_common.ros_types import RELIABILITY_CHOICES, make_qos
 
@@ -117,9 +118,18 @@ class ControllerNode(Node):
         self._pending_since = 0.0
         self._ticks = 0
         self._u_prev = np.zeros(2)
-        self._send_timers: list[Any] = []
+        # commands waiting for their send time (send_offset > 0): sent from the /clock
+        # callback in simulated time (exact), from a 1 ms timer on the wall clock otherwise
+        self._outbox: list[tuple[int, Twist]] = []
         self.create_timer(self._dt, self._on_timer)
-        self.create_timer(0.005, self._check_wait, clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.005, self._check_wait, clock=steady)
+        if use_sim_time(self):
+            self.create_subscription(Clock, "/clock", self._on_clock, QoSProfile(depth=100))
+        elif self._send_offset > 0.0:
+            self.create_timer(
+                0.001, lambda: self._send_due(self.get_clock().now().nanoseconds), clock=steady
+            )
         self.get_logger().info(
             f"ready; {self.config.variant} / {self.config.backend}, N = {self._horizon}, "
             f"h = {self._dt:g} s, margins {self.controller.margins.to_dict()}"
@@ -198,14 +208,15 @@ class ControllerNode(Node):
         if send_ns <= self.get_clock().now().nanoseconds:
             self._cmd_pub.publish(command)
             return
-        holder: list[Any] = []
+        self._outbox.append((send_ns, command))
 
-        def send() -> None:
+    def _send_due(self, now_ns: int) -> None:
+        while self._outbox and self._outbox[0][0] <= now_ns:
+            _, command = self._outbox.pop(0)
             self._cmd_pub.publish(command)
-            holder[0].cancel()
-            self.destroy_timer(holder[0])
 
-        holder.append(self.create_timer(self._send_offset, send))
+    def _on_clock(self, message: Clock) -> None:
+        self._send_due(_ns(message.clock))
 
     def _publish_status(
         self, tick: int, tick_ns: int, send_ns: int, odom_ns: int, result: ControlResult

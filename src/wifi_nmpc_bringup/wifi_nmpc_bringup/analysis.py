@@ -1,0 +1,437 @@
+"""``analyse``: the batch experiments' metrics and figures from recorded bags (pure).
+
+::
+
+    analyse results/graph/S2_sim_.../bag results/graph/S3_sim_.../bag --figures results/graph/figs
+
+For each bag: the true robot state (``/plant/ground_truth``, else ``/odom``)
+at the control instants ``t_k = t0 + k*dt`` (t0: the header stamp of
+``/reference_path``; linear interpolation between samples in real-time runs),
+the time-indexed reference, the obstacles and the solve times of
+``/controller/status`` go through :func:`wifi_nmpc_bringup.metrics.rollout_metrics`
+(the batch loop's function, over samples ``t_1 .. t_steps``); the delays of
+``/wifi/latency`` go through :func:`wifi6_link_emulator.statistics.latency_statistics`.
+
+The recorded delays are also checked against the model: a fresh
+:class:`~wifi6_link_emulator.scheduler.LinkScheduler` with the run's random
+stream, fed the recorded arrival times, must give the same delays
+(``model_max_abs_diff``), and the statistics are set beside the model's own
+calibration statistics on the control timeline.
+
+The scenario comes from ``<bag>/../scenario.yaml`` (written by ``orchestrate``)
+or ``--scenario``. Figures are those of the batch experiments
+(:mod:`wifi_nmpc_bringup.figures`): trajectories, error CDF, violation rate,
+solver time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from unicycle_sim.world import World
+from wifi6_link_emulator.scheduler import LinkScheduler
+from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
+from wifi_nmpc_bringup import figures
+from wifi_nmpc_bringup.bag import read_messages
+from wifi_nmpc_bringup.batch import build_contention_model, calibrate, lap_checkpoints
+from wifi_nmpc_bringup.metrics import RolloutMetrics, rollout_metrics, tracking_errors
+from wifi_nmpc_bringup.scenario import Scenario, load_scenario
+from wifi_nmpc_common.errors import BagError, WifiNmpcError
+from wifi_nmpc_common.rng import child_rng
+
+FloatArray = NDArray[np.float64]
+NS = 1_000_000_000
+EXIT_BAD_INPUT = 2
+RECORD_FIELDS = ("link_index", "seq", "arrival_time", "delay", "dropped", "delivery_time")
+
+
+def _stamp(header: Any) -> int:
+    return int(header.stamp.sec) * NS + int(header.stamp.nanosec)
+
+
+def _yaw(pose: Any) -> float:
+    q = pose.orientation
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+@dataclass
+class BagData:
+    """What the analysis reads from one bag (plain arrays)."""
+
+    topic_counts: dict[str, int] = field(default_factory=dict)
+    topic_types: dict[str, str] = field(default_factory=dict)
+    bag_times: dict[str, list[int]] = field(default_factory=dict)  # [ns] recording times
+    t0_ns: int | None = None
+    truth_times: list[int] = field(default_factory=list)  # [ns] header stamps
+    truth_states: list[tuple[float, float, float]] = field(default_factory=list)
+    odom_times: list[int] = field(default_factory=list)
+    odom_states: list[tuple[float, float, float]] = field(default_factory=list)
+    status: list[dict[str, str]] = field(default_factory=list)
+    records: list[tuple[float, ...]] = field(default_factory=list)
+
+
+def read_bag_data(path: Path) -> BagData:
+    """Read the topics the analysis needs from bag directory ``path``."""
+    data = BagData()
+    for item in read_messages(path):
+        data.topic_counts[item.topic] = data.topic_counts.get(item.topic, 0) + 1
+        data.topic_types[item.topic] = item.msgtype
+        data.bag_times.setdefault(item.topic, []).append(item.timestamp_ns)
+        message = item.message
+        if item.topic == "/reference_path":
+            data.t0_ns = _stamp(message.header)
+        elif item.topic in ("/plant/ground_truth", "/odom"):
+            pose = message.pose.pose
+            state = (float(pose.position.x), float(pose.position.y), _yaw(pose))
+            if item.topic == "/odom":
+                data.odom_times.append(_stamp(message.header))
+                data.odom_states.append(state)
+            else:
+                data.truth_times.append(_stamp(message.header))
+                data.truth_states.append(state)
+        elif item.topic == "/controller/status":
+            for status in message.status:
+                values = {kv.key: kv.value for kv in status.values}
+                values["level"] = str(int(status.level))
+                values["message"] = status.message
+                data.status.append(values)
+        elif item.topic == "/wifi/latency":
+            data.records.append(tuple(float(v) for v in message.data))
+    return data
+
+
+def sample_states(
+    times_ns: Sequence[int], states: Sequence[tuple[float, float, float]], at_ns: FloatArray
+) -> FloatArray:
+    """States at ``at_ns`` by linear interpolation (heading unwrapped) [m, m, rad].
+
+    Samples outside the recorded span take NaN.
+    """
+    if not times_ns:
+        return np.full((len(at_ns), 3), math.nan)
+    order = np.argsort(np.asarray(times_ns, dtype=np.int64), kind="stable")
+    t = np.asarray(times_ns, dtype=float)[order]
+    s = np.asarray(states, dtype=float)[order]
+    t, unique = np.unique(t, return_index=True)
+    s = s[unique]
+    heading = np.unwrap(s[:, 2])
+    out = np.column_stack(
+        [np.interp(at_ns, t, s[:, 0]), np.interp(at_ns, t, s[:, 1]), np.interp(at_ns, t, heading)]
+    )
+    outside = (at_ns < t[0] - 1.0) | (at_ns > t[-1] + 1.0)
+    out[outside] = math.nan
+    return out
+
+
+@dataclass(frozen=True)
+class ModelCheck:
+    """Recorded delays against the latency model fed the recorded arrival times."""
+
+    packets: int
+    max_abs_diff: float  # [s] largest |recorded - model| delay (NaN-aware)
+    drop_mismatches: int  # packets dropped in one and delivered in the other
+    model_statistics: LatencyStatistics  # the model's calibration on the control timeline
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping (JSON-ready)."""
+        return {
+            "packets": self.packets,
+            "max_abs_diff": self.max_abs_diff,
+            "drop_mismatches": self.drop_mismatches,
+            "model_statistics": self.model_statistics.to_dict(),
+        }
+
+
+@dataclass
+class BagAnalysis:
+    """The metrics of one recorded run (the batch experiments' figures)."""
+
+    path: Path
+    scenario: str
+    seed: int
+    time_mode: str
+    metrics: RolloutMetrics
+    latency: LatencyStatistics
+    model_check: ModelCheck | None
+    ticks: int
+    fallbacks: int
+    topic_counts: dict[str, int]
+    topic_types: dict[str, str]
+    duration: float  # [s] span of the recorded control instants
+    times: FloatArray  # (n,) t_k - t0 [s] of the evaluated samples
+    states: FloatArray  # (n, 3) at t_k
+    reference: FloatArray  # (n, 3) at t_k
+    solve_times: FloatArray
+    delays: FloatArray
+    dropped: NDArray[np.bool_]
+    arrival_times: FloatArray
+
+    def one_line(self) -> str:
+        """The run in one line (orchestrate prints it)."""
+        m = self.metrics
+        return (
+            f"{self.scenario} [{self.time_mode}] seed {self.seed}: {m.samples} steps, "
+            f"RMSE {m.rmse:.4f} m, violation {100 * m.violation_rate:.1f} %, "
+            f"collision {100 * m.collision_rate:.1f} %, "
+            f"solver median {1e3 * m.solver_median:.2f} ms / P99 {1e3 * m.solver_p99:.2f} ms, "
+            f"delay mean {1e3 * self.latency.mean:.2f} ms / P99 {1e3 * self.latency.p99:.2f} ms, "
+            f"loss {100 * self.latency.loss_rate:.1f} %, lap {'yes' if m.lap_completed else 'no'}"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping (JSON-ready) of the figures, without the arrays."""
+        return {
+            "path": str(self.path),
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "time_mode": self.time_mode,
+            "metrics": self.metrics.to_dict(),
+            "latency": self.latency.to_dict(),
+            "model_check": None if self.model_check is None else self.model_check.to_dict(),
+            "ticks": self.ticks,
+            "fallbacks": self.fallbacks,
+            "topic_counts": dict(self.topic_counts),
+            "duration": self.duration,
+        }
+
+
+def scenario_for_bag(path: Path, scenario: Scenario | str | Path | None = None) -> Scenario:
+    """The scenario of a bag: given, or ``<bag>/../scenario.yaml`` written by orchestrate."""
+    if isinstance(scenario, Scenario):
+        return scenario
+    if scenario is not None:
+        return load_scenario(scenario)
+    beside = Path(path).parent / "scenario.yaml"
+    if not beside.is_file():
+        raise BagError(f"no scenario for {path}: pass --scenario (no {beside})")
+    return load_scenario(beside)
+
+
+def model_check(
+    scenario: Scenario,
+    arrivals: FloatArray,
+    delays: FloatArray,
+    dropped: NDArray[np.bool_],
+    rollout: int = 0,
+) -> ModelCheck:
+    """Feed the recorded arrival times [s] to a fresh scheduler on the run's stream."""
+    model = calibrate(scenario).statistics
+    if not scenario.link.enabled:
+        diff = float(np.nanmax(np.abs(delays))) if delays.size and np.any(~dropped) else 0.0
+        return ModelCheck(arrivals.size, diff, int(np.sum(dropped)), model)
+    scheduler = LinkScheduler(
+        scenario.link,
+        child_rng(scenario.seed, "rollout", rollout, "link"),
+        build_contention_model(scenario.link, scenario.seed),
+    )
+    expected = np.full(arrivals.size, math.nan)
+    expected_dropped = np.zeros(arrivals.size, dtype=bool)
+    for index, arrival in enumerate(arrivals):
+        outcome = scheduler.transmit(float(arrival))
+        expected_dropped[index] = not outcome.delivered
+        expected[index] = outcome.delay if outcome.delivered else math.nan
+    both = ~dropped & ~expected_dropped
+    diff = float(np.max(np.abs(delays[both] - expected[both]))) if np.any(both) else 0.0
+    return ModelCheck(
+        packets=int(arrivals.size),
+        max_abs_diff=diff,
+        drop_mismatches=int(np.sum(dropped != expected_dropped)),
+        model_statistics=model,
+    )
+
+
+def analyse_bag(
+    path: Path, scenario: Scenario | str | Path | None = None, rollout: int = 0
+) -> BagAnalysis:
+    """Metrics of one recorded run (see the module docstring).
+
+    Raises:
+        BagError: the bag is unreadable or lacks the state or the reference origin.
+    """
+    path = Path(path)
+    resolved = scenario_for_bag(path, scenario)
+    data = read_bag_data(path)
+    world = World(resolved.world)
+    times_ns, states = (
+        (data.truth_times, data.truth_states)
+        if data.truth_times
+        else (data.odom_times, data.odom_states)
+    )
+    if not times_ns:
+        raise BagError(f"{path} holds no /plant/ground_truth or /odom messages")
+    t0 = data.t0_ns if data.t0_ns is not None else min(times_ns)
+    dt_ns = round(resolved.dt * NS)
+    last_k = min(resolved.steps, (max(times_ns) - t0 + dt_ns // 100) // dt_ns)
+    if last_k < 1:
+        raise BagError(f"{path} covers less than one control period")
+    ks = np.arange(1, last_k + 1)
+    sample_ns = t0 + ks * dt_ns
+    sampled = sample_states(times_ns, states, sample_ns.astype(float))
+    keep = np.all(np.isfinite(sampled), axis=1)
+    ks, sampled = ks[keep], sampled[keep]
+    times: FloatArray = ks.astype(float) * resolved.dt
+    reference = world.reference.states(times)
+    status = sorted(data.status, key=lambda s: int(s.get("tick", "0")))
+    solve_times = np.array([float(s.get("solve_time", "nan")) for s in status])
+    fallbacks = sum(1 for s in status if s.get("fallback"))
+    metrics = rollout_metrics(
+        sampled,
+        reference,
+        np.array(world.obstacle_tuples()).reshape(-1, 3),
+        world.robot_radius,
+        solve_times,
+        checkpoints=lap_checkpoints(world),
+        lap_tolerance=resolved.batch.lap_tolerance,
+    )
+    cmd = [r for r in data.records if len(r) >= 6 and int(r[0]) == 0]
+    cmd.sort(key=lambda r: r[1])
+    arrivals = np.array([r[2] for r in cmd])
+    delays = np.array([r[3] for r in cmd])
+    dropped = np.array([r[4] > 0.5 for r in cmd], dtype=bool)
+    latency = latency_statistics(delays, dropped)
+    check = model_check(resolved, arrivals, delays, dropped, rollout) if cmd else None
+    graph = resolved.graph
+    mode = getattr(graph, "time_mode", None) or "unknown"
+    return BagAnalysis(
+        path=path,
+        scenario=resolved.name,
+        seed=resolved.seed,
+        time_mode=str(mode),
+        metrics=metrics,
+        latency=latency,
+        model_check=check,
+        ticks=len(status),
+        fallbacks=fallbacks,
+        topic_counts=dict(data.topic_counts),
+        topic_types=dict(data.topic_types),
+        duration=float(times[-1]) if times.size else 0.0,
+        times=times,
+        states=sampled,
+        reference=reference,
+        solve_times=solve_times,
+        delays=delays,
+        dropped=dropped,
+        arrival_times=arrivals,
+    )
+
+
+def metrics_table(analyses: Sequence[BagAnalysis]) -> str:
+    """A markdown table of the batch experiments' metrics, one row per bag."""
+    lines = [
+        "| run | mode | steps | violation [%] | collision [%] | RMSE [m] | solver median / P99 "
+        "[ms] | delay mean / P99 [ms] | delta_P99 [ms] | loss [%] | lap |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for a in analyses:
+        m, lat = a.metrics, a.latency
+        lines.append(
+            f"| {a.scenario} | {a.time_mode} | {m.samples} | {100 * m.violation_rate:.1f} | "
+            f"{100 * m.collision_rate:.1f} | {m.rmse:.4f} | {1e3 * m.solver_median:.2f} / "
+            f"{1e3 * m.solver_p99:.2f} | {1e3 * lat.mean:.2f} / {1e3 * lat.p99:.2f} | "
+            f"{1e3 * lat.delta_p99:.2f} | {100 * lat.loss_rate:.1f} | "
+            f"{'yes' if m.lap_completed else 'no'} |"
+        )
+    return "\n".join(lines)
+
+
+def draw_figures(analyses: Sequence[BagAnalysis], output: Path, scenario: Scenario) -> list[Path]:
+    """The batch experiments' figures (trajectories, error CDF, violations, solve times)."""
+    world = World(scenario.world)
+    obstacles = np.array(world.obstacle_tuples()).reshape(-1, 3)
+    reference = world.reference.states(np.linspace(0.0, world.reference.period, 801))
+    labels = [f"{a.scenario} ({a.time_mode} graph)" for a in analyses]
+    note = "; ".join(f"{a.scenario}: seed {a.seed}, bag {a.path}" for a in analyses)
+    return [
+        figures.trajectory_overlay(
+            output / "graph_trajectories.png",
+            {label: a.states for label, a in zip(labels, analyses, strict=True)},
+            reference,
+            obstacles,
+            world.robot_radius,
+            title="Trajectories recorded from the ROS graph",
+            note=note,
+        ),
+        figures.error_cdf(
+            output / "graph_error_cdf.png",
+            {
+                label: tracking_errors(a.states, a.reference)
+                for label, a in zip(labels, analyses, strict=True)
+            },
+            title="Tracking error CDF (ROS graph)",
+            note=note,
+        ),
+        figures.violation_bars(
+            output / "graph_violation_rate.png",
+            [a.scenario for a in analyses],
+            [a.metrics.violation_rate for a in analyses],
+            [0.0 for _ in analyses],
+            title="Constraint violation rate (ROS graph, one rollout each)",
+            note=note,
+        ),
+        figures.solver_time_distribution(
+            output / "graph_solver_time.png",
+            {label: a.solve_times for label, a in zip(labels, analyses, strict=True)},
+            budget=scenario.dt,
+            title="Solver time distribution (ROS graph)",
+            note=note,
+        ),
+    ]
+
+
+def analyse(
+    bags: Sequence[Path],
+    scenario: str | Path | None = None,
+    figures_dir: Path | None = None,
+    json_path: Path | None = None,
+) -> tuple[list[BagAnalysis], list[Path]]:
+    """Analyse ``bags``; draw figures into ``figures_dir`` and write JSON when asked."""
+    analyses = [analyse_bag(Path(bag), scenario) for bag in bags]
+    drawn: list[Path] = []
+    if figures_dir is not None and analyses:
+        drawn = draw_figures(analyses, figures_dir, scenario_for_bag(Path(bags[0]), scenario))
+    if json_path is not None:
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps([a.to_dict() for a in analyses], indent=2))
+    return analyses, drawn
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse the command line, analyse the bags, print the metrics table."""
+    parser = argparse.ArgumentParser(prog="analyse", description=__doc__.splitlines()[0])
+    parser.add_argument("bags", nargs="+", type=Path, help="bag directories")
+    parser.add_argument("--scenario", default=None, help="scenario (default: beside each bag)")
+    parser.add_argument("--figures", type=Path, default=None, help="directory for the PNGs")
+    parser.add_argument("--json", type=Path, default=None, help="write the figures as JSON")
+    args = parser.parse_args(argv)
+    try:
+        analyses, drawn = analyse(args.bags, args.scenario, args.figures, args.json)
+    except WifiNmpcError as error:
+        print(f"analyse: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(metrics_table(analyses))
+    for a in analyses:
+        if a.model_check is not None:
+            c = a.model_check
+            print(
+                f"{a.scenario}: {c.packets} packets; recorded vs model (same arrival times, same "
+                f"stream): max |diff| {c.max_abs_diff:.3g} s, {c.drop_mismatches} drop "
+                f"mismatches; model calibration mean {1e3 * c.model_statistics.mean:.2f} ms, "
+                f"P99 {1e3 * c.model_statistics.p99:.2f} ms"
+            )
+    for path in drawn:
+        print(f"figure: {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,214 @@
+"""Scenario -> node parameters: the ROS 2 params file of one graph run (pure).
+
+:func:`prepare_run` resolves a scenario (the link calibration of the tube /
+delay compensation applied, exactly as the batch loop does it), writes it as
+``scenario.yaml`` into the run directory, and writes ``params.yaml``, a
+standard ROS 2 parameters file::
+
+    plant:
+      ros__parameters:
+        scenario_file: <run>/scenario.yaml
+        use_sim_time: true
+        publish_clock: true
+        ...
+
+passed to every node with ``--ros-args --params-file <run>/params.yaml``. The
+core configurations (link model, controller, plant, world) stay in the
+scenario file, which each node reads and validates with its package's config
+class; the params file holds the node-level parameters (rates, QoS, timing).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from wifi_nmpc_bringup.batch import Calibration, calibrated_scenario
+from wifi_nmpc_bringup.graph_config import GraphConfig
+from wifi_nmpc_bringup.scenario import Scenario
+from wifi_nmpc_common.errors import ConfigError
+
+NODE_NAMES = ("recorder", "link_emulator", "controller", "plant")
+
+# topic -> type of every topic the graph publishes (the recorder subscribes at start)
+GRAPH_TOPICS = {
+    "/clock": "rosgraph_msgs/msg/Clock",
+    "/odom": "nav_msgs/msg/Odometry",
+    "/plant/ground_truth": "nav_msgs/msg/Odometry",
+    "/wifi/cmd_vel_tx": "geometry_msgs/msg/Twist",
+    "/cmd_vel": "geometry_msgs/msg/Twist",
+    "/wifi/latency": "std_msgs/msg/Float64MultiArray",
+    "/controller/status": "diagnostic_msgs/msg/DiagnosticArray",
+    "/obstacles": "visualization_msgs/msg/MarkerArray",
+    "/reference_path": "nav_msgs/msg/Path",
+}
+ODOM_LINK_OUTPUT = "/wifi/odom_rx"
+
+
+def graph_config_of(scenario: Scenario) -> GraphConfig:
+    """The scenario's ``graph`` section (defaults when absent)."""
+    graph = scenario.graph
+    if graph is None:
+        return GraphConfig()
+    if isinstance(graph, GraphConfig):
+        return graph
+    return GraphConfig.from_dict(graph if isinstance(graph, Mapping) else {}, "graph")
+
+
+def send_offset_of(scenario: Scenario, graph: GraphConfig) -> float:
+    """Sim mode: how long after its tick a command leaves [s] (models the solve time)."""
+    if graph.time_mode == "real":
+        return 0.0
+    if graph.send_offset is not None:
+        return graph.send_offset
+    compute = scenario.batch.compute_time
+    return 0.0 if isinstance(compute, str) else float(compute)
+
+
+def topics_of(graph: GraphConfig) -> dict[str, str]:
+    """Topic -> type of every topic the graph of ``graph`` publishes."""
+    topics = dict(GRAPH_TOPICS)
+    if graph.time_mode == "real":
+        topics.pop("/clock")
+    if graph.link_odom:
+        topics[ODOM_LINK_OUTPUT] = "nav_msgs/msg/Odometry"
+    return topics
+
+
+def node_parameters(
+    scenario: Scenario,
+    scenario_file: Path,
+    bag_path: Path,
+    graph: GraphConfig,
+    duration: float | None = None,
+    rollout: int = 0,
+) -> dict[str, dict[str, Any]]:
+    """``node name -> {parameter: value}`` for one run of ``scenario``.
+
+    Args:
+        scenario: the resolved scenario (calibration applied).
+        scenario_file: where the resolved scenario is written (the nodes read it).
+        bag_path: the bag directory the recorder creates.
+        graph: the graph settings (time mode, rates, ...).
+        duration: run length [s] (default ``steps * dt``).
+        rollout: rollout index (random streams as in the batch loop).
+    """
+    sim = graph.time_mode == "sim"
+    run_length = scenario.duration if duration is None else float(duration)
+    if run_length <= 0.0:
+        raise ConfigError("duration", f"must be in (0, inf) s, got {run_length:g}")
+    common = {"use_sim_time": sim}
+    scenario_text = str(scenario_file)
+    links = ["cmd", "odom"] if graph.link_odom else ["cmd"]
+    link: dict[str, Any] = {
+        **common,
+        "scenario_file": scenario_text,
+        "rollout": rollout,
+        "links": links,
+        "cmd": {
+            "input_topic": "/wifi/cmd_vel_tx",
+            "output_topic": "/cmd_vel",
+            "message_type": "geometry_msgs/msg/Twist",
+            "reliability": "best_effort",
+        },
+    }
+    if graph.link_odom:
+        link["odom"] = {
+            "input_topic": "/odom",
+            "output_topic": ODOM_LINK_OUTPUT,
+            "message_type": "",  # from the graph: any type works
+            "reliability": "best_effort",
+        }
+    controller = {
+        **common,
+        "scenario_file": scenario_text,
+        "odom_topic": ODOM_LINK_OUTPUT if graph.link_odom else "/odom",
+        "send_offset": send_offset_of(scenario, graph),
+        # sim: each tick waits for the odometry of that tick; real: the latest one
+        "max_odom_age": 0.0 if sim and not graph.link_odom else 2.0 / graph.odom_rate,
+        "odom_wait_timeout": graph.lockstep_timeout if sim else 0.02,
+    }
+    plant = {
+        **common,
+        "scenario_file": scenario_text,
+        "rollout": rollout,
+        "odom_rate": graph.odom_rate,
+        "publish_clock": sim,
+        "lockstep_timeout": graph.lockstep_timeout,
+        "end_time": run_length,
+        "wait_for_subscribers": 1,
+    }
+    recorder = {
+        **common,
+        "output": str(bag_path),
+        "expected_topics": [f"{topic}={kind}" for topic, kind in topics_of(graph).items()],
+        "exclude": ["/parameter_events"],
+        "flush_period": graph.flush_period,
+    }
+    return {
+        "recorder": recorder,
+        "link_emulator": link,
+        "controller": controller,
+        "plant": plant,
+    }
+
+
+def params_file_text(parameters: Mapping[str, Mapping[str, Any]]) -> str:
+    """A ROS 2 params file (``node: ros__parameters: ...``) of ``parameters``."""
+    document = {name: {"ros__parameters": dict(values)} for name, values in parameters.items()}
+    return yaml.safe_dump(document, default_flow_style=False, sort_keys=False)
+
+
+@dataclass(frozen=True)
+class PreparedRun:
+    """The files of one graph run."""
+
+    directory: Path
+    scenario: Scenario
+    scenario_file: Path
+    params_file: Path
+    bag_path: Path
+    graph: GraphConfig
+    parameters: dict[str, dict[str, Any]]
+    calibration: Calibration | None
+
+
+def prepare_run(
+    scenario: Scenario,
+    directory: Path,
+    time_mode: str | None = None,
+    duration: float | None = None,
+    rollout: int = 0,
+) -> PreparedRun:
+    """Resolve ``scenario`` and write ``scenario.yaml`` and ``params.yaml`` into ``directory``.
+
+    Args:
+        time_mode: ``sim`` or ``real`` (overrides the scenario's ``graph.time_mode``).
+        duration: run length [s] (default ``steps * dt``).
+    """
+    graph = graph_config_of(scenario)
+    if time_mode is not None:
+        graph = graph.replace(time_mode=time_mode)
+    resolved, calibration = calibrated_scenario(scenario)
+    resolved = resolved.replace(graph=graph)
+    directory.mkdir(parents=True, exist_ok=True)
+    scenario_file = directory / "scenario.yaml"
+    scenario_file.write_text(yaml.safe_dump(resolved.to_dict(), sort_keys=False))
+    bag_path = directory / "bag"
+    parameters = node_parameters(resolved, scenario_file, bag_path, graph, duration, rollout)
+    params_file = directory / "params.yaml"
+    params_file.write_text(params_file_text(parameters))
+    return PreparedRun(
+        directory=directory,
+        scenario=resolved,
+        scenario_file=scenario_file,
+        params_file=params_file,
+        bag_path=bag_path,
+        graph=graph,
+        parameters=parameters,
+        calibration=calibration,
+    )

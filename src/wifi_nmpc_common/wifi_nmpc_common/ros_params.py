@@ -1,0 +1,160 @@
+"""Declaring node parameters once, with a descriptor and a range (ROS layer, imports rclpy).
+
+Every wifi-nmpc node declares its parameters through these helpers, so each has
+a description, a type and (for numbers) a ``FloatingPointRange`` /
+``IntegerRange`` that ``ros2 param describe`` shows, and a value outside the
+range or of the wrong type raises :class:`~wifi_nmpc_common.errors.ConfigError`
+naming the node and the parameter; ``run_node`` turns that into one line and
+exit code 2.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from wifi_nmpc_common.errors import ConfigError
+
+
+def _field(node: Node, name: str) -> str:
+    return f"{node.get_name()}.{name}"
+
+
+def _declare(node: Node, name: str, default: Any, descriptor: ParameterDescriptor) -> Any:
+    try:
+        return node.declare_parameter(name, default, descriptor).value
+    except InvalidParameterTypeException as error:
+        raise ConfigError(
+            _field(node, name), f"wrong type ({error}); expected {type(default).__name__}"
+        ) from error
+    except InvalidParameterValueException as error:
+        raise ConfigError(_field(node, name), f"out of range: {error}") from error
+    except ParameterException as error:
+        raise ConfigError(_field(node, name), str(error)) from error
+
+
+def declare_float(
+    node: Node, name: str, default: float, low: float, high: float, description: str
+) -> float:
+    """Declare a double parameter in ``[low, high]`` and return its (checked) value."""
+    descriptor = ParameterDescriptor(
+        description=description,
+        floating_point_range=[FloatingPointRange(from_value=low, to_value=high, step=0.0)],
+    )
+    value = _declare(node, name, float(default), descriptor)
+    if isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if not isinstance(value, float) or not math.isfinite(value) or not low <= value <= high:
+        raise ConfigError(_field(node, name), f"must be in [{low:g}, {high:g}], got {value!r}")
+    return value
+
+
+def declare_int(node: Node, name: str, default: int, low: int, high: int, description: str) -> int:
+    """Declare an integer parameter in ``[low, high]`` and return its (checked) value."""
+    descriptor = ParameterDescriptor(
+        description=description,
+        integer_range=[IntegerRange(from_value=low, to_value=high, step=1)],
+    )
+    value = _declare(node, name, int(default), descriptor)
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        raise ConfigError(
+            _field(node, name), f"must be an integer in [{low}, {high}], got {value!r}"
+        )
+    return value
+
+
+def declare_bool(node: Node, name: str, default: bool, description: str) -> bool:
+    """Declare a boolean parameter and return its value."""
+    value = _declare(node, name, bool(default), ParameterDescriptor(description=description))
+    if not isinstance(value, bool):
+        raise ConfigError(_field(node, name), f"must be true or false, got {value!r}")
+    return value
+
+
+def declare_string(
+    node: Node,
+    name: str,
+    default: str,
+    description: str,
+    choices: Sequence[str] | None = None,
+) -> str:
+    """Declare a string parameter (one of ``choices`` when given) and return its value."""
+    text = description if choices is None else f"{description}; one of {list(choices)}"
+    value = _declare(node, name, str(default), ParameterDescriptor(description=text))
+    if not isinstance(value, str):
+        raise ConfigError(_field(node, name), f"must be a string, got {value!r}")
+    if choices is not None and value not in choices:
+        raise ConfigError(_field(node, name), f"must be one of {list(choices)}, got {value!r}")
+    return value
+
+
+def declare_string_list(
+    node: Node, name: str, default: Sequence[str], description: str
+) -> list[str]:
+    """Declare a string-array parameter and return its non-empty entries.
+
+    ROS 2 cannot infer the type of an empty list, so the declared default is
+    ``[""]`` when ``default`` is empty; empty entries are dropped.
+    """
+    descriptor = ParameterDescriptor(description=description)
+    initial = list(default) if default else [""]
+    try:
+        value = node.declare_parameter(name, initial, descriptor).value
+    except InvalidParameterTypeException as error:
+        raise ConfigError(_field(node, name), f"must be a list of strings ({error})") from error
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+        raise ConfigError(_field(node, name), f"must be a list of strings, got {value!r}")
+    return [v for v in value if v]
+
+
+def read_scenario_sections(node: Node, path_text: str) -> dict[str, Any]:
+    """The top-level mapping of the scenario YAML file named by parameter ``scenario_file``.
+
+    An empty path gives ``{}`` (every section at its defaults).
+    """
+    if not path_text:
+        return {}
+    path = Path(path_text)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as error:
+        raise ConfigError(_field(node, "scenario_file"), f"cannot read {path}: {error}") from error
+    except yaml.YAMLError as error:
+        raise ConfigError(_field(node, "scenario_file"), f"{path} is not YAML: {error}") from error
+    if not isinstance(data, dict):
+        raise ConfigError(_field(node, "scenario_file"), f"{path} does not hold a mapping")
+    return data
+
+
+def use_sim_time(node: Node) -> bool:
+    """The node's ``use_sim_time`` (declared by rclpy itself)."""
+    try:
+        return bool(node.get_parameter("use_sim_time").value)
+    except ParameterException:
+        return False
+
+
+__all__ = [
+    "Parameter",
+    "declare_bool",
+    "declare_float",
+    "declare_int",
+    "declare_string",
+    "declare_string_list",
+    "read_scenario_sections",
+    "use_sim_time",
+]
