@@ -112,4 +112,4 @@ def test_with_controller_revalidates() -> None:
     scenario = load_scenario("S4")
     assert scenario.with_controller(delta_p99=0.003).controller.delta_p99 == 0.003
     with pytest.raises(ConfigError, match="delta_p99"):
-        scenario.with_controller(delta_p99=0.5)
+        scenario.with_controller(delta_p99=-0.5)
