@@ -32,7 +32,7 @@ from scipy.optimize import brentq
 from wifi6_link_emulator.config import ContentionConfig, LinkConfig
 from wifi6_link_emulator.phy import Airtime, airtime, psdu_bytes
 
-_NO_COUNTER = np.iinfo(np.int64).max
+_FINISHED = 2**62  # counter of a station without a frame
 
 
 @dataclass(frozen=True)
@@ -105,9 +105,10 @@ def simulate_contention(
     R, K = n_rows, n_stations
     # number of backoff values per stage (beyond 30 doublings every CW is capped)
     windows = edca.contention_windows(min(max(retry_limit, 1), 32)) + 1
+    last_stage = windows.size - 1
     stage = np.zeros((R, K), dtype=np.int64)
+    # a finished station's counter is the sentinel: it never reaches 0 again
     counter = rng.integers(0, windows[0], size=(R, K))
-    active = np.ones((R, K), dtype=bool)
     hol = np.zeros((R, K))
     attempts = np.zeros((R, K), dtype=np.int64)
     t = np.zeros(R)
@@ -117,51 +118,53 @@ def simulate_contention(
     n_attempts = 0
     n_collided = 0
     rounds = 0
-    while True:
-        if saturated:
-            if rounds >= n_rounds:
-                break
-        elif not active.any():
-            break
-        masked = np.where(active, counter, _NO_COUNTER)
-        mins = masked.min(axis=1)
-        live = mins < _NO_COUNTER
-        idle_slots = np.where(live, mins, 0)
-        t = t + np.where(live, edca.aifs + idle_slots * edca.slot, 0.0)
-        counter = counter - idle_slots[:, None]
-        tx = active & (counter == 0)
+    while t.size and (not saturated or rounds < n_rounds):
+        idle_slots = counter.min(axis=1)
+        if not saturated:
+            live = idle_slots < _FINISHED // 2
+            if not live.all():  # drop the rows whose episode is over
+                if not live.any():
+                    break
+                counter, stage, hol, attempts = (
+                    counter[live],
+                    stage[live],
+                    hol[live],
+                    attempts[live],
+                )
+                t, idle_slots = t[live], idle_slots[live]
+        t += edca.aifs + idle_slots * edca.slot
+        counter -= idle_slots[:, None]
+        tx = counter == 0
         n_tx = tx.sum(axis=1)
-        channel_ok = rng.random(R) >= per
-        ok = (n_tx == 1) & channel_ok
+        ok = (n_tx == 1) & (rng.random(t.size) >= per)
         t_end = t + np.where(ok, success_time, failure_time)
-        attempts = attempts + tx
-        if rounds >= warm_up_rounds:
+        attempts += tx
+        counting = rounds >= warm_up_rounds
+        if counting:
             n_attempts += int(n_tx.sum())
             n_collided += int(n_tx[n_tx > 1].sum())
-        success = tx & ok[:, None]
         failed = tx & ~ok[:, None]
-        drop = failed & (attempts >= retry_limit)
-        finished = success | drop
-        if finished.any() and rounds >= warm_up_rounds:
+        finished = (tx & ok[:, None]) | (failed & (attempts >= retry_limit))
+        stage += failed
+        any_finished = bool(finished.any())
+        if any_finished and counting:
             rows, cols = np.nonzero(finished)
             services.append(t_end[rows] - hol[rows, cols])
-            drops.append(drop[rows, cols])
+            drops.append(failed[rows, cols])
             tries.append(attempts[rows, cols])
-        stage = np.where(failed, stage + 1, stage)
-        if saturated:
-            hol = np.where(finished, t_end[:, None], hol)
-            stage = np.where(finished, 0, stage)
-            attempts = np.where(finished, 0, attempts)
-        else:
-            active = active & ~finished
-        redraw = tx & active
-        if redraw.any():
-            high = windows[np.minimum(stage[redraw], windows.size - 1)]
+        if any_finished and saturated:
+            hol[finished] = np.broadcast_to(t_end[:, None], finished.shape)[finished]
+            stage[finished] = 0
+            attempts[finished] = 0
+        # frozen stations decrement once at the AIFS slot boundary after the busy medium
+        counter -= (counter > 0) & ~tx
+        redraw = tx if saturated else tx & ~finished
+        if saturated or redraw.any():
+            high = windows[np.minimum(stage[redraw], last_stage)]
             counter[redraw] = rng.integers(0, high)
-        busy_rows = n_tx > 0
-        frozen = active & ~tx & busy_rows[:, None] & (counter > 0)
-        counter = np.where(frozen, counter - 1, counter)
-        t = np.where(busy_rows, t_end, t)
+        if any_finished and not saturated:
+            counter[finished] = _FINISHED
+        t = t_end
         rounds += 1
     if services:
         service = np.concatenate(services)
