@@ -96,15 +96,14 @@ def make_report(latency: LatencyFigures, config: ControllerConfig) -> DesignRepo
     if latency.twt_interval is not None:
         ratio = dt / latency.twt_interval
         aligned = abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1
-    section: dict[str, object] = {"variant": "tube", "tightening": "state"}
-    if delta < dt:
-        section["delta_p99"] = delta
-    else:
-        section["delta_p99"] = "infeasible: delta_P99 >= h"
-    if latency.d_bar < dt:
-        section["nominal_delay"] = latency.d_bar
+    section: dict[str, object] = {
+        "variant": "tube",
+        "tightening": "state",
+        "delta_p99": round(delta, 6),
+        "nominal_delay": round(latency.d_bar, 6),
+    }
     if latency.p99 is not None:
-        section["tau_max"] = max(latency.p99, latency.d_bar)
+        section["tau_max"] = round(max(latency.p99, latency.d_bar), 6)
     p = latency.burst_p
     return DesignReport(
         latency=latency,
