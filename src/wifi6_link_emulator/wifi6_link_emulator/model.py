@@ -30,6 +30,7 @@ from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.twt import twt_wait
 
 COMPONENTS = ("queue", "twt", "backoff", "phy", "impairment")
+QUEUE_RESOLUTION = 1e-9  # [s]
 
 
 @dataclass(frozen=True)
@@ -97,8 +98,10 @@ def queue_delays(start: NDArray[np.float64], service: NDArray[np.float64]) -> ND
     cumulative = np.cumsum(service)
     previous = cumulative - service
     completion = cumulative + np.maximum.accumulate(start - previous)
-    queued: NDArray[np.float64] = np.maximum(completion - service - start, 0.0)
-    return queued
+    queued = completion - service - start
+    # below a nanosecond is rounding of the cumulative sums, not a queue
+    result: NDArray[np.float64] = np.where(queued < QUEUE_RESOLUTION, 0.0, queued)
+    return result
 
 
 class LatencyModel:
