@@ -84,6 +84,15 @@ class _MultipleShootingLayout:
         return Plan(states=w[self.z_index], inputs=w[self.u_index], slacks=w[self.s_index])
 
 
+def _status_text(solver: str, stats: dict[str, Any]) -> str:
+    """IPOPT's return status text; fatrop's numeric code with CasADi's unified status."""
+    status = stats.get("return_status", "unknown")
+    if isinstance(status, str):
+        return status
+    unified = stats.get("unified_return_status", "")
+    return f"{solver} return status {status} ({unified})"
+
+
 class NlpBackend:
     """IPOPT or fatrop on the stage-ordered multiple-shooting NLP."""
 
@@ -138,7 +147,7 @@ class NlpBackend:
         w = np.asarray(solution["x"], dtype=float).ravel()
         return BackendOutcome(
             success=bool(stats.get("success", False)),
-            status=str(stats.get("return_status", "unknown")),
+            status=_status_text(self.name, stats),
             cost=float(solution["f"]),
             plan=self.layout.unpack(w),
         )
