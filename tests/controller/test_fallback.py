@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from wifi_mpc_controller.config import ControllerConfig
-from wifi_mpc_controller.controller import make_controller
+from wifi_mpc_controller.controller import Controller, make_controller
 
 OBSTACLE = (1.0, 0.0, 0.15)
 
 
-def setup(backend: str):  # type: ignore[no-untyped-def]
+def setup(backend: str) -> tuple[Controller, NDArray[np.float64], NDArray[np.float64]]:
     config = ControllerConfig.from_dict({"backend": backend, "obstacle_slack_weight": 0.0})
     controller = make_controller(config, obstacles=[OBSTACLE], robot_radius=0.1)
     n, h = config.horizon, config.dt
@@ -58,3 +59,17 @@ def test_non_finite_state_brakes_and_flags(bad: float) -> None:
     assert result.status.startswith("invalid_input")
     assert np.array_equal(result.u, np.zeros(2))
     assert np.all(np.isfinite(result.predicted_states))
+
+
+def test_solver_exception_falls_back() -> None:
+    controller, x_ref, u_ref = setup("rti")
+    good = controller.solve(np.array([1.0, 0.6, 0.0]), x_ref, u_ref, np.zeros(2))
+    assert good.success
+
+    def broken(*_: object) -> None:
+        raise RuntimeError("evaluation failed\nmore detail")
+
+    controller.backend.solve = broken  # type: ignore[assignment]
+    result = controller.solve(np.array([1.0, 0.6, 0.0]), x_ref, u_ref, good.u)
+    assert result.fallback == "shifted_plan"
+    assert result.status == "solver_error: evaluation failed"

@@ -163,7 +163,12 @@ class Controller:
         z_init = np.concatenate([x, u_last]) if self.model.delay_compensated else x
         parameters = np.concatenate([z_init, x_ref.ravel(), u_ref.ravel()])
         guess = self._warm_start(z_init, x_ref, u_ref)
-        outcome = self.backend.solve(parameters, guess)
+        try:
+            outcome = self.backend.solve(parameters, guess)
+        except RuntimeError as error:  # CasADi reports evaluation errors as RuntimeError
+            self.backend.reset()
+            first_line = str(error).strip().splitlines()[0] if str(error).strip() else ""
+            return self._fall_back(x, start, f"solver_error: {first_line}")
         plan = outcome.plan
         finite = bool(np.all(np.isfinite(plan.inputs)) and np.all(np.isfinite(plan.states)))
         if outcome.success and finite:
