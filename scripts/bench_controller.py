@@ -122,6 +122,23 @@ def format_table(figures: Sequence[BackendFigures]) -> str:
     return "\n".join(lines)
 
 
+def target_verdict(figures: Sequence[BackendFigures]) -> str:
+    """The issue's speed target: fastest P99 <= 1 ms, >= 20x below IPOPT, RMSE within 5 %."""
+    baseline = next((f for f in figures if f.backend == "ipopt"), None)
+    fastest = min(figures, key=lambda f: f.p99)
+    if baseline is None or fastest is baseline:
+        return f"fastest backend: {fastest.backend} (no IPOPT baseline to compare)"
+    ratio = baseline.p99 / fastest.p99
+    rmse_change = abs(fastest.rmse / baseline.rmse - 1.0)
+    checks = [
+        f"P99 {1e3 * fastest.p99:.3f} ms <= 1 ms: {'yes' if fastest.p99 <= 1e-3 else 'NO'}",
+        f"{ratio:.1f}x below IPOPT's P99 (>= 20x): {'yes' if ratio >= 20 else 'NO'}",
+        f"RMSE within 5 % of IPOPT's ({100 * rmse_change:.1f} %): "
+        f"{'yes' if rmse_change <= 0.05 else 'NO'}",
+    ]
+    return f"target, fastest backend {fastest.backend}: " + "; ".join(checks)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments, run the benchmark, print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -178,6 +195,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{args.repeats} repeats"
     )
     print(format_table(figures))
+    print(target_verdict(figures))
     return 0
 
 
