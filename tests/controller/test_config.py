@@ -69,3 +69,12 @@ def test_wrong_shape_names_the_argument() -> None:
     controller = make_controller(ControllerConfig.from_dict({}))
     with pytest.raises(ControllerInputError, match="reference_states"):
         controller.solve(np.zeros(3), np.zeros((5, 3)), np.zeros((10, 2)), np.zeros(2))
+
+
+def test_with_latency_fills_the_figures() -> None:
+    config = ControllerConfig.from_dict({"variant": "tube"}).with_latency(0.002, 0.0019, 0.003)
+    assert (config.nominal_delay, config.delta_p99, config.tau_max) == (0.002, 0.0019, 0.003)
+    assert config.variant == "tube"
+    with pytest.raises(ConfigError) as error:
+        ControllerConfig.from_dict({}).with_latency(0.002, float("nan"))
+    assert error.value.field == "controller.delta_p99"

@@ -214,6 +214,25 @@ class ControllerConfig:
             rti_step_tolerance=rti_step_tolerance,
         )
 
+    def with_latency(
+        self, d_bar: float, delta_p99: float, p99: float | None = None
+    ) -> ControllerConfig:
+        """This config with the latency figures filled in (``calibrate: true``).
+
+        Args:
+            d_bar: mean latency [s] -> ``nominal_delay``.
+            delta_p99: P99(|d - d_bar|) [s] -> ``delta_p99``.
+            p99: P99 of the latency [s] -> ``tau_max`` (default: d_bar).
+
+        Raises:
+            ConfigError: a figure is negative or not finite.
+        """
+        data = self.to_dict()
+        data["nominal_delay"] = d_bar
+        data["delta_p99"] = delta_p99
+        data["tau_max"] = max(d_bar, d_bar if p99 is None else p99)
+        return ControllerConfig.from_dict(data)
+
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form that :meth:`from_dict` reads back to an equal config."""
         return {
