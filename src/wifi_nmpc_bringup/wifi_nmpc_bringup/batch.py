@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from unicycle_sim.plant import UnicyclePlant
 from unicycle_sim.world import World
 from wifi6_link_emulator.config import LinkConfig
-from wifi6_link_emulator.contention import ContentionModel, DelayTable
+from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.model import LatencyModel
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
@@ -142,35 +142,15 @@ class Calibration:
         }
 
 
-class SeededContentionModel(ContentionModel):
-    """A :class:`ContentionModel` whose lazily built tables do not depend on call order.
-
-    The base class draws every delay table from one generator, so the content
-    of table ``(k, state)`` depends on which tables were built before it; a
-    model shared by several rollouts would make a rollout's result depend on
-    the rollouts that ran before it in the same worker. Here each table is
-    drawn from its own stream ``child_rng(seed, "link", "tables", k, state)``
-    (set on the base class's generator attribute just before the build), so
-    sharing one model is the same as building a fresh one per rollout.
-    """
-
-    def __init__(self, config: LinkConfig, seed: int) -> None:
-        super().__init__(config, child_rng(seed, "link", "tables"))
-        self._table_seed = seed
-        self._saturated = config.contention.other_traffic == "saturated"
-        self._stations = config.contention.n_stations
-
-    def table(self, k: int, state: int = 0) -> DelayTable:
-        """Delay table for ``k`` contenders in channel ``state``, from its own stream."""
-        key = (self._stations if self._saturated else k, state)
-        if key not in self._tables:
-            self._rng = child_rng(self._table_seed, "link", "tables", *key)
-        return super().table(k, state)
-
-
 def build_contention_model(link: LinkConfig, seed: int) -> ContentionModel:
-    """The link's contention delay tables for ``seed`` (see :class:`SeededContentionModel`)."""
-    return SeededContentionModel(link, seed)
+    """The link's contention delay tables for ``seed`` (``child_rng(seed, "link", "tables")``).
+
+    Each table of :class:`ContentionModel` comes from its own stream (the
+    model's entropy, contenders, channel state), so its content never depends
+    on which tables were built before: one model can serve every rollout of a
+    scenario, and a rollout's result is the same with a shared model or a fresh one.
+    """
+    return ContentionModel(link, child_rng(seed, "link", "tables"))
 
 
 def nominal_compute_time(scenario: Scenario) -> float:

@@ -5,7 +5,7 @@ It keeps, in the loop's own frame (no module-level state), the controllers
 (one per distinct controller/world configuration, reset before each rollout)
 and the link's contention tables (one per link configuration and seed; their
 content does not depend on call order, see
-:class:`wifi_nmpc_bringup.batch.SeededContentionModel`). So a rollout's result
+:func:`wifi_nmpc_bringup.batch.build_contention_model`). So a rollout's result
 is the same whichever worker runs it and whatever ran there before, while
 each worker builds each solver only once.
 
