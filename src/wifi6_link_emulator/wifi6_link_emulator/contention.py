@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
+from wifi6_link_emulator.channel import packet_error_rate
 from wifi6_link_emulator.config import ContentionConfig, LinkConfig
 from wifi6_link_emulator.phy import Airtime, airtime, psdu_bytes
 
@@ -188,10 +189,7 @@ def bianchi_fixed_point(
     """
     w = np.asarray(contention_windows, dtype=np.float64) + 1.0
     if n_stations == 1:
-        p = 0.0
-        if retry_limit is None:
-            return 2.0 / (w[0] + 1.0), p
-        return 2.0 / (w[0] + 1.0), p
+        return 2.0 / (w[0] + 1.0), 0.0
 
     def tau_of(p: float) -> float:
         if retry_limit is None:
@@ -241,8 +239,6 @@ class ContentionModel:
     def __init__(
         self, config: LinkConfig, rng: np.random.Generator, samples_per_table: int = 4096
     ) -> None:
-        from wifi6_link_emulator.channel import packet_error_rate
-
         self.config = config
         self.airtime = airtime(config.phy)
         self.edca = EdcaParameters.from_config(config.contention, self.airtime)
@@ -266,6 +262,17 @@ class ContentionModel:
         c = config
         return (c.phy, c.contention, c.channel, c.burst.model, c.burst.bad_snr_drop_db)
 
+    @classmethod
+    def shared_or_new(
+        cls, config: LinkConfig, rng: np.random.Generator, shared: ContentionModel | None
+    ) -> ContentionModel:
+        """``shared`` if it was built for ``config``'s tables, else a new model from ``rng``."""
+        if shared is None:
+            return cls(config, rng)
+        if cls.key_of(shared.config) != cls.key_of(config):
+            raise ValueError("contention model was built for another PHY/contention/channel")
+        return shared
+
     def single_access_time(self) -> float:
         """Mean access delay of a lone frame without errors: AIFS + CWmin/2 slots + exchange [s]."""
         return self.edca.aifs + 0.5 * self.edca.cw_min * self.edca.slot + self.airtime.exchange
@@ -279,36 +286,25 @@ class ContentionModel:
         cached = self._tables.get(key)
         if cached is not None:
             return cached
-        retry_limit = self.config.contention.retry_limit
         air = self.airtime
         rng = np.random.default_rng(np.random.SeedSequence([self._table_entropy, k, state]))
-        if saturated:
-            rows = 64
-            warm_up = 4 * k
-            run = simulate_contention(
-                k,
-                self.edca,
-                air.exchange,
-                air.failed_exchange,
-                self.per[state],
-                retry_limit,
-                rng,
-                rows,
-                saturated=True,
-                n_rounds=math.ceil(self._samples / rows) + warm_up,
-                warm_up_rounds=warm_up,
-            )
-        else:
-            run = simulate_contention(
-                k,
-                self.edca,
-                air.exchange,
-                air.failed_exchange,
-                self.per[state],
-                retry_limit,
-                rng,
-                math.ceil(self._samples / k),
-            )
+        # saturated: 64 long rows of transmission events after a warm-up;
+        # episodes: every station of a row gives one sample
+        warm_up = 4 * k if saturated else 0
+        rows = 64 if saturated else math.ceil(self._samples / k)
+        run = simulate_contention(
+            k,
+            self.edca,
+            air.exchange,
+            air.failed_exchange,
+            self.per[state],
+            self.config.contention.retry_limit,
+            rng,
+            rows,
+            saturated=saturated,
+            n_rounds=math.ceil(self._samples / rows) + warm_up,
+            warm_up_rounds=warm_up,
+        )
         order = np.lexsort((run.service, run.dropped))
         table = DelayTable(run.service[order], run.dropped[order], run.attempts[order])
         self._tables[key] = table
@@ -321,8 +317,6 @@ class ContentionModel:
         service = np.empty(k.shape)
         dropped = np.empty(k.shape, dtype=bool)
         attempts = np.empty(k.shape, dtype=np.int64)
-        if self.config.contention.other_traffic == "saturated":
-            k = np.full_like(k, self.config.contention.n_stations)
         combo = k * 2 + state
         for value in np.unique(combo):
             sel = combo == value

@@ -115,11 +115,7 @@ class LatencyModel:
     ) -> None:
         self.config = config
         self._rng = rng
-        if contention is not None and ContentionModel.key_of(contention.config) != (
-            ContentionModel.key_of(config)
-        ):
-            raise ValueError("contention model was built for another PHY/contention/channel")
-        self.contention = contention if contention is not None else ContentionModel(config, rng)
+        self.contention = ContentionModel.shared_or_new(config, rng, contention)
         self._burst = BurstProcess(config.burst, rng)
 
     def arrival_times(self, n_packets: int) -> NDArray[np.float64]:

@@ -45,11 +45,7 @@ class LinkScheduler:
     ) -> None:
         self.config = config
         self._rng = rng
-        if contention is not None and ContentionModel.key_of(contention.config) != (
-            ContentionModel.key_of(config)
-        ):
-            raise ValueError("contention model was built for another PHY/contention/channel")
-        self.contention = contention if contention is not None else ContentionModel(config, rng)
+        self.contention = ContentionModel.shared_or_new(config, rng, contention)
         self._burst = BurstProcess(config.burst, rng)
         self._busy_until = -np.inf
         self._access_time = self.contention.single_access_time()
