@@ -202,10 +202,10 @@ def calibrated_scenario(
         return scenario, None
     calibration = calibrate(scenario, contention)
     try:
-        updated = scenario.with_controller(
-            nominal_delay=calibration.nominal_delay,
-            tau_max=calibration.tau_max,
-            delta_p99=calibration.delta_p99,
+        updated = scenario.replace(
+            controller=scenario.controller.with_latency(
+                calibration.nominal_delay, calibration.delta_p99, calibration.tau_max
+            )
         )
     except ConfigError as error:
         raise ConfigError(
