@@ -70,8 +70,17 @@ def _choice_number(field: str, value: object, choices: tuple[float, ...]) -> flo
     raise ConfigError(field, f"must be one of {list(choices)}, got {number:g}")
 
 
+class _Section:
+    """Shared ``to_dict`` of the flat config sections."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form that ``from_dict`` accepts."""
+        data: dict[str, Any] = dataclasses.asdict(self)  # type: ignore[call-overload]
+        return data
+
+
 @dataclass(frozen=True)
-class PhyConfig:
+class PhyConfig(_Section):
     """HE SU PPDU parameters of the control frames (IEEE 802.11ax-2021 clause 27)."""
 
     mcs: int = 7
@@ -150,13 +159,9 @@ class PhyConfig:
             )
         return cls(mcs, bandwidth, gi, ltf, coding, n_ss, payload, header, ack, ack_rate, fc)
 
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-data form that :meth:`from_dict` accepts."""
-        return dataclasses.asdict(self)
-
 
 @dataclass(frozen=True)
-class ContentionConfig:
+class ContentionConfig(_Section):
     """EDCA/DCF contention among the stations of the BSS."""
 
     n_stations: int = 8
@@ -220,7 +225,7 @@ class ContentionConfig:
 
 
 @dataclass(frozen=True)
-class ChannelConfig:
+class ChannelConfig(_Section):
     """Radio channel, frame-error model and hardware impairments."""
 
     snr_db: float = 20.0
@@ -281,13 +286,9 @@ class ChannelConfig:
             agc_settling_us=num("agc_settling_us", 0.0, 100.0),
         )
 
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-data form that :meth:`from_dict` accepts."""
-        return dataclasses.asdict(self)
-
 
 @dataclass(frozen=True)
-class TwtConfig:
+class TwtConfig(_Section):
     """Individual TWT agreement shared by the stations (they wake together)."""
 
     enabled: bool = True
@@ -326,13 +327,9 @@ class TwtConfig:
             )
         return cls(enabled, interval, duration, phase)
 
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-data form that :meth:`from_dict` accepts."""
-        return dataclasses.asdict(self)
-
 
 @dataclass(frozen=True)
-class TrafficConfig:
+class TrafficConfig(_Section):
     """The robot's own control traffic as the vectorised sampler generates it.
 
     Packet k arrives at ``k * control_period + compute_time`` (+ Gaussian jitter).
@@ -366,13 +363,9 @@ class TrafficConfig:
         )
         return cls(period, compute, jitter)
 
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-data form that :meth:`from_dict` accepts."""
-        return dataclasses.asdict(self)
-
 
 @dataclass(frozen=True)
-class BurstConfig:
+class BurstConfig(_Section):
     """Temporal correlation of the per-packet channel/contention outcome."""
 
     model: str = "none"
@@ -403,10 +396,6 @@ class BurstConfig:
             f"{field}.bad_snr_drop_db", data.get("bad_snr_drop_db", d.bad_snr_drop_db), 0.0, 60.0
         )
         return cls(model, prob("p"), prob("p_good_to_bad"), prob("p_bad_to_good"), drop)
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-data form that :meth:`from_dict` accepts."""
-        return dataclasses.asdict(self)
 
 
 @dataclass(frozen=True)
