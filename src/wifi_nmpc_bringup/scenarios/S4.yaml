@@ -1,48 +1,111 @@
+# Scenario S4: Tube-MPC calibrated from the link, 8 STAs, SP = 100 ms
+# Every parameter of the condition, explicit (the loader validates each section with its
+# package's config and rejects unknown keys). Units: times [s], lengths [m], angles [rad],
+# speeds [m/s], [rad/s]; link times in seconds, fields named *_us / *_ns / *_db / *_mhz say so.
+# Keys, ranges and the choices behind the values: docs/experiments.md.
+#   link: wifi6_link_emulator LinkConfig (enabled: false = ideal link)
+#   controller: wifi_mpc_controller ControllerConfig (+ calibrate: fill nominal_delay,
+#     tau_max, delta_p99 from the link model before the run)
+#   plant: unicycle_sim PlantConfig; world: unicycle_sim WorldConfig; batch: BatchConfig
 name: S4
-description: "Tube-MPC calibrated from the link, 8 STAs, SP = 100 ms"
+description: Tube-MPC calibrated from the link, 8 STAs, SP = 100 ms
 seed: 4
 steps: 200
 dt: 0.1
 rollouts: 8
 link:
   enabled: true
+  phy:
+    mcs: 7
+    bandwidth_mhz: 20
+    guard_interval_us: 0.8
+    he_ltf: 2
+    coding: bcc
+    spatial_streams: 1
+    payload_bytes: 200
+    mac_header_bytes: 26
+    ack: ack
+    ack_rate_mbps: 24.0
+    carrier_frequency_ghz: 5.2
   contention:
     n_stations: 8
+    access_category: custom
+    cw_min: 16
+    cw_max: 128
+    aifsn: 2
+    retry_limit: 7
+    other_traffic: periodic
+    other_load_hz: 10.0
+  channel:
+    snr_db: 20.0
+    per_model: model_d_esm
+    delay_spread_ns: 50.0
+    channel_realisations: 2000
+    rx_antennas: 2
+    phase_noise_deg: 1.0
+    cfo_ppm: 10.0
+    cfo_residual: 0.01
+    iq_amplitude_db: 0.1
+    iq_phase_deg: 0.0
+    agc_settling_us: 3.0
   twt:
     enabled: true
-    wake_interval: 0.1            # [s] the paper's SP
-    wake_duration: 0.005         # [s]
-    phase: 0.0                   # [s]
+    wake_interval: 0.1
+    wake_duration: 0.005
+    phase: 0.0
+  traffic:
+    control_period: 0.1
+    compute_time: 0.002
+    compute_jitter: 0.0
+  burst:
+    model: none
+    p: 0.128
+    p_good_to_bad: 0.02
+    p_bad_to_good: 0.128
+    bad_snr_drop_db: 10.0
 controller:
   variant: tube
-  calibrate: true
   horizon: 10
   dt: 0.1
-  Q: [10.0, 10.0, 1.0]
-  R: [1.0, 0.5]
-  v_max: 0.8                    # [m/s]
-  omega_max: 2.0                # [rad/s] paper silent
+  Q: [[10.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, 1.0]]
+  R: [[1.0, 0.0], [0.0, 0.5]]
+  Q_terminal: null
+  v_max: 0.8
+  omega_max: 2.0
   backend: rti
   integrator: rk4
-  obstacle_slack_weight: 10.0   # soft obstacle constraints (L1 exact penalty): hard ones deadlock behind on-path obstacles
+  input_cost: deviation
+  nominal_delay: 0.0
+  tau_max: 0.0
+  delta_p99: 0.0
+  tightening: state
+  # soft obstacle constraints: hard ones (0) deadlock in front of the on-path obstacles
+  obstacle_slack_weight: 10.0
+  clearance_buffer: 0.005
+  max_iterations: 200
+  rti_qp_solver: daqp
+  rti_iterations: 1
+  rti_step_tolerance: 1.0e-10
+  calibrate: true
 plant:
-  command_timeout: 0.5          # [s] brake when no command took effect for this long (diff_drive_controller default)
-  initial_state: null           # null: start on the reference at t = 0, (1.5, 0, pi/2)
+  command_timeout: 0.5
+  initial_state: null
   initial_offset: [0.0, 0.0, 0.0]
-  process_noise_density: [0.0, 0.0, 0.0]   # [m/sqrt(s), m/sqrt(s), rad/sqrt(s)]
-  odometry_noise_std: [0.0, 0.0, 0.0]      # [m, m, rad]
+  process_noise_density: [0.0, 0.0, 0.0]
+  odometry_noise_std: [0.0, 0.0, 0.0]
 world:
-  robot_radius: 0.1             # [m] paper silent; our choice
+  robot_radius: 0.1  # paper silent: our choice
   reference:
     type: lemniscate
-    a: 1.5                      # [m]
-    period: 20.0                # [s] one lap in 200 steps of 0.1 s
-    phase: 0.0                  # [rad] start at the right tip (1.5, 0)
-  obstacles:                    # [m] three r = 0.15 m discs on the path
-    - {x: 0.0, y: 0.0, radius: 0.15}                  # the crossing
-    - {x: 0.7071067811865476, y: 0.5, radius: 0.15}   # right lobe, s = pi/4
-    - {x: -0.7071067811865476, y: -0.5, radius: 0.15} # left lobe, s = 3 pi/4
+    a: 1.5
+    period: 20.0
+    phase: 0.0
+  obstacles:  # on the path: the crossing, right lobe at s = pi/4, left lobe at s = 3 pi/4
+  - {x: 0.0, y: 0.0, radius: 0.15}
+  - {x: 0.7071067811865476, y: 0.5, radius: 0.15}
+  - {x: -0.7071067811865476, y: -0.5, radius: 0.15}
 batch:
-  compute_time: 0.002           # [s] send offset after each tick (fixed: bit-for-bit reproducible)
+  # send offset after each tick [s] (fixed: bit-for-bit reproducible; 'measured': solve time)
+  compute_time: 0.002
   calibration_packets: 2000
-  lap_tolerance: 0.5            # [m]
+  lap_tolerance: 0.5
