@@ -101,3 +101,23 @@ def test_tables_do_not_depend_on_build_order() -> None:
     second.table(9)
     assert np.array_equal(second.table(5).service, a5)
     assert first.table(3).service.mean() < first.table(5).service.mean()
+
+
+def test_general_fixed_point_matches_the_papers_custom_windows() -> None:
+    # CW 16, 33, 67, 128 (no power-of-two windows): the general chain, not Bianchi's closed form
+    paper = EdcaParameters(aifsn=2, cw_min=16, cw_max=128, slot=9e-6, sifs=16e-6)
+    run = simulate_contention(
+        8,
+        paper,
+        AIR.exchange,
+        AIR.failed_exchange,
+        0.0,
+        10_000,
+        np.random.default_rng(13),
+        n_rows=32,
+        saturated=True,
+        n_rounds=3000,
+        warm_up_rounds=300,
+    )
+    _, p = bianchi_fixed_point(8, paper.contention_windows(5))
+    assert abs(run.collision_probability - p) < 0.015, (run.collision_probability, p)

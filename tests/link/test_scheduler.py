@@ -68,3 +68,16 @@ def test_matches_the_sampler_statistically() -> None:
     assert abs(s_sched.mean - s_model.mean) < 5e-3
     assert abs(s_sched.delta_p99 - s_model.delta_p99) < 5e-3
     assert 80e-3 < s_sched.delta_p99 < 100e-3
+
+
+def test_burst_state_carries_across_calls() -> None:
+    config = LinkConfig.from_dict(
+        {"twt": {"enabled": False}, "burst": {"model": "geometric", "p": 0.1}}
+    )
+    scheduler = LinkScheduler(config, np.random.default_rng(5))
+    backoff = np.array([scheduler.transmit(0.1 * k).components["backoff"] for k in range(4000)])
+    ok = ~np.isnan(backoff)
+    assert np.corrcoef(backoff[ok][:-1], backoff[ok][1:])[0, 1] > 0.6
+    iid = LinkScheduler(config.updated({"burst": {"model": "none"}}), np.random.default_rng(5))
+    plain = np.array([iid.transmit(0.1 * k).components["backoff"] for k in range(4000)])
+    assert abs(np.corrcoef(plain[:-1], plain[1:])[0, 1]) < 0.1
