@@ -1,0 +1,96 @@
+#!/usr/bin/env python3
+"""Benchmark of the batch experiment: the full Table II run and per-step costs.
+
+Prints (1) the full run (5 conditions x 8 rollouts x 200 steps, fastest backend,
+2 workers): wall time and the share outside solver calls; (2) in one process,
+the per-step cost of each part of the loop against the solve itself (ratios in
+the same process, robust to a loaded machine).
+
+    python scripts/bench_experiment.py [--backend rti] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from unicycle_sim.plant import UnicyclePlant
+from wifi6_link_emulator.scheduler import LinkScheduler
+from wifi_nmpc_bringup.batch import (
+    build_contention_model,
+    build_controller,
+    calibrated_scenario,
+    run_rollout,
+)
+from wifi_nmpc_bringup.experiment import prepare_scenarios, run_experiment
+from wifi_nmpc_bringup.scenario import PAPER_CONDITIONS, load_scenario
+from wifi_nmpc_common.rng import child_rng
+
+
+def per_step_costs(backend: str, rollouts: int = 6) -> None:
+    """Per-step cost [us] of loop, link, plant and solver in this process."""
+    for name in ("S1", "S3"):
+        scenario, _ = calibrated_scenario(load_scenario(name).with_controller(backend=backend))
+        controller = build_controller(scenario)
+        tables = build_contention_model(scenario.link, scenario.seed)
+        run_rollout(scenario, 0, controller, tables)  # warm caches
+        loop = solver = 0.0
+        steps = 0
+        for rollout in range(rollouts):
+            result = run_rollout(scenario, rollout, controller, tables)
+            loop += result.loop_wall_time
+            solver += result.solver_time_total
+            steps += scenario.steps
+        print(
+            f"{name}: per step {1e6 * loop / steps:7.1f} us, solver {1e6 * solver / steps:7.1f} us,"
+            f" outside solver {1e6 * (loop - solver) / steps:6.1f} us"
+            f" ({100 * (1 - solver / loop):.1f}% of the loop)"
+        )
+    scenario = load_scenario("S3")
+    scheduler = LinkScheduler(
+        scenario.link, child_rng(0, "bench"), build_contention_model(scenario.link, 0)
+    )
+    for k in range(2000):
+        scheduler.transmit(0.1 * k + 0.002)
+    start = time.perf_counter()
+    count = 5000
+    for k in range(2000, 2000 + count):
+        scheduler.transmit(0.1 * k + 0.002)
+    print(f"link scheduler transmit: {1e6 * (time.perf_counter() - start) / count:.1f} us/packet")
+    plant = UnicyclePlant(scenario.plant, np.zeros(3))
+    start = time.perf_counter()
+    for k in range(count):
+        plant.advance_to(0.1 * k)
+        plant.measure()
+        plant.submit(k, 0.1 * k + 0.002, 0.1 * k + 0.05, 0.4, 0.1)
+    print(f"plant advance + measure + submit: {1e6 * (time.perf_counter() - start) / count:.1f} us")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark and print its figures."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--backend", default="rti")
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args(argv)
+    scenarios = prepare_scenarios(list(PAPER_CONDITIONS), backend=args.backend)
+    result = run_experiment(scenarios, workers=args.workers)
+    print(
+        f"full Table II run ({result.rollout_count} rollouts, {result.step_count} steps, "
+        f"backend {args.backend}, {args.workers} workers): wall {result.wall_time:.2f} s, "
+        f"solver calls {result.solver_time:.2f} s, outside solver calls "
+        f"{100 * result.overhead_share:.1f}% of wall x workers, "
+        f"{100 * result.loop_overhead_share:.1f}% of the rollout loops "
+        f"(controller builds {result.build_time:.2f} s, "
+        f"calibration {result.calibration_time:.2f} s)"
+    )
+    per_step_costs(args.backend)
+    print(f"(command: python {Path(__file__).name} --backend {args.backend})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
