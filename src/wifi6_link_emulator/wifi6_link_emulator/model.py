@@ -55,7 +55,7 @@ MAX_BUFFERED_PER_STATION = 4
 
 def contending_frames(
     config: LinkConfig,
-    at_window_start: NDArray[np.bool_],
+    since_window_start: NDArray[np.float64],
     access_time: float,
     rng: np.random.Generator,
 ) -> NDArray[np.int64]:
@@ -65,14 +65,18 @@ def contending_frames(
     the frames it buffered during the doze time ``T_d = SP - wake duration``:
     periodic traffic ``floor(x)`` or ``ceil(x)`` frames (``x = load T_d``),
     Poisson traffic ``Poisson(x)``, capped at ``MAX_BUFFERED_PER_STATION`` each;
-    a station with several frames counts as several contenders. Elsewhere
-    (inside a window, or without TWT) another station contends only if its
-    frame is in service: ``Binomial(n - 1, 1 - exp(-load * access_time))``.
-    Saturated others: ``n`` contenders always.
+    a station with several frames counts as several contenders. A frame
+    released ``since_window_start`` [s] after the start joins what is left of
+    that burst: each of its B frames is still pending with probability
+    ``max(0, 1 - since / (B access_time))`` (the burst drains at about one
+    frame per ``access_time``), plus the frames of other stations in service
+    at that moment, ``Binomial(n - 1, 1 - exp(-load access_time))``. Without
+    TWT (``since`` = inf) only the latter. Saturated others: ``n`` always.
     """
     contention = config.contention
     others = contention.n_stations - 1
-    shape = at_window_start.shape
+    since = np.asarray(since_window_start, dtype=np.float64)
+    shape = since.shape
     if contention.other_traffic == "saturated" or others == 0:
         return np.full(shape, contention.n_stations, dtype=np.int64)
     load = contention.other_load_hz
@@ -81,11 +85,15 @@ def contending_frames(
     x = min(load * doze, float(MAX_BUFFERED_PER_STATION))
     if contention.other_traffic == "periodic":
         whole = int(np.floor(x))
-        start = others * whole + rng.binomial(others, x - whole, size=shape)
+        burst = others * whole + rng.binomial(others, x - whole, size=shape)
     else:
         per_station = rng.poisson(x, size=(*shape, others))
-        start = np.minimum(per_station, MAX_BUFFERED_PER_STATION).sum(axis=-1)
-    frames = 1 + np.where(at_window_start, start, busy)
+        burst = np.minimum(per_station, MAX_BUFFERED_PER_STATION).sum(axis=-1)
+    with np.errstate(invalid="ignore"):  # inf / inf without TWT
+        pending = np.clip(1.0 - since / (np.maximum(burst, 1) * access_time), 0.0, 1.0)
+    pending = np.where(np.isfinite(since), pending, 0.0)
+    remaining = rng.binomial(burst, pending)
+    frames = 1 + remaining + np.where(since > 0.0, busy, 0)
     return np.asarray(frames, dtype=np.int64)
 
 
@@ -150,7 +158,7 @@ class LatencyModel:
         sorted_arrival = arrival[order]
         wait = twt_wait(sorted_arrival, self.config.twt)
         k = contending_frames(
-            self.config, wait.at_window_start, self.contention.single_access_time(), self._rng
+            self.config, wait.since_start, self.contention.single_access_time(), self._rng
         )
         u, state = self._burst.sample(n)
         service, dropped, attempts = self.contention.draw(k, u, state)

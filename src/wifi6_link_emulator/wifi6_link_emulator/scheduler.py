@@ -69,9 +69,7 @@ class LinkScheduler:
         # behind the station's previous frame: sent in the same service period
         # (the station stays awake while it has buffered frames)
         queue = max(0.0, self._busy_until - (arrival + twt))
-        k = int(
-            contending_frames(self.config, wait.at_window_start, self._access_time, self._rng)[0]
-        )
+        k = int(contending_frames(self.config, wait.since_start, self._access_time, self._rng)[0])
         u, state = self._burst.step()
         table = self.contention.table(k, state)
         service_a, dropped_a, attempts_a = table.lookup(np.array([u]))

@@ -29,6 +29,8 @@ class TwtWait:
     """True where the packet is released at a window start (it waited, or arrived there)."""
     window_start: NDArray[np.float64]
     """Start of the wake window in which the packet is sent [s]."""
+    since_start: NDArray[np.float64]
+    """Time from that window start to the packet's release [s] (0 if it waited; inf without TWT)."""
 
 
 def twt_wait(arrival_times: ArrayLike, config: TwtConfig) -> TwtWait:
@@ -36,7 +38,7 @@ def twt_wait(arrival_times: ArrayLike, config: TwtConfig) -> TwtWait:
     t = np.asarray(arrival_times, dtype=np.float64)
     if not config.enabled or config.wake_duration >= config.wake_interval:
         zeros = np.zeros_like(t)
-        return TwtWait(zeros, np.zeros(t.shape, dtype=bool), t.copy())
+        return TwtWait(zeros, np.zeros(t.shape, dtype=bool), t.copy(), np.full(t.shape, np.inf))
     interval = config.wake_interval
     rel = t - config.phase
     index = np.floor(rel / interval)
@@ -50,7 +52,8 @@ def twt_wait(arrival_times: ArrayLike, config: TwtConfig) -> TwtWait:
     wait = np.where(inside, 0.0, interval - offset)
     window_start = np.where(inside, start, start + interval)
     at_start = ~inside | (offset <= WINDOW_START_TOLERANCE)
-    return TwtWait(wait, at_start, window_start)
+    since = np.where(at_start, 0.0, offset)
+    return TwtWait(wait, at_start, window_start, since)
 
 
 def twt_wait_cdf(wait: ArrayLike, config: TwtConfig) -> NDArray[np.float64]:
