@@ -55,6 +55,7 @@ from wifi_nmpc_common.ros_params import (
     declare_float,
     declare_int,
     declare_string,
+    declare_string_list,
     read_scenario_sections,
 )
 from wifi_nmpc_common.ros_types import RELIABILITY_CHOICES, make_qos
@@ -123,6 +124,20 @@ class PlantNode(Node):
         self._wait_for_subscribers = declare_int(
             self, "wait_for_subscribers", 1, 0, 100, "odometry subscribers needed to start"
         )
+        required = declare_string_list(
+            self,
+            "required_subscribers",
+            [],
+            "'topic=node' entries: the run starts once each node subscribes to that topic",
+        )
+        self._required: list[tuple[str, str]] = []
+        for entry in required:
+            topic, sep, node_name = entry.partition("=")
+            if not sep or not topic or not node_name:
+                raise ConfigError(
+                    "plant.required_subscribers", f"entries are 'topic=node', got {entry!r}"
+                )
+            self._required.append((topic, node_name))
         self._max_linear = declare_float(
             self, "max_linear_speed", 5.0, 0.0, 100.0, "largest accepted |linear.x| [m/s]"
         )
@@ -220,6 +235,10 @@ class PlantNode(Node):
     def _ready_to_start(self) -> bool:
         if self.count_subscribers("/odom") < self._wait_for_subscribers:
             return False
+        for topic, node_name in self._required:
+            names = {info.node_name for info in self.get_subscriptions_info_by_topic(topic)}
+            if node_name not in names:
+                return False
         return self._wait_for_subscribers == 0 or self.count_publishers("/cmd_vel") >= 1
 
     def _odometry(self, state: Any, ns: int) -> Odometry:
@@ -416,11 +435,12 @@ class PlantNode(Node):
             candidates.append(self._deliveries[0])
         end_ns = round(self._end_time * NS) if self._end_time > 0.0 else None
         event_ns = min(candidates)
-        if end_ns is not None and event_ns > end_ns:
+        if end_ns is not None and event_ns >= end_ns:
             self._advance(end_ns)
             if self._last_odom_ns != end_ns:
+                # the last sample; no /clock at end_time, so no tick happens there
+                # (ticks 0 .. steps-1, as in the batch loop)
                 self._publish_odometry(end_ns)
-            self._publish_clock_at(end_ns)
             self._finish()
             return
         self._advance(event_ns)

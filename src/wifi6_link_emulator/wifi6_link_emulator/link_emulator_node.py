@@ -39,6 +39,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.rng import child_rng
@@ -91,18 +92,13 @@ class _Link:
         self.dropped = 0
 
 
-def _contention_tables(config: LinkConfig, seed: int) -> Any:
-    """The batch loop's seeded contention tables, so a graph run reproduces a batch run.
+def _contention_tables(config: LinkConfig, seed: int) -> ContentionModel:
+    """The contention delay tables of the batch loop: ``child_rng(seed, "link", "tables")``.
 
-    ``wifi_nmpc_bringup.batch.build_contention_model`` draws each delay table
-    from its own stream of the scenario seed; without bringup installed the
-    scheduler builds its own tables from the link's stream (same statistics).
+    The same tables as ``wifi_nmpc_bringup.batch.build_contention_model``, so a
+    graph run with the same seed reproduces a batch run packet by packet.
     """
-    try:
-        from wifi_nmpc_bringup.batch import build_contention_model
-    except ImportError:
-        return None
-    return build_contention_model(config, seed)
+    return ContentionModel(config, child_rng(seed, "link", "tables"))
 
 
 class LinkEmulatorNode(Node):

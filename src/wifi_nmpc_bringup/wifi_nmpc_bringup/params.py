@@ -79,6 +79,21 @@ def topics_of(graph: GraphConfig) -> dict[str, str]:
     return topics
 
 
+def required_subscribers(graph: GraphConfig) -> list[str]:
+    """``topic=node`` pairs the plant waits for before it starts the run."""
+    pairs = [
+        "/odom=controller",
+        "/odom=recorder",
+        "/plant/ground_truth=recorder",
+        "/cmd_vel=recorder",
+    ]
+    if graph.time_mode == "sim":
+        pairs += ["/clock=controller", "/clock=link_emulator", "/clock=recorder"]
+    if graph.link_odom:
+        pairs.append("/odom=link_emulator")
+    return pairs
+
+
 def node_parameters(
     scenario: Scenario,
     scenario_file: Path,
@@ -141,6 +156,8 @@ def node_parameters(
         "lockstep_timeout": graph.lockstep_timeout,
         "end_time": run_length,
         "wait_for_subscribers": 1,
+        # start only when the controller and the recorder listen (nothing of the run is lost)
+        "required_subscribers": required_subscribers(graph),
     }
     recorder = {
         **common,

@@ -1,0 +1,95 @@
+"""The real graph (four processes, own ROS_DOMAIN_ID) runs a short scenario; the bag is checked."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wifi_nmpc_bringup.analysis import analyse_bag, read_bag_data
+from wifi_nmpc_bringup.bag import read_messages
+from wifi_nmpc_bringup.batch import calibrated_scenario, run_rollout
+from wifi_nmpc_bringup.orchestrate import run_graph
+from wifi_nmpc_bringup.params import topics_of
+
+pytestmark = pytest.mark.ros
+
+DURATION = 3.0  # [s] simulated
+
+
+def _check_bag(bag: Path, expected_types: dict[str, str]) -> dict[str, list[int]]:
+    """Every graph topic present with its type; recording times monotone per topic."""
+    data = read_bag_data(bag)
+    for topic, kind in expected_types.items():
+        assert data.topic_types.get(topic) == kind, (topic, data.topic_types.get(topic))
+        assert data.topic_counts[topic] >= 1
+    for topic, times in data.bag_times.items():
+        assert all(b >= a for a, b in itertools.pairwise(times)), topic
+    return data.bag_times
+
+
+def test_sim_time_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
+    result = run_graph(
+        "S2", tmp_path, "sim", duration=DURATION, domain_id=ros_domain_id, progress=None
+    )
+    assert result.success, {n: p.read_text()[-2000:] for n, p in result.log_paths.items()}
+    assert set(result.exit_codes.values()) == {0}
+    run = result.run
+    _check_bag(result.bag_path, topics_of(run.graph))
+    data = read_bag_data(result.bag_path)
+    steps = round(DURATION / run.scenario.dt)
+    odom_rate = run.graph.odom_rate
+    counts = data.topic_counts
+    # one status, command and link record per tick (ticks 0 .. steps-1, as the batch loop)
+    assert counts["/controller/status"] == steps
+    assert counts["/wifi/cmd_vel_tx"] == counts["/controller/status"]
+    assert counts["/wifi/latency"] == counts["/wifi/cmd_vel_tx"]
+    delivered = sum(1 for r in data.records if r[4] < 0.5 and r[5] <= DURATION)
+    assert abs(counts["/cmd_vel"] - delivered) <= 1
+    # odometry at odom_rate on the simulated clock (plus the handshake's t = 0 repeats)
+    expected_odom = odom_rate * DURATION + 1
+    assert expected_odom <= counts["/odom"] <= expected_odom + 20
+    assert counts["/plant/ground_truth"] == counts["/odom"]
+    stamps = sorted(set(data.truth_times))
+    assert np.allclose(np.diff(stamps), 1e9 / odom_rate)
+    # header stamps of the odometry never go back
+    assert all(b >= a for a, b in zip(data.odom_times, data.odom_times[1:], strict=False))
+    # the recorded delays are exactly the model's at the recorded arrival times
+    analysis = analyse_bag(result.bag_path)
+    assert analysis.model_check is not None
+    assert analysis.model_check.max_abs_diff < 1e-9
+    assert analysis.model_check.drop_mismatches == 0
+    assert np.all(np.diff(analysis.arrival_times) > 0)
+    # ... and the lockstep makes the graph the batch loop: same states, same delays
+    scenario, _ = calibrated_scenario(run.scenario.replace(steps=steps))
+    batch = run_rollout(scenario, 0)
+    assert np.max(np.abs(analysis.states - batch.states[1:])) < 1e-6
+    sent = min(len(analysis.delays), steps)
+    assert np.allclose(analysis.delays[:sent], batch.delays[:sent], equal_nan=True)
+    assert math.isclose(analysis.metrics.rmse, batch.metrics.rmse, rel_tol=1e-6)
+    # the bag is also read by the mcap reader and by rosbags' AnyReader
+    assert sum(1 for _ in read_messages(result.bag_path, ["/clock"])) == counts["/clock"]
+
+
+@pytest.mark.slow
+def test_real_time_graph_records_model_delays(tmp_path: Path, ros_domain_id: int) -> None:
+    duration = 6.0
+    result = run_graph(
+        "S3", tmp_path, "real", duration=duration, domain_id=ros_domain_id, progress=None
+    )
+    assert result.success, {n: p.read_text()[-2000:] for n, p in result.log_paths.items()}
+    types = topics_of(result.run.graph)
+    assert "/clock" not in types
+    _check_bag(result.bag_path, types)
+    analysis = analyse_bag(result.bag_path)
+    counts = analysis.topic_counts
+    ticks = duration / result.run.scenario.dt
+    assert 0.8 * ticks <= counts["/controller/status"] <= ticks + 3
+    assert 0.8 * 50 * duration <= counts["/odom"] <= 50 * duration + 5
+    assert analysis.model_check is not None
+    # same stream, same arrival times: the emulator applied exactly the model's delays
+    assert analysis.model_check.max_abs_diff < 1e-9
+    assert analysis.metrics.samples >= 0.8 * ticks

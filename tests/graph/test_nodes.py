@@ -1,0 +1,201 @@
+"""Nodes refuse bad parameters; the plant rejects malformed Twists; graph helpers."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import pytest
+import yaml
+
+from wifi_nmpc_common.ament import find_executable
+from wifi_nmpc_common.processes import ManagedProcess, stop_process
+
+if TYPE_CHECKING:
+    from conftest import ProcessPool
+
+pytestmark = pytest.mark.ros
+
+
+def _run_to_exit(
+    processes: ProcessPool, name: str, command: list[str], timeout: float = 60.0
+) -> ManagedProcess:
+    process = processes.start(name, command)
+    deadline = time.monotonic() + timeout
+    while process.returncode is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return process
+
+
+@pytest.mark.parametrize(
+    ("package", "executable", "arguments", "named"),
+    [
+        ("unicycle_sim", "plant_node", ["-p", "odom_rate:=-5.0"], "plant.odom_rate"),
+        ("unicycle_sim", "plant_node", ["-p", "odom_rate:=fast"], "plant.odom_rate"),
+        (
+            "wifi6_link_emulator",
+            "link_emulator_node",
+            ["-p", "cmd.reliability:=sometimes"],
+            "link_emulator.cmd.reliability",
+        ),
+        (
+            "wifi6_link_emulator",
+            "link_emulator_node",
+            ["-p", "cmd.message_type:=no_such_pkg/msg/Thing"],
+            "link_emulator.cmd.message_type",
+        ),
+        ("wifi_mpc_controller", "controller_node", ["-p", "send_offset:=3.0"], "send_offset"),
+    ],
+)
+def test_bad_parameter_refuses_to_start(
+    processes: ProcessPool, package: str, executable: str, arguments: list[str], named: str
+) -> None:
+    command = [str(find_executable(package, executable)), "--ros-args", *arguments]
+    process = _run_to_exit(processes, executable, command)
+    assert process.returncode == 2, process.log_text()
+    text = process.log_text()
+    assert "refusing to start" in text and named in text, text
+    assert "Traceback" not in text
+
+
+def test_bad_core_config_in_scenario_names_the_field(
+    processes: ProcessPool, tmp_path: Path
+) -> None:
+    scenario = tmp_path / "bad.yaml"
+    scenario.write_text(yaml.safe_dump({"dt": 0.1, "controller": {"horizon": 0}}))
+    command = [
+        str(find_executable("wifi_mpc_controller", "controller_node")),
+        "--ros-args",
+        "-p",
+        f"scenario_file:={scenario}",
+    ]
+    process = _run_to_exit(processes, "controller", command)
+    assert process.returncode == 2, process.log_text()
+    assert "controller.horizon" in process.log_text()
+
+
+def test_plant_rejects_malformed_twists(processes: ProcessPool, ros_domain_id: int) -> None:
+    import rclpy
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    plant = processes.start(
+        "plant",
+        [
+            str(find_executable("unicycle_sim", "plant_node")),
+            "--ros-args",
+            "-p",
+            "wait_for_subscribers:=0",
+            "-p",
+            "odom_rate:=50.0",
+            "-p",
+            "cmd_reliability:=reliable",
+        ],
+    )
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    poses: list[tuple[float, float]] = []
+    try:
+        node = Node("twist_probe", context=context)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        node.create_subscription(
+            Odometry,
+            "/plant/ground_truth",
+            lambda m: poses.append((m.pose.pose.position.x, m.pose.pose.position.y)),
+            10,
+        )
+        publisher = node.create_publisher(Twist, "/cmd_vel", 10)
+
+        def spin_for(seconds: float) -> None:
+            end = time.monotonic() + seconds
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.02)
+
+        deadline = time.monotonic() + 30.0
+        while (not poses or publisher.get_subscription_count() == 0) and (
+            time.monotonic() < deadline
+        ):
+            spin_for(0.1)
+        assert poses, plant.log_text()
+        start = poses[-1]
+        bad = []
+        for field, value in (
+            ("linear.x", math.nan),
+            ("angular.z", math.inf),
+            ("linear.y", 0.5),
+            ("linear.x", 1e6),
+        ):
+            message = Twist()
+            part, axis = field.split(".")
+            setattr(getattr(message, part), axis, value)
+            bad.append(message)
+        for _ in range(5):
+            for message in bad:
+                publisher.publish(message)
+            spin_for(0.1)
+        spin_for(0.5)
+        assert math.dist(poses[-1], start) < 1e-12, "a rejected Twist moved the robot"
+        assert plant.log_text().count("rejected /cmd_vel") >= 4
+        good = Twist()
+        good.linear.x = 0.3
+        for _ in range(5):
+            publisher.publish(good)
+            spin_for(0.1)
+        spin_for(0.3)
+        assert math.dist(poses[-1], start) > 0.05, "a valid Twist did not move the robot"
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_replay_republishes_at_scaled_speed(
+    processes: ProcessPool, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from wifi_nmpc_bringup.bag import BagWriter, default_qos_profile, read_messages, ros2_typestore
+    from wifi_nmpc_bringup.ros_replay import replay_bag
+
+    store = ros2_typestore()
+    twist_type = "geometry_msgs/msg/Twist"
+    vector = store.types["geometry_msgs/msg/Vector3"]
+    source = tmp_path / "source"
+    writer = BagWriter(source)
+    writer.add_topic("/cmd_vel", twist_type, [default_qos_profile("reliable", 10)])
+    count, spacing = 20, 100_000_000  # 20 messages, 0.1 s apart: 1.9 s of bag time
+    for i in range(count):
+        message = store.types[twist_type](
+            linear=vector(x=float(i), y=0.0, z=0.0), angular=vector(x=0.0, y=0.0, z=0.0)
+        )
+        writer.write("/cmd_vel", i * spacing, bytes(store.serialize_cdr(message, twist_type)))
+    writer.close()
+    copy = tmp_path / "copy"
+    recorder = processes.start(
+        "recorder",
+        [
+            str(find_executable("wifi_nmpc_bringup", "recorder_node")),
+            "--ros-args",
+            "-p",
+            f"output:={copy}",
+            "-p",
+            f"expected_topics:=['/cmd_vel={twist_type}']",
+        ],
+    )
+    deadline = time.monotonic() + 30.0
+    while "recording to" not in recorder.log_text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    monkeypatch.setenv("ROS_DOMAIN_ID", processes.env["ROS_DOMAIN_ID"])
+    result = replay_bag(source, rate=2.0, delay=1.5)
+    assert result.messages == count
+    assert 0.9 <= result.wall_time <= 1.5  # 1.9 s of bag time at 2x
+    time.sleep(0.5)
+    assert stop_process(recorder) == 0
+    replayed = list(read_messages(copy, ["/cmd_vel"]))
+    assert [m.message.linear.x for m in replayed] == [float(i) for i in range(count)]
+    gaps = [(b.timestamp_ns - a.timestamp_ns) / 1e9 for a, b in itertools.pairwise(replayed)]
+    assert 0.03 <= sorted(gaps)[len(gaps) // 2] <= 0.07  # 0.1 s spacing at rate 2
