@@ -155,8 +155,9 @@ def run_experiment(
 ) -> ExperimentResult:
     """Calibrate and run every scenario's rollouts, across ``workers`` processes.
 
-    Calibrations go first (so they overlap the rollouts of the scenarios that
-    need none); then one job per rollout goes to whichever worker is free.
+    Preparations go first (link tables built once per scenario and shipped to
+    every worker, calibration), overlapping the rollouts of the scenarios that
+    need none; then one job per rollout goes to whichever worker is free.
     With ``workers == 1`` everything runs in this process. The results do not
     depend on the number of workers or on the order jobs ran in.
 
@@ -175,25 +176,35 @@ def run_experiment(
 
     def rollout_jobs(index: int, ready: Prepared) -> list[tuple[Any, Job]]:
         return [
-            (("rollout", index), ("rollout", ready.scenario, rollout))
+            (("rollout", index), ("rollout", ready.scenario, rollout, ready.tables_key))
             for rollout in range(scenarios[index].rollouts)
         ]
 
+    def needs_preparation(scenario: Scenario) -> bool:
+        return bool(scenario.calibrate or scenario.link.enabled)
+
     first: list[tuple[Any, Job]] = []
     for index, scenario in enumerate(scenarios):
-        if scenario.calibrate:
+        if needs_preparation(scenario):
             first.append((("prepare", index), ("prepare", scenario.to_dict())))
     for index, scenario in enumerate(scenarios):
-        if not scenario.calibrate:
+        if not needs_preparation(scenario):
             ready = Prepared(scenario.to_dict(), None, 0.0)
             prepared[index] = ready
             first.extend(rollout_jobs(index, ready))
 
-    def handle(tag: tuple[str, int], payload: Any, queue: Callable[[Any, Job], None]) -> None:
+    def handle(
+        tag: tuple[str, int],
+        payload: Any,
+        queue: Callable[[Any, Job], None],
+        attach: Callable[[str, Any], None] | None = None,
+    ) -> None:
         kind, index = tag
         if kind == "prepare":
             prepared[index] = payload
             totals["prepare"] += payload.time
+            if attach is not None and payload.tables_key is not None:
+                attach(payload.tables_key, payload.tables)
             for job_tag, job in rollout_jobs(index, payload):
                 queue(job_tag, job)
         else:
@@ -211,7 +222,7 @@ def run_experiment(
     else:
         with WorkerPool(workers) as pool:
             for tag, payload in pool.run(first):
-                handle(tag, payload, pool.push)
+                handle(tag, payload, pool.push, pool.attach)
     wall_time = time.perf_counter() - start
     calibrated: list[tuple[Scenario, Calibration | None]] = []
     for done in prepared:

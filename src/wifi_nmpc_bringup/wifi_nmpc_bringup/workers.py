@@ -11,8 +11,10 @@ each worker builds each solver only once.
 
 Jobs are plain picklable tuples:
 
-- ``("prepare", scenario_dict)`` -> :class:`Prepared` (calibrated scenario);
-- ``("rollout", scenario_dict, rollout)`` -> ``(RolloutResult, build_time)``.
+- ``("prepare", scenario_dict)`` -> :class:`Prepared` (calibrated scenario and
+  the link's contention tables, built once);
+- ``("attach", tables_key, tables)`` -> no answer: keep tables built elsewhere;
+- ``("rollout", scenario_dict, rollout, tables_key)`` -> ``(RolloutResult, build_time)``.
 
 :class:`WorkerPool` hands jobs to whichever worker is free (dynamic balance,
 one rollout at a time, so the progress line moves per rollout).
@@ -35,6 +37,7 @@ from wifi_nmpc_bringup.batch import (
     SolvingController,
     build_contention_model,
     build_controller,
+    calibrate,
     calibrated_scenario,
     run_rollout,
 )
@@ -46,11 +49,28 @@ Job = tuple[Any, ...]
 
 @dataclass(frozen=True)
 class Prepared:
-    """A scenario ready to run: its calibrated form and the calibration used."""
+    """A scenario ready to run: its calibrated form, the calibration used, the link's tables.
+
+    Attributes:
+        scenario: the scenario as a mapping, controller calibrated if asked.
+        calibration: the calibration applied (None: not asked for).
+        time: wall time of the preparation [s].
+        tables_key: key of the link's contention tables (None: ideal link).
+        tables: the tables, built once and shipped to every worker.
+    """
 
     scenario: dict[str, Any]
     calibration: Calibration | None
     time: float
+    tables_key: str | None = None
+    tables: ContentionModel | None = None
+
+
+def tables_key(scenario: Scenario) -> str | None:
+    """Identity of the link's contention tables (link configuration and seed); None if ideal."""
+    if not scenario.link.enabled:
+        return None
+    return json.dumps([scenario.link.to_dict(), scenario.seed], sort_keys=True, default=str)
 
 
 class WorkerError(WifiNmpcError):
@@ -85,9 +105,9 @@ class WorkerCaches:
 
     def contention(self, scenario: Scenario) -> ContentionModel | None:
         """The link's contention tables for the scenario's seed (None: ideal link)."""
-        if not scenario.link.enabled:
+        key = tables_key(scenario)
+        if key is None:
             return None
-        key = json.dumps([scenario.link.to_dict(), scenario.seed], sort_keys=True, default=str)
         if key not in self.tables:
             self.tables[key] = build_contention_model(scenario.link, scenario.seed)
         return self.tables[key]
@@ -99,8 +119,18 @@ def run_job(job: Job, caches: WorkerCaches) -> Any:
     if kind == "prepare":
         start = time.perf_counter()
         scenario = caches.scenario(job[1])
-        calibrated, calibration = calibrated_scenario(scenario, caches.contention(scenario))
-        return Prepared(calibrated.to_dict(), calibration, time.perf_counter() - start)
+        tables = caches.contention(scenario)
+        calibrated, calibration = calibrated_scenario(scenario, tables)
+        if calibration is None and tables is not None:
+            # The calibration's packets build the tables the rollouts will need.
+            calibrate(scenario, tables)
+        return Prepared(
+            calibrated.to_dict(),
+            calibration,
+            time.perf_counter() - start,
+            tables_key(scenario),
+            tables,
+        )
     if kind == "rollout":
         scenario = caches.scenario(job[1])
         controller, build_time = caches.controller(scenario)
@@ -119,6 +149,9 @@ def worker_loop(connection: Connection) -> None:
             return
         if job is None:
             return
+        if job[0] == "attach":  # tables built elsewhere: keep them, no answer
+            caches.tables[job[1]] = job[2]
+            continue
         try:
             connection.send(("ok", run_job(job, caches)))
         except Exception as error:  # sent back to the parent, which re-raises it
@@ -130,6 +163,8 @@ class WorkerPool:
 
     def __init__(self, workers: int) -> None:
         context = multiprocessing.get_context("fork")
+        self._attachments: dict[str, Any] = {}
+        self._queue: list[tuple[Any, Job]] = []
         self._connections: list[Connection] = []
         self._processes: list[Any] = []
         for index in range(workers):
@@ -151,10 +186,15 @@ class WorkerPool:
         self._queue = list(first_jobs)
         busy: dict[Connection, Any] = {}
         idle = list(self._connections)
+        shipped: dict[Connection, set[str]] = {c: set() for c in self._connections}
         while self._queue or busy:
             while idle and self._queue:
                 connection = idle.pop(0)
                 tag, job = self._queue.pop(0)
+                key = job[3] if job[0] == "rollout" and len(job) > 3 else None
+                if key is not None and key in self._attachments and key not in shipped[connection]:
+                    connection.send(("attach", key, self._attachments[key]))
+                    shipped[connection].add(key)
                 connection.send(job)
                 busy[connection] = tag
             ready = wait(list(busy))
@@ -169,6 +209,10 @@ class WorkerPool:
                 if status == "error":
                     raise payload
                 yield tag, payload
+
+    def attach(self, key: str, value: Any) -> None:
+        """Ship ``value`` to each worker once, before its first rollout job naming ``key``."""
+        self._attachments[key] = value
 
     def push(self, tag: Any, job: Job, front: bool = False) -> None:
         """Queue one more job (during :meth:`run`)."""
