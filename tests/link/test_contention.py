@@ -121,3 +121,16 @@ def test_general_fixed_point_matches_the_papers_custom_windows() -> None:
     )
     _, p = bianchi_fixed_point(8, paper.contention_windows(5))
     assert abs(run.collision_probability - p) < 0.015, (run.collision_probability, p)
+
+
+def test_tabulated_contenders_keep_the_mean() -> None:
+    model = ContentionModel(
+        LinkConfig.from_dict({"contention": {"n_stations": 32}}), np.random.default_rng(15)
+    )
+    rng = np.random.default_rng(16)
+    small = np.arange(1, 17)
+    assert np.array_equal(model.tabulated_contenders(small, rng.random(16)), small)
+    for k in (17, 21, 30, 59):
+        picks = model.tabulated_contenders(np.full(40_000, k), rng.random(40_000))
+        assert abs(picks.mean() - k) < 0.1
+        assert np.unique(picks).size <= 2 and abs(picks - k).max() <= k / 6

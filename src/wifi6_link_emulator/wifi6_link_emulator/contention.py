@@ -34,6 +34,7 @@ from wifi6_link_emulator.config import ContentionConfig, LinkConfig
 from wifi6_link_emulator.phy import Airtime, airtime, psdu_bytes
 
 _FINISHED = 2**62  # counter of a station without a frame
+EXACT_CONTENDERS = 16  # a table per k up to this; above, a grid k/8 apart (mixed)
 
 
 @dataclass(frozen=True)
@@ -225,6 +226,11 @@ class DelayTable:
         idx = np.minimum((u * self.service.size).astype(np.int64), self.service.size - 1)
         return self.service[idx], self.dropped[idx], self.attempts[idx]
 
+    def at(self, u: float) -> tuple[float, bool, int]:
+        """One sample at quantile ``u`` in [0, 1) (the scheduler's per-packet path)."""
+        i = min(int(u * self.service.size), self.service.size - 1)
+        return float(self.service[i]), bool(self.dropped[i]), int(self.attempts[i])
+
 
 class ContentionModel:
     """Access-delay distributions of a link configuration, built lazily and cached.
@@ -255,6 +261,10 @@ class ContentionModel:
         # a table's content never depends on which tables were built before it
         self._table_entropy = int(rng.integers(0, 2**63 - 1))
         self._tables: dict[tuple[int, int], DelayTable] = {}
+        grid = [EXACT_CONTENDERS]
+        while grid[-1] < 8 * config.contention.n_stations:
+            grid.append(grid[-1] + max(2, round(grid[-1] / 8)))
+        self._grid = np.array(grid, dtype=np.int64)
 
     @staticmethod
     def key_of(config: LinkConfig) -> tuple[object, ...]:
@@ -310,10 +320,38 @@ class ContentionModel:
         self._tables[key] = table
         return table
 
+    def tabulated_contenders(
+        self, k: NDArray[np.int64], pick: NDArray[np.float64]
+    ) -> NDArray[np.int64]:
+        """The table each frame is drawn from: ``k`` itself up to ``EXACT_CONTENDERS``.
+
+        Above, tables exist on a grid spaced about k/8 apart; a frame with k
+        between grid points a < k < b uses b with probability (k - a)/(b - a)
+        (``pick`` uniform in [0, 1)), so the mean number of contenders is kept
+        while far fewer tables are built.
+        """
+        grid = self._grid
+        hi = np.minimum(np.searchsorted(grid, k), grid.size - 1)
+        lo = np.maximum(hi - 1, 0)
+        span = np.maximum(grid[hi] - grid[lo], 1)
+        weight = np.where(grid[hi] == k, 1.0, (k - grid[lo]) / span)
+        chosen = np.where(pick < weight, grid[hi], grid[lo])
+        return np.where(k <= EXACT_CONTENDERS, k, chosen).astype(np.int64)
+
     def draw(
-        self, k: NDArray[np.int64], u: NDArray[np.float64], state: NDArray[np.int64]
+        self,
+        k: NDArray[np.int64],
+        u: NDArray[np.float64],
+        state: NDArray[np.int64],
+        pick: NDArray[np.float64] | None = None,
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.int64]]:
-        """Vectorised draw of (service [s], dropped, attempts) for each packet."""
+        """Vectorised draw of (service [s], dropped, attempts) for each packet.
+
+        ``u``: quantile in the table; ``pick``: uniforms for
+        :meth:`tabulated_contenders` (None: exact tables for every k).
+        """
+        if pick is not None:
+            k = self.tabulated_contenders(k, pick)
         service = np.empty(k.shape)
         dropped = np.empty(k.shape, dtype=bool)
         attempts = np.empty(k.shape, dtype=np.int64)

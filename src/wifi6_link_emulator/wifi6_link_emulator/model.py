@@ -161,7 +161,7 @@ class LatencyModel:
             self.config, wait.since_start, self.contention.single_access_time(), self._rng
         )
         u, state = self._burst.sample(n)
-        service, dropped, attempts = self.contention.draw(k, u, state)
+        service, dropped, attempts = self.contention.draw(k, u, state, self._rng.random(n))
         access_start = sorted_arrival + wait.wait
         queue = queue_delays(access_start, service)
         phy = np.full(n, self.contention.airtime.exchange)

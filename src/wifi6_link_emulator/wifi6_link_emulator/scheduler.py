@@ -71,9 +71,8 @@ class LinkScheduler:
         queue = max(0.0, self._busy_until - (arrival + twt))
         k = int(contending_frames(self.config, wait.since_start, self._access_time, self._rng)[0])
         u, state = self._burst.step()
-        table = self.contention.table(k, state)
-        service_a, dropped_a, attempts_a = table.lookup(np.array([u]))
-        service, dropped, attempts = float(service_a[0]), bool(dropped_a[0]), int(attempts_a[0])
+        tabulated = self.contention.tabulated_contenders(np.array([k]), self._rng.random(1))
+        service, dropped, attempts = self.contention.table(int(tabulated[0]), state).at(u)
         self._busy_until = arrival + twt + queue + service
         if dropped:
             nan = float("nan")
