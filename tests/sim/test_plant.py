@@ -156,3 +156,25 @@ def test_plant_config_validation() -> None:
         PlantConfig.from_dict({"initial_state": [0.0, 1.0]})
     with pytest.raises(ConfigError, match=r"plant\.timeout: unknown key"):
         PlantConfig.from_dict({"timeout": 1.0})
+
+
+def test_process_noise_variance_grows_with_time() -> None:
+    """Wiener increments: Var(x(T)) = density^2 * T, whatever the segmentation."""
+    density, horizon, runs = 0.2, 2.0, 4000
+    rng = child_rng(3, "noise")
+    finals = np.empty((runs, 3))
+    config = PlantConfig(command_timeout=None, process_noise_density=(density, density, 0.0))
+    for i in range(runs):
+        plant = UnicyclePlant(config, [0.0, 0.0, 0.0], rng)
+        plant.advance_to(0.7)  # two segments of different length
+        plant.advance_to(horizon)
+        finals[i] = plant.state
+    variance = np.var(finals[:, :2], axis=0)
+    np.testing.assert_allclose(variance, density**2 * horizon, rtol=0.1)
+    np.testing.assert_array_equal(finals[:, 2], 0.0)
+
+
+def test_start_state_defaults_to_the_reference() -> None:
+    assert np.array_equal(PlantConfig().start_state([1.5, 0.0, 1.0]), [1.5, 0.0, 1.0])
+    config = PlantConfig(initial_state=(0.0, 1.0, 2.0), initial_offset=(0.1, 0.0, -0.5))
+    np.testing.assert_allclose(config.start_state([9.0, 9.0, 9.0]), [0.1, 1.0, 1.5])
