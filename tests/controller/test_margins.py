@@ -33,10 +33,20 @@ def test_margins_grow_with_delta_and_vanish_at_zero(rule: str) -> None:
 
 
 def test_state_rule_closed_form() -> None:
-    obstacle, v, omega = state_rule_margins(0.002, 0.1, 0.8, 2.0)
+    obstacle, v, omega = state_rule_margins(0.002, 0.1, 0.8, 2.0, horizon=10)
     assert obstacle == pytest.approx(2 * 0.8 * 0.002 * (1 + 2.0 * 0.1))
-    assert v == pytest.approx(obstacle / 0.1)
-    assert omega == pytest.approx(2 * 2.0 * 0.002 / 0.1)
+    # the deviation is to be recovered over the horizon, N h = 1 s
+    assert v == pytest.approx(obstacle / 1.0)
+    assert omega == pytest.approx(2 * 2.0 * 0.002 / 1.0)
+
+
+def test_state_rule_at_the_dense_link_keeps_most_of_the_input_set() -> None:
+    # delta_P99 ~ 92 ms (32 STAs, SP = 190 ms): the tube keeps ~80 % of the limits
+    margins = tube_margins(ControllerConfig.from_dict({"variant": "tube", "delta_p99": 0.092}))
+    assert not margins.clipped
+    assert margins.v == pytest.approx(2 * 0.8 * 0.092 * 1.2 / 1.0)
+    assert margins.omega == pytest.approx(2 * 2.0 * 0.092 / 1.0)
+    assert margins.obstacle == pytest.approx(2 * 0.8 * 0.092 * 1.2)
 
 
 def test_paper_rule_is_l_u_times_delta() -> None:
@@ -48,7 +58,7 @@ def test_paper_rule_is_l_u_times_delta() -> None:
 
 
 def test_large_delta_clips_and_flags() -> None:
-    margins = tube_margins(ControllerConfig.from_dict({"variant": "tube", "delta_p99": 0.09}))
+    margins = tube_margins(ControllerConfig.from_dict({"variant": "tube", "delta_p99": 0.5}))
     assert margins.clipped
     assert margins.v == pytest.approx(0.9 * 0.8)
     assert margins.omega == pytest.approx(0.9 * 2.0)

@@ -90,7 +90,7 @@ def make_report(latency: LatencyFigures, config: ControllerConfig) -> DesignRepo
     dt = config.dt
     l_u = input_lipschitz_bound("inf")
     threshold = feasibility_threshold(dt, l_u)
-    state_threshold = dt / (2.0 * (1.0 + config.omega_max * dt))
+    state_threshold = config.horizon * dt / (2.0 * (1.0 + config.omega_max * dt))
     delta = latency.delta_p99
     aligned = None
     if latency.twt_interval is not None:
@@ -113,7 +113,9 @@ def make_report(latency: LatencyFigures, config: ControllerConfig) -> DesignRepo
         threshold=threshold,
         feasible=delta < threshold,
         state_rule_threshold=state_threshold,
-        state_margins=state_rule_margins(delta, dt, config.v_max, config.omega_max),
+        state_margins=state_rule_margins(
+            delta, dt, config.v_max, config.omega_max, config.horizon
+        ),
         paper_margins=paper_rule_margins(delta, l_u),
         delta_burst=None if p is None else burst_exceedance(p),
         horizon_probability=None if p is None else horizon_probability(p, config.horizon),
@@ -152,7 +154,7 @@ def format_report(report: DesignReport, config: ControllerConfig) -> str:
     )
     state_ok = lat.delta_p99 < report.state_rule_threshold
     lines.append(
-        f"state-rule input set non-empty while delta_P99 < h/(2(1 + omega_max h)) = "
+        f"state-rule input set non-empty while delta_P99 < N h/(2(1 + omega_max h)) = "
         f"{_ms(report.state_rule_threshold)} -> {'yes' if state_ok else 'NO (margins clipped)'}"
     )
     obstacle, v_margin, omega_margin = report.state_margins

@@ -27,17 +27,22 @@ Two rules, selected by ``ControllerConfig.tightening``:
     which is the obstacle margin: every predicted position keeps e_p more
     clearance. The controller re-plans from the measured state each step, so
     the deviation does not accumulate along the plan (a constant tube). The
-    inputs are tightened by the headroom needed to remove that deviation within
-    one step, so the plan re-computed from the deviated state stays feasible:
+    inputs keep the headroom to remove that deviation over the horizon, N steps
+    of h, so the plan re-computed from the deviated state stays feasible and can
+    steer back onto the nominal by its end:
 
-        v margin     = e_p / h                  [m/s]
-        omega margin = 2 omega_max delta_P99 / h [rad/s].
+        v margin     = e_p / (N h)                  [m/s]
+        omega margin = 2 omega_max delta_P99 / (N h) [rad/s].
 
-    The tightened set is non-empty only while delta_P99 < h / (2 (1 + omega_max h))
-    (v) and delta_P99 < h / 2 (omega): the same form as the paper's feasibility
-    condition (8), delta_P99 < h / (2 L_u). Beyond it the input margins are
-    clipped so that ``MIN_INPUT_FRACTION`` of each limit remains, and the result
-    is flagged ``clipped``.
+    (The earlier form, e / h, demanded the recovery within ONE step: at
+    delta_P99 ~ 90 ms it cut the limits to 10 % and the robot crawled. Removing
+    the deviation over N h is what the constant-tube argument needs: the next
+    plans re-plan from the measured state anyway.) The tightened set is non-empty
+    while delta_P99 < N h / (2 (1 + omega_max h)) (v) and delta_P99 < N h / 2
+    (omega): N times the paper's feasibility bound (8), delta_P99 < h / (2 L_u),
+    which still applies to the one-step deviation bound e_p. Beyond it the input
+    margins are clipped so that ``MIN_INPUT_FRACTION`` of each limit remains, and
+    the result is flagged ``clipped``.
 
 Both margins vanish at delta_P99 = 0 and grow with it. Non-tube variants use no
 margins.
@@ -78,12 +83,22 @@ class Margins:
 
 
 def state_rule_margins(
-    delta_p99: float, dt: float, v_max: float, omega_max: float
+    delta_p99: float, dt: float, v_max: float, omega_max: float, horizon: int = 1
 ) -> tuple[float, float, float]:
-    """Unclipped margins of the ``state`` rule: (obstacle [m], v [m/s], omega [rad/s])."""
+    """Unclipped margins of the ``state`` rule: (obstacle [m], v [m/s], omega [rad/s]).
+
+    Args:
+        delta_p99: P99(|d - d_bar|) [s].
+        dt: control period h [s].
+        v_max: speed limit [m/s].
+        omega_max: turn-rate limit [rad/s].
+        horizon: steps N over which the deviation is to be recovered (the input margins
+            are the deviations divided by N h).
+    """
     heading_deviation = 2.0 * omega_max * delta_p99
     position_deviation = 2.0 * v_max * delta_p99 * (1.0 + omega_max * dt)
-    return position_deviation, position_deviation / dt, heading_deviation / dt
+    recovery_time = horizon * dt
+    return position_deviation, position_deviation / recovery_time, heading_deviation / recovery_time
 
 
 def paper_rule_margins(delta_p99: float, l_u: float = UNICYCLE_L_U) -> tuple[float, float, float]:
@@ -100,7 +115,7 @@ def tube_margins(config: ControllerConfig) -> Margins:
         obstacle, v_margin, omega_margin = paper_rule_margins(config.delta_p99)
     else:
         obstacle, v_margin, omega_margin = state_rule_margins(
-            config.delta_p99, config.dt, config.v_max, config.omega_max
+            config.delta_p99, config.dt, config.v_max, config.omega_max, config.horizon
         )
     v_cap = (1.0 - MIN_INPUT_FRACTION) * config.v_max
     omega_cap = (1.0 - MIN_INPUT_FRACTION) * config.omega_max
