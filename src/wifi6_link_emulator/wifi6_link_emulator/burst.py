@@ -16,6 +16,7 @@ event-driven scheduler's per-packet call); both continue the same process.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -53,10 +54,11 @@ class GeometricBurst:
         self._u = float(u[-1])
         return u
 
-    def step(self) -> float:
-        """Quantile of the next packet."""
-        if self._rng.random() < self.p:
-            self._u = float(self._rng.random())
+    def step(self, uniform: Callable[[], float] | None = None) -> float:
+        """Quantile of the next packet (uniforms from ``uniform``, else the generator)."""
+        draw = uniform if uniform is not None else self._rng.random
+        if draw() < self.p:
+            self._u = float(draw())
         return self._u
 
 
@@ -99,10 +101,11 @@ class GilbertElliott:
         self._state = int(states[-1])
         return states
 
-    def step(self) -> int:
-        """State of the next packet."""
+    def step(self, uniform: Callable[[], float] | None = None) -> int:
+        """State of the next packet (uniforms from ``uniform``, else the generator)."""
         leave = self.p_gb if self._state == 0 else self.p_bg
-        if self._rng.random() < leave:
+        draw = uniform if uniform is not None else self._rng.random
+        if draw() < leave:
             self._state = 1 - self._state
         return self._state
 
@@ -145,8 +148,15 @@ class BurstProcess:
         states = self._ge.sample(n) if self._ge else np.zeros(n, dtype=np.int64)
         return u, states
 
-    def step(self) -> tuple[float, int]:
-        """(quantile, state) of the next packet."""
-        u = self._geometric.step() if self._geometric else float(self._rng.random())
-        state = self._ge.step() if self._ge else 0
+    def step(self, uniform: Callable[[], float] | None = None) -> tuple[float, int]:
+        """(quantile, state) of the next packet.
+
+        ``uniform``: source of uniforms on [0, 1) (the scheduler's
+        :class:`~.draws.UniformBlocks`); None draws from the generator.
+        """
+        if self._geometric:
+            u = self._geometric.step(uniform)
+        else:
+            u = uniform() if uniform is not None else float(self._rng.random())
+        state = self._ge.step(uniform) if self._ge else 0
         return u, state

@@ -23,6 +23,8 @@ a table of access delays sorted ascending; samplers index it with a uniform
 from __future__ import annotations
 
 import math
+from bisect import bisect_left
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -265,6 +267,7 @@ class ContentionModel:
         while grid[-1] < 8 * config.contention.n_stations:
             grid.append(grid[-1] + max(2, round(grid[-1] / 8)))
         self._grid = np.array(grid, dtype=np.int64)
+        self._grid_list = grid
 
     @staticmethod
     def key_of(config: LinkConfig) -> tuple[object, ...]:
@@ -337,6 +340,22 @@ class ContentionModel:
         weight = np.where(grid[hi] == k, 1.0, (k - grid[lo]) / span)
         chosen = np.where(pick < weight, grid[hi], grid[lo])
         return np.where(k <= EXACT_CONTENDERS, k, chosen).astype(np.int64)
+
+    def tabulated_contender(self, k: int, pick: Callable[[], float]) -> int:
+        """Scalar :meth:`tabulated_contenders` for one frame (the scheduler's path).
+
+        ``pick`` gives a uniform on [0, 1); it is called only where the choice
+        between two grid tables is random.
+        """
+        if k <= EXACT_CONTENDERS:
+            return k
+        grid = self._grid_list
+        hi = min(bisect_left(grid, k), len(grid) - 1)
+        if grid[hi] == k:
+            return k
+        lo = max(hi - 1, 0)
+        span = max(grid[hi] - grid[lo], 1)
+        return grid[hi] if pick() < (k - grid[lo]) / span else grid[lo]
 
     def draw(
         self,

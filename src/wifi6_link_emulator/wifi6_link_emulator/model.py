@@ -19,6 +19,8 @@ times given):
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +29,12 @@ from numpy.typing import ArrayLike, NDArray
 from wifi6_link_emulator.burst import BurstProcess
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
+from wifi6_link_emulator.draws import (
+    binomial_by_inversion,
+    binomial_pmf,
+    cdf_table,
+    invert_cdf,
+)
 from wifi6_link_emulator.twt import twt_wait
 
 COMPONENTS = ("queue", "twt", "backoff", "phy", "impairment")
@@ -95,6 +103,82 @@ def contending_frames(
     remaining = rng.binomial(burst, pending)
     frames = 1 + remaining + np.where(since > 0.0, busy, 0)
     return np.asarray(frames, dtype=np.int64)
+
+
+def _capped_poisson_sum_pmf(mean: float, stations: int) -> NDArray[np.float64]:
+    """Law of the sum over ``stations`` of ``min(Poisson(mean), MAX_BUFFERED_PER_STATION)``."""
+    cap = MAX_BUFFERED_PER_STATION
+    single = np.array([math.exp(-mean) * mean**i / math.factorial(i) for i in range(cap)])
+    single = np.append(single, max(0.0, 1.0 - float(single.sum())))
+    total = np.ones(1)
+    power, remaining = single, stations
+    while remaining:  # binary powering of the convolution
+        if remaining & 1:
+            total = np.convolve(total, power)
+        remaining >>= 1
+        if remaining:
+            power = np.convolve(power, power)
+    result: NDArray[np.float64] = np.clip(total, 0.0, None)
+    return result
+
+
+class ContenderLaw:
+    """:func:`contending_frames` for one packet at a time, from uniforms (the scheduler's path).
+
+    The same law: the laws of the frames in service (Binomial) and of the
+    window-start burst (periodic: ``others floor(x)`` + Binomial; Poisson: sum
+    of capped Poisson) are tabulated once and inverted; the frames left of
+    the burst, Binomial(B, pending), by sequential inversion (the generator's
+    own draw for large B). Draws only what the packet needs: the frames in
+    service only after a window start, the burst only with TWT.
+    """
+
+    def __init__(self, config: LinkConfig, access_time: float, rng: np.random.Generator) -> None:
+        contention = config.contention
+        others = contention.n_stations - 1
+        self._rng = rng
+        self._access_time = access_time
+        self.fixed: int | None = None
+        if contention.other_traffic == "saturated" or others == 0:
+            self.fixed = contention.n_stations
+            self._busy_cdf: list[float] = [1.0]
+            self._burst_cdf: list[float] = [1.0]
+            self._burst_offset = 0
+            return
+        load = contention.other_load_hz
+        self._busy_cdf = cdf_table(binomial_pmf(others, -math.expm1(-load * access_time)))
+        doze = config.twt.wake_interval - config.twt.wake_duration
+        x = min(load * doze, float(MAX_BUFFERED_PER_STATION))
+        if contention.other_traffic == "periodic":
+            whole = math.floor(x)
+            self._burst_offset = others * whole
+            self._burst_cdf = cdf_table(binomial_pmf(others, x - whole))
+        else:
+            self._burst_offset = 0
+            self._burst_cdf = cdf_table(_capped_poisson_sum_pmf(x, others))
+
+    def draw(self, since_window_start: float, uniform: Callable[[], float]) -> int:
+        """Frames contending with a packet released ``since_window_start`` [s] after a start.
+
+        ``since_window_start`` is inf without TWT; ``uniform`` gives uniforms on [0, 1).
+        """
+        if self.fixed is not None:
+            return self.fixed
+        since = since_window_start
+        frames = 1
+        if since > 0.0:
+            frames += invert_cdf(self._busy_cdf, uniform())
+        if math.isfinite(since):
+            burst = self._burst_offset + invert_cdf(self._burst_cdf, uniform())
+            pending = min(max(1.0 - since / (max(burst, 1) * self._access_time), 0.0), 1.0)
+            if pending >= 1.0:
+                frames += burst
+            elif pending > 0.0:
+                remaining = binomial_by_inversion(burst, pending, uniform())
+                if remaining is None:
+                    remaining = int(self._rng.binomial(burst, pending))
+                frames += remaining
+        return frames
 
 
 def queue_delays(start: NDArray[np.float64], service: NDArray[np.float64]) -> NDArray[np.float64]:

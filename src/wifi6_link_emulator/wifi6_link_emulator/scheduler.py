@@ -5,11 +5,16 @@ the time the station's previous frame leaves the MAC (a new frame queues
 behind it and goes out in the same TWT service period: a station stays awake
 while it has buffered frames), the burst model's state, and the TWT schedule
 (fixed on the link's clock, so the resonance comes from the real send times).
-Per call the same physics as :class:`~.model.LatencyModel` (shared tables).
+Per call the same physics as :class:`~.model.LatencyModel` (shared tables),
+on Python floats: the TWT wait by :func:`~.twt.twt_wait_scalar`, the
+contenders by :class:`~.model.ContenderLaw`, the uniforms from blocks drawn
+from the generator (:class:`~.draws.UniformBlocks`). Same generator, same
+arrival times: same outcomes, bit for bit.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,8 +22,9 @@ import numpy as np
 from wifi6_link_emulator.burst import BurstProcess
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
-from wifi6_link_emulator.model import COMPONENTS, contending_frames
-from wifi6_link_emulator.twt import twt_wait
+from wifi6_link_emulator.draws import UniformBlocks
+from wifi6_link_emulator.model import COMPONENTS, ContenderLaw
+from wifi6_link_emulator.twt import twt_wait_scalar
 
 
 @dataclass(frozen=True)
@@ -47,8 +53,12 @@ class LinkScheduler:
         self._rng = rng
         self.contention = ContentionModel.shared_or_new(config, rng, contention)
         self._burst = BurstProcess(config.burst, rng)
-        self._busy_until = -np.inf
+        self._busy_until = -math.inf
         self._access_time = self.contention.single_access_time()
+        self._uniform = UniformBlocks(rng).next
+        self._contenders = ContenderLaw(config, self._access_time, rng)
+        self._exchange = self.contention.airtime.exchange
+        self._agc_settling = config.channel.agc_settling_us * 1e-6
 
     @property
     def busy_until(self) -> float:
@@ -57,28 +67,28 @@ class LinkScheduler:
 
     def reset(self) -> None:
         """Forget the queue (a new run on a new clock)."""
-        self._busy_until = -np.inf
+        self._busy_until = -math.inf
 
     def transmit(self, arrival_time: float) -> PacketOutcome:
         """Send a packet handed to the MAC at ``arrival_time`` [s] (the link's clock)."""
         if not self.config.enabled:
             return PacketOutcome(True, 0.0, dict.fromkeys(COMPONENTS, 0.0), 1, 0)
         arrival = float(arrival_time)
-        wait = twt_wait(np.array([arrival]), self.config.twt)
-        twt = float(wait.wait[0])
+        twt, since = twt_wait_scalar(arrival, self.config.twt)
         # behind the station's previous frame: sent in the same service period
         # (the station stays awake while it has buffered frames)
         queue = max(0.0, self._busy_until - (arrival + twt))
-        k = int(contending_frames(self.config, wait.since_start, self._access_time, self._rng)[0])
-        u, state = self._burst.step()
-        tabulated = self.contention.tabulated_contenders(np.array([k]), self._rng.random(1))
-        service, dropped, attempts = self.contention.table(int(tabulated[0]), state).at(u)
+        uniform = self._uniform
+        k = self._contenders.draw(since, uniform)
+        u, state = self._burst.step(uniform)
+        tabulated = self.contention.tabulated_contender(k, uniform)
+        service, dropped, attempts = self.contention.table(tabulated, state).at(u)
         self._busy_until = arrival + twt + queue + service
         if dropped:
-            nan = float("nan")
+            nan = math.nan
             return PacketOutcome(False, nan, dict.fromkeys(COMPONENTS, nan), k, attempts)
-        phy = self.contention.airtime.exchange
-        imp = attempts * self.config.channel.agc_settling_us * 1e-6
+        phy = self._exchange
+        imp = attempts * self._agc_settling
         parts = {
             "queue": queue,
             "twt": twt,

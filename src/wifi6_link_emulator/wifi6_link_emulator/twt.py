@@ -8,6 +8,7 @@ schedule wakes and contends together. All times [s].
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,6 +55,29 @@ def twt_wait(arrival_times: ArrayLike, config: TwtConfig) -> TwtWait:
     at_start = ~inside | (offset <= WINDOW_START_TOLERANCE)
     since = np.where(at_start, 0.0, offset)
     return TwtWait(wait, at_start, window_start, since)
+
+
+def twt_wait_scalar(arrival_time: float, config: TwtConfig) -> tuple[float, float]:
+    """``(wait, since_start)`` [s] of one packet: :func:`twt_wait` on a Python float.
+
+    The same floating-point operations as the vectorised form, so the same
+    results bit for bit (the scheduler's per-packet path).
+    """
+    if not config.enabled or config.wake_duration >= config.wake_interval:
+        return 0.0, math.inf
+    interval = config.wake_interval
+    rel = arrival_time - config.phase
+    if not math.isfinite(rel):  # as the vectorised form does with it
+        wait = twt_wait(np.array([arrival_time]), config)
+        return float(wait.wait[0]), float(wait.since_start[0])
+    index = float(math.floor(rel / interval))
+    offset = rel - index * interval
+    # rounding: an arrival a hair before the next start belongs to that start
+    if offset > interval - WINDOW_START_TOLERANCE:
+        offset = 0.0
+    if offset < config.wake_duration:
+        return 0.0, (0.0 if offset <= WINDOW_START_TOLERANCE else offset)
+    return interval - offset, 0.0
 
 
 def twt_wait_cdf(wait: ArrayLike, config: TwtConfig) -> NDArray[np.float64]:
