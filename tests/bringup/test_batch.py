@@ -67,10 +67,12 @@ def test_commands_arrive_after_send_plus_delay() -> None:
 
 
 def test_tracking_starts_on_the_reference() -> None:
-    result = run_rollout(_short("S1", steps=20), 0)
+    # 10 steps: from ~1 s on the (hard) obstacle at t = 2.5 s on the path makes the
+    # controller leave the reference to go round it
+    result = run_rollout(_short("S1", steps=10), 0)
     np.testing.assert_allclose(result.states[0], result.reference[0])
     assert result.metrics.rmse < 0.05
-    assert result.metrics.samples == 20
+    assert result.metrics.samples == 10
 
 
 @pytest.mark.parametrize("name", ["S1", "S3", "S4"])

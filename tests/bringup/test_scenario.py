@@ -32,6 +32,23 @@ def test_the_five_conditions_ship_and_load() -> None:
     assert len({s.seed for s in scenarios.values()}) == 5
 
 
+def test_dense_tube_and_the_paired_tube_condition() -> None:
+    # S4d: 32 STAs at SP = 190 ms (the paper's IV-C design example); S3t: the link of S3
+    dense = load_scenario("S4d")
+    assert dense.link.contention.n_stations == 32
+    assert dense.link.twt.wake_interval == pytest.approx(0.19)
+    standard, tube = load_scenario("S3"), load_scenario("S3t")
+    assert tube.controller.variant == "tube" and tube.calibrate
+    assert tube.link.to_dict() == standard.link.to_dict() and tube.seed == standard.seed
+
+
+def test_shipped_scenarios_use_near_hard_obstacles_with_the_detour() -> None:
+    for name in shipped_scenarios():
+        controller = load_scenario(name).controller
+        assert controller.obstacle_slack_weight >= 1000.0
+        assert controller.reference_detour
+
+
 @pytest.mark.parametrize("name", PAPER_CONDITIONS)
 def test_round_trip(name: str) -> None:
     scenario = load_scenario(name)

@@ -60,6 +60,12 @@ class Backend(Protocol):
     def reset(self) -> None:
         """Forget any warm-start data kept between calls."""
 
+    def save_warm_start(self) -> object:
+        """The warm-start data kept between calls (opaque)."""
+
+    def restore_warm_start(self, data: object) -> None:
+        """Put back data from :meth:`save_warm_start`."""
+
 
 class _MultipleShootingLayout:
     """Index arrays mapping a :class:`Plan` to the multiple-shooting vector."""
@@ -127,6 +133,13 @@ class NlpBackend:
 
     def reset(self) -> None:
         """Nothing kept between calls (the primal guess comes from the controller)."""
+
+    def save_warm_start(self) -> object:
+        """Nothing kept between calls."""
+        return None
+
+    def restore_warm_start(self, data: object) -> None:
+        """Nothing kept between calls."""
 
     def solve(self, parameters: FloatArray, guess: Plan) -> BackendOutcome:
         """Solve the NLP from the packed guess (primal warm start)."""
@@ -283,6 +296,15 @@ class RtiBackend:
         """Forget the multipliers of the last QP."""
         self._lam_x = np.zeros_like(self._lam_x)
         self._lam_a = np.zeros_like(self._lam_a)
+
+    def save_warm_start(self) -> object:
+        """The QP multipliers of the last solve."""
+        return (self._lam_x, self._lam_a)
+
+    def restore_warm_start(self, data: object) -> None:
+        """Put back multipliers from :meth:`save_warm_start`."""
+        assert isinstance(data, tuple)
+        self._lam_x, self._lam_a = data
 
     def _shifted_duals(self) -> tuple[FloatArray, FloatArray]:
         lam_x = self._lam_x[self._lam_x_shift]

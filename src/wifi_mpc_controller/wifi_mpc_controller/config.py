@@ -110,6 +110,14 @@ class ControllerConfig:
             iteration, the default).
         rti_step_tolerance: further iterations stop once the step's largest entry is
             below this [input units]; 0 runs all ``rti_iterations``.
+        stall_speed: a warm start whose planned speeds are all below this [m/s] while
+            the reference moves faster is "stalled": the controller also solves from
+            a moving seed and keeps the cheaper answer; 0 = off (default 0.05).
+        reference_detour: push the reference points inside an obstacle's clearance
+            disc (inflated by ``detour_margin``) sideways to its boundary, so that
+            (near-)hard obstacle constraints do not deadlock (default true).
+        detour_margin: inflation of the clearance disc for the detour [m] (default
+            0.05), in [0, 10].
     """
 
     variant: str = "nmpc"
@@ -133,6 +141,9 @@ class ControllerConfig:
     rti_qp_solver: str = "daqp"
     rti_iterations: int = 1
     rti_step_tolerance: float = 1e-10
+    stall_speed: float = 0.05
+    reference_detour: bool = True
+    detour_margin: float = 0.05
 
     @property
     def terminal_weight(self) -> Matrix:
@@ -190,6 +201,11 @@ class ControllerConfig:
         rti_step_tolerance = require_non_negative(
             path("rti_step_tolerance"), get("rti_step_tolerance")
         )
+        stall_speed = require_non_negative(path("stall_speed"), get("stall_speed"))
+        reference_detour = get("reference_detour")
+        if not isinstance(reference_detour, bool):
+            raise ConfigError(path("reference_detour"), "must be true or false")
+        detour_margin = require_range(path("detour_margin"), get("detour_margin"), 0.0, 10.0)
         return cls(
             variant=variant,
             horizon=horizon,
@@ -212,6 +228,9 @@ class ControllerConfig:
             rti_qp_solver=rti_qp_solver,
             rti_iterations=rti_iterations,
             rti_step_tolerance=rti_step_tolerance,
+            stall_speed=stall_speed,
+            reference_detour=reference_detour,
+            detour_margin=detour_margin,
         )
 
     def with_latency(
@@ -257,4 +276,7 @@ class ControllerConfig:
             "rti_qp_solver": self.rti_qp_solver,
             "rti_iterations": self.rti_iterations,
             "rti_step_tolerance": self.rti_step_tolerance,
+            "stall_speed": self.stall_speed,
+            "reference_detour": self.reference_detour,
+            "detour_margin": self.detour_margin,
         }

@@ -9,6 +9,34 @@ the robot without a command: the controller falls back to the shifted previous
 plan (while it lasts), else brakes, and says so in ``ControlResult.fallback``.
 A non-finite state or reference also brakes, with a flagged result, instead of
 raising.
+
+Obstacles on the reference (the deadlock remedy). The scenarios' obstacles sit
+on the time-indexed path, so with (near-)hard obstacle constraints the tracking
+OCP has a local minimum in front of each one: the robot parks on the constraint
+boundary facing the disc while the reference runs on through it. There the plan
+stands still (v = 0 along the horizon), and the unicycle linearised at rest is
+not controllable (d position / d omega = 0), so neither an RTI step nor IPOPT
+from that warm start sees any gain in turning. Re-seeding alone (below) does not
+remove it: with the reference behind the obstacle, waiting is a true local
+minimum of the 1 s horizon problem (IPOPT re-seeded from moving guesses still
+waits ~8 steps per obstacle). Two remedies, each a config option:
+
+* ``reference_detour`` (default on): the reference points of the horizon that lie
+  inside an obstacle's clearance disc inflated by ``detour_margin`` are pushed
+  sideways, along the reference's normal, to that disc's boundary; their
+  headings become the pushed path's direction. The side is chosen once per
+  obstacle pass, as the side of the reference line (through the point nearest
+  the obstacle) the robot is on, and kept while the horizon's reference is in
+  the disc, so the plan cannot flip sides. The OCP's constraints are unchanged
+  (still hard); only its target is the nearest collision-free path, so the cost
+  no longer pulls the robot into the disc. The margin makes the detour start
+  before the robot meets the constraint (at margin 0 it still meets it head on
+  and parks). RMSE is still measured against the original reference.
+* ``stall_speed`` (> 0 on): if the warm start is stalled (every planned speed
+  below it while the reference moves faster), the controller also solves from a
+  moving seed (pure pursuit of the, possibly detoured, reference, rolled out
+  through the model: v > 0, controllable) and keeps the lower-cost answer.
+  Both run on every backend.
 """
 
 from __future__ import annotations
@@ -21,7 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from wifi_mpc_controller.backends import Backend, Plan, make_backend
+from wifi_mpc_controller.backends import Backend, BackendOutcome, Plan, make_backend
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.margins import Margins, tube_margins
 from wifi_mpc_controller.ocp import (
@@ -118,6 +146,11 @@ class Controller:
         self._plan: Plan | None = None
         self._plan_age = 0
         self._u_limit = np.array([config.v_max, config.omega_max])
+        self._detour_sides: dict[int, float] = {}
+        self.reseeds = 0
+        """Calls that also solved from the feed-forward seed (stalled warm start)."""
+        self.reseeds_taken = 0
+        """Of those, calls whose answer came from the feed-forward seed."""
 
     @property
     def horizon(self) -> int:
@@ -128,6 +161,7 @@ class Controller:
         """Forget the previous plan and the solver's warm-start data (next call starts cold)."""
         self._plan = None
         self._plan_age = 0
+        self._detour_sides.clear()
         self.backend.reset()
 
     # ---- per-tick call -----------------------------------------------------
@@ -160,11 +194,13 @@ class Controller:
         jumps = np.diff(headings)
         headings[1:] -= _TWO_PI * np.cumsum(np.round(jumps / _TWO_PI))
         headings += _TWO_PI * round((x[2] - headings[0]) / _TWO_PI)
+        if self.config.reference_detour and self.model.obstacles.count:
+            x_ref = self._detoured(x, x_ref)
         z_init = np.concatenate([x, u_last]) if self.model.delay_compensated else x
         parameters = np.concatenate([z_init, x_ref.ravel(), u_ref.ravel()])
         guess = self._warm_start(z_init, x_ref, u_ref)
         try:
-            outcome = self.backend.solve(parameters, guess)
+            outcome = self._solve_from(parameters, guess, z_init, x_ref)
         except RuntimeError as error:  # CasADi reports evaluation errors as RuntimeError
             self.backend.reset()
             first_line = str(error).strip().splitlines()[0] if str(error).strip() else ""
@@ -188,7 +224,109 @@ class Controller:
             )
         return self._fall_back(x, start, outcome.status)
 
-    # ---- warm start and fallbacks -----------------------------------------
+    # ---- warm start, stall re-seeding and fallbacks -------------------------
+    def _stalled(self, guess: Plan, parameters: FloatArray) -> bool:
+        """The warm start stands still while the reference moves (see module docstring)."""
+        speed = self.config.stall_speed
+        if speed <= 0.0 or self._plan is None:
+            return False
+        n = self.config.horizon
+        u_ref = parameters[-INPUT_SIZE * n :].reshape(n, INPUT_SIZE)
+        plan_speed = float(np.max(np.abs(guess.inputs[:, 0])))
+        reference_speed = float(np.max(np.abs(u_ref[:, 0])))
+        return plan_speed < speed < reference_speed
+
+    def _pursuit_guess(self, z_init: FloatArray, targets: FloatArray) -> Plan:
+        """Inputs steering from ``z_init`` through the points ``targets`` (N, 2) [m].
+
+        Pure pursuit, one target per step: turn towards the next point (rate within the
+        tightened omega bound) and drive at the speed that reaches it in one step (within
+        the v bound, scaled by the cosine of the heading error). The states are the
+        model's rollout of those inputs, so the guess is dynamically consistent and
+        moves (v > 0), where the unicycle linearisation is controllable.
+        """
+        lower, upper = self.model.input_bounds()
+        dt = self.config.dt
+        n = self.config.horizon
+        inputs = np.zeros((n, INPUT_SIZE))
+        states = np.empty((n + 1, z_init.shape[0]))
+        states[0] = z_init
+        z = z_init
+        for k in range(n):
+            offset = targets[k] - z[:2]
+            error = math.atan2(offset[1], offset[0]) - z[2]
+            error = (error + math.pi) % _TWO_PI - math.pi
+            omega = min(max(error / dt, lower[1]), upper[1])
+            speed = float(np.hypot(offset[0], offset[1])) / dt * max(math.cos(error), 0.0)
+            inputs[k] = (min(max(speed, 0.0), upper[0]), omega)
+            z = np.asarray(self.model.step(z, inputs[k]), dtype=float).ravel()
+            states[k + 1] = z
+        slacks = np.zeros((n, self.model.ns))
+        return Plan(states=states, inputs=inputs, slacks=slacks)
+
+    def _detoured(self, x: FloatArray, x_ref: FloatArray) -> FloatArray:
+        """``x_ref`` with rows 1..N pushed round the obstacles (see the module docstring)."""
+        obstacles = self.model.obstacles
+        points = x_ref[1:, :2].copy()
+        headings = x_ref[1:, 2]
+        left_normals = np.column_stack([-np.sin(headings), np.cos(headings)])
+        for i, (centre, clearance) in enumerate(
+            zip(obstacles.centres, obstacles.clearance, strict=True)
+        ):
+            radius = float(clearance) + self.config.detour_margin
+            offset = points - centre
+            squared = np.sum(offset**2, axis=1)
+            inside = squared < radius**2
+            if not np.any(inside):
+                self._detour_sides.pop(i, None)
+                continue
+            side = self._detour_sides.get(i)
+            if side is None:
+                nearest = int(np.argmin(squared))
+                lateral = float(left_normals[nearest] @ (x[:2] - centre))
+                side = -1.0 if lateral < 0.0 else 1.0
+                self._detour_sides[i] = side
+            normals = side * left_normals
+            along = np.sum(offset * normals, axis=1)
+            # smallest t >= 0 with |offset + t n| = radius
+            shift = -along + np.sqrt(np.maximum(along**2 - squared + radius**2, 0.0))
+            points[inside] += shift[inside, None] * normals[inside]
+        moved = np.any(points != x_ref[1:, :2], axis=1)
+        if not np.any(moved):
+            return x_ref
+        detoured = x_ref.copy()
+        steps = np.diff(np.vstack([x_ref[:1, :2], points]), axis=0)
+        directions = np.arctan2(steps[:, 1], steps[:, 0])
+        directions = headings + (directions - headings + math.pi) % _TWO_PI - math.pi
+        # rows whose point moved, and the row leading into a moved point
+        redirect = moved | np.append(moved[1:], False)
+        detoured[1:, 2] = np.where(redirect, directions, headings)
+        detoured[1:, :2] = points
+        return detoured
+
+    def _solve_from(
+        self, parameters: FloatArray, guess: Plan, z_init: FloatArray, x_ref: FloatArray
+    ) -> BackendOutcome:
+        """Solve from the warm start; from a stalled one, also from a moving seed.
+
+        The seed is pure pursuit of the reference (rolled out through the model). Of
+        the successful answers the lower-cost one is kept (both solve the same
+        problem, so their costs compare); the backend's warm-start data follow it.
+        """
+        if not self._stalled(guess, parameters):
+            return self.backend.solve(parameters, guess)
+        before = self.backend.save_warm_start()
+        warm = self.backend.solve(parameters, guess)
+        warm_data = self.backend.save_warm_start()
+        self.backend.restore_warm_start(before)
+        seeded = self.backend.solve(parameters, self._pursuit_guess(z_init, x_ref[1:, :2]))
+        self.reseeds += 1
+        if seeded.success and (not warm.success or seeded.cost < warm.cost):
+            self.reseeds_taken += 1
+            return seeded
+        self.backend.restore_warm_start(warm_data)
+        return warm
+
     def _shifted(self, plan: Plan) -> Plan:
         states = np.vstack([plan.states[1:], plan.states[-1:]])
         inputs = np.vstack([plan.inputs[1:], plan.inputs[-1:]])

@@ -113,9 +113,7 @@ def make_report(latency: LatencyFigures, config: ControllerConfig) -> DesignRepo
         threshold=threshold,
         feasible=delta < threshold,
         state_rule_threshold=state_threshold,
-        state_margins=state_rule_margins(
-            delta, dt, config.v_max, config.omega_max, config.horizon
-        ),
+        state_margins=state_rule_margins(delta, dt, config.v_max, config.omega_max, config.horizon),
         paper_margins=paper_rule_margins(delta, l_u),
         delta_burst=None if p is None else burst_exceedance(p),
         horizon_probability=None if p is None else horizon_probability(p, config.horizon),

@@ -79,13 +79,17 @@ controller:
   tau_max: 0.0
   delta_p99: 0.0
   tightening: state
-  # soft obstacle constraints: hard ones (0) deadlock in front of the on-path obstacles
-  obstacle_slack_weight: 10.0
+  # near-hard obstacle constraints (exact penalty); the deadlock in front of the on-path
+  # obstacles is removed by the reference detour (docs/controller.md)
+  obstacle_slack_weight: 1000.0
   clearance_buffer: 0.005
   max_iterations: 200
   rti_qp_solver: daqp
   rti_iterations: 1
   rti_step_tolerance: 1.0e-10
+  stall_speed: 0.05
+  reference_detour: true
+  detour_margin: 0.05
   calibrate: true
 plant:
   command_timeout: 0.5

@@ -1,4 +1,4 @@
-# Scenario S4d: Tube-MPC calibrated from the link, 32 STAs (dense), SP = 100 ms
+# Scenario S4d: Tube-MPC calibrated from the link, 32 STAs (dense), SP = 190 ms (the paper's IV-C design pairing)
 # Every parameter of the condition, explicit (the loader validates each section with its
 # package's config and rejects unknown keys). Units: times [s], lengths [m], angles [rad],
 # speeds [m/s], [rad/s]; link times in seconds, fields named *_us / *_ns / *_db / *_mhz say so.
@@ -8,7 +8,7 @@
 #     tau_max, delta_p99 from the link model before the run)
 #   plant: unicycle_sim PlantConfig; world: unicycle_sim WorldConfig; batch: BatchConfig
 name: S4d
-description: Tube-MPC calibrated from the link, 32 STAs (dense), SP = 100 ms
+description: Tube-MPC calibrated from the link, 32 STAs (dense), SP = 190 ms (the paper's IV-C design pairing)
 seed: 5
 steps: 200
 dt: 0.1
@@ -50,7 +50,7 @@ link:
     agc_settling_us: 3.0
   twt:
     enabled: true
-    wake_interval: 0.1
+    wake_interval: 0.19
     wake_duration: 0.005
     phase: 0.0
   traffic:
@@ -79,13 +79,17 @@ controller:
   tau_max: 0.0
   delta_p99: 0.0
   tightening: state
-  # soft obstacle constraints: hard ones (0) deadlock in front of the on-path obstacles
-  obstacle_slack_weight: 10.0
+  # near-hard obstacle constraints (exact penalty); the deadlock in front of the on-path
+  # obstacles is removed by the reference detour (docs/controller.md)
+  obstacle_slack_weight: 1000.0
   clearance_buffer: 0.005
   max_iterations: 200
   rti_qp_solver: daqp
   rti_iterations: 1
   rti_step_tolerance: 1.0e-10
+  stall_speed: 0.05
+  reference_detour: true
+  detour_margin: 0.05
   calibrate: true
 plant:
   command_timeout: 0.5
