@@ -290,6 +290,11 @@ class ContentionModel:
         """Mean access delay of a lone frame without errors: AIFS + CWmin/2 slots + exchange [s]."""
         return self.edca.aifs + 0.5 * self.edca.cw_min * self.edca.slot + self.airtime.exchange
 
+    @property
+    def table_count(self) -> int:
+        """Tables built so far."""
+        return len(self._tables)
+
     def table(self, k: int, state: int = 0) -> DelayTable:
         """Delay table for ``k`` contenders in channel ``state`` (built on first use)."""
         saturated = self.config.contention.other_traffic == "saturated"

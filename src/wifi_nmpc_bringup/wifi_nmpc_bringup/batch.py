@@ -153,6 +153,32 @@ def build_contention_model(link: LinkConfig, seed: int) -> ContentionModel:
     return ContentionModel(link, child_rng(seed, "link", "tables"))
 
 
+def warm_link_tables(scenario: Scenario, contention: ContentionModel) -> int:
+    """Build, before the rollouts, every delay table their links will look up.
+
+    Runs each rollout's link stream (``child_rng(seed, "rollout", r, "link")``)
+    through a :class:`LinkScheduler` at the nominal send times ``t_k +
+    compute_time``. With a fixed compute time the link's draws do not depend
+    on the controller, so these are exactly the tables the rollouts use (none
+    is built inside a rollout loop); with ``measured`` the send times differ a
+    little and a rare table may still be built in the loop. Tables do not
+    depend on the order they are built in, so results are unchanged.
+
+    Returns:
+        The number of tables the model holds afterwards.
+    """
+    if not scenario.link.enabled:
+        return 0
+    sends = np.arange(scenario.steps, dtype=float) * scenario.dt + nominal_compute_time(scenario)
+    for rollout in range(scenario.rollouts):
+        scheduler = LinkScheduler(
+            scenario.link, child_rng(scenario.seed, "rollout", rollout, "link"), contention
+        )
+        for send_time in sends.tolist():
+            scheduler.transmit(send_time)
+    return contention.table_count
+
+
 def nominal_compute_time(scenario: Scenario) -> float:
     """The send offset used for calibration: the fixed compute time, or 0 if measured [s]."""
     compute = scenario.batch.compute_time

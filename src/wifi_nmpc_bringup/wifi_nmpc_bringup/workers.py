@@ -37,9 +37,9 @@ from wifi_nmpc_bringup.batch import (
     SolvingController,
     build_contention_model,
     build_controller,
-    calibrate,
     calibrated_scenario,
     run_rollout,
+    warm_link_tables,
 )
 from wifi_nmpc_bringup.scenario import Scenario, scenario_from_dict
 from wifi_nmpc_common.errors import WifiNmpcError
@@ -121,9 +121,9 @@ def run_job(job: Job, caches: WorkerCaches) -> Any:
         scenario = caches.scenario(job[1])
         tables = caches.contention(scenario)
         calibrated, calibration = calibrated_scenario(scenario, tables)
-        if calibration is None and tables is not None:
-            # The calibration's packets build the tables the rollouts will need.
-            calibrate(scenario, tables)
+        if tables is not None:
+            # every table the rollouts' links will look up, built once here
+            warm_link_tables(calibrated, tables)
         return Prepared(
             calibrated.to_dict(),
             calibration,
