@@ -87,7 +87,8 @@ def test_real_time_graph_records_model_delays(tmp_path: Path, ros_domain_id: int
     analysis = analyse_bag(result.bag_path)
     counts = analysis.topic_counts
     ticks = duration / result.run.scenario.dt
-    assert 0.8 * ticks <= counts["/controller/status"] <= ticks + 3
+    # the controller ticks on its own timer until it is stopped, a little after the plant
+    assert 0.8 * ticks <= counts["/controller/status"] <= ticks + 15
     assert 0.8 * 50 * duration <= counts["/odom"] <= 50 * duration + 5
     assert analysis.model_check is not None
     # same stream, same arrival times: the emulator applied exactly the model's delays

@@ -10,9 +10,9 @@ reordered except where the model's delays reorder them.
 
 Every packet gives one record on ``record_topic`` (``std_msgs/Float64MultiArray``)::
 
-    data = [link_index, seq, arrival_time, delay, dropped, delivery_time]
+    data = [link_index, seq, arrival_time, delay, dropped, delivery_time, clock_origin]
     # arrival_time, delivery_time [s] on the link's model timeline: the node's clock
-    # minus its origin (0 with use_sim_time, the node's start time in real time);
+    # minus clock_origin [s] (0 with use_sim_time, the node's start time in real time);
     # delay [s] (NaN if dropped); dropped 0/1; link_index: position in ``links``;
     # seq: 0, 1, ... per link
 
@@ -26,13 +26,12 @@ from __future__ import annotations
 
 import heapq
 import math
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from rclpy.clock import Clock as RosClock
-from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -54,8 +53,17 @@ from wifi_nmpc_common.ros_params import (
 )
 from wifi_nmpc_common.ros_types import RELIABILITY_CHOICES, make_qos, message_class
 
-RECORD_FIELDS = ("link_index", "seq", "arrival_time", "delay", "dropped", "delivery_time")
-_SPIN_WINDOW_NS = 400_000  # the delivery thread spins the last 0.4 ms before a due time
+RECORD_FIELDS = (
+    "link_index",
+    "seq",
+    "arrival_time",
+    "delay",
+    "dropped",
+    "delivery_time",
+    "clock_origin",
+)
+_GIL_SWITCH_INTERVAL = 0.0001  # [s]
+_SPIN_WINDOW_NS = 1_000_000  # the delivery thread spins the last 1 ms before a due time
 _LINK_DEFAULTS = {
     "cmd": ("/wifi/cmd_vel_tx", "/cmd_vel", "geometry_msgs/msg/Twist"),
     "odom": ("/odom", "/wifi/odom_rx", "nav_msgs/msg/Odometry"),
@@ -127,11 +135,11 @@ class LinkEmulatorNode(Node):
         self._settle = declare_float(
             self,
             "sim_settle",
-            0.003,
+            0.002,
             0.0,
             1.0,
-            "simulated time: wall time a packet waits before its arrival is stamped, so the "
-            "/clock update that released it has been seen [s]",
+            "simulated time: wall time a packet waits, taking /clock updates, before its "
+            "arrival is stamped (the update that released it is seen first) [s]",
         )
         sections = read_scenario_sections(self, scenario_file)
         link_section = sections.get("link", {})
@@ -199,6 +207,7 @@ class LinkEmulatorNode(Node):
             MultiArrayDimension(label=",".join(RECORD_FIELDS), size=len(RECORD_FIELDS), stride=1)
         ]
         self._queue: list[_Delivery] = []
+        self._lateness_ns: list[int] = []  # real time: publish instant - due time [ns]
         self._order = 0
         self._lock = threading.Condition()
         self._running = True
@@ -206,13 +215,12 @@ class LinkEmulatorNode(Node):
         if any(not link.type_name for link in self._links):
             self._graph_timer = self.create_timer(0.2, self._resolve_types)
         self._sim_clock_ns = 0
-        self._arrivals: list[tuple[float, _Link, bytes]] = []
         if self._sim_time:
             self._clock_sub = self.create_subscription(Clock, "/clock", self._on_clock, 100)
-            self.create_timer(
-                0.0005, self._stamp_arrivals, clock=RosClock(clock_type=ClockType.STEADY_TIME)
-            )
         else:
+            # The delivery thread shares the GIL with the executor; Python hands the
+            # GIL over every 5 ms by default, which would be the delivery jitter.
+            sys.setswitchinterval(_GIL_SWITCH_INTERVAL)
             self._thread = threading.Thread(target=self._deliver_loop, daemon=True)
             self._thread.start()
         summary = ", ".join(f"{k.name}: {k.input_topic} -> {k.output_topic}" for k in self._links)
@@ -245,22 +253,19 @@ class LinkEmulatorNode(Node):
 
     # -- packets ----------------------------------------------------------------------
     def _on_message(self, link: _Link, data: bytes) -> None:
-        if self._sim_time and self._settle > 0.0:
-            # In simulated time the message that released this packet (a /clock update)
-            # may reach us after the packet itself; wait a little wall time, then stamp.
-            self._arrivals.append((time.monotonic() + self._settle, link, bytes(data)))
-            return
-        self._arrive(link, data, self.get_clock().now().nanoseconds)
-
-    def _stamp_arrivals(self) -> None:
-        wall = time.monotonic()
-        if not self._arrivals or self._arrivals[0][0] > wall:
-            return
-        self._drain_clock()
-        while self._arrivals and self._arrivals[0][0] <= wall:
-            _, link, data = self._arrivals.pop(0)
+        if self._sim_time:
+            # In simulated time the /clock update that released this packet may still
+            # wait in our queue (or be a moment behind it on the wire): take every
+            # pending /clock message for ``sim_settle`` wall seconds, then stamp.
+            settle_end = time.monotonic() + self._settle
+            self._drain_clock()
+            while time.monotonic() < settle_end:
+                time.sleep(0.0002)
+                self._drain_clock()
             now_ns = max(self.get_clock().now().nanoseconds, self._sim_clock_ns)
-            self._arrive(link, data, now_ns)
+        else:
+            now_ns = self.get_clock().now().nanoseconds
+        self._arrive(link, data, now_ns)
 
     def _drain_clock(self) -> None:
         """Take /clock updates that reached us but wait in the executor's queue."""
@@ -310,6 +315,7 @@ class LinkEmulatorNode(Node):
             delay,
             dropped,
             (due_ns - self._origin_ns) * 1e-9 if not dropped else math.nan,
+            self._origin_ns * 1e-9,
         ]
         self._record_publisher.publish(record)
 
@@ -323,6 +329,9 @@ class LinkEmulatorNode(Node):
                 if not self._queue or self._queue[0].due_ns > now_ns:
                     return
                 item = heapq.heappop(self._queue)
+            if not self._sim_time and len(self._lateness_ns) < 1_000_000:
+                # the delivery instant: the hand-over to DDS (the hop itself is transport)
+                self._lateness_ns.append(time.time_ns() - item.due_ns)
             self._publish(item.link, item.data)
 
     def _on_clock(self, message: Clock) -> None:
@@ -331,7 +340,8 @@ class LinkEmulatorNode(Node):
         self._deliver_due(now_ns)
 
     def _deliver_loop(self) -> None:
-        clock = self.get_clock()
+        # Real time: the node's ROS clock is the system clock (time.time_ns), read here
+        # directly because it is cheaper than Clock.now() in the final spin.
         while self._running:
             with self._lock:
                 while self._running and not self._queue:
@@ -339,14 +349,14 @@ class LinkEmulatorNode(Node):
                 if not self._running:
                     return
                 due_ns = self._queue[0].due_ns
-                wait_ns = due_ns - clock.now().nanoseconds
+                wait_ns = due_ns - time.time_ns()
                 if wait_ns > _SPIN_WINDOW_NS:
-                    # woken early by a new packet with an earlier due time, or sleep most of it
+                    # sleep most of it (woken early by a packet due sooner)
                     self._lock.wait((wait_ns - _SPIN_WINDOW_NS) * 1e-9)
                     continue
-            while clock.now().nanoseconds < due_ns:
-                time.sleep(0)
-            self._deliver_due(clock.now().nanoseconds)
+            while time.time_ns() < due_ns:
+                pass
+            self._deliver_due(time.time_ns())
 
     def destroy_node(self) -> None:
         """Stop the delivery thread, report the counters, destroy the node."""
@@ -355,6 +365,16 @@ class LinkEmulatorNode(Node):
             self._lock.notify_all()
         if self._thread is not None:
             self._thread.join(timeout=1.0)
+        if self._lateness_ns:
+            late = sorted(abs(v) for v in self._lateness_ns)
+            p50 = late[len(late) // 2] / 1e6
+            p99 = late[min(len(late) - 1, int(0.99 * len(late)))] / 1e6
+            print(
+                f"[link_emulator] delivery lateness (hand-over to DDS - due) over "
+                f"{len(late)} packets: "
+                f"P50 {p50:.3f} ms, P99 {p99:.3f} ms, max {late[-1] / 1e6:.3f} ms",
+                flush=True,
+            )
         for link in self._links:
             print(
                 f"[link_emulator] {link.name}: {link.seq} packets, {link.delivered} delivered, "

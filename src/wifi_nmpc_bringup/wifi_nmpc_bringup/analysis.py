@@ -52,7 +52,16 @@ from wifi_nmpc_common.rng import child_rng
 FloatArray = NDArray[np.float64]
 NS = 1_000_000_000
 EXIT_BAD_INPUT = 2
-RECORD_FIELDS = ("link_index", "seq", "arrival_time", "delay", "dropped", "delivery_time")
+# layout of a /wifi/latency record (wifi6_link_emulator.link_emulator_node)
+RECORD_FIELDS = (
+    "link_index",
+    "seq",
+    "arrival_time",
+    "delay",
+    "dropped",
+    "delivery_time",
+    "clock_origin",
+)
 
 
 def _stamp(header: Any) -> int:

@@ -1,0 +1,217 @@
+#!/usr/bin/env python3
+"""Timing accuracy of the link emulator node in real time (``make bench``).
+
+Starts ``link_emulator_node`` (the executable ``ros2 run`` starts) on the wall
+clock with a link model, publishes ``std_msgs/Header`` packets through it at
+10 Hz and at 1 kHz from this process, and compares, per delivered packet, the
+time this process receives it with the intended delivery time the node
+announced on ``/wifi/latency`` (``clock_origin + delivery_time``). The error
+therefore includes the DDS hop from the node to the receiver and this
+process's own executor latency; the ideal-link run (model disabled: zero delay,
+immediate republish) measures that transport floor in the same conditions.
+
+Figures: P50 / P99 / max of |actual - intended| [ms], and the lag trend at
+1 kHz (median error of the last fifth minus the first fifth: a growing lag
+would show here). Target: P99 <= 1 ms at 10 Hz; no growing lag at 1 kHz.
+
+    python scripts/bench_link_emulator.py            # 30 s at 10 Hz, 10 s at 1 kHz
+    python scripts/bench_link_emulator.py --quick    # 10 s and 3 s
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import rclpy
+import yaml
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, Header
+
+from wifi_nmpc_bringup.scenario import load_scenario
+from wifi_nmpc_common.ament import find_executable
+from wifi_nmpc_common.processes import start_process, stop_process
+
+NS = 1_000_000_000
+
+
+@dataclass
+class Condition:
+    """One benchmark condition and its figures."""
+
+    label: str
+    rate_hz: float
+    duration: float
+    model: str
+    sent: int = 0
+    delivered: int = 0
+    matched: int = 0
+    p50_ms: float = float("nan")
+    p99_ms: float = float("nan")
+    max_ms: float = float("nan")
+    mean_delay_ms: float = float("nan")
+    lag_trend_ms: float = float("nan")
+    node_p50_ms: float = float("nan")
+    node_p99_ms: float = float("nan")
+    node_max_ms: float = float("nan")
+
+
+def _scenario_file(directory: Path, model: str) -> Path:
+    data = load_scenario("S2").to_dict()
+    if model == "ideal":
+        data["link"]["enabled"] = False
+    path = directory / f"link_{model}.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def run_condition(condition: Condition, domain_id: int, directory: Path) -> Condition:
+    """Start the node, send packets at the condition's rate, measure delivery errors."""
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "PYTHONUNBUFFERED": "1"}
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    command = [
+        str(find_executable("wifi6_link_emulator", "link_emulator_node")),
+        "--ros-args",
+        "-p",
+        f"scenario_file:={_scenario_file(directory, condition.model)}",
+        "-p",
+        "cmd.input_topic:=/bench/in",
+        "-p",
+        "cmd.output_topic:=/bench/out",
+        "-p",
+        "cmd.message_type:=std_msgs/msg/Header",
+        "-p",
+        "cmd.reliability:=reliable",
+        "-p",
+        "cmd.depth:=1000",
+    ]
+    log = directory / f"link_{condition.label}.log"
+    process = start_process("link_emulator", command, env=env, log_path=log)
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    received: dict[int, int] = {}
+    intended: dict[int, int] = {}
+    delays: list[float] = []
+    try:
+        deadline = time.monotonic() + 60.0
+        while "ready;" not in process.log_text() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        node = Node("bench_link_emulator", context=context)
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+        def on_out(message: Header) -> None:
+            received[int(message.frame_id)] = time.time_ns()
+
+        def on_record(message: Float64MultiArray) -> None:
+            data = message.data
+            if data[4] < 0.5:
+                seq = int(data[1])
+                intended[seq] = round((data[6] + data[5]) * NS)
+                delays.append(float(data[3]))
+
+        node.create_subscription(Header, "/bench/out", on_out, qos)
+        node.create_subscription(Float64MultiArray, "/wifi/latency", on_record, qos)
+        publisher = node.create_publisher(Header, "/bench/in", qos)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        spinner = threading.Thread(target=executor.spin, daemon=True)
+        spinner.start()
+        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(1.0)  # let the node's output and record publishers match us too
+        period = 1.0 / condition.rate_hz
+        count = round(condition.duration * condition.rate_hz)
+        start = time.monotonic()
+        for index in range(count):
+            target = start + index * period
+            pause = target - time.monotonic()
+            if pause > 0:
+                time.sleep(pause)
+            message = Header()
+            message.frame_id = str(index)
+            publisher.publish(message)
+        condition.sent = count
+        time.sleep(1.0)
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        stop_process(process)
+    found = re.search(
+        r"lateness .* P50 ([0-9.]+) ms, P99 ([0-9.]+) ms, max ([0-9.]+) ms", process.log_text()
+    )
+    if found:
+        condition.node_p50_ms, condition.node_p99_ms, condition.node_max_ms = (
+            float(v) for v in found.groups()
+        )
+    common = sorted(set(received) & set(intended))
+    errors = np.array([(received[i] - intended[i]) / 1e6 for i in common])  # [ms]
+    condition.delivered = len(received)
+    condition.matched = len(common)
+    if errors.size:
+        magnitude = np.abs(errors)
+        condition.p50_ms = float(np.percentile(magnitude, 50))
+        condition.p99_ms = float(np.percentile(magnitude, 99))
+        condition.max_ms = float(np.max(magnitude))
+        fifth = max(1, errors.size // 5)
+        condition.lag_trend_ms = float(np.median(errors[-fifth:]) - np.median(errors[:fifth]))
+    if delays:
+        condition.mean_delay_ms = float(1e3 * np.mean(delays))
+    return condition
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the conditions and print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short runs (10 s and 3 s)")
+    parser.add_argument("--domain-id", type=int, default=190 + os.getpid() % 30)
+    parser.add_argument("--json", type=Path, default=None, help="write the figures here")
+    args = parser.parse_args(argv)
+    slow, fast = (10.0, 3.0) if args.quick else (30.0, 10.0)
+    conditions = [
+        Condition("10 Hz, S2 link model", 10.0, slow, "model"),
+        Condition("1 kHz, S2 link model", 1000.0, fast, "model"),
+        Condition("1 kHz, ideal link (transport floor)", 1000.0, fast, "ideal"),
+    ]
+    with tempfile.TemporaryDirectory() as scratch:
+        for condition in conditions:
+            run_condition(condition, args.domain_id, Path(scratch))
+    print("link emulator timing in real time, |actual - intended delivery time| [ms]")
+    print("  node: the node's publish instant; receiver: arrival in this process (+ DDS hop)")
+    print(
+        f"{'condition':37s} {'sent':>5s} {'rx':>5s} {'delay':>7s} | {'node P50':>8s} "
+        f"{'P99':>6s} {'max':>6s} | {'rx P50':>6s} {'P99':>7s} {'max':>7s} {'trend':>7s}"
+    )
+    for c in conditions:
+        print(
+            f"{c.label:37s} {c.sent:5d} {c.matched:5d} {c.mean_delay_ms:7.2f} | "
+            f"{c.node_p50_ms:8.3f} {c.node_p99_ms:6.3f} {c.node_max_ms:6.3f} | "
+            f"{c.p50_ms:6.3f} {c.p99_ms:7.3f} {c.max_ms:7.3f} {c.lag_trend_ms:+7.3f}"
+        )
+    first = conditions[0]
+    print(
+        f"target P99 <= 1 ms at 10 Hz: node {first.node_p99_ms:.3f} ms "
+        f"({'met' if first.node_p99_ms <= 1.0 else 'NOT met'}), receiver {first.p99_ms:.3f} ms; "
+        f"lag trend at 1 kHz (last fifth - first fifth, median): "
+        f"{conditions[1].lag_trend_ms:+.3f} ms"
+    )
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps([asdict(c) for c in conditions], indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
