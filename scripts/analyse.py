@@ -1,0 +1,11 @@
+#!/usr/bin/env python3
+"""Thin entry point of the `analyse` command (see its --help)."""
+
+from __future__ import annotations
+
+import sys
+
+from wifi_nmpc_bringup.analysis import main
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,21 @@
+# Default parameters of plant_node (ros2 run unicycle_sim plant_node --ros-args
+# --params-file <this file>). The plant, world and reference come from the scenario
+# file (sections plant, world, dt, seed); empty: the packages' defaults.
+# orchestrate writes a run's own params file from the scenario (wifi_nmpc_bringup.params).
+plant:
+  ros__parameters:
+    scenario_file: ""            # scenario YAML (e.g. .../share/wifi_nmpc_bringup/scenarios/S2.yaml)
+    seed: -1                     # [-] -1: the scenario's seed
+    rollout: 0                   # [-] random stream, as the batch loop's rollout index
+    odom_rate: 50.0              # [Hz] in [0.1, 1000]
+    marker_period: 1.0           # [s] obstacles / reference path republish period
+    end_time: 0.0                # [s] stop after this plant time; 0: run until stopped
+    publish_clock: false         # own /clock (simulated time, lockstep)
+    lockstep_timeout: 2.0        # [s] wall time the lockstep waits for an event
+    wait_for_subscribers: 1      # [-] /odom subscribers needed to start
+    required_subscribers: [""]   # 'topic=node' pairs needed to start
+    max_linear_speed: 5.0        # [m/s] larger |linear.x| is rejected
+    max_angular_speed: 10.0      # [rad/s] larger |angular.z| is rejected
+    cmd_reliability: best_effort # QoS of /cmd_vel (the lossy link's output)
+    frame_id: odom
+    child_frame_id: base_link

@@ -1,0 +1,26 @@
+# Default parameters of link_emulator_node (ros2 run wifi6_link_emulator
+# link_emulator_node --ros-args --params-file <this file>). The latency model is the
+# scenario's `link` section; empty scenario_file: LinkConfig defaults.
+link_emulator:
+  ros__parameters:
+    scenario_file: ""
+    seed: -1                     # [-] -1: the scenario's seed
+    rollout: 0                   # [-] random stream, as the batch loop's rollout index
+    links: [cmd]                 # one entry per emulated hop; add `odom` for the odometry path
+    record_topic: /wifi/latency  # per-packet records (std_msgs/Float64MultiArray)
+    max_queue: 10000             # [-] packets in flight before new ones are dropped
+    sim_settle: 0.002            # [s] simulated time: wall wait before stamping an arrival
+    cmd:
+      input_topic: /wifi/cmd_vel_tx
+      output_topic: /cmd_vel
+      message_type: geometry_msgs/msg/Twist   # empty: taken from the graph
+      reliability: best_effort   # output QoS (the lossy link)
+      input_reliability: reliable
+      depth: 10
+    odom:                        # used only when `links` names it
+      input_topic: /odom
+      output_topic: /wifi/odom_rx
+      message_type: ""           # from the graph (nav_msgs/msg/Odometry)
+      reliability: best_effort
+      input_reliability: reliable
+      depth: 10
