@@ -1,0 +1,93 @@
+"""Scenario -> node parameters, the graph section, bag sampling and the CLIs' bad input."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from wifi_nmpc_bringup.analysis import main as analyse_main
+from wifi_nmpc_bringup.analysis import sample_states
+from wifi_nmpc_bringup.graph_config import GraphConfig
+from wifi_nmpc_bringup.orchestrate import main as orchestrate_main
+from wifi_nmpc_bringup.params import prepare_run, topics_of
+from wifi_nmpc_bringup.scenario import load_scenario
+from wifi_nmpc_common.errors import ConfigError
+
+
+def test_graph_config_validates_and_round_trips() -> None:
+    config = GraphConfig.from_dict({"time_mode": "real", "odom_rate": 20.0})
+    assert GraphConfig.from_dict(config.to_dict()) == config
+    with pytest.raises(ConfigError, match=r"graph\.odom_rate.*\[0\.1, 1000\]"):
+        GraphConfig.from_dict({"odom_rate": 0.0})
+    with pytest.raises(ConfigError, match=r"graph\.time_mode"):
+        GraphConfig.from_dict({"time_mode": "warp"})
+    with pytest.raises(ConfigError, match=r"graph\.odom_hz.*unknown key"):
+        GraphConfig.from_dict({"odom_hz": 5})
+
+
+def test_prepare_run_writes_a_ros2_params_file(tmp_path: Path) -> None:
+    run = prepare_run(load_scenario("S2"), tmp_path / "run", "sim", duration=4.0)
+    document = yaml.safe_load(run.params_file.read_text())
+    assert set(document) == {"recorder", "link_emulator", "controller", "plant"}
+    plant = document["plant"]["ros__parameters"]
+    assert plant["publish_clock"] is True and plant["use_sim_time"] is True
+    assert plant["end_time"] == 4.0
+    assert plant["scenario_file"] == str(run.scenario_file)
+    controller = document["controller"]["ros__parameters"]
+    assert controller["send_offset"] == pytest.approx(run.scenario.batch.compute_time)
+    link = document["link_emulator"]["ros__parameters"]
+    assert link["cmd"]["reliability"] == "best_effort"  # the lossy link: best effort
+    recorder = document["recorder"]["ros__parameters"]
+    assert set(recorder["expected_topics"]) == {f"{t}={k}" for t, k in topics_of(run.graph).items()}
+    # the resolved scenario the nodes read loads again, calibration applied
+    assert load_scenario(run.scenario_file).calibrate is False
+
+
+def test_real_time_run_has_no_clock_owner(tmp_path: Path) -> None:
+    run = prepare_run(load_scenario("S3"), tmp_path / "run", "real")
+    plant = run.parameters["plant"]
+    assert plant["publish_clock"] is False and plant["use_sim_time"] is False
+    assert run.parameters["controller"]["send_offset"] == 0.0
+    assert "/clock" not in topics_of(run.graph)
+
+
+def test_sample_states_interpolates_linearly_with_unwrapped_heading() -> None:
+    times = [0, 1_000_000_000, 2_000_000_000]
+    states = [(0.0, 0.0, math.pi - 0.1), (1.0, 2.0, -math.pi + 0.1), (2.0, 4.0, -math.pi + 0.3)]
+    at = np.array([0.5e9, 1.5e9, 3.0e9])
+    sampled = sample_states(times, states, at)
+    assert sampled[0, :2] == pytest.approx([0.5, 1.0])
+    assert sampled[0, 2] == pytest.approx(math.pi)  # across the +-pi cut, not through 0
+    assert sampled[1, :2] == pytest.approx([1.5, 3.0])
+    assert np.all(np.isnan(sampled[2]))  # outside the recorded span
+
+
+def test_twist_problem_names_what_is_wrong() -> None:
+    from geometry_msgs.msg import Twist
+
+    from unicycle_sim.plant_node import twist_problem
+
+    message = Twist()
+    message.linear.x = 0.5
+    assert twist_problem(message, 1.0, 2.0) == ""
+    message.angular.z = math.nan
+    assert "non-finite" in twist_problem(message, 1.0, 2.0)
+    message.angular.z = 0.0
+    message.linear.y = 0.1
+    assert "non-planar" in twist_problem(message, 1.0, 2.0)
+    message.linear.y = 0.0
+    message.linear.x = 3.0
+    assert "max_linear_speed" in twist_problem(message, 1.0, 2.0)
+
+
+def test_cli_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert orchestrate_main(["S2", "--domain-id", "500"]) == 2
+    assert "--domain-id must be in [0, 232]" in capsys.readouterr().err
+    assert orchestrate_main(["no_such_scenario", "--output", str(tmp_path)]) == 2
+    assert "scenario" in capsys.readouterr().err
+    assert analyse_main([str(tmp_path / "missing")]) == 2
+    assert "analyse:" in capsys.readouterr().err
