@@ -137,8 +137,11 @@ def simulate_contention(
                 )
                 t, idle_slots = t[live], idle_slots[live]
         t += edca.aifs + idle_slots * edca.slot
-        counter -= idle_slots[:, None]
-        tx = counter == 0
+        # count down to the first transmission, and the frozen stations' decrement at
+        # the AIFS slot boundary after the busy medium, at once: the transmitters
+        # (at -1 now) are all redrawn or finished below
+        counter -= idle_slots[:, None] + 1
+        tx = counter == -1
         n_tx = tx.sum(axis=1)
         ok = (n_tx == 1) & (rng.random(t.size) >= per)
         t_end = t + np.where(ok, success_time, failure_time)
@@ -148,20 +151,18 @@ def simulate_contention(
             n_attempts += int(n_tx.sum())
             n_collided += int(n_tx[n_tx > 1].sum())
         failed = tx & ~ok[:, None]
-        finished = (tx & ok[:, None]) | (failed & (attempts >= retry_limit))
+        finished = tx & (ok[:, None] | (attempts >= retry_limit))
         stage += failed
         any_finished = bool(finished.any())
         if any_finished and counting:
             rows, cols = np.nonzero(finished)
-            services.append(t_end[rows] - hol[rows, cols])
+            services.append(t_end[rows] - hol[rows, cols] if saturated else t_end[rows])
             drops.append(failed[rows, cols])
             tries.append(attempts[rows, cols])
         if any_finished and saturated:
             hol[finished] = np.broadcast_to(t_end[:, None], finished.shape)[finished]
             stage[finished] = 0
             attempts[finished] = 0
-        # frozen stations decrement once at the AIFS slot boundary after the busy medium
-        counter -= (counter > 0) & ~tx
         redraw = tx if saturated else tx & ~finished
         if saturated or redraw.any():
             high = windows[np.minimum(stage[redraw], last_stage)]
