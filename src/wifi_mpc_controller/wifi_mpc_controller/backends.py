@@ -54,8 +54,14 @@ class Backend(Protocol):
 
     name: str
 
-    def solve(self, parameters: FloatArray, guess: Plan) -> BackendOutcome:
-        """Solve for ``parameters`` starting from ``guess``."""
+    def solve(
+        self, parameters: FloatArray, guess: Plan, iterations: int | None = None
+    ) -> BackendOutcome:
+        """Solve for ``parameters`` starting from ``guess``.
+
+        ``iterations``: SQP iterations of the RTI backend for this call (default its
+        ``rti_iterations``); the NLP backends iterate to convergence and ignore it.
+        """
 
     def reset(self) -> None:
         """Forget any warm-start data kept between calls."""
@@ -141,8 +147,10 @@ class NlpBackend:
     def restore_warm_start(self, data: object) -> None:
         """Nothing kept between calls."""
 
-    def solve(self, parameters: FloatArray, guess: Plan) -> BackendOutcome:
-        """Solve the NLP from the packed guess (primal warm start)."""
+    def solve(
+        self, parameters: FloatArray, guess: Plan, iterations: int | None = None
+    ) -> BackendOutcome:
+        """Solve the NLP from the packed guess (primal warm start); ``iterations`` unused."""
         nz = self.model.nz
         lbx = self.bounds["lbx"].copy()
         ubx = self.bounds["ubx"].copy()
@@ -311,8 +319,10 @@ class RtiBackend:
         lam_a = np.where(self._lam_a_shift >= 0, self._lam_a[np.maximum(self._lam_a_shift, 0)], 0.0)
         return lam_x, lam_a
 
-    def solve(self, parameters: FloatArray, guess: Plan) -> BackendOutcome:
-        """Run ``rti_iterations`` QP steps from the shifted guess."""
+    def solve(
+        self, parameters: FloatArray, guess: Plan, iterations: int | None = None
+    ) -> BackendOutcome:
+        """Run ``iterations`` (default ``rti_iterations``) QP steps from the guess."""
         w = np.empty(self.size)
         w[self.u_index] = guess.inputs
         w[self.s_index] = guess.slacks
@@ -321,7 +331,7 @@ class RtiBackend:
         cost = float("nan")
         states: FloatArray = guess.states
         lam_x, lam_a = self._shifted_duals()
-        for _ in range(self.iterations):
+        for _ in range(self.iterations if iterations is None else iterations):
             packed = np.concatenate([w, parameters, lam_x, lam_a])
             out = np.asarray(self.step(packed), dtype=float).ravel()
             w, cost_arr, step_arr, violation_arr, lam_x, lam_a, states_flat = np.split(

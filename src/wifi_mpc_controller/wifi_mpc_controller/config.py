@@ -117,7 +117,8 @@ class ControllerConfig:
             disc (inflated by ``detour_margin``) sideways to its boundary, so that
             (near-)hard obstacle constraints do not deadlock (default true).
         detour_margin: inflation of the clearance disc for the detour [m] (default
-            0.05), in [0, 10].
+            0.03), in [0, 10]; below ~0.02 m the robot can still meet the constraint
+            head on under 90 ms delays and park (docs/controller.md).
     """
 
     variant: str = "nmpc"
@@ -143,7 +144,7 @@ class ControllerConfig:
     rti_step_tolerance: float = 1e-10
     stall_speed: float = 0.05
     reference_detour: bool = True
-    detour_margin: float = 0.05
+    detour_margin: float = 0.03
 
     @property
     def terminal_weight(self) -> Matrix:

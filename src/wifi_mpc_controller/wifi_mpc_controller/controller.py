@@ -64,6 +64,10 @@ FloatArray = NDArray[np.float64]
 
 _TWO_PI = 2.0 * math.pi
 
+RESEED_ITERATIONS = 5
+"""Least SQP iterations (RTI backend) from a re-seed: its answer is compared by cost with
+the stalled warm start's, which has had many ticks to converge."""
+
 FALLBACK_NONE = ""
 FALLBACK_SHIFTED = "shifted_plan"
 FALLBACK_BRAKE = "brake"
@@ -147,6 +151,7 @@ class Controller:
         self._plan_age = 0
         self._u_limit = np.array([config.v_max, config.omega_max])
         self._detour_sides: dict[int, float] = {}
+        self._rollout = self.model.step.mapaccum(config.horizon)
         self.reseeds = 0
         """Calls that also solved from the feed-forward seed (stalled warm start)."""
         self.reseeds_taken = 0
@@ -241,65 +246,76 @@ class Controller:
 
         Pure pursuit, one target per step: turn towards the next point (rate within the
         tightened omega bound) and drive at the speed that reaches it in one step (within
-        the v bound, scaled by the cosine of the heading error). The states are the
-        model's rollout of those inputs, so the guess is dynamically consistent and
-        moves (v > 0), where the unicycle linearisation is controllable.
+        the v bound, scaled by the cosine of the heading error), on the exact unicycle
+        arc. The states are the model's rollout of those inputs, so the guess is
+        dynamically consistent and moves (v > 0), where the unicycle linearisation is
+        controllable.
         """
         lower, upper = self.model.input_bounds()
         dt = self.config.dt
         n = self.config.horizon
         inputs = np.zeros((n, INPUT_SIZE))
-        states = np.empty((n + 1, z_init.shape[0]))
-        states[0] = z_init
-        z = z_init
+        px, py, theta = (float(value) for value in z_init[:STATE_SIZE])
         for k in range(n):
-            offset = targets[k] - z[:2]
-            error = math.atan2(offset[1], offset[0]) - z[2]
-            error = (error + math.pi) % _TWO_PI - math.pi
-            omega = min(max(error / dt, lower[1]), upper[1])
-            speed = float(np.hypot(offset[0], offset[1])) / dt * max(math.cos(error), 0.0)
-            inputs[k] = (min(max(speed, 0.0), upper[0]), omega)
-            z = np.asarray(self.model.step(z, inputs[k]), dtype=float).ravel()
-            states[k + 1] = z
+            dx, dy = float(targets[k, 0]) - px, float(targets[k, 1]) - py
+            error = (math.atan2(dy, dx) - theta + math.pi) % _TWO_PI - math.pi
+            omega = min(max(error / dt, float(lower[1])), float(upper[1]))
+            speed = math.hypot(dx, dy) / dt * max(math.cos(error), 0.0)
+            v = min(speed, float(upper[0]))
+            inputs[k] = (v, omega)
+            if abs(omega) < 1e-9:
+                px += v * dt * math.cos(theta)
+                py += v * dt * math.sin(theta)
+            else:
+                turned = theta + omega * dt
+                px += v / omega * (math.sin(turned) - math.sin(theta))
+                py -= v / omega * (math.cos(turned) - math.cos(theta))
+                theta = turned
+        trajectory = np.asarray(self._rollout(z_init, inputs.T), dtype=float).T
+        states = np.vstack([z_init, trajectory])
         slacks = np.zeros((n, self.model.ns))
         return Plan(states=states, inputs=inputs, slacks=slacks)
 
     def _detoured(self, x: FloatArray, x_ref: FloatArray) -> FloatArray:
         """``x_ref`` with rows 1..N pushed round the obstacles (see the module docstring)."""
         obstacles = self.model.obstacles
-        points = x_ref[1:, :2].copy()
+        points = x_ref[1:, :2]
+        offsets = points[:, None, :] - obstacles.centres[None, :, :]  # (N, M, 2)
+        squared = np.einsum("nmi,nmi->nm", offsets, offsets)
+        radii = obstacles.clearance + self.config.detour_margin
+        inside = squared < radii**2
+        touched = inside.any(axis=0)
+        for passed in [i for i in self._detour_sides if not touched[i]]:
+            del self._detour_sides[passed]
+        if not touched.any():
+            return x_ref
+        points = points.copy()
         headings = x_ref[1:, 2]
         left_normals = np.column_stack([-np.sin(headings), np.cos(headings)])
-        for i, (centre, clearance) in enumerate(
-            zip(obstacles.centres, obstacles.clearance, strict=True)
-        ):
-            radius = float(clearance) + self.config.detour_margin
-            offset = points - centre
-            squared = np.sum(offset**2, axis=1)
-            inside = squared < radius**2
-            if not np.any(inside):
-                self._detour_sides.pop(i, None)
-                continue
-            side = self._detour_sides.get(i)
+        for index in (int(i) for i in np.flatnonzero(touched)):
+            side = self._detour_sides.get(index)
             if side is None:
-                nearest = int(np.argmin(squared))
-                lateral = float(left_normals[nearest] @ (x[:2] - centre))
+                nearest = int(np.argmin(squared[:, index]))
+                lateral = float(left_normals[nearest] @ (x[:2] - obstacles.centres[index]))
                 side = -1.0 if lateral < 0.0 else 1.0
-                self._detour_sides[i] = side
-            normals = side * left_normals
+                self._detour_sides[index] = side
+            rows = inside[:, index]
+            normals = side * left_normals[rows]
+            offset = points[rows] - obstacles.centres[index]
             along = np.sum(offset * normals, axis=1)
+            distance_squared = np.sum(offset**2, axis=1)
             # smallest t >= 0 with |offset + t n| = radius
-            shift = -along + np.sqrt(np.maximum(along**2 - squared + radius**2, 0.0))
-            points[inside] += shift[inside, None] * normals[inside]
+            radius_squared = float(radii[index]) ** 2
+            shift = -along + np.sqrt(np.maximum(along**2 - distance_squared + radius_squared, 0.0))
+            points[rows] += shift[:, None] * normals
         moved = np.any(points != x_ref[1:, :2], axis=1)
-        if not np.any(moved):
-            return x_ref
         detoured = x_ref.copy()
         steps = np.diff(np.vstack([x_ref[:1, :2], points]), axis=0)
         directions = np.arctan2(steps[:, 1], steps[:, 0])
         directions = headings + (directions - headings + math.pi) % _TWO_PI - math.pi
         # rows whose point moved, and the row leading into a moved point
-        redirect = moved | np.append(moved[1:], False)
+        redirect = moved.copy()
+        redirect[:-1] |= moved[1:]
         detoured[1:, 2] = np.where(redirect, directions, headings)
         detoured[1:, :2] = points
         return detoured
@@ -319,7 +335,9 @@ class Controller:
         warm = self.backend.solve(parameters, guess)
         warm_data = self.backend.save_warm_start()
         self.backend.restore_warm_start(before)
-        seeded = self.backend.solve(parameters, self._pursuit_guess(z_init, x_ref[1:, :2]))
+        seed = self._pursuit_guess(z_init, x_ref[1:, :2])
+        iterations = max(self.config.rti_iterations, RESEED_ITERATIONS)
+        seeded = self.backend.solve(parameters, seed, iterations=iterations)
         self.reseeds += 1
         if seeded.success and (not warm.success or seeded.cost < warm.cost):
             self.reseeds_taken += 1

@@ -89,7 +89,7 @@ controller:
   rti_step_tolerance: 1.0e-10
   stall_speed: 0.05
   reference_detour: true
-  detour_margin: 0.05
+  detour_margin: 0.03
   calibrate: true
 plant:
   command_timeout: 0.5
