@@ -99,6 +99,8 @@ class ExperimentResult:
     calibration_time: float
     workers: int
     outputs: dict[str, Path] = field(default_factory=dict)
+    job_time: float = 0.0
+    """Sum of the rollout jobs' wall times in the workers (builds included) [s]."""
 
     @property
     def rollout_count(self) -> int:
@@ -120,6 +122,28 @@ class ExperimentResult:
     def loop_overhead_share(self) -> float:
         """Share of the rollout loops' own time not spent in solver calls."""
         return 1.0 - self.solver_time / self.loop_time if self.loop_time > 0 else math.nan
+
+    def time_breakdown(self) -> dict[str, float]:
+        """Where the available worker time (wall x workers) went [s]; the parts sum to it.
+
+        ``solver``: solver calls; ``loops``: the rollout loops outside them
+        (link, plant, the loop's own Python); ``rollout_setup``: rollout jobs
+        outside their loops and builds (set-up, metrics, job hand-over in the
+        worker); ``builds``: controller builds; ``preparations``: link tables,
+        calibration; ``other``: the rest (pool start-up, scheduling, results
+        crossing the pipes, workers idle at the end).
+        """
+        parts = {
+            "solver": self.solver_time,
+            "loops": self.loop_time - self.solver_time,
+            "rollout_setup": self.job_time - self.loop_time - self.build_time
+            if self.job_time > 0
+            else 0.0,
+            "builds": self.build_time,
+            "preparations": self.calibration_time,
+        }
+        parts["other"] = self.wall_time * self.workers - sum(parts.values())
+        return parts
 
 
 class Progress:
@@ -245,6 +269,7 @@ def run_experiment(
         build_time=build_time,
         calibration_time=calibration_time,
         workers=workers,
+        job_time=float(sum(r.extra.get("job_wall_time", 0.0) for r in rollouts)),
     )
 
 
@@ -347,6 +372,7 @@ def write_outputs(result: ExperimentResult, output: Path, draw_figures: bool = T
             "workers": result.workers,
             "overhead_share": result.overhead_share,
             "loop_overhead_share": result.loop_overhead_share,
+            "breakdown_s": result.time_breakdown(),
             "rollouts": result.rollout_count,
             "steps": result.step_count,
         },
@@ -537,6 +563,16 @@ def experiment(
         f"{100 * result.overhead_share:.1f}% of wall x workers, "
         f"{100 * result.loop_overhead_share:.1f}% of the rollout loops"
     )
+    available = result.wall_time * result.workers
+    if available > 0:
+        report(
+            "wall x workers "
+            + f"{available:.2f} s: "
+            + ", ".join(
+                f"{name.replace('_', ' ')} {100 * value / available:.1f}%"
+                for name, value in result.time_breakdown().items()
+            )
+        )
     for name, path in result.outputs.items():
         report(f"{name}: {path}")
     return result

@@ -132,9 +132,12 @@ def run_job(job: Job, caches: WorkerCaches) -> Any:
             tables,
         )
     if kind == "rollout":
+        start = time.perf_counter()
         scenario = caches.scenario(job[1])
         controller, build_time = caches.controller(scenario)
         result = run_rollout(scenario, int(job[2]), controller, caches.contention(scenario))
+        # the whole job in the worker [s]: build, set-up, loop, metrics
+        result.extra["job_wall_time"] = time.perf_counter() - start
         return result, build_time
     raise WorkerError(f"unknown job kind {kind!r}")
 
