@@ -17,7 +17,8 @@ Jobs are plain picklable tuples:
 - ``("rollout", scenario_dict, rollout, tables_key)`` -> ``(RolloutResult, build_time)``.
 
 :class:`WorkerPool` hands jobs to whichever worker is free (dynamic balance,
-one rollout at a time, so the progress line moves per rollout).
+one rollout at a time, so the progress line moves per rollout), preferring
+rollouts whose controller that worker already built (fewer builds).
 """
 
 from __future__ import annotations
@@ -167,6 +168,7 @@ class WorkerPool:
     def __init__(self, workers: int) -> None:
         context = multiprocessing.get_context("fork")
         self._attachments: dict[str, Any] = {}
+        self._controller_keys: dict[int, tuple[Any, str]] = {}
         self._queue: list[tuple[Any, Job]] = []
         self._connections: list[Connection] = []
         self._processes: list[Any] = []
@@ -190,10 +192,15 @@ class WorkerPool:
         busy: dict[Connection, Any] = {}
         idle = list(self._connections)
         shipped: dict[Connection, set[str]] = {c: set() for c in self._connections}
+        built: dict[Connection, set[str]] = {c: set() for c in self._connections}
         while self._queue or busy:
             while idle and self._queue:
                 connection = idle.pop(0)
-                tag, job = self._queue.pop(0)
+                others = set().union(*(built[c] for c in built if c is not connection))
+                tag, job = self._queue.pop(self._pick(built[connection], others))
+                controller = self._controller_key(job)
+                if controller is not None:
+                    built[connection].add(controller)
                 key = job[3] if job[0] == "rollout" and len(job) > 3 else None
                 if key is not None and key in self._attachments and key not in shipped[connection]:
                     connection.send(("attach", key, self._attachments[key]))
@@ -212,6 +219,40 @@ class WorkerPool:
                 if status == "error":
                     raise payload
                 yield tag, payload
+
+    def _controller_key(self, job: Job) -> str | None:
+        """Identity of the controller a rollout job needs (None: not a rollout)."""
+        if job[0] != "rollout":
+            return None
+        data = job[1]
+        cached = self._controller_keys.get(id(data))
+        if cached is None or cached[0] is not data:
+            key = json.dumps(
+                [data.get("controller"), data.get("world")], sort_keys=True, default=str
+            )
+            cached = (data, key)
+            self._controller_keys[id(data)] = cached
+        return cached[1]
+
+    def _pick(self, own: set[str], others: set[str]) -> int:
+        """Queue index of the next job for a worker holding the controllers ``own``.
+
+        Preparations first (rollouts wait for them); then a rollout whose
+        controller the worker has built; then one whose controller no other
+        worker has (so two workers rarely build the same one); else the first.
+        Results do not depend on which worker runs a job.
+        """
+        keys = [self._controller_key(job) for _, job in self._queue]
+        for index, key in enumerate(keys):
+            if key is None:
+                return index
+        for index, key in enumerate(keys):
+            if key in own:
+                return index
+        for index, key in enumerate(keys):
+            if key not in others:
+                return index
+        return 0
 
     def attach(self, key: str, value: Any) -> None:
         """Ship ``value`` to each worker once, before its first rollout job naming ``key``."""

@@ -1,0 +1,32 @@
+"""Worker pool: job choice prefers the controller a worker already built."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from wifi_nmpc_bringup.workers import WorkerPool
+
+
+def _rollout(scenario: dict[str, Any], index: int) -> tuple[Any, tuple[Any, ...]]:
+    return (("rollout", index), ("rollout", scenario, index, None))
+
+
+def test_pick_prefers_preparations_then_own_then_fresh_controllers() -> None:
+    standard = {"controller": {"variant": "nmpc"}, "world": {}}
+    tube = {"controller": {"variant": "tube"}, "world": {}}
+    dense = {"controller": {"variant": "tube", "delta_p99": 0.005}, "world": {}}
+    with WorkerPool(0) as pool:
+        key = pool._controller_key
+        standard_key = key(("rollout", standard, 0, None))
+        tube_key = key(("rollout", tube, 0, None))
+        dense_key = key(_rollout(dense, 2)[1])
+        assert standard_key is not None and tube_key is not None and dense_key is not None
+        assert key(("prepare", standard)) is None
+        pool._queue = [_rollout(standard, 0), _rollout(tube, 1), _rollout(dense, 2)]
+        assert pool._pick(set(), set()) == 0  # nothing built anywhere: the first
+        assert pool._pick({tube_key}, {standard_key}) == 1  # its own controller
+        assert pool._pick(set(), {standard_key, tube_key}) == 2  # one nobody built
+        # every controller built elsewhere: the first (balance beats builds)
+        assert pool._pick(set(), {standard_key, tube_key, dense_key}) == 0
+        pool._queue.append((("prepare", 3), ("prepare", standard)))
+        assert pool._pick({standard_key}, set()) == 3  # preparations go first
