@@ -151,6 +151,12 @@ class Controller:
         self._plan_age = 0
         self._u_limit = np.array([config.v_max, config.omega_max])
         self._detour_sides: dict[int, float] = {}
+        self._obstacle_rows = [
+            (float(c[0]), float(c[1]), float(r))
+            for c, r in zip(
+                self.model.obstacles.centres, self.model.obstacles.clearance, strict=True
+            )
+        ]
         self._rollout = self.model.step.mapaccum(config.horizon)
         self.reseeds = 0
         """Calls that also solved from the feed-forward seed (stalled warm start)."""
@@ -277,47 +283,57 @@ class Controller:
         return Plan(states=states, inputs=inputs, slacks=slacks)
 
     def _detoured(self, x: FloatArray, x_ref: FloatArray) -> FloatArray:
-        """``x_ref`` with rows 1..N pushed round the obstacles (see the module docstring)."""
-        obstacles = self.model.obstacles
-        points = x_ref[1:, :2]
-        offsets = points[:, None, :] - obstacles.centres[None, :, :]  # (N, M, 2)
-        squared = np.einsum("nmi,nmi->nm", offsets, offsets)
-        radii = obstacles.clearance + self.config.detour_margin
-        inside = squared < radii**2
-        touched = inside.any(axis=0)
-        for passed in [i for i in self._detour_sides if not touched[i]]:
-            del self._detour_sides[passed]
-        if not touched.any():
-            return x_ref
-        points = points.copy()
-        headings = x_ref[1:, 2]
-        left_normals = np.column_stack([-np.sin(headings), np.cos(headings)])
-        for index in (int(i) for i in np.flatnonzero(touched)):
+        """``x_ref`` with rows 1..N pushed round the obstacles (see the module docstring).
+
+        Plain Python on N x M scalars: for N = 10 rows and a few obstacles this is several
+        times faster than the same arithmetic on small numpy arrays.
+        """
+        rows = x_ref[1:].tolist()
+        moved = [False] * len(rows)
+        margin = self.config.detour_margin
+        for index, (cx, cy, clearance) in enumerate(self._obstacle_rows):
+            radius = clearance + margin
+            radius_squared = radius * radius
+            inside = [
+                k
+                for k, (px, py, _heading) in enumerate(rows)
+                if (px - cx) * (px - cx) + (py - cy) * (py - cy) < radius_squared
+            ]
+            if not inside:
+                self._detour_sides.pop(index, None)
+                continue
             side = self._detour_sides.get(index)
             if side is None:
-                nearest = int(np.argmin(squared[:, index]))
-                lateral = float(left_normals[nearest] @ (x[:2] - obstacles.centres[index]))
+                nearest = min(inside, key=lambda k: (rows[k][0] - cx) ** 2 + (rows[k][1] - cy) ** 2)
+                heading = rows[nearest][2]
+                lateral = -math.sin(heading) * (x[0] - cx) + math.cos(heading) * (x[1] - cy)
                 side = -1.0 if lateral < 0.0 else 1.0
                 self._detour_sides[index] = side
-            rows = inside[:, index]
-            normals = side * left_normals[rows]
-            offset = points[rows] - obstacles.centres[index]
-            along = np.sum(offset * normals, axis=1)
-            distance_squared = np.sum(offset**2, axis=1)
-            # smallest t >= 0 with |offset + t n| = radius
-            radius_squared = float(radii[index]) ** 2
-            shift = -along + np.sqrt(np.maximum(along**2 - distance_squared + radius_squared, 0.0))
-            points[rows] += shift[:, None] * normals
-        moved = np.any(points != x_ref[1:, :2], axis=1)
+            for k in inside:
+                px, py, heading = rows[k]
+                nx, ny = -side * math.sin(heading), side * math.cos(heading)
+                ox, oy = px - cx, py - cy
+                along = ox * nx + oy * ny
+                # smallest t >= 0 with |offset + t n| = radius
+                shift = -along + math.sqrt(
+                    max(along * along - ox * ox - oy * oy + radius_squared, 0.0)
+                )
+                rows[k][0] = px + shift * nx
+                rows[k][1] = py + shift * ny
+                moved[k] = True
+        if not any(moved):
+            return x_ref
+        previous_x, previous_y = float(x_ref[0, 0]), float(x_ref[0, 1])
         detoured = x_ref.copy()
-        steps = np.diff(np.vstack([x_ref[:1, :2], points]), axis=0)
-        directions = np.arctan2(steps[:, 1], steps[:, 0])
-        directions = headings + (directions - headings + math.pi) % _TWO_PI - math.pi
-        # rows whose point moved, and the row leading into a moved point
-        redirect = moved.copy()
-        redirect[:-1] |= moved[1:]
-        detoured[1:, 2] = np.where(redirect, directions, headings)
-        detoured[1:, :2] = points
+        count = len(rows)
+        for k, (px, py, reference_heading) in enumerate(rows):
+            heading = reference_heading
+            # rows whose point moved, and the row leading into a moved point
+            if moved[k] or (k + 1 < count and moved[k + 1]):
+                direction = math.atan2(py - previous_y, px - previous_x)
+                heading += (direction - heading + math.pi) % _TWO_PI - math.pi
+            detoured[k + 1] = (px, py, heading)
+            previous_x, previous_y = px, py
         return detoured
 
     def _solve_from(
