@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from typing import Any
 
 from wifi_nmpc_bringup.workers import WorkerPool
@@ -30,3 +32,23 @@ def test_pick_prefers_preparations_then_own_then_fresh_controllers() -> None:
         assert pool._pick(set(), {standard_key, tube_key, dense_key}) == 0
         pool._queue.append((("prepare", 3), ("prepare", standard)))
         assert pool._pick({standard_key}, set()) == 3  # preparations go first
+
+
+def test_single_threaded_blas_keeps_the_results() -> None:
+    # in a child process: the limit must not leak into the test process
+    code = (
+        "import numpy as np\n"
+        "from wifi6_link_emulator.channel import effective_snr_db\n"
+        "from wifi_nmpc_bringup.workers import single_threaded_blas\n"
+        "a = effective_snr_db(19.8, 50.0, 20, 500, np.random.default_rng(1), 2)\n"
+        "limited = single_threaded_blas()\n"
+        "b = effective_snr_db(19.8, 50.0, 20, 500, np.random.default_rng(1), 2)\n"
+        "print(limited, bool(np.array_equal(a, b)))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    )
+    limited, same = out.stdout.split()
+    assert same == "True"
+    if sys.platform.startswith("linux"):
+        assert int(limited) >= 1  # numpy's OpenBLAS at least

@@ -24,6 +24,7 @@ rollouts whose controller that worker already built (fewer builds).
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import json
 import multiprocessing
 import time
@@ -143,8 +144,46 @@ def run_job(job: Job, caches: WorkerCaches) -> Any:
     raise WorkerError(f"unknown job kind {kind!r}")
 
 
+_OPENBLAS_SET_THREADS = (
+    "scipy_openblas_set_num_threads64_",
+    "scipy_openblas_set_num_threads",
+    "openblas_set_num_threads64_",
+    "openblas_set_num_threads",
+)
+
+
+def single_threaded_blas() -> int:
+    """Limit every OpenBLAS loaded in this process to one thread; returns how many.
+
+    The workers already use every core; a BLAS call that spreads over threads
+    (the channel model's matrix product) then competes with the other
+    workers and spins (twice slower measured with two workers on two cores).
+    Linux only (reads ``/proc/self/maps``); elsewhere, or if no library
+    exposes the call, nothing changes. Thread counts do not change results.
+    """
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as maps:
+            paths = sorted({line.split()[-1] for line in maps if "openblas" in line.lower()})
+    except OSError:
+        return 0
+    limited = 0
+    for path in paths:
+        try:
+            library = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in _OPENBLAS_SET_THREADS:
+            setter = getattr(library, name, None)
+            if setter is not None:
+                setter(1)
+                limited += 1
+                break
+    return limited
+
+
 def worker_loop(connection: Connection) -> None:
     """Body of a worker process: answer jobs until ``None`` arrives."""
+    single_threaded_blas()
     caches = WorkerCaches()
     while True:
         try:
