@@ -66,6 +66,9 @@ class Condition:
     node_p50_ms: float = float("nan")
     node_p99_ms: float = float("nan")
     node_max_ms: float = float("nan")
+    node_trend_ms: float = float("nan")
+    receiver: bool = True  # measure at the receiver too (10 Hz only: Python cannot take 2 kHz)
+    priority: int = 0  # realtime_priority of the node's delivery thread
 
 
 def _scenario_file(directory: Path, model: str) -> Path:
@@ -96,6 +99,8 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
         "cmd.reliability:=reliable",
         "-p",
         "cmd.depth:=1000",
+        "-p",
+        f"realtime_priority:={condition.priority}",
     ]
     log = directory / f"link_{condition.label}.log"
     process = start_process("link_emulator", command, env=env, log_path=log)
@@ -121,8 +126,9 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
                 intended[seq] = round((data[6] + data[5]) * NS)
                 delays.append(float(data[3]))
 
-        node.create_subscription(Header, "/bench/out", on_out, qos)
-        node.create_subscription(Float64MultiArray, "/wifi/latency", on_record, qos)
+        if condition.receiver:
+            node.create_subscription(Header, "/bench/out", on_out, qos)
+            node.create_subscription(Float64MultiArray, "/wifi/latency", on_record, qos)
         publisher = node.create_publisher(Header, "/bench/in", qos)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
@@ -144,18 +150,24 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
             publisher.publish(message)
         condition.sent = count
         time.sleep(1.0)
-        executor.shutdown()
+        executor.shutdown(timeout_sec=2.0)
+        spinner.join(timeout=2.0)
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
         stop_process(process)
     found = re.search(
-        r"lateness .* P50 ([0-9.]+) ms, P99 ([0-9.]+) ms, max ([0-9.]+) ms", process.log_text()
+        r"lateness .* P50 ([0-9.]+) ms, P99 ([0-9.]+) ms, max ([0-9.]+) ms, "
+        r"trend ([-+0-9.]+) ms",
+        process.log_text(),
     )
     if found:
-        condition.node_p50_ms, condition.node_p99_ms, condition.node_max_ms = (
-            float(v) for v in found.groups()
-        )
+        (
+            condition.node_p50_ms,
+            condition.node_p99_ms,
+            condition.node_max_ms,
+            condition.node_trend_ms,
+        ) = (float(v) for v in found.groups())
     common = sorted(set(received) & set(intended))
     errors = np.array([(received[i] - intended[i]) / 1e6 for i in common])  # [ms]
     condition.delivered = len(received)
@@ -182,8 +194,12 @@ def main(argv: list[str] | None = None) -> int:
     slow, fast = (10.0, 3.0) if args.quick else (30.0, 10.0)
     conditions = [
         Condition("10 Hz, S2 link model", 10.0, slow, "model"),
-        Condition("1 kHz, S2 link model", 1000.0, fast, "model"),
-        Condition("1 kHz, ideal link (transport floor)", 1000.0, fast, "ideal"),
+        Condition("10 Hz, ideal link (transport floor)", 10.0, slow, "ideal"),
+        Condition("1 kHz, S2 link model", 1000.0, fast, "model", receiver=False),
+        Condition("10 Hz, S2 model, SCHED_FIFO 50", 10.0, slow, "model", priority=50),
+        Condition(
+            "1 kHz, S2 model, SCHED_FIFO 50", 1000.0, fast, "model", receiver=False, priority=50
+        ),
     ]
     with tempfile.TemporaryDirectory() as scratch:
         for condition in conditions:
@@ -191,22 +207,24 @@ def main(argv: list[str] | None = None) -> int:
     print("link emulator timing in real time, |actual - intended delivery time| [ms]")
     print("  node: the node's publish instant; receiver: arrival in this process (+ DDS hop)")
     print(
-        f"{'condition':37s} {'sent':>5s} {'rx':>5s} {'delay':>7s} | {'node P50':>8s} "
-        f"{'P99':>6s} {'max':>6s} | {'rx P50':>6s} {'P99':>7s} {'max':>7s} {'trend':>7s}"
+        f"{'condition':37s} {'sent':>5s} {'rx':>5s} | {'node P50':>8s} {'P99':>6s} "
+        f"{'max':>6s} {'trend':>7s} | {'rx P50':>6s} {'P99':>6s} {'max':>6s}"
     )
     for c in conditions:
         print(
-            f"{c.label:37s} {c.sent:5d} {c.matched:5d} {c.mean_delay_ms:7.2f} | "
-            f"{c.node_p50_ms:8.3f} {c.node_p99_ms:6.3f} {c.node_max_ms:6.3f} | "
-            f"{c.p50_ms:6.3f} {c.p99_ms:7.3f} {c.max_ms:7.3f} {c.lag_trend_ms:+7.3f}"
+            f"{c.label:37s} {c.sent:5d} {c.matched:5d} | {c.node_p50_ms:8.3f} "
+            f"{c.node_p99_ms:6.3f} {c.node_max_ms:6.3f} {c.node_trend_ms:+7.3f} | "
+            f"{c.p50_ms:6.3f} {c.p99_ms:6.3f} {c.max_ms:6.3f}"
         )
-    first = conditions[0]
-    print(
-        f"target P99 <= 1 ms at 10 Hz: node {first.node_p99_ms:.3f} ms "
-        f"({'met' if first.node_p99_ms <= 1.0 else 'NOT met'}), receiver {first.p99_ms:.3f} ms; "
-        f"lag trend at 1 kHz (last fifth - first fifth, median): "
-        f"{conditions[1].lag_trend_ms:+.3f} ms"
-    )
+    for slow_run, fast_run in ((conditions[0], conditions[2]), (conditions[3], conditions[4])):
+        scheduling = "SCHED_FIFO 50" if slow_run.priority else "normal scheduling"
+        verdict = "met" if slow_run.node_p99_ms <= 1.0 else "NOT met"
+        print(
+            f"{scheduling}: P99 at 10 Hz {slow_run.node_p99_ms:.3f} ms (target <= 1 ms: "
+            f"{verdict}); lag trend at 1 kHz (median lateness, last fifth - first fifth) "
+            f"{fast_run.node_trend_ms:+.3f} ms"
+        )
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps([asdict(c) for c in conditions], indent=2))

@@ -199,3 +199,64 @@ def test_replay_republishes_at_scaled_speed(
     assert [m.message.linear.x for m in replayed] == [float(i) for i in range(count)]
     gaps = [(b.timestamp_ns - a.timestamp_ns) / 1e9 for a, b in itertools.pairwise(replayed)]
     assert 0.03 <= sorted(gaps)[len(gaps) // 2] <= 0.07  # 0.1 s spacing at rate 2
+
+
+def test_killed_recorder_bag_is_recovered(processes: ProcessPool, ros_domain_id: int) -> None:
+    """SIGKILL the recorder mid-run: recover_bag gets back all but the last second."""
+    import os
+    import signal
+
+    import rclpy
+    from geometry_msgs.msg import Twist
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    from wifi_nmpc_bringup.bag import read_messages
+    from wifi_nmpc_bringup.bag_recovery import run_recovery
+
+    bag = Path(processes.log_dir).parent / "killed_bag"
+    twist_type = "geometry_msgs/msg/Twist"
+    recorder = processes.start(
+        "recorder",
+        [
+            str(find_executable("wifi_nmpc_bringup", "recorder_node")),
+            "--ros-args",
+            "-p",
+            f"output:={bag}",
+            "-p",
+            f"expected_topics:=['/probe={twist_type}']",
+            "-p",
+            "flush_period:=0.5",
+        ],
+    )
+    deadline = time.monotonic() + 30.0
+    while "recording to" not in recorder.log_text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    sent = 0
+    try:
+        node = Node("probe", context=context)
+        publisher = node.create_publisher(Twist, "/probe", 10)
+        while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.5)
+        start = time.monotonic()
+        while time.monotonic() - start < 3.0:
+            message = Twist()
+            message.linear.x = float(sent)
+            publisher.publish(message)
+            sent += 1
+            time.sleep(0.02)
+        os.killpg(recorder.popen.pid, signal.SIGKILL)
+        recorder.popen.wait()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert not (bag / "metadata.yaml").exists()  # killed: no clean close
+    result = run_recovery(bag)
+    assert result.truncated
+    values = [m.message.linear.x for m in read_messages(bag, ["/probe"])]
+    # all but (at most) the last second of the 50 Hz stream, in order, none invented
+    assert values == [float(i) for i in range(len(values))]
+    assert len(values) >= sent - 50

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import os
 import sys
 import threading
 import time
@@ -64,6 +65,7 @@ RECORD_FIELDS = (
 )
 _GIL_SWITCH_INTERVAL = 0.0001  # [s]
 _SPIN_WINDOW_NS = 1_000_000  # the delivery thread spins the last 1 ms before a due time
+_RT_SPIN_WINDOW_NS = 100_000  # ... the last 0.1 ms when it runs with SCHED_FIFO
 _LINK_DEFAULTS = {
     "cmd": ("/wifi/cmd_vel_tx", "/cmd_vel", "geometry_msgs/msg/Twist"),
     "odom": ("/odom", "/wifi/odom_rx", "nav_msgs/msg/Odometry"),
@@ -140,6 +142,15 @@ class LinkEmulatorNode(Node):
             1.0,
             "simulated time: wall time a packet waits, taking /clock updates, before its "
             "arrival is stamped (the update that released it is seen first) [s]",
+        )
+        self._realtime_priority = declare_int(
+            self,
+            "realtime_priority",
+            0,
+            0,
+            99,
+            "real time: SCHED_FIFO priority of the delivery thread (0: normal scheduling; "
+            "needs CAP_SYS_NICE); with it the thread spins only the last 0.1 ms",
         )
         sections = read_scenario_sections(self, scenario_file)
         link_section = sections.get("link", {})
@@ -342,6 +353,13 @@ class LinkEmulatorNode(Node):
     def _deliver_loop(self) -> None:
         # Real time: the node's ROS clock is the system clock (time.time_ns), read here
         # directly because it is cheaper than Clock.now() in the final spin.
+        spin_window = _SPIN_WINDOW_NS
+        if self._realtime_priority > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._realtime_priority))
+                spin_window = _RT_SPIN_WINDOW_NS
+            except (PermissionError, OSError) as error:
+                self.get_logger().warning(f"realtime_priority not applied: {error}")
         while self._running:
             with self._lock:
                 while self._running and not self._queue:
@@ -350,9 +368,9 @@ class LinkEmulatorNode(Node):
                     return
                 due_ns = self._queue[0].due_ns
                 wait_ns = due_ns - time.time_ns()
-                if wait_ns > _SPIN_WINDOW_NS:
+                if wait_ns > spin_window:
                     # sleep most of it (woken early by a packet due sooner)
-                    self._lock.wait((wait_ns - _SPIN_WINDOW_NS) * 1e-9)
+                    self._lock.wait((wait_ns - spin_window) * 1e-9)
                     continue
             while time.time_ns() < due_ns:
                 pass
@@ -366,13 +384,17 @@ class LinkEmulatorNode(Node):
         if self._thread is not None:
             self._thread.join(timeout=1.0)
         if self._lateness_ns:
-            late = sorted(abs(v) for v in self._lateness_ns)
+            series = list(self._lateness_ns)
+            late = sorted(abs(v) for v in series)
             p50 = late[len(late) // 2] / 1e6
             p99 = late[min(len(late) - 1, int(0.99 * len(late)))] / 1e6
+            fifth = max(1, len(series) // 5)
+            # a growing lag: the last fifth's median lateness above the first fifth's
+            trend = (sorted(series[-fifth:])[fifth // 2] - sorted(series[:fifth])[fifth // 2]) / 1e6
             print(
                 f"[link_emulator] delivery lateness (hand-over to DDS - due) over "
-                f"{len(late)} packets: "
-                f"P50 {p50:.3f} ms, P99 {p99:.3f} ms, max {late[-1] / 1e6:.3f} ms",
+                f"{len(late)} packets: P50 {p50:.3f} ms, P99 {p99:.3f} ms, "
+                f"max {late[-1] / 1e6:.3f} ms, trend {trend:+.3f} ms",
                 flush=True,
             )
         for link in self._links:

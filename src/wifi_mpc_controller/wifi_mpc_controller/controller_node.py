@@ -141,6 +141,7 @@ class ControllerNode(Node):
         if self._t0_ns != t0:
             self._t0_ns = t0
             self.get_logger().info(f"reference time origin t0 = {t0 / NS:.3f} s")
+        self._maybe_first_tick()
 
     def _on_odom(self, message: Odometry) -> None:
         state = np.array(
@@ -148,9 +149,18 @@ class ControllerNode(Node):
         )
         stamp = _ns(message.header.stamp)
         self._odom = (stamp, state)
-        if self._ticks == 0 and self._pending_tick is None and stamp == self._t0_ns:
-            self._request_tick(stamp)  # tick 0 at t0
+        self._maybe_first_tick()
         self._try_solve()
+
+    def _maybe_first_tick(self) -> None:
+        """Tick 0 as soon as both the time origin and an odometry are known."""
+        if self._ticks or self._pending_tick is not None:
+            return
+        if self._t0_ns is None or self._odom is None:
+            return
+        stamp = self._odom[0]
+        # at t0 itself when the odometry is the one of t0 (simulated time: exact), else now
+        self._request_tick(stamp if stamp == self._t0_ns else self.get_clock().now().nanoseconds)
 
     def _on_timer(self) -> None:
         if self._t0_ns is None or self._odom is None or self._ticks == 0:

@@ -124,6 +124,8 @@ def node_parameters(
         "scenario_file": scenario_text,
         "rollout": rollout,
         "links": links,
+        # real time: SCHED_FIFO delivery thread where permitted (the node warns otherwise)
+        "realtime_priority": 0 if sim else 50,
         "cmd": {
             "input_topic": "/wifi/cmd_vel_tx",
             "output_topic": "/cmd_vel",
