@@ -129,12 +129,8 @@ def simulate_contention(
             if not live.all():  # drop the rows whose episode is over
                 if not live.any():
                     break
-                counter, stage, hol, attempts = (
-                    counter[live],
-                    stage[live],
-                    hol[live],
-                    attempts[live],
-                )
+                # (hol is only read in saturated mode)
+                counter, stage, attempts = counter[live], stage[live], attempts[live]
                 t, idle_slots = t[live], idle_slots[live]
         t += edca.aifs + idle_slots * edca.slot
         # count down to the first transmission, and the frozen stations' decrement at
@@ -155,10 +151,11 @@ def simulate_contention(
         stage += failed
         any_finished = bool(finished.any())
         if any_finished and counting:
-            rows, cols = np.nonzero(finished)
-            services.append(t_end[rows] - hol[rows, cols] if saturated else t_end[rows])
-            drops.append(failed[rows, cols])
-            tries.append(attempts[rows, cols])
+            flat = np.flatnonzero(finished)  # row-major, as np.nonzero
+            rows = flat // finished.shape[1]
+            services.append(t_end[rows] - hol.ravel()[flat] if saturated else t_end[rows])
+            drops.append(failed.ravel()[flat])
+            tries.append(attempts.ravel()[flat])
         if any_finished and saturated:
             hol[finished] = np.broadcast_to(t_end[:, None], finished.shape)[finished]
             stage[finished] = 0
