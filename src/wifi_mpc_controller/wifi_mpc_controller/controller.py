@@ -159,9 +159,9 @@ class Controller:
         ]
         self._rollout = self.model.step.mapaccum(config.horizon)
         self.reseeds = 0
-        """Calls that also solved from the feed-forward seed (stalled warm start)."""
+        """Calls that also solved from a moving (pure-pursuit) seed: the warm start was stalled."""
         self.reseeds_taken = 0
-        """Of those, calls whose answer came from the feed-forward seed."""
+        """Of those, calls whose answer came from the moving seed."""
 
     @property
     def horizon(self) -> int:
