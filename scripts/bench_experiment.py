@@ -25,6 +25,7 @@ from wifi_nmpc_bringup.batch import (
     build_controller,
     calibrated_scenario,
     run_rollout,
+    warm_link_tables,
 )
 from wifi_nmpc_bringup.experiment import prepare_scenarios, run_experiment
 from wifi_nmpc_bringup.scenario import PAPER_CONDITIONS, load_scenario
@@ -37,6 +38,7 @@ def per_step_costs(backend: str, rollouts: int = 6) -> None:
         scenario, _ = calibrated_scenario(load_scenario(name).with_controller(backend=backend))
         controller = build_controller(scenario)
         tables = build_contention_model(scenario.link, scenario.seed)
+        warm_link_tables(scenario, tables)
         run_rollout(scenario, 0, controller, tables)  # warm caches
         loop = solver = 0.0
         steps = 0
@@ -86,6 +88,14 @@ def main(argv: list[str] | None = None) -> int:
         f"{100 * result.loop_overhead_share:.1f}% of the rollout loops "
         f"(controller builds {result.build_time:.2f} s, "
         f"calibration {result.calibration_time:.2f} s)"
+    )
+    available = result.wall_time * result.workers
+    print(
+        f"wall x workers {available:.2f} s: "
+        + ", ".join(
+            f"{name.replace('_', ' ')} {value:.2f} s ({100 * value / available:.1f}%)"
+            for name, value in result.time_breakdown().items()
+        )
     )
     per_step_costs(args.backend)
     print(f"(command: python {Path(__file__).name} --backend {args.backend})")
