@@ -8,12 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from wifi_nmpc_bringup.analysis import analyse_bag, read_bag_data
 from wifi_nmpc_bringup.bag import read_messages
 from wifi_nmpc_bringup.batch import calibrated_scenario, run_rollout
 from wifi_nmpc_bringup.orchestrate import run_graph
 from wifi_nmpc_bringup.params import topics_of
+from wifi_nmpc_bringup.scenario import load_scenario
 
 pytestmark = pytest.mark.ros
 
@@ -94,3 +96,26 @@ def test_real_time_graph_records_model_delays(tmp_path: Path, ros_domain_id: int
     # same stream, same arrival times: the emulator applied exactly the model's delays
     assert analysis.model_check.max_abs_diff < 1e-9
     assert analysis.metrics.samples >= 0.8 * ticks
+
+
+def test_odometry_over_a_second_link(tmp_path: Path, ros_domain_id: int) -> None:
+    """graph.link_odom: /odom also crosses an emulated link (its type taken from the graph)."""
+    data = load_scenario("S2").to_dict()
+    data["graph"] = {"link_odom": True}
+    scenario_file = tmp_path / "S2_odom_link.yaml"
+    scenario_file.write_text(yaml.safe_dump(data))
+    result = run_graph(
+        scenario_file, tmp_path, "sim", duration=2.0, domain_id=ros_domain_id, progress=None
+    )
+    assert result.success, {n: p.read_text()[-2000:] for n, p in result.log_paths.items()}
+    types = topics_of(result.run.graph)
+    assert types["/wifi/odom_rx"] == "nav_msgs/msg/Odometry"
+    _check_bag(result.bag_path, types)
+    bag = read_bag_data(result.bag_path)
+    odom_records = [r for r in bag.records if int(r[0]) == 1]
+    assert len(odom_records) >= 0.9 * bag.topic_counts["/odom"]
+    assert bag.topic_counts["/wifi/odom_rx"] >= 0.9 * len(odom_records)
+    # the controller sees the odometry only after the link delivered it: always older
+    ages = [float(s["tick_time"]) - float(s["odom_stamp"]) for s in bag.status[1:]]
+    assert ages and min(ages) > 0.0
+    assert len(bag.status) == 20

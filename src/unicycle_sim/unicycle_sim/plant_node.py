@@ -121,6 +121,12 @@ class PlantNode(Node):
         self._lockstep_timeout = declare_float(
             self, "lockstep_timeout", 2.0, 0.01, 60.0, "wall time to wait for an event [s]"
         )
+        self._odom_through_link = declare_bool(
+            self,
+            "odom_through_link",
+            False,
+            "lockstep: the odometry goes through link 1; wait for its record at each publish",
+        )
         self._wait_for_subscribers = declare_int(
             self, "wait_for_subscribers", 1, 0, 100, "odometry subscribers needed to start"
         )
@@ -147,6 +153,9 @@ class PlantNode(Node):
         cmd_reliability = declare_string(
             self, "cmd_reliability", "best_effort", "QoS of /cmd_vel", RELIABILITY_CHOICES
         )
+        odom_reliability = declare_string(
+            self, "odom_reliability", "reliable", "QoS of /odom", RELIABILITY_CHOICES
+        )
         self._frame = declare_string(self, "frame_id", "odom", "fixed frame")
         self._child_frame = declare_string(self, "child_frame_id", "base_link", "robot frame")
         sections = read_scenario_sections(self, scenario_file)
@@ -166,7 +175,7 @@ class PlantNode(Node):
         )
         self._reference_period = float(world_config.reference.period)
 
-        odom_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        odom_qos = make_qos(odom_reliability, 10)
         latched = QoSProfile(
             depth=1,
             reliability=ReliabilityPolicy.RELIABLE,
@@ -197,6 +206,9 @@ class PlantNode(Node):
             self._records_seen = 0
             self._cmds_received = 0
             self._deliveries: list[int] = []  # due times [ns] of announced deliveries
+            self._other_deliveries: list[int] = []  # ... on the other links (no wait)
+            self._odom_sent = 0  # odometry messages published since the start
+            self._odom_records = 0  # records of link 1 (the odometry path) seen
             self._deliveries_passed = 0
             self._next_tick = 0
             self._next_odom_ns = 0
@@ -257,6 +269,8 @@ class PlantNode(Node):
 
     def _publish_odometry(self, ns: int) -> None:
         self._last_odom_ns = ns
+        if self._publish_clock and self._started:
+            self._odom_sent += 1
         self._truth_pub.publish(self._odometry(self.plant.state, ns))
         self._odom_pub.publish(self._odometry(self.plant.measure(), ns))
 
@@ -362,8 +376,18 @@ class PlantNode(Node):
 
     def _on_record(self, message: Float64MultiArray) -> None:
         data = list(message.data)
-        if len(data) < 6 or int(data[0]) != 0:
-            return  # only the command link (index 0) gates the lockstep
+        if len(data) < 6:
+            return
+        if int(data[0]) != 0:
+            # another link (the odometry path): stop the clock at its deliveries so the
+            # link delivers on time, without waiting for anyone
+            if int(data[0]) == 1:
+                self._odom_records += 1
+            if data[4] < 0.5 and math.isfinite(data[5]):
+                due = round(data[5] * NS)
+                if due >= self._sim_ns:
+                    bisect.insort(self._other_deliveries, due)
+            return
         self._records_seen += 1
         if data[4] < 0.5 and math.isfinite(data[5]):
             due = round(data[5] * NS)
@@ -384,9 +408,12 @@ class PlantNode(Node):
             return True
         kind, value = self._waiting
         if kind == "status":
-            return self._last_status_tick >= value
+            odom_known = not self._odom_through_link or self._odom_records >= self._odom_sent
+            return self._last_status_tick >= value and odom_known
         if kind == "record":
             return self._records_seen >= value
+        if kind == "odom_record":
+            return self._odom_records >= value
         return self._cmds_received >= value  # "delivery"
 
     def _lockstep(self) -> None:
@@ -396,7 +423,14 @@ class PlantNode(Node):
             if not self._ready_to_start():
                 return
             self._start(0)
-            self._waiting = ("status", 0)
+            if self._odom_through_link:
+                # the controller sees odometry only once the link delivers it, i.e. once
+                # the clock moves: no handshake on tick 0, the clock starts at once
+                self._publish_odometry(0)
+                self._publish_clock_at(0)
+                self._waiting = ("odom_record", self._odom_sent)
+            else:
+                self._waiting = ("status", 0)
             self._wait_deadline = wall + 30.0
             self._next_tick = 1
             self._next_odom_ns = self._odom_period_ns
@@ -433,6 +467,10 @@ class PlantNode(Node):
             candidates.append(send[0])
         if self._deliveries:
             candidates.append(self._deliveries[0])
+        while self._other_deliveries and self._other_deliveries[0] <= self._sim_ns:
+            self._other_deliveries.pop(0)
+        if self._other_deliveries:
+            candidates.append(self._other_deliveries[0])
         end_ns = round(self._end_time * NS) if self._end_time > 0.0 else None
         event_ns = min(candidates)
         if end_ns is not None and event_ns >= end_ns:
@@ -455,6 +493,13 @@ class PlantNode(Node):
             self._publish_clock_at(event_ns)
             self._waiting = ("delivery", self._deliveries_passed)
             return
+        if self._other_deliveries and self._other_deliveries[0] == event_ns:
+            self._other_deliveries.pop(0)
+            if event_ns not in (tick_ns, self._next_odom_ns) and not (
+                send is not None and send[0] == event_ns
+            ):
+                self._publish_clock_at(event_ns)
+                return
         if send is not None and send[0] == event_ns:
             self._pending_send = None
             self._publish_clock_at(event_ns)
@@ -465,6 +510,10 @@ class PlantNode(Node):
             while self._next_odom_ns <= event_ns:
                 self._next_odom_ns += self._odom_period_ns
         self._publish_clock_at(event_ns)
+        if self._odom_through_link and self._started and event_ns != tick_ns:
+            # know when the link delivers this odometry before the clock moves on
+            self._waiting = ("odom_record", self._odom_sent)
+            return
         if event_ns == tick_ns:
             self._waiting = ("status", self._next_tick)
             if self._next_tick % 20 == 0:

@@ -33,6 +33,8 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -224,7 +226,10 @@ class LinkEmulatorNode(Node):
         self._running = True
         self._thread: threading.Thread | None = None
         if any(not link.type_name for link in self._links):
-            self._graph_timer = self.create_timer(0.2, self._resolve_types)
+            # a wall-clock timer: in simulated time no /clock may flow before we subscribe
+            self._graph_timer = self.create_timer(
+                0.2, self._resolve_types, clock=RosClock(clock_type=ClockType.STEADY_TIME)
+            )
         self._sim_clock_ns = 0
         if self._sim_time:
             self._clock_sub = self.create_subscription(Clock, "/clock", self._on_clock, 100)

@@ -77,6 +77,9 @@ class ControllerNode(Node):
             self, "send_offset", 0.0, 0.0, 1.0, "send the command this long after the tick [s]"
         )
         odom_topic = declare_string(self, "odom_topic", "/odom", "odometry in")
+        odom_reliability = declare_string(
+            self, "odom_reliability", "reliable", "QoS of the odometry in", RELIABILITY_CHOICES
+        )
         cmd_reliability = declare_string(
             self, "cmd_reliability", "reliable", "QoS of the command out", RELIABILITY_CHOICES
         )
@@ -110,7 +113,9 @@ class ControllerNode(Node):
         self._status_pub = self.create_publisher(
             DiagnosticArray, "/controller/status", QoSProfile(depth=100)
         )
-        self.create_subscription(Odometry, odom_topic, self._on_odom, QoSProfile(depth=10))
+        self.create_subscription(
+            Odometry, odom_topic, self._on_odom, make_qos(odom_reliability, 10)
+        )
         self.create_subscription(Path, "/reference_path", self._on_path, latched)
         self._t0_ns: int | None = None
         self._odom: tuple[int, np.ndarray] | None = None

@@ -82,7 +82,7 @@ def topics_of(graph: GraphConfig) -> dict[str, str]:
 def required_subscribers(graph: GraphConfig) -> list[str]:
     """``topic=node`` pairs the plant waits for before it starts the run."""
     pairs = [
-        "/odom=controller",
+        f"{ODOM_LINK_OUTPUT if graph.link_odom else '/odom'}=controller",
         "/odom=recorder",
         "/plant/ground_truth=recorder",
         "/cmd_vel=recorder",
@@ -145,9 +145,14 @@ def node_parameters(
         "scenario_file": scenario_text,
         "odom_topic": ODOM_LINK_OUTPUT if graph.link_odom else "/odom",
         "send_offset": send_offset_of(scenario, graph),
-        # sim: each tick waits for the odometry of that tick; real: the latest one
-        "max_odom_age": 0.0 if sim and not graph.link_odom else 2.0 / graph.odom_rate,
-        "odom_wait_timeout": graph.lockstep_timeout if sim else 0.02,
+        # sim: each tick waits for the odometry of that tick; real: the latest one;
+        # odometry over the link: whatever the link delivered last (it is late by design)
+        "max_odom_age": (10.0 if graph.link_odom else (0.0 if sim else 2.0 / graph.odom_rate)),
+        "odom_wait_timeout": (
+            0.0 if graph.link_odom else (graph.lockstep_timeout if sim else 0.02)
+        ),
+        # the lossy link delivers odometry best effort
+        "odom_reliability": "best_effort" if graph.link_odom else "reliable",
     }
     plant = {
         **common,
@@ -155,6 +160,7 @@ def node_parameters(
         "rollout": rollout,
         "odom_rate": graph.odom_rate,
         "publish_clock": sim,
+        "odom_through_link": graph.link_odom,
         "lockstep_timeout": graph.lockstep_timeout,
         "end_time": run_length,
         "wait_for_subscribers": 1,

@@ -15,6 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
 
 from wifi_nmpc_bringup.bag import BagWriter
@@ -86,8 +88,10 @@ class RecorderNode(Node):
                 )
             self._subscribe(topic.strip(), type_name.strip())
         self._discover()
-        self.create_timer(self._discovery_period, self._discover)
-        self.create_timer(flush_period, self._flush)
+        # wall-clock timers: they must run whether or not simulated time advances
+        steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(self._discovery_period, self._discover, clock=steady)
+        self.create_timer(flush_period, self._flush, clock=steady)
         self.get_logger().info(f"recording to {self._bag.path}")
 
     def _wanted(self, topic: str) -> bool:
