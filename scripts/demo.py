@@ -116,8 +116,8 @@ def main(argv: list[str] | None = None) -> int:
         "## Recorded delays against the latency model",
         "",
         "| scenario | packets | max abs(recorded - model) [s] | drop mismatches | "
-        "recorded mean / P99 [ms] | model mean / P99 [ms] |",
-        "|---|---|---|---|---|---|",
+        "recorded mean / P99 [ms] | model mean / P99 [ms] | model at the run's send phase [ms] |",
+        "|---|---|---|---|---|---|---|",
     ]
     for graph in analyses:
         check = graph.model_check
@@ -127,12 +127,16 @@ def main(argv: list[str] | None = None) -> int:
         lines.append(
             f"| {graph.scenario} | {check.packets} | {check.max_abs_diff:.3g} | "
             f"{check.drop_mismatches} | {1e3 * graph.latency.mean:.3f} / "
-            f"{1e3 * graph.latency.p99:.3f} | {1e3 * model.mean:.3f} / {1e3 * model.p99:.3f} |"
+            f"{1e3 * graph.latency.p99:.3f} | {1e3 * model.mean:.3f} / {1e3 * model.p99:.3f} | "
+            f"{1e3 * check.model_statistics_at_phase.mean:.3f} / "
+            f"{1e3 * check.model_statistics_at_phase.p99:.3f} (phase {1e3 * check.phase:.1f}) |"
         )
     lines += [
         "",
-        "The model column is the link model's own calibration on the control timeline "
-        "(2000 packets); the recorded column is the run's 200 commands.",
+        "The model columns are the link model's own calibration (2000 packets) on the "
+        "batch loop's control timeline and sent at the run's own phase within h; "
+        "the first column feeds the recorded arrival times to a fresh scheduler on the "
+        "run's random stream (0 = the emulator applied exactly the model's delays).",
         "",
         "## Figures",
         "",

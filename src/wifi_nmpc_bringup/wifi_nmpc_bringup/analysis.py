@@ -27,6 +27,7 @@ solver time.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -150,6 +151,8 @@ class ModelCheck:
     max_abs_diff: float  # [s] largest |recorded - model| delay (NaN-aware)
     drop_mismatches: int  # packets dropped in one and delivered in the other
     model_statistics: LatencyStatistics  # the model's calibration on the control timeline
+    phase: float  # [s] the run's send instant within the control period (circular mean)
+    model_statistics_at_phase: LatencyStatistics  # the calibration sent at that phase
 
     def to_dict(self) -> dict[str, Any]:
         """Plain mapping (JSON-ready)."""
@@ -158,7 +161,18 @@ class ModelCheck:
             "max_abs_diff": self.max_abs_diff,
             "drop_mismatches": self.drop_mismatches,
             "model_statistics": self.model_statistics.to_dict(),
+            "phase": self.phase,
+            "model_statistics_at_phase": self.model_statistics_at_phase.to_dict(),
         }
+
+
+def send_phase(arrivals: FloatArray, period: float) -> float:
+    """Circular mean of ``arrivals`` modulo ``period`` [s] (where in h the commands leave)."""
+    if arrivals.size == 0:
+        return 0.0
+    angles = 2.0 * math.pi * np.mod(arrivals, period) / period
+    mean = math.atan2(float(np.mean(np.sin(angles))), float(np.mean(np.cos(angles))))
+    return float(np.mod(mean / (2.0 * math.pi) * period, period))
 
 
 @dataclass
@@ -233,11 +247,21 @@ def model_check(
     dropped: NDArray[np.bool_],
     rollout: int = 0,
 ) -> ModelCheck:
-    """Feed the recorded arrival times [s] to a fresh scheduler on the run's stream."""
+    """Feed the recorded arrival times [s] to a fresh scheduler on the run's stream.
+
+    Also: the model's calibration statistics on the control timeline, and the
+    same calibration sent at the run's own phase within the control period (in
+    real time the TWT schedule starts with the link node, so the phase is the
+    run's, not the batch loop's ``compute_time``).
+    """
     model = calibrate(scenario).statistics
+    phase = send_phase(arrivals, scenario.dt)
+    at_phase = calibrate(
+        scenario.replace(batch=dataclasses.replace(scenario.batch, compute_time=phase))
+    ).statistics
     if not scenario.link.enabled:
         diff = float(np.nanmax(np.abs(delays))) if delays.size and np.any(~dropped) else 0.0
-        return ModelCheck(arrivals.size, diff, int(np.sum(dropped)), model)
+        return ModelCheck(arrivals.size, diff, int(np.sum(dropped)), model, phase, at_phase)
     scheduler = LinkScheduler(
         scenario.link,
         child_rng(scenario.seed, "rollout", rollout, "link"),
@@ -256,6 +280,8 @@ def model_check(
         max_abs_diff=diff,
         drop_mismatches=int(np.sum(dropped != expected_dropped)),
         model_statistics=model,
+        phase=phase,
+        model_statistics_at_phase=at_phase,
     )
 
 
@@ -431,11 +457,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     for a in analyses:
         if a.model_check is not None:
             c = a.model_check
+            here = c.model_statistics_at_phase
             print(
                 f"{a.scenario}: {c.packets} packets; recorded vs model (same arrival times, same "
                 f"stream): max |diff| {c.max_abs_diff:.3g} s, {c.drop_mismatches} drop "
-                f"mismatches; model calibration mean {1e3 * c.model_statistics.mean:.2f} ms, "
-                f"P99 {1e3 * c.model_statistics.p99:.2f} ms"
+                f"mismatches; recorded mean / P99 {1e3 * a.latency.mean:.2f} / "
+                f"{1e3 * a.latency.p99:.2f} ms; model at the run's send phase "
+                f"{1e3 * c.phase:.1f} ms: {1e3 * here.mean:.2f} / {1e3 * here.p99:.2f} ms; "
+                f"model at the batch phase: {1e3 * c.model_statistics.mean:.2f} / "
+                f"{1e3 * c.model_statistics.p99:.2f} ms"
             )
     for path in drawn:
         print(f"figure: {path}")
