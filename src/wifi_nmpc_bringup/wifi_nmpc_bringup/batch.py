@@ -153,6 +153,70 @@ def build_contention_model(link: LinkConfig, seed: int) -> ContentionModel:
     return ContentionModel(link, child_rng(seed, "link", "tables"))
 
 
+@dataclass(frozen=True)
+class LinkOutcomes:
+    """The link's answer to every command of one rollout, sent at the nominal instants.
+
+    With a fixed ``batch.compute_time`` the command of step ``k`` is sent at
+    ``k * dt + compute_time`` whatever the controller computes, so the link's
+    draws (stream ``child_rng(seed, "rollout", r, "link")``) do not depend on
+    the controller: they can be run once, before the rollout, and the rollout
+    loop then reads them instead of running the scheduler again (same floats,
+    same results bit for bit).
+
+    Attributes:
+        rollout: the rollout index the outcomes belong to.
+        send_times: (steps,) the send instants ``k * dt + compute_time`` [s].
+        delays: (steps,) link delay of each command [s] (NaN: lost).
+        delivered: (steps,) the command reached the plant.
+    """
+
+    rollout: int
+    send_times: FloatArray
+    delays: FloatArray
+    delivered: NDArray[np.bool_]
+
+
+def rollout_link_outcomes(
+    scenario: Scenario, rollout: int, contention: ContentionModel
+) -> LinkOutcomes:
+    """Run rollout ``rollout``'s link stream at the nominal send times (see :class:`LinkOutcomes`).
+
+    Builds, in ``contention``, every delay table the rollout's link looks up.
+
+    Raises:
+        ConfigError: the link is disabled or the compute time is ``measured``
+            (the send times then depend on the solver).
+    """
+    if not scenario.link.enabled:
+        raise ConfigError("link.enabled", "an ideal link has no outcomes to precompute")
+    if isinstance(scenario.batch.compute_time, str):
+        raise ConfigError(
+            "batch.compute_time", "must be a fixed time [s] to precompute the link's outcomes"
+        )
+    steps, dt = scenario.steps, scenario.dt
+    fixed_compute = float(scenario.batch.compute_time)
+    scheduler = LinkScheduler(
+        scenario.link, child_rng(scenario.seed, "rollout", rollout, "link"), contention
+    )
+    # the same float expression as the rollout loop's send time
+    send_times = [k * dt + fixed_compute for k in range(steps)]
+    delays = np.full(steps, math.nan)
+    delivered = np.zeros(steps, dtype=bool)
+    transmit = scheduler.transmit
+    for k, send_time in enumerate(send_times):
+        outcome = transmit(send_time)
+        if outcome.delivered:
+            delays[k] = float(outcome.delay)
+            delivered[k] = True
+    return LinkOutcomes(rollout, np.array(send_times), delays, delivered)
+
+
+def precomputable_link(scenario: Scenario) -> bool:
+    """Whether the rollouts' link outcomes can be run before the rollouts (enabled, fixed time)."""
+    return bool(scenario.link.enabled) and not isinstance(scenario.batch.compute_time, str)
+
+
 def warm_link_tables(scenario: Scenario, contention: ContentionModel) -> int:
     """Build, before the rollouts, every delay table their links will look up.
 
@@ -260,6 +324,7 @@ def run_rollout(
     rollout: int,
     controller: SolvingController | None = None,
     contention: ContentionModel | None = None,
+    link_outcomes: LinkOutcomes | None = None,
 ) -> RolloutResult:
     """Run rollout ``rollout`` of ``scenario`` (already calibrated) and measure it.
 
@@ -268,10 +333,29 @@ def run_rollout(
             (see :func:`calibrated_scenario`).
         rollout: rollout index; it selects the random streams.
         controller: a controller built for ``scenario`` (reset here); built if None.
-        contention: the scenario's :func:`build_contention_model` (built if None).
+        contention: the scenario's :func:`build_contention_model` (built if None;
+            not used with ``link_outcomes``).
+        link_outcomes: this rollout's :func:`rollout_link_outcomes` (None: the
+            loop runs the link scheduler itself); the results are the same.
+
+    Raises:
+        ConfigError: the scenario is not calibrated yet, or ``link_outcomes``
+            do not fit it (ideal link, measured compute time, other rollout or
+            length).
     """
     if scenario.calibrate:
         raise ConfigError("controller.calibrate", "apply calibrated_scenario() before running")
+    if link_outcomes is not None:
+        if not precomputable_link(scenario):
+            raise ConfigError(
+                "link_outcomes", "need an enabled link and a fixed batch.compute_time"
+            )
+        if link_outcomes.rollout != rollout or link_outcomes.delays.shape != (scenario.steps,):
+            raise ConfigError(
+                "link_outcomes",
+                f"must be rollout {rollout}'s over {scenario.steps} steps, got rollout "
+                f"{link_outcomes.rollout} over {link_outcomes.delays.shape[0]} steps",
+            )
     world = World(scenario.world)
     reference = world.reference
     if controller is None:
@@ -290,7 +374,13 @@ def run_rollout(
     )
     link_enabled = bool(scenario.link.enabled)
     scheduler = None
-    if link_enabled:
+    # precomputed outcomes as Python lists: the loop reads one float and one bool
+    outcome_delays: list[float] | None = None
+    outcome_delivered: list[bool] | None = None
+    if link_outcomes is not None:
+        outcome_delays = link_outcomes.delays.tolist()
+        outcome_delivered = link_outcomes.delivered.tolist()
+    elif link_enabled:
         if contention is None:
             contention = build_contention_model(scenario.link, scenario.seed)
         scheduler = LinkScheduler(
@@ -339,7 +429,9 @@ def run_rollout(
         margins = result.margins
         send_time = t_k + (result.solve_time if measured else fixed_compute)
         send_times[k] = send_time
-        if scheduler is None:
+        if outcome_delays is not None and outcome_delivered is not None:
+            delay, ok = outcome_delays[k], outcome_delivered[k]
+        elif scheduler is None:
             delay, ok = 0.0, True
         else:
             outcome = scheduler.transmit(send_time)

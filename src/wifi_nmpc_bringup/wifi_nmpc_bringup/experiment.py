@@ -200,7 +200,16 @@ def run_experiment(
 
     def rollout_jobs(index: int, ready: Prepared) -> list[tuple[Any, Job]]:
         return [
-            (("rollout", index), ("rollout", ready.scenario, rollout, ready.tables_key))
+            (
+                ("rollout", index),
+                (
+                    "rollout",
+                    ready.scenario,
+                    rollout,
+                    ready.tables_key,
+                    ready.link[rollout] if ready.link else None,
+                ),
+            )
             for rollout in range(scenarios[index].rollouts)
         ]
 

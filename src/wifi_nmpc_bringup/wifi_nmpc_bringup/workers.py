@@ -11,10 +11,14 @@ each worker builds each solver only once.
 
 Jobs are plain picklable tuples:
 
-- ``("prepare", scenario_dict)`` -> :class:`Prepared` (calibrated scenario and
-  the link's contention tables, built once);
+- ``("prepare", scenario_dict)`` -> :class:`Prepared` (calibrated scenario and,
+  with a fixed compute time, every rollout's link outcomes run once
+  (:func:`~wifi_nmpc_bringup.batch.rollout_link_outcomes`), so no delay table
+  crosses a pipe and the rollout loops do not run the link again; with a
+  measured compute time, the link's contention tables, built once);
 - ``("attach", tables_key, tables)`` -> no answer: keep tables built elsewhere;
-- ``("rollout", scenario_dict, rollout, tables_key)`` -> ``(RolloutResult, build_time)``.
+- ``("rollout", scenario_dict, rollout, tables_key[, link_outcomes])`` ->
+  ``(RolloutResult, build_time)``.
 
 :class:`WorkerPool` hands jobs to whichever worker is free (dynamic balance,
 one rollout at a time, so the progress line moves per rollout), preferring
@@ -36,10 +40,13 @@ from typing import Any
 from wifi6_link_emulator.contention import ContentionModel
 from wifi_nmpc_bringup.batch import (
     Calibration,
+    LinkOutcomes,
     SolvingController,
     build_contention_model,
     build_controller,
     calibrated_scenario,
+    precomputable_link,
+    rollout_link_outcomes,
     run_rollout,
     warm_link_tables,
 )
@@ -57,8 +64,11 @@ class Prepared:
         scenario: the scenario as a mapping, controller calibrated if asked.
         calibration: the calibration applied (None: not asked for).
         time: wall time of the preparation [s].
-        tables_key: key of the link's contention tables (None: ideal link).
-        tables: the tables, built once and shipped to every worker.
+        tables_key: key of the link's contention tables (None: not shipped).
+        tables: the tables, built once and shipped to every worker (only with
+            a measured compute time: otherwise ``link`` holds what the rollouts need).
+        link: per rollout (index = rollout), its link outcomes run here (empty:
+            ideal link or measured compute time).
     """
 
     scenario: dict[str, Any]
@@ -66,6 +76,7 @@ class Prepared:
     time: float
     tables_key: str | None = None
     tables: ContentionModel | None = None
+    link: tuple[LinkOutcomes, ...] = ()
 
 
 def tables_key(scenario: Scenario) -> str | None:
@@ -123,6 +134,16 @@ def run_job(job: Job, caches: WorkerCaches) -> Any:
         scenario = caches.scenario(job[1])
         tables = caches.contention(scenario)
         calibrated, calibration = calibrated_scenario(scenario, tables)
+        if tables is not None and precomputable_link(calibrated):
+            # the rollouts' link draws do not depend on the controller: run them
+            # once here; the tables stay in this worker
+            link = tuple(
+                rollout_link_outcomes(calibrated, rollout, tables)
+                for rollout in range(calibrated.rollouts)
+            )
+            return Prepared(
+                calibrated.to_dict(), calibration, time.perf_counter() - start, link=link
+            )
         if tables is not None:
             # every table the rollouts' links will look up, built once here
             warm_link_tables(calibrated, tables)
@@ -137,7 +158,11 @@ def run_job(job: Job, caches: WorkerCaches) -> Any:
         start = time.perf_counter()
         scenario = caches.scenario(job[1])
         controller, build_time = caches.controller(scenario)
-        result = run_rollout(scenario, int(job[2]), controller, caches.contention(scenario))
+        outcomes: LinkOutcomes | None = job[4] if len(job) > 4 else None
+        if outcomes is not None:
+            result = run_rollout(scenario, int(job[2]), controller, link_outcomes=outcomes)
+        else:
+            result = run_rollout(scenario, int(job[2]), controller, caches.contention(scenario))
         # the whole job in the worker [s]: build, set-up, loop, metrics
         result.extra["job_wall_time"] = time.perf_counter() - start
         return result, build_time
