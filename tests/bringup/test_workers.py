@@ -6,6 +6,7 @@ import subprocess
 import sys
 from typing import Any
 
+from wifi_nmpc_bringup.scenario import load_scenario
 from wifi_nmpc_bringup.workers import WorkerPool
 
 
@@ -52,3 +53,18 @@ def test_single_threaded_blas_keeps_the_results() -> None:
     assert same == "True"
     if sys.platform.startswith("linux"):
         assert int(limited) >= 1  # numpy's OpenBLAS at least
+
+
+def test_pool_answers_every_job_once_with_jobs_waiting_in_the_pipes() -> None:
+    # more jobs than workers (each worker holds two), and jobs pushed while running
+    ideal = load_scenario("S1").replace(steps=5).to_dict()
+    jobs = [(("prepare", index), ("prepare", ideal)) for index in range(7)]
+    answered: list[Any] = []
+    with WorkerPool(2) as pool:
+        for tag, payload in pool.run(jobs):
+            answered.append(tag)
+            assert payload.scenario["name"] == "S1"
+            if tag == ("prepare", 0):
+                for index in range(7, 10):
+                    pool.push(("prepare", index), ("prepare", ideal))
+    assert sorted(answered) == [("prepare", index) for index in range(10)]

@@ -32,6 +32,7 @@ import ctypes
 import json
 import multiprocessing
 import time
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
@@ -54,6 +55,9 @@ from wifi_nmpc_bringup.scenario import Scenario, scenario_from_dict
 from wifi_nmpc_common.errors import WifiNmpcError
 
 Job = tuple[Any, ...]
+
+PREFETCH_DEPTH = 2
+"""Jobs a worker holds at most (one running, one waiting in its pipe)."""
 
 
 @dataclass(frozen=True)
@@ -250,39 +254,61 @@ class WorkerPool:
         """Run jobs; yield ``(tag, result)`` as they finish.
 
         The caller may push more jobs with :meth:`push` while iterating (e.g.
-        a scenario's rollouts once its calibration is back).
+        a scenario's rollouts once its calibration is back). Each worker holds
+        up to two jobs while more jobs wait than there are workers: the second
+        waits in its pipe, so the worker starts it without waiting for this
+        process to take the first one's result and hand out the next (the last
+        jobs go one at a time, to whichever worker is free first). A job that
+        needs tables shipped first is only sent to a worker waiting for work
+        (a busy worker does not read its pipe, and large tables would fill it).
         """
         self._queue = list(first_jobs)
-        busy: dict[Connection, Any] = {}
-        idle = list(self._connections)
+        inflight: dict[Connection, deque[Any]] = {c: deque() for c in self._connections}
         shipped: dict[Connection, set[str]] = {c: set() for c in self._connections}
         built: dict[Connection, set[str]] = {c: set() for c in self._connections}
-        while self._queue or busy:
-            while idle and self._queue:
-                connection = idle.pop(0)
-                others = set().union(*(built[c] for c in built if c is not connection))
-                tag, job = self._queue.pop(self._pick(built[connection], others))
-                controller = self._controller_key(job)
-                if controller is not None:
-                    built[connection].add(controller)
-                key = job[3] if job[0] == "rollout" and len(job) > 3 else None
-                if key is not None and key in self._attachments and key not in shipped[connection]:
-                    connection.send(("attach", key, self._attachments[key]))
-                    shipped[connection].add(key)
-                connection.send(job)
-                busy[connection] = tag
-            ready = wait(list(busy))
-            for item in ready:
+        workers = len(self._connections)
+        while self._queue or any(inflight.values()):
+            for depth in (1, PREFETCH_DEPTH):
+                for connection in self._connections:
+                    if len(inflight[connection]) >= depth or not self._queue:
+                        continue
+                    if depth > 1 and len(self._queue) <= workers:
+                        continue
+                    others = set().union(*(built[c] for c in built if c is not connection))
+                    index = self._pick(built[connection], others)
+                    tag, job = self._queue[index]
+                    key = self._tables_key(job)
+                    ship = key is not None and key not in shipped[connection]
+                    if ship and inflight[connection]:
+                        continue  # busy: tables go only to a worker reading its pipe
+                    del self._queue[index]
+                    controller = self._controller_key(job)
+                    if controller is not None:
+                        built[connection].add(controller)
+                    if ship and key is not None:
+                        connection.send(("attach", key, self._attachments[key]))
+                        shipped[connection].add(key)
+                    connection.send(job)
+                    inflight[connection].append(tag)
+            busy = [c for c in self._connections if inflight[c]]
+            for item in wait(busy):
                 connection = next(c for c in busy if c is item)
-                tag = busy.pop(connection)
+                tag = inflight[connection][0]
                 try:
                     status, payload = connection.recv()
                 except EOFError as error:
                     raise WorkerError(f"a worker died while running {tag!r}") from error
-                idle.append(connection)
+                inflight[connection].popleft()
                 if status == "error":
                     raise payload
                 yield tag, payload
+
+    def _tables_key(self, job: Job) -> str | None:
+        """Key of the tables a rollout job needs shipped first (None: none to ship)."""
+        if job[0] != "rollout" or len(job) <= 3 or job[3] is None:
+            return None
+        key = str(job[3])
+        return key if key in self._attachments else None
 
     def _controller_key(self, job: Job) -> str | None:
         """Identity of the controller a rollout job needs (None: not a rollout)."""
