@@ -7,5 +7,8 @@ controller:
     max_odom_age: 0.05           # [s] older odometry at a tick is waited for
     odom_wait_timeout: 0.05      # [s] wall time to wait for fresh odometry
     send_offset: 0.0             # [s] send the command this long after its tick (sim: the solve time)
+    wait_for_cmd_subscribers: 0     # [-] no tick before the command publisher matched this many
+    wait_for_status_subscribers: 0  # [-] ... and the status publisher this many
     odom_topic: /odom
+    odom_reliability: reliable
     cmd_reliability: reliable    # QoS of /wifi/cmd_vel_tx

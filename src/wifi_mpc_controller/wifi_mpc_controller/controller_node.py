@@ -41,6 +41,7 @@ from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import (
     declare_float,
+    declare_int,
     declare_string,
     read_scenario_sections,
     use_sim_time,
@@ -75,6 +76,22 @@ class ControllerNode(Node):
         )
         self._send_offset = declare_float(
             self, "send_offset", 0.0, 0.0, 1.0, "send the command this long after the tick [s]"
+        )
+        self._wait_cmd_subscribers = declare_int(
+            self,
+            "wait_for_cmd_subscribers",
+            0,
+            0,
+            100,
+            "no tick before the command publisher has matched this many subscriptions",
+        )
+        self._wait_status_subscribers = declare_int(
+            self,
+            "wait_for_status_subscribers",
+            0,
+            0,
+            100,
+            "no tick before the status publisher has matched this many subscriptions",
         )
         odom_topic = declare_string(self, "odom_topic", "/odom", "odometry in")
         odom_reliability = declare_string(
@@ -157,11 +174,18 @@ class ControllerNode(Node):
         self._maybe_first_tick()
         self._try_solve()
 
+    def _matched(self) -> bool:
+        """Our publishers reach the link, the recorder (and the clock owner)."""
+        return (
+            self._cmd_pub.get_subscription_count() >= self._wait_cmd_subscribers
+            and self._status_pub.get_subscription_count() >= self._wait_status_subscribers
+        )
+
     def _maybe_first_tick(self) -> None:
-        """Tick 0 as soon as both the time origin and an odometry are known."""
+        """Tick 0 as soon as the time origin and an odometry are known (and we are heard)."""
         if self._ticks or self._pending_tick is not None:
             return
-        if self._t0_ns is None or self._odom is None:
+        if self._t0_ns is None or self._odom is None or not self._matched():
             return
         stamp = self._odom[0]
         # at t0 itself when the odometry is the one of t0 (simulated time: exact), else now

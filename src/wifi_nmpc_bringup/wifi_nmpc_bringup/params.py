@@ -153,6 +153,10 @@ def node_parameters(
         ),
         # the lossy link delivers odometry best effort
         "odom_reliability": "best_effort" if graph.link_odom else "reliable",
+        # no tick before the command reaches the link and the recorder, and the status
+        # the recorder (and, in simulated time, the plant's lockstep)
+        "wait_for_cmd_subscribers": 2,
+        "wait_for_status_subscribers": 2 if sim else 1,
     }
     plant = {
         **common,
