@@ -24,6 +24,7 @@ from wifi_nmpc_bringup.batch import (
     build_contention_model,
     build_controller,
     calibrated_scenario,
+    rollout_link_outcomes,
     run_rollout,
     warm_link_tables,
 )
@@ -33,25 +34,54 @@ from wifi_nmpc_common.rng import child_rng
 
 
 def per_step_costs(backend: str, rollouts: int = 6) -> None:
-    """Per-step cost [us] of loop, link, plant and solver in this process."""
+    """Per-step cost [us] of loop, link, plant and solver in this process.
+
+    S1: ideal link. S3: the loop as the experiment runs it (link outcomes run
+    before the rollout, the loop reads them), and the loop running the link
+    scheduler itself (``measured`` compute time, or no outcomes given).
+    """
     for name in ("S1", "S3"):
         scenario, _ = calibrated_scenario(load_scenario(name).with_controller(backend=backend))
         controller = build_controller(scenario)
         tables = build_contention_model(scenario.link, scenario.seed)
         warm_link_tables(scenario, tables)
-        run_rollout(scenario, 0, controller, tables)  # warm caches
-        loop = solver = 0.0
-        steps = 0
-        for rollout in range(rollouts):
-            result = run_rollout(scenario, rollout, controller, tables)
-            loop += result.loop_wall_time
-            solver += result.solver_time_total
-            steps += scenario.steps
-        print(
-            f"{name}: per step {1e6 * loop / steps:7.1f} us, solver {1e6 * solver / steps:7.1f} us,"
-            f" outside solver {1e6 * (loop - solver) / steps:6.1f} us"
-            f" ({100 * (1 - solver / loop):.1f}% of the loop)"
+        link_start = time.perf_counter()
+        outcomes = (
+            [rollout_link_outcomes(scenario, r, tables) for r in range(rollouts)]
+            if scenario.link.enabled
+            else None
         )
+        link_time = time.perf_counter() - link_start
+        run_rollout(scenario, 0, controller, tables)  # warm caches
+        modes = [("link scheduler in the loop", False)]
+        if outcomes is not None:
+            modes.insert(0, ("link outcomes run before", True))
+        for label, precomputed in modes:
+            loop = solver = 0.0
+            steps = 0
+            for rollout in range(rollouts):
+                if precomputed and outcomes is not None:
+                    result = run_rollout(
+                        scenario, rollout, controller, link_outcomes=outcomes[rollout]
+                    )
+                else:
+                    result = run_rollout(scenario, rollout, controller, tables)
+                loop += result.loop_wall_time
+                solver += result.solver_time_total
+                steps += scenario.steps
+            print(
+                f"{name} ({label if scenario.link.enabled else 'ideal link'}): per step "
+                f"{1e6 * loop / steps:7.1f} us, solver {1e6 * solver / steps:7.1f} us,"
+                f" outside solver {1e6 * (loop - solver) / steps:6.1f} us"
+                f" ({100 * (1 - solver / loop):.1f}% of the loop)"
+            )
+            if not scenario.link.enabled:
+                break
+        if outcomes is not None:
+            print(
+                f"{name}: link outcomes run before the rollouts (tables built): "
+                f"{1e6 * link_time / (rollouts * scenario.steps):.1f} us/step"
+            )
     scenario = load_scenario("S3")
     scheduler = LinkScheduler(
         scenario.link, child_rng(0, "bench"), build_contention_model(scenario.link, 0)
@@ -87,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{100 * result.overhead_share:.1f}% of wall x workers, "
         f"{100 * result.loop_overhead_share:.1f}% of the rollout loops "
         f"(controller builds {result.build_time:.2f} s, "
-        f"calibration {result.calibration_time:.2f} s)"
+        f"preparations: link tables + calibration + link runs {result.calibration_time:.2f} s)"
     )
     available = result.wall_time * result.workers
     print(

@@ -86,7 +86,8 @@ class ExperimentResult:
         solver_time: sum of all solve times [s].
         loop_time: sum of the rollout loops' wall times [s].
         build_time: sum of the controller builds [s].
-        calibration_time: sum of the preparations (link tables, calibration) [s].
+        calibration_time: sum of the preparations (link tables, calibration, the
+            rollouts' link outcomes) [s].
         workers: processes used.
         outputs: name -> path of every file written.
     """
@@ -130,8 +131,9 @@ class ExperimentResult:
         (link, plant, the loop's own Python); ``rollout_setup``: rollout jobs
         outside their loops and builds (set-up, metrics, job hand-over in the
         worker); ``builds``: controller builds; ``preparations``: link tables,
-        calibration; ``other``: the rest (pool start-up, scheduling, results
-        crossing the pipes, workers idle at the end).
+        calibration, the rollouts' link outcomes run before them; ``other``: the
+        rest (pool start-up, scheduling, results crossing the pipes, workers idle
+        at the end).
         """
         parts = {
             "solver": self.solver_time,
@@ -179,9 +181,12 @@ def run_experiment(
 ) -> ExperimentResult:
     """Calibrate and run every scenario's rollouts, across ``workers`` processes.
 
-    Preparations go first (link tables built once per scenario and shipped to
-    every worker, calibration), overlapping the rollouts of the scenarios that
-    need none; then one job per rollout goes to whichever worker is free.
+    Preparations go first, as jobs on the pool (per scenario: link tables,
+    calibration and, with a fixed compute time, every rollout's link outcomes,
+    which the rollout jobs carry, so no table crosses a pipe; with ``measured``
+    the tables are shipped to each worker once), overlapping the rollouts of
+    the scenarios that need none; a scenario's rollouts are queued as soon as
+    its preparation is back; one job per rollout goes to whichever worker is free.
     With ``workers == 1`` everything runs in this process. The results do not
     depend on the number of workers or on the order jobs ran in.
 
@@ -564,7 +569,8 @@ def experiment(
     report(
         f"wall time {result.wall_time:.2f} s for {result.rollout_count} rollouts x "
         f"{result.step_count // max(result.rollout_count, 1)} steps on {result.workers} workers "
-        f"(link tables + calibration {result.calibration_time:.2f} s, controller builds "
+        f"(link tables + calibration + link runs {result.calibration_time:.2f} s, "
+        f"controller builds "
         f"{result.build_time:.2f} s); outputs and figures {output_time:.2f} s more"
     )
     report(
