@@ -29,11 +29,12 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import gc
 import json
 import multiprocessing
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from typing import Any
@@ -181,7 +182,16 @@ _OPENBLAS_SET_THREADS = (
 )
 
 
-def single_threaded_blas() -> int:
+def openblas_paths() -> list[str]:
+    """Paths of the OpenBLAS libraries loaded in this process (Linux; elsewhere none)."""
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as maps:
+            return sorted({line.split()[-1] for line in maps if "openblas" in line.lower()})
+    except OSError:
+        return []
+
+
+def single_threaded_blas(paths: Sequence[str] | None = None) -> int:
     """Limit every OpenBLAS loaded in this process to one thread; returns how many.
 
     The workers already use every core; a BLAS call that spreads over threads
@@ -189,14 +199,13 @@ def single_threaded_blas() -> int:
     workers and spins (twice slower measured with two workers on two cores).
     Linux only (reads ``/proc/self/maps``); elsewhere, or if no library
     exposes the call, nothing changes. Thread counts do not change results.
+
+    Args:
+        paths: the libraries (:func:`openblas_paths`, e.g. read once by the
+            parent before forking; None: read them here).
     """
-    try:
-        with open("/proc/self/maps", encoding="utf-8") as maps:
-            paths = sorted({line.split()[-1] for line in maps if "openblas" in line.lower()})
-    except OSError:
-        return 0
     limited = 0
-    for path in paths:
+    for path in openblas_paths() if paths is None else paths:
         try:
             library = ctypes.CDLL(path)
         except OSError:
@@ -210,9 +219,14 @@ def single_threaded_blas() -> int:
     return limited
 
 
-def worker_loop(connection: Connection) -> None:
-    """Body of a worker process: answer jobs until ``None`` arrives."""
-    single_threaded_blas()
+def worker_loop(connection: Connection, blas_paths: Sequence[str] | None = None) -> None:
+    """Body of a worker process: answer jobs until ``None`` arrives.
+
+    Args:
+        connection: this worker's end of the pipe.
+        blas_paths: the OpenBLAS libraries to limit to one thread (None: look them up).
+    """
+    single_threaded_blas(blas_paths)
     caches = WorkerCaches()
     while True:
         try:
@@ -240,15 +254,25 @@ class WorkerPool:
         self._queue: list[tuple[Any, Job]] = []
         self._connections: list[Connection] = []
         self._processes: list[Any] = []
-        for index in range(workers):
-            parent_end, child_end = context.Pipe()
-            process = context.Process(
-                target=worker_loop, args=(child_end,), name=f"experiment-worker-{index}"
-            )
-            process.start()
-            child_end.close()
-            self._connections.append(parent_end)
-            self._processes.append(process)
+        blas_paths = openblas_paths()  # the same libraries in every forked worker
+        # the objects inherited by the workers are frozen out of their garbage
+        # collections (which would otherwise walk, and copy on write, every
+        # page of them); this process's collector is restored after forking
+        gc.freeze()
+        try:
+            for index in range(workers):
+                parent_end, child_end = context.Pipe()
+                process = context.Process(
+                    target=worker_loop,
+                    args=(child_end, blas_paths),
+                    name=f"experiment-worker-{index}",
+                )
+                process.start()
+                child_end.close()
+                self._connections.append(parent_end)
+                self._processes.append(process)
+        finally:
+            gc.unfreeze()
 
     def run(self, first_jobs: list[tuple[Any, Job]]) -> Iterator[tuple[Any, Any]]:
         """Run jobs; yield ``(tag, result)`` as they finish.
