@@ -275,7 +275,7 @@ class PlantNode(Node):
         self._odom_pub.publish(self._odometry(self.plant.measure(), ns))
 
     def _publish_world(self) -> None:
-        stamp = _stamp(self._t0_ns if self._started else self._now_ns())
+        stamp = _stamp(self._t0_ns if self._started else self._now_ns())  # markers: any time
         markers = MarkerArray()
         for index, obstacle in enumerate(self.world.obstacles):
             marker = Marker()
@@ -293,6 +293,8 @@ class PlantNode(Node):
             marker.color.r, marker.color.a = 1.0, 0.8
             markers.markers.append(marker)
         self._obstacle_pub.publish(markers)
+        if not self._started:
+            return  # the path's stamp is the time origin t0: only once the run started
         path = Path()
         path.header.frame_id = self._frame
         path.header.stamp = stamp  # the reference's time origin t0
