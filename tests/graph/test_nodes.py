@@ -260,3 +260,60 @@ def test_killed_recorder_bag_is_recovered(processes: ProcessPool, ros_domain_id:
     # all but (at most) the last second of the 50 Hz stream, in order, none invented
     assert values == [float(i) for i in range(len(values))]
     assert len(values) >= sent - 50
+
+
+@pytest.mark.slow
+def test_controller_runs_on_a_replayed_bag(
+    processes: ProcessPool, tmp_path: Path, ros_domain_id: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Record a run, then drive a fresh controller with the bag's odometry, path and clock."""
+    from wifi_nmpc_bringup.analysis import read_bag_data
+    from wifi_nmpc_bringup.orchestrate import run_graph
+    from wifi_nmpc_bringup.ros_replay import replay_bag
+
+    run = run_graph("S2", tmp_path, "sim", duration=3.0, domain_id=ros_domain_id, progress=None)
+    assert run.success
+    copy = tmp_path / "from_replay"
+    recorder = processes.start(
+        "recorder",
+        [
+            str(find_executable("wifi_nmpc_bringup", "recorder_node")),
+            "--ros-args",
+            "-p",
+            f"output:={copy}",
+            "-p",
+            "use_sim_time:=true",
+            "-p",
+            "expected_topics:=['/controller/status=diagnostic_msgs/msg/DiagnosticArray']",
+        ],
+    )
+    controller = processes.start(
+        "controller",
+        [
+            str(find_executable("wifi_mpc_controller", "controller_node")),
+            "--ros-args",
+            "-p",
+            "use_sim_time:=true",
+            "-p",
+            f"scenario_file:={run.run.scenario_file}",
+        ],
+    )
+    deadline = time.monotonic() + 60.0
+    while time.monotonic() < deadline and not (
+        "ready;" in controller.log_text() and "recording to" in recorder.log_text()
+    ):
+        time.sleep(0.05)
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain_id))
+    result = replay_bag(
+        run.bag_path, rate=2.0, topics=["/odom", "/reference_path", "/clock"], delay=2.0
+    )
+    assert result.messages > 100
+    time.sleep(0.5)
+    assert stop_process(controller) == 0
+    assert stop_process(recorder) == 0
+    replayed = read_bag_data(copy)
+    ticks = [float(s["tick_time"]) for s in replayed.status]
+    # the controller ticked on the recorded clock, with the recorded odometry
+    assert len(ticks) >= 20
+    assert max(ticks) <= 3.0 + 1e-9
+    assert all(float(s["odom_stamp"]) <= float(s["tick_time"]) + 1e-9 for s in replayed.status)

@@ -108,7 +108,11 @@ def qos_from_dict(data: Mapping[str, Any]) -> QoSProfile:
     """Inverse of :func:`qos_to_dict` (history, depth, reliability, durability, liveliness)."""
 
     def policy(enum: Any, key: str, default: str) -> Any:
+        # rmw reports what it cannot say as "unknown" (e.g. the history of a remote
+        # publisher); a profile to create an entity with needs a definite value
         value = str(data.get(key, default)).upper()
+        if value in ("UNKNOWN", "SYSTEM_DEFAULT", "BEST_AVAILABLE"):
+            value = default.upper()
         return getattr(enum, value, getattr(enum, default.upper()))
 
     return QoSProfile(
