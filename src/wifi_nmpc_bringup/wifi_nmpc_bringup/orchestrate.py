@@ -163,6 +163,10 @@ def run_graph(
                 say(f"[orchestrate] {now - begin:6.1f} s wall: {state}")
             time.sleep(0.1)
         result.wall_time = time.monotonic() - begin
+    except KeyboardInterrupt:
+        # Ctrl-C: the children run in their own sessions; stop them as below, bag intact
+        result.failed.append("interrupted")
+        say("[orchestrate] interrupted; stopping the graph")
     finally:
         # the plant first (it may still run), the recorder last so it sees everything
         for process in reversed(started[1:]):
