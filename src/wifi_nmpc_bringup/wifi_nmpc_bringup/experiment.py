@@ -82,7 +82,8 @@ class ExperimentResult:
 
     Attributes:
         conditions: per scenario, in the order given.
-        wall_time: from start to the last rollout [s] (figures excluded).
+        wall_time: from start to the last rollout's result [s] (figures and the
+            workers' shut-down excluded).
         solver_time: sum of all solve times [s].
         loop_time: sum of the rollout loops' wall times [s].
         build_time: sum of the controller builds [s].
@@ -102,6 +103,8 @@ class ExperimentResult:
     outputs: dict[str, Path] = field(default_factory=dict)
     job_time: float = 0.0
     """Sum of the rollout jobs' wall times in the workers (builds included) [s]."""
+    shutdown_time: float = 0.0
+    """Stopping the worker processes after the last rollout [s] (not in ``wall_time``)."""
 
     @property
     def rollout_count(self) -> int:
@@ -257,11 +260,16 @@ def run_experiment(
         while queue:
             tag, job = queue.pop(0)
             handle(tag, run_job(job, caches), lambda t, j: queue.append((t, j)))
+        wall_time = time.perf_counter() - start
+        shutdown_time = 0.0
     else:
         with WorkerPool(workers) as pool:
             for tag, payload in pool.run(first):
                 handle(tag, payload, pool.push, pool.attach)
-    wall_time = time.perf_counter() - start
+            # the last rollout is back: the wall time ends here, the workers'
+            # shut-down (reported apart) is not part of the run
+            wall_time = time.perf_counter() - start
+        shutdown_time = time.perf_counter() - start - wall_time
     calibrated: list[tuple[Scenario, Calibration | None]] = []
     for done in prepared:
         if done is None:  # pragma: no cover - every scenario is prepared above
@@ -284,6 +292,7 @@ def run_experiment(
         calibration_time=calibration_time,
         workers=workers,
         job_time=float(sum(r.extra.get("job_wall_time", 0.0) for r in rollouts)),
+        shutdown_time=shutdown_time,
     )
 
 
@@ -384,6 +393,7 @@ def write_outputs(result: ExperimentResult, output: Path, draw_figures: bool = T
             "controller_build_time_s": result.build_time,
             "calibration_time_s": result.calibration_time,
             "workers": result.workers,
+            "shutdown_time_s": result.shutdown_time,
             "overhead_share": result.overhead_share,
             "loop_overhead_share": result.loop_overhead_share,
             "breakdown_s": result.time_breakdown(),
@@ -571,7 +581,8 @@ def experiment(
         f"{result.step_count // max(result.rollout_count, 1)} steps on {result.workers} workers "
         f"(link tables + calibration + link runs {result.calibration_time:.2f} s, "
         f"controller builds "
-        f"{result.build_time:.2f} s); outputs and figures {output_time:.2f} s more"
+        f"{result.build_time:.2f} s); workers' shut-down {result.shutdown_time:.2f} s, "
+        f"outputs and figures {output_time:.2f} s more"
     )
     report(
         f"solver calls {result.solver_time:.2f} s; time outside solver calls: "
