@@ -50,6 +50,19 @@ def test_pool_gives_the_same_results_as_one_process() -> None:
             np.testing.assert_array_equal(ra.delays, rb.delays)
 
 
+def test_pool_runs_measured_compute_time_with_tables_shipped_once() -> None:
+    # measured send times: the link runs in the loops, on tables built in the preparation
+    scenarios = prepare_scenarios(["S3"], rollouts=5, steps=15, compute_time="measured")
+    result = run_experiment(scenarios, workers=2)
+    rollouts = result.conditions[0].rollouts
+    assert [r.rollout for r in rollouts] == [0, 1, 2, 3, 4]
+    for rollout in rollouts:
+        assert rollout.delivered.any()
+        assert np.all(np.isfinite(rollout.delays[rollout.delivered]))
+        assert np.all(rollout.send_times > rollout.times[:-1])  # sent after each solve
+    assert result.calibration_time > 0 and result.shutdown_time >= 0
+
+
 def test_overrides_are_validated() -> None:
     with pytest.raises(ConfigError, match=r"--rollouts"):
         prepare_scenarios(["S1"], rollouts=0)
