@@ -204,6 +204,7 @@ class PlantNode(Node):
             self._last_status_tick = -1
             self._status_send_ns: dict[int, int] = {}
             self._records_seen = 0
+            self._statuses_seen = 0
             self._cmds_received = 0
             self._deliveries: list[int] = []  # due times [ns] of announced deliveries
             self._other_deliveries: list[int] = []  # ... on the other links (no wait)
@@ -371,6 +372,7 @@ class PlantNode(Node):
         for status in message.status:
             values = {kv.key: kv.value for kv in status.values}
             if _STATUS_TICK_KEY in values:
+                self._statuses_seen += 1  # one status per command sent
                 tick = int(values[_STATUS_TICK_KEY])
                 self._last_status_tick = max(self._last_status_tick, tick)
                 if _STATUS_SEND_KEY in values:
@@ -505,7 +507,8 @@ class PlantNode(Node):
         if send is not None and send[0] == event_ns:
             self._pending_send = None
             self._publish_clock_at(event_ns)
-            self._waiting = ("record", send[1] + 1)
+            # the link's record of every command sent so far (one per status)
+            self._waiting = ("record", self._statuses_seen)
             return
         if event_ns in (self._next_odom_ns, tick_ns):
             self._publish_odometry(event_ns)

@@ -187,12 +187,13 @@ class ControllerNode(Node):
             return
         if self._t0_ns is None or self._odom is None or not self._matched():
             return
-        stamp = self._odom[0]
-        # at t0 itself when the odometry is the one of t0 (simulated time: exact), else now
-        self._request_tick(stamp if stamp == self._t0_ns else self.get_clock().now().nanoseconds)
+        # at t0 itself when the odometry is the one of t0 (exact in simulated time);
+        # otherwise the timer starts the ticks
+        if self._odom[0] == self._t0_ns:
+            self._request_tick(self._t0_ns)
 
     def _on_timer(self) -> None:
-        if self._t0_ns is None or self._odom is None or self._ticks == 0:
+        if self._t0_ns is None or self._odom is None or not self._matched():
             return
         self._request_tick(self.get_clock().now().nanoseconds)
 
