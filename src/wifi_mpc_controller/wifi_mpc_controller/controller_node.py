@@ -4,7 +4,9 @@ A timer at h on the node's clock (simulated time with ``use_sim_time``) solves
 :meth:`wifi_mpc_controller.controller.Controller.solve` for the latest
 odometry against the time-indexed reference, whose time origin t0 is the
 header stamp of the latched ``/reference_path``. The first solve (tick 0)
-happens at the first odometry stamped t0. Odometry older than
+happens at the first odometry stamped t0 (otherwise the timer starts the
+ticks), and only once the command and status publishers have matched
+``wait_for_cmd_subscribers`` / ``wait_for_status_subscribers`` subscriptions. Odometry older than
 ``max_odom_age`` [s] at a tick is waited for (up to ``odom_wait_timeout``
 wall seconds), so in simulated time each tick uses the state of that tick.
 
