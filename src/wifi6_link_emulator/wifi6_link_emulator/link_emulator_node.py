@@ -41,10 +41,9 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from wifi6_link_emulator.config import LinkConfig
-from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.scheduler import LinkScheduler
+from wifi6_link_emulator.streams import PACKET_RECORD_FIELDS, contention_tables, rollout_link_rng
 from wifi_nmpc_common.errors import ConfigError
-from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import (
     declare_float,
@@ -56,15 +55,6 @@ from wifi_nmpc_common.ros_params import (
 )
 from wifi_nmpc_common.ros_types import RELIABILITY_CHOICES, make_qos, message_class
 
-RECORD_FIELDS = (
-    "link_index",
-    "seq",
-    "arrival_time",
-    "delay",
-    "dropped",
-    "delivery_time",
-    "clock_origin",
-)
 _GIL_SWITCH_INTERVAL = 0.0001  # [s]
 _SPIN_WINDOW_NS = 1_000_000  # the delivery thread spins the last 1 ms before a due time
 _RT_SPIN_WINDOW_NS = 100_000  # ... the last 0.1 ms when it runs with SCHED_FIFO
@@ -102,15 +92,6 @@ class _Link:
         self.seq = 0
         self.delivered = 0
         self.dropped = 0
-
-
-def _contention_tables(config: LinkConfig, seed: int) -> ContentionModel:
-    """The contention delay tables of the batch loop: ``child_rng(seed, "link", "tables")``.
-
-    The same tables as ``wifi_nmpc_bringup.batch.build_contention_model``, so a
-    graph run with the same seed reproduces a batch run packet by packet.
-    """
-    return ContentionModel(config, child_rng(seed, "link", "tables"))
 
 
 class LinkEmulatorNode(Node):
@@ -196,11 +177,12 @@ class LinkEmulatorNode(Node):
             depth = declare_int(self, f"{name}.depth", 10, 1, 10_000, "QoS history depth")
             link.enabled = bool(config.enabled)
             if link.enabled:
-                # the same streams as the batch loop: child_rng(seed, "rollout", r, "link")
-                # for the command link, and its order-independent contention tables
-                stream = ("rollout", rollout, "link") if index == 0 else ("rollout", rollout, name)
+                # the batch loop's streams (wifi6_link_emulator.streams): a graph run
+                # reproduces the batch rollout packet by packet
                 link.scheduler = LinkScheduler(
-                    config, child_rng(base_seed, *stream), _contention_tables(config, base_seed)
+                    config,
+                    rollout_link_rng(base_seed, rollout, "link" if index == 0 else name),
+                    contention_tables(config, base_seed),
                 )
             self._links.append(link)
             link.output_qos = make_qos(reliability, depth)
@@ -217,7 +199,9 @@ class LinkEmulatorNode(Node):
             ),
         )
         self._layout_dim = [
-            MultiArrayDimension(label=",".join(RECORD_FIELDS), size=len(RECORD_FIELDS), stride=1)
+            MultiArrayDimension(
+                label=",".join(PACKET_RECORD_FIELDS), size=len(PACKET_RECORD_FIELDS), stride=1
+            )
         ]
         self._queue: list[_Delivery] = []
         self._lateness_ns: list[int] = []  # real time: publish instant - due time [ns]

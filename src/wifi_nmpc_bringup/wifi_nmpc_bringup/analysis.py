@@ -42,27 +42,17 @@ from numpy.typing import NDArray
 from unicycle_sim.world import World
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
+from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
 from wifi_nmpc_bringup import figures
 from wifi_nmpc_bringup.bag import read_messages
-from wifi_nmpc_bringup.batch import build_contention_model, calibrate, lap_checkpoints
+from wifi_nmpc_bringup.batch import calibrate, lap_checkpoints
 from wifi_nmpc_bringup.metrics import RolloutMetrics, rollout_metrics, tracking_errors
 from wifi_nmpc_bringup.scenario import Scenario, load_scenario
 from wifi_nmpc_common.errors import BagError, WifiNmpcError
-from wifi_nmpc_common.rng import child_rng
 
 FloatArray = NDArray[np.float64]
 NS = 1_000_000_000
 EXIT_BAD_INPUT = 2
-# layout of a /wifi/latency record (wifi6_link_emulator.link_emulator_node)
-RECORD_FIELDS = (
-    "link_index",
-    "seq",
-    "arrival_time",
-    "delay",
-    "dropped",
-    "delivery_time",
-    "clock_origin",
-)
 
 
 def _stamp(header: Any) -> int:
@@ -264,8 +254,8 @@ def model_check(
         return ModelCheck(arrivals.size, diff, int(np.sum(dropped)), model, phase, at_phase)
     scheduler = LinkScheduler(
         scenario.link,
-        child_rng(scenario.seed, "rollout", rollout, "link"),
-        build_contention_model(scenario.link, scenario.seed),
+        rollout_link_rng(scenario.seed, rollout),
+        contention_tables(scenario.link, scenario.seed),
     )
     expected = np.full(arrivals.size, math.nan)
     expected_dropped = np.zeros(arrivals.size, dtype=bool)

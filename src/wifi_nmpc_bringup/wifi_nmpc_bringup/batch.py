@@ -34,6 +34,7 @@ from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.model import LatencyModel
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
+from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
 from wifi_mpc_controller.controller import ControlResult, make_controller
 from wifi_nmpc_bringup.metrics import RolloutMetrics, rollout_metrics
 from wifi_nmpc_bringup.scenario import Scenario
@@ -150,7 +151,7 @@ def build_contention_model(link: LinkConfig, seed: int) -> ContentionModel:
     on which tables were built before: one model can serve every rollout of a
     scenario, and a rollout's result is the same with a shared model or a fresh one.
     """
-    return ContentionModel(link, child_rng(seed, "link", "tables"))
+    return contention_tables(link, seed)
 
 
 @dataclass(frozen=True)
@@ -196,9 +197,7 @@ def rollout_link_outcomes(
         )
     steps, dt = scenario.steps, scenario.dt
     fixed_compute = float(scenario.batch.compute_time)
-    scheduler = LinkScheduler(
-        scenario.link, child_rng(scenario.seed, "rollout", rollout, "link"), contention
-    )
+    scheduler = LinkScheduler(scenario.link, rollout_link_rng(scenario.seed, rollout), contention)
     # the same float expression as the rollout loop's send time
     send_times = [k * dt + fixed_compute for k in range(steps)]
     delays = np.full(steps, math.nan)
@@ -236,7 +235,7 @@ def warm_link_tables(scenario: Scenario, contention: ContentionModel) -> int:
     sends = np.arange(scenario.steps, dtype=float) * scenario.dt + nominal_compute_time(scenario)
     for rollout in range(scenario.rollouts):
         scheduler = LinkScheduler(
-            scenario.link, child_rng(scenario.seed, "rollout", rollout, "link"), contention
+            scenario.link, rollout_link_rng(scenario.seed, rollout), contention
         )
         for send_time in sends.tolist():
             scheduler.transmit(send_time)
@@ -384,7 +383,7 @@ def run_rollout(
         if contention is None:
             contention = build_contention_model(scenario.link, scenario.seed)
         scheduler = LinkScheduler(
-            scenario.link, child_rng(scenario.seed, "rollout", rollout, "link"), contention
+            scenario.link, rollout_link_rng(scenario.seed, rollout), contention
         )
 
     times = np.arange(steps + 1, dtype=float) * dt
