@@ -39,6 +39,16 @@ class ManagedProcess:
         return self.log_path.read_text(errors="replace")
 
 
+def _default_sigint() -> None:
+    """In the child, before exec: SIGINT back to its default action.
+
+    A shell without job control starts background commands with SIGINT ignored,
+    and an ignored signal stays ignored across exec: the child (a node, Python)
+    would never see the SIGINT that :func:`stop_process` sends first.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_process(
     name: str,
     command: Sequence[str],
@@ -59,6 +69,7 @@ def start_process(
         stdout=log_file if log_file is not None else subprocess.DEVNULL,
         stderr=subprocess.STDOUT if log_file is not None else subprocess.DEVNULL,
         start_new_session=True,
+        preexec_fn=_default_sigint,  # noqa: PLW1509 - only resets one signal disposition
     )
     return ManagedProcess(name=name, popen=popen, log_path=log_path, log_file=log_file)
 
