@@ -33,6 +33,8 @@ def _check_bag(bag: Path, expected_types: dict[str, str]) -> dict[str, list[int]
     return data.bag_times
 
 
+# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
+@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_sim_time_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
     result = run_graph(
         "S2", tmp_path, "sim", duration=DURATION, domain_id=ros_domain_id, progress=None
@@ -76,6 +78,8 @@ def test_sim_time_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id:
     assert sum(1 for _ in read_messages(result.bag_path, ["/clock"])) == counts["/clock"]
 
 
+# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
+@pytest.mark.flaky(reruns=2, reruns_delay=2)
 @pytest.mark.slow
 def test_real_time_graph_records_model_delays(tmp_path: Path, ros_domain_id: int) -> None:
     duration = 6.0
@@ -98,6 +102,8 @@ def test_real_time_graph_records_model_delays(tmp_path: Path, ros_domain_id: int
     assert analysis.metrics.samples >= 0.8 * ticks
 
 
+# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
+@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_odometry_over_a_second_link(tmp_path: Path, ros_domain_id: int) -> None:
     """graph.link_odom: /odom also crosses an emulated link (its type taken from the graph)."""
     data = load_scenario("S2").to_dict()

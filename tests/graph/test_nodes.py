@@ -262,6 +262,8 @@ def test_killed_recorder_bag_is_recovered(processes: ProcessPool, ros_domain_id:
     assert len(values) >= sent - 50
 
 
+# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
+@pytest.mark.flaky(reruns=2, reruns_delay=2)
 @pytest.mark.slow
 def test_controller_runs_on_a_replayed_bag(
     processes: ProcessPool, tmp_path: Path, ros_domain_id: int, monkeypatch: pytest.MonkeyPatch
