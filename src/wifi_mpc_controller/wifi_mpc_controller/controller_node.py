@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
@@ -51,6 +52,7 @@ from wifi_nmpc_common.ros_params import (
 from wifi_nmpc_common.ros_types import RELIABILITY_CHOICES, make_qos
 
 NS = 1_000_000_000
+ODOM_BUFFER = 16  # odometry messages held (0.3 s at 50 Hz)
 
 
 def _ns(stamp: TimeMsg) -> int:
@@ -137,7 +139,8 @@ class ControllerNode(Node):
         )
         self.create_subscription(Path, "/reference_path", self._on_path, latched)
         self._t0_ns: int | None = None
-        self._odom: tuple[int, np.ndarray] | None = None
+        # recent odometry, oldest first: a tick uses the newest one stamped at or before it
+        self._odoms: deque[tuple[int, np.ndarray]] = deque(maxlen=ODOM_BUFFER)
         self._pending_tick: int | None = None
         self._pending_since = 0.0
         self._ticks = 0
@@ -172,7 +175,7 @@ class ControllerNode(Node):
             [message.pose.pose.position.x, message.pose.pose.position.y, _yaw(message)]
         )
         stamp = _ns(message.header.stamp)
-        self._odom = (stamp, state)
+        self._odoms.append((stamp, state))
         self._maybe_first_tick()
         self._try_solve()
 
@@ -187,15 +190,27 @@ class ControllerNode(Node):
         """Tick 0 as soon as the time origin and an odometry are known (and we are heard)."""
         if self._ticks or self._pending_tick is not None:
             return
-        if self._t0_ns is None or self._odom is None or not self._matched():
+        if self._t0_ns is None or not self._odoms or not self._matched():
             return
         # at t0 itself when the odometry is the one of t0 (exact in simulated time);
         # otherwise the timer starts the ticks
-        if self._odom[0] == self._t0_ns:
+        if self._odom_for(self._t0_ns)[0] == self._t0_ns:
             self._request_tick(self._t0_ns)
 
+    def _odom_for(self, tick_ns: int) -> tuple[int, np.ndarray]:
+        """The newest odometry stamped at or before ``tick_ns`` (else the oldest held).
+
+        In the live graph the newest is never later than the tick; a replayed bag can
+        deliver odometry ahead of its /clock, and a tick must not use a measurement
+        from its own future.
+        """
+        for entry in reversed(self._odoms):
+            if entry[0] <= tick_ns:
+                return entry
+        return self._odoms[0]
+
     def _on_timer(self) -> None:
-        if self._t0_ns is None or self._odom is None or not self._matched():
+        if self._t0_ns is None or not self._odoms or not self._matched():
             return
         self._request_tick(self.get_clock().now().nanoseconds)
 
@@ -213,10 +228,10 @@ class ControllerNode(Node):
             self._try_solve()
 
     def _try_solve(self) -> None:
-        if self._pending_tick is None or self._odom is None or self._t0_ns is None:
+        if self._pending_tick is None or not self._odoms or self._t0_ns is None:
             return
-        stamp, _ = self._odom
-        fresh = stamp >= self._pending_tick - round(self._max_odom_age * NS)
+        stamp, _ = self._odom_for(self._pending_tick)
+        fresh = self._pending_tick - round(self._max_odom_age * NS) <= stamp <= self._pending_tick
         if not fresh:
             if time.monotonic() - self._pending_since < self._odom_wait_timeout:
                 return
@@ -229,8 +244,8 @@ class ControllerNode(Node):
 
     # -- the control step -----------------------------------------------------------------
     def _solve(self, tick_ns: int) -> None:
-        assert self._odom is not None and self._t0_ns is not None
-        odom_ns, state = self._odom
+        assert self._odoms and self._t0_ns is not None
+        odom_ns, state = self._odom_for(tick_ns)
         t = (tick_ns - self._t0_ns) / NS
         tick = round(t / self._dt)
         times = t + self._dt * np.arange(self._horizon + 1)
