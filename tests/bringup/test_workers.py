@@ -6,6 +6,8 @@ import subprocess
 import sys
 from typing import Any
 
+import pytest
+
 from wifi_nmpc_bringup.scenario import load_scenario
 from wifi_nmpc_bringup.workers import WorkerPool
 
@@ -35,24 +37,53 @@ def test_pick_prefers_preparations_then_own_then_fresh_controllers() -> None:
         assert pool._pick({standard_key}, set()) == 3  # preparations go first
 
 
-def test_single_threaded_blas_keeps_the_results() -> None:
+def test_single_threaded_blas_keeps_the_results_and_restores_the_count() -> None:
     # in a child process: the limit must not leak into the test process
     code = (
         "import numpy as np\n"
         "from wifi6_link_emulator.channel import effective_snr_db\n"
-        "from wifi_nmpc_bringup.workers import single_threaded_blas\n"
+        "from wifi_nmpc_bringup.workers import _thread_calls, openblas_paths, "
+        "single_threaded_blas\n"
+        "counts = lambda: [int(get()) for _, get in _thread_calls(openblas_paths())]\n"
         "a = effective_snr_db(19.8, 50.0, 20, 500, np.random.default_rng(1), 2)\n"
-        "limited = single_threaded_blas()\n"
-        "b = effective_snr_db(19.8, 50.0, 20, 500, np.random.default_rng(1), 2)\n"
-        "print(limited, bool(np.array_equal(a, b)))\n"
+        "before = counts()\n"
+        "with single_threaded_blas() as limited:\n"
+        "    inside = counts()\n"
+        "    b = effective_snr_db(19.8, 50.0, 20, 500, np.random.default_rng(1), 2)\n"
+        "print(limited, bool(np.array_equal(a, b)), set(inside) <= {1}, counts() == before)\n"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
     )
-    limited, same = out.stdout.split()
-    assert same == "True"
+    limited, same, one_thread, restored = out.stdout.split()
+    assert same == "True" and one_thread == "True" and restored == "True"
     if sys.platform.startswith("linux"):
         assert int(limited) >= 1  # numpy's OpenBLAS at least
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/task")
+def test_a_worker_forked_under_the_limit_starts_no_blas_threads() -> None:
+    # the channel model's matrix product in a forked child: no thread besides its own
+    code = (
+        "import multiprocessing, os\n"
+        "import numpy as np\n"
+        "from wifi6_link_emulator.channel import effective_snr_db\n"
+        "from wifi_nmpc_bringup.workers import single_threaded_blas\n"
+        "def child(pipe):\n"
+        "    effective_snr_db(19.8, 50.0, 20, 500, np.random.default_rng(1), 2)\n"
+        "    pipe.send(len(os.listdir('/proc/self/task')))\n"
+        "with single_threaded_blas():\n"
+        "    parent_end, child_end = multiprocessing.Pipe()\n"
+        "    process = multiprocessing.get_context('fork').Process(target=child, "
+        "args=(child_end,))\n"
+        "    process.start()\n"
+        "    print(parent_end.recv())\n"
+        "    process.join()\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    )
+    assert int(out.stdout) == 1
 
 
 def test_pool_answers_every_job_once_with_jobs_waiting_in_the_pipes() -> None:

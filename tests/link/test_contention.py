@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import (
@@ -134,3 +135,50 @@ def test_tabulated_contenders_keep_the_mean() -> None:
         picks = model.tabulated_contenders(np.full(40_000, k), rng.random(40_000))
         assert abs(picks.mean() - k) < 0.1
         assert np.unique(picks).size <= 2 and abs(picks - k).max() <= k / 6
+
+
+@pytest.mark.parametrize(("k", "per", "retry_limit"), [(1, 0.3, 4), (8, 0.02, 7), (32, 0.1, 3)])
+def test_attempt_clock_episodes_match_the_round_stepper(
+    k: int, per: float, retry_limit: int
+) -> None:
+    # the fast episode simulator and the round-by-round reference: one process, other draws
+    paper = EdcaParameters(aifsn=2, cw_min=16, cw_max=128, slot=9e-6, sifs=16e-6)
+    runs = [
+        simulate_contention(
+            k,
+            paper,
+            AIR.exchange,
+            AIR.failed_exchange,
+            per,
+            retry_limit,
+            np.random.default_rng(21 + k),
+            n_rows=math.ceil(40_000 / k),
+            round_stepper=stepper,
+        )
+        for stepper in (False, True)
+    ]
+    clock, rounds = runs
+    assert clock.service.size == rounds.service.size == math.ceil(40_000 / k) * k
+    assert stats.ks_2samp(clock.service, rounds.service).pvalue > 0.01
+    assert abs(clock.dropped.mean() - rounds.dropped.mean()) < 0.01
+    assert abs(clock.attempts.mean() - rounds.attempts.mean()) < 0.02 * rounds.attempts.mean()
+    assert abs(clock.collision_probability - rounds.collision_probability) < 0.01
+    # a frame's service ends after its own attempts: at least AIFS + exchange each
+    assert (clock.service >= clock.attempts * paper.aifs + AIR.exchange - 1e-12).all()
+
+
+def test_attempt_clock_episode_of_two_stations_by_hand() -> None:
+    # CW 1 (two backoff values): both stations draw, the process is small enough to check
+    edca = EdcaParameters(aifsn=2, cw_min=1, cw_max=1, slot=9e-6, sifs=16e-6)
+    run = simulate_contention(
+        2, edca, 100e-6, 50e-6, 0.0, 255, np.random.default_rng(5), n_rows=20_000
+    )
+    assert not run.dropped.any()
+    # a round: the two draws differ with probability 1/2 (then the one at 0 sends after
+    # AIFS, the other, counted down at that AIFS boundary, right after the next AIFS);
+    # equal draws collide and both redraw: geometric(1/2) rounds, 2 attempts on average
+    assert abs(run.attempts.mean() - 2.0) < 0.03
+    no_collision = run.service[run.attempts == 1]
+    assert no_collision.min() == pytest.approx(edca.aifs + 100e-6)
+    assert no_collision.max() == pytest.approx(2 * edca.aifs + 200e-6)
+    assert np.unique(np.round(no_collision / 1e-7)).size == 2

@@ -99,13 +99,53 @@ def simulate_contention(
     saturated: bool = False,
     n_rounds: int = 0,
     warm_up_rounds: int = 0,
+    round_stepper: bool = False,
 ) -> ContentionRun:
     """Simulate ``n_rows`` independent contention episodes of ``n_stations`` (vectorised).
 
     ``success_time``/``failure_time``: busy time of a successful / failed attempt [s].
     Saturated mode runs ``n_rounds`` transmission events per row and records
     frames finishing after ``warm_up_rounds``.
+
+    Episodes are simulated by attempt clocks (:func:`_simulate_episodes`, a
+    few vectorised passes); the saturated mode, and episodes with
+    ``round_stepper``, step through the transmission events one round at a
+    time (:func:`_simulate_rounds`). Both give the same process (tested
+    against each other); their random draws differ.
     """
+    if not saturated and not round_stepper:
+        return _simulate_episodes(
+            n_stations, edca, success_time, failure_time, per, retry_limit, rng, n_rows
+        )
+    return _simulate_rounds(
+        n_stations,
+        edca,
+        success_time,
+        failure_time,
+        per,
+        retry_limit,
+        rng,
+        n_rows,
+        saturated,
+        n_rounds,
+        warm_up_rounds,
+    )
+
+
+def _simulate_rounds(
+    n_stations: int,
+    edca: EdcaParameters,
+    success_time: float,
+    failure_time: float,
+    per: float,
+    retry_limit: int,
+    rng: np.random.Generator,
+    n_rows: int,
+    saturated: bool,
+    n_rounds: int,
+    warm_up_rounds: int,
+) -> ContentionRun:
+    """The round stepper: one vectorised step per transmission event of every row."""
     R, K = n_rows, n_stations
     # number of backoff values per stage (beyond 30 doublings every CW is capped)
     windows = edca.contention_windows(min(max(retry_limit, 1), 32)) + 1
@@ -175,6 +215,95 @@ def simulate_contention(
     else:
         service, dropped, attempt_counts = np.zeros(0), np.zeros(0, bool), np.zeros(0, np.int64)
     return ContentionRun(service, dropped, attempt_counts, n_attempts, n_collided)
+
+
+def _simulate_episodes(
+    n_stations: int,
+    edca: EdcaParameters,
+    success_time: float,
+    failure_time: float,
+    per: float,
+    retry_limit: int,
+    rng: np.random.Generator,
+    n_rows: int,
+) -> ContentionRun:
+    """Episode mode by attempt clocks: the same process as the round stepper, in a few passes.
+
+    Count time in *slot units*: a station's counter falls by one per idle slot
+    and by one more at the AIFS boundary after each busy medium (the EDCA rule
+    of :func:`simulate_contention`), so its attempts happen at fixed clock
+    values: A_0 = b_0, A_{j+1} = A_j + 1 + b_{j+1} (b_j its backoff draw of
+    stage j), whatever the other stations do. Two attempts of a row collide
+    exactly when their clocks are equal. An attempt exists when the previous one
+    failed (collision or frame error), and failures only grow as attempts are
+    added, so starting from the stage-0 attempts and adding the successor of
+    every failed attempt until none is missing reaches the process's own set of
+    attempts (each added one is justified by a failure that stays). Real time
+    then follows from the events (distinct clocks) in order: the e-th event of a
+    row (e = 0, 1, ...) at clock A starts at (e + 1) AIFS + (A - e) slots plus
+    the busy times of the events before it.
+    """
+    R, K = n_rows, n_stations
+    windows = edca.contention_windows(min(max(retry_limit, 1), 32)) + 1
+    last_stage = windows.size - 1
+    row = np.repeat(np.arange(R, dtype=np.int64), K)
+    stage = np.zeros(R * K, dtype=np.int64)
+    clock = rng.integers(0, windows[0], size=R * K)
+    error_draw = rng.random(R * K)
+    has_next = np.zeros(R * K, dtype=bool)
+    # a row's clocks stay below retry_limit x (CW_max + 1): one integer key per (row, clock)
+    span = int(retry_limit) * (int(windows.max()) + 1) + 1
+    while True:
+        key = row * span + clock
+        order = np.argsort(key)  # ties (the attempts of one event) in any order
+        sorted_key = key[order]
+        same = sorted_key[1:] == sorted_key[:-1]  # neighbours of one event
+        shared = np.zeros(key.size, dtype=bool)
+        shared[1:] = same
+        shared[:-1] |= same
+        collided = np.empty(key.size, dtype=bool)
+        collided[order] = shared
+        failed = collided | (error_draw < per)
+        grow = failed & ~has_next & (stage < retry_limit - 1)
+        if not grow.any():
+            break
+        has_next |= grow
+        next_stage = stage[grow] + 1
+        high = windows[np.minimum(next_stage, last_stage)]
+        row = np.concatenate([row, row[grow]])
+        clock = np.concatenate([clock, clock[grow] + 1 + rng.integers(0, high)])
+        stage = np.concatenate([stage, next_stage])
+        error_draw = np.concatenate([error_draw, rng.random(next_stage.size)])
+        has_next = np.concatenate([has_next, np.zeros(next_stage.size, dtype=bool)])
+    # events in (row, clock) order: busy time, index within the row, busy time before
+    # the last pass's order: events in (row, clock) order
+    first = np.ones(sorted_key.size, dtype=bool)
+    first[1:] = ~same
+    event_of = np.cumsum(first) - 1  # event number of each sorted attempt
+    event_first = np.flatnonzero(first)
+    event_row = row[order][event_first]
+    event_clock = clock[order][event_first]
+    event_ok = ~failed[order][event_first]  # a lone attempt without a frame error
+    busy = np.where(event_ok, success_time, failure_time)
+    busy_before = np.cumsum(busy) - busy
+    row_start = np.ones(event_row.size, dtype=bool)
+    row_start[1:] = event_row[1:] != event_row[:-1]
+    start_index = np.flatnonzero(row_start)
+    events_before = np.repeat(start_index, np.diff(np.append(start_index, event_row.size)))
+    index_in_row = np.arange(event_row.size) - events_before
+    busy_before = busy_before - busy_before[events_before]
+    idle_slots = event_clock - index_in_row
+    event_end = busy_before + (index_in_row + 1) * edca.aifs + idle_slots * edca.slot + busy
+    end = np.empty(key.size)
+    end[order] = event_end[event_of]
+    last = ~has_next  # each frame's final attempt: delivered, or dropped at the retry limit
+    return ContentionRun(
+        service=end[last],
+        dropped=failed[last],
+        attempts=stage[last] + 1,
+        n_attempts=int(key.size),
+        n_collided=int(collided.sum()),
+    )
 
 
 def bianchi_fixed_point(

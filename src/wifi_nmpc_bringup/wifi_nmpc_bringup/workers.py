@@ -174,11 +174,11 @@ def run_job(job: Job, caches: WorkerCaches) -> Any:
     raise WorkerError(f"unknown job kind {kind!r}")
 
 
-_OPENBLAS_SET_THREADS = (
-    "scipy_openblas_set_num_threads64_",
-    "scipy_openblas_set_num_threads",
-    "openblas_set_num_threads64_",
-    "openblas_set_num_threads",
+_OPENBLAS_THREAD_CALLS = (
+    ("scipy_openblas_set_num_threads64_", "scipy_openblas_get_num_threads64_"),
+    ("scipy_openblas_set_num_threads", "scipy_openblas_get_num_threads"),
+    ("openblas_set_num_threads64_", "openblas_get_num_threads64_"),
+    ("openblas_set_num_threads", "openblas_get_num_threads"),
 )
 
 
@@ -191,42 +191,57 @@ def openblas_paths() -> list[str]:
         return []
 
 
-def single_threaded_blas(paths: Sequence[str] | None = None) -> int:
-    """Limit every OpenBLAS loaded in this process to one thread; returns how many.
-
-    The workers already use every core; a BLAS call that spreads over threads
-    (the channel model's matrix product) then competes with the other
-    workers and spins (twice slower measured with two workers on two cores).
-    Linux only (reads ``/proc/self/maps``); elsewhere, or if no library
-    exposes the call, nothing changes. Thread counts do not change results.
-
-    Args:
-        paths: the libraries (:func:`openblas_paths`, e.g. read once by the
-            parent before forking; None: read them here).
-    """
-    limited = 0
-    for path in openblas_paths() if paths is None else paths:
+def _thread_calls(paths: Sequence[str]) -> list[tuple[Any, Any]]:
+    """(set, get) thread-count calls of each OpenBLAS library in ``paths`` that has them."""
+    calls = []
+    for path in paths:
         try:
             library = ctypes.CDLL(path)
         except OSError:
             continue
-        for name in _OPENBLAS_SET_THREADS:
-            setter = getattr(library, name, None)
-            if setter is not None:
-                setter(1)
-                limited += 1
+        for set_name, get_name in _OPENBLAS_THREAD_CALLS:
+            setter, getter = getattr(library, set_name, None), getattr(library, get_name, None)
+            if setter is not None and getter is not None:
+                calls.append((setter, getter))
                 break
-    return limited
+    return calls
 
 
-def worker_loop(connection: Connection, blas_paths: Sequence[str] | None = None) -> None:
+@contextlib.contextmanager
+def single_threaded_blas(paths: Sequence[str] | None = None) -> Iterator[int]:
+    """Limit every loaded OpenBLAS to one thread while the block runs; yields how many.
+
+    The workers already use every core; a BLAS call that spreads over threads
+    (the channel model's matrix product) then competes with the other
+    workers. The limit is set here, in the parent, *before* forking: a forked
+    child starts with no BLAS threads and, with the limit inherited, never
+    starts any. (Setting it in the child instead makes OpenBLAS start its
+    thread pool there, and those threads spin next to the worker: measured 2.5x
+    slower random draws in the first 0.1 s of every worker.) The parent's
+    counts are restored afterwards. Linux only (reads ``/proc/self/maps``);
+    elsewhere, or if no library exposes the calls, nothing changes. Thread
+    counts do not change results.
+
+    Args:
+        paths: the libraries (None: :func:`openblas_paths`).
+    """
+    calls = _thread_calls(openblas_paths() if paths is None else paths)
+    before = [int(getter()) for _, getter in calls]
+    for setter, _ in calls:
+        setter(1)
+    try:
+        yield len(calls)
+    finally:
+        for (setter, _), count in zip(calls, before, strict=True):
+            setter(count)
+
+
+def worker_loop(connection: Connection) -> None:
     """Body of a worker process: answer jobs until ``None`` arrives.
 
     Args:
         connection: this worker's end of the pipe.
-        blas_paths: the OpenBLAS libraries to limit to one thread (None: look them up).
     """
-    single_threaded_blas(blas_paths)
     caches = WorkerCaches()
     while True:
         try:
@@ -254,23 +269,26 @@ class WorkerPool:
         self._queue: list[tuple[Any, Job]] = []
         self._connections: list[Connection] = []
         self._processes: list[Any] = []
-        blas_paths = openblas_paths()  # the same libraries in every forked worker
+        # BLAS limited to one thread in the forked workers (see single_threaded_blas);
         # the objects inherited by the workers are frozen out of their garbage
         # collections (which would otherwise walk, and copy on write, every
         # page of them); this process's collector is restored after forking
+        self._blas = contextlib.ExitStack()
+        self._blas.enter_context(single_threaded_blas())
         gc.freeze()
         try:
             for index in range(workers):
                 parent_end, child_end = context.Pipe()
                 process = context.Process(
-                    target=worker_loop,
-                    args=(child_end, blas_paths),
-                    name=f"experiment-worker-{index}",
+                    target=worker_loop, args=(child_end,), name=f"experiment-worker-{index}"
                 )
                 process.start()
                 child_end.close()
                 self._connections.append(parent_end)
                 self._processes.append(process)
+        except BaseException:
+            self._blas.close()
+            raise
         finally:
             gc.unfreeze()
 
@@ -391,6 +409,7 @@ class WorkerPool:
                 process.join()
         for connection in self._connections:
             connection.close()
+        self._blas.close()
 
     def __enter__(self) -> WorkerPool:
         return self
