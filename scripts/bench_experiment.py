@@ -67,12 +67,12 @@ def per_step_costs(backend: str, rollouts: int = 6) -> None:
                 else:
                     result = run_rollout(scenario, rollout, controller, tables)
                 loop += result.loop_wall_time
-                solver += result.solver_time_total
+                solver += result.solver_call_time
                 steps += scenario.steps
             print(
                 f"{name} ({label if scenario.link.enabled else 'ideal link'}): per step "
-                f"{1e6 * loop / steps:7.1f} us, solver {1e6 * solver / steps:7.1f} us,"
-                f" outside solver {1e6 * (loop - solver) / steps:6.1f} us"
+                f"{1e6 * loop / steps:7.1f} us, solver calls {1e6 * solver / steps:7.1f} us,"
+                f" outside solver calls {1e6 * (loop - solver) / steps:6.1f} us"
                 f" ({100 * (1 - solver / loop):.1f}% of the loop)"
             )
             if not scenario.link.enabled:

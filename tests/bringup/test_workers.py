@@ -17,9 +17,10 @@ def _rollout(scenario: dict[str, Any], index: int) -> tuple[Any, tuple[Any, ...]
 
 
 def test_pick_prefers_preparations_then_own_then_fresh_controllers() -> None:
+    # three OCP structures (the tube's margins alone would not make another build)
     standard = {"controller": {"variant": "nmpc"}, "world": {}}
-    tube = {"controller": {"variant": "tube"}, "world": {}}
-    dense = {"controller": {"variant": "tube", "delta_p99": 0.005}, "world": {}}
+    tube = {"controller": {"variant": "tube", "horizon": 12}, "world": {}}
+    dense = {"controller": {"variant": "tube", "horizon": 15}, "world": {}}
     with WorkerPool(0) as pool:
         key = pool._controller_key
         standard_key = key(("rollout", standard, 0, None))

@@ -246,44 +246,65 @@ def _simulate_episodes(
     R, K = n_rows, n_stations
     windows = edca.contention_windows(min(max(retry_limit, 1), 32)) + 1
     last_stage = windows.size - 1
-    row = np.repeat(np.arange(R, dtype=np.int64), K)
-    stage = np.zeros(R * K, dtype=np.int64)
-    clock = rng.integers(0, windows[0], size=R * K)
-    error_draw = rng.random(R * K)
-    has_next = np.zeros(R * K, dtype=bool)
     # a row's clocks stay below retry_limit x (CW_max + 1): one integer key per (row, clock)
     span = int(retry_limit) * (int(windows.max()) + 1) + 1
+    # the attempts so far, in the order they were added (stage 0 of every station first)
+    key = np.arange(R, dtype=np.int64).repeat(K) * span + rng.integers(0, windows[0], size=R * K)
+    stage = np.zeros(R * K, dtype=np.int64)
+    failed = rng.random(R * K) < per  # frame errors now; collisions are added below
+    has_next = np.zeros(R * K, dtype=bool)
+    # the attempts in key order (sorted keys and their attempt indices), kept sorted
+    order = np.argsort(key)
+    sorted_key = key[order]
+    same = sorted_key[1:] == sorted_key[:-1]
+    collided = np.zeros(R * K, dtype=bool)
+    collided[order[1:][same]] = True
+    collided[order[:-1][same]] = True
+    failed |= collided
+    changed = np.arange(R * K)  # attempts whose failure may have to be followed up
     while True:
-        key = row * span + clock
-        order = np.argsort(key)  # ties (the attempts of one event) in any order
-        sorted_key = key[order]
-        same = sorted_key[1:] == sorted_key[:-1]  # neighbours of one event
-        shared = np.zeros(key.size, dtype=bool)
-        shared[1:] = same
-        shared[:-1] |= same
-        collided = np.empty(key.size, dtype=bool)
-        collided[order] = shared
-        failed = collided | (error_draw < per)
-        grow = failed & ~has_next & (stage < retry_limit - 1)
-        if not grow.any():
+        grow = changed[failed[changed] & ~has_next[changed] & (stage[changed] < retry_limit - 1)]
+        if not grow.size:
             break
-        has_next |= grow
-        next_stage = stage[grow] + 1
-        high = windows[np.minimum(next_stage, last_stage)]
-        row = np.concatenate([row, row[grow]])
-        clock = np.concatenate([clock, clock[grow] + 1 + rng.integers(0, high)])
-        stage = np.concatenate([stage, next_stage])
-        error_draw = np.concatenate([error_draw, rng.random(next_stage.size)])
-        has_next = np.concatenate([has_next, np.zeros(next_stage.size, dtype=bool)])
-    # events in (row, clock) order: busy time, index within the row, busy time before
-    # the last pass's order: events in (row, clock) order
+        has_next[grow] = True
+        # the successors: A_{j+1} = A_j + 1 + b_{j+1}
+        new_stage = stage[grow] + 1
+        new_key = key[grow] + 1 + rng.integers(0, windows[np.minimum(new_stage, last_stage)])
+        first_new = key.size
+        new_index = np.arange(first_new, first_new + grow.size)
+        key = np.concatenate([key, new_key])
+        stage = np.concatenate([stage, new_stage])
+        failed = np.concatenate([failed, rng.random(grow.size) < per])
+        has_next = np.concatenate([has_next, np.zeros(grow.size, dtype=bool)])
+        collided = np.concatenate([collided, np.zeros(grow.size, dtype=bool)])
+        # collisions of the new attempts: with each other, and with attempts so far
+        new_order = np.argsort(new_key)
+        new_sorted = new_key[new_order]
+        new_index = new_index[new_order]
+        twin = new_sorted[1:] == new_sorted[:-1]
+        collided[new_index[1:][twin]] = True
+        collided[new_index[:-1][twin]] = True
+        at = np.searchsorted(sorted_key, new_sorted)
+        hit = np.append(sorted_key, -1)[at] == new_sorted
+        collided[new_index[hit]] = True
+        # an earlier attempt at that clock (any others there have collided already);
+        # two new attempts may strike the same one: once each
+        struck = np.unique(order[at[hit]])
+        newly_struck = struck[~collided[struck]]
+        collided[struck] = True
+        failed[new_index] |= collided[new_index]
+        failed[newly_struck] = True
+        order = np.insert(order, at, new_index)
+        sorted_key = np.insert(sorted_key, at, new_sorted)
+        changed = np.concatenate([new_index, newly_struck])
+    same = sorted_key[1:] == sorted_key[:-1]
+    # events (distinct keys) in (row, clock) order: busy time, index in the row, time before
     first = np.ones(sorted_key.size, dtype=bool)
     first[1:] = ~same
     event_of = np.cumsum(first) - 1  # event number of each sorted attempt
     event_first = np.flatnonzero(first)
-    event_row = row[order][event_first]
-    event_clock = clock[order][event_first]
-    event_ok = ~failed[order][event_first]  # a lone attempt without a frame error
+    event_row, event_clock = np.divmod(sorted_key[event_first], span)
+    event_ok = ~failed[order[event_first]]  # a lone attempt without a frame error
     busy = np.where(event_ok, success_time, failure_time)
     busy_before = np.cumsum(busy) - busy
     row_start = np.ones(event_row.size, dtype=bool)

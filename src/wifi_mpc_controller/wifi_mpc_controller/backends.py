@@ -22,7 +22,13 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from wifi_mpc_controller.ocp import StageModel, multiple_shooting, single_shooting
+from wifi_mpc_controller.ocp import (
+    INPUT_SIZE,
+    StageModel,
+    input_margin_map,
+    multiple_shooting,
+    single_shooting,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -136,6 +142,8 @@ class NlpBackend:
             "lbg": problem.lbg,
             "ubg": problem.ubg,
         }
+        # the input margins (the parameter vector's last two entries) tighten lbx/ubx
+        self._input_margin_map = input_margin_map(problem)
 
     def reset(self) -> None:
         """Nothing kept between calls (the primal guess comes from the controller)."""
@@ -152,8 +160,9 @@ class NlpBackend:
     ) -> BackendOutcome:
         """Solve the NLP from the packed guess (primal warm start); ``iterations`` unused."""
         nz = self.model.nz
-        lbx = self.bounds["lbx"].copy()
-        ubx = self.bounds["ubx"].copy()
+        shift = self._input_margin_map @ parameters[-INPUT_SIZE:]
+        lbx = self.bounds["lbx"] + shift
+        ubx = self.bounds["ubx"] - shift
         lbx[:nz] = parameters[:nz]
         ubx[:nz] = parameters[:nz]
         solution = self.solver(
@@ -232,8 +241,10 @@ class RtiBackend:
         rows = int(problem.g.shape[0])
         lam_x_in = ca.MX.sym("lam_x", self.size)
         lam_a_in = ca.MX.sym("lam_a", rows)
-        lbw = ca.DM(problem.lbw)
-        ubw = ca.DM(problem.ubw)
+        # the input limits tightened by the input margins, the parameters' last two entries
+        shift = ca.mtimes(ca.DM(input_margin_map(problem)), p_in[-INPUT_SIZE:])
+        lbw = ca.DM(problem.lbw) + shift
+        ubw = ca.DM(problem.ubw) - shift
         lbg = ca.DM(problem.lbg)
         ubg = ca.DM(problem.ubg)
         h_val, g_val, c_val, a_val = linearise(w_in, p_in)

@@ -281,3 +281,35 @@ class ControllerConfig:
             "reference_detour": self.reference_detour,
             "detour_margin": self.detour_margin,
         }
+
+
+MARGIN_VARIANTS = ("nmpc", "tube")
+"""Variants whose OCPs differ only in the tube's margins (parameters of one build)."""
+
+MARGIN_FIELDS = ("delta_p99", "tightening")
+"""Fields that only move the tube's margins."""
+
+
+def structure_key(config: ControllerConfig) -> dict[str, Any]:
+    """What the built OCP and solver depend on: ``config`` without its margin-only figures.
+
+    Two configs with equal keys share one build
+    (:meth:`~wifi_mpc_controller.controller.Controller.retune`): the standard NMPC
+    and every calibration of the tube do. ``nmpc``/``tube`` become one variant
+    (their margins are parameters), and ``nominal_delay``/``tau_max`` count only
+    for the delay-compensated variant, whose model they are part of.
+    """
+    key = config.to_dict()
+    for name in MARGIN_FIELDS:
+        key.pop(name)
+    if config.variant in MARGIN_VARIANTS:
+        key["variant"] = "+".join(MARGIN_VARIANTS)
+        key.pop("nominal_delay")
+        key.pop("tau_max")
+    return key
+
+
+def structure_differences(built: ControllerConfig, wanted: ControllerConfig) -> list[str]:
+    """Fields in which ``wanted`` changes the OCP structure of ``built`` (empty: none)."""
+    a, b = structure_key(built), structure_key(wanted)
+    return [name for name in a if a[name] != b.get(name)] + [name for name in b if name not in a]

@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wifi_mpc_controller.backends import Backend, BackendOutcome, Plan, make_backend
-from wifi_mpc_controller.config import ControllerConfig
+from wifi_mpc_controller.config import ControllerConfig, structure_differences
 from wifi_mpc_controller.margins import Margins, tube_margins
 from wifi_mpc_controller.ocp import (
     INPUT_SIZE,
@@ -141,23 +141,15 @@ class Controller:
         self.config = config
         self.obstacles = _validate_obstacles(obstacles, float(robot_radius))
         self.robot_radius = float(robot_radius)
-        self.margins: Margins = tube_margins(config)
-        obstacle_set = make_obstacle_set(
-            self.obstacles, self.robot_radius, self.margins.obstacle + config.clearance_buffer
-        )
-        self.model = StageModel(config, obstacle_set, self.margins)
+        obstacle_set = make_obstacle_set(self.obstacles, self.robot_radius, config.clearance_buffer)
+        self.model = StageModel(config, obstacle_set)
         self.backend: Backend = make_backend(self.model)
         self._plan: Plan | None = None
         self._plan_age = 0
         self._u_limit = np.array([config.v_max, config.omega_max])
         self._detour_sides: dict[int, float] = {}
-        self._obstacle_rows = [
-            (float(c[0]), float(c[1]), float(r))
-            for c, r in zip(
-                self.model.obstacles.centres, self.model.obstacles.clearance, strict=True
-            )
-        ]
         self._rollout = self.model.step.mapaccum(config.horizon)
+        self._apply_margins(tube_margins(config))
         self.reseeds = 0
         """Calls that also solved from a moving (pure-pursuit) seed: the warm start was stalled."""
         self.reseeds_taken = 0
@@ -167,6 +159,43 @@ class Controller:
     def horizon(self) -> int:
         """Prediction horizon N [steps]."""
         return self.config.horizon
+
+    def _apply_margins(self, margins: Margins) -> None:
+        """Use ``margins``: the OCP's tightening parameters, input box and detour discs."""
+        self.margins = margins
+        self._tightening = self.model.tightening_parameters(margins)
+        self._input_lower, self._input_upper = self.model.input_bounds(margins)
+        self._obstacle_rows = [
+            (float(c[0]), float(c[1]), float(r) + margins.obstacle)
+            for c, r in zip(
+                self.model.obstacles.centres, self.model.obstacles.clearance, strict=True
+            )
+        ]
+
+    def retune(self, config: ControllerConfig) -> None:
+        """Switch to ``config`` without rebuilding the solver, and reset.
+
+        Allowed when ``config`` has this controller's OCP structure (the same
+        :func:`~wifi_mpc_controller.config.structure_key`): it may differ in the
+        tube's figures (``variant`` nmpc/tube, ``delta_p99``, ``tightening``, and
+        for those variants ``nominal_delay``/``tau_max``), which only move the
+        margins, i.e. the OCP's parameters. The result is the same as a new
+        controller built for ``config``.
+
+        Raises:
+            ConfigError: ``config`` changes the OCP's structure (names the first field).
+        """
+        differences = structure_differences(self.config, config)
+        if differences:
+            field_name = differences[0]
+            raise ConfigError(
+                f"controller.{field_name}",
+                f"differs from the built controller's ({getattr(self.config, field_name)!r} "
+                f"-> {getattr(config, field_name)!r}); it changes the OCP, build a new controller",
+            )
+        self.config = config
+        self._apply_margins(tube_margins(config))
+        self.reset()
 
     def reset(self) -> None:
         """Forget the previous plan and the solver's warm-start data (next call starts cold)."""
@@ -208,10 +237,10 @@ class Controller:
         if self.config.reference_detour and self.model.obstacles.count:
             x_ref = self._detoured(x, x_ref)
         z_init = np.concatenate([x, u_last]) if self.model.delay_compensated else x
-        parameters = np.concatenate([z_init, x_ref.ravel(), u_ref.ravel()])
+        parameters = np.concatenate([z_init, x_ref.ravel(), u_ref.ravel(), self._tightening])
         guess = self._warm_start(z_init, x_ref, u_ref)
         try:
-            outcome = self._solve_from(parameters, guess, z_init, x_ref)
+            outcome = self._solve_from(parameters, guess, z_init, x_ref, u_ref)
         except RuntimeError as error:  # CasADi reports evaluation errors as RuntimeError
             self.backend.reset()
             first_line = str(error).strip().splitlines()[0] if str(error).strip() else ""
@@ -236,13 +265,11 @@ class Controller:
         return self._fall_back(x, start, outcome.status)
 
     # ---- warm start, stall re-seeding and fallbacks -------------------------
-    def _stalled(self, guess: Plan, parameters: FloatArray) -> bool:
+    def _stalled(self, guess: Plan, u_ref: FloatArray) -> bool:
         """The warm start stands still while the reference moves (see module docstring)."""
         speed = self.config.stall_speed
         if speed <= 0.0 or self._plan is None:
             return False
-        n = self.config.horizon
-        u_ref = parameters[-INPUT_SIZE * n :].reshape(n, INPUT_SIZE)
         plan_speed = float(np.max(np.abs(guess.inputs[:, 0])))
         reference_speed = float(np.max(np.abs(u_ref[:, 0])))
         return plan_speed < speed < reference_speed
@@ -257,7 +284,7 @@ class Controller:
         dynamically consistent and moves (v > 0), where the unicycle linearisation is
         controllable.
         """
-        lower, upper = self.model.input_bounds()
+        lower, upper = self._input_lower, self._input_upper
         dt = self.config.dt
         n = self.config.horizon
         inputs = np.zeros((n, INPUT_SIZE))
@@ -337,7 +364,12 @@ class Controller:
         return detoured
 
     def _solve_from(
-        self, parameters: FloatArray, guess: Plan, z_init: FloatArray, x_ref: FloatArray
+        self,
+        parameters: FloatArray,
+        guess: Plan,
+        z_init: FloatArray,
+        x_ref: FloatArray,
+        u_ref: FloatArray,
     ) -> BackendOutcome:
         """Solve from the warm start; from a stalled one, also from a moving seed.
 
@@ -345,7 +377,7 @@ class Controller:
         the successful answers the lower-cost one is kept (both solve the same
         problem, so their costs compare); the backend's warm-start data follow it.
         """
-        if not self._stalled(guess, parameters):
+        if not self._stalled(guess, u_ref):
             return self.backend.solve(parameters, guess)
         before = self.backend.save_warm_start()
         warm = self.backend.solve(parameters, guess)
@@ -368,7 +400,7 @@ class Controller:
         return Plan(states=states, inputs=inputs, slacks=slacks)
 
     def _warm_start(self, z_init: FloatArray, x_ref: FloatArray, u_ref: FloatArray) -> Plan:
-        lower, upper = self.model.input_bounds()
+        lower, upper = self._input_lower, self._input_upper
         if self._plan is not None:
             guess = self._shifted(self._plan)
             states = guess.states.copy()

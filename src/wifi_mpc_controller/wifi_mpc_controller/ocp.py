@@ -6,8 +6,13 @@ The optimal control problem, for k = 0 .. N-1:
          + w_s sum_k (s_k + s_k^2)                            (slack [m], if soft)
     s.t. z_{k+1} = F(z_k, u_k)                                (Euler or RK4 of eq. 1)
          |v_k| <= v_max - m_v,  |omega_k| <= omega_max - m_omega
-         |p_{k+1} - o_i| - (r_i + r_robot + m_o) + s_k >= 0,  s_k >= 0 (s = 0 if hard)
+         |p_{k+1} - o_i| - (r_i + r_robot + b + m_o) + s_k >= 0,  s_k >= 0 (s = 0 if hard)
          z_0 = z_init
+
+The tube's margins (m_o, m_v, m_omega) are parameters of the problem, like
+z_init and the reference (``b`` is the fixed clearance buffer): one build
+serves the standard NMPC (zero margins) and every calibration of the tube, and
+a controller can be retuned without rebuilding its solver.
 
 ``z`` is the state [px, py, theta] or, for the delay-compensated variant (paper
 IV-B), the state augmented with the input the plant is running,
@@ -42,6 +47,8 @@ FloatArray = NDArray[np.float64]
 
 STATE_SIZE = 3
 INPUT_SIZE = 2
+TIGHTENING_SIZE = 3
+"""Parameters [m_o [m], m_v [m/s], m_omega [rad/s]] at the end of the parameter vector."""
 _DISTANCE_EPS = 1e-9  # [m^2] keeps the distance smooth at an obstacle's centre
 
 
@@ -74,7 +81,8 @@ def matrix_square_root(matrix: FloatArray) -> FloatArray:
 class ObstacleSet:
     """Circular obstacles as arrays: centres (n, 2) [m] and clearance radii (n,) [m].
 
-    The clearance radius is obstacle radius + robot radius + obstacle margin.
+    The clearance radius is obstacle radius + robot radius + clearance buffer;
+    the tube's obstacle margin comes on top, as a parameter of the OCP.
     """
 
     centres: FloatArray
@@ -87,20 +95,24 @@ class ObstacleSet:
 
 
 def make_obstacle_set(
-    obstacles: Sequence[tuple[float, float, float]], robot_radius: float, margin: float
+    obstacles: Sequence[tuple[float, float, float]], robot_radius: float, buffer: float
 ) -> ObstacleSet:
-    """Build the array form of ``obstacles`` = [(x, y, r), ...] [m]."""
+    """Build the array form of ``obstacles`` = [(x, y, r), ...] [m] (``buffer`` [m] added)."""
     data = np.asarray(list(obstacles), dtype=float).reshape(-1, 3)
-    return ObstacleSet(centres=data[:, :2].copy(), clearance=data[:, 2] + robot_radius + margin)
+    return ObstacleSet(centres=data[:, :2].copy(), clearance=data[:, 2] + robot_radius + buffer)
 
 
 class StageModel:
-    """The symbolic stage functions of the OCP (built once per controller)."""
+    """The symbolic stage functions of the OCP (built once per controller).
 
-    def __init__(self, config: ControllerConfig, obstacles: ObstacleSet, margins: Margins) -> None:
+    Nothing here depends on the tube's margins (they are parameters), so the
+    model is shared by every configuration with the same
+    :func:`~wifi_mpc_controller.config.structure_key`.
+    """
+
+    def __init__(self, config: ControllerConfig, obstacles: ObstacleSet) -> None:
         self.config = config
         self.obstacles = obstacles
-        self.margins = margins
         self.horizon = config.horizon
         self.delay_compensated = config.variant == "delay_compensated"
         self.nz = STATE_SIZE + (INPUT_SIZE if self.delay_compensated else 0)
@@ -117,17 +129,20 @@ class StageModel:
         z = ca.SX.sym("z", self.nz)
         u = ca.SX.sym("u", self.nu)
         s = ca.SX.sym("s", self.ns)
+        margin = ca.SX.sym("obstacle_margin")
         z_next = self._step(z, u, config.nominal_delay)
         self.step = ca.Function("step", [z, u], [z_next])
         self.obstacle_count = obstacles.count
-        clearance = self._clearance(z_next[:2], s)
-        self.stage_constraint = ca.Function("stage_constraint", [z, u, s], [clearance])
+        clearance = self._clearance(z_next[:2], s, margin)
+        self.stage_constraint = ca.Function("stage_constraint", [z, u, s, margin], [clearance])
         if self.guard_active:
             guard_next = self._step(z, u, config.tau_max)
-            guard = ca.vertcat(clearance, self._clearance(guard_next[:2], s))
+            guard = ca.vertcat(clearance, self._clearance(guard_next[:2], s, margin))
         else:
             guard = clearance
-        self.first_stage_constraint = ca.Function("first_stage_constraint", [z, u, s], [guard])
+        self.first_stage_constraint = ca.Function(
+            "first_stage_constraint", [z, u, s, margin], [guard]
+        )
 
     def _step(self, z: ca.SX, u: ca.SX, delay: float) -> ca.SX:
         dt = self.config.dt
@@ -138,23 +153,25 @@ class StageModel:
         held = integrate(z[:STATE_SIZE], z[STATE_SIZE:], hold, integrator)
         return ca.vertcat(integrate(held, u, dt - hold, integrator), u)
 
-    def _clearance(self, position: ca.SX, slack: ca.SX) -> ca.SX:
+    def _clearance(self, position: ca.SX, slack: ca.SX, margin: ca.SX) -> ca.SX:
         rows = []
         for i in range(self.obstacles.count):
             offset = position - ca.DM(self.obstacles.centres[i])
             distance = ca.sqrt(ca.sumsqr(offset) + _DISTANCE_EPS)
-            row = distance - float(self.obstacles.clearance[i])
+            row = distance - (float(self.obstacles.clearance[i]) + margin)
             if self.ns:
                 row = row + slack[0]
             rows.append(row)
         return ca.vertcat(*rows) if rows else ca.SX(0, 1)
 
     # ---- bounds -------------------------------------------------------------
-    def input_bounds(self) -> tuple[FloatArray, FloatArray]:
-        """Tightened input box (lower, upper), each (2,) [m/s, rad/s]."""
-        v_limit = self.config.v_max - self.margins.v
-        omega_limit = self.config.omega_max - self.margins.omega
-        upper = np.array([v_limit, omega_limit])
+    def input_limits(self) -> FloatArray:
+        """The untightened input limits [v_max m/s, omega_max rad/s]."""
+        return np.array([self.config.v_max, self.config.omega_max])
+
+    def input_bounds(self, margins: Margins) -> tuple[FloatArray, FloatArray]:
+        """Input box (lower, upper) tightened by ``margins``, each (2,) [m/s, rad/s]."""
+        upper = self.input_limits() - np.array([margins.v, margins.omega])
         return -upper, upper
 
     # ---- cost ---------------------------------------------------------------
@@ -178,11 +195,18 @@ class StageModel:
         return weight * (ca.sum1(s) + ca.sumsqr(s))
 
     def parameter_size(self) -> int:
-        """Length of the parameter vector [z_init, x_ref (N+1)x3, u_ref Nx2]."""
-        return self.nz + (self.horizon + 1) * STATE_SIZE + self.horizon * INPUT_SIZE
+        """Length of the parameter vector [z_init, x_ref (N+1)x3, u_ref Nx2, m_o, m_v, m_omega]."""
+        return (
+            self.nz + (self.horizon + 1) * STATE_SIZE + self.horizon * INPUT_SIZE + TIGHTENING_SIZE
+        )
 
-    def split_parameters(self, p: ca.SX) -> tuple[ca.SX, list[ca.SX], list[ca.SX]]:
-        """(z_init, [x_ref_k], [u_ref_k]) views of the parameter vector."""
+    @staticmethod
+    def tightening_parameters(margins: Margins) -> FloatArray:
+        """The last entries of the parameter vector: [m_o [m], m_v [m/s], m_omega [rad/s]]."""
+        return np.array([margins.obstacle, margins.v, margins.omega])
+
+    def split_parameters(self, p: ca.SX) -> tuple[ca.SX, list[ca.SX], list[ca.SX], ca.SX]:
+        """(z_init, [x_ref_k], [u_ref_k], [m_o, m_v, m_omega]) views of the parameter vector."""
         z_init = p[: self.nz]
         offset = self.nz
         x_refs = []
@@ -193,7 +217,7 @@ class StageModel:
         for _ in range(self.horizon):
             u_refs.append(p[offset : offset + INPUT_SIZE])
             offset += INPUT_SIZE
-        return z_init, x_refs, u_refs
+        return z_init, x_refs, u_refs, p[offset : offset + TIGHTENING_SIZE]
 
     def stage_constraint_size(self, stage: int) -> int:
         """Number of obstacle rows of ``stage``."""
@@ -201,15 +225,20 @@ class StageModel:
             return 2 * self.obstacle_count
         return self.obstacle_count
 
-    def constraint_at(self, stage: int, z: ca.SX, u: ca.SX, s: ca.SX) -> ca.SX:
-        """Obstacle rows of ``stage`` (>= 0 when satisfied)."""
+    def constraint_at(self, stage: int, z: ca.SX, u: ca.SX, s: ca.SX, margin: ca.SX) -> ca.SX:
+        """Obstacle rows of ``stage`` (>= 0 when satisfied) for obstacle margin ``margin`` [m]."""
         function = self.first_stage_constraint if stage == 0 else self.stage_constraint
-        return function(z, u, s)
+        return function(z, u, s, margin)
 
 
 @dataclass
 class Transcription:
-    """A transcribed NLP: variables, parameters, cost, residual, constraints and bounds."""
+    """A transcribed NLP: variables, parameters, cost, residual, constraints and bounds.
+
+    ``lbw``/``ubw`` hold the untightened input limits; ``input_slots`` (N, 2)
+    are the positions of [v_k, omega_k] in ``w``, where the input margins of
+    the parameter vector tighten them (:func:`tightened_bounds`).
+    """
 
     w: ca.SX
     p: ca.SX
@@ -222,6 +251,22 @@ class Transcription:
     lbg: FloatArray
     ubg: FloatArray
     states: ca.SX  # (nz, N+1) predicted states as expressions of w and p
+    input_slots: NDArray[np.int64]
+
+
+def input_margin_map(problem: Transcription) -> FloatArray:
+    """(len(w), 2) matrix M with lbw + M [m_v, m_omega] the tightened lower bounds."""
+    size = int(problem.w.shape[0])
+    mapping = np.zeros((size, INPUT_SIZE))
+    for column in range(INPUT_SIZE):
+        mapping[problem.input_slots[:, column], column] = 1.0
+    return mapping
+
+
+def tightened_bounds(problem: Transcription, margins: Margins) -> tuple[FloatArray, FloatArray]:
+    """(lbw, ubw) with the input limits tightened by ``margins`` (numbers)."""
+    shift = input_margin_map(problem) @ np.array([margins.v, margins.omega])
+    return problem.lbw + shift, problem.ubw - shift
 
 
 def multiple_shooting(model: StageModel) -> Transcription:
@@ -233,8 +278,9 @@ def multiple_shooting(model: StageModel) -> Transcription:
     """
     n = model.horizon
     p = ca.SX.sym("p", model.parameter_size())
-    _, x_refs, u_refs = model.split_parameters(p)
-    u_low, u_high = model.input_bounds()
+    _, x_refs, u_refs, tightening = model.split_parameters(p)
+    u_high = model.input_limits()
+    u_low = -u_high
     w_parts: list[ca.SX] = []
     lbw: list[float] = []
     ubw: list[float] = []
@@ -243,10 +289,12 @@ def multiple_shooting(model: StageModel) -> Transcription:
     ubg: list[float] = []
     residuals: list[ca.SX] = []
     slack_terms: list[ca.SX] = []
+    input_slots: list[list[int]] = []
     zs = [ca.SX.sym(f"z{k}", model.nz) for k in range(n + 1)]
     for k in range(n):
         u = ca.SX.sym(f"u{k}", model.nu)
         s = ca.SX.sym(f"s{k}", model.ns)
+        input_slots.append([len(lbw) + model.nz + i for i in range(model.nu)])
         w_parts += [zs[k], u, s]
         lbw += [-np.inf] * model.nz + list(u_low) + [0.0] * model.ns
         ubw += [np.inf] * model.nz + list(u_high) + [np.inf] * model.ns
@@ -256,7 +304,7 @@ def multiple_shooting(model: StageModel) -> Transcription:
         ubg += [0.0] * model.nz
         rows = model.stage_constraint_size(k)
         if rows:
-            g_parts.append(model.constraint_at(k, zs[k], u, s))
+            g_parts.append(model.constraint_at(k, zs[k], u, s, tightening[0]))
             lbg += [0.0] * rows
             ubg += [np.inf] * rows
         residuals.append(model.stage_residual(zs[k], u, x_refs[k], u_refs[k]))
@@ -279,6 +327,7 @@ def multiple_shooting(model: StageModel) -> Transcription:
         lbg=np.array(lbg),
         ubg=np.array(ubg),
         states=ca.horzcat(*zs),
+        input_slots=np.array(input_slots, dtype=np.int64),
     )
 
 
@@ -286,24 +335,27 @@ def single_shooting(model: StageModel) -> Transcription:
     """Condensed NLP: states eliminated, variables [u_0, s_0, ..., u_{N-1}, s_{N-1}]."""
     n = model.horizon
     p = ca.SX.sym("p", model.parameter_size())
-    z_init, x_refs, u_refs = model.split_parameters(p)
-    u_low, u_high = model.input_bounds()
+    z_init, x_refs, u_refs, tightening = model.split_parameters(p)
+    u_high = model.input_limits()
+    u_low = -u_high
     w_parts: list[ca.SX] = []
     lbw: list[float] = []
     ubw: list[float] = []
     g_parts: list[ca.SX] = []
     residuals: list[ca.SX] = []
     slack_terms: list[ca.SX] = []
+    input_slots: list[list[int]] = []
     z = z_init
     states = [z]
     for k in range(n):
         u = ca.SX.sym(f"u{k}", model.nu)
         s = ca.SX.sym(f"s{k}", model.ns)
+        input_slots.append([len(lbw) + i for i in range(model.nu)])
         w_parts += [u, s]
         lbw += list(u_low) + [0.0] * model.ns
         ubw += list(u_high) + [np.inf] * model.ns
         if model.stage_constraint_size(k):
-            g_parts.append(model.constraint_at(k, z, u, s))
+            g_parts.append(model.constraint_at(k, z, u, s, tightening[0]))
         residuals.append(model.stage_residual(z, u, x_refs[k], u_refs[k]))
         slack_terms.append(model.slack_cost(s))
         z = model.step(z, u)
@@ -325,4 +377,5 @@ def single_shooting(model: StageModel) -> Transcription:
         lbg=np.zeros(rows),
         ubg=np.full(rows, np.inf),
         states=ca.horzcat(*states),
+        input_slots=np.array(input_slots, dtype=np.int64),
     )

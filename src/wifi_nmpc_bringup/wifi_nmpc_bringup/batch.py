@@ -35,7 +35,7 @@ from wifi6_link_emulator.model import LatencyModel
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
-from wifi_mpc_controller.controller import ControlResult, make_controller
+from wifi_mpc_controller.controller import Controller, ControlResult, make_controller
 from wifi_nmpc_bringup.metrics import RolloutMetrics, rollout_metrics
 from wifi_nmpc_bringup.scenario import Scenario
 from wifi_nmpc_common.errors import ConfigError
@@ -80,6 +80,9 @@ class RolloutResult:
         success, fallback: per-step solver flags.
         margins: tightening the controller used.
         loop_wall_time: wall time of the whole rollout loop [s].
+        solver_call_time: wall time of the controller calls, timed around each
+            call in the loop (the solves and the controller's own handling of
+            their inputs and results) [s].
         metrics: the rollout's metrics (samples ``t_1 .. t_steps``).
     """
 
@@ -101,6 +104,7 @@ class RolloutResult:
     fallback: list[str]
     margins: dict[str, float]
     loop_wall_time: float
+    solver_call_time: float
     discarded: int
     timeouts: int
     metrics: RolloutMetrics
@@ -310,7 +314,7 @@ def lap_checkpoints(world: World) -> FloatArray:
     return np.array([[a, 0.0], [-a, 0.0]])
 
 
-def build_controller(scenario: Scenario) -> SolvingController:
+def build_controller(scenario: Scenario) -> Controller:
     """The scenario's controller, built once (reuse it across rollouts; it is reset)."""
     world = World(scenario.world)
     return make_controller(
@@ -405,7 +409,9 @@ def run_rollout(
     margins: dict[str, float] = {}
     u_prev = np.zeros(2)
 
-    start = time.perf_counter()
+    clock = time.perf_counter
+    call_time = 0.0
+    start = clock()
     for k in range(steps):
         t_k = k * dt
         plant.advance_to(t_k)
@@ -414,12 +420,14 @@ def run_rollout(
         applied_seq[k] = plant.applied_seq
         measurement = plant.measure()
         measurements[k] = measurement
+        called = clock()
         result = controller.solve(
             measurement,
             reference_table[k : k + horizon + 1],
             reference_inputs[k : k + horizon],
             u_prev,
         )
+        call_time += clock() - called
         u = result.u
         commands[k] = u
         solve_times[k] = result.solve_time
@@ -444,7 +452,7 @@ def run_rollout(
     states[steps] = plant.state
     applied[steps] = plant.applied_input
     applied_seq[steps] = plant.applied_seq
-    loop_wall_time = time.perf_counter() - start
+    loop_wall_time = clock() - start
 
     reference_states = reference_table[: steps + 1]
     metrics = rollout_metrics(
@@ -475,6 +483,7 @@ def run_rollout(
         fallback=fallback,
         margins=dict(margins),
         loop_wall_time=loop_wall_time,
+        solver_call_time=call_time,
         discarded=len(plant.discarded),
         timeouts=len(plant.timeouts),
         metrics=metrics,

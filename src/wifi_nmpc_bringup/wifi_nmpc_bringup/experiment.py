@@ -84,7 +84,9 @@ class ExperimentResult:
         conditions: per scenario, in the order given.
         wall_time: from start to the last rollout's result [s] (figures and the
             workers' shut-down excluded).
-        solver_time: sum of all solve times [s].
+        solver_time: time in solver calls: the controller calls, timed around
+            each call by the rollout loops [s] (the Table II solve times are the
+            controller's own timing of each solve, a little shorter).
         loop_time: sum of the rollout loops' wall times [s].
         build_time: sum of the controller builds [s].
         calibration_time: sum of the preparations (link tables, calibration, the
@@ -286,7 +288,7 @@ def run_experiment(
     return ExperimentResult(
         conditions=conditions,
         wall_time=wall_time,
-        solver_time=float(sum(r.solver_time_total for r in rollouts)),
+        solver_time=float(sum(r.solver_call_time for r in rollouts)),
         loop_time=float(sum(r.loop_wall_time for r in rollouts)),
         build_time=build_time,
         calibration_time=calibration_time,
@@ -418,6 +420,7 @@ def write_outputs(result: ExperimentResult, output: Path, draw_figures: bool = T
                         "mean_delay_s": float(np.nanmean(r.delays)) if r.delivered.any() else None,
                         "loop_wall_time_s": r.loop_wall_time,
                         "solver_time_s": r.solver_time_total,
+                        "solver_call_time_s": r.solver_call_time,
                     }
                     for r in c.rollouts
                 ],

@@ -40,10 +40,11 @@ from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from wifi6_link_emulator.contention import ContentionModel
+from wifi_mpc_controller.config import ControllerConfig, structure_key
+from wifi_mpc_controller.controller import Controller
 from wifi_nmpc_bringup.batch import (
     Calibration,
     LinkOutcomes,
-    SolvingController,
     build_contention_model,
     build_controller,
     calibrated_scenario,
@@ -91,6 +92,17 @@ def tables_key(scenario: Scenario) -> str | None:
     return json.dumps([scenario.link.to_dict(), scenario.seed], sort_keys=True, default=str)
 
 
+def controller_key(controller: dict[str, Any], world: dict[str, Any]) -> str:
+    """Identity of a controller build: its OCP structure and the world's obstacles.
+
+    ``controller`` is a scenario's controller section (its ``calibrate`` flag,
+    a scenario key, does not enter).
+    """
+    section = {name: value for name, value in controller.items() if name != "calibrate"}
+    structure = structure_key(ControllerConfig.from_dict(section))
+    return json.dumps([structure, world], sort_keys=True, default=str)
+
+
 class WorkerError(WifiNmpcError):
     """A worker process died or could not run a job."""
 
@@ -100,7 +112,7 @@ class WorkerCaches:
 
     def __init__(self) -> None:
         self.scenarios: dict[str, Scenario] = {}
-        self.controllers: dict[str, SolvingController] = {}
+        self.controllers: dict[str, Controller] = {}
         self.tables: dict[str, ContentionModel] = {}
 
     def scenario(self, data: dict[str, Any]) -> Scenario:
@@ -110,13 +122,19 @@ class WorkerCaches:
             self.scenarios[key] = scenario_from_dict(data)
         return self.scenarios[key]
 
-    def controller(self, scenario: Scenario) -> tuple[SolvingController, float]:
-        """The scenario's controller (built once per configuration) and the build time [s]."""
-        key = json.dumps(
-            [scenario.controller.to_dict(), scenario.world.to_dict()], sort_keys=True, default=str
-        )
-        if key in self.controllers:
-            return self.controllers[key], 0.0
+    def controller(self, scenario: Scenario) -> tuple[Controller, float]:
+        """The scenario's controller and the build time [s] (0: reused).
+
+        One build per OCP structure (:func:`controller_key`): a controller built
+        for another scenario with the same structure is retuned to this one's
+        margins (the same answers as a new build, tested).
+        """
+        key = controller_key(scenario.controller.to_dict(), scenario.world.to_dict())
+        controller = self.controllers.get(key)
+        if controller is not None:
+            if controller.config != scenario.controller:
+                controller.retune(scenario.controller)
+            return controller, 0.0
         start = time.perf_counter()
         self.controllers[key] = build_controller(scenario)
         return self.controllers[key], time.perf_counter() - start
@@ -359,9 +377,7 @@ class WorkerPool:
         data = job[1]
         cached = self._controller_keys.get(id(data))
         if cached is None or cached[0] is not data:
-            key = json.dumps(
-                [data.get("controller"), data.get("world")], sort_keys=True, default=str
-            )
+            key = controller_key(data.get("controller", {}), data.get("world", {}))
             cached = (data, key)
             self._controller_keys[id(data)] = cached
         return cached[1]
