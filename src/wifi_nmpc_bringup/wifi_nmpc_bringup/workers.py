@@ -113,6 +113,7 @@ class WorkerCaches:
     def __init__(self) -> None:
         self.scenarios: dict[str, Scenario] = {}
         self.controllers: dict[str, Controller] = {}
+        self._controller_keys: dict[int, str] = {}
         self.tables: dict[str, ContentionModel] = {}
 
     def scenario(self, data: dict[str, Any]) -> Scenario:
@@ -129,7 +130,10 @@ class WorkerCaches:
         for another scenario with the same structure is retuned to this one's
         margins (the same answers as a new build, tested).
         """
-        key = controller_key(scenario.controller.to_dict(), scenario.world.to_dict())
+        key = self._controller_keys.get(id(scenario))
+        if key is None:  # (scenarios are parsed once, so their ids stay theirs)
+            key = controller_key(scenario.controller.to_dict(), scenario.world.to_dict())
+            self._controller_keys[id(scenario)] = key
         controller = self.controllers.get(key)
         if controller is not None:
             if controller.config != scenario.controller:
