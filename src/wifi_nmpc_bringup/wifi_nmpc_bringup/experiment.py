@@ -119,6 +119,17 @@ class ExperimentResult:
         return sum(len(r.solve_times) for c in self.conditions for r in c.rollouts)
 
     @property
+    def solve_time(self) -> float:
+        """Sum of the controllers' own timing of each solve [s] (inside ``solver_time``)."""
+        return float(sum(r.solver_time_total for c in self.conditions for r in c.rollouts))
+
+    @property
+    def solve_overhead_share(self) -> float:
+        """:attr:`overhead_share` counting only the controllers' own solve timing."""
+        available = self.wall_time * self.workers
+        return 1.0 - self.solve_time / available if available > 0 else math.nan
+
+    @property
     def overhead_share(self) -> float:
         """Share of the available worker time (wall x workers) not spent in solver calls."""
         available = self.wall_time * self.workers
@@ -397,6 +408,8 @@ def write_outputs(result: ExperimentResult, output: Path, draw_figures: bool = T
             "workers": result.workers,
             "shutdown_time_s": result.shutdown_time,
             "overhead_share": result.overhead_share,
+            "controller_solve_time_s": result.solve_time,
+            "solve_overhead_share": result.solve_overhead_share,
             "loop_overhead_share": result.loop_overhead_share,
             "breakdown_s": result.time_breakdown(),
             "rollouts": result.rollout_count,
@@ -589,7 +602,9 @@ def experiment(
     )
     report(
         f"solver calls {result.solver_time:.2f} s; time outside solver calls: "
-        f"{100 * result.overhead_share:.1f}% of wall x workers, "
+        f"{100 * result.overhead_share:.1f}% of wall x workers "
+        f"({100 * result.solve_overhead_share:.1f}% by the controllers' own timing of "
+        f"their solves, {result.solve_time:.2f} s), "
         f"{100 * result.loop_overhead_share:.1f}% of the rollout loops"
     )
     available = result.wall_time * result.workers
