@@ -12,6 +12,13 @@ from wifi_nmpc_bringup.scenario import load_scenario
 from wifi_nmpc_bringup.workers import WorkerPool
 
 
+def _python_output(code: str) -> str:
+    """What ``code`` prints, run in a fresh interpreter (limits must not leak into this one)."""
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
+    ).stdout
+
+
 def _rollout(scenario: dict[str, Any], index: int) -> tuple[Any, tuple[Any, ...]]:
     return (("rollout", index), ("rollout", scenario, index, None))
 
@@ -53,10 +60,7 @@ def test_single_threaded_blas_keeps_the_results_and_restores_the_count() -> None
         "    b = effective_snr_db(19.8, 50.0, 20, 500, np.random.default_rng(1), 2)\n"
         "print(limited, bool(np.array_equal(a, b)), set(inside) <= {1}, counts() == before)\n"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
-    )
-    limited, same, one_thread, restored = out.stdout.split()
+    limited, same, one_thread, restored = _python_output(code).split()
     assert same == "True" and one_thread == "True" and restored == "True"
     if sys.platform.startswith("linux"):
         assert int(limited) >= 1  # numpy's OpenBLAS at least
@@ -81,10 +85,7 @@ def test_a_worker_forked_under_the_limit_starts_no_blas_threads() -> None:
         "    print(parent_end.recv())\n"
         "    process.join()\n"
     )
-    out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
-    )
-    assert int(out.stdout) == 1
+    assert int(_python_output(code)) == 1
 
 
 def test_pool_answers_every_job_once_with_jobs_waiting_in_the_pipes() -> None:

@@ -110,42 +110,14 @@ def simulate_contention(
     Episodes are simulated by attempt clocks (:func:`_simulate_episodes`, a
     few vectorised passes); the saturated mode, and episodes with
     ``round_stepper``, step through the transmission events one round at a
-    time (:func:`_simulate_rounds`). Both give the same process (tested
-    against each other); their random draws differ.
+    time (below). Both give the same process (tested against each other);
+    their random draws differ.
     """
     if not saturated and not round_stepper:
         return _simulate_episodes(
             n_stations, edca, success_time, failure_time, per, retry_limit, rng, n_rows
         )
-    return _simulate_rounds(
-        n_stations,
-        edca,
-        success_time,
-        failure_time,
-        per,
-        retry_limit,
-        rng,
-        n_rows,
-        saturated,
-        n_rounds,
-        warm_up_rounds,
-    )
-
-
-def _simulate_rounds(
-    n_stations: int,
-    edca: EdcaParameters,
-    success_time: float,
-    failure_time: float,
-    per: float,
-    retry_limit: int,
-    rng: np.random.Generator,
-    n_rows: int,
-    saturated: bool,
-    n_rounds: int,
-    warm_up_rounds: int,
-) -> ContentionRun:
-    """The round stepper: one vectorised step per transmission event of every row."""
+    # the round stepper: one vectorised step per transmission event of every row
     R, K = n_rows, n_stations
     # number of backoff values per stage (beyond 30 doublings every CW is capped)
     windows = edca.contention_windows(min(max(retry_limit, 1), 32)) + 1
