@@ -17,17 +17,15 @@ is rejected with a warning and never reaches the plant.
 Time: the run starts (t0, plant time 0) once ``wait_for_subscribers`` nodes
 subscribe to the odometry and a publisher feeds ``/cmd_vel``. In real time the
 plant follows the node's clock. With ``publish_clock`` the node owns simulated
-time and runs a **lockstep**: it advances the clock event by event (control
-ticks k*h, odometry instants, send instants, deliveries announced on
-``/wifi/latency``) and waits (up to ``lockstep_timeout`` wall seconds) at a
-tick for the controller's status, at a send instant for the link's record of
-that command, and at a delivery for the Twist itself, so the graph cannot
-outrun the controller and runs as fast as the nodes answer.
+time and runs the **lockstep** of :mod:`unicycle_sim.lockstep`: this node feeds
+it the controller's statuses, the link's records on ``/wifi/latency``, the
+Twists and (``odom_through_link``) the odometry the link delivers on
+``odom_link_topic``, and carries out what it answers (advance the plant,
+publish odometry and ``/clock``, finish).
 """
 
 from __future__ import annotations
 
-import bisect
 import math
 import time
 from typing import Any
@@ -45,6 +43,19 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
+from unicycle_sim.lockstep import (
+    NS,
+    Action,
+    AdvanceTo,
+    Finish,
+    Lockstep,
+    LockstepConfig,
+    LogProgress,
+    PublishClock,
+    PublishOdometry,
+    Start,
+    Warn,
+)
 from unicycle_sim.plant import PlantConfig, UnicyclePlant
 from unicycle_sim.world import World, WorldConfig
 from wifi_nmpc_common.errors import ConfigError
@@ -60,7 +71,6 @@ from wifi_nmpc_common.ros_params import (
 )
 from wifi_nmpc_common.ros_types import RELIABILITY_CHOICES, make_qos
 
-NS = 1_000_000_000
 _STATUS_TICK_KEY = "tick"
 _STATUS_SEND_KEY = "send_time"
 
@@ -125,7 +135,13 @@ class PlantNode(Node):
             self,
             "odom_through_link",
             False,
-            "lockstep: the odometry goes through link 1; wait for its record at each publish",
+            "lockstep: the odometry goes through link 1; wait for its record and delivery",
+        )
+        self._odom_link_topic = declare_string(
+            self,
+            "odom_link_topic",
+            "/wifi/odom_rx",
+            "lockstep with odom_through_link: link 1's odometry output, watched for deliveries",
         )
         self._wait_for_subscribers = declare_int(
             self, "wait_for_subscribers", 1, 0, 100, "odometry subscribers needed to start"
@@ -192,39 +208,37 @@ class PlantNode(Node):
         )
         self.create_subscription(Twist, "/cmd_vel", self._on_cmd, make_qos(cmd_reliability, 10))
         self._cmd_seq = 0
-        self._last_odom_ns = -1
         self.rejected = 0
         self._started = False
         self._t0_ns = 0
         self._finished = False
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        self._lockstep: Lockstep | None = None
         if self._publish_clock:
-            # lockstep bookkeeping
-            self._sim_ns = 0
-            self._last_status_tick = -1
-            self._status_send_ns: dict[int, int] = {}
-            self._records_seen = 0
-            self._statuses_seen = 0
-            self._cmds_received = 0
-            self._deliveries: list[int] = []  # due times [ns] of announced deliveries
-            self._other_deliveries: list[int] = []  # ... on the other links (no wait)
-            self._odom_sent = 0  # odometry messages published since the start
-            self._odom_records = 0  # records of link 1 (the odometry path) seen
-            self._deliveries_passed = 0
-            self._next_tick = 0
-            self._next_odom_ns = 0
-            self._odom_period_ns = max(1, round(NS / self._odom_rate))
-            self._waiting: tuple[str, int] | None = None
-            self._pending_send: tuple[int, int] | None = None
-            self._wait_deadline = 0.0
-            self._handshake_next = 0.0
+            self._lockstep = Lockstep(
+                LockstepConfig(
+                    dt_ns=self._dt_ns,
+                    odom_period_ns=max(1, round(NS / self._odom_rate)),
+                    end_ns=round(self._end_time * NS) if self._end_time > 0.0 else None,
+                    timeout=self._lockstep_timeout,
+                    odom_through_link=self._odom_through_link,
+                )
+            )
             self.create_subscription(
                 DiagnosticArray, "/controller/status", self._on_status, QoSProfile(depth=100)
             )
             self.create_subscription(
                 Float64MultiArray, "/wifi/latency", self._on_record, QoSProfile(depth=1000)
             )
-            self.create_timer(0.0005, self._lockstep, clock=steady)
+            if self._odom_through_link:
+                # best effort matches the link's output whatever its reliability
+                self.create_subscription(
+                    Odometry,
+                    self._odom_link_topic,
+                    self._on_odometry_delivered,
+                    make_qos("best_effort", 100),
+                )
+            self.create_timer(0.0005, self._on_lockstep_timer, clock=steady)
         else:
             self.create_timer(1.0 / self._odom_rate, self._realtime_tick)
         self._marker_timer = self.create_timer(
@@ -238,8 +252,8 @@ class PlantNode(Node):
 
     # -- helpers --------------------------------------------------------------------------
     def _now_ns(self) -> int:
-        if self._publish_clock:
-            return self._sim_ns
+        if self._lockstep is not None:
+            return self._lockstep.now_ns
         return self.get_clock().now().nanoseconds
 
     def _plant_time(self, ns: int) -> float:
@@ -252,6 +266,12 @@ class PlantNode(Node):
             names = {info.node_name for info in self.get_subscriptions_info_by_topic(topic)}
             if node_name not in names:
                 return False
+        if (
+            self._lockstep is not None
+            and self._odom_through_link
+            and self.count_publishers(self._odom_link_topic) < 1
+        ):
+            return False  # the link's odometry output is not up yet
         return self._wait_for_subscribers == 0 or self.count_publishers("/cmd_vel") >= 1
 
     def _odometry(self, state: Any, ns: int) -> Odometry:
@@ -269,9 +289,6 @@ class PlantNode(Node):
         return message
 
     def _publish_odometry(self, ns: int) -> None:
-        self._last_odom_ns = ns
-        if self._publish_clock and self._started:
-            self._odom_sent += 1
         self._truth_pub.publish(self._odometry(self.plant.state, ns))
         self._odom_pub.publish(self._odometry(self.plant.measure(), ns))
 
@@ -340,8 +357,8 @@ class PlantNode(Node):
         if problem:
             self.rejected += 1
             self.get_logger().warning(f"rejected /cmd_vel: {problem}")
-            if self._publish_clock:
-                self._cmds_received += 1
+            if self._lockstep is not None:
+                self._lockstep.on_command()
             return
         if not self._started or self._finished:
             return
@@ -349,8 +366,8 @@ class PlantNode(Node):
         self.plant.advance_to(t)
         self.plant.apply_now(self._cmd_seq, float(message.linear.x), float(message.angular.z))
         self._cmd_seq += 1
-        if self._publish_clock:
-            self._cmds_received += 1
+        if self._lockstep is not None:
+            self._lockstep.on_command()
 
     # -- real time --------------------------------------------------------------------------
     def _realtime_tick(self) -> None:
@@ -369,165 +386,62 @@ class PlantNode(Node):
 
     # -- lockstep simulated time ------------------------------------------------------------
     def _on_status(self, message: DiagnosticArray) -> None:
+        assert self._lockstep is not None
         for status in message.status:
             values = {kv.key: kv.value for kv in status.values}
             if _STATUS_TICK_KEY in values:
-                self._statuses_seen += 1  # one status per command sent
-                tick = int(values[_STATUS_TICK_KEY])
-                self._last_status_tick = max(self._last_status_tick, tick)
-                if _STATUS_SEND_KEY in values:
-                    self._status_send_ns[tick] = round(float(values[_STATUS_SEND_KEY]) * NS)
+                send = values.get(_STATUS_SEND_KEY)
+                self._lockstep.on_status(
+                    int(values[_STATUS_TICK_KEY]),
+                    round(float(send) * NS) if send is not None else None,
+                )
 
     def _on_record(self, message: Float64MultiArray) -> None:
+        # data = [link_index, seq, arrival_time, delay, dropped, delivery_time, clock_origin]
+        # (wifi6_link_emulator.streams.PACKET_RECORD_FIELDS)
+        assert self._lockstep is not None
         data = list(message.data)
         if len(data) < 6:
             return
-        if int(data[0]) != 0:
-            # another link (the odometry path): stop the clock at its deliveries so the
-            # link delivers on time, without waiting for anyone
-            if int(data[0]) == 1:
-                self._odom_records += 1
-            if data[4] < 0.5 and math.isfinite(data[5]):
-                due = round(data[5] * NS)
-                if due >= self._sim_ns:
-                    bisect.insort(self._other_deliveries, due)
-            return
-        self._records_seen += 1
-        if data[4] < 0.5 and math.isfinite(data[5]):
-            due = round(data[5] * NS)
-            if due >= self._sim_ns:
-                # zero delay (due now) too: the lockstep waits for that Twist before going on
-                bisect.insort(self._deliveries, due)
-            else:
-                self.get_logger().warning(f"delivery at {due / NS:.6f} s announced too late")
+        delivered = data[4] < 0.5 and math.isfinite(data[5])
+        self._execute(
+            self._lockstep.on_record(
+                int(data[0]), int(data[1]), round(data[5] * NS) if delivered else None
+            )
+        )
+
+    def _on_odometry_delivered(self, message: Odometry) -> None:
+        assert self._lockstep is not None
+        self._lockstep.on_odometry_delivered(_stamp_ns(message.header.stamp))
+
+    def _on_lockstep_timer(self) -> None:
+        assert self._lockstep is not None
+        ready = self._lockstep.started or self._ready_to_start()
+        self._execute(self._lockstep.step(time.monotonic(), ready))
+
+    def _execute(self, actions: list[Action]) -> None:
+        for action in actions:
+            match action:
+                case AdvanceTo(time_ns=ns):
+                    self.plant.advance_to(max(ns / NS, self.plant.time))
+                case PublishOdometry(time_ns=ns):
+                    self._publish_odometry(ns)
+                case PublishClock(time_ns=ns):
+                    self._publish_clock_at(ns)
+                case Start(time_ns=ns):
+                    self._start(ns)
+                case LogProgress():
+                    self._log_progress()
+                case Warn(message=text):
+                    self.get_logger().warning(text)
+                case Finish():
+                    self._finish()
 
     def _publish_clock_at(self, ns: int) -> None:
         assert self._clock_pub is not None
         message = Clock()
         message.clock = _stamp(ns)
         self._clock_pub.publish(message)
-
-    def _wait_done(self) -> bool:
-        if self._waiting is None:
-            return True
-        kind, value = self._waiting
-        if kind == "status":
-            odom_known = not self._odom_through_link or self._odom_records >= self._odom_sent
-            return self._last_status_tick >= value and odom_known
-        if kind == "record":
-            return self._records_seen >= value
-        if kind == "odom_record":
-            return self._odom_records >= value
-        return self._cmds_received >= value  # "delivery"
-
-    def _lockstep(self) -> None:
-        wall = time.monotonic()
-        if not self._started:
-            # handshake: keep clock 0 and odometry 0 coming until the controller answered tick 0
-            if not self._ready_to_start():
-                return
-            self._start(0)
-            if self._odom_through_link:
-                # the controller sees odometry only once the link delivers it, i.e. once
-                # the clock moves: no handshake on tick 0, the clock starts at once
-                self._publish_odometry(0)
-                self._publish_clock_at(0)
-                self._waiting = ("odom_record", self._odom_sent)
-            else:
-                self._waiting = ("status", 0)
-            self._wait_deadline = wall + 30.0
-            self._next_tick = 1
-            self._next_odom_ns = self._odom_period_ns
-        if self._finished:
-            return
-        if (
-            self._waiting == ("status", 0)
-            and self._last_status_tick < 0
-            and wall >= self._handshake_next
-        ):
-            self._publish_odometry(0)
-            self._publish_clock_at(0)
-            self._handshake_next = wall + 0.2
-        if not self._wait_done():
-            if wall < self._wait_deadline:
-                return
-            self.get_logger().warning(
-                f"lockstep: no {self._waiting} within {self._lockstep_timeout:g} s at "
-                f"t = {self._sim_ns / NS:.3f} s; going on"
-            )
-            if self._waiting is not None and self._waiting[0] == "delivery":
-                self._cmds_received = max(self._cmds_received, self._waiting[1])
-        if self._waiting is not None and self._waiting[0] == "status":
-            # the tick was answered: its command leaves at the announced send time
-            tick = self._waiting[1]
-            send_ns = self._status_send_ns.pop(tick, self._sim_ns)
-            self._pending_send = (max(send_ns, self._sim_ns), tick)
-        self._waiting = None
-        # the next event
-        tick_ns = self._next_tick * self._dt_ns
-        send = self._pending_send
-        candidates = [tick_ns, self._next_odom_ns]
-        if send is not None:
-            candidates.append(send[0])
-        if self._deliveries:
-            candidates.append(self._deliveries[0])
-        while self._other_deliveries and self._other_deliveries[0] <= self._sim_ns:
-            self._other_deliveries.pop(0)
-        if self._other_deliveries:
-            candidates.append(self._other_deliveries[0])
-        end_ns = round(self._end_time * NS) if self._end_time > 0.0 else None
-        event_ns = min(candidates)
-        if end_ns is not None and event_ns >= end_ns:
-            self._advance(end_ns)
-            if self._last_odom_ns != end_ns:
-                # the last sample; no /clock at end_time, so no tick happens there
-                # (ticks 0 .. steps-1, as in the batch loop)
-                self._publish_odometry(end_ns)
-            self._finish()
-            return
-        self._advance(event_ns)
-        self._wait_deadline = wall + self._lockstep_timeout
-        if self._deliveries and self._deliveries[0] == event_ns:
-            # deliveries first: the link publishes when it sees the clock reach them
-            count = 0
-            while self._deliveries and self._deliveries[0] == event_ns:
-                self._deliveries.pop(0)
-                count += 1
-            self._deliveries_passed += count
-            self._publish_clock_at(event_ns)
-            self._waiting = ("delivery", self._deliveries_passed)
-            return
-        if self._other_deliveries and self._other_deliveries[0] == event_ns:
-            self._other_deliveries.pop(0)
-            if event_ns not in (tick_ns, self._next_odom_ns) and not (
-                send is not None and send[0] == event_ns
-            ):
-                self._publish_clock_at(event_ns)
-                return
-        if send is not None and send[0] == event_ns:
-            self._pending_send = None
-            self._publish_clock_at(event_ns)
-            # the link's record of every command sent so far (one per status)
-            self._waiting = ("record", self._statuses_seen)
-            return
-        if event_ns in (self._next_odom_ns, tick_ns):
-            self._publish_odometry(event_ns)
-            while self._next_odom_ns <= event_ns:
-                self._next_odom_ns += self._odom_period_ns
-        self._publish_clock_at(event_ns)
-        if self._odom_through_link and self._started and event_ns != tick_ns:
-            # know when the link delivers this odometry before the clock moves on
-            self._waiting = ("odom_record", self._odom_sent)
-            return
-        if event_ns == tick_ns:
-            self._waiting = ("status", self._next_tick)
-            if self._next_tick % 20 == 0:
-                self._log_progress()
-            self._next_tick += 1
-
-    def _advance(self, ns: int) -> None:
-        self._sim_ns = ns
-        self.plant.advance_to(max(ns / NS, self.plant.time))
 
 
 def main(args: list[str] | None = None) -> None:
