@@ -102,8 +102,6 @@ def test_real_time_graph_records_model_delays(tmp_path: Path, ros_domain_id: int
     assert analysis.metrics.samples >= 0.8 * ticks
 
 
-# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_odometry_over_a_second_link(tmp_path: Path, ros_domain_id: int) -> None:
     """graph.link_odom: /odom also crosses an emulated link (its type taken from the graph)."""
     data = load_scenario("S2").to_dict()
