@@ -257,10 +257,11 @@ class Controller:
                 status=outcome.status,
                 fallback=FALLBACK_NONE,
                 cost=outcome.cost,
-                solve_time=time.perf_counter() - start,
                 predicted_states=plan.states[:, :STATE_SIZE].copy(),
                 predicted_inputs=plan.inputs.copy(),
                 margins=self.margins.to_dict(),
+                # last: the call's own work (copies, margins) is inside the time
+                solve_time=time.perf_counter() - start,
             )
         return self._fall_back(x, start, outcome.status)
 
@@ -429,10 +430,11 @@ class Controller:
                 status=status,
                 fallback=FALLBACK_SHIFTED,
                 cost=float("nan"),
-                solve_time=time.perf_counter() - start,
                 predicted_states=shifted.states[:, :STATE_SIZE].copy(),
                 predicted_inputs=shifted.inputs.copy(),
                 margins=self.margins.to_dict(),
+                # last: the call's own work (copies, margins) is inside the time
+                solve_time=time.perf_counter() - start,
             )
         self.reset()
         return self._brake(x, start, status)
@@ -446,10 +448,11 @@ class Controller:
             status=status,
             fallback=FALLBACK_BRAKE,
             cost=float("nan"),
-            solve_time=time.perf_counter() - start,
             predicted_states=np.tile(hold, (n + 1, 1)),
             predicted_inputs=np.zeros((n, INPUT_SIZE)),
             margins=self.margins.to_dict(),
+            # last: the call's own work (copies, margins) is inside the time
+            solve_time=time.perf_counter() - start,
         )
 
 
