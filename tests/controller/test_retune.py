@@ -8,6 +8,7 @@ import pytest
 from unicycle_sim.reference import Lemniscate
 from wifi_mpc_controller.config import ControllerConfig, structure_differences, structure_key
 from wifi_mpc_controller.controller import Controller, make_controller
+from wifi_mpc_controller.rollout import run_closed_loop
 from wifi_nmpc_common.errors import ConfigError
 
 OBSTACLES = [(0.0, 0.0, 0.15), (0.7071067811865476, 0.5, 0.15)]
@@ -15,23 +16,12 @@ ROBOT_RADIUS = 0.1
 
 
 def _closed_loop(controller: Controller, steps: int = 40) -> tuple[np.ndarray, np.ndarray]:
-    """Commands and clearances of a short nominal closed loop on the lemniscate."""
+    """Commands and last plan of a short nominal closed loop on the lemniscate."""
     reference = Lemniscate()
-    n, dt = controller.horizon, controller.config.dt
-    state = reference.state(0.0) + np.array([0.05, -0.05, 0.0])
-    u_prev = np.zeros(2)
-    commands = []
-    for k in range(steps):
-        times = (k + np.arange(n + 1)) * dt
-        result = controller.solve(
-            state, reference.states(times), reference.inputs(times[:-1]), u_prev
-        )
-        commands.append(result.u)
-        v, omega = result.u
-        theta = state[2]
-        state = state + dt * np.array([v * np.cos(theta), v * np.sin(theta), omega])
-        u_prev = result.u
-    return np.array(commands), np.array(result.predicted_states)
+    start = reference.state(0.0) + np.array([0.05, -0.05, 0.0])
+    record = run_closed_loop(controller, reference.states, reference.inputs, start, steps)
+    assert controller._plan is not None
+    return record.inputs, controller._plan.states
 
 
 @pytest.mark.parametrize("backend", ["rti", "ipopt"])

@@ -189,6 +189,15 @@ def simulate_contention(
     return ContentionRun(service, dropped, attempt_counts, n_attempts, n_collided)
 
 
+def _mark_equal_neighbours(
+    sorted_key: NDArray[np.int64], index: NDArray[np.int64], flags: NDArray[np.bool_]
+) -> None:
+    """Set ``flags[index[i]]`` where ``sorted_key[i]`` equals a neighbour's (a shared clock)."""
+    same = sorted_key[1:] == sorted_key[:-1]
+    flags[index[1:][same]] = True
+    flags[index[:-1][same]] = True
+
+
 def _simulate_episodes(
     n_stations: int,
     edca: EdcaParameters,
@@ -228,10 +237,8 @@ def _simulate_episodes(
     # the attempts in key order (sorted keys and their attempt indices), kept sorted
     order = np.argsort(key)
     sorted_key = key[order]
-    same = sorted_key[1:] == sorted_key[:-1]
     collided = np.zeros(R * K, dtype=bool)
-    collided[order[1:][same]] = True
-    collided[order[:-1][same]] = True
+    _mark_equal_neighbours(sorted_key, order, collided)
     failed |= collided
     changed = np.arange(R * K)  # attempts whose failure may have to be followed up
     while True:
@@ -253,9 +260,7 @@ def _simulate_episodes(
         new_order = np.argsort(new_key)
         new_sorted = new_key[new_order]
         new_index = new_index[new_order]
-        twin = new_sorted[1:] == new_sorted[:-1]
-        collided[new_index[1:][twin]] = True
-        collided[new_index[:-1][twin]] = True
+        _mark_equal_neighbours(new_sorted, new_index, collided)
         at = np.searchsorted(sorted_key, new_sorted)
         hit = np.append(sorted_key, -1)[at] == new_sorted
         collided[new_index[hit]] = True

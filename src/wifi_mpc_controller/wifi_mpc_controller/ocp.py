@@ -237,7 +237,7 @@ class Transcription:
 
     ``lbw``/``ubw`` hold the untightened input limits; ``input_slots`` (N, 2)
     are the positions of [v_k, omega_k] in ``w``, where the input margins of
-    the parameter vector tighten them (:func:`tightened_bounds`).
+    the parameter vector tighten them (:func:`input_margin_map`).
     """
 
     w: ca.SX
@@ -261,12 +261,6 @@ def input_margin_map(problem: Transcription) -> FloatArray:
     for column in range(INPUT_SIZE):
         mapping[problem.input_slots[:, column], column] = 1.0
     return mapping
-
-
-def tightened_bounds(problem: Transcription, margins: Margins) -> tuple[FloatArray, FloatArray]:
-    """(lbw, ubw) with the input limits tightened by ``margins`` (numbers)."""
-    shift = input_margin_map(problem) @ np.array([margins.v, margins.omega])
-    return problem.lbw + shift, problem.ubw - shift
 
 
 def multiple_shooting(model: StageModel) -> Transcription:

@@ -92,15 +92,16 @@ def tables_key(scenario: Scenario) -> str | None:
     return json.dumps([scenario.link.to_dict(), scenario.seed], sort_keys=True, default=str)
 
 
-def controller_key(controller: dict[str, Any], world: dict[str, Any]) -> str:
-    """Identity of a controller build: its OCP structure and the world's obstacles.
+def controller_key(controller: ControllerConfig, world: dict[str, Any]) -> str:
+    """Identity of a controller build: its OCP structure and the world's obstacles."""
+    return json.dumps([structure_key(controller), world], sort_keys=True, default=str)
 
-    ``controller`` is a scenario's controller section (its ``calibrate`` flag,
-    a scenario key, does not enter).
-    """
+
+def section_controller_key(controller: dict[str, Any], world: dict[str, Any]) -> str:
+    """:func:`controller_key` of a scenario mapping's sections (its ``calibrate`` flag,
+    a scenario key, does not enter)."""
     section = {name: value for name, value in controller.items() if name != "calibrate"}
-    structure = structure_key(ControllerConfig.from_dict(section))
-    return json.dumps([structure, world], sort_keys=True, default=str)
+    return controller_key(ControllerConfig.from_dict(section), world)
 
 
 class WorkerError(WifiNmpcError):
@@ -132,7 +133,7 @@ class WorkerCaches:
         """
         key = self._controller_keys.get(id(scenario))
         if key is None:  # (scenarios are parsed once, so their ids stay theirs)
-            key = controller_key(scenario.controller.to_dict(), scenario.world.to_dict())
+            key = controller_key(scenario.controller, scenario.world.to_dict())
             self._controller_keys[id(scenario)] = key
         controller = self.controllers.get(key)
         if controller is not None:
@@ -381,7 +382,7 @@ class WorkerPool:
         data = job[1]
         cached = self._controller_keys.get(id(data))
         if cached is None or cached[0] is not data:
-            key = controller_key(data.get("controller", {}), data.get("world", {}))
+            key = section_controller_key(data.get("controller", {}), data.get("world", {}))
             cached = (data, key)
             self._controller_keys[id(data)] = cached
         return cached[1]
