@@ -30,6 +30,20 @@ def _run_to_exit(
     return process
 
 
+def _start_recorder(processes: ProcessPool, output: Path, *parameters: str) -> ManagedProcess:
+    """Start the recorder writing to ``output`` with further ``name:=value`` parameters."""
+    arguments = [str(find_executable("wifi_nmpc_bringup", "recorder_node")), "--ros-args"]
+    for parameter in (f"output:={output}", *parameters):
+        arguments += ["-p", parameter]
+    return processes.start("recorder", arguments)
+
+
+def _wait_for_recording(recorder: ManagedProcess, deadline: float) -> None:
+    """Wait until the recorder says it records, or until ``deadline`` (monotonic [s])."""
+    while "recording to" not in recorder.log_text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
 @pytest.mark.parametrize(
     ("package", "executable", "arguments", "named"),
     [
@@ -175,20 +189,9 @@ def test_replay_republishes_at_scaled_speed(
         writer.write("/cmd_vel", i * spacing, bytes(store.serialize_cdr(message, twist_type)))
     writer.close()
     copy = tmp_path / "copy"
-    recorder = processes.start(
-        "recorder",
-        [
-            str(find_executable("wifi_nmpc_bringup", "recorder_node")),
-            "--ros-args",
-            "-p",
-            f"output:={copy}",
-            "-p",
-            f"expected_topics:=['/cmd_vel={twist_type}']",
-        ],
-    )
+    recorder = _start_recorder(processes, copy, f"expected_topics:=['/cmd_vel={twist_type}']")
     deadline = time.monotonic() + 30.0
-    while "recording to" not in recorder.log_text() and time.monotonic() < deadline:
-        time.sleep(0.05)
+    _wait_for_recording(recorder, deadline)
     monkeypatch.setenv("ROS_DOMAIN_ID", processes.env["ROS_DOMAIN_ID"])
     result = replay_bag(source, rate=2.0, delay=1.5)
     assert result.messages == count
@@ -216,22 +219,11 @@ def test_killed_recorder_bag_is_recovered(processes: ProcessPool, ros_domain_id:
 
     bag = Path(processes.log_dir).parent / "killed_bag"
     twist_type = "geometry_msgs/msg/Twist"
-    recorder = processes.start(
-        "recorder",
-        [
-            str(find_executable("wifi_nmpc_bringup", "recorder_node")),
-            "--ros-args",
-            "-p",
-            f"output:={bag}",
-            "-p",
-            f"expected_topics:=['/probe={twist_type}']",
-            "-p",
-            "flush_period:=0.5",
-        ],
+    recorder = _start_recorder(
+        processes, bag, f"expected_topics:=['/probe={twist_type}']", "flush_period:=0.5"
     )
     deadline = time.monotonic() + 30.0
-    while "recording to" not in recorder.log_text() and time.monotonic() < deadline:
-        time.sleep(0.05)
+    _wait_for_recording(recorder, deadline)
     context = Context()
     rclpy.init(context=context, domain_id=ros_domain_id)
     sent = 0
@@ -276,18 +268,11 @@ def test_controller_runs_on_a_replayed_bag(
     run = run_graph("S2", tmp_path, "sim", duration=3.0, domain_id=ros_domain_id, progress=None)
     assert run.success
     copy = tmp_path / "from_replay"
-    recorder = processes.start(
-        "recorder",
-        [
-            str(find_executable("wifi_nmpc_bringup", "recorder_node")),
-            "--ros-args",
-            "-p",
-            f"output:={copy}",
-            "-p",
-            "use_sim_time:=true",
-            "-p",
-            "expected_topics:=['/controller/status=diagnostic_msgs/msg/DiagnosticArray']",
-        ],
+    recorder = _start_recorder(
+        processes,
+        copy,
+        "use_sim_time:=true",
+        "expected_topics:=['/controller/status=diagnostic_msgs/msg/DiagnosticArray']",
     )
     controller = processes.start(
         "controller",
