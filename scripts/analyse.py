@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import sys
 
-from wifi_nmpc_bringup.analysis import main
+from wifi_nmpc_bringup.bags.analysis import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,8 +1,8 @@
 """Benchmark every controller backend on the reference closed loop, in one run.
 
-Lemniscate a = 1.5 m (unicycle_sim.reference), the three r = 0.15 m obstacles of
-unicycle_sim.world, 200 steps at h = 0.1 s, no link delay (S1-like); plant =
-unicycle_sim.dynamics.integrate_arc (exact arc). Prints median / P99 / max solve
+Lemniscate a = 1.5 m (wifi_nmpc_common.world.reference), the three r = 0.15 m obstacles of
+wifi_nmpc_common.world.world, 200 steps at h = 0.1 s, no link delay (S1-like); plant =
+wifi_nmpc_common.world.dynamics.integrate_arc (exact arc). Prints median / P99 / max solve
 time and tracking RMSE per backend, the P99 ratio against IPOPT and the RMSE
 difference.
 
@@ -54,8 +54,8 @@ def benchmark(
     P99 over all calls is reported next to it.
     """
     try:
-        from unicycle_sim.dynamics import integrate_arc
-        from unicycle_sim.world import World
+        from wifi_nmpc_common.world.dynamics import integrate_arc
+        from wifi_nmpc_common.world.world import World
     except ImportError as error:  # pragma: no cover - the sibling package is part of the repo
         raise WifiNmpcError(f"unicycle_sim is not importable: {error}") from error
     world = World()

@@ -20,7 +20,7 @@ import numpy as np
 
 from unicycle_sim.plant import UnicyclePlant
 from wifi6_link_emulator.scheduler import LinkScheduler
-from wifi_nmpc_bringup.batch import (
+from wifi_nmpc_bringup.batch.loop import (
     build_contention_model,
     build_controller,
     calibrated_scenario,
@@ -28,8 +28,8 @@ from wifi_nmpc_bringup.batch import (
     run_rollout,
     warm_link_tables,
 )
-from wifi_nmpc_bringup.experiment import prepare_scenarios, run_experiment
-from wifi_nmpc_bringup.scenario import PAPER_CONDITIONS, load_scenario
+from wifi_nmpc_bringup.config.scenario import PAPER_CONDITIONS, load_scenario
+from wifi_nmpc_bringup.experiments.run import prepare_scenarios, run_experiment
 from wifi_nmpc_common.rng import child_rng
 
 

@@ -40,7 +40,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, Header
 
-from wifi_nmpc_bringup.scenario import load_scenario
+from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_common.ament import find_executable
 from wifi_nmpc_common.processes import start_process, stop_process
 

@@ -1,10 +1,10 @@
-"""Design report from latency statistics (see ``wifi_mpc_controller.design``)."""
+"""Design report from latency statistics (see ``wifi_nmpc_bringup.design``)."""
 
 from __future__ import annotations
 
 import sys
 
-from wifi_mpc_controller.design import main
+from wifi_nmpc_bringup.design import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import sys
 
-from wifi_nmpc_bringup.ros_replay import main
+from wifi_nmpc_bringup.graph.ros_replay import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -24,7 +24,6 @@ setup(
     entry_points={
         "console_scripts": [
             "controller_node = wifi_mpc_controller.controller_node:main",
-            "design = wifi_mpc_controller.design:main",
         ],
     },
 )

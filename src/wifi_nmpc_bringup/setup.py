@@ -24,12 +24,13 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "experiment = wifi_nmpc_bringup.experiment:main",
-            "orchestrate = wifi_nmpc_bringup.orchestrate:main",
-            "recorder_node = wifi_nmpc_bringup.recorder_node:main",
-            "replay = wifi_nmpc_bringup.ros_replay:main",
-            "analyse = wifi_nmpc_bringup.analysis:main",
-            "recover_bag = wifi_nmpc_bringup.bag_recovery:main",
+            "experiment = wifi_nmpc_bringup.experiments.run:main",
+            "orchestrate = wifi_nmpc_bringup.graph.orchestrate:main",
+            "recorder_node = wifi_nmpc_bringup.graph.recorder_node:main",
+            "replay = wifi_nmpc_bringup.graph.ros_replay:main",
+            "analyse = wifi_nmpc_bringup.bags.analysis:main",
+            "recover_bag = wifi_nmpc_bringup.bags.recovery:main",
+            "design = wifi_nmpc_bringup.design:main",
         ],
     },
 )

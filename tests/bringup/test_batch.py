@@ -5,14 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wifi_nmpc_bringup.batch import (
+from wifi_nmpc_bringup.batch.loop import (
     build_contention_model,
     build_controller,
     calibrate,
     calibrated_scenario,
     run_rollout,
 )
-from wifi_nmpc_bringup.scenario import BatchConfig, Scenario, load_scenario, scenario_from_dict
+from wifi_nmpc_bringup.config.scenario import (
+    BatchConfig,
+    Scenario,
+    load_scenario,
+    scenario_from_dict,
+)
 from wifi_nmpc_common.errors import ConfigError
 
 

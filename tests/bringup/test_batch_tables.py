@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wifi_nmpc_bringup.batch import (
+from wifi_nmpc_bringup.batch.loop import (
     build_contention_model,
     precomputable_link,
     rollout_link_outcomes,
     run_rollout,
     warm_link_tables,
 )
-from wifi_nmpc_bringup.scenario import load_scenario, scenario_from_dict
+from wifi_nmpc_bringup.config.scenario import load_scenario, scenario_from_dict
 from wifi_nmpc_common.errors import ConfigError
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wifi_nmpc_bringup.experiment import experiment, main, prepare_scenarios, run_experiment
+from wifi_nmpc_bringup.experiments.run import experiment, main, prepare_scenarios, run_experiment
 from wifi_nmpc_common.errors import ConfigError
 
 

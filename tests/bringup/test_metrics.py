@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from wifi_nmpc_bringup.metrics import (
+from wifi_nmpc_bringup.batch.workers import WorkerError, WorkerPool
+from wifi_nmpc_bringup.experiments.metrics import (
     clearances,
     collision_flags,
     lap_completed,
@@ -20,7 +21,6 @@ from wifi_nmpc_bringup.metrics import (
     tracking_errors,
     violation_flags,
 )
-from wifi_nmpc_bringup.workers import WorkerError, WorkerPool
 
 OBSTACLES = np.array([[0.0, 0.0, 0.15]])
 

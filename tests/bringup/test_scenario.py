@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 import yaml
 
-from wifi_nmpc_bringup.scenario import (
+from wifi_nmpc_bringup.config.scenario import (
     PAPER_CONDITIONS,
     load_scenario,
     scenario_from_dict,

@@ -8,8 +8,8 @@ from typing import Any
 
 import pytest
 
-from wifi_nmpc_bringup.scenario import load_scenario
-from wifi_nmpc_bringup.workers import WorkerPool
+from wifi_nmpc_bringup.batch.workers import WorkerPool
+from wifi_nmpc_bringup.config.scenario import load_scenario
 
 
 def _python_output(code: str) -> str:
@@ -50,7 +50,7 @@ def test_single_threaded_blas_keeps_the_results_and_restores_the_count() -> None
     code = (
         "import numpy as np\n"
         "from wifi6_link_emulator.channel import effective_snr_db\n"
-        "from wifi_nmpc_bringup.workers import _thread_calls, openblas_paths, "
+        "from wifi_nmpc_bringup.batch.workers import _thread_calls, openblas_paths, "
         "single_threaded_blas\n"
         "counts = lambda: [int(get()) for _, get in _thread_calls(openblas_paths())]\n"
         "a = effective_snr_db(19.8, 50.0, 20, 500, np.random.default_rng(1), 2)\n"
@@ -73,7 +73,7 @@ def test_a_worker_forked_under_the_limit_starts_no_blas_threads() -> None:
         "import multiprocessing, os\n"
         "import numpy as np\n"
         "from wifi6_link_emulator.channel import effective_snr_db\n"
-        "from wifi_nmpc_bringup.workers import single_threaded_blas\n"
+        "from wifi_nmpc_bringup.batch.workers import single_threaded_blas\n"
         "def child(pipe):\n"
         "    effective_snr_db(19.8, 50.0, 20, 500, np.random.default_rng(1), 2)\n"
         "    pipe.send(len(os.listdir('/proc/self/task')))\n"

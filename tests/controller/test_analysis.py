@@ -20,7 +20,7 @@ from wifi_mpc_controller.analysis import (
 )
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.controller import make_controller
-from wifi_mpc_controller.design import LatencyFigures, main, make_report
+from wifi_nmpc_bringup.design import LatencyFigures, main, make_report
 from wifi_nmpc_common.errors import ConfigError
 
 

@@ -1,6 +1,6 @@
 """Obstacles on the reference: no deadlock with (near-)hard constraints.
 
-The reference lemniscate runs through the three obstacles of unicycle_sim.world.
+The reference lemniscate runs through the three obstacles of wifi_nmpc_common.world.world.
 With hard constraints and without the reference detour the robot parks in front
 of the first lobe obstacle (the tracking OCP's local minimum); with the detour it
 completes the lap without touching any obstacle disc, on every backend.
@@ -13,11 +13,11 @@ import math
 import numpy as np
 import pytest
 
-from unicycle_sim.dynamics import integrate_arc
-from unicycle_sim.world import World
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.controller import make_controller
 from wifi_mpc_controller.rollout import LoopRecord, run_closed_loop
+from wifi_nmpc_common.world.dynamics import integrate_arc
+from wifi_nmpc_common.world.world import World
 
 
 def _lap(overrides: dict[str, object], steps: int = 200) -> tuple[World, LoopRecord]:

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from unicycle_sim.reference import Lemniscate
 from wifi_mpc_controller.config import ControllerConfig, structure_differences, structure_key
 from wifi_mpc_controller.controller import Controller, make_controller
 from wifi_mpc_controller.rollout import run_closed_loop
 from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.world.reference import Lemniscate
 
 OBSTACLES = [(0.0, 0.0, 0.15), (0.7071067811865476, 0.5, 0.15)]
 ROBOT_RADIUS = 0.1

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from mcap.reader import make_reader
 
-from wifi_nmpc_bringup.bag import (
+from wifi_nmpc_bringup.bags.bagfile import (
     BagWriter,
     default_qos_profile,
     read_messages,
@@ -16,7 +16,7 @@ from wifi_nmpc_bringup.bag import (
     recover_bag,
     ros2_typestore,
 )
-from wifi_nmpc_bringup.bag_recovery import main as recover_main
+from wifi_nmpc_bringup.bags.recovery import main as recover_main
 from wifi_nmpc_common.errors import BagError
 
 TWIST = "geometry_msgs/msg/Twist"

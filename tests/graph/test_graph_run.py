@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import yaml
 
-from wifi_nmpc_bringup.analysis import analyse_bag, read_bag_data
-from wifi_nmpc_bringup.bag import read_messages
-from wifi_nmpc_bringup.batch import calibrated_scenario, run_rollout
-from wifi_nmpc_bringup.orchestrate import run_graph
-from wifi_nmpc_bringup.params import topics_of
-from wifi_nmpc_bringup.scenario import load_scenario
+from wifi_nmpc_bringup.bags.analysis import analyse_bag, read_bag_data
+from wifi_nmpc_bringup.bags.bagfile import read_messages
+from wifi_nmpc_bringup.batch.loop import calibrated_scenario, run_rollout
+from wifi_nmpc_bringup.config.scenario import load_scenario
+from wifi_nmpc_bringup.graph.orchestrate import run_graph
+from wifi_nmpc_bringup.graph.params import topics_of
 
 pytestmark = pytest.mark.ros
 

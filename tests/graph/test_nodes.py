@@ -172,8 +172,13 @@ def test_plant_rejects_malformed_twists(processes: ProcessPool, ros_domain_id: i
 def test_replay_republishes_at_scaled_speed(
     processes: ProcessPool, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from wifi_nmpc_bringup.bag import BagWriter, default_qos_profile, read_messages, ros2_typestore
-    from wifi_nmpc_bringup.ros_replay import replay_bag
+    from wifi_nmpc_bringup.bags.bagfile import (
+        BagWriter,
+        default_qos_profile,
+        read_messages,
+        ros2_typestore,
+    )
+    from wifi_nmpc_bringup.graph.ros_replay import replay_bag
 
     store = ros2_typestore()
     twist_type = "geometry_msgs/msg/Twist"
@@ -214,8 +219,8 @@ def test_killed_recorder_bag_is_recovered(processes: ProcessPool, ros_domain_id:
     from rclpy.context import Context
     from rclpy.node import Node
 
-    from wifi_nmpc_bringup.bag import read_messages
-    from wifi_nmpc_bringup.bag_recovery import run_recovery
+    from wifi_nmpc_bringup.bags.bagfile import read_messages
+    from wifi_nmpc_bringup.bags.recovery import run_recovery
 
     bag = Path(processes.log_dir).parent / "killed_bag"
     twist_type = "geometry_msgs/msg/Twist"
@@ -261,9 +266,9 @@ def test_controller_runs_on_a_replayed_bag(
     processes: ProcessPool, tmp_path: Path, ros_domain_id: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Record a run, then drive a fresh controller with the bag's odometry, path and clock."""
-    from wifi_nmpc_bringup.analysis import read_bag_data
-    from wifi_nmpc_bringup.orchestrate import run_graph
-    from wifi_nmpc_bringup.ros_replay import replay_bag
+    from wifi_nmpc_bringup.bags.analysis import read_bag_data
+    from wifi_nmpc_bringup.graph.orchestrate import run_graph
+    from wifi_nmpc_bringup.graph.ros_replay import replay_bag
 
     run = run_graph("S2", tmp_path, "sim", duration=3.0, domain_id=ros_domain_id, progress=None)
     assert run.success

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import yaml
 
-from wifi_nmpc_bringup.analysis import main as analyse_main
-from wifi_nmpc_bringup.analysis import sample_states
-from wifi_nmpc_bringup.graph_config import GraphConfig
-from wifi_nmpc_bringup.orchestrate import main as orchestrate_main
-from wifi_nmpc_bringup.params import prepare_run, topics_of
-from wifi_nmpc_bringup.scenario import load_scenario
+from wifi_nmpc_bringup.bags.analysis import main as analyse_main
+from wifi_nmpc_bringup.bags.analysis import sample_states
+from wifi_nmpc_bringup.config.graph import GraphConfig
+from wifi_nmpc_bringup.config.scenario import load_scenario
+from wifi_nmpc_bringup.graph.orchestrate import main as orchestrate_main
+from wifi_nmpc_bringup.graph.params import prepare_run, topics_of
 from wifi_nmpc_common.errors import ConfigError
 
 

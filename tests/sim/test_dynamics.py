@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from unicycle_sim.dynamics import integrate_arc, integrate_inputs, sinc, wrap_angle
+from wifi_nmpc_common.world.dynamics import integrate_arc, integrate_inputs, sinc, wrap_angle
 
 
 def test_straight_line() -> None:

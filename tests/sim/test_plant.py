@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from unicycle_sim.dynamics import integrate_arc
 from unicycle_sim.plant import PlantConfig, PlantError, UnicyclePlant
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.rng import child_rng
+from wifi_nmpc_common.world.dynamics import integrate_arc
 
 NO_TIMEOUT = PlantConfig(command_timeout=None)
 

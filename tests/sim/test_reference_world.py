@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from unicycle_sim.dynamics import integrate_arc, wrap_angle
-from unicycle_sim.reference import Lemniscate, ReferenceConfig
-from unicycle_sim.world import Obstacle, World, WorldConfig
 from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.world.dynamics import integrate_arc, wrap_angle
+from wifi_nmpc_common.world.reference import Lemniscate, ReferenceConfig
+from wifi_nmpc_common.world.world import Obstacle, World, WorldConfig
 
 
 def test_lemniscate_satisfies_implicit_equation() -> None:

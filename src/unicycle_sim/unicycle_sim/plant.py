@@ -14,7 +14,7 @@ Semantics (``../shared/DESIGN.md``, delayed input, paper eq. 2):
   input is ``[0, 0]``.
 
 Between events the input is constant and the state advances by the exact arc
-(:func:`unicycle_sim.dynamics.arc_step`). Optional noise, drawn from the
+(:func:`wifi_nmpc_common.world.dynamics.arc_step`). Optional noise, drawn from the
 generator passed in:
 
 - process noise: a Wiener increment added to the state over each integrated
@@ -37,7 +37,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from unicycle_sim.dynamics import arc_step
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 from wifi_nmpc_common.validation import (
     reject_unknown_keys,
@@ -46,6 +45,7 @@ from wifi_nmpc_common.validation import (
     require_positive,
     require_vector,
 )
+from wifi_nmpc_common.world.dynamics import arc_step
 
 FloatArray = NDArray[np.float64]
 

@@ -57,7 +57,6 @@ from unicycle_sim.lockstep import (
     Warn,
 )
 from unicycle_sim.plant import PlantConfig, UnicyclePlant
-from unicycle_sim.world import World, WorldConfig
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.ros_node import run_node
@@ -70,6 +69,7 @@ from wifi_nmpc_common.ros_params import (
     read_scenario_sections,
 )
 from wifi_nmpc_common.ros_types import RELIABILITY_CHOICES, make_qos
+from wifi_nmpc_common.world.world import World, WorldConfig
 
 _STATUS_TICK_KEY = "tick"
 _STATUS_SEND_KEY = "send_time"

@@ -24,8 +24,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wifi_mpc_controller.controller import Controller
-from wifi_mpc_controller.rollout import exact_arc, run_closed_loop
+from wifi_mpc_controller.rollout import run_closed_loop
 from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.world.dynamics import integrate_arc
 
 FloatArray = NDArray[np.float64]
 
@@ -149,7 +150,7 @@ def measure_closed_loop_gain(
         x_k = delayed.states[k]
         u_k = delayed.inputs[k]
         w_k = input_jacobian(float(x_k[2])) @ (previous - u_k)
-        x_star = exact_arc(x_k, float(u_k[0]), float(u_k[1]), dt)
+        x_star = integrate_arc(x_k, float(u_k[0]), float(u_k[1]), dt)
         deviation = float(np.linalg.norm(delayed.states[k + 1][:2] - x_star[:2]))
         norm_w = float(np.linalg.norm(w_k))
         if norm_w > 1e-9 and delays[k] > 0.0:

@@ -37,7 +37,6 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from unicycle_sim.world import World, WorldConfig
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.controller import ControlResult, make_controller
 from wifi_nmpc_common.errors import ConfigError
@@ -50,6 +49,7 @@ from wifi_nmpc_common.ros_params import (
     use_sim_time,
 )
 from wifi_nmpc_common.ros_types import RELIABILITY_CHOICES, make_qos
+from wifi_nmpc_common.world.world import World, WorldConfig
 
 NS = 1_000_000_000
 ODOM_BUFFER = 16  # odometry messages held (0.3 s at 50 Hz)
@@ -110,7 +110,7 @@ class ControllerNode(Node):
             raise ConfigError(
                 "controller.calibrate",
                 "the node needs calibrated figures; run it from a resolved scenario "
-                "(wifi_nmpc_bringup.params writes one) or set calibrate: false",
+                "(wifi_nmpc_bringup.graph.params writes one) or set calibrate: false",
             )
         if "dt" in sections:
             controller_section.setdefault("dt", sections["dt"])

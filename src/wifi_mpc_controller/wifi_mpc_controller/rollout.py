@@ -1,15 +1,15 @@
 """A minimal closed loop for the controller's own benchmark and analysis (pure).
 
 The plant here is the exact unicycle arc (closed form of eq. 1 under a constant
-input); a command computed at t_k takes effect after ``delays[k]`` [s] (< h),
-the previous command running until then. The full plant with loss, stale
+input, :func:`wifi_nmpc_common.world.dynamics.integrate_arc`); a command computed
+at t_k takes effect after ``delays[k]`` [s] (< h), the previous command running
+until then. The full plant with loss, stale
 commands and timeouts is ``unicycle_sim.plant``; this loop exists so the
-analysis functions (L_ctrl, eq. 7) need nothing outside this package.
+analysis functions (L_ctrl, eq. 7) need no plant package.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -17,28 +17,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wifi_mpc_controller.controller import Controller
+from wifi_nmpc_common.world.dynamics import integrate_arc
 
 FloatArray = NDArray[np.float64]
 ReferenceFunction = Callable[[FloatArray], FloatArray]
 StepFunction = Callable[[FloatArray, float, float, float], FloatArray]
-
-
-def exact_arc(state: FloatArray, v: float, omega: float, duration: float) -> FloatArray:
-    """State after ``duration`` [s] of constant (v [m/s], omega [rad/s]) from ``state``."""
-    px, py, theta = (float(value) for value in state)
-    if abs(omega) < 1e-9:
-        return np.array(
-            [px + v * duration * math.cos(theta), py + v * duration * math.sin(theta), theta]
-        )
-    turned = theta + omega * duration
-    radius = v / omega
-    return np.array(
-        [
-            px + radius * (math.sin(turned) - math.sin(theta)),
-            py - radius * (math.cos(turned) - math.cos(theta)),
-            turned,
-        ]
-    )
 
 
 @dataclass(frozen=True)
@@ -75,7 +58,7 @@ def run_closed_loop(
     initial_state: FloatArray,
     steps: int,
     delays: FloatArray | None = None,
-    plant_step: StepFunction = exact_arc,
+    plant_step: StepFunction = integrate_arc,
 ) -> LoopRecord:
     """Run ``steps`` control periods of ``controller`` against an exact-arc plant.
 

@@ -19,7 +19,7 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 
-from wifi_nmpc_bringup.bag import BagWriter
+from wifi_nmpc_bringup.bags.bagfile import BagWriter
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_types import message_class, qos_to_dict, subscription_qos_for

@@ -8,7 +8,7 @@ For each bag: the true robot state (``/plant/ground_truth``, else ``/odom``)
 at the control instants ``t_k = t0 + k*dt`` (t0: the header stamp of
 ``/reference_path``; linear interpolation between samples in real-time runs),
 the time-indexed reference, the obstacles and the solve times of
-``/controller/status`` go through :func:`wifi_nmpc_bringup.metrics.rollout_metrics`
+``/controller/status`` go through :func:`wifi_nmpc_bringup.experiments.metrics.rollout_metrics`
 (the batch loop's function, over samples ``t_1 .. t_steps``); the delays of
 ``/wifi/latency`` go through :func:`wifi6_link_emulator.statistics.latency_statistics`.
 
@@ -20,7 +20,7 @@ calibration statistics on the control timeline.
 
 The scenario comes from ``<bag>/../scenario.yaml`` (written by ``orchestrate``)
 or ``--scenario``. Figures are those of the batch experiments
-(:mod:`wifi_nmpc_bringup.figures`): trajectories, error CDF, violation rate,
+(:mod:`wifi_nmpc_bringup.experiments.figures`): trajectories, error CDF, violation rate,
 solver time.
 """
 
@@ -39,16 +39,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from unicycle_sim.world import World
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
-from wifi_nmpc_bringup import figures
-from wifi_nmpc_bringup.bag import read_messages
-from wifi_nmpc_bringup.batch import calibrate, lap_checkpoints
-from wifi_nmpc_bringup.metrics import RolloutMetrics, rollout_metrics, tracking_errors
-from wifi_nmpc_bringup.scenario import Scenario, load_scenario
+from wifi_nmpc_bringup.bags.bagfile import read_messages
+from wifi_nmpc_bringup.batch.loop import calibrate, lap_checkpoints
+from wifi_nmpc_bringup.config.scenario import Scenario, load_scenario
+from wifi_nmpc_bringup.experiments import figures
+from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics, tracking_errors
 from wifi_nmpc_common.errors import BagError, WifiNmpcError
+from wifi_nmpc_common.world.world import World
 
 FloatArray = NDArray[np.float64]
 NS = 1_000_000_000

@@ -4,7 +4,7 @@
     experiment --rollouts 2 --scenarios S1 S4 --output results/experiments/quick
 
 For each scenario: calibrate the tube from the link model (``controller.calibrate``),
-run the rollouts across worker processes (:mod:`wifi_nmpc_bringup.workers`: one job
+run the rollouts across worker processes (:mod:`wifi_nmpc_bringup.batch.workers`: one job
 per rollout, each worker builds each controller once and resets it per rollout),
 then write
 
@@ -34,25 +34,25 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from unicycle_sim.world import World
-from wifi_nmpc_bringup import figures
-from wifi_nmpc_bringup.batch import (
+from wifi_nmpc_bringup.batch.loop import (
     Calibration,
     RolloutResult,
 )
-from wifi_nmpc_bringup.metrics import (
-    ConditionSummary,
-    summarise_condition,
-    tracking_errors,
-)
-from wifi_nmpc_bringup.scenario import (
+from wifi_nmpc_bringup.batch.workers import Job, Prepared, WorkerCaches, WorkerPool, run_job
+from wifi_nmpc_bringup.config.scenario import (
     PAPER_CONDITIONS,
     Scenario,
     load_scenario,
     scenario_from_dict,
 )
-from wifi_nmpc_bringup.workers import Job, Prepared, WorkerCaches, WorkerPool, run_job
+from wifi_nmpc_bringup.experiments import figures
+from wifi_nmpc_bringup.experiments.metrics import (
+    ConditionSummary,
+    summarise_condition,
+    tracking_errors,
+)
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
+from wifi_nmpc_common.world.world import World
 
 EXIT_BAD_INPUT = 2
 

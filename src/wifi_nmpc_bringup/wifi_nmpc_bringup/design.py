@@ -19,22 +19,31 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
+from wifi6_link_emulator.characterise import load_link_config
+from wifi6_link_emulator.model import LatencyModel
+from wifi6_link_emulator.statistics import latency_statistics
 from wifi_mpc_controller.analysis import (
     burst_exceedance,
     expected_burst_length,
     feasibility_threshold,
     horizon_probability,
     input_lipschitz_bound,
+    measure_closed_loop_gain,
     recommend_twt_interval,
 )
 from wifi_mpc_controller.config import ControllerConfig
+from wifi_mpc_controller.controller import make_controller
 from wifi_mpc_controller.margins import (
     MIN_INPUT_FRACTION,
     paper_rule_margins,
     state_rule_margins,
 )
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
+from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.validation import require_non_negative, require_range
+from wifi_nmpc_common.world.reference import Lemniscate
 
 EXIT_BAD_INPUT = 2
 
@@ -198,17 +207,7 @@ def link_model_figures(
     seed: int,
     link_config: Path | None,
 ) -> LatencyFigures:
-    """Latency statistics from ``wifi6_link_emulator`` (raises WifiNmpcError if missing)."""
-    try:
-        from wifi6_link_emulator.characterise import load_link_config
-        from wifi6_link_emulator.model import LatencyModel
-        from wifi6_link_emulator.statistics import latency_statistics
-    except ImportError as error:
-        raise WifiNmpcError(
-            f"wifi6_link_emulator is not available ({error}); give --d-bar and --delta-p99"
-        ) from None
-    from wifi_nmpc_common.rng import child_rng
-
+    """Latency statistics sampled from the ``wifi6_link_emulator`` model."""
     base = load_link_config(link_config)
     twt = {
         "enabled": True,
@@ -235,22 +234,12 @@ def link_model_figures(
 def closed_loop_gain_line(
     latency: LatencyFigures, config: ControllerConfig, seed: int, steps: int = 200
 ) -> str:
-    """L_ctrl (eq. 7) measured on the reference lemniscate (unicycle_sim) without obstacles.
+    """L_ctrl (eq. 7) measured on the reference lemniscate (the world core) without obstacles.
 
     Delays: d_bar + U(-delta_P99, delta_P99), clipped to [0, 0.99 h], drawn from
     ``child_rng(seed, "design", "l_ctrl")``; the controller is the NMPC of
     ``config`` (RTI backend).
     """
-    try:
-        from unicycle_sim.reference import Lemniscate
-    except ImportError as error:
-        return f"L_ctrl: not measured (unicycle_sim not available: {error})"
-    import numpy as np
-
-    from wifi_mpc_controller.analysis import measure_closed_loop_gain
-    from wifi_mpc_controller.controller import make_controller
-    from wifi_nmpc_common.rng import child_rng
-
     rng = child_rng(seed, "design", "l_ctrl")
     delays = np.clip(
         latency.d_bar + rng.uniform(-latency.delta_p99, latency.delta_p99, size=steps),

@@ -16,7 +16,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from wifi_nmpc_bringup.bag import RecoveryResult, recover_bag
+from wifi_nmpc_bringup.bags.bagfile import RecoveryResult, recover_bag
 from wifi_nmpc_common.errors import WifiNmpcError
 
 EXIT_BAD_INPUT = 2

@@ -29,7 +29,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
-from wifi_nmpc_bringup.bag import read_raw
+from wifi_nmpc_bringup.bags.bagfile import read_raw
 from wifi_nmpc_common.errors import WifiNmpcError
 from wifi_nmpc_common.ros_types import make_qos, message_class, qos_from_dict
 

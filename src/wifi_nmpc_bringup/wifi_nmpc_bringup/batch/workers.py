@@ -5,7 +5,7 @@ It keeps, in the loop's own frame (no module-level state), the controllers
 (one per distinct controller/world configuration, reset before each rollout)
 and the link's contention tables (one per link configuration and seed; their
 content does not depend on call order, see
-:func:`wifi_nmpc_bringup.batch.build_contention_model`). So a rollout's result
+:func:`wifi_nmpc_bringup.batch.loop.build_contention_model`). So a rollout's result
 is the same whichever worker runs it and whatever ran there before, while
 each worker builds each solver only once.
 
@@ -13,7 +13,7 @@ Jobs are plain picklable tuples:
 
 - ``("prepare", scenario_dict)`` -> :class:`Prepared` (calibrated scenario and,
   with a fixed compute time, every rollout's link outcomes run once
-  (:func:`~wifi_nmpc_bringup.batch.rollout_link_outcomes`), so no delay table
+  (:func:`~wifi_nmpc_bringup.batch.loop.rollout_link_outcomes`), so no delay table
   crosses a pipe and the rollout loops do not run the link again; with a
   measured compute time, the link's contention tables, built once);
 - ``("attach", tables_key, tables)`` -> no answer: keep tables built elsewhere;
@@ -42,7 +42,7 @@ from typing import Any
 from wifi6_link_emulator.contention import ContentionModel
 from wifi_mpc_controller.config import ControllerConfig, structure_key
 from wifi_mpc_controller.controller import Controller
-from wifi_nmpc_bringup.batch import (
+from wifi_nmpc_bringup.batch.loop import (
     Calibration,
     LinkOutcomes,
     build_contention_model,
@@ -53,7 +53,7 @@ from wifi_nmpc_bringup.batch import (
     run_rollout,
     warm_link_tables,
 )
-from wifi_nmpc_bringup.scenario import Scenario, scenario_from_dict
+from wifi_nmpc_bringup.config.scenario import Scenario, scenario_from_dict
 from wifi_nmpc_common.errors import WifiNmpcError
 
 Job = tuple[Any, ...]

@@ -28,7 +28,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from unicycle_sim.plant import UnicyclePlant
-from unicycle_sim.world import World
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.model import LatencyModel
@@ -36,10 +35,11 @@ from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
 from wifi_mpc_controller.controller import Controller, ControlResult, make_controller
-from wifi_nmpc_bringup.metrics import RolloutMetrics, rollout_metrics
-from wifi_nmpc_bringup.scenario import Scenario
+from wifi_nmpc_bringup.config.scenario import Scenario
+from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.rng import child_rng
+from wifi_nmpc_common.world.world import World
 
 FloatArray = NDArray[np.float64]
 

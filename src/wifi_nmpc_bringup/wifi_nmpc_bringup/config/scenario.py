@@ -3,7 +3,7 @@
 A scenario names the link, controller, plant and world configurations (each
 validated by its own package's ``from_dict``), the horizon of the run, the seed
 and the number of rollouts. The same files drive the batch experiments
-(:mod:`wifi_nmpc_bringup.batch`) and the ROS graph (section ``graph``, whose
+(:mod:`wifi_nmpc_bringup.batch.loop`) and the ROS graph (section ``graph``, whose
 keys the graph code defines; see :func:`load_scenario`).
 
 Top-level keys (``docs/experiments.md`` lists every nested key)::
@@ -36,8 +36,6 @@ from typing import Any
 import yaml
 
 from unicycle_sim.plant import PlantConfig
-from unicycle_sim.reference import Lemniscate
-from unicycle_sim.world import WorldConfig
 from wifi6_link_emulator.config import LinkConfig
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_nmpc_common.errors import ConfigError
@@ -49,8 +47,10 @@ from wifi_nmpc_common.validation import (
     require_non_negative,
     require_positive,
 )
+from wifi_nmpc_common.world.reference import Lemniscate
+from wifi_nmpc_common.world.world import WorldConfig
 
-SCENARIO_DIRECTORY = Path(__file__).resolve().parent.parent / "scenarios"
+SCENARIO_DIRECTORY = Path(__file__).resolve().parents[2] / "scenarios"
 """The scenario files shipped with the package (S1, S2, S3, S4, S4d)."""
 
 PAPER_CONDITIONS = ("S1", "S2", "S3", "S4", "S4d")
@@ -185,14 +185,14 @@ class Scenario:
 def _parse_graph(value: object) -> Any:
     """Validate section ``graph`` with the graph code's ``GraphConfig`` when it exists.
 
-    The graph keys belong to the ROS-graph work (``wifi_nmpc_bringup.graph_config``);
+    The graph keys belong to the ROS-graph work (``wifi_nmpc_bringup.config.graph``);
     without that module the section is kept as a validated plain mapping.
     """
     mapping = require_mapping("graph", value)
     try:
-        module = importlib.import_module("wifi_nmpc_bringup.graph_config")
+        module = importlib.import_module("wifi_nmpc_bringup.config.graph")
     except ModuleNotFoundError as error:
-        if error.name != "wifi_nmpc_bringup.graph_config":
+        if error.name != "wifi_nmpc_bringup.config.graph":
             raise
         return dict(mapping)
     graph_config = getattr(module, "GraphConfig", None)

@@ -9,7 +9,7 @@
 Starts the recorder, the link emulator, the controller and the plant as
 separate processes (the executables ``ros2 run`` starts, found in the ament
 index), with ``--ros-args --params-file <run>/params.yaml`` generated from the
-scenario (:mod:`wifi_nmpc_bringup.params`). The plant ends the run after the
+scenario (:mod:`wifi_nmpc_bringup.graph.params`). The plant ends the run after the
 scenario's duration on its clock; then every process is stopped (SIGINT, then
 SIGTERM, then SIGKILL). Exit status 0 when every node ran and exited cleanly,
 1 when a node failed, 2 on bad input. Prints the bag's path and a one-line
@@ -31,8 +31,8 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
-from wifi_nmpc_bringup.params import PreparedRun, prepare_run
-from wifi_nmpc_bringup.scenario import load_scenario
+from wifi_nmpc_bringup.config.scenario import load_scenario
+from wifi_nmpc_bringup.graph.params import PreparedRun, prepare_run
 from wifi_nmpc_common.ament import find_executable
 from wifi_nmpc_common.errors import WifiNmpcError
 from wifi_nmpc_common.processes import ManagedProcess, start_process, stop_process
@@ -222,7 +222,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             log = result.log_paths.get(name)
             print(f"orchestrate: {name} failed (exit {result.exit_codes.get(name)}); log {log}")
         return EXIT_NODE_FAILED
-    from wifi_nmpc_bringup.analysis import analyse_bag
+    from wifi_nmpc_bringup.bags.analysis import analyse_bag
 
     try:
         analysis = analyse_bag(result.bag_path, result.run.scenario)

@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from unicycle_sim.reference import Lemniscate, ReferenceConfig
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.validation import (
     reject_unknown_keys,
@@ -29,6 +28,7 @@ from wifi_nmpc_common.validation import (
     require_number,
     require_positive,
 )
+from wifi_nmpc_common.world.reference import Lemniscate, ReferenceConfig
 
 FloatArray = NDArray[np.float64]
 

@@ -27,9 +27,9 @@ from typing import Any
 
 import yaml
 
-from wifi_nmpc_bringup.batch import Calibration, calibrated_scenario
-from wifi_nmpc_bringup.graph_config import GraphConfig
-from wifi_nmpc_bringup.scenario import Scenario
+from wifi_nmpc_bringup.batch.loop import Calibration, calibrated_scenario
+from wifi_nmpc_bringup.config.graph import GraphConfig
+from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.errors import ConfigError
 
 NODE_NAMES = ("recorder", "link_emulator", "controller", "plant")

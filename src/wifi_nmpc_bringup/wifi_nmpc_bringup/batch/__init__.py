@@ -1,0 +1,1 @@
+"""The batch loop: episodes (``loop``), the worker pool (``workers``)."""

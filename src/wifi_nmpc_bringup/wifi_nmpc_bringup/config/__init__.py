@@ -1,0 +1,1 @@
+"""Scenario files and their validated configuration (``scenario``, ``graph``)."""

@@ -1,0 +1,1 @@
+"""The batch experiment of paper section VI: ``run`` (CLI), metrics, figures."""

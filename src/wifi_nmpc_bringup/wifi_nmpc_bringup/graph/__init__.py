@@ -1,0 +1,1 @@
+"""The ROS graph: orchestration, node parameters, recorder node, replay."""
