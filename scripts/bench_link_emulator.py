@@ -43,8 +43,7 @@ from std_msgs.msg import Float64MultiArray, Header
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_common.ament import find_executable
 from wifi_nmpc_common.processes import start_process, stop_process
-
-NS = 1_000_000_000
+from wifi_nmpc_common.wire import LATENCY_TOPIC, PacketRecord
 
 
 @dataclass
@@ -120,15 +119,15 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
             received[int(message.frame_id)] = time.time_ns()
 
         def on_record(message: Float64MultiArray) -> None:
-            data = message.data
-            if data[4] < 0.5:
-                seq = int(data[1])
-                intended[seq] = round((data[6] + data[5]) * NS)
-                delays.append(float(data[3]))
+            record = PacketRecord.from_data(list(message.data))
+            due_ns = None if record is None else record.delivery_ns()
+            if record is not None and due_ns is not None:
+                intended[record.seq] = due_ns
+                delays.append(record.delay)
 
         if condition.receiver:
             node.create_subscription(Header, "/bench/out", on_out, qos)
-            node.create_subscription(Float64MultiArray, "/wifi/latency", on_record, qos)
+            node.create_subscription(Float64MultiArray, LATENCY_TOPIC, on_record, qos)
         publisher = node.create_publisher(Header, "/bench/in", qos)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)

@@ -16,6 +16,7 @@ from wifi_nmpc_bringup.batch.loop import calibrated_scenario, run_rollout
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.orchestrate import run_graph
 from wifi_nmpc_bringup.graph.params import topics_of
+from wifi_nmpc_common.wire import ODOM_LINK
 
 pytestmark = pytest.mark.ros
 
@@ -51,7 +52,7 @@ def test_sim_time_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id:
     assert counts["/controller/status"] == steps
     assert counts["/wifi/cmd_vel_tx"] == counts["/controller/status"]
     assert counts["/wifi/latency"] == counts["/wifi/cmd_vel_tx"]
-    delivered = sum(1 for r in data.records if r[4] < 0.5 and r[5] <= DURATION)
+    delivered = sum(1 for r in data.records if not r.dropped and r.delivery_time <= DURATION)
     assert abs(counts["/cmd_vel"] - delivered) <= 1
     # odometry at odom_rate on the simulated clock (plus the handshake's t = 0 repeats)
     expected_odom = odom_rate * DURATION + 1
@@ -116,7 +117,7 @@ def test_odometry_over_a_second_link(tmp_path: Path, ros_domain_id: int) -> None
     assert types["/wifi/odom_rx"] == "nav_msgs/msg/Odometry"
     _check_bag(result.bag_path, types)
     bag = read_bag_data(result.bag_path)
-    odom_records = [r for r in bag.records if int(r[0]) == 1]
+    odom_records = [r for r in bag.records if r.link_index == ODOM_LINK]
     assert len(odom_records) >= 0.9 * bag.topic_counts["/odom"]
     assert bag.topic_counts["/wifi/odom_rx"] >= 0.9 * len(odom_records)
     # the controller sees the odometry only after the link delivered it: always older

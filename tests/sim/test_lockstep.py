@@ -7,7 +7,6 @@ import dataclasses
 import pytest
 
 from unicycle_sim.lockstep import (
-    NS,
     Action,
     AdvanceTo,
     Finish,
@@ -21,6 +20,7 @@ from unicycle_sim.lockstep import (
     Warn,
 )
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
+from wifi_nmpc_common.wire import NS
 
 MS = NS // 1000
 H = 100 * MS  # control period

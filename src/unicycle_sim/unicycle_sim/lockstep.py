@@ -52,10 +52,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from wifi_nmpc_common.errors import ConfigError
-
-NS = 1_000_000_000
-CMD_LINK = 0  # link_index of the command link in the /wifi/latency records
-ODOM_LINK = 1  # link_index of the odometry link (graph.link_odom)
+from wifi_nmpc_common.wire import CMD_LINK, ODOM_LINK, ns_to_seconds
 
 WaitKind = Literal["status", "record", "delivery", "odom_record", "odom_delivery", "handshake"]
 
@@ -257,7 +254,7 @@ class Lockstep:
             if delivery_ns is None:
                 return []
             if delivery_ns < self._now_ns:
-                return [Warn(f"delivery at {delivery_ns / NS:.6f} s announced too late")]
+                return [Warn(f"delivery at {ns_to_seconds(delivery_ns):.6f} s announced too late")]
             # zero delay (due now) too: the lockstep waits for that Twist before going on
             bisect.insort(self._deliveries, delivery_ns)
             return []
@@ -328,7 +325,7 @@ class Lockstep:
             actions.append(
                 Warn(
                     f"lockstep: no {self._waiting} within {self._wait_timeout:g} s at "
-                    f"t = {self._now_ns / NS:.3f} s; going on"
+                    f"t = {ns_to_seconds(self._now_ns):.3f} s; going on"
                 )
             )
             self._give_up()

@@ -31,20 +31,17 @@ import time
 from typing import Any
 
 import numpy as np
-from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 from unicycle_sim.lockstep import (
-    NS,
     Action,
     AdvanceTo,
     Finish,
@@ -68,19 +65,31 @@ from wifi_nmpc_common.ros_params import (
     declare_string_list,
     read_scenario_sections,
 )
-from wifi_nmpc_common.ros_types import RELIABILITY_CHOICES, make_qos
+from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
+from wifi_nmpc_common.wire import (
+    CLOCK_QOS,
+    CLOCK_TOPIC,
+    CMD_VEL_TOPIC,
+    GROUND_TRUTH_TOPIC,
+    LATCHED_QOS,
+    LATENCY_QOS,
+    LATENCY_TOPIC,
+    NS,
+    OBSTACLES_TOPIC,
+    ODOM_RX_TOPIC,
+    ODOM_TOPIC,
+    REFERENCE_PATH_TOPIC,
+    RELIABILITY_CHOICES,
+    STATUS_QOS,
+    STATUS_TOPIC,
+    PacketRecord,
+    ns_to_seconds,
+    quaternion_of_yaw,
+    seconds_to_ns,
+    stamp_to_ns,
+    status_tick,
+)
 from wifi_nmpc_common.world.world import World, WorldConfig
-
-_STATUS_TICK_KEY = "tick"
-_STATUS_SEND_KEY = "send_time"
-
-
-def _stamp(ns: int) -> TimeMsg:
-    return TimeMsg(sec=ns // NS, nanosec=ns % NS)
-
-
-def _stamp_ns(stamp: TimeMsg) -> int:
-    return int(stamp.sec) * NS + int(stamp.nanosec)
 
 
 def twist_problem(message: Twist, max_linear: float, max_angular: float) -> str:
@@ -140,7 +149,7 @@ class PlantNode(Node):
         self._odom_link_topic = declare_string(
             self,
             "odom_link_topic",
-            "/wifi/odom_rx",
+            ODOM_RX_TOPIC,
             "lockstep with odom_through_link: link 1's odometry output, watched for deliveries",
         )
         self._wait_for_subscribers = declare_int(
@@ -178,7 +187,7 @@ class PlantNode(Node):
         plant_config = PlantConfig.from_dict(sections.get("plant") or {}, "plant")
         world_config = WorldConfig.from_dict(sections.get("world") or {}, "world")
         dt = float(sections.get("dt", 0.1))
-        self._dt_ns = round(dt * NS)
+        self._dt_ns = seconds_to_ns(dt)
         if self._dt_ns <= 0:
             raise ConfigError("dt", f"must be in (0, inf) s, got {dt:g}")
         base_seed = seed if seed >= 0 else int(sections.get("seed", 0))
@@ -192,21 +201,17 @@ class PlantNode(Node):
         self._reference_period = float(world_config.reference.period)
 
         odom_qos = make_qos(odom_reliability, 10)
-        latched = QoSProfile(
-            depth=1,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
-        self._odom_pub = self.create_publisher(Odometry, "/odom", odom_qos)
-        self._truth_pub = self.create_publisher(Odometry, "/plant/ground_truth", odom_qos)
-        self._obstacle_pub = self.create_publisher(MarkerArray, "/obstacles", latched)
-        self._path_pub = self.create_publisher(Path, "/reference_path", latched)
+        latched = qos_profile(LATCHED_QOS)
+        self._odom_pub = self.create_publisher(Odometry, ODOM_TOPIC, odom_qos)
+        self._truth_pub = self.create_publisher(Odometry, GROUND_TRUTH_TOPIC, odom_qos)
+        self._obstacle_pub = self.create_publisher(MarkerArray, OBSTACLES_TOPIC, latched)
+        self._path_pub = self.create_publisher(Path, REFERENCE_PATH_TOPIC, latched)
         self._clock_pub = (
-            self.create_publisher(Clock, "/clock", QoSProfile(depth=100))
+            self.create_publisher(Clock, CLOCK_TOPIC, qos_profile(CLOCK_QOS))
             if self._publish_clock
             else None
         )
-        self.create_subscription(Twist, "/cmd_vel", self._on_cmd, make_qos(cmd_reliability, 10))
+        self.create_subscription(Twist, CMD_VEL_TOPIC, self._on_cmd, make_qos(cmd_reliability, 10))
         self._cmd_seq = 0
         self.rejected = 0
         self._started = False
@@ -219,16 +224,16 @@ class PlantNode(Node):
                 LockstepConfig(
                     dt_ns=self._dt_ns,
                     odom_period_ns=max(1, round(NS / self._odom_rate)),
-                    end_ns=round(self._end_time * NS) if self._end_time > 0.0 else None,
+                    end_ns=seconds_to_ns(self._end_time) if self._end_time > 0.0 else None,
                     timeout=self._lockstep_timeout,
                     odom_through_link=self._odom_through_link,
                 )
             )
             self.create_subscription(
-                DiagnosticArray, "/controller/status", self._on_status, QoSProfile(depth=100)
+                DiagnosticArray, STATUS_TOPIC, self._on_status, qos_profile(STATUS_QOS)
             )
             self.create_subscription(
-                Float64MultiArray, "/wifi/latency", self._on_record, QoSProfile(depth=1000)
+                Float64MultiArray, LATENCY_TOPIC, self._on_record, qos_profile(LATENCY_QOS)
             )
             if self._odom_through_link:
                 # best effort matches the link's output whatever its reliability
@@ -257,10 +262,10 @@ class PlantNode(Node):
         return self.get_clock().now().nanoseconds
 
     def _plant_time(self, ns: int) -> float:
-        return (ns - self._t0_ns) / NS
+        return ns_to_seconds(ns - self._t0_ns)
 
     def _ready_to_start(self) -> bool:
-        if self.count_subscribers("/odom") < self._wait_for_subscribers:
+        if self.count_subscribers(ODOM_TOPIC) < self._wait_for_subscribers:
             return False
         for topic, node_name in self._required:
             names = {info.node_name for info in self.get_subscriptions_info_by_topic(topic)}
@@ -272,17 +277,17 @@ class PlantNode(Node):
             and self.count_publishers(self._odom_link_topic) < 1
         ):
             return False  # the link's odometry output is not up yet
-        return self._wait_for_subscribers == 0 or self.count_publishers("/cmd_vel") >= 1
+        return self._wait_for_subscribers == 0 or self.count_publishers(CMD_VEL_TOPIC) >= 1
 
     def _odometry(self, state: Any, ns: int) -> Odometry:
         message = Odometry()
-        message.header.stamp = _stamp(ns)
+        message.header.stamp = time_msg(ns)
         message.header.frame_id = self._frame
         message.child_frame_id = self._child_frame
         message.pose.pose.position.x = float(state[0])
         message.pose.pose.position.y = float(state[1])
-        message.pose.pose.orientation.z = math.sin(float(state[2]) / 2.0)
-        message.pose.pose.orientation.w = math.cos(float(state[2]) / 2.0)
+        q = message.pose.pose.orientation
+        q.x, q.y, q.z, q.w = quaternion_of_yaw(float(state[2]))
         v, omega = self.plant.applied_input
         message.twist.twist.linear.x = float(v)
         message.twist.twist.angular.z = float(omega)
@@ -293,7 +298,7 @@ class PlantNode(Node):
         self._odom_pub.publish(self._odometry(self.plant.measure(), ns))
 
     def _publish_world(self) -> None:
-        stamp = _stamp(self._t0_ns if self._started else self._now_ns())  # markers: any time
+        stamp = time_msg(self._t0_ns if self._started else self._now_ns())  # markers: any time
         markers = MarkerArray()
         for index, obstacle in enumerate(self.world.obstacles):
             marker = Marker()
@@ -316,15 +321,15 @@ class PlantNode(Node):
         path = Path()
         path.header.frame_id = self._frame
         path.header.stamp = stamp  # the reference's time origin t0
-        times = np.arange(0.0, self._reference_period + 1e-9, self._dt_ns / NS)
+        times = np.arange(0.0, self._reference_period + 1e-9, ns_to_seconds(self._dt_ns))
         for t, state in zip(times, self.world.reference.states(times), strict=True):
             pose = PoseStamped()
             pose.header.frame_id = self._frame
-            pose.header.stamp = _stamp(self._t0_ns + round(float(t) * NS))
+            pose.header.stamp = time_msg(self._t0_ns + seconds_to_ns(float(t)))
             pose.pose.position.x = float(state[0])
             pose.pose.position.y = float(state[1])
-            pose.pose.orientation.z = math.sin(float(state[2]) / 2.0)
-            pose.pose.orientation.w = math.cos(float(state[2]) / 2.0)
+            q = pose.pose.orientation
+            q.x, q.y, q.z, q.w = quaternion_of_yaw(float(state[2]))
             path.poses.append(pose)
         self._path_pub.publish(path)
 
@@ -332,7 +337,7 @@ class PlantNode(Node):
         self._started = True
         self._t0_ns = ns
         self._publish_world()
-        self.get_logger().info(f"started: t0 = {ns / NS:.3f} s")
+        self.get_logger().info(f"started: t0 = {ns_to_seconds(ns):.3f} s")
 
     def _log_progress(self) -> None:
         x, y, _ = self.plant.state
@@ -388,31 +393,20 @@ class PlantNode(Node):
     def _on_status(self, message: DiagnosticArray) -> None:
         assert self._lockstep is not None
         for status in message.status:
-            values = {kv.key: kv.value for kv in status.values}
-            if _STATUS_TICK_KEY in values:
-                send = values.get(_STATUS_SEND_KEY)
-                self._lockstep.on_status(
-                    int(values[_STATUS_TICK_KEY]),
-                    round(float(send) * NS) if send is not None else None,
-                )
+            tick = status_tick({kv.key: kv.value for kv in status.values})
+            if tick is not None:
+                self._lockstep.on_status(*tick)
 
     def _on_record(self, message: Float64MultiArray) -> None:
-        # data = [link_index, seq, arrival_time, delay, dropped, delivery_time, clock_origin]
-        # (wifi6_link_emulator.streams.PACKET_RECORD_FIELDS)
         assert self._lockstep is not None
-        data = list(message.data)
-        if len(data) < 6:
+        record = PacketRecord.from_data(list(message.data))
+        if record is None:
             return
-        delivered = data[4] < 0.5 and math.isfinite(data[5])
-        self._execute(
-            self._lockstep.on_record(
-                int(data[0]), int(data[1]), round(data[5] * NS) if delivered else None
-            )
-        )
+        self._execute(self._lockstep.on_record(record.link_index, record.seq, record.delivery_ns()))
 
     def _on_odometry_delivered(self, message: Odometry) -> None:
         assert self._lockstep is not None
-        self._lockstep.on_odometry_delivered(_stamp_ns(message.header.stamp))
+        self._lockstep.on_odometry_delivered(stamp_to_ns(message.header.stamp))
 
     def _on_lockstep_timer(self) -> None:
         assert self._lockstep is not None
@@ -423,7 +417,7 @@ class PlantNode(Node):
         for action in actions:
             match action:
                 case AdvanceTo(time_ns=ns):
-                    self.plant.advance_to(max(ns / NS, self.plant.time))
+                    self.plant.advance_to(max(ns_to_seconds(ns), self.plant.time))
                 case PublishOdometry(time_ns=ns):
                     self._publish_odometry(ns)
                 case PublishClock(time_ns=ns):
@@ -440,7 +434,7 @@ class PlantNode(Node):
     def _publish_clock_at(self, ns: int) -> None:
         assert self._clock_pub is not None
         message = Clock()
-        message.clock = _stamp(ns)
+        message.clock = time_msg(ns)
         self._clock_pub.publish(message)
 
 

@@ -8,7 +8,8 @@ phase is the real one), and republishes the same bytes on
 ``<link>.output_topic`` at ``arrival + delay``, or drops it. Messages are never
 reordered except where the model's delays reorder them.
 
-Every packet gives one record on ``record_topic`` (``std_msgs/Float64MultiArray``)::
+Every packet gives one record on ``record_topic`` (``std_msgs/Float64MultiArray``),
+:class:`wifi_nmpc_common.wire.PacketRecord`::
 
     data = [link_index, seq, arrival_time, delay, dropped, delivery_time, clock_origin]
     # arrival_time, delivery_time [s] on the link's model timeline: the node's clock
@@ -36,13 +37,13 @@ from typing import Any
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.scheduler import LinkScheduler
-from wifi6_link_emulator.streams import PACKET_RECORD_FIELDS, contention_tables, rollout_link_rng
+from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import (
@@ -53,14 +54,30 @@ from wifi_nmpc_common.ros_params import (
     read_scenario_sections,
     use_sim_time,
 )
-from wifi_nmpc_common.ros_types import RELIABILITY_CHOICES, make_qos, message_class
+from wifi_nmpc_common.ros_types import make_qos, message_class, qos_profile
+from wifi_nmpc_common.wire import (
+    CLOCK_QOS,
+    CLOCK_TOPIC,
+    CMD_TX_TOPIC,
+    CMD_VEL_TOPIC,
+    LATENCY_QOS,
+    LATENCY_TOPIC,
+    ODOM_RX_TOPIC,
+    ODOM_TOPIC,
+    PACKET_RECORD_FIELDS,
+    RELIABILITY_CHOICES,
+    PacketRecord,
+    ns_to_seconds,
+    seconds_to_ns,
+    stamp_to_ns,
+)
 
 _GIL_SWITCH_INTERVAL = 0.0001  # [s]
 _SPIN_WINDOW_NS = 1_000_000  # the delivery thread spins the last 1 ms before a due time
 _RT_SPIN_WINDOW_NS = 100_000  # ... the last 0.1 ms when it runs with SCHED_FIFO
 _LINK_DEFAULTS = {
-    "cmd": ("/wifi/cmd_vel_tx", "/cmd_vel", "geometry_msgs/msg/Twist"),
-    "odom": ("/odom", "/wifi/odom_rx", "nav_msgs/msg/Odometry"),
+    "cmd": (CMD_TX_TOPIC, CMD_VEL_TOPIC, "geometry_msgs/msg/Twist"),
+    "odom": (ODOM_TOPIC, ODOM_RX_TOPIC, "nav_msgs/msg/Odometry"),
 }
 
 
@@ -112,7 +129,7 @@ class LinkEmulatorNode(Node):
             self, "links", ["cmd"], "names of the links to emulate (each has <name>.* parameters)"
         )
         record_topic = declare_string(
-            self, "record_topic", "/wifi/latency", "topic of the per-packet records"
+            self, "record_topic", LATENCY_TOPIC, "topic of the per-packet records"
         )
         self._max_queue = declare_int(
             self, "max_queue", 10_000, 1, 10_000_000, "packets in flight before new ones drop"
@@ -190,13 +207,7 @@ class LinkEmulatorNode(Node):
             if link.type_name:
                 self._connect(link, link.type_name)
         self._record_publisher = self.create_publisher(
-            Float64MultiArray,
-            record_topic,
-            QoSProfile(
-                depth=1000,
-                reliability=ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.VOLATILE,
-            ),
+            Float64MultiArray, record_topic, qos_profile(LATENCY_QOS)
         )
         self._layout_dim = [
             MultiArrayDimension(
@@ -216,7 +227,9 @@ class LinkEmulatorNode(Node):
             )
         self._sim_clock_ns = 0
         if self._sim_time:
-            self._clock_sub = self.create_subscription(Clock, "/clock", self._on_clock, 100)
+            self._clock_sub = self.create_subscription(
+                Clock, CLOCK_TOPIC, self._on_clock, qos_profile(CLOCK_QOS)
+            )
         else:
             # The delivery thread shares the GIL with the executor; Python hands the
             # GIL over every 5 ms by default, which would be the delivery jitter.
@@ -277,7 +290,7 @@ class LinkEmulatorNode(Node):
             self._on_clock(taken[0])
 
     def _arrive(self, link: _Link, data: bytes, now_ns: int) -> None:
-        arrival = (now_ns - self._origin_ns) * 1e-9
+        arrival = ns_to_seconds(now_ns - self._origin_ns)
         seq = link.seq
         link.seq += 1
         if link.scheduler is None:
@@ -289,7 +302,7 @@ class LinkEmulatorNode(Node):
             delivered = False
         if delivered and len(self._queue) >= self._max_queue:
             delivered = False
-        due_ns = now_ns + round(delay * 1e9) if delivered else now_ns
+        due_ns = now_ns + seconds_to_ns(delay) if delivered else now_ns
         self._publish_record(link, seq, now_ns, delay if delivered else math.nan, due_ns)
         if not delivered:
             link.dropped += 1
@@ -307,16 +320,16 @@ class LinkEmulatorNode(Node):
     ) -> None:
         record = Float64MultiArray()
         record.layout.dim = self._layout_dim
-        dropped = 0.0 if math.isfinite(delay) else 1.0
-        record.data = [
-            float(link.index),
-            float(seq),
-            (arrival_ns - self._origin_ns) * 1e-9,
-            delay,
-            dropped,
-            (due_ns - self._origin_ns) * 1e-9 if not dropped else math.nan,
-            self._origin_ns * 1e-9,
-        ]
+        dropped = not math.isfinite(delay)
+        record.data = PacketRecord(
+            link_index=link.index,
+            seq=seq,
+            arrival_time=ns_to_seconds(arrival_ns - self._origin_ns),
+            delay=delay,
+            dropped=dropped,
+            delivery_time=math.nan if dropped else ns_to_seconds(due_ns - self._origin_ns),
+            clock_origin=ns_to_seconds(self._origin_ns),
+        ).to_data()
         self._record_publisher.publish(record)
 
     def _publish(self, link: _Link, data: bytes) -> None:
@@ -335,7 +348,7 @@ class LinkEmulatorNode(Node):
             self._publish(item.link, item.data)
 
     def _on_clock(self, message: Clock) -> None:
-        now_ns = message.clock.sec * 1_000_000_000 + message.clock.nanosec
+        now_ns = stamp_to_ns(message.clock)
         self._sim_clock_ns = max(self._sim_clock_ns, now_ns)
         self._deliver_due(now_ns)
 
@@ -359,7 +372,7 @@ class LinkEmulatorNode(Node):
                 wait_ns = due_ns - time.time_ns()
                 if wait_ns > spin_window:
                     # sleep most of it (woken early by a packet due sooner)
-                    self._lock.wait((wait_ns - spin_window) * 1e-9)
+                    self._lock.wait(ns_to_seconds(wait_ns - spin_window))
                     continue
             while time.time_ns() < due_ns:
                 pass

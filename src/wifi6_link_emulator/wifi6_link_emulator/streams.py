@@ -3,7 +3,8 @@
 A graph run of a scenario reproduces the batch rollout packet by packet only
 when both draw from the same streams and build the same contention tables; the
 analysis re-runs the model on a bag's arrival times with the same streams. The
-names live here, once.
+names live here, once. (The layout of the per-packet record on ``/wifi/latency``
+is part of the wire contract: :class:`wifi_nmpc_common.wire.PacketRecord`.)
 """
 
 from __future__ import annotations
@@ -13,18 +14,6 @@ import numpy as np
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
 from wifi_nmpc_common.rng import child_rng
-
-# Layout of one per-packet record on /wifi/latency (std_msgs/Float64MultiArray):
-# times [s], ``dropped`` 0/1, ``clock_origin`` the node-clock time of the link's 0.
-PACKET_RECORD_FIELDS: tuple[str, ...] = (
-    "link_index",
-    "seq",
-    "arrival_time",
-    "delay",
-    "dropped",
-    "delivery_time",
-    "clock_origin",
-)
 
 
 def contention_tables(config: LinkConfig, seed: int) -> ContentionModel:

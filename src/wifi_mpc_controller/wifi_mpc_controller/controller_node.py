@@ -22,19 +22,16 @@ ERROR on brake; message = solver status) whose key/values are ``tick``,
 
 from __future__ import annotations
 
-import math
 import time
 from collections import deque
 
 import numpy as np
-from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from wifi_mpc_controller.config import ControllerConfig
@@ -48,20 +45,28 @@ from wifi_nmpc_common.ros_params import (
     read_scenario_sections,
     use_sim_time,
 )
-from wifi_nmpc_common.ros_types import RELIABILITY_CHOICES, make_qos
+from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
+from wifi_nmpc_common.wire import (
+    CLOCK_QOS,
+    CLOCK_TOPIC,
+    CMD_TX_TOPIC,
+    LATCHED_QOS,
+    ODOM_TOPIC,
+    REFERENCE_PATH_TOPIC,
+    RELIABILITY_CHOICES,
+    STATUS_HARDWARE_ID,
+    STATUS_NAME,
+    STATUS_QOS,
+    STATUS_TOPIC,
+    ControllerStatus,
+    ns_to_seconds,
+    seconds_to_ns,
+    stamp_to_ns,
+    yaw_of,
+)
 from wifi_nmpc_common.world.world import World, WorldConfig
 
-NS = 1_000_000_000
 ODOM_BUFFER = 16  # odometry messages held (0.3 s at 50 Hz)
-
-
-def _ns(stamp: TimeMsg) -> int:
-    return int(stamp.sec) * NS + int(stamp.nanosec)
-
-
-def _yaw(odometry: Odometry) -> float:
-    q = odometry.pose.pose.orientation
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
 class ControllerNode(Node):
@@ -97,7 +102,7 @@ class ControllerNode(Node):
             100,
             "no tick before the status publisher has matched this many subscriptions",
         )
-        odom_topic = declare_string(self, "odom_topic", "/odom", "odometry in")
+        odom_topic = declare_string(self, "odom_topic", ODOM_TOPIC, "odometry in")
         odom_reliability = declare_string(
             self, "odom_reliability", "reliable", "QoS of the odometry in", RELIABILITY_CHOICES
         )
@@ -123,21 +128,16 @@ class ControllerNode(Node):
         self._dt = float(self.config.dt)
         self._horizon = int(self.config.horizon)
 
-        latched = QoSProfile(
-            depth=1,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
-        self._cmd_pub = self.create_publisher(
-            Twist, "/wifi/cmd_vel_tx", make_qos(cmd_reliability, 10)
-        )
+        self._cmd_pub = self.create_publisher(Twist, CMD_TX_TOPIC, make_qos(cmd_reliability, 10))
         self._status_pub = self.create_publisher(
-            DiagnosticArray, "/controller/status", QoSProfile(depth=100)
+            DiagnosticArray, STATUS_TOPIC, qos_profile(STATUS_QOS)
         )
         self.create_subscription(
             Odometry, odom_topic, self._on_odom, make_qos(odom_reliability, 10)
         )
-        self.create_subscription(Path, "/reference_path", self._on_path, latched)
+        self.create_subscription(
+            Path, REFERENCE_PATH_TOPIC, self._on_path, qos_profile(LATCHED_QOS)
+        )
         self._t0_ns: int | None = None
         # recent odometry, oldest first: a tick uses the newest one stamped at or before it
         self._odoms: deque[tuple[int, np.ndarray]] = deque(maxlen=ODOM_BUFFER)
@@ -152,7 +152,7 @@ class ControllerNode(Node):
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.005, self._check_wait, clock=steady)
         if use_sim_time(self):
-            self.create_subscription(Clock, "/clock", self._on_clock, QoSProfile(depth=100))
+            self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, qos_profile(CLOCK_QOS))
         elif self._send_offset > 0.0:
             self.create_timer(
                 0.001, lambda: self._send_due(self.get_clock().now().nanoseconds), clock=steady
@@ -164,17 +164,16 @@ class ControllerNode(Node):
 
     # -- inputs ---------------------------------------------------------------------------
     def _on_path(self, message: Path) -> None:
-        t0 = _ns(message.header.stamp)
+        t0 = stamp_to_ns(message.header.stamp)
         if self._t0_ns != t0:
             self._t0_ns = t0
-            self.get_logger().info(f"reference time origin t0 = {t0 / NS:.3f} s")
+            self.get_logger().info(f"reference time origin t0 = {ns_to_seconds(t0):.3f} s")
         self._maybe_first_tick()
 
     def _on_odom(self, message: Odometry) -> None:
-        state = np.array(
-            [message.pose.pose.position.x, message.pose.pose.position.y, _yaw(message)]
-        )
-        stamp = _ns(message.header.stamp)
+        pose = message.pose.pose
+        state = np.array([pose.position.x, pose.position.y, yaw_of(pose.orientation)])
+        stamp = stamp_to_ns(message.header.stamp)
         self._odoms.append((stamp, state))
         self._maybe_first_tick()
         self._try_solve()
@@ -217,7 +216,7 @@ class ControllerNode(Node):
     def _request_tick(self, tick_ns: int) -> None:
         if self._pending_tick is not None:
             self.get_logger().warning(
-                f"tick at {self._pending_tick / NS:.3f} s skipped: no fresh odometry"
+                f"tick at {ns_to_seconds(self._pending_tick):.3f} s skipped: no fresh odometry"
             )
         self._pending_tick = tick_ns
         self._pending_since = time.monotonic()
@@ -231,12 +230,14 @@ class ControllerNode(Node):
         if self._pending_tick is None or not self._odoms or self._t0_ns is None:
             return
         stamp, _ = self._odom_for(self._pending_tick)
-        fresh = self._pending_tick - round(self._max_odom_age * NS) <= stamp <= self._pending_tick
+        fresh = (
+            self._pending_tick - seconds_to_ns(self._max_odom_age) <= stamp <= self._pending_tick
+        )
         if not fresh:
             if time.monotonic() - self._pending_since < self._odom_wait_timeout:
                 return
             self.get_logger().warning(
-                f"tick {self._pending_tick / NS:.3f} s: odometry is "
+                f"tick {ns_to_seconds(self._pending_tick):.3f} s: odometry is "
                 f"{(self._pending_tick - stamp) / 1e6:.1f} ms old; solving with it"
             )
         tick_ns, self._pending_tick = self._pending_tick, None
@@ -246,7 +247,7 @@ class ControllerNode(Node):
     def _solve(self, tick_ns: int) -> None:
         assert self._odoms and self._t0_ns is not None
         odom_ns, state = self._odom_for(tick_ns)
-        t = (tick_ns - self._t0_ns) / NS
+        t = ns_to_seconds(tick_ns - self._t0_ns)
         tick = round(t / self._dt)
         times = t + self._dt * np.arange(self._horizon + 1)
         result = self.controller.solve(
@@ -257,7 +258,7 @@ class ControllerNode(Node):
         )
         self._u_prev = np.array(result.u, dtype=float)
         self._ticks += 1
-        send_ns = tick_ns + round(self._send_offset * NS)
+        send_ns = tick_ns + seconds_to_ns(self._send_offset)
         command = Twist()
         command.linear.x = float(result.u[0])
         command.angular.z = float(result.u[1])
@@ -273,14 +274,14 @@ class ControllerNode(Node):
             self._cmd_pub.publish(command)
 
     def _on_clock(self, message: Clock) -> None:
-        self._send_due(_ns(message.clock))
+        self._send_due(stamp_to_ns(message.clock))
 
     def _publish_status(
         self, tick: int, tick_ns: int, send_ns: int, odom_ns: int, result: ControlResult
     ) -> None:
         status = DiagnosticStatus()
-        status.name = "controller"
-        status.hardware_id = "wifi_mpc_controller"
+        status.name = STATUS_NAME
+        status.hardware_id = STATUS_HARDWARE_ID
         if result.fallback == "brake":
             status.level = DiagnosticStatus.ERROR
         elif result.fallback:
@@ -289,24 +290,24 @@ class ControllerNode(Node):
             status.level = DiagnosticStatus.OK
         status.message = str(result.status)
         margins = result.margins or {}
-        values = {
-            "tick": str(tick),
-            "tick_time": f"{tick_ns / NS:.9f}",
-            "send_time": f"{send_ns / NS:.9f}",
-            "odom_stamp": f"{odom_ns / NS:.9f}",
-            "solve_time": f"{result.solve_time:.9f}",
-            "success": "true" if result.success else "false",
-            "fallback": result.fallback,
-            "cost": f"{result.cost:.9g}",
-            "v": f"{float(result.u[0]):.9g}",
-            "omega": f"{float(result.u[1]):.9g}",
-            "margin_obstacle": f"{float(margins.get('obstacle', 0.0)):.9g}",
-            "margin_v": f"{float(margins.get('v', 0.0)):.9g}",
-            "margin_omega": f"{float(margins.get('omega', 0.0)):.9g}",
-        }
+        values = ControllerStatus(
+            tick=tick,
+            tick_ns=tick_ns,
+            send_ns=send_ns,
+            odom_ns=odom_ns,
+            solve_time=result.solve_time,
+            success=result.success,
+            fallback=result.fallback,
+            cost=result.cost,
+            v=float(result.u[0]),
+            omega=float(result.u[1]),
+            margin_obstacle=float(margins.get("obstacle", 0.0)),
+            margin_v=float(margins.get("v", 0.0)),
+            margin_omega=float(margins.get("omega", 0.0)),
+        ).to_values()
         status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
         message = DiagnosticArray()
-        message.header.stamp = TimeMsg(sec=tick_ns // NS, nanosec=tick_ns % NS)
+        message.header.stamp = time_msg(tick_ns)
         message.status = [status]
         self._status_pub.publish(message)
 

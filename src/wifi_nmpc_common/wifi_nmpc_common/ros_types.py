@@ -1,9 +1,10 @@
-"""Message types by name and QoS profiles from plain values (ROS layer, imports rclpy).
+"""Message types by name, QoS profiles and stamps from plain values (ROS layer, imports rclpy).
 
 Shared by the link emulator (carries any type as serialized bytes), the
 recorder and the replay: a type given as ``geometry_msgs/msg/Twist`` is
 imported with importlib; QoS profiles convert to and from the dict form of
-rosbag2 (version 9) metadata.
+rosbag2 (version 9) metadata; :func:`qos_profile` builds the profiles of
+:mod:`wifi_nmpc_common.wire` and :func:`time_msg` its stamps.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import importlib
 from collections.abc import Mapping
 from typing import Any
 
+from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.duration import Duration
 from rclpy.qos import (
     DurabilityPolicy,
@@ -22,9 +24,12 @@ from rclpy.qos import (
 )
 
 from wifi_nmpc_common.errors import ConfigError
-
-RELIABILITY_CHOICES = ("reliable", "best_effort")
-DURABILITY_CHOICES = ("volatile", "transient_local")
+from wifi_nmpc_common.wire import (
+    DURABILITY_CHOICES,
+    RELIABILITY_CHOICES,
+    QosSpec,
+    ns_to_sec_nanosec,
+)
 
 
 def message_class(type_name: str, field: str = "message_type") -> Any:
@@ -79,10 +84,21 @@ def make_qos(
     )
 
 
+def qos_profile(spec: QosSpec) -> QoSProfile:
+    """The ``rclpy`` profile of a :class:`~wifi_nmpc_common.wire.QosSpec`."""
+    return make_qos(spec.reliability, spec.depth, spec.durability)
+
+
+def time_msg(ns: int) -> TimeMsg:
+    """A ``builtin_interfaces/Time`` stamp of ``ns`` [ns]."""
+    sec, nanosec = ns_to_sec_nanosec(ns)
+    return TimeMsg(sec=sec, nanosec=nanosec)
+
+
 def _duration_dict(duration: Duration) -> dict[str, int]:
-    nanoseconds = int(duration.nanoseconds)
     # rmw reports "infinite" as a huge value; rosbag2 writes it as sec/nsec too.
-    return {"sec": nanoseconds // 1_000_000_000, "nsec": nanoseconds % 1_000_000_000}
+    sec, nsec = ns_to_sec_nanosec(int(duration.nanoseconds))
+    return {"sec": sec, "nsec": nsec}
 
 
 def _policy_name(policy: Any) -> str:

@@ -48,20 +48,24 @@ from wifi_nmpc_bringup.config.scenario import Scenario, load_scenario
 from wifi_nmpc_bringup.experiments import figures
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics, tracking_errors
 from wifi_nmpc_common.errors import BagError, WifiNmpcError
+from wifi_nmpc_common.wire import (
+    CMD_LINK,
+    GROUND_TRUTH_TOPIC,
+    LATENCY_TOPIC,
+    ODOM_TOPIC,
+    REFERENCE_PATH_TOPIC,
+    STATUS_TOPIC,
+    PacketRecord,
+    StatusKey,
+    seconds_to_ns,
+    stamp_to_ns,
+    status_float,
+    yaw_of,
+)
 from wifi_nmpc_common.world.world import World
 
 FloatArray = NDArray[np.float64]
-NS = 1_000_000_000
 EXIT_BAD_INPUT = 2
-
-
-def _stamp(header: Any) -> int:
-    return int(header.stamp.sec) * NS + int(header.stamp.nanosec)
-
-
-def _yaw(pose: Any) -> float:
-    q = pose.orientation
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
 
 
 @dataclass
@@ -77,7 +81,7 @@ class BagData:
     odom_times: list[int] = field(default_factory=list)
     odom_states: list[tuple[float, float, float]] = field(default_factory=list)
     status: list[dict[str, str]] = field(default_factory=list)
-    records: list[tuple[float, ...]] = field(default_factory=list)
+    records: list[PacketRecord] = field(default_factory=list)
 
 
 def read_bag_data(path: Path) -> BagData:
@@ -88,25 +92,27 @@ def read_bag_data(path: Path) -> BagData:
         data.topic_types[item.topic] = item.msgtype
         data.bag_times.setdefault(item.topic, []).append(item.timestamp_ns)
         message = item.message
-        if item.topic == "/reference_path":
-            data.t0_ns = _stamp(message.header)
-        elif item.topic in ("/plant/ground_truth", "/odom"):
+        if item.topic == REFERENCE_PATH_TOPIC:
+            data.t0_ns = stamp_to_ns(message.header.stamp)
+        elif item.topic in (GROUND_TRUTH_TOPIC, ODOM_TOPIC):
             pose = message.pose.pose
-            state = (float(pose.position.x), float(pose.position.y), _yaw(pose))
-            if item.topic == "/odom":
-                data.odom_times.append(_stamp(message.header))
+            state = (float(pose.position.x), float(pose.position.y), yaw_of(pose.orientation))
+            if item.topic == ODOM_TOPIC:
+                data.odom_times.append(stamp_to_ns(message.header.stamp))
                 data.odom_states.append(state)
             else:
-                data.truth_times.append(_stamp(message.header))
+                data.truth_times.append(stamp_to_ns(message.header.stamp))
                 data.truth_states.append(state)
-        elif item.topic == "/controller/status":
+        elif item.topic == STATUS_TOPIC:
             for status in message.status:
                 values = {kv.key: kv.value for kv in status.values}
                 values["level"] = str(int(status.level))
                 values["message"] = status.message
                 data.status.append(values)
-        elif item.topic == "/wifi/latency":
-            data.records.append(tuple(float(v) for v in message.data))
+        elif item.topic == LATENCY_TOPIC:
+            record = PacketRecord.from_data(list(message.data))
+            if record is not None:
+                data.records.append(record)
     return data
 
 
@@ -295,7 +301,7 @@ def analyse_bag(
     if not times_ns:
         raise BagError(f"{path} holds no /plant/ground_truth or /odom messages")
     t0 = data.t0_ns if data.t0_ns is not None else min(times_ns)
-    dt_ns = round(resolved.dt * NS)
+    dt_ns = seconds_to_ns(resolved.dt)
     last_k = min(resolved.steps, (max(times_ns) - t0 + dt_ns // 100) // dt_ns)
     if last_k < 1:
         raise BagError(f"{path} covers less than one control period")
@@ -306,9 +312,9 @@ def analyse_bag(
     ks, sampled = ks[keep], sampled[keep]
     times: FloatArray = ks.astype(float) * resolved.dt
     reference = world.reference.states(times)
-    status = sorted(data.status, key=lambda s: int(s.get("tick", "0")))
-    solve_times = np.array([float(s.get("solve_time", "nan")) for s in status])
-    fallbacks = sum(1 for s in status if s.get("fallback"))
+    status = sorted(data.status, key=lambda s: int(s.get(StatusKey.TICK, "0")))
+    solve_times = np.array([status_float(s, StatusKey.SOLVE_TIME) for s in status])
+    fallbacks = sum(1 for s in status if s.get(StatusKey.FALLBACK))
     metrics = rollout_metrics(
         sampled,
         reference,
@@ -318,11 +324,10 @@ def analyse_bag(
         checkpoints=lap_checkpoints(world),
         lap_tolerance=resolved.batch.lap_tolerance,
     )
-    cmd = [r for r in data.records if len(r) >= 6 and int(r[0]) == 0]
-    cmd.sort(key=lambda r: r[1])
-    arrivals = np.array([r[2] for r in cmd])
-    delays = np.array([r[3] for r in cmd])
-    dropped = np.array([r[4] > 0.5 for r in cmd], dtype=bool)
+    cmd = sorted((r for r in data.records if r.link_index == CMD_LINK), key=lambda r: r.seq)
+    arrivals = np.array([r.arrival_time for r in cmd])
+    delays = np.array([r.delay for r in cmd])
+    dropped = np.array([r.dropped for r in cmd], dtype=bool)
     latency = latency_statistics(delays, dropped)
     check = model_check(resolved, arrivals, delays, dropped, rollout) if cmd else None
     graph = resolved.graph

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from wifi_nmpc_bringup.bags.bagfile import RecoveryResult, recover_bag
 from wifi_nmpc_common.errors import WifiNmpcError
+from wifi_nmpc_common.wire import ns_to_seconds
 
 EXIT_BAD_INPUT = 2
 
@@ -40,7 +41,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except WifiNmpcError as error:
         print(f"recover_bag: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    end = f"{result.last_time_ns / 1e9:.3f} s" if result.last_time_ns is not None else "-"
+    end = f"{ns_to_seconds(result.last_time_ns):.3f} s" if result.last_time_ns is not None else "-"
     state = "truncated file" if result.truncated else "complete file"
     print(
         f"recovered {result.path}: {result.messages} messages on {result.topics} topics "

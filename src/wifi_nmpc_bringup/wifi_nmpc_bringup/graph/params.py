@@ -31,22 +31,33 @@ from wifi_nmpc_bringup.batch.loop import Calibration, calibrated_scenario
 from wifi_nmpc_bringup.config.graph import GraphConfig
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.wire import (
+    CLOCK_TOPIC,
+    CMD_TX_TOPIC,
+    CMD_VEL_TOPIC,
+    GROUND_TRUTH_TOPIC,
+    LATENCY_TOPIC,
+    OBSTACLES_TOPIC,
+    ODOM_RX_TOPIC,
+    ODOM_TOPIC,
+    REFERENCE_PATH_TOPIC,
+    STATUS_TOPIC,
+)
 
 NODE_NAMES = ("recorder", "link_emulator", "controller", "plant")
 
 # topic -> type of every topic the graph publishes (the recorder subscribes at start)
 GRAPH_TOPICS = {
-    "/clock": "rosgraph_msgs/msg/Clock",
-    "/odom": "nav_msgs/msg/Odometry",
-    "/plant/ground_truth": "nav_msgs/msg/Odometry",
-    "/wifi/cmd_vel_tx": "geometry_msgs/msg/Twist",
-    "/cmd_vel": "geometry_msgs/msg/Twist",
-    "/wifi/latency": "std_msgs/msg/Float64MultiArray",
-    "/controller/status": "diagnostic_msgs/msg/DiagnosticArray",
-    "/obstacles": "visualization_msgs/msg/MarkerArray",
-    "/reference_path": "nav_msgs/msg/Path",
+    CLOCK_TOPIC: "rosgraph_msgs/msg/Clock",
+    ODOM_TOPIC: "nav_msgs/msg/Odometry",
+    GROUND_TRUTH_TOPIC: "nav_msgs/msg/Odometry",
+    CMD_TX_TOPIC: "geometry_msgs/msg/Twist",
+    CMD_VEL_TOPIC: "geometry_msgs/msg/Twist",
+    LATENCY_TOPIC: "std_msgs/msg/Float64MultiArray",
+    STATUS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
+    OBSTACLES_TOPIC: "visualization_msgs/msg/MarkerArray",
+    REFERENCE_PATH_TOPIC: "nav_msgs/msg/Path",
 }
-ODOM_LINK_OUTPUT = "/wifi/odom_rx"
 
 
 def graph_config_of(scenario: Scenario) -> GraphConfig:
@@ -73,24 +84,24 @@ def topics_of(graph: GraphConfig) -> dict[str, str]:
     """Topic -> type of every topic the graph of ``graph`` publishes."""
     topics = dict(GRAPH_TOPICS)
     if graph.time_mode == "real":
-        topics.pop("/clock")
+        topics.pop(CLOCK_TOPIC)
     if graph.link_odom:
-        topics[ODOM_LINK_OUTPUT] = "nav_msgs/msg/Odometry"
+        topics[ODOM_RX_TOPIC] = "nav_msgs/msg/Odometry"
     return topics
 
 
 def required_subscribers(graph: GraphConfig) -> list[str]:
     """``topic=node`` pairs the plant waits for before it starts the run."""
     pairs = [
-        f"{ODOM_LINK_OUTPUT if graph.link_odom else '/odom'}=controller",
-        "/odom=recorder",
-        "/plant/ground_truth=recorder",
-        "/cmd_vel=recorder",
+        f"{ODOM_RX_TOPIC if graph.link_odom else ODOM_TOPIC}=controller",
+        f"{ODOM_TOPIC}=recorder",
+        f"{GROUND_TRUTH_TOPIC}=recorder",
+        f"{CMD_VEL_TOPIC}=recorder",
     ]
     if graph.time_mode == "sim":
-        pairs += ["/clock=controller", "/clock=link_emulator", "/clock=recorder"]
+        pairs += [f"{CLOCK_TOPIC}={node}" for node in ("controller", "link_emulator", "recorder")]
     if graph.link_odom:
-        pairs.append("/odom=link_emulator")
+        pairs.append(f"{ODOM_TOPIC}=link_emulator")
     return pairs
 
 
@@ -127,23 +138,23 @@ def node_parameters(
         # real time: SCHED_FIFO delivery thread where permitted (the node warns otherwise)
         "realtime_priority": 0 if sim else 50,
         "cmd": {
-            "input_topic": "/wifi/cmd_vel_tx",
-            "output_topic": "/cmd_vel",
+            "input_topic": CMD_TX_TOPIC,
+            "output_topic": CMD_VEL_TOPIC,
             "message_type": "geometry_msgs/msg/Twist",
             "reliability": "best_effort",
         },
     }
     if graph.link_odom:
         link["odom"] = {
-            "input_topic": "/odom",
-            "output_topic": ODOM_LINK_OUTPUT,
+            "input_topic": ODOM_TOPIC,
+            "output_topic": ODOM_RX_TOPIC,
             "message_type": "",  # from the graph: any type works
             "reliability": "best_effort",
         }
     controller = {
         **common,
         "scenario_file": scenario_text,
-        "odom_topic": ODOM_LINK_OUTPUT if graph.link_odom else "/odom",
+        "odom_topic": ODOM_RX_TOPIC if graph.link_odom else ODOM_TOPIC,
         "send_offset": send_offset_of(scenario, graph),
         # sim: each tick waits for the odometry of that tick; real: the latest one;
         # odometry over the link: whatever the link delivered last (it is late by design)

@@ -31,10 +31,16 @@ from rosgraph_msgs.msg import Clock
 
 from wifi_nmpc_bringup.bags.bagfile import read_raw
 from wifi_nmpc_common.errors import WifiNmpcError
-from wifi_nmpc_common.ros_types import make_qos, message_class, qos_from_dict
+from wifi_nmpc_common.ros_types import (
+    make_qos,
+    message_class,
+    qos_from_dict,
+    qos_profile,
+    time_msg,
+)
+from wifi_nmpc_common.wire import CLOCK_TOPIC, QosSpec, ns_to_seconds, seconds_to_ns
 
 EXIT_BAD_INPUT = 2
-NS = 1_000_000_000
 
 
 @dataclass(frozen=True)
@@ -81,7 +87,7 @@ def replay_bag(
         raise WifiNmpcError(f"clock must be in [0, inf) Hz, got {clock_hz}")
     infos, messages = read_raw(Path(path))
     wanted = set(topics) if topics else None
-    skipped = set(exclude) | ({"/clock"} if clock_hz > 0.0 else set())
+    skipped = set(exclude) | ({CLOCK_TOPIC} if clock_hz > 0.0 else set())
     selected = [i for i in infos if (wanted is None or i.name in wanted) and i.name not in skipped]
     names = {i.name for i in selected}
     messages = [m for m in messages if m[0] in names]
@@ -97,7 +103,11 @@ def replay_bag(
             )
             for i in selected
         }
-        clock_pub = node.create_publisher(Clock, "/clock", 10) if clock_hz > 0.0 else None
+        clock_pub = (
+            node.create_publisher(Clock, CLOCK_TOPIC, qos_profile(QosSpec()))
+            if clock_hz > 0.0
+            else None
+        )
         time.sleep(max(0.0, delay))
         if not messages:
             return ReplayResult(0, len(selected), 0.0, 0.0, 0.0)
@@ -106,13 +116,13 @@ def replay_bag(
         next_clock = start
         lateness = 0.0
         for topic, stamp, data in messages:
-            planned = start + (stamp - first) / NS / rate
+            planned = start + ns_to_seconds(stamp - first) / rate
             while True:
                 now = time.monotonic()
                 if clock_pub is not None and now >= next_clock:
-                    bag_ns = first + round((now - start) * rate * NS)
+                    bag_ns = first + seconds_to_ns((now - start) * rate)
                     clock = Clock()
-                    clock.clock.sec, clock.clock.nanosec = divmod(bag_ns, NS)
+                    clock.clock = time_msg(bag_ns)
                     clock_pub.publish(clock)
                     next_clock += 1.0 / clock_hz
                 if now >= planned:
@@ -128,7 +138,7 @@ def replay_bag(
         return ReplayResult(
             messages=len(messages),
             topics=len(selected),
-            bag_duration=(messages[-1][1] - first) / NS,
+            bag_duration=ns_to_seconds(messages[-1][1] - first),
             wall_time=wall,
             max_lateness=lateness,
         )

@@ -1,0 +1,277 @@
+"""The wire contract between the nodes, the recorder, the analysis and the benches (pure).
+
+One home for what travels between processes, so no side reads a message by
+position or by a literal key:
+
+- time: ``NS`` and the conversions between integer nanoseconds (ROS stamps,
+  ``rclpy`` clocks) and float seconds;
+- pose: yaw [rad] <-> the planar quaternion of ``geometry_msgs/Quaternion``;
+- topics: the fixed topic names of the graph;
+- ``/controller/status``: the key/value pairs of the controller's diagnostic
+  status (:class:`StatusKey`, :class:`ControllerStatus`);
+- ``/wifi/latency``: the per-packet record of the link emulator
+  (:class:`PacketRecord`, field order :data:`PACKET_RECORD_FIELDS`);
+- QoS profiles as plain values (:class:`QosSpec`); ``wifi_nmpc_common.ros_types``
+  turns them into ``rclpy`` profiles.
+
+Message objects are read duck-typed (anything with ``sec``/``nanosec``, or
+``x``/``y``/``z``/``w``), so the module imports no ROS package.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Protocol
+
+NS = 1_000_000_000  # nanoseconds per second
+
+# -- topics --------------------------------------------------------------------------------
+CLOCK_TOPIC = "/clock"
+ODOM_TOPIC = "/odom"
+GROUND_TRUTH_TOPIC = "/plant/ground_truth"
+CMD_TX_TOPIC = "/wifi/cmd_vel_tx"  # controller -> link
+CMD_VEL_TOPIC = "/cmd_vel"  # link -> plant
+ODOM_RX_TOPIC = "/wifi/odom_rx"  # link -> controller (odometry over the second link)
+LATENCY_TOPIC = "/wifi/latency"
+STATUS_TOPIC = "/controller/status"
+OBSTACLES_TOPIC = "/obstacles"
+REFERENCE_PATH_TOPIC = "/reference_path"
+
+CMD_LINK = 0  # link_index of the command link in the /wifi/latency records
+ODOM_LINK = 1  # link_index of the odometry link (graph.link_odom)
+
+
+# -- time ----------------------------------------------------------------------------------
+class Stamp(Protocol):
+    """What a ``builtin_interfaces/Time`` offers."""
+
+    @property
+    def sec(self) -> int: ...
+
+    @property
+    def nanosec(self) -> int: ...
+
+
+def seconds_to_ns(seconds: float) -> int:
+    """``seconds`` [s] as integer nanoseconds (rounded to the nearest)."""
+    return round(seconds * NS)
+
+
+def ns_to_seconds(ns: int) -> float:
+    """Integer nanoseconds as float seconds [s]."""
+    return ns / NS
+
+
+def stamp_to_ns(stamp: Stamp) -> int:
+    """A ROS time stamp (``sec``, ``nanosec``) as integer nanoseconds."""
+    return int(stamp.sec) * NS + int(stamp.nanosec)
+
+
+def ns_to_sec_nanosec(ns: int) -> tuple[int, int]:
+    """Integer nanoseconds as the ``(sec, nanosec)`` pair of a ROS time stamp."""
+    sec, nanosec = divmod(int(ns), NS)
+    return sec, nanosec
+
+
+# -- pose ----------------------------------------------------------------------------------
+class Quaternion(Protocol):
+    """What a ``geometry_msgs/Quaternion`` offers."""
+
+    @property
+    def x(self) -> float: ...
+
+    @property
+    def y(self) -> float: ...
+
+    @property
+    def z(self) -> float: ...
+
+    @property
+    def w(self) -> float: ...
+
+
+def yaw_of(q: Quaternion) -> float:
+    """The heading [rad] (rotation about z) of quaternion ``q``."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def quaternion_of_yaw(yaw: float) -> tuple[float, float, float, float]:
+    """The planar quaternion ``(x, y, z, w)`` of heading ``yaw`` [rad]."""
+    return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+
+
+# -- /controller/status --------------------------------------------------------------------
+STATUS_NAME = "controller"  # DiagnosticStatus.name of the controller's status
+STATUS_HARDWARE_ID = "wifi_mpc_controller"
+
+
+class StatusKey(StrEnum):
+    """Keys of the controller's ``/controller/status`` key/value pairs."""
+
+    TICK = "tick"  # [-] control step k
+    TICK_TIME = "tick_time"  # [s] node clock
+    SEND_TIME = "send_time"  # [s] node clock: when the command leaves
+    ODOM_STAMP = "odom_stamp"  # [s] stamp of the odometry used
+    SOLVE_TIME = "solve_time"  # [s] wall time of the solve
+    SUCCESS = "success"  # "true" / "false"
+    FALLBACK = "fallback"  # "" or the fallback kind
+    COST = "cost"
+    V = "v"  # [m/s]
+    OMEGA = "omega"  # [rad/s]
+    MARGIN_OBSTACLE = "margin_obstacle"  # [m]
+    MARGIN_V = "margin_v"  # [m/s]
+    MARGIN_OMEGA = "margin_omega"  # [rad/s]
+
+
+@dataclass(frozen=True)
+class ControllerStatus:
+    """One tick of the controller as ``/controller/status`` carries it.
+
+    Attributes:
+        tick: control step k [-]; tick_ns, send_ns, odom_ns: node-clock times [ns].
+        solve_time: [s]; success: solver converged; fallback: "" or its kind.
+        cost: objective; v [m/s], omega [rad/s]: the command.
+        margin_obstacle [m], margin_v [m/s], margin_omega [rad/s]: tube margins.
+    """
+
+    tick: int
+    tick_ns: int
+    send_ns: int
+    odom_ns: int
+    solve_time: float
+    success: bool
+    fallback: str
+    cost: float
+    v: float
+    omega: float
+    margin_obstacle: float = 0.0
+    margin_v: float = 0.0
+    margin_omega: float = 0.0
+
+    def to_values(self) -> dict[str, str]:
+        """The key/value pairs, formatted as the status message carries them."""
+        values = {
+            StatusKey.TICK: str(self.tick),
+            StatusKey.TICK_TIME: f"{ns_to_seconds(self.tick_ns):.9f}",
+            StatusKey.SEND_TIME: f"{ns_to_seconds(self.send_ns):.9f}",
+            StatusKey.ODOM_STAMP: f"{ns_to_seconds(self.odom_ns):.9f}",
+            StatusKey.SOLVE_TIME: f"{self.solve_time:.9f}",
+            StatusKey.SUCCESS: "true" if self.success else "false",
+            StatusKey.FALLBACK: str(self.fallback),
+            StatusKey.COST: f"{self.cost:.9g}",
+            StatusKey.V: f"{self.v:.9g}",
+            StatusKey.OMEGA: f"{self.omega:.9g}",
+            StatusKey.MARGIN_OBSTACLE: f"{self.margin_obstacle:.9g}",
+            StatusKey.MARGIN_V: f"{self.margin_v:.9g}",
+            StatusKey.MARGIN_OMEGA: f"{self.margin_omega:.9g}",
+        }
+        return {key.value: value for key, value in values.items()}
+
+
+def status_tick(values: Mapping[str, str]) -> tuple[int, int | None] | None:
+    """``(tick, send time [ns] or None)`` of a status's key/values; None without a tick."""
+    if StatusKey.TICK not in values:
+        return None
+    send = values.get(StatusKey.SEND_TIME)
+    return int(values[StatusKey.TICK]), (seconds_to_ns(float(send)) if send is not None else None)
+
+
+def status_float(values: Mapping[str, str], key: StatusKey) -> float:
+    """The float value of ``key`` in a status's key/values (NaN when absent)."""
+    return float(values.get(key, "nan"))
+
+
+# -- /wifi/latency -------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PacketRecord:
+    """One packet through an emulated link, as ``/wifi/latency`` carries it.
+
+    Times are on the link's model timeline: the node's clock minus
+    ``clock_origin`` (0 with ``use_sim_time``, the node's start time in real time).
+
+    Attributes:
+        link_index: position of the link in the emulator's ``links``.
+        seq: 0, 1, ... per link.
+        arrival_time: when the packet entered the link [s].
+        delay: model delay [s] (NaN if dropped).
+        dropped: the packet was lost.
+        delivery_time: when it left the link [s] (NaN if dropped).
+        clock_origin: node-clock time of the model timeline's 0 [s].
+    """
+
+    link_index: int
+    seq: int
+    arrival_time: float
+    delay: float
+    dropped: bool
+    delivery_time: float
+    clock_origin: float = 0.0
+
+    def to_data(self) -> list[float]:
+        """The ``Float64MultiArray.data`` of the record (order: :data:`PACKET_RECORD_FIELDS`)."""
+        return [
+            float(self.link_index),
+            float(self.seq),
+            self.arrival_time,
+            self.delay,
+            1.0 if self.dropped else 0.0,
+            self.delivery_time,
+            self.clock_origin,
+        ]
+
+    @classmethod
+    def from_data(cls, data: Sequence[float]) -> PacketRecord | None:
+        """Decode ``Float64MultiArray.data``; None when it is too short to be a record.
+
+        Records written before ``clock_origin`` existed (six fields) read with origin 0.
+        """
+        if len(data) < len(PACKET_RECORD_FIELDS) - 1:
+            return None
+        values = [float(v) for v in data]
+        return cls(
+            link_index=int(values[0]),
+            seq=int(values[1]),
+            arrival_time=values[2],
+            delay=values[3],
+            dropped=values[4] > 0.5,
+            delivery_time=values[5],
+            clock_origin=values[6] if len(values) > 6 else 0.0,
+        )
+
+    @property
+    def delivered(self) -> bool:
+        """Delivered, with a finite delivery time."""
+        return not self.dropped and math.isfinite(self.delivery_time)
+
+    def delivery_ns(self) -> int | None:
+        """The delivery instant on the node's clock [ns]; None if dropped."""
+        if not self.delivered:
+            return None
+        return seconds_to_ns(self.clock_origin + self.delivery_time)
+
+
+PACKET_RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(PacketRecord))
+
+
+# -- QoS -----------------------------------------------------------------------------------
+RELIABILITY_CHOICES = ("reliable", "best_effort")
+DURABILITY_CHOICES = ("volatile", "transient_local")
+
+
+@dataclass(frozen=True)
+class QosSpec:
+    """A keep-last QoS profile as plain values (``ros_types.qos_profile`` builds it)."""
+
+    reliability: str = "reliable"  # one of RELIABILITY_CHOICES
+    depth: int = 10
+    durability: str = "volatile"  # one of DURABILITY_CHOICES
+
+
+LATCHED_QOS = QosSpec("reliable", 1, "transient_local")  # /reference_path, /obstacles
+STATUS_QOS = QosSpec("reliable", 100)  # /controller/status
+CLOCK_QOS = QosSpec("reliable", 100)  # /clock
+LATENCY_QOS = QosSpec("reliable", 1000)  # /wifi/latency
