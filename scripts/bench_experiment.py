@@ -23,11 +23,11 @@ from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi_nmpc_bringup.batch.loop import (
     build_contention_model,
     build_controller,
-    calibrated_scenario,
     rollout_link_outcomes,
     run_rollout,
     warm_link_tables,
 )
+from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import PAPER_CONDITIONS, load_scenario
 from wifi_nmpc_bringup.experiments.run import prepare_scenarios, run_experiment
 from wifi_nmpc_common.rng import child_rng

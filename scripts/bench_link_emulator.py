@@ -41,6 +41,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, Header
 
 from wifi_nmpc_bringup.config.scenario import load_scenario
+from wifi_nmpc_bringup.graph.params import node_sections
 from wifi_nmpc_common.ament import find_executable
 from wifi_nmpc_common.processes import start_process, stop_process
 from wifi_nmpc_common.wire import LATENCY_TOPIC, PacketRecord
@@ -70,12 +71,13 @@ class Condition:
     priority: int = 0  # realtime_priority of the node's delivery thread
 
 
-def _scenario_file(directory: Path, model: str) -> Path:
-    data = load_scenario("S2").to_dict()
+def _config_file(directory: Path, model: str) -> Path:
+    """The link node's configuration file: S2's sections (``ideal``: the link disabled)."""
+    sections = node_sections(load_scenario("S2"))["link_emulator"]
     if model == "ideal":
-        data["link"]["enabled"] = False
+        sections["link"]["enabled"] = False
     path = directory / f"link_{model}.yaml"
-    path.write_text(yaml.safe_dump(data))
+    path.write_text(yaml.safe_dump(sections))
     return path
 
 
@@ -87,7 +89,7 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
         str(find_executable("wifi6_link_emulator", "link_emulator_node")),
         "--ros-args",
         "-p",
-        f"scenario_file:={_scenario_file(directory, condition.model)}",
+        f"config_file:={_config_file(directory, condition.model)}",
         "-p",
         "cmd.input_topic:=/bench/in",
         "-p",

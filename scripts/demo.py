@@ -21,7 +21,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from wifi_nmpc_bringup.bags.analysis import BagAnalysis, analyse_bag, draw_figures, metrics_table
-from wifi_nmpc_bringup.batch.loop import RolloutResult, calibrated_scenario, run_rollout
+from wifi_nmpc_bringup.batch.loop import RolloutResult, run_rollout
+from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.orchestrate import run_graph
 from wifi_nmpc_common.errors import WifiNmpcError

@@ -8,10 +8,9 @@ import pytest
 from wifi_nmpc_bringup.batch.loop import (
     build_contention_model,
     build_controller,
-    calibrate,
-    calibrated_scenario,
     run_rollout,
 )
+from wifi_nmpc_bringup.config.calibration import calibrate, calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import (
     BatchConfig,
     Scenario,

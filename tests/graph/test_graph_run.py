@@ -12,7 +12,8 @@ import yaml
 
 from wifi_nmpc_bringup.bags.analysis import analyse_bag, read_bag_data
 from wifi_nmpc_bringup.bags.bagfile import read_messages
-from wifi_nmpc_bringup.batch.loop import calibrated_scenario, run_rollout
+from wifi_nmpc_bringup.batch.loop import run_rollout
+from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.orchestrate import run_graph
 from wifi_nmpc_bringup.graph.params import topics_of

@@ -78,17 +78,33 @@ def test_bad_parameter_refuses_to_start(
 def test_bad_core_config_in_scenario_names_the_field(
     processes: ProcessPool, tmp_path: Path
 ) -> None:
-    scenario = tmp_path / "bad.yaml"
-    scenario.write_text(yaml.safe_dump({"dt": 0.1, "controller": {"horizon": 0}}))
+    config = tmp_path / "bad.yaml"
+    config.write_text(yaml.safe_dump({"controller": {"dt": 0.1, "horizon": 0}}))
     command = [
         str(find_executable("wifi_mpc_controller", "controller_node")),
         "--ros-args",
         "-p",
-        f"scenario_file:={scenario}",
+        f"config_file:={config}",
     ]
     process = _run_to_exit(processes, "controller", command)
     assert process.returncode == 2, process.log_text()
     assert "controller.horizon" in process.log_text()
+
+
+def test_unknown_section_in_config_file_refuses_to_start(
+    processes: ProcessPool, tmp_path: Path
+) -> None:
+    config = tmp_path / "plant.yaml"
+    config.write_text(yaml.safe_dump({"run": {"dt": 0.1}, "controller": {}}))
+    command = [
+        str(find_executable("unicycle_sim", "plant_node")),
+        "--ros-args",
+        "-p",
+        f"config_file:={config}",
+    ]
+    process = _run_to_exit(processes, "plant", command)
+    assert process.returncode == 2, process.log_text()
+    assert "plant.config_file.controller" in process.log_text()
 
 
 def test_plant_rejects_malformed_twists(processes: ProcessPool, ros_domain_id: int) -> None:
@@ -287,7 +303,7 @@ def test_controller_runs_on_a_replayed_bag(
             "-p",
             "use_sim_time:=true",
             "-p",
-            f"scenario_file:={run.run.scenario_file}",
+            f"config_file:={run.run.node_files['controller']}",
         ],
     )
     deadline = time.monotonic() + 60.0

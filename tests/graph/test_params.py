@@ -9,13 +9,19 @@ import numpy as np
 import pytest
 import yaml
 
+from unicycle_sim.plant import PlantConfig
+from wifi6_link_emulator.config import LinkConfig
+from wifi_mpc_controller.config import ControllerConfig
 from wifi_nmpc_bringup.bags.analysis import main as analyse_main
 from wifi_nmpc_bringup.bags.analysis import sample_states
+from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.graph import GraphConfig
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.orchestrate import main as orchestrate_main
-from wifi_nmpc_bringup.graph.params import prepare_run, topics_of
+from wifi_nmpc_bringup.graph.params import node_sections, prepare_run, topics_of
 from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.run import RunConfig
+from wifi_nmpc_common.world.world import WorldConfig
 
 
 def test_graph_config_validates_and_round_trips() -> None:
@@ -36,7 +42,7 @@ def test_prepare_run_writes_a_ros2_params_file(tmp_path: Path) -> None:
     plant = document["plant"]["ros__parameters"]
     assert plant["publish_clock"] is True and plant["use_sim_time"] is True
     assert plant["end_time"] == 4.0
-    assert plant["scenario_file"] == str(run.scenario_file)
+    assert plant["config_file"] == str(run.node_files["plant"])
     controller = document["controller"]["ros__parameters"]
     assert controller["send_offset"] == pytest.approx(run.scenario.batch.compute_time)
     link = document["link_emulator"]["ros__parameters"]
@@ -45,6 +51,41 @@ def test_prepare_run_writes_a_ros2_params_file(tmp_path: Path) -> None:
     assert set(recorder["expected_topics"]) == {f"{t}={k}" for t, k in topics_of(run.graph).items()}
     # the resolved scenario the nodes read loads again, calibration applied
     assert load_scenario(run.scenario_file).calibrate is False
+
+
+def test_each_node_gets_its_resolved_sections_and_they_validate(tmp_path: Path) -> None:
+    raw = load_scenario("S4")  # calibrate: true
+    with pytest.raises(ConfigError, match=r"controller\.calibrate"):
+        node_sections(raw)
+    resolved, calibration = calibrated_scenario(raw)
+    assert calibration is not None
+    sections = node_sections(resolved)
+    assert set(sections["plant"]) == {"run", "plant", "world"}
+    assert set(sections["controller"]) == {"controller", "world"}
+    assert set(sections["link_emulator"]) == {"run", "link"}
+    assert "calibrate" not in sections["controller"]["controller"]
+    # the classes the nodes validate with read back exactly the resolved scenario
+    assert RunConfig.from_dict(sections["plant"]["run"]) == resolved.run
+    assert RunConfig.from_dict(sections["link_emulator"]["run"]).seed == resolved.seed
+    assert PlantConfig.from_dict(sections["plant"]["plant"]) == resolved.plant
+    assert WorldConfig.from_dict(sections["plant"]["world"]) == resolved.world
+    controller = ControllerConfig.from_dict(sections["controller"]["controller"])
+    assert controller == resolved.controller and controller.delta_p99 == calibration.delta_p99
+    assert LinkConfig.from_dict(sections["link_emulator"]["link"]) == resolved.link
+    run = prepare_run(raw, tmp_path / "run", "sim")
+    for name, path in run.node_files.items():
+        assert yaml.safe_load(path.read_text()) == node_sections(run.scenario)[name]
+        assert run.parameters[name]["config_file"] == str(path)
+
+
+def test_dry_run_writes_the_files_and_starts_nothing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert orchestrate_main(["S2", "--dry-run", "--output", str(tmp_path)]) == 0
+    printed = dict(line.split(": ", 1) for line in capsys.readouterr().out.splitlines())
+    assert set(printed) == {"scenario", "link_emulator", "controller", "plant", "params"}
+    assert all(Path(path).is_file() for path in printed.values())
+    assert not list(tmp_path.glob("*/bag"))
 
 
 def test_real_time_run_has_no_clock_owner(tmp_path: Path) -> None:

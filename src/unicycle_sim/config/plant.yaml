@@ -1,11 +1,10 @@
 # Default parameters of plant_node (ros2 run unicycle_sim plant_node --ros-args
-# --params-file <this file>). The plant, world and reference come from the scenario
-# file (sections plant, world, dt, seed); empty: the packages' defaults.
-# orchestrate writes a run's own params file from the scenario (wifi_nmpc_bringup.params).
+# --params-file <this file>). The plant, world and reference come from config_file
+# (sections run, plant, world of the resolved scenario); empty: the packages' defaults.
+# orchestrate writes a run's own params file and node files (wifi_nmpc_bringup.graph.params).
 plant:
   ros__parameters:
-    scenario_file: ""            # scenario YAML (e.g. .../share/wifi_nmpc_bringup/scenarios/S2.yaml)
-    seed: -1                     # [-] -1: the scenario's seed
+    config_file: ""              # the node's sections (e.g. <run>/nodes/plant.yaml of orchestrate --dry-run)
     rollout: 0                   # [-] random stream, as the batch loop's rollout index
     odom_rate: 50.0              # [Hz] in [0.1, 1000]
     marker_period: 1.0           # [s] obstacles / reference path republish period

@@ -59,13 +59,14 @@ from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import (
     declare_bool,
+    declare_config_file,
     declare_float,
     declare_int,
     declare_string,
     declare_string_list,
-    read_scenario_sections,
 )
 from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
+from wifi_nmpc_common.run import RunConfig
 from wifi_nmpc_common.wire import (
     CLOCK_QOS,
     CLOCK_TOPIC,
@@ -120,10 +121,7 @@ class PlantNode(Node):
 
     def __init__(self) -> None:
         super().__init__("plant")
-        scenario_file = declare_string(
-            self, "scenario_file", "", "scenario YAML: sections plant, world, dt, seed"
-        )
-        seed = declare_int(self, "seed", -1, -1, 2**31 - 1, "random seed; -1: the scenario's")
+        sections = declare_config_file(self, ("run", "plant", "world"))
         rollout = declare_int(self, "rollout", 0, 0, 1_000_000, "rollout index (random stream)")
         self._odom_rate = declare_float(
             self, "odom_rate", 50.0, 0.1, 1000.0, "odometry publish rate [Hz]"
@@ -183,20 +181,17 @@ class PlantNode(Node):
         )
         self._frame = declare_string(self, "frame_id", "odom", "fixed frame")
         self._child_frame = declare_string(self, "child_frame_id", "base_link", "robot frame")
-        sections = read_scenario_sections(self, scenario_file)
-        plant_config = PlantConfig.from_dict(sections.get("plant") or {}, "plant")
-        world_config = WorldConfig.from_dict(sections.get("world") or {}, "world")
-        dt = float(sections.get("dt", 0.1))
+        run = RunConfig.from_dict(sections["run"], "run")
+        plant_config = PlantConfig.from_dict(sections["plant"], "plant")
+        world_config = WorldConfig.from_dict(sections["world"], "world")
+        dt = run.dt
         self._dt_ns = seconds_to_ns(dt)
-        if self._dt_ns <= 0:
-            raise ConfigError("dt", f"must be in (0, inf) s, got {dt:g}")
-        base_seed = seed if seed >= 0 else int(sections.get("seed", 0))
         self.world = World(world_config)
         reference = self.world.reference
         self.plant = UnicyclePlant(
             plant_config,
             plant_config.start_state(reference.state(0.0)),
-            child_rng(base_seed, "rollout", rollout, "plant"),
+            child_rng(run.seed, "rollout", rollout, "plant"),
         )
         self._reference_period = float(world_config.reference.period)
 

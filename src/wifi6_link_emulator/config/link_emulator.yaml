@@ -1,10 +1,9 @@
 # Default parameters of link_emulator_node (ros2 run wifi6_link_emulator
 # link_emulator_node --ros-args --params-file <this file>). The latency model is the
-# scenario's `link` section; empty scenario_file: LinkConfig defaults.
+# `link` section of config_file (sections run, link); empty config_file: the defaults.
 link_emulator:
   ros__parameters:
-    scenario_file: ""
-    seed: -1                     # [-] -1: the scenario's seed
+    config_file: ""              # the node's sections (e.g. <run>/nodes/link_emulator.yaml)
     rollout: 0                   # [-] random stream, as the batch loop's rollout index
     links: [cmd]                 # one entry per emulated hop; add `odom` for the odometry path
     record_topic: /wifi/latency  # per-packet records (std_msgs/Float64MultiArray)

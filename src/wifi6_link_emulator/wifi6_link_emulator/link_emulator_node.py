@@ -47,14 +47,15 @@ from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import (
+    declare_config_file,
     declare_float,
     declare_int,
     declare_string,
     declare_string_list,
-    read_scenario_sections,
     use_sim_time,
 )
 from wifi_nmpc_common.ros_types import make_qos, message_class, qos_profile
+from wifi_nmpc_common.run import RunConfig
 from wifi_nmpc_common.wire import (
     CLOCK_QOS,
     CLOCK_TOPIC,
@@ -116,12 +117,7 @@ class LinkEmulatorNode(Node):
 
     def __init__(self) -> None:
         super().__init__("link_emulator")
-        scenario_file = declare_string(
-            self, "scenario_file", "", "scenario YAML; its `link` section is the model"
-        )
-        seed = declare_int(
-            self, "seed", -1, -1, 2**31 - 1, "random seed; -1 takes the scenario's seed"
-        )
+        sections = declare_config_file(self, ("run", "link"))
         rollout = declare_int(
             self, "rollout", 0, 0, 1_000_000, "rollout index selecting the random stream"
         )
@@ -152,10 +148,8 @@ class LinkEmulatorNode(Node):
             "real time: SCHED_FIFO priority of the delivery thread (0: normal scheduling; "
             "needs CAP_SYS_NICE); with it the thread spins only the last 0.1 ms",
         )
-        sections = read_scenario_sections(self, scenario_file)
-        link_section = sections.get("link", {})
-        config = LinkConfig.from_dict(link_section if link_section is not None else {}, "link")
-        base_seed = seed if seed >= 0 else int(sections.get("seed", 0))
+        base_seed = RunConfig.from_dict(sections["run"], "run").seed
+        config = LinkConfig.from_dict(sections["link"], "link")
         if not link_names:
             raise ConfigError("link_emulator.links", "must name at least one link")
         self._sim_time = use_sim_time(self)

@@ -1,9 +1,9 @@
 # Default parameters of controller_node (ros2 run wifi_mpc_controller controller_node
 # --ros-args --params-file <this file>). The controller and world come from the
-# scenario file (sections controller, world, dt); empty: the packages' defaults.
+# config_file (sections controller, world of the resolved scenario); empty: the defaults.
 controller:
   ros__parameters:
-    scenario_file: ""
+    config_file: ""              # the node's sections (e.g. <run>/nodes/controller.yaml)
     max_odom_age: 0.05           # [s] older odometry at a tick is waited for
     odom_wait_timeout: 0.05      # [s] wall time to wait for fresh odometry
     send_offset: 0.0             # [s] send the command this long after its tick (sim: the solve time)

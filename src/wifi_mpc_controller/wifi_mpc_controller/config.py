@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.run import DEFAULT_DT
 from wifi_nmpc_common.validation import (
     reject_unknown_keys,
     require_choice,
@@ -123,7 +124,7 @@ class ControllerConfig:
 
     variant: str = "nmpc"
     horizon: int = 10
-    dt: float = 0.1
+    dt: float = DEFAULT_DT
     Q: Matrix = ((10.0, 0.0, 0.0), (0.0, 10.0, 0.0), (0.0, 0.0, 1.0))
     R: Matrix = ((1.0, 0.0), (0.0, 0.5))
     Q_terminal: Matrix | None = None

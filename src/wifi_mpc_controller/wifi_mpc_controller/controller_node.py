@@ -36,13 +36,12 @@ from rosgraph_msgs.msg import Clock
 
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.controller import ControlResult, make_controller
-from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import (
+    declare_config_file,
     declare_float,
     declare_int,
     declare_string,
-    read_scenario_sections,
     use_sim_time,
 )
 from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
@@ -74,9 +73,7 @@ class ControllerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("controller")
-        scenario_file = declare_string(
-            self, "scenario_file", "", "scenario YAML: sections controller, world, dt"
-        )
+        sections = declare_config_file(self, ("controller", "world"))
         self._max_odom_age = declare_float(
             self, "max_odom_age", 0.05, 0.0, 10.0, "odometry older than this is waited for [s]"
         )
@@ -109,18 +106,8 @@ class ControllerNode(Node):
         cmd_reliability = declare_string(
             self, "cmd_reliability", "reliable", "QoS of the command out", RELIABILITY_CHOICES
         )
-        sections = read_scenario_sections(self, scenario_file)
-        controller_section = dict(sections.get("controller") or {})
-        if controller_section.pop("calibrate", False):
-            raise ConfigError(
-                "controller.calibrate",
-                "the node needs calibrated figures; run it from a resolved scenario "
-                "(wifi_nmpc_bringup.graph.params writes one) or set calibrate: false",
-            )
-        if "dt" in sections:
-            controller_section.setdefault("dt", sections["dt"])
-        self.config = ControllerConfig.from_dict(controller_section, "controller")
-        world = World(WorldConfig.from_dict(sections.get("world") or {}, "world"))
+        self.config = ControllerConfig.from_dict(sections["controller"], "controller")
+        world = World(WorldConfig.from_dict(sections["world"], "world"))
         self.reference = world.reference
         self.controller = make_controller(
             self.config, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius

@@ -11,7 +11,7 @@ exit code 2.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -121,23 +121,55 @@ def declare_string_list(
     return [v for v in value if v]
 
 
-def read_scenario_sections(node: Node, path_text: str) -> dict[str, Any]:
-    """The top-level mapping of the scenario YAML file named by parameter ``scenario_file``.
+def read_config_sections(
+    node: Node, path_text: str, sections: Sequence[str]
+) -> dict[str, Mapping[str, Any]]:
+    """The node's configuration sections from the YAML file of parameter ``config_file``.
 
-    An empty path gives ``{}`` (every section at its defaults).
+    The file (``wifi_nmpc_bringup.graph.params`` writes one per node from the
+    resolved scenario) maps section names (e.g. ``run``, ``plant``, ``world``)
+    to mappings, each validated afterwards by its package's config class. Every
+    name of ``sections`` is in the result; an absent one (or an empty path) is
+    ``{}``, the class's defaults. A section outside ``sections`` is rejected.
     """
-    if not path_text:
-        return {}
-    path = Path(path_text)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as error:
-        raise ConfigError(_field(node, "scenario_file"), f"cannot read {path}: {error}") from error
-    except yaml.YAMLError as error:
-        raise ConfigError(_field(node, "scenario_file"), f"{path} is not YAML: {error}") from error
-    if not isinstance(data, dict):
-        raise ConfigError(_field(node, "scenario_file"), f"{path} does not hold a mapping")
-    return data
+    data: Any = {}
+    where = _field(node, "config_file")
+    if path_text:
+        path = Path(path_text)
+        try:
+            data = yaml.safe_load(path.read_text())
+        except OSError as error:
+            raise ConfigError(where, f"cannot read {path}: {error}") from error
+        except yaml.YAMLError as error:
+            raise ConfigError(where, f"{path} is not YAML: {error}") from error
+    data = {} if data is None else data
+    if not isinstance(data, Mapping):
+        raise ConfigError(where, f"{path_text} does not hold a mapping")
+    unknown = sorted(str(key) for key in data if key not in sections)
+    if unknown:
+        raise ConfigError(
+            f"{node.get_name()}.config_file.{unknown[0]}",
+            f"unknown section; this node reads {list(sections)}",
+        )
+    result: dict[str, Mapping[str, Any]] = {}
+    for name in sections:
+        value = data.get(name, {})
+        if not isinstance(value, Mapping):
+            raise ConfigError(name, f"must be a mapping, got {type(value).__name__}")
+        result[name] = value
+    return result
+
+
+def declare_config_file(node: Node, sections: Sequence[str]) -> dict[str, Mapping[str, Any]]:
+    """Declare parameter ``config_file`` and read the node's ``sections`` from it."""
+    path_text = declare_string(
+        node,
+        "config_file",
+        "",
+        f"YAML of this node's resolved configuration sections {list(sections)} "
+        "(orchestrate writes it; empty: the packages' defaults)",
+    )
+    return read_config_sections(node, path_text, sections)
 
 
 def use_sim_time(node: Node) -> bool:
@@ -151,10 +183,11 @@ def use_sim_time(node: Node) -> bool:
 __all__ = [
     "Parameter",
     "declare_bool",
+    "declare_config_file",
     "declare_float",
     "declare_int",
     "declare_string",
     "declare_string_list",
-    "read_scenario_sections",
+    "read_config_sections",
     "use_sim_time",
 ]

@@ -43,7 +43,8 @@ from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
 from wifi_nmpc_bringup.bags.bagfile import read_messages
-from wifi_nmpc_bringup.batch.loop import calibrate, lap_checkpoints
+from wifi_nmpc_bringup.batch.loop import lap_checkpoints
+from wifi_nmpc_bringup.config.calibration import calibrate
 from wifi_nmpc_bringup.config.scenario import Scenario, load_scenario
 from wifi_nmpc_bringup.experiments import figures
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics, tracking_errors
@@ -330,8 +331,7 @@ def analyse_bag(
     dropped = np.array([r.dropped for r in cmd], dtype=bool)
     latency = latency_statistics(delays, dropped)
     check = model_check(resolved, arrivals, delays, dropped, rollout) if cmd else None
-    graph = resolved.graph
-    mode = getattr(graph, "time_mode", None) or "unknown"
+    mode = resolved.graph.time_mode if resolved.graph is not None else "unknown"
     return BagAnalysis(
         path=path,
         scenario=resolved.name,

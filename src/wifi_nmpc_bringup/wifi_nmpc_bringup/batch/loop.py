@@ -30,11 +30,10 @@ from numpy.typing import NDArray
 from unicycle_sim.plant import UnicyclePlant
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
-from wifi6_link_emulator.model import LatencyModel
 from wifi6_link_emulator.scheduler import LinkScheduler
-from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
 from wifi_mpc_controller.controller import Controller, ControlResult, make_controller
+from wifi_nmpc_bringup.config.calibration import nominal_compute_time
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics
 from wifi_nmpc_common.errors import ConfigError
@@ -114,37 +113,6 @@ class RolloutResult:
     def solver_time_total(self) -> float:
         """Sum of the solve times [s]."""
         return float(np.sum(self.solve_times))
-
-
-@dataclass(frozen=True)
-class Calibration:
-    """Latency figures the tube / delay compensation are calibrated with.
-
-    Attributes:
-        statistics: latency statistics of the calibration packets.
-        nominal_delay: ``d_bar`` written into the controller [s].
-        tau_max: P99 delay written into the controller [s].
-        delta_p99: ``P99(|d - d_bar|)`` written into the controller [s].
-        packets: packets sent; compute_time: their offset after each tick [s].
-    """
-
-    statistics: LatencyStatistics
-    nominal_delay: float
-    tau_max: float
-    delta_p99: float
-    packets: int
-    compute_time: float
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain mapping (JSON-ready)."""
-        return {
-            "statistics": self.statistics.to_dict(),
-            "nominal_delay": self.nominal_delay,
-            "tau_max": self.tau_max,
-            "delta_p99": self.delta_p99,
-            "packets": self.packets,
-            "compute_time": self.compute_time,
-        }
 
 
 def build_contention_model(link: LinkConfig, seed: int) -> ContentionModel:
@@ -244,68 +212,6 @@ def warm_link_tables(scenario: Scenario, contention: ContentionModel) -> int:
         for send_time in sends.tolist():
             scheduler.transmit(send_time)
     return contention.table_count
-
-
-def nominal_compute_time(scenario: Scenario) -> float:
-    """The send offset used for calibration: the fixed compute time, or 0 if measured [s]."""
-    compute = scenario.batch.compute_time
-    return 0.0 if isinstance(compute, str) else float(compute)
-
-
-def calibrate(scenario: Scenario, contention: ContentionModel | None = None) -> Calibration:
-    """Send ``batch.calibration_packets`` through the link model on the control timeline.
-
-    Packet ``k`` arrives at ``k * dt + compute_time``, the instants the closed
-    loop sends at, so TWT phase effects are in the statistics. The link's
-    vectorised sampler (:class:`LatencyModel`, same physics and queueing as the
-    scheduler) draws them at once from ``child_rng(seed, "calibration", "link")``:
-    independent of every rollout.
-    """
-    packets = scenario.batch.calibration_packets
-    compute = nominal_compute_time(scenario)
-    arrivals = np.arange(packets, dtype=float) * scenario.dt + compute
-    model = LatencyModel(
-        scenario.link,
-        child_rng(scenario.seed, "calibration", "link"),
-        contention or build_contention_model(scenario.link, scenario.seed),
-    )
-    samples = model.sample(packets, arrival_times=arrivals)
-    delays, dropped = samples.delay, samples.dropped
-    statistics = latency_statistics(delays, dropped)
-    return Calibration(
-        statistics=statistics,
-        nominal_delay=float(statistics.d_bar),
-        tau_max=float(statistics.p99),
-        delta_p99=float(statistics.delta_p99),
-        packets=packets,
-        compute_time=compute,
-    )
-
-
-def calibrated_scenario(
-    scenario: Scenario, contention: ContentionModel | None = None
-) -> tuple[Scenario, Calibration | None]:
-    """Apply the link calibration to the controller when ``controller.calibrate`` is set.
-
-    Raises:
-        ConfigError: the calibrated figures are outside the controller's ranges
-            (for example ``delta_p99 >= dt``: the tube is not defined there).
-    """
-    if not scenario.calibrate:
-        return scenario, None
-    calibration = calibrate(scenario, contention)
-    try:
-        updated = scenario.replace(
-            controller=scenario.controller.with_latency(
-                calibration.nominal_delay, calibration.delta_p99, calibration.tau_max
-            )
-        )
-    except ConfigError as error:
-        raise ConfigError(
-            "controller.calibrate",
-            f"the link's calibrated latency does not fit the controller ({error})",
-        ) from error
-    return updated.replace(calibrate=False), calibration
 
 
 def lap_checkpoints(world: World) -> FloatArray:

@@ -43,16 +43,15 @@ from wifi6_link_emulator.contention import ContentionModel
 from wifi_mpc_controller.config import ControllerConfig, structure_key
 from wifi_mpc_controller.controller import Controller
 from wifi_nmpc_bringup.batch.loop import (
-    Calibration,
     LinkOutcomes,
     build_contention_model,
     build_controller,
-    calibrated_scenario,
     precomputable_link,
     rollout_link_outcomes,
     run_rollout,
     warm_link_tables,
 )
+from wifi_nmpc_bringup.config.calibration import Calibration, calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import Scenario, scenario_from_dict
 from wifi_nmpc_common.errors import WifiNmpcError
 
@@ -98,10 +97,8 @@ def controller_key(controller: ControllerConfig, world: dict[str, Any]) -> str:
 
 
 def section_controller_key(controller: dict[str, Any], world: dict[str, Any]) -> str:
-    """:func:`controller_key` of a scenario mapping's sections (its ``calibrate`` flag,
-    a scenario key, does not enter)."""
-    section = {name: value for name, value in controller.items() if name != "calibrate"}
-    return controller_key(ControllerConfig.from_dict(section), world)
+    """:func:`controller_key` of a resolved scenario mapping's sections."""
+    return controller_key(ControllerConfig.from_dict(controller), world)
 
 
 class WorkerError(WifiNmpcError):

@@ -21,13 +21,19 @@ Top-level keys (``docs/experiments.md`` lists every nested key)::
     plant: {...}            # unicycle_sim PlantConfig
     world: {...}            # unicycle_sim WorldConfig
     batch: {...}            # batch-loop settings (BatchConfig below), optional
-    graph: {...}            # ROS graph settings, optional (graph code validates)
+    graph: {...}            # ROS graph settings, optional (config.graph.GraphConfig)
+
+``seed`` and ``dt`` are validated by :class:`wifi_nmpc_common.run.RunConfig`, the
+class the nodes read their section ``run`` with. ``controller.calibrate`` is a
+scenario key, not a controller one: :func:`scenario_from_dict` takes it out of
+the controller section and :meth:`Scenario.to_dict` writes it back (only when
+true), here and nowhere else; a resolved scenario (calibration applied,
+:mod:`wifi_nmpc_bringup.config.calibration`) carries none.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,7 +44,9 @@ import yaml
 from unicycle_sim.plant import PlantConfig
 from wifi6_link_emulator.config import LinkConfig
 from wifi_mpc_controller.config import ControllerConfig
+from wifi_nmpc_bringup.config.graph import GraphConfig
 from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.run import RunConfig
 from wifi_nmpc_common.validation import (
     reject_unknown_keys,
     require_bool,
@@ -71,6 +79,7 @@ TOP_LEVEL_KEYS = (
 )
 
 _DT_TOLERANCE = 1e-12
+CALIBRATE_KEY = "calibrate"  # in section controller: calibrate it from the link first
 
 
 @dataclass(frozen=True)
@@ -142,7 +151,7 @@ class Scenario:
     world: WorldConfig
     calibrate: bool = False
     batch: BatchConfig = field(default_factory=BatchConfig)
-    graph: Any = None
+    graph: GraphConfig | None = None
     source: str = ""
 
     @property
@@ -150,10 +159,21 @@ class Scenario:
         """Length of one rollout, ``steps * dt`` [s]."""
         return self.steps * self.dt
 
+    @property
+    def run(self) -> RunConfig:
+        """Section ``run`` of the nodes: the seed and the control period."""
+        return RunConfig(seed=self.seed, dt=self.dt)
+
+    @property
+    def graph_config(self) -> GraphConfig:
+        """Section ``graph``, its defaults when the scenario has none."""
+        return self.graph if self.graph is not None else GraphConfig()
+
     def to_dict(self) -> dict[str, Any]:
         """Plain mapping (YAML/JSON-ready) that :func:`scenario_from_dict` reads back."""
         controller = dict(self.controller.to_dict())
-        controller["calibrate"] = self.calibrate
+        if self.calibrate:
+            controller[CALIBRATE_KEY] = True
         data: dict[str, Any] = {
             "name": self.name,
             "description": self.description,
@@ -168,8 +188,7 @@ class Scenario:
             "batch": self.batch.to_dict(),
         }
         if self.graph is not None:
-            to_dict = getattr(self.graph, "to_dict", None)
-            data["graph"] = to_dict() if callable(to_dict) else dict(self.graph)
+            data["graph"] = self.graph.to_dict()
         return data
 
     def replace(self, **changes: Any) -> Scenario:
@@ -180,26 +199,6 @@ class Scenario:
         """A copy whose controller config has ``changes`` applied (re-validated)."""
         data = {**self.controller.to_dict(), **changes}
         return dataclasses.replace(self, controller=ControllerConfig.from_dict(data))
-
-
-def _parse_graph(value: object) -> Any:
-    """Validate section ``graph`` with the graph code's ``GraphConfig`` when it exists.
-
-    The graph keys belong to the ROS-graph work (``wifi_nmpc_bringup.config.graph``);
-    without that module the section is kept as a validated plain mapping.
-    """
-    mapping = require_mapping("graph", value)
-    try:
-        module = importlib.import_module("wifi_nmpc_bringup.config.graph")
-    except ModuleNotFoundError as error:
-        if error.name != "wifi_nmpc_bringup.config.graph":
-            raise
-        return dict(mapping)
-    graph_config = getattr(module, "GraphConfig", None)
-    from_dict = getattr(graph_config, "from_dict", None)
-    if from_dict is None:
-        return dict(mapping)
-    return from_dict(mapping, "graph")
 
 
 def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
@@ -221,15 +220,17 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
     description = data.get("description", "")
     if not isinstance(description, str):
         raise ConfigError("description", f"must be a string, got {description!r}")
-    seed = require_int("seed", data["seed"], low=0, high=2**32 - 1)
+    run = RunConfig.from_dict({"seed": data["seed"], "dt": data["dt"]}, "")
+    seed, dt = run.seed, run.dt
     steps = require_int("steps", data["steps"], low=1, high=1_000_000)
-    dt = require_positive("dt", data["dt"])
     rollouts = require_int("rollouts", data.get("rollouts", 8), low=1, high=100_000)
 
     link = LinkConfig.from_dict(require_mapping("link", data["link"]), "link")
 
     controller_data = dict(require_mapping("controller", data["controller"]))
-    calibrate = require_bool("controller.calibrate", controller_data.pop("calibrate", False))
+    calibrate = require_bool(
+        f"controller.{CALIBRATE_KEY}", controller_data.pop(CALIBRATE_KEY, False)
+    )
     controller_data.setdefault("dt", dt)
     controller = ControllerConfig.from_dict(controller_data, "controller")
     if abs(controller.dt - dt) > _DT_TOLERANCE:
@@ -239,7 +240,11 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
     plant = PlantConfig.from_dict(require_mapping("plant", data.get("plant", {})), "plant")
     world = WorldConfig.from_dict(require_mapping("world", data.get("world", {})), "world")
     batch = BatchConfig.from_dict(require_mapping("batch", data.get("batch", {})), "batch")
-    graph = _parse_graph(data["graph"]) if data.get("graph") is not None else None
+    graph = (
+        GraphConfig.from_dict(require_mapping("graph", data["graph"]), "graph")
+        if data.get("graph") is not None
+        else None
+    )
 
     reference = Lemniscate(world.reference)
     peak_speed = reference.peak_speed()

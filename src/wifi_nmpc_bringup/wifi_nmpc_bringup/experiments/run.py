@@ -34,11 +34,9 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from wifi_nmpc_bringup.batch.loop import (
-    Calibration,
-    RolloutResult,
-)
+from wifi_nmpc_bringup.batch.loop import RolloutResult
 from wifi_nmpc_bringup.batch.workers import Job, Prepared, WorkerCaches, WorkerPool, run_job
+from wifi_nmpc_bringup.config.calibration import Calibration
 from wifi_nmpc_bringup.config.scenario import (
     PAPER_CONDITIONS,
     Scenario,

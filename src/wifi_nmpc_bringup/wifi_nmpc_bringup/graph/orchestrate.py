@@ -5,6 +5,7 @@
     orchestrate S2                      # simulated time (lockstep), faster than real time
     orchestrate S3 --time-mode real --duration 20
     orchestrate my_scenario.yaml --output results/graph --domain-id 42
+    orchestrate S2 --dry-run            # write the run's files only (to start nodes by hand)
 
 Starts the recorder, the link emulator, the controller and the plant as
 separate processes (the executables ``ros2 run`` starts, found in the ament
@@ -86,6 +87,25 @@ def _last_line(process: ManagedProcess) -> str:
     return lines[-1] if lines else "(no output)"
 
 
+def prepare_graph_run(
+    scenario_name: str | Path,
+    output: Path,
+    time_mode: str | None = None,
+    duration: float | None = None,
+    rollout: int = 0,
+) -> PreparedRun:
+    """Load the scenario and write its run directory ``<output>/<name>_<mode>_<utc stamp>_<pid>``.
+
+    The directory holds the resolved scenario, the nodes' configuration files
+    and the params file (:func:`~wifi_nmpc_bringup.graph.params.prepare_run`).
+    """
+    scenario = load_scenario(scenario_name)
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S")
+    mode_text = time_mode or "scenario"
+    directory = Path(output) / f"{scenario.name}_{mode_text}_{stamp}_{os.getpid()}"
+    return prepare_run(scenario, directory, time_mode, duration, rollout)
+
+
 def run_graph(
     scenario_name: str | Path,
     output: Path,
@@ -109,11 +129,8 @@ def run_graph(
         progress: receives one-line progress messages (None: quiet).
     """
     say = progress or (lambda _text: None)
-    scenario = load_scenario(scenario_name)
-    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S")
-    mode_text = time_mode or "scenario"
-    directory = Path(output) / f"{scenario.name}_{mode_text}_{stamp}_{os.getpid()}"
-    run = prepare_run(scenario, directory, time_mode, duration, rollout)
+    run = prepare_graph_run(scenario_name, output, time_mode, duration, rollout)
+    scenario, directory = run.scenario, run.directory
     mode = run.graph.time_mode
     run_length = float(run.parameters["plant"]["end_time"])
     if timeout is None:
@@ -189,6 +206,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID [0, 232]")
     parser.add_argument("--rollout", type=int, default=0, help="rollout index (random streams)")
     parser.add_argument("--timeout", type=float, default=None, help="wall-time limit [s]")
+    parser.add_argument(
+        "--dry-run", action="store_true", help="write the run's files, print them, start nothing"
+    )
     args = parser.parse_args(argv)
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         print(
@@ -203,6 +223,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.rollout < 0:
         print(f"orchestrate: --rollout must be in [0, inf), got {args.rollout}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if args.dry_run:
+        try:
+            run = prepare_graph_run(
+                args.scenario, args.output, args.time_mode, args.duration, args.rollout
+            )
+        except WifiNmpcError as error:
+            print(f"orchestrate: {error}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        print(f"scenario: {run.scenario_file}")
+        for name, path in run.node_files.items():
+            print(f"{name}: {path}")
+        print(f"params: {run.params_file}")
+        return EXIT_OK
     try:
         result = run_graph(
             args.scenario,

@@ -1,21 +1,25 @@
 """Scenario -> node parameters: the ROS 2 params file of one graph run (pure).
 
-:func:`prepare_run` resolves a scenario (the link calibration of the tube /
-delay compensation applied, exactly as the batch loop does it), writes it as
-``scenario.yaml`` into the run directory, and writes ``params.yaml``, a
-standard ROS 2 parameters file::
+:func:`prepare_run` resolves a scenario once (the link calibration of the tube /
+delay compensation applied by
+:func:`~wifi_nmpc_bringup.config.calibration.calibrated_scenario`, as the batch
+loop does it) and writes into the run directory
+
+- ``scenario.yaml``: the resolved scenario (the record of the run; ``analyse``
+  reads it);
+- ``nodes/<node>.yaml``: each node's resolved sections (:func:`node_sections`),
+  every value explicit, which the node validates with its package's config class;
+- ``params.yaml``: a standard ROS 2 parameters file::
 
     plant:
       ros__parameters:
-        scenario_file: <run>/scenario.yaml
+        config_file: <run>/nodes/plant.yaml
         use_sim_time: true
         publish_clock: true
         ...
 
-passed to every node with ``--ros-args --params-file <run>/params.yaml``. The
-core configurations (link model, controller, plant, world) stay in the
-scenario file, which each node reads and validates with its package's config
-class; the params file holds the node-level parameters (rates, QoS, timing).
+passed to every node with ``--ros-args --params-file <run>/params.yaml``; it
+holds the node-level parameters (rates, QoS, timing).
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from typing import Any
 
 import yaml
 
-from wifi_nmpc_bringup.batch.loop import Calibration, calibrated_scenario
+from wifi_nmpc_bringup.config.calibration import Calibration, calibrated_scenario
 from wifi_nmpc_bringup.config.graph import GraphConfig
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.errors import ConfigError
@@ -60,14 +64,34 @@ GRAPH_TOPICS = {
 }
 
 
-def graph_config_of(scenario: Scenario) -> GraphConfig:
-    """The scenario's ``graph`` section (defaults when absent)."""
-    graph = scenario.graph
-    if graph is None:
-        return GraphConfig()
-    if isinstance(graph, GraphConfig):
-        return graph
-    return GraphConfig.from_dict(graph if isinstance(graph, Mapping) else {}, "graph")
+def node_sections(scenario: Scenario) -> dict[str, dict[str, Any]]:
+    """``node name -> {section: mapping}``: what each node reads from its ``config_file``.
+
+    Raises:
+        ConfigError: ``scenario`` still asks for calibration (resolve it first).
+    """
+    if scenario.calibrate:
+        raise ConfigError(
+            "controller.calibrate", "resolve the scenario (calibrated_scenario) first"
+        )
+    run = scenario.run.to_dict()
+    world = scenario.world.to_dict()
+    return {
+        "link_emulator": {"run": run, "link": scenario.link.to_dict()},
+        "controller": {"controller": scenario.controller.to_dict(), "world": world},
+        "plant": {"run": run, "plant": scenario.plant.to_dict(), "world": world},
+    }
+
+
+def write_node_files(scenario: Scenario, directory: Path) -> dict[str, Path]:
+    """Write :func:`node_sections` as ``<directory>/<node>.yaml``; node name -> path."""
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for name, sections in node_sections(scenario).items():
+        path = directory / f"{name}.yaml"
+        path.write_text(yaml.safe_dump(sections, sort_keys=False))
+        paths[name] = path
+    return paths
 
 
 def send_offset_of(scenario: Scenario, graph: GraphConfig) -> float:
@@ -107,7 +131,7 @@ def required_subscribers(graph: GraphConfig) -> list[str]:
 
 def node_parameters(
     scenario: Scenario,
-    scenario_file: Path,
+    node_files: Mapping[str, Path],
     bag_path: Path,
     graph: GraphConfig,
     duration: float | None = None,
@@ -117,7 +141,7 @@ def node_parameters(
 
     Args:
         scenario: the resolved scenario (calibration applied).
-        scenario_file: where the resolved scenario is written (the nodes read it).
+        node_files: node name -> its configuration file (:func:`write_node_files`).
         bag_path: the bag directory the recorder creates.
         graph: the graph settings (time mode, rates, ...).
         duration: run length [s] (default ``steps * dt``).
@@ -128,11 +152,10 @@ def node_parameters(
     if run_length <= 0.0:
         raise ConfigError("duration", f"must be in (0, inf) s, got {run_length:g}")
     common = {"use_sim_time": sim}
-    scenario_text = str(scenario_file)
     links = ["cmd", "odom"] if graph.link_odom else ["cmd"]
     link: dict[str, Any] = {
         **common,
-        "scenario_file": scenario_text,
+        "config_file": str(node_files["link_emulator"]),
         "rollout": rollout,
         "links": links,
         # real time: SCHED_FIFO delivery thread where permitted (the node warns otherwise)
@@ -153,7 +176,7 @@ def node_parameters(
         }
     controller = {
         **common,
-        "scenario_file": scenario_text,
+        "config_file": str(node_files["controller"]),
         "odom_topic": ODOM_RX_TOPIC if graph.link_odom else ODOM_TOPIC,
         "send_offset": send_offset_of(scenario, graph),
         # sim: each tick waits for the odometry of that tick; real: the latest one;
@@ -171,7 +194,7 @@ def node_parameters(
     }
     plant = {
         **common,
-        "scenario_file": scenario_text,
+        "config_file": str(node_files["plant"]),
         "rollout": rollout,
         "odom_rate": graph.odom_rate,
         "publish_clock": sim,
@@ -210,6 +233,7 @@ class PreparedRun:
     directory: Path
     scenario: Scenario
     scenario_file: Path
+    node_files: dict[str, Path]
     params_file: Path
     bag_path: Path
     graph: GraphConfig
@@ -224,13 +248,13 @@ def prepare_run(
     duration: float | None = None,
     rollout: int = 0,
 ) -> PreparedRun:
-    """Resolve ``scenario`` and write ``scenario.yaml`` and ``params.yaml`` into ``directory``.
+    """Resolve ``scenario`` and write its files into ``directory`` (see the module docstring).
 
     Args:
         time_mode: ``sim`` or ``real`` (overrides the scenario's ``graph.time_mode``).
         duration: run length [s] (default ``steps * dt``).
     """
-    graph = graph_config_of(scenario)
+    graph = scenario.graph_config
     if time_mode is not None:
         graph = graph.replace(time_mode=time_mode)
     resolved, calibration = calibrated_scenario(scenario)
@@ -238,14 +262,16 @@ def prepare_run(
     directory.mkdir(parents=True, exist_ok=True)
     scenario_file = directory / "scenario.yaml"
     scenario_file.write_text(yaml.safe_dump(resolved.to_dict(), sort_keys=False))
+    node_files = write_node_files(resolved, directory / "nodes")
     bag_path = directory / "bag"
-    parameters = node_parameters(resolved, scenario_file, bag_path, graph, duration, rollout)
+    parameters = node_parameters(resolved, node_files, bag_path, graph, duration, rollout)
     params_file = directory / "params.yaml"
     params_file.write_text(params_file_text(parameters))
     return PreparedRun(
         directory=directory,
         scenario=resolved,
         scenario_file=scenario_file,
+        node_files=node_files,
         params_file=params_file,
         bag_path=bag_path,
         graph=graph,
