@@ -107,24 +107,6 @@ def test_sample_states_interpolates_linearly_with_unwrapped_heading() -> None:
     assert np.all(np.isnan(sampled[2]))  # outside the recorded span
 
 
-def test_twist_problem_names_what_is_wrong() -> None:
-    from geometry_msgs.msg import Twist
-
-    from unicycle_sim.plant_node import twist_problem
-
-    message = Twist()
-    message.linear.x = 0.5
-    assert twist_problem(message, 1.0, 2.0) == ""
-    message.angular.z = math.nan
-    assert "non-finite" in twist_problem(message, 1.0, 2.0)
-    message.angular.z = 0.0
-    message.linear.y = 0.1
-    assert "non-planar" in twist_problem(message, 1.0, 2.0)
-    message.linear.y = 0.0
-    message.linear.x = 3.0
-    assert "max_linear_speed" in twist_problem(message, 1.0, 2.0)
-
-
 def test_cli_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert orchestrate_main(["S2", "--domain-id", "500"]) == 2
     assert "--domain-id must be in [0, 232]" in capsys.readouterr().err

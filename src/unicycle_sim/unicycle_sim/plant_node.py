@@ -1,36 +1,19 @@
 """ROS 2 node ``plant``: the unicycle robot, its world, and (optionally) the clock.
 
-Integrates :class:`unicycle_sim.plant.UnicyclePlant` exactly, applies each
-``/cmd_vel`` Twist at the time it arrives, brakes on command timeout (the
-core's ``plant.command_timeout``), and publishes
-
-- ``/odom`` (nav_msgs/Odometry): the odometry measurement at ``odom_rate``;
-- ``/plant/ground_truth`` (nav_msgs/Odometry): the true state at the same instants;
-- ``/obstacles`` (visualization_msgs/MarkerArray) and ``/reference_path``
-  (nav_msgs/Path, header stamp = the reference's time origin t0), latched;
-- ``/clock`` (rosgraph_msgs/Clock) when ``publish_clock`` is true.
-
-A Twist with a non-finite field, a non-planar component (linear.y/z,
-angular.x/y) or a speed beyond ``max_linear_speed`` / ``max_angular_speed``
-is rejected with a warning and never reaches the plant.
-
-Time: the run starts (t0, plant time 0) once ``wait_for_subscribers`` nodes
-subscribe to the odometry and a publisher feeds ``/cmd_vel``. In real time the
-plant follows the node's clock. With ``publish_clock`` the node owns simulated
-time and runs the **lockstep** of :mod:`unicycle_sim.lockstep`: this node feeds
-it the controller's statuses, the link's records on ``/wifi/latency``, the
-Twists and (``odom_through_link``) the odometry the link delivers on
-``odom_link_topic``, and carries out what it answers (advance the plant,
-publish odometry and ``/clock``, finish).
+Runs :class:`~unicycle_sim.plant_driver.PlantDriver` (the exact unicycle, each
+``/cmd_vel`` Twist applied when it arrives, malformed ones rejected; the start,
+real-time and lockstep rules: that module) and publishes ``/odom`` and
+``/plant/ground_truth`` (nav_msgs/Odometry) at ``odom_rate``, ``/obstacles``
+(MarkerArray) and ``/reference_path`` (Path, header stamp = the reference's time
+origin t0), latched, and with ``publish_clock`` ``/clock``, the lockstep fed the
+controller's statuses, the ``/wifi/latency`` records and the delivered odometry.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Any
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry, Path
@@ -41,79 +24,16 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
-from unicycle_sim.lockstep import (
-    Action,
-    AdvanceTo,
-    Finish,
-    Lockstep,
-    LockstepConfig,
-    LogProgress,
-    PublishClock,
-    PublishOdometry,
-    Start,
-    Warn,
-)
+from unicycle_sim import lockstep as ls
 from unicycle_sim.plant import PlantConfig, UnicyclePlant
-from wifi_nmpc_common.errors import ConfigError
+from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig, reference_poses
+from wifi_nmpc_common import wire
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.ros_node import run_node
-from wifi_nmpc_common.ros_params import (
-    declare_bool,
-    declare_config_file,
-    declare_float,
-    declare_int,
-    declare_string,
-    declare_string_list,
-)
+from wifi_nmpc_common.ros_params import declare_config_file, declare_section
 from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
 from wifi_nmpc_common.run import RunConfig
-from wifi_nmpc_common.wire import (
-    CLOCK_QOS,
-    CLOCK_TOPIC,
-    CMD_VEL_TOPIC,
-    GROUND_TRUTH_TOPIC,
-    LATCHED_QOS,
-    LATENCY_QOS,
-    LATENCY_TOPIC,
-    NS,
-    OBSTACLES_TOPIC,
-    ODOM_RX_TOPIC,
-    ODOM_TOPIC,
-    REFERENCE_PATH_TOPIC,
-    RELIABILITY_CHOICES,
-    STATUS_QOS,
-    STATUS_TOPIC,
-    PacketRecord,
-    ns_to_seconds,
-    quaternion_of_yaw,
-    seconds_to_ns,
-    stamp_to_ns,
-    status_tick,
-)
 from wifi_nmpc_common.world.world import World, WorldConfig
-
-
-def twist_problem(message: Twist, max_linear: float, max_angular: float) -> str:
-    """Why a Twist cannot drive a unicycle, or "" if it can."""
-    values = (
-        message.linear.x,
-        message.linear.y,
-        message.linear.z,
-        message.angular.x,
-        message.angular.y,
-        message.angular.z,
-    )
-    if not all(math.isfinite(v) for v in values):
-        return f"non-finite component in {values}"
-    if any(abs(v) > 1e-9 for v in (message.linear.y, message.linear.z)) or any(
-        abs(v) > 1e-9 for v in (message.angular.x, message.angular.y)
-    ):
-        return "non-planar component (linear.y/z or angular.x/y not 0)"
-    if abs(message.linear.x) > max_linear:
-        return f"linear.x = {message.linear.x:g} m/s beyond max_linear_speed {max_linear:g}"
-    if abs(message.angular.z) > max_angular:
-        return f"angular.z = {message.angular.z:g} rad/s beyond max_angular_speed {max_angular:g}"
-    return ""
 
 
 class PlantNode(Node):
@@ -122,315 +42,151 @@ class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__("plant")
         sections = declare_config_file(self, ("run", "plant", "world"))
-        rollout = declare_int(self, "rollout", 0, 0, 1_000_000, "rollout index (random stream)")
-        self._odom_rate = declare_float(
-            self, "odom_rate", 50.0, 0.1, 1000.0, "odometry publish rate [Hz]"
-        )
-        self._marker_period = declare_float(
-            self, "marker_period", 1.0, 0.05, 3600.0, "obstacles/path republish period [s]"
-        )
-        self._end_time = declare_float(
-            self, "end_time", 0.0, 0.0, 1e6, "stop after this plant time [s]; 0: run until stopped"
-        )
-        self._publish_clock = declare_bool(
-            self, "publish_clock", False, "own /clock: simulated time in lockstep"
-        )
-        self._lockstep_timeout = declare_float(
-            self, "lockstep_timeout", 2.0, 0.01, 60.0, "wall time to wait for an event [s]"
-        )
-        self._odom_through_link = declare_bool(
-            self,
-            "odom_through_link",
-            False,
-            "lockstep: the odometry goes through link 1; wait for its record and delivery",
-        )
-        self._odom_link_topic = declare_string(
-            self,
-            "odom_link_topic",
-            ODOM_RX_TOPIC,
-            "lockstep with odom_through_link: link 1's odometry output, watched for deliveries",
-        )
-        self._wait_for_subscribers = declare_int(
-            self, "wait_for_subscribers", 1, 0, 100, "odometry subscribers needed to start"
-        )
-        required = declare_string_list(
-            self,
-            "required_subscribers",
-            [],
-            "'topic=node' entries: the run starts once each node subscribes to that topic",
-        )
-        self._required: list[tuple[str, str]] = []
-        for entry in required:
-            topic, sep, node_name = entry.partition("=")
-            if not sep or not topic or not node_name:
-                raise ConfigError(
-                    "plant.required_subscribers", f"entries are 'topic=node', got {entry!r}"
-                )
-            self._required.append((topic, node_name))
-        self._max_linear = declare_float(
-            self, "max_linear_speed", 5.0, 0.0, 100.0, "largest accepted |linear.x| [m/s]"
-        )
-        self._max_angular = declare_float(
-            self, "max_angular_speed", 10.0, 0.0, 100.0, "largest accepted |angular.z| [rad/s]"
-        )
-        cmd_reliability = declare_string(
-            self, "cmd_reliability", "best_effort", "QoS of /cmd_vel", RELIABILITY_CHOICES
-        )
-        odom_reliability = declare_string(
-            self, "odom_reliability", "reliable", "QoS of /odom", RELIABILITY_CHOICES
-        )
-        self._frame = declare_string(self, "frame_id", "odom", "fixed frame")
-        self._child_frame = declare_string(self, "child_frame_id", "base_link", "robot frame")
+        s = self.settings = declare_section(self, PlantNodeConfig)
+        self._required = s.required_pairs()
         run = RunConfig.from_dict(sections["run"], "run")
         plant_config = PlantConfig.from_dict(sections["plant"], "plant")
-        world_config = WorldConfig.from_dict(sections["world"], "world")
-        dt = run.dt
-        self._dt_ns = seconds_to_ns(dt)
-        self.world = World(world_config)
-        reference = self.world.reference
-        self.plant = UnicyclePlant(
+        self.world = World(WorldConfig.from_dict(sections["world"], "world"))
+        self._dt_ns = wire.seconds_to_ns(run.dt)
+        plant = UnicyclePlant(
             plant_config,
-            plant_config.start_state(reference.state(0.0)),
-            child_rng(run.seed, "rollout", rollout, "plant"),
+            plant_config.start_state(self.world.reference.state(0.0)),
+            child_rng(run.seed, "rollout", s.rollout, "plant"),
         )
-        self._reference_period = float(world_config.reference.period)
-
-        odom_qos = make_qos(odom_reliability, 10)
-        latched = qos_profile(LATCHED_QOS)
-        self._odom_pub = self.create_publisher(Odometry, ODOM_TOPIC, odom_qos)
-        self._truth_pub = self.create_publisher(Odometry, GROUND_TRUTH_TOPIC, odom_qos)
-        self._obstacle_pub = self.create_publisher(MarkerArray, OBSTACLES_TOPIC, latched)
-        self._path_pub = self.create_publisher(Path, REFERENCE_PATH_TOPIC, latched)
-        self._clock_pub = (
-            self.create_publisher(Clock, CLOCK_TOPIC, qos_profile(CLOCK_QOS))
-            if self._publish_clock
-            else None
-        )
-        self.create_subscription(Twist, CMD_VEL_TOPIC, self._on_cmd, make_qos(cmd_reliability, 10))
-        self._cmd_seq = 0
-        self.rejected = 0
-        self._started = False
-        self._t0_ns = 0
-        self._finished = False
+        lockstep = ls.Lockstep(s.lockstep_config(self._dt_ns)) if s.publish_clock else None
+        self.driver = PlantDriver(plant, s, lockstep)
+        odom_qos = make_qos(s.odom_reliability, 10)
+        latched = qos_profile(wire.LATCHED_QOS)
+        self._odom_pub = self.create_publisher(Odometry, wire.ODOM_TOPIC, odom_qos)
+        self._truth_pub = self.create_publisher(Odometry, wire.GROUND_TRUTH_TOPIC, odom_qos)
+        self._obstacle_pub = self.create_publisher(MarkerArray, wire.OBSTACLES_TOPIC, latched)
+        self._path_pub = self.create_publisher(Path, wire.REFERENCE_PATH_TOPIC, latched)
+        if lockstep is not None:
+            clock_qos = qos_profile(wire.CLOCK_QOS)
+            self._clock_pub = self.create_publisher(Clock, wire.CLOCK_TOPIC, clock_qos)
+        cmd_qos = make_qos(s.cmd_reliability, 10)
+        self.create_subscription(Twist, wire.CMD_VEL_TOPIC, self._on_cmd, cmd_qos)
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
-        self._lockstep: Lockstep | None = None
-        if self._publish_clock:
-            self._lockstep = Lockstep(
-                LockstepConfig(
-                    dt_ns=self._dt_ns,
-                    odom_period_ns=max(1, round(NS / self._odom_rate)),
-                    end_ns=seconds_to_ns(self._end_time) if self._end_time > 0.0 else None,
-                    timeout=self._lockstep_timeout,
-                    odom_through_link=self._odom_through_link,
-                )
-            )
-            self.create_subscription(
-                DiagnosticArray, STATUS_TOPIC, self._on_status, qos_profile(STATUS_QOS)
-            )
-            self.create_subscription(
-                Float64MultiArray, LATENCY_TOPIC, self._on_record, qos_profile(LATENCY_QOS)
-            )
-            if self._odom_through_link:
-                # best effort matches the link's output whatever its reliability
-                self.create_subscription(
-                    Odometry,
-                    self._odom_link_topic,
-                    self._on_odometry_delivered,
-                    make_qos("best_effort", 100),
-                )
+        if lockstep is not None:
+            sub = self.create_subscription
+            status_qos, record_qos = qos_profile(wire.STATUS_QOS), qos_profile(wire.LATENCY_QOS)
+            sub(DiagnosticArray, wire.STATUS_TOPIC, self._on_status, status_qos)
+            sub(Float64MultiArray, wire.LATENCY_TOPIC, self._on_record, record_qos)
+            if s.odom_through_link:  # best effort matches the link's output whatever its QoS
+                qos = make_qos("best_effort", 100)
+                sub(Odometry, s.odom_link_topic, self._on_odometry_delivered, qos)
             self.create_timer(0.0005, self._on_lockstep_timer, clock=steady)
         else:
-            self.create_timer(1.0 / self._odom_rate, self._realtime_tick)
-        self._marker_timer = self.create_timer(
-            self._marker_period, self._publish_world, clock=steady
-        )
-        mode = "lockstep simulated time (owns /clock)" if self._publish_clock else "node clock"
+            self.create_timer(1.0 / s.odom_rate, self._on_realtime_timer)
+        self.create_timer(s.marker_period, self._publish_world, clock=steady)
+        mode = "lockstep simulated time (owns /clock)" if lockstep else "node clock"
         self.get_logger().info(
-            f"ready; {mode}; dt {dt:g} s; odom {self._odom_rate:g} Hz; "
-            f"end_time {self._end_time:g} s; waiting for {self._wait_for_subscribers} subscriber(s)"
+            f"ready; {mode}; dt {run.dt:g} s; odom {s.odom_rate:g} Hz; end_time "
+            f"{s.end_time:g} s; waiting for {s.wait_for_subscribers} subscriber(s)"
         )
-
-    # -- helpers --------------------------------------------------------------------------
-    def _now_ns(self) -> int:
-        if self._lockstep is not None:
-            return self._lockstep.now_ns
-        return self.get_clock().now().nanoseconds
-
-    def _plant_time(self, ns: int) -> float:
-        return ns_to_seconds(ns - self._t0_ns)
 
     def _ready_to_start(self) -> bool:
-        if self.count_subscribers(ODOM_TOPIC) < self._wait_for_subscribers:
+        if self.count_subscribers(wire.ODOM_TOPIC) < self.settings.wait_for_subscribers:
             return False
-        for topic, node_name in self._required:
-            names = {info.node_name for info in self.get_subscriptions_info_by_topic(topic)}
-            if node_name not in names:
-                return False
-        if (
-            self._lockstep is not None
-            and self._odom_through_link
-            and self.count_publishers(self._odom_link_topic) < 1
-        ):
+        infos = self.get_subscriptions_info_by_topic
+        if any(node not in {i.node_name for i in infos(topic)} for topic, node in self._required):
+            return False
+        lockstep_link = self.driver.lockstep is not None and self.settings.odom_through_link
+        if lockstep_link and self.count_publishers(self.settings.odom_link_topic) < 1:
             return False  # the link's odometry output is not up yet
-        return self._wait_for_subscribers == 0 or self.count_publishers(CMD_VEL_TOPIC) >= 1
+        wait = self.settings.wait_for_subscribers
+        return wait == 0 or self.count_publishers(wire.CMD_VEL_TOPIC) >= 1
+
+    def _now_ns(self) -> int:
+        lockstep = self.driver.lockstep
+        return lockstep.now_ns if lockstep is not None else self.get_clock().now().nanoseconds
 
     def _odometry(self, state: Any, ns: int) -> Odometry:
         message = Odometry()
         message.header.stamp = time_msg(ns)
-        message.header.frame_id = self._frame
-        message.child_frame_id = self._child_frame
-        message.pose.pose.position.x = float(state[0])
-        message.pose.pose.position.y = float(state[1])
-        q = message.pose.pose.orientation
-        q.x, q.y, q.z, q.w = quaternion_of_yaw(float(state[2]))
-        v, omega = self.plant.applied_input
-        message.twist.twist.linear.x = float(v)
-        message.twist.twist.angular.z = float(omega)
+        message.header.frame_id = self.settings.frame_id
+        message.child_frame_id = self.settings.child_frame_id
+        pose = message.pose.pose
+        pose.position.x, pose.position.y = float(state[0]), float(state[1])
+        q = pose.orientation
+        q.x, q.y, q.z, q.w = wire.quaternion_of_yaw(float(state[2]))
+        v, omega = self.driver.plant.applied_input
+        message.twist.twist.linear.x, message.twist.twist.angular.z = float(v), float(omega)
         return message
 
-    def _publish_odometry(self, ns: int) -> None:
-        self._truth_pub.publish(self._odometry(self.plant.state, ns))
-        self._odom_pub.publish(self._odometry(self.plant.measure(), ns))
-
     def _publish_world(self) -> None:
-        stamp = time_msg(self._t0_ns if self._started else self._now_ns())  # markers: any time
+        started, t0_ns = self.driver.started, self.driver.t0_ns
+        stamp = time_msg(t0_ns if started else self._now_ns())  # markers: any time
         markers = MarkerArray()
         for index, obstacle in enumerate(self.world.obstacles):
-            marker = Marker()
-            marker.header.frame_id = self._frame
-            marker.header.stamp = stamp
-            marker.ns = "obstacles"
-            marker.id = index
-            marker.type = Marker.CYLINDER
-            marker.action = Marker.ADD
-            marker.pose.position.x = float(obstacle.x)
-            marker.pose.position.y = float(obstacle.y)
+            marker = Marker(ns="obstacles", id=index, type=Marker.CYLINDER, action=Marker.ADD)
+            marker.header.frame_id, marker.header.stamp = self.settings.frame_id, stamp
+            marker.pose.position.x, marker.pose.position.y = float(obstacle.x), float(obstacle.y)
             marker.pose.orientation.w = 1.0
             marker.scale.x = marker.scale.y = 2.0 * float(obstacle.radius)
             marker.scale.z = 0.3
             marker.color.r, marker.color.a = 1.0, 0.8
             markers.markers.append(marker)
         self._obstacle_pub.publish(markers)
-        if not self._started:
+        if not started:
             return  # the path's stamp is the time origin t0: only once the run started
         path = Path()
-        path.header.frame_id = self._frame
-        path.header.stamp = stamp  # the reference's time origin t0
-        times = np.arange(0.0, self._reference_period + 1e-9, ns_to_seconds(self._dt_ns))
-        for t, state in zip(times, self.world.reference.states(times), strict=True):
+        path.header.frame_id, path.header.stamp = self.settings.frame_id, stamp
+        for ns, x, y, yaw in reference_poses(self.world, self._dt_ns, t0_ns):
             pose = PoseStamped()
-            pose.header.frame_id = self._frame
-            pose.header.stamp = time_msg(self._t0_ns + seconds_to_ns(float(t)))
-            pose.pose.position.x = float(state[0])
-            pose.pose.position.y = float(state[1])
+            pose.header.frame_id, pose.header.stamp = self.settings.frame_id, time_msg(ns)
+            pose.pose.position.x, pose.pose.position.y = x, y
             q = pose.pose.orientation
-            q.x, q.y, q.z, q.w = quaternion_of_yaw(float(state[2]))
+            q.x, q.y, q.z, q.w = wire.quaternion_of_yaw(yaw)
             path.poses.append(pose)
         self._path_pub.publish(path)
 
-    def _start(self, ns: int) -> None:
-        self._started = True
-        self._t0_ns = ns
-        self._publish_world()
-        self.get_logger().info(f"started: t0 = {ns_to_seconds(ns):.3f} s")
-
-    def _log_progress(self) -> None:
-        x, y, _ = self.plant.state
-        self.get_logger().info(
-            f"progress: t = {self.plant.time:.1f} s, x = {x:+.2f} m, y = {y:+.2f} m, "
-            f"{self._cmd_seq} commands, {len(self.plant.timeouts)} timeouts"
-        )
-
-    def _finish(self) -> None:
-        if self._finished:
-            return
-        self._finished = True
-        self.get_logger().info(
-            f"finished at plant time {self.plant.time:.3f} s: {self._cmd_seq} commands applied "
-            f"or discarded, {self.rejected} rejected, {len(self.plant.timeouts)} timeouts"
-        )
-        self.context.try_shutdown()
-
-    # -- commands -------------------------------------------------------------------------
     def _on_cmd(self, message: Twist) -> None:
-        problem = twist_problem(message, self._max_linear, self._max_angular)
-        if problem:
-            self.rejected += 1
-            self.get_logger().warning(f"rejected /cmd_vel: {problem}")
-            if self._lockstep is not None:
-                self._lockstep.on_command()
-            return
-        if not self._started or self._finished:
-            return
-        t = max(self._plant_time(self._now_ns()), self.plant.time)
-        self.plant.advance_to(t)
-        self.plant.apply_now(self._cmd_seq, float(message.linear.x), float(message.angular.z))
-        self._cmd_seq += 1
-        if self._lockstep is not None:
-            self._lockstep.on_command()
+        linear = (message.linear.x, message.linear.y, message.linear.z)
+        angular = (message.angular.x, message.angular.y, message.angular.z)
+        self._do(self.driver.on_command(linear, angular, self._now_ns()))
 
-    # -- real time --------------------------------------------------------------------------
-    def _realtime_tick(self) -> None:
+    def _on_realtime_timer(self) -> None:
         now = self.get_clock().now().nanoseconds
-        if not self._started:
-            if not self._ready_to_start():
-                return
-            self._start(now)
-        t = self._plant_time(now)
-        if math.floor(t / 2.0) > math.floor(self.plant.time / 2.0):
-            self._log_progress()
-        self.plant.advance_to(max(t, self.plant.time))
-        self._publish_odometry(now)
-        if self._end_time > 0.0 and t >= self._end_time:
-            self._finish()
-
-    # -- lockstep simulated time ------------------------------------------------------------
-    def _on_status(self, message: DiagnosticArray) -> None:
-        assert self._lockstep is not None
-        for status in message.status:
-            tick = status_tick({kv.key: kv.value for kv in status.values})
-            if tick is not None:
-                self._lockstep.on_status(*tick)
-
-    def _on_record(self, message: Float64MultiArray) -> None:
-        assert self._lockstep is not None
-        record = PacketRecord.from_data(list(message.data))
-        if record is None:
-            return
-        self._execute(self._lockstep.on_record(record.link_index, record.seq, record.delivery_ns()))
-
-    def _on_odometry_delivered(self, message: Odometry) -> None:
-        assert self._lockstep is not None
-        self._lockstep.on_odometry_delivered(stamp_to_ns(message.header.stamp))
+        self._do(self.driver.on_realtime_tick(now, self._ready_to_start))
 
     def _on_lockstep_timer(self) -> None:
-        assert self._lockstep is not None
-        ready = self._lockstep.started or self._ready_to_start()
-        self._execute(self._lockstep.step(time.monotonic(), ready))
+        self._do(self.driver.on_lockstep_timer(time.monotonic(), self._ready_to_start))
 
-    def _execute(self, actions: list[Action]) -> None:
+    def _on_status(self, message: DiagnosticArray) -> None:
+        assert self.driver.lockstep is not None
+        for status in message.status:
+            tick = wire.status_tick({kv.key: kv.value for kv in status.values})
+            if tick is not None:
+                self.driver.lockstep.on_status(*tick)
+
+    def _on_record(self, message: Float64MultiArray) -> None:
+        record = wire.PacketRecord.from_data(list(message.data))
+        if record is not None:
+            self._do(self.driver.on_record(record.link_index, record.seq, record.delivery_ns()))
+
+    def _on_odometry_delivered(self, message: Odometry) -> None:
+        assert self.driver.lockstep is not None
+        self.driver.lockstep.on_odometry_delivered(wire.stamp_to_ns(message.header.stamp))
+
+    def _do(self, actions: list[ls.Action]) -> None:
         for action in actions:
             match action:
-                case AdvanceTo(time_ns=ns):
-                    self.plant.advance_to(max(ns_to_seconds(ns), self.plant.time))
-                case PublishOdometry(time_ns=ns):
-                    self._publish_odometry(ns)
-                case PublishClock(time_ns=ns):
-                    self._publish_clock_at(ns)
-                case Start(time_ns=ns):
-                    self._start(ns)
-                case LogProgress():
-                    self._log_progress()
-                case Warn(message=text):
+                case ls.PublishOdometry(time_ns=ns):
+                    self._truth_pub.publish(self._odometry(self.driver.plant.state, ns))
+                    self._odom_pub.publish(self._odometry(self.driver.plant.measure(), ns))
+                case ls.PublishClock(time_ns=ns):
+                    self._clock_pub.publish(Clock(clock=time_msg(ns)))
+                case ls.Start(time_ns=ns):
+                    self._publish_world()
+                    self.get_logger().info(f"started: t0 = {wire.ns_to_seconds(ns):.3f} s")
+                case ls.LogProgress():
+                    self.get_logger().info(self.driver.progress_line())
+                case ls.Warn(message=text):
                     self.get_logger().warning(text)
-                case Finish():
-                    self._finish()
-
-    def _publish_clock_at(self, ns: int) -> None:
-        assert self._clock_pub is not None
-        message = Clock()
-        message.clock = time_msg(ns)
-        self._clock_pub.publish(message)
+                case ls.Finish():
+                    self.get_logger().info(self.driver.finish_line())
+                    self.context.try_shutdown()
 
 
 def main(args: list[str] | None = None) -> None:

@@ -10,10 +10,11 @@ exit code 2.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -26,6 +27,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.schema import Section, Spec, spec_of
+
+SectionT = TypeVar("SectionT", bound=Section)
 
 
 def _field(node: Node, name: str) -> str:
@@ -46,32 +50,42 @@ def _declare(node: Node, name: str, default: Any, descriptor: ParameterDescripto
 
 
 def declare_float(
-    node: Node, name: str, default: float, low: float, high: float, description: str
+    node: Node,
+    name: str,
+    default: float,
+    low: float | None,
+    high: float | None,
+    description: str,
 ) -> float:
-    """Declare a double parameter in ``[low, high]`` and return its (checked) value."""
-    descriptor = ParameterDescriptor(
-        description=description,
-        floating_point_range=[FloatingPointRange(from_value=low, to_value=high, step=0.0)],
-    )
+    """Declare a double parameter in ``[low, high]`` (None: unbounded) and return its value."""
+    descriptor = ParameterDescriptor(description=description)
+    if low is not None and high is not None:
+        descriptor.floating_point_range = [
+            FloatingPointRange(from_value=low, to_value=high, step=0.0)
+        ]
     value = _declare(node, name, float(default), descriptor)
     if isinstance(value, int) and not isinstance(value, bool):
         value = float(value)
-    if not isinstance(value, float) or not math.isfinite(value) or not low <= value <= high:
-        raise ConfigError(_field(node, name), f"must be in [{low:g}, {high:g}], got {value!r}")
+    lo = -math.inf if low is None else low
+    hi = math.inf if high is None else high
+    if not isinstance(value, float) or not math.isfinite(value) or not lo <= value <= hi:
+        raise ConfigError(_field(node, name), f"must be in [{lo:g}, {hi:g}], got {value!r}")
     return value
 
 
-def declare_int(node: Node, name: str, default: int, low: int, high: int, description: str) -> int:
-    """Declare an integer parameter in ``[low, high]`` and return its (checked) value."""
-    descriptor = ParameterDescriptor(
-        description=description,
-        integer_range=[IntegerRange(from_value=low, to_value=high, step=1)],
-    )
+def declare_int(
+    node: Node, name: str, default: int, low: int | None, high: int | None, description: str
+) -> int:
+    """Declare an integer parameter in ``[low, high]`` (None: unbounded) and return its value."""
+    descriptor = ParameterDescriptor(description=description)
+    if low is not None and high is not None:
+        descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
     value = _declare(node, name, int(default), descriptor)
-    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise ConfigError(
-            _field(node, name), f"must be an integer in [{low}, {high}], got {value!r}"
-        )
+    in_range = (low is None or value >= low) and (high is None or value <= high)
+    if isinstance(value, bool) or not isinstance(value, int) or not in_range:
+        lo = "-inf" if low is None else str(low)
+        hi = "inf" if high is None else str(high)
+        raise ConfigError(_field(node, name), f"must be an integer in [{lo}, {hi}], got {value!r}")
     return value
 
 
@@ -172,6 +186,50 @@ def declare_config_file(node: Node, sections: Sequence[str]) -> dict[str, Mappin
     return read_config_sections(node, path_text, sections)
 
 
+def _descriptor_text(spec: Spec) -> str:
+    text = f"{spec.description} [{spec.unit}]" if spec.unit else spec.description
+    allowed = spec.range_text() if spec.choices is None else ""
+    return f"{text}; {allowed}" if allowed else text
+
+
+def declare_section(
+    node: Node,
+    cls: type[SectionT],
+    prefix: str = "",
+    defaults: Mapping[str, Any] | None = None,
+) -> SectionT:
+    """Declare every field of the :class:`~wifi_nmpc_common.schema.Section` ``cls`` as a parameter.
+
+    Each field becomes parameter ``<prefix><name>`` with the field's default (or
+    ``defaults[name]``), its description and unit, and for numbers its range as a
+    ``FloatingPointRange`` / ``IntegerRange``; the values are then validated by
+    ``cls.from_dict`` (the same rules as a file section), errors naming
+    ``<node>.<prefix><name>``.
+    """
+    hints = cls.hints()
+    overrides = dict(defaults or {})
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        spec, hint, name = spec_of(f), hints[f.name], f"{prefix}{f.name}"
+        default = overrides.get(f.name, f.default)
+        text = _descriptor_text(spec)
+        low, high = spec.low, spec.high
+        if hint is bool:
+            values[f.name] = declare_bool(node, name, bool(default), text)
+        elif hint is int:
+            low_int = None if low is None else int(low)
+            high_int = None if high is None else int(high)
+            values[f.name] = declare_int(node, name, int(default), low_int, high_int, text)
+        elif hint is float:
+            values[f.name] = declare_float(node, name, float(default), low, high, text)
+        elif hint is str:
+            values[f.name] = declare_string(node, name, str(default), text, spec.choices)
+        else:  # tuple[str, ...]
+            values[f.name] = declare_string_list(node, name, list(default), text)
+    where = f"{node.get_name()}.{prefix.rstrip('.')}" if prefix else node.get_name()
+    return cls.from_dict(values, where)
+
+
 def use_sim_time(node: Node) -> bool:
     """The node's ``use_sim_time`` (declared by rclpy itself)."""
     try:
@@ -186,6 +244,7 @@ __all__ = [
     "declare_config_file",
     "declare_float",
     "declare_int",
+    "declare_section",
     "declare_string",
     "declare_string_list",
     "read_config_sections",

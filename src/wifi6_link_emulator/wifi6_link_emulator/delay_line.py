@@ -1,0 +1,326 @@
+"""The link emulator's delay line and node settings, without ROS (pure).
+
+:class:`DelayLine` holds the packets in flight of every emulated hop: a packet
+arrives at a node-clock instant [ns], the hop's scheduler gives its fate at
+that instant on the model timeline (node clock minus ``origin_ns``), and the
+line answers with the packet's :class:`~wifi_nmpc_common.wire.PacketRecord`
+and whether to publish it at once; later packets wait in a heap, released in
+due order (ties: arrival order) by :meth:`DelayLine.pop_due`. A packet is
+dropped when the model drops it, when its delay is not finite, or when
+``max_queue`` packets are already in flight. The node only moves bytes and
+clocks around it (``link_emulator_node``).
+
+:class:`Releaser` puts a lock in front of the line and releases its packets
+either from a clock callback (simulated time: exactly when the clock reaches
+them) or from a thread on the wall clock (real time: it sleeps until shortly
+before a due time and spins the rest, measuring the lateness of each hand-over).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import os
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.schema import Section, setting
+from wifi_nmpc_common.wire import (
+    CMD_TX_TOPIC,
+    CMD_VEL_TOPIC,
+    LATENCY_TOPIC,
+    ODOM_RX_TOPIC,
+    ODOM_TOPIC,
+    RELIABILITY_CHOICES,
+    PacketRecord,
+    ns_to_seconds,
+    seconds_to_ns,
+)
+
+
+class Outcome(Protocol):
+    """What a scheduler says of one packet (``scheduler.PacketOutcome``)."""
+
+    @property
+    def delivered(self) -> bool: ...
+
+    @property
+    def delay(self) -> float: ...
+
+
+class Scheduler(Protocol):
+    """The latency model of one hop (``scheduler.LinkScheduler``)."""
+
+    def transmit(self, arrival_time: float) -> Outcome: ...
+
+
+@dataclass(frozen=True)
+class LinkNodeConfig(Section):
+    """Parameters of the ``link_emulator`` node (each hop adds :class:`HopConfig`)."""
+
+    rollout: int = setting(0, "rollout index selecting the random stream", low=0, high=1_000_000)
+    links: tuple[str, ...] = setting(
+        ("cmd",), "names of the links to emulate (each has <name>.* parameters)"
+    )
+    record_topic: str = setting(LATENCY_TOPIC, "topic of the per-packet records")
+    max_queue: int = setting(
+        10_000, "packets in flight before new ones drop", low=1, high=10_000_000
+    )
+    sim_settle: float = setting(
+        0.002,
+        "simulated time: wall time a packet waits, taking /clock updates, before its "
+        "arrival is stamped (the update that released it is seen first)",
+        "s",
+        low=0.0,
+        high=1.0,
+    )
+    realtime_priority: int = setting(
+        0,
+        "real time: SCHED_FIFO priority of the delivery thread (0: normal scheduling; "
+        "needs CAP_SYS_NICE); with it the thread spins only the last 0.1 ms",
+        low=0,
+        high=99,
+    )
+
+    def check(self, field: str) -> None:
+        """At least one link."""
+        if not self.links:
+            raise ConfigError(f"{field}.links", "must name at least one link")
+
+
+@dataclass(frozen=True)
+class HopConfig(Section):
+    """Parameters ``<name>.*`` of one emulated hop (defaults: :func:`hop_defaults`)."""
+
+    input_topic: str = setting("", "topic into the link")
+    output_topic: str = setting("", "topic out of the link")
+    message_type: str = setting("", "pkg/msg/Type carried; empty: taken from the graph")
+    reliability: str = setting(
+        "best_effort", "QoS reliability of the link's output", choices=RELIABILITY_CHOICES
+    )
+    input_reliability: str = setting(
+        "reliable", "QoS reliability of the link's input subscription", choices=RELIABILITY_CHOICES
+    )
+    depth: int = setting(10, "QoS history depth", low=1, high=10_000)
+
+
+def hop_defaults(name: str) -> dict[str, str]:
+    """Default topics and type of hop ``name``: ``cmd`` and ``odom`` are known, others generic."""
+    known = {
+        "cmd": (CMD_TX_TOPIC, CMD_VEL_TOPIC, "geometry_msgs/msg/Twist"),
+        "odom": (ODOM_TOPIC, ODOM_RX_TOPIC, "nav_msgs/msg/Odometry"),
+    }
+    source, sink, kind = known.get(name, (f"/wifi/{name}_tx", f"/wifi/{name}_rx", ""))
+    return {"input_topic": source, "output_topic": sink, "message_type": kind}
+
+
+@dataclass
+class Hop:
+    """One hop's model and counters (``scheduler`` None: the ideal link)."""
+
+    index: int
+    name: str
+    scheduler: Scheduler | None
+    seq: int = 0
+    delivered: int = 0
+    dropped: int = 0
+
+
+@dataclass(order=True)
+class _Pending:
+    due_ns: int
+    order: int
+    hop: int = field(compare=False)
+    payload: bytes = field(compare=False)
+
+
+@dataclass(frozen=True)
+class Arrival:
+    """What the line decided for one packet: its record, and whether it leaves now."""
+
+    record: PacketRecord
+    send_now: bool
+
+
+class DelayLine:
+    """Packets in flight over the hops; see the module docstring (not thread-safe).
+
+    Args:
+        hops: the hops, ``hops[i].index == i`` (the records' ``link_index``).
+        max_queue: packets in flight before a new one is dropped.
+        origin_ns: node-clock time of the model timeline's 0 [ns].
+    """
+
+    def __init__(self, hops: Sequence[Hop], max_queue: int, origin_ns: int = 0) -> None:
+        self.hops = list(hops)
+        self.max_queue = max_queue
+        self.origin_ns = origin_ns
+        self._queue: list[_Pending] = []
+        self._order = 0
+
+    def arrive(self, hop_index: int, payload: bytes, now_ns: int) -> Arrival:
+        """A packet enters hop ``hop_index`` at node time ``now_ns`` [ns]."""
+        hop = self.hops[hop_index]
+        arrival = ns_to_seconds(now_ns - self.origin_ns)
+        seq = hop.seq
+        hop.seq += 1
+        if hop.scheduler is None:
+            delivered, delay = True, 0.0
+        else:
+            outcome = hop.scheduler.transmit(arrival)
+            delivered, delay = bool(outcome.delivered), float(outcome.delay)
+        if delivered and not math.isfinite(delay):
+            delivered = False
+        if delivered and len(self._queue) >= self.max_queue:
+            delivered = False
+        due_ns = now_ns + seconds_to_ns(delay) if delivered else now_ns
+        record = PacketRecord(
+            link_index=hop.index,
+            seq=seq,
+            arrival_time=arrival,
+            delay=delay if delivered else math.nan,
+            dropped=not delivered,
+            delivery_time=ns_to_seconds(due_ns - self.origin_ns) if delivered else math.nan,
+            clock_origin=ns_to_seconds(self.origin_ns),
+        )
+        if not delivered:
+            hop.dropped += 1
+            return Arrival(record, send_now=False)
+        if due_ns <= now_ns:
+            hop.delivered += 1
+            return Arrival(record, send_now=True)
+        heapq.heappush(self._queue, _Pending(due_ns, self._order, hop.index, bytes(payload)))
+        self._order += 1
+        return Arrival(record, send_now=False)
+
+    def next_due_ns(self) -> int | None:
+        """Due time of the next packet in flight [ns]; None when none is."""
+        return self._queue[0].due_ns if self._queue else None
+
+    def pop_due(self, now_ns: int) -> list[tuple[int, bytes, int]]:
+        """Every packet due at ``now_ns`` [ns], in due order: ``(hop index, payload, due_ns)``."""
+        out = []
+        while self._queue and self._queue[0].due_ns <= now_ns:
+            item = heapq.heappop(self._queue)
+            self.hops[item.hop].delivered += 1
+            out.append((item.hop, item.payload, item.due_ns))
+        return out
+
+    @property
+    def in_flight(self) -> int:
+        """Packets waiting for their due time."""
+        return len(self._queue)
+
+    def summary(self) -> list[str]:
+        """One line of counters per hop."""
+        return [
+            f"{h.name}: {h.seq} packets, {h.delivered} delivered, {h.dropped} dropped, "
+            f"{self.in_flight} in flight at exit"
+            for h in self.hops
+        ]
+
+
+def lateness_report(lateness_ns: Sequence[int]) -> str:
+    """The delivery lateness (hand-over - due) [ns] in one line: P50, P99, max, trend [ms].
+
+    The trend is the last fifth's median lateness minus the first fifth's: a
+    growing lag shows as a positive trend.
+    """
+    series = list(lateness_ns)
+    late = sorted(abs(v) for v in series)
+    p50 = late[len(late) // 2] / 1e6
+    p99 = late[min(len(late) - 1, int(0.99 * len(late)))] / 1e6
+    fifth = max(1, len(series) // 5)
+    trend = (sorted(series[-fifth:])[fifth // 2] - sorted(series[:fifth])[fifth // 2]) / 1e6
+    return (
+        f"delivery lateness (hand-over to DDS - due) over {len(late)} packets: "
+        f"P50 {p50:.3f} ms, P99 {p99:.3f} ms, max {late[-1] / 1e6:.3f} ms, trend {trend:+.3f} ms"
+    )
+
+
+SPIN_WINDOW_NS = 1_000_000  # the release thread spins the last 1 ms before a due time
+RT_SPIN_WINDOW_NS = 100_000  # ... the last 0.1 ms when it runs with SCHED_FIFO
+MAX_LATENESS_SAMPLES = 1_000_000
+
+
+class Releaser:
+    """A thread-safe :class:`DelayLine` whose packets leave through ``send(hop, payload)``.
+
+    Args:
+        line: the delay line.
+        send: hands a due packet to the transport (the node's publisher).
+        measure: record each release's lateness ``time.time_ns() - due`` [ns]
+            (real time, where the node clock is the system clock).
+    """
+
+    def __init__(
+        self, line: DelayLine, send: Callable[[int, bytes], None], measure: bool = False
+    ) -> None:
+        self.line = line
+        self._send = send
+        self._measure = measure
+        self.lateness_ns: list[int] = []
+        self._lock = threading.Condition()
+        self._running = True
+        self._thread: threading.Thread | None = None
+
+    def arrive(self, hop_index: int, payload: bytes, now_ns: int) -> Arrival:
+        """:meth:`DelayLine.arrive` under the lock (wakes the release thread)."""
+        with self._lock:
+            arrival = self.line.arrive(hop_index, payload, now_ns)
+            self._lock.notify()
+        return arrival
+
+    def release(self, now_ns: int) -> None:
+        """Send every packet due at ``now_ns`` [ns] (the clock callback calls it)."""
+        with self._lock:
+            due = self.line.pop_due(now_ns)
+        for hop_index, payload, due_ns in due:
+            if self._measure and len(self.lateness_ns) < MAX_LATENESS_SAMPLES:
+                # the release instant: the hand-over to the transport
+                self.lateness_ns.append(time.time_ns() - due_ns)
+            self._send(hop_index, payload)
+
+    def start(self, priority: int = 0, warn: Callable[[str], None] = print) -> None:
+        """Release on the wall clock from a thread (SCHED_FIFO ``priority`` if > 0)."""
+        self._thread = threading.Thread(target=self._loop, args=(priority, warn), daemon=True)
+        self._thread.start()
+
+    def _loop(self, priority: int, warn: Callable[[str], None]) -> None:
+        # time.time_ns() is the node's clock in real time (cheaper than Clock.now()).
+        spin_window = SPIN_WINDOW_NS
+        if priority > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+                spin_window = RT_SPIN_WINDOW_NS
+            except (PermissionError, OSError) as error:
+                warn(f"realtime_priority not applied: {error}")
+        while self._running:
+            with self._lock:
+                while self._running and self.line.next_due_ns() is None:
+                    self._lock.wait(0.5)
+                due_ns = self.line.next_due_ns()
+                if not self._running or due_ns is None:
+                    return
+                wait_ns = due_ns - time.time_ns()
+                if wait_ns > spin_window:
+                    # sleep most of it (woken early by a packet due sooner)
+                    self._lock.wait(ns_to_seconds(wait_ns - spin_window))
+                    continue
+            while time.time_ns() < due_ns:
+                pass
+            self.release(time.time_ns())
+
+    def stop(self) -> list[str]:
+        """Stop the thread; the lateness report (if measured) and the hops' counters."""
+        self._running = False
+        with self._lock:
+            self._lock.notify_all()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+        report = [lateness_report(self.lateness_ns)] if self.lateness_ns else []
+        return report + self.line.summary()

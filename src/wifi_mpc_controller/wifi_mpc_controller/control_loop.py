@@ -1,0 +1,297 @@
+"""The controller node's tick logic without ROS: events in, actions out (pure).
+
+:class:`ControlLoop` decides when the controller solves and what leaves:
+
+- the reference's time origin t0 arrives (:meth:`ControlLoop.on_path`);
+- odometry arrives into a short buffer (:meth:`ControlLoop.on_odometry`); a
+  tick uses the newest one stamped at or before it (a replayed bag can deliver
+  odometry ahead of its clock; a tick never uses a measurement from its future);
+- tick 0 happens at t0 once the odometry of t0 is there; later ticks come from
+  the node's timer (:meth:`ControlLoop.on_timer`);
+- a tick whose odometry is older than ``max_odom_age`` waits for a fresher one
+  up to ``odom_wait_timeout`` wall seconds (:meth:`ControlLoop.on_wait_check`),
+  then solves with what it has (with a warning);
+- the command leaves ``send_offset`` after its tick: at once when that time
+  has come, else from the outbox when the clock reaches it
+  (:meth:`ControlLoop.on_clock`);
+- no tick before the node's publishers are matched (``matched`` of each event).
+
+Each event returns the :class:`SendCommand`, :class:`PublishStatus` and
+:class:`Log` actions the node carries out, in order. Clocks are given as
+callables (the node clock [ns], a monotonic wall clock [s]) so tests drive them.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from wifi_mpc_controller.controller import ControlResult
+from wifi_nmpc_common.schema import Section, setting
+from wifi_nmpc_common.wire import (
+    ODOM_TOPIC,
+    RELIABILITY_CHOICES,
+    ControllerStatus,
+    ns_to_seconds,
+    seconds_to_ns,
+)
+
+FloatArray = NDArray[np.float64]
+ODOM_BUFFER = 16  # odometry messages held (0.3 s at 50 Hz)
+
+
+@dataclass(frozen=True)
+class ControllerNodeConfig(Section):
+    """Parameters of the ``controller`` node."""
+
+    max_odom_age: float = setting(
+        0.05, "odometry older than this is waited for", "s", low=0.0, high=10.0
+    )
+    odom_wait_timeout: float = setting(
+        0.05, "wall time to wait for fresh odometry", "s", low=0.0, high=60.0
+    )
+    send_offset: float = setting(
+        0.0, "send the command this long after the tick", "s", low=0.0, high=1.0
+    )
+    wait_for_cmd_subscribers: int = setting(
+        0,
+        "no tick before the command publisher has matched this many subscriptions",
+        low=0,
+        high=100,
+    )
+    wait_for_status_subscribers: int = setting(
+        0,
+        "no tick before the status publisher has matched this many subscriptions",
+        low=0,
+        high=100,
+    )
+    odom_topic: str = setting(ODOM_TOPIC, "odometry in")
+    odom_reliability: str = setting(
+        "reliable", "QoS of the odometry in", choices=RELIABILITY_CHOICES
+    )
+    cmd_reliability: str = setting(
+        "reliable", "QoS of the command out", choices=RELIABILITY_CHOICES
+    )
+
+
+class Level(IntEnum):
+    """Level of the status (``diagnostic_msgs/DiagnosticStatus``: OK, WARN, ERROR)."""
+
+    OK = 0
+    WARN = 1
+    ERROR = 2
+
+
+@dataclass(frozen=True)
+class SendCommand:
+    """Publish the command ``v`` [m/s], ``omega`` [rad/s]."""
+
+    v: float
+    omega: float
+
+
+@dataclass(frozen=True)
+class PublishStatus:
+    """Publish the tick's status (header stamp = ``status.tick_ns``)."""
+
+    status: ControllerStatus
+    level: Level
+    message: str
+
+
+@dataclass(frozen=True)
+class Log:
+    """Log ``text`` (``warning``: at warning level)."""
+
+    text: str
+    warning: bool = False
+
+
+Action = SendCommand | PublishStatus | Log
+
+
+class SolvingController(Protocol):
+    """What the loop needs of the controller (``controller.Controller``)."""
+
+    def solve(
+        self,
+        state: FloatArray,
+        reference_states: FloatArray,
+        reference_inputs: FloatArray,
+        u_prev: FloatArray,
+    ) -> ControlResult: ...
+
+
+class Reference(Protocol):
+    """The time-indexed reference (``wifi_nmpc_common.world.reference.Lemniscate``)."""
+
+    def states(self, times: ArrayLike) -> FloatArray: ...
+
+    def inputs(self, times: ArrayLike) -> FloatArray: ...
+
+
+def status_level(fallback: str) -> Level:
+    """ERROR on a brake, WARN on any other fallback, else OK."""
+    if fallback == "brake":
+        return Level.ERROR
+    return Level.WARN if fallback else Level.OK
+
+
+class ControlLoop:
+    """The tick logic of the controller node; see the module docstring.
+
+    Args:
+        controller: solves one step.
+        reference: the time-indexed reference (t = node time - t0).
+        dt: control period h [s]; horizon: N.
+        settings: the node's timing parameters.
+        clock: the node's clock [ns]; wall: a monotonic wall clock [s].
+    """
+
+    def __init__(
+        self,
+        controller: SolvingController,
+        reference: Reference,
+        dt: float,
+        horizon: int,
+        settings: ControllerNodeConfig,
+        clock: Callable[[], int],
+        wall: Callable[[], float],
+    ) -> None:
+        self.controller = controller
+        self.reference = reference
+        self.dt = dt
+        self.horizon = horizon
+        self.settings = settings
+        self._clock = clock
+        self._wall = wall
+        self.t0_ns: int | None = None
+        self._odoms: deque[tuple[int, FloatArray]] = deque(maxlen=ODOM_BUFFER)
+        self._pending: int | None = None
+        self._pending_since = 0.0
+        self.ticks = 0
+        self._u_prev = np.zeros(2)
+        self._outbox: list[tuple[int, SendCommand]] = []
+
+    # -- events ---------------------------------------------------------------------------
+    def on_path(self, t0_ns: int, matched: bool) -> list[Action]:
+        """The reference path arrived, stamped with the time origin ``t0_ns`` [ns]."""
+        actions: list[Action] = []
+        if self.t0_ns != t0_ns:
+            self.t0_ns = t0_ns
+            actions.append(Log(f"reference time origin t0 = {ns_to_seconds(t0_ns):.3f} s"))
+        return actions + self._maybe_first_tick(matched)
+
+    def on_odometry(self, stamp_ns: int, state: FloatArray, matched: bool) -> list[Action]:
+        """An odometry ``state`` [m, m, rad] stamped ``stamp_ns`` [ns] arrived."""
+        self._odoms.append((stamp_ns, np.asarray(state, dtype=float)))
+        return self._maybe_first_tick(matched) + self._try_solve()
+
+    def on_timer(self, matched: bool) -> list[Action]:
+        """The period-h timer fired: a tick at the node clock's now."""
+        if self.t0_ns is None or not self._odoms or not matched:
+            return []
+        return self._request_tick(self._clock())
+
+    def on_wait_check(self) -> list[Action]:
+        """Periodic wall-clock check of a tick waiting for fresh odometry."""
+        return self._try_solve() if self._pending is not None else []
+
+    def on_clock(self, now_ns: int) -> list[Action]:
+        """The clock reached ``now_ns`` [ns]: the commands due by then leave."""
+        actions: list[Action] = []
+        while self._outbox and self._outbox[0][0] <= now_ns:
+            actions.append(self._outbox.pop(0)[1])
+        return actions
+
+    @property
+    def waiting_commands(self) -> int:
+        """Commands in the outbox (sent later, ``send_offset`` > 0)."""
+        return len(self._outbox)
+
+    # -- decisions ------------------------------------------------------------------------
+    def _maybe_first_tick(self, matched: bool) -> list[Action]:
+        """Tick 0 as soon as the time origin and an odometry are known (and we are heard)."""
+        if self.ticks or self._pending is not None:
+            return []
+        if self.t0_ns is None or not self._odoms or not matched:
+            return []
+        # at t0 itself when the odometry is the one of t0 (exact in simulated time);
+        # otherwise the timer starts the ticks
+        if self._odom_for(self.t0_ns)[0] == self.t0_ns:
+            return self._request_tick(self.t0_ns)
+        return []
+
+    def _odom_for(self, tick_ns: int) -> tuple[int, FloatArray]:
+        """The newest odometry stamped at or before ``tick_ns`` (else the oldest held)."""
+        for entry in reversed(self._odoms):
+            if entry[0] <= tick_ns:
+                return entry
+        return self._odoms[0]
+
+    def _request_tick(self, tick_ns: int) -> list[Action]:
+        actions: list[Action] = []
+        if self._pending is not None:
+            skipped = ns_to_seconds(self._pending)
+            actions.append(Log(f"tick at {skipped:.3f} s skipped: no fresh odometry", True))
+        self._pending = tick_ns
+        self._pending_since = self._wall()
+        return actions + self._try_solve()
+
+    def _try_solve(self) -> list[Action]:
+        if self._pending is None or not self._odoms or self.t0_ns is None:
+            return []
+        tick_ns = self._pending
+        stamp, _ = self._odom_for(tick_ns)
+        oldest = tick_ns - seconds_to_ns(self.settings.max_odom_age)
+        actions: list[Action] = []
+        if not oldest <= stamp <= tick_ns:
+            if self._wall() - self._pending_since < self.settings.odom_wait_timeout:
+                return []
+            age_ms = (tick_ns - stamp) / 1e6
+            text = f"tick {ns_to_seconds(tick_ns):.3f} s: odometry is {age_ms:.1f} ms old"
+            actions.append(Log(f"{text}; solving with it", True))
+        self._pending = None
+        return actions + self._solve(tick_ns)
+
+    def _solve(self, tick_ns: int) -> list[Action]:
+        assert self._odoms and self.t0_ns is not None
+        odom_ns, state = self._odom_for(tick_ns)
+        t = ns_to_seconds(tick_ns - self.t0_ns)
+        times = t + self.dt * np.arange(self.horizon + 1)
+        result = self.controller.solve(
+            state, self.reference.states(times), self.reference.inputs(times[:-1]), self._u_prev
+        )
+        self._u_prev = np.array(result.u, dtype=float)
+        self.ticks += 1
+        send_ns = tick_ns + seconds_to_ns(self.settings.send_offset)
+        margins = result.margins or {}
+        status = ControllerStatus(
+            tick=round(t / self.dt),
+            tick_ns=tick_ns,
+            send_ns=send_ns,
+            odom_ns=odom_ns,
+            solve_time=result.solve_time,
+            success=result.success,
+            fallback=result.fallback,
+            cost=result.cost,
+            v=float(result.u[0]),
+            omega=float(result.u[1]),
+            margin_obstacle=float(margins.get("obstacle", 0.0)),
+            margin_v=float(margins.get("v", 0.0)),
+            margin_omega=float(margins.get("omega", 0.0)),
+        )
+        command = SendCommand(float(result.u[0]), float(result.u[1]))
+        actions: list[Action] = [
+            PublishStatus(status, status_level(result.fallback), str(result.status))
+        ]
+        if send_ns <= self._clock():
+            return [*actions, command]
+        self._outbox.append((send_ns, command))
+        return actions

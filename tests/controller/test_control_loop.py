@@ -1,0 +1,163 @@
+"""The controller node's tick logic: odometry, path and timer events in, commands out (no ROS)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wifi_mpc_controller.control_loop import (
+    ControllerNodeConfig,
+    ControlLoop,
+    Level,
+    Log,
+    PublishStatus,
+    SendCommand,
+    status_level,
+)
+from wifi_mpc_controller.controller import ControlResult
+from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.wire import NS
+from wifi_nmpc_common.world.reference import Lemniscate
+
+MS = NS // 1000
+H = 0.1
+
+
+class _Controller:
+    """Answers v = the state's x, omega = 0.1; remembers the states it was given."""
+
+    def __init__(self, fallback: str = "") -> None:
+        self.states: list[np.ndarray] = []
+        self.fallback = fallback
+
+    def solve(self, state, reference_states, reference_inputs, u_prev) -> ControlResult:  # type: ignore[no-untyped-def]
+        assert reference_states.shape == (11, 3) and reference_inputs.shape == (10, 2)
+        self.states.append(np.array(state))
+        return ControlResult(
+            u=np.array([float(state[0]), 0.1]),
+            success=not self.fallback,
+            status="ok",
+            fallback=self.fallback,
+            cost=1.0,
+            solve_time=0.001,
+            predicted_states=np.zeros((11, 3)),
+            predicted_inputs=np.zeros((10, 2)),
+            margins={"obstacle": 0.02},
+        )
+
+
+class _Clocks:
+    def __init__(self) -> None:
+        self.node_ns = 0
+        self.wall = 0.0
+
+
+def _loop(controller: _Controller, clocks: _Clocks, **settings: float) -> ControlLoop:
+    return ControlLoop(
+        controller,
+        Lemniscate(),
+        H,
+        10,
+        ControllerNodeConfig.from_dict(settings),
+        clock=lambda: clocks.node_ns,
+        wall=lambda: clocks.wall,
+    )
+
+
+def _state(x: float) -> np.ndarray:
+    return np.array([x, 0.0, 0.0])
+
+
+def test_tick_zero_at_t0_with_the_odometry_of_t0() -> None:
+    controller, clocks = _Controller(), _Clocks()
+    loop = _loop(controller, clocks, max_odom_age=0.0)
+    assert loop.on_odometry(0, _state(1.0), matched=True) == []  # no time origin yet
+    actions = loop.on_path(0, matched=True)
+    assert isinstance(actions[0], Log) and "t0 = 0.000 s" in actions[0].text
+    status, command = actions[1], actions[2]
+    assert isinstance(status, PublishStatus) and status.status.tick == 0
+    assert status.level == Level.OK and status.status.margin_obstacle == 0.02
+    assert command == SendCommand(1.0, 0.1)
+    assert loop.ticks == 1
+
+
+def test_no_tick_before_the_publishers_are_matched() -> None:
+    controller, clocks = _Controller(), _Clocks()
+    loop = _loop(controller, clocks)
+    loop.on_path(0, matched=False)
+    assert loop.on_odometry(0, _state(1.0), matched=False) == []
+    assert loop.on_timer(matched=False) == []
+    assert loop.ticks == 0
+    actions = loop.on_odometry(0, _state(1.0), matched=True)
+    assert [type(a) for a in actions] == [PublishStatus, SendCommand]
+
+
+def test_a_tick_waits_for_its_odometry_and_never_uses_a_future_one() -> None:
+    controller, clocks = _Controller(), _Clocks()
+    loop = _loop(controller, clocks, max_odom_age=0.0, odom_wait_timeout=0.05)
+    loop.on_path(0, True)
+    loop.on_odometry(0, _state(0.0), True)  # tick 0
+    clocks.node_ns = 100 * MS
+    assert loop.on_timer(True) == []  # odometry of t = 0.1 s not there yet: waits
+    assert loop.on_odometry(120 * MS, _state(9.0), True) == []  # from the tick's future
+    actions = loop.on_odometry(100 * MS, _state(2.0), True)
+    assert actions[0].status.tick == 1 and actions[0].status.odom_ns == 100 * MS  # type: ignore[union-attr]
+    assert controller.states[-1][0] == 2.0
+
+
+def test_stale_odometry_is_used_after_the_wait_with_a_warning() -> None:
+    controller, clocks = _Controller(), _Clocks()
+    loop = _loop(controller, clocks, max_odom_age=0.0, odom_wait_timeout=0.05)
+    loop.on_path(0, True)
+    loop.on_odometry(0, _state(0.0), True)
+    clocks.node_ns = 100 * MS
+    assert loop.on_timer(True) == []
+    clocks.wall = 0.01
+    assert loop.on_wait_check() == []
+    clocks.wall = 0.06
+    actions = loop.on_wait_check()
+    assert isinstance(actions[0], Log) and actions[0].warning and "100.0 ms old" in actions[0].text
+    assert isinstance(actions[1], PublishStatus) and actions[1].status.odom_ns == 0
+
+
+def test_a_second_tick_while_one_waits_skips_the_first() -> None:
+    controller, clocks = _Controller(), _Clocks()
+    loop = _loop(controller, clocks, max_odom_age=0.0, odom_wait_timeout=10.0)
+    loop.on_path(0, True)
+    loop.on_odometry(0, _state(0.0), True)
+    clocks.node_ns = 100 * MS
+    loop.on_timer(True)
+    clocks.node_ns = 200 * MS
+    actions = loop.on_timer(True)
+    assert isinstance(actions[0], Log) and "0.100 s skipped" in actions[0].text
+
+
+def test_send_offset_holds_the_command_until_the_clock_reaches_it() -> None:
+    controller, clocks = _Controller(), _Clocks()
+    loop = _loop(controller, clocks, send_offset=0.002)
+    loop.on_path(0, True)
+    actions = loop.on_odometry(0, _state(3.0), True)
+    assert [type(a) for a in actions] == [PublishStatus]
+    assert actions[0].status.send_ns == 2 * MS  # type: ignore[union-attr]
+    assert loop.waiting_commands == 1
+    assert loop.on_clock(1 * MS) == []
+    assert loop.on_clock(2 * MS) == [SendCommand(3.0, 0.1)]
+    assert loop.waiting_commands == 0
+
+
+def test_fallbacks_set_the_status_level() -> None:
+    assert status_level("") == Level.OK
+    assert status_level("shifted_plan") == Level.WARN
+    assert status_level("brake") == Level.ERROR
+    controller, clocks = _Controller(fallback="brake"), _Clocks()
+    loop = _loop(controller, clocks)
+    loop.on_path(0, True)
+    actions = loop.on_odometry(0, _state(0.0), True)
+    assert actions[0].level == Level.ERROR and actions[0].status.fallback == "brake"  # type: ignore[union-attr]
+
+
+def test_node_settings_validate() -> None:
+    with pytest.raises(ConfigError, match=r"controller\.send_offset.*\[0, 1\]"):
+        ControllerNodeConfig.from_dict({"send_offset": 3.0}, "controller")
+    with pytest.raises(ConfigError, match=r"odom_reliability.*one of"):
+        ControllerNodeConfig.from_dict({"odom_reliability": "maybe"})

@@ -1,0 +1,104 @@
+"""The plant node's logic: Twists, real-time ticks and lockstep actions (no ROS)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from unicycle_sim.lockstep import (
+    AdvanceTo,
+    Finish,
+    Lockstep,
+    LogProgress,
+    PublishClock,
+    PublishOdometry,
+    Start,
+    Warn,
+)
+from unicycle_sim.plant import PlantConfig, UnicyclePlant
+from unicycle_sim.plant_driver import (
+    PlantDriver,
+    PlantNodeConfig,
+    reference_poses,
+    twist_problem,
+)
+from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.rng import child_rng
+from wifi_nmpc_common.wire import NS
+from wifi_nmpc_common.world.world import World
+
+MS = NS // 1000
+
+
+def _driver(lockstep: Lockstep | None = None, **settings: object) -> PlantDriver:
+    plant = UnicyclePlant(PlantConfig(), np.zeros(3), child_rng(0, "test", "plant"))
+    return PlantDriver(plant, PlantNodeConfig.from_dict(settings), lockstep)
+
+
+def test_twist_problem_names_what_is_wrong() -> None:
+    assert twist_problem((0.5, 0.0, 0.0), (0.0, 0.0, 0.0), 1.0, 2.0) == ""
+    assert "non-finite" in twist_problem((0.5, 0.0, 0.0), (0.0, 0.0, math.nan), 1.0, 2.0)
+    assert "non-planar" in twist_problem((0.5, 0.1, 0.0), (0.0, 0.0, 0.0), 1.0, 2.0)
+    assert "max_linear_speed" in twist_problem((3.0, 0.0, 0.0), (0.0, 0.0, 0.0), 1.0, 2.0)
+    assert "max_angular_speed" in twist_problem((0.0, 0.0, 0.0), (0.0, 0.0, -3.0), 1.0, 2.0)
+
+
+def test_real_time_starts_when_ready_advances_and_finishes() -> None:
+    driver = _driver(end_time=0.05)
+    assert driver.on_realtime_tick(1 * NS, lambda: False) == []
+    assert not driver.started
+    assert driver.on_realtime_tick(1 * NS, lambda: True) == [Start(1 * NS), PublishOdometry(NS)]
+    assert driver.t0_ns == NS and driver.plant_time(NS + 20 * MS) == pytest.approx(0.02)
+    assert driver.on_command((0.5, 0.0, 0.0), (0.0, 0.0, 0.0), NS + 10 * MS) == []
+    actions = driver.on_realtime_tick(NS + 60 * MS, lambda: True)
+    assert actions == [PublishOdometry(NS + 60 * MS), Finish()]
+    assert driver.plant.time == pytest.approx(0.06)
+    assert driver.plant.state[0] == pytest.approx(0.5 * 0.05)
+    assert driver.on_realtime_tick(NS + 80 * MS, lambda: True) == [PublishOdometry(NS + 80 * MS)]
+    assert "1 commands applied" in driver.finish_line()
+
+
+def test_progress_every_two_seconds_of_plant_time() -> None:
+    driver = _driver()
+    driver.on_realtime_tick(0, lambda: True)
+    assert LogProgress() not in driver.on_realtime_tick(1 * NS, lambda: True)
+    assert LogProgress() in driver.on_realtime_tick(2 * NS, lambda: True)
+    assert driver.progress_line().startswith("progress: t = 2.0 s")
+
+
+def test_commands_before_the_start_and_rejected_ones_do_not_move_the_robot() -> None:
+    driver = _driver()
+    assert driver.on_command((0.5, 0.0, 0.0), (0.0, 0.0, 0.0), 0) == []
+    assert driver.commands == 0
+    driver.on_realtime_tick(0, lambda: True)
+    actions = driver.on_command((9.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0)
+    assert isinstance(actions[0], Warn) and "max_linear_speed" in actions[0].message
+    assert driver.rejected == 1 and driver.commands == 0
+
+
+def test_lockstep_actions_move_the_plant_and_the_rest_reach_the_node() -> None:
+    settings = PlantNodeConfig.from_dict({"publish_clock": True, "end_time": 1.0})
+    driver = _driver(Lockstep(settings.lockstep_config(100 * MS)), publish_clock=True)
+    actions = driver.on_lockstep_timer(0.0, lambda: True)
+    assert Start(0) in actions and PublishClock(0) in actions
+    assert not any(isinstance(a, AdvanceTo) for a in actions)
+    assert driver.started and driver.lockstep is not None and driver.lockstep.started
+
+
+def test_reference_poses_cover_one_lap_from_t0() -> None:
+    world = World()
+    poses = reference_poses(world, 100 * MS, 5 * NS)
+    period = world.config.reference.period
+    assert len(poses) == math.floor(period / 0.1 + 1e-6) + 1
+    assert poses[0][0] == 5 * NS and poses[1][0] == 5 * NS + 100 * MS
+    start = world.reference.state(0.0)
+    assert poses[0][1:] == pytest.approx(tuple(start))
+
+
+def test_required_subscribers_are_topic_node_pairs() -> None:
+    config = PlantNodeConfig.from_dict({"required_subscribers": ["/odom=controller"]})
+    assert config.required_pairs() == [("/odom", "controller")]
+    with pytest.raises(ConfigError, match=r"plant\.required_subscribers.*topic=node"):
+        PlantNodeConfig.from_dict({"required_subscribers": ["/odom"]}, "plant")
