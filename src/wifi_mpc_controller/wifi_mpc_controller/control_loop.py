@@ -32,7 +32,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from wifi_mpc_controller.controller import ControlResult
+from wifi_mpc_controller.controller import ControlResult, Fallback
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
     ODOM_TOPIC,
@@ -138,7 +138,7 @@ class Reference(Protocol):
 
 def status_level(fallback: str) -> Level:
     """ERROR on a brake, WARN on any other fallback, else OK."""
-    if fallback == "brake":
+    if fallback == Fallback.BRAKE:
         return Level.ERROR
     return Level.WARN if fallback else Level.OK
 

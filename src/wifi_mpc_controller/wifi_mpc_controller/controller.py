@@ -45,6 +45,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -68,9 +69,16 @@ RESEED_ITERATIONS = 5
 """Least SQP iterations (RTI backend) from a re-seed: its answer is compared by cost with
 the stalled warm start's, which has had many ticks to converge."""
 
-FALLBACK_NONE = ""
-FALLBACK_SHIFTED = "shifted_plan"
-FALLBACK_BRAKE = "brake"
+
+class Fallback(StrEnum):
+    """What the controller sent instead of a solved plan's first input.
+
+    The values are the strings results, bags and statuses carry (``""``: none).
+    """
+
+    NONE = ""  # the solver converged
+    SHIFTED_PLAN = "shifted_plan"  # the previous plan, shifted by one step
+    BRAKE = "brake"  # zero input: no plan left
 
 
 class ControllerInputError(WifiNmpcError, ValueError):
@@ -85,7 +93,7 @@ class ControlResult:
         u: command to send now [v m/s, omega rad/s], shape (2,).
         success: the solver converged (False on every fallback).
         status: solver status text (or ``invalid_input``).
-        fallback: "" (none), "shifted_plan" or "brake".
+        fallback: :class:`Fallback` (a str: "" none, "shifted_plan" or "brake").
         cost: optimal cost of the solved problem (NaN on fallback).
         solve_time: wall time of the whole call [s].
         predicted_states: (N+1, 3) [px m, py m, theta rad] of the plan in use.
@@ -96,7 +104,7 @@ class ControlResult:
     u: FloatArray
     success: bool
     status: str
-    fallback: str
+    fallback: Fallback
     cost: float
     solve_time: float
     predicted_states: FloatArray
@@ -255,7 +263,7 @@ class Controller:
                 u=u,
                 success=True,
                 status=outcome.status,
-                fallback=FALLBACK_NONE,
+                fallback=Fallback.NONE,
                 cost=outcome.cost,
                 predicted_states=plan.states[:, :STATE_SIZE].copy(),
                 predicted_inputs=plan.inputs.copy(),
@@ -428,7 +436,7 @@ class Controller:
                 u=u,
                 success=False,
                 status=status,
-                fallback=FALLBACK_SHIFTED,
+                fallback=Fallback.SHIFTED_PLAN,
                 cost=float("nan"),
                 predicted_states=shifted.states[:, :STATE_SIZE].copy(),
                 predicted_inputs=shifted.inputs.copy(),
@@ -446,7 +454,7 @@ class Controller:
             u=np.zeros(INPUT_SIZE),
             success=False,
             status=status,
-            fallback=FALLBACK_BRAKE,
+            fallback=Fallback.BRAKE,
             cost=float("nan"),
             predicted_states=np.tile(hold, (n + 1, 1)),
             predicted_inputs=np.zeros((n, INPUT_SIZE)),

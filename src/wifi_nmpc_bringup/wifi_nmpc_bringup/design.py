@@ -40,20 +40,13 @@ from wifi_mpc_controller.margins import (
     paper_rule_margins,
     state_rule_margins,
 )
+from wifi_nmpc_bringup.experiments.paper import PAPER_BURST_P, PAPER_CONFIGURATIONS
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.validation import require_non_negative, require_range
 from wifi_nmpc_common.world.reference import Lemniscate
 
 EXIT_BAD_INPUT = 2
-
-# Table I of the paper (mean, P99, P99_dev in ms): the two configurations of the
-# closing note. These are the paper's numbers, labelled as such in the report.
-PAPER_CONFIGURATIONS: tuple[tuple[str, int, float, float, float, float], ...] = (
-    ("paper Table I: 8 STAs, SP = 100 ms", 8, 0.100, 2.14e-3, 3.03e-3, 1.92e-3),
-    ("paper Table I: 32 STAs, SP = 190 ms", 32, 0.190, 93.63e-3, 184.5e-3, 91.97e-3),
-)
-PAPER_BURST_P = 0.128
 
 
 @dataclass(frozen=True)

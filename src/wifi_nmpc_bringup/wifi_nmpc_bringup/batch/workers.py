@@ -9,16 +9,10 @@ content does not depend on call order, see
 is the same whichever worker runs it and whatever ran there before, while
 each worker builds each solver only once.
 
-Jobs are plain picklable tuples:
-
-- ``("prepare", scenario_dict)`` -> :class:`Prepared` (calibrated scenario and,
-  with a fixed compute time, every rollout's link outcomes run once
-  (:func:`~wifi_nmpc_bringup.batch.loop.rollout_link_outcomes`), so no delay table
-  crosses a pipe and the rollout loops do not run the link again; with a
-  measured compute time, the link's contention tables, built once);
-- ``("attach", tables_key, tables)`` -> no answer: keep tables built elsewhere;
-- ``("rollout", scenario_dict, rollout, tables_key[, link_outcomes])`` ->
-  ``(RolloutResult, build_time)``.
+Jobs and their answers are the picklable dataclasses of
+:mod:`wifi_nmpc_bringup.batch.jobs` (:class:`~wifi_nmpc_bringup.batch.jobs.PrepareJob`,
+:class:`~wifi_nmpc_bringup.batch.jobs.AttachJob`,
+:class:`~wifi_nmpc_bringup.batch.jobs.RolloutJob`).
 
 :class:`WorkerPool` hands jobs to whichever worker is free (dynamic balance,
 one rollout at a time, so the progress line moves per rollout), preferring
@@ -35,15 +29,21 @@ import multiprocessing
 import time
 from collections import deque
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from wifi6_link_emulator.contention import ContentionModel
 from wifi_mpc_controller.config import ControllerConfig, structure_key
 from wifi_mpc_controller.controller import Controller
+from wifi_nmpc_bringup.batch.jobs import (
+    AttachJob,
+    Job,
+    Prepared,
+    PrepareJob,
+    RolloutDone,
+    RolloutJob,
+)
 from wifi_nmpc_bringup.batch.loop import (
-    LinkOutcomes,
     build_contention_model,
     build_controller,
     precomputable_link,
@@ -51,37 +51,12 @@ from wifi_nmpc_bringup.batch.loop import (
     run_rollout,
     warm_link_tables,
 )
-from wifi_nmpc_bringup.config.calibration import Calibration, calibrated_scenario
+from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import Scenario, scenario_from_dict
 from wifi_nmpc_common.errors import WifiNmpcError
 
-Job = tuple[Any, ...]
-
 PREFETCH_DEPTH = 2
 """Jobs a worker holds at most (one running, one waiting in its pipe)."""
-
-
-@dataclass(frozen=True)
-class Prepared:
-    """A scenario ready to run: its calibrated form, the calibration used, the link's tables.
-
-    Attributes:
-        scenario: the scenario as a mapping, controller calibrated if asked.
-        calibration: the calibration applied (None: not asked for).
-        time: wall time of the preparation [s].
-        tables_key: key of the link's contention tables (None: not shipped).
-        tables: the tables, built once and shipped to every worker (only with
-            a measured compute time: otherwise ``link`` holds what the rollouts need).
-        link: per rollout (index = rollout), its link outcomes run here (empty:
-            ideal link or measured compute time).
-    """
-
-    scenario: dict[str, Any]
-    calibration: Calibration | None
-    time: float
-    tables_key: str | None = None
-    tables: ContentionModel | None = None
-    link: tuple[LinkOutcomes, ...] = ()
 
 
 def tables_key(scenario: Scenario) -> str | None:
@@ -151,12 +126,14 @@ class WorkerCaches:
         return self.tables[key]
 
 
-def run_job(job: Job, caches: WorkerCaches) -> Any:
+def run_job(job: Job, caches: WorkerCaches) -> Prepared | RolloutDone | None:
     """Run one job (see the module docstring) with the worker's caches."""
-    kind = job[0]
-    if kind == "prepare":
+    if isinstance(job, AttachJob):  # tables built elsewhere: keep them, no answer
+        caches.tables[job.key] = job.tables
+        return None
+    if isinstance(job, PrepareJob):
         start = time.perf_counter()
-        scenario = caches.scenario(job[1])
+        scenario = caches.scenario(job.scenario)
         tables = caches.contention(scenario)
         calibrated, calibration = calibrated_scenario(scenario, tables)
         if tables is not None and precomputable_link(calibrated):
@@ -179,19 +156,18 @@ def run_job(job: Job, caches: WorkerCaches) -> Any:
             tables_key(scenario),
             tables,
         )
-    if kind == "rollout":
+    if isinstance(job, RolloutJob):
         start = time.perf_counter()
-        scenario = caches.scenario(job[1])
+        scenario = caches.scenario(job.scenario)
         controller, build_time = caches.controller(scenario)
-        outcomes: LinkOutcomes | None = job[4] if len(job) > 4 else None
-        if outcomes is not None:
-            result = run_rollout(scenario, int(job[2]), controller, link_outcomes=outcomes)
+        if job.link is not None:
+            result = run_rollout(scenario, job.rollout, controller, link_outcomes=job.link)
         else:
-            result = run_rollout(scenario, int(job[2]), controller, caches.contention(scenario))
+            result = run_rollout(scenario, job.rollout, controller, caches.contention(scenario))
         # the whole job in the worker [s]: build, set-up, loop, metrics
         result.extra["job_wall_time"] = time.perf_counter() - start
-        return result, build_time
-    raise WorkerError(f"unknown job kind {kind!r}")
+        return RolloutDone(result, build_time)
+    raise WorkerError(f"unknown job kind {type(job).__name__}: {job!r}")
 
 
 _OPENBLAS_THREAD_CALLS = (
@@ -270,8 +246,8 @@ def worker_loop(connection: Connection) -> None:
             return
         if job is None:
             return
-        if job[0] == "attach":  # tables built elsewhere: keep them, no answer
-            caches.tables[job[1]] = job[2]
+        if isinstance(job, AttachJob):
+            run_job(job, caches)
             continue
         try:
             connection.send(("ok", run_job(job, caches)))
@@ -348,7 +324,7 @@ class WorkerPool:
                     if controller is not None:
                         built[connection].add(controller)
                     if ship and key is not None:
-                        connection.send(("attach", key, self._attachments[key]))
+                        connection.send(AttachJob(key, self._attachments[key]))
                         shipped[connection].add(key)
                     connection.send(job)
                     inflight[connection].append(tag)
@@ -367,16 +343,15 @@ class WorkerPool:
 
     def _tables_key(self, job: Job) -> str | None:
         """Key of the tables a rollout job needs shipped first (None: none to ship)."""
-        if job[0] != "rollout" or len(job) <= 3 or job[3] is None:
+        if not isinstance(job, RolloutJob) or job.tables_key is None:
             return None
-        key = str(job[3])
-        return key if key in self._attachments else None
+        return job.tables_key if job.tables_key in self._attachments else None
 
     def _controller_key(self, job: Job) -> str | None:
         """Identity of the controller a rollout job needs (None: not a rollout)."""
-        if job[0] != "rollout":
+        if not isinstance(job, RolloutJob):
             return None
-        data = job[1]
+        data = job.scenario
         cached = self._controller_keys.get(id(data))
         if cached is None or cached[0] is not data:
             key = section_controller_key(data.get("controller", {}), data.get("world", {}))
