@@ -18,5 +18,6 @@ plant:
     max_linear_speed: 5.0        # [m/s] larger |linear.x| is rejected
     max_angular_speed: 10.0      # [rad/s] larger |angular.z| is rejected
     cmd_reliability: best_effort # QoS of /cmd_vel (the lossy link's output)
+    odom_reliability: reliable   # QoS of /odom and /plant/ground_truth
     frame_id: odom
     child_frame_id: base_link

@@ -30,95 +30,48 @@ from __future__ import annotations
 
 import heapq
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
-from wifi_nmpc_common.validation import (
-    reject_unknown_keys,
-    require_mapping,
-    require_non_negative,
-    require_positive,
-    require_vector,
-)
+from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.world.dynamics import arc_step
 
 FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
-class PlantConfig:
-    """Section ``plant`` of a scenario.
+class PlantConfig(Section):
+    """Section ``plant`` of a scenario."""
 
-    Attributes:
-        command_timeout: brake when no command took effect for this long [s]
-            (diff_drive_controller's ``cmd_vel_timeout``); ``None`` disables it.
-        initial_state: ``[px, py, theta]`` at ``t = 0`` ([m], [m], [rad]);
-            ``None`` starts on the reference at ``t = 0``.
-        initial_offset: added to the initial state ([m], [m], [rad]).
-        process_noise_density: ``[x, y, theta]`` Wiener intensities
-            ([m/sqrt(s)], [m/sqrt(s)], [rad/sqrt(s)]).
-        odometry_noise_std: ``[x, y, theta]`` measurement noise ([m], [m], [rad]).
-    """
+    FIELD = "plant"
 
-    command_timeout: float | None = 0.5
-    initial_state: tuple[float, float, float] | None = None
-    initial_offset: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    process_noise_density: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    odometry_noise_std: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-    _KEYS = (
-        "command_timeout",
-        "initial_state",
-        "initial_offset",
-        "process_noise_density",
-        "odometry_noise_std",
+    command_timeout: float | None = setting(
+        0.5,
+        "brake when no command took effect for this long (diff_drive_controller's "
+        "cmd_vel_timeout); null disables it",
+        "s",
+        low=0.0,
+        low_open=True,
     )
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], field: str = "plant") -> PlantConfig:
-        """Validate ``data`` and build the config; unknown keys are rejected."""
-        require_mapping(field, data)
-        reject_unknown_keys(field, data, cls._KEYS)
-        defaults = cls()
-        timeout_raw = data.get("command_timeout", defaults.command_timeout)
-        timeout = (
-            None
-            if timeout_raw is None
-            else require_positive(f"{field}.command_timeout", timeout_raw)
-        )
-        initial_raw = data.get("initial_state")
-        initial = None if initial_raw is None else _triple(f"{field}.initial_state", initial_raw)
-        offset = _triple(f"{field}.initial_offset", data.get("initial_offset", (0.0, 0.0, 0.0)))
-        process = _non_negative_triple(
-            f"{field}.process_noise_density",
-            data.get("process_noise_density", defaults.process_noise_density),
-        )
-        odometry = _non_negative_triple(
-            f"{field}.odometry_noise_std",
-            data.get("odometry_noise_std", defaults.odometry_noise_std),
-        )
-        return cls(
-            command_timeout=timeout,
-            initial_state=initial,
-            initial_offset=offset,
-            process_noise_density=process,
-            odometry_noise_std=odometry,
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain mapping that :meth:`from_dict` reads back."""
-        return {
-            "command_timeout": self.command_timeout,
-            "initial_state": None if self.initial_state is None else list(self.initial_state),
-            "initial_offset": list(self.initial_offset),
-            "process_noise_density": list(self.process_noise_density),
-            "odometry_noise_std": list(self.odometry_noise_std),
-        }
+    initial_state: tuple[float, float, float] | None = setting(
+        None, "[px, py, theta] at t = 0; null starts on the reference at t = 0", "m, m, rad"
+    )
+    initial_offset: tuple[float, float, float] = setting(
+        (0.0, 0.0, 0.0), "added to the initial state", "m, m, rad"
+    )
+    process_noise_density: tuple[float, float, float] = setting(
+        (0.0, 0.0, 0.0),
+        "[x, y, theta] Wiener intensities",
+        "m/sqrt(s), m/sqrt(s), rad/sqrt(s)",
+        low=0.0,
+    )
+    odometry_noise_std: tuple[float, float, float] = setting(
+        (0.0, 0.0, 0.0), "[x, y, theta] measurement noise", "m, m, rad", low=0.0
+    )
 
     def start_state(self, reference_start: Sequence[float] | FloatArray) -> FloatArray:
         """The initial state: ``initial_state`` (or the reference's) plus the offset."""
@@ -127,18 +80,6 @@ class PlantConfig:
             self.initial_offset, dtype=float
         )
         return start
-
-
-def _triple(field: str, value: object) -> tuple[float, float, float]:
-    x, y, theta = require_vector(field, value, 3)
-    return (x, y, theta)
-
-
-def _non_negative_triple(field: str, value: object) -> tuple[float, float, float]:
-    x, y, theta = _triple(field, value)
-    for index, item in enumerate((x, y, theta)):
-        require_non_negative(f"{field}[{index}]", item)
-    return (x, y, theta)
 
 
 class PlantError(WifiNmpcError):

@@ -8,7 +8,7 @@ robot) and is documented in ``docs/controller.md``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,16 +16,8 @@ import numpy as np
 
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.run import DEFAULT_DT
-from wifi_nmpc_common.validation import (
-    reject_unknown_keys,
-    require_choice,
-    require_int,
-    require_mapping,
-    require_non_negative,
-    require_number,
-    require_positive,
-    require_range,
-)
+from wifi_nmpc_common.schema import Section, setting
+from wifi_nmpc_common.validation import require_number
 
 VARIANTS = ("nmpc", "delay_compensated", "tube")
 BACKENDS = ("rti", "ipopt", "fatrop")
@@ -67,173 +59,153 @@ def _as_matrix(field: str, value: object, size: int) -> Matrix:
     return tuple(tuple(float(x) for x in row) for row in matrix)
 
 
-def _matrix_to_list(matrix: Matrix) -> list[list[float]]:
-    return [list(row) for row in matrix]
+def _weight(size: int) -> Callable[[str, Any], Matrix]:
+    return lambda field, value: _as_matrix(field, value, size)
 
 
 @dataclass(frozen=True)
-class ControllerConfig:
+class ControllerConfig(Section):
     """Everything the OCP builder and the controllers need (section ``controller``).
 
-    Attributes:
-        variant: ``nmpc`` (paper IV-A), ``delay_compensated`` (IV-B, state augmented
-            with the previously applied input) or ``tube`` (IV-C).
-        horizon: prediction horizon N [steps], >= 1.
-        dt: control period and prediction step h [s].
-        Q: state weight on [px, py, theta] error (3x3, PSD).
-        R: input weight (2x2, PSD) on ``u - u_ref`` (``input_cost: deviation``,
-            default) or on ``u`` itself (``input_cost: absolute``, the paper's
-            literal stage cost, which biases the speed down).
-        Q_terminal: terminal weight on the final state error (3x3, PSD); default Q.
-        v_max: |v| <= v_max [m/s].
-        omega_max: |omega| <= omega_max [rad/s] (paper silent; default 2.0).
-        backend: solver backend, ``rti`` (default, fastest), ``ipopt`` or ``fatrop``.
-        integrator: ``euler`` (the paper's) or ``rk4`` discretisation of eq. (1).
-        nominal_delay: delay the delay-compensated variant predicts [s], >= 0; the
-            model holds the previous input for min(nominal_delay, dt) of each step
-            (a delay of a whole step or more: the new command acts from the next step).
-        tau_max: largest delay the delay-compensated variant guards the first
-            predicted state against [s], >= nominal_delay (P99 of the latency).
-        delta_p99: P99(|d - d_bar|) used by the tube [s], >= 0 (the ``state`` rule is
-            derived for delta_p99 < dt; beyond, and whenever an input set would
-            empty, the input margins are clipped and flagged).
-        tightening: ``state`` (default, derived from the deviation a held input
-            causes) or ``paper`` (epsilon = L_u * delta_P99 on both inputs).
-        obstacle_slack_weight: 0 = hard obstacle constraints; > 0 = soft with an
-            exact L1 penalty of this weight plus a quadratic term [1/m].
-        clearance_buffer: extra clearance on every obstacle [m] (default 5 mm): absorbs
-            solver tolerance and the Euler-vs-exact-arc mismatch, so a plan that
-            touches a constraint does not count as a violation of the true disc.
-        max_iterations: iteration limit of the NLP backends (ipopt, fatrop).
-        rti_qp_solver: QP solver of the RTI backend: ``daqp`` (default), ``qpoases``,
-            ``qrqp``, ``osqp`` or ``piqp``.
-        rti_iterations: most SQP iterations per tick of the RTI backend (1 = real-time
-            iteration, the default).
-        rti_step_tolerance: further iterations stop once the step's largest entry is
-            below this [input units]; 0 runs all ``rti_iterations``.
-        stall_speed: a warm start whose planned speeds are all below this [m/s] while
-            the reference moves faster is "stalled": the controller also solves from
-            a moving seed and keeps the cheaper answer; 0 = off (default 0.05).
-        reference_detour: push the reference points inside an obstacle's clearance
-            disc (inflated by ``detour_margin``) sideways to its boundary, so that
-            (near-)hard obstacle constraints do not deadlock (default true).
-        detour_margin: inflation of the clearance disc for the detour [m] (default
-            0.03), in [0, 10]; below ~0.02 m the robot can still meet the constraint
-            head on under 90 ms delays and park (docs/controller.md).
+    Each field's description, unit and range are declared below
+    (:mod:`wifi_nmpc_common.schema`); ``docs/controller.md`` explains the
+    choices. Cross-field rule: ``tau_max >= nominal_delay``.
     """
 
-    variant: str = "nmpc"
-    horizon: int = 10
-    dt: float = DEFAULT_DT
-    Q: Matrix = ((10.0, 0.0, 0.0), (0.0, 10.0, 0.0), (0.0, 0.0, 1.0))
-    R: Matrix = ((1.0, 0.0), (0.0, 0.5))
-    Q_terminal: Matrix | None = None
-    v_max: float = 0.8
-    omega_max: float = 2.0
-    backend: str = "rti"
-    integrator: str = "euler"
-    input_cost: str = "deviation"
-    nominal_delay: float = 0.0
-    tau_max: float = 0.0
-    delta_p99: float = 0.0
-    tightening: str = "state"
-    obstacle_slack_weight: float = 1000.0
-    clearance_buffer: float = 0.005
-    max_iterations: int = 200
-    rti_qp_solver: str = "daqp"
-    rti_iterations: int = 1
-    rti_step_tolerance: float = 1e-10
-    stall_speed: float = 0.05
-    reference_detour: bool = True
-    detour_margin: float = 0.03
+    FIELD = "controller"
+
+    variant: str = setting(
+        "nmpc",
+        "nmpc (paper IV-A), delay_compensated (IV-B, state augmented with the previously "
+        "applied input) or tube (IV-C)",
+        choices=VARIANTS,
+    )
+    horizon: int = setting(10, "prediction horizon N", "steps", low=1, high=500)
+    dt: float = setting(
+        DEFAULT_DT, "control period and prediction step h", "s", low=0.0, low_open=True
+    )
+    Q: Matrix = setting(
+        ((10.0, 0.0, 0.0), (0.0, 10.0, 0.0), (0.0, 0.0, 1.0)),
+        "state weight on the [px, py, theta] error (3 diagonal entries or 3x3, PSD)",
+        parse=_weight(3),
+    )
+    R: Matrix = setting(
+        ((1.0, 0.0), (0.0, 0.5)),
+        "input weight (2 diagonal entries or 2x2, PSD) on u - u_ref (input_cost deviation) "
+        "or on u (absolute, the paper's literal stage cost)",
+        parse=_weight(2),
+    )
+    Q_terminal: Matrix | None = setting(
+        None, "terminal weight on the final state error (3x3, PSD); null: Q", parse=_weight(3)
+    )
+    v_max: float = setting(0.8, "|v| <= v_max", "m/s", low=0.0, low_open=True)
+    omega_max: float = setting(
+        2.0,
+        "|omega| <= omega_max (the paper is silent; our choice)",
+        "rad/s",
+        low=0.0,
+        low_open=True,
+    )
+    backend: str = setting("rti", "solver backend (rti: fastest)", choices=BACKENDS)
+    integrator: str = setting(
+        "euler", "discretisation of eq. (1): euler (the paper's) or rk4", choices=INTEGRATORS
+    )
+    input_cost: str = setting(
+        "deviation", "what R weighs: u - u_ref (deviation) or u (absolute)", choices=INPUT_COSTS
+    )
+    nominal_delay: float = setting(
+        0.0,
+        "delay the delay-compensated variant predicts; the model holds the previous input for "
+        "min(nominal_delay, dt) of each step",
+        "s",
+        low=0.0,
+    )
+    tau_max: float = setting(
+        0.0,
+        "largest delay the delay-compensated variant guards the first predicted state against "
+        "(P99 of the latency), >= nominal_delay",
+        "s",
+        low=0.0,
+    )
+    delta_p99: float = setting(
+        0.0,
+        "P99(|d - d_bar|) the tube uses (the state rule is derived for delta_p99 < dt; beyond, "
+        "the input margins are clipped and flagged)",
+        "s",
+        low=0.0,
+    )
+    tightening: str = setting(
+        "state",
+        "state (derived from the deviation a held input causes) or paper (epsilon = L_u * "
+        "delta_P99 on both inputs)",
+        choices=TIGHTENINGS,
+    )
+    obstacle_slack_weight: float = setting(
+        1000.0,
+        "0: hard obstacle constraints; > 0: soft, exact L1 penalty of this weight plus a "
+        "quadratic term",
+        "1/m",
+        low=0.0,
+    )
+    clearance_buffer: float = setting(
+        0.005,
+        "extra clearance on every obstacle (absorbs solver tolerance and the Euler-vs-exact-arc "
+        "mismatch)",
+        "m",
+        low=0.0,
+        high=1.0,
+    )
+    max_iterations: int = setting(
+        200, "iteration limit of the NLP backends (ipopt, fatrop)", low=1, high=100_000
+    )
+    rti_qp_solver: str = setting("daqp", "QP solver of the RTI backend", choices=RTI_QP_SOLVERS)
+    rti_iterations: int = setting(
+        1,
+        "most SQP iterations per tick of the RTI backend (1: real-time iteration)",
+        low=1,
+        high=100,
+    )
+    rti_step_tolerance: float = setting(
+        1e-10,
+        "further RTI iterations stop once the step's largest entry is below this; 0 runs all",
+        "input units",
+        low=0.0,
+    )
+    stall_speed: float = setting(
+        0.05,
+        "a warm start whose planned speeds are all below this while the reference moves faster "
+        "is stalled: the controller also solves from a moving seed; 0: off",
+        "m/s",
+        low=0.0,
+    )
+    reference_detour: bool = setting(
+        True,
+        "push reference points inside an obstacle's clearance disc sideways to its boundary "
+        "(no deadlock with near-hard obstacle constraints)",
+    )
+    detour_margin: float = setting(
+        0.03,
+        "inflation of the clearance disc for the detour (below ~0.02 m the robot can meet the "
+        "constraint head on under 90 ms delays and park)",
+        "m",
+        low=0.0,
+        high=10.0,
+    )
 
     @property
     def terminal_weight(self) -> Matrix:
         """The terminal weight in use: ``Q_terminal`` or, when unset, ``Q``."""
         return self.Q if self.Q_terminal is None else self.Q_terminal
 
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], field: str = "controller") -> ControllerConfig:
-        """Validate ``data`` (unknown keys rejected) and build the config.
-
-        Raises:
-            ConfigError: naming the dotted field and its allowed range.
-        """
-        data = require_mapping(field, data)
-        known = [f for f in cls.__dataclass_fields__]
-        reject_unknown_keys(field, data, known)
-        defaults = cls()
-
-        def get(name: str) -> Any:
-            return data.get(name, getattr(defaults, name))
-
-        def path(name: str) -> str:
-            return f"{field}.{name}" if field else name
-
-        variant = require_choice(path("variant"), get("variant"), VARIANTS)
-        horizon = require_int(path("horizon"), get("horizon"), low=1, high=500)
-        dt = require_positive(path("dt"), get("dt"))
-        q_matrix = _as_matrix(path("Q"), get("Q"), 3)
-        r_matrix = _as_matrix(path("R"), get("R"), 2)
-        raw_terminal = data.get("Q_terminal")
-        q_terminal = (
-            None if raw_terminal is None else _as_matrix(path("Q_terminal"), raw_terminal, 3)
-        )
-        v_max = require_positive(path("v_max"), get("v_max"))
-        omega_max = require_positive(path("omega_max"), get("omega_max"))
-        backend = require_choice(path("backend"), get("backend"), BACKENDS)
-        integrator = require_choice(path("integrator"), get("integrator"), INTEGRATORS)
-        input_cost = require_choice(path("input_cost"), get("input_cost"), INPUT_COSTS)
-        nominal_delay = require_non_negative(path("nominal_delay"), get("nominal_delay"))
-        tau_max = require_non_negative(path("tau_max"), get("tau_max"))
-        if tau_max < nominal_delay:
+    def check(self, field: str) -> None:
+        """``tau_max >= nominal_delay``."""
+        if self.tau_max < self.nominal_delay:
+            name = f"{field}.tau_max" if field else "tau_max"
             raise ConfigError(
-                path("tau_max"),
-                f"must be in [nominal_delay, inf) = [{nominal_delay:g}, inf), got {tau_max:g}",
+                name,
+                f"must be in [nominal_delay, inf) = [{self.nominal_delay:g}, inf), "
+                f"got {self.tau_max:g}",
             )
-        delta_p99 = require_non_negative(path("delta_p99"), get("delta_p99"))
-        tightening = require_choice(path("tightening"), get("tightening"), TIGHTENINGS)
-        slack = require_non_negative(path("obstacle_slack_weight"), get("obstacle_slack_weight"))
-        clearance_buffer = require_range(
-            path("clearance_buffer"), get("clearance_buffer"), 0.0, 1.0
-        )
-        max_iterations = require_int(path("max_iterations"), get("max_iterations"), 1, 100000)
-        rti_qp_solver = require_choice(path("rti_qp_solver"), get("rti_qp_solver"), RTI_QP_SOLVERS)
-        rti_iterations = require_int(path("rti_iterations"), get("rti_iterations"), 1, 100)
-        rti_step_tolerance = require_non_negative(
-            path("rti_step_tolerance"), get("rti_step_tolerance")
-        )
-        stall_speed = require_non_negative(path("stall_speed"), get("stall_speed"))
-        reference_detour = get("reference_detour")
-        if not isinstance(reference_detour, bool):
-            raise ConfigError(path("reference_detour"), "must be true or false")
-        detour_margin = require_range(path("detour_margin"), get("detour_margin"), 0.0, 10.0)
-        return cls(
-            variant=variant,
-            horizon=horizon,
-            dt=dt,
-            Q=q_matrix,
-            R=r_matrix,
-            Q_terminal=q_terminal,
-            v_max=v_max,
-            omega_max=omega_max,
-            backend=backend,
-            integrator=integrator,
-            input_cost=input_cost,
-            nominal_delay=nominal_delay,
-            tau_max=tau_max,
-            delta_p99=delta_p99,
-            tightening=tightening,
-            obstacle_slack_weight=slack,
-            clearance_buffer=clearance_buffer,
-            max_iterations=max_iterations,
-            rti_qp_solver=rti_qp_solver,
-            rti_iterations=rti_iterations,
-            rti_step_tolerance=rti_step_tolerance,
-            stall_speed=stall_speed,
-            reference_detour=reference_detour,
-            detour_margin=detour_margin,
-        )
 
     def with_latency(
         self, d_bar: float, delta_p99: float, p99: float | None = None
@@ -253,35 +225,6 @@ class ControllerConfig:
         data["delta_p99"] = delta_p99
         data["tau_max"] = max(d_bar, d_bar if p99 is None else p99)
         return ControllerConfig.from_dict(data)
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-data form that :meth:`from_dict` reads back to an equal config."""
-        return {
-            "variant": self.variant,
-            "horizon": self.horizon,
-            "dt": self.dt,
-            "Q": _matrix_to_list(self.Q),
-            "R": _matrix_to_list(self.R),
-            "Q_terminal": None if self.Q_terminal is None else _matrix_to_list(self.Q_terminal),
-            "v_max": self.v_max,
-            "omega_max": self.omega_max,
-            "backend": self.backend,
-            "integrator": self.integrator,
-            "input_cost": self.input_cost,
-            "nominal_delay": self.nominal_delay,
-            "tau_max": self.tau_max,
-            "delta_p99": self.delta_p99,
-            "tightening": self.tightening,
-            "obstacle_slack_weight": self.obstacle_slack_weight,
-            "clearance_buffer": self.clearance_buffer,
-            "max_iterations": self.max_iterations,
-            "rti_qp_solver": self.rti_qp_solver,
-            "rti_iterations": self.rti_iterations,
-            "rti_step_tolerance": self.rti_step_tolerance,
-            "stall_speed": self.stall_speed,
-            "reference_detour": self.reference_detour,
-            "detour_margin": self.detour_margin,
-        }
 
 
 MARGIN_VARIANTS = ("nmpc", "tube")

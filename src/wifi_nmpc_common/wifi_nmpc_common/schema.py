@@ -29,7 +29,7 @@ import types
 import typing
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Self, TypeVar
+from typing import Any, ClassVar, Self, TypeVar
 
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.validation import (
@@ -80,6 +80,12 @@ class Spec:
         return f"{left}{lo}, {hi}{right}"
 
 
+def required(description: str, unit: str = "", **limits: Any) -> Any:
+    """A field without a default (``from_dict`` says "is required" when it is absent)."""
+    spec = Spec(description=description, unit=unit, **limits)
+    return dataclasses.field(metadata={SCHEMA_KEY: spec})
+
+
 def setting(
     default: T,
     description: str,
@@ -125,12 +131,16 @@ def _dotted(prefix: str, name: str) -> str:
     return f"{prefix}.{name}" if prefix else name
 
 
+_REQUIRED = object()
+
+
 def _default(field: dataclasses.Field[Any]) -> Any:
+    """The field's default; ``_REQUIRED`` when it has none."""
     if field.default is not dataclasses.MISSING:
         return field.default
     if field.default_factory is not dataclasses.MISSING:
         return field.default_factory()
-    raise ConfigError(field.name, "is required")
+    return _REQUIRED
 
 
 def _optional_inner(hint: Any) -> Any | None:
@@ -142,13 +152,33 @@ def _optional_inner(hint: Any) -> Any | None:
     return None
 
 
+def _number(dotted: str, raw: Any, spec: Spec) -> float:
+    return require_range(
+        dotted, raw, spec.low, spec.high, low_open=spec.low_open, high_open=spec.high_open
+    )
+
+
+def _sequence(dotted: str, raw: Any, what: str) -> Sequence[Any]:
+    if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence):
+        raise ConfigError(dotted, f"must be a list of {what}, got {raw!r}")
+    return raw
+
+
 def check_value(dotted: str, raw: Any, hint: Any, spec: Spec) -> Any:
-    """Validate one raw value against its type hint and spec; return it converted."""
-    if spec.parse is not None:
-        return spec.parse(dotted, raw)
+    """Validate one raw value against its type hint and spec; return it converted.
+
+    Kinds: ``bool``, ``int``, ``float`` (range of the spec), ``str`` (choices),
+    ``tuple[str, ...]``, ``tuple[float, ...]`` and fixed ``tuple[float, float, ...]``
+    (each item in the spec's range), a nested :class:`Section`, a tuple of
+    sections, ``X | None`` (None allowed), or the spec's ``parse``.
+    """
     inner = _optional_inner(hint)
     if inner is not None:
-        return None if raw is None else check_value(dotted, raw, inner, spec)
+        if raw is None:
+            return None
+        hint = inner
+    if spec.parse is not None:
+        return spec.parse(dotted, raw)
     if isinstance(hint, type) and issubclass(hint, Section):
         return hint.from_dict(require_mapping(dotted, raw), dotted)
     if hint is bool:
@@ -158,26 +188,49 @@ def check_value(dotted: str, raw: Any, hint: Any, spec: Spec) -> Any:
         high = None if spec.high is None else int(spec.high)
         return require_int(dotted, raw, low=low, high=high)
     if hint is float:
-        return require_range(
-            dotted, raw, spec.low, spec.high, low_open=spec.low_open, high_open=spec.high_open
-        )
+        return _number(dotted, raw, spec)
     if hint is str:
         if spec.choices is not None:
             return require_choice(dotted, raw, spec.choices)
         if not isinstance(raw, str):
             raise ConfigError(dotted, f"must be a string, got {raw!r}")
         return raw
-    if typing.get_origin(hint) is tuple and typing.get_args(hint) == (str, Ellipsis):
-        if isinstance(raw, str) or not isinstance(raw, Sequence):
+    args = typing.get_args(hint) if typing.get_origin(hint) is tuple else ()
+    if args == (str, Ellipsis):
+        items = _sequence(dotted, raw, "strings")
+        if not all(isinstance(item, str) for item in items):
             raise ConfigError(dotted, f"must be a list of strings, got {raw!r}")
-        if not all(isinstance(item, str) for item in raw):
-            raise ConfigError(dotted, f"must be a list of strings, got {raw!r}")
-        return tuple(raw)
+        return tuple(items)
+    if args and all(a is float for a in args if a is not Ellipsis):
+        items = _sequence(dotted, raw, "numbers")
+        if Ellipsis not in args and len(items) != len(args):
+            raise ConfigError(dotted, f"must have {len(args)} items, got {len(items)}")
+        return tuple(_number(f"{dotted}[{i}]", item, spec) for i, item in enumerate(items))
+    if len(args) == 2 and args[1] is Ellipsis and issubclass(args[0], Section):
+        items = _sequence(dotted, raw, "mappings")
+        return tuple(
+            args[0].from_dict(require_mapping(f"{dotted}[{i}]", item), f"{dotted}[{i}]")
+            for i, item in enumerate(items)
+        )
     raise TypeError(f"{dotted}: no schema rule for type {hint!r}; give the field a parse function")
 
 
+def _plain(value: Any) -> Any:
+    """``value`` as YAML/JSON-ready data: sections to mappings, tuples to lists."""
+    if isinstance(value, Section):
+        return value.to_dict()
+    if isinstance(value, tuple):
+        return [_plain(item) for item in value]
+    return value
+
+
 class Section:
-    """Base of a declarative config section: a frozen dataclass with :func:`setting` fields."""
+    """Base of a declarative config section: a frozen dataclass with :func:`setting` fields.
+
+    ``FIELD`` is the section's dotted name in errors when ``from_dict`` is given none.
+    """
+
+    FIELD: ClassVar[str] = ""
 
     @classmethod
     def hints(cls) -> dict[str, Any]:
@@ -185,12 +238,13 @@ class Section:
         return typing.get_type_hints(cls)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], field: str = "") -> Self:
+    def from_dict(cls, data: Mapping[str, Any], field: str | None = None) -> Self:
         """Validate ``data`` (absent keys take the defaults) and build the section.
 
         Raises:
             ConfigError: naming ``<field>.<key>`` and the allowed values.
         """
+        field = cls.FIELD if field is None else field
         require_mapping(field, data)
         fields = dataclasses.fields(cls)  # type: ignore[arg-type]
         reject_unknown_keys(field, data, [f.name for f in fields])
@@ -198,8 +252,13 @@ class Section:
         values = {}
         for f in fields:
             dotted = _dotted(field, f.name)
-            raw = data[f.name] if f.name in data else _default(f)
-            values[f.name] = check_value(dotted, raw, hints[f.name], spec_of(f))
+            if f.name in data:
+                values[f.name] = check_value(dotted, data[f.name], hints[f.name], spec_of(f))
+                continue
+            default = _default(f)
+            if default is _REQUIRED:
+                raise ConfigError(dotted, "is required")
+            values[f.name] = default
         section = cls(**values)
         section.check(field)
         return section
@@ -209,15 +268,8 @@ class Section:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain mapping (YAML/JSON-ready) that :meth:`from_dict` reads back."""
-        out: dict[str, Any] = {}
-        for f in dataclasses.fields(self):  # type: ignore[arg-type]
-            value = getattr(self, f.name)
-            if isinstance(value, Section):
-                value = value.to_dict()
-            elif isinstance(value, tuple) and all(isinstance(v, str) for v in value):
-                value = list(value)
-            out[f.name] = value
-        return out
+        fields = dataclasses.fields(self)  # type: ignore[arg-type]
+        return {f.name: _plain(getattr(self, f.name)) for f in fields}
 
 
 @dataclass(frozen=True)
@@ -242,5 +294,7 @@ def describe(cls: type[Section], prefix: str = "") -> list[Row]:
         if isinstance(hint, type) and issubclass(hint, Section):
             rows.extend(describe(hint, dotted))
             continue
-        rows.append(Row(dotted, spec.unit, _default(f), spec.range_text(), spec.description))
+        default = _default(f)
+        shown = "required" if default is _REQUIRED else _plain(default)
+        rows.append(Row(dotted, spec.unit, shown, spec.range_text(), spec.description))
     return rows

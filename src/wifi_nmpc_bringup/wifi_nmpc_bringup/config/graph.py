@@ -16,75 +16,42 @@
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from wifi_nmpc_common.validation import (
-    reject_unknown_keys,
-    require_bool,
-    require_choice,
-    require_mapping,
-    require_range,
-)
+from wifi_nmpc_common.schema import Section, setting
 
 TIME_MODES = ("sim", "real")
 
 
 @dataclass(frozen=True)
-class GraphConfig:
+class GraphConfig(Section):
     """How the graph runs a scenario (see the module docstring for the keys)."""
 
-    time_mode: str = "sim"
-    odom_rate: float = 50.0
-    link_odom: bool = False
-    lockstep_timeout: float = 2.0
-    send_offset: float | None = None
-    startup_timeout: float = 120.0
-    flush_period: float = 0.5
+    FIELD = "graph"
 
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], field: str = "graph") -> GraphConfig:
-        """Validate ``data``; unknown keys are rejected, ranges named in the error."""
-        require_mapping(field, data)
-        reject_unknown_keys(field, data, [f.name for f in dataclasses.fields(cls)])
-        d = cls()
-        offset_raw = data.get("send_offset", d.send_offset)
-        offset = (
-            None
-            if offset_raw is None
-            else require_range(f"{field}.send_offset", offset_raw, 0.0, 1.0)
-        )
-        return cls(
-            time_mode=require_choice(
-                f"{field}.time_mode", data.get("time_mode", d.time_mode), TIME_MODES
-            ),
-            odom_rate=require_range(
-                f"{field}.odom_rate", data.get("odom_rate", d.odom_rate), 0.1, 1000.0
-            ),
-            link_odom=require_bool(f"{field}.link_odom", data.get("link_odom", d.link_odom)),
-            lockstep_timeout=require_range(
-                f"{field}.lockstep_timeout",
-                data.get("lockstep_timeout", d.lockstep_timeout),
-                0.01,
-                60.0,
-            ),
-            send_offset=offset,
-            startup_timeout=require_range(
-                f"{field}.startup_timeout",
-                data.get("startup_timeout", d.startup_timeout),
-                1.0,
-                3600.0,
-            ),
-            flush_period=require_range(
-                f"{field}.flush_period", data.get("flush_period", d.flush_period), 0.01, 60.0
-            ),
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain mapping that :meth:`from_dict` reads back."""
-        return dataclasses.asdict(self)
+    time_mode: str = setting(
+        "sim",
+        "sim: the plant owns /clock, lockstep, faster than real time; real: the wall clock",
+        choices=TIME_MODES,
+    )
+    odom_rate: float = setting(50.0, "odometry rate of the plant", "Hz", low=0.1, high=1000.0)
+    link_odom: bool = setting(False, "also carry /odom over an emulated link (link odom)")
+    lockstep_timeout: float = setting(
+        2.0, "wall time the clock owner waits for an event", "s", low=0.01, high=60.0
+    )
+    send_offset: float | None = setting(
+        None,
+        "sim mode: a command leaves this long after its tick (null: batch.compute_time when "
+        "it is a number, else 0)",
+        "s",
+        low=0.0,
+        high=1.0,
+    )
+    startup_timeout: float = setting(
+        120.0, "wall time for the nodes to come up", "s", low=1.0, high=3600.0
+    )
+    flush_period: float = setting(0.5, "recorder flush period", "s", low=0.01, high=60.0)
 
     def replace(self, **changes: Any) -> GraphConfig:
         """A copy with ``changes``, validated again."""

@@ -47,13 +47,13 @@ from wifi_mpc_controller.config import ControllerConfig
 from wifi_nmpc_bringup.config.graph import GraphConfig
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.run import RunConfig
+from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.validation import (
     reject_unknown_keys,
     require_bool,
     require_int,
     require_mapping,
     require_non_negative,
-    require_positive,
 )
 from wifi_nmpc_common.world.reference import Lemniscate
 from wifi_nmpc_common.world.world import WorldConfig
@@ -82,57 +82,46 @@ _DT_TOLERANCE = 1e-12
 CALIBRATE_KEY = "calibrate"  # in section controller: calibrate it from the link first
 
 
+def _compute_time(field: str, value: object) -> float | str:
+    """A number of seconds in [0, inf), or ``measured``."""
+    if isinstance(value, str):
+        if value != "measured":
+            raise ConfigError(
+                field, f"must be 'measured' or a number of seconds in [0, inf), got {value!r}"
+            )
+        return value
+    return require_non_negative(field, value)
+
+
 @dataclass(frozen=True)
-class BatchConfig:
-    """Section ``batch``: how the one-process closed loop times its commands.
+class BatchConfig(Section):
+    """Section ``batch``: how the one-process closed loop times its commands."""
 
-    Attributes:
-        compute_time: time from the measurement at ``t_k`` to sending the command
-            [s] (fixed, deterministic bit for bit), or ``"measured"`` to use each
-            solve's wall time (realistic, not bit-for-bit reproducible).
-        calibration_packets: packets sent through the link model (at the control
-            timeline) to calibrate the tube when ``controller.calibrate`` is true.
-        lap_tolerance: a rollout completes the lap when its final position
-            error and its closest approach to each lobe tip are below this [m].
-    """
+    FIELD = "batch"
 
-    compute_time: float | str = 0.005
-    calibration_packets: int = 2000
-    lap_tolerance: float = 0.5
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], field: str = "batch") -> BatchConfig:
-        """Validate ``data`` and build the config; unknown keys are rejected."""
-        require_mapping(field, data)
-        reject_unknown_keys(field, data, ("compute_time", "calibration_packets", "lap_tolerance"))
-        defaults = cls()
-        raw = data.get("compute_time", defaults.compute_time)
-        compute_time: float | str
-        if isinstance(raw, str):
-            if raw != "measured":
-                raise ConfigError(
-                    f"{field}.compute_time",
-                    f"must be 'measured' or a number of seconds in [0, inf), got {raw!r}",
-                )
-            compute_time = raw
-        else:
-            compute_time = require_non_negative(f"{field}.compute_time", raw)
-        return cls(
-            compute_time=compute_time,
-            calibration_packets=require_int(
-                f"{field}.calibration_packets",
-                data.get("calibration_packets", defaults.calibration_packets),
-                low=10,
-                high=10_000_000,
-            ),
-            lap_tolerance=require_positive(
-                f"{field}.lap_tolerance", data.get("lap_tolerance", defaults.lap_tolerance)
-            ),
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain mapping that :meth:`from_dict` reads back."""
-        return dataclasses.asdict(self)
+    compute_time: float | str = setting(
+        0.005,
+        "time from the measurement at t_k to sending the command: fixed (deterministic bit "
+        "for bit) or 'measured' (each solve's wall time; realistic, not bit-for-bit "
+        "reproducible)",
+        "s",
+        parse=_compute_time,
+    )
+    calibration_packets: int = setting(
+        2000,
+        "packets sent through the link model (on the control timeline) to calibrate the tube "
+        "when controller.calibrate is true",
+        low=10,
+        high=10_000_000,
+    )
+    lap_tolerance: float = setting(
+        0.5,
+        "a rollout completes the lap when its final position error and its closest approach "
+        "to each lobe tip are below this",
+        "m",
+        low=0.0,
+        low_open=True,
+    )
 
 
 @dataclass(frozen=True)

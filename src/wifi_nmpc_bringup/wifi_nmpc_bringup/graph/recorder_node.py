@@ -14,24 +14,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 
 from wifi_nmpc_bringup.bags.bagfile import BagWriter
-from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
+from wifi_nmpc_bringup.graph.recording import RecorderConfig
+from wifi_nmpc_common.errors import WifiNmpcError
 from wifi_nmpc_common.ros_node import run_node
+from wifi_nmpc_common.ros_params import declare_section
 from wifi_nmpc_common.ros_types import message_class, qos_to_dict, subscription_qos_for
-
-_HIDDEN_PREFIXES = ("/_",)
-
-
-def _float_descriptor(text: str, low: float, high: float) -> ParameterDescriptor:
-    return ParameterDescriptor(
-        description=text,
-        floating_point_range=[FloatingPointRange(from_value=low, to_value=high, step=0.0)],
-    )
 
 
 class RecorderNode(Node):
@@ -40,68 +32,25 @@ class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
         self._bag: BagWriter | None = None
-        output = self.declare_parameter(
-            "output",
-            "",
-            ParameterDescriptor(description="bag directory to create (must not exist)"),
-        ).value
-        topics = self.declare_parameter(
-            "topics",
-            [""],
-            ParameterDescriptor(description="topics to record; empty: every topic of the graph"),
-        ).value
-        exclude = self.declare_parameter(
-            "exclude",
-            [""],
-            ParameterDescriptor(description="topics never recorded"),
-        ).value
-        expected = self.declare_parameter(
-            "expected_topics",
-            [""],
-            ParameterDescriptor(
-                description="'topic=pkg/msg/Type' entries subscribed at start, before discovery"
-            ),
-        ).value
-        self._discovery_period = float(
-            self.declare_parameter(
-                "discovery_period",
-                0.5,
-                _float_descriptor("graph discovery period [s]", 0.05, 10.0),
-            ).value
-        )
-        flush_period = float(
-            self.declare_parameter(
-                "flush_period", 0.5, _float_descriptor("bag flush period [s]", 0.01, 60.0)
-            ).value
-        )
-        if not output:
-            raise ConfigError("output", "must name the bag directory to create")
-        self._only = {t for t in topics if t}
-        self._exclude = {t for t in exclude if t}
+        self.settings = declare_section(self, RecorderConfig)
         self._subscriptions_by_topic: dict[str, Any] = {}
-        self._bag = BagWriter(Path(output), flush_period=flush_period)
-        for entry in (e for e in expected if e):
-            topic, sep, type_name = entry.partition("=")
-            if not sep:
-                raise ConfigError(
-                    "expected_topics", f"entries are 'topic=pkg/msg/Type', got {entry!r}"
-                )
-            self._subscribe(topic.strip(), type_name.strip())
+        self._bag = BagWriter(Path(self.settings.output), flush_period=self.settings.flush_period)
+        for topic, type_name in self.settings.expected_pairs():
+            self._subscribe(topic, type_name)
         self._discover()
         # wall-clock timers: they must run whether or not simulated time advances
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(self._discovery_period, self._discover, clock=steady)
-        self.create_timer(flush_period, self._flush, clock=steady)
+        self.create_timer(self.settings.discovery_period, self._discover, clock=steady)
+        self.create_timer(self.settings.flush_period, self._flush, clock=steady)
         self.get_logger().info(f"recording to {self._bag.path}")
-
-    def _wanted(self, topic: str) -> bool:
-        if topic in self._exclude or topic.startswith(_HIDDEN_PREFIXES):
-            return False
-        return not self._only or topic in self._only
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
-            if topic in self._subscriptions_by_topic or not self._wanted(topic) or not types:
+            if (
+                topic in self._subscriptions_by_topic
+                or not self.settings.wanted(topic)
+                or not types
+            ):
                 continue
             try:
                 self._subscribe(topic, types[0])
@@ -110,7 +59,7 @@ class RecorderNode(Node):
 
     def _subscribe(self, topic: str, type_name: str) -> None:
         assert self._bag is not None
-        if topic in self._subscriptions_by_topic or not self._wanted(topic):
+        if topic in self._subscriptions_by_topic or not self.settings.wanted(topic):
             return
         cls = message_class(type_name, field=f"type of {topic}")
         offered = [info.qos_profile for info in self.get_publishers_info_by_topic(topic)]

@@ -23,19 +23,12 @@ difference from ``pi/2``.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from wifi_nmpc_common.validation import (
-    reject_unknown_keys,
-    require_choice,
-    require_positive,
-    require_range,
-)
+from wifi_nmpc_common.schema import Section, setting
 
 FloatArray = NDArray[np.float64]
 
@@ -44,38 +37,23 @@ _HEADING_CENTRE = 0.5 * math.pi
 
 
 @dataclass(frozen=True)
-class ReferenceConfig:
-    """The reference path and its timing (section ``world.reference``).
+class ReferenceConfig(Section):
+    """The reference path and its timing (section ``world.reference``)."""
 
-    Attributes:
-        type: the path; only ``"lemniscate"`` (of Bernoulli).
-        a: half-width of the lemniscate (distance from the crossing to a tip) [m].
-        period: time of one lap [s].
-        phase: path parameter at ``t = 0`` [rad]; 0 starts at the right tip.
-    """
+    FIELD = "world.reference"
 
-    type: str = "lemniscate"
-    a: float = 1.5
-    period: float = 20.0
-    phase: float = 0.0
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], field: str = "world.reference") -> ReferenceConfig:
-        """Validate ``data`` and build the config; unknown keys are rejected."""
-        reject_unknown_keys(field, data, ("type", "a", "period", "phase"))
-        defaults = cls()
-        return cls(
-            type=require_choice(f"{field}.type", data.get("type", defaults.type), ["lemniscate"]),
-            a=require_positive(f"{field}.a", data.get("a", defaults.a)),
-            period=require_positive(f"{field}.period", data.get("period", defaults.period)),
-            phase=require_range(
-                f"{field}.phase", data.get("phase", defaults.phase), -2 * math.pi, 2 * math.pi
-            ),
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain mapping that :meth:`from_dict` reads back."""
-        return asdict(self)
+    type: str = setting(
+        "lemniscate", "the path (a lemniscate of Bernoulli)", choices=("lemniscate",)
+    )
+    a: float = setting(1.5, "half-width: crossing to a tip", "m", low=0.0, low_open=True)
+    period: float = setting(20.0, "time of one lap", "s", low=0.0, low_open=True)
+    phase: float = setting(
+        0.0,
+        "path parameter at t = 0; 0 starts at the right tip",
+        "rad",
+        low=-2 * math.pi,
+        high=2 * math.pi,
+    )
 
 
 class Lemniscate:

@@ -13,21 +13,14 @@ Both are strict inequalities: touching is neither.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import Any
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
 from wifi_nmpc_common.errors import ConfigError
-from wifi_nmpc_common.validation import (
-    reject_unknown_keys,
-    require_mapping,
-    require_non_negative,
-    require_number,
-    require_positive,
-)
+from wifi_nmpc_common.schema import Section, required, setting, subsection
 from wifi_nmpc_common.world.reference import Lemniscate, ReferenceConfig
 
 FloatArray = NDArray[np.float64]
@@ -42,30 +35,14 @@ DEFAULT_OBSTACLES: tuple[tuple[float, float, float], ...] = (
 
 
 @dataclass(frozen=True)
-class Obstacle:
+class Obstacle(Section):
     """A circular obstacle: centre ``(x, y)`` [m] and ``radius`` [m]."""
 
-    x: float
-    y: float
-    radius: float
+    FIELD = "world.obstacles[0]"
 
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], field: str = "world.obstacles[0]") -> Obstacle:
-        """Validate ``{x, y, radius}``; unknown keys are rejected."""
-        require_mapping(field, data)
-        reject_unknown_keys(field, data, ("x", "y", "radius"))
-        for key in ("x", "y", "radius"):
-            if key not in data:
-                raise ConfigError(f"{field}.{key}", "is required")
-        return cls(
-            x=require_number(f"{field}.x", data["x"]),
-            y=require_number(f"{field}.y", data["y"]),
-            radius=require_positive(f"{field}.radius", data["radius"]),
-        )
-
-    def to_dict(self) -> dict[str, float]:
-        """Plain mapping that :meth:`from_dict` reads back."""
-        return {"x": self.x, "y": self.y, "radius": self.radius}
+    x: float = required("centre, x", "m")
+    y: float = required("centre, y", "m")
+    radius: float = required("radius of the disc", "m", low=0.0, low_open=True)
 
     def as_tuple(self) -> tuple[float, float, float]:
         """``(x, y, radius)``, the form the controllers take."""
@@ -76,59 +53,28 @@ class Obstacle:
         return math.hypot(px - self.x, py - self.y)
 
 
+def _obstacles(field: str, value: object) -> tuple[Obstacle, ...]:
+    """A list of ``{x, y, radius}`` mappings (null: none)."""
+    if value is None:
+        return ()
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        raise ConfigError(field, f"must be a list, got {value!r}")
+    return tuple(Obstacle.from_dict(item, f"{field}[{i}]") for i, item in enumerate(value))
+
+
 @dataclass(frozen=True)
-class WorldConfig:
-    """Section ``world`` of a scenario.
+class WorldConfig(Section):
+    """Section ``world`` of a scenario (the paper gives no robot radius; 0.1 m by default)."""
 
-    Attributes:
-        robot_radius: radius of the robot's disc [m] (the paper does not give
-            one; 0.1 m by default).
-        reference: the reference path and timing.
-        obstacles: circular obstacles.
-    """
+    FIELD = "world"
 
-    robot_radius: float = 0.1
-    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
-    obstacles: tuple[Obstacle, ...] = tuple(Obstacle(*spec) for spec in DEFAULT_OBSTACLES)
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], field: str = "world") -> WorldConfig:
-        """Validate ``data`` and build the config; unknown keys are rejected."""
-        require_mapping(field, data)
-        reject_unknown_keys(field, data, ("robot_radius", "reference", "obstacles"))
-        defaults = cls()
-        reference = (
-            ReferenceConfig.from_dict(
-                require_mapping(f"{field}.reference", data["reference"]), f"{field}.reference"
-            )
-            if "reference" in data
-            else defaults.reference
-        )
-        obstacles = defaults.obstacles
-        if "obstacles" in data:
-            raw = data["obstacles"]
-            if raw is None:
-                raw = []
-            if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence):
-                raise ConfigError(f"{field}.obstacles", f"must be a list, got {raw!r}")
-            obstacles = tuple(
-                Obstacle.from_dict(item, f"{field}.obstacles[{i}]") for i, item in enumerate(raw)
-            )
-        return cls(
-            robot_radius=require_non_negative(
-                f"{field}.robot_radius", data.get("robot_radius", defaults.robot_radius)
-            ),
-            reference=reference,
-            obstacles=obstacles,
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain mapping that :meth:`from_dict` reads back."""
-        return {
-            "robot_radius": self.robot_radius,
-            "reference": self.reference.to_dict(),
-            "obstacles": [obstacle.to_dict() for obstacle in self.obstacles],
-        }
+    robot_radius: float = setting(0.1, "radius of the robot's disc", "m", low=0.0)
+    reference: ReferenceConfig = subsection(ReferenceConfig, "the reference path and timing")
+    obstacles: tuple[Obstacle, ...] = setting(
+        tuple(Obstacle(*spec) for spec in DEFAULT_OBSTACLES),
+        "circular obstacles {x, y, radius}",
+        parse=_obstacles,
+    )
 
 
 class World:
