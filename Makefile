@@ -2,7 +2,7 @@
 #   make demo   - the main job (the S2/S3 scenarios through the ROS graph, recorded, with a report)
 #   make test   - the whole test suite (what CI runs)
 #   make bench  - the benchmark scripts, printing their figures
-#   make lint   - ruff and mypy (strict on the core modules)
+#   make lint   - ruff and mypy (strict on all of src/, nodes included)
 
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c

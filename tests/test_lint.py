@@ -1,4 +1,4 @@
-"""ruff and mypy (strict on the core modules) pass on the repository."""
+"""ruff and mypy (strict on all of src/, the ROS layer included) pass on the repository."""
 
 from __future__ import annotations
 
@@ -30,6 +30,6 @@ def test_ruff_format_is_clean() -> None:
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-def test_mypy_strict_passes_on_core() -> None:
+def test_mypy_strict_passes_on_src() -> None:
     result = _run("mypy")
     assert result.returncode == 0, result.stdout + result.stderr

@@ -12,7 +12,6 @@ controller's statuses, the ``/wifi/latency`` records and the delivered odometry.
 from __future__ import annotations
 
 import time
-from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist
@@ -25,7 +24,7 @@ from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
 from unicycle_sim import lockstep as ls
-from unicycle_sim.plant import PlantConfig, UnicyclePlant
+from unicycle_sim.plant import FloatArray, PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig, reference_poses
 from wifi_nmpc_common import wire
 from wifi_nmpc_common.rng import child_rng
@@ -101,7 +100,7 @@ class PlantNode(Node):
         lockstep = self.driver.lockstep
         return lockstep.now_ns if lockstep is not None else self.get_clock().now().nanoseconds
 
-    def _odometry(self, state: Any, ns: int) -> Odometry:
+    def _odometry(self, state: FloatArray, ns: int) -> Odometry:
         message = Odometry()
         message.header.stamp = time_msg(ns)
         message.header.frame_id = self.settings.frame_id

@@ -19,11 +19,11 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Any
 
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -76,7 +76,7 @@ class LinkEmulatorNode(Node):
         origin_ns = 0 if self._sim_time else self.get_clock().now().nanoseconds
         line = DelayLine(hops, self.settings.max_queue, origin_ns)
         self.releaser = Releaser(line, self._send, measure=not self._sim_time)
-        self._outputs: list[Any] = [None] * len(hops)
+        self._outputs: list[Publisher | None] = [None] * len(hops)
         self._types = [hop.message_type for hop in self._hops]
         self._records = self.create_publisher(
             Float64MultiArray, self.settings.record_topic, qos_profile(LATENCY_QOS)
@@ -163,7 +163,9 @@ class LinkEmulatorNode(Node):
             self._send(index, data)
 
     def _send(self, index: int, payload: bytes) -> None:
-        self._outputs[index].publish(payload)
+        output = self._outputs[index]
+        assert output is not None, "a hop sends only once its type is known"
+        output.publish(payload)
 
     def _drain_clock(self) -> None:
         """Take /clock updates that reached us but wait in the executor's queue."""

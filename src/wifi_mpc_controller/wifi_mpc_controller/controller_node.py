@@ -115,10 +115,11 @@ class ControllerNode(Node):
 
     def _matched(self) -> bool:
         """Our publishers reach the link, the recorder (and the clock owner)."""
-        return (
-            self._cmd_pub.get_subscription_count() >= self._wait_cmd
-            and self._status_pub.get_subscription_count() >= self._wait_status
+        cmd, status = (
+            self._cmd_pub.get_subscription_count(),
+            self._status_pub.get_subscription_count(),
         )
+        return bool(cmd >= self._wait_cmd and status >= self._wait_status)
 
     def _on_path(self, message: Path) -> None:
         self._do(self.loop.on_path(stamp_to_ns(message.header.stamp), self._matched()))
