@@ -30,6 +30,9 @@ class _Controller:
         self.states: list[np.ndarray] = []
         self.fallback = fallback
 
+    def reset(self) -> None:
+        """Nothing to forget."""
+
     def solve(self, state, reference_states, reference_inputs, u_prev) -> ControlResult:  # type: ignore[no-untyped-def]
         assert reference_states.shape == (11, 3) and reference_inputs.shape == (10, 2)
         self.states.append(np.array(state))

@@ -6,19 +6,17 @@ import dataclasses
 
 import pytest
 
-from unicycle_sim.lockstep import (
+from unicycle_sim.actions import (
     Action,
     AdvanceTo,
     Finish,
-    Lockstep,
-    LockstepConfig,
     LogProgress,
     PublishClock,
     PublishOdometry,
     Start,
-    Wait,
     Warn,
 )
+from unicycle_sim.lockstep import Lockstep, LockstepConfig, Wait
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 from wifi_nmpc_common.wire import NS
 

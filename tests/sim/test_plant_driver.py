@@ -7,16 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from unicycle_sim.lockstep import (
+from unicycle_sim.actions import (
     AdvanceTo,
     Finish,
-    Lockstep,
     LogProgress,
     PublishClock,
     PublishOdometry,
     Start,
     Warn,
 )
+from unicycle_sim.lockstep import Lockstep
 from unicycle_sim.plant import PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import (
     PlantDriver,

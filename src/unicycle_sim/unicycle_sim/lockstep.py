@@ -6,9 +6,9 @@ never outruns the controller or the link emulator. The node tells it what
 arrived (:meth:`Lockstep.on_status`, :meth:`Lockstep.on_record`,
 :meth:`Lockstep.on_command`, :meth:`Lockstep.on_odometry_delivered`) and
 polls :meth:`Lockstep.step` with the wall time; each poll answers with the
-actions to carry out, in order (:class:`Start`, :class:`AdvanceTo`,
-:class:`PublishOdometry`, :class:`PublishClock`, :class:`LogProgress`,
-:class:`Warn`, :class:`Finish`), or with nothing while it waits.
+actions to carry out, in order (:mod:`unicycle_sim.actions`: ``Start``,
+``AdvanceTo``, ``PublishOdometry``, ``PublishClock``, ``LogProgress``, ``Warn``,
+``Finish``), or with nothing while it waits.
 
 The instants, on the simulated clock (every time an integer in [ns]):
 
@@ -51,6 +51,16 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Literal
 
+from unicycle_sim.actions import (
+    Action,
+    AdvanceTo,
+    Finish,
+    LogProgress,
+    PublishClock,
+    PublishOdometry,
+    Start,
+    Warn,
+)
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.wire import CMD_LINK, ODOM_LINK, ns_to_seconds
 
@@ -98,55 +108,6 @@ class LockstepConfig:
             raise ConfigError(
                 "lockstep.progress_every", f"must be in [1, inf), got {self.progress_every}"
             )
-
-
-# -- actions: what the node does, in the order given ---------------------------------------
-@dataclass(frozen=True)
-class Start:
-    """The run starts: plant time 0 is simulated time ``time_ns`` [ns] (t0)."""
-
-    time_ns: int
-
-
-@dataclass(frozen=True)
-class AdvanceTo:
-    """Integrate the plant up to ``time_ns`` [ns]; the node's clock reads it from now on."""
-
-    time_ns: int
-
-
-@dataclass(frozen=True)
-class PublishOdometry:
-    """Publish the odometry (and ground truth) stamped ``time_ns`` [ns]."""
-
-    time_ns: int
-
-
-@dataclass(frozen=True)
-class PublishClock:
-    """Publish ``/clock`` = ``time_ns`` [ns]."""
-
-    time_ns: int
-
-
-@dataclass(frozen=True)
-class LogProgress:
-    """Log the run's progress."""
-
-
-@dataclass(frozen=True)
-class Warn:
-    """Log ``message`` as a warning."""
-
-    message: str
-
-
-@dataclass(frozen=True)
-class Finish:
-    """The run is over: stop the node."""
-
-
-Action = Start | AdvanceTo | PublishOdometry | PublishClock | LogProgress | Warn | Finish
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ plant applies it at its arrival time, and runs the clock in one of two modes:
   :class:`~unicycle_sim.lockstep.AdvanceTo` and passes the rest on.
 
 What is left for the node (publishing odometry, ``/clock``, the world, logging,
-stopping) comes back as the lockstep's action classes.
+stopping) comes back as :mod:`unicycle_sim.actions`.
 """
 
 from __future__ import annotations
@@ -24,17 +24,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from unicycle_sim.lockstep import (
+from unicycle_sim.actions import (
     Action,
     AdvanceTo,
     Finish,
-    Lockstep,
-    LockstepConfig,
     LogProgress,
     PublishOdometry,
     Start,
     Warn,
 )
+from unicycle_sim.lockstep import Lockstep, LockstepConfig
 from unicycle_sim.plant import UnicyclePlant
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.schema import Section, setting

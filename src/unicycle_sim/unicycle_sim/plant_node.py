@@ -23,7 +23,8 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import Marker, MarkerArray
 
-from unicycle_sim import lockstep as ls
+from unicycle_sim import actions as act
+from unicycle_sim.lockstep import Lockstep
 from unicycle_sim.plant import FloatArray, PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig, reference_poses
 from wifi_nmpc_common import wire
@@ -52,7 +53,7 @@ class PlantNode(Node):
             plant_config.start_state(self.world.reference.state(0.0)),
             child_rng(run.seed, "rollout", s.rollout, "plant"),
         )
-        lockstep = ls.Lockstep(s.lockstep_config(self._dt_ns)) if s.publish_clock else None
+        lockstep = Lockstep(s.lockstep_config(self._dt_ns)) if s.publish_clock else None
         self.driver = PlantDriver(plant, s, lockstep)
         odom_qos = make_qos(s.odom_reliability, 10)
         latched = qos_profile(wire.LATCHED_QOS)
@@ -168,22 +169,22 @@ class PlantNode(Node):
         assert self.driver.lockstep is not None
         self.driver.lockstep.on_odometry_delivered(wire.stamp_to_ns(message.header.stamp))
 
-    def _do(self, actions: list[ls.Action]) -> None:
+    def _do(self, actions: list[act.Action]) -> None:
         for action in actions:
             match action:
-                case ls.PublishOdometry(time_ns=ns):
+                case act.PublishOdometry(time_ns=ns):
                     self._truth_pub.publish(self._odometry(self.driver.plant.state, ns))
                     self._odom_pub.publish(self._odometry(self.driver.plant.measure(), ns))
-                case ls.PublishClock(time_ns=ns):
+                case act.PublishClock(time_ns=ns):
                     self._clock_pub.publish(Clock(clock=time_msg(ns)))
-                case ls.Start(time_ns=ns):
+                case act.Start(time_ns=ns):
                     self._publish_world()
                     self.get_logger().info(f"started: t0 = {wire.ns_to_seconds(ns):.3f} s")
-                case ls.LogProgress():
+                case act.LogProgress():
                     self.get_logger().info(self.driver.progress_line())
-                case ls.Warn(message=text):
+                case act.Warn(message=text):
                     self.get_logger().warning(text)
-                case ls.Finish():
+                case act.Finish():
                     self.get_logger().info(self.driver.finish_line())
                     self.context.try_shutdown()
 

@@ -46,6 +46,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -110,6 +111,22 @@ class ControlResult:
     predicted_states: FloatArray
     predicted_inputs: FloatArray
     margins: dict[str, float] = field(default_factory=dict)
+
+
+class SolvingController(Protocol):
+    """What a closed loop needs of a controller (:class:`Controller` is one)."""
+
+    def solve(
+        self,
+        state: FloatArray,
+        reference_states: FloatArray,
+        reference_inputs: FloatArray,
+        u_prev: FloatArray,
+    ) -> ControlResult:
+        """One control step."""
+
+    def reset(self) -> None:
+        """Forget the warm start."""
 
 
 def _validate_obstacles(

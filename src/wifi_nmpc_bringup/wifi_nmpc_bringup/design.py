@@ -41,12 +41,10 @@ from wifi_mpc_controller.margins import (
     state_rule_margins,
 )
 from wifi_nmpc_bringup.experiments.paper import PAPER_BURST_P, PAPER_CONFIGURATIONS
-from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
+from wifi_nmpc_common.errors import EXIT_BAD_INPUT, ConfigError, WifiNmpcError
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.validation import require_non_negative, require_range
 from wifi_nmpc_common.world.reference import Lemniscate
-
-EXIT_BAD_INPUT = 2
 
 
 @dataclass(frozen=True)

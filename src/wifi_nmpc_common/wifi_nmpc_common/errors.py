@@ -7,6 +7,9 @@ programming errors surface as tracebacks.
 
 from __future__ import annotations
 
+EXIT_BAD_INPUT = 2
+"""Exit status of every command and node refusing bad input (one line on stderr, no traceback)."""
+
 
 class WifiNmpcError(Exception):
     """Base of every error raised on purpose by wifi-nmpc."""

@@ -18,9 +18,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
-from wifi_nmpc_common.errors import WifiNmpcError
-
-EXIT_BAD_PARAMETER = 2
+from wifi_nmpc_common.errors import EXIT_BAD_INPUT, WifiNmpcError
 
 
 def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> None:
@@ -38,7 +36,7 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
     except WifiNmpcError as error:
         name = getattr(node, "get_name", lambda: "node")()
         print(f"[{name}] refusing to start: {error}", file=sys.stderr, flush=True)
-        exit_code = EXIT_BAD_PARAMETER
+        exit_code = EXIT_BAD_INPUT
     finally:
         if node is not None:
             node.destroy_node()

@@ -48,7 +48,7 @@ from wifi_nmpc_bringup.config.calibration import calibrate
 from wifi_nmpc_bringup.config.scenario import Scenario, load_scenario
 from wifi_nmpc_bringup.experiments import figures
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics, tracking_errors
-from wifi_nmpc_common.errors import BagError, WifiNmpcError
+from wifi_nmpc_common.errors import EXIT_BAD_INPUT, BagError, WifiNmpcError
 from wifi_nmpc_common.wire import (
     CMD_LINK,
     GROUND_TRUTH_TOPIC,
@@ -66,7 +66,6 @@ from wifi_nmpc_common.wire import (
 from wifi_nmpc_common.world.world import World
 
 FloatArray = NDArray[np.float64]
-EXIT_BAD_INPUT = 2
 
 
 @dataclass

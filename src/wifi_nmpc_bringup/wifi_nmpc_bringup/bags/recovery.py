@@ -17,10 +17,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from wifi_nmpc_bringup.bags.bagfile import RecoveryResult, recover_bag
-from wifi_nmpc_common.errors import WifiNmpcError
+from wifi_nmpc_common.errors import EXIT_BAD_INPUT, WifiNmpcError
 from wifi_nmpc_common.wire import ns_to_seconds
-
-EXIT_BAD_INPUT = 2
 
 
 def run_recovery(path: Path, output: Path | None = None) -> RecoveryResult:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,7 +32,11 @@ from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
-from wifi_mpc_controller.controller import Controller, ControlResult, make_controller
+from wifi_mpc_controller.controller import (
+    Controller,
+    SolvingController,
+    make_controller,
+)
 from wifi_nmpc_bringup.config.calibration import nominal_compute_time
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics
@@ -41,22 +45,6 @@ from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.world.world import World
 
 FloatArray = NDArray[np.float64]
-
-
-class SolvingController(Protocol):
-    """What the loop needs of a controller (``wifi_mpc_controller.controller.Controller``)."""
-
-    def solve(
-        self,
-        state: FloatArray,
-        reference_states: FloatArray,
-        reference_inputs: FloatArray,
-        u_prev: FloatArray,
-    ) -> ControlResult:
-        """One control step."""
-
-    def reset(self) -> None:
-        """Forget the warm start."""
 
 
 @dataclass

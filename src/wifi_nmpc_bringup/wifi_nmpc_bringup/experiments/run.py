@@ -35,9 +35,7 @@ from wifi_nmpc_bringup.config.scenario import (
 from wifi_nmpc_bringup.experiments.metrics import summarise_condition
 from wifi_nmpc_bringup.experiments.report import table_markdown, timing_lines, write_outputs
 from wifi_nmpc_bringup.experiments.results import ConditionResult, ExperimentResult
-from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
-
-EXIT_BAD_INPUT = 2
+from wifi_nmpc_common.errors import EXIT_BAD_INPUT, ConfigError, WifiNmpcError
 
 
 class Progress:

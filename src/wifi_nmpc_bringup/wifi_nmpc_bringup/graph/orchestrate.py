@@ -35,10 +35,10 @@ from pathlib import Path
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.params import PreparedRun, prepare_run
 from wifi_nmpc_common.ament import find_executable
-from wifi_nmpc_common.errors import WifiNmpcError
+from wifi_nmpc_common.errors import EXIT_BAD_INPUT, WifiNmpcError
 from wifi_nmpc_common.processes import ManagedProcess, start_process, stop_process
 
-EXIT_OK, EXIT_NODE_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_NODE_FAILED = 0, 1
 
 # (process name, package, executable, ready line in its log)
 GRAPH_PROCESSES = (

@@ -30,7 +30,7 @@ from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
 from wifi_nmpc_bringup.bags.bagfile import read_raw
-from wifi_nmpc_common.errors import WifiNmpcError
+from wifi_nmpc_common.errors import EXIT_BAD_INPUT, WifiNmpcError
 from wifi_nmpc_common.ros_types import (
     make_qos,
     message_class,
@@ -39,8 +39,6 @@ from wifi_nmpc_common.ros_types import (
     time_msg,
 )
 from wifi_nmpc_common.wire import CLOCK_TOPIC, QosSpec, ns_to_seconds, seconds_to_ns
-
-EXIT_BAD_INPUT = 2
 
 
 @dataclass(frozen=True)

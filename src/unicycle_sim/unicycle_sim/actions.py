@@ -1,0 +1,58 @@
+"""What the plant's cores ask the plant node to do, in the order given (pure).
+
+The :class:`~unicycle_sim.lockstep.Lockstep` of simulated time and the
+:class:`~unicycle_sim.plant_driver.PlantDriver` answer their events with these;
+times are integers on the node's clock [ns].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Start:
+    """The run starts: plant time 0 is simulated time ``time_ns`` [ns] (t0)."""
+
+    time_ns: int
+
+
+@dataclass(frozen=True)
+class AdvanceTo:
+    """Integrate the plant up to ``time_ns`` [ns]; the node's clock reads it from now on."""
+
+    time_ns: int
+
+
+@dataclass(frozen=True)
+class PublishOdometry:
+    """Publish the odometry (and ground truth) stamped ``time_ns`` [ns]."""
+
+    time_ns: int
+
+
+@dataclass(frozen=True)
+class PublishClock:
+    """Publish ``/clock`` = ``time_ns`` [ns]."""
+
+    time_ns: int
+
+
+@dataclass(frozen=True)
+class LogProgress:
+    """Log the run's progress."""
+
+
+@dataclass(frozen=True)
+class Warn:
+    """Log ``message`` as a warning."""
+
+    message: str
+
+
+@dataclass(frozen=True)
+class Finish:
+    """The run is over: stop the node."""
+
+
+Action = Start | AdvanceTo | PublishOdometry | PublishClock | LogProgress | Warn | Finish
