@@ -22,6 +22,8 @@ from wifi_mpc_controller.config import BACKENDS, ControllerConfig
 from wifi_mpc_controller.controller import make_controller
 from wifi_mpc_controller.rollout import LoopRecord, run_closed_loop
 from wifi_nmpc_common.errors import WifiNmpcError
+from wifi_nmpc_common.world.dynamics import integrate_arc
+from wifi_nmpc_common.world.world import World
 
 
 @dataclass(frozen=True)
@@ -53,11 +55,6 @@ def benchmark(
     repeats removes preemption by other processes on a shared machine. The raw
     P99 over all calls is reported next to it.
     """
-    try:
-        from wifi_nmpc_common.world.dynamics import integrate_arc
-        from wifi_nmpc_common.world.world import World
-    except ImportError as error:  # pragma: no cover - the sibling package is part of the repo
-        raise WifiNmpcError(f"unicycle_sim is not importable: {error}") from error
     world = World()
     reference = world.reference
     initial_state = reference.state(0.0)

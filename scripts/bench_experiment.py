@@ -20,8 +20,8 @@ import numpy as np
 
 from unicycle_sim.plant import UnicyclePlant
 from wifi6_link_emulator.scheduler import LinkScheduler
+from wifi6_link_emulator.streams import contention_tables
 from wifi_nmpc_bringup.batch.loop import (
-    build_contention_model,
     build_controller,
     rollout_link_outcomes,
     run_rollout,
@@ -43,7 +43,7 @@ def per_step_costs(backend: str, rollouts: int = 6) -> None:
     for name in ("S1", "S3"):
         scenario, _ = calibrated_scenario(load_scenario(name).with_controller(backend=backend))
         controller = build_controller(scenario)
-        tables = build_contention_model(scenario.link, scenario.seed)
+        tables = contention_tables(scenario.link, scenario.seed)
         warm_link_tables(scenario, tables)
         link_start = time.perf_counter()
         outcomes = (
@@ -84,7 +84,7 @@ def per_step_costs(backend: str, rollouts: int = 6) -> None:
             )
     scenario = load_scenario("S3")
     scheduler = LinkScheduler(
-        scenario.link, child_rng(0, "bench"), build_contention_model(scenario.link, 0)
+        scenario.link, child_rng(0, "bench"), contention_tables(scenario.link, 0)
     )
     for k in range(2000):
         scheduler.transmit(0.1 * k + 0.002)

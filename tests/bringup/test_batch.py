@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from wifi6_link_emulator.streams import contention_tables
 from wifi_nmpc_bringup.batch.loop import (
-    build_contention_model,
     build_controller,
     run_rollout,
 )
@@ -29,7 +29,7 @@ def test_same_seed_same_trajectory_bit_for_bit() -> None:
     first = run_rollout(scenario, 1)
     # A controller and link tables reused from another rollout change nothing.
     controller = build_controller(scenario)
-    tables = build_contention_model(scenario.link, scenario.seed)
+    tables = contention_tables(scenario.link, scenario.seed)
     run_rollout(scenario, 0, controller, tables)
     second = run_rollout(scenario, 1, controller, tables)
     np.testing.assert_array_equal(first.states, second.states)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from wifi6_link_emulator.streams import contention_tables
 from wifi_nmpc_bringup.batch.loop import (
-    build_contention_model,
     precomputable_link,
     rollout_link_outcomes,
     run_rollout,
@@ -18,10 +18,10 @@ from wifi_nmpc_common.errors import ConfigError
 
 def test_warmed_tables_cover_the_rollouts_and_change_nothing() -> None:
     scenario = load_scenario("S3").replace(steps=60, rollouts=2)
-    warmed = build_contention_model(scenario.link, scenario.seed)
+    warmed = contention_tables(scenario.link, scenario.seed)
     count = warm_link_tables(scenario, warmed)
     assert count == warmed.table_count > 3  # S3's window-start bursts need many tables
-    cold = build_contention_model(scenario.link, scenario.seed)
+    cold = contention_tables(scenario.link, scenario.seed)
     for rollout in range(scenario.rollouts):
         with_warm = run_rollout(scenario, rollout, contention=warmed)
         assert warmed.table_count == count  # no table built inside the loop
@@ -33,18 +33,18 @@ def test_warmed_tables_cover_the_rollouts_and_change_nothing() -> None:
 
 def test_ideal_link_needs_no_tables() -> None:
     scenario = load_scenario("S1")
-    model = build_contention_model(load_scenario("S3").link, 0)
+    model = contention_tables(load_scenario("S3").link, 0)
     assert warm_link_tables(scenario, model) == 0
 
 
 def test_precomputed_link_outcomes_give_the_live_loop_bit_for_bit() -> None:
     scenario = load_scenario("S3").replace(steps=60, rollouts=2)
-    tables = build_contention_model(scenario.link, scenario.seed)
+    tables = contention_tables(scenario.link, scenario.seed)
     for rollout in range(scenario.rollouts):
         outcomes = rollout_link_outcomes(scenario, rollout, tables)
         assert outcomes.rollout == rollout and outcomes.delays.shape == (60,)
         live = run_rollout(
-            scenario, rollout, contention=build_contention_model(scenario.link, scenario.seed)
+            scenario, rollout, contention=contention_tables(scenario.link, scenario.seed)
         )
         read = run_rollout(scenario, rollout, link_outcomes=outcomes)
         np.testing.assert_array_equal(read.states, live.states)
@@ -56,7 +56,7 @@ def test_precomputed_link_outcomes_give_the_live_loop_bit_for_bit() -> None:
 
 def test_link_outcomes_are_refused_where_they_do_not_fit() -> None:
     scenario = load_scenario("S3").replace(steps=20, rollouts=2)
-    tables = build_contention_model(scenario.link, scenario.seed)
+    tables = contention_tables(scenario.link, scenario.seed)
     outcomes = rollout_link_outcomes(scenario, 0, tables)
     assert precomputable_link(scenario)
     with pytest.raises(ConfigError, match="link_outcomes"):

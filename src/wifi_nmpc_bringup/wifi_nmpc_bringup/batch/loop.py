@@ -28,7 +28,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from unicycle_sim.plant import UnicyclePlant
-from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
@@ -101,17 +100,6 @@ class RolloutResult:
     def solver_time_total(self) -> float:
         """Sum of the solve times [s]."""
         return float(np.sum(self.solve_times))
-
-
-def build_contention_model(link: LinkConfig, seed: int) -> ContentionModel:
-    """The link's contention delay tables for ``seed`` (``child_rng(seed, "link", "tables")``).
-
-    Each table of :class:`ContentionModel` comes from its own stream (the
-    model's entropy, contenders, channel state), so its content never depends
-    on which tables were built before: one model can serve every rollout of a
-    scenario, and a rollout's result is the same with a shared model or a fresh one.
-    """
-    return contention_tables(link, seed)
 
 
 @dataclass(frozen=True)
@@ -230,7 +218,8 @@ def run_rollout(
             (see :func:`calibrated_scenario`).
         rollout: rollout index; it selects the random streams.
         controller: a controller built for ``scenario`` (reset here); built if None.
-        contention: the scenario's :func:`build_contention_model` (built if None;
+        contention: the scenario's contention tables
+            (:func:`~wifi6_link_emulator.streams.contention_tables`; built if None;
             not used with ``link_outcomes``).
         link_outcomes: this rollout's :func:`rollout_link_outcomes` (None: the
             loop runs the link scheduler itself); the results are the same.
@@ -279,7 +268,7 @@ def run_rollout(
         outcome_delivered = link_outcomes.delivered.tolist()
     elif link_enabled:
         if contention is None:
-            contention = build_contention_model(scenario.link, scenario.seed)
+            contention = contention_tables(scenario.link, scenario.seed)
         scheduler = LinkScheduler(
             scenario.link, rollout_link_rng(scenario.seed, rollout), contention
         )

@@ -5,7 +5,7 @@ It keeps, in the loop's own frame (no module-level state), the controllers
 (one per distinct controller/world configuration, reset before each rollout)
 and the link's contention tables (one per link configuration and seed; their
 content does not depend on call order, see
-:func:`wifi_nmpc_bringup.batch.loop.build_contention_model`). So a rollout's result
+:func:`wifi6_link_emulator.streams.contention_tables`). So a rollout's result
 is the same whichever worker runs it and whatever ran there before, while
 each worker builds each solver only once.
 
@@ -33,6 +33,7 @@ from multiprocessing.connection import Connection, wait
 from typing import Any
 
 from wifi6_link_emulator.contention import ContentionModel
+from wifi6_link_emulator.streams import contention_tables
 from wifi_mpc_controller.config import ControllerConfig, structure_key
 from wifi_mpc_controller.controller import Controller
 from wifi_nmpc_bringup.batch.jobs import (
@@ -44,7 +45,6 @@ from wifi_nmpc_bringup.batch.jobs import (
     RolloutJob,
 )
 from wifi_nmpc_bringup.batch.loop import (
-    build_contention_model,
     build_controller,
     precomputable_link,
     rollout_link_outcomes,
@@ -122,7 +122,7 @@ class WorkerCaches:
         if key is None:
             return None
         if key not in self.tables:
-            self.tables[key] = build_contention_model(scenario.link, scenario.seed)
+            self.tables[key] = contention_tables(scenario.link, scenario.seed)
         return self.tables[key]
 
 
