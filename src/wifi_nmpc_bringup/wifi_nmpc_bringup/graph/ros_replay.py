@@ -25,6 +25,7 @@ from pathlib import Path
 
 import rclpy
 from rclpy.context import Context
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
@@ -39,6 +40,8 @@ from wifi_nmpc_common.ros_types import (
     time_msg,
 )
 from wifi_nmpc_common.wire import CLOCK_TOPIC, QosSpec, ns_to_seconds, seconds_to_ns
+
+_ACK_TIMEOUT = 2.0  # [s] longest wait for the subscribers' acknowledgements at the end
 
 
 @dataclass(frozen=True)
@@ -132,6 +135,10 @@ def replay_bag(
             if on_message is not None:
                 on_message(topic, stamp)
         wall = time.monotonic() - start
+        # A reliable writer destroyed right after its last publish can take the last
+        # samples with it (not yet acknowledged): wait for the acknowledgements first.
+        for publisher in publishers.values():
+            publisher.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT))
         node.destroy_node()
         return ReplayResult(
             messages=len(messages),
