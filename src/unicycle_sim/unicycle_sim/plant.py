@@ -114,6 +114,9 @@ class UnicyclePlant:
         initial_state: ``[px, py, theta]`` at ``start_time``.
         rng: generator for process and odometry noise (unused when both are 0).
         start_time: the plant's clock at construction [s].
+        record_segments: keep every integrated piece of the path in
+            :attr:`segments` (``(t0, px, py, theta, v, omega, duration)``, the
+            input of :func:`wifi_nmpc_common.world.clearance.continuous_safety`).
     """
 
     def __init__(
@@ -122,6 +125,7 @@ class UnicyclePlant:
         initial_state: Sequence[float] | FloatArray,
         rng: np.random.Generator | None = None,
         start_time: float = 0.0,
+        record_segments: bool = False,
     ) -> None:
         state = np.asarray(initial_state, dtype=float)
         if state.shape != (3,) or not np.all(np.isfinite(state)):
@@ -143,6 +147,8 @@ class UnicyclePlant:
         self.applied: list[AppliedCommand] = []
         self.discarded: list[int] = []
         self.timeouts: list[float] = []
+        self._record_segments = bool(record_segments)
+        self.segments: list[tuple[float, float, float, float, float, float, float]] = []
 
     # -- state -----------------------------------------------------------------------
     @property
@@ -238,6 +244,10 @@ class UnicyclePlant:
     def _integrate(self, duration: float) -> None:
         if duration <= 0.0:
             return
+        if self._record_segments:
+            self.segments.append(
+                (self._time, self._px, self._py, self._theta, self._v, self._omega, duration)
+            )
         self._px, self._py, self._theta = arc_step(
             self._px, self._py, self._theta, self._v, self._omega, duration
         )

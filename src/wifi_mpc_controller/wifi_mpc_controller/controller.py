@@ -122,8 +122,9 @@ class SolvingController(Protocol):
         reference_states: FloatArray,
         reference_inputs: FloatArray,
         u_prev: FloatArray,
+        moving_centres: FloatArray | None = None,
     ) -> ControlResult:
-        """One control step."""
+        """One control step (``moving_centres``: (N, M, 2) predicted moving discs [m])."""
 
     def reset(self) -> None:
         """Forget the warm start."""
@@ -162,12 +163,21 @@ class Controller:
         config: ControllerConfig,
         obstacles: Sequence[tuple[float, float, float]] = (),
         robot_radius: float = 0.0,
+        moving_radii: Sequence[float] = (),
     ) -> None:
         self.config = config
         self.obstacles = _validate_obstacles(obstacles, float(robot_radius))
         self.robot_radius = float(robot_radius)
         obstacle_set = make_obstacle_set(self.obstacles, self.robot_radius, config.clearance_buffer)
-        self.model = StageModel(config, obstacle_set)
+        self.moving_radii = tuple(float(radius) for radius in moving_radii)
+        if any(not math.isfinite(radius) or radius < 0.0 for radius in self.moving_radii):
+            raise ConfigError("moving_radii", "must be finite radii in [0, inf) [m]")
+        self._no_centres = np.zeros(0)
+        self.model = StageModel(
+            config,
+            obstacle_set,
+            [radius + self.robot_radius + config.clearance_buffer for radius in self.moving_radii],
+        )
         self.backend: Backend = make_backend(self.model)
         self._plan: Plan | None = None
         self._plan_age = 0
@@ -236,6 +246,7 @@ class Controller:
         reference_states: ArrayLike,
         reference_inputs: ArrayLike,
         u_prev: ArrayLike,
+        moving_centres: ArrayLike | None = None,
     ) -> ControlResult:
         """Compute the command for ``state`` [px, py, theta].
 
@@ -244,6 +255,8 @@ class Controller:
             reference_states: (N+1, 3) reference over the horizon, first row at now.
             reference_inputs: (N, 2) feed-forward inputs [m/s, rad/s].
             u_prev: (2,) the last command sent [m/s, rad/s].
+            moving_centres: (N, M, 2) predicted centres of the M moving discs at
+                ``t + (k+1) h``, k = 0..N-1 [m] (required when built with moving discs).
         """
         start = time.perf_counter()
         n = self.config.horizon
@@ -262,7 +275,16 @@ class Controller:
         if self.config.reference_detour and self.model.obstacles.count:
             x_ref = self._detoured(x, x_ref)
         z_init = np.concatenate([x, u_last]) if self.model.delay_compensated else x
-        parameters = np.concatenate([z_init, x_ref.ravel(), u_ref.ravel(), self._tightening])
+        centres = self._no_centres
+        if self.model.moving_count:
+            shape = (n, self.model.moving_count, 2)
+            centres = _array("moving_centres", moving_centres, shape).ravel()
+            if not np.isfinite(centres.sum()):
+                self.reset()
+                return self._brake(x, start, "invalid_input: non-finite moving obstacle centres")
+        parameters = np.concatenate(
+            [z_init, x_ref.ravel(), u_ref.ravel(), centres, self._tightening]
+        )
         guess = self._warm_start(z_init, x_ref, u_ref)
         try:
             outcome = self._solve_from(parameters, guess, z_init, x_ref, u_ref)
@@ -485,6 +507,7 @@ def make_controller(
     config: ControllerConfig,
     obstacles: Sequence[tuple[float, float, float]] = (),
     robot_radius: float = 0.0,
+    moving_radii: Sequence[float] = (),
 ) -> Controller:
     """Build the controller ``config`` describes (OCP and solver built once).
 
@@ -492,8 +515,10 @@ def make_controller(
         config: the controller section.
         obstacles: circular obstacles [(x [m], y [m], radius [m]), ...].
         robot_radius: radius of the robot's disc [m].
+        moving_radii: radii of the moving discs [m], whose predicted centres each
+            :meth:`Controller.solve` takes (``moving_centres``).
 
     Raises:
         ConfigError: an obstacle radius or the robot radius is negative.
     """
-    return Controller(config, obstacles, robot_radius)
+    return Controller(config, obstacles, robot_radius, moving_radii)

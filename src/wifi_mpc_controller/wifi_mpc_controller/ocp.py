@@ -110,16 +110,26 @@ class StageModel:
     :func:`~wifi_mpc_controller.config.structure_key`.
     """
 
-    def __init__(self, config: ControllerConfig, obstacles: ObstacleSet) -> None:
+    def __init__(
+        self,
+        config: ControllerConfig,
+        obstacles: ObstacleSet,
+        moving_clearance: Sequence[float] = (),
+    ) -> None:
         self.config = config
         self.obstacles = obstacles
+        # moving discs: clearance radii (radius + robot + buffer) [m]; their centres at
+        # t_k + (k+1) h are parameters of stage k (none: the static problem, unchanged)
+        self.moving_clearance = np.asarray(list(moving_clearance), dtype=float)
+        self.moving_count = int(self.moving_clearance.size)
         self.horizon = config.horizon
         self.delay_compensated = config.variant == "delay_compensated"
         self.nz = STATE_SIZE + (INPUT_SIZE if self.delay_compensated else 0)
         self.nu = INPUT_SIZE
         # one slack per stage, shared by that stage's obstacle rows (an L-infinity exact
         # penalty: as exact as one slack per row, with fewer variables)
-        self.ns = 1 if config.obstacle_slack_weight > 0.0 and obstacles.count > 0 else 0
+        discs = obstacles.count + self.moving_count
+        self.ns = 1 if config.obstacle_slack_weight > 0.0 and discs > 0 else 0
         self.guard_active = (
             self.delay_compensated
             and obstacles.count > 0
@@ -143,6 +153,26 @@ class StageModel:
         self.first_stage_constraint = ca.Function(
             "first_stage_constraint", [z, u, s, margin], [guard]
         )
+        if self.moving_count:
+            centres = ca.SX.sym("moving_centres", 2 * self.moving_count)
+            self.moving_constraint = ca.Function(
+                "moving_constraint",
+                [z, u, s, margin, centres],
+                [self._moving_clearance(z_next[:2], s, margin, centres)],
+            )
+
+    def _moving_clearance(
+        self, position: ca.SX, slack: ca.SX, margin: ca.SX, centres: ca.SX
+    ) -> ca.SX:
+        rows = []
+        for i in range(self.moving_count):
+            offset = position - centres[2 * i : 2 * i + 2]
+            distance = ca.sqrt(ca.sumsqr(offset) + _DISTANCE_EPS)
+            row = distance - (float(self.moving_clearance[i]) + margin)
+            if self.ns:
+                row = row + slack[0]
+            rows.append(row)
+        return ca.vertcat(*rows)
 
     def _step(self, z: ca.SX, u: ca.SX, delay: float) -> ca.SX:
         dt = self.config.dt
@@ -195,10 +225,29 @@ class StageModel:
         return weight * (ca.sum1(s) + ca.sumsqr(s))
 
     def parameter_size(self) -> int:
-        """Length of the parameter vector [z_init, x_ref (N+1)x3, u_ref Nx2, m_o, m_v, m_omega]."""
+        """Length of the parameter vector.
+
+        [z_init, x_ref (N+1)x3, u_ref Nx2, (moving centres N x M x 2), m_o, m_v, m_omega].
+        """
         return (
-            self.nz + (self.horizon + 1) * STATE_SIZE + self.horizon * INPUT_SIZE + TIGHTENING_SIZE
+            self.nz
+            + (self.horizon + 1) * STATE_SIZE
+            + self.horizon * INPUT_SIZE
+            + self.moving_parameter_size()
+            + TIGHTENING_SIZE
         )
+
+    def moving_parameter_size(self) -> int:
+        """Entries of the moving discs' centres in the parameter vector (N x M x 2)."""
+        return self.horizon * self.moving_count * 2
+
+    def stage_centres(self, p: ca.SX, stage: int) -> ca.SX | None:
+        """The moving discs' centres of ``stage`` in ``p`` (None without moving discs)."""
+        if not self.moving_count:
+            return None
+        start = self.nz + (self.horizon + 1) * STATE_SIZE + self.horizon * INPUT_SIZE
+        width = 2 * self.moving_count
+        return p[start + stage * width : start + (stage + 1) * width]
 
     @staticmethod
     def tightening_parameters(margins: Margins) -> FloatArray:
@@ -217,18 +266,34 @@ class StageModel:
         for _ in range(self.horizon):
             u_refs.append(p[offset : offset + INPUT_SIZE])
             offset += INPUT_SIZE
-        return z_init, x_refs, u_refs, p[offset : offset + TIGHTENING_SIZE]
+        # the tightening is the vector's tail (moving discs' centres, if any, before it)
+        size = self.parameter_size()
+        return z_init, x_refs, u_refs, p[size - TIGHTENING_SIZE : size]
 
     def stage_constraint_size(self, stage: int) -> int:
-        """Number of obstacle rows of ``stage``."""
+        """Number of obstacle rows of ``stage`` (static, then moving discs)."""
         if stage == 0 and self.guard_active:
-            return 2 * self.obstacle_count
-        return self.obstacle_count
+            return 2 * self.obstacle_count + self.moving_count
+        return self.obstacle_count + self.moving_count
 
-    def constraint_at(self, stage: int, z: ca.SX, u: ca.SX, s: ca.SX, margin: ca.SX) -> ca.SX:
-        """Obstacle rows of ``stage`` (>= 0 when satisfied) for obstacle margin ``margin`` [m]."""
+    def constraint_at(
+        self,
+        stage: int,
+        z: ca.SX,
+        u: ca.SX,
+        s: ca.SX,
+        margin: ca.SX,
+        centres: ca.SX | None = None,
+    ) -> ca.SX:
+        """Obstacle rows of ``stage`` (>= 0 when satisfied) for obstacle margin ``margin`` [m].
+
+        ``centres``: the moving discs' centres of the stage (:meth:`stage_centres`).
+        """
         function = self.first_stage_constraint if stage == 0 else self.stage_constraint
-        return function(z, u, s, margin)
+        rows = function(z, u, s, margin)
+        if self.moving_count and centres is not None:
+            rows = ca.vertcat(rows, self.moving_constraint(z, u, s, margin, centres))
+        return rows
 
 
 @dataclass
@@ -298,7 +363,9 @@ def multiple_shooting(model: StageModel) -> Transcription:
         ubg += [0.0] * model.nz
         rows = model.stage_constraint_size(k)
         if rows:
-            g_parts.append(model.constraint_at(k, zs[k], u, s, tightening[0]))
+            g_parts.append(
+                model.constraint_at(k, zs[k], u, s, tightening[0], model.stage_centres(p, k))
+            )
             lbg += [0.0] * rows
             ubg += [np.inf] * rows
         residuals.append(model.stage_residual(zs[k], u, x_refs[k], u_refs[k]))
@@ -349,7 +416,9 @@ def single_shooting(model: StageModel) -> Transcription:
         lbw += list(u_low) + [0.0] * model.ns
         ubw += list(u_high) + [np.inf] * model.ns
         if model.stage_constraint_size(k):
-            g_parts.append(model.constraint_at(k, z, u, s, tightening[0]))
+            g_parts.append(
+                model.constraint_at(k, z, u, s, tightening[0], model.stage_centres(p, k))
+            )
         residuals.append(model.stage_residual(z, u, x_refs[k], u_refs[k]))
         slack_terms.append(model.slack_cost(s))
         z = model.step(z, u)

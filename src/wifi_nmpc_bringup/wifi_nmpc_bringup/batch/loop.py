@@ -37,10 +37,12 @@ from wifi_mpc_controller.controller import (
     make_controller,
 )
 from wifi_nmpc_bringup.config.calibration import nominal_compute_time
+from wifi_nmpc_bringup.batch.feedback import feedback_path
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.rng import child_rng
+from wifi_nmpc_common.world.clearance import continuous_safety
 from wifi_nmpc_common.world.world import World
 
 FloatArray = NDArray[np.float64]
@@ -145,7 +147,9 @@ def rollout_link_outcomes(
         )
     steps, dt = scenario.steps, scenario.dt
     fixed_compute = float(scenario.batch.compute_time)
-    scheduler = LinkScheduler(scenario.link, rollout_link_rng(scenario.seed, rollout), contention)
+    scheduler = LinkScheduler(
+        scenario.rollout_link(rollout), rollout_link_rng(scenario.seed, rollout), contention
+    )
     # the same float expression as the rollout loop's send time
     send_times = [k * dt + fixed_compute for k in range(steps)]
     delays = np.full(steps, math.nan)
@@ -183,7 +187,7 @@ def warm_link_tables(scenario: Scenario, contention: ContentionModel) -> int:
     sends = np.arange(scenario.steps, dtype=float) * scenario.dt + nominal_compute_time(scenario)
     for rollout in range(scenario.rollouts):
         scheduler = LinkScheduler(
-            scenario.link, rollout_link_rng(scenario.seed, rollout), contention
+            scenario.rollout_link(rollout), rollout_link_rng(scenario.seed, rollout), contention
         )
         for send_time in sends.tolist():
             scheduler.transmit(send_time)
@@ -200,7 +204,10 @@ def build_controller(scenario: Scenario) -> Controller:
     """The scenario's controller, built once (reuse it across rollouts; it is reset)."""
     world = World(scenario.world)
     return make_controller(
-        scenario.controller, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
+        scenario.controller,
+        obstacles=world.obstacle_tuples(),
+        robot_radius=world.robot_radius,
+        moving_radii=[obstacle.radius for obstacle in world.moving_obstacles],
     )
 
 
@@ -257,6 +264,7 @@ def run_rollout(
         scenario.plant,
         scenario.plant.start_state(reference.state(0.0)),
         child_rng(scenario.seed, "rollout", rollout, "plant"),
+        record_segments=True,
     )
     link_enabled = bool(scenario.link.enabled)
     scheduler = None
@@ -270,8 +278,10 @@ def run_rollout(
         if contention is None:
             contention = contention_tables(scenario.link, scenario.seed)
         scheduler = LinkScheduler(
-            scenario.link, rollout_link_rng(scenario.seed, rollout), contention
+            scenario.rollout_link(rollout), rollout_link_rng(scenario.seed, rollout), contention
         )
+    feedback = feedback_path(scenario, rollout, plant, contention)
+    moving = feedback.perception
 
     times = np.arange(steps + 1, dtype=float) * dt
     # The reference over every horizon, evaluated once: row k + j is t_k + j*dt.
@@ -297,19 +307,32 @@ def run_rollout(
     start = clock()
     for k in range(steps):
         t_k = k * dt
-        plant.advance_to(t_k)
+        if feedback.odometry is None:
+            plant.advance_to(t_k)
+            measurement = plant.measure()
+        else:
+            measurement = feedback.odometry.measurement_at(t_k)
         states[k] = plant.state
         applied[k] = plant.applied_input
         applied_seq[k] = plant.applied_seq
-        measurement = plant.measure()
         measurements[k] = measurement
+        centres = None if moving is None else moving.horizon_centres(t_k, dt, horizon)
         called = clock()
-        result = controller.solve(
-            measurement,
-            reference_table[k : k + horizon + 1],
-            reference_inputs[k : k + horizon],
-            u_prev,
-        )
+        if centres is None:
+            result = controller.solve(
+                measurement,
+                reference_table[k : k + horizon + 1],
+                reference_inputs[k : k + horizon],
+                u_prev,
+            )
+        else:
+            result = controller.solve(
+                measurement,
+                reference_table[k : k + horizon + 1],
+                reference_inputs[k : k + horizon],
+                u_prev,
+                centres,
+            )
         call_time += clock() - called
         u = result.u
         commands[k] = u
@@ -347,6 +370,12 @@ def run_rollout(
         checkpoints=lap_checkpoints(world),
         lap_tolerance=scenario.batch.lap_tolerance,
     )
+    safety = continuous_safety(
+        np.array(plant.segments),
+        np.array(world.obstacle_tuples()).reshape(-1, 3),
+        world.moving_obstacles,
+        world.robot_radius,
+    )
     return RolloutResult(
         scenario=scenario.name,
         rollout=rollout,
@@ -370,4 +399,11 @@ def run_rollout(
         discarded=len(plant.discarded),
         timeouts=len(plant.timeouts),
         metrics=metrics,
+        extra={
+            "safety": safety.to_dict(),
+            "odometry_age": feedback.odometry_ages(),
+            "perception_age": feedback.perception_ages(),
+            "odometry_lost": feedback.odometry_lost(),
+            "twt_phase": scenario.rollout_link(rollout).twt.phase,
+        },
     )

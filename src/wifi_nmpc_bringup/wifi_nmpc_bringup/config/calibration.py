@@ -74,7 +74,8 @@ def calibrate(scenario: Scenario, contention: ContentionModel | None = None) -> 
     compute = nominal_compute_time(scenario)
     arrivals = np.arange(packets, dtype=float) * scenario.dt + compute
     model = LatencyModel(
-        scenario.link,
+        # a TWT phase drawn per rollout: the calibration has its own draw
+        scenario.rollout_link("calibration"),
         child_rng(scenario.seed, "calibration", "link"),
         contention or contention_tables(scenario.link, scenario.seed),
     )

@@ -43,6 +43,7 @@ import yaml
 
 from unicycle_sim.plant import PlantConfig
 from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.streams import TWT_PHASE_RANDOM, rollout_link_config, split_twt_phase
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_nmpc_bringup.config.graph import GraphConfig
 from wifi_nmpc_common.errors import ConfigError
@@ -142,6 +143,8 @@ class Scenario:
     batch: BatchConfig = field(default_factory=BatchConfig)
     graph: GraphConfig | None = None
     source: str = ""
+    twt_phase_pinned: bool = True
+    """``link.twt.phase`` is a number; else (``random`` or missing) drawn per rollout."""
 
     @property
     def duration(self) -> float:
@@ -170,7 +173,7 @@ class Scenario:
             "steps": self.steps,
             "dt": self.dt,
             "rollouts": self.rollouts,
-            "link": self.link.to_dict(),
+            "link": self._link_dict(),
             "controller": controller,
             "plant": self.plant.to_dict(),
             "world": self.world.to_dict(),
@@ -179,6 +182,16 @@ class Scenario:
         if self.graph is not None:
             data["graph"] = self.graph.to_dict()
         return data
+
+    def _link_dict(self) -> dict[str, Any]:
+        link = self.link.to_dict()
+        if not self.twt_phase_pinned:
+            link["twt"] = {**link["twt"], "phase": TWT_PHASE_RANDOM}
+        return link
+
+    def rollout_link(self, rollout: int | str) -> LinkConfig:
+        """The link of rollout ``rollout``: its TWT phase drawn from the seed unless pinned."""
+        return rollout_link_config(self.link, self.twt_phase_pinned, self.seed, rollout)
 
     def replace(self, **changes: Any) -> Scenario:
         """A copy with top-level fields changed (``rollouts``, ``steps``, ``controller``...)."""
@@ -214,7 +227,8 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
     steps = require_int("steps", data["steps"], low=1, high=1_000_000)
     rollouts = require_int("rollouts", data.get("rollouts", 8), low=1, high=100_000)
 
-    link = LinkConfig.from_dict(require_mapping("link", data["link"]), "link")
+    link_data, twt_phase_pinned = split_twt_phase(require_mapping("link", data["link"]))
+    link = LinkConfig.from_dict(link_data, "link")
 
     controller_data = dict(require_mapping("controller", data["controller"]))
     calibrate = require_bool(
@@ -265,6 +279,7 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
         batch=batch,
         graph=graph,
         source=source,
+        twt_phase_pinned=twt_phase_pinned,
     )
 
 

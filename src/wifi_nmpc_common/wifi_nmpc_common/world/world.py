@@ -15,12 +15,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.schema import Section, required, setting, subsection
+from wifi_nmpc_common.world.moving import MovingObstacle, parse_moving_obstacles
 from wifi_nmpc_common.world.reference import Lemniscate, ReferenceConfig
 
 FloatArray = NDArray[np.float64]
@@ -62,6 +64,11 @@ def _obstacles(field: str, value: object) -> tuple[Obstacle, ...]:
     return tuple(Obstacle.from_dict(item, f"{field}[{i}]") for i, item in enumerate(value))
 
 
+def _moving(field: str, value: object) -> tuple[MovingObstacle, ...]:
+    """``world.moving_obstacles`` (:mod:`wifi_nmpc_common.world.moving`; null: none)."""
+    return parse_moving_obstacles(value, field)
+
+
 @dataclass(frozen=True)
 class WorldConfig(Section):
     """Section ``world`` of a scenario (the paper gives no robot radius; 0.1 m by default)."""
@@ -75,6 +82,27 @@ class WorldConfig(Section):
         "circular obstacles {x, y, radius}",
         parse=_obstacles,
     )
+    moving_obstacles: tuple[MovingObstacle, ...] = setting(
+        (),
+        "discs moving at constant velocity {radius, start, velocity} or along waypoints "
+        "{radius, waypoints, speed, loop}",
+        "m, m/s",
+        parse=_moving,
+    )
+    perception_link: bool = setting(
+        False, "the moving discs' state reaches the controller over the link (flow obstacles)"
+    )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping that :meth:`from_dict` reads back (moving keys only when set)."""
+        data = super().to_dict()
+        if self.moving_obstacles:
+            data["moving_obstacles"] = [o.to_dict() for o in self.moving_obstacles]
+        else:
+            data.pop("moving_obstacles")
+        if not self.perception_link:
+            data.pop("perception_link")
+        return data
 
 
 class World:
@@ -83,6 +111,7 @@ class World:
     def __init__(self, config: WorldConfig | None = None) -> None:
         self.config = config if config is not None else WorldConfig()
         self.obstacles: tuple[Obstacle, ...] = self.config.obstacles
+        self.moving_obstacles: tuple[MovingObstacle, ...] = self.config.moving_obstacles
         self.robot_radius: float = self.config.robot_radius
         self.reference = Lemniscate(self.config.reference)
         self._centres = np.array([[o.x, o.y] for o in self.obstacles], dtype=float).reshape(-1, 2)

@@ -1,0 +1,236 @@
+"""The feedback path of the batch loop: odometry and perception, each over its own link flow.
+
+Odometry (``graph.link_odom: true``): the plant publishes a measurement every
+``1 / graph.odom_rate`` [s], stamped with its instant, as the plant node does;
+each crosses the uplink flow ``odom`` (stream ``child_rng(seed, "rollout", r,
+"odom")``, the link emulator node's name for it) with its own delay, loss and
+burst state, and arrives at ``stamp + delay``. At tick ``t_k`` the controller
+solves on the newest-stamped measurement that has arrived by ``t_k`` (the
+controller node's rule: newest stamp at or before the tick); before any has
+arrived it holds the measurement taken at ``t = 0``. Without ``link_odom`` the
+controller reads the plant at ``t_k`` (the paper's loop, unchanged).
+
+Perception (``world.moving_obstacles``): at each tick the moving discs' state
+is observed (:func:`~wifi_nmpc_common.world.moving.observe`, stamp ``t_k``);
+with ``world.perception_link`` the observation crosses the flow ``obstacles``
+(stream ``child_rng(seed, "rollout", r, "obstacles")``) and the controller
+uses the newest one delivered, predicting the discs at constant velocity from
+its stamp over the horizon. Without the link it has the one of ``t_k``.
+
+Every flow uses the rollout's link (its TWT phase included): they share the
+robot's wake schedule, each with its own scheduler (queue and burst state).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from unicycle_sim.plant import UnicyclePlant
+from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.contention import ContentionModel
+from wifi6_link_emulator.scheduler import LinkScheduler
+from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
+from wifi_nmpc_bringup.config.graph import GraphConfig
+from wifi_nmpc_bringup.config.scenario import Scenario
+from wifi_nmpc_common.world.moving import (
+    MovingObstacle,
+    ObstacleObservation,
+    observe,
+    predict_centres,
+)
+
+FloatArray = NDArray[np.float64]
+ODOM_FLOW = "odom"
+PERCEPTION_FLOW = "obstacles"
+_STAMP_TOLERANCE = 1e-9  # [s] an odometry instant this close to a tick belongs to it
+
+
+class _Flow:
+    """One uplink flow: a scheduler on its own stream, or an ideal hop."""
+
+    def __init__(
+        self,
+        link: LinkConfig,
+        seed: int,
+        rollout: int,
+        name: str,
+        contention: ContentionModel | None,
+    ) -> None:
+        self._scheduler = (
+            LinkScheduler(link, rollout_link_rng(seed, rollout, name), contention)
+            if link.enabled
+            else None
+        )
+        self.sent = 0
+        self.lost = 0
+
+    def arrival(self, send_time: float) -> float:
+        """When a message sent at ``send_time`` [s] arrives (inf: lost)."""
+        self.sent += 1
+        if self._scheduler is None:
+            return send_time
+        outcome = self._scheduler.transmit(send_time)
+        if not outcome.delivered or not math.isfinite(outcome.delay):
+            self.lost += 1
+            return math.inf
+        return send_time + float(outcome.delay)
+
+
+class OdometryFeed:
+    """Odometry at ``rate`` [Hz] over the ``odom`` flow (see the module docstring)."""
+
+    def __init__(
+        self,
+        plant: UnicyclePlant,
+        link: LinkConfig,
+        seed: int,
+        rollout: int,
+        rate: float,
+        contention: ContentionModel | None,
+    ) -> None:
+        self._plant = plant
+        self._flow = _Flow(link, seed, rollout, ODOM_FLOW, contention)
+        self._period = 1.0 / rate
+        self._next = 0  # index of the next odometry instant j / rate
+        self._in_flight: list[tuple[float, float, FloatArray]] = []  # (arrival, stamp, z)
+        self._held: tuple[float, FloatArray] | None = None
+        self.ages: list[float] = []
+        """Age of the measurement used at each tick, ``t_k - stamp`` [s]."""
+
+    @property
+    def lost(self) -> int:
+        """Odometry messages the link dropped."""
+        return self._flow.lost
+
+    def measurement_at(self, tick: float) -> FloatArray:
+        """Publish every odometry instant up to ``tick`` [s]; the one the controller has."""
+        plant = self._plant
+        while True:
+            stamp = self._next * self._period
+            if stamp > tick + _STAMP_TOLERANCE:
+                break
+            stamp = min(stamp, tick)
+            plant.advance_to(stamp)
+            measurement = plant.measure()
+            self._in_flight.append((self._flow.arrival(stamp), stamp, measurement))
+            if self._held is None:
+                self._held = (stamp, measurement)  # the t = 0 measurement until one arrives
+            self._next += 1
+        plant.advance_to(tick)
+        remaining = []
+        for arrival, stamp, measurement in self._in_flight:
+            if arrival <= tick:
+                if self._held is None or stamp > self._held[0]:
+                    self._held = (stamp, measurement)
+            elif math.isfinite(arrival):
+                remaining.append((arrival, stamp, measurement))
+        self._in_flight = remaining
+        assert self._held is not None
+        self.ages.append(tick - self._held[0])
+        return self._held[1]
+
+
+class PerceptionFeed:
+    """The moving discs' observations, over the ``obstacles`` flow when ``over_link``."""
+
+    def __init__(
+        self,
+        obstacles: Sequence[MovingObstacle],
+        link: LinkConfig,
+        seed: int,
+        rollout: int,
+        over_link: bool,
+        contention: ContentionModel | None,
+    ) -> None:
+        self._obstacles = tuple(obstacles)
+        self._flow = _Flow(link, seed, rollout, PERCEPTION_FLOW, contention) if over_link else None
+        self._in_flight: list[tuple[float, ObstacleObservation]] = []
+        self._held = observe(self._obstacles, 0.0)
+        self.ages: list[float] = []
+        """Age of the observation used at each tick [s]."""
+
+    @property
+    def lost(self) -> int:
+        """Observations the link dropped."""
+        return 0 if self._flow is None else self._flow.lost
+
+    def observation_at(self, tick: float) -> ObstacleObservation:
+        """Observe at ``tick`` [s] and return the newest observation the controller has."""
+        observation = observe(self._obstacles, tick)
+        if self._flow is None:
+            self._held = observation
+        else:
+            self._in_flight.append((self._flow.arrival(tick), observation))
+            remaining = []
+            for arrival, message in self._in_flight:
+                if arrival <= tick:
+                    if message.stamp > self._held.stamp:
+                        self._held = message
+                elif math.isfinite(arrival):
+                    remaining.append((arrival, message))
+            self._in_flight = remaining
+        self.ages.append(tick - self._held.stamp)
+        return self._held
+
+    def horizon_centres(self, tick: float, dt: float, horizon: int) -> FloatArray:
+        """(N, M, 2) predicted centres at ``tick + (k+1) dt`` from the newest observation."""
+        observation = self.observation_at(tick)
+        times = tick + dt * np.arange(1, horizon + 1, dtype=float)
+        return predict_centres(observation, times)
+
+
+class FeedbackPath:
+    """The rollout's odometry and perception feeds (None where the scenario has none)."""
+
+    def __init__(self, odometry: OdometryFeed | None, perception: PerceptionFeed | None) -> None:
+        self.odometry = odometry
+        self.perception = perception
+
+    def odometry_ages(self) -> list[float]:
+        """Age of the odometry used at each tick [s] (empty without the odometry link)."""
+        return [] if self.odometry is None else list(self.odometry.ages)
+
+    def perception_ages(self) -> list[float]:
+        """Age of the obstacle observation used at each tick [s] (empty without moving discs)."""
+        return [] if self.perception is None else list(self.perception.ages)
+
+    def odometry_lost(self) -> int:
+        """Odometry messages the link dropped."""
+        return 0 if self.odometry is None else self.odometry.lost
+
+
+def odometry_settings(graph: object) -> tuple[bool, float]:
+    """``(link_odom, odom_rate [Hz])`` of a scenario's ``graph`` section (defaults if none)."""
+    defaults = GraphConfig()
+    link_odom = bool(getattr(graph, "link_odom", defaults.link_odom))
+    rate = float(getattr(graph, "odom_rate", defaults.odom_rate))
+    return link_odom, rate
+
+
+def feedback_path(
+    scenario: Scenario,
+    rollout: int,
+    plant: UnicyclePlant,
+    contention: ContentionModel | None,
+) -> FeedbackPath:
+    """The feedback path :func:`~wifi_nmpc_bringup.batch.loop.run_rollout` uses."""
+    link = scenario.rollout_link(rollout)
+    if link.enabled and contention is None:
+        contention = contention_tables(scenario.link, scenario.seed)
+    link_odom, rate = odometry_settings(scenario.graph)
+    odometry = (
+        OdometryFeed(plant, link, scenario.seed, rollout, rate, contention) if link_odom else None
+    )
+    moving = scenario.world.moving_obstacles
+    perception = (
+        PerceptionFeed(
+            moving, link, scenario.seed, rollout, scenario.world.perception_link, contention
+        )
+        if moving
+        else None
+    )
+    return FeedbackPath(odometry, perception)

@@ -1,0 +1,203 @@
+"""Safety in continuous time: the robot's exact path between samples against the discs.
+
+The plant holds each input over an interval, so its path is a chain of exact
+unicycle arcs (:mod:`wifi_nmpc_common.world.dynamics`), one per *segment*
+``(t0, px, py, theta, v, omega, duration)`` (times [s], lengths [m], angles
+[rad], speeds [m/s], [rad/s]); process noise, when on, jumps the state
+between segments. Sampling the state at the control ticks misses what
+happens between them: a graze inside one period, a pass through a moving disc.
+
+:func:`continuous_safety` evaluates the gap ``|p(t) - c_i(t)| - r_i - r_robot``
+on a grid of at most ``resolution`` [s] inside every segment (both ends
+included), refines the smallest gap by golden-section search on the exact
+arc, and integrates the penetration ``max(0, -gap)`` and the time with
+``gap < 0`` (linear between grid points). A static disc and a straight or
+circular segment have closed forms (tested against them).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wifi_nmpc_common.world.moving import MovingObstacle, true_centres
+
+FloatArray = NDArray[np.float64]
+SEGMENT_FIELDS = ("t0", "px", "py", "theta", "v", "omega", "duration")
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+_REFINE_ITERATIONS = 60
+_SMALL_TURN = 1e-6  # [rad] below this half turn the chord uses the series of sin(a)/a
+
+
+@dataclass(frozen=True)
+class ContinuousSafety:
+    """Safety figures of one run in continuous time.
+
+    Attributes:
+        min_clearance: smallest gap between robot disc and any disc [m] (< 0: overlap).
+        max_penetration: largest overlap depth ``max(0, -gap)`` [m].
+        penetration_integral: time integral of the overlap depth [m s].
+        time_in_violation: time with the discs overlapping [s].
+        violation_episodes: separate overlap episodes [-].
+        collision_time: time with the robot's centre inside a disc [s].
+        collisions: separate such episodes [-].
+        duration: time covered by the segments [s].
+    """
+
+    min_clearance: float
+    max_penetration: float
+    penetration_integral: float
+    time_in_violation: float
+    violation_episodes: int
+    collision_time: float
+    collisions: int
+    duration: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain mapping (JSON-ready)."""
+        return asdict(self)
+
+
+def arc_points(segments: FloatArray, index: NDArray[np.int64], tau: FloatArray) -> FloatArray:
+    """Positions (n, 2) [m] at ``tau`` [s] into segments ``index`` (exact arcs)."""
+    seg = segments[index]
+    half = 0.5 * seg[:, 5] * tau
+    small = np.abs(half) < _SMALL_TURN
+    safe = np.where(small, 1.0, half)
+    sinc = np.where(small, 1.0 - half * half / 6.0, np.sin(safe) / safe)
+    chord = seg[:, 4] * tau * sinc
+    direction = seg[:, 3] + half
+    return np.column_stack(
+        [seg[:, 1] + chord * np.cos(direction), seg[:, 2] + chord * np.sin(direction)]
+    )
+
+
+def _gaps(
+    points: FloatArray,
+    times: FloatArray,
+    static: FloatArray,
+    moving: Sequence[MovingObstacle],
+    robot_radius: float,
+) -> FloatArray:
+    """(n, m) gaps of the robot disc at ``points`` to every disc at ``times``."""
+    columns = []
+    if static.shape[0]:
+        offsets = points[:, None, :] - static[None, :, :2]
+        columns.append(np.hypot(offsets[..., 0], offsets[..., 1]) - static[None, :, 2])
+    if moving:
+        centres = true_centres(moving, times)
+        offsets = points[:, None, :] - centres
+        radii = np.array([o.radius for o in moving])
+        columns.append(np.hypot(offsets[..., 0], offsets[..., 1]) - radii[None, :])
+    if not columns:
+        return np.full((points.shape[0], 0), np.inf)
+    return np.concatenate(columns, axis=1) - robot_radius
+
+
+def _episodes_and_time(
+    gap: FloatArray, tau: FloatArray, same: NDArray[np.bool_]
+) -> tuple[float, int]:
+    """Time with ``gap < 0`` (linear between points of one segment) and its rising edges."""
+    negative = gap < 0.0
+    g0, g1 = gap[:-1], gap[1:]
+    width = np.where(same, tau[1:] - tau[:-1], 0.0)
+    both = negative[:-1] & negative[1:]
+    change = negative[:-1] != negative[1:]
+    crossing = np.clip(g0 / np.where(change, g0 - g1, 1.0), 0.0, 1.0)
+    inside = np.where(g0 < 0.0, crossing, 1.0 - crossing)
+    share = np.where(both, 1.0, np.where(change, inside, 0.0))
+    starts = int(negative[0]) + int(np.sum(~negative[:-1] & negative[1:]))
+    return float(np.sum(width * share)), starts
+
+
+def continuous_safety(
+    segments: FloatArray | Sequence[Sequence[float]],
+    static_obstacles: FloatArray | Sequence[Sequence[float]],
+    moving_obstacles: Sequence[MovingObstacle],
+    robot_radius: float,
+    resolution: float = 1e-3,
+) -> ContinuousSafety:
+    """Continuous-time safety of the path ``segments`` (rows of :data:`SEGMENT_FIELDS`).
+
+    Args:
+        segments: (n, 7) plant segments in time order.
+        static_obstacles: (m, 3) rows ``(x, y, radius)`` [m].
+        moving_obstacles: discs moving on their schedules.
+        robot_radius: [m].
+        resolution: largest grid step inside a segment [s].
+    """
+    seg = np.asarray(segments, dtype=float).reshape(-1, len(SEGMENT_FIELDS))
+    static = np.asarray(static_obstacles, dtype=float).reshape(-1, 3)
+    duration = float(np.sum(seg[:, 6])) if seg.size else 0.0
+    if seg.shape[0] == 0 or (static.shape[0] == 0 and not moving_obstacles):
+        return ContinuousSafety(math.inf, 0.0, 0.0, 0.0, 0, 0.0, 0, duration)
+    counts = np.maximum(2, np.ceil(seg[:, 6] / resolution).astype(np.int64) + 1)
+    index = np.repeat(np.arange(seg.shape[0]), counts)
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    position = np.arange(index.size) - np.repeat(first, counts)
+    tau = seg[index, 6] * position / (counts[index] - 1)
+    times = seg[index, 0] + tau
+    points = arc_points(seg, index, tau)
+    per_disc = _gaps(points, times, static, moving_obstacles, robot_radius)
+    gap = np.min(per_disc, axis=1)
+    centre_gap = np.min(per_disc + robot_radius, axis=1)
+    same = index[1:] == index[:-1]
+    violation_time, episodes = _episodes_and_time(gap, tau, same)
+    collision_time, collisions = _episodes_and_time(centre_gap, tau, same)
+    depth = np.maximum(-gap, 0.0)
+    widths = np.where(same, tau[1:] - tau[:-1], 0.0)
+    integral = float(np.sum(0.5 * (depth[1:] + depth[:-1]) * widths))
+    best = int(np.argmin(gap))
+    minimum = _refine(seg, index, tau, best, static, moving_obstacles, robot_radius)
+    minimum = min(minimum, float(gap[best]))
+    return ContinuousSafety(
+        min_clearance=minimum,
+        max_penetration=max(0.0, -minimum),
+        penetration_integral=integral,
+        time_in_violation=violation_time,
+        violation_episodes=episodes,
+        collision_time=collision_time,
+        collisions=collisions,
+        duration=duration,
+    )
+
+
+def _refine(
+    seg: FloatArray,
+    index: NDArray[np.int64],
+    tau: FloatArray,
+    best: int,
+    static: FloatArray,
+    moving: Sequence[MovingObstacle],
+    robot_radius: float,
+) -> float:
+    """Golden-section search for the smallest gap around grid point ``best`` (same segment)."""
+    segment = int(index[best])
+    low_i = best - 1 if best > 0 and index[best - 1] == segment else best
+    high_i = best + 1 if best + 1 < index.size and index[best + 1] == segment else best
+    low, high = float(tau[low_i]), float(tau[high_i])
+    chosen = np.array([segment], dtype=np.int64)
+
+    def gap_at(t: float) -> float:
+        point = arc_points(seg, chosen, np.array([t]))
+        return float(np.min(_gaps(point, seg[chosen, 0] + t, static, moving, robot_radius)))
+
+    a, b = low, high
+    c = b - _GOLDEN * (b - a)
+    d = a + _GOLDEN * (b - a)
+    fc, fd = gap_at(c), gap_at(d)
+    for _ in range(_REFINE_ITERATIONS):
+        if fc < fd:
+            b, d, fd = d, c, fc
+            c = b - _GOLDEN * (b - a)
+            fc = gap_at(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + _GOLDEN * (b - a)
+            fd = gap_at(d)
+    return min(fc, fd, gap_at(low), gap_at(high))
