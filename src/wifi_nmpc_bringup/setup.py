@@ -15,6 +15,7 @@ setup(
         (f"share/{PACKAGE_NAME}", ["package.xml"]),
         (f"share/{PACKAGE_NAME}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE_NAME}/scenarios", glob("scenarios/*.yaml")),
+        (f"share/{PACKAGE_NAME}/scenarios/stress", glob("scenarios/stress/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -31,6 +32,7 @@ setup(
             "analyse = wifi_nmpc_bringup.bags.analysis:main",
             "recover_bag = wifi_nmpc_bringup.bags.recovery:main",
             "design = wifi_nmpc_bringup.design:main",
+            "sweep = wifi_nmpc_bringup.experiments.sweep:main",
         ],
     },
 )

@@ -240,10 +240,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
+    parser.add_argument(
+        "--suite",
+        help="run a suite instead (stress: scenarios/stress/suite.yaml); output "
+        "[default: results/experiments/<suite>]; finished cells are resumed",
+    )
+    parser.add_argument("--executor", default="local", help="suite executor: local or dask")
+    parser.add_argument("--scheduler", help="suite on the Dask scheduler at this address")
     args = parser.parse_args(argv)
     try:
         if args.workers < 1:
             raise ConfigError("--workers", f"must be an integer in [1, inf), got {args.workers}")
+        if args.suite:
+            from wifi_nmpc_bringup.experiments.stress import run_suite
+
+            default_output = Path("results/experiments/table2")
+            run_suite(
+                args.suite,
+                Path("results/experiments") / Path(args.suite).stem
+                if args.output == default_output
+                else args.output,
+                rollouts=args.rollouts,
+                workers=args.workers,
+                executor_kind=args.executor,
+                scheduler=args.scheduler,
+                draw_figures=not args.no_figures,
+                progress=None if args.quiet else sys.stderr,
+            )
+            return 0
         experiment(
             names=args.scenarios,
             output=args.output,

@@ -1,0 +1,216 @@
+"""Cells of the stress suite and the sweep: a scenario with dotted overrides, run whole.
+
+A *cell* is one condition: a scenario file's mapping with overrides applied
+by dotted path (``link.twt.wake_interval: 0.1``), validated, and run for all
+its rollouts in one task (:func:`run_cell`): calibrate, build the controller
+once, run the rollouts, and reduce each to a flat record of metrics. A cell
+depends only on its mapping, so it gives the same records bit for bit on any
+worker, in any process, under any executor (timing fields aside:
+:data:`TIMING_FIELDS`). Its identity is a hash of the mapping
+(:func:`cell_id`), under which a finished cell is stored and skipped on resume.
+
+Override keys are the scenario's own dotted paths, which must exist in the
+file (the shipped files are fully explicit), plus two derived keys:
+``world.reference.peak_speed`` [m/s] (sets ``world.reference.period`` so that
+the reference peaks at that speed) and ``rollouts``/``steps``/``seed`` (top
+level). A bad key or value raises :class:`~wifi_nmpc_common.errors.ConfigError`
+naming it.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from wifi_nmpc_bringup.batch.loop import build_controller, calibrated_scenario, run_rollout
+from wifi_nmpc_bringup.batch.workers import single_threaded_blas
+from wifi_nmpc_bringup.config.scenario import scenario_from_dict, scenario_path
+from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.world.reference import Lemniscate, ReferenceConfig
+
+PEAK_SPEED_KEY = "world.reference.peak_speed"
+TIMING_FIELDS = ("solve_time_total", "loop_wall_time", "solver_p99", "wall_time")
+"""Record fields measured on the wall clock (not reproducible; excluded from comparisons)."""
+
+
+def load_raw(name_or_path: str) -> dict[str, Any]:
+    """The mapping of a scenario file (a path or a shipped name like ``stress/nmpc``)."""
+    path = scenario_path(name_or_path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as error:
+        raise ConfigError(str(path), f"is not valid YAML: {error}") from error
+    if not isinstance(data, dict):
+        raise ConfigError(str(path), "must hold a mapping of scenario keys at top level")
+    return data
+
+
+def apply_overrides(raw: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of ``raw`` with each dotted ``key: value`` of ``overrides`` set.
+
+    Raises:
+        ConfigError: a key is not in the scenario (the message lists the keys
+            that are at that level).
+    """
+    data = copy.deepcopy(dict(raw))
+    for key, value in overrides.items():
+        if key == PEAK_SPEED_KEY:
+            _set_peak_speed(data, value)
+            continue
+        parts = key.split(".")
+        node: Any = data
+        for depth, part in enumerate(parts):
+            if not isinstance(node, dict) or part not in node:
+                where = ".".join(parts[:depth]) or "top level"
+                known = ", ".join(sorted(node)) if isinstance(node, dict) else "none"
+                raise ConfigError(key, f"is not a key of the scenario ({where} has: {known})")
+            if depth == len(parts) - 1:
+                node[part] = value
+            else:
+                node = node[part]
+    return data
+
+
+def _set_peak_speed(data: dict[str, Any], value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+        raise ConfigError(PEAK_SPEED_KEY, f"must be a speed in (0, inf) [m/s], got {value!r}")
+    reference = data.get("world", {}).get("reference")
+    if not isinstance(reference, dict) or "period" not in reference:
+        raise ConfigError(PEAK_SPEED_KEY, "needs world.reference.period in the scenario")
+    peak = Lemniscate(ReferenceConfig.from_dict(reference, "world.reference")).peak_speed()
+    # the lemniscate's speed scales with 1 / period
+    reference["period"] = float(reference["period"]) * peak / float(value)
+
+
+def validate_cell(raw: Mapping[str, Any]) -> None:
+    """Raise :class:`ConfigError` if ``raw`` is not a valid scenario."""
+    scenario_from_dict(raw)
+
+
+def cell_id(raw: Mapping[str, Any]) -> str:
+    """Stable identity of a cell: SHA-256 of its canonical JSON, 16 hex digits."""
+    text = json.dumps(raw, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def _mean(values: list[float]) -> float:
+    return float(np.mean(values)) if values else math.nan
+
+
+def run_cell(raw: Mapping[str, Any]) -> dict[str, Any]:
+    """Run every rollout of the cell ``raw`` (a scenario mapping) and reduce them to records.
+
+    Returns:
+        ``{"id", "name", "records": [per-rollout dict], "calibration", "error",
+        "build_time", "wall_time", "steps", "solve_time"}``; ``error`` is the
+        calibration's message when the controller cannot be calibrated on this
+        link (then there are no records).
+    """
+    start = time.perf_counter()
+    scenario = scenario_from_dict(raw)
+    result: dict[str, Any] = {
+        "id": cell_id(raw),
+        "name": scenario.name,
+        "records": [],
+        "calibration": None,
+        "error": None,
+        "build_time": 0.0,
+        "steps": 0,
+        "solve_time": 0.0,
+    }
+    with single_threaded_blas():
+        try:
+            scenario, calibration = calibrated_scenario(scenario)
+        except ConfigError as error:
+            result["error"] = str(error)
+            result["wall_time"] = time.perf_counter() - start
+            return result
+        result["calibration"] = None if calibration is None else calibration.to_dict()
+        built = time.perf_counter()
+        controller = build_controller(scenario)
+        result["build_time"] = time.perf_counter() - built
+        for rollout in range(scenario.rollouts):
+            outcome = run_rollout(scenario, rollout, controller)
+            result["records"].append(rollout_record(outcome))
+            result["steps"] += scenario.steps
+            result["solve_time"] += outcome.solver_time_total
+    result["wall_time"] = time.perf_counter() - start
+    return result
+
+
+def rollout_record(outcome: Any) -> dict[str, Any]:
+    """One rollout as a flat record (see docs/experiments.md#stress-suite for the fields)."""
+    metrics = outcome.metrics
+    safety = outcome.extra["safety"]
+    delivered = np.asarray(outcome.delivered, dtype=bool)
+    delays = np.asarray(outcome.delays, dtype=float)[delivered]
+    duration = float(safety["duration"])
+    return {
+        "rollout": int(outcome.rollout),
+        "seed": int(outcome.seed),
+        "twt_phase": float(outcome.extra["twt_phase"]),
+        "rmse": float(metrics.rmse),
+        "violation_rate": float(metrics.violation_rate),
+        "collision_rate": float(metrics.collision_rate),
+        "min_clearance": float(safety["min_clearance"]),
+        "max_penetration": float(safety["max_penetration"]),
+        "penetration_integral": float(safety["penetration_integral"]),
+        "time_in_violation": float(safety["time_in_violation"]),
+        "violation_time_share": float(safety["time_in_violation"]) / duration
+        if duration > 0
+        else math.nan,
+        "violation_episodes": int(safety["violation_episodes"]),
+        "collisions": int(safety["collisions"]),
+        "collision_time": float(safety["collision_time"]),
+        "timeouts": int(outcome.timeouts),
+        "discarded": int(outcome.discarded),
+        "lap_completed": bool(metrics.lap_completed),
+        "command_loss": float(1.0 - delivered.mean()) if delivered.size else math.nan,
+        "command_delay_mean": _mean(delays.tolist()),
+        "odometry_age_mean": _mean(outcome.extra["odometry_age"]),
+        "perception_age_mean": _mean(outcome.extra["perception_age"]),
+        "odometry_lost": int(outcome.extra["odometry_lost"]),
+        "steps": int(outcome.commands.shape[0]),
+        "solve_time_total": float(outcome.solver_time_total),
+        "solver_p99": float(metrics.solver_p99),
+        "loop_wall_time": float(outcome.loop_wall_time),
+    }
+
+
+def reproducible(record: Mapping[str, Any]) -> dict[str, Any]:
+    """``record`` without its wall-clock fields (:data:`TIMING_FIELDS`)."""
+    return {key: value for key, value in record.items() if key not in TIMING_FIELDS}
+
+
+def store_cell(directory: Path, raw: Mapping[str, Any], result: Mapping[str, Any]) -> Path:
+    """Write a finished cell as ``<directory>/<id>.json`` (atomically: temp file, rename)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / f"{cell_id(raw)}.json"
+    temporary = path.with_suffix(".json.tmp")
+    temporary.write_text(json.dumps({"raw": raw, "result": result}, default=str), encoding="utf-8")
+    temporary.replace(path)
+    return path
+
+
+def stored_cell(directory: Path, raw: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The stored result of cell ``raw`` (None if absent or written for another mapping)."""
+    path = directory / f"{cell_id(raw)}.json"
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return None
+    if cell_id(data.get("raw", {})) != cell_id(raw):
+        return None
+    result: dict[str, Any] = data["result"]
+    return result

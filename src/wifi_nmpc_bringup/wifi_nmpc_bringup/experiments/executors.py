@@ -1,0 +1,170 @@
+"""Where cells run: the local process pool, or a Dask cluster.
+
+Both take cells (scenario mappings) and yield ``(index, result)`` as cells
+finish, running :func:`~wifi_nmpc_bringup.experiments.cells.run_cell` on each.
+A cell's result depends only on its mapping, so the executor does not change
+it (bit for bit, timing fields aside).
+
+- :class:`LocalExecutor`: ``concurrent.futures.ProcessPoolExecutor`` with
+  ``workers`` forked processes (the default);
+- :class:`DaskExecutor`: a ``distributed.Client`` on ``scheduler`` (an
+  address such as ``tcp://10.0.0.5:8786``, for several machines), or on a
+  ``LocalCluster`` of ``workers`` single-threaded processes when no address is
+  given. Dask is the optional extra ``dask``/``distributed`` (pinned in
+  ``requirements.txt``); without it this class raises a one-line error.
+"""
+
+from __future__ import annotations
+
+import importlib
+import multiprocessing
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any, Protocol, TextIO
+
+from wifi_nmpc_bringup.experiments.cells import run_cell, store_cell, stored_cell
+from wifi_nmpc_common.errors import ConfigError
+
+Cell = Mapping[str, Any]
+
+
+class Executor(Protocol):
+    """What the sweep and the suite need of an executor."""
+
+    workers: int
+    name: str
+
+    def run(self, cells: Sequence[Cell]) -> Iterator[tuple[int, dict[str, Any]]]:
+        """Run ``cells``; yield ``(index, result)`` as each finishes."""
+
+    def close(self) -> None:
+        """Release the workers."""
+
+
+class LocalExecutor:
+    """Cells on a local pool of ``workers`` forked processes."""
+
+    def __init__(self, workers: int = 2) -> None:
+        if workers < 1:
+            raise ConfigError("--workers", f"must be an integer in [1, inf), got {workers}")
+        self.workers = workers
+        self.name = f"local pool ({workers} processes)"
+        self._pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"))
+
+    def run(self, cells: Sequence[Cell]) -> Iterator[tuple[int, dict[str, Any]]]:
+        """Submit every cell; yield results in finishing order."""
+        pending: dict[Future[dict[str, Any]], int] = {
+            self._pool.submit(run_cell, dict(cell)): index for index, cell in enumerate(cells)
+        }
+        while pending:
+            done, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                index = pending.pop(future)
+                yield index, future.result()
+
+    def close(self) -> None:
+        """Shut the pool down."""
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor:
+    """Cells on a Dask cluster (``scheduler`` address, or a LocalCluster)."""
+
+    def __init__(
+        self, scheduler: str | None = None, workers: int = 2, processes: bool = True
+    ) -> None:
+        try:
+            distributed = importlib.import_module("distributed")
+        except ModuleNotFoundError as error:
+            raise ConfigError(
+                "--executor",
+                "dask needs the optional packages dask and distributed "
+                "(pip install -r requirements.txt)",
+            ) from error
+        self._cluster: Any = None
+        if scheduler:
+            self._client: Any = distributed.Client(scheduler)
+            info = self._client.scheduler_info()
+            self.workers = max(1, len(info.get("workers", {})))
+            self.name = f"dask at {scheduler} ({self.workers} workers)"
+        else:
+            if workers < 1:
+                raise ConfigError("--workers", f"must be an integer in [1, inf), got {workers}")
+            self._cluster = distributed.LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=processes,
+                dashboard_address=None,
+            )
+            self._client = distributed.Client(self._cluster)
+            self.workers = workers
+            self.name = f"dask LocalCluster ({workers} workers)"
+        self._as_completed = distributed.as_completed
+
+    def run(self, cells: Sequence[Cell]) -> Iterator[tuple[int, dict[str, Any]]]:
+        """Submit every cell (``pure=False``: nothing cached); yield in finishing order."""
+        futures = [self._client.submit(run_cell, dict(cell), pure=False) for cell in cells]
+        index_of = {future.key: index for index, future in enumerate(futures)}
+        for future in self._as_completed(futures):
+            yield index_of[future.key], future.result()
+
+    def close(self) -> None:
+        """Close the client (and the LocalCluster it started)."""
+        self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def make_executor(kind: str, workers: int, scheduler: str | None = None) -> Executor:
+    """``local`` (process pool) or ``dask`` (``scheduler`` address or a LocalCluster)."""
+    if kind == "local" and scheduler is None:
+        return LocalExecutor(workers)
+    if kind in ("dask", "local"):
+        return DaskExecutor(scheduler, workers)
+    raise ConfigError("--executor", f"must be one of local, dask, got {kind!r}")
+
+
+def run_cells(
+    cells: Sequence[Cell],
+    executor: Executor,
+    store: Path | None,
+    progress: TextIO | None = None,
+) -> tuple[list[dict[str, Any]], int]:
+    """Run ``cells`` (skipping those stored under ``store``), storing each as it finishes.
+
+    Returns:
+        (results in the order of ``cells``, number of cells skipped as already done).
+    """
+    results: list[dict[str, Any] | None] = [None] * len(cells)
+    todo: list[int] = []
+    for index, cell in enumerate(cells):
+        done = stored_cell(store, cell) if store is not None else None
+        if done is not None:
+            results[index] = done
+        else:
+            todo.append(index)
+    skipped = len(cells) - len(todo)
+    if progress is not None and skipped:
+        print(f"resume: {skipped} of {len(cells)} cells already done, skipped", file=progress)
+    start = time.perf_counter()
+    for finished, (position, result) in enumerate(executor.run([cells[i] for i in todo]), 1):
+        index = todo[position]
+        results[index] = result
+        if store is not None:
+            store_cell(store, cells[index], result)
+        if progress is not None:
+            elapsed = time.perf_counter() - start
+            left = elapsed / finished * (len(todo) - finished)
+            print(
+                f"\r[{finished}/{len(todo)} cells] {result['name']}: "
+                f"{len(result['records'])} rollouts in {result['wall_time']:.1f} s; "
+                f"{elapsed:.0f} s elapsed, ~{left:.0f} s left   ",
+                end="",
+                file=progress,
+                flush=True,
+            )
+    if progress is not None and todo:
+        print(file=progress)
+    return [result for result in results if result is not None], skipped
