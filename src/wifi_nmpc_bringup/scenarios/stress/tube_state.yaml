@@ -3,7 +3,7 @@
 # 0.754 m/s = 94 % of v_max: a = 1.5 m, period 12.5 s, two laps), Gilbert-Elliott bursts
 # (good->bad 0.02, bad->good 0.128 per packet, 10 dB SNR drop in the bad state), process
 # noise (0.02 m/sqrt(s), 0.02 rad/sqrt(s)) and odometry noise (1 cm, 0.01 rad), odometry
-# over its own uplink flow at 50 Hz (graph.link_odom), two discs crossing the path whose
+# over its own uplink flow at 20 Hz (graph.link_odom), two discs crossing the path whose
 # state reaches the controller over the link (world.perception_link), and the TWT phase
 # drawn per rollout from the seed (link.twt.phase: random). Base link: 8 STAs, TWT 190 ms;
 # the suite (stress/suite.yaml) also runs 32 STAs and TWT 100 ms by dotted overrides.
@@ -125,4 +125,4 @@ batch:
   lap_tolerance: 0.5
 graph:
   link_odom: true   # odometry over its own link flow (also in the batch loop)
-  odom_rate: 50.0   # [Hz]
+  odom_rate: 20.0   # [Hz] (the graph default is 50 Hz; 20 Hz: a robot reporting over Wi-Fi)

@@ -39,8 +39,7 @@ from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.world.moving import (
     MovingObstacle,
     ObstacleObservation,
-    observe,
-    predict_centres,
+    true_centres,
 )
 
 FloatArray = NDArray[np.float64]
@@ -94,7 +93,7 @@ class OdometryFeed:
     ) -> None:
         self._plant = plant
         self._flow = _Flow(link, seed, rollout, ODOM_FLOW, contention)
-        self._period = 1.0 / rate
+        self._rate = rate
         self._next = 0  # index of the next odometry instant j / rate
         self._in_flight: list[tuple[float, float, FloatArray]] = []  # (arrival, stamp, z)
         self._held: tuple[float, FloatArray] | None = None
@@ -110,7 +109,7 @@ class OdometryFeed:
         """Publish every odometry instant up to ``tick`` [s]; the one the controller has."""
         plant = self._plant
         while True:
-            stamp = self._next * self._period
+            stamp = self._next / self._rate  # j / rate: exact where the graph's ns are
             if stamp > tick + _STAMP_TOLERANCE:
                 break
             stamp = min(stamp, tick)
@@ -135,7 +134,11 @@ class OdometryFeed:
 
 
 class PerceptionFeed:
-    """The moving discs' observations, over the ``obstacles`` flow when ``over_link``."""
+    """The moving discs' observations, over the ``obstacles`` flow when ``over_link``.
+
+    The discs' true states at the ticks ``k * dt`` are computed at once (they do
+    not depend on the robot); each tick's observation is sent at the tick.
+    """
 
     def __init__(
         self,
@@ -145,11 +148,18 @@ class PerceptionFeed:
         rollout: int,
         over_link: bool,
         contention: ContentionModel | None,
+        dt: float,
+        steps: int,
     ) -> None:
-        self._obstacles = tuple(obstacles)
+        self._dt = dt
+        ticks = np.arange(steps + 1, dtype=float) * dt
+        self._centres = true_centres(obstacles, ticks)
+        self._velocities = np.stack([o.velocity_at(ticks) for o in obstacles], axis=1)
+        self._radii = np.array([o.radius for o in obstacles], dtype=float)
         self._flow = _Flow(link, seed, rollout, PERCEPTION_FLOW, contention) if over_link else None
-        self._in_flight: list[tuple[float, ObstacleObservation]] = []
-        self._held = observe(self._obstacles, 0.0)
+        self._in_flight: list[tuple[float, int]] = []  # (arrival, tick index)
+        self._held = 0  # tick index of the observation the controller has
+        self._offsets: FloatArray | None = None
         self.ages: list[float] = []
         """Age of the observation used at each tick [s]."""
 
@@ -158,29 +168,42 @@ class PerceptionFeed:
         """Observations the link dropped."""
         return 0 if self._flow is None else self._flow.lost
 
-    def observation_at(self, tick: float) -> ObstacleObservation:
-        """Observe at ``tick`` [s] and return the newest observation the controller has."""
-        observation = observe(self._obstacles, tick)
+    def observation(self, index: int) -> ObstacleObservation:
+        """The observation taken at tick ``index`` (stamp ``index * dt``)."""
+        return ObstacleObservation(
+            index * self._dt, self._centres[index], self._velocities[index], self._radii
+        )
+
+    def held_at(self, tick: float, index: int) -> int:
+        """Observe at tick ``index`` (time ``tick`` [s]); the tick of the newest one delivered."""
         if self._flow is None:
-            self._held = observation
+            self._held = index
         else:
-            self._in_flight.append((self._flow.arrival(tick), observation))
+            self._in_flight.append((self._flow.arrival(tick), index))
             remaining = []
-            for arrival, message in self._in_flight:
+            for arrival, sent in self._in_flight:
                 if arrival <= tick:
-                    if message.stamp > self._held.stamp:
-                        self._held = message
+                    self._held = max(self._held, sent)
                 elif math.isfinite(arrival):
-                    remaining.append((arrival, message))
+                    remaining.append((arrival, sent))
             self._in_flight = remaining
-        self.ages.append(tick - self._held.stamp)
+        self.ages.append(tick - self._held * self._dt)
         return self._held
 
-    def horizon_centres(self, tick: float, dt: float, horizon: int) -> FloatArray:
-        """(N, M, 2) predicted centres at ``tick + (k+1) dt`` from the newest observation."""
-        observation = self.observation_at(tick)
-        times = tick + dt * np.arange(1, horizon + 1, dtype=float)
-        return predict_centres(observation, times)
+    def horizon_centres(self, index: int, horizon: int) -> FloatArray:
+        """(N, M, 2) centres at ``t_k + (j+1) dt`` predicted from the newest observation.
+
+        Constant velocity from the observation's stamp (as
+        :func:`~wifi_nmpc_common.world.moving.predict_centres`).
+        """
+        held = self.held_at(index * self._dt, index)
+        if self._offsets is None or self._offsets.size != horizon:
+            self._offsets = self._dt * np.arange(1, horizon + 1, dtype=float)
+        lead = (index - held) * self._dt + self._offsets
+        result: FloatArray = (
+            self._centres[held][None, :, :] + lead[:, None, None] * self._velocities[held][None]
+        )
+        return result
 
 
 class FeedbackPath:
@@ -228,7 +251,14 @@ def feedback_path(
     moving = scenario.world.moving_obstacles
     perception = (
         PerceptionFeed(
-            moving, link, scenario.seed, rollout, scenario.world.perception_link, contention
+            moving,
+            link,
+            scenario.seed,
+            rollout,
+            scenario.world.perception_link,
+            contention,
+            scenario.dt,
+            scenario.steps,
         )
         if moving
         else None

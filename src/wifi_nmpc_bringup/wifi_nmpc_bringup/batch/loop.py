@@ -316,7 +316,7 @@ def run_rollout(
         applied[k] = plant.applied_input
         applied_seq[k] = plant.applied_seq
         measurements[k] = measurement
-        centres = None if moving is None else moving.horizon_centres(t_k, dt, horizon)
+        centres = None if moving is None else moving.horizon_centres(k, horizon)
         called = clock()
         if centres is None:
             result = controller.solve(

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from wifi6_link_emulator.streams import contention_tables
 from wifi_nmpc_bringup.batch.loop import build_controller, calibrated_scenario, run_rollout
 from wifi_nmpc_bringup.batch.workers import single_threaded_blas
 from wifi_nmpc_bringup.config.scenario import scenario_from_dict, scenario_path
@@ -137,9 +138,14 @@ def run_cell(raw: Mapping[str, Any]) -> dict[str, Any]:
         result["calibration"] = None if calibration is None else calibration.to_dict()
         built = time.perf_counter()
         controller = build_controller(scenario)
+        # one set of delay tables for every rollout and flow (their content does not
+        # depend on the order they are built in: the same results as fresh ones)
+        contention = (
+            contention_tables(scenario.link, scenario.seed) if scenario.link.enabled else None
+        )
         result["build_time"] = time.perf_counter() - built
         for rollout in range(scenario.rollouts):
-            outcome = run_rollout(scenario, rollout, controller)
+            outcome = run_rollout(scenario, rollout, controller, contention)
             result["records"].append(rollout_record(outcome))
             result["steps"] += scenario.steps
             result["solve_time"] += outcome.solver_time_total

@@ -142,7 +142,7 @@ def run_cells(
     for index, cell in enumerate(cells):
         done = stored_cell(store, cell) if store is not None else None
         if done is not None:
-            results[index] = done
+            results[index] = {**done, "ran": False}
         else:
             todo.append(index)
     skipped = len(cells) - len(todo)
@@ -151,9 +151,9 @@ def run_cells(
     start = time.perf_counter()
     for finished, (position, result) in enumerate(executor.run([cells[i] for i in todo]), 1):
         index = todo[position]
-        results[index] = result
         if store is not None:
             store_cell(store, cells[index], result)
+        results[index] = {**result, "ran": True}
         if progress is not None:
             elapsed = time.perf_counter() - start
             left = elapsed / finished * (len(todo) - finished)

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from wifi_nmpc_common.world.moving import MovingObstacle, true_centres
+from wifi_nmpc_common.world.moving import MovingObstacle, speed_of, true_centres
 
 FloatArray = NDArray[np.float64]
 SEGMENT_FIELDS = ("t0", "px", "py", "theta", "v", "omega", "duration")
@@ -100,9 +100,13 @@ def _gaps(
 
 
 def _episodes_and_time(
-    gap: FloatArray, tau: FloatArray, same: NDArray[np.bool_]
+    gap: FloatArray, tau: FloatArray, same: NDArray[np.bool_], joined: NDArray[np.bool_]
 ) -> tuple[float, int]:
-    """Time with ``gap < 0`` (linear between points of one segment) and its rising edges."""
+    """Time with ``gap < 0`` (linear inside a segment) and the number of episodes.
+
+    ``same``: consecutive grid points in one segment; ``joined``: in one segment
+    or in adjacent ones (an episode may run on over a segment boundary).
+    """
     negative = gap < 0.0
     g0, g1 = gap[:-1], gap[1:]
     width = np.where(same, tau[1:] - tau[:-1], 0.0)
@@ -111,8 +115,35 @@ def _episodes_and_time(
     crossing = np.clip(g0 / np.where(change, g0 - g1, 1.0), 0.0, 1.0)
     inside = np.where(g0 < 0.0, crossing, 1.0 - crossing)
     share = np.where(both, 1.0, np.where(change, inside, 0.0))
-    starts = int(negative[0]) + int(np.sum(~negative[:-1] & negative[1:]))
+    starts = int(negative[0]) + int(np.sum(negative[1:] & ~(negative[:-1] & joined)))
     return float(np.sum(width * share)), starts
+
+
+def _candidates(
+    seg: FloatArray,
+    static: FloatArray,
+    moving: Sequence[MovingObstacle],
+    robot_radius: float,
+) -> NDArray[np.bool_]:
+    """Segments where the gap may fall below 0 or below the smallest end-point gap.
+
+    On a segment of duration T the gap to a disc changes at most at the rate
+    ``|v| + disc speed`` (Lipschitz), so it stays above
+    ``(g_start + g_end) / 2 - rate * T / 2``; segments whose bound clears both 0
+    and the smallest end-point gap need no grid.
+    """
+    count = seg.shape[0]
+    both = np.concatenate([np.arange(count), np.arange(count)])
+    tau = np.concatenate([np.zeros(count), seg[:, 6]])
+    points = arc_points(seg, both, tau)
+    ends = _gaps(points, seg[both, 0] + tau, static, moving, robot_radius)
+    speeds = np.concatenate([np.zeros(static.shape[0]), [speed_of(o) for o in moving]])
+    rate = np.abs(seg[:, 4])[:, None] + speeds[None, :]
+    bound = 0.5 * (ends[:count] + ends[count:]) - 0.5 * rate * seg[:, 6:7]
+    lowest = np.min(bound, axis=1)
+    threshold = max(0.0, float(np.min(ends)))
+    result: NDArray[np.bool_] = lowest < threshold + 1e-12
+    return result
 
 
 def continuous_safety(
@@ -129,26 +160,29 @@ def continuous_safety(
         static_obstacles: (m, 3) rows ``(x, y, radius)`` [m].
         moving_obstacles: discs moving on their schedules.
         robot_radius: [m].
-        resolution: largest grid step inside a segment [s].
+        resolution: largest grid step inside a segment [s] (only segments that
+            may come near a disc are gridded, see :func:`_candidates`).
     """
     seg = np.asarray(segments, dtype=float).reshape(-1, len(SEGMENT_FIELDS))
     static = np.asarray(static_obstacles, dtype=float).reshape(-1, 3)
     duration = float(np.sum(seg[:, 6])) if seg.size else 0.0
     if seg.shape[0] == 0 or (static.shape[0] == 0 and not moving_obstacles):
         return ContinuousSafety(math.inf, 0.0, 0.0, 0.0, 0, 0.0, 0, duration)
-    counts = np.maximum(2, np.ceil(seg[:, 6] / resolution).astype(np.int64) + 1)
-    index = np.repeat(np.arange(seg.shape[0]), counts)
+    chosen = np.flatnonzero(_candidates(seg, static, moving_obstacles, robot_radius))
+    counts = np.maximum(2, np.ceil(seg[chosen, 6] / resolution).astype(np.int64) + 1)
+    index = np.repeat(chosen, counts)
     first = np.concatenate([[0], np.cumsum(counts)[:-1]])
     position = np.arange(index.size) - np.repeat(first, counts)
-    tau = seg[index, 6] * position / (counts[index] - 1)
+    tau = seg[index, 6] * position / np.repeat(counts - 1, counts)
     times = seg[index, 0] + tau
     points = arc_points(seg, index, tau)
     per_disc = _gaps(points, times, static, moving_obstacles, robot_radius)
     gap = np.min(per_disc, axis=1)
     centre_gap = np.min(per_disc + robot_radius, axis=1)
     same = index[1:] == index[:-1]
-    violation_time, episodes = _episodes_and_time(gap, tau, same)
-    collision_time, collisions = _episodes_and_time(centre_gap, tau, same)
+    joined = index[1:] - index[:-1] <= 1
+    violation_time, episodes = _episodes_and_time(gap, tau, same, joined)
+    collision_time, collisions = _episodes_and_time(centre_gap, tau, same, joined)
     depth = np.maximum(-gap, 0.0)
     widths = np.where(same, tau[1:] - tau[:-1], 0.0)
     integral = float(np.sum(0.5 * (depth[1:] + depth[:-1]) * widths))
