@@ -10,7 +10,8 @@ from unicycle_sim.plant import PlantConfig, UnicyclePlant
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
 from wifi_nmpc_bringup.batch.feedback import OdometryFeed
-from wifi_nmpc_bringup.batch.loop import calibrated_scenario, run_rollout
+from wifi_nmpc_bringup.batch.loop import run_rollout
+from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import Scenario, load_scenario, scenario_from_dict
 from wifi_nmpc_bringup.experiments.cells import apply_overrides, load_raw
 

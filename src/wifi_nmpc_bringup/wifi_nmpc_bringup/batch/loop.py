@@ -36,8 +36,8 @@ from wifi_mpc_controller.controller import (
     SolvingController,
     make_controller,
 )
-from wifi_nmpc_bringup.config.calibration import nominal_compute_time
 from wifi_nmpc_bringup.batch.feedback import feedback_path
+from wifi_nmpc_bringup.config.calibration import nominal_compute_time
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics
 from wifi_nmpc_common.errors import ConfigError

@@ -32,8 +32,9 @@ import numpy as np
 import yaml
 
 from wifi6_link_emulator.streams import contention_tables
-from wifi_nmpc_bringup.batch.loop import build_controller, calibrated_scenario, run_rollout
+from wifi_nmpc_bringup.batch.loop import build_controller, run_rollout
 from wifi_nmpc_bringup.batch.workers import single_threaded_blas
+from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import scenario_from_dict, scenario_path
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.world.reference import Lemniscate, ReferenceConfig
