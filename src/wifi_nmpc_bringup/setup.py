@@ -16,6 +16,7 @@ setup(
         (f"share/{PACKAGE_NAME}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE_NAME}/scenarios", glob("scenarios/*.yaml")),
         (f"share/{PACKAGE_NAME}/scenarios/stress", glob("scenarios/stress/*.yaml")),
+        (f"share/{PACKAGE_NAME}/sweeps", glob("sweeps/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from wifi_nmpc_bringup.config.scenario import SCENARIO_DIRECTORY
 from wifi_nmpc_bringup.experiments.cells import apply_overrides, load_raw, validate_cell
 from wifi_nmpc_bringup.experiments.executors import make_executor, run_cells
 from wifi_nmpc_bringup.experiments.stats import bootstrap_ci
@@ -50,6 +51,8 @@ from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 from wifi_nmpc_common.rng import child_rng
 
 EXIT_BAD_INPUT = 2
+SWEEP_DIRECTORY = SCENARIO_DIRECTORY.parent / "sweeps"
+"""Sweep specs shipped with the package (``regime_map``)."""
 SPEC_KEYS = ("scenarios", "grid", "rollouts", "steps", "reference", "output")
 SUMMARY_FIELDS = (
     "violation_time_share",
@@ -235,6 +238,18 @@ def throughput(results: Sequence[Mapping[str, Any]], workers: int, wall: float) 
     }
 
 
+def spec_path(name: str) -> Path:
+    """A sweep spec file: a path, or a shipped name such as ``regime_map``."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    shipped = SWEEP_DIRECTORY / f"{name}.yaml"
+    if shipped.is_file():
+        return shipped
+    names = ", ".join(sorted(p.stem for p in SWEEP_DIRECTORY.glob("*.yaml")))
+    raise ConfigError("--spec", f"no file {name!r} and no shipped sweep of that name ({names})")
+
+
 def _grid_argument(text: str) -> tuple[str, list[Any]]:
     if "=" not in text:
         raise ConfigError("--grid", f"must be KEY=V1,V2,..., got {text!r}")
@@ -326,7 +341,9 @@ def run_sweep(
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``sweep`` (see ``--help``)."""
     parser = argparse.ArgumentParser(prog="sweep", description=__doc__.splitlines()[0])
-    parser.add_argument("--spec", type=Path, help="sweep spec YAML (scenarios, grid, rollouts)")
+    parser.add_argument(
+        "--spec", type=Path, help="sweep spec YAML or shipped name (regime_map): scenarios, grid"
+    )
     parser.add_argument("--scenarios", nargs="+", help="scenario files/names: the controllers")
     parser.add_argument("--grid", action="append", default=[], help="KEY=V1,V2,... (repeat)")
     parser.add_argument("--rollouts", type=int, help="rollouts per cell [default: 16]")
@@ -342,9 +359,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         data: dict[str, Any] = {}
         if args.spec is not None:
-            if not args.spec.is_file():
-                raise ConfigError("--spec", f"no file {str(args.spec)!r}")
-            loaded = yaml.safe_load(args.spec.read_text(encoding="utf-8"))
+            spec_file = spec_path(str(args.spec))
+            loaded = yaml.safe_load(spec_file.read_text(encoding="utf-8"))
             if not isinstance(loaded, Mapping):
                 raise ConfigError("--spec", "must hold a mapping (scenarios, grid, rollouts)")
             data.update(loaded)

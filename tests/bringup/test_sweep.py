@@ -1,0 +1,122 @@
+"""The sweep: bad specs, resume, executors bit for bit, the tidy table and maps."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from wifi_nmpc_bringup.experiments.cells import (
+    apply_overrides,
+    cell_id,
+    load_raw,
+    reproducible,
+    run_cell,
+)
+from wifi_nmpc_bringup.experiments.executors import DaskExecutor, LocalExecutor, run_cells
+from wifi_nmpc_bringup.experiments.sweep import main, parse_spec, run_sweep
+from wifi_nmpc_common.errors import ConfigError
+
+SMALL = {"steps": 6, "rollouts": 2}
+
+
+def _cell(**overrides: object) -> dict[str, object]:
+    return apply_overrides(load_raw("stress/nmpc"), {**SMALL, **overrides})
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--scenarios", "stress/nmpc", "--grid", "link.twt.nonsense=1"], "link.twt.nonsense"),
+        (["--scenarios", "stress/nmpc"], "sweep.grid: is empty"),
+        (["--scenarios", "stress/nmpc", "--grid", "link.twt.wake_interval="], "--grid"),
+        (
+            ["--scenarios", "stress/nmpc", "--grid", "link.twt.wake_interval=fast"],
+            "must be a number",
+        ),
+        (["--scenarios", "stress/nmpc", "--grid", "link.contention.n_stations=2.5"], "n_stations"),
+        (["--scenarios", "no_such_file", "--grid", "seed=1"], "no file"),
+        (["--scenarios", "stress/nmpc", "--grid", "seed=1", "--rollouts", "0"], "rollouts"),
+    ],
+)
+def test_bad_sweep_specs_give_a_one_line_error(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main([*argv, "--output", str(tmp_path), "--quiet"]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith("sweep: error: ") and message in error
+    assert error.count("\n") == 1 and "Traceback" not in error
+    assert not (tmp_path / "cells").exists()  # nothing ran
+
+
+def test_parse_spec_rejects_unknown_keys_and_empty_values() -> None:
+    with pytest.raises(ConfigError, match=r"sweep\.colour"):
+        parse_spec({"scenarios": ["stress/nmpc"], "grid": {"seed": [1]}, "colour": 1})
+    with pytest.raises(ConfigError, match=r"sweep\.grid\.seed"):
+        parse_spec({"scenarios": ["stress/nmpc"], "grid": {"seed": []}})
+
+
+def test_overrides_by_dotted_path_and_peak_speed() -> None:
+    raw = _cell(**{"link.twt.wake_interval": 0.1, "world.reference.peak_speed": 0.6})
+    assert raw["link"]["twt"]["wake_interval"] == 0.1
+    assert raw["world"]["reference"]["period"] == pytest.approx(12.5 * 0.7539822368615504 / 0.6)
+    assert cell_id(raw) != cell_id(_cell())
+    assert cell_id(raw) == cell_id(json.loads(json.dumps(raw)))
+
+
+def test_resume_skips_finished_cells(tmp_path: Path) -> None:
+    cells = [_cell(), _cell(**{"link.twt.wake_interval": 0.1})]
+    executor = LocalExecutor(1)
+    try:
+        first, skipped = run_cells(cells, executor, tmp_path, None)
+        assert skipped == 0 and all(r["ran"] for r in first)
+        again, skipped = run_cells(cells, executor, tmp_path, None)
+    finally:
+        executor.close()
+    assert skipped == 2 and not any(r["ran"] for r in again)
+    # the stored records are the ones run (NaN fields compare through their JSON text)
+    assert json.dumps([r["records"] for r in again]) == json.dumps([r["records"] for r in first])
+    assert sorted(p.stem for p in tmp_path.glob("*.json")) == sorted(cell_id(c) for c in cells)
+
+
+def test_local_pool_and_dask_local_cluster_agree_bit_for_bit() -> None:
+    cells = [_cell(), _cell(**{"link.contention.n_stations": 32})]
+    direct = [run_cell(cell) for cell in cells]
+    results = {}
+    for executor in (LocalExecutor(2), DaskExecutor(None, workers=2, processes=False)):
+        try:
+            results[executor.name] = dict(executor.run(cells))
+        finally:
+            executor.close()
+    for by_index in results.values():
+        for index, expected in enumerate(direct):
+            got = by_index[index]["records"]
+            assert json.dumps([reproducible(r) for r in got]) == json.dumps(
+                [reproducible(r) for r in expected["records"]]
+            )
+
+
+def test_sweep_writes_the_tidy_table_and_heatmaps(tmp_path: Path) -> None:
+    spec = parse_spec(
+        {
+            "scenarios": ["stress/baseline", "stress/nmpc"],
+            "grid": {"link.twt.wake_interval": [0.1, 0.19]},
+            **SMALL,
+        }
+    )
+    lines: list[str] = []
+    summary = run_sweep(spec, tmp_path, workers=1, progress=None, report=lines.append)
+    assert summary["cells"] == 4 and summary["skipped"] == 0
+    with (tmp_path / "results.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert {row["controller"] for row in rows} == {"baseline", "nmpc"}
+    assert {row["link.twt.wake_interval"] for row in rows} == {"0.1", "0.19"}
+    for name in ("violation", "rmse", "violation_diff", "rmse_diff"):
+        assert (tmp_path / f"heatmap_{name}.png").stat().st_size > 0
+    assert any("rollout-steps/s per worker" in line for line in lines)
+    resumed = run_sweep(
+        spec, tmp_path, workers=1, progress=None, report=lines.append, draw_figures=False
+    )
+    assert resumed["skipped"] == 4
