@@ -56,7 +56,12 @@ def test_odometry_over_the_link_is_older_and_the_loop_is_reproducible() -> None:
     first = run_rollout(scenario, 1)
     again = run_rollout(scenario, 1)
     assert np.array_equal(first.states, again.states)
-    assert np.mean(first.extra["odometry_age"]) > 0.02  # TWT 190 ms: tens of ms old
+    ages = np.array(first.extra["odometry_age"])
+    assert np.nanmean(ages) > 0.02  # TWT 190 ms: tens of ms old
+    # no tick before the first odometry arrives (as the controller node): nothing sent
+    waiting = np.isnan(ages)
+    assert waiting[0] and not waiting[-1]
+    assert np.all(np.isnan(first.commands[waiting])) and not np.any(first.delivered[waiting])
     assert np.mean(first.extra["perception_age"]) > 0.0
 
 

@@ -6,8 +6,9 @@ each crosses the uplink flow ``odom`` (stream ``child_rng(seed, "rollout", r,
 "odom")``, the link emulator node's name for it) with its own delay, loss and
 burst state, and arrives at ``stamp + delay``. At tick ``t_k`` the controller
 solves on the newest-stamped measurement that has arrived by ``t_k`` (the
-controller node's rule: newest stamp at or before the tick); before any has
-arrived it holds the measurement taken at ``t = 0``. Without ``link_odom`` the
+controller node's rule: newest stamp at or before the tick); before the first
+one has arrived there is no tick: no solve, no command (as the controller node,
+which ticks only with odometry). Without ``link_odom`` the
 controller reads the plant at ``t_k`` (the paper's loop, unchanged).
 
 Perception (``world.moving_obstacles``): at each tick the moving discs' state
@@ -105,8 +106,11 @@ class OdometryFeed:
         """Odometry messages the link dropped."""
         return self._flow.lost
 
-    def measurement_at(self, tick: float) -> FloatArray:
-        """Publish every odometry instant up to ``tick`` [s]; the one the controller has."""
+    def measurement_at(self, tick: float) -> FloatArray | None:
+        """Publish every odometry instant up to ``tick`` [s]; the one the controller has.
+
+        None while no odometry has arrived (the controller node does not tick then).
+        """
         plant = self._plant
         while True:
             stamp = self._next / self._rate  # j / rate: exact where the graph's ns are
@@ -116,8 +120,6 @@ class OdometryFeed:
             plant.advance_to(stamp)
             measurement = plant.measure()
             self._in_flight.append((self._flow.arrival(stamp), stamp, measurement))
-            if self._held is None:
-                self._held = (stamp, measurement)  # the t = 0 measurement until one arrives
             self._next += 1
         plant.advance_to(tick)
         remaining = []
@@ -128,7 +130,9 @@ class OdometryFeed:
             elif math.isfinite(arrival):
                 remaining.append((arrival, stamp, measurement))
         self._in_flight = remaining
-        assert self._held is not None
+        if self._held is None:
+            self.ages.append(math.nan)
+            return None
         self.ages.append(tick - self._held[0])
         return self._held[1]
 

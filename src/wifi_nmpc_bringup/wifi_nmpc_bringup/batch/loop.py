@@ -46,6 +46,8 @@ from wifi_nmpc_common.world.clearance import continuous_safety
 from wifi_nmpc_common.world.world import World
 
 FloatArray = NDArray[np.float64]
+NO_ODOMETRY = "no_odometry"
+"""``fallback`` of a tick before the first odometry arrived (no solve, no command)."""
 
 
 @dataclass
@@ -101,7 +103,7 @@ class RolloutResult:
     @property
     def solver_time_total(self) -> float:
         """Sum of the solve times [s]."""
-        return float(np.sum(self.solve_times))
+        return float(np.nansum(self.solve_times))
 
 
 @dataclass(frozen=True)
@@ -164,8 +166,16 @@ def rollout_link_outcomes(
 
 
 def precomputable_link(scenario: Scenario) -> bool:
-    """Whether the rollouts' link outcomes can be run before the rollouts (enabled, fixed time)."""
-    return bool(scenario.link.enabled) and not isinstance(scenario.batch.compute_time, str)
+    """Whether the rollouts' link outcomes can be run before the rollouts.
+
+    An enabled link, a fixed compute time, and no odometry over the link (then
+    the ticks before the first odometry arrives send nothing).
+    """
+    return (
+        bool(scenario.link.enabled)
+        and not isinstance(scenario.batch.compute_time, str)
+        and not scenario.graph_config.link_odom
+    )
 
 
 def warm_link_tables(scenario: Scenario, contention: ContentionModel) -> int:
@@ -315,8 +325,13 @@ def run_rollout(
         states[k] = plant.state
         applied[k] = plant.applied_input
         applied_seq[k] = plant.applied_seq
-        measurements[k] = measurement
         centres = None if moving is None else moving.horizon_centres(k, horizon)
+        if measurement is None:  # no odometry has arrived yet: no tick, nothing sent
+            measurements[k] = commands[k] = math.nan
+            solve_times[k] = send_times[k] = math.nan
+            fallback.append(NO_ODOMETRY)
+            continue
+        measurements[k] = measurement
         called = clock()
         if centres is None:
             result = controller.solve(

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import importlib.util
 import json
 import math
 import time
@@ -32,7 +33,7 @@ import numpy as np
 import yaml
 
 from wifi6_link_emulator.streams import contention_tables
-from wifi_nmpc_bringup.batch.loop import build_controller, run_rollout
+from wifi_nmpc_bringup.batch.loop import NO_ODOMETRY, build_controller, run_rollout
 from wifi_nmpc_bringup.batch.workers import single_threaded_blas
 from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import scenario_from_dict, scenario_path
@@ -105,7 +106,8 @@ def cell_id(raw: Mapping[str, Any]) -> str:
 
 
 def _mean(values: list[float]) -> float:
-    return float(np.mean(values)) if values else math.nan
+    finite = [value for value in values if math.isfinite(value)]
+    return float(np.mean(finite)) if finite else math.nan
 
 
 def run_cell(raw: Mapping[str, Any]) -> dict[str, Any]:
@@ -186,6 +188,7 @@ def rollout_record(outcome: Any) -> dict[str, Any]:
         "odometry_age_mean": _mean(outcome.extra["odometry_age"]),
         "perception_age_mean": _mean(outcome.extra["perception_age"]),
         "odometry_lost": int(outcome.extra["odometry_lost"]),
+        "ticks_without_odometry": sum(1 for name in outcome.fallback if name == NO_ODOMETRY),
         "steps": int(outcome.commands.shape[0]),
         "solve_time_total": float(outcome.solver_time_total),
         "solver_p99": float(metrics.solver_p99),
@@ -198,18 +201,47 @@ def reproducible(record: Mapping[str, Any]) -> dict[str, Any]:
     return {key: value for key, value in record.items() if key not in TIMING_FIELDS}
 
 
-def store_cell(directory: Path, raw: Mapping[str, Any], result: Mapping[str, Any]) -> Path:
+CODE_PACKAGES = (
+    "wifi_nmpc_common",
+    "wifi6_link_emulator",
+    "unicycle_sim",
+    "wifi_mpc_controller",
+    "wifi_nmpc_bringup",
+)
+
+
+def code_version() -> str:
+    """SHA-256 (16 hex digits) of the packages' Python sources.
+
+    A stored cell is reused only when the code that ran it is the code that
+    would run it now.
+    """
+    digest = hashlib.sha256()
+    for package in CODE_PACKAGES:
+        spec = importlib.util.find_spec(package)
+        roots = list(spec.submodule_search_locations or []) if spec is not None else []
+        for root in roots:
+            for path in sorted(Path(root).rglob("*.py")):
+                digest.update(str(path.relative_to(root)).encode("utf-8"))
+                digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def store_cell(
+    directory: Path, raw: Mapping[str, Any], result: Mapping[str, Any], code: str = ""
+) -> Path:
     """Write a finished cell as ``<directory>/<id>.json`` (atomically: temp file, rename)."""
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / f"{cell_id(raw)}.json"
     temporary = path.with_suffix(".json.tmp")
-    temporary.write_text(json.dumps({"raw": raw, "result": result}, default=str), encoding="utf-8")
+    record = {"raw": raw, "code": code, "result": result}
+    temporary.write_text(json.dumps(record, default=str), encoding="utf-8")
     temporary.replace(path)
     return path
 
 
-def stored_cell(directory: Path, raw: Mapping[str, Any]) -> dict[str, Any] | None:
-    """The stored result of cell ``raw`` (None if absent or written for another mapping)."""
+def stored_cell(directory: Path, raw: Mapping[str, Any], code: str = "") -> dict[str, Any] | None:
+    """The stored result of cell ``raw`` (None if absent, for another mapping or other code)."""
     path = directory / f"{cell_id(raw)}.json"
     if not path.is_file():
         return None
@@ -217,7 +249,7 @@ def stored_cell(directory: Path, raw: Mapping[str, Any]) -> dict[str, Any] | Non
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError):
         return None
-    if cell_id(data.get("raw", {})) != cell_id(raw):
+    if cell_id(data.get("raw", {})) != cell_id(raw) or data.get("code", "") != code:
         return None
     result: dict[str, Any] = data["result"]
     return result

@@ -24,7 +24,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from pathlib import Path
 from typing import Any, Protocol, TextIO
 
-from wifi_nmpc_bringup.experiments.cells import run_cell, store_cell, stored_cell
+from wifi_nmpc_bringup.experiments.cells import code_version, run_cell, store_cell, stored_cell
 from wifi_nmpc_common.errors import ConfigError
 
 Cell = Mapping[str, Any]
@@ -134,13 +134,16 @@ def run_cells(
 ) -> tuple[list[dict[str, Any]], int]:
     """Run ``cells`` (skipping those stored under ``store``), storing each as it finishes.
 
+    A stored cell is reused when its mapping and the code (:func:`code_version`) match.
+
     Returns:
         (results in the order of ``cells``, number of cells skipped as already done).
     """
     results: list[dict[str, Any] | None] = [None] * len(cells)
     todo: list[int] = []
+    code = code_version()
     for index, cell in enumerate(cells):
-        done = stored_cell(store, cell) if store is not None else None
+        done = stored_cell(store, cell, code) if store is not None else None
         if done is not None:
             results[index] = {**done, "ran": False}
         else:
@@ -152,7 +155,7 @@ def run_cells(
     for finished, (position, result) in enumerate(executor.run([cells[i] for i in todo]), 1):
         index = todo[position]
         if store is not None:
-            store_cell(store, cells[index], result)
+            store_cell(store, cells[index], result, code)
         results[index] = {**result, "ran": True}
         if progress is not None:
             elapsed = time.perf_counter() - start

@@ -64,8 +64,11 @@ GRAPH_TOPICS = {
 }
 
 
-def node_sections(scenario: Scenario) -> dict[str, dict[str, Any]]:
+def node_sections(scenario: Scenario, rollout: int = 0) -> dict[str, dict[str, Any]]:
     """``node name -> {section: mapping}``: what each node reads from its ``config_file``.
+
+    The link emulator gets rollout ``rollout``'s link: its TWT phase drawn from the
+    seed unless the scenario pins it (:meth:`Scenario.rollout_link`), as in the batch loop.
 
     Raises:
         ConfigError: ``scenario`` still asks for calibration (resolve it first).
@@ -77,17 +80,17 @@ def node_sections(scenario: Scenario) -> dict[str, dict[str, Any]]:
     run = scenario.run.to_dict()
     world = scenario.world.to_dict()
     return {
-        "link_emulator": {"run": run, "link": scenario.link.to_dict()},
+        "link_emulator": {"run": run, "link": scenario.rollout_link(rollout).to_dict()},
         "controller": {"controller": scenario.controller.to_dict(), "world": world},
         "plant": {"run": run, "plant": scenario.plant.to_dict(), "world": world},
     }
 
 
-def write_node_files(scenario: Scenario, directory: Path) -> dict[str, Path]:
+def write_node_files(scenario: Scenario, directory: Path, rollout: int = 0) -> dict[str, Path]:
     """Write :func:`node_sections` as ``<directory>/<node>.yaml``; node name -> path."""
     directory.mkdir(parents=True, exist_ok=True)
     paths = {}
-    for name, sections in node_sections(scenario).items():
+    for name, sections in node_sections(scenario, rollout).items():
         path = directory / f"{name}.yaml"
         path.write_text(yaml.safe_dump(sections, sort_keys=False))
         paths[name] = path
@@ -262,7 +265,7 @@ def prepare_run(
     directory.mkdir(parents=True, exist_ok=True)
     scenario_file = directory / "scenario.yaml"
     scenario_file.write_text(yaml.safe_dump(resolved.to_dict(), sort_keys=False))
-    node_files = write_node_files(resolved, directory / "nodes")
+    node_files = write_node_files(resolved, directory / "nodes", rollout)
     bag_path = directory / "bag"
     parameters = node_parameters(resolved, node_files, bag_path, graph, duration, rollout)
     params_file = directory / "params.yaml"
