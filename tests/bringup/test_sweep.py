@@ -14,6 +14,8 @@ from wifi_nmpc_bringup.experiments.cells import (
     load_raw,
     reproducible,
     run_cell,
+    run_cell_group,
+    tables_key,
 )
 from wifi_nmpc_bringup.experiments.executors import DaskExecutor, LocalExecutor, run_cells
 from wifi_nmpc_bringup.experiments.sweep import main, parse_spec, run_sweep
@@ -87,7 +89,8 @@ def test_local_pool_and_dask_local_cluster_agree_bit_for_bit() -> None:
     results = {}
     for executor in (LocalExecutor(2), DaskExecutor(None, workers=2, processes=False)):
         try:
-            results[executor.name] = dict(executor.run(cells))
+            by_group = dict(executor.run([[cell] for cell in cells]))
+            results[executor.name] = {i: group[0] for i, group in by_group.items()}
         finally:
             executor.close()
     for by_index in results.values():
@@ -120,3 +123,16 @@ def test_sweep_writes_the_tidy_table_and_heatmaps(tmp_path: Path) -> None:
         spec, tmp_path, workers=1, progress=None, report=lines.append, draw_figures=False
     )
     assert resumed["skipped"] == 4
+
+
+def test_cells_sharing_link_tables_give_the_results_they_give_alone() -> None:
+    tube = apply_overrides(load_raw("stress/tube_state"), SMALL)
+    cells = [_cell(), tube]
+    assert tables_key(cells[0]) == tables_key(cells[1])
+    together = run_cell_group(cells)
+    for cell, result in zip(cells, together, strict=True):
+        alone = run_cell(cell)
+        assert json.dumps([reproducible(r) for r in result["records"]]) == json.dumps(
+            [reproducible(r) for r in alone["records"]]
+        )
+        assert result["calibration"] == alone["calibration"]

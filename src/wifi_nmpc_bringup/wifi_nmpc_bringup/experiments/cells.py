@@ -25,13 +25,14 @@ import importlib.util
 import json
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 
+from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.streams import contention_tables
 from wifi_nmpc_bringup.batch.loop import NO_ODOMETRY, build_controller, run_rollout
 from wifi_nmpc_bringup.batch.workers import single_threaded_blas
@@ -110,8 +111,36 @@ def _mean(values: list[float]) -> float:
     return float(np.mean(finite)) if finite else math.nan
 
 
-def run_cell(raw: Mapping[str, Any]) -> dict[str, Any]:
+def tables_key(raw: Mapping[str, Any]) -> str:
+    """Cells with equal keys use the same link delay tables (one build serves them all)."""
+    scenario = scenario_from_dict(raw)
+    if not scenario.link.enabled:
+        return f"ideal:{cell_id(raw)}"
+    key = (ContentionModel.key_of(scenario.link), scenario.seed)
+    return hashlib.sha256(repr(key).encode("utf-8")).hexdigest()[:16]
+
+
+def run_cell_group(cells: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Run cells of one :func:`tables_key` in turn, sharing the link's delay tables.
+
+    The tables' content does not depend on which cell built them first, so each
+    cell's result is the one :func:`run_cell` gives it alone.
+    """
+    shared: ContentionModel | None = None
+    results = []
+    for raw in cells:
+        scenario = scenario_from_dict(raw)
+        if scenario.link.enabled and shared is None:
+            shared = contention_tables(scenario.link, scenario.seed)
+        results.append(run_cell(raw, shared if scenario.link.enabled else None))
+    return results
+
+
+def run_cell(raw: Mapping[str, Any], contention: ContentionModel | None = None) -> dict[str, Any]:
     """Run every rollout of the cell ``raw`` (a scenario mapping) and reduce them to records.
+
+    ``contention``: the link's delay tables, shared with other cells of the same
+    :func:`tables_key` (built here if None).
 
     Returns:
         ``{"id", "name", "records": [per-rollout dict], "calibration", "error",
@@ -132,8 +161,10 @@ def run_cell(raw: Mapping[str, Any]) -> dict[str, Any]:
         "solve_time": 0.0,
     }
     with single_threaded_blas():
+        if scenario.link.enabled and contention is None:
+            contention = contention_tables(scenario.link, scenario.seed)
         try:
-            scenario, calibration = calibrated_scenario(scenario)
+            scenario, calibration = calibrated_scenario(scenario, contention)
         except ConfigError as error:
             result["error"] = str(error)
             result["wall_time"] = time.perf_counter() - start
@@ -143,9 +174,6 @@ def run_cell(raw: Mapping[str, Any]) -> dict[str, Any]:
         controller = build_controller(scenario)
         # one set of delay tables for every rollout and flow (their content does not
         # depend on the order they are built in: the same results as fresh ones)
-        contention = (
-            contention_tables(scenario.link, scenario.seed) if scenario.link.enabled else None
-        )
         result["build_time"] = time.perf_counter() - built
         for rollout in range(scenario.rollouts):
             outcome = run_rollout(scenario, rollout, controller, contention)

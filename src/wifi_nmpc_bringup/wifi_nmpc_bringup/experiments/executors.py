@@ -1,7 +1,8 @@
 """Where cells run: the local process pool, or a Dask cluster.
 
-Both take cells (scenario mappings) and yield ``(index, result)`` as cells
-finish, running :func:`~wifi_nmpc_bringup.experiments.cells.run_cell` on each.
+Both take groups of cells (scenario mappings sharing link tables) and yield
+``(index, results)`` as groups finish, running
+:func:`~wifi_nmpc_bringup.experiments.cells.run_cell_group` on each.
 A cell's result depends only on its mapping, so the executor does not change
 it (bit for bit, timing fields aside).
 
@@ -24,10 +25,17 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from pathlib import Path
 from typing import Any, Protocol, TextIO
 
-from wifi_nmpc_bringup.experiments.cells import code_version, run_cell, store_cell, stored_cell
+from wifi_nmpc_bringup.experiments.cells import (
+    code_version,
+    run_cell_group,
+    store_cell,
+    stored_cell,
+    tables_key,
+)
 from wifi_nmpc_common.errors import ConfigError
 
 Cell = Mapping[str, Any]
+Group = Sequence[Cell]
 
 
 class Executor(Protocol):
@@ -36,8 +44,8 @@ class Executor(Protocol):
     workers: int
     name: str
 
-    def run(self, cells: Sequence[Cell]) -> Iterator[tuple[int, dict[str, Any]]]:
-        """Run ``cells``; yield ``(index, result)`` as each finishes."""
+    def run(self, groups: Sequence[Group]) -> Iterator[tuple[int, list[dict[str, Any]]]]:
+        """Run ``groups`` of cells; yield ``(index, results)`` as each finishes."""
 
     def close(self) -> None:
         """Release the workers."""
@@ -53,10 +61,11 @@ class LocalExecutor:
         self.name = f"local pool ({workers} processes)"
         self._pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork"))
 
-    def run(self, cells: Sequence[Cell]) -> Iterator[tuple[int, dict[str, Any]]]:
-        """Submit every cell; yield results in finishing order."""
-        pending: dict[Future[dict[str, Any]], int] = {
-            self._pool.submit(run_cell, dict(cell)): index for index, cell in enumerate(cells)
+    def run(self, groups: Sequence[Group]) -> Iterator[tuple[int, list[dict[str, Any]]]]:
+        """Submit every group; yield results in finishing order."""
+        pending: dict[Future[list[dict[str, Any]]], int] = {
+            self._pool.submit(run_cell_group, [dict(cell) for cell in group]): index
+            for index, group in enumerate(groups)
         }
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -103,9 +112,12 @@ class DaskExecutor:
             self.name = f"dask LocalCluster ({workers} workers)"
         self._as_completed = distributed.as_completed
 
-    def run(self, cells: Sequence[Cell]) -> Iterator[tuple[int, dict[str, Any]]]:
-        """Submit every cell (``pure=False``: nothing cached); yield in finishing order."""
-        futures = [self._client.submit(run_cell, dict(cell), pure=False) for cell in cells]
+    def run(self, groups: Sequence[Group]) -> Iterator[tuple[int, list[dict[str, Any]]]]:
+        """Submit every group (``pure=False``: nothing cached); yield in finishing order."""
+        futures = [
+            self._client.submit(run_cell_group, [dict(cell) for cell in group], pure=False)
+            for group in groups
+        ]
         index_of = {future.key: index for index, future in enumerate(futures)}
         for future in self._as_completed(futures):
             yield index_of[future.key], future.result()
@@ -151,19 +163,24 @@ def run_cells(
     skipped = len(cells) - len(todo)
     if progress is not None and skipped:
         print(f"resume: {skipped} of {len(cells)} cells already done, skipped", file=progress)
+    # cells sharing link tables run in one task (one table build serves them)
+    by_key: dict[str, list[int]] = {}
+    for index in todo:
+        by_key.setdefault(tables_key(cells[index]), []).append(index)
+    groups = list(by_key.values())
     start = time.perf_counter()
-    for finished, (position, result) in enumerate(executor.run([cells[i] for i in todo]), 1):
-        index = todo[position]
-        if store is not None:
-            store_cell(store, cells[index], result, code)
-        results[index] = {**result, "ran": True}
+    finished = 0
+    for position, group_results in executor.run([[cells[i] for i in g] for g in groups]):
+        for index, result in zip(groups[position], group_results, strict=True):
+            if store is not None:
+                store_cell(store, cells[index], result, code)
+            results[index] = {**result, "ran": True}
+            finished += 1
         if progress is not None:
             elapsed = time.perf_counter() - start
             left = elapsed / finished * (len(todo) - finished)
             print(
-                f"\r[{finished}/{len(todo)} cells] {result['name']}: "
-                f"{len(result['records'])} rollouts in {result['wall_time']:.1f} s; "
-                f"{elapsed:.0f} s elapsed, ~{left:.0f} s left   ",
+                f"\r[{finished}/{len(todo)} cells] {elapsed:.0f} s elapsed, ~{left:.0f} s left ",
                 end="",
                 file=progress,
                 flush=True,
