@@ -278,7 +278,8 @@ class Controller:
         centres = self._no_centres
         if self.model.moving_count:
             shape = (n, self.model.moving_count, 2)
-            centres = _array("moving_centres", moving_centres, shape).ravel()
+            given = np.full(shape, np.nan) if moving_centres is None else moving_centres
+            centres = _array("moving_centres", given, shape).ravel()
             if not np.isfinite(centres.sum()):
                 self.reset()
                 return self._brake(x, start, "invalid_input: non-finite moving obstacle centres")

@@ -317,6 +317,7 @@ def run_rollout(
     start = clock()
     for k in range(steps):
         t_k = k * dt
+        measurement: FloatArray | None
         if feedback.odometry is None:
             plant.advance_to(t_k)
             measurement = plant.measure()

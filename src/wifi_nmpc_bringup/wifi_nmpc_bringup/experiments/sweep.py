@@ -306,6 +306,7 @@ def run_sweep(
     )
     figures = draw_maps(output, spec, rows) if draw_figures else {}
     speed = throughput(results, executor.workers, wall)
+    errors = {str(r["id"]): str(r["error"]) for r in results if r.get("error")}
     summary = {
         "spec": {
             "scenarios": spec.scenarios,
@@ -317,7 +318,7 @@ def run_sweep(
         "skipped": skipped,
         "executor": executor.name,
         "throughput": speed,
-        "errors": {r["id"]: r["error"] for r in results if r.get("error")},
+        "errors": errors,
     }
     (output / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
     report(
@@ -331,7 +332,7 @@ def run_sweep(
             f"({100 * speed['ratio_to_solve_bound']:.0f}% of it); "
             f"{speed['rollouts_per_minute']:.0f} rollouts/min wall"
         )
-    for error_id, message in summary["errors"].items():
+    for error_id, message in errors.items():
         report(f"cell {error_id}: not run: {message}")
     for name, path in {"results": output / "results.csv", **figures}.items():
         report(f"{name}: {path}")

@@ -121,7 +121,10 @@ class MovingObstacle:
         """Centres at ``times`` [s] as an (n, 2) array [m]."""
         t = np.asarray(times, dtype=float).reshape(-1)
         if self.velocity is not None:
-            return np.asarray(self.start)[None, :] + t[:, None] * np.asarray(self.velocity)
+            moved: FloatArray = np.asarray(self.start, dtype=float)[None, :] + t[
+                :, None
+            ] * np.asarray(self.velocity, dtype=float)
+            return moved
         points = np.asarray(self.waypoints, dtype=float)
         if self.loop:
             points = np.vstack([points, points[:1]])
