@@ -144,11 +144,14 @@ def run_cell(raw: Mapping[str, Any], contention: ContentionModel | None = None) 
 
     Returns:
         ``{"id", "name", "records": [per-rollout dict], "calibration", "error",
-        "build_time", "wall_time", "steps", "solve_time"}``; ``error`` is the
+        "build_time", "wall_time", "cpu_time" (the worker's CPU time [s]; on a
+        shared machine the wall time includes waiting for a core), "steps",
+        "solve_time"}``; ``error`` is the
         calibration's message when the controller cannot be calibrated on this
         link (then there are no records).
     """
     start = time.perf_counter()
+    cpu_start = time.process_time()
     scenario = scenario_from_dict(raw)
     result: dict[str, Any] = {
         "id": cell_id(raw),
@@ -168,6 +171,7 @@ def run_cell(raw: Mapping[str, Any], contention: ContentionModel | None = None) 
         except ConfigError as error:
             result["error"] = str(error)
             result["wall_time"] = time.perf_counter() - start
+            result["cpu_time"] = time.process_time() - cpu_start
             return result
         result["calibration"] = None if calibration is None else calibration.to_dict()
         built = time.perf_counter()
@@ -181,6 +185,7 @@ def run_cell(raw: Mapping[str, Any], contention: ContentionModel | None = None) 
             result["steps"] += scenario.steps
             result["solve_time"] += outcome.solver_time_total
     result["wall_time"] = time.perf_counter() - start
+    result["cpu_time"] = time.process_time() - cpu_start
     return result
 
 

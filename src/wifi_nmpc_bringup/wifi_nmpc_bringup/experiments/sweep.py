@@ -22,7 +22,9 @@ reference controller (standard NMPC): ``heatmap_violation.png``,
 
 Throughput, printed and stored: rollout-steps per second per worker (the
 cells' steps over the time the workers spent on them) against the
-solve-bound throughput (the same steps over their solve times alone).
+solve-bound throughput (the same steps over their solve times alone), and the
+steps per CPU-second with the workers' share of a core (on a shared machine
+the wall clock includes the time spent waiting for one).
 """
 
 from __future__ import annotations
@@ -223,6 +225,7 @@ def throughput(results: Sequence[Mapping[str, Any]], workers: int, wall: float) 
     steps = float(sum(r["steps"] for r in ran))
     busy = float(sum(r["wall_time"] for r in ran))
     solve = float(sum(r["solve_time"] for r in ran))
+    cpu = float(sum(r.get("cpu_time", math.nan) for r in ran))
     per_worker = steps / busy if busy > 0 else math.nan
     bound = steps / solve if solve > 0 else math.nan
     rollouts = float(sum(len(r["records"]) for r in ran))
@@ -232,6 +235,8 @@ def throughput(results: Sequence[Mapping[str, Any]], workers: int, wall: float) 
         "wall_time": wall,
         "workers": float(workers),
         "steps_per_second_per_worker": per_worker,
+        "steps_per_cpu_second": steps / cpu if cpu > 0 else math.nan,
+        "cpu_share_of_wall": cpu / busy if busy > 0 else math.nan,
         "solve_bound_steps_per_second": bound,
         "ratio_to_solve_bound": per_worker / bound if bound > 0 else math.nan,
         "rollouts_per_minute": 60.0 * rollouts / wall if wall > 0 else math.nan,
@@ -330,7 +335,9 @@ def run_sweep(
             f"throughput: {speed['steps_per_second_per_worker']:.0f} rollout-steps/s per worker; "
             f"solve-bound {speed['solve_bound_steps_per_second']:.0f} steps/s "
             f"({100 * speed['ratio_to_solve_bound']:.0f}% of it); "
-            f"{speed['rollouts_per_minute']:.0f} rollouts/min wall"
+            f"{speed['rollouts_per_minute']:.0f} rollouts/min wall; "
+            f"{speed['steps_per_cpu_second']:.0f} steps per CPU-second (the workers had "
+            f"{100 * speed['cpu_share_of_wall']:.0f}% of a core: shared machine)"
         )
     for error_id, message in errors.items():
         report(f"cell {error_id}: not run: {message}")
