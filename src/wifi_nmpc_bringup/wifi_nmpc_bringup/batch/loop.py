@@ -36,14 +36,18 @@ from wifi_mpc_controller.controller import (
     SolvingController,
     make_controller,
 )
+from wifi_nmpc_bringup.batch.feedback import feedback_path
 from wifi_nmpc_bringup.config.calibration import nominal_compute_time
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.rng import child_rng
+from wifi_nmpc_common.world.clearance import continuous_safety
 from wifi_nmpc_common.world.world import World
 
 FloatArray = NDArray[np.float64]
+NO_ODOMETRY = "no_odometry"
+"""``fallback`` of a tick before the first odometry arrived (no solve, no command)."""
 
 
 @dataclass
@@ -99,7 +103,7 @@ class RolloutResult:
     @property
     def solver_time_total(self) -> float:
         """Sum of the solve times [s]."""
-        return float(np.sum(self.solve_times))
+        return float(np.nansum(self.solve_times))
 
 
 @dataclass(frozen=True)
@@ -145,7 +149,9 @@ def rollout_link_outcomes(
         )
     steps, dt = scenario.steps, scenario.dt
     fixed_compute = float(scenario.batch.compute_time)
-    scheduler = LinkScheduler(scenario.link, rollout_link_rng(scenario.seed, rollout), contention)
+    scheduler = LinkScheduler(
+        scenario.rollout_link(rollout), rollout_link_rng(scenario.seed, rollout), contention
+    )
     # the same float expression as the rollout loop's send time
     send_times = [k * dt + fixed_compute for k in range(steps)]
     delays = np.full(steps, math.nan)
@@ -160,8 +166,16 @@ def rollout_link_outcomes(
 
 
 def precomputable_link(scenario: Scenario) -> bool:
-    """Whether the rollouts' link outcomes can be run before the rollouts (enabled, fixed time)."""
-    return bool(scenario.link.enabled) and not isinstance(scenario.batch.compute_time, str)
+    """Whether the rollouts' link outcomes can be run before the rollouts.
+
+    An enabled link, a fixed compute time, and no odometry over the link (then
+    the ticks before the first odometry arrives send nothing).
+    """
+    return (
+        bool(scenario.link.enabled)
+        and not isinstance(scenario.batch.compute_time, str)
+        and not scenario.graph_config.link_odom
+    )
 
 
 def warm_link_tables(scenario: Scenario, contention: ContentionModel) -> int:
@@ -183,7 +197,7 @@ def warm_link_tables(scenario: Scenario, contention: ContentionModel) -> int:
     sends = np.arange(scenario.steps, dtype=float) * scenario.dt + nominal_compute_time(scenario)
     for rollout in range(scenario.rollouts):
         scheduler = LinkScheduler(
-            scenario.link, rollout_link_rng(scenario.seed, rollout), contention
+            scenario.rollout_link(rollout), rollout_link_rng(scenario.seed, rollout), contention
         )
         for send_time in sends.tolist():
             scheduler.transmit(send_time)
@@ -200,7 +214,10 @@ def build_controller(scenario: Scenario) -> Controller:
     """The scenario's controller, built once (reuse it across rollouts; it is reset)."""
     world = World(scenario.world)
     return make_controller(
-        scenario.controller, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
+        scenario.controller,
+        obstacles=world.obstacle_tuples(),
+        robot_radius=world.robot_radius,
+        moving_radii=[obstacle.radius for obstacle in world.moving_obstacles],
     )
 
 
@@ -257,6 +274,7 @@ def run_rollout(
         scenario.plant,
         scenario.plant.start_state(reference.state(0.0)),
         child_rng(scenario.seed, "rollout", rollout, "plant"),
+        record_segments=True,
     )
     link_enabled = bool(scenario.link.enabled)
     scheduler = None
@@ -270,8 +288,10 @@ def run_rollout(
         if contention is None:
             contention = contention_tables(scenario.link, scenario.seed)
         scheduler = LinkScheduler(
-            scenario.link, rollout_link_rng(scenario.seed, rollout), contention
+            scenario.rollout_link(rollout), rollout_link_rng(scenario.seed, rollout), contention
         )
+    feedback = feedback_path(scenario, rollout, plant, contention)
+    moving = feedback.perception
 
     times = np.arange(steps + 1, dtype=float) * dt
     # The reference over every horizon, evaluated once: row k + j is t_k + j*dt.
@@ -297,19 +317,38 @@ def run_rollout(
     start = clock()
     for k in range(steps):
         t_k = k * dt
-        plant.advance_to(t_k)
+        measurement: FloatArray | None
+        if feedback.odometry is None:
+            plant.advance_to(t_k)
+            measurement = plant.measure()
+        else:
+            measurement = feedback.odometry.measurement_at(t_k)
         states[k] = plant.state
         applied[k] = plant.applied_input
         applied_seq[k] = plant.applied_seq
-        measurement = plant.measure()
+        centres = None if moving is None else moving.horizon_centres(k, horizon)
+        if measurement is None:  # no odometry has arrived yet: no tick, nothing sent
+            measurements[k] = commands[k] = math.nan
+            solve_times[k] = send_times[k] = math.nan
+            fallback.append(NO_ODOMETRY)
+            continue
         measurements[k] = measurement
         called = clock()
-        result = controller.solve(
-            measurement,
-            reference_table[k : k + horizon + 1],
-            reference_inputs[k : k + horizon],
-            u_prev,
-        )
+        if centres is None:
+            result = controller.solve(
+                measurement,
+                reference_table[k : k + horizon + 1],
+                reference_inputs[k : k + horizon],
+                u_prev,
+            )
+        else:
+            result = controller.solve(
+                measurement,
+                reference_table[k : k + horizon + 1],
+                reference_inputs[k : k + horizon],
+                u_prev,
+                centres,
+            )
         call_time += clock() - called
         u = result.u
         commands[k] = u
@@ -347,6 +386,12 @@ def run_rollout(
         checkpoints=lap_checkpoints(world),
         lap_tolerance=scenario.batch.lap_tolerance,
     )
+    safety = continuous_safety(
+        np.array(plant.segments),
+        np.array(world.obstacle_tuples()).reshape(-1, 3),
+        world.moving_obstacles,
+        world.robot_radius,
+    )
     return RolloutResult(
         scenario=scenario.name,
         rollout=rollout,
@@ -370,4 +415,11 @@ def run_rollout(
         discarded=len(plant.discarded),
         timeouts=len(plant.timeouts),
         metrics=metrics,
+        extra={
+            "safety": safety.to_dict(),
+            "odometry_age": feedback.odometry_ages(),
+            "perception_age": feedback.perception_ages(),
+            "odometry_lost": feedback.odometry_lost(),
+            "twt_phase": scenario.rollout_link(rollout).twt.phase,
+        },
     )
