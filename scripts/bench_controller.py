@@ -2,19 +2,31 @@
 
 Lemniscate a = 1.5 m (unicycle_sim.reference), the three r = 0.15 m obstacles of
 unicycle_sim.world, 200 steps at h = 0.1 s, no link delay (S1-like); plant =
-unicycle_sim.dynamics.integrate_arc (exact arc). Prints median / P99 / max solve
-time and tracking RMSE per backend, the P99 ratio against IPOPT and the RMSE
-difference.
+unicycle_sim.dynamics.integrate_arc (exact arc).
+
+Headline: the raw solve times, each controller call timed once, in the loop, as a
+control loop sees it (median / P99 / max over every call of every repeat), the
+raw-P99 ratio against IPOPT in the same run, tracking RMSE and its difference to
+IPOPT's. Secondary column: the P99 of the per-step minimum over the repeats (the
+loop is deterministic, so the minimum removes preemption by other processes).
+
+``--horizons 10,20,40,80`` adds the horizon scaling: each N runs the RTI backend
+in a fresh subprocess and reports its raw P99 and peak resident memory, with the
+ratios to the first (smallest) N.
 
     python scripts/bench_controller.py [--steps 200] [--backends rti fatrop ipopt]
+    python scripts/bench_controller.py --horizons 10,20,40,80 [--horizon-steps 100]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import resource
+import subprocess
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -23,19 +35,46 @@ from wifi_mpc_controller.controller import make_controller
 from wifi_mpc_controller.rollout import LoopRecord, run_closed_loop
 from wifi_nmpc_common.errors import WifiNmpcError
 
+RAW_P99_TARGET = 0.25e-3  # [s] the issue's target for the RTI backend's raw P99
+IPOPT_RATIO_TARGET = 20.0  # IPOPT's raw P99 / RTI's raw P99, same run
+RMSE_TOLERANCE = 0.05  # relative RMSE difference to IPOPT's
+HORIZON_TIME_RATIO_TARGET = 10.0  # raw P99 at the largest N / at the smallest N
+HORIZON_MEMORY_RATIO_TARGET = 2.0  # peak RSS at the largest N / at the smallest N
+
 
 @dataclass(frozen=True)
 class BackendFigures:
-    """Figures of one backend's closed loop."""
+    """Figures of one backend's closed loop (times [s], RMSE [m])."""
 
     backend: str
-    median: float  # [s] of the per-step minimum over repeats
-    p99: float  # [s] of the per-step minimum over repeats
-    max: float  # [s] of the per-step minimum over repeats
-    raw_p99: float  # [s] over every call of every repeat (includes preemption)
-    rmse: float  # [m]
+    median: float  # raw: every call of every repeat, each timed once
+    p99: float  # raw
+    max: float  # raw
+    min_p99: float  # P99 of the per-step minimum over the repeats (secondary)
+    rmse: float
     violation_rate: float
     failures: int
+
+
+@dataclass(frozen=True)
+class HorizonFigures:
+    """RTI figures at one horizon, from a fresh process (times [s], memory [MB])."""
+
+    horizon: int
+    median: float  # raw
+    p99: float  # raw
+    peak_rss_mb: float  # the process's peak resident set (VmHWM)
+    rmse: float
+    failures: int
+
+
+def _world_and_plant() -> tuple[object, object]:
+    try:
+        from unicycle_sim.dynamics import integrate_arc
+        from unicycle_sim.world import World
+    except ImportError as error:  # pragma: no cover - the sibling package is part of the repo
+        raise WifiNmpcError(f"unicycle_sim is not importable: {error}") from error
+    return World(), integrate_arc
 
 
 def benchmark(
@@ -48,18 +87,14 @@ def benchmark(
 ) -> list[BackendFigures]:
     """Run the reference closed loop ``repeats`` times per backend and collect the figures.
 
-    The loop is deterministic (no delay, no noise, warm starts reset), so every
-    repeat solves the same sequence of problems; the per-step minimum over the
-    repeats removes preemption by other processes on a shared machine. The raw
-    P99 over all calls is reported next to it.
+    Every call's ``solve_time`` (the controller's own clock round the whole call) is
+    taken once, as it happens; the headline statistics pool every call of every
+    repeat. The loop is deterministic (no delay noise, warm starts reset), so the
+    repeats solve the same problems (checked), and the per-step minimum over them is
+    kept as a secondary, preemption-free figure.
     """
-    try:
-        from unicycle_sim.dynamics import integrate_arc
-        from unicycle_sim.world import World
-    except ImportError as error:  # pragma: no cover - the sibling package is part of the repo
-        raise WifiNmpcError(f"unicycle_sim is not importable: {error}") from error
-    world = World()
-    reference = world.reference
+    world, integrate_arc = _world_and_plant()
+    reference = world.reference  # type: ignore[attr-defined]
     initial_state = reference.state(0.0)
     figures = []
     for backend in backends:
@@ -67,7 +102,9 @@ def benchmark(
             {"backend": backend, "variant": variant, **(overrides or {})}
         )
         controller = make_controller(
-            config, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
+            config,
+            obstacles=world.obstacle_tuples(),  # type: ignore[attr-defined]
+            robot_radius=world.robot_radius,  # type: ignore[attr-defined]
         )
         # one untimed warm-up call builds any lazily initialised solver memory
         run_closed_loop(controller, reference.states, reference.inputs, initial_state, 1)
@@ -79,23 +116,23 @@ def benchmark(
                 initial_state,
                 steps,
                 delays=np.full(steps, delay) if delay > 0.0 else None,
-                plant_step=lambda x, v, w, t: np.asarray(integrate_arc(x, v, w, t), dtype=float),
+                plant_step=lambda x, v, w, t: np.asarray(integrate_arc(x, v, w, t), dtype=float),  # type: ignore[operator]
             )
             for _ in range(repeats)
         ]
         record = records[0]
         if any(not np.allclose(r.states, record.states, atol=1e-9) for r in records[1:]):
             raise WifiNmpcError(f"backend {backend}: repeats of the closed loop differ")
-        all_times = np.concatenate([r.solve_times for r in records])
-        violations = np.mean([world.violates(state) for state in record.states[1:]])
-        times = np.min(np.vstack([r.solve_times for r in records]), axis=0)
+        raw = np.concatenate([r.solve_times for r in records])
+        minima = np.min(np.vstack([r.solve_times for r in records]), axis=0)
+        violations = np.mean([world.violates(state) for state in record.states[1:]])  # type: ignore[attr-defined]
         figures.append(
             BackendFigures(
                 backend=backend,
-                median=float(np.median(times)),
-                p99=float(np.percentile(times, 99)),
-                max=float(np.max(times)),
-                raw_p99=float(np.percentile(all_times, 99)),
+                median=float(np.median(raw)),
+                p99=float(np.percentile(raw, 99)),
+                max=float(np.max(raw)),
+                min_p99=float(np.percentile(minima, 99)),
                 rmse=record.rmse,
                 violation_rate=float(violations),
                 failures=int(np.sum(~record.success)),
@@ -105,42 +142,122 @@ def benchmark(
 
 
 def format_table(figures: Sequence[BackendFigures]) -> str:
-    """The benchmark table, with ratios against IPOPT when it ran."""
+    """The benchmark table (raw times first), with ratios against IPOPT when it ran."""
     lines = [
-        f"{'backend':<8} {'median ms':>10} {'P99 ms':>9} {'max ms':>9} {'RMSE m':>8} "
-        f"{'viol %':>7} {'fails':>6} {'P99 vs ipopt':>13} {'RMSE vs ipopt':>14} {'raw P99 ms':>11}"
+        f"{'backend':<8} {'raw med ms':>10} {'raw P99 ms':>10} {'raw max ms':>10} "
+        f"{'P99 vs ipopt':>13} {'RMSE m':>8} {'RMSE vs ipopt':>14} {'viol %':>7} "
+        f"{'fails':>6} {'min-rep P99 ms':>15}"
     ]
     baseline = next((f for f in figures if f.backend == "ipopt"), None)
     for f in figures:
         ratio = f"{baseline.p99 / f.p99:.1f}x faster" if baseline else "-"
         rmse_delta = f"{100 * (f.rmse / baseline.rmse - 1):+.1f} %" if baseline else "-"
         lines.append(
-            f"{f.backend:<8} {1e3 * f.median:>10.3f} {1e3 * f.p99:>9.3f} {1e3 * f.max:>9.3f} "
-            f"{f.rmse:>8.4f} {100 * f.violation_rate:>7.1f} {f.failures:>6d} "
-            f"{ratio:>13} {rmse_delta:>14} {1e3 * f.raw_p99:>11.3f}"
+            f"{f.backend:<8} {1e3 * f.median:>10.3f} {1e3 * f.p99:>10.3f} {1e3 * f.max:>10.3f} "
+            f"{ratio:>13} {f.rmse:>8.4f} {rmse_delta:>14} {100 * f.violation_rate:>7.1f} "
+            f"{f.failures:>6d} {1e3 * f.min_p99:>15.3f}"
         )
     return "\n".join(lines)
 
 
+def _mark(ok: bool) -> str:
+    return "yes" if ok else "NO"
+
+
 def target_verdict(figures: Sequence[BackendFigures]) -> str:
-    """The issue's speed target: fastest P99 <= 1 ms, >= 20x below IPOPT, RMSE within 5 %."""
+    """The issue's speed target on raw P99s of the same run (RTI, else the fastest)."""
     baseline = next((f for f in figures if f.backend == "ipopt"), None)
-    fastest = min(figures, key=lambda f: f.p99)
-    if baseline is None or fastest is baseline:
-        return f"fastest backend: {fastest.backend} (no IPOPT baseline to compare)"
-    ratio = baseline.p99 / fastest.p99
-    rmse_change = abs(fastest.rmse / baseline.rmse - 1.0)
+    subject = next((f for f in figures if f.backend == "rti"), min(figures, key=lambda f: f.p99))
+    head = f"target, backend {subject.backend}: raw P99 {1e3 * subject.p99:.3f} ms <= 0.25 ms: "
+    head += _mark(subject.p99 <= RAW_P99_TARGET)
+    if baseline is None or subject is baseline:
+        return head + " (no IPOPT baseline to compare)"
+    ratio = baseline.p99 / subject.p99
+    rmse_change = abs(subject.rmse / baseline.rmse - 1.0)
     checks = [
-        f"P99 {1e3 * fastest.p99:.3f} ms <= 1 ms: {'yes' if fastest.p99 <= 1e-3 else 'NO'}",
-        f"{ratio:.1f}x below IPOPT's P99 (>= 20x): {'yes' if ratio >= 20 else 'NO'}",
+        head,
+        f"{ratio:.1f}x below IPOPT's raw P99 (>= 20x): {_mark(ratio >= IPOPT_RATIO_TARGET)}",
         f"RMSE within 5 % of IPOPT's ({100 * rmse_change:.1f} %): "
-        f"{'yes' if rmse_change <= 0.05 else 'NO'}",
+        f"{_mark(rmse_change <= RMSE_TOLERANCE)}",
     ]
-    return f"target, fastest backend {fastest.backend}: " + "; ".join(checks)
+    return "; ".join(checks)
+
+
+def horizon_point(horizon: int, steps: int, overrides: dict[str, object]) -> HorizonFigures:
+    """RTI on the reference closed loop at ``horizon``, once; peak RSS of this process."""
+    figures = benchmark(["rti"], steps, repeats=1, overrides={**overrides, "horizon": horizon})[0]
+    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # [KiB] on Linux
+    return HorizonFigures(
+        horizon=horizon,
+        median=figures.median,
+        p99=figures.p99,
+        peak_rss_mb=peak_kb / 1024.0,
+        rmse=figures.rmse,
+        failures=figures.failures,
+    )
+
+
+def horizon_scaling(
+    horizons: Sequence[int], steps: int, overrides: dict[str, object]
+) -> list[HorizonFigures]:
+    """:func:`horizon_point` for each N, each in a fresh Python process."""
+    results = []
+    for horizon in horizons:
+        command = [
+            sys.executable,
+            __file__,
+            "--horizon-worker",
+            str(horizon),
+            "--steps",
+            str(steps),
+            "--overrides",
+            json.dumps(overrides),
+        ]
+        completed = subprocess.run(command, capture_output=True, text=True, check=False)
+        if completed.returncode != 0:
+            last = (completed.stderr.strip().splitlines() or ["no output"])[-1]
+            raise WifiNmpcError(f"horizon {horizon}: worker failed: {last}")
+        results.append(HorizonFigures(**json.loads(completed.stdout.strip().splitlines()[-1])))
+    return results
+
+
+def format_horizons(points: Sequence[HorizonFigures]) -> str:
+    """The horizon table with the ratios to the smallest N and the verdict."""
+    first = points[0]
+    lines = [
+        f"{'N':>4} {'raw med ms':>10} {'raw P99 ms':>10} {'P99 / N0':>9} "
+        f"{'peak RSS MB':>12} {'RSS / N0':>9} {'RMSE m':>8} {'fails':>6}"
+    ]
+    for p in points:
+        lines.append(
+            f"{p.horizon:>4d} {1e3 * p.median:>10.3f} {1e3 * p.p99:>10.3f} "
+            f"{p.p99 / first.p99:>9.2f} {p.peak_rss_mb:>12.1f} "
+            f"{p.peak_rss_mb / first.peak_rss_mb:>9.2f} {p.rmse:>8.4f} {p.failures:>6d}"
+        )
+    last = points[-1]
+    time_ratio = last.p99 / first.p99
+    memory_ratio = last.peak_rss_mb / first.peak_rss_mb
+    lines.append(
+        f"target, N = {last.horizon} against N = {first.horizon}: raw P99 ratio "
+        f"{time_ratio:.2f} <= 10: {_mark(time_ratio <= HORIZON_TIME_RATIO_TARGET)}; "
+        f"peak RSS ratio {memory_ratio:.2f} <= 2: "
+        f"{_mark(memory_ratio <= HORIZON_MEMORY_RATIO_TARGET)}"
+    )
+    return "\n".join(lines)
+
+
+def _parse_horizons(text: str) -> list[int] | None:
+    try:
+        values = [int(item) for item in text.split(",") if item.strip()]
+    except ValueError:
+        return None
+    if not values or any(not 1 <= value <= 500 for value in values):
+        return None
+    return sorted(values)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Parse arguments, run the benchmark, print the table."""
+    """Parse arguments, run the benchmark, print the tables."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=200, help="closed-loop steps (>= 1)")
     parser.add_argument("--backends", nargs="+", default=["rti", "fatrop", "ipopt"])
@@ -159,9 +276,25 @@ def main(argv: list[str] | None = None) -> int:
         "and --nominal-delay",
     )
     parser.add_argument("--nominal-delay", type=float, help="controller nominal_delay [s]")
+    parser.add_argument(
+        "--horizons",
+        help="comma-separated horizons N in [1, 500]: RTI scaling, each N in a fresh process",
+    )
+    parser.add_argument(
+        "--horizon-steps", type=int, default=100, help="closed-loop steps per horizon (>= 1)"
+    )
+    parser.add_argument("--horizon-worker", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--overrides", default="{}", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    if args.steps < 1:
-        print("bench_controller: --steps must be an integer in [1, inf)", file=sys.stderr)
+    if args.horizon_worker is not None:  # internal: one horizon point, JSON on stdout
+        point = horizon_point(args.horizon_worker, args.steps, json.loads(args.overrides))
+        print(json.dumps(asdict(point)))
+        return 0
+    if args.steps < 1 or args.horizon_steps < 1:
+        print(
+            "bench_controller: --steps/--horizon-steps must be integers in [1, inf)",
+            file=sys.stderr,
+        )
         return 2
     if args.repeats < 1:
         print("bench_controller: --repeats must be an integer in [1, inf)", file=sys.stderr)
@@ -170,32 +303,47 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         print(f"bench_controller: --backends must be in {list(BACKENDS)}", file=sys.stderr)
         return 2
-    try:
-        overrides: dict[str, object] = {}
-        if args.slack_weight is not None:
-            overrides["obstacle_slack_weight"] = args.slack_weight
-        if args.integrator is not None:
-            overrides["integrator"] = args.integrator
-        if args.nominal_delay is not None:
-            overrides["nominal_delay"] = args.nominal_delay
-            overrides["tau_max"] = args.nominal_delay
-        if not 0.0 <= args.delay < 0.1:
-            print("bench_controller: --delay must be in [0, 0.1) [s]", file=sys.stderr)
+    horizons = None
+    if args.horizons is not None:
+        horizons = _parse_horizons(args.horizons)
+        if horizons is None:
+            print(
+                "bench_controller: --horizons must be comma-separated integers in [1, 500]",
+                file=sys.stderr,
+            )
             return 2
+    if not 0.0 <= args.delay < 0.1:
+        print("bench_controller: --delay must be in [0, 0.1) [s]", file=sys.stderr)
+        return 2
+    overrides: dict[str, object] = {}
+    if args.slack_weight is not None:
+        overrides["obstacle_slack_weight"] = args.slack_weight
+    if args.integrator is not None:
+        overrides["integrator"] = args.integrator
+    if args.nominal_delay is not None:
+        overrides["nominal_delay"] = args.nominal_delay
+        overrides["tau_max"] = args.nominal_delay
+    try:
         figures = benchmark(
             args.backends, args.steps, args.variant, args.repeats, overrides, args.delay
         )
+        points = horizon_scaling(horizons, args.horizon_steps, overrides) if horizons else []
     except WifiNmpcError as error:
         print(f"bench_controller: {error}", file=sys.stderr)
         return 2
     print(
         f"reference closed loop: lemniscate a=1.5 m, 3 obstacles, {args.steps} steps, h=0.1 s, "
-        f"delay {args.delay:g} s, variant {args.variant} {overrides or ''}; "
-        "solve times: per-step minimum over "
-        f"{args.repeats} repeats"
+        f"delay {args.delay:g} s, variant {args.variant} {overrides or ''}; raw times: every "
+        f"call of {args.repeats} repeats, each timed once in the loop"
     )
     print(format_table(figures))
     print(target_verdict(figures))
+    if points:
+        print(
+            f"horizon scaling, rti, {args.horizon_steps} steps per N, each N in a fresh process "
+            f"{overrides or ''}:"
+        )
+        print(format_horizons(points))
     return 0
 
 
