@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import math
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -27,14 +28,35 @@ def test_short_benchmark_reports_every_backend() -> None:
     assert [f.backend for f in figures] == ["rti", "ipopt"]
     for f in figures:
         assert 0.0 < f.median <= f.p99 <= f.max
-        assert f.rmse >= 0.0
+        assert 0.0 < f.min_p99 <= f.p99  # the per-step minimum is at most the raw figure
+        assert math.isfinite(f.rmse) and f.rmse >= 0.0
     table = bench.format_table(figures)
     assert "x faster" in table and "rti" in table
-    assert "target, fastest backend" in bench.target_verdict(figures)
+    verdict = bench.target_verdict(figures)
+    assert verdict.startswith("target, backend rti: raw P99") and "below IPOPT's raw P99" in verdict
+
+
+def test_horizon_scaling_runs_each_horizon_in_a_fresh_process() -> None:
+    bench = load_script()
+    points = bench.horizon_scaling([4, 16], steps=3, overrides={})
+    assert [p.horizon for p in points] == [4, 16]
+    for p in points:
+        assert 0.0 < p.median <= p.p99 and math.isfinite(p.p99)
+        assert p.peak_rss_mb > 10.0 and math.isfinite(p.rmse)
+    table = bench.format_horizons(points)
+    assert "target, N = 16 against N = 4: raw P99 ratio" in table
 
 
 @pytest.mark.parametrize(
-    "argv", [["--steps", "0"], ["--backends", "snopt"], ["--repeats", "0"], ["--delay", "0.2"]]
+    "argv",
+    [
+        ["--steps", "0"],
+        ["--backends", "snopt"],
+        ["--repeats", "0"],
+        ["--delay", "0.2"],
+        ["--horizons", "10,x"],
+        ["--horizons", "0,10"],
+    ],
 )
 def test_bad_arguments_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert load_script().main(argv) == 2

@@ -35,6 +35,7 @@ CASES = [
     ("ipopt", {}),
     ("fatrop", {}),
     ("rti", {"rti_iterations": 30}),
+    ("rti", {"rti_iterations": 30, "rti_qp_solver": "hpipm"}),  # the stage-structured QP
 ]
 
 

@@ -22,17 +22,22 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from wifi_mpc_controller.codegen import (
+    SOLVER_LIBRARIES,
+    VectorFunction,
+    VirtualMachineFunction,
+    compile_vector_function,
+)
 from wifi_mpc_controller.ocp import (
     INPUT_SIZE,
     StageModel,
     input_margin_map,
     multiple_shooting,
-    single_shooting,
 )
+from wifi_mpc_controller.rti import CONDENSED, SPARSE, SPARSE_QP_SOLVER, StructureError, build_tick
 
 FloatArray = NDArray[np.float64]
 
-_HESSIAN_REGULARISATION = 1e-8
 _QP_FEASIBILITY_TOLERANCE = 1e-6  # largest constraint violation of an accepted QP answer
 
 
@@ -184,132 +189,59 @@ class NlpBackend:
 
 
 class RtiBackend:
-    """Real-time iteration: one Gauss-Newton SQP step of the condensed problem per call."""
+    """Real-time iteration: one Gauss-Newton QP step per call, the tick compiled to C.
+
+    The tick (:func:`wifi_mpc_controller.rti.build_tick`) is one CasADi Function of one
+    packed vector; it runs as generated C compiled once per problem structure
+    (:mod:`wifi_mpc_controller.codegen`), or in CasADi's virtual machine without a
+    compiler. Horizons up to ``rti_condensing_horizon`` use the condensed QP with
+    ``rti_qp_solver``; longer ones (and ``rti_qp_solver: hpipm``) the stage-structured
+    QP with hpipm, which falls back to the condensed QP if the OCP's rows are not
+    stage-wise.
+    """
 
     name = "rti"
 
     def __init__(self, model: StageModel) -> None:
         self.model = model
         config = model.config
-        problem = single_shooting(model)
-        n, nu, ns = model.horizon, model.nu, model.ns
-        block = nu + ns
-        base = np.arange(n)[:, None] * block
-        self.u_index = base + np.arange(nu)
-        self.s_index = base + nu + np.arange(ns)
-        self.size = n * block
-        w, p = problem.w, problem.p
-        jacobian_residual = ca.jacobian(problem.residual, w)
-        hessian = 2.0 * ca.mtimes(jacobian_residual.T, jacobian_residual)
-        gradient = ca.gradient(problem.cost, w)
-        if ns:
-            hessian = hessian + ca.hessian(problem.slack_cost_total, w)[0]
-        hessian = hessian + _HESSIAN_REGULARISATION * ca.SX.eye(self.size)
-        jacobian_constraints = ca.jacobian(problem.g, w)
-        linearise = ca.Function(
-            "rti_linearise",
-            [w, p],
-            [hessian, gradient, problem.g, jacobian_constraints],
-        ).expand()
-        evaluate = ca.Function("rti_evaluate", [w, p], [problem.cost, problem.states])
-        qp_structure = {
-            "h": hessian.sparsity(),
-            "a": jacobian_constraints.sparsity(),
-        }
-        if config.rti_qp_solver == "qrqp":
-            qp_options: dict[str, Any] = {
-                "print_iter": False,
-                "print_header": False,
-                "print_info": False,
-                "error_on_fail": False,
-                "max_iter": 100,
-            }
-        elif config.rti_qp_solver == "osqp":
-            qp_options = {
-                "error_on_fail": False,
-                "osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "polish": True},
-            }
-        elif config.rti_qp_solver == "qpoases":
-            qp_options = {"error_on_fail": False, "printLevel": "none"}
-        elif config.rti_qp_solver == "piqp":
-            qp_options = {"error_on_fail": False, "piqp": {"verbose": False}}
-        else:
-            qp_options = {"error_on_fail": False}
-        self.qp = ca.conic("rti_qp", config.rti_qp_solver, qp_structure, qp_options)
-        w_in = ca.MX.sym("w", self.size)
-        p_in = ca.MX.sym("p", p.shape[0])
-        rows = int(problem.g.shape[0])
-        lam_x_in = ca.MX.sym("lam_x", self.size)
-        lam_a_in = ca.MX.sym("lam_a", rows)
-        # the input limits tightened by the input margins, the parameters' last two entries
-        shift = ca.mtimes(ca.DM(input_margin_map(problem)), p_in[-INPUT_SIZE:])
-        lbw = ca.DM(problem.lbw) + shift
-        ubw = ca.DM(problem.ubw) - shift
-        lbg = ca.DM(problem.lbg)
-        ubg = ca.DM(problem.ubg)
-        h_val, g_val, c_val, a_val = linearise(w_in, p_in)
-        solution = self.qp(
-            h=h_val,
-            g=g_val,
-            a=a_val,
-            lba=lbg - c_val,
-            uba=ubg - c_val,
-            lbx=lbw - w_in,
-            ubx=ubw - w_in,
-            lam_x0=lam_x_in,
-            lam_a0=lam_a_in,
+        sparse = (
+            config.rti_qp_solver == SPARSE_QP_SOLVER
+            or config.horizon > config.rti_condensing_horizon
         )
-        step = solution["x"]
-        w_next = w_in + step
-        cost_next, states_next = evaluate(w_next, p_in)
-        # primal infeasibility of the QP's answer: the QP status of an embedded conic is
-        # not observable from the outer Function, so success is judged by the answer
-        row_values = ca.mtimes(a_val, step)
-        violation = ca.mmax(
-            ca.vertcat(
-                ca.fmax(lbg - c_val - row_values, 0),
-                ca.fmax(row_values - (ubg - c_val), 0),
-                ca.fmax(lbw - w_next, 0),
-                ca.fmax(w_next - ubw, 0),
-                ca.DM.zeros(1),
-            )
+        tick: ca.Function | None = None
+        self.structure_note = ""
+        if sparse:
+            try:
+                tick, self.layout = build_tick(model, SPARSE, SPARSE_QP_SOLVER)
+            except StructureError as error:
+                self.structure_note = f"hpipm cannot take this OCP ({error}); condensed"
+        if tick is None:
+            qp_solver = "daqp" if config.rti_qp_solver == SPARSE_QP_SOLVER else config.rti_qp_solver
+            tick, self.layout = build_tick(model, CONDENSED, qp_solver)
+        libraries = SOLVER_LIBRARIES.get(self.layout.qp_solver)
+        self.tick: VectorFunction = (
+            compile_vector_function(tick, libraries)
+            if libraries is not None
+            else VirtualMachineFunction(tick)
         )
-        # one packed input and one packed output: a single conversion each way per call
-        packed_in = ca.vertcat(w_in, p_in, lam_x_in, lam_a_in)
-        packed_out = ca.vertcat(
-            w_next,
-            cost_next,
-            ca.norm_inf(step),
-            violation,
-            solution["lam_x"],
-            solution["lam_a"],
-            ca.vec(states_next),
-        )
-        inner = ca.Function("rti_step_inner", [w_in, p_in, lam_x_in, lam_a_in], [packed_out])
-        packed_symbol = ca.MX.sym("packed", packed_in.shape[0])
-        splits = np.cumsum([0, self.size, p.shape[0], self.size, rows]).tolist()
-        pieces = ca.vertsplit(packed_symbol, splits)
-        self.step = ca.Function("rti_step", [packed_symbol], [inner(*pieces)])
-        self._out_splits = np.cumsum([self.size, 1, 1, 1, self.size, rows]).tolist()
-        self._states_shape = (n + 1, model.nz)
         self.iterations = config.rti_iterations
         self.step_tolerance = config.rti_step_tolerance
-        # the QP's multipliers of the last solve, shifted one stage for the next
-        # (an active-set QP then starts from the previous active set)
-        row_counts = [model.stage_constraint_size(k) for k in range(n)]
-        row_starts = np.concatenate([[0], np.cumsum(row_counts)]).astype(int)
-        self._lam_x_shift = np.concatenate(
-            [np.arange(block, self.size), self.size - block + np.arange(block)]
-        )
-        shift_rows: list[int] = []
-        for k in range(n):
-            source = min(k + 1, n - 1)
-            count = row_counts[k]
-            source_rows = np.arange(row_starts[source], row_starts[source] + row_counts[source])
-            shift_rows += list(source_rows[:count]) + [-1] * (count - min(count, len(source_rows)))
-        self._lam_a_shift = np.array(shift_rows, dtype=int)
-        self._lam_x = np.zeros(self.size)
-        self._lam_a = np.zeros(rows)
+        self._lam_x = np.zeros(self.layout.size)
+        self._lam_a = np.zeros(self.layout.rows)
+        self._lam_a_valid = self.layout.lam_a_shift >= 0
+        self._lam_a_source = np.maximum(self.layout.lam_a_shift, 0)
+        self._packed = np.zeros(2 * self.layout.size + self.layout.rows + model.parameter_size())
+
+    @property
+    def transcription(self) -> str:
+        """``condensed`` or ``sparse`` (see :mod:`wifi_mpc_controller.rti`)."""
+        return self.layout.transcription
+
+    @property
+    def compiled(self) -> bool:
+        """The tick runs as compiled C (else in CasADi's virtual machine)."""
+        return self.tick.compiled
 
     def reset(self) -> None:
         """Forget the multipliers of the last QP."""
@@ -325,45 +257,53 @@ class RtiBackend:
         assert isinstance(data, tuple)
         self._lam_x, self._lam_a = data
 
-    def _shifted_duals(self) -> tuple[FloatArray, FloatArray]:
-        lam_x = self._lam_x[self._lam_x_shift]
-        lam_a = np.where(self._lam_a_shift >= 0, self._lam_a[np.maximum(self._lam_a_shift, 0)], 0.0)
-        return lam_x, lam_a
-
     def solve(
         self, parameters: FloatArray, guess: Plan, iterations: int | None = None
     ) -> BackendOutcome:
         """Run ``iterations`` (default ``rti_iterations``) QP steps from the guess."""
-        w = np.empty(self.size)
-        w[self.u_index] = guess.inputs
-        w[self.s_index] = guess.slacks
+        layout = self.layout
+        size, rows = layout.size, layout.rows
+        packed = self._packed
+        w = packed[:size]
+        if layout.z_index is not None:
+            w[layout.z_index] = guess.states
+        w[layout.u_index] = guess.inputs
+        w[layout.s_index] = guess.slacks
+        p_end = size + parameters.shape[0]
+        packed[size:p_end] = parameters
+        # the multipliers of the last QP, shifted one stage
+        packed[p_end : p_end + size] = self._lam_x[layout.lam_x_shift]
+        packed[p_end + size :] = np.where(self._lam_a_valid, self._lam_a[self._lam_a_source], 0.0)
         success = True
-        status = "Solve_Succeeded"
+        status = "QP_Solved"
         cost = float("nan")
         states: FloatArray = guess.states
-        lam_x, lam_a = self._shifted_duals()
+        w_next = w.copy()
+        lam_x, lam_a = self._lam_x, self._lam_a
         for _ in range(self.iterations if iterations is None else iterations):
-            packed = np.concatenate([w, parameters, lam_x, lam_a])
-            out = np.asarray(self.step(packed), dtype=float).ravel()
-            w, cost_arr, step_arr, violation_arr, lam_x, lam_a, states_flat = np.split(
-                out, self._out_splits
+            out = self.tick(packed)
+            w_next, cost_arr, step_arr, violation_arr, lam_x, lam_a, states_flat = np.split(
+                out, layout.out_splits
             )
             cost = float(cost_arr[0])
             violation = float(violation_arr[0])
-            states = states_flat.reshape(self._states_shape)  # ca.vec is column-major
+            states = states_flat.reshape(layout.states_shape)  # ca.vec is column-major
             success = violation <= _QP_FEASIBILITY_TOLERANCE
             status = "QP_Solved" if success else f"QP_Infeasible (violation {violation:.2e})"
-            if not success or not np.all(np.isfinite(w)):
+            if not success or not np.all(np.isfinite(w_next)):
                 success = False
                 break
             if float(step_arr[0]) < self.step_tolerance:
                 break
+            packed[:size] = w_next
+            packed[p_end : p_end + size] = lam_x
+            packed[p_end + size :] = lam_a
         if success:
             self._lam_x, self._lam_a = lam_x, lam_a
         else:
-            self._lam_x = np.zeros_like(self._lam_x)
-            self._lam_a = np.zeros_like(self._lam_a)
-        plan = Plan(states=states, inputs=w[self.u_index], slacks=w[self.s_index])
+            self._lam_x = np.zeros(size)
+            self._lam_a = np.zeros(rows)
+        plan = Plan(states=states, inputs=w_next[layout.u_index], slacks=w_next[layout.s_index])
         return BackendOutcome(success=success, status=status, cost=cost, plan=plan)
 
 

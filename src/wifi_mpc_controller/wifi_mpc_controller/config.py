@@ -31,7 +31,7 @@ BACKENDS = ("rti", "ipopt", "fatrop")
 INTEGRATORS = ("euler", "rk4")
 TIGHTENINGS = ("state", "paper")
 INPUT_COSTS = ("deviation", "absolute")
-RTI_QP_SOLVERS = ("daqp", "qpoases", "qrqp", "osqp", "piqp")
+RTI_QP_SOLVERS = ("daqp", "qpoases", "qrqp", "osqp", "piqp", "hpipm")
 
 Matrix = tuple[tuple[float, ...], ...]
 
@@ -104,8 +104,13 @@ class ControllerConfig:
             solver tolerance and the Euler-vs-exact-arc mismatch, so a plan that
             touches a constraint does not count as a violation of the true disc.
         max_iterations: iteration limit of the NLP backends (ipopt, fatrop).
-        rti_qp_solver: QP solver of the RTI backend: ``daqp`` (default), ``qpoases``,
-            ``qrqp``, ``osqp`` or ``piqp``.
+        rti_qp_solver: QP solver of the RTI backend's condensed QP: ``daqp`` (default),
+            ``qpoases``, ``qrqp``, ``osqp`` or ``piqp``; ``hpipm`` = always the
+            stage-structured QP.
+        rti_condensing_horizon: horizons N up to this [steps] are condensed (states
+            eliminated, dense QP with ``rti_qp_solver``); longer ones keep the states
+            and solve the stage-structured QP with hpipm (time and memory linear in
+            N). In [0, 500], default 12; 0 = always hpipm, 500 = always condensed.
         rti_iterations: most SQP iterations per tick of the RTI backend (1 = real-time
             iteration, the default).
         rti_step_tolerance: further iterations stop once the step's largest entry is
@@ -140,6 +145,7 @@ class ControllerConfig:
     clearance_buffer: float = 0.005
     max_iterations: int = 200
     rti_qp_solver: str = "daqp"
+    rti_condensing_horizon: int = 12
     rti_iterations: int = 1
     rti_step_tolerance: float = 1e-10
     stall_speed: float = 0.05
@@ -198,6 +204,9 @@ class ControllerConfig:
         )
         max_iterations = require_int(path("max_iterations"), get("max_iterations"), 1, 100000)
         rti_qp_solver = require_choice(path("rti_qp_solver"), get("rti_qp_solver"), RTI_QP_SOLVERS)
+        rti_condensing_horizon = require_int(
+            path("rti_condensing_horizon"), get("rti_condensing_horizon"), 0, 500
+        )
         rti_iterations = require_int(path("rti_iterations"), get("rti_iterations"), 1, 100)
         rti_step_tolerance = require_non_negative(
             path("rti_step_tolerance"), get("rti_step_tolerance")
@@ -227,6 +236,7 @@ class ControllerConfig:
             clearance_buffer=clearance_buffer,
             max_iterations=max_iterations,
             rti_qp_solver=rti_qp_solver,
+            rti_condensing_horizon=rti_condensing_horizon,
             rti_iterations=rti_iterations,
             rti_step_tolerance=rti_step_tolerance,
             stall_speed=stall_speed,
@@ -275,6 +285,7 @@ class ControllerConfig:
             "clearance_buffer": self.clearance_buffer,
             "max_iterations": self.max_iterations,
             "rti_qp_solver": self.rti_qp_solver,
+            "rti_condensing_horizon": self.rti_condensing_horizon,
             "rti_iterations": self.rti_iterations,
             "rti_step_tolerance": self.rti_step_tolerance,
             "stall_speed": self.stall_speed,
