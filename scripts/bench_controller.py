@@ -10,12 +10,13 @@ raw-P99 ratio against IPOPT in the same run, tracking RMSE and its difference to
 IPOPT's. Secondary column: the P99 of the per-step minimum over the repeats (the
 loop is deterministic, so the minimum removes preemption by other processes).
 
-``--horizons 10,20,40,80`` adds the horizon scaling: each N runs the RTI backend
+Then the horizon scaling (``--horizons``, default 10,20,40,80; ``none`` skips):
+each N runs the RTI backend on the same loop (``--horizon-steps``, default 100)
 in a fresh subprocess and reports its raw P99 and peak resident memory, with the
 ratios to the first (smallest) N.
 
     python scripts/bench_controller.py [--steps 200] [--backends rti fatrop ipopt]
-    python scripts/bench_controller.py --horizons 10,20,40,80 [--horizon-steps 100]
+    python scripts/bench_controller.py --integrator rk4 --horizons 10,20,40,80
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from wifi_mpc_controller.backends import RtiBackend
 from wifi_mpc_controller.config import BACKENDS, ControllerConfig
 from wifi_mpc_controller.controller import make_controller
 from wifi_mpc_controller.rollout import LoopRecord, run_closed_loop
@@ -54,6 +56,7 @@ class BackendFigures:
     rmse: float
     violation_rate: float
     failures: int
+    solver: str = ""  # how the backend solves (RTI: transcription, QP solver, compiled)
 
 
 @dataclass(frozen=True)
@@ -66,6 +69,7 @@ class HorizonFigures:
     peak_rss_mb: float  # the process's peak resident set (VmHWM)
     rmse: float
     failures: int
+    solver: str = ""
 
 
 def _world_and_plant() -> tuple[object, object]:
@@ -126,6 +130,7 @@ def benchmark(
         raw = np.concatenate([r.solve_times for r in records])
         minima = np.min(np.vstack([r.solve_times for r in records]), axis=0)
         violations = np.mean([world.violates(state) for state in record.states[1:]])  # type: ignore[attr-defined]
+        solver = _describe(controller.backend)
         figures.append(
             BackendFigures(
                 backend=backend,
@@ -136,9 +141,18 @@ def benchmark(
                 rmse=record.rmse,
                 violation_rate=float(violations),
                 failures=int(np.sum(~record.success)),
+                solver=solver,
             )
         )
     return figures
+
+
+def _describe(backend: object) -> str:
+    """RTI: its transcription, QP solver and whether the tick is compiled C."""
+    if not isinstance(backend, RtiBackend):
+        return str(getattr(backend, "name", ""))
+    runs = "compiled C" if backend.compiled else "CasADi VM"
+    return f"{backend.layout.transcription} QP, {backend.layout.qp_solver}, {runs}"
 
 
 def format_table(figures: Sequence[BackendFigures]) -> str:
@@ -194,6 +208,7 @@ def horizon_point(horizon: int, steps: int, overrides: dict[str, object]) -> Hor
         peak_rss_mb=peak_kb / 1024.0,
         rmse=figures.rmse,
         failures=figures.failures,
+        solver=figures.solver,
     )
 
 
@@ -226,13 +241,13 @@ def format_horizons(points: Sequence[HorizonFigures]) -> str:
     first = points[0]
     lines = [
         f"{'N':>4} {'raw med ms':>10} {'raw P99 ms':>10} {'P99 / N0':>9} "
-        f"{'peak RSS MB':>12} {'RSS / N0':>9} {'RMSE m':>8} {'fails':>6}"
+        f"{'peak RSS MB':>12} {'RSS / N0':>9} {'RMSE m':>8} {'fails':>6}  solver"
     ]
     for p in points:
         lines.append(
             f"{p.horizon:>4d} {1e3 * p.median:>10.3f} {1e3 * p.p99:>10.3f} "
             f"{p.p99 / first.p99:>9.2f} {p.peak_rss_mb:>12.1f} "
-            f"{p.peak_rss_mb / first.peak_rss_mb:>9.2f} {p.rmse:>8.4f} {p.failures:>6d}"
+            f"{p.peak_rss_mb / first.peak_rss_mb:>9.2f} {p.rmse:>8.4f} {p.failures:>6d}  {p.solver}"
         )
     last = points[-1]
     time_ratio = last.p99 / first.p99
@@ -278,7 +293,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--nominal-delay", type=float, help="controller nominal_delay [s]")
     parser.add_argument(
         "--horizons",
-        help="comma-separated horizons N in [1, 500]: RTI scaling, each N in a fresh process",
+        default="10,20,40,80",
+        help="comma-separated horizons N in [1, 500] for the RTI scaling table, each N in "
+        "a fresh process (default 10,20,40,80); 'none' skips it",
+    )
+    parser.add_argument(
+        "--condensing-horizon", type=int, help="rti_condensing_horizon (default: the config's)"
     )
     parser.add_argument(
         "--horizon-steps", type=int, default=100, help="closed-loop steps per horizon (>= 1)"
@@ -304,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench_controller: --backends must be in {list(BACKENDS)}", file=sys.stderr)
         return 2
     horizons = None
-    if args.horizons is not None:
+    if args.horizons.strip().lower() != "none":
         horizons = _parse_horizons(args.horizons)
         if horizons is None:
             print(
@@ -323,6 +343,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.nominal_delay is not None:
         overrides["nominal_delay"] = args.nominal_delay
         overrides["tau_max"] = args.nominal_delay
+    if args.condensing_horizon is not None:
+        overrides["rti_condensing_horizon"] = args.condensing_horizon
     try:
         figures = benchmark(
             args.backends, args.steps, args.variant, args.repeats, overrides, args.delay
@@ -337,6 +359,7 @@ def main(argv: list[str] | None = None) -> int:
         f"call of {args.repeats} repeats, each timed once in the loop"
     )
     print(format_table(figures))
+    print("; ".join(f"{f.backend}: {f.solver}" for f in figures if f.backend == "rti"))
     print(target_verdict(figures))
     if points:
         print(
