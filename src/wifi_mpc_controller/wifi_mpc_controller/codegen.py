@@ -46,7 +46,9 @@ COMPILE_FLAGS = ("-O2", "-shared", "-fPIC", "-std=c99")
 SOLVER_LIBRARIES: dict[str, tuple[str, ...]] = {"daqp": ("daqp",), "qrqp": ()}
 """The QP solvers whose generated C is used, and the libraries it links. Not hpipm:
 CasADi 3.7's generated hpipm code fails here (status != 0 and wrong steps on QPs
-its C++ interface solves), so the stage-structured tick runs in the virtual machine."""
+its C++ interface solves), so the stage-structured tick runs in the virtual machine.
+(Compiling only its linearisation, as ``ca.external`` inside the tick, was measured:
+~8 % faster at N = 80, but gcc then needs ~40 s and ~400 MB on the generated source.)"""
 _COMPILE_TIMEOUT = 600.0  # [s]
 
 
@@ -165,17 +167,14 @@ def _build(source: str, target: Path, flags: Sequence[str], link: Sequence[str])
     return True
 
 
-def compile_vector_function(function: ca.Function, libraries: Sequence[str] = ()) -> VectorFunction:
-    """``function`` (one dense vector in, one out) as compiled C, else itself.
+def shared_object(function: ca.Function, libraries: Sequence[str] = ()) -> Path | None:
+    """The compiled shared object of ``function`` (built now or found in the cache).
 
-    Args:
-        function: a CasADi Function with one dense column input and one dense
-            column output; its name is the C symbol.
-        libraries: libraries of CasADi's directory to link (e.g. ``("daqp",)``).
+    None without a compiler, or when generation or compilation fails.
     """
     cc = compiler()
     if cc is None:
-        return VirtualMachineFunction(function)
+        return None
     name = function.name()
     casadi_dir = Path(ca.__file__).resolve().parent
     flags = [cc, *COMPILE_FLAGS, f"-I{casadi_dir / 'include'}"]
@@ -183,15 +182,30 @@ def compile_vector_function(function: ca.Function, libraries: Sequence[str] = ()
     try:
         source = _generate_source(function, name)
     except RuntimeError:  # a part of the Function cannot be code-generated
-        return VirtualMachineFunction(function)
+        return None
     digest = hashlib.sha256()
     for part in (source, " ".join(flags + link), str(ca.CasadiMeta.version())):
         digest.update(part.encode())
         digest.update(b"\0")
     target = cache_directory() / f"{name}_{digest.hexdigest()[:24]}.so"
     if not target.exists() and not _build(source, target, flags, link):
+        return None
+    return target
+
+
+def compile_vector_function(function: ca.Function, libraries: Sequence[str] = ()) -> VectorFunction:
+    """``function`` (one dense vector in, one out) as compiled C called via ctypes, else itself.
+
+    Args:
+        function: a CasADi Function with one dense column input and one dense
+            column output; its name is the C symbol.
+        libraries: libraries of CasADi's directory to link (e.g. ``("daqp",)``).
+    """
+    target = shared_object(function, libraries)
+    if target is None:
         return VirtualMachineFunction(function)
     try:
-        return CompiledFunction(target, name, int(function.size1_in(0)), int(function.size1_out(0)))
+        size_in, size_out = int(function.size1_in(0)), int(function.size1_out(0))
+        return CompiledFunction(target, function.name(), size_in, size_out)
     except (OSError, AttributeError):
         return VirtualMachineFunction(function)
