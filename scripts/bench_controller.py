@@ -26,6 +26,7 @@ import json
 import resource
 import subprocess
 import sys
+import time
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
@@ -88,6 +89,7 @@ def benchmark(
     repeats: int = 3,
     overrides: dict[str, object] | None = None,
     delay: float = 0.0,
+    idle: float = 0.0,
 ) -> list[BackendFigures]:
     """Run the reference closed loop ``repeats`` times per backend and collect the figures.
 
@@ -96,11 +98,21 @@ def benchmark(
     repeat. The loop is deterministic (no delay noise, warm starts reset), so the
     repeats solve the same problems (checked), and the per-step minimum over them is
     kept as a secondary, preemption-free figure.
+
+    ``idle`` [s]: the loop sleeps this long after each tick (outside the timed call),
+    as a periodic control loop idles between ticks; 0 runs the ticks back to back.
     """
     world, integrate_arc = _world_and_plant()
     reference = world.reference  # type: ignore[attr-defined]
     initial_state = reference.state(0.0)
     figures = []
+    calls_per_step = 2 if delay > 0.0 else 1  # the plant runs the held input, then the new
+
+    def plant(x: np.ndarray, v: float, w: float, t: float) -> np.ndarray:
+        if idle > 0.0:
+            time.sleep(idle / calls_per_step)
+        return np.asarray(integrate_arc(x, v, w, t), dtype=float)  # type: ignore[operator]
+
     for backend in backends:
         config = ControllerConfig.from_dict(
             {"backend": backend, "variant": variant, **(overrides or {})}
@@ -120,7 +132,7 @@ def benchmark(
                 initial_state,
                 steps,
                 delays=np.full(steps, delay) if delay > 0.0 else None,
-                plant_step=lambda x, v, w, t: np.asarray(integrate_arc(x, v, w, t), dtype=float),  # type: ignore[operator]
+                plant_step=plant,
             )
             for _ in range(repeats)
         ]
@@ -149,10 +161,11 @@ def benchmark(
 
 def _describe(backend: object) -> str:
     """RTI: its transcription, QP solver and whether the tick is compiled C."""
-    if not isinstance(backend, RtiBackend):
+    layout = getattr(backend, "layout", None)
+    if not isinstance(backend, RtiBackend) or layout is None:  # (older RTI: no layout)
         return str(getattr(backend, "name", ""))
     runs = "compiled C" if backend.compiled else "CasADi VM"
-    return f"{backend.layout.transcription} QP, {backend.layout.qp_solver}, {runs}"
+    return f"{layout.transcription} QP, {layout.qp_solver}, {runs}"
 
 
 def format_table(figures: Sequence[BackendFigures]) -> str:
@@ -292,6 +305,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--nominal-delay", type=float, help="controller nominal_delay [s]")
     parser.add_argument(
+        "--idle",
+        type=float,
+        default=0.0,
+        help="sleep after each tick [s] in [0, 1] (a paced loop, as a periodic controller "
+        "idles between ticks; default 0 = back to back)",
+    )
+    parser.add_argument(
         "--horizons",
         default="10,20,40,80",
         help="comma-separated horizons N in [1, 500] for the RTI scaling table, each N in "
@@ -335,6 +355,9 @@ def main(argv: list[str] | None = None) -> int:
     if not 0.0 <= args.delay < 0.1:
         print("bench_controller: --delay must be in [0, 0.1) [s]", file=sys.stderr)
         return 2
+    if not 0.0 <= args.idle <= 1.0:
+        print("bench_controller: --idle must be in [0, 1] [s]", file=sys.stderr)
+        return 2
     overrides: dict[str, object] = {}
     if args.slack_weight is not None:
         overrides["obstacle_slack_weight"] = args.slack_weight
@@ -347,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
         overrides["rti_condensing_horizon"] = args.condensing_horizon
     try:
         figures = benchmark(
-            args.backends, args.steps, args.variant, args.repeats, overrides, args.delay
+            args.backends, args.steps, args.variant, args.repeats, overrides, args.delay, args.idle
         )
         points = horizon_scaling(horizons, args.horizon_steps, overrides) if horizons else []
     except WifiNmpcError as error:
@@ -357,6 +380,7 @@ def main(argv: list[str] | None = None) -> int:
         f"reference closed loop: lemniscate a=1.5 m, 3 obstacles, {args.steps} steps, h=0.1 s, "
         f"delay {args.delay:g} s, variant {args.variant} {overrides or ''}; raw times: every "
         f"call of {args.repeats} repeats, each timed once in the loop"
+        + (f" (idle {args.idle:g} s after each tick)" if args.idle > 0.0 else " (back to back)")
     )
     print(format_table(figures))
     print("; ".join(f"{f.backend}: {f.solver}" for f in figures if f.backend == "rti"))

@@ -54,6 +54,7 @@ def test_horizon_scaling_runs_each_horizon_in_a_fresh_process() -> None:
         ["--backends", "snopt"],
         ["--repeats", "0"],
         ["--delay", "0.2"],
+        ["--idle", "-1"],
         ["--horizons", "10,x"],
         ["--horizons", "0,10"],
     ],
