@@ -5,12 +5,15 @@
   no printing.
 * ``fatrop``: CasADi's structure-exploiting interior-point solver on the same
   stage-ordered multiple-shooting NLP (``structure_detection: auto``).
-* ``rti``: real-time iteration. The condensed (single-shooting) problem is
-  linearised at the shifted previous plan with the Gauss-Newton Hessian
-  J_r^T J_r of the least-squares cost, and one QP (daqp by default; qpoases,
-  qrqp, osqp, piqp) is solved per tick (``rti_iterations`` > 1 gives a plain
-  SQP). Linearisation and QP are one CasADi Function built once; per call only
-  numbers move, and the QP's multipliers are warm-started (shifted one stage).
+* ``rti``: real-time iteration. The problem is linearised at the shifted
+  previous plan with the Gauss-Newton Hessian J_r^T J_r of the least-squares
+  cost, and one QP is solved per tick (``rti_iterations`` > 1 gives a plain
+  SQP). Linearisation, QP and checks are one CasADi Function of one packed
+  vector (:mod:`wifi_mpc_controller.rti`), compiled to C at build time where the
+  QP solver generates C (:mod:`wifi_mpc_controller.codegen`). Short horizons
+  (N <= ``rti_condensing_horizon``) solve the condensed QP (daqp by default;
+  qpoases, qrqp, osqp, piqp) with the multipliers warm-started (shifted one
+  stage); longer ones the stage-structured QP with hpipm (linear in N).
 """
 
 from __future__ import annotations
