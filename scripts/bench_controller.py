@@ -13,7 +13,9 @@ loop is deterministic, so the minimum removes preemption by other processes).
 Then the horizon scaling (``--horizons``, default 10,20,40,80; ``none`` skips):
 each N runs the RTI backend on the same loop (``--horizon-steps``, default 100)
 in a fresh subprocess and reports its raw P99 and peak resident memory, with the
-ratios to the first (smallest) N.
+ratios to the first (smallest) N; once with the config as given (short horizons
+condensed) and, unless ``--condensing-horizon`` is set, once with the
+stage-structured (hpipm) QP at every N.
 
     python scripts/bench_controller.py [--steps 200] [--backends rti fatrop ipopt]
     python scripts/bench_controller.py --integrator rk4 --horizons 10,20,40,80
@@ -269,7 +271,8 @@ def format_horizons(points: Sequence[HorizonFigures]) -> str:
         f"target, N = {last.horizon} against N = {first.horizon}: raw P99 ratio "
         f"{time_ratio:.2f} <= 10: {_mark(time_ratio <= HORIZON_TIME_RATIO_TARGET)}; "
         f"peak RSS ratio {memory_ratio:.2f} <= 2: "
-        f"{_mark(memory_ratio <= HORIZON_MEMORY_RATIO_TARGET)}"
+        f"{_mark(memory_ratio <= HORIZON_MEMORY_RATIO_TARGET)} "
+        f"(median ratio {last.median / first.median:.2f})"
     )
     return "\n".join(lines)
 
@@ -372,7 +375,12 @@ def main(argv: list[str] | None = None) -> int:
         figures = benchmark(
             args.backends, args.steps, args.variant, args.repeats, overrides, args.delay, args.idle
         )
-        points = horizon_scaling(horizons, args.horizon_steps, overrides) if horizons else []
+        series: list[tuple[dict[str, object], list[HorizonFigures]]] = []
+        if horizons:
+            series.append((overrides, horizon_scaling(horizons, args.horizon_steps, overrides)))
+            if args.condensing_horizon is None:  # and the stage-structured QP at every N
+                sparse = {**overrides, "rti_condensing_horizon": 0}
+                series.append((sparse, horizon_scaling(horizons, args.horizon_steps, sparse)))
     except WifiNmpcError as error:
         print(f"bench_controller: {error}", file=sys.stderr)
         return 2
@@ -385,10 +393,10 @@ def main(argv: list[str] | None = None) -> int:
     print(format_table(figures))
     print("; ".join(f"{f.backend}: {f.solver}" for f in figures if f.backend == "rti"))
     print(target_verdict(figures))
-    if points:
+    for settings, points in series:
         print(
             f"horizon scaling, rti, {args.horizon_steps} steps per N, each N in a fresh process "
-            f"{overrides or ''}:"
+            f"{settings or '(default config)'}:"
         )
         print(format_horizons(points))
     return 0
