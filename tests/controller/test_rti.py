@@ -74,6 +74,25 @@ def test_codegen_cache_is_reused_and_keyed_by_the_source(
     assert len(list(tmp_path.glob("square_*.so"))) == 2  # another source, another key
 
 
+def test_compiled_tick_answers_a_failed_qp_like_the_virtual_machine(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An infeasible QP: the generated daqp code errors, the VM's answer is returned."""
+    if codegen.compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv(codegen.CACHE_ENV, str(tmp_path))
+    x = ca.MX.sym("x", 2)
+    h, a = ca.DM.eye(2), ca.DM([[1.0, 1.0]])
+    qp = ca.conic("q", "daqp", {"h": h.sparsity(), "a": a.sparsity()}, {"error_on_fail": False})
+    answer = qp(h=h, a=a, g=x, lba=1.0, uba=1.0, lbx=0.0, ubx=0.4)["x"]  # 0.8 < 1: infeasible
+    function = ca.Function("infeasible_qp", [x], [answer])
+    compiled = codegen.compile_vector_function(function, codegen.SOLVER_LIBRARIES["daqp"])
+    assert isinstance(compiled, codegen.CompiledFunction)
+    expected = np.asarray(function(np.array([0.1, 0.2]))).ravel()
+    np.testing.assert_array_equal(compiled(np.array([0.1, 0.2])), expected)
+    assert compiled.fallback_calls == 1
+
+
 def test_without_compiler_the_virtual_machine_runs(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(codegen.CODEGEN_ENV, "0")
     x = ca.SX.sym("x", 2)

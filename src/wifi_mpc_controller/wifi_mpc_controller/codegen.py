@@ -76,12 +76,28 @@ class VirtualMachineFunction:
 
 
 class CompiledFunction:
-    """A generated-C Function loaded with ctypes; buffers and work arrays allocated once."""
+    """A generated-C Function loaded with ctypes; buffers and work arrays allocated once.
+
+    The generated code of an embedded QP solver returns an error when the solver's
+    status is not "optimal", where CasADi's own interface (``error_on_fail: False``)
+    returns the answer; on such a call the ``fallback`` Function (the same Function,
+    in the VM) is evaluated instead, so the results are those of the VM in every case.
+    """
 
     compiled = True
 
-    def __init__(self, library_path: Path, name: str, size_in: int, size_out: int) -> None:
+    def __init__(
+        self,
+        library_path: Path,
+        name: str,
+        size_in: int,
+        size_out: int,
+        fallback: ca.Function | None = None,
+    ) -> None:
         self.library_path = library_path
+        self.fallback = fallback
+        self.fallback_calls = 0
+        """Calls on which the compiled code returned an error (answered by ``fallback``)."""
         self._library = ctypes.CDLL(str(library_path))
         if getattr(self._library, f"{name}_casadi_int_size")() != 8:
             raise OSError(f"{library_path}: casadi_int is not 64-bit")
@@ -114,8 +130,12 @@ class CompiledFunction:
     def __call__(self, packed: FloatArray) -> FloatArray:
         """Copy ``packed`` in, run the compiled code, return a copy of the output."""
         self._input[:] = packed
-        if self._entry(*self._call_args) != 0:
-            self._output[:] = np.nan  # the generated code signals an evaluation error
+        if self._entry(*self._call_args) != 0:  # an error (e.g. a QP status not optimal)
+            self.fallback_calls += 1
+            if self.fallback is None:
+                self._output[:] = np.nan
+            else:
+                return np.asarray(self.fallback(packed), dtype=float).ravel()
         return self._output.copy()
 
 
@@ -206,6 +226,6 @@ def compile_vector_function(function: ca.Function, libraries: Sequence[str] = ()
         return VirtualMachineFunction(function)
     try:
         size_in, size_out = int(function.size1_in(0)), int(function.size1_out(0))
-        return CompiledFunction(target, function.name(), size_in, size_out)
+        return CompiledFunction(target, function.name(), size_in, size_out, fallback=function)
     except (OSError, AttributeError):
         return VirtualMachineFunction(function)
