@@ -60,6 +60,8 @@ class BackendFigures:
     violation_rate: float
     failures: int
     solver: str = ""  # how the backend solves (RTI: transcription, QP solver, compiled)
+    backend_median: float = float("nan")  # raw, of the backend's solve calls alone
+    backend_p99: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -73,6 +75,7 @@ class HorizonFigures:
     rmse: float
     failures: int
     solver: str = ""
+    backend_median: float = float("nan")  # raw, of the backend's solve calls alone
 
 
 def _world_and_plant() -> tuple[object, object]:
@@ -126,6 +129,7 @@ def benchmark(
         )
         # one untimed warm-up call builds any lazily initialised solver memory
         run_closed_loop(controller, reference.states, reference.inputs, initial_state, 1)
+        backend_times = _time_backend_calls(controller)
         records: list[LoopRecord] = [
             run_closed_loop(
                 controller,
@@ -142,6 +146,7 @@ def benchmark(
         if any(not np.allclose(r.states, record.states, atol=1e-9) for r in records[1:]):
             raise WifiNmpcError(f"backend {backend}: repeats of the closed loop differ")
         raw = np.concatenate([r.solve_times for r in records])
+        inner = np.asarray(backend_times)
         minima = np.min(np.vstack([r.solve_times for r in records]), axis=0)
         violations = np.mean([world.violates(state) for state in record.states[1:]])  # type: ignore[attr-defined]
         solver = _describe(controller.backend)
@@ -156,9 +161,28 @@ def benchmark(
                 violation_rate=float(violations),
                 failures=int(np.sum(~record.success)),
                 solver=solver,
+                backend_median=float(np.median(inner)),
+                backend_p99=float(np.percentile(inner, 99)),
             )
         )
     return figures
+
+
+def _time_backend_calls(controller: object) -> list[float]:
+    """Time every call of ``controller.backend.solve`` from now on (the solver part of a
+    controller call; the rest is the controller's own work). Returns the growing list."""
+    backend = controller.backend  # type: ignore[attr-defined]
+    solve = backend.solve
+    times: list[float] = []
+
+    def timed(*args: object, **kwargs: object) -> object:
+        start = time.perf_counter()
+        outcome = solve(*args, **kwargs)
+        times.append(time.perf_counter() - start)
+        return outcome
+
+    backend.solve = timed
+    return times
 
 
 def _describe(backend: object) -> str:
@@ -175,7 +199,7 @@ def format_table(figures: Sequence[BackendFigures]) -> str:
     lines = [
         f"{'backend':<8} {'raw med ms':>10} {'raw P99 ms':>10} {'raw max ms':>10} "
         f"{'P99 vs ipopt':>13} {'RMSE m':>8} {'RMSE vs ipopt':>14} {'viol %':>7} "
-        f"{'fails':>6} {'min-rep P99 ms':>15}"
+        f"{'fails':>6} {'min-rep P99 ms':>15} {'solver med/P99 ms':>18}"
     ]
     baseline = next((f for f in figures if f.backend == "ipopt"), None)
     for f in figures:
@@ -184,7 +208,8 @@ def format_table(figures: Sequence[BackendFigures]) -> str:
         lines.append(
             f"{f.backend:<8} {1e3 * f.median:>10.3f} {1e3 * f.p99:>10.3f} {1e3 * f.max:>10.3f} "
             f"{ratio:>13} {f.rmse:>8.4f} {rmse_delta:>14} {100 * f.violation_rate:>7.1f} "
-            f"{f.failures:>6d} {1e3 * f.min_p99:>15.3f}"
+            f"{f.failures:>6d} {1e3 * f.min_p99:>15.3f} "
+            f"{f'{1e3 * f.backend_median:.3f}/{1e3 * f.backend_p99:.3f}':>18}"
         )
     return "\n".join(lines)
 
@@ -224,6 +249,7 @@ def horizon_point(horizon: int, steps: int, overrides: dict[str, object]) -> Hor
         rmse=figures.rmse,
         failures=figures.failures,
         solver=figures.solver,
+        backend_median=figures.backend_median,
     )
 
 
@@ -256,13 +282,15 @@ def format_horizons(points: Sequence[HorizonFigures]) -> str:
     first = points[0]
     lines = [
         f"{'N':>4} {'raw med ms':>10} {'raw P99 ms':>10} {'P99 / N0':>9} "
-        f"{'peak RSS MB':>12} {'RSS / N0':>9} {'RMSE m':>8} {'fails':>6}  solver"
+        f"{'peak RSS MB':>12} {'RSS / N0':>9} {'RMSE m':>8} {'fails':>6} {'solver med ms':>14}  "
+        "solver"
     ]
     for p in points:
         lines.append(
             f"{p.horizon:>4d} {1e3 * p.median:>10.3f} {1e3 * p.p99:>10.3f} "
             f"{p.p99 / first.p99:>9.2f} {p.peak_rss_mb:>12.1f} "
-            f"{p.peak_rss_mb / first.peak_rss_mb:>9.2f} {p.rmse:>8.4f} {p.failures:>6d}  {p.solver}"
+            f"{p.peak_rss_mb / first.peak_rss_mb:>9.2f} {p.rmse:>8.4f} {p.failures:>6d} "
+            f"{1e3 * p.backend_median:>14.3f}  {p.solver}"
         )
     last = points[-1]
     time_ratio = last.p99 / first.p99
