@@ -234,7 +234,28 @@ class RtiBackend:
         self._lam_a = np.zeros(self.layout.rows)
         self._lam_a_valid = self.layout.lam_a_shift >= 0
         self._lam_a_source = np.maximum(self.layout.lam_a_shift, 0)
-        self._packed = np.zeros(2 * self.layout.size + self.layout.rows + model.parameter_size())
+        size, rows = self.layout.size, self.layout.rows
+        self._packed = np.zeros(2 * size + rows + model.parameter_size())
+        self._p_slice = slice(size, size + model.parameter_size())
+        self._lam_x_slice = slice(self._p_slice.stop, self._p_slice.stop + size)
+        self._lam_a_slice = slice(self._lam_x_slice.stop, self._lam_x_slice.stop + rows)
+        n, nz, nu, ns = model.horizon, model.nz, model.nu, model.ns
+        # stage blocks of a fixed stride (as rti.build_tick lays them out): a plan moves
+        # in and out of w through reshaped views, not index arrays
+        self._u_first = int(self.layout.u_index[0, 0])
+        self._block = (size - (nz if self.layout.z_index is not None else 0)) // n
+        self._nz, self._nu, self._ns = nz, nu, ns
+        stages = self._stages(self._packed[:size])
+        assert np.array_equal(
+            self.layout.u_index,
+            (np.arange(n)[:, None] * self._block + self._u_first + np.arange(nu)),
+        )
+        self._guess_stages = stages
+
+    def _stages(self, w: FloatArray) -> FloatArray:
+        """(N, block) view of the stage blocks of the variable vector ``w``."""
+        n = self.model.horizon
+        return w[: n * self._block].reshape(n, self._block)
 
     @property
     def transcription(self) -> str:
@@ -266,48 +287,55 @@ class RtiBackend:
         """Run ``iterations`` (default ``rti_iterations``) QP steps from the guess."""
         layout = self.layout
         size, rows = layout.size, layout.rows
+        nz, nu, u_first = self._nz, self._nu, self._u_first
         packed = self._packed
-        w = packed[:size]
+        stages = self._guess_stages
         if layout.z_index is not None:
-            w[layout.z_index] = guess.states
-        w[layout.u_index] = guess.inputs
-        w[layout.s_index] = guess.slacks
-        p_end = size + parameters.shape[0]
-        packed[size:p_end] = parameters
+            stages[:, :nz] = guess.states[:-1]
+            packed[size - nz : size] = guess.states[-1]
+        stages[:, u_first : u_first + nu] = guess.inputs
+        stages[:, u_first + nu : u_first + nu + self._ns] = guess.slacks
+        packed[self._p_slice] = parameters
         # the multipliers of the last QP, shifted one stage
-        packed[p_end : p_end + size] = self._lam_x[layout.lam_x_shift]
-        packed[p_end + size :] = np.where(self._lam_a_valid, self._lam_a[self._lam_a_source], 0.0)
+        packed[self._lam_x_slice] = self._lam_x[layout.lam_x_shift]
+        packed[self._lam_a_slice] = np.where(
+            self._lam_a_valid, self._lam_a[self._lam_a_source], 0.0
+        )
         success = True
         status = "QP_Solved"
         cost = float("nan")
         states: FloatArray = guess.states
-        w_next = w.copy()
+        w_next = packed[:size].copy()
         lam_x, lam_a = self._lam_x, self._lam_a
         for _ in range(self.iterations if iterations is None else iterations):
             out = self.tick(packed)
-            w_next, cost_arr, step_arr, violation_arr, lam_x, lam_a, states_flat = np.split(
-                out, layout.out_splits
-            )
-            cost = float(cost_arr[0])
-            violation = float(violation_arr[0])
-            states = states_flat.reshape(layout.states_shape)  # ca.vec is column-major
-            success = violation <= _QP_FEASIBILITY_TOLERANCE
+            w_next = out[:size]
+            cost, step, violation = out[size], out[size + 1], out[size + 2]
+            lam_x = out[size + 3 : 2 * size + 3]
+            lam_a = out[2 * size + 3 : 2 * size + 3 + rows]
+            states = out[2 * size + 3 + rows :].reshape(layout.states_shape)  # column-major vec
+            success = bool(violation <= _QP_FEASIBILITY_TOLERANCE)
             status = "QP_Solved" if success else f"QP_Infeasible (violation {violation:.2e})"
-            if not success or not np.all(np.isfinite(w_next)):
+            if not success or not np.isfinite(w_next).all():
                 success = False
                 break
-            if float(step_arr[0]) < self.step_tolerance:
+            if step < self.step_tolerance:
                 break
             packed[:size] = w_next
-            packed[p_end : p_end + size] = lam_x
-            packed[p_end + size :] = lam_a
+            packed[self._lam_x_slice] = lam_x
+            packed[self._lam_a_slice] = lam_a
         if success:
             self._lam_x, self._lam_a = lam_x, lam_a
         else:
             self._lam_x = np.zeros(size)
             self._lam_a = np.zeros(rows)
-        plan = Plan(states=states, inputs=w_next[layout.u_index], slacks=w_next[layout.s_index])
-        return BackendOutcome(success=success, status=status, cost=cost, plan=plan)
+        plan_stages = self._stages(w_next)
+        plan = Plan(
+            states=states,
+            inputs=plan_stages[:, u_first : u_first + nu],
+            slacks=plan_stages[:, u_first + nu : u_first + nu + self._ns],
+        )
+        return BackendOutcome(success=success, status=status, cost=float(cost), plan=plan)
 
 
 def make_backend(model: StageModel) -> Backend:
