@@ -93,6 +93,18 @@ def test_compiled_tick_answers_a_failed_qp_like_the_virtual_machine(
     assert compiled.fallback_calls == 1
 
 
+def test_an_unwritable_cache_falls_back_to_the_virtual_machine(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    blocker = tmp_path / "not_a_directory"
+    blocker.write_text("")
+    monkeypatch.setenv(codegen.CACHE_ENV, str(blocker / "cache"))
+    x = ca.SX.sym("x", 2)
+    function = codegen.compile_vector_function(ca.Function("triple", [x], [3 * x]))
+    assert not function.compiled
+    np.testing.assert_allclose(function(np.array([1.0, 2.0])), [3.0, 6.0])
+
+
 def test_without_compiler_the_virtual_machine_runs(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(codegen.CODEGEN_ENV, "0")
     x = ca.SX.sym("x", 2)

@@ -165,13 +165,16 @@ def _generate_source(function: ca.Function, name: str) -> str:
 
 
 def _build(source: str, target: Path, flags: Sequence[str], link: Sequence[str]) -> bool:
-    """Compile ``source`` into ``target`` atomically (``flags`` before it, ``link`` after)."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=target.parent) as scratch:
-        source_path = Path(scratch) / "tick.c"
-        source_path.write_text(source)
-        partial = Path(scratch) / target.name
-        try:
+    """Compile ``source`` into ``target`` atomically (``flags`` before it, ``link`` after).
+
+    False when the compiler fails or the cache directory cannot be written.
+    """
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=target.parent) as scratch:
+            source_path = Path(scratch) / "tick.c"
+            source_path.write_text(source)
+            partial = Path(scratch) / target.name
             completed = subprocess.run(
                 [*flags, str(source_path), "-o", str(partial), *link],
                 capture_output=True,
@@ -179,11 +182,11 @@ def _build(source: str, target: Path, flags: Sequence[str], link: Sequence[str])
                 timeout=_COMPILE_TIMEOUT,
                 check=False,
             )
-        except (OSError, subprocess.TimeoutExpired):
-            return False
-        if completed.returncode != 0 or not partial.exists():
-            return False
-        os.replace(partial, target)
+            if completed.returncode != 0 or not partial.exists():
+                return False
+            os.replace(partial, target)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
     return True
 
 
