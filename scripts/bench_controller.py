@@ -62,6 +62,7 @@ class BackendFigures:
     solver: str = ""  # how the backend solves (RTI: transcription, QP solver, compiled)
     backend_median: float = float("nan")  # raw, of the backend's solve calls alone
     backend_p99: float = float("nan")
+    backend_cpu_median: float = float("nan")  # CPU (thread) time of those calls
 
 
 @dataclass(frozen=True)
@@ -76,6 +77,7 @@ class HorizonFigures:
     failures: int
     solver: str = ""
     backend_median: float = float("nan")  # raw, of the backend's solve calls alone
+    backend_cpu_median: float = float("nan")  # CPU (thread) time of those calls
 
 
 def _world_and_plant() -> tuple[object, object]:
@@ -129,7 +131,7 @@ def benchmark(
         )
         # one untimed warm-up call builds any lazily initialised solver memory
         run_closed_loop(controller, reference.states, reference.inputs, initial_state, 1)
-        backend_times = _time_backend_calls(controller)
+        backend_times, backend_cpu = _time_backend_calls(controller)
         records: list[LoopRecord] = [
             run_closed_loop(
                 controller,
@@ -163,26 +165,30 @@ def benchmark(
                 solver=solver,
                 backend_median=float(np.median(inner)),
                 backend_p99=float(np.percentile(inner, 99)),
+                backend_cpu_median=float(np.median(backend_cpu)),
             )
         )
     return figures
 
 
-def _time_backend_calls(controller: object) -> list[float]:
+def _time_backend_calls(controller: object) -> tuple[list[float], list[float]]:
     """Time every call of ``controller.backend.solve`` from now on (the solver part of a
-    controller call; the rest is the controller's own work). Returns the growing list."""
+    controller call; the rest is the controller's own work): wall and CPU (thread) time.
+    Returns the two growing lists."""
     backend = controller.backend  # type: ignore[attr-defined]
     solve = backend.solve
-    times: list[float] = []
+    wall: list[float] = []
+    cpu: list[float] = []
 
     def timed(*args: object, **kwargs: object) -> object:
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         outcome = solve(*args, **kwargs)
-        times.append(time.perf_counter() - start)
+        cpu.append(time.thread_time() - start_cpu)
+        wall.append(time.perf_counter() - start)
         return outcome
 
     backend.solve = timed
-    return times
+    return wall, cpu
 
 
 def _describe(backend: object) -> str:
@@ -250,6 +256,7 @@ def horizon_point(horizon: int, steps: int, overrides: dict[str, object]) -> Hor
         failures=figures.failures,
         solver=figures.solver,
         backend_median=figures.backend_median,
+        backend_cpu_median=figures.backend_cpu_median,
     )
 
 
@@ -282,15 +289,15 @@ def format_horizons(points: Sequence[HorizonFigures]) -> str:
     first = points[0]
     lines = [
         f"{'N':>4} {'raw med ms':>10} {'raw P99 ms':>10} {'P99 / N0':>9} "
-        f"{'peak RSS MB':>12} {'RSS / N0':>9} {'RMSE m':>8} {'fails':>6} {'solver med ms':>14}  "
-        "solver"
+        f"{'peak RSS MB':>12} {'RSS / N0':>9} {'RMSE m':>8} {'fails':>6} {'solver med ms':>14} "
+        f"{'solver CPU ms':>14}  solver"
     ]
     for p in points:
         lines.append(
             f"{p.horizon:>4d} {1e3 * p.median:>10.3f} {1e3 * p.p99:>10.3f} "
             f"{p.p99 / first.p99:>9.2f} {p.peak_rss_mb:>12.1f} "
             f"{p.peak_rss_mb / first.peak_rss_mb:>9.2f} {p.rmse:>8.4f} {p.failures:>6d} "
-            f"{1e3 * p.backend_median:>14.3f}  {p.solver}"
+            f"{1e3 * p.backend_median:>14.3f} {1e3 * p.backend_cpu_median:>14.3f}  {p.solver}"
         )
     last = points[-1]
     time_ratio = last.p99 / first.p99
@@ -300,7 +307,8 @@ def format_horizons(points: Sequence[HorizonFigures]) -> str:
         f"{time_ratio:.2f} <= 10: {_mark(time_ratio <= HORIZON_TIME_RATIO_TARGET)}; "
         f"peak RSS ratio {memory_ratio:.2f} <= 2: "
         f"{_mark(memory_ratio <= HORIZON_MEMORY_RATIO_TARGET)} "
-        f"(median ratio {last.median / first.median:.2f})"
+        f"(median ratio {last.median / first.median:.2f}, solver CPU-time ratio "
+        f"{last.backend_cpu_median / first.backend_cpu_median:.2f})"
     )
     return "\n".join(lines)
 
