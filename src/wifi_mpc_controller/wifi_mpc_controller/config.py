@@ -24,7 +24,7 @@ BACKENDS = ("rti", "ipopt", "fatrop")
 INTEGRATORS = ("euler", "rk4")
 TIGHTENINGS = ("state", "paper")
 INPUT_COSTS = ("deviation", "absolute")
-RTI_QP_SOLVERS = ("daqp", "qpoases", "qrqp", "osqp", "piqp")
+RTI_QP_SOLVERS = ("daqp", "qpoases", "qrqp", "osqp", "piqp", "hpipm")
 
 Matrix = tuple[tuple[float, ...], ...]
 
@@ -158,7 +158,20 @@ class ControllerConfig(Section):
     max_iterations: int = setting(
         200, "iteration limit of the NLP backends (ipopt, fatrop)", low=1, high=100_000
     )
-    rti_qp_solver: str = setting("daqp", "QP solver of the RTI backend", choices=RTI_QP_SOLVERS)
+    rti_qp_solver: str = setting(
+        "daqp",
+        "QP solver of the RTI backend's condensed QP; hpipm: always the stage-structured QP",
+        choices=RTI_QP_SOLVERS,
+    )
+    rti_condensing_horizon: int = setting(
+        12,
+        "horizons up to this are condensed (dense QP with rti_qp_solver); longer ones keep the "
+        "states and solve the stage-structured QP with hpipm (time and memory linear in N); "
+        "0: always hpipm, 500: always condensed",
+        "steps",
+        low=0,
+        high=500,
+    )
     rti_iterations: int = setting(
         1,
         "most SQP iterations per tick of the RTI backend (1: real-time iteration)",
