@@ -9,13 +9,11 @@
 
   <exec_depend>wifi_nmpc_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <!-- casadi has no rosdep key; it is pinned in requirements.txt at the repository root. -->
+  <!-- casadi-pip: a pip key of rosdep (rosdep install runs pip); requirements-ros.txt pins it -->
+  <exec_depend>casadi-pip</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>

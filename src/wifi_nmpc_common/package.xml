@@ -9,8 +9,10 @@
 
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
-  <!-- only ros_node.py (the ROS layer) uses rclpy; the core modules do not -->
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- only the ROS layer (ros_*.py) uses rclpy and rcl_interfaces; the core modules do not -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>

@@ -104,3 +104,40 @@ def test_recover_cli_reports_and_rejects_missing_bag(
     assert recover_main([str(bag), "--output", str(tmp_path / "copy")]) == 0
     assert "3 messages" in capsys.readouterr().out
     assert len(list(read_messages(tmp_path / "copy"))) == 3
+
+
+@pytest.mark.ros
+def test_channels_carry_rosbag2s_topic_type_hash(tmp_path: Path, ros_domain_id: int) -> None:
+    """Each channel has rosbag2's ``topic_type_hash`` entry: the hash rmw reports."""
+    import rclpy
+    from geometry_msgs.msg import Twist
+    from rclpy.context import Context
+    from rclpy.node import Node
+
+    bag = tmp_path / "bag"
+    _write(bag, 3)
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain_id)
+    try:
+        node = Node("hash_probe", context=context)
+        node.create_publisher(Twist, "/probe_twist", 1)
+        (info,) = node.get_publishers_info_by_topic("/probe_twist")
+        offered_hash = str(info.topic_type_hash)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert offered_hash.startswith("RIHS01_")
+    with open(bag / "bag_0.mcap", "rb") as stream:
+        summary = make_reader(stream).get_summary()
+        assert summary is not None
+        (channel,) = summary.channels.values()
+    assert channel.metadata["topic_type_hash"] == offered_hash
+    # metadata.yaml says the same, and a recovered bag keeps it
+    topics, _ = read_raw(bag)
+    assert topics[0].type_hash == offered_hash
+    result = recover_bag(bag, tmp_path / "copy")
+    with open(result.path / "copy_0.mcap", "rb") as stream:
+        summary = make_reader(stream).get_summary()
+        assert summary is not None
+        (channel,) = summary.channels.values()
+    assert channel.metadata["topic_type_hash"] == offered_hash

@@ -5,8 +5,10 @@ the layout ``ros2 bag record -s mcap`` produces (rosbag2 metadata version 9):
 
 - MCAP profile ``ros2``, schemas in ``ros2msg`` encoding (the concatenated
   message definitions, as rosbag2 writes them), messages in ``cdr``;
-- every channel carries ``offered_qos_profiles`` (a YAML list of the QoS the
-  publishers offered) in its metadata, and ``metadata.yaml`` repeats it per topic;
+- every channel carries, as rosbag2's MCAP plugin writes them, the metadata
+  entries ``offered_qos_profiles`` (a YAML list of the QoS the publishers
+  offered) and ``topic_type_hash`` (the type's RIHS01 hash), and
+  ``metadata.yaml`` repeats both per topic (``type_description_hash``);
 - the writer closes a chunk and flushes the file every ``flush_period`` [s], so
   a recorder killed with SIGKILL loses at most the last period;
   :func:`recover_bag` rewrites such a truncated file into a complete bag.
@@ -39,6 +41,9 @@ ROSBAG2_VERSION = 9
 METADATA_FILE = "metadata.yaml"
 SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
+# channel metadata keys of rosbag2_storage_mcap (Jazzy)
+CHANNEL_QOS_KEY = "offered_qos_profiles"
+CHANNEL_TYPE_HASH_KEY = "topic_type_hash"
 DEFAULT_FLUSH_PERIOD = 0.5  # [s]
 _TYPESTORE_NAME = Stores.ROS2_JAZZY
 
@@ -141,17 +146,18 @@ class BagWriter:
                 name=msgtype, encoding=SCHEMA_ENCODING, data=msgdef.encode()
             )
         profiles = [dict(p) for p in offered_qos_profiles]
+        type_hash = self._typestore.hash_rihs01(msgtype)
         channel_id = self._writer.register_channel(
             topic=name,
             message_encoding=MESSAGE_ENCODING,
             schema_id=self._schemas[msgtype],
-            metadata={"offered_qos_profiles": _qos_yaml(profiles)},
+            metadata={CHANNEL_QOS_KEY: _qos_yaml(profiles), CHANNEL_TYPE_HASH_KEY: type_hash},
         )
         info = TopicInfo(
             name=name,
             msgtype=msgtype,
             offered_qos_profiles=profiles,
-            type_hash=self._typestore.hash_rihs01(msgtype),
+            type_hash=type_hash,
             channel_id=channel_id,
         )
         self.topics[name] = info
@@ -341,12 +347,13 @@ def read_raw(path: Path) -> tuple[list[TopicInfo], list[tuple[str, int, bytes]]]
 
 
 def _topic_from_channel(channel: Channel, schema: Schema | None) -> TopicInfo:
-    qos_text = channel.metadata.get("offered_qos_profiles", "")
+    qos_text = channel.metadata.get(CHANNEL_QOS_KEY, "")
     profiles = yaml.safe_load(qos_text) if qos_text else []
     return TopicInfo(
         name=channel.topic,
         msgtype=schema.name if schema is not None else "",
         offered_qos_profiles=list(profiles or []),
+        type_hash=channel.metadata.get(CHANNEL_TYPE_HASH_KEY, ""),
         channel_id=channel.id,
     )
 

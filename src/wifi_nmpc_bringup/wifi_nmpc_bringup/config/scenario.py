@@ -45,7 +45,8 @@ from unicycle_sim.plant import PlantConfig
 from wifi6_link_emulator.config import LinkConfig
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_nmpc_bringup.config.graph import GraphConfig
-from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.ament import share_directory
+from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 from wifi_nmpc_common.run import RunConfig
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.validation import (
@@ -58,8 +59,8 @@ from wifi_nmpc_common.validation import (
 from wifi_nmpc_common.world.reference import Lemniscate
 from wifi_nmpc_common.world.world import WorldConfig
 
-SCENARIO_DIRECTORY = Path(__file__).resolve().parents[2] / "scenarios"
-"""The scenario files shipped with the package (S1, S2, S3, S4, S4d)."""
+PACKAGE = "wifi_nmpc_bringup"
+SCENARIO_SUBDIRECTORY = "scenarios"  # of share/wifi_nmpc_bringup/, where setup.py installs them
 
 PAPER_CONDITIONS = ("S1", "S2", "S3", "S4", "S4d")
 
@@ -273,19 +274,35 @@ def scenario_path(name_or_path: str | Path) -> Path:
     path = Path(name_or_path)
     if path.is_file():
         return path
-    shipped = SCENARIO_DIRECTORY / f"{name_or_path}.yaml"
+    try:
+        directory = scenario_directory()
+    except WifiNmpcError as error:
+        raise ConfigError(
+            "scenario", f"no file {str(name_or_path)!r}, and no shipped scenarios: {error}"
+        ) from error
+    shipped = directory / f"{name_or_path}.yaml"
     if shipped.is_file():
         return shipped
     available = ", ".join(shipped_scenarios())
     raise ConfigError(
         "scenario",
-        f"no file {str(name_or_path)!r} and no shipped scenario of that name ({available})",
+        f"no file {str(name_or_path)!r} and no shipped scenario of that name in "
+        f"{directory} ({available})",
     )
 
 
+def scenario_directory() -> Path:
+    """``share/wifi_nmpc_bringup/scenarios`` of the installed package (ament index).
+
+    Raises:
+        WifiNmpcError: the package is not in the ament index (AMENT_PREFIX_PATH).
+    """
+    return share_directory(PACKAGE) / SCENARIO_SUBDIRECTORY
+
+
 def shipped_scenarios() -> list[str]:
-    """Names of the scenario files shipped in :data:`SCENARIO_DIRECTORY`."""
-    return sorted(path.stem for path in SCENARIO_DIRECTORY.glob("*.yaml"))
+    """Names of the scenario files installed in :func:`scenario_directory`."""
+    return sorted(path.stem for path in scenario_directory().glob("*.yaml"))
 
 
 def load_scenario(path: str | Path) -> Scenario:
