@@ -13,6 +13,7 @@
   <!-- only the ROS layer (ros_*.py) uses rclpy and rcl_interfaces; the core modules do not -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>ament_flake8</test_depend>

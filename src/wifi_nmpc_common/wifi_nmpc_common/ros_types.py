@@ -29,6 +29,7 @@ from wifi_nmpc_common.wire import (
     RELIABILITY_CHOICES,
     QosSpec,
     ns_to_sec_nanosec,
+    recording_qos,
 )
 
 
@@ -140,18 +141,15 @@ def qos_from_dict(data: Mapping[str, Any]) -> QoSProfile:
     )
 
 
-def subscription_qos_for(offered: list[QoSProfile], depth: int = 100) -> QoSProfile:
-    """A QoS that matches every offered profile (what ``ros2 bag record`` picks).
+def qos_spec_of(qos: QoSProfile) -> QosSpec:
+    """The plain values of an ``rclpy`` profile (anything not reliable is best effort)."""
+    return QosSpec(
+        "reliable" if qos.reliability == ReliabilityPolicy.RELIABLE else "best_effort",
+        max(1, int(qos.depth)),
+        "transient_local" if qos.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile",
+    )
 
-    Reliable only when every publisher offers reliable, transient-local only
-    when every publisher offers it; otherwise best effort / volatile.
-    """
-    reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
-    transient = bool(offered) and all(
-        q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered
-    )
-    return make_qos(
-        "reliable" if reliable else "best_effort",
-        depth,
-        "transient_local" if transient else "volatile",
-    )
+
+def subscription_qos_for(offered: list[QoSProfile], depth: int = 100) -> QoSProfile:
+    """The QoS ``ros2 bag record`` requests for publishers ``offered`` (:func:`recording_qos`)."""
+    return qos_profile(recording_qos([qos_spec_of(q) for q in offered], depth))

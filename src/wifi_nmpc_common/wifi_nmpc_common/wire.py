@@ -271,6 +271,26 @@ class QosSpec:
     durability: str = "volatile"  # one of DURABILITY_CHOICES
 
 
+def recording_qos(offered: Sequence[QosSpec], depth: int = 100) -> QosSpec:
+    """The QoS a recorder requests for a topic with publishers ``offered`` (rosbag2's rule).
+
+    As ``ros2 bag record`` (rosbag2_transport ``adapt_request_to_offers``):
+    reliable when every publisher offers reliable, else best effort (which
+    matches every publisher); transient-local when every publisher offers it,
+    else volatile. With no publisher known yet: reliable, volatile (rosbag2's
+    default request), which a recorder must re-adapt once publishers appear.
+    """
+    if not offered:
+        return QosSpec("reliable", depth, "volatile")
+    reliable = all(q.reliability == "reliable" for q in offered)
+    transient = all(q.durability == "transient_local" for q in offered)
+    return QosSpec(
+        "reliable" if reliable else "best_effort",
+        depth,
+        "transient_local" if transient else "volatile",
+    )
+
+
 LATCHED_QOS = QosSpec("reliable", 1, "transient_local")  # /reference_path, /obstacles
 STATUS_QOS = QosSpec("reliable", 100)  # /controller/status
 CLOCK_QOS = QosSpec("reliable", 100)  # /clock
