@@ -16,7 +16,7 @@ from wifi_nmpc_bringup.batch.loop import run_rollout
 from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.orchestrate import run_graph
-from wifi_nmpc_bringup.graph.params import topics_of
+from wifi_nmpc_bringup.graph.params import resolved_topics_of
 from wifi_nmpc_common.wire import ODOM_LINK
 
 pytestmark = pytest.mark.ros
@@ -44,7 +44,7 @@ def test_sim_time_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id:
     assert result.success, {n: p.read_text()[-2000:] for n, p in result.log_paths.items()}
     assert set(result.exit_codes.values()) == {0}
     run = result.run
-    _check_bag(result.bag_path, topics_of(run.graph))
+    _check_bag(result.bag_path, resolved_topics_of(run.graph))
     data = read_bag_data(result.bag_path)
     steps = round(DURATION / run.scenario.dt)
     odom_rate = run.graph.odom_rate
@@ -89,7 +89,7 @@ def test_real_time_graph_records_model_delays(tmp_path: Path, ros_domain_id: int
         "S3", tmp_path, "real", duration=duration, domain_id=ros_domain_id, progress=None
     )
     assert result.success, {n: p.read_text()[-2000:] for n, p in result.log_paths.items()}
-    types = topics_of(result.run.graph)
+    types = resolved_topics_of(result.run.graph)
     assert "/clock" not in types
     _check_bag(result.bag_path, types)
     analysis = analyse_bag(result.bag_path)
@@ -114,7 +114,7 @@ def test_odometry_over_a_second_link(tmp_path: Path, ros_domain_id: int) -> None
         scenario_file, tmp_path, "sim", duration=2.0, domain_id=ros_domain_id, progress=None
     )
     assert result.success, {n: p.read_text()[-2000:] for n, p in result.log_paths.items()}
-    types = topics_of(result.run.graph)
+    types = resolved_topics_of(result.run.graph)
     assert types["/wifi/odom_rx"] == "nav_msgs/msg/Odometry"
     _check_bag(result.bag_path, types)
     bag = read_bag_data(result.bag_path)

@@ -22,24 +22,60 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Protocol
 
+from wifi_nmpc_common.errors import ConfigError
+
 NS = 1_000_000_000  # nanoseconds per second
 
 # -- topics --------------------------------------------------------------------------------
+# Relative names: they resolve against the node's namespace (``-r __ns:=/robot1`` moves
+# a robot's whole graph) and follow remaps; every check uses the resolved names.
+# /clock is the one absolute name (orchestrate and the launch file remap it to
+# <namespace>/clock for a namespaced robot in simulated time: its own lockstep clock).
 CLOCK_TOPIC = "/clock"
-ODOM_TOPIC = "/odom"
-GROUND_TRUTH_TOPIC = "/plant/ground_truth"
-CMD_TX_TOPIC = "/wifi/cmd_vel_tx"  # controller -> link
-CMD_VEL_TOPIC = "/cmd_vel"  # link -> plant
-ODOM_RX_TOPIC = "/wifi/odom_rx"  # link -> controller (odometry over the second link)
-LATENCY_TOPIC = "/wifi/latency"
-STATUS_TOPIC = "/controller/status"
-OBSTACLES_TOPIC = "/obstacles"
-REFERENCE_PATH_TOPIC = "/reference_path"
+ODOM_TOPIC = "odom"
+GROUND_TRUTH_TOPIC = "plant/ground_truth"
+CMD_TX_TOPIC = "wifi/cmd_vel_tx"  # controller -> link
+CMD_VEL_TOPIC = "cmd_vel"  # link -> plant
+ODOM_RX_TOPIC = "wifi/odom_rx"  # link -> controller (odometry over the second link)
+LATENCY_TOPIC = "wifi/latency"
+STATUS_TOPIC = "controller/status"
+OBSTACLES_TOPIC = "obstacles"
+REFERENCE_PATH_TOPIC = "reference_path"
+
+_NAME_TOKEN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def normalise_namespace(text: str, field: str = "namespace") -> str:
+    """``text`` as an absolute ROS namespace: "" or "/" -> "/", "robot1" -> "/robot1".
+
+    Raises:
+        ConfigError: naming ``field`` when a token is not ``[A-Za-z_][A-Za-z0-9_]*``.
+    """
+    stripped = text.strip().strip("/")
+    tokens = stripped.split("/") if stripped else []
+    for token in tokens:
+        if not _NAME_TOKEN.match(token):
+            raise ConfigError(
+                field,
+                f"must be a ROS namespace such as /robot1 (tokens [A-Za-z_][A-Za-z0-9_]*), "
+                f"got {text!r}",
+            )
+    return "/" + "/".join(tokens)
+
+
+def resolve_topic(name: str, namespace: str = "/") -> str:
+    """The absolute name of topic ``name`` in ``namespace`` (absolute names stay; no remaps)."""
+    if name.startswith("/"):
+        return name
+    base = normalise_namespace(namespace).rstrip("/")
+    return f"{base}/{name}"
+
 
 CMD_LINK = 0  # link_index of the command link in the /wifi/latency records
 ODOM_LINK = 1  # link_index of the odometry link (graph.link_odom)

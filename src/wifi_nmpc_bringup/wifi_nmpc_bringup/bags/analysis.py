@@ -18,6 +18,11 @@ stream, fed the recorded arrival times, must give the same delays
 (``model_max_abs_diff``), and the statistics are set beside the model's own
 calibration statistics on the control timeline.
 
+A bag of a namespaced robot (``orchestrate --namespace /robot1``) holds its
+topics under the namespace (``/robot1/controller/status``); the analysis finds
+the namespace from where the controller's status topic lies
+(:func:`bag_namespace`).
+
 The scenario comes from ``<bag>/../scenario.yaml`` (written by ``orchestrate``)
 or ``--scenario``. Figures are those of the batch experiments
 (:mod:`wifi_nmpc_bringup.experiments.figures`): trajectories, error CDF, violation rate,
@@ -42,7 +47,7 @@ from numpy.typing import NDArray
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
-from wifi_nmpc_bringup.bags.bagfile import read_messages
+from wifi_nmpc_bringup.bags.bagfile import bag_namespace, bag_topics, read_messages
 from wifi_nmpc_bringup.batch.loop import lap_checkpoints
 from wifi_nmpc_bringup.config.calibration import calibrate
 from wifi_nmpc_bringup.config.scenario import Scenario, load_scenario
@@ -58,6 +63,8 @@ from wifi_nmpc_common.wire import (
     STATUS_TOPIC,
     PacketRecord,
     StatusKey,
+    normalise_namespace,
+    resolve_topic,
     seconds_to_ns,
     stamp_to_ns,
     status_float,
@@ -82,34 +89,51 @@ class BagData:
     odom_states: list[tuple[float, float, float]] = field(default_factory=list)
     status: list[dict[str, str]] = field(default_factory=list)
     records: list[PacketRecord] = field(default_factory=list)
+    namespace: str = "/"  # the robot's namespace: its topics are resolved in it
 
 
-def read_bag_data(path: Path) -> BagData:
-    """Read the topics the analysis needs from bag directory ``path``."""
-    data = BagData()
+def read_bag_data(path: Path, namespace: str | None = None) -> BagData:
+    """Read the topics the analysis needs from bag directory ``path``.
+
+    Args:
+        namespace: the robot's namespace (None: :func:`bag_namespace` of the bag).
+    """
+    if namespace is None:
+        namespace = bag_namespace(bag_topics(path))
+    reference_topic, status_topic, latency_topic, odom_topic, truth_topic = (
+        resolve_topic(name, namespace)
+        for name in (
+            REFERENCE_PATH_TOPIC,
+            STATUS_TOPIC,
+            LATENCY_TOPIC,
+            ODOM_TOPIC,
+            GROUND_TRUTH_TOPIC,
+        )
+    )
+    data = BagData(namespace=normalise_namespace(namespace))
     for item in read_messages(path):
         data.topic_counts[item.topic] = data.topic_counts.get(item.topic, 0) + 1
         data.topic_types[item.topic] = item.msgtype
         data.bag_times.setdefault(item.topic, []).append(item.timestamp_ns)
         message = item.message
-        if item.topic == REFERENCE_PATH_TOPIC:
+        if item.topic == reference_topic:
             data.t0_ns = stamp_to_ns(message.header.stamp)
-        elif item.topic in (GROUND_TRUTH_TOPIC, ODOM_TOPIC):
+        elif item.topic in (truth_topic, odom_topic):
             pose = message.pose.pose
             state = (float(pose.position.x), float(pose.position.y), yaw_of(pose.orientation))
-            if item.topic == ODOM_TOPIC:
+            if item.topic == odom_topic:
                 data.odom_times.append(stamp_to_ns(message.header.stamp))
                 data.odom_states.append(state)
             else:
                 data.truth_times.append(stamp_to_ns(message.header.stamp))
                 data.truth_states.append(state)
-        elif item.topic == STATUS_TOPIC:
+        elif item.topic == status_topic:
             for status in message.status:
                 values = {kv.key: kv.value for kv in status.values}
                 values["level"] = str(int(status.level))
                 values["message"] = status.message
                 data.status.append(values)
-        elif item.topic == LATENCY_TOPIC:
+        elif item.topic == latency_topic:
             record = PacketRecord.from_data(list(message.data))
             if record is not None:
                 data.records.append(record)

@@ -36,6 +36,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from wifi_nmpc_common.errors import BagError
+from wifi_nmpc_common.wire import STATUS_TOPIC
 
 ROSBAG2_VERSION = 9
 METADATA_FILE = "metadata.yaml"
@@ -321,6 +322,30 @@ def read_messages(path: Path, topics: Iterable[str] | None = None) -> Iterator[B
         raise
     except Exception as error:  # rosbags' AnyReaderError and friends
         raise BagError(f"cannot read bag {path}: {error}") from error
+
+
+def bag_topics(path: Path) -> dict[str, str]:
+    """Topic -> ROS type of every topic in bag ``path`` (no message is read)."""
+    from rosbags.highlevel import AnyReader
+
+    try:
+        with AnyReader([Path(path)], default_typestore=ros2_typestore()) as reader:
+            return {c.topic: c.msgtype for c in reader.connections}
+    except Exception as error:  # rosbags' AnyReaderError and friends
+        raise BagError(f"cannot read bag {path}: {error}") from error
+
+
+def bag_namespace(topics: Iterable[str]) -> str:
+    """The namespace of the robot recorded in a bag with ``topics`` ("/" without a namespace).
+
+    Raises:
+        BagError: the bag holds more than one robot's controller status.
+    """
+    suffix = "/" + STATUS_TOPIC
+    found = sorted(t[: -len(suffix)] or "/" for t in topics if t.endswith(suffix))
+    if len(found) > 1:
+        raise BagError(f"the bag holds several robots ({', '.join(found)}); analyse one at a time")
+    return found[0] if found else "/"
 
 
 def read_raw(path: Path) -> tuple[list[TopicInfo], list[tuple[str, int, bytes]]]:

@@ -6,6 +6,8 @@
     orchestrate S3 --time-mode real --duration 20
     orchestrate my_scenario.yaml --output results/graph --domain-id 42
     orchestrate S2 --dry-run            # write the run's files only (to start nodes by hand)
+    orchestrate S2 --namespace /robot1                 # the robot's topics under /robot1
+    orchestrate S2 --remap /cmd_vel:=/robot/cmd_vel    # a remap for every node
 
 Starts the recorder, the link emulator, the controller and the plant as
 separate processes (the executables ``ros2 run`` starts, found in the ament
@@ -37,6 +39,7 @@ from wifi_nmpc_bringup.graph.params import PreparedRun, prepare_run
 from wifi_nmpc_common.ament import find_executable
 from wifi_nmpc_common.errors import EXIT_BAD_INPUT, WifiNmpcError
 from wifi_nmpc_common.processes import ManagedProcess, start_process, stop_process
+from wifi_nmpc_common.wire import normalise_namespace
 
 EXIT_OK, EXIT_NODE_FAILED = 0, 1
 
@@ -87,23 +90,50 @@ def _last_line(process: ManagedProcess) -> str:
     return lines[-1] if lines else "(no output)"
 
 
+def run_directory(output: Path, name: str, time_mode: str | None, namespace: str = "/") -> Path:
+    """``<output>/<name>[_<robot>]_<mode>_<utc stamp>_<pid>``: one run's directory."""
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S")
+    robot = normalise_namespace(namespace).strip("/").replace("/", "_")
+    label = f"{name}_{robot}" if robot else name
+    return Path(output) / f"{label}_{time_mode or 'scenario'}_{stamp}_{os.getpid()}"
+
+
 def prepare_graph_run(
     scenario_name: str | Path,
     output: Path,
     time_mode: str | None = None,
     duration: float | None = None,
     rollout: int = 0,
+    namespace: str = "/",
+    remaps: Sequence[tuple[str, str]] = (),
 ) -> PreparedRun:
-    """Load the scenario and write its run directory ``<output>/<name>_<mode>_<utc stamp>_<pid>``.
+    """Load the scenario and write its run directory (:func:`run_directory`).
 
     The directory holds the resolved scenario, the nodes' configuration files
     and the params file (:func:`~wifi_nmpc_bringup.graph.params.prepare_run`).
     """
     scenario = load_scenario(scenario_name)
-    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S")
-    mode_text = time_mode or "scenario"
-    directory = Path(output) / f"{scenario.name}_{mode_text}_{stamp}_{os.getpid()}"
-    return prepare_run(scenario, directory, time_mode, duration, rollout)
+    directory = run_directory(output, scenario.name, time_mode, namespace)
+    return prepare_run(scenario, directory, time_mode, duration, rollout, namespace, remaps)
+
+
+def prepare_robots(
+    scenario_name: str | Path,
+    output: Path,
+    namespaces: Sequence[str] = ("/",),
+    time_mode: str | None = None,
+    duration: float | None = None,
+    rollout: int = 0,
+) -> list[PreparedRun]:
+    """One prepared run per robot namespace (the launch file's plan).
+
+    Robot i runs rollout ``rollout + i`` (its own random streams); each has its
+    own run directory, params file and bag.
+    """
+    return [
+        prepare_graph_run(scenario_name, output, time_mode, duration, rollout + i, namespace)
+        for i, namespace in enumerate(namespaces)
+    ]
 
 
 def run_graph(
@@ -115,6 +145,8 @@ def run_graph(
     rollout: int = 0,
     timeout: float | None = None,
     progress: Callable[[str], None] | None = print,
+    namespace: str = "/",
+    remaps: Sequence[tuple[str, str]] = (),
 ) -> GraphRunResult:
     """Run a scenario through the graph, recording it; see the module docstring.
 
@@ -127,9 +159,11 @@ def run_graph(
         rollout: rollout index (random streams as in the batch loop).
         timeout: wall-time limit of the run [s] (default: generous for the mode).
         progress: receives one-line progress messages (None: quiet).
+        namespace: the robot's namespace ("/": none): its topics resolve under it.
+        remaps: ``(from, to)`` topic remaps passed to every node (``-r from:=to``).
     """
     say = progress or (lambda _text: None)
-    run = prepare_graph_run(scenario_name, output, time_mode, duration, rollout)
+    run = prepare_graph_run(scenario_name, output, time_mode, duration, rollout, namespace, remaps)
     scenario, directory = run.scenario, run.directory
     mode = run.graph.time_mode
     run_length = float(run.parameters["plant"]["end_time"])
@@ -151,7 +185,7 @@ def run_graph(
         for name, _pkg, _exe, ready in GRAPH_PROCESSES:
             log_path = directory / "logs" / f"{name}.log"
             result.log_paths[name] = log_path
-            command = [str(executables[name]), "--ros-args", "--params-file", str(run.params_file)]
+            command = [str(executables[name]), "--ros-args", *run.ros_arguments()]
             process = start_process(name, command, env=env, log_path=log_path)
             started.append(process)
             if not _wait_for_line(process, ready, run.graph.startup_timeout):
@@ -209,7 +243,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--dry-run", action="store_true", help="write the run's files, print them, start nothing"
     )
+    parser.add_argument("--namespace", default="/", help="the robot's ROS namespace (/robot1)")
+    parser.add_argument(
+        "--remap",
+        action="append",
+        default=[],
+        metavar="FROM:=TO",
+        help="topic remap for every node, e.g. /cmd_vel:=/robot/cmd_vel (repeatable)",
+    )
     args = parser.parse_args(argv)
+    remaps = []
+    for rule in args.remap:
+        source, sep, target = rule.partition(":=")
+        if not sep or not source or not target:
+            print(f"orchestrate: --remap must be FROM:=TO, got {rule!r}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        remaps.append((source, target))
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         print(
             f"orchestrate: --domain-id must be in [0, 232], got {args.domain_id}", file=sys.stderr
@@ -226,7 +275,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.dry_run:
         try:
             run = prepare_graph_run(
-                args.scenario, args.output, args.time_mode, args.duration, args.rollout
+                args.scenario,
+                args.output,
+                args.time_mode,
+                args.duration,
+                args.rollout,
+                args.namespace,
+                remaps,
             )
         except WifiNmpcError as error:
             print(f"orchestrate: {error}", file=sys.stderr)
@@ -235,6 +290,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for name, path in run.node_files.items():
             print(f"{name}: {path}")
         print(f"params: {run.params_file}")
+        print(f"ros arguments: --ros-args {' '.join(run.ros_arguments())}")
         return EXIT_OK
     try:
         result = run_graph(
@@ -245,6 +301,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.domain_id,
             args.rollout,
             args.timeout,
+            namespace=args.namespace,
+            remaps=remaps,
         )
     except WifiNmpcError as error:
         print(f"orchestrate: {error}", file=sys.stderr)

@@ -20,11 +20,18 @@ loop does it) and writes into the run directory
 
 passed to every node with ``--ros-args --params-file <run>/params.yaml``; it
 holds the node-level parameters (rates, QoS, timing).
+
+For a robot in a namespace (``namespace="/robot1"``) the params file's keys are
+the nodes' fully qualified names (``/robot1/plant``), the recorder records only
+that robot's topics, and in simulated time every node remaps ``/clock`` to
+``/robot1/clock`` (:func:`graph_remaps`), so robots in one ROS domain each run
+their own lockstep. Topic names are relative (:mod:`wifi_nmpc_common.wire`):
+the nodes resolve them in their namespace and with their remaps.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -46,6 +53,8 @@ from wifi_nmpc_common.wire import (
     ODOM_TOPIC,
     REFERENCE_PATH_TOPIC,
     STATUS_TOPIC,
+    normalise_namespace,
+    resolve_topic,
 )
 
 NODE_NAMES = ("recorder", "link_emulator", "controller", "plant")
@@ -114,6 +123,24 @@ def topics_of(graph: GraphConfig) -> dict[str, str]:
     return topics
 
 
+def resolved_topics_of(graph: GraphConfig, namespace: str = "/") -> dict[str, str]:
+    """:func:`topics_of` with each name resolved in ``namespace`` (no remaps; ``/clock``
+    as :func:`graph_remaps` moves it): the names a bag of the run holds."""
+    moved = dict(graph_remaps(namespace, graph))
+    return {
+        moved.get(name, resolve_topic(name, namespace)): kind
+        for name, kind in topics_of(graph).items()
+    }
+
+
+def graph_remaps(namespace: str, graph: GraphConfig) -> list[tuple[str, str]]:
+    """Remaps every node of a robot in ``namespace`` gets: its own ``/clock`` in sim time."""
+    namespace = normalise_namespace(namespace)
+    if namespace == "/" or graph.time_mode != "sim":
+        return []
+    return [(CLOCK_TOPIC, resolve_topic(CLOCK_TOPIC.lstrip("/"), namespace))]
+
+
 def required_subscribers(graph: GraphConfig) -> list[str]:
     """``topic=node`` pairs the plant waits for before it starts the run."""
     pairs = [
@@ -136,6 +163,7 @@ def node_parameters(
     graph: GraphConfig,
     duration: float | None = None,
     rollout: int = 0,
+    namespace: str = "/",
 ) -> dict[str, dict[str, Any]]:
     """``node name -> {parameter: value}`` for one run of ``scenario``.
 
@@ -146,6 +174,8 @@ def node_parameters(
         graph: the graph settings (time mode, rates, ...).
         duration: run length [s] (default ``steps * dt``).
         rollout: rollout index (random streams as in the batch loop).
+        namespace: the robot's namespace ("/": none); a namespaced recorder records
+            only the robot's own topics.
     """
     sim = graph.time_mode == "sim"
     run_length = scenario.duration if duration is None else float(duration)
@@ -212,6 +242,8 @@ def node_parameters(
         "exclude": ["/parameter_events"],
         "flush_period": graph.flush_period,
     }
+    if normalise_namespace(namespace) != "/":
+        recorder["topics"] = list(topics_of(graph))  # resolved by the recorder: its robot's
     return {
         "recorder": recorder,
         "link_emulator": link,
@@ -220,9 +252,18 @@ def node_parameters(
     }
 
 
-def params_file_text(parameters: Mapping[str, Mapping[str, Any]]) -> str:
-    """A ROS 2 params file (``node: ros__parameters: ...``) of ``parameters``."""
-    document = {name: {"ros__parameters": dict(values)} for name, values in parameters.items()}
+def params_file_text(parameters: Mapping[str, Mapping[str, Any]], namespace: str = "/") -> str:
+    """A ROS 2 params file (``node: ros__parameters: ...``) of ``parameters``.
+
+    Keys are the nodes' names, or their fully qualified names in ``namespace``.
+    """
+    namespace = normalise_namespace(namespace)
+    document = {
+        (name if namespace == "/" else resolve_topic(name, namespace)): {
+            "ros__parameters": dict(values)
+        }
+        for name, values in parameters.items()
+    }
     return yaml.safe_dump(document, default_flow_style=False, sort_keys=False)
 
 
@@ -239,6 +280,15 @@ class PreparedRun:
     graph: GraphConfig
     parameters: dict[str, dict[str, Any]]
     calibration: Calibration | None
+    namespace: str = "/"
+    remaps: tuple[tuple[str, str], ...] = ()  # (from, to) for every node of the run
+
+    def ros_arguments(self) -> list[str]:
+        """What follows ``--ros-args`` for each node: namespace, remaps, the params file."""
+        arguments = [] if self.namespace == "/" else ["-r", f"__ns:={self.namespace}"]
+        for source, target in self.remaps:
+            arguments += ["-r", f"{source}:={target}"]
+        return [*arguments, "--params-file", str(self.params_file)]
 
 
 def prepare_run(
@@ -247,13 +297,19 @@ def prepare_run(
     time_mode: str | None = None,
     duration: float | None = None,
     rollout: int = 0,
+    namespace: str = "/",
+    remaps: Sequence[tuple[str, str]] = (),
 ) -> PreparedRun:
     """Resolve ``scenario`` and write its files into ``directory`` (see the module docstring).
 
     Args:
         time_mode: ``sim`` or ``real`` (overrides the scenario's ``graph.time_mode``).
         duration: run length [s] (default ``steps * dt``).
+        namespace: the robot's namespace ("/": none).
+        remaps: further ``(from, to)`` topic remaps for every node (after
+            :func:`graph_remaps`).
     """
+    namespace = normalise_namespace(namespace)
     graph = scenario.graph_config
     if time_mode is not None:
         graph = graph.replace(time_mode=time_mode)
@@ -264,9 +320,11 @@ def prepare_run(
     scenario_file.write_text(yaml.safe_dump(resolved.to_dict(), sort_keys=False))
     node_files = write_node_files(resolved, directory / "nodes")
     bag_path = directory / "bag"
-    parameters = node_parameters(resolved, node_files, bag_path, graph, duration, rollout)
+    parameters = node_parameters(
+        resolved, node_files, bag_path, graph, duration, rollout, namespace
+    )
     params_file = directory / "params.yaml"
-    params_file.write_text(params_file_text(parameters))
+    params_file.write_text(params_file_text(parameters, namespace))
     return PreparedRun(
         directory=directory,
         scenario=resolved,
@@ -277,4 +335,6 @@ def prepare_run(
         graph=graph,
         parameters=parameters,
         calibration=calibration,
+        namespace=namespace,
+        remaps=(*graph_remaps(namespace, graph), *((str(a), str(b)) for a, b in remaps)),
     )
