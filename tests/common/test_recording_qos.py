@@ -23,3 +23,15 @@ def test_transient_local_only_when_every_publisher_offers_it() -> None:
     assert recording_qos([LATCHED]) == QosSpec("reliable", 100, "transient_local")
     assert recording_qos([LATCHED, RELIABLE]).durability == "volatile"
     assert recording_qos([LATCHED], depth=7).depth == 7
+
+
+def test_request_offer_compatibility() -> None:
+    from wifi_nmpc_common.wire import qos_compatible
+
+    assert qos_compatible(RELIABLE, BEST_EFFORT)
+    assert not qos_compatible(BEST_EFFORT, RELIABLE)
+    assert qos_compatible(LATCHED, RELIABLE)
+    assert not qos_compatible(RELIABLE, QosSpec("reliable", 1, "transient_local"))
+    # the recorder's request always suits the offers it was made for
+    for offers in ([RELIABLE], [BEST_EFFORT], [LATCHED], [LATCHED, BEST_EFFORT]):
+        assert all(qos_compatible(o, recording_qos(offers)) for o in offers)

@@ -307,6 +307,16 @@ class QosSpec:
     durability: str = "volatile"  # one of DURABILITY_CHOICES
 
 
+def qos_compatible(offered: QosSpec, requested: QosSpec) -> bool:
+    """Whether a subscription requesting ``requested`` receives from a publisher offering
+    ``offered`` (the DDS request-offer rule for reliability and durability)."""
+    if requested.reliability == "reliable" and offered.reliability != "reliable":
+        return False
+    return not (
+        requested.durability == "transient_local" and offered.durability != "transient_local"
+    )
+
+
 def recording_qos(offered: Sequence[QosSpec], depth: int = 100) -> QosSpec:
     """The QoS a recorder requests for a topic with publishers ``offered`` (rosbag2's rule).
 
