@@ -16,7 +16,8 @@ import pytest
 
 from wifi_nmpc_bringup.bags.analysis import analyse_bag, read_bag_data
 from wifi_nmpc_bringup.bags.bagfile import bag_topics
-from wifi_nmpc_bringup.batch.loop import calibrated_scenario, run_rollout
+from wifi_nmpc_bringup.batch.loop import run_rollout
+from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_common.ament import share_directory
 

@@ -11,7 +11,8 @@ import pytest
 
 from wifi_nmpc_bringup.bags.analysis import analyse_bag, read_bag_data
 from wifi_nmpc_bringup.bags.bagfile import bag_topics
-from wifi_nmpc_bringup.batch.loop import calibrated_scenario, run_rollout
+from wifi_nmpc_bringup.batch.loop import run_rollout
+from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.graph.orchestrate import run_graph
 from wifi_nmpc_bringup.graph.params import resolved_topics_of
 from wifi_nmpc_common.ament import find_executable

@@ -114,3 +114,32 @@ def test_cli_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str
     assert "scenario" in capsys.readouterr().err
     assert analyse_main([str(tmp_path / "missing")]) == 2
     assert "analyse:" in capsys.readouterr().err
+
+
+def test_a_namespaced_run_keys_its_nodes_and_moves_its_clock(tmp_path: Path) -> None:
+    from wifi_nmpc_bringup.graph.params import resolved_topics_of
+
+    run = prepare_run(load_scenario("S2"), tmp_path / "run", "sim", namespace="robot1")
+    document = yaml.safe_load(run.params_file.read_text())
+    assert set(document) == {
+        "/robot1/recorder",
+        "/robot1/link_emulator",
+        "/robot1/controller",
+        "/robot1/plant",
+    }
+    assert run.namespace == "/robot1"
+    assert run.remaps == (("/clock", "/robot1/clock"),)
+    arguments = run.ros_arguments()
+    assert arguments[:4] == ["-r", "__ns:=/robot1", "-r", "/clock:=/robot1/clock"]
+    assert arguments[-2:] == ["--params-file", str(run.params_file)]
+    recorder = document["/robot1/recorder"]["ros__parameters"]
+    assert set(recorder["topics"]) == set(topics_of(run.graph))  # relative: its robot's only
+    resolved = resolved_topics_of(run.graph, "/robot1")
+    assert "/robot1/clock" in resolved and "/robot1/controller/status" in resolved
+    # no namespace: plain keys, no remaps; real time: no clock to move
+    plain = prepare_run(load_scenario("S2"), tmp_path / "plain", "sim")
+    assert plain.remaps == () and plain.ros_arguments()[0] == "--params-file"
+    real = prepare_run(load_scenario("S2"), tmp_path / "real", "real", namespace="/r2")
+    assert real.remaps == ()
+    with pytest.raises(ConfigError, match="namespace"):
+        prepare_run(load_scenario("S2"), tmp_path / "bad", "sim", namespace="robot-1")

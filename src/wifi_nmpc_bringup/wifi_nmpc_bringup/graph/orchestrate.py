@@ -290,7 +290,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         for name, path in run.node_files.items():
             print(f"{name}: {path}")
         print(f"params: {run.params_file}")
-        print(f"ros arguments: --ros-args {' '.join(run.ros_arguments())}")
         return EXIT_OK
     try:
         result = run_graph(
