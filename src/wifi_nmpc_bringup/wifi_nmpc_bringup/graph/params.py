@@ -211,7 +211,13 @@ def node_parameters(
         "send_offset": send_offset_of(scenario, graph),
         # sim: each tick waits for the odometry of that tick; real: the latest one;
         # odometry over the link: whatever the link delivered last (it is late by design)
-        "max_odom_age": (10.0 if graph.link_odom else (0.0 if sim else 2.0 / graph.odom_rate)),
+        # past it the tick brakes (stale odometry); real time: two odometry periods or
+        # one control period, whichever is longer
+        "max_odom_age": (
+            10.0
+            if graph.link_odom
+            else (0.0 if sim else max(2.0 / graph.odom_rate, float(scenario.dt)))
+        ),
         "odom_wait_timeout": (
             0.0 if graph.link_odom else (graph.lockstep_timeout if sim else 0.02)
         ),
