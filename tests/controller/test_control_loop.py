@@ -48,6 +48,18 @@ class _Controller:
             margins={"obstacle": 0.02},
         )
 
+    def brake(self, state, status) -> ControlResult:  # type: ignore[no-untyped-def]
+        return ControlResult(
+            u=np.zeros(2),
+            success=False,
+            status=status,
+            fallback="brake",
+            cost=float("nan"),
+            solve_time=0.0,
+            predicted_states=np.zeros((11, 3)),
+            predicted_inputs=np.zeros((10, 2)),
+        )
+
 
 class _Clocks:
     def __init__(self) -> None:
@@ -108,19 +120,38 @@ def test_a_tick_waits_for_its_odometry_and_never_uses_a_future_one() -> None:
     assert controller.states[-1][0] == 2.0
 
 
-def test_stale_odometry_is_used_after_the_wait_with_a_warning() -> None:
+def test_stale_odometry_brakes_after_the_wait_with_an_error() -> None:
     controller, clocks = _Controller(), _Clocks()
     loop = _loop(controller, clocks, max_odom_age=0.0, odom_wait_timeout=0.05)
     loop.on_path(0, True)
-    loop.on_odometry(0, _state(0.0), True)
+    loop.on_odometry(0, _state(3.0), True)
     clocks.node_ns = 100 * MS
     assert loop.on_timer(True) == []
     clocks.wall = 0.01
     assert loop.on_wait_check() == []
     clocks.wall = 0.06
     actions = loop.on_wait_check()
-    assert isinstance(actions[0], Log) and actions[0].warning and "100.0 ms old" in actions[0].text
-    assert isinstance(actions[1], PublishStatus) and actions[1].status.odom_ns == 0
+    assert isinstance(actions[0], Log) and actions[0].warning
+    assert "stale_odometry: 0.100 s old > max_odom_age 0 s" in actions[0].text
+    status, command = actions[1], actions[2]
+    assert isinstance(status, PublishStatus) and status.level == Level.ERROR
+    assert status.status.fallback == "brake" and status.status.odom_ns == 0
+    assert status.message.startswith("stale_odometry: ")
+    assert command == SendCommand(0.0, 0.0)
+    assert len(controller.states) == 1  # tick 0 only: the stale tick did not solve
+
+
+def test_odometry_ahead_of_the_tick_is_used_after_the_wait_with_a_warning() -> None:
+    controller, clocks = _Controller(), _Clocks()
+    loop = _loop(controller, clocks, max_odom_age=0.0, odom_wait_timeout=0.05)
+    loop.on_path(100 * MS, True)  # t0 after the only odometry's stamp ... of the future
+    loop.on_odometry(150 * MS, _state(1.0), True)
+    clocks.node_ns = 100 * MS
+    assert loop.on_timer(True) == []
+    clocks.wall = 0.06
+    actions = loop.on_wait_check()
+    assert isinstance(actions[0], Log) and "50.0 ms ahead" in actions[0].text
+    assert isinstance(actions[1], PublishStatus) and actions[1].level == Level.OK
 
 
 def test_a_second_tick_while_one_waits_skips_the_first() -> None:

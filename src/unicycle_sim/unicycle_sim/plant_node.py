@@ -29,6 +29,7 @@ from unicycle_sim.plant import FloatArray, PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig, reference_poses
 from wifi_nmpc_common import wire
 from wifi_nmpc_common.rng import child_rng
+from wifi_nmpc_common.ros_graph import receives
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section
 from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
@@ -43,7 +44,9 @@ class PlantNode(Node):
         super().__init__("plant")
         sections = declare_config_file(self, ("run", "plant", "world"))
         s = self.settings = declare_section(self, PlantNodeConfig)
-        self._required = s.required_pairs()
+        # every start check on resolved names (namespace, remaps), as the graph reports them
+        self._required = [(self.resolve_topic_name(t), n) for t, n in s.required_pairs()]
+        self._odom_link = self.resolve_topic_name(s.odom_link_topic)
         run = RunConfig.from_dict(sections["run"], "run")
         plant_config = PlantConfig.from_dict(sections["plant"], "plant")
         self.world = World(WorldConfig.from_dict(sections["world"], "world"))
@@ -65,7 +68,7 @@ class PlantNode(Node):
             clock_qos = qos_profile(wire.CLOCK_QOS)
             self._clock_pub = self.create_publisher(Clock, wire.CLOCK_TOPIC, clock_qos)
         cmd_qos = make_qos(s.cmd_reliability, 10)
-        self.create_subscription(Twist, wire.CMD_VEL_TOPIC, self._on_cmd, cmd_qos)
+        self._cmd_sub = self.create_subscription(Twist, wire.CMD_VEL_TOPIC, self._on_cmd, cmd_qos)
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
         if lockstep is not None:
             sub = self.create_subscription
@@ -86,16 +89,15 @@ class PlantNode(Node):
         )
 
     def _ready_to_start(self) -> bool:
-        if self.count_subscribers(wire.ODOM_TOPIC) < self.settings.wait_for_subscribers:
+        wait = self.settings.wait_for_subscribers
+        if self._odom_pub.get_subscription_count() < wait:  # matched subscriptions
             return False
-        infos = self.get_subscriptions_info_by_topic
-        if any(node not in {i.node_name for i in infos(topic)} for topic, node in self._required):
+        if not all(receives(self, topic, node) for topic, node in self._required):
             return False
         lockstep_link = self.driver.lockstep is not None and self.settings.odom_through_link
-        if lockstep_link and self.count_publishers(self.settings.odom_link_topic) < 1:
+        if lockstep_link and self.count_publishers(self._odom_link) < 1:
             return False  # the link's odometry output is not up yet
-        wait = self.settings.wait_for_subscribers
-        return wait == 0 or self.count_publishers(wire.CMD_VEL_TOPIC) >= 1
+        return wait == 0 or self.count_publishers(self._cmd_sub.topic_name) >= 1
 
     def _now_ns(self) -> int:
         lockstep = self.driver.lockstep

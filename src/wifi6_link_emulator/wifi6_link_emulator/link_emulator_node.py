@@ -134,7 +134,7 @@ class LinkEmulatorNode(Node):
     def _resolve_types(self) -> None:
         topics = dict(self.get_topic_names_and_types())
         for index, hop in enumerate(self._hops):
-            types = topics.get(hop.input_topic)
+            types = topics.get(self.resolve_topic_name(hop.input_topic))  # resolved
             if not self._types[index] and types:
                 self._connect(index, types[0])
                 self.get_logger().info(f"{self.settings.links[index]}: carrying {types[0]}")

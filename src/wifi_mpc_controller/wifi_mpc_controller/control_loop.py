@@ -9,8 +9,10 @@
 - tick 0 happens at t0 once the odometry of t0 is there; later ticks come from
   the node's timer (:meth:`ControlLoop.on_timer`);
 - a tick whose odometry is older than ``max_odom_age`` waits for a fresher one
-  up to ``odom_wait_timeout`` wall seconds (:meth:`ControlLoop.on_wait_check`),
-  then solves with what it has (with a warning);
+  up to ``odom_wait_timeout`` wall seconds (:meth:`ControlLoop.on_wait_check`);
+  still older then, it brakes (zero command; status ERROR, fallback ``brake``,
+  message ``stale_odometry: ...``; :mod:`wifi_mpc_controller.odometry`) instead of
+  solving on a state it no longer knows;
 - the command leaves ``send_offset`` after its tick: at once when that time
   has come, else from the outbox when the clock reaches it
   (:meth:`ControlLoop.on_clock`);
@@ -32,7 +34,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from wifi_mpc_controller.controller import Fallback, SolvingController
+from wifi_mpc_controller.controller import ControlResult, Fallback, SolvingController
+from wifi_mpc_controller.odometry import OdomVerdict, odometry_verdict, stale_status
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
     ODOM_TOPIC,
@@ -51,7 +54,11 @@ class ControllerNodeConfig(Section):
     """Parameters of the ``controller`` node."""
 
     max_odom_age: float = setting(
-        0.05, "odometry older than this is waited for", "s", low=0.0, high=10.0
+        0.05,
+        "odometry older than this is waited for; still older after the wait: brake",
+        "s",
+        low=0.0,
+        high=10.0,
     )
     odom_wait_timeout: float = setting(
         0.05, "wall time to wait for fresh odometry", "s", low=0.0, high=60.0
@@ -116,6 +123,13 @@ class Log:
 Action = SendCommand | PublishStatus | Log
 
 
+class BrakingController(SolvingController, Protocol):
+    """A controller the loop can also brake without solving (``controller.Controller``)."""
+
+    def brake(self, state: FloatArray, status: str) -> ControlResult:
+        """Zero command, fallback ``brake``, warm start dropped (stale odometry)."""
+
+
 class Reference(Protocol):
     """The time-indexed reference (``wifi_nmpc_common.world.reference.Lemniscate``)."""
 
@@ -135,7 +149,7 @@ class ControlLoop:
     """The tick logic of the controller node; see the module docstring.
 
     Args:
-        controller: solves one step.
+        controller: solves one step (and brakes on stale odometry).
         reference: the time-indexed reference (t = node time - t0).
         dt: control period h [s]; horizon: N.
         settings: the node's timing parameters.
@@ -144,7 +158,7 @@ class ControlLoop:
 
     def __init__(
         self,
-        controller: SolvingController,
+        controller: BrakingController,
         reference: Reference,
         dt: float,
         horizon: int,
@@ -236,16 +250,26 @@ class ControlLoop:
         if self._pending is None or not self._odoms or self.t0_ns is None:
             return []
         tick_ns = self._pending
-        stamp, _ = self._odom_for(tick_ns)
-        oldest = tick_ns - seconds_to_ns(self.settings.max_odom_age)
-        actions: list[Action] = []
-        if not oldest <= stamp <= tick_ns:
-            if self._wall() - self._pending_since < self.settings.odom_wait_timeout:
-                return []
-            age_ms = (tick_ns - stamp) / 1e6
-            text = f"tick {ns_to_seconds(tick_ns):.3f} s: odometry is {age_ms:.1f} ms old"
-            actions.append(Log(f"{text}; solving with it", True))
+        stamp, state = self._odom_for(tick_ns)
+        verdict = odometry_verdict(
+            tick_ns,
+            stamp,
+            seconds_to_ns(self.settings.max_odom_age),
+            self._wall() - self._pending_since,
+            self.settings.odom_wait_timeout,
+        )
+        if verdict is OdomVerdict.WAIT:
+            return []
         self._pending = None
+        when = f"tick {ns_to_seconds(tick_ns):.3f} s"
+        if verdict is OdomVerdict.STALE:
+            text = stale_status(ns_to_seconds(tick_ns - stamp), self.settings.max_odom_age)
+            result = self.controller.brake(state, text)
+            return [Log(f"{when}: {text}", True), *self._act(tick_ns, stamp, result)]
+        actions: list[Action] = []
+        if verdict is OdomVerdict.AHEAD:
+            ahead_ms = (stamp - tick_ns) / 1e6
+            actions.append(Log(f"{when}: odometry {ahead_ms:.1f} ms ahead; solving with it", True))
         return actions + self._solve(tick_ns)
 
     def _solve(self, tick_ns: int) -> list[Action]:
@@ -256,6 +280,12 @@ class ControlLoop:
         result = self.controller.solve(
             state, self.reference.states(times), self.reference.inputs(times[:-1]), self._u_prev
         )
+        return self._act(tick_ns, odom_ns, result)
+
+    def _act(self, tick_ns: int, odom_ns: int, result: ControlResult) -> list[Action]:
+        """The status and the command of one tick's ``result``."""
+        assert self.t0_ns is not None
+        t = ns_to_seconds(tick_ns - self.t0_ns)
         self._u_prev = np.array(result.u, dtype=float)
         self.ticks += 1
         send_ns = tick_ns + seconds_to_ns(self.settings.send_offset)

@@ -9,6 +9,9 @@ import rclpy
 from rclpy.context import Context
 from rclpy.node import Node
 
+from wifi_nmpc_common.ros_types import qos_spec_of
+from wifi_nmpc_common.wire import qos_compatible
+
 
 def wait_for_nodes(names: Iterable[str], domain_id: int, timeout: float = 20.0) -> set[str]:
     """Wait until every node in ``names`` is on the graph of ``domain_id``.
@@ -32,3 +35,18 @@ def wait_for_nodes(names: Iterable[str], domain_id: int, timeout: float = 20.0) 
     finally:
         rclpy.try_shutdown(context=context)
     return seen
+
+
+def receives(node: Node, topic: str, subscriber: str) -> bool:
+    """Whether node ``subscriber`` subscribes to ``topic`` with a QoS its publishers serve.
+
+    ``topic`` is a resolved name (``node.resolve_topic_name``); a subscription
+    whose request no publisher of the topic can meet (e.g. reliable against a
+    best-effort publisher) does not count: it would receive nothing.
+    """
+    offered = [qos_spec_of(i.qos_profile) for i in node.get_publishers_info_by_topic(topic)]
+    return any(
+        info.node_name == subscriber
+        and all(qos_compatible(o, qos_spec_of(info.qos_profile)) for o in offered)
+        for info in node.get_subscriptions_info_by_topic(topic)
+    )
