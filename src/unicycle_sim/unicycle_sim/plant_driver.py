@@ -78,10 +78,10 @@ class PlantNodeConfig(Section):
         (), "'topic=node' entries: the run starts once each node subscribes to that topic"
     )
     max_linear_speed: float = setting(
-        5.0, "largest accepted |linear.x|", "m/s", low=0.0, high=100.0
+        5.0, "largest accepted |linear.x|", "m/s", low=0.0, high=100.0, dynamic=True
     )
     max_angular_speed: float = setting(
-        10.0, "largest accepted |angular.z|", "rad/s", low=0.0, high=100.0
+        10.0, "largest accepted |angular.z|", "rad/s", low=0.0, high=100.0, dynamic=True
     )
     cmd_reliability: str = setting("best_effort", "QoS of /cmd_vel", choices=RELIABILITY_CHOICES)
     odom_reliability: str = setting("reliable", "QoS of /odom", choices=RELIABILITY_CHOICES)

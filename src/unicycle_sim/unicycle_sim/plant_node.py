@@ -43,10 +43,8 @@ class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__("plant")
         sections = declare_config_file(self, ("run", "plant", "world"))
-        s = self.settings = declare_section(self, PlantNodeConfig)
-        # every start check on resolved names (namespace, remaps), as the graph reports them
+        s = self.settings = declare_section(self, PlantNodeConfig, on_change=self._on_settings)
         self._required = [(self.resolve_topic_name(t), n) for t, n in s.required_pairs()]
-        self._odom_link = self.resolve_topic_name(s.odom_link_topic)
         run = RunConfig.from_dict(sections["run"], "run")
         plant_config = PlantConfig.from_dict(sections["plant"], "plant")
         self.world = World(WorldConfig.from_dict(sections["world"], "world"))
@@ -88,16 +86,19 @@ class PlantNode(Node):
             f"{s.end_time:g} s; waiting for {s.wait_for_subscribers} subscriber(s)"
         )
 
+    def _on_settings(self, settings: PlantNodeConfig) -> None:  # max_*_speed (ros2 param set)
+        self.settings = self.driver.settings = settings
+
     def _ready_to_start(self) -> bool:
-        wait = self.settings.wait_for_subscribers
-        if self._odom_pub.get_subscription_count() < wait:  # matched subscriptions
+        s = self.settings
+        if self._odom_pub.get_subscription_count() < s.wait_for_subscribers:  # matched ones
             return False
         if not all(receives(self, topic, node) for topic, node in self._required):
             return False
-        lockstep_link = self.driver.lockstep is not None and self.settings.odom_through_link
-        if lockstep_link and self.count_publishers(self._odom_link) < 1:
+        through_link = self.driver.lockstep is not None and s.odom_through_link
+        if through_link and not self.count_publishers(self.resolve_topic_name(s.odom_link_topic)):
             return False  # the link's odometry output is not up yet
-        return wait == 0 or self.count_publishers(self._cmd_sub.topic_name) >= 1
+        return s.wait_for_subscribers == 0 or self.count_publishers(self._cmd_sub.topic_name) >= 1
 
     def _now_ns(self) -> int:
         lockstep = self.driver.lockstep
@@ -126,8 +127,7 @@ class PlantNode(Node):
             marker.pose.position.x, marker.pose.position.y = float(obstacle.x), float(obstacle.y)
             marker.pose.orientation.w = 1.0
             marker.scale.x = marker.scale.y = 2.0 * float(obstacle.radius)
-            marker.scale.z = 0.3
-            marker.color.r, marker.color.a = 1.0, 0.8
+            marker.scale.z, marker.color.r, marker.color.a = 0.3, 1.0, 0.8
             markers.markers.append(marker)
         self._obstacle_pub.publish(markers)
         if not started:

@@ -59,9 +59,10 @@ class ControllerNodeConfig(Section):
         "s",
         low=0.0,
         high=10.0,
+        dynamic=True,
     )
     odom_wait_timeout: float = setting(
-        0.05, "wall time to wait for fresh odometry", "s", low=0.0, high=60.0
+        0.05, "wall time to wait for fresh odometry", "s", low=0.0, high=60.0, dynamic=True
     )
     send_offset: float = setting(
         0.0, "send the command this long after the tick", "s", low=0.0, high=1.0

@@ -71,7 +71,8 @@ class ControllerNode(Node):
     def __init__(self) -> None:
         super().__init__("controller")
         sections = declare_config_file(self, ("controller", "world"))
-        settings = declare_section(self, ControllerNodeConfig)
+        # max_odom_age, odom_wait_timeout: settable while running (ros2 param set)
+        settings = declare_section(self, ControllerNodeConfig, on_change=self._on_settings)
         self.config = ControllerConfig.from_dict(sections["controller"], "controller")
         world = World(WorldConfig.from_dict(sections["world"], "world"))
         self.controller = make_controller(
@@ -123,6 +124,9 @@ class ControllerNode(Node):
 
     def _on_path(self, message: Path) -> None:
         self._do(self.loop.on_path(stamp_to_ns(message.header.stamp), self._matched()))
+
+    def _on_settings(self, settings: ControllerNodeConfig) -> None:
+        self.loop.settings = settings
 
     def _on_odom(self, message: Odometry) -> None:
         pose = message.pose.pose

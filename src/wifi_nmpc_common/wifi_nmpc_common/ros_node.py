@@ -5,32 +5,54 @@ A node module defines its node class and ``main(args=None)`` as::
     def main(args: list[str] | None = None) -> None:
         run_node(PlantNode, args)
 
-so Ctrl-C, an external shutdown and a bad parameter end the process the same
-way in every node: a bad parameter logs one line naming it and exits with 2.
+so Ctrl-C, SIGTERM, an external shutdown and a bad parameter end the process
+the same way in every node: a bad parameter logs one line naming it and exits
+with 2; a signal ends the spin loop between two callbacks and exits with 0.
+
+Signals: rclpy's own handler would shut the context down at once, under a
+callback that may be publishing (``RCLError: publisher's context is invalid``)
+or an executor building its wait set (``failed to initialize wait set``). Here
+SIGINT and SIGTERM only ask the loop to stop; the loop spins in short slices,
+sees the request between callbacks, destroys the node while the context is
+still valid, and only then shuts rclpy down.
 """
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 from collections.abc import Callable
+from types import FrameType
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from wifi_nmpc_common.errors import EXIT_BAD_INPUT, WifiNmpcError
 
+SPIN_SLICE = 0.05  # [s] longest wait of one spin: the latency of a stop request
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
 
 def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> None:
-    """Initialise rclpy, build the node, spin until shutdown and clean up."""
-    rclpy.init(args=args)
+    """Initialise rclpy, build the node, spin until a signal or shutdown and clean up."""
+    stop = threading.Event()
+
+    def request_stop(_signum: int, _frame: FrameType | None) -> None:
+        stop.set()
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in STOP_SIGNALS}
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: Node | None = None
     exit_code = 0
     try:
         node = node_factory()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        executor.spin()
+        while not stop.is_set() and rclpy.ok():  # a node may shut the context down itself
+            executor.spin_once(timeout_sec=SPIN_SLICE)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except WifiNmpcError as error:
@@ -41,5 +63,7 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if exit_code:
         sys.exit(exit_code)

@@ -6,18 +6,29 @@ a description, a type and (for numbers) a ``FloatingPointRange`` /
 range or of the wrong type raises :class:`~wifi_nmpc_common.errors.ConfigError`
 naming the node and the parameter; ``run_node`` turns that into one line and
 exit code 2.
+
+A parameter is read once, so its descriptor is ``read_only`` and ``ros2 param
+set`` is refused, unless its schema field is ``dynamic`` and the node passes
+``on_change`` to :func:`declare_section`: then a new value is validated by the
+section's own rules (refused with the reason otherwise) and handed to the node
+as a new section after it is set.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
 import yaml
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -56,9 +67,10 @@ def declare_float(
     low: float | None,
     high: float | None,
     description: str,
+    read_only: bool = True,
 ) -> float:
     """Declare a double parameter in ``[low, high]`` (None: unbounded) and return its value."""
-    descriptor = ParameterDescriptor(description=description)
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
     if low is not None and high is not None:
         descriptor.floating_point_range = [
             FloatingPointRange(from_value=low, to_value=high, step=0.0)
@@ -74,10 +86,16 @@ def declare_float(
 
 
 def declare_int(
-    node: Node, name: str, default: int, low: int | None, high: int | None, description: str
+    node: Node,
+    name: str,
+    default: int,
+    low: int | None,
+    high: int | None,
+    description: str,
+    read_only: bool = True,
 ) -> int:
     """Declare an integer parameter in ``[low, high]`` (None: unbounded) and return its value."""
-    descriptor = ParameterDescriptor(description=description)
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
     if low is not None and high is not None:
         descriptor.integer_range = [IntegerRange(from_value=low, to_value=high, step=1)]
     value = _declare(node, name, int(default), descriptor)
@@ -89,9 +107,12 @@ def declare_int(
     return value
 
 
-def declare_bool(node: Node, name: str, default: bool, description: str) -> bool:
+def declare_bool(
+    node: Node, name: str, default: bool, description: str, read_only: bool = True
+) -> bool:
     """Declare a boolean parameter and return its value."""
-    value = _declare(node, name, bool(default), ParameterDescriptor(description=description))
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    value = _declare(node, name, bool(default), descriptor)
     if not isinstance(value, bool):
         raise ConfigError(_field(node, name), f"must be true or false, got {value!r}")
     return value
@@ -103,10 +124,12 @@ def declare_string(
     default: str,
     description: str,
     choices: Sequence[str] | None = None,
+    read_only: bool = True,
 ) -> str:
     """Declare a string parameter (one of ``choices`` when given) and return its value."""
     text = description if choices is None else f"{description}; one of {list(choices)}"
-    value = _declare(node, name, str(default), ParameterDescriptor(description=text))
+    descriptor = ParameterDescriptor(description=text, read_only=read_only)
+    value = _declare(node, name, str(default), descriptor)
     if not isinstance(value, str):
         raise ConfigError(_field(node, name), f"must be a string, got {value!r}")
     if choices is not None and value not in choices:
@@ -115,14 +138,14 @@ def declare_string(
 
 
 def declare_string_list(
-    node: Node, name: str, default: Sequence[str], description: str
+    node: Node, name: str, default: Sequence[str], description: str, read_only: bool = True
 ) -> list[str]:
     """Declare a string-array parameter and return its non-empty entries.
 
     ROS 2 cannot infer the type of an empty list, so the declared default is
     ``[""]`` when ``default`` is empty; empty entries are dropped.
     """
-    descriptor = ParameterDescriptor(description=description)
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
     initial = list(default) if default else [""]
     try:
         value = node.declare_parameter(name, initial, descriptor).value
@@ -197,6 +220,7 @@ def declare_section(
     cls: type[SectionT],
     prefix: str = "",
     defaults: Mapping[str, Any] | None = None,
+    on_change: Callable[[SectionT], None] | None = None,
 ) -> SectionT:
     """Declare every field of the :class:`~wifi_nmpc_common.schema.Section` ``cls`` as a parameter.
 
@@ -204,30 +228,72 @@ def declare_section(
     ``defaults[name]``), its description and unit, and for numbers its range as a
     ``FloatingPointRange`` / ``IntegerRange``; the values are then validated by
     ``cls.from_dict`` (the same rules as a file section), errors naming
-    ``<node>.<prefix><name>``.
+    ``<node>.<prefix><name>``. Every parameter is read-only except the
+    ``dynamic`` fields when ``on_change`` is given: a new value of those is
+    validated by ``cls.from_dict`` (refused with its reason otherwise) and, once
+    set, ``on_change`` receives the new section.
     """
     hints = cls.hints()
     overrides = dict(defaults or {})
     values: dict[str, Any] = {}
+    dynamic: dict[str, str] = {}  # parameter name -> field name
     for f in dataclasses.fields(cls):  # type: ignore[arg-type]
         spec, hint, name = spec_of(f), hints[f.name], f"{prefix}{f.name}"
         default = overrides.get(f.name, f.default)
         text = _descriptor_text(spec)
         low, high = spec.low, spec.high
+        fixed = not (spec.dynamic and on_change is not None)
+        if not fixed:
+            dynamic[name] = f.name
         if hint is bool:
-            values[f.name] = declare_bool(node, name, bool(default), text)
+            values[f.name] = declare_bool(node, name, bool(default), text, fixed)
         elif hint is int:
             low_int = None if low is None else int(low)
             high_int = None if high is None else int(high)
-            values[f.name] = declare_int(node, name, int(default), low_int, high_int, text)
+            values[f.name] = declare_int(node, name, int(default), low_int, high_int, text, fixed)
         elif hint is float:
-            values[f.name] = declare_float(node, name, float(default), low, high, text)
+            values[f.name] = declare_float(node, name, float(default), low, high, text, fixed)
         elif hint is str:
-            values[f.name] = declare_string(node, name, str(default), text, spec.choices)
+            values[f.name] = declare_string(node, name, str(default), text, spec.choices, fixed)
         else:  # tuple[str, ...]
-            values[f.name] = declare_string_list(node, name, list(default), text)
+            values[f.name] = declare_string_list(node, name, list(default), text, fixed)
     where = f"{node.get_name()}.{prefix.rstrip('.')}" if prefix else node.get_name()
-    return cls.from_dict(values, where)
+    section = cls.from_dict(values, where)
+    if on_change is not None and dynamic:
+        _watch(node, cls, where, values, dynamic, on_change)
+    return section
+
+
+def _watch(
+    node: Node,
+    cls: type[SectionT],
+    where: str,
+    values: dict[str, Any],
+    dynamic: Mapping[str, str],
+    on_change: Callable[[SectionT], None],
+) -> None:
+    """Validate (before) and apply (after) every set of a ``dynamic`` parameter."""
+
+    def changed(parameters: list[Parameter]) -> dict[str, Any]:
+        return {dynamic[p.name]: p.value for p in parameters if p.name in dynamic}
+
+    def validate(parameters: list[Parameter]) -> SetParametersResult:
+        changes = changed(parameters)
+        if changes:
+            try:
+                cls.from_dict({**values, **changes}, where)
+            except ConfigError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def apply(parameters: list[Parameter]) -> None:
+        changes = changed(parameters)
+        if changes:
+            values.update(changes)
+            on_change(cls.from_dict(values, where))
+
+    node.add_on_set_parameters_callback(validate)
+    node.add_post_set_parameters_callback(apply)
 
 
 def use_sim_time(node: Node) -> bool:

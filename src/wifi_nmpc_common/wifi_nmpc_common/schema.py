@@ -56,6 +56,8 @@ class Spec:
             ``high_open`` make them exclusive.
         choices: the allowed strings of a string field.
         parse: ``(dotted_field, raw) -> value`` for values beyond the plain kinds.
+        dynamic: as a node parameter, may change while the node runs (validated and
+            applied by the node); every other parameter is read once, read-only.
     """
 
     description: str = ""
@@ -66,6 +68,7 @@ class Spec:
     high_open: bool = False
     choices: tuple[str, ...] | None = None
     parse: Callable[[str, Any], Any] | None = None
+    dynamic: bool = False
 
     def range_text(self) -> str:
         """The allowed values in the usual notation (``[0, 1]``, ``(0, inf)``, choices)."""
@@ -97,6 +100,7 @@ def setting(
     high_open: bool = False,
     choices: Sequence[str] | None = None,
     parse: Callable[[str, Any], Any] | None = None,
+    dynamic: bool = False,
 ) -> T:
     """A field of a :class:`Section` with its default, description, unit and range."""
     spec = Spec(
@@ -108,6 +112,7 @@ def setting(
         high_open=high_open,
         choices=None if choices is None else tuple(choices),
         parse=parse,
+        dynamic=dynamic,
     )
     field: T = dataclasses.field(default=default, metadata={SCHEMA_KEY: spec})
     return field
