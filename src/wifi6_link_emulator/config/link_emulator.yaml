@@ -6,20 +6,20 @@ link_emulator:
     config_file: ""              # the node's sections (e.g. <run>/nodes/link_emulator.yaml)
     rollout: 0                   # [-] random stream, as the batch loop's rollout index
     links: [cmd]                 # one entry per emulated hop; add `odom` for the odometry path
-    record_topic: /wifi/latency  # per-packet records (std_msgs/Float64MultiArray)
+    record_topic: wifi/latency   # per-packet records (std_msgs/Float64MultiArray)
     max_queue: 10000             # [-] packets in flight before new ones are dropped
     sim_settle: 0.002            # [s] simulated time: wall wait before stamping an arrival
     realtime_priority: 0         # [-] real time: SCHED_FIFO priority of the delivery thread (0: off)
     cmd:
-      input_topic: /wifi/cmd_vel_tx
-      output_topic: /cmd_vel
+      input_topic: wifi/cmd_vel_tx
+      output_topic: cmd_vel
       message_type: geometry_msgs/msg/Twist   # empty: taken from the graph
       reliability: best_effort   # output QoS (the lossy link)
       input_reliability: reliable
       depth: 10
     odom:                        # used only when `links` names it
-      input_topic: /odom
-      output_topic: /wifi/odom_rx
+      input_topic: odom
+      output_topic: wifi/odom_rx
       message_type: ""           # from the graph (nav_msgs/msg/Odometry)
       reliability: best_effort
       input_reliability: reliable

@@ -114,7 +114,7 @@ def hop_defaults(name: str) -> dict[str, str]:
         "cmd": (CMD_TX_TOPIC, CMD_VEL_TOPIC, "geometry_msgs/msg/Twist"),
         "odom": (ODOM_TOPIC, ODOM_RX_TOPIC, "nav_msgs/msg/Odometry"),
     }
-    source, sink, kind = known.get(name, (f"/wifi/{name}_tx", f"/wifi/{name}_rx", ""))
+    source, sink, kind = known.get(name, (f"wifi/{name}_tx", f"wifi/{name}_rx", ""))
     return {"input_topic": source, "output_topic": sink, "message_type": kind}
 
 

@@ -9,6 +9,6 @@ controller:
     send_offset: 0.0             # [s] send the command this long after its tick (sim: the solve time)
     wait_for_cmd_subscribers: 0     # [-] no tick before the command publisher matched this many
     wait_for_status_subscribers: 0  # [-] ... and the status publisher this many
-    odom_topic: /odom
+    odom_topic: odom
     odom_reliability: reliable
     cmd_reliability: reliable    # QoS of /wifi/cmd_vel_tx
