@@ -141,3 +141,10 @@ def test_channels_carry_rosbag2s_topic_type_hash(tmp_path: Path, ros_domain_id: 
         assert summary is not None
         (channel,) = summary.channels.values()
     assert channel.metadata["topic_type_hash"] == offered_hash
+
+
+def test_reading_an_absent_topic_yields_nothing(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    _write(bag, 3)
+    assert list(read_messages(bag, ["/not_recorded"])) == []
+    assert len(list(read_messages(bag, ["/cmd_vel"]))) == 3

@@ -141,9 +141,9 @@ def test_node_settings_validate() -> None:
         LinkNodeConfig.from_dict({"links": []}, "link_emulator")
     with pytest.raises(ConfigError, match=r"cmd\.reliability.*one of"):
         HopConfig.from_dict({"reliability": "sometimes"}, "cmd")
-    assert hop_defaults("cmd")["output_topic"] == "/cmd_vel"
+    assert hop_defaults("cmd")["output_topic"] == "cmd_vel"  # relative names
     assert hop_defaults("x") == {
-        "input_topic": "/wifi/x_tx",
-        "output_topic": "/wifi/x_rx",
+        "input_topic": "wifi/x_tx",
+        "output_topic": "wifi/x_rx",
         "message_type": "",
     }

@@ -311,6 +311,8 @@ def read_messages(path: Path, topics: Iterable[str] | None = None) -> Iterator[B
     try:
         with AnyReader([Path(path)], default_typestore=ros2_typestore()) as reader:
             connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
+            if not connections:
+                return  # (rosbags reads every connection when given none)
             for connection, timestamp, raw in reader.messages(connections=connections):
                 yield BagMessage(
                     topic=connection.topic,
