@@ -29,9 +29,11 @@ class _Controller:
     def __init__(self, fallback: str = "") -> None:
         self.states: list[np.ndarray] = []
         self.fallback = fallback
+        self.resets = 0
 
     def reset(self) -> None:
-        """Nothing to forget."""
+        """Nothing to forget (counted: a stale tick drops the warm start)."""
+        self.resets += 1
 
     def solve(self, state, reference_states, reference_inputs, u_prev) -> ControlResult:  # type: ignore[no-untyped-def]
         assert reference_states.shape == (11, 3) and reference_inputs.shape == (10, 2)
@@ -46,18 +48,6 @@ class _Controller:
             predicted_states=np.zeros((11, 3)),
             predicted_inputs=np.zeros((10, 2)),
             margins={"obstacle": 0.02},
-        )
-
-    def brake(self, state, status) -> ControlResult:  # type: ignore[no-untyped-def]
-        return ControlResult(
-            u=np.zeros(2),
-            success=False,
-            status=status,
-            fallback="brake",
-            cost=float("nan"),
-            solve_time=0.0,
-            predicted_states=np.zeros((11, 3)),
-            predicted_inputs=np.zeros((10, 2)),
         )
 
 
@@ -139,6 +129,7 @@ def test_stale_odometry_brakes_after_the_wait_with_an_error() -> None:
     assert status.message.startswith("stale_odometry: ")
     assert command == SendCommand(0.0, 0.0)
     assert len(controller.states) == 1  # tick 0 only: the stale tick did not solve
+    assert controller.resets == 1
 
 
 def test_odometry_ahead_of_the_tick_is_used_after_the_wait_with_a_warning() -> None:

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wifi_mpc_controller.config import ControllerConfig
-from wifi_mpc_controller.controller import make_controller
-from wifi_mpc_controller.odometry import OdomVerdict, odometry_verdict, stale_status
+from wifi_mpc_controller.odometry import OdomVerdict, odometry_verdict, stale_brake, stale_status
 
 S = 1_000_000_000
 
@@ -29,9 +27,9 @@ def test_odometry_after_the_tick_is_ahead_not_stale() -> None:
 
 
 def test_brake_is_a_zero_command_flagged_brake() -> None:
-    controller = make_controller(ControllerConfig.from_dict({}))
-    result = controller.brake(np.array([1.0, 2.0, 0.3]), stale_status(3600.0, 0.05))
+    result = stale_brake(np.array([1.0, 2.0, 0.3]), 10, stale_status(3600.0, 0.05))
     assert np.all(result.u == 0.0)
     assert result.fallback == "brake" and not result.success
     assert result.status.startswith("stale_odometry: 3600.000 s old > max_odom_age 0.05 s")
+    assert result.predicted_states.shape == (11, 3) and result.predicted_inputs.shape == (10, 2)
     assert np.allclose(result.predicted_states, [1.0, 2.0, 0.3])

@@ -35,7 +35,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wifi_mpc_controller.controller import ControlResult, Fallback, SolvingController
-from wifi_mpc_controller.odometry import OdomVerdict, odometry_verdict, stale_status
+from wifi_mpc_controller.odometry import (
+    OdomVerdict,
+    odometry_verdict,
+    stale_brake,
+    stale_status,
+)
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
     ODOM_TOPIC,
@@ -124,13 +129,6 @@ class Log:
 Action = SendCommand | PublishStatus | Log
 
 
-class BrakingController(SolvingController, Protocol):
-    """A controller the loop can also brake without solving (``controller.Controller``)."""
-
-    def brake(self, state: FloatArray, status: str) -> ControlResult:
-        """Zero command, fallback ``brake``, warm start dropped (stale odometry)."""
-
-
 class Reference(Protocol):
     """The time-indexed reference (``wifi_nmpc_common.world.reference.Lemniscate``)."""
 
@@ -150,7 +148,7 @@ class ControlLoop:
     """The tick logic of the controller node; see the module docstring.
 
     Args:
-        controller: solves one step (and brakes on stale odometry).
+        controller: solves one step (``reset`` when a tick brakes on stale odometry).
         reference: the time-indexed reference (t = node time - t0).
         dt: control period h [s]; horizon: N.
         settings: the node's timing parameters.
@@ -159,7 +157,7 @@ class ControlLoop:
 
     def __init__(
         self,
-        controller: BrakingController,
+        controller: SolvingController,
         reference: Reference,
         dt: float,
         horizon: int,
@@ -265,7 +263,8 @@ class ControlLoop:
         when = f"tick {ns_to_seconds(tick_ns):.3f} s"
         if verdict is OdomVerdict.STALE:
             text = stale_status(ns_to_seconds(tick_ns - stamp), self.settings.max_odom_age)
-            result = self.controller.brake(state, text)
+            self.controller.reset()  # the warm start belongs to a state no longer known
+            result = stale_brake(state, self.horizon, text)
             return [Log(f"{when}: {text}", True), *self._act(tick_ns, stamp, result)]
         actions: list[Action] = []
         if verdict is OdomVerdict.AHEAD:

@@ -464,15 +464,6 @@ class Controller:
         self.reset()
         return self._brake(x, start, status)
 
-    def brake(self, state: FloatArray, status: str) -> ControlResult:
-        """Brake without solving (e.g. the state is stale): zero command, ``fallback`` brake.
-
-        The warm start is dropped (the plan belongs to a state no longer known).
-        """
-        start = time.perf_counter()
-        self.reset()
-        return self._brake(np.asarray(state, dtype=float), start, status)
-
     def _brake(self, x: FloatArray, start: float, status: str) -> ControlResult:
         n = self.config.horizon
         hold = np.where(np.isfinite(x), x, 0.0)

@@ -4,13 +4,20 @@ At each tick the controller takes the newest odometry stamped at or before the
 tick. :func:`odometry_verdict` says what to do with it: solve (fresh: at most
 ``max_age`` old), wait for a newer one (for up to ``wait_timeout`` wall
 seconds), brake (stale: older than ``max_age`` after the wait; the controller
-node then sends a zero command and reports ERROR), or solve with a measurement
-stamped after the tick (ahead: only a replayed bag delivers those).
+node then sends the zero command of :func:`stale_brake` and reports ERROR), or
+solve with a measurement stamped after the tick (ahead: only a replayed bag
+delivers those).
 """
 
 from __future__ import annotations
 
 from enum import StrEnum
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from wifi_mpc_controller.controller import ControlResult, Fallback
+from wifi_mpc_controller.ocp import INPUT_SIZE
 
 
 class OdomVerdict(StrEnum):
@@ -43,3 +50,25 @@ def odometry_verdict(
 def stale_status(age: float, max_age: float) -> str:
     """The status text of a tick that brakes on stale odometry (``age``, ``max_age`` [s])."""
     return f"stale_odometry: {age:.3f} s old > max_odom_age {max_age:g} s; braking"
+
+
+def stale_brake(state: ArrayLike, horizon: int, status: str) -> ControlResult:
+    """The result of a tick that brakes without solving: zero command, fallback ``brake``.
+
+    Args:
+        state: the last known state [m, m, rad] (held as the "plan").
+        horizon: N of the controller (shapes of the predicted arrays).
+        status: the status text (:func:`stale_status`).
+    """
+    x = np.asarray(state, dtype=float)
+    hold = np.where(np.isfinite(x), x, 0.0)
+    return ControlResult(
+        u=np.zeros(INPUT_SIZE),
+        success=False,
+        status=status,
+        fallback=Fallback.BRAKE,
+        cost=float("nan"),
+        solve_time=0.0,
+        predicted_states=np.tile(hold, (horizon + 1, 1)),
+        predicted_inputs=np.zeros((horizon, INPUT_SIZE)),
+    )
