@@ -17,6 +17,7 @@ setup(
         (f"share/{PACKAGE_NAME}/scenarios", glob("scenarios/*.yaml")),
         (f"share/{PACKAGE_NAME}/scenarios/stress", glob("scenarios/stress/*.yaml")),
         (f"share/{PACKAGE_NAME}/sweeps", glob("sweeps/*.yaml")),
+        (f"share/{PACKAGE_NAME}/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

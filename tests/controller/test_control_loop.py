@@ -29,9 +29,11 @@ class _Controller:
     def __init__(self, fallback: str = "") -> None:
         self.states: list[np.ndarray] = []
         self.fallback = fallback
+        self.resets = 0
 
     def reset(self) -> None:
-        """Nothing to forget."""
+        """Nothing to forget (counted: a stale tick drops the warm start)."""
+        self.resets += 1
 
     def solve(self, state, reference_states, reference_inputs, u_prev) -> ControlResult:  # type: ignore[no-untyped-def]
         assert reference_states.shape == (11, 3) and reference_inputs.shape == (10, 2)
@@ -108,19 +110,39 @@ def test_a_tick_waits_for_its_odometry_and_never_uses_a_future_one() -> None:
     assert controller.states[-1][0] == 2.0
 
 
-def test_stale_odometry_is_used_after_the_wait_with_a_warning() -> None:
+def test_stale_odometry_brakes_after_the_wait_with_an_error() -> None:
     controller, clocks = _Controller(), _Clocks()
     loop = _loop(controller, clocks, max_odom_age=0.0, odom_wait_timeout=0.05)
     loop.on_path(0, True)
-    loop.on_odometry(0, _state(0.0), True)
+    loop.on_odometry(0, _state(3.0), True)
     clocks.node_ns = 100 * MS
     assert loop.on_timer(True) == []
     clocks.wall = 0.01
     assert loop.on_wait_check() == []
     clocks.wall = 0.06
     actions = loop.on_wait_check()
-    assert isinstance(actions[0], Log) and actions[0].warning and "100.0 ms old" in actions[0].text
-    assert isinstance(actions[1], PublishStatus) and actions[1].status.odom_ns == 0
+    assert isinstance(actions[0], Log) and actions[0].warning
+    assert "stale_odometry: 0.100 s old > max_odom_age 0 s" in actions[0].text
+    status, command = actions[1], actions[2]
+    assert isinstance(status, PublishStatus) and status.level == Level.ERROR
+    assert status.status.fallback == "brake" and status.status.odom_ns == 0
+    assert status.message.startswith("stale_odometry: ")
+    assert command == SendCommand(0.0, 0.0)
+    assert len(controller.states) == 1  # tick 0 only: the stale tick did not solve
+    assert controller.resets == 1
+
+
+def test_odometry_ahead_of_the_tick_is_used_after_the_wait_with_a_warning() -> None:
+    controller, clocks = _Controller(), _Clocks()
+    loop = _loop(controller, clocks, max_odom_age=0.0, odom_wait_timeout=0.05)
+    loop.on_path(100 * MS, True)  # t0 after the only odometry's stamp ... of the future
+    loop.on_odometry(150 * MS, _state(1.0), True)
+    clocks.node_ns = 100 * MS
+    assert loop.on_timer(True) == []
+    clocks.wall = 0.06
+    actions = loop.on_wait_check()
+    assert isinstance(actions[0], Log) and "50.0 ms ahead" in actions[0].text
+    assert isinstance(actions[1], PublishStatus) and actions[1].level == Level.OK
 
 
 def test_a_second_tick_while_one_waits_skips_the_first() -> None:

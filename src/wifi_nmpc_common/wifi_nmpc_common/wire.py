@@ -22,24 +22,60 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Protocol
 
+from wifi_nmpc_common.errors import ConfigError
+
 NS = 1_000_000_000  # nanoseconds per second
 
 # -- topics --------------------------------------------------------------------------------
+# Relative names: they resolve against the node's namespace (``-r __ns:=/robot1`` moves
+# a robot's whole graph) and follow remaps; every check uses the resolved names.
+# /clock is the one absolute name (orchestrate and the launch file remap it to
+# <namespace>/clock for a namespaced robot in simulated time: its own lockstep clock).
 CLOCK_TOPIC = "/clock"
-ODOM_TOPIC = "/odom"
-GROUND_TRUTH_TOPIC = "/plant/ground_truth"
-CMD_TX_TOPIC = "/wifi/cmd_vel_tx"  # controller -> link
-CMD_VEL_TOPIC = "/cmd_vel"  # link -> plant
-ODOM_RX_TOPIC = "/wifi/odom_rx"  # link -> controller (odometry over the second link)
-LATENCY_TOPIC = "/wifi/latency"
-STATUS_TOPIC = "/controller/status"
-OBSTACLES_TOPIC = "/obstacles"
-REFERENCE_PATH_TOPIC = "/reference_path"
+ODOM_TOPIC = "odom"
+GROUND_TRUTH_TOPIC = "plant/ground_truth"
+CMD_TX_TOPIC = "wifi/cmd_vel_tx"  # controller -> link
+CMD_VEL_TOPIC = "cmd_vel"  # link -> plant
+ODOM_RX_TOPIC = "wifi/odom_rx"  # link -> controller (odometry over the second link)
+LATENCY_TOPIC = "wifi/latency"
+STATUS_TOPIC = "controller/status"
+OBSTACLES_TOPIC = "obstacles"
+REFERENCE_PATH_TOPIC = "reference_path"
+
+_NAME_TOKEN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def normalise_namespace(text: str, field: str = "namespace") -> str:
+    """``text`` as an absolute ROS namespace: "" or "/" -> "/", "robot1" -> "/robot1".
+
+    Raises:
+        ConfigError: naming ``field`` when a token is not ``[A-Za-z_][A-Za-z0-9_]*``.
+    """
+    stripped = text.strip().strip("/")
+    tokens = stripped.split("/") if stripped else []
+    for token in tokens:
+        if not _NAME_TOKEN.match(token):
+            raise ConfigError(
+                field,
+                f"must be a ROS namespace such as /robot1 (tokens [A-Za-z_][A-Za-z0-9_]*), "
+                f"got {text!r}",
+            )
+    return "/" + "/".join(tokens)
+
+
+def resolve_topic(name: str, namespace: str = "/") -> str:
+    """The absolute name of topic ``name`` in ``namespace`` (absolute names stay; no remaps)."""
+    if name.startswith("/"):
+        return name
+    base = normalise_namespace(namespace).rstrip("/")
+    return f"{base}/{name}"
+
 
 CMD_LINK = 0  # link_index of the command link in the /wifi/latency records
 ODOM_LINK = 1  # link_index of the odometry link (graph.link_odom)
@@ -269,6 +305,36 @@ class QosSpec:
     reliability: str = "reliable"  # one of RELIABILITY_CHOICES
     depth: int = 10
     durability: str = "volatile"  # one of DURABILITY_CHOICES
+
+
+def qos_compatible(offered: QosSpec, requested: QosSpec) -> bool:
+    """Whether a subscription requesting ``requested`` receives from a publisher offering
+    ``offered`` (the DDS request-offer rule for reliability and durability)."""
+    if requested.reliability == "reliable" and offered.reliability != "reliable":
+        return False
+    return not (
+        requested.durability == "transient_local" and offered.durability != "transient_local"
+    )
+
+
+def recording_qos(offered: Sequence[QosSpec], depth: int = 100) -> QosSpec:
+    """The QoS a recorder requests for a topic with publishers ``offered`` (rosbag2's rule).
+
+    As ``ros2 bag record`` (rosbag2_transport ``adapt_request_to_offers``):
+    reliable when every publisher offers reliable, else best effort (which
+    matches every publisher); transient-local when every publisher offers it,
+    else volatile. With no publisher known yet: reliable, volatile (rosbag2's
+    default request), which a recorder must re-adapt once publishers appear.
+    """
+    if not offered:
+        return QosSpec("reliable", depth, "volatile")
+    reliable = all(q.reliability == "reliable" for q in offered)
+    transient = all(q.durability == "transient_local" for q in offered)
+    return QosSpec(
+        "reliable" if reliable else "best_effort",
+        depth,
+        "transient_local" if transient else "volatile",
+    )
 
 
 LATCHED_QOS = QosSpec("reliable", 1, "transient_local")  # /reference_path, /obstacles

@@ -5,8 +5,10 @@ the layout ``ros2 bag record -s mcap`` produces (rosbag2 metadata version 9):
 
 - MCAP profile ``ros2``, schemas in ``ros2msg`` encoding (the concatenated
   message definitions, as rosbag2 writes them), messages in ``cdr``;
-- every channel carries ``offered_qos_profiles`` (a YAML list of the QoS the
-  publishers offered) in its metadata, and ``metadata.yaml`` repeats it per topic;
+- every channel carries, as rosbag2's MCAP plugin writes them, the metadata
+  entries ``offered_qos_profiles`` (a YAML list of the QoS the publishers
+  offered) and ``topic_type_hash`` (the type's RIHS01 hash), and
+  ``metadata.yaml`` repeats both per topic (``type_description_hash``);
 - the writer closes a chunk and flushes the file every ``flush_period`` [s], so
   a recorder killed with SIGKILL loses at most the last period;
   :func:`recover_bag` rewrites such a truncated file into a complete bag.
@@ -34,11 +36,15 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from wifi_nmpc_common.errors import BagError
+from wifi_nmpc_common.wire import STATUS_TOPIC
 
 ROSBAG2_VERSION = 9
 METADATA_FILE = "metadata.yaml"
 SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
+# channel metadata keys of rosbag2_storage_mcap (Jazzy)
+CHANNEL_QOS_KEY = "offered_qos_profiles"
+CHANNEL_TYPE_HASH_KEY = "topic_type_hash"
 DEFAULT_FLUSH_PERIOD = 0.5  # [s]
 _TYPESTORE_NAME = Stores.ROS2_JAZZY
 
@@ -141,17 +147,18 @@ class BagWriter:
                 name=msgtype, encoding=SCHEMA_ENCODING, data=msgdef.encode()
             )
         profiles = [dict(p) for p in offered_qos_profiles]
+        type_hash = self._typestore.hash_rihs01(msgtype)
         channel_id = self._writer.register_channel(
             topic=name,
             message_encoding=MESSAGE_ENCODING,
             schema_id=self._schemas[msgtype],
-            metadata={"offered_qos_profiles": _qos_yaml(profiles)},
+            metadata={CHANNEL_QOS_KEY: _qos_yaml(profiles), CHANNEL_TYPE_HASH_KEY: type_hash},
         )
         info = TopicInfo(
             name=name,
             msgtype=msgtype,
             offered_qos_profiles=profiles,
-            type_hash=self._typestore.hash_rihs01(msgtype),
+            type_hash=type_hash,
             channel_id=channel_id,
         )
         self.topics[name] = info
@@ -304,6 +311,8 @@ def read_messages(path: Path, topics: Iterable[str] | None = None) -> Iterator[B
     try:
         with AnyReader([Path(path)], default_typestore=ros2_typestore()) as reader:
             connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
+            if not connections:
+                return  # (rosbags reads every connection when given none)
             for connection, timestamp, raw in reader.messages(connections=connections):
                 yield BagMessage(
                     topic=connection.topic,
@@ -315,6 +324,30 @@ def read_messages(path: Path, topics: Iterable[str] | None = None) -> Iterator[B
         raise
     except Exception as error:  # rosbags' AnyReaderError and friends
         raise BagError(f"cannot read bag {path}: {error}") from error
+
+
+def bag_topics(path: Path) -> dict[str, str]:
+    """Topic -> ROS type of every topic in bag ``path`` (no message is read)."""
+    from rosbags.highlevel import AnyReader
+
+    try:
+        with AnyReader([Path(path)], default_typestore=ros2_typestore()) as reader:
+            return {c.topic: c.msgtype for c in reader.connections}
+    except Exception as error:  # rosbags' AnyReaderError and friends
+        raise BagError(f"cannot read bag {path}: {error}") from error
+
+
+def bag_namespace(topics: Iterable[str]) -> str:
+    """The namespace of the robot recorded in a bag with ``topics`` ("/" without a namespace).
+
+    Raises:
+        BagError: the bag holds more than one robot's controller status.
+    """
+    suffix = "/" + STATUS_TOPIC
+    found = sorted(t[: -len(suffix)] or "/" for t in topics if t.endswith(suffix))
+    if len(found) > 1:
+        raise BagError(f"the bag holds several robots ({', '.join(found)}); analyse one at a time")
+    return found[0] if found else "/"
 
 
 def read_raw(path: Path) -> tuple[list[TopicInfo], list[tuple[str, int, bytes]]]:
@@ -341,12 +374,13 @@ def read_raw(path: Path) -> tuple[list[TopicInfo], list[tuple[str, int, bytes]]]
 
 
 def _topic_from_channel(channel: Channel, schema: Schema | None) -> TopicInfo:
-    qos_text = channel.metadata.get("offered_qos_profiles", "")
+    qos_text = channel.metadata.get(CHANNEL_QOS_KEY, "")
     profiles = yaml.safe_load(qos_text) if qos_text else []
     return TopicInfo(
         name=channel.topic,
         msgtype=schema.name if schema is not None else "",
         offered_qos_profiles=list(profiles or []),
+        type_hash=channel.metadata.get(CHANNEL_TYPE_HASH_KEY, ""),
         channel_id=channel.id,
     )
 
