@@ -138,8 +138,10 @@ class SpeedCapped(StageModel):
     def stage_constraint_size(self, stage: int) -> int:
         return super().stage_constraint_size(stage) + 1
 
-    def constraint_at(self, stage: int, z: ca.SX, u: ca.SX, s: ca.SX, margin: ca.SX) -> ca.SX:
-        return ca.vertcat(super().constraint_at(stage, z, u, s, margin), 0.3 - u[0])
+    def constraint_at(
+        self, stage: int, z: ca.SX, u: ca.SX, s: ca.SX, margin: ca.SX, centres: ca.SX | None = None
+    ) -> ca.SX:
+        return ca.vertcat(super().constraint_at(stage, z, u, s, margin, centres), 0.3 - u[0])
 
 
 def make_model(config: ControllerConfig, cls: type[StageModel] = StageModel) -> StageModel:
@@ -172,8 +174,16 @@ def test_non_stage_wise_rows_fall_back_to_condensing() -> None:
         def stage_constraint_size(self, stage: int) -> int:
             return super().stage_constraint_size(stage) + (1 if stage == 1 else 0)
 
-        def constraint_at(self, stage: int, z: ca.SX, u: ca.SX, s: ca.SX, margin: ca.SX) -> ca.SX:
-            rows = super().constraint_at(stage, z, u, s, margin)
+        def constraint_at(
+            self,
+            stage: int,
+            z: ca.SX,
+            u: ca.SX,
+            s: ca.SX,
+            margin: ca.SX,
+            centres: ca.SX | None = None,
+        ) -> ca.SX:
+            rows = super().constraint_at(stage, z, u, s, margin, centres)
             if stage == 0:
                 self.previous_input = u
             if stage == 1:

@@ -13,8 +13,9 @@ Signals: rclpy's own handler would shut the context down at once, under a
 callback that may be publishing (``RCLError: publisher's context is invalid``)
 or an executor building its wait set (``failed to initialize wait set``). Here
 SIGINT and SIGTERM only ask the loop to stop; the loop spins in short slices,
-sees the request between callbacks, destroys the node while the context is
-still valid, and only then shuts rclpy down.
+sees the request between callbacks, takes what already waits in its
+subscriptions (a recorder must not lose the last messages it was sent), destroys
+the node while the context is still valid, and only then shuts rclpy down.
 """
 
 from __future__ import annotations
@@ -26,13 +27,19 @@ from collections.abc import Callable
 from types import FrameType
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import (
+    ExternalShutdownException,
+    ShutdownException,
+    SingleThreadedExecutor,
+    TimeoutException,
+)
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from wifi_nmpc_common.errors import EXIT_BAD_INPUT, WifiNmpcError
 
 SPIN_SLICE = 0.05  # [s] longest wait of one spin: the latency of a stop request
+DRAIN_LIMIT = 10_000  # most callbacks run after a stop request (a flood cannot hold it up)
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
@@ -53,6 +60,7 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():  # a node may shut the context down itself
             executor.spin_once(timeout_sec=SPIN_SLICE)
+        _drain(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except WifiNmpcError as error:
@@ -67,3 +75,18 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
             signal.signal(sig, handler)
     if exit_code:
         sys.exit(exit_code)
+
+
+def _drain(executor: SingleThreadedExecutor) -> None:
+    """Run the callbacks whose messages have already arrived (no waiting for new ones)."""
+    for _ in range(DRAIN_LIMIT):
+        if not rclpy.ok():
+            return
+        try:
+            handler, _entity, _node = executor.wait_for_ready_callbacks(timeout_sec=0.0)
+        except (TimeoutException, ShutdownException, ExternalShutdownException):
+            return  # nothing is waiting any more
+        handler()
+        error = handler.exception()
+        if error is not None:
+            raise error
