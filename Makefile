@@ -18,7 +18,7 @@ PYTEST_ARGS ?=
 
 bootstrap: $(STAMP)
 
-$(STAMP): requirements.txt $(PACKAGE_FILES) $(wildcard src/*/config/*.yaml) $(wildcard src/*/scenarios/*.yaml)
+$(STAMP): requirements.txt $(PACKAGE_FILES) $(wildcard src/*/config/*.yaml) $(wildcard src/*/scenarios/*.yaml) $(wildcard src/*/scenarios/*/*.yaml) $(wildcard src/*/sweeps/*.yaml) $(wildcard src/*/launch/*.py)
 	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
 	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --use-pep517 \

@@ -28,7 +28,7 @@ from typing import Any, TextIO
 import numpy as np
 import yaml
 
-from wifi_nmpc_bringup.config.scenario import SCENARIO_DIRECTORY
+from wifi_nmpc_bringup.config.scenario import scenario_directory
 from wifi_nmpc_bringup.experiments.cells import apply_overrides, load_raw, validate_cell
 from wifi_nmpc_bringup.experiments.executors import make_executor, run_cells
 from wifi_nmpc_bringup.experiments.stats import bootstrap_ci, paired_difference
@@ -36,7 +36,8 @@ from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.validation import reject_unknown_keys, require_int, require_mapping
 
-SUITE_FILE = SCENARIO_DIRECTORY / "stress" / "suite.yaml"
+SUITE_NAME = "stress"
+"""The shipped suite: ``share/wifi_nmpc_bringup/scenarios/stress/suite.yaml``."""
 SUITE_KEYS = ("name", "baseline", "reference", "controllers", "rollouts", "regimes")
 # (record field, column title, scale, digits)
 TABLE_METRICS: tuple[tuple[str, str, float, int], ...] = (
@@ -72,8 +73,10 @@ class Suite:
     regimes: tuple[tuple[str, dict[str, Any]], ...]
 
 
-def load_suite(path: Path = SUITE_FILE) -> Suite:
-    """Read and validate a suite file."""
+def load_suite(path: Path | None = None) -> Suite:
+    """Read and validate a suite file (default: the shipped ``stress`` suite)."""
+    if path is None:
+        path = suite_path(SUITE_NAME)
     if not path.is_file():
         raise ConfigError("--suite", f"no suite file {str(path)!r}")
     data = require_mapping(str(path), yaml.safe_load(path.read_text(encoding="utf-8")))
@@ -341,7 +344,7 @@ def suite_path(name: str) -> Path:
     path = Path(name)
     if path.is_file():
         return path
-    shipped = SCENARIO_DIRECTORY / name / "suite.yaml"
+    shipped = scenario_directory() / name / "suite.yaml"
     if shipped.is_file():
         return shipped
     raise ConfigError("--suite", f"no suite file {name!r} and no shipped suite of that name")

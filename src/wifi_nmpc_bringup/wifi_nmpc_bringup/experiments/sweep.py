@@ -44,17 +44,17 @@ from typing import Any
 import numpy as np
 import yaml
 
-from wifi_nmpc_bringup.config.scenario import SCENARIO_DIRECTORY
+from wifi_nmpc_bringup.config.scenario import PACKAGE
 from wifi_nmpc_bringup.experiments.cells import apply_overrides, load_raw, validate_cell
 from wifi_nmpc_bringup.experiments.executors import make_executor, run_cells
 from wifi_nmpc_bringup.experiments.stats import bootstrap_ci
 from wifi_nmpc_bringup.experiments.stress_figures import draw_heatmap
-from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
+from wifi_nmpc_common.ament import share_directory
+from wifi_nmpc_common.errors import EXIT_BAD_INPUT, ConfigError, WifiNmpcError
 from wifi_nmpc_common.rng import child_rng
 
-EXIT_BAD_INPUT = 2
-SWEEP_DIRECTORY = SCENARIO_DIRECTORY.parent / "sweeps"
-"""Sweep specs shipped with the package (``regime_map``)."""
+SWEEP_SUBDIRECTORY = "sweeps"
+"""Of share/wifi_nmpc_bringup/: the sweep specs shipped with the package (``regime_map``)."""
 SPEC_KEYS = ("scenarios", "grid", "rollouts", "steps", "reference", "output")
 SUMMARY_FIELDS = (
     "violation_time_share",
@@ -248,10 +248,11 @@ def spec_path(name: str) -> Path:
     path = Path(name)
     if path.is_file():
         return path
-    shipped = SWEEP_DIRECTORY / f"{name}.yaml"
+    directory = share_directory(PACKAGE) / SWEEP_SUBDIRECTORY
+    shipped = directory / f"{name}.yaml"
     if shipped.is_file():
         return shipped
-    names = ", ".join(sorted(p.stem for p in SWEEP_DIRECTORY.glob("*.yaml")))
+    names = ", ".join(sorted(p.stem for p in directory.glob("*.yaml")))
     raise ConfigError("--spec", f"no file {name!r} and no shipped sweep of that name ({names})")
 
 
