@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from wifi_nmpc_common.ament import confined_environment
 from wifi_nmpc_common.processes import ManagedProcess, start_process, stop_process
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -45,15 +46,14 @@ def ros_domain_id(_domain_ids: Iterator[int]) -> int:
 
 @pytest.fixture
 def ros_env(ros_domain_id: int) -> dict[str, str]:
-    """The process environment with this test's ROS_DOMAIN_ID, discovery on loopback."""
+    """The process environment with this test's ROS_DOMAIN_ID, DDS confined to loopback."""
     if not os.environ.get("AMENT_PREFIX_PATH"):
         pytest.fail(
             "AMENT_PREFIX_PATH is not set: run the tests through `make test` "
             "(or `source env.sh` first)"
         )
-    env = dict(os.environ)
+    env = confined_environment(dict(os.environ))
     env["ROS_DOMAIN_ID"] = str(ros_domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["PYTHONUNBUFFERED"] = "1"
     return env
 

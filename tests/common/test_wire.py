@@ -47,6 +47,7 @@ def test_record_field_order_is_the_published_layout() -> None:
         "dropped",
         "delivery_time",
         "clock_origin",
+        "reason",
     )
 
 

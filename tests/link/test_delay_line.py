@@ -87,7 +87,8 @@ def test_model_timeline_is_the_node_clock_minus_the_origin() -> None:
     assert record.link_index == 1 and record.seq == 0
     assert record.clock_origin == 1_700_000_000.0
     assert record.delivery_ns() == origin + 252 * MS
-    assert line.summary()[1].startswith("odom: 1 packets, 0 delivered, 0 dropped")
+    assert line.summary()[1].startswith("odom: 1 in = 0 delivered + 0 dropped")
+    assert line.reconciles()
 
 
 def test_line_reproduces_the_scheduler_fed_the_same_arrivals() -> None:
@@ -127,7 +128,10 @@ def test_releaser_sends_on_the_clock_and_from_its_thread() -> None:
     assert done.wait(5.0)
     lines = threaded.stop()
     assert sent[-1] == (0, b"q")
-    assert lines[0].startswith("delivery lateness") and "cmd: 1 packets, 1 delivered" in lines[1]
+    assert (
+        lines[0].startswith("delivery lateness")
+        and "cmd: 1 in = 1 delivered + 0 dropped" in lines[1]
+    )
 
 
 def test_lateness_report_gives_percentiles_and_trend() -> None:

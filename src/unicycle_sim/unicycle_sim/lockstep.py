@@ -166,6 +166,7 @@ class Lockstep:
         self._waiting: Wait | None = None
         self._wait_timeout = config.timeout
         self._wait_deadline = 0.0
+        self.timeouts = 0  # waits that ended by their timeout (the run is not lockstep then)
         self._pending_send: tuple[int, int] | None = None  # (send time [ns], tick)
         self._handshake_next = 0.0
 
@@ -283,6 +284,7 @@ class Lockstep:
                 self._waiting = Wait("odom_record", len(self._odom_stamps))
                 self._set_deadline(wall, self.config.timeout)
                 return actions
+            self.timeouts += 1
             actions.append(
                 Warn(
                     f"lockstep: no {self._waiting} within {self._wait_timeout:g} s at "

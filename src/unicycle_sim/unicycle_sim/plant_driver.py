@@ -236,6 +236,12 @@ class PlantDriver:
             f"or discarded, {self.rejected} rejected, {len(self.plant.timeouts)} timeouts"
         )
 
+    def run_failure(self) -> str | None:
+        """Why the finished run is not the scenario's run (lockstep timeouts), or None."""
+        if self.lockstep is not None and self.lockstep.timeouts:
+            return f"run failed: {self.lockstep.timeouts} lockstep timeouts"
+        return None
+
     def progress_line(self) -> str:
         """A progress log line."""
         x, y, _ = self.plant.state

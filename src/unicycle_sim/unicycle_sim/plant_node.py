@@ -7,7 +7,7 @@ real-time and lockstep rules: that module) and publishes ``/odom`` and
 (MarkerArray) and ``/reference_path`` (Path, header stamp = the reference's time
 origin t0), latched, and with ``publish_clock`` ``/clock``, the lockstep fed the
 controller's statuses, the ``/wifi/latency`` records and the delivered odometry.
-"""
+A lockstep run with timeouts ends with exit status 1."""
 
 from __future__ import annotations
 
@@ -186,6 +186,9 @@ class PlantNode(Node):
                     self.get_logger().warning(text)
                 case act.Finish():
                     self.get_logger().info(self.driver.finish_line())
+                    if failure := self.driver.run_failure():
+                        self.get_logger().error(failure)
+                        self.exit_code = 1
                     self.context.try_shutdown()
 
 

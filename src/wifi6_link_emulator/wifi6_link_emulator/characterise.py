@@ -9,7 +9,6 @@ and the resonance ratio delta_P99(190 ms) / delta_P99(100 ms).
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -27,6 +26,7 @@ from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.model import LatencyModel
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
+from wifi_nmpc_common import cli
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.validation import require_int, require_range
@@ -280,12 +280,12 @@ def load_link_config(path: Path | None) -> LinkConfig:
     """The ``link`` section of a YAML file (a scenario or a bare link section)."""
     if path is None:
         return LinkConfig.from_dict({})
-    import yaml
+    from wifi_nmpc_common.yaml_files import load_yaml_file
 
     try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as error:
-        raise ConfigError("--config", f"cannot read {path}: {error}") from None
+        data = load_yaml_file(path)
+    except ConfigError as error:
+        raise ConfigError("--config", str(error)) from None
     if isinstance(data, dict) and "link" in data:
         data = data["link"]
     return LinkConfig.from_dict(data if data is not None else {})
@@ -308,8 +308,8 @@ def characterise(
     return result, write_outputs(result, out_dir, figures)
 
 
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+def _parser() -> cli.ArgumentParser:
+    parser = cli.ArgumentParser(
         prog="characterise",
         description="Characterise the 802.11ax latency model (Table I, Figs 1-2).",
     )
@@ -338,6 +338,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for n in args.stations:
             require_int("--stations", n, 1, 1024)
         base = load_link_config(args.config)
+        cli.check_output_directory("--out", args.out)
         result, paths = characterise(
             base,
             args.out,

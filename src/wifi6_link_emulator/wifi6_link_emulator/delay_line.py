@@ -36,6 +36,7 @@ from wifi_nmpc_common.wire import (
     ODOM_RX_TOPIC,
     ODOM_TOPIC,
     RELIABILITY_CHOICES,
+    DropReason,
     PacketRecord,
     ns_to_seconds,
     seconds_to_ns,
@@ -77,6 +78,14 @@ class LinkNodeConfig(Section):
         "s",
         low=0.0,
         high=1.0,
+    )
+    max_clock_step: float = setting(
+        1.0,
+        "simulated time: largest forward step of /clock between two messages; a larger "
+        "step or any step backwards ends the node (the run fails)",
+        "s",
+        low=0.001,
+        high=3600.0,
     )
     realtime_priority: int = setting(
         0,
@@ -125,9 +134,15 @@ class Hop:
     index: int
     name: str
     scheduler: Scheduler | None
-    seq: int = 0
+    seq: int = 0  # packets in (every arrival)
     delivered: int = 0
-    dropped: int = 0
+    dropped: int = 0  # every drop, whatever the reason
+    dropped_by: dict[DropReason, int] = field(default_factory=dict)  # drops per reason
+
+    def count_drop(self, reason: DropReason) -> None:
+        """Count one dropped packet of ``reason``."""
+        self.dropped += 1
+        self.dropped_by[reason] = self.dropped_by.get(reason, 0) + 1
 
 
 @dataclass(order=True)
@@ -173,10 +188,11 @@ class DelayLine:
         else:
             outcome = hop.scheduler.transmit(arrival)
             delivered, delay = bool(outcome.delivered), float(outcome.delay)
+        reason = DropReason.NONE if delivered else DropReason.MODEL
         if delivered and not math.isfinite(delay):
-            delivered = False
+            delivered, reason = False, DropReason.MODEL
         if delivered and len(self._queue) >= self.max_queue:
-            delivered = False
+            delivered, reason = False, DropReason.QUEUE_CAP
         due_ns = now_ns + seconds_to_ns(delay) if delivered else now_ns
         record = PacketRecord(
             link_index=hop.index,
@@ -186,9 +202,10 @@ class DelayLine:
             dropped=not delivered,
             delivery_time=ns_to_seconds(due_ns - self.origin_ns) if delivered else math.nan,
             clock_origin=ns_to_seconds(self.origin_ns),
+            reason=reason,
         )
         if not delivered:
-            hop.dropped += 1
+            hop.count_drop(reason)
             return Arrival(record, send_now=False)
         if due_ns <= now_ns:
             hop.delivered += 1
@@ -215,13 +232,30 @@ class DelayLine:
         """Packets waiting for their due time."""
         return len(self._queue)
 
-    def summary(self) -> list[str]:
-        """One line of counters per hop."""
-        return [
-            f"{h.name}: {h.seq} packets, {h.delivered} delivered, {h.dropped} dropped, "
-            f"{self.in_flight} in flight at exit"
+    def in_flight_of(self, hop_index: int) -> int:
+        """Packets of hop ``hop_index`` waiting for their due time."""
+        return sum(1 for item in self._queue if item.hop == hop_index)
+
+    def reconciles(self) -> bool:
+        """Every hop: in = delivered + dropped (by reason) + in flight."""
+        return all(
+            h.seq == h.delivered + sum(h.dropped_by.values()) + self.in_flight_of(h.index)
+            and h.dropped == sum(h.dropped_by.values())
             for h in self.hops
-        ]
+        )
+
+    def summary(self) -> list[str]:
+        """One line of counters per hop: in = delivered + dropped by reason + in flight."""
+        lines = []
+        for h in self.hops:
+            reasons = ", ".join(
+                f"{h.dropped_by.get(r, 0)} {r.name.lower()}" for r in DropReason if r
+            )
+            lines.append(
+                f"{h.name}: {h.seq} in = {h.delivered} delivered + {h.dropped} dropped "
+                f"({reasons}) + {self.in_flight_of(h.index)} in flight at exit"
+            )
+        return lines
 
 
 def lateness_report(lateness_ns: Sequence[int]) -> str:

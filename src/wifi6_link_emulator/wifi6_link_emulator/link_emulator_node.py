@@ -38,6 +38,7 @@ from wifi6_link_emulator.delay_line import (
 )
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
+from wifi_nmpc_common.clock_guard import ClockGuard
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
 from wifi_nmpc_common.ros_types import make_qos, message_class, qos_profile
@@ -47,6 +48,7 @@ from wifi_nmpc_common.wire import (
     CLOCK_TOPIC,
     LATENCY_QOS,
     PACKET_RECORD_FIELDS,
+    seconds_to_ns,
     stamp_to_ns,
 )
 
@@ -60,13 +62,14 @@ class LinkEmulatorNode(Node):
         super().__init__("link_emulator")
         sections = declare_config_file(self, ("run", "link"))
         self.settings = declare_section(self, LinkNodeConfig)
-        seed = RunConfig.from_dict(sections["run"], "run").seed
         model = LinkConfig.from_dict(sections["link"], "link")
         self._sim_time = use_sim_time(self)
         self._hops = [
             declare_section(self, HopConfig, f"{name}.", hop_defaults(name))
             for name in self.settings.links
         ]
+        scenario_run = bool(self.get_parameter("config_file").value)  # not standalone defaults
+        seed = RunConfig.of_node(sections["run"], draws=model.enabled and scenario_run).seed
         hops = [
             # the batch loop's streams (wifi6_link_emulator.streams): a graph run
             # reproduces the batch rollout packet by packet
@@ -84,6 +87,7 @@ class LinkEmulatorNode(Node):
         fields = ",".join(PACKET_RECORD_FIELDS)
         self._layout = [MultiArrayDimension(label=fields, size=len(PACKET_RECORD_FIELDS), stride=1)]
         self._sim_clock_ns = 0
+        self._clock_guard = ClockGuard(seconds_to_ns(self.settings.max_clock_step))
         for index, type_name in enumerate(self._types):
             if type_name:
                 self._connect(index, type_name)
@@ -177,8 +181,8 @@ class LinkEmulatorNode(Node):
             self._on_clock(taken[0])
 
     def _on_clock(self, message: Clock) -> None:
-        now_ns = stamp_to_ns(message.clock)
-        self._sim_clock_ns = max(self._sim_clock_ns, now_ns)
+        now_ns = self._clock_guard.observe(stamp_to_ns(message.clock))
+        self._sim_clock_ns = now_ns
         self.releaser.release(now_ns)
 
     def destroy_node(self) -> None:

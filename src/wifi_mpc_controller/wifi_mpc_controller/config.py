@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from wifi_mpc_controller.resources import check_build_fits
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.run import DEFAULT_DT
 from wifi_nmpc_common.schema import Section, setting
@@ -198,7 +199,8 @@ class ControllerConfig(Section):
         return self.Q if self.Q_terminal is None else self.Q_terminal
 
     def check(self, field: str) -> None:
-        """``tau_max >= nominal_delay``."""
+        """``tau_max >= nominal_delay``; the horizon's build fits this machine's memory."""
+        check_build_fits(f"{field}.horizon" if field else "horizon", self.backend, self.horizon)
         if self.tau_max < self.nominal_delay:
             name = f"{field}.tau_max" if field else "tau_max"
             raise ConfigError(

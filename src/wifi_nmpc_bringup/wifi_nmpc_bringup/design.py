@@ -12,7 +12,6 @@ tightening rules, delta_burst, (1-p)^N, 1/p, the recommended TWT wake interval
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from collections.abc import Sequence
@@ -41,9 +40,10 @@ from wifi_mpc_controller.margins import (
     state_rule_margins,
 )
 from wifi_nmpc_bringup.experiments.paper import PAPER_BURST_P, PAPER_CONFIGURATIONS
+from wifi_nmpc_common import cli
 from wifi_nmpc_common.errors import EXIT_BAD_INPUT, ConfigError, WifiNmpcError
 from wifi_nmpc_common.rng import child_rng
-from wifi_nmpc_common.validation import require_non_negative, require_range
+from wifi_nmpc_common.validation import require_int, require_non_negative, require_range
 from wifi_nmpc_common.world.reference import Lemniscate
 
 
@@ -265,8 +265,8 @@ def run_design(
     return "\n\n".join(texts)
 
 
-def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="design", description=__doc__.splitlines()[0])
+def _parser() -> cli.ArgumentParser:
+    parser = cli.ArgumentParser(prog="design", description=__doc__.splitlines()[0])
     parser.add_argument("--paper", action="store_true", help="the paper's two configurations")
     parser.add_argument("--d-bar", type=float, help="mean latency [s]")
     parser.add_argument("--delta-p99", type=float, help="P99(|d - d_bar|) [s]")
@@ -291,6 +291,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Parse arguments, print the design report; bad input: one line, exit code 2."""
     args = _parser().parse_args(argv)
     try:
+        require_int("--packets", args.packets, 1, 10_000_000)
         config = ControllerConfig.from_dict(
             {
                 "dt": args.dt,

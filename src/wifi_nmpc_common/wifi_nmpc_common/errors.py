@@ -31,5 +31,13 @@ class SolverError(WifiNmpcError):
     """An optimisation problem could not be built or solved."""
 
 
+class RunFailedError(WifiNmpcError):
+    """A running node found its run invalid (a clock jump, lockstep timeouts): exit 1."""
+
+
+class ClockJumpError(RunFailedError):
+    """The clock a node follows jumped backwards or too far forwards."""
+
+
 class BagError(WifiNmpcError):
     """A bag could not be written, read or recovered."""

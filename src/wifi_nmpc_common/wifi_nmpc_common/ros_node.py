@@ -6,7 +6,9 @@ A node module defines its node class and ``main(args=None)`` as::
         run_node(PlantNode, args)
 
 so Ctrl-C, an external shutdown and a bad parameter end the process the same
-way in every node: a bad parameter logs one line naming it and exits with 2.
+way in every node: a bad parameter logs one line naming it and exits with 2;
+a :class:`~wifi_nmpc_common.errors.RunFailedError` (a clock jump) or a node's own
+``exit_code`` attribute set non-zero (lockstep timeouts) exits with 1.
 """
 
 from __future__ import annotations
@@ -15,10 +17,13 @@ import sys
 from collections.abc import Callable
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
-from wifi_nmpc_common.errors import EXIT_BAD_INPUT, WifiNmpcError
+from wifi_nmpc_common.errors import EXIT_BAD_INPUT, RunFailedError, WifiNmpcError
+
+EXIT_RUN_FAILED = 1
 
 
 def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> None:
@@ -33,12 +38,19 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except WifiNmpcError as error:
+    except RunFailedError as error:
         name = getattr(node, "get_name", lambda: "node")()
-        print(f"[{name}] refusing to start: {error}", file=sys.stderr, flush=True)
+        print(f"[{name}] run failed: {error}", file=sys.stderr, flush=True)
+        exit_code = EXIT_RUN_FAILED
+    except (WifiNmpcError, ParameterException, OSError) as error:
+        # a bad parameter: ours (ConfigError), rclpy's range/type checks, an unusable path
+        name = getattr(node, "get_name", lambda: "node")()
+        text = " ".join(str(error).split())
+        print(f"[{name}] refusing to start: {text}", file=sys.stderr, flush=True)
         exit_code = EXIT_BAD_INPUT
     finally:
         if node is not None:
+            exit_code = exit_code or int(getattr(node, "exit_code", 0))
             node.destroy_node()
         rclpy.try_shutdown()
     if exit_code:

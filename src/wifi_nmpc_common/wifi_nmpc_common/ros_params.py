@@ -16,7 +16,6 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
-import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import (
     InvalidParameterTypeException,
@@ -28,6 +27,7 @@ from rclpy.parameter import Parameter
 
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.schema import Section, Spec, spec_of
+from wifi_nmpc_common.yaml_files import load_yaml_file
 
 SectionT = TypeVar("SectionT", bound=Section)
 
@@ -151,11 +151,9 @@ def read_config_sections(
     if path_text:
         path = Path(path_text)
         try:
-            data = yaml.safe_load(path.read_text())
-        except OSError as error:
-            raise ConfigError(where, f"cannot read {path}: {error}") from error
-        except yaml.YAMLError as error:
-            raise ConfigError(where, f"{path} is not YAML: {error}") from error
+            data = load_yaml_file(path)
+        except ConfigError as error:
+            raise ConfigError(where, str(error)) from None
     data = {} if data is None else data
     if not isinstance(data, Mapping):
         raise ConfigError(where, f"{path_text} does not hold a mapping")

@@ -7,8 +7,11 @@ default of each live here once.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
+from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.schema import Section, setting
 
 DEFAULT_DT = 0.1  # [s] the control period h of the paper (section VI-A)
@@ -23,3 +26,16 @@ class RunConfig(Section):
 
     seed: int = setting(0, "every random draw flows from it", low=0, high=SEED_MAX)
     dt: float = setting(DEFAULT_DT, "control period h", "s", low=0.0, low_open=True)
+
+    @classmethod
+    def of_node(
+        cls, data: Mapping[str, Any], draws: bool = True, field: str = "config_file.run"
+    ) -> RunConfig:
+        """Section ``run`` of a node's configuration file.
+
+        A node that draws random numbers (``draws``) never falls back to seed 0:
+        a configuration without the scenario's seed is refused.
+        """
+        if draws and "seed" not in data:
+            raise ConfigError(f"{field}.seed", "is required (every random draw flows from it)")
+        return cls.from_dict(data, field)

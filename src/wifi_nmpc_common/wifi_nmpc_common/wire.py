@@ -24,7 +24,7 @@ import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from enum import StrEnum
+from enum import IntEnum, StrEnum
 from typing import Protocol
 
 NS = 1_000_000_000  # nanoseconds per second
@@ -172,20 +172,54 @@ class ControllerStatus:
         return {key.value: value for key, value in values.items()}
 
 
-def status_tick(values: Mapping[str, str]) -> tuple[int, int | None] | None:
-    """``(tick, send time [ns] or None)`` of a status's key/values; None without a tick."""
-    if StatusKey.TICK not in values:
+def _finite_float(text: object) -> float | None:
+    try:
+        number = float(text)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
         return None
-    send = values.get(StatusKey.SEND_TIME)
-    return int(values[StatusKey.TICK]), (seconds_to_ns(float(send)) if send is not None else None)
+    return number if math.isfinite(number) else None
+
+
+def status_tick(values: Mapping[str, str]) -> tuple[int, int | None] | None:
+    """``(tick, send time [ns] or None)`` of a status's key/values.
+
+    None without a tick or with a malformed one (a forged status is ignored,
+    never a crash); a malformed send time reads as absent.
+    """
+    text = values.get(StatusKey.TICK)
+    if text is None:
+        return None
+    try:
+        tick = int(text)
+    except (TypeError, ValueError):
+        return None
+    if tick < 0:
+        return None
+    send = _finite_float(values.get(StatusKey.SEND_TIME))
+    return tick, (seconds_to_ns(send) if send is not None else None)
 
 
 def status_float(values: Mapping[str, str], key: StatusKey) -> float:
-    """The float value of ``key`` in a status's key/values (NaN when absent)."""
-    return float(values.get(key, "nan"))
+    """The float value of ``key`` in a status's key/values (NaN when absent or malformed)."""
+    try:
+        return float(values.get(key, "nan"))
+    except (TypeError, ValueError):
+        return math.nan
 
 
 # -- /wifi/latency -------------------------------------------------------------------------
+class DropReason(IntEnum):
+    """Why a packet did not leave the link (the record's ``reason``; NONE: delivered)."""
+
+    NONE = 0  # delivered (or still in flight)
+    MODEL = 1  # lost by the 802.11ax model (retry limit, frame errors)
+    QUEUE_CAP = 2  # the link's delay line was full (max_in_flight)
+    INPUT_OVERFLOW = 3  # the node's input queue overflowed before the link saw it
+
+
+_RECORD_LIMIT = 2**53  # [-] largest integer a float64 field carries exactly
+
+
 @dataclass(frozen=True)
 class PacketRecord:
     """One packet through an emulated link, as ``/wifi/latency`` carries it.
@@ -201,6 +235,7 @@ class PacketRecord:
         dropped: the packet was lost.
         delivery_time: when it left the link [s] (NaN if dropped).
         clock_origin: node-clock time of the model timeline's 0 [s].
+        reason: why it was dropped (:class:`DropReason`; NONE when delivered).
     """
 
     link_index: int
@@ -210,6 +245,11 @@ class PacketRecord:
     dropped: bool
     delivery_time: float
     clock_origin: float = 0.0
+    reason: DropReason = DropReason.NONE
+
+    def __post_init__(self) -> None:
+        if self.dropped and self.reason == DropReason.NONE:
+            object.__setattr__(self, "reason", DropReason.MODEL)
 
     def to_data(self) -> list[float]:
         """The ``Float64MultiArray.data`` of the record (order: :data:`PACKET_RECORD_FIELDS`)."""
@@ -221,25 +261,44 @@ class PacketRecord:
             1.0 if self.dropped else 0.0,
             self.delivery_time,
             self.clock_origin,
+            float(int(self.reason)),
         ]
 
     @classmethod
     def from_data(cls, data: Sequence[float]) -> PacketRecord | None:
-        """Decode ``Float64MultiArray.data``; None when it is too short to be a record.
+        """Decode ``Float64MultiArray.data``; None when it is not a well-formed record.
 
-        Records written before ``clock_origin`` existed (six fields) read with origin 0.
+        Records written before ``clock_origin`` existed (six fields) read with
+        origin 0; records without ``reason`` (seven fields) read a drop as
+        :attr:`DropReason.MODEL`. A forged record (non-integral or negative index
+        or sequence, non-finite arrival, unknown reason) reads as None, never a crash.
         """
-        if len(data) < len(PACKET_RECORD_FIELDS) - 1:
+        if len(data) < len(PACKET_RECORD_FIELDS) - 2:
             return None
-        values = [float(v) for v in data]
+        try:
+            values = [float(v) for v in data]
+        except (TypeError, ValueError):
+            return None
+        index, seq, arrival = values[0], values[1], values[2]
+        for number in (index, seq):
+            if not (math.isfinite(number) and 0 <= number < _RECORD_LIMIT and number.is_integer()):
+                return None
+        origin = values[6] if len(values) > 6 else 0.0
+        if not (math.isfinite(arrival) and math.isfinite(origin)):
+            return None
+        dropped = values[4] > 0.5
+        code = values[7] if len(values) > 7 else float(DropReason.MODEL if dropped else 0)
+        if not code.is_integer() or int(code) not in DropReason._value2member_map_:
+            return None
         return cls(
-            link_index=int(values[0]),
-            seq=int(values[1]),
-            arrival_time=values[2],
+            link_index=int(index),
+            seq=int(seq),
+            arrival_time=arrival,
             delay=values[3],
-            dropped=values[4] > 0.5,
+            dropped=dropped,
             delivery_time=values[5],
-            clock_origin=values[6] if len(values) > 6 else 0.0,
+            clock_origin=origin,
+            reason=DropReason(int(code)) if dropped else DropReason.NONE,
         )
 
     @property

@@ -26,7 +26,6 @@ solver time.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
@@ -48,6 +47,7 @@ from wifi_nmpc_bringup.config.calibration import calibrate
 from wifi_nmpc_bringup.config.scenario import Scenario, load_scenario
 from wifi_nmpc_bringup.experiments import figures
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics, tracking_errors
+from wifi_nmpc_common import cli
 from wifi_nmpc_common.errors import EXIT_BAD_INPUT, BagError, WifiNmpcError
 from wifi_nmpc_common.wire import (
     CMD_LINK,
@@ -61,6 +61,7 @@ from wifi_nmpc_common.wire import (
     seconds_to_ns,
     stamp_to_ns,
     status_float,
+    status_tick,
     yaw_of,
 )
 from wifi_nmpc_common.world.world import World
@@ -194,6 +195,7 @@ class BagAnalysis:
     delays: FloatArray
     dropped: NDArray[np.bool_]
     arrival_times: FloatArray
+    missing_records: int = 0  # /wifi/latency records of the command link absent from the bag
 
     def one_line(self) -> str:
         """The run in one line (orchestrate prints it)."""
@@ -205,6 +207,7 @@ class BagAnalysis:
             f"solver median {1e3 * m.solver_median:.2f} ms / P99 {1e3 * m.solver_p99:.2f} ms, "
             f"delay mean {1e3 * self.latency.mean:.2f} ms / P99 {1e3 * self.latency.p99:.2f} ms, "
             f"loss {100 * self.latency.loss_rate:.1f} %, lap {'yes' if m.lap_completed else 'no'}"
+            + (f", {self.missing_records} link records MISSING" if self.missing_records else "")
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -221,16 +224,24 @@ class BagAnalysis:
             "fallbacks": self.fallbacks,
             "topic_counts": dict(self.topic_counts),
             "duration": self.duration,
+            "missing_records": self.missing_records,
         }
 
 
 def scenario_for_bag(path: Path, scenario: Scenario | str | Path | None = None) -> Scenario:
     """The scenario of a bag: given, or ``<bag>/../scenario.yaml`` written by orchestrate."""
-    if isinstance(scenario, Scenario):
-        return scenario
-    if scenario is not None:
-        return load_scenario(scenario)
     beside = Path(path).parent / "scenario.yaml"
+    given = scenario if isinstance(scenario, Scenario) or scenario is None else None
+    given = load_scenario(scenario) if given is None and scenario is not None else given
+    if given is not None and beside.is_file():
+        recorded = load_scenario(beside)
+        if (recorded.name, recorded.seed) != (given.name, given.seed):
+            raise BagError(
+                f"{path} was recorded with scenario {recorded.name} seed {recorded.seed} "
+                f"({beside}), not {given.name} seed {given.seed}"
+            )
+    if given is not None:
+        return given
     if not beside.is_file():
         raise BagError(f"no scenario for {path}: pass --scenario (no {beside})")
     return load_scenario(beside)
@@ -312,7 +323,13 @@ def analyse_bag(
     ks, sampled = ks[keep], sampled[keep]
     times: FloatArray = ks.astype(float) * resolved.dt
     reference = world.reference.states(times)
-    status = sorted(data.status, key=lambda s: int(s.get(StatusKey.TICK, "0")))
+    ticks = [(status_tick(s), s) for s in data.status]  # a forged status has no tick
+    status = [
+        s
+        for tick, s in sorted(
+            ((t, s) for t, s in ticks if t is not None), key=lambda item: item[0][0]
+        )
+    ]
     solve_times = np.array([status_float(s, StatusKey.SOLVE_TIME) for s in status])
     fallbacks = sum(1 for s in status if s.get(StatusKey.FALLBACK))
     metrics = rollout_metrics(
@@ -324,7 +341,11 @@ def analyse_bag(
         checkpoints=lap_checkpoints(world),
         lap_tolerance=resolved.batch.lap_tolerance,
     )
-    cmd = sorted((r for r in data.records if r.link_index == CMD_LINK), key=lambda r: r.seq)
+    cmd = sorted(
+        {r.seq: r for r in data.records if r.link_index == CMD_LINK}.values(), key=lambda r: r.seq
+    )
+    # records the bag lacks (a sequence gap: lost before the recorder listened)
+    missing = (cmd[-1].seq + 1 - len(cmd)) if cmd else 0
     arrivals = np.array([r.arrival_time for r in cmd])
     delays = np.array([r.delay for r in cmd])
     dropped = np.array([r.dropped for r in cmd], dtype=bool)
@@ -351,6 +372,7 @@ def analyse_bag(
         delays=delays,
         dropped=dropped,
         arrival_times=arrivals,
+        missing_records=missing,
     )
 
 
@@ -436,13 +458,17 @@ def analyse(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse the command line, analyse the bags, print the metrics table."""
-    parser = argparse.ArgumentParser(prog="analyse", description=__doc__.splitlines()[0])
+    parser = cli.ArgumentParser(prog="analyse", description=__doc__.splitlines()[0])
     parser.add_argument("bags", nargs="+", type=Path, help="bag directories")
     parser.add_argument("--scenario", default=None, help="scenario (default: beside each bag)")
     parser.add_argument("--figures", type=Path, default=None, help="directory for the PNGs")
     parser.add_argument("--json", type=Path, default=None, help="write the figures as JSON")
     args = parser.parse_args(argv)
     try:
+        if args.figures is not None:
+            cli.check_output_directory("--figures", args.figures)
+        if args.json is not None:
+            cli.check_output_file("--json", args.json)
         analyses, drawn = analyse(args.bags, args.scenario, args.figures, args.json)
     except WifiNmpcError as error:
         print(f"analyse: {error}", file=sys.stderr)

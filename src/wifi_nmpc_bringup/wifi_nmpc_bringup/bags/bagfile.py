@@ -17,8 +17,6 @@ the result; :func:`read_messages` wraps the former for the analysis.
 
 from __future__ import annotations
 
-import io
-import struct
 import time
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -28,11 +26,11 @@ from typing import Any
 import yaml
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
+from wifi_nmpc_bringup.bags.scan import scan_mcap
 from wifi_nmpc_common.errors import BagError
 
 ROSBAG2_VERSION = 9
@@ -360,13 +358,17 @@ class RecoveryResult:
     topics: int
     last_time_ns: int | None  # [ns] time of the last recovered message
     truncated: bool  # the source file ended in the middle of a record / had no footer
+    damaged_regions: int = 0  # damaged stretches skipped (intact chunks after them kept)
+    lost_bytes: int = 0  # [B] bytes skipped: damaged stretches and an incomplete tail
+    orphan_messages: int = 0  # intact messages whose channel record was in a damaged part
 
 
 def recover_bag(path: Path, output: Path | None = None) -> RecoveryResult:
     """Rebuild a bag whose recorder was killed (no MCAP summary, no ``metadata.yaml``).
 
-    Reads the MCAP stream record by record up to the first incomplete record
-    and writes every complete message into a new, indexed file with a fresh
+    Reads the MCAP stream record by record; past a damaged stretch it resumes
+    at the next intact chunk (:func:`~wifi_nmpc_bringup.bags.scan.scan_mcap`).
+    Writes every intact message into a new, indexed file with a fresh
     ``metadata.yaml``. With ``output`` None the bag is repaired in place (the
     damaged file is kept as ``<file>.damaged``).
     """
@@ -376,22 +378,18 @@ def recover_bag(path: Path, output: Path | None = None) -> RecoveryResult:
     channels: dict[int, Channel] = {}
     messages: list[Message] = []
     truncated = False
+    damaged = skipped = 0
     for source in sources:
-        data = source.read_bytes()
-        reader = StreamReader(io.BytesIO(data), skip_magic=False, emit_chunks=False)
-        try:
-            for record in reader.records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    channels[record.id] = record
-                elif isinstance(record, Message):
-                    messages.append(record)
-        except (McapError, EOFError, ValueError, IndexError, struct.error):
-            # the first incomplete record: a killed writer stopped in the middle of it
-            truncated = True
-        else:
-            truncated = truncated or not _has_footer(data)
+        scanned = scan_mcap(source.read_bytes(), str(source))
+        schemas.update(scanned.schemas)
+        channels.update(scanned.channels)
+        messages += scanned.messages
+        truncated = truncated or scanned.truncated
+        damaged += scanned.damaged_regions
+        skipped += scanned.skipped_bytes + scanned.tail_bytes
+    orphans = sum(1 for m in messages if m.channel_id not in channels)
+    if not messages and not channels:
+        raise BagError(f"{path}: no intact MCAP record found; the bag is left unchanged")
     in_place = output is None
     scratch = path.parent / f".{path.name}.recovering"
     if in_place and scratch.exists():
@@ -430,15 +428,7 @@ def recover_bag(path: Path, output: Path | None = None) -> RecoveryResult:
         topics=len(writer.topics),
         last_time_ns=last,
         truncated=truncated,
-    )
-
-
-def _has_footer(data: bytes) -> bool:
-    from mcap.opcode import Opcode
-
-    # A finished MCAP file ends with a footer record (opcode 0x02) and the magic.
-    magic_len = 8
-    footer_len = 1 + 8 + 8 + 8 + 4
-    return len(data) >= magic_len + footer_len + magic_len and (
-        data[-(magic_len + footer_len)] == Opcode.FOOTER
+        damaged_regions=damaged,
+        lost_bytes=skipped,
+        orphan_messages=orphans,
     )

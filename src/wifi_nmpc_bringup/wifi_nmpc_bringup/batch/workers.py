@@ -26,6 +26,7 @@ import ctypes
 import gc
 import json
 import multiprocessing
+import signal
 import time
 from collections import deque
 from collections.abc import Iterator, Sequence
@@ -56,6 +57,7 @@ from wifi_nmpc_bringup.config.scenario import Scenario, scenario_from_dict
 from wifi_nmpc_common.errors import WifiNmpcError
 
 PREFETCH_DEPTH = 2
+_PR_SET_PDEATHSIG = 1  # prctl option (linux/prctl.h)
 """Jobs a worker holds at most (one running, one waiting in its pipe)."""
 
 
@@ -232,12 +234,27 @@ def single_threaded_blas(paths: Sequence[str] | None = None) -> Iterator[int]:
             setter(count)
 
 
-def worker_loop(connection: Connection) -> None:
+def _die_with_parent() -> None:
+    """Linux: this process gets SIGKILL when its parent dies (however the parent ended)."""
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
+def worker_loop(connection: Connection, inherited: Sequence[Connection] = ()) -> None:
     """Body of a worker process: answer jobs until ``None`` arrives.
 
     Args:
         connection: this worker's end of the pipe.
+        inherited: the parent's pipe ends copied into this process by the fork;
+            closed here, so the pipe reports end-of-file when the parent is gone.
     """
+    _die_with_parent()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    for sig in (signal.SIGTERM, signal.SIGHUP):  # not the parent's handler: just end
+        signal.signal(sig, signal.SIG_DFL)
+    for end in inherited:
+        end.close()
     caches = WorkerCaches()
     while True:
         try:
@@ -275,8 +292,11 @@ class WorkerPool:
         try:
             for index in range(workers):
                 parent_end, child_end = context.Pipe()
+                inherited = [*self._connections, parent_end]
                 process = context.Process(
-                    target=worker_loop, args=(child_end,), name=f"experiment-worker-{index}"
+                    target=worker_loop,
+                    args=(child_end, inherited),
+                    name=f"experiment-worker-{index}",
                 )
                 process.start()
                 child_end.close()
@@ -390,12 +410,18 @@ class WorkerPool:
         else:
             self._queue.append((tag, job))
 
-    def close(self) -> None:
-        """Stop the workers (by their handles) and wait for them."""
+    def close(self, interrupted: bool = False) -> None:
+        """Stop the workers (by their handles) and wait for them.
+
+        Args:
+            interrupted: stop them now (SIGTERM) instead of letting their jobs finish.
+        """
         for connection in self._connections:
             with contextlib.suppress(BrokenPipeError, OSError):
                 connection.send(None)
         for process in self._processes:
+            if interrupted and process.is_alive():
+                process.terminate()
             process.join(timeout=5.0)
             if process.is_alive():
                 process.terminate()
@@ -408,4 +434,4 @@ class WorkerPool:
         return self
 
     def __exit__(self, *exc_info: object) -> None:
-        self.close()
+        self.close(interrupted=exc_info[0] is not None)

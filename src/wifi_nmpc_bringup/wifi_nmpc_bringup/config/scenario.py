@@ -39,8 +39,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from unicycle_sim.plant import PlantConfig
 from wifi6_link_emulator.config import LinkConfig
 from wifi_mpc_controller.config import ControllerConfig
@@ -57,6 +55,7 @@ from wifi_nmpc_common.validation import (
 )
 from wifi_nmpc_common.world.reference import Lemniscate
 from wifi_nmpc_common.world.world import WorldConfig
+from wifi_nmpc_common.yaml_files import load_yaml_file
 
 SCENARIO_DIRECTORY = Path(__file__).resolve().parents[2] / "scenarios"
 """The scenario files shipped with the package (S1, S2, S3, S4, S4d)."""
@@ -250,6 +249,16 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
             f"the reference's peak turn rate {peak_turn:.3f} rad/s exceeds "
             f"controller.omega_max = {controller.omega_max:g} rad/s",
         )
+    start = plant.start_state(reference.state(0.0))
+    for index, obstacle in enumerate(world.obstacles):
+        clearance = obstacle.distance(float(start[0]), float(start[1])) - obstacle.radius
+        if clearance < world.robot_radius:
+            raise ConfigError(
+                "plant.initial_state",
+                f"the robot starts at ({start[0]:.3f}, {start[1]:.3f}) m, inside "
+                f"world.obstacles[{index}] (clearance {clearance:.3f} m < robot_radius "
+                f"{world.robot_radius:g} m); move the start or the obstacle",
+            )
     return Scenario(
         name=name,
         description=description,
@@ -296,10 +305,7 @@ def load_scenario(path: str | Path) -> Scenario:
             message names the file and the dotted field.
     """
     resolved = scenario_path(path)
-    try:
-        data = yaml.safe_load(resolved.read_text(encoding="utf-8"))
-    except yaml.YAMLError as error:
-        raise ConfigError(str(resolved), f"is not valid YAML: {error}") from error
+    data = load_yaml_file(resolved)
     if not isinstance(data, Mapping):
         raise ConfigError(str(resolved), "must hold a mapping of scenario keys at top level")
     try:

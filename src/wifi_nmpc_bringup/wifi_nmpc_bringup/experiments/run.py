@@ -15,7 +15,6 @@ The command prints the wall time and the share of it spent outside solver calls.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
@@ -35,7 +34,10 @@ from wifi_nmpc_bringup.config.scenario import (
 from wifi_nmpc_bringup.experiments.metrics import summarise_condition
 from wifi_nmpc_bringup.experiments.report import table_markdown, timing_lines, write_outputs
 from wifi_nmpc_bringup.experiments.results import ConditionResult, ExperimentResult
-from wifi_nmpc_common.errors import EXIT_BAD_INPUT, ConfigError, WifiNmpcError
+from wifi_nmpc_common import cli
+from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
+
+EXIT_INTERRUPTED = 130  # as a shell reports a command ended by Ctrl-C
 
 
 class Progress:
@@ -209,7 +211,7 @@ def experiment(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``experiment`` (see ``--help``)."""
-    parser = argparse.ArgumentParser(
+    parser = cli.ArgumentParser(
         prog="experiment", description="Batch experiment: Table II and Figs. 1-4 of the paper."
     )
     parser.add_argument(
@@ -242,22 +244,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--quiet", action="store_true", help="no progress line")
     args = parser.parse_args(argv)
     try:
-        if args.workers < 1:
-            raise ConfigError("--workers", f"must be an integer in [1, inf), got {args.workers}")
-        experiment(
-            names=args.scenarios,
-            output=args.output,
-            rollouts=args.rollouts,
-            steps=args.steps,
-            workers=args.workers,
-            backend=args.backend,
-            compute_time=None if args.compute_time is None else _compute_time(args.compute_time),
-            draw_figures=not args.no_figures,
-            progress=None if args.quiet else sys.stderr,
-        )
+        cores = max(2, os.cpu_count() or 1)
+        if not 1 <= args.workers <= cores:
+            raise ConfigError(
+                "--workers",
+                f"must be an integer in [1, {cores}] (this machine's cores), got {args.workers}",
+            )
+        cli.check_output_directory("--output", args.output)
+        with cli.stop_signals_interrupt():
+            experiment(
+                names=args.scenarios,
+                output=args.output,
+                rollouts=args.rollouts,
+                steps=args.steps,
+                workers=args.workers,
+                backend=args.backend,
+                compute_time=None
+                if args.compute_time is None
+                else _compute_time(args.compute_time),
+                draw_figures=not args.no_figures,
+                progress=None if args.quiet else sys.stderr,
+            )
     except WifiNmpcError as error:
-        print(f"experiment: error: {error}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return cli.fail("experiment", f"error: {error}")
+    except KeyboardInterrupt:
+        return cli.fail("experiment", "interrupted; workers stopped", EXIT_INTERRUPTED)
     return 0
 
 

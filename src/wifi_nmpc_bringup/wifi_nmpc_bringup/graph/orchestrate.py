@@ -22,7 +22,7 @@ exit codes and log lines.
 
 from __future__ import annotations
 
-import argparse
+import math
 import os
 import re
 import sys
@@ -34,7 +34,9 @@ from pathlib import Path
 
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.params import PreparedRun, prepare_run
-from wifi_nmpc_common.ament import find_executable
+from wifi_nmpc_common import cli
+from wifi_nmpc_common.ament import confined_environment, find_executable
+from wifi_nmpc_common.dds_domain import DomainError, domain_sockets, owned_domain
 from wifi_nmpc_common.errors import EXIT_BAD_INPUT, WifiNmpcError
 from wifi_nmpc_common.processes import ManagedProcess, start_process, stop_process
 
@@ -123,23 +125,35 @@ def run_graph(
         output: the run directory is created under it (``<name>_<mode>_<utc stamp>``).
         time_mode: ``sim`` or ``real`` (default: the scenario's ``graph.time_mode``).
         duration: run length [s] (default: the scenario's ``steps * dt``).
-        domain_id: ROS_DOMAIN_ID of the run (default: the environment's, else 0).
+        domain_id: ROS_DOMAIN_ID of the run; None: the run picks a free one. A
+            domain with foreign participants is refused, and the run fails when
+            a process outside it joins the domain.
         rollout: rollout index (random streams as in the batch loop).
         timeout: wall-time limit of the run [s] (default: generous for the mode).
         progress: receives one-line progress messages (None: quiet).
     """
     say = progress or (lambda _text: None)
     run = prepare_graph_run(scenario_name, output, time_mode, duration, rollout)
+    if timeout is None:
+        run_length = float(run.parameters["plant"]["end_time"])
+        timeout = run_length * (1.5 if run.graph.time_mode == "real" else 20.0) + 60.0
+    executables = {name: find_executable(pkg, exe) for name, pkg, exe, _ in GRAPH_PROCESSES}
+    with owned_domain(domain_id) as domain, cli.stop_signals_interrupt():
+        return _run_processes(run, executables, domain, timeout, say)
+
+
+def _run_processes(
+    run: PreparedRun,
+    executables: dict[str, Path],
+    domain: int,
+    timeout: float,
+    say: Callable[[str], None],
+) -> GraphRunResult:
     scenario, directory = run.scenario, run.directory
     mode = run.graph.time_mode
     run_length = float(run.parameters["plant"]["end_time"])
-    if timeout is None:
-        timeout = run_length * (1.5 if mode == "real" else 20.0) + 60.0
-    executables = {name: find_executable(pkg, exe) for name, pkg, exe, _ in GRAPH_PROCESSES}
-    env = dict(os.environ)
-    if domain_id is not None:
-        env["ROS_DOMAIN_ID"] = str(domain_id)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env = confined_environment(dict(os.environ))
+    env["ROS_DOMAIN_ID"] = str(domain)
     env["PYTHONUNBUFFERED"] = "1"
     result = GraphRunResult(run=run)
     started: list[ManagedProcess] = []
@@ -149,6 +163,7 @@ def run_graph(
     )
     try:
         for name, _pkg, _exe, ready in GRAPH_PROCESSES:
+            _check_domain(domain, started)
             log_path = directory / "logs" / f"{name}.log"
             result.log_paths[name] = log_path
             command = [str(executables[name]), "--ros-args", "--params-file", str(run.params_file)]
@@ -169,6 +184,8 @@ def run_graph(
                 say(f"[orchestrate] {', '.join(crashed)} exited early")
                 break
             now = time.monotonic()
+            if now - last_report >= 1.0:
+                _check_domain(domain, started)
             if now - begin > timeout:
                 result.failed.append("plant")
                 say(f"[orchestrate] timeout after {timeout:g} s wall time")
@@ -181,9 +198,13 @@ def run_graph(
             time.sleep(0.1)
         result.wall_time = time.monotonic() - begin
     except KeyboardInterrupt:
-        # Ctrl-C: the children run in their own sessions; stop them as below, bag intact
+        # Ctrl-C, SIGTERM, SIGHUP: the children run in their own sessions; stop
+        # them as below, bag intact
         result.failed.append("interrupted")
         say("[orchestrate] interrupted; stopping the graph")
+    except DomainError as error:
+        result.failed.append("domain")
+        say(f"[orchestrate] {error}; stopping the graph")
     finally:
         # the plant first (it may still run), the recorder last so it sees everything
         for process in reversed(started[1:]):
@@ -196,14 +217,28 @@ def run_graph(
     return result
 
 
+def _check_domain(domain: int, started: Sequence[ManagedProcess]) -> None:
+    """Raise :class:`DomainError` when a process outside the run is on its domain."""
+    foreign = domain_sockets(domain, [os.getpid(), *(p.popen.pid for p in started)])
+    if foreign:
+        raise DomainError(
+            f"a process outside the run joined ROS domain {domain} (UDP ports {foreign[:3]})"
+        )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse the command line, run the scenario through the graph, summarise the bag."""
-    parser = argparse.ArgumentParser(prog="orchestrate", description=__doc__.splitlines()[0])
+    parser = cli.ArgumentParser(prog="orchestrate", description=__doc__.splitlines()[0])
     parser.add_argument("scenario", help="scenario file or shipped name (S1 ... S4d)")
     parser.add_argument("--output", type=Path, default=Path("results/graph"))
     parser.add_argument("--time-mode", choices=("sim", "real"), default=None)
     parser.add_argument("--duration", type=float, default=None, help="run length [s]")
-    parser.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID [0, 232]")
+    parser.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        help="ROS_DOMAIN_ID [0, 232] (default: a free one; a domain in use is refused)",
+    )
     parser.add_argument("--rollout", type=int, default=0, help="rollout index (random streams)")
     parser.add_argument("--timeout", type=float, default=None, help="wall-time limit [s]")
     parser.add_argument(
@@ -215,16 +250,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"orchestrate: --domain-id must be in [0, 232], got {args.domain_id}", file=sys.stderr
         )
         return EXIT_BAD_INPUT
-    if args.duration is not None and not args.duration > 0.0:
+    if args.duration is not None and not 0.0 < args.duration < math.inf:
         print(
             f"orchestrate: --duration must be in (0, inf) s, got {args.duration}", file=sys.stderr
         )
         return EXIT_BAD_INPUT
+    if args.timeout is not None and not 0.0 < args.timeout < math.inf:
+        return cli.fail("orchestrate", f"--timeout must be in (0, inf) s, got {args.timeout}")
     if args.rollout < 0:
         print(f"orchestrate: --rollout must be in [0, inf), got {args.rollout}", file=sys.stderr)
         return EXIT_BAD_INPUT
     if args.dry_run:
         try:
+            cli.check_output_directory("--output", args.output)
             run = prepare_graph_run(
                 args.scenario, args.output, args.time_mode, args.duration, args.rollout
             )
@@ -237,6 +275,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"params: {run.params_file}")
         return EXIT_OK
     try:
+        cli.check_output_directory("--output", args.output)
         result = run_graph(
             args.scenario,
             args.output,

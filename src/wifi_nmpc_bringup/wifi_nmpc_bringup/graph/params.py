@@ -121,11 +121,15 @@ def required_subscribers(graph: GraphConfig) -> list[str]:
         f"{ODOM_TOPIC}=recorder",
         f"{GROUND_TRUTH_TOPIC}=recorder",
         f"{CMD_VEL_TOPIC}=recorder",
+        # every record of the run: the recorder is subscribed before the clock starts
+        f"{CMD_TX_TOPIC}=recorder",
+        f"{LATENCY_TOPIC}=recorder",
+        f"{STATUS_TOPIC}=recorder",
     ]
     if graph.time_mode == "sim":
         pairs += [f"{CLOCK_TOPIC}={node}" for node in ("controller", "link_emulator", "recorder")]
     if graph.link_odom:
-        pairs.append(f"{ODOM_TOPIC}=link_emulator")
+        pairs += [f"{ODOM_TOPIC}=link_emulator", f"{ODOM_RX_TOPIC}=recorder"]
     return pairs
 
 
@@ -209,6 +213,8 @@ def node_parameters(
         **common,
         "output": str(bag_path),
         "expected_topics": [f"{topic}={kind}" for topic, kind in topics_of(graph).items()],
+        # only the run's topics: a peer on the domain cannot fill the disk
+        "topics": list(topics_of(graph)),
         "exclude": ["/parameter_events"],
         "flush_period": graph.flush_period,
     }

@@ -20,6 +20,7 @@ from rclpy.node import Node
 
 from wifi_nmpc_bringup.bags.bagfile import BagWriter
 from wifi_nmpc_bringup.graph.recording import RecorderConfig
+from wifi_nmpc_common.cli import check_output_directory
 from wifi_nmpc_common.errors import WifiNmpcError
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_section
@@ -34,6 +35,7 @@ class RecorderNode(Node):
         self._bag: BagWriter | None = None
         self.settings = declare_section(self, RecorderConfig)
         self._subscriptions_by_topic: dict[str, Any] = {}
+        check_output_directory("recorder.output", Path(self.settings.output).parent)
         self._bag = BagWriter(Path(self.settings.output), flush_period=self.settings.flush_period)
         for topic, type_name in self.settings.expected_pairs():
             self._subscribe(topic, type_name)

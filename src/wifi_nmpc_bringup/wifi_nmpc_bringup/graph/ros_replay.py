@@ -16,7 +16,6 @@ the bag's time on ``/clock`` (scaled with ``rate``) and skips a recorded
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -30,6 +29,7 @@ from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
 from wifi_nmpc_bringup.bags.bagfile import read_raw
+from wifi_nmpc_common import cli
 from wifi_nmpc_common.errors import EXIT_BAD_INPUT, WifiNmpcError
 from wifi_nmpc_common.ros_types import (
     make_qos,
@@ -146,7 +146,7 @@ def replay_bag(
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse the command line and replay the bag."""
-    parser = argparse.ArgumentParser(prog="replay", description=__doc__.splitlines()[0])
+    parser = cli.ArgumentParser(prog="replay", description=__doc__.splitlines()[0])
     parser.add_argument("bag", type=Path, help="bag directory (metadata.yaml + .mcap)")
     parser.add_argument("--rate", type=float, default=1.0, help="speed factor, > 0")
     parser.add_argument("--topics", nargs="*", default=None, help="only these topics")

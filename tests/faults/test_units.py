@@ -1,0 +1,184 @@
+"""Faults checked without a graph: forged messages, drop reasons, clock jumps, bags, domains."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import pytest
+import yaml
+
+from wifi6_link_emulator.delay_line import DelayLine, Hop
+from wifi_mpc_controller.resources import check_build_fits, estimated_build_memory
+from wifi_nmpc_bringup.bags.analysis import scenario_for_bag
+from wifi_nmpc_bringup.bags.bagfile import BagWriter, read_raw, recover_bag
+from wifi_nmpc_bringup.config.scenario import load_scenario, scenario_path
+from wifi_nmpc_common.clock_guard import ClockGuard
+from wifi_nmpc_common.dds_domain import DomainError, owned_domain
+from wifi_nmpc_common.errors import BagError, ClockJumpError, ConfigError
+from wifi_nmpc_common.wire import DropReason, PacketRecord, StatusKey, status_float, status_tick
+from wifi_nmpc_common.yaml_files import load_yaml_text
+
+MS = 1_000_000
+
+
+class _Always:
+    """A scheduler delivering every packet after ``delay`` [s]."""
+
+    def __init__(self, delivered: bool, delay: float) -> None:
+        self.delivered, self.delay = delivered, delay
+
+    def transmit(self, arrival_time: float) -> _Always:
+        return self
+
+
+@pytest.mark.parametrize(
+    "data",
+    [
+        [math.nan, 0, 0.1, 0.0, 0, 0.1, 0.0],
+        [0, math.inf, 0.1, 0.0, 0, 0.1, 0.0],
+        [-1, 0, 0.1, 0.0, 0, 0.1, 0.0],
+        [0, 1e300, 0.1, 0.0, 0, 0.1, 0.0],
+        [0.5, 0, 0.1, 0.0, 0, 0.1, 0.0],
+        [0, 0, math.nan, 0.0, 0, 0.1, 0.0],
+        [0, 0, 0.1, 0.0, 1, math.nan, math.inf],
+        [0, 0, 0.1, 0.0, 1, math.nan, 0.0, 9.0],
+        [0, 0, 0.1, 0.0, 1, math.nan, 0.0, math.nan],
+        [0, 0],
+    ],
+)
+def test_forged_latency_record_is_no_record(data: list[float]) -> None:
+    assert PacketRecord.from_data(data) is None
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        {StatusKey.TICK: "abc"},
+        {StatusKey.TICK: "1e999"},
+        {StatusKey.TICK: "-3"},
+        {StatusKey.TICK: ""},
+        {},
+    ],
+)
+def test_forged_status_has_no_tick(values: dict[str, str]) -> None:
+    assert status_tick(values) is None
+
+
+def test_forged_status_send_time_and_floats_read_as_absent() -> None:
+    assert status_tick({StatusKey.TICK: "4", StatusKey.SEND_TIME: "nan"}) == (4, None)
+    assert math.isnan(status_float({StatusKey.SOLVE_TIME: "fast"}, StatusKey.SOLVE_TIME))
+
+
+def test_drop_reasons_are_recorded_and_counters_reconcile() -> None:
+    line = DelayLine([Hop(0, "cmd", _Always(True, 0.05)), Hop(1, "odom", _Always(False, 0.0))], 1)
+    first = line.arrive(0, b"a", 0).record
+    capped = line.arrive(0, b"b", 1 * MS).record  # one in flight: the cap of 1 is reached
+    lost = line.arrive(1, b"c", 2 * MS).record
+    assert first.reason == DropReason.NONE and not first.dropped
+    assert capped.dropped and capped.reason == DropReason.QUEUE_CAP
+    assert lost.dropped and lost.reason == DropReason.MODEL
+    decoded = PacketRecord.from_data(capped.to_data())
+    assert decoded is not None and decoded.reason == DropReason.QUEUE_CAP
+    assert line.reconciles()
+    assert "1 queue_cap" in line.summary()[0] and "1 in flight" in line.summary()[0]
+    line.pop_due(100 * MS)
+    assert line.reconciles() and line.hops[0].delivered == 1
+
+
+def test_old_records_without_reason_read_drops_as_model() -> None:
+    old = PacketRecord.from_data([0.0, 3.0, 0.3, math.nan, 1.0, math.nan, 0.0])
+    assert old is not None and old.dropped and old.reason == DropReason.MODEL
+    kept = PacketRecord.from_data([0.0, 3.0, 0.3, 0.01, 0.0, 0.31, 0.0])
+    assert kept is not None and kept.reason == DropReason.NONE
+
+
+def test_clock_guard_refuses_jumps_both_ways() -> None:
+    guard = ClockGuard(max_step_ns=1_000 * MS)
+    guard.observe(0)
+    guard.observe(20 * MS)
+    guard.observe(20 * MS)  # the same instant twice is no jump
+    with pytest.raises(ClockJumpError, match="forwards"):
+        guard.observe(10**6 * 1_000 * MS)
+    with pytest.raises(ClockJumpError, match="backwards"):
+        guard.observe(10 * MS)
+
+
+def test_duplicate_yaml_keys_are_refused() -> None:
+    with pytest.raises(ConfigError, match="duplicate key 'seed'"):
+        load_yaml_text("seed: 1\nname: a\nseed: 2\n", "s.yaml")
+    with pytest.raises(ConfigError, match="duplicate key 'x'"):
+        load_yaml_text("a:\n  x: 1\n  x: 2\n", "s.yaml")
+
+
+def test_horizon_memory_estimate_refuses_what_cannot_fit() -> None:
+    assert estimated_build_memory("rti", 500) > 50e9  # grows like N^3 (measured)
+    assert estimated_build_memory("ipopt", 500) < 1e9
+    check_build_fits("controller.horizon", "rti", 10, available=4e9)
+    with pytest.raises(ConfigError, match="largest horizon that fits is"):
+        check_build_fits("controller.horizon", "rti", 500, available=24e9)
+
+
+def test_analyse_refuses_a_scenario_other_than_the_bags(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "scenario.yaml").write_text(scenario_path("S3").read_text())
+    with pytest.raises(BagError, match="recorded with scenario S3"):
+        scenario_for_bag(run / "bag", "S2")
+    assert scenario_for_bag(run / "bag", "S3").name == "S3"
+
+
+def _bag_with_chunks(path: Path, messages: int) -> Path:
+    writer = BagWriter(path, flush_period=3600.0)
+    writer.add_topic("/t", "std_msgs/msg/Float64MultiArray")
+    payload = os.urandom(200)
+    for index in range(messages):
+        writer.write("/t", index * MS, payload)
+        if index % 50 == 49:
+            writer.flush()  # one chunk per 50 messages, as the recorder's flush period makes
+    writer.close()
+    return path
+
+
+def test_recover_keeps_every_intact_chunk_after_mid_file_corruption(tmp_path: Path) -> None:
+    bag = _bag_with_chunks(tmp_path / "bag", 4000)
+    mcap = next(bag.glob("*.mcap"))
+    data = bytearray(mcap.read_bytes())
+    middle = len(data) // 2
+    data[middle : middle + 100_000] = os.urandom(100_000)
+    mcap.write_bytes(bytes(data[: len(data) - 5000]))  # and cut the tail (no footer)
+    (bag / "metadata.yaml").unlink()
+    result = recover_bag(bag)
+    # 100 kB holds ~450 messages of ~230 B; their chunks (and those they touch) are lost
+    assert 3000 <= result.messages < 4000
+    assert result.damaged_regions == 1 and result.lost_bytes >= 100_000
+    _, messages = read_raw(bag)
+    assert len(messages) == result.messages
+
+
+def test_recover_refuses_what_is_not_a_bag_and_leaves_it(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    junk = os.urandom(50_000)
+    (bag / "bag_0.mcap").write_bytes(junk)
+    with pytest.raises(BagError, match="not an MCAP file"):
+        recover_bag(bag)
+    assert sorted(p.name for p in bag.iterdir()) == ["bag_0.mcap"]
+    assert (bag / "bag_0.mcap").read_bytes() == junk
+
+
+def test_a_run_owns_its_domain() -> None:
+    with owned_domain(None) as first, owned_domain(None) as second:
+        assert first != second
+        with pytest.raises(DomainError, match="another run holds it"), owned_domain(first):
+            pass
+
+
+def test_start_inside_an_obstacle_is_refused(tmp_path: Path) -> None:
+    data = yaml.safe_load(scenario_path("S1").read_text())
+    data["plant"]["initial_state"] = [0.05, 0.0, 0.0]  # the crossing's obstacle is at (0, 0)
+    path = tmp_path / "inside.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=r"world.obstacles\[0\]"):
+        load_scenario(path)
