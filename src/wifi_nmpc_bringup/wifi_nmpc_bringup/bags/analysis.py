@@ -231,8 +231,9 @@ class BagAnalysis:
 def scenario_for_bag(path: Path, scenario: Scenario | str | Path | None = None) -> Scenario:
     """The scenario of a bag: given, or ``<bag>/../scenario.yaml`` written by orchestrate."""
     beside = Path(path).parent / "scenario.yaml"
-    given = scenario if isinstance(scenario, Scenario) or scenario is None else None
-    given = load_scenario(scenario) if given is None and scenario is not None else given
+    given = (
+        scenario if isinstance(scenario, Scenario) or scenario is None else load_scenario(scenario)
+    )
     if given is not None and beside.is_file():
         recorded = load_scenario(beside)
         if (recorded.name, recorded.seed) != (given.name, given.seed):
