@@ -44,7 +44,9 @@ while rclpy.ok():
     step += 1
     if what == "clock":
         msg = Clock()
-        seconds = 0.1 * step if step < 20 else 1.0e6  # then a jump far into the future
+        # every 20th message a jump far into the future: whenever the subscriber
+        # matched, it sees a normal step and then a jump (or the jump, then back)
+        seconds = 1.0e6 if step % 20 == 0 else 0.1 * step
         msg.clock.sec, msg.clock.nanosec = int(seconds), int((seconds % 1) * 1e9)
         pub.publish(msg)
     elif what == "records":
@@ -184,7 +186,7 @@ def test_a_clock_jump_ends_the_link_emulator(processes: ProcessPool, tmp_path: P
     processes.python("forger", "-c", _PUBLISHER, "clock")
     _wait_for(lambda: link.returncode is not None, 60.0, "the link emulator to end")
     assert link.returncode == 1, link.log_text()
-    assert "jumped forwards" in link.log_text() and "Traceback" not in link.log_text()
+    assert "/clock jumped" in link.log_text() and "Traceback" not in link.log_text()
 
 
 def test_forged_records_and_statuses_do_not_crash_the_plant(
