@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from wifi_nmpc_common.ament import confined_environment
+from wifi_nmpc_common.dds_domain import domain_sockets
 from wifi_nmpc_common.processes import ManagedProcess, start_process, stop_process
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -40,8 +41,12 @@ def _domain_ids() -> Iterator[int]:
 
 @pytest.fixture
 def ros_domain_id(_domain_ids: Iterator[int]) -> int:
-    """A ROS_DOMAIN_ID of this test alone."""
-    return next(_domain_ids)
+    """A ROS_DOMAIN_ID of this test alone (skipping domains others use right now)."""
+    for _ in range(_DOMAIN_HIGH):
+        domain = next(_domain_ids)
+        if not domain_sockets(domain):
+            return domain
+    pytest.fail("no free ROS domain on this machine")
 
 
 @pytest.fixture

@@ -16,11 +16,11 @@ link_emulator:
       message_type: geometry_msgs/msg/Twist   # empty: taken from the graph
       reliability: best_effort   # output QoS (the lossy link)
       input_reliability: reliable
-      depth: 10
+      depth: 1000
     odom:                        # used only when `links` names it
       input_topic: /odom
       output_topic: /wifi/odom_rx
       message_type: ""           # from the graph (nav_msgs/msg/Odometry)
       reliability: best_effort
       input_reliability: reliable
-      depth: 10
+      depth: 1000

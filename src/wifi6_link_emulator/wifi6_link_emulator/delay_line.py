@@ -114,7 +114,13 @@ class HopConfig(Section):
     input_reliability: str = setting(
         "reliable", "QoS reliability of the link's input subscription", choices=RELIABILITY_CHOICES
     )
-    depth: int = setting(10, "QoS history depth", low=1, high=10_000)
+    depth: int = setting(
+        1000,
+        "QoS history depth of the input and output (deep: at 10 the input lost 16 % of a "
+        "1 kHz stream in DDS history overwrites, which no event reports)",
+        low=1,
+        high=10_000,
+    )
 
 
 def hop_defaults(name: str) -> dict[str, str]:
