@@ -176,7 +176,7 @@ def _run_processes(
             say(f"[orchestrate] {name} up")
         plant = started[-1]
         begin = time.monotonic()
-        last_report = begin
+        last_report = last_check = begin
         while plant.returncode is None:
             crashed = [p.name for p in started[:-1] if p.returncode is not None]
             if crashed:
@@ -184,7 +184,8 @@ def _run_processes(
                 say(f"[orchestrate] {', '.join(crashed)} exited early")
                 break
             now = time.monotonic()
-            if now - last_report >= 1.0:
+            if now - last_check >= 1.0:  # a foreign participant fails the run
+                last_check = now
                 _check_domain(domain, started)
             if now - begin > timeout:
                 result.failed.append("plant")
