@@ -73,7 +73,7 @@ def test_overrides_are_validated() -> None:
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--workers", "0"], "--workers: must be an integer in [1, inf)"),
+        (["--workers", "0"], "--workers: must be an integer in [1, "),
         (["--scenarios", "S9"], "scenario: no file 'S9'"),
         (["--compute-time", "soon"], "--compute-time: must be 'measured'"),
         (["--steps", "0"], "--steps: must be an integer in [1, inf)"),

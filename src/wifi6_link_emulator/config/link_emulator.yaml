@@ -9,6 +9,7 @@ link_emulator:
     record_topic: /wifi/latency  # per-packet records (std_msgs/Float64MultiArray)
     max_queue: 10000             # [-] packets in flight before new ones are dropped
     sim_settle: 0.002            # [s] simulated time: wall wait before stamping an arrival
+    max_clock_step: 1.0          # [s] simulated time: largest /clock step (larger, or back: exit 1)
     realtime_priority: 0         # [-] real time: SCHED_FIFO priority of the delivery thread (0: off)
     cmd:
       input_topic: /wifi/cmd_vel_tx
