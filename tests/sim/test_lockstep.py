@@ -127,6 +127,7 @@ def test_a_missing_answer_ends_with_a_warning_after_the_timeout() -> None:
     assert isinstance(actions[0], Warn)
     assert "no ('record', 1) within 2 s at t = 0.002 s; going on" in actions[0].message
     assert _published(actions[1:]) == [("odom", 20 * MS), ("clock", 20 * MS)]
+    assert lockstep.timeouts == 1  # counted: the plant fails such a run (exit 1)
 
 
 def test_a_late_delivery_is_reported_and_not_waited_for() -> None:

@@ -102,3 +102,13 @@ def test_required_subscribers_are_topic_node_pairs() -> None:
     assert config.required_pairs() == [("/odom", "controller")]
     with pytest.raises(ConfigError, match=r"plant\.required_subscribers.*topic=node"):
         PlantNodeConfig.from_dict({"required_subscribers": ["/odom"]}, "plant")
+
+
+def test_lockstep_timeouts_fail_the_run() -> None:
+    settings = PlantNodeConfig.from_dict({"publish_clock": True}, "plant")
+    lockstep = Lockstep(settings.lockstep_config(100 * MS))
+    driver = _driver(lockstep, publish_clock=True)
+    assert driver.run_failure() is None
+    lockstep.timeouts = 3
+    assert driver.run_failure() == "run failed: 3 lockstep timeouts"
+    assert _driver().run_failure() is None  # real time: no lockstep
