@@ -7,7 +7,9 @@ A node module defines its node class and ``main(args=None)`` as::
 
 so Ctrl-C, SIGTERM, an external shutdown and a bad parameter end the process
 the same way in every node: a bad parameter logs one line naming it and exits
-with 2; a signal ends the spin loop between two callbacks and exits with 0.
+with 2; a signal ends the spin loop between two callbacks and exits with 0; a
+:class:`~wifi_nmpc_common.errors.RunFailedError` (a clock jump) or a node's own
+``exit_code`` attribute set non-zero (lockstep timeouts) exits with 1.
 
 Signals: rclpy's own handler would shut the context down at once, under a
 callback that may be publishing (``RCLError: publisher's context is invalid``)
@@ -27,6 +29,7 @@ from collections.abc import Callable
 from types import FrameType
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import (
     ExternalShutdownException,
     ShutdownException,
@@ -36,7 +39,9 @@ from rclpy.executors import (
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from wifi_nmpc_common.errors import EXIT_BAD_INPUT, WifiNmpcError
+from wifi_nmpc_common.errors import EXIT_BAD_INPUT, RunFailedError, WifiNmpcError
+
+EXIT_RUN_FAILED = 1
 
 SPIN_SLICE = 0.05  # [s] longest wait of one spin: the latency of a stop request
 DRAIN_LIMIT = 10_000  # most callbacks run after a stop request (a flood cannot hold it up)
@@ -63,12 +68,19 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
         _drain(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except WifiNmpcError as error:
+    except RunFailedError as error:
         name = getattr(node, "get_name", lambda: "node")()
-        print(f"[{name}] refusing to start: {error}", file=sys.stderr, flush=True)
+        print(f"[{name}] run failed: {error}", file=sys.stderr, flush=True)
+        exit_code = EXIT_RUN_FAILED
+    except (WifiNmpcError, ParameterException, OSError) as error:
+        # a bad parameter: ours (ConfigError), rclpy's range/type checks, an unusable path
+        name = getattr(node, "get_name", lambda: "node")()
+        text = " ".join(str(error).split())
+        print(f"[{name}] refusing to start: {text}", file=sys.stderr, flush=True)
         exit_code = EXIT_BAD_INPUT
     finally:
         if node is not None:
+            exit_code = exit_code or int(getattr(node, "exit_code", 0))
             node.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous.items():

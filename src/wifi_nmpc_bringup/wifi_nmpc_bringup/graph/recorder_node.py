@@ -27,6 +27,7 @@ from rclpy.node import Node
 
 from wifi_nmpc_bringup.bags.bagfile import BagWriter
 from wifi_nmpc_bringup.graph.recording import RecorderConfig
+from wifi_nmpc_common.cli import check_output_directory
 from wifi_nmpc_common.errors import WifiNmpcError
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_section
@@ -57,6 +58,7 @@ class RecorderNode(Node):
             exclude=tuple(resolve(t) for t in settings.exclude if t),
         )
         self._recordings: dict[str, _Recording] = {}  # by resolved topic name
+        check_output_directory("recorder.output", Path(self.settings.output).parent)
         self._bag = BagWriter(Path(self.settings.output), flush_period=self.settings.flush_period)
         for topic, type_name in self.settings.expected_pairs():
             self._subscribe(topic, type_name)
