@@ -58,6 +58,13 @@ def _section(field: str, data: object, known: tuple[str, ...]) -> Mapping[str, A
     return mapping
 
 
+def _sequence(field: str, data: Mapping[str, Any], key: str) -> list[Any]:
+    value = data.get(key, [])
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
+        raise ConfigError(field, f"must be a list, got {value!r}")
+    return list(value)
+
+
 def _names(cls: type) -> tuple[str, ...]:
     return tuple(f.name for f in dataclasses.fields(cls))
 
@@ -180,6 +187,36 @@ class ContentionConfig(_Section):
     """Traffic of the other stations: "periodic", "poisson" or "saturated"."""
     other_load_hz: float = 10.0
     """Offered load of each other station [packets/s] (periodic: 1/period), >= 0."""
+    other_load_mbps: float | None = None
+    """Uplink offered load of each other station [Mb/s]; set, it replaces ``other_load_hz``."""
+    other_frame_bytes: tuple[int, ...] = ()
+    """Frame bodies of the other stations' frames [bytes]; empty: the robot's ``payload_bytes``."""
+    other_frame_weights: tuple[float, ...] = ()
+    """Probabilities of ``other_frame_bytes`` (empty: equal)."""
+    downlink_load_mbps: float = 0.0
+    """Downlink offered load from the AP to each other station [Mb/s], >= 0."""
+
+    def other_frame_rate(self, payload_bytes: int) -> float:
+        """Uplink frames per second of each other station [1/s]."""
+        if self.other_load_mbps is None:
+            return self.other_load_hz
+        return self.other_load_mbps * 1e6 / (8.0 * self.mean_other_frame_bytes(payload_bytes))
+
+    def downlink_frame_rate(self, payload_bytes: int) -> float:
+        """Downlink frames per second to each other station [1/s]."""
+        return self.downlink_load_mbps * 1e6 / (8.0 * self.mean_other_frame_bytes(payload_bytes))
+
+    def other_frame_mix(self, payload_bytes: int) -> tuple[tuple[int, ...], tuple[float, ...]]:
+        """(frame bodies [bytes], probabilities) of the other stations' frames."""
+        sizes = self.other_frame_bytes or (payload_bytes,)
+        weights = self.other_frame_weights or tuple(1.0 for _ in sizes)
+        total = sum(weights)
+        return sizes, tuple(w / total for w in weights)
+
+    def mean_other_frame_bytes(self, payload_bytes: int) -> float:
+        """Mean frame body of the other stations' frames [bytes]."""
+        sizes, weights = self.other_frame_mix(payload_bytes)
+        return sum(b * w for b, w in zip(sizes, weights, strict=True))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], field: str = "link.contention") -> ContentionConfig:
@@ -213,7 +250,39 @@ class ContentionConfig(_Section):
         load = require_range(
             f"{field}.other_load_hz", data.get("other_load_hz", d.other_load_hz), 0.0, 1e6
         )
-        return cls(n, ac, cw_min, cw_max, aifsn, retry, other, load)
+        mbps: float | None = None
+        if data.get("other_load_mbps") is not None:
+            if "other_load_hz" in data:
+                raise ConfigError(
+                    f"{field}.other_load_mbps",
+                    f"give either other_load_mbps or other_load_hz, not both (in {field})",
+                )
+            mbps = require_range(f"{field}.other_load_mbps", data["other_load_mbps"], 0.0, 1000.0)
+        sizes = tuple(
+            require_int(f"{field}.other_frame_bytes[{i}]", b, 1, 11454)
+            for i, b in enumerate(_sequence(f"{field}.other_frame_bytes", data, "other_frame_bytes"))
+        )
+        weights = tuple(
+            require_range(f"{field}.other_frame_weights[{i}]", w, 0.0, 1e9)
+            for i, w in enumerate(
+                _sequence(f"{field}.other_frame_weights", data, "other_frame_weights")
+            )
+        )
+        if weights and (len(weights) != len(sizes) or sum(weights) <= 0.0):
+            raise ConfigError(
+                f"{field}.other_frame_weights",
+                f"must hold one weight >= 0 per other_frame_bytes entry ({len(sizes)}), "
+                "with a positive sum",
+            )
+        downlink = require_range(
+            f"{field}.downlink_load_mbps",
+            data.get("downlink_load_mbps", d.downlink_load_mbps),
+            0.0,
+            1000.0,
+        )
+        return cls(
+            n, ac, cw_min, cw_max, aifsn, retry, other, load, mbps, sizes, weights, downlink
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form that :meth:`from_dict` accepts."""
@@ -221,6 +290,12 @@ class ContentionConfig(_Section):
         if self.access_category != "custom":
             for key in ("cw_min", "cw_max", "aifsn"):
                 del out[key]
+        if self.other_load_mbps is None:
+            del out["other_load_mbps"]
+        else:
+            del out["other_load_hz"]
+        out["other_frame_bytes"] = list(self.other_frame_bytes)
+        out["other_frame_weights"] = list(self.other_frame_weights)
         return out
 
 
@@ -289,7 +364,14 @@ class ChannelConfig(_Section):
 
 @dataclass(frozen=True)
 class TwtConfig(_Section):
-    """Individual TWT agreement shared by the stations (they wake together)."""
+    """TWT schedule of the robot's station and of the others.
+
+    ``agreement`` "broadcast": one broadcast TWT schedule, every station wakes
+    at the same SP start. "individual": individual agreements whose wake times
+    are staggered over ``wake_offsets`` offsets ``wake_interval / wake_offsets``
+    apart, the stations spread evenly over them (the robot's SP is shared by
+    ``ceil(n_stations / wake_offsets)`` stations, itself included).
+    """
 
     enabled: bool = True
     wake_interval: float = 0.1
@@ -298,6 +380,16 @@ class TwtConfig(_Section):
     """Nominal minimum TWT wake duration [s], in (0, wake_interval]."""
     phase: float = 0.0
     """Start of the first wake window on the link's clock [s], in [0, wake_interval)."""
+    agreement: str = "broadcast"
+    """"broadcast" (all stations wake together) or "individual" (staggered wake offsets)."""
+    wake_offsets: int = 1
+    """Individual agreements: distinct wake offsets the stations are spread over, >= 1."""
+
+    def stations_per_sp(self, n_stations: int) -> int:
+        """Stations whose SP is the robot's (itself included)."""
+        if self.agreement == "broadcast":
+            return n_stations
+        return math.ceil(n_stations / self.wake_offsets)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], field: str = "link.twt") -> TwtConfig:
@@ -325,7 +417,23 @@ class TwtConfig(_Section):
                 f"{field}.phase",
                 f"must be in [0, {interval:g}) (below {field}.wake_interval), got {phase:g}",
             )
-        return cls(enabled, interval, duration, phase)
+        agreement = require_choice(
+            f"{field}.agreement", data.get("agreement", d.agreement), ("broadcast", "individual")
+        )
+        offsets = require_int(
+            f"{field}.wake_offsets", data.get("wake_offsets", d.wake_offsets), 1, 1024
+        )
+        if agreement == "broadcast" and offsets != 1:
+            raise ConfigError(
+                f"{field}.wake_offsets", f"must be 1 with agreement 'broadcast', got {offsets}"
+            )
+        if duration > interval / offsets * (1.0 + 1e-12):
+            raise ConfigError(
+                f"{field}.wake_duration",
+                f"must be at most wake_interval / wake_offsets = {interval / offsets:g} "
+                f"(SPs of different offsets must not overlap), got {duration:g}",
+            )
+        return cls(enabled, interval, duration, phase, agreement, offsets)
 
 
 @dataclass(frozen=True)
@@ -453,6 +561,12 @@ class LinkConfig:
                     for key in ("cw_min", "cw_max", "aifsn"):
                         if key not in values:
                             merged.pop(key, None)
+                if section == "contention":
+                    # one of the two load forms: the one just given wins
+                    if values.get("other_load_mbps") is not None:
+                        merged.pop("other_load_hz", None)
+                    elif "other_load_hz" in values:
+                        merged.pop("other_load_mbps", None)
                 data[section] = merged
             else:
                 data[section] = values

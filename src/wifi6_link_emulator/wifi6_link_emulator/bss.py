@@ -1,0 +1,270 @@
+"""Packet-level EDCA simulation of a BSS: per-station queues, backoff, background traffic.
+
+Vectorised over independent rows (one row = one BSS); column 0 is the robot's
+station, columns 1..n the other stations, the last column the AP when it has
+downlink traffic. Every station has a FIFO queue and one EDCA function (one
+access category) with its own backoff counter, contention window stage and
+retry count. The medium alternates between idle periods and busy periods
+(transmission events); one numpy step per transmission event of every row.
+
+EDCA as IEEE 802.11-2020 10.23.2 (and ns-3's ChannelAccessManager):
+
+* Immediate access: a frame that arrives at an empty queue whose backoff has
+  run out (counter 0) while the medium is idle goes out without backoff at the
+  next slot boundary once the medium has been idle for AIFS (the EDCAF acts at
+  slot boundaries only). Arriving while the medium is busy, it invokes the
+  backoff procedure (counter uniform in [0, CW]).
+* Residual busy time: a frame arriving during another station's exchange waits
+  for its end, AIFS, then its backoff.
+* Backoff: after AIFS the counter falls by one per idle slot; a station whose
+  counter reaches 0 transmits at that slot boundary. Stations that did not
+  transmit decrement once more at the AIFS boundary after the busy medium (the
+  EDCA rule, as ns-3). Several transmitters in one slot collide.
+* After every exchange the transmitter draws a new backoff: from CW_min after
+  a success or a drop (post-backoff when the queue is then empty), from the
+  next stage after a failure; ``retry_limit`` attempts drop the frame.
+* A successful exchange keeps the medium busy for PPDU + SIFS + ACK, a failed
+  one (collision or frame error) for the longest PPDU + ACK timeout.
+
+Traffic per station: "periodic" (CBR, random phase), "poisson" or "saturated"
+(the queue never empties). The robot's frame is a probe: its delay runs from
+its arrival at the MAC to the end of the data PPDU of its successful attempt
+(the receiver's view); ``sender`` adds SIFS + ACK (the sender's view). All
+times [s].
+
+Two kinds of episode:
+
+* steady (no TWT): every station awake; after a warm-up, probes arrive one at
+  a time, each ``PROBE_GAP`` after the previous one left (so each finds the
+  robot's queue empty and the BSS in its stationary state).
+* window (TWT SP start): the stations of the SP bring the frames they buffered
+  during the doze (periodic: floor/ceil of rate x doze, Poisson: Poisson), all
+  invoke backoff at the SP start (the medium state is unknown after a doze);
+  the robot's frame is among them (``since`` = 0) or arrives ``since`` after
+  the start. New frames of the others arrive only inside the SP; a station
+  stays awake until its queue is empty (the wake duration is a nominal
+  *minimum*, IEEE 802.11ax-2021 9.4.2.199).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+QUEUE_LIMIT = 1000  # frames per station queue (ns-3's WifiMacQueue holds 500) [1]
+SATURATED = 10**9  # queue length of a saturated station [1]
+PROBES_PER_ROW = 16  # probes of a steady episode per row [1]
+PROBE_GAP = 5e-3  # minimum gap between the end of a probe and the next probe [s]
+WARM_UP = 0.05  # steady episodes: simulated time before the first probe [s]
+
+
+@dataclass(frozen=True)
+class FrameTimes:
+    """Channel times of frame sizes (index 0: the robot's frame) [s]."""
+
+    ppdu: NDArray[np.float64]
+    success: NDArray[np.float64]
+    """PPDU + SIFS + ACK."""
+    failure: NDArray[np.float64]
+    """PPDU + ACK timeout."""
+    mix: NDArray[np.float64]
+    """Probabilities of the other stations' sizes (indices 1..)."""
+
+
+@dataclass(frozen=True)
+class Traffic:
+    """Arrival law of one station."""
+
+    kind: str
+    """"periodic", "poisson" or "saturated"."""
+    rate: float
+    """[frames/s]"""
+
+
+@dataclass(frozen=True)
+class BssRun:
+    """Per probe of :func:`simulate_bss`."""
+
+    delay: NDArray[np.float64]
+    """Arrival to the end of the successful data PPDU [s] (end of the last attempt if dropped)."""
+    sender: NDArray[np.float64]
+    """Arrival to the end of the ACK (or of the last failed attempt) [s]."""
+    dropped: NDArray[np.bool_]
+    attempts: NDArray[np.int64]
+    backlog: NDArray[np.int64]
+    """Other stations with a frame queued when the probe arrived."""
+
+
+def _gaps(traffic: Traffic, rng: np.random.Generator, size: int) -> NDArray[np.float64]:
+    if traffic.kind == "saturated" or traffic.rate <= 0.0:
+        return np.full(size, np.inf)
+    if traffic.kind == "periodic":
+        return np.full(size, 1.0 / traffic.rate)
+    return rng.exponential(1.0 / traffic.rate, size)
+
+
+def simulate_bss(
+    windows: NDArray[np.int64],
+    aifs: float,
+    slot: float,
+    times: FrameTimes,
+    per: float,
+    retry_limit: int,
+    others: Traffic,
+    n_others: int,
+    downlink: Traffic,
+    rng: np.random.Generator,
+    n_samples: int,
+    doze: float | None = None,
+    wake_duration: float = math.inf,
+    since: float = 0.0,
+) -> BssRun:
+    """Simulate ``n_samples`` robot probes (see the module doc).
+
+    ``windows``: number of backoff values per stage (CW_i + 1). ``doze`` None:
+    steady episodes; else a TWT SP start after ``doze`` [s] of buffering, the
+    others' new arrivals only before ``wake_duration``, the robot's frame at
+    ``since`` [s] (0: buffered). ``downlink``: the AP's arrival law (rate 0: no AP).
+    """
+    steady = doze is None
+    has_ap = downlink.rate > 0.0 or downlink.kind == "saturated"
+    rows = math.ceil(n_samples / PROBES_PER_ROW) if steady else n_samples
+    probes = PROBES_PER_ROW if steady else 1
+    laws = [Traffic("none", 0.0)] + [others] * n_others + ([downlink] if has_ap else [])
+    S = len(laws)
+    R = rows
+    last_stage = windows.size - 1
+    q = np.zeros((R, S), dtype=np.int64)
+    c = np.zeros((R, S))  # backoff counters [slots] (float: compared with slot indices)
+    stage = np.zeros((R, S), dtype=np.int64)
+    tries = np.zeros((R, S), dtype=np.int64)
+    n_sizes = times.mix.size
+    size = np.zeros((R, S), dtype=np.int64)
+    size[:, 1:] = 1 + rng.choice(n_sizes, size=(R, S - 1), p=times.mix)
+    nxt = np.full((R, S), np.inf)
+    horizon = math.inf if steady else wake_duration
+    for j, law in enumerate(laws[1:], start=1):
+        if law.kind == "saturated":
+            q[:, j] = SATURATED
+        elif law.rate > 0.0:
+            if law.kind == "periodic":
+                nxt[:, j] = rng.uniform(0.0, 1.0 / law.rate, R)
+            else:
+                nxt[:, j] = rng.exponential(1.0 / law.rate, R)
+            if not steady:
+                x = law.rate * float(doze)  # type: ignore[arg-type]
+                if law.kind == "periodic":
+                    q[:, j] = math.floor(x) + (rng.random(R) < x - math.floor(x))
+                else:
+                    q[:, j] = rng.poisson(x, R)
+    np.minimum(q, np.where(q >= SATURATED, SATURATED, QUEUE_LIMIT), out=q)
+    nxt[nxt >= horizon] = np.inf
+    if steady:
+        nxt[:, 0] = WARM_UP
+    elif since <= 0.0:
+        q[:, 0] = 1
+    else:
+        nxt[:, 0] = since
+    if not steady:  # everyone with a frame invokes backoff at the SP start
+        busy0 = q > 0
+        c[busy0] = rng.integers(0, windows[0], size=int(busy0.sum()))
+    probe_at = np.where(q[:, 0] > 0, 0.0, nxt[:, 0])
+    backlog_at = (q[:, 1:] > 0).sum(axis=1)
+    tb = np.zeros(R)  # end of the last busy period (medium idle since)
+    done = np.zeros(R, dtype=np.int64)  # probes finished per row
+    row_id = np.arange(R)
+    out_delay = np.full((rows, probes), np.nan)
+    out_sender = np.full((rows, probes), np.nan)
+    out_drop = np.zeros((rows, probes), dtype=bool)
+    out_tries = np.zeros((rows, probes), dtype=np.int64)
+    out_backlog = np.zeros((rows, probes), dtype=np.int64)
+
+    def arrive(upto: NDArray[np.float64], draw_if_ready: bool) -> None:
+        nonlocal probe_at, backlog_at
+        due = nxt <= upto[:, None]
+        while due.any():
+            if draw_if_ready:  # the medium is busy: backoff for a frame at an idle EDCAF
+                ready = due & (q == 0) & (c == 0)
+                if ready.any():
+                    c[ready] = rng.integers(0, windows[0], size=int(ready.sum()))
+            robot = due[:, 0]
+            if robot.any():
+                probe_at = np.where(robot, nxt[:, 0], probe_at)
+                backlog_at = np.where(robot, (q[:, 1:] > 0).sum(axis=1), backlog_at)
+            np.add(q, due, out=q, where=due & (q < QUEUE_LIMIT))
+            rows_due, cols_due = np.nonzero(due)
+            step = np.empty(rows_due.size)
+            for j in np.unique(cols_due):
+                sel = cols_due == j
+                step[sel] = _gaps(laws[j], rng, int(sel.sum())) if j else np.inf
+            new = nxt[rows_due, cols_due] + step
+            new[new >= horizon] = np.inf
+            nxt[rows_due, cols_due] = new
+            due = nxt <= upto[:, None]
+
+    ppdu, success, failure = times.ppdu, times.success, times.failure
+    while R:
+        empty = q == 0
+        rel = nxt - (tb + aifs)[:, None]
+        with np.errstate(invalid="ignore"):
+            m_arr = np.where(rel <= 0.0, 0.0, np.floor(rel / slot) + 1.0)
+        txidx = np.where(empty, np.maximum(c, m_arr), c)
+        e = txidx.min(axis=1)
+        if not np.isfinite(e).all():
+            raise RuntimeError("bss: a row has no station left to transmit")
+        start = tb + aifs + e * slot
+        tx = txidx == e[:, None]
+        arrive(start, draw_if_ready=False)
+        n_tx = tx.sum(axis=1)
+        lone = n_tx == 1
+        ok = lone & (rng.random(R) >= per)
+        busy = np.where(
+            ok,
+            np.where(tx, success[size], 0.0).sum(axis=1),
+            np.where(tx, failure[size], 0.0).max(axis=1),
+        )
+        c = np.where(tx, c, np.maximum(c - (e[:, None] + 1.0), 0.0))
+        tries += tx
+        robot_tries = tries[:, 0].copy()
+        failed = tx & ~ok[:, None]
+        finished = tx & (ok[:, None] | (tries >= retry_limit))
+        stage = np.where(finished, 0, stage + failed)
+        tries[finished] = 0
+        q -= finished & (q < SATURATED)
+        refresh = finished.copy()
+        refresh[:, 0] = False
+        if refresh.any():
+            size[refresh] = 1 + rng.choice(n_sizes, size=int(refresh.sum()), p=times.mix)
+        c[tx] = rng.integers(0, windows[np.minimum(stage[tx], last_stage)])
+        tb = start + busy
+        robot_done = finished[:, 0]
+        if robot_done.any():  # the robot's probe is delivered or dropped
+            r = np.flatnonzero(robot_done)
+            at = (row_id[r], done[r])
+            ok_r = ok[r]
+            out_delay[at] = start[r] + ppdu[0] - probe_at[r]
+            out_sender[at] = start[r] + np.where(ok_r, success[0], failure[0]) - probe_at[r]
+            out_drop[at] = ~ok_r
+            out_tries[at] = robot_tries[r]
+            out_backlog[at] = backlog_at[r]
+            done[r] += 1
+            r = r[done[r] < probes]
+            if r.size:
+                nxt[r, 0] = tb[r] + PROBE_GAP + rng.exponential(PROBE_GAP, r.size)
+        arrive(tb, draw_if_ready=True)
+        live = done < probes
+        if not live.all():
+            q, c, stage, tries, size, nxt = (a[live] for a in (q, c, stage, tries, size, nxt))
+            tb, done, row_id = tb[live], done[live], row_id[live]
+            probe_at, backlog_at = probe_at[live], backlog_at[live]
+            R = int(live.sum())
+    return BssRun(
+        delay=out_delay.ravel()[:n_samples],
+        sender=out_sender.ravel()[:n_samples],
+        dropped=out_drop.ravel()[:n_samples],
+        attempts=out_tries.ravel()[:n_samples],
+        backlog=out_backlog.ravel()[:n_samples],
+    )
