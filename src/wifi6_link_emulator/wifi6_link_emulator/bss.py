@@ -48,11 +48,19 @@ Two kinds of episode:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
+
+from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.phy import airtime
+
+if TYPE_CHECKING:
+    from wifi6_link_emulator.contention import EdcaParameters
 
 QUEUE_LIMIT = 1000  # frames per station queue (ns-3's WifiMacQueue holds 500) [1]
 SATURATED = 10**9  # queue length of a saturated station [1]
@@ -267,4 +275,60 @@ def simulate_bss(
         dropped=out_drop.ravel()[:n_samples],
         attempts=out_tries.ravel()[:n_samples],
         backlog=out_backlog.ravel()[:n_samples],
+    )
+
+
+def frame_times(config: LinkConfig) -> FrameTimes:
+    """Channel times of the robot's frame and of the other stations' frame mix."""
+    robot = airtime(config.phy)
+    sizes, weights = config.contention.other_frame_mix(config.phy.payload_bytes)
+    others = [airtime(dataclasses.replace(config.phy, payload_bytes=b)) for b in sizes]
+    every = [robot, *others]
+    return FrameTimes(
+        ppdu=np.array([a.ppdu for a in every]),
+        success=np.array([a.exchange for a in every]),
+        failure=np.array([a.failed_exchange for a in every]),
+        mix=np.array(weights),
+    )
+
+
+def robot_access(
+    config: LinkConfig,
+    edca: EdcaParameters,
+    per: float,
+    rng: np.random.Generator,
+    n_samples: int,
+    doze: float | None,
+    stations: int,
+    wake_duration: float = math.inf,
+    since: float = 0.0,
+) -> BssRun:
+    """:func:`simulate_bss` for ``config``: ``stations`` awake (the robot's included).
+
+    Uplink of each other station and downlink from the AP (to each of them) as
+    configured; the AP saturated only if the others are and it has downlink load.
+    """
+    contention = config.contention
+    payload = config.phy.payload_bytes
+    kind = contention.other_traffic
+    others = Traffic(kind, contention.other_frame_rate(payload))
+    n_others = stations - 1
+    down_rate = contention.downlink_frame_rate(payload) * n_others
+    down = Traffic("poisson" if kind == "saturated" else kind, down_rate)
+    windows = edca.contention_windows(min(max(contention.retry_limit, 1), 32)) + 1
+    return simulate_bss(
+        windows,
+        edca.aifs,
+        edca.slot,
+        frame_times(config),
+        per,
+        contention.retry_limit,
+        others,
+        n_others,
+        down,
+        rng,
+        n_samples,
+        doze=doze,
+        wake_duration=wake_duration,
+        since=since,
     )

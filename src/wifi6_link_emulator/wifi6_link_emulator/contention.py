@@ -23,6 +23,7 @@ a table of access delays sorted ascending; samplers index it with a uniform
 from __future__ import annotations
 
 import math
+import zlib
 from bisect import bisect_left
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -32,11 +33,16 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 from wifi6_link_emulator.channel import packet_error_rate
-from wifi6_link_emulator.config import ContentionConfig, LinkConfig
+from wifi6_link_emulator.bss import robot_access
+from wifi6_link_emulator.config import ContentionConfig, LinkConfig, TwtConfig
+from wifi6_link_emulator.episodes import simulate_episodes
 from wifi6_link_emulator.phy import Airtime, airtime, psdu_bytes
+from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.validation import require_int, require_range
 
 _FINISHED = 2**62  # counter of a station without a frame
 EXACT_CONTENDERS = 16  # a table per k up to this; above, a grid k/8 apart (mixed)
+SINCE_STEP = 1e-4  # release instants after an SP start share a table on this grid [s]
 
 
 @dataclass(frozen=True)
@@ -50,6 +56,13 @@ class EdcaParameters:
     """[s]"""
     sifs: float
     """[s]"""
+
+    def __post_init__(self) -> None:
+        require_int("edca.aifsn", self.aifsn, 1, 15)
+        require_int("edca.cw_min", self.cw_min, 0, 32767)
+        require_int("edca.cw_max", self.cw_max, self.cw_min, 32767)
+        require_range("edca.slot", self.slot, 0.0, 1e-3, low_open=True)
+        require_range("edca.sifs", self.sifs, 0.0, 1e-3, low_open=True)
 
     @property
     def aifs(self) -> float:
@@ -113,8 +126,17 @@ def simulate_contention(
     time (below). Both give the same process (tested against each other);
     their random draws differ.
     """
+    require_int("n_stations", n_stations, 1, 4096)
+    require_range("success_time", success_time, 0.0, 1.0, low_open=True)
+    require_range("failure_time", failure_time, 0.0, 1.0, low_open=True)
+    require_range("per", per, 0.0, 1.0)
+    require_int("retry_limit", retry_limit, 1, 255)
+    require_int("n_rows", n_rows, 1, 10_000_000)
+    if saturated:
+        require_int("n_rounds", n_rounds, 1, 100_000_000)
+        require_int("warm_up_rounds", warm_up_rounds, 0, n_rounds - 1)
     if not saturated and not round_stepper:
-        return _simulate_episodes(
+        return simulate_episodes(
             n_stations, edca, success_time, failure_time, per, retry_limit, rng, n_rows
         )
     # the round stepper: one vectorised step per transmission event of every row
@@ -134,7 +156,10 @@ def simulate_contention(
     n_attempts = 0
     n_collided = 0
     rounds = 0
-    while t.size and (not saturated or rounds < n_rounds):
+    # saturated: frames reaching the head of the line during the counted rounds are
+    # followed to their end, however long they take (no truncated tail or drops)
+    counted = np.zeros((R, K), dtype=bool)
+    while t.size and (not saturated or rounds < n_rounds or counted.any()):
         idle_slots = counter.min(axis=1)
         if not saturated:
             live = idle_slots < _FINISHED // 2
@@ -154,7 +179,7 @@ def simulate_contention(
         ok = (n_tx == 1) & (rng.random(t.size) >= per)
         t_end = t + np.where(ok, success_time, failure_time)
         attempts += tx
-        counting = rounds >= warm_up_rounds
+        counting = warm_up_rounds <= rounds < n_rounds if saturated else True
         if counting:
             n_attempts += int(n_tx.sum())
             n_collided += int(n_tx[n_tx > 1].sum())
@@ -162,13 +187,15 @@ def simulate_contention(
         finished = tx & (ok[:, None] | (attempts >= retry_limit))
         stage += failed
         any_finished = bool(finished.any())
-        if any_finished and counting:
-            flat = np.flatnonzero(finished)  # row-major, as np.nonzero
+        record = finished & counted if saturated else finished
+        if record.any():
+            flat = np.flatnonzero(record)  # row-major, as np.nonzero
             rows = flat // finished.shape[1]
             services.append(t_end[rows] - hol.ravel()[flat] if saturated else t_end[rows])
             drops.append(failed.ravel()[flat])
             tries.append(attempts.ravel()[flat])
         if any_finished and saturated:
+            counted[finished] = rounds + 1 < n_rounds and rounds >= warm_up_rounds
             hol[finished] = np.broadcast_to(t_end[:, None], finished.shape)[finished]
             stage[finished] = 0
             attempts[finished] = 0
@@ -189,121 +216,6 @@ def simulate_contention(
     return ContentionRun(service, dropped, attempt_counts, n_attempts, n_collided)
 
 
-def _mark_equal_neighbours(
-    sorted_key: NDArray[np.int64], index: NDArray[np.int64], flags: NDArray[np.bool_]
-) -> None:
-    """Set ``flags[index[i]]`` where ``sorted_key[i]`` equals a neighbour's (a shared clock)."""
-    same = sorted_key[1:] == sorted_key[:-1]
-    flags[index[1:][same]] = True
-    flags[index[:-1][same]] = True
-
-
-def _simulate_episodes(
-    n_stations: int,
-    edca: EdcaParameters,
-    success_time: float,
-    failure_time: float,
-    per: float,
-    retry_limit: int,
-    rng: np.random.Generator,
-    n_rows: int,
-) -> ContentionRun:
-    """Episode mode by attempt clocks: the same process as the round stepper, in a few passes.
-
-    Count time in *slot units*: a station's counter falls by one per idle slot
-    and by one more at the AIFS boundary after each busy medium (the EDCA rule
-    of :func:`simulate_contention`), so its attempts happen at fixed clock
-    values: A_0 = b_0, A_{j+1} = A_j + 1 + b_{j+1} (b_j its backoff draw of
-    stage j), whatever the other stations do. Two attempts of a row collide
-    exactly when their clocks are equal. An attempt exists when the previous one
-    failed (collision or frame error), and failures only grow as attempts are
-    added, so starting from the stage-0 attempts and adding the successor of
-    every failed attempt until none is missing reaches the process's own set of
-    attempts (each added one is justified by a failure that stays). Real time
-    then follows from the events (distinct clocks) in order: the e-th event of a
-    row (e = 0, 1, ...) at clock A starts at (e + 1) AIFS + (A - e) slots plus
-    the busy times of the events before it.
-    """
-    R, K = n_rows, n_stations
-    windows = edca.contention_windows(min(max(retry_limit, 1), 32)) + 1
-    last_stage = windows.size - 1
-    # a row's clocks stay below retry_limit x (CW_max + 1): one integer key per (row, clock)
-    span = int(retry_limit) * (int(windows.max()) + 1) + 1
-    # the attempts so far, in the order they were added (stage 0 of every station first)
-    key = np.arange(R, dtype=np.int64).repeat(K) * span + rng.integers(0, windows[0], size=R * K)
-    stage = np.zeros(R * K, dtype=np.int64)
-    failed = rng.random(R * K) < per  # frame errors now; collisions are added below
-    has_next = np.zeros(R * K, dtype=bool)
-    # the attempts in key order (sorted keys and their attempt indices), kept sorted
-    order = np.argsort(key)
-    sorted_key = key[order]
-    collided = np.zeros(R * K, dtype=bool)
-    _mark_equal_neighbours(sorted_key, order, collided)
-    failed |= collided
-    changed = np.arange(R * K)  # attempts whose failure may have to be followed up
-    while True:
-        grow = changed[failed[changed] & ~has_next[changed] & (stage[changed] < retry_limit - 1)]
-        if not grow.size:
-            break
-        has_next[grow] = True
-        # the successors: A_{j+1} = A_j + 1 + b_{j+1}
-        new_stage = stage[grow] + 1
-        new_key = key[grow] + 1 + rng.integers(0, windows[np.minimum(new_stage, last_stage)])
-        first_new = key.size
-        new_index = np.arange(first_new, first_new + grow.size)
-        key = np.concatenate([key, new_key])
-        stage = np.concatenate([stage, new_stage])
-        failed = np.concatenate([failed, rng.random(grow.size) < per])
-        has_next = np.concatenate([has_next, np.zeros(grow.size, dtype=bool)])
-        collided = np.concatenate([collided, np.zeros(grow.size, dtype=bool)])
-        # collisions of the new attempts: with each other, and with attempts so far
-        new_order = np.argsort(new_key)
-        new_sorted = new_key[new_order]
-        new_index = new_index[new_order]
-        _mark_equal_neighbours(new_sorted, new_index, collided)
-        at = np.searchsorted(sorted_key, new_sorted)
-        hit = np.append(sorted_key, -1)[at] == new_sorted
-        collided[new_index[hit]] = True
-        # an earlier attempt at that clock (any others there have collided already);
-        # two new attempts may strike the same one: once each
-        struck = np.unique(order[at[hit]])
-        newly_struck = struck[~collided[struck]]
-        collided[struck] = True
-        failed[new_index] |= collided[new_index]
-        failed[newly_struck] = True
-        order = np.insert(order, at, new_index)
-        sorted_key = np.insert(sorted_key, at, new_sorted)
-        changed = np.concatenate([new_index, newly_struck])
-    same = sorted_key[1:] == sorted_key[:-1]
-    # events (distinct keys) in (row, clock) order: busy time, index in the row, time before
-    first = np.ones(sorted_key.size, dtype=bool)
-    first[1:] = ~same
-    event_of = np.cumsum(first) - 1  # event number of each sorted attempt
-    event_first = np.flatnonzero(first)
-    event_row, event_clock = np.divmod(sorted_key[event_first], span)
-    event_ok = ~failed[order[event_first]]  # a lone attempt without a frame error
-    busy = np.where(event_ok, success_time, failure_time)
-    busy_before = np.cumsum(busy) - busy
-    row_start = np.ones(event_row.size, dtype=bool)
-    row_start[1:] = event_row[1:] != event_row[:-1]
-    start_index = np.flatnonzero(row_start)
-    events_before = np.repeat(start_index, np.diff(np.append(start_index, event_row.size)))
-    index_in_row = np.arange(event_row.size) - events_before
-    busy_before = busy_before - busy_before[events_before]
-    idle_slots = event_clock - index_in_row
-    event_end = busy_before + (index_in_row + 1) * edca.aifs + idle_slots * edca.slot + busy
-    end = np.empty(key.size)
-    end[order] = event_end[event_of]
-    last = ~has_next  # each frame's final attempt: delivered, or dropped at the retry limit
-    return ContentionRun(
-        service=end[last],
-        dropped=failed[last],
-        attempts=stage[last] + 1,
-        n_attempts=int(key.size),
-        n_collided=int(collided.sum()),
-    )
-
-
 def bianchi_fixed_point(
     n_stations: int,
     contention_windows: NDArray[np.int64] | list[int],
@@ -315,7 +227,14 @@ def bianchi_fixed_point(
     ``retry_limit`` None the last stage repeats (Bianchi's chain); otherwise a
     frame leaves after ``retry_limit`` attempts (Wu et al. 2002).
     """
+    require_int("n_stations", n_stations, 1, 100_000)
     w = np.asarray(contention_windows, dtype=np.float64) + 1.0
+    if w.ndim != 1 or w.size == 0 or not np.all(np.isfinite(w)) or w.min() < 1.0:
+        raise ConfigError(
+            "contention_windows", f"must be a non-empty list of CW >= 0, got {contention_windows}"
+        )
+    if retry_limit is not None:
+        require_int("retry_limit", retry_limit, 1, 255)
     if n_stations == 1:
         return 2.0 / (w[0] + 1.0), 0.0
 
@@ -339,12 +258,54 @@ def bianchi_fixed_point(
 
 @dataclass(frozen=True)
 class DelayTable:
-    """Sorted access-delay samples of one (contenders, channel state) case."""
+    """Sorted access-delay samples of one (contenders, channel state) case.
+
+    Access tables (:meth:`ContentionModel.access_table`) also carry the
+    sender's view and the contenders; ``table(k)`` fills them from ``service``.
+    """
 
     service: NDArray[np.float64]
-    """Ascending; dropped frames last [s]."""
+    """Ascending; dropped frames last [s]. Access tables: to the end of the data PPDU."""
     dropped: NDArray[np.bool_]
     attempts: NDArray[np.int64]
+    sender: NDArray[np.float64] | None = None
+    """To the end of the ACK (dropped: of the last attempt) [s]; None: ``service``."""
+    contenders: NDArray[np.int64] | None = None
+    """Stations with a frame queued when the frame arrived, itself included."""
+
+    def lookup_access(
+        self, u: NDArray[np.float64]
+    ) -> tuple[
+        NDArray[np.float64],
+        NDArray[np.float64],
+        NDArray[np.bool_],
+        NDArray[np.int64],
+        NDArray[np.int64],
+    ]:
+        """(service, sender, dropped, attempts, contenders) at quantiles ``u`` in [0, 1)."""
+        idx = np.minimum((u * self.service.size).astype(np.int64), self.service.size - 1)
+        sender = self.service if self.sender is None else self.sender
+        contenders = self.attempts * 0 + 1 if self.contenders is None else self.contenders
+        return (
+            self.service[idx],
+            sender[idx],
+            self.dropped[idx],
+            self.attempts[idx],
+            contenders[idx],
+        )
+
+    def at_access(self, u: float) -> tuple[float, float, bool, int, int]:
+        """One :meth:`lookup_access` sample (the scheduler's per-packet path)."""
+        i = min(int(u * self.service.size), self.service.size - 1)
+        sender = self.service if self.sender is None else self.sender
+        contenders = 1 if self.contenders is None else int(self.contenders[i])
+        return (
+            float(self.service[i]),
+            float(sender[i]),
+            bool(self.dropped[i]),
+            int(self.attempts[i]),
+            contenders,
+        )
 
     def lookup(
         self, u: NDArray[np.float64]
@@ -388,6 +349,7 @@ class ContentionModel:
         # a table's content never depends on which tables were built before it
         self._table_entropy = int(rng.integers(0, 2**63 - 1))
         self._tables: dict[tuple[int, int], DelayTable] = {}
+        self._access: dict[tuple[object, ...], DelayTable] = {}
         grid = [EXACT_CONTENDERS]
         while grid[-1] < 8 * config.contention.n_stations:
             grid.append(grid[-1] + max(2, round(grid[-1] / 8)))
@@ -418,7 +380,82 @@ class ContentionModel:
     @property
     def table_count(self) -> int:
         """Tables built so far."""
-        return len(self._tables)
+        return len(self._tables) + len(self._access)
+
+    def access_key(self, twt: TwtConfig, since: float, state: int) -> tuple[object, ...]:
+        """Cache key of :meth:`access_table`: what the robot's access law depends on."""
+        if not math.isfinite(since):
+            return ("steady", state)
+        stations = twt.stations_per_sp(self.config.contention.n_stations)
+        doze = round(twt.wake_interval - twt.wake_duration, 9)
+        step = round(since / SINCE_STEP) * SINCE_STEP
+        return ("window", stations, doze, round(twt.wake_duration, 9), round(step, 9), state)
+
+    def access_table(self, twt: TwtConfig, since: float, state: int = 0) -> DelayTable:
+        """Access law of the robot's frame, from the packet-level BSS simulation (:mod:`.bss`).
+
+        ``since`` inf: no TWT, the frame arrives at a random instant of the
+        stationary BSS; finite: released ``since`` [s] after the start of an SP
+        of ``twt`` (0: buffered during the doze; rounded to ``SINCE_STEP``).
+        Built on first use, from its own stream (the cache key's).
+        """
+        key = self.access_key(twt, since, state)
+        cached = self._access.get(key)
+        if cached is not None:
+            return cached
+        seed = [self._table_entropy, 1 + state, zlib.crc32(repr(key).encode())]
+        rng = np.random.default_rng(np.random.SeedSequence(seed))
+        window = key[0] == "window"
+        run = robot_access(
+            self.config,
+            self.edca,
+            self.per[state],
+            rng,
+            self._samples,
+            doze=float(key[2]) if window else None,  # type: ignore[arg-type]
+            stations=int(key[1]) if window else self.config.contention.n_stations,  # type: ignore[call-overload]
+            wake_duration=float(key[3]) if window else math.inf,  # type: ignore[arg-type]
+            since=float(key[4]) if window else 0.0,  # type: ignore[arg-type]
+        )
+        order = np.lexsort((run.delay, run.dropped))
+        table = DelayTable(
+            run.delay[order],
+            run.dropped[order],
+            run.attempts[order],
+            run.sender[order],
+            run.backlog[order] + 1,
+        )
+        self._access[key] = table
+        return table
+
+    def draw_access(
+        self,
+        twt: TwtConfig,
+        since: NDArray[np.float64],
+        u: NDArray[np.float64],
+        state: NDArray[np.int64],
+    ) -> tuple[
+        NDArray[np.float64],
+        NDArray[np.float64],
+        NDArray[np.bool_],
+        NDArray[np.int64],
+        NDArray[np.int64],
+    ]:
+        """Vectorised (service, sender, dropped, attempts, contenders) of each packet."""
+        n = since.shape[0]
+        service, sender = np.empty(n), np.empty(n)
+        dropped = np.empty(n, dtype=bool)
+        attempts, contenders = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+        finite = np.isfinite(since)
+        step = np.where(finite, np.round(np.where(finite, since, 0.0) / SINCE_STEP), -1.0)
+        combo = step * 2 + state
+        for value in np.unique(combo):
+            sel = combo == value
+            first = int(np.flatnonzero(sel)[0])
+            table = self.access_table(twt, float(since[first]), int(state[first]))
+            out = table.lookup_access(u[sel])
+            service[sel], sender[sel], dropped[sel], attempts[sel], contenders[sel] = out
+        return service, sender, dropped, attempts, contenders
 
     def table(self, k: int, state: int = 0) -> DelayTable:
         """Delay table for ``k`` contenders in channel ``state`` (built on first use)."""

@@ -5,11 +5,13 @@ the time the station's previous frame leaves the MAC (a new frame queues
 behind it and goes out in the same TWT service period: a station stays awake
 while it has buffered frames), the burst model's state, and the TWT schedule
 (fixed on the link's clock, so the resonance comes from the real send times).
-Per call the same physics as :class:`~.model.LatencyModel` (shared tables),
-on Python floats: the TWT wait by :func:`~.twt.twt_wait_scalar`, the
-contenders by :class:`~.model.ContenderLaw`, the uniforms from blocks drawn
-from the generator (:class:`~.draws.UniformBlocks`). Same generator, same
-arrival times: same outcomes, bit for bit.
+Per call the same physics as :class:`~.model.LatencyModel` (shared access
+tables of the packet-level BSS simulation), on Python floats: the TWT wait by
+:func:`~.twt.twt_wait_scalar`, the uniforms from blocks drawn from the
+generator (:class:`~.draws.UniformBlocks`). Same generator, same arrival
+times: same outcomes, bit for bit. Arrival times must be finite and must not
+decrease from call to call (the link's clock runs forward; :meth:`reset`
+starts a new clock).
 """
 
 from __future__ import annotations
@@ -22,9 +24,11 @@ import numpy as np
 from wifi6_link_emulator.burst import BurstProcess
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
+from wifi6_link_emulator.contention import SINCE_STEP, DelayTable
 from wifi6_link_emulator.draws import UniformBlocks
-from wifi6_link_emulator.model import COMPONENTS, ContenderLaw
+from wifi6_link_emulator.model import COMPONENTS
 from wifi6_link_emulator.twt import twt_wait_scalar
+from wifi_nmpc_common.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -38,6 +42,13 @@ class PacketOutcome:
     """"queue", "twt", "backoff", "phy", "impairment" [s]."""
     contenders: int = 1
     attempts: int = 0
+    ack: float = math.nan
+    """SIFS + ACK after the data PPDU [s] (the sender's view adds it; NaN if dropped)."""
+
+    @property
+    def sender_delay(self) -> float:
+        """Delay to the end of the ACK [s] (NaN if dropped)."""
+        return self.delay + self.ack
 
 
 class LinkScheduler:
@@ -54,10 +65,10 @@ class LinkScheduler:
         self.contention = ContentionModel.shared_or_new(config, rng, contention)
         self._burst = BurstProcess(config.burst, rng)
         self._busy_until = -math.inf
-        self._access_time = self.contention.single_access_time()
+        self._last_arrival = -math.inf
         self._uniform = UniformBlocks(rng).next
-        self._contenders = ContenderLaw(config, self._access_time, rng)
-        self._exchange = self.contention.airtime.exchange
+        self._tables: dict[tuple[float, int], DelayTable] = {}
+        self._ppdu = self.contention.airtime.ppdu
         self._agc_settling = config.channel.agc_settling_us * 1e-6
 
     @property
@@ -68,26 +79,43 @@ class LinkScheduler:
     def reset(self) -> None:
         """Forget the queue (a new run on a new clock)."""
         self._busy_until = -math.inf
+        self._last_arrival = -math.inf
+
+    def _table(self, since: float, state: int) -> DelayTable:
+        key = (round(since / SINCE_STEP) if math.isfinite(since) else -1.0, state)
+        table = self._tables.get(key)
+        if table is None:
+            table = self.contention.access_table(self.config.twt, since, state)
+            self._tables[key] = table
+        return table
 
     def transmit(self, arrival_time: float) -> PacketOutcome:
         """Send a packet handed to the MAC at ``arrival_time`` [s] (the link's clock)."""
         if not self.config.enabled:
             return PacketOutcome(True, 0.0, dict.fromkeys(COMPONENTS, 0.0), 1, 0)
         arrival = float(arrival_time)
+        if not math.isfinite(arrival):
+            raise ConfigError("arrival_time", f"must be finite [s], got {arrival_time!r}")
+        if arrival < self._last_arrival:
+            raise ConfigError(
+                "arrival_time",
+                f"must not decrease (previous {self._last_arrival!r} s, got {arrival!r} s); "
+                "reset() starts a new clock",
+            )
+        self._last_arrival = arrival
+        if not self.config.enabled:
+            return PacketOutcome(True, 0.0, dict.fromkeys(COMPONENTS, 0.0), 1, 0, 0.0)
         twt, since = twt_wait_scalar(arrival, self.config.twt)
         # behind the station's previous frame: sent in the same service period
         # (the station stays awake while it has buffered frames)
         queue = max(0.0, self._busy_until - (arrival + twt))
-        uniform = self._uniform
-        k = self._contenders.draw(since, uniform)
-        u, state = self._burst.step(uniform)
-        tabulated = self.contention.tabulated_contender(k, uniform)
-        service, dropped, attempts = self.contention.table(tabulated, state).at(u)
-        self._busy_until = arrival + twt + queue + service
+        u, state = self._burst.step(self._uniform)
+        service, sender, dropped, attempts, k = self._table(since, state).at_access(u)
+        self._busy_until = arrival + twt + queue + sender
         if dropped:
             nan = math.nan
             return PacketOutcome(False, nan, dict.fromkeys(COMPONENTS, nan), k, attempts)
-        phy = self._exchange
+        phy = self._ppdu
         imp = attempts * self._agc_settling
         parts = {
             "queue": queue,
@@ -96,4 +124,6 @@ class LinkScheduler:
             "phy": phy,
             "impairment": imp,
         }
-        return PacketOutcome(True, queue + twt + service + imp, parts, k, attempts)
+        return PacketOutcome(
+            True, queue + twt + service + imp, parts, k, attempts, sender - service
+        )
