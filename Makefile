@@ -3,6 +3,7 @@
 #   make test   - the whole test suite (what CI runs)
 #   make bench  - the benchmark scripts, printing their figures
 #   make lint   - ruff and mypy (strict on the core modules)
+#   make validate-ns3 - the latency model against ns-3 3.37 (installs libns3-dev; not in make test)
 
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
@@ -14,7 +15,7 @@ PACKAGE_FILES := $(foreach p,$(PACKAGES),src/$(p)/setup.py src/$(p)/setup.cfg sr
 RUN := source ./env.sh &&
 PYTEST_ARGS ?=
 
-.PHONY: bootstrap demo test test-fast bench lint lock clean
+.PHONY: bootstrap demo test test-fast bench lint lock clean validate-ns3
 
 bootstrap: $(STAMP)
 
@@ -41,6 +42,20 @@ test-fast: $(STAMP)
 
 bench: $(STAMP)
 	$(RUN) for script in scripts/bench_*.py; do echo "== $$script"; python "$$script"; done
+
+NS3_PKGS := ns3-wifi ns3-applications ns3-internet ns3-mobility ns3-spectrum
+
+# ns-3 from Debian (libns3-dev 3.37); its .pc files name libgsl.so, which only the
+# -dev package has and the program does not need: those entries are left out
+build/wifi_latency: validation/ns3/wifi_latency.cc
+	@pkg-config --exists ns3-wifi || { test "$$(id -u)" = 0 && apt-get install -y libns3-dev; } \
+		|| { echo "validate-ns3: needs libns3-dev (apt-get install libns3-dev, as root)"; exit 1; }
+	@mkdir -p build
+	g++ -O2 -std=c++17 $< -o $@ $$(pkg-config --cflags --libs $(NS3_PKGS) | tr ' ' '\n' \
+		| grep -v -E 'libgsl|^-I/usr\\;$$' | sort -u | tr '\n' ' ')
+
+validate-ns3: $(STAMP) build/wifi_latency
+	$(RUN) python scripts/validate_ns3.py $(VALIDATE_ARGS)
 
 lint: $(STAMP)
 	$(RUN) ruff check . && ruff format --check . && mypy

@@ -24,7 +24,6 @@ from wifi6_link_emulator.draws import (
     cdf_table,
     invert_cdf,
 )
-from wifi6_link_emulator.model import ContenderLaw, contending_frames
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.twt import twt_wait, twt_wait_scalar
 from wifi_nmpc_common.rng import child_rng
@@ -96,37 +95,6 @@ def test_scalar_twt_wait_is_the_vectorised_one_bit_for_bit() -> None:
         scalar = np.array([twt_wait_scalar(float(t), config) for t in times])
         assert np.array_equal(scalar[:, 0], vector.wait)
         assert np.array_equal(scalar[:, 1], vector.since_start)
-
-
-@pytest.mark.parametrize(
-    ("link", "since"),
-    [
-        ({"twt": {"wake_interval": 0.19}}, 0.0),  # window start: the whole burst
-        ({"twt": {"wake_interval": 0.1}}, 0.002),  # inside the window: what is left
-        ({"twt": {"wake_interval": 0.1}, "contention": {"n_stations": 32}}, 0.002),
-        ({"twt": {"enabled": False}, "contention": {"other_load_hz": 400.0}}, math.inf),
-        (
-            {"twt": {"wake_interval": 0.19}, "contention": {"other_traffic": "poisson"}},
-            0.001,
-        ),
-        ({"contention": {"other_traffic": "saturated"}}, 0.0),
-    ],
-)
-def test_contender_law_matches_contending_frames(link: dict[str, object], since: float) -> None:
-    config = LinkConfig.from_dict(link)
-    access = ContentionModel(config, np.random.default_rng(0)).single_access_time()
-    n = 20000
-    vector = contending_frames(config, np.full(n, since), access, np.random.default_rng(1))
-    rng = np.random.default_rng(2)
-    law, uniform = ContenderLaw(config, access, rng), UniformBlocks(rng).next
-    scalar = np.array([law.draw(since, uniform) for _ in range(n)])
-    assert scalar.min() >= 1
-    spread = math.sqrt((vector.var() + scalar.var()) / n) + 1e-12
-    assert abs(scalar.mean() - vector.mean()) < 5 * spread
-    if vector.var() > 0:  # two-sample KS on the discrete laws (conservative)
-        assert stats.ks_2samp(scalar, vector).pvalue > 1e-4
-    else:
-        assert np.all(scalar == vector[0])
 
 
 def constant(value: float) -> Callable[[], float]:

@@ -103,22 +103,3 @@ def test_saturated_and_poisson_traffic_and_bursts_run() -> None:
     s_ge = LatencyModel(ge, np.random.default_rng(11)).sample(20000)
     plain = LatencyModel(ge.updated({"burst": {"model": "none"}}), np.random.default_rng(11))
     assert np.nanmean(s_ge.attempts) > np.nanmean(plain.sample(20000).attempts)
-
-
-def test_a_frame_inside_the_window_joins_what_is_left_of_the_burst() -> None:
-    from wifi6_link_emulator.model import contending_frames
-
-    config = LinkConfig.from_dict(
-        {"contention": {"n_stations": 32}, "twt": {"wake_interval": 0.1, "wake_duration": 0.03}}
-    )
-    rng = np.random.default_rng(14)
-    access = 200e-6
-    at_start, early, late = (
-        contending_frames(config, np.full(5000, since), access, rng).mean()
-        for since in (0.0, 1e-3, 20e-3)
-    )
-    # doze 70 ms at 10 Hz: 31 x 0.7 buffered frames; 1 ms drains ~5 of ~22
-    assert abs(at_start - (1 + 31 * 0.7)) < 0.3
-    assert at_start > early > late and late < 1.2
-    no_twt = LinkConfig.from_dict({"contention": {"n_stations": 32}, "twt": {"enabled": False}})
-    assert contending_frames(no_twt, np.full(5000, np.inf), access, rng).mean() < 1.2

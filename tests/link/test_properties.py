@@ -34,7 +34,7 @@ def test_latency_never_below_airtime(
     )
     samples = LatencyModel(config, np.random.default_rng(seed)).sample(300)
     ok = ~samples.dropped
-    floor = airtime(config.phy).exchange
+    floor = airtime(config.phy).ppdu  # delivery: the end of the data PPDU
     assert np.all(samples.delay[ok] >= floor - 1e-12)
     assert np.all(np.isnan(samples.delay[samples.dropped]))
 

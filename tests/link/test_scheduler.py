@@ -42,9 +42,10 @@ def test_a_packet_queues_behind_the_previous_one() -> None:
 
 
 def scheduler_start_gap(first: object, arrival: float) -> float:
-    # the first frame occupies the MAC for everything but the receiver's AGC settling
+    # the first frame occupies the MAC up to the end of its ACK, but not for the
+    # receiver's AGC settling
     comps = first.components  # type: ignore[attr-defined]
-    return comps["twt"] + comps["backoff"] + comps["phy"] - arrival
+    return comps["twt"] + comps["backoff"] + comps["phy"] + first.ack - arrival  # type: ignore[attr-defined]
 
 
 def test_a_frame_queued_in_the_doze_goes_out_in_the_same_window() -> None:
