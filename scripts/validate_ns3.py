@@ -155,9 +155,7 @@ def model_statistics(case: Case, seed: int, packets: int) -> tuple[Any, float] |
     return latency_statistics(samples.delay, samples.dropped), airtime(config.phy).ppdu
 
 
-def validate(
-    cases: Sequence[Case], seed: int, packets: int, rerun: bool
-) -> tuple[list[str], bool]:
+def validate(cases: Sequence[Case], seed: int, packets: int, rerun: bool) -> tuple[list[str], bool]:
     """Run every case; the markdown table's lines and whether every verdict passed."""
     lines = [
         "| case | model P50 (us) | ns-3 P50 (us) | ratio | model P99 (us) | ns-3 P99 (us) | "

@@ -129,8 +129,13 @@ def simulate_bss(
     doze: float | None = None,
     wake_duration: float = math.inf,
     since: float = 0.0,
+    exchangeable: bool = False,
 ) -> BssRun:
     """Simulate ``n_samples`` robot probes (see the module doc).
+
+    ``exchangeable``: the other stations' frames are the robot's size and
+    channel; at an SP start with ``since`` 0 every station's first frame then
+    counts as a sample (about n times fewer rows).
 
     ``windows``: number of backoff values per stage (CW_i + 1). ``doze`` None:
     steady episodes; else a TWT SP start after ``doze`` [s] of buffering, the
@@ -139,7 +144,15 @@ def simulate_bss(
     """
     steady = doze is None
     has_ap = downlink.rate > 0.0 or downlink.kind == "saturated"
+    # pool: at an SP start with the robot's frame buffered, every station's first
+    # frame is a sample when their frames are the robot's size (exchangeable with
+    # it until that frame is done, whatever follows in its queue)
+    pool = exchangeable and not steady and since <= 0.0
     rows = math.ceil(n_samples / PROBES_PER_ROW) if steady else n_samples
+    if pool:
+        x = others.rate * float(doze)  # type: ignore[arg-type]
+        share = {"saturated": 1.0, "periodic": min(1.0, x)}.get(others.kind, -math.expm1(-x))
+        rows = math.ceil(1.1 * n_samples / (1.0 + n_others * share)) + 1
     probes = PROBES_PER_ROW if steady else 1
     laws = [Traffic("none", 0.0)] + [others] * n_others + ([downlink] if has_ap else [])
     S = len(laws)
@@ -181,6 +194,11 @@ def simulate_bss(
         c[busy0] = rng.integers(0, windows[0], size=int(busy0.sum()))
     probe_at = np.where(q[:, 0] > 0, 0.0, nxt[:, 0])
     backlog_at = (q[:, 1:] > 0).sum(axis=1)
+    pending = np.zeros((R, S), dtype=bool)
+    if pool:
+        pending[:, : n_others + 1] = q[:, : n_others + 1] > 0
+        start_backlog = (q > 0).sum(axis=1)[:, None] - pending
+    pooled: list[tuple[NDArray[np.float64], ...]] = []
     tb = np.zeros(R)  # end of the last busy period (medium idle since)
     done = np.zeros(R, dtype=np.int64)  # probes finished per row
     row_id = np.arange(R)
@@ -237,6 +255,7 @@ def simulate_bss(
         c = np.where(tx, c, np.maximum(c - (e[:, None] + 1.0), 0.0))
         tries += tx
         robot_tries = tries[:, 0].copy()
+        tries_before = tries.copy() if pool else tries
         failed = tx & ~ok[:, None]
         finished = tx & (ok[:, None] | (tries >= retry_limit))
         stage = np.where(finished, 0, stage + failed)
@@ -248,7 +267,21 @@ def simulate_bss(
             size[refresh] = 1 + rng.choice(n_sizes, size=int(refresh.sum()), p=times.mix)
         c[tx] = rng.integers(0, windows[np.minimum(stage[tx], last_stage)])
         tb = start + busy
-        robot_done = finished[:, 0]
+        first = finished & pending
+        if pool and first.any():  # first frames of the stations of the SP
+            r, j = np.nonzero(first)
+            ok_r = ok[r]
+            pooled.append(
+                (
+                    start[r] + ppdu[0],
+                    start[r] + np.where(ok_r, success[0], failure[0]),
+                    ~ok_r,
+                    np.where(ok_r, tries_before[r, j], retry_limit),
+                    start_backlog[r, j],
+                )
+            )
+            pending[r, j] = False
+        robot_done = finished[:, 0] & (not pool)
         if robot_done.any():  # the robot's probe is delivered or dropped
             r = np.flatnonzero(robot_done)
             at = (row_id[r], done[r])
@@ -263,12 +296,21 @@ def simulate_bss(
             if r.size:
                 nxt[r, 0] = tb[r] + PROBE_GAP + rng.exponential(PROBE_GAP, r.size)
         arrive(tb, draw_if_ready=True)
-        live = done < probes
+        live = pending.any(axis=1) if pool else done < probes
         if not live.all():
             q, c, stage, tries, size, nxt = (a[live] for a in (q, c, stage, tries, size, nxt))
             tb, done, row_id = tb[live], done[live], row_id[live]
-            probe_at, backlog_at = probe_at[live], backlog_at[live]
+            probe_at, backlog_at, pending = probe_at[live], backlog_at[live], pending[live]
+            if pool:
+                start_backlog = start_backlog[live]
             R = int(live.sum())
+    if pool:
+        delay, sender, drop, attempts, backlog = (
+            np.concatenate(a) for a in zip(*pooled, strict=True)
+        )
+        return BssRun(
+            delay, sender, drop.astype(bool), attempts.astype(np.int64), backlog.astype(np.int64)
+        )
     return BssRun(
         delay=out_delay.ravel()[:n_samples],
         sender=out_sender.ravel()[:n_samples],
@@ -316,6 +358,8 @@ def robot_access(
     down_rate = contention.downlink_frame_rate(payload) * n_others
     down = Traffic("poisson" if kind == "saturated" else kind, down_rate)
     windows = edca.contention_windows(min(max(contention.retry_limit, 1), 32)) + 1
+    sizes, _ = contention.other_frame_mix(payload)
+    sizes_are_the_robots = all(b == payload for b in sizes)
     return simulate_bss(
         windows,
         edca.aifs,
@@ -331,4 +375,5 @@ def robot_access(
         doze=doze,
         wake_duration=wake_duration,
         since=since,
+        exchangeable=sizes_are_the_robots and down_rate == 0.0,
     )

@@ -4,13 +4,16 @@
 Writes ``sweep.csv``, ``sweep.json`` (seed and config included), ``table1.md``
 (ours beside the paper's values), ``fig1_latency_cdf.png`` and
 ``fig2_delta_p99.png`` under ``results/characterisation/`` and prints Table I
-and the resonance ratio delta_P99(190 ms) / delta_P99(100 ms).
+and the resonance ratio delta_P99(190 ms) / delta_P99(100 ms). Table I has
+the configured TWT schedule (broadcast by default) and, beside it, individual
+agreements staggered over ``--individual-offsets`` wake offsets.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import math
 import sys
@@ -45,6 +48,7 @@ TABLE_I_INTERVALS_MS = (50, 100, 190, 200)
 FIG1_INTERVALS_MS = (100, 190, 200)
 ALIGNED_MS = 100
 MISALIGNED_MS = 190
+INDIVIDUAL_OFFSETS = 4  # Table I's individual-TWT columns: wake offsets SP/4 apart
 
 
 @dataclass(frozen=True)
@@ -96,8 +100,12 @@ def run_sweep(
     station_counts: Iterable[int],
     n_packets: int,
     seed: int,
+    twt_changes: dict[str, Any] | None = None,
 ) -> Characterisation:
-    """Sample ``n_packets`` at every (interval, station count); seeded per point."""
+    """Sample ``n_packets`` at every (interval, station count); seeded per point.
+
+    ``twt_changes``: TWT fields set at every point (e.g. individual agreements).
+    """
     start = time.perf_counter()
     points: list[SweepPoint] = []
     intervals = list(intervals_ms)
@@ -110,6 +118,7 @@ def run_sweep(
                 "wake_interval": interval,
                 "wake_duration": min(base.twt.wake_duration, interval),
                 "phase": math.fmod(base.twt.phase, interval),
+                **(twt_changes or {}),
             }
             config = config_n.updated({"twt": twt})
             rng = child_rng(seed, "characterise", "sample", n, sp_ms)
@@ -125,36 +134,65 @@ def _ms(value: float) -> str:
     return "n/a" if math.isnan(value) else f"{value * 1e3:.2f}"
 
 
-def table_i_markdown(result: Characterisation) -> str:
-    """Table I as produced, beside the paper's values (labelled as the paper's)."""
+def table_i_markdown(result: Characterisation, individual: Characterisation | None = None) -> str:
+    """Table I as produced, beside the paper's values (labelled as the paper's).
+
+    ``individual``: the same points with individual TWT agreements (columns beside).
+    """
+    agreement = result.config.twt.agreement
+    extra_head = extra_rule = ""
+    if individual is not None:
+        offsets = individual.config.twt.wake_offsets
+        extra_head = (
+            f"individual x{offsets} mean (ms) | individual x{offsets} P99 (ms) | "
+            f"individual x{offsets} delta_P99 (ms) | "
+        )
+        extra_rule = "---:|---:|---:|"
     lines = [
         f"Table I as produced (seed {result.seed}, {result.n_packets} packets per point; "
-        "delta_P99 = P99(|d - d_bar|)); the paper's values beside ours.",
+        f"delta_P99 = P99(|d - d_bar|); {agreement} TWT"
+        + (
+            f"; individual TWT: wake offsets SP/{individual.config.twt.wake_offsets} apart"
+            if individual is not None
+            else ""
+        )
+        + "); the paper's values beside ours.",
         "",
         "| SP (ms) | STAs | mean (ms) | P99 (ms) | delta_P99 (ms) | loss | "
-        "paper mean (ms) | paper P99 (ms) | paper P99_dev (ms) | delta_P99 ours/paper |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        + extra_head
+        + "paper mean (ms) | paper P99 (ms) | paper P99_dev (ms) | delta_P99 ours/paper |",
+        "|---:|---:|---:|---:|---:|---:|" + extra_rule + "---:|---:|---:|---:|",
     ]
     for sp, n, p_mean, p_p99, p_dev in PAPER_TABLE_I:
         try:
             s = result.point(sp, n).statistics
         except KeyError:
             continue
+        extra = ""
+        if individual is not None:
+            try:
+                i = individual.point(sp, n).statistics
+                extra = f"{_ms(i.mean)} | {_ms(i.p99)} | {_ms(i.delta_p99)} | "
+            except KeyError:
+                extra = "n/a | n/a | n/a | "
         lines.append(
             f"| {sp} | {n} | {_ms(s.mean)} | {_ms(s.p99)} | {_ms(s.delta_p99)} | "
-            f"{s.loss_rate:.2%} | {p_mean:.2f} | {p_p99:.2f} | {p_dev:.2f} | "
+            f"{s.loss_rate:.2%} | {extra}{p_mean:.2f} | {p_p99:.2f} | {p_dev:.2f} | "
             f"{s.delta_p99 * 1e3 / p_dev:.2f} |"
         )
     lines.append("")
-    for n in sorted({p.n_stations for p in result.points}):
-        try:
-            ratio = result.resonance_ratio(n)
-        except KeyError:
+    for label, sweep in (("", result), ("individual TWT, ", individual)):
+        if sweep is None:
             continue
-        lines.append(
-            f"Resonance ratio delta_P99(190 ms) / delta_P99(100 ms), {n} STAs: {ratio:.1f}x "
-            "(paper: 47x in Table I, 43x in the text, 8 STAs)"
-        )
+        for n in sorted({p.n_stations for p in sweep.points}):
+            try:
+                ratio = sweep.resonance_ratio(n)
+            except KeyError:
+                continue
+            lines.append(
+                f"Resonance ratio delta_P99(190 ms) / delta_P99(100 ms), {label}{n} STAs: "
+                f"{ratio:.1f}x (paper: 47x in Table I, 43x in the text, 8 STAs)"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -171,7 +209,12 @@ def _json_safe(value: Any) -> Any:
 STAT_FIELDS = ("mean", "p50", "p90", "p99", "p999", "max", "delta_p99")
 
 
-def write_outputs(result: Characterisation, out_dir: Path, figures: bool = True) -> list[Path]:
+def write_outputs(
+    result: Characterisation,
+    out_dir: Path,
+    figures: bool = True,
+    individual: Characterisation | None = None,
+) -> list[Path]:
     """Write CSV, JSON, Table I markdown and (optionally) the two figures; return paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / "sweep.csv", out_dir / "sweep.json", out_dir / "table1.md"]
@@ -209,8 +252,17 @@ def write_outputs(result: Characterisation, out_dir: Path, figures: bool = True)
             for sp, n, m, p99, dev in PAPER_TABLE_I
         ],
     }
+    if individual is not None:
+        document["individual_twt"] = {
+            "wake_offsets": individual.config.twt.wake_offsets,
+            "points": [
+                {"wake_interval": p.wake_interval_ms * 1e-3, "n_stations": p.n_stations}
+                | p.statistics.to_dict()
+                for p in individual.points
+            ],
+        }
     paths[1].write_text(json.dumps(_json_safe(document), indent=2) + "\n")
-    paths[2].write_text(table_i_markdown(result))
+    paths[2].write_text(table_i_markdown(result, individual))
     if figures:
         paths.extend(_figures(result, out_dir))
     return paths
@@ -301,11 +353,22 @@ def characterise(
     step_ms: int = 5,
     station_counts: Sequence[int] = (8, 32),
     figures: bool = True,
+    individual_offsets: int = INDIVIDUAL_OFFSETS,
 ) -> tuple[Characterisation, list[Path]]:
-    """Run the sweep and write every output; the typed function behind the CLI."""
+    """Run the sweep and write every output; the typed function behind the CLI.
+
+    ``individual_offsets`` > 0 adds Table I's points with individual TWT
+    agreements over that many wake offsets (0: none).
+    """
     intervals = sweep_intervals_ms(low_ms, high_ms, step_ms)
     result = run_sweep(base, intervals, station_counts, n_packets, seed)
-    return result, write_outputs(result, out_dir, figures)
+    individual = None
+    if individual_offsets > 0:
+        table = [sp for sp in TABLE_I_INTERVALS_MS if sp in intervals]
+        changes = {"agreement": "individual", "wake_offsets": individual_offsets}
+        individual = run_sweep(base, table, station_counts, n_packets, seed, changes)
+        individual = dataclasses.replace(individual, config=base.updated({"twt": changes}))
+    return result, write_outputs(result, out_dir, figures, individual)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -324,6 +387,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--config", type=Path, default=None, help="YAML with a link section")
     parser.add_argument("--out", type=Path, default=Path("results/characterisation"))
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    parser.add_argument(
+        "--individual-offsets",
+        type=int,
+        default=INDIVIDUAL_OFFSETS,
+        help="Table I with individual TWT over this many wake offsets (0: skip)",
+    )
     return parser
 
 
@@ -337,6 +406,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         require_range("--max-ms", args.max_ms, low, 3_600_000)
         for n in args.stations:
             require_int("--stations", n, 1, 1024)
+        require_int("--individual-offsets", args.individual_offsets, 0, 1024)
         base = load_link_config(args.config)
         result, paths = characterise(
             base,
@@ -348,11 +418,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             step_ms=args.step_ms,
             station_counts=args.stations,
             figures=not args.no_figures,
+            individual_offsets=args.individual_offsets,
         )
     except WifiNmpcError as error:
         print(f"characterise: error: {error}", file=sys.stderr)
         return 2
-    print(table_i_markdown(result))
+    print(Path(paths[2]).read_text())
     print(
         f"sweep: {len(result.points)} points x {result.n_packets} packets in "
         f"{result.elapsed:.3f} s (seed {result.seed})"

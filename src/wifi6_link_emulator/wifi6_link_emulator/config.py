@@ -260,7 +260,9 @@ class ContentionConfig(_Section):
             mbps = require_range(f"{field}.other_load_mbps", data["other_load_mbps"], 0.0, 1000.0)
         sizes = tuple(
             require_int(f"{field}.other_frame_bytes[{i}]", b, 1, 11454)
-            for i, b in enumerate(_sequence(f"{field}.other_frame_bytes", data, "other_frame_bytes"))
+            for i, b in enumerate(
+                _sequence(f"{field}.other_frame_bytes", data, "other_frame_bytes")
+            )
         )
         weights = tuple(
             require_range(f"{field}.other_frame_weights[{i}]", w, 0.0, 1e9)
@@ -280,9 +282,7 @@ class ContentionConfig(_Section):
             0.0,
             1000.0,
         )
-        return cls(
-            n, ac, cw_min, cw_max, aifsn, retry, other, load, mbps, sizes, weights, downlink
-        )
+        return cls(n, ac, cw_min, cw_max, aifsn, retry, other, load, mbps, sizes, weights, downlink)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form that :meth:`from_dict` accepts."""

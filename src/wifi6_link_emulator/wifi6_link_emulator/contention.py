@@ -32,8 +32,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
-from wifi6_link_emulator.channel import packet_error_rate
 from wifi6_link_emulator.bss import robot_access
+from wifi6_link_emulator.channel import packet_error_rate
 from wifi6_link_emulator.config import ContentionConfig, LinkConfig, TwtConfig
 from wifi6_link_emulator.episodes import simulate_episodes
 from wifi6_link_emulator.phy import Airtime, airtime, psdu_bytes
@@ -130,7 +130,7 @@ def simulate_contention(
     require_range("success_time", success_time, 0.0, 1.0, low_open=True)
     require_range("failure_time", failure_time, 0.0, 1.0, low_open=True)
     require_range("per", per, 0.0, 1.0)
-    require_int("retry_limit", retry_limit, 1, 255)
+    require_int("retry_limit", retry_limit, 1, 1_000_000)
     require_int("n_rows", n_rows, 1, 10_000_000)
     if saturated:
         require_int("n_rounds", n_rounds, 1, 100_000_000)
@@ -234,7 +234,7 @@ def bianchi_fixed_point(
             "contention_windows", f"must be a non-empty list of CW >= 0, got {contention_windows}"
         )
     if retry_limit is not None:
-        require_int("retry_limit", retry_limit, 1, 255)
+        require_int("retry_limit", retry_limit, 1, 1_000_000)
     if n_stations == 1:
         return 2.0 / (w[0] + 1.0), 0.0
 
@@ -283,9 +283,10 @@ class DelayTable:
         NDArray[np.int64],
     ]:
         """(service, sender, dropped, attempts, contenders) at quantiles ``u`` in [0, 1)."""
-        idx = np.minimum((u * self.service.size).astype(np.int64), self.service.size - 1)
+        idx = (u * self.service.size).astype(np.int64)
+        np.minimum(idx, self.service.size - 1, out=idx)
         sender = self.service if self.sender is None else self.sender
-        contenders = self.attempts * 0 + 1 if self.contenders is None else self.contenders
+        contenders = np.ones_like(self.attempts) if self.contenders is None else self.contenders
         return (
             self.service[idx],
             sender[idx],
@@ -443,15 +444,21 @@ class ContentionModel:
     ]:
         """Vectorised (service, sender, dropped, attempts, contenders) of each packet."""
         n = since.shape[0]
+        finite = np.isfinite(since)
+        if finite.all():
+            step = np.rint(since * (1.0 / SINCE_STEP)).astype(np.int64)
+        else:
+            step = np.where(finite, np.rint(np.where(finite, since, 0.0) / SINCE_STEP), -1.0)
+            step = step.astype(np.int64)
+        combo = step * 2 + state
+        if n and combo.min() == combo.max():  # one context (the usual case): no selection
+            return self.access_table(twt, float(since[0]), int(state[0])).lookup_access(u)
         service, sender = np.empty(n), np.empty(n)
         dropped = np.empty(n, dtype=bool)
         attempts, contenders = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
-        finite = np.isfinite(since)
-        step = np.where(finite, np.round(np.where(finite, since, 0.0) / SINCE_STEP), -1.0)
-        combo = step * 2 + state
         for value in np.unique(combo):
             sel = combo == value
-            first = int(np.flatnonzero(sel)[0])
+            first = int(np.argmax(sel))
             table = self.access_table(twt, float(since[first]), int(state[first]))
             out = table.lookup_access(u[sel])
             service[sel], sender[sel], dropped[sel], attempts[sel], contenders[sel] = out

@@ -126,8 +126,10 @@ class LatencyModel:
                 np.zeros(n, dtype=np.int64),
                 zeros.copy(),
             )
-        order = np.argsort(arrival, kind="stable")
-        sorted_arrival = arrival[order]
+        # the control timeline is in order: no sort and no inverse permutation then
+        in_order = bool(np.all(arrival[1:] >= arrival[:-1]))
+        order = np.arange(n) if in_order else np.argsort(arrival, kind="stable")
+        sorted_arrival = arrival if in_order else arrival[order]
         wait = twt_wait(sorted_arrival, self.config.twt)
         u, state = self._burst.sample(n)
         service, sender, dropped, attempts, k = self.contention.draw_access(
@@ -146,17 +148,15 @@ class LatencyModel:
             "phy": phy,
             "impairment": imp,
         }
-        inverse = np.empty_like(order)
-        inverse[order] = np.arange(n)
-        nan_if_dropped = {
-            name: np.where(dropped, np.nan, value)[inverse] for name, value in parts.items()
-        }
-        return LatencySamples(
-            arrival,
-            np.where(dropped, np.nan, delay)[inverse],
-            dropped[inverse],
-            nan_if_dropped,
-            k[inverse],
-            attempts[inverse],
-            np.where(dropped, np.nan, sender - service)[inverse],
-        )
+        ack = sender - service
+        if dropped.any():  # every array here is this call's own
+            for value in (delay, ack, *parts.values()):
+                value[dropped] = np.nan
+        if not in_order:  # back to the order of the arrival times given
+            inverse = np.empty_like(order)
+            inverse[order] = np.arange(n)
+            delay, dropped, k, attempts, ack = (
+                a[inverse] for a in (delay, dropped, k, attempts, ack)
+            )
+            parts = {name: value[inverse] for name, value in parts.items()}
+        return LatencySamples(arrival, delay, dropped, parts, k, attempts, ack)

@@ -23,8 +23,7 @@ import numpy as np
 
 from wifi6_link_emulator.burst import BurstProcess
 from wifi6_link_emulator.config import LinkConfig
-from wifi6_link_emulator.contention import ContentionModel
-from wifi6_link_emulator.contention import SINCE_STEP, DelayTable
+from wifi6_link_emulator.contention import SINCE_STEP, ContentionModel, DelayTable
 from wifi6_link_emulator.draws import UniformBlocks
 from wifi6_link_emulator.model import COMPONENTS
 from wifi6_link_emulator.twt import twt_wait_scalar
