@@ -101,7 +101,7 @@ def link_section(case: Case) -> dict[str, Any]:
         "contention": contention,
         "channel": {"per_model": "none", "agc_settling_us": 0.0},
         "twt": {"enabled": False},
-        "traffic": {"control_period": 0.1},
+        "traffic": {"control_period": case.robot_period},
     }
     if case.ofdma:
         section["access"] = OFDMA_ACCESS

@@ -83,3 +83,64 @@ def test_bad_input_names_field_and_range(data: dict[str, Any], field: str, allow
 
 def test_disabled_is_valid() -> None:
     assert not LinkConfig.from_dict({"enabled": False}).enabled
+
+
+def test_background_and_individual_twt_fields() -> None:
+    data = {
+        "contention": {
+            "other_load_mbps": 2.0,
+            "other_frame_bytes": [100, 1500],
+            "other_frame_weights": [3, 1],
+            "downlink_load_mbps": 1.0,
+        },
+        "twt": {"agreement": "individual", "wake_offsets": 4},
+    }
+    config = LinkConfig.from_dict(data)
+    assert LinkConfig.from_dict(config.to_dict()) == config
+    c = config.contention
+    assert c.mean_other_frame_bytes(200) == 0.75 * 100 + 0.25 * 1500
+    assert abs(c.other_frame_rate(200) - 2e6 / (8 * 450)) < 1e-9
+    assert config.twt.stations_per_sp(32) == 8
+    assert LinkConfig.from_dict({}).contention.other_frame_rate(200) == 10.0  # packets/s
+    # the load form just given wins over the one in the base
+    assert config.updated({"contention": {"other_load_hz": 5.0}}).contention.other_load_mbps is None
+    scenario_like = LinkConfig.from_dict({"contention": {"other_load_hz": 10.0}})
+    assert (
+        scenario_like.updated({"contention": {"other_load_mbps": 1.0}}).contention.other_load_mbps
+        == 1.0
+    )
+
+
+@pytest.mark.parametrize(
+    ("data", "field", "allowed"),
+    [
+        (
+            {"contention": {"other_load_mbps": 1.0, "other_load_hz": 5.0}},
+            "link.contention.other_load_mbps",
+            "not both",
+        ),
+        ({"contention": {"other_load_mbps": -1.0}}, "link.contention.other_load_mbps", "[0, 1000]"),
+        (
+            {"contention": {"other_frame_bytes": [0]}},
+            "link.contention.other_frame_bytes[0]",
+            "[1, 11454]",
+        ),
+        (
+            {"contention": {"other_frame_bytes": [100], "other_frame_weights": [1, 2]}},
+            "link.contention.other_frame_weights",
+            "one weight",
+        ),
+        ({"twt": {"wake_offsets": 4}}, "link.twt.wake_offsets", "broadcast"),
+        (
+            {"twt": {"agreement": "individual", "wake_offsets": 40}},
+            "link.twt.wake_duration",
+            "wake_interval / wake_offsets",
+        ),
+        ({"twt": {"agreement": "pairwise"}}, "link.twt.agreement", "individual"),
+    ],
+)
+def test_bad_background_and_twt_input(data: dict[str, Any], field: str, allowed: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        LinkConfig.from_dict(data)
+    assert info.value.field == field
+    assert allowed in str(info.value)

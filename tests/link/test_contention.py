@@ -182,3 +182,23 @@ def test_attempt_clock_episode_of_two_stations_by_hand() -> None:
     assert no_collision.min() == pytest.approx(edca.aifs + 100e-6)
     assert no_collision.max() == pytest.approx(2 * edca.aifs + 200e-6)
     assert np.unique(np.round(no_collision / 1e-7)).size == 2
+
+
+def test_saturated_run_follows_long_frames_to_their_end() -> None:
+    # 16 counted rounds per row; a frame that began in them is followed however long
+    # it takes (before: cut at the last round, so no long service and few drops)
+    run = simulate_contention(
+        32,
+        BE,
+        AIR.exchange,
+        AIR.failed_exchange,
+        0.0,
+        7,
+        np.random.default_rng(9),
+        n_rows=64,
+        saturated=True,
+        n_rounds=20,
+        warm_up_rounds=4,
+    )
+    assert run.service.max() > 30 * AIR.exchange
+    assert run.dropped.any()

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
+from scipy import stats
 
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.model import LatencyModel
@@ -59,16 +61,44 @@ def test_a_frame_queued_in_the_doze_goes_out_in_the_same_window() -> None:
     assert second.delay < 0.1  # not pushed to the window after
 
 
-def test_matches_the_sampler_statistically() -> None:
-    config = LinkConfig.from_dict({"twt": {"wake_interval": 0.19}})
+SHARED_CASES = [
+    {"twt": {"wake_interval": 0.19}},
+    {"twt": {"wake_interval": 0.2}, "contention": {"other_traffic": "poisson"}},
+    {
+        "twt": {"wake_interval": 0.1, "agreement": "individual", "wake_offsets": 4},
+        "contention": {"n_stations": 32},
+        "traffic": {"compute_time": 0.002},
+    },
+    {
+        "twt": {"enabled": False},
+        "contention": {
+            "access_category": "BE",
+            "other_load_mbps": 2.0,
+            "other_frame_bytes": [1036],
+        },
+    },
+    {
+        "twt": {"enabled": False},
+        "contention": {"n_stations": 32, "other_traffic": "saturated"},
+    },
+]
+
+
+@pytest.mark.parametrize("link", SHARED_CASES)
+def test_matches_the_sampler_statistically(link: dict[str, object]) -> None:
+    """The event-driven path and the vectorised sampler: the same law (two-sample KS)."""
+    config = LinkConfig.from_dict(link)
+    n = 3000
     scheduler = LinkScheduler(config, child_rng(4, "sched"))
-    delays = [scheduler.transmit(0.1 * k).delay for k in range(2000)]
+    period, offset = config.traffic.control_period, config.traffic.compute_time
+    outcomes = [scheduler.transmit(k * period + offset) for k in range(n)]
+    delays = np.array([o.delay for o in outcomes])
+    samples = LatencyModel(config, child_rng(4, "model")).sample(n)
+    ok_s, ok_m = ~np.isnan(delays), ~samples.dropped
+    assert stats.ks_2samp(delays[ok_s], samples.delay[ok_m]).pvalue > 1e-3
     s_sched = latency_statistics(delays)
-    samples = LatencyModel(config, child_rng(4, "model")).sample(2000)
     s_model = latency_statistics(samples.delay, samples.dropped)
-    assert abs(s_sched.mean - s_model.mean) < 5e-3
-    assert abs(s_sched.delta_p99 - s_model.delta_p99) < 5e-3
-    assert 80e-3 < s_sched.delta_p99 < 100e-3
+    assert abs(s_sched.loss_rate - s_model.loss_rate) < 0.01 + 0.2 * s_model.loss_rate
 
 
 def test_burst_state_carries_across_calls() -> None:

@@ -67,6 +67,7 @@ SATURATED = 10**9  # queue length of a saturated station [1]
 PROBES_PER_ROW = 16  # probes of a steady episode per row [1]
 PROBE_GAP = 5e-3  # minimum gap between the end of a probe and the next probe [s]
 WARM_UP = 0.05  # steady episodes: simulated time before the first probe [s]
+MAX_WARM_UP = 1.0  # ... at most, near saturation (WARM_UP / (1 - load)) [s]
 
 
 @dataclass(frozen=True)
@@ -130,6 +131,7 @@ def simulate_bss(
     wake_duration: float = math.inf,
     since: float = 0.0,
     exchangeable: bool = False,
+    warm_up: float = WARM_UP,
 ) -> BssRun:
     """Simulate ``n_samples`` robot probes (see the module doc).
 
@@ -184,7 +186,7 @@ def simulate_bss(
     np.minimum(q, np.where(q >= SATURATED, SATURATED, QUEUE_LIMIT), out=q)
     nxt[nxt >= horizon] = np.inf
     if steady:
-        nxt[:, 0] = WARM_UP
+        nxt[:, 0] = warm_up
     elif since <= 0.0:
         q[:, 0] = 1
     else:
@@ -208,7 +210,10 @@ def simulate_bss(
     out_tries = np.zeros((rows, probes), dtype=np.int64)
     out_backlog = np.zeros((rows, probes), dtype=np.int64)
 
-    def arrive(upto: NDArray[np.float64], draw_if_ready: bool) -> None:
+    def arrive(
+        upto: NDArray[np.float64], draw_if_ready: bool, in_service: NDArray[np.int64] | None = None
+    ) -> None:
+        """Queue the arrivals up to ``upto``; ``in_service``: others just emptied by the exchange."""
         nonlocal probe_at, backlog_at
         due = nxt <= upto[:, None]
         while due.any():
@@ -219,7 +224,10 @@ def simulate_bss(
             robot = due[:, 0]
             if robot.any():
                 probe_at = np.where(robot, nxt[:, 0], probe_at)
-                backlog_at = np.where(robot, (q[:, 1:] > 0).sum(axis=1), backlog_at)
+                queued = (q[:, 1:] > 0).sum(axis=1)
+                if in_service is not None:  # the exchange on the air when it arrived
+                    queued = queued + in_service
+                backlog_at = np.where(robot, queued, backlog_at)
             np.add(q, due, out=q, where=due & (q < QUEUE_LIMIT))
             rows_due, cols_due = np.nonzero(due)
             step = np.empty(rows_due.size)
@@ -295,7 +303,7 @@ def simulate_bss(
             r = r[done[r] < probes]
             if r.size:
                 nxt[r, 0] = tb[r] + PROBE_GAP + rng.exponential(PROBE_GAP, r.size)
-        arrive(tb, draw_if_ready=True)
+        arrive(tb, draw_if_ready=True, in_service=(finished[:, 1:] & (q[:, 1:] == 0)).sum(axis=1))
         live = pending.any(axis=1) if pool else done < probes
         if not live.all():
             q, c, stage, tries, size, nxt = (a[live] for a in (q, c, stage, tries, size, nxt))
@@ -349,14 +357,28 @@ def robot_access(
 
     Uplink of each other station and downlink from the AP (to each of them) as
     configured; the AP saturated only if the others are and it has downlink load.
+    Offered load at or above the collision-free capacity (AIFS + CWmin/2 slots
+    + the mean exchange per frame) makes the others saturated (the stationary
+    state of an overloaded queue).
     """
     contention = config.contention
     payload = config.phy.payload_bytes
     kind = contention.other_traffic
-    others = Traffic(kind, contention.other_frame_rate(payload))
     n_others = stations - 1
+    up_rate = contention.other_frame_rate(payload)
     down_rate = contention.downlink_frame_rate(payload) * n_others
+    times = frame_times(config)
+    # offered load against the collision-free capacity: an overloaded queue's
+    # stationary state is a saturated one; near 1 the warm-up grows
+    access = edca.aifs + 0.5 * edca.cw_min * edca.slot + float(times.mix @ times.success[1:])
+    load = (n_others * up_rate + down_rate) * access
+    if kind != "saturated" and load >= 1.0:
+        kind = "saturated"
+    warm_up = min(MAX_WARM_UP, WARM_UP / max(1.0 - load, WARM_UP / MAX_WARM_UP))
+    others = Traffic(kind, up_rate)
     down = Traffic("poisson" if kind == "saturated" else kind, down_rate)
+    if kind == "saturated" and down_rate > 0.0:
+        down = Traffic("saturated", down_rate)
     windows = edca.contention_windows(min(max(contention.retry_limit, 1), 32)) + 1
     sizes, _ = contention.other_frame_mix(payload)
     sizes_are_the_robots = all(b == payload for b in sizes)
@@ -364,7 +386,7 @@ def robot_access(
         windows,
         edca.aifs,
         edca.slot,
-        frame_times(config),
+        times,
         per,
         contention.retry_limit,
         others,
@@ -376,4 +398,5 @@ def robot_access(
         wake_duration=wake_duration,
         since=since,
         exchangeable=sizes_are_the_robots and down_rate == 0.0,
+        warm_up=warm_up,
     )
