@@ -40,7 +40,10 @@ namespace
 class LoadSender : public Application
 {
   public:
-    void Configure(Address peer, uint32_t bytes, double mbps, std::string kind, double jitter)
+    // mbps: offered load [Mb/s]; saturated: 4x the channel's capacity (~27 Mb/s of
+    // 1000-byte frames) shared by ``senders`` stations, so the MAC queues stay full
+    // without the simulator spending its time dropping packets
+    void Configure(Address peer, uint32_t bytes, double mbps, std::string kind, uint32_t senders)
     {
         m_peer = peer;
         m_bytes = bytes;
@@ -48,10 +51,9 @@ class LoadSender : public Application
         double rate = mbps * 1e6 / (8.0 * bytes); // packets/s
         if (kind == "saturated")
         {
-            rate = 200e6 / (8.0 * bytes); // 200 Mb/s offered: the MAC queue stays full
+            rate = 108e6 / (8.0 * bytes) / std::max(1U, senders);
         }
         m_mean = rate > 0 ? 1.0 / rate : 0.0;
-        m_jitter = jitter;
     }
 
   private:
@@ -66,7 +68,7 @@ class LoadSender : public Application
         m_exp = CreateObject<ExponentialRandomVariable>();
         m_exp->SetAttribute("Mean", DoubleValue(m_mean));
         m_uni = CreateObject<UniformRandomVariable>();
-        m_event = Simulator::Schedule(Seconds(m_uni->GetValue(0.0, m_mean + m_jitter)),
+        m_event = Simulator::Schedule(Seconds(m_uni->GetValue(0.0, m_mean)),
                                       &LoadSender::Send,
                                       this);
     }
@@ -91,7 +93,6 @@ class LoadSender : public Application
     uint32_t m_bytes{0};
     std::string m_kind;
     double m_mean{0};
-    double m_jitter{0};
     Ptr<Socket> m_socket;
     Ptr<ExponentialRandomVariable> m_exp;
     Ptr<UniformRandomVariable> m_uni;
@@ -289,7 +290,11 @@ main(int argc, char* argv[])
         if (bgUlMbps > 0 || bgKind == "saturated")
         {
             Ptr<LoadSender> ul = CreateObject<LoadSender>();
-            ul->Configure(InetSocketAddress(apIf.GetAddress(0), port), bgBytes, bgUlMbps, bgKind, 0.0);
+            ul->Configure(InetSocketAddress(apIf.GetAddress(0), port),
+                          bgBytes,
+                          bgUlMbps,
+                          bgKind,
+                          nSta - 1);
             staNodes.Get(i)->AddApplication(ul);
             ul->SetStartTime(Seconds(start));
             ul->SetStopTime(Seconds(simTime + 1.0));
@@ -298,7 +303,11 @@ main(int argc, char* argv[])
         {
             Ptr<LoadSender> dl = CreateObject<LoadSender>();
             std::string kind = bgKind == "saturated" ? "cbr" : bgKind;
-            dl->Configure(InetSocketAddress(staIf.GetAddress(i), port), bgBytes, bgDlMbps, kind, 0.0);
+            dl->Configure(InetSocketAddress(staIf.GetAddress(i), port),
+                          bgBytes,
+                          bgDlMbps,
+                          kind,
+                          nSta - 1);
             apNode.Get(0)->AddApplication(dl);
             dl->SetStartTime(Seconds(start));
             dl->SetStopTime(Seconds(simTime + 1.0));
