@@ -2,12 +2,14 @@
 
     python scripts/bench_latency.py [--packets 1000000] [--repeats 3]
 
-Prints packets/s of the vectorised sampler (target >= 1,000,000), the wall
-time of the Table I sweep (7 points x 2000 packets, target < 1 s) and of the
-full Fig. 2 sweep (5 ms steps, 8 and 32 STAs, target < 5 s), each including
-the construction of the contention tables, best of ``--repeats``; and the
-per-call time of the event-driven scheduler. The machine is shared: figures
-are noisy; targets are reported, never asserted.
+Prints packets/s of the vectorised sampler (target >= 1,000,000) on the
+default link (broadcast TWT) and on a link without TWT under 2 Mb/s of
+background load per station, the build time of the access tables (packet-level
+BSS simulation) of each, the wall time of the Table I sweep (7 points x 2000
+packets, broadcast and individual TWT) and of the full Fig. 2 sweep (5 ms
+steps, 8 and 32 STAs), each including the construction of the tables, best of
+``--repeats``; and the per-call time of the event-driven scheduler. The
+machine is shared: figures are noisy; targets are reported, never asserted.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 
-from wifi6_link_emulator.characterise import run_sweep, sweep_intervals_ms
+from wifi6_link_emulator.characterise import INDIVIDUAL_OFFSETS, run_sweep, sweep_intervals_ms
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.model import LatencyModel
 from wifi6_link_emulator.scheduler import LinkScheduler
@@ -35,9 +37,10 @@ def best_time(work: Callable[[], object], repeats: int) -> float:
 
 
 def table_i_sweep(base: LinkConfig, seed: int) -> None:
-    """The 7 points of Table I, 2000 packets each."""
-    run_sweep(base, [50, 100, 190, 200], [8], 2000, seed)
-    run_sweep(base, [50, 100, 190], [32], 2000, seed)
+    """The 7 points of Table I, 2000 packets each, broadcast and individual TWT."""
+    for changes in (None, {"agreement": "individual", "wake_offsets": INDIVIDUAL_OFFSETS}):
+        run_sweep(base, [50, 100, 190, 200], [8], 2000, seed, changes)
+        run_sweep(base, [50, 100, 190], [32], 2000, seed, changes)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -47,19 +50,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     base = LinkConfig.from_dict({})
 
-    model = LatencyModel(base, child_rng(1, "bench", "sampler"))
-    cold = best_time(lambda: model.sample(2000), 1)  # builds the tables it needs
-    warm = best_time(lambda: model.sample(args.packets), args.repeats)
-    rate = args.packets / warm
-    print(
-        f"sampler: {args.packets} packets in {warm:.3f} s = {rate:,.0f} packets/s "
-        f"(target >= 1,000,000: {'ok' if rate >= 1e6 else 'MISSED'}); "
-        f"first 2000 incl. table build {cold * 1e3:.1f} ms"
+    loaded = base.updated(
+        {
+            "twt": {"enabled": False},
+            "contention": {"other_load_mbps": 2.0, "other_frame_bytes": [1036]},
+        }
     )
+    for label, config in (("broadcast TWT", base), ("no TWT, 2 Mb/s/STA", loaded)):
+        model = LatencyModel(config, child_rng(1, "bench", "sampler", label))
+        cold = best_time(lambda m=model: m.sample(2000), 1)  # builds the tables it needs
+        warm = best_time(lambda m=model: m.sample(args.packets), args.repeats)
+        rate = args.packets / warm
+        print(
+            f"sampler ({label}): {args.packets} packets in {warm:.3f} s = {rate:,.0f} "
+            f"packets/s (target >= 1,000,000: {'ok' if rate >= 1e6 else 'MISSED'}); "
+            f"first 2000 incl. access-table build {cold * 1e3:.1f} ms"
+        )
 
     t1 = best_time(lambda: table_i_sweep(base, 1), args.repeats)
     print(
-        f"Table I sweep (7 points x 2000): {t1:.3f} s "
+        f"Table I sweep (7 points x 2000, broadcast + individual TWT): {t1:.3f} s "
         f"(target < 1 s: {'ok' if t1 < 1 else 'MISSED'})"
     )
 

@@ -78,11 +78,14 @@ CASES = (
     Case("D", 8, 4.0, saturated=True),
     Case("E", 32, 0.25, sim_time=12.0, robot_period=0.01),
     Case("F", 32, 0.5, sim_time=12.0, robot_period=0.01),
-    Case("G", 8, 0.0, kind="saturated", saturated=True),
-    Case("H", 32, 0.0, kind="saturated", saturated=True, sim_time=8.0, robot_period=0.01),
+    Case("G", 8, 0.0, kind="saturated", saturated=True, sim_time=8.0, robot_period=0.01),
+    Case("H", 32, 0.0, kind="saturated", saturated=True, sim_time=6.0, robot_period=0.01),
     Case("I", 8, 1.0, 1.0, ofdma=True),
     Case("J", 32, 0.25, 0.25, ofdma=True, sim_time=12.0, robot_period=0.01),
+    Case("K", 32, 0.25, 0.25, sim_time=12.0, robot_period=0.01),
 )
+# the OFDMA vs SU density figure: (SU case, OFDMA case) at the same load
+DENSITY_PAIRS = (("C", "I"), ("K", "J"))
 
 
 def link_section(case: Case) -> dict[str, Any]:
@@ -198,6 +201,41 @@ def validate(cases: Sequence[Case], seed: int, packets: int, rerun: bool) -> tup
     return lines, all_ok
 
 
+def density_figure(path: Path, seed: int, packets: int) -> None:
+    """Delay densities of the robot's packets, SU vs OFDMA, ns-3 and the SU model."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    known = {c.name: c for c in CASES}
+    fig, axes = plt.subplots(1, len(DENSITY_PAIRS), figsize=(6 * len(DENSITY_PAIRS), 4))
+    bins = np.logspace(np.log10(50e-6), np.log10(0.1), 60)
+    for ax, (su, mu) in zip(np.atleast_1d(axes), DENSITY_PAIRS, strict=True):
+        for name, style in ((su, "-"), (mu, "--")):
+            case = known[name]
+            delays, _ = read_ns3(run_ns3(case, seed, rerun=False))
+            access = "OFDMA" if case.ofdma else "SU"
+            d = delays[~np.isnan(delays)]
+            ax.hist(d, bins=bins, density=True, histtype="step", ls=style, label=f"ns-3 {access}")
+        config = LinkConfig.from_dict(link_section(known[su]))
+        model = LatencyModel(config, child_rng(seed, "validate_ns3", su)).sample(packets)
+        ax.hist(
+            model.delay[~model.dropped], bins=bins, density=True, histtype="step", label="model SU"
+        )
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("robot uplink delay, arrival to end of PPDU (s)")
+        ax.set_ylabel("density (1/s)")
+        ax.set_title(known[su].label().split(", SU")[0].split(": ", 1)[1])
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+    fig.suptitle("OFDMA vs SU: the robot's 200-byte uplink frames (ns-3 3.37, HE-MCS7, 20 MHz)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", nargs="+", default=[c.name for c in CASES])
@@ -205,6 +243,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--packets", type=int, default=20000, help="model packets per case")
     parser.add_argument("--rerun", action="store_true", help="run ns-3 again")
     parser.add_argument("--markdown", type=Path, default=None, help="also write the table here")
+    parser.add_argument("--figure", type=Path, default=None, help="OFDMA vs SU density PNG")
     args = parser.parse_args(argv)
     known = {c.name: c for c in CASES}
     unknown = [name for name in args.cases if name not in known]
@@ -219,6 +258,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(table)
     if args.markdown is not None:
         args.markdown.write_text(table)
+    if args.figure is not None:
+        density_figure(args.figure, args.seed, args.packets)
+        print(f"wrote {args.figure}")
     print("all cases within tolerance" if ok else "some cases OUT of tolerance")
     return 0 if ok else 1
 

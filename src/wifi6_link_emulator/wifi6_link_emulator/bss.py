@@ -213,7 +213,7 @@ def simulate_bss(
     def arrive(
         upto: NDArray[np.float64], draw_if_ready: bool, in_service: NDArray[np.int64] | None = None
     ) -> None:
-        """Queue the arrivals up to ``upto``; ``in_service``: others just emptied by the exchange."""
+        """Queue the arrivals up to ``upto`` (``in_service``: others the exchange emptied)."""
         nonlocal probe_at, backlog_at
         due = nxt <= upto[:, None]
         while due.any():
@@ -277,18 +277,18 @@ def simulate_bss(
         tb = start + busy
         first = finished & pending
         if pool and first.any():  # first frames of the stations of the SP
-            r, j = np.nonzero(first)
+            r, col = np.nonzero(first)
             ok_r = ok[r]
             pooled.append(
                 (
                     start[r] + ppdu[0],
                     start[r] + np.where(ok_r, success[0], failure[0]),
                     ~ok_r,
-                    np.where(ok_r, tries_before[r, j], retry_limit),
-                    start_backlog[r, j],
+                    np.where(ok_r, tries_before[r, col], retry_limit),
+                    start_backlog[r, col],
                 )
             )
-            pending[r, j] = False
+            pending[r, col] = False
         robot_done = finished[:, 0] & (not pool)
         if robot_done.any():  # the robot's probe is delivered or dropped
             r = np.flatnonzero(robot_done)
@@ -306,7 +306,8 @@ def simulate_bss(
         arrive(tb, draw_if_ready=True, in_service=(finished[:, 1:] & (q[:, 1:] == 0)).sum(axis=1))
         live = pending.any(axis=1) if pool else done < probes
         if not live.all():
-            q, c, stage, tries, size, nxt = (a[live] for a in (q, c, stage, tries, size, nxt))
+            q, stage, tries, size = q[live], stage[live], tries[live], size[live]
+            c, nxt = c[live], nxt[live]
             tb, done, row_id = tb[live], done[live], row_id[live]
             probe_at, backlog_at, pending = probe_at[live], backlog_at[live], pending[live]
             if pool:

@@ -30,14 +30,14 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq
 
+from wifi6_link_emulator.analytic import bianchi_fixed_point
 from wifi6_link_emulator.bss import robot_access
 from wifi6_link_emulator.channel import packet_error_rate
 from wifi6_link_emulator.config import ContentionConfig, LinkConfig, TwtConfig
 from wifi6_link_emulator.episodes import simulate_episodes
 from wifi6_link_emulator.phy import Airtime, airtime, psdu_bytes
-from wifi_nmpc_common.errors import ConfigError
+from wifi6_link_emulator.tables import DelayTable
 from wifi_nmpc_common.validation import require_int, require_range
 
 _FINISHED = 2**62  # counter of a station without a frame
@@ -214,111 +214,6 @@ def simulate_contention(
     else:
         service, dropped, attempt_counts = np.zeros(0), np.zeros(0, bool), np.zeros(0, np.int64)
     return ContentionRun(service, dropped, attempt_counts, n_attempts, n_collided)
-
-
-def bianchi_fixed_point(
-    n_stations: int,
-    contention_windows: NDArray[np.int64] | list[int],
-    retry_limit: int | None = None,
-) -> tuple[float, float]:
-    """Bianchi's (2000) saturation fixed point: (tau, p) for ``n_stations``.
-
-    ``contention_windows`` are CW_0..CW_m (W_i = CW_i + 1 backoff values). With
-    ``retry_limit`` None the last stage repeats (Bianchi's chain); otherwise a
-    frame leaves after ``retry_limit`` attempts (Wu et al. 2002).
-    """
-    require_int("n_stations", n_stations, 1, 100_000)
-    w = np.asarray(contention_windows, dtype=np.float64) + 1.0
-    if w.ndim != 1 or w.size == 0 or not np.all(np.isfinite(w)) or w.min() < 1.0:
-        raise ConfigError(
-            "contention_windows", f"must be a non-empty list of CW >= 0, got {contention_windows}"
-        )
-    if retry_limit is not None:
-        require_int("retry_limit", retry_limit, 1, 1_000_000)
-    if n_stations == 1:
-        return 2.0 / (w[0] + 1.0), 0.0
-
-    def tau_of(p: float) -> float:
-        if retry_limit is None:
-            m = w.size - 1
-            weights = np.array([p**i for i in range(m)] + [p**m / (1.0 - p)])
-            windows = w
-        else:
-            stages = np.arange(retry_limit)
-            weights = p**stages
-            windows = w[np.minimum(stages, w.size - 1)]
-        return float(weights.sum() / np.sum(weights * (windows + 1.0) / 2.0))
-
-    def gap(p: float) -> float:
-        return p - (1.0 - (1.0 - tau_of(p)) ** (n_stations - 1))
-
-    p = float(brentq(gap, 1e-12, 1.0 - 1e-9, xtol=1e-12))
-    return tau_of(p), p
-
-
-@dataclass(frozen=True)
-class DelayTable:
-    """Sorted access-delay samples of one (contenders, channel state) case.
-
-    Access tables (:meth:`ContentionModel.access_table`) also carry the
-    sender's view and the contenders; ``table(k)`` fills them from ``service``.
-    """
-
-    service: NDArray[np.float64]
-    """Ascending; dropped frames last [s]. Access tables: to the end of the data PPDU."""
-    dropped: NDArray[np.bool_]
-    attempts: NDArray[np.int64]
-    sender: NDArray[np.float64] | None = None
-    """To the end of the ACK (dropped: of the last attempt) [s]; None: ``service``."""
-    contenders: NDArray[np.int64] | None = None
-    """Stations with a frame queued when the frame arrived, itself included."""
-
-    def lookup_access(
-        self, u: NDArray[np.float64]
-    ) -> tuple[
-        NDArray[np.float64],
-        NDArray[np.float64],
-        NDArray[np.bool_],
-        NDArray[np.int64],
-        NDArray[np.int64],
-    ]:
-        """(service, sender, dropped, attempts, contenders) at quantiles ``u`` in [0, 1)."""
-        idx = (u * self.service.size).astype(np.int64)
-        np.minimum(idx, self.service.size - 1, out=idx)
-        sender = self.service if self.sender is None else self.sender
-        contenders = np.ones_like(self.attempts) if self.contenders is None else self.contenders
-        return (
-            self.service[idx],
-            sender[idx],
-            self.dropped[idx],
-            self.attempts[idx],
-            contenders[idx],
-        )
-
-    def at_access(self, u: float) -> tuple[float, float, bool, int, int]:
-        """One :meth:`lookup_access` sample (the scheduler's per-packet path)."""
-        i = min(int(u * self.service.size), self.service.size - 1)
-        sender = self.service if self.sender is None else self.sender
-        contenders = 1 if self.contenders is None else int(self.contenders[i])
-        return (
-            float(self.service[i]),
-            float(sender[i]),
-            bool(self.dropped[i]),
-            int(self.attempts[i]),
-            contenders,
-        )
-
-    def lookup(
-        self, u: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.int64]]:
-        """Samples at quantiles ``u`` in [0, 1)."""
-        idx = np.minimum((u * self.service.size).astype(np.int64), self.service.size - 1)
-        return self.service[idx], self.dropped[idx], self.attempts[idx]
-
-    def at(self, u: float) -> tuple[float, bool, int]:
-        """One sample at quantile ``u`` in [0, 1) (the scheduler's per-packet path)."""
-        i = min(int(u * self.service.size), self.service.size - 1)
-        return float(self.service[i]), bool(self.dropped[i]), int(self.attempts[i])
 
 
 class ContentionModel:
@@ -554,3 +449,13 @@ class ContentionModel:
             s, d, a = self.table(int(value) // 2, int(value) % 2).lookup(u[sel])
             service[sel], dropped[sel], attempts[sel] = s, d, a
         return service, dropped, attempts
+
+
+__all__ = [
+    "ContentionModel",
+    "ContentionRun",
+    "DelayTable",
+    "EdcaParameters",
+    "bianchi_fixed_point",
+    "simulate_contention",
+]

@@ -155,8 +155,7 @@ class LatencyModel:
         if not in_order:  # back to the order of the arrival times given
             inverse = np.empty_like(order)
             inverse[order] = np.arange(n)
-            delay, dropped, k, attempts, ack = (
-                a[inverse] for a in (delay, dropped, k, attempts, ack)
-            )
+            delay, ack = delay[inverse], ack[inverse]
+            dropped, k, attempts = dropped[inverse], k[inverse], attempts[inverse]
             parts = {name: value[inverse] for name, value in parts.items()}
         return LatencySamples(arrival, delay, dropped, parts, k, attempts, ack)
