@@ -44,6 +44,14 @@ def test_outputs_and_resonance(tmp_path: Path) -> None:
     assert result.point(100, 32).statistics.mean > result.point(100, 8).statistics.mean
     table = (tmp_path / "table1.md").read_text()
     assert "paper P99_dev" in table and "| 190 | 8 |" in table
+    # individual TWT beside the broadcast rows: fewer stations per SP, less contention
+    assert "individual x2 delta_P99" in table
+    individual = {
+        (p["wake_interval"], p["n_stations"]): p for p in document["individual_twt"]["points"]
+    }
+    broadcast = {(p["wake_interval"], p["n_stations"]): p for p in document["points"]}
+    assert individual[(0.1, 32)]["mean"] < broadcast[(0.1, 32)]["mean"]
+    assert "individual TWT, 8 STAs" in table  # its resonance ratio
 
 
 def test_same_seed_same_numbers() -> None:

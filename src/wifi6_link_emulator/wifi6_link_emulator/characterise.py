@@ -48,7 +48,7 @@ TABLE_I_INTERVALS_MS = (50, 100, 190, 200)
 FIG1_INTERVALS_MS = (100, 190, 200)
 ALIGNED_MS = 100
 MISALIGNED_MS = 190
-INDIVIDUAL_OFFSETS = 4  # Table I's individual-TWT columns: wake offsets SP/4 apart
+INDIVIDUAL_OFFSETS = 2  # Table I's individual-TWT columns: wake offsets SP/2 apart
 
 
 @dataclass(frozen=True)
