@@ -20,7 +20,7 @@ def test_warmed_tables_cover_the_rollouts_and_change_nothing() -> None:
     scenario = load_scenario("S3").replace(steps=60, rollouts=2)
     warmed = build_contention_model(scenario.link, scenario.seed)
     count = warm_link_tables(scenario, warmed)
-    assert count == warmed.table_count > 3  # S3's window-start bursts need many tables
+    assert count == warmed.table_count >= 2  # S3: released at an SP start and 2 ms into one
     cold = build_contention_model(scenario.link, scenario.seed)
     for rollout in range(scenario.rollouts):
         with_warm = run_rollout(scenario, rollout, contention=warmed)

@@ -89,3 +89,14 @@ def test_guard_interval_and_24_ghz() -> None:
     band24 = airtime(PhyConfig(carrier_frequency_ghz=2.437))
     assert math.isclose(band24.sifs, 10 * US)
     assert math.isclose(band24.exchange, (70.4 + 6 + 10 + 28 + 6) * US)
+
+
+def test_validation_frame_airtime_by_hand() -> None:
+    # the ns-3 validation's robot frame: 200-byte UDP payload + UDP/IP/LLC = 236-byte body;
+    # A-MPDU 4 + 26 + 236 + 4 = 270 -> 272 bytes; (8 * 272 + 22) / 1170 -> 2 symbols
+    # PPDU = 43.2 us preamble (2x HE-LTF 6.4 + 0.8 GI) + 2 x 13.6 us = 70.4 us
+    # (ns-3 3.37 reports 71.2 us: it takes 8 us per HE-LTF symbol; within 1 us)
+    air = airtime(PhyConfig.from_dict({"payload_bytes": 236}))
+    assert air.data_symbols == 2
+    assert math.isclose(air.ppdu, 70.4e-6, rel_tol=1e-12)
+    assert abs(air.ppdu - 71.2e-6) <= 1e-6
