@@ -62,6 +62,8 @@ class Case:
     """[s] of ns-3 simulated time (measurement from 2 s on)."""
     robot_period: float = 0.02
     """[s] between the robot's packets in ns-3 (its load stays below 0.1 Mb/s)."""
+    yans: bool = False
+    """ns-3's YANS PHY instead of the spectrum PHY (SU only; the same timing, faster)."""
 
     def label(self) -> str:
         load = "saturated" if self.kind == "saturated" else f"UL {self.ul_mbps:g}"
@@ -79,7 +81,10 @@ CASES = (
     Case("E", 32, 0.25, sim_time=12.0, robot_period=0.01),
     Case("F", 32, 0.5, sim_time=12.0, robot_period=0.01),
     Case("G", 8, 0.0, kind="saturated", saturated=True, sim_time=8.0, robot_period=0.01),
-    Case("H", 32, 0.0, kind="saturated", saturated=True, sim_time=6.0, robot_period=0.01),
+    # the robot's share of a saturated 32-station medium is ~90 frames/s: it sends 20/s
+    Case(
+        "H", 32, 0.0, kind="saturated", saturated=True, sim_time=20.0, robot_period=0.05, yans=True
+    ),
     Case("I", 8, 1.0, 1.0, ofdma=True),
     Case("J", 32, 0.25, 0.25, ofdma=True, sim_time=12.0, robot_period=0.01),
     Case("K", 32, 0.25, 0.25, sim_time=12.0, robot_period=0.01),
@@ -129,6 +134,7 @@ def run_ns3(case: Case, seed: int, rerun: bool) -> Path:
         f"--robotPeriod={case.robot_period}",
         f"--robotBytes={ROBOT_UDP}",
         f"--seed={seed}",
+        f"--yans={int(case.yans)}",
         f"--out={out}.part",
     ]
     subprocess.run(args, check=True, capture_output=True, text=True)

@@ -164,6 +164,7 @@ main(int argc, char* argv[])
     double robotPeriod = 0.1;
     std::string out = "";
     double accessReqMs = 0.0;
+    bool yans = false;
 
     CommandLine cmd(__FILE__);
     cmd.AddValue("nSta", "stations incl. the robot", nSta);
@@ -177,6 +178,7 @@ main(int argc, char* argv[])
     cmd.AddValue("robotBytes", "UDP payload of the robot's packets [bytes]", robotBytes);
     cmd.AddValue("robotPeriod", "robot send period [s]", robotPeriod);
     cmd.AddValue("accessReqMs", "OFDMA: AP's channel-access request interval [ms] (0: off)", accessReqMs);
+    cmd.AddValue("yans", "YANS PHY instead of the spectrum PHY (SU only; faster)", yans);
     cmd.AddValue("out", "per-packet output file (default stdout)", out);
     cmd.Parse(argc, argv);
     g_robotBytes = robotBytes;
@@ -189,12 +191,25 @@ main(int argc, char* argv[])
     NodeContainer staNodes;
     staNodes.Create(nSta);
 
-    // the spectrum PHY (ns-3 receives HE MU and TB PPDUs on it), log-distance loss
-    Ptr<MultiModelSpectrumChannel> spectrum = CreateObject<MultiModelSpectrumChannel>();
-    spectrum->AddPropagationLossModel(CreateObject<LogDistancePropagationLossModel>());
-    spectrum->SetPropagationDelayModel(CreateObject<ConstantSpeedPropagationDelayModel>());
-    SpectrumWifiPhyHelper phy;
-    phy.SetChannel(spectrum);
+    // the spectrum PHY (ns-3 receives HE MU and TB PPDUs on it), log-distance loss;
+    // --yans: the cheaper YANS PHY (SU only; same timing without frame errors)
+    SpectrumWifiPhyHelper spectrumPhy;
+    YansWifiPhyHelper yansPhy;
+    WifiPhyHelper* phyHelper = &spectrumPhy;
+    if (yans && !ofdma)
+    {
+        YansWifiChannelHelper yansChannel = YansWifiChannelHelper::Default();
+        yansPhy.SetChannel(yansChannel.Create());
+        phyHelper = &yansPhy;
+    }
+    else
+    {
+        Ptr<MultiModelSpectrumChannel> spectrum = CreateObject<MultiModelSpectrumChannel>();
+        spectrum->AddPropagationLossModel(CreateObject<LogDistancePropagationLossModel>());
+        spectrum->SetPropagationDelayModel(CreateObject<ConstantSpeedPropagationDelayModel>());
+        spectrumPhy.SetChannel(spectrum);
+    }
+    WifiPhyHelper& phy = *phyHelper;
     phy.Set("ChannelSettings", StringValue("{36, 20, BAND_5GHZ, 0}"));
 
     WifiHelper wifi;
