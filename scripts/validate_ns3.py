@@ -66,11 +66,12 @@ class Case:
     """ns-3's YANS PHY instead of the spectrum PHY (SU only; the same timing, faster)."""
 
     def label(self) -> str:
-        load = "saturated" if self.kind == "saturated" else f"UL {self.ul_mbps:g}"
+        load = f"UL {self.ul_mbps:g}"
         if self.dl_mbps:
             load += f" + DL {self.dl_mbps:g}"
+        load = "saturated" if self.kind == "saturated" else f"{load} Mb/s/STA"
         access = "OFDMA" if self.ofdma else "SU"
-        return f"{self.name}: {self.n_sta} STAs, {load} Mb/s/STA, {access}"
+        return f"{self.name}: {self.n_sta} STAs, {load}, {access}"
 
 
 CASES = (
@@ -233,7 +234,7 @@ def density_figure(path: Path, seed: int, packets: int) -> None:
         ax.set_yscale("log")
         ax.set_xlabel("robot uplink delay, arrival to end of PPDU (s)")
         ax.set_ylabel("density (1/s)")
-        ax.set_title(known[su].label().split(", SU")[0].split(": ", 1)[1])
+        ax.set_title(known[su].label().rsplit(", ", 1)[0].split(": ", 1)[1])
         ax.grid(True, which="both", alpha=0.3)
         ax.legend()
     fig.suptitle("OFDMA vs SU: the robot's 200-byte uplink frames (ns-3 3.37, HE-MCS7, 20 MHz)")

@@ -117,9 +117,15 @@ RobotMacTx(Ptr<const Packet> packet)
     g_order.push_back(packet->GetUid());
 }
 
+uint64_t g_apRx = 0; // every data frame the AP's MAC received in the measurement
+
 void
 ApMacRx(Ptr<const Packet> packet)
 {
+    if (Simulator::Now().GetSeconds() >= g_measureFrom)
+    {
+        ++g_apRx;
+    }
     auto it = g_enqueue.find(packet->GetUid());
     if (it != g_enqueue.end() && g_rx.find(packet->GetUid()) == g_rx.end())
     {
@@ -350,6 +356,9 @@ main(int argc, char* argv[])
                  simTime,
                  seed);
     std::fprintf(file, "# robot_ppdu_us %.3f\n", g_ppdu * 1e6);
+    std::fprintf(file,
+                 "# ap_rx_frames_per_s %.1f\n",
+                 g_apRx / std::max(1e-9, simTime + 1.0 - g_measureFrom));
     uint32_t seq = 0;
     for (uint64_t uid : g_order)
     {
