@@ -86,6 +86,8 @@ CASES = (
     Case(
         "H", 32, 0.0, kind="saturated", saturated=True, sim_time=20.0, robot_period=0.05, yans=True
     ),
+    # 32 stations just above the capacity (31 Mb/s offered): saturated queues by load
+    Case("L", 32, 1.0, saturated=True, sim_time=20.0, robot_period=0.05, yans=True),
     Case("I", 8, 1.0, 1.0, ofdma=True),
     Case("J", 32, 0.25, 0.25, ofdma=True, sim_time=12.0, robot_period=0.01),
     Case("K", 32, 0.25, 0.25, sim_time=12.0, robot_period=0.01),

@@ -12,7 +12,9 @@
 // Delay of a robot packet = its reception at the AP's MAC (end of the data PPDU, before the
 // ACK) minus its hand-over to the robot station's MAC (MacTx). Output: one line per robot
 // packet "seq enqueue_s delay_s" (delay "nan" if never received), plus "#" comment lines
-// with the configuration and the measured PPDU duration of the robot's first data frame.
+// with the configuration, the measured PPDU duration of the robot's first data frame and
+// the data frames per second the AP received. PHY: ns-3's spectrum PHY (it receives HE MU
+// and TB PPDUs), or with --yans the cheaper YANS PHY (SU only, the same timing here).
 //
 // Build: g++ -O2 -std=c++17 wifi_latency.cc $(pkg-config --cflags --libs ns3-wifi
 // ns3-applications ns3-internet ns3-mobility) (the Makefile's validate-ns3 target).
