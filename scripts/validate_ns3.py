@@ -170,6 +170,9 @@ def model_statistics(case: Case, seed: int, packets: int) -> tuple[Any, float] |
 def validate(cases: Sequence[Case], seed: int, packets: int, rerun: bool) -> tuple[list[str], bool]:
     """Run every case; the markdown table's lines and whether every verdict passed."""
     lines = [
+        f"Seed {seed} (ns-3 run number and the model's stream), {packets} model packets "
+        "per case; delays from the robot's MAC hand-over to the end of the data PPDU.",
+        "",
         "| case | model P50 (us) | ns-3 P50 (us) | ratio | model P99 (us) | ns-3 P99 (us) | "
         "ratio | model loss | ns-3 loss | ns-3 packets | verdict |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
