@@ -41,6 +41,10 @@ RUNS = ROOT / "build" / "ns3_runs"
 UDP_IP_LLC = 8 + 20 + 8  # UDP + IPv4 + LLC/SNAP headers inside the MAC frame body [bytes]
 ROBOT_UDP = 200
 BACKGROUND_UDP = 1000
+# robot packets handed to the MAC from here on count [s]: the background starts at 1 s
+# and a loaded ns-3 BSS needs a few seconds to reach its stationary state (the model's
+# tables are stationary)
+MEASURE_FROM = 5.0
 # the link section of the other engineer's OFDMA model (``ofdma.py``); the
 # model column reads n/a where this branch's LinkConfig does not know it
 OFDMA_ACCESS: dict[str, Any] = {"mode": "ofdma"}
@@ -59,7 +63,7 @@ class Case:
     saturated: bool = False
     """The medium is saturated (the 2x tolerance applies)."""
     sim_time: float = 22.0
-    """[s] of ns-3 simulated time (measurement from 2 s on)."""
+    """[s] of ns-3 simulated time (measurement from ``MEASURE_FROM`` on)."""
     robot_period: float = 0.02
     """[s] between the robot's packets in ns-3 (its load stays below 0.1 Mb/s)."""
     yans: bool = False
@@ -153,7 +157,9 @@ def read_ns3(path: Path) -> tuple[np.ndarray[Any, Any], float]:
         if line.startswith("# robot_ppdu_us"):
             ppdu = float(line.split()[-1]) * 1e-6
         elif line and not line.startswith("#"):
-            delays.append(float(line.split()[2]))
+            _, enqueue, delay = line.split()
+            if float(enqueue) >= MEASURE_FROM:
+                delays.append(float(delay))
     return np.array(delays), ppdu
 
 
