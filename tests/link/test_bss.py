@@ -153,3 +153,35 @@ def test_light_background_leaves_the_median_at_the_airtime(load: float) -> None:
     assert np.median(s.delay) < ppdu + SLOT
     assert np.percentile(s.delay, 99) > ppdu + 150e-6
     assert math.isclose(float(s.contenders.min()), 1.0)
+
+
+def test_after_a_collision_the_other_stations_defer_eifs() -> None:
+    # two other stations collide at AIFS (busy: longest PPDU + ACK timeout, 145 us);
+    # the robot, arriving during it, heard the collision: its grid starts EIFS later,
+    # 2 slots after the colliders' AIFS (retry limit 1: the colliders drop and stop)
+    since = AIFS + 60e-6
+    run = simulate_bss(
+        CW0,
+        AIFS,
+        SLOT,
+        TIMES,
+        0.0,
+        1,
+        Traffic("periodic", 10.0),
+        2,
+        NONE,
+        np.random.default_rng(0),
+        4,
+        doze=0.1,
+        wake_duration=1e-9,
+        since=since,
+        eifs_slots=2,
+    )
+    start = AIFS + 145e-6 + AIFS + 2 * SLOT
+    assert np.allclose(run.delay, start + 50e-6 - since) and not run.dropped.any()
+    assert np.all(run.backlog == 2)
+    config = LinkConfig.from_dict({})
+    # EIFS - (ACK timeout + AIFS) = 16 + 44 - 45 = 15 us: 2 slots
+    from wifi6_link_emulator.bss import eifs_slots
+
+    assert eifs_slots(config, SLOT) == 2

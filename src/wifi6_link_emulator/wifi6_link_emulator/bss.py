@@ -57,7 +57,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wifi6_link_emulator.config import LinkConfig
-from wifi6_link_emulator.phy import airtime
+from wifi6_link_emulator.phy import ACK_BYTES, airtime, non_ht_duration
 
 if TYPE_CHECKING:
     from wifi6_link_emulator.contention import EdcaParameters
@@ -132,9 +132,13 @@ def simulate_bss(
     since: float = 0.0,
     exchangeable: bool = False,
     warm_up: float = WARM_UP,
+    eifs_slots: int = 0,
 ) -> BssRun:
     """Simulate ``n_samples`` robot probes (see the module doc).
 
+    ``eifs_slots``: after a collision, the stations that did not transmit defer
+    EIFS, this many slots longer than the transmitters' AIFS after their ACK
+    timeout (0: no EIFS).
     ``exchangeable``: the other stations' frames are the robot's size and
     channel; at an SP start with ``since`` 0 every station's first frame then
     counts as a sample (about n times fewer rows).
@@ -202,6 +206,7 @@ def simulate_bss(
         start_backlog = (q > 0).sum(axis=1)[:, None] - pending
     pooled: list[tuple[NDArray[np.float64], ...]] = []
     tb = np.zeros(R)  # end of the last busy period (medium idle since)
+    shift = np.zeros((R, S))  # EIFS deferral of each station beyond AIFS [slots]
     done = np.zeros(R, dtype=np.int64)  # probes finished per row
     row_id = np.arange(R)
     out_delay = np.full((rows, probes), np.nan)
@@ -242,10 +247,12 @@ def simulate_bss(
     ppdu, success, failure = times.ppdu, times.success, times.failure
     while R:
         empty = q == 0
-        rel = nxt - (tb + aifs)[:, None]
+        # after a collision the stations that only heard it defer EIFS: their slot
+        # grid starts ``shift`` slots later (0 for everyone after a success)
+        rel = nxt - (tb[:, None] + aifs + shift * slot)
         with np.errstate(invalid="ignore"):
-            m_arr = np.where(rel <= 0.0, 0.0, np.floor(rel / slot) + 1.0)
-        txidx = np.where(empty, np.maximum(c, m_arr), c)
+            m_arr = np.where(rel <= 0.0, 0.0, np.floor(rel / slot) + 1.0) + shift
+        txidx = np.where(empty, np.maximum(c + shift, m_arr), c + shift)
         e = txidx.min(axis=1)
         if not np.isfinite(e).all():
             raise RuntimeError("bss: a row has no station left to transmit")
@@ -260,7 +267,11 @@ def simulate_bss(
             np.where(tx, success[size], 0.0).sum(axis=1),
             np.where(tx, failure[size], 0.0).max(axis=1),
         )
-        c = np.where(tx, c, np.maximum(c - (e[:, None] + 1.0), 0.0))
+        # idle slots on each station's own grid, +1 at the AIFS boundary if it was reached
+        elapsed = e[:, None] - shift
+        c = np.where(tx, c, np.maximum(c - np.where(elapsed >= 0.0, elapsed + 1.0, 0.0), 0.0))
+        if eifs_slots:
+            shift = np.where((n_tx > 1)[:, None] & ~tx, float(eifs_slots), 0.0)
         tries += tx
         robot_tries = tries[:, 0].copy()
         tries_before = tries.copy() if pool else tries
@@ -307,7 +318,7 @@ def simulate_bss(
         live = pending.any(axis=1) if pool else done < probes
         if not live.all():
             q, stage, tries, size = q[live], stage[live], tries[live], size[live]
-            c, nxt = c[live], nxt[live]
+            c, nxt, shift = c[live], nxt[live], shift[live]
             tb, done, row_id = tb[live], done[live], row_id[live]
             probe_at, backlog_at, pending = probe_at[live], backlog_at[live], pending[live]
             if pool:
@@ -327,6 +338,20 @@ def simulate_bss(
         attempts=out_tries.ravel()[:n_samples],
         backlog=out_backlog.ravel()[:n_samples],
     )
+
+
+def eifs_slots(config: LinkConfig, slot: float) -> int:
+    """EIFS beyond the transmitters' deferral after a collision, in whole slots.
+
+    EIFS = SIFS + ACK at the lowest rate (6 Mb/s) + AIFS from the end of the
+    frame heard in error (IEEE 802.11-2020 10.3.2.3.7); the colliding
+    stations defer AIFS after their ACK timeout (SIFS + slot + 20 us) instead.
+    The difference (15 us at 5 GHz) is rounded up to slots.
+    """
+    robot = airtime(config.phy)
+    ack_low = non_ht_duration(ACK_BYTES, 6.0)
+    extra = robot.sifs + ack_low - (robot.failed_exchange - robot.ppdu)
+    return max(0, math.ceil(extra / slot - 1e-9))
 
 
 def frame_times(config: LinkConfig) -> FrameTimes:
@@ -400,4 +425,5 @@ def robot_access(
         since=since,
         exchangeable=sizes_are_the_robots and down_rate == 0.0,
         warm_up=warm_up,
+        eifs_slots=eifs_slots(config, edca.slot),
     )
