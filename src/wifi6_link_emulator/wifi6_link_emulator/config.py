@@ -18,6 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from wifi6_link_emulator.access import AccessConfig, check_ofdma_phy
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.validation import (
     reject_unknown_keys,
@@ -410,15 +411,19 @@ class LinkConfig:
     twt: TwtConfig = dataclasses.field(default_factory=TwtConfig)
     traffic: TrafficConfig = dataclasses.field(default_factory=TrafficConfig)
     burst: BurstConfig = dataclasses.field(default_factory=BurstConfig)
+    access: AccessConfig = dataclasses.field(default_factory=AccessConfig)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], field: str = "link") -> LinkConfig:
         """Validate ``data`` (a scenario's ``link`` section) into a :class:`LinkConfig`."""
         data = _section(field, data, _names(cls))
         enabled = require_bool(f"{field}.enabled", data.get("enabled", True))
+        phy = PhyConfig.from_dict(data.get("phy", {}), f"{field}.phy")
+        access = AccessConfig.from_dict(data.get("access", {}), f"{field}.access")
+        check_ofdma_phy(access, phy.bandwidth_mhz, phy.mcs, field)
         return cls(
             enabled=enabled,
-            phy=PhyConfig.from_dict(data.get("phy", {}), f"{field}.phy"),
+            phy=phy,
             contention=ContentionConfig.from_dict(
                 data.get("contention", {}), f"{field}.contention"
             ),
@@ -426,6 +431,7 @@ class LinkConfig:
             twt=TwtConfig.from_dict(data.get("twt", {}), f"{field}.twt"),
             traffic=TrafficConfig.from_dict(data.get("traffic", {}), f"{field}.traffic"),
             burst=BurstConfig.from_dict(data.get("burst", {}), f"{field}.burst"),
+            access=access,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -438,6 +444,7 @@ class LinkConfig:
             "twt": self.twt.to_dict(),
             "traffic": self.traffic.to_dict(),
             "burst": self.burst.to_dict(),
+            "access": self.access.to_dict(),
         }
 
     def updated(self, changes: Mapping[str, Any]) -> LinkConfig:
@@ -453,6 +460,8 @@ class LinkConfig:
                     for key in ("cw_min", "cw_max", "aifsn"):
                         if key not in values:
                             merged.pop(key, None)
+                if section == "access" and "ru_tones" in values and "max_users" not in values:
+                    merged.pop("max_users", None)  # its default depends on the RU size
                 data[section] = merged
             else:
                 data[section] = values

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -36,6 +37,9 @@ from wifi6_link_emulator.draws import (
     invert_cdf,
 )
 from wifi6_link_emulator.twt import twt_wait
+
+if TYPE_CHECKING:
+    from wifi6_link_emulator.ofdma import OfdmaLatencyModel
 
 COMPONENTS = ("queue", "twt", "backoff", "phy", "impairment")
 QUEUE_RESOLUTION = 1e-9  # [s]
@@ -209,6 +213,11 @@ class LatencyModel:
         self._rng = rng
         self.contention = ContentionModel.shared_or_new(config, rng, contention)
         self._burst = BurstProcess(config.burst, rng)
+        self._ofdma: OfdmaLatencyModel | None = None
+        if config.access.mode == "ofdma":  # the AP schedules the frames on RUs
+            from wifi6_link_emulator.ofdma import OfdmaLatencyModel  # (it builds on this module)
+
+            self._ofdma = OfdmaLatencyModel(config, rng, self.contention)
 
     def arrival_times(self, n_packets: int) -> NDArray[np.float64]:
         """The control timeline ``k h + compute_time`` (+ jitter) of ``n_packets`` [s]."""
@@ -238,6 +247,8 @@ class LatencyModel:
                 np.ones(n, dtype=np.int64),
                 np.zeros(n, dtype=np.int64),
             )
+        if self._ofdma is not None:
+            return self._ofdma.sample_at(arrival)
         order = np.argsort(arrival, kind="stable")
         sorted_arrival = arrival[order]
         wait = twt_wait(sorted_arrival, self.config.twt)

@@ -172,3 +172,98 @@ def airtime(config: PhyConfig) -> Airtime:
         exchange=ppdu + s + response,
         failed_exchange=ppdu + s + SLOT_TIME + RX_PHY_START_DELAY,
     )
+
+
+# --- OFDMA: resource units, HE TB / HE MU PPDUs, Trigger and multi-STA BlockAck ---
+# (IEEE 802.11ax-2021 27.3.2 RU tone plans, 27.3.11 preamble fields, 9.3.1.22
+# Trigger frame, 9.3.1.8 BlockAck frame, 27.3.12.3 / 27.5 HE-MCS per RU size)
+
+# data subcarriers N_SD of each RU size (tones) and how many fit in 20 MHz
+RU_DATA_SUBCARRIERS = {26: 24, 52: 48, 106: 102, 242: 234}
+RUS_IN_20_MHZ = {26: 9, 52: 4, 106: 2, 242: 1}
+RU_SIZES = tuple(sorted(RU_DATA_SUBCARRIERS))
+HE_STF_TB = 8 * US  # HE-STF of an HE TB PPDU (the other HE PPDUs: 4 us)
+HE_SIG_B_SYMBOL = 4 * US  # 3.2 us + 0.8 us GI
+HE_SIG_B_DATA_SUBCARRIERS = 52  # per 20 MHz content channel
+# HE-SIG-B (27.3.11.8): common field at 20 MHz = one 8-bit RU allocation + CRC 4 + tail 6;
+# user-specific field: blocks of two 21-bit user fields + CRC 4 + tail 6 (last block may hold one)
+SIG_B_COMMON_BITS_20MHZ = 8 + 4 + 6
+SIG_B_USER_FIELD_BITS = 21
+SIG_B_BLOCK_OVERHEAD_BITS = 4 + 6
+# Trigger frame (9.3.1.22): FC 2 + Duration 2 + RA 6 + TA 6, Common Info 8, per user a
+# User Info field of 5 bytes + 1 byte Trigger Dependent User Info (Basic Trigger), FCS 4
+TRIGGER_FIXED_BYTES = 2 + 2 + 6 + 6 + 8 + FCS_BYTES
+TRIGGER_USER_INFO_BYTES = 5 + 1
+# Multi-STA BlockAck (9.3.1.8.7): FC 2 + Duration 2 + RA 6 + TA 6 + BA Control 2, per station
+# a Per AID TID Info: AID TID Info 2 + Starting Sequence Control 2 + 64-bit bitmap 8, FCS 4
+MULTI_STA_BA_FIXED_BYTES = 2 + 2 + 6 + 6 + 2 + FCS_BYTES
+MULTI_STA_BA_PER_STA_BYTES = 2 + 2 + 8
+
+
+def ru_data_bits_per_symbol(mcs: int, ru_tones: int, spatial_streams: int = 1) -> int:
+    """N_DBPS of an HE data symbol on one RU of ``ru_tones`` (N_SD x N_BPSCS x R x N_SS)."""
+    n_bpscs, rate = HE_MCS[mcs]
+    return round(RU_DATA_SUBCARRIERS[ru_tones] * n_bpscs * rate * spatial_streams)
+
+
+def ru_data_rate(
+    mcs: int, ru_tones: int, guard_interval_us: float, spatial_streams: int = 1
+) -> float:
+    """PHY data rate of one RU [b/s]."""
+    symbol = HE_DATA_SYMBOL + guard_interval_us * US
+    return ru_data_bits_per_symbol(mcs, ru_tones, spatial_streams) / symbol
+
+
+def ru_data_symbols(
+    psdu: int, mcs: int, ru_tones: int, coding: str = "bcc", spatial_streams: int = 1
+) -> int:
+    """N_SYM of a PSDU of ``psdu`` bytes on an RU: ceil((8 L + SERVICE [+ tail]) / N_DBPS)."""
+    bits = 8 * psdu + SERVICE_BITS + (TAIL_BITS if coding == "bcc" else 0)
+    return math.ceil(bits / ru_data_bits_per_symbol(mcs, ru_tones, spatial_streams))
+
+
+def ru_for_users(n_users: int) -> int:
+    """The largest RU size of which ``n_users`` (1-9) fit in 20 MHz (242, 106, 52, 26)."""
+    for tones in sorted(RUS_IN_20_MHZ, reverse=True):
+        if RUS_IN_20_MHZ[tones] >= n_users:
+            return tones
+    raise ValueError(f"at most {RUS_IN_20_MHZ[26]} users fit in 20 MHz, got {n_users}")
+
+
+def he_tb_preamble(he_ltf: int, guard_interval_us: float, spatial_streams: int = 1) -> float:
+    """HE TB PPDU preamble: pre-HE 32 us + HE-STF 8 us + N_HE-LTF x (HE-LTF + GI) [s]."""
+    ltf = n_he_ltf(spatial_streams) * (HE_LTF_SYMBOL[he_ltf] + guard_interval_us * US)
+    return L_STF + L_LTF + L_SIG + RL_SIG + HE_SIG_A + HE_STF_TB + ltf
+
+
+def he_sig_b_bits(n_users: int) -> int:
+    """HE-SIG-B bits of a 20 MHz HE MU PPDU (one content channel) for ``n_users`` (>= 1)."""
+    full, odd = divmod(n_users, 2)
+    blocks = full * (2 * SIG_B_USER_FIELD_BITS + SIG_B_BLOCK_OVERHEAD_BITS)
+    blocks += odd * (SIG_B_USER_FIELD_BITS + SIG_B_BLOCK_OVERHEAD_BITS)
+    return SIG_B_COMMON_BITS_20MHZ + blocks
+
+
+def he_sig_b_symbols(n_users: int, sigb_mcs: int) -> int:
+    """HE-SIG-B symbols at HE-SIG-B MCS ``sigb_mcs`` (0-5, no DCM), 52 data subcarriers."""
+    n_bpscs, rate = HE_MCS[sigb_mcs]
+    return math.ceil(he_sig_b_bits(n_users) / round(HE_SIG_B_DATA_SUBCARRIERS * n_bpscs * rate))
+
+
+def he_mu_preamble(
+    n_users: int, sigb_mcs: int, he_ltf: int, guard_interval_us: float, spatial_streams: int = 1
+) -> float:
+    """HE MU PPDU preamble: pre-HE 32 us + HE-SIG-B + HE-STF 4 us + HE-LTFs [s]."""
+    ltf = n_he_ltf(spatial_streams) * (HE_LTF_SYMBOL[he_ltf] + guard_interval_us * US)
+    sig_b = he_sig_b_symbols(n_users, sigb_mcs) * HE_SIG_B_SYMBOL
+    return L_STF + L_LTF + L_SIG + RL_SIG + HE_SIG_A + sig_b + HE_STF + ltf
+
+
+def trigger_frame_bytes(n_user_info: int) -> int:
+    """Basic Trigger frame length [bytes] with ``n_user_info`` User Info fields, no padding."""
+    return TRIGGER_FIXED_BYTES + TRIGGER_USER_INFO_BYTES * n_user_info
+
+
+def multi_sta_block_ack_bytes(n_stations: int) -> int:
+    """Multi-STA BlockAck length [bytes] acknowledging ``n_stations`` (one TID each)."""
+    return MULTI_STA_BA_FIXED_BYTES + MULTI_STA_BA_PER_STA_BYTES * n_stations

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,6 +26,9 @@ from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.draws import UniformBlocks
 from wifi6_link_emulator.model import COMPONENTS, ContenderLaw
 from wifi6_link_emulator.twt import twt_wait_scalar
+
+if TYPE_CHECKING:
+    from wifi6_link_emulator.ofdma_events import OfdmaScheduler
 
 
 @dataclass(frozen=True)
@@ -59,20 +63,33 @@ class LinkScheduler:
         self._contenders = ContenderLaw(config, self._access_time, rng)
         self._exchange = self.contention.airtime.exchange
         self._agc_settling = config.channel.agc_settling_us * 1e-6
+        self._ofdma: OfdmaScheduler | None = None
+        if config.access.mode == "ofdma":  # the AP schedules the frames on RUs
+            from wifi6_link_emulator.ofdma_events import (
+                OfdmaScheduler,
+            )  # (it builds on this module)
+
+            self._ofdma = OfdmaScheduler(config, rng, self.contention)
 
     @property
     def busy_until(self) -> float:
         """Time at which the station's MAC is free again [s]."""
+        if self._ofdma is not None:
+            return self._ofdma.busy_until
         return float(self._busy_until)
 
     def reset(self) -> None:
         """Forget the queue (a new run on a new clock)."""
         self._busy_until = -math.inf
+        if self._ofdma is not None:
+            self._ofdma.reset()
 
     def transmit(self, arrival_time: float) -> PacketOutcome:
         """Send a packet handed to the MAC at ``arrival_time`` [s] (the link's clock)."""
         if not self.config.enabled:
             return PacketOutcome(True, 0.0, dict.fromkeys(COMPONENTS, 0.0), 1, 0)
+        if self._ofdma is not None:
+            return self._ofdma.transmit(arrival_time)
         arrival = float(arrival_time)
         twt, since = twt_wait_scalar(arrival, self.config.twt)
         # behind the station's previous frame: sent in the same service period

@@ -1,0 +1,239 @@
+"""Event-driven OFDMA link: each packet's episode stepped Trigger by Trigger (real arrival times).
+
+The same process as :mod:`.ofdma` (which draws it from tables built by
+vectorised simulators); here every Trigger of the episode is an event: the
+AP's channel access, the :class:`~.mu_scheduler.RoundRobinScheduler`'s
+allocation (or the stations' :class:`~.mu_scheduler.UoraStation` backoff on
+the random-access RUs), each station's attempt on its RU, the BlockAck. State
+kept between calls as :class:`~.scheduler.LinkScheduler`: the station's own
+queue (``busy_until``, until the BlockAck of its previous frame) and the burst
+model. With the Geometric(p) burst model a packet inside a burst (same
+quantile ``u``) and with the same number of frames replays the previous
+packet's episode (the table path reuses the quantile instead).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from wifi6_link_emulator.burst import BurstProcess
+from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.contention import ContentionModel
+from wifi6_link_emulator.draws import UniformBlocks
+from wifi6_link_emulator.model import COMPONENTS, ContenderLaw
+from wifi6_link_emulator.mu_scheduler import OfdmaAirtime, RoundRobinScheduler, UoraStation
+from wifi6_link_emulator.ofdma import (
+    MAX_UORA_ROUNDS,
+    OfdmaTables,
+    law_config,
+    per_frame_time,
+    round_phase,
+)
+from wifi6_link_emulator.scheduler import PacketOutcome
+from wifi6_link_emulator.twt import WINDOW_START_TOLERANCE, twt_wait_scalar
+
+
+@dataclass(frozen=True)
+class Episode:
+    """The robot's frame in one episode, times from its release [s]."""
+
+    service: float
+    """To delivery (end of its data PPDU), or to the end of its last attempt if dropped."""
+    dropped: bool
+    attempts: int
+    phy: float
+    """Exchange start to delivery of the serving exchange."""
+    block_ack: float
+    """Delivery to the end of the BlockAck."""
+
+
+@dataclass(frozen=True)
+class OfdmaOutcome(PacketOutcome):
+    """:class:`~.scheduler.PacketOutcome` plus the sender's view."""
+
+    block_ack: float = math.nan
+    """Delivery to the end of the BlockAck acknowledging the frame [s] (NaN if dropped)."""
+
+
+def scheduled_episode(
+    k: int,
+    robot: int,
+    air: OfdmaAirtime,
+    access: list[float],
+    per: float,
+    retry_limit: int,
+    uniform: Callable[[], float],
+) -> Episode:
+    """The robot's frame (ring position ``robot``) among ``k`` frames served by round robin."""
+    scheduler = RoundRobinScheduler(k, air.config.access.max_users, air.config.access.ru_tones)
+    pending = set(range(k))
+    attempts = [0] * k
+    t = 0.0
+    n_access = len(access)
+    while True:
+        allocation = scheduler.next_trigger(pending)
+        assert allocation is not None  # the robot's frame is pending
+        ex = air.exchange(len(allocation.stations))
+        start = t + access[min(int(uniform() * n_access), n_access - 1)]
+        for station in allocation.stations:
+            attempts[station] += 1
+            ok = uniform() >= per
+            if ok or attempts[station] >= retry_limit:
+                pending.discard(station)
+            if station == robot:
+                if ok:
+                    return Episode(
+                        start + ex.delivery,
+                        False,
+                        attempts[station],
+                        ex.delivery,
+                        ex.exchange - ex.delivery,
+                    )
+                if attempts[station] >= retry_limit:
+                    return Episode(start + ex.exchange, True, attempts[station], ex.delivery, 0.0)
+        t = start + ex.exchange
+
+
+def uora_episode(
+    k: int,
+    robot: int,
+    air: OfdmaAirtime,
+    access: list[float],
+    per: float,
+    retry_limit: int,
+    period: float,
+    uniform: Callable[[], float],
+) -> Episode:
+    """The robot's frame (station ``robot``) among ``k`` stations on random-access RUs."""
+    cfg = air.config.access
+    n_ra, per_round = cfg.max_users, cfg.uora_triggers
+    ex = air.random_access
+    stations = [UoraStation(cfg.ocw_min, cfg.ocw_max, uniform) for _ in range(k)]
+    pending = set(range(k))
+    attempts = [0] * k
+    n_access = len(access)
+    t = 0.0
+    for trigger in range(MAX_UORA_ROUNDS * per_round):
+        if trigger and trigger % per_round == 0:  # the next round
+            t = max(t, (trigger // per_round) * period)
+        start = t + access[min(int(uniform() * n_access), n_access - 1)]
+        chosen: dict[int, int] = {}
+        for station in sorted(pending):
+            ru = stations[station].on_trigger(n_ra)
+            if ru is not None:
+                chosen[station] = ru
+        users: dict[int, int] = {}
+        for ru in chosen.values():
+            users[ru] = users.get(ru, 0) + 1
+        for station, ru in chosen.items():
+            attempts[station] += 1
+            ok = users[ru] == 1 and uniform() >= per
+            if ok:
+                pending.discard(station)
+                stations[station].on_success()
+            elif attempts[station] >= retry_limit:
+                pending.discard(station)
+            else:
+                stations[station].on_failure()
+            if station == robot and station not in pending:
+                end = ex.delivery if ok else ex.exchange
+                return Episode(
+                    start + end, not ok, attempts[station], ex.delivery, ex.exchange - ex.delivery
+                )
+        t = start + ex.exchange
+    return Episode(t, True, attempts[robot], ex.delivery, 0.0)
+
+
+class OfdmaScheduler:
+    """Stateful per-packet OFDMA link driven by real arrival times [s] (``access.mode: ofdma``)."""
+
+    def __init__(
+        self,
+        config: LinkConfig,
+        rng: np.random.Generator,
+        contention: ContentionModel | None = None,
+    ) -> None:
+        if config.access.mode != "ofdma":
+            raise ValueError("OfdmaScheduler needs link.access.mode 'ofdma'")
+        self.config = config
+        self.contention = ContentionModel.shared_or_new(config, rng, contention)
+        self.tables = OfdmaTables(config, self.contention, rng)
+        self._access = self.tables.access_delays.tolist()
+        self._burst = BurstProcess(config.burst, rng)
+        self._uniform = UniformBlocks(rng).next
+        frame_time = per_frame_time(self.tables.airtime, self.tables.mean_access)
+        self._contenders = ContenderLaw(law_config(config), frame_time, rng)
+        self._busy_until = -math.inf
+        self._agc = config.channel.agc_settling_us * 1e-6
+        self._uora = config.access.uplink_access == "uora"
+        self._phase = round_phase(config)
+        self._last: tuple[float, int, int, Episode] | None = None
+
+    @property
+    def busy_until(self) -> float:
+        """Time at which the station's MAC is free again [s]."""
+        return float(self._busy_until)
+
+    def reset(self) -> None:
+        """Forget the queue (a new run on a new clock)."""
+        self._busy_until = -math.inf
+        self._last = None
+
+    def _episode(self, k: int, u: float, state: int) -> Episode:
+        last = self._last
+        if (
+            self.config.burst.model == "geometric"
+            and last is not None
+            and last[:3] == (u, k, state)
+        ):
+            return last[3]
+        tables, uniform = self.tables, self._uniform
+        robot = min(int(uniform() * k), k - 1)
+        retry = self.config.contention.retry_limit
+        per = tables.per[state]
+        if self._uora:
+            episode = uora_episode(
+                k, robot, tables.airtime, self._access, per, retry, tables.period, uniform
+            )
+        else:
+            episode = scheduled_episode(k, robot, tables.airtime, self._access, per, retry, uniform)
+        self._last = (u, k, state, episode)
+        return episode
+
+    def transmit(self, arrival_time: float) -> OfdmaOutcome:
+        """Send a packet handed to the MAC at ``arrival_time`` [s] (the link's clock)."""
+        if not self.config.enabled:
+            return OfdmaOutcome(True, 0.0, dict.fromkeys(COMPONENTS, 0.0), 1, 0, 0.0)
+        arrival = float(arrival_time)
+        twt, since = twt_wait_scalar(arrival, self.config.twt)
+        extra = 0.0
+        if self._uora:
+            period = self.tables.period
+            offset = math.fmod(arrival + twt - self._phase, period) % period
+            extra = period - offset if offset > WINDOW_START_TOLERANCE else 0.0
+            extra = 0.0 if extra < WINDOW_START_TOLERANCE else extra
+            since = 0.0
+        release = arrival + twt + extra
+        queue = max(0.0, self._busy_until - release)
+        uniform = self._uniform
+        k = self._contenders.draw(since, uniform)
+        u, state = self._burst.step(uniform)
+        ep = self._episode(k, u, state)
+        self._busy_until = release + queue + ep.service + (0.0 if ep.dropped else ep.block_ack)
+        if ep.dropped:
+            nan = math.nan
+            return OfdmaOutcome(False, nan, dict.fromkeys(COMPONENTS, nan), k, ep.attempts, nan)
+        imp = ep.attempts * self._agc
+        parts = {
+            "queue": queue,
+            "twt": twt,
+            "backoff": extra + ep.service - ep.phy,
+            "phy": ep.phy,
+            "impairment": imp,
+        }
+        delay = queue + twt + extra + ep.service + imp
+        return OfdmaOutcome(True, delay, parts, k, ep.attempts, ep.block_ack)
