@@ -26,6 +26,13 @@ from numpy.typing import NDArray
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.model import LatencyModel
+from wifi6_link_emulator.ofdma_density import (
+    DENSITY_STATIONS,
+    density_markdown,
+    parse_access,
+    run_density,
+    write_density,
+)
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 from wifi_nmpc_common.rng import child_rng
@@ -324,6 +331,13 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--config", type=Path, default=None, help="YAML with a link section")
     parser.add_argument("--out", type=Path, default=Path("results/characterisation"))
     parser.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    parser.add_argument(
+        "--access",
+        default="su",
+        help="access modes, comma list of su,ofdma,uora (default su); with more than su: "
+        "the density sweep, density.md and fig_ofdma_density.png",
+    )
+    parser.add_argument("--density-stations", type=int, nargs="+", default=list(DENSITY_STATIONS))
     return parser
 
 
@@ -337,6 +351,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         require_range("--max-ms", args.max_ms, low, 3_600_000)
         for n in args.stations:
             require_int("--stations", n, 1, 1024)
+        accesses = parse_access(args.access)
+        for n in args.density_stations:
+            require_int("--density-stations", n, 1, 1024)
         base = load_link_config(args.config)
         result, paths = characterise(
             base,
@@ -349,10 +366,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             station_counts=args.stations,
             figures=not args.no_figures,
         )
+        density = None
+        if accesses != ["su"]:
+            density = run_density(
+                base, accesses, args.density_stations, args.packets, seed=args.seed
+            )
+            paths += write_density(density, args.out, args.packets, args.seed, not args.no_figures)
     except WifiNmpcError as error:
         print(f"characterise: error: {error}", file=sys.stderr)
         return 2
     print(table_i_markdown(result))
+    if density is not None:
+        print(density_markdown(density, args.packets, args.seed))
     print(
         f"sweep: {len(result.points)} points x {result.n_packets} packets in "
         f"{result.elapsed:.3f} s (seed {result.seed})"
