@@ -6,7 +6,9 @@ Prints packets/s of the vectorised sampler (target >= 1,000,000), the wall
 time of the Table I sweep (7 points x 2000 packets, target < 1 s) and of the
 full Fig. 2 sweep (5 ms steps, 8 and 32 STAs, target < 5 s), each including
 the construction of the contention tables, best of ``--repeats``; and the
-per-call time of the event-driven scheduler. The machine is shared: figures
+per-call time of the event-driven scheduler; the same for OFDMA
+(``link.access.mode: ofdma``: sampler, and the scheduler at 8 and 64 STAs,
+which steps each episode Trigger by Trigger). The machine is shared: figures
 are noisy; targets are reported, never asserted.
 """
 
@@ -79,6 +81,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         scheduler.transmit(0.1 * k)
     per_call = (time.perf_counter() - start) / calls
     print(f"scheduler: {per_call * 1e6:.1f} us per transmit() ({1 / per_call:,.0f} calls/s)")
+
+    # OFDMA (link.access.mode ofdma): the same sampler and scheduler, measured in this run
+    ofdma = base.updated({"access": {"mode": "ofdma"}})
+    model = LatencyModel(ofdma, child_rng(1, "bench", "ofdma"))
+    cold = best_time(lambda: model.sample(2000), 1)
+    warm = best_time(lambda: model.sample(args.packets), args.repeats)
+    rate = args.packets / warm
+    print(
+        f"OFDMA sampler: {args.packets} packets in {warm:.3f} s = {rate:,.0f} packets/s "
+        f"(target >= 1,000,000: {'ok' if rate >= 1e6 else 'MISSED'}); "
+        f"first 2000 incl. table build {cold * 1e3:.1f} ms"
+    )
+    for n in (8, 64):
+        config = ofdma.updated({"contention": {"n_stations": n}})
+        scheduler = LinkScheduler(config, child_rng(1, "bench", "ofdma", n))
+        start = time.perf_counter()
+        for k in range(5000):
+            scheduler.transmit(0.1 * k)
+        per_call = (time.perf_counter() - start) / 5000
+        print(f"OFDMA scheduler, {n} STAs: {per_call * 1e6:.1f} us per transmit()")
     return 0
 
 
