@@ -334,7 +334,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--access",
         default="su",
-        help="access modes, comma list of su,ofdma,uora (default su); with more than su: "
+        help="access modes, comma list of su,ofdma,ofdma_dl,uora (default su); with more than su: "
         "the density sweep, density.md and fig_ofdma_density.png",
     )
     parser.add_argument("--density-stations", type=int, nargs="+", default=list(DENSITY_STATIONS))

@@ -32,6 +32,7 @@ DENSITY_STATIONS = (8, 16, 32, 64)
 ACCESS_MODES: dict[str, dict[str, str]] = {
     "su": {"mode": "su"},
     "ofdma": {"mode": "ofdma"},
+    "ofdma_dl": {"mode": "ofdma", "direction": "downlink"},
     "uora": {"mode": "ofdma", "uplink_access": "uora"},
 }
 # TWT settings of the figure's panels: (label, link.twt section)
