@@ -20,6 +20,7 @@ from wifi6_link_emulator.ofdma import (
     OfdmaTables,
     simulate_scheduled,
     simulate_uora,
+    window_deferral,
 )
 from wifi6_link_emulator.ofdma_events import OfdmaOutcome, scheduled_episode, uora_episode
 from wifi6_link_emulator.scheduler import LinkScheduler
@@ -49,6 +50,33 @@ def test_ten_frames_need_two_triggers_without_errors() -> None:
         )
 
 
+def test_triggers_wait_for_the_next_wake_window() -> None:
+    # window 0.5 ms: the first Trigger (sent at 50 us) fits, the second (at 530.4 us) does not
+    air = OfdmaAirtime(_config())
+    nine, one = air.exchange(9), air.exchange(1)
+    duration, interval = 0.0005, 0.1
+    run = simulate_scheduled(10, air, np.array([ACCESS]), 0.0, 7, np.random.default_rng(1), 2)
+    since = np.zeros(run.service.size)
+    shift = window_deferral(run, since, duration, interval).reshape(2, 10)
+    np.testing.assert_allclose(shift[:, :9], 0.0)
+    np.testing.assert_allclose(shift[:, 9], interval - (ACCESS + nine.exchange))
+    late = run.service.reshape(2, 10)[:, 9] + shift[:, 9]
+    np.testing.assert_allclose(late, interval + ACCESS + one.delivery)
+    uniform = UniformBlocks(np.random.default_rng(2)).next
+    window = (duration, interval)
+    episode = scheduled_episode(10, 9, air, [ACCESS], 0.0, 7, uniform, 0.0, window)
+    assert episode.service == pytest.approx(interval + ACCESS + one.delivery)
+    assert episode.deferral == pytest.approx(interval - (ACCESS + nine.exchange))
+    # released 0.46 ms into the window: even the first Trigger (at 0.51 ms) waits, and the
+    # second one waits for the window after that
+    since = np.full(run.service.size, 0.00046)
+    twice = window_deferral(run, since, duration, interval).reshape(2, 10)
+    np.testing.assert_allclose(twice[:, :9], interval - 0.00046)
+    np.testing.assert_allclose(twice[:, 9], 2 * interval - 0.00046 - (ACCESS + nine.exchange))
+    episode = scheduled_episode(10, 0, air, [ACCESS], 0.0, 7, uniform, 0.00046, window)
+    assert episode.service == pytest.approx(interval - 0.00046 + ACCESS + nine.delivery)
+
+
 def test_every_attempt_failing_drops_at_the_retry_limit() -> None:
     air = OfdmaAirtime(_config())
     run = simulate_scheduled(3, air, np.array([ACCESS]), 1.0, 4, np.random.default_rng(1), 2)
@@ -72,10 +100,13 @@ def test_lone_uora_station_sends_at_the_first_trigger() -> None:
     )
 
 
-def test_uora_leftovers_wait_for_the_next_round() -> None:
-    # one RA-RU, one Trigger per round, two stations: at most one succeeds per round
-    air = OfdmaAirtime(_config(uplink_access="uora", max_users=1, uora_triggers=1))
-    run = simulate_uora(2, air, np.array([ACCESS]), 0.0, 7, 0.1, np.random.default_rng(3), 400)
+@pytest.mark.parametrize(("triggers", "window"), [(1, math.inf), (8, 0.0002)])
+def test_uora_leftovers_wait_for_the_next_round(triggers: int, window: float) -> None:
+    # one RA-RU, one Trigger per round (by count, or the only one sent inside a 0.2 ms
+    # wake window: the second would be sent at 280.8 us), two stations: one success a round
+    air = OfdmaAirtime(_config(uplink_access="uora", max_users=1, uora_triggers=triggers))
+    rng = np.random.default_rng(3)
+    run = simulate_uora(2, air, np.array([ACCESS]), 0.0, 7, 0.1, rng, 400, window)
     delivered = run.service[~run.dropped]
     rounds = np.floor(delivered / 0.1)
     within = delivered - rounds * 0.1
@@ -135,13 +166,19 @@ def test_vectorised_episodes_equal_the_stepped_ones(access: dict[str, Any], k: i
         },
         {"contention": {"n_stations": 6}, "twt": {"wake_interval": 0.19}},
         {"contention": {"n_stations": 6}, "access": {"uplink_access": "uora"}},
+        # 0.6 ms windows: one or two Triggers fit, the rest wait for the next windows
+        {
+            "contention": {"n_stations": 16},
+            "twt": {"wake_duration": 0.0006},
+            "traffic": {"compute_time": 0.0003},
+        },
     ],
 )
 def test_fast_path_agrees_with_event_path(link: dict[str, Any]) -> None:
     data = {**link, "access": {"mode": "ofdma", **link.get("access", {})}}
     config = LinkConfig.from_dict(data)
     fast = OfdmaLatencyModel(config, np.random.default_rng(21), table_samples=65536)
-    arrivals = 0.1 * np.arange(4000)
+    arrivals = config.traffic.compute_time + 0.1 * np.arange(4000)
     a = fast.sample_at(arrivals)
     # one channel model (its PER comes from random fading realisations) for both paths
     scheduler = LinkScheduler(config, np.random.default_rng(22), fast.contention)

@@ -58,6 +58,60 @@ class EpisodeRun:
     """Exchange start to delivery of the serving exchange (Trigger + SIFS + TB PPDU, or MU PPDU)."""
     block_ack: NDArray[np.float64]
     """Delivery to the end of the BlockAck closing the exchange."""
+    send: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    """Release to the sending of the serving exchange's Trigger (scheduled mode) [s]."""
+    row: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    """The episode (row of ``begins`` / ``sends``) of each frame."""
+    trigger: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    """The exchange (column of ``begins`` / ``sends``) that serves the frame last."""
+    begins: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+    """Per episode, release to the start of each exchange (the AP starts contending) [s]."""
+    sends: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+    """Per episode, release to the sending of each exchange's Trigger [s]."""
+
+    def select(self, index: NDArray[np.int64]) -> EpisodeRun:
+        """The frames at ``index`` (the episode schedules kept whole)."""
+        return EpisodeRun(
+            self.service[index],
+            self.dropped[index],
+            self.attempts[index],
+            self.phy[index],
+            self.block_ack[index],
+            self.send[index] if self.send.size else self.send,
+            self.row[index] if self.row.size else self.row,
+            self.trigger[index] if self.trigger.size else self.trigger,
+            self.begins,
+            self.sends,
+        )
+
+
+def window_deferral(
+    run: EpisodeRun, since: NDArray[np.float64], duration: float, interval: float
+) -> NDArray[np.float64]:
+    """Extra wait [s] of each frame because the AP sends Triggers only inside wake windows.
+
+    Exchange by exchange up to the one serving the frame (released ``since``
+    [s] after a window start): an exchange whose Trigger would be sent at or
+    after the end of the current window waits, with every exchange after it,
+    for the next window start (the same rule as the event path). Scheduled
+    episodes only.
+    """
+    out = np.zeros(since.shape)
+    if not run.sends.size:
+        return out
+    # Triggers are sent in order: none is late if the frame's own is not
+    late = np.isfinite(since) & (since + run.send >= duration)
+    if late.any():
+        s = since[late]
+        rows, last = run.row[late], run.trigger[late]
+        begins, sends = run.begins[rows], run.sends[rows]
+        shift = np.zeros(s.size)
+        for j in range(int(last.max()) + 1):
+            position = np.mod(s + begins[:, j] + shift, interval)
+            wait = (j <= last) & (position + sends[:, j] - begins[:, j] >= duration)
+            shift += np.where(wait, interval - position, 0.0)
+        out[late] = shift
+    return out
 
 
 @dataclass(frozen=True)
@@ -174,7 +228,16 @@ def simulate_scheduled(
     block_ack = exchanges[m_of] - phy
     service = begin + np.where(dropped, exchanges[m_of], phy)
     return EpisodeRun(
-        service.ravel(), dropped.ravel(), attempts.ravel(), phy.ravel(), block_ack.ravel()
+        service.ravel(),
+        dropped.ravel(),
+        attempts.ravel(),
+        phy.ravel(),
+        block_ack.ravel(),
+        begin.ravel(),
+        np.repeat(np.arange(R), k),
+        trigger.ravel(),
+        before,
+        before + access,
     )
 
 
@@ -187,8 +250,14 @@ def simulate_uora(
     period: float,
     rng: np.random.Generator,
     n_rows: int,
+    window: float = math.inf,
 ) -> EpisodeRun:
-    """``n_rows`` UORA episodes of ``k`` stations starting at a round start (vectorised)."""
+    """``n_rows`` UORA episodes of ``k`` stations starting at a round start (vectorised).
+
+    Rounds start every ``period`` [s]; a round ends after ``uora_triggers``
+    Triggers or when the next Trigger would be sent ``window`` [s] (the TWT
+    wake duration) or later after the round's start.
+    """
     access = air.config.access
     n_ra = access.max_users
     ex = air.random_access
@@ -200,13 +269,21 @@ def simulate_uora(
     service = np.full((R, k), np.nan)
     dropped = np.zeros((R, k), dtype=bool)
     t = np.zeros(R)
+    round_start = np.zeros(R)
+    in_round = np.zeros(R, dtype=np.int64)
     rows = np.arange(R)[:, None]
-    for trigger in range(MAX_UORA_ROUNDS * access.uora_triggers):
+    for _ in range(MAX_UORA_ROUNDS * access.uora_triggers):
         if not pending.any():
             break
-        if trigger and trigger % access.uora_triggers == 0:  # the next round
-            t = np.maximum(t, (trigger // access.uora_triggers) * period)
-        start = t + access_delays[rng.integers(0, access_delays.size, R)]
+        delay = access_delays[rng.integers(0, access_delays.size, R)]
+        later = (in_round >= access.uora_triggers) | (t + delay - round_start >= window)
+        if later.any():  # the next round: the first round start after t
+            skip = np.maximum(1.0, np.ceil((t - round_start) / period - 1e-9))
+            round_start = np.where(later, round_start + skip * period, round_start)
+            t = np.where(later, round_start, t)
+            in_round = np.where(later, 0, in_round)
+        in_round += 1
+        start = t + delay
         tx = pending & (obo <= n_ra)
         obo = np.where(pending & ~tx, obo - n_ra, obo)
         ru = rng.integers(0, n_ra, size=(R, k))
@@ -253,6 +330,10 @@ class OfdmaTables:
         self.access_delays = np.sort(run.service)
         self.mean_access = float(self.access_delays.mean())
         self.period = round_period(config)
+        twt = config.twt
+        windowed = twt.enabled and twt.wake_duration < twt.wake_interval
+        self.window = twt.wake_duration if windowed else math.inf
+        """Triggers are sent only this long after a wake window's start [s] (inf: no TWT)."""
         self._samples = samples
         self._entropy = int(rng.integers(0, 2**63 - 1))
         self._tables: dict[tuple[int, int], EpisodeRun] = {}
@@ -267,27 +348,37 @@ class OfdmaTables:
         retry = self.config.contention.retry_limit
         if self.config.access.uplink_access == "uora":
             run = simulate_uora(
-                k, self.airtime, self.access_delays, self.per[state], retry, self.period, rng, rows
+                k,
+                self.airtime,
+                self.access_delays,
+                self.per[state],
+                retry,
+                self.period,
+                rng,
+                rows,
+                self.window,
             )
         else:
             run = simulate_scheduled(
                 k, self.airtime, self.access_delays, self.per[state], retry, rng, rows
             )
-        order = np.lexsort((run.service, run.dropped))
-        table = EpisodeRun(
-            run.service[order],
-            run.dropped[order],
-            run.attempts[order],
-            run.phy[order],
-            run.block_ack[order],
-        )
+        table = run.select(np.lexsort((run.service, run.dropped)))
         self._tables[(k, state)] = table
         return table
 
     def draw(
-        self, k: NDArray[np.int64], u: NDArray[np.float64], state: NDArray[np.int64]
-    ) -> EpisodeRun:
-        """Vectorised draw at quantiles ``u`` of each packet's (k, state) table."""
+        self,
+        k: NDArray[np.int64],
+        u: NDArray[np.float64],
+        state: NDArray[np.int64],
+        since: NDArray[np.float64],
+    ) -> tuple[EpisodeRun, NDArray[np.float64]]:
+        """Vectorised draw at quantiles ``u`` of each packet's (k, state) table.
+
+        Returns the draws and each packet's wait for the next wake window when
+        its Trigger would fall after the end of the current one
+        (:func:`window_deferral`; ``since``: release after the window start [s]).
+        """
         out = EpisodeRun(
             np.empty(k.shape),
             np.empty(k.shape, bool),
@@ -295,17 +386,23 @@ class OfdmaTables:
             np.empty(k.shape),
             np.empty(k.shape),
         )
+        deferral = np.zeros(k.shape)
+        windowed = math.isfinite(self.window)
         combo = k * 2 + state
         for value in np.unique(combo):
             sel = combo == value
             table = self.table(int(value) // 2, int(value) % 2)
             idx = np.minimum((u[sel] * table.service.size).astype(np.int64), table.service.size - 1)
-            out.service[sel] = table.service[idx]
-            out.dropped[sel] = table.dropped[idx]
-            out.attempts[sel] = table.attempts[idx]
-            out.phy[sel] = table.phy[idx]
-            out.block_ack[sel] = table.block_ack[idx]
-        return out
+            drawn = table.select(idx)
+            out.service[sel] = drawn.service
+            out.dropped[sel] = drawn.dropped
+            out.attempts[sel] = drawn.attempts
+            out.phy[sel] = drawn.phy
+            out.block_ack[sel] = drawn.block_ack
+            if windowed:
+                interval = self.config.twt.wake_interval
+                deferral[sel] = window_deferral(drawn, since[sel], self.window, interval)
+        return out, deferral
 
 
 class OfdmaLatencyModel:
@@ -349,16 +446,17 @@ class OfdmaLatencyModel:
         k = contending_frames(self._law, since, self.frame_time, self._rng)
         u, state = self._burst.sample(n)
         tabulated = self.contention.tabulated_contenders(k, self._rng.random(n))
-        run = self.tables.draw(tabulated, u, state)
+        # deferral: the Trigger would fall after the wake window (UORA: rounds are the windows)
+        run, deferral = self.tables.draw(tabulated, u, state, since)
         release = sorted_arrival + wait.wait + extra
         # the station's MAC is busy until the BlockAck (or the failed exchange's end)
-        busy = np.where(run.dropped, run.service, run.service + run.block_ack)
+        busy = deferral + np.where(run.dropped, run.service, run.service + run.block_ack)
         queue = queue_delays(release, busy)
         imp = run.attempts * (config.channel.agc_settling_us * 1e-6)
-        delay = queue + wait.wait + extra + run.service + imp
+        delay = queue + wait.wait + deferral + extra + run.service + imp
         parts = {
             "queue": queue,
-            "twt": wait.wait,
+            "twt": wait.wait + deferral,
             "backoff": extra + run.service - run.phy,
             "phy": run.phy,
             "impairment": imp,

@@ -49,6 +49,8 @@ class Episode:
     """Exchange start to delivery of the serving exchange."""
     block_ack: float
     """Delivery to the end of the BlockAck."""
+    deferral: float = 0.0
+    """Part of ``service`` spent waiting for the next wake window (Triggers only inside one)."""
 
 
 @dataclass(frozen=True)
@@ -67,18 +69,34 @@ def scheduled_episode(
     per: float,
     retry_limit: int,
     uniform: Callable[[], float],
+    since: float = math.inf,
+    window: tuple[float, float] | None = None,
 ) -> Episode:
-    """The robot's frame (ring position ``robot``) among ``k`` frames served by round robin."""
+    """The robot's frame (ring position ``robot``) among ``k`` frames served by round robin.
+
+    ``window`` = (wake duration, wake interval) [s]: the AP sends a Trigger only
+    inside a wake window; the frames were released ``since`` [s] after a
+    window's start (inf: no TWT).
+    """
     scheduler = RoundRobinScheduler(k, air.config.access.max_users, air.config.access.ru_tones)
     pending = set(range(k))
     attempts = [0] * k
     t = 0.0
+    deferral = 0.0
     n_access = len(access)
+    windowed = window is not None and math.isfinite(since)
+    duration, interval = window if window is not None else (math.inf, math.inf)
     while True:
         allocation = scheduler.next_trigger(pending)
         assert allocation is not None  # the robot's frame is pending
         ex = air.exchange(len(allocation.stations))
-        start = t + access[min(int(uniform() * n_access), n_access - 1)]
+        delay = access[min(int(uniform() * n_access), n_access - 1)]
+        if windowed:
+            position = math.fmod(since + t, interval)
+            if position + delay >= duration:  # after the window: wait for the next one
+                deferral += interval - position
+                t += interval - position
+        start = t + delay
         for station in allocation.stations:
             attempts[station] += 1
             ok = uniform() >= per
@@ -86,15 +104,13 @@ def scheduled_episode(
                 pending.discard(station)
             if station == robot:
                 if ok:
+                    gap = ex.exchange - ex.delivery
                     return Episode(
-                        start + ex.delivery,
-                        False,
-                        attempts[station],
-                        ex.delivery,
-                        ex.exchange - ex.delivery,
+                        start + ex.delivery, False, attempts[station], ex.delivery, gap, deferral
                     )
                 if attempts[station] >= retry_limit:
-                    return Episode(start + ex.exchange, True, attempts[station], ex.delivery, 0.0)
+                    end = start + ex.exchange
+                    return Episode(end, True, attempts[station], ex.delivery, 0.0, deferral)
         t = start + ex.exchange
 
 
@@ -107,8 +123,13 @@ def uora_episode(
     retry_limit: int,
     period: float,
     uniform: Callable[[], float],
+    window: float = math.inf,
 ) -> Episode:
-    """The robot's frame (station ``robot``) among ``k`` stations on random-access RUs."""
+    """The robot's frame (station ``robot``) among ``k`` stations on random-access RUs.
+
+    Rounds every ``period`` [s] of at most ``uora_triggers`` Triggers, each sent
+    less than ``window`` [s] after the round's start.
+    """
     cfg = air.config.access
     n_ra, per_round = cfg.max_users, cfg.uora_triggers
     ex = air.random_access
@@ -117,10 +138,16 @@ def uora_episode(
     attempts = [0] * k
     n_access = len(access)
     t = 0.0
-    for trigger in range(MAX_UORA_ROUNDS * per_round):
-        if trigger and trigger % per_round == 0:  # the next round
-            t = max(t, (trigger // per_round) * period)
-        start = t + access[min(int(uniform() * n_access), n_access - 1)]
+    round_start = 0.0
+    in_round = 0
+    for _ in range(MAX_UORA_ROUNDS * per_round):
+        delay = access[min(int(uniform() * n_access), n_access - 1)]
+        if in_round >= per_round or t + delay - round_start >= window:  # the next round
+            round_start += max(1.0, math.ceil((t - round_start) / period - 1e-9)) * period
+            t = round_start
+            in_round = 0
+        in_round += 1
+        start = t + delay
         chosen: dict[int, int] = {}
         for station in sorted(pending):
             ru = stations[station].on_trigger(n_ra)
@@ -141,9 +168,8 @@ def uora_episode(
                 stations[station].on_failure()
             if station == robot and station not in pending:
                 end = ex.delivery if ok else ex.exchange
-                return Episode(
-                    start + end, not ok, attempts[station], ex.delivery, ex.exchange - ex.delivery
-                )
+                gap = ex.exchange - ex.delivery
+                return Episode(start + end, not ok, attempts[station], ex.delivery, gap)
         t = start + ex.exchange
     return Episode(t, True, attempts[robot], ex.delivery, 0.0)
 
@@ -171,7 +197,7 @@ class OfdmaScheduler:
         self._agc = config.channel.agc_settling_us * 1e-6
         self._uora = config.access.uplink_access == "uora"
         self._phase = round_phase(config)
-        self._last: tuple[float, int, int, Episode] | None = None
+        self._last: tuple[float, int, int, float, Episode] | None = None
 
     @property
     def busy_until(self) -> float:
@@ -183,25 +209,43 @@ class OfdmaScheduler:
         self._busy_until = -math.inf
         self._last = None
 
-    def _episode(self, k: int, u: float, state: int) -> Episode:
+    def _episode(self, k: int, u: float, state: int, since: float) -> Episode:
         last = self._last
         if (
             self.config.burst.model == "geometric"
             and last is not None
-            and last[:3] == (u, k, state)
+            and last[:4]
+            == (
+                u,
+                k,
+                state,
+                since,
+            )
         ):
-            return last[3]
+            return last[4]
         tables, uniform = self.tables, self._uniform
         robot = min(int(uniform() * k), k - 1)
         retry = self.config.contention.retry_limit
         per = tables.per[state]
+        air, access = tables.airtime, self._access
         if self._uora:
             episode = uora_episode(
-                k, robot, tables.airtime, self._access, per, retry, tables.period, uniform
+                k, robot, air, access, per, retry, tables.period, uniform, tables.window
             )
         else:
-            episode = scheduled_episode(k, robot, tables.airtime, self._access, per, retry, uniform)
-        self._last = (u, k, state, episode)
+            window = (tables.window, self.config.twt.wake_interval)
+            episode = scheduled_episode(
+                k,
+                robot,
+                air,
+                access,
+                per,
+                retry,
+                uniform,
+                since,
+                window if math.isfinite(tables.window) else None,
+            )
+        self._last = (u, k, state, since, episode)
         return episode
 
     def transmit(self, arrival_time: float) -> OfdmaOutcome:
@@ -222,7 +266,7 @@ class OfdmaScheduler:
         uniform = self._uniform
         k = self._contenders.draw(since, uniform)
         u, state = self._burst.step(uniform)
-        ep = self._episode(k, u, state)
+        ep = self._episode(k, u, state, since)
         self._busy_until = release + queue + ep.service + (0.0 if ep.dropped else ep.block_ack)
         if ep.dropped:
             nan = math.nan
@@ -230,8 +274,8 @@ class OfdmaScheduler:
         imp = ep.attempts * self._agc
         parts = {
             "queue": queue,
-            "twt": twt,
-            "backoff": extra + ep.service - ep.phy,
+            "twt": twt + ep.deferral,
+            "backoff": extra + ep.service - ep.deferral - ep.phy,
             "phy": ep.phy,
             "impairment": imp,
         }
