@@ -13,7 +13,9 @@ as the SU model: :func:`.model.contending_frames`):
   dropped at the retry limit. A failed frame stays in the ring and is served
   again when the round robin comes back to it. The robot's place in the ring
   is uniform among the ``k`` frames (the pointer is not tracked across
-  episodes). Downlink: the AP sends one HE MU PPDU per round instead.
+  episodes). Downlink: an HE MU PPDU instead of each Trigger + TB PPDUs.
+  With TWT the AP sends Triggers only inside wake windows
+  (:func:`window_deferral`).
 * UORA: every RU of the AP's Triggers is a random-access RU; ``uora_triggers``
   Triggers per round (a round at every TWT wake window, or every
   ``trigger_interval``); the stations count their OBO down per the standard
@@ -132,7 +134,8 @@ def round_period(config: LinkConfig) -> float:
 
 def round_phase(config: LinkConfig) -> float:
     """Start of the first UORA round on the link's clock [s]."""
-    return config.twt.phase if round_period(config) == config.twt.wake_interval else 0.0
+    twt = config.twt
+    return twt.phase if twt.enabled and twt.wake_duration < twt.wake_interval else 0.0
 
 
 def round_wait(release: NDArray[np.float64], period: float, phase: float) -> NDArray[np.float64]:
