@@ -215,7 +215,8 @@ class LatencyModel:
         self._burst = BurstProcess(config.burst, rng)
         self._ofdma: OfdmaLatencyModel | None = None
         if config.access.mode == "ofdma":  # the AP schedules the frames on RUs
-            from wifi6_link_emulator.ofdma import OfdmaLatencyModel  # (it builds on this module)
+            # imported here: ofdma builds on this module
+            from wifi6_link_emulator.ofdma import OfdmaLatencyModel
 
             self._ofdma = OfdmaLatencyModel(config, rng, self.contention)
 

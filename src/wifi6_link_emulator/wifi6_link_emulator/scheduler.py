@@ -65,9 +65,8 @@ class LinkScheduler:
         self._agc_settling = config.channel.agc_settling_us * 1e-6
         self._ofdma: OfdmaScheduler | None = None
         if config.access.mode == "ofdma":  # the AP schedules the frames on RUs
-            from wifi6_link_emulator.ofdma_events import (
-                OfdmaScheduler,
-            )  # (it builds on this module)
+            # imported here: ofdma_events builds on this module
+            from wifi6_link_emulator.ofdma_events import OfdmaScheduler
 
             self._ofdma = OfdmaScheduler(config, rng, self.contention)
 
