@@ -45,9 +45,18 @@ BACKGROUND_UDP = 1000
 # and a loaded ns-3 BSS needs a few seconds to reach its stationary state (the model's
 # tables are stationary)
 MEASURE_FROM = 5.0
-# the link section of the other engineer's OFDMA model (``ofdma.py``); the
-# model column reads n/a where this branch's LinkConfig does not know it
-OFDMA_ACCESS: dict[str, Any] = {"mode": "ofdma"}
+# ns-3's RrMultiUserScheduler as ``link.access`` (:mod:`wifi6_link_emulator.access`):
+# UL OFDMA by Basic Triggers to at most 9 stations (its NStations), RU size by the
+# stations served, TB PPDUs with 2x HE-LTF and 1.6 us GI
+OFDMA_ACCESS: dict[str, Any] = {
+    "mode": "ofdma",
+    "direction": "uplink",
+    "uplink_access": "scheduled",
+    "max_users": 9,
+    "ru_tones": "auto",
+    "he_ltf": 2,
+    "guard_interval_us": 1.6,
+}
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ exchange is reported apart: ``ack``, ``sender_delay``):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,6 +34,9 @@ from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.twt import twt_wait
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.validation import require_int
+
+if TYPE_CHECKING:
+    from wifi6_link_emulator.ofdma import OfdmaLatencyModel
 
 COMPONENTS = ("queue", "twt", "backoff", "phy", "impairment")
 QUEUE_RESOLUTION = 1e-9  # [s]
@@ -90,6 +94,12 @@ class LatencyModel:
         self._rng = rng
         self.contention = ContentionModel.shared_or_new(config, rng, contention)
         self._burst = BurstProcess(config.burst, rng)
+        self._ofdma: OfdmaLatencyModel | None = None
+        if config.access.mode == "ofdma":  # the AP schedules the frames on RUs
+            # imported here: ofdma builds on this module
+            from wifi6_link_emulator.ofdma import OfdmaLatencyModel
+
+            self._ofdma = OfdmaLatencyModel(config, rng, self.contention)
 
     def arrival_times(self, n_packets: int) -> NDArray[np.float64]:
         """The control timeline ``k h + compute_time`` (+ jitter) of ``n_packets`` [s]."""
@@ -126,6 +136,8 @@ class LatencyModel:
                 np.zeros(n, dtype=np.int64),
                 zeros.copy(),
             )
+        if self._ofdma is not None:
+            return self._ofdma.sample_at(arrival)
         # the control timeline is in order: no sort and no inverse permutation then
         in_order = bool(np.all(arrival[1:] >= arrival[:-1]))
         order = np.arange(n) if in_order else np.argsort(arrival, kind="stable")

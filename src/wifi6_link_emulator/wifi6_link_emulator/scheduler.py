@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,9 @@ from wifi6_link_emulator.draws import UniformBlocks
 from wifi6_link_emulator.model import COMPONENTS
 from wifi6_link_emulator.twt import twt_wait_scalar
 from wifi_nmpc_common.errors import ConfigError
+
+if TYPE_CHECKING:
+    from wifi6_link_emulator.ofdma_events import OfdmaScheduler
 
 
 @dataclass(frozen=True)
@@ -69,15 +73,25 @@ class LinkScheduler:
         self._tables: dict[tuple[float, int], DelayTable] = {}
         self._ppdu = self.contention.airtime.ppdu
         self._agc_settling = config.channel.agc_settling_us * 1e-6
+        self._ofdma: OfdmaScheduler | None = None
+        if config.access.mode == "ofdma":  # the AP schedules the frames on RUs
+            # imported here: ofdma_events builds on this module
+            from wifi6_link_emulator.ofdma_events import OfdmaScheduler
+
+            self._ofdma = OfdmaScheduler(config, rng, self.contention)
 
     @property
     def busy_until(self) -> float:
         """Time at which the station's MAC is free again [s]."""
+        if self._ofdma is not None:
+            return self._ofdma.busy_until
         return float(self._busy_until)
 
     def reset(self) -> None:
         """Forget the queue (a new run on a new clock)."""
         self._busy_until = -math.inf
+        if self._ofdma is not None:
+            self._ofdma.reset()
         self._last_arrival = -math.inf
 
     def _table(self, since: float, state: int) -> DelayTable:
@@ -104,6 +118,8 @@ class LinkScheduler:
         self._last_arrival = arrival
         if not self.config.enabled:
             return PacketOutcome(True, 0.0, dict.fromkeys(COMPONENTS, 0.0), 1, 0, 0.0)
+        if self._ofdma is not None:
+            return self._ofdma.transmit(arrival)
         twt, since = twt_wait_scalar(arrival, self.config.twt)
         # behind the station's previous frame: sent in the same service period
         # (the station stays awake while it has buffered frames)
