@@ -229,7 +229,7 @@ def validate(cases: Sequence[Case], seed: int, packets: int, rerun: bool) -> tup
 
 
 def density_figure(path: Path, seed: int, packets: int) -> None:
-    """Delay densities of the robot's packets, SU vs OFDMA, ns-3 and the SU model."""
+    """Delay densities of the robot's packets, SU vs OFDMA, ns-3 and the model."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -245,11 +245,12 @@ def density_figure(path: Path, seed: int, packets: int) -> None:
             access = "OFDMA" if case.ofdma else "SU"
             d = delays[~np.isnan(delays)]
             ax.hist(d, bins=bins, density=True, histtype="step", ls=style, label=f"ns-3 {access}")
-        config = LinkConfig.from_dict(link_section(known[su]))
-        model = LatencyModel(config, child_rng(seed, "validate_ns3", su)).sample(packets)
-        ax.hist(
-            model.delay[~model.dropped], bins=bins, density=True, histtype="step", label="model SU"
-        )
+        for name, style in ((su, "-"), (mu, "--")):
+            config = LinkConfig.from_dict(link_section(known[name]))
+            model = LatencyModel(config, child_rng(seed, "validate_ns3", name)).sample(packets)
+            access = "OFDMA" if known[name].ofdma else "SU"
+            d = model.delay[~model.dropped]
+            ax.hist(d, bins=bins, density=True, histtype="step", ls=style, label=f"model {access}")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("robot uplink delay, arrival to end of PPDU (s)")
