@@ -18,13 +18,21 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from wifi6_link_emulator.access import AccessConfig, check_ofdma_phy
+from wifi6_link_emulator.config_sections import (
+    BurstConfig,
+    TrafficConfig,
+    _choice_number,
+    _names,
+    _Section,
+    _section,
+    _sequence,
+)
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.validation import (
-    reject_unknown_keys,
     require_bool,
     require_choice,
     require_int,
-    require_mapping,
     require_number,
     require_range,
 )
@@ -50,33 +58,6 @@ HE_LTF_TYPES = (1, 2, 4)
 HE_SU_LTF_GI = {(1, 0.8), (2, 0.8), (2, 1.6), (4, 0.8), (4, 3.2)}
 BANDWIDTHS_MHZ = (20, 40, 80)
 NON_HT_RATES_MBPS = (6.0, 9.0, 12.0, 18.0, 24.0, 36.0, 48.0, 54.0)
-
-
-def _section(field: str, data: object, known: tuple[str, ...]) -> Mapping[str, Any]:
-    mapping = require_mapping(field, data)
-    reject_unknown_keys(field, mapping, known)
-    return mapping
-
-
-def _names(cls: type) -> tuple[str, ...]:
-    return tuple(f.name for f in dataclasses.fields(cls))
-
-
-def _choice_number(field: str, value: object, choices: tuple[float, ...]) -> float:
-    number = require_number(field, value)
-    for choice in choices:
-        if math.isclose(number, choice):
-            return choice
-    raise ConfigError(field, f"must be one of {list(choices)}, got {number:g}")
-
-
-class _Section:
-    """Shared ``to_dict`` of the flat config sections."""
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-data form that ``from_dict`` accepts."""
-        data: dict[str, Any] = dataclasses.asdict(self)  # type: ignore[call-overload]
-        return data
 
 
 @dataclass(frozen=True)
@@ -180,6 +161,36 @@ class ContentionConfig(_Section):
     """Traffic of the other stations: "periodic", "poisson" or "saturated"."""
     other_load_hz: float = 10.0
     """Offered load of each other station [packets/s] (periodic: 1/period), >= 0."""
+    other_load_mbps: float | None = None
+    """Uplink offered load of each other station [Mb/s]; set, it replaces ``other_load_hz``."""
+    other_frame_bytes: tuple[int, ...] = ()
+    """Frame bodies of the other stations' frames [bytes]; empty: the robot's ``payload_bytes``."""
+    other_frame_weights: tuple[float, ...] = ()
+    """Probabilities of ``other_frame_bytes`` (empty: equal)."""
+    downlink_load_mbps: float = 0.0
+    """Downlink offered load from the AP to each other station [Mb/s], >= 0."""
+
+    def other_frame_rate(self, payload_bytes: int) -> float:
+        """Uplink frames per second of each other station [1/s]."""
+        if self.other_load_mbps is None:
+            return self.other_load_hz
+        return self.other_load_mbps * 1e6 / (8.0 * self.mean_other_frame_bytes(payload_bytes))
+
+    def downlink_frame_rate(self, payload_bytes: int) -> float:
+        """Downlink frames per second to each other station [1/s]."""
+        return self.downlink_load_mbps * 1e6 / (8.0 * self.mean_other_frame_bytes(payload_bytes))
+
+    def other_frame_mix(self, payload_bytes: int) -> tuple[tuple[int, ...], tuple[float, ...]]:
+        """(frame bodies [bytes], probabilities) of the other stations' frames."""
+        sizes = self.other_frame_bytes or (payload_bytes,)
+        weights = self.other_frame_weights or tuple(1.0 for _ in sizes)
+        total = sum(weights)
+        return sizes, tuple(w / total for w in weights)
+
+    def mean_other_frame_bytes(self, payload_bytes: int) -> float:
+        """Mean frame body of the other stations' frames [bytes]."""
+        sizes, weights = self.other_frame_mix(payload_bytes)
+        return sum(b * w for b, w in zip(sizes, weights, strict=True))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], field: str = "link.contention") -> ContentionConfig:
@@ -213,7 +224,39 @@ class ContentionConfig(_Section):
         load = require_range(
             f"{field}.other_load_hz", data.get("other_load_hz", d.other_load_hz), 0.0, 1e6
         )
-        return cls(n, ac, cw_min, cw_max, aifsn, retry, other, load)
+        mbps: float | None = None
+        if data.get("other_load_mbps") is not None:
+            if "other_load_hz" in data:
+                raise ConfigError(
+                    f"{field}.other_load_mbps",
+                    f"give either other_load_mbps or other_load_hz, not both (in {field})",
+                )
+            mbps = require_range(f"{field}.other_load_mbps", data["other_load_mbps"], 0.0, 1000.0)
+        sizes = tuple(
+            require_int(f"{field}.other_frame_bytes[{i}]", b, 1, 11454)
+            for i, b in enumerate(
+                _sequence(f"{field}.other_frame_bytes", data, "other_frame_bytes")
+            )
+        )
+        weights = tuple(
+            require_range(f"{field}.other_frame_weights[{i}]", w, 0.0, 1e9)
+            for i, w in enumerate(
+                _sequence(f"{field}.other_frame_weights", data, "other_frame_weights")
+            )
+        )
+        if weights and (len(weights) != len(sizes) or sum(weights) <= 0.0):
+            raise ConfigError(
+                f"{field}.other_frame_weights",
+                f"must hold one weight >= 0 per other_frame_bytes entry ({len(sizes)}), "
+                "with a positive sum",
+            )
+        downlink = require_range(
+            f"{field}.downlink_load_mbps",
+            data.get("downlink_load_mbps", d.downlink_load_mbps),
+            0.0,
+            1000.0,
+        )
+        return cls(n, ac, cw_min, cw_max, aifsn, retry, other, load, mbps, sizes, weights, downlink)
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form that :meth:`from_dict` accepts."""
@@ -221,6 +264,12 @@ class ContentionConfig(_Section):
         if self.access_category != "custom":
             for key in ("cw_min", "cw_max", "aifsn"):
                 del out[key]
+        if self.other_load_mbps is None:
+            del out["other_load_mbps"]
+        else:
+            del out["other_load_hz"]
+        out["other_frame_bytes"] = list(self.other_frame_bytes)
+        out["other_frame_weights"] = list(self.other_frame_weights)
         return out
 
 
@@ -289,7 +338,14 @@ class ChannelConfig(_Section):
 
 @dataclass(frozen=True)
 class TwtConfig(_Section):
-    """Individual TWT agreement shared by the stations (they wake together)."""
+    """TWT schedule of the robot's station and of the others.
+
+    ``agreement`` "broadcast": one broadcast TWT schedule, every station wakes
+    at the same SP start. "individual": individual agreements whose wake times
+    are staggered over ``wake_offsets`` offsets ``wake_interval / wake_offsets``
+    apart, the stations spread evenly over them (the robot's SP is shared by
+    ``ceil(n_stations / wake_offsets)`` stations, itself included).
+    """
 
     enabled: bool = True
     wake_interval: float = 0.1
@@ -298,6 +354,16 @@ class TwtConfig(_Section):
     """Nominal minimum TWT wake duration [s], in (0, wake_interval]."""
     phase: float = 0.0
     """Start of the first wake window on the link's clock [s], in [0, wake_interval)."""
+    agreement: str = "broadcast"
+    """"broadcast" (all stations wake together) or "individual" (staggered wake offsets)."""
+    wake_offsets: int = 1
+    """Individual agreements: distinct wake offsets the stations are spread over, >= 1."""
+
+    def stations_per_sp(self, n_stations: int) -> int:
+        """Stations whose SP is the robot's (itself included)."""
+        if self.agreement == "broadcast":
+            return n_stations
+        return math.ceil(n_stations / self.wake_offsets)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], field: str = "link.twt") -> TwtConfig:
@@ -325,77 +391,23 @@ class TwtConfig(_Section):
                 f"{field}.phase",
                 f"must be in [0, {interval:g}) (below {field}.wake_interval), got {phase:g}",
             )
-        return cls(enabled, interval, duration, phase)
-
-
-@dataclass(frozen=True)
-class TrafficConfig(_Section):
-    """The robot's own control traffic as the vectorised sampler generates it.
-
-    Packet k arrives at ``k * control_period + compute_time`` (+ Gaussian jitter).
-    The event-driven scheduler takes real arrival times instead.
-    """
-
-    control_period: float = 0.1
-    """Control period h [s], > 0."""
-    compute_time: float = 0.0
-    """Offset of the send instant after the control tick [s] (solve time), >= 0."""
-    compute_jitter: float = 0.0
-    """Standard deviation of the send instant [s], >= 0."""
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], field: str = "link.traffic") -> TrafficConfig:
-        """Validate ``data`` into a :class:`TrafficConfig`."""
-        data = _section(field, data, _names(cls))
-        d = cls()
-        period = require_range(
-            f"{field}.control_period",
-            data.get("control_period", d.control_period),
-            0.0,
-            3600.0,
-            low_open=True,
+        agreement = require_choice(
+            f"{field}.agreement", data.get("agreement", d.agreement), ("broadcast", "individual")
         )
-        compute = require_range(
-            f"{field}.compute_time", data.get("compute_time", d.compute_time), 0.0, 3600.0
+        offsets = require_int(
+            f"{field}.wake_offsets", data.get("wake_offsets", d.wake_offsets), 1, 1024
         )
-        jitter = require_range(
-            f"{field}.compute_jitter", data.get("compute_jitter", d.compute_jitter), 0.0, 3600.0
-        )
-        return cls(period, compute, jitter)
-
-
-@dataclass(frozen=True)
-class BurstConfig(_Section):
-    """Temporal correlation of the per-packet channel/contention outcome."""
-
-    model: str = "none"
-    """"none", "geometric" (the paper's Geometric(p)) or "gilbert_elliott"."""
-    p: float = 0.128
-    """Geometric(p): probability that a burst ends after each packet, in (0, 1]."""
-    p_good_to_bad: float = 0.02
-    """Gilbert-Elliott: per-packet probability good -> bad, in (0, 1]."""
-    p_bad_to_good: float = 0.128
-    """Gilbert-Elliott: per-packet probability bad -> good, in (0, 1]."""
-    bad_snr_drop_db: float = 10.0
-    """Gilbert-Elliott: SNR loss in the bad state [dB], in [0, 60]."""
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], field: str = "link.burst") -> BurstConfig:
-        """Validate ``data`` into a :class:`BurstConfig`."""
-        data = _section(field, data, _names(cls))
-        d = cls()
-        model = require_choice(
-            f"{field}.model", data.get("model", d.model), ("none", "geometric", "gilbert_elliott")
-        )
-
-        def prob(key: str) -> float:
-            value = data.get(key, getattr(d, key))
-            return require_range(f"{field}.{key}", value, 0.0, 1.0, low_open=True)
-
-        drop = require_range(
-            f"{field}.bad_snr_drop_db", data.get("bad_snr_drop_db", d.bad_snr_drop_db), 0.0, 60.0
-        )
-        return cls(model, prob("p"), prob("p_good_to_bad"), prob("p_bad_to_good"), drop)
+        if agreement == "broadcast" and offsets != 1:
+            raise ConfigError(
+                f"{field}.wake_offsets", f"must be 1 with agreement 'broadcast', got {offsets}"
+            )
+        if duration > interval / offsets * (1.0 + 1e-12):
+            raise ConfigError(
+                f"{field}.wake_duration",
+                f"must be at most wake_interval / wake_offsets = {interval / offsets:g} "
+                f"(SPs of different offsets must not overlap), got {duration:g}",
+            )
+        return cls(enabled, interval, duration, phase, agreement, offsets)
 
 
 @dataclass(frozen=True)
@@ -410,15 +422,19 @@ class LinkConfig:
     twt: TwtConfig = dataclasses.field(default_factory=TwtConfig)
     traffic: TrafficConfig = dataclasses.field(default_factory=TrafficConfig)
     burst: BurstConfig = dataclasses.field(default_factory=BurstConfig)
+    access: AccessConfig = dataclasses.field(default_factory=AccessConfig)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], field: str = "link") -> LinkConfig:
         """Validate ``data`` (a scenario's ``link`` section) into a :class:`LinkConfig`."""
         data = _section(field, data, _names(cls))
         enabled = require_bool(f"{field}.enabled", data.get("enabled", True))
+        phy = PhyConfig.from_dict(data.get("phy", {}), f"{field}.phy")
+        access = AccessConfig.from_dict(data.get("access", {}), f"{field}.access")
+        check_ofdma_phy(access, phy.bandwidth_mhz, phy.mcs, field)
         return cls(
             enabled=enabled,
-            phy=PhyConfig.from_dict(data.get("phy", {}), f"{field}.phy"),
+            phy=phy,
             contention=ContentionConfig.from_dict(
                 data.get("contention", {}), f"{field}.contention"
             ),
@@ -426,6 +442,7 @@ class LinkConfig:
             twt=TwtConfig.from_dict(data.get("twt", {}), f"{field}.twt"),
             traffic=TrafficConfig.from_dict(data.get("traffic", {}), f"{field}.traffic"),
             burst=BurstConfig.from_dict(data.get("burst", {}), f"{field}.burst"),
+            access=access,
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -438,6 +455,7 @@ class LinkConfig:
             "twt": self.twt.to_dict(),
             "traffic": self.traffic.to_dict(),
             "burst": self.burst.to_dict(),
+            "access": self.access.to_dict(),
         }
 
     def updated(self, changes: Mapping[str, Any]) -> LinkConfig:
@@ -453,7 +471,26 @@ class LinkConfig:
                     for key in ("cw_min", "cw_max", "aifsn"):
                         if key not in values:
                             merged.pop(key, None)
+                if section == "contention":
+                    # one of the two load forms: the one just given wins
+                    if values.get("other_load_mbps") is not None:
+                        merged.pop("other_load_hz", None)
+                    elif "other_load_hz" in values:
+                        merged.pop("other_load_mbps", None)
+                if section == "access" and "ru_tones" in values and "max_users" not in values:
+                    merged.pop("max_users", None)  # its default depends on the RU size
                 data[section] = merged
             else:
                 data[section] = values
         return LinkConfig.from_dict(data)
+
+
+__all__ = [
+    "BurstConfig",
+    "ChannelConfig",
+    "ContentionConfig",
+    "LinkConfig",
+    "PhyConfig",
+    "TrafficConfig",
+    "TwtConfig",
+]
