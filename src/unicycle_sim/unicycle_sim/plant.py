@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from unicycle_sim.plan_buffer import PlanBuffer, StampedPlan
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 from wifi_nmpc_common.validation import (
     reject_unknown_keys,
@@ -202,6 +203,8 @@ class UnicyclePlant:
         self.applied: list[AppliedCommand] = []
         self.discarded: list[int] = []
         self.timeouts: list[float] = []
+        self._buffer: PlanBuffer | None = None
+        self._pending_plans: list[tuple[float, int, StampedPlan]] = []
 
     # -- state -----------------------------------------------------------------------
     @property
@@ -288,6 +291,85 @@ class UnicyclePlant:
         )
         return True
 
+    # -- packetized plans (unicycle_sim.plan_buffer) -------------------------------
+    @property
+    def plan_buffer(self) -> PlanBuffer | None:
+        """The plan buffer (None until the first plan: the plant plays single commands)."""
+        return self._buffer
+
+    def _ensure_buffer(self) -> PlanBuffer:
+        if self._buffer is None:
+            if self._applied_seq >= 0 or self._pending:
+                raise PlantError("a plant that played single commands cannot also play plans")
+            self._buffer = PlanBuffer(self.config.command_timeout)
+        return self._buffer
+
+    def submit_plan(self, plan: StampedPlan, arrival_time: float) -> None:
+        """Queue a delivered plan; it is offered to the buffer at ``arrival_time`` [s].
+
+        Raises:
+            PlantError: ``arrival_time`` lies in the plant's past, or the plant
+                already played single commands.
+        """
+        self._ensure_buffer()
+        if not math.isfinite(arrival_time) or arrival_time < self._time:
+            raise PlantError(
+                f"plan {plan.seq} arrives at {arrival_time:.6f} s, before the plant's time "
+                f"{self._time:.6f} s (or not finite)"
+            )
+        heapq.heappush(self._pending_plans, (float(arrival_time), plan.seq, plan))
+
+    def apply_plan_now(self, plan: StampedPlan) -> bool:
+        """Offer a plan arriving at the plant's current time (the graph's path).
+
+        Returns:
+            True if it was accepted, False if it was stale and discarded.
+        """
+        buffer = self._ensure_buffer()
+        accepted = buffer.accept(plan, self._time)
+        if not accepted:
+            self.discarded.append(plan.seq)
+        self._play(buffer)
+        return accepted
+
+    def _play(self, buffer: PlanBuffer) -> None:
+        """Set the input to what the buffer plays now (and record changes)."""
+        v, omega = buffer.input_at(self._time)
+        braking = bool(buffer.brake_reason(self._time))
+        if braking and not self._braked and buffer.plan is not None:
+            buffer.note_brake(self._time)
+            if buffer.brake_reason(self._time) == "timeout":
+                self.timeouts.append(self._time)
+        self._braked = braking and buffer.plan is not None
+        seq = buffer.seq
+        if (v, omega) != (self._v, self._omega) or seq != self._applied_seq:
+            self._v, self._omega = v, omega
+            if seq != self._applied_seq:
+                plan = buffer.plan
+                send_time = math.nan if plan is None else plan.send_time
+                self.applied.append(AppliedCommand(self._time, seq, send_time, v, omega))
+            self._applied_seq = seq
+
+    def _advance_plans(self, time: float, buffer: PlanBuffer) -> None:
+        """:meth:`advance_to` while plans are played: arrivals and the buffer's changes."""
+        while True:
+            next_arrival = self._pending_plans[0][0] if self._pending_plans else math.inf
+            event_time = min(next_arrival, buffer.next_change(self._time))
+            if event_time > time:
+                break
+            self._integrate(event_time - self._time)
+            self._time = event_time
+            while self._pending_plans and self._pending_plans[0][0] <= self._time:
+                _, _, plan = heapq.heappop(self._pending_plans)
+                if not buffer.accept(plan, self._time):
+                    self.discarded.append(plan.seq)
+            self._play(buffer)
+        self._integrate(time - self._time)
+        self._time = float(time)
+        # a boundary within the slot tolerance of ``time`` counts as passed (as in
+        # next_change): play what the buffer plays now
+        self._play(buffer)
+
     # -- time ------------------------------------------------------------------------
     def _timeout_time(self) -> float:
         if self.config.command_timeout is None or self._braked or self._last_effect_time is None:
@@ -319,6 +401,9 @@ class UnicyclePlant:
         """
         if time < self._time:
             raise PlantError(f"cannot advance backwards from {self._time:.6f} s to {time:.6f} s")
+        if self._buffer is not None:
+            self._advance_plans(time, self._buffer)
+            return
         while True:
             next_arrival = self._pending[0].arrival_time if self._pending else math.inf
             timeout = self._timeout_time()

@@ -8,12 +8,14 @@ robot) and is documented in ``docs/controller.md``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from wifi_mpc_controller.timing import LinkTiming
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.run import DEFAULT_DT
 from wifi_nmpc_common.validation import (
@@ -27,10 +29,12 @@ from wifi_nmpc_common.validation import (
     require_range,
 )
 
-VARIANTS = ("nmpc", "delay_compensated", "tube")
+VARIANTS = ("nmpc", "delay_compensated", "tube", "wireless_aware")
 BACKENDS = ("rti", "ipopt", "fatrop")
 INTEGRATORS = ("euler", "rk4")
-TIGHTENINGS = ("state", "paper")
+TIGHTENINGS = ("state", "paper", "residual", "quantile")
+DELAY_PREDICTIONS = ("twt", "constant")
+RESIDUAL_TIGHTENINGS = ("residual", "quantile")
 INPUT_COSTS = ("deviation", "absolute")
 RTI_QP_SOLVERS = ("daqp", "qpoases", "qrqp", "osqp", "piqp")
 
@@ -77,7 +81,9 @@ class ControllerConfig:
 
     Attributes:
         variant: ``nmpc`` (paper IV-A), ``delay_compensated`` (IV-B, state augmented
-            with the previously applied input) or ``tube`` (IV-C).
+            with the previously applied input), ``tube`` (IV-C) or ``wireless_aware``
+            (packetized plan, per-tick predicted effect time, slew limits; see
+            ``docs/controller.md``).
         horizon: prediction horizon N [steps], >= 1.
         dt: control period and prediction step h [s].
         Q: state weight on [px, py, theta] error (3x3, PSD).
@@ -120,6 +126,20 @@ class ControllerConfig:
         detour_margin: inflation of the clearance disc for the detour [m] (default
             0.03), in [0, 10]; below ~0.02 m the robot can still meet the constraint
             head on under 90 ms delays and park (docs/controller.md).
+        packetized: send the whole plan (inputs over the horizon, stamped) for the
+            actuator's plan buffer instead of one command (default false).
+        tube: add the tube's margins to ``delay_compensated`` or ``wireless_aware``
+            (``variant: tube`` is the paper's tube on the plain NMPC).
+        delay_prediction: how ``wireless_aware`` predicts a plan's effect time:
+            ``twt`` (the schedule in ``timing``) or ``constant`` (``nominal_delay``).
+        slew_limit: ``[dv m/s, domega rad/s]`` bound on |u_k - u_{k-1}| per step (and
+            on the jump from the input in effect), or None (no limit).
+        coverage: level of the residual tube [-] in (0, 1): the quantile of the
+            ``quantile`` rule and the timing quantile of the ``residual`` bound.
+        residual_position: measured one-step position prediction error quantile
+            [m] (the ``quantile`` rule's obstacle margin; filled by calibration).
+        residual_heading: the same for the heading [rad].
+        timing: the link's schedule and service times (:class:`LinkTiming`).
     """
 
     variant: str = "nmpc"
@@ -146,6 +166,28 @@ class ControllerConfig:
     stall_speed: float = 0.05
     reference_detour: bool = True
     detour_margin: float = 0.03
+    packetized: bool = False
+    tube: bool = False
+    delay_prediction: str = "twt"
+    slew_limit: tuple[float, float] | None = None
+    coverage: float = 0.99
+    residual_position: float = 0.0
+    residual_heading: float = 0.0
+    timing: LinkTiming = field(default_factory=LinkTiming)
+
+    @property
+    def tube_on(self) -> bool:
+        """Whether the tube's margins apply (``variant: tube`` or ``tube: true``)."""
+        return self.variant == "tube" or self.tube
+
+    @property
+    def hold_stages(self) -> int:
+        """Stages of the wireless-aware OCP whose input acts for a per-tick duration
+        (the predicted effect time can fall into them); 0 for the other variants."""
+        if self.variant != "wireless_aware":
+            return 0
+        worst = self.timing.worst_delay() if self.delay_prediction == "twt" else self.nominal_delay
+        return max(1, min(self.horizon, math.floor(worst / self.dt + 1e-9) + 1))
 
     @property
     def terminal_weight(self) -> Matrix:
@@ -208,7 +250,37 @@ class ControllerConfig:
         if not isinstance(reference_detour, bool):
             raise ConfigError(path("reference_detour"), "must be true or false")
         detour_margin = require_range(path("detour_margin"), get("detour_margin"), 0.0, 10.0)
-        return cls(
+        flags = {}
+        for name in ("packetized", "tube"):
+            flags[name] = get(name)
+            if not isinstance(flags[name], bool):
+                raise ConfigError(path(name), "must be true or false")
+        delay_prediction = require_choice(
+            path("delay_prediction"), get("delay_prediction"), DELAY_PREDICTIONS
+        )
+        raw_slew = get("slew_limit")
+        slew_limit = None
+        if raw_slew is not None:
+            if isinstance(raw_slew, (str, bytes)) or not isinstance(raw_slew, Sequence):
+                raise ConfigError(path("slew_limit"), "must be [dv m/s, domega rad/s] or null")
+            if len(raw_slew) != 2:
+                raise ConfigError(path("slew_limit"), "must be [dv m/s, domega rad/s] or null")
+            slew_limit = (
+                require_positive(path("slew_limit[0]"), raw_slew[0]),
+                require_positive(path("slew_limit[1]"), raw_slew[1]),
+            )
+        coverage = require_range(path("coverage"), get("coverage"), 0.5, 0.9999)
+        residual_position = require_non_negative(
+            path("residual_position"), get("residual_position")
+        )
+        residual_heading = require_non_negative(path("residual_heading"), get("residual_heading"))
+        raw_timing = get("timing")
+        timing = (
+            raw_timing
+            if isinstance(raw_timing, LinkTiming)
+            else LinkTiming.from_dict(raw_timing, path("timing"))
+        )
+        config = cls(
             variant=variant,
             horizon=horizon,
             dt=dt,
@@ -233,7 +305,28 @@ class ControllerConfig:
             stall_speed=stall_speed,
             reference_detour=reference_detour,
             detour_margin=detour_margin,
+            packetized=flags["packetized"],
+            tube=flags["tube"],
+            delay_prediction=delay_prediction,
+            slew_limit=slew_limit,
+            coverage=coverage,
+            residual_position=residual_position,
+            residual_heading=residual_heading,
+            timing=timing,
         )
+        reason = unsound_combination(config)
+        if reason is not None:
+            raise ConfigError(reason[0] if not field else f"{field}.{reason[0]}", reason[1])
+        return config
+
+    def with_timing(self, timing: LinkTiming) -> ControllerConfig:
+        """This config with the link's timing figures (``calibrate: true``)."""
+        return ControllerConfig.from_dict({**self.to_dict(), "timing": timing.to_dict()})
+
+    def with_residuals(self, position: float, heading: float) -> ControllerConfig:
+        """This config with the measured prediction-error quantiles [m], [rad]."""
+        data = {**self.to_dict(), "residual_position": position, "residual_heading": heading}
+        return ControllerConfig.from_dict(data)
 
     def with_latency(
         self, d_bar: float, delta_p99: float, p99: float | None = None
@@ -281,7 +374,61 @@ class ControllerConfig:
             "stall_speed": self.stall_speed,
             "reference_detour": self.reference_detour,
             "detour_margin": self.detour_margin,
+            "packetized": self.packetized,
+            "tube": self.tube,
+            "delay_prediction": self.delay_prediction,
+            "slew_limit": None if self.slew_limit is None else list(self.slew_limit),
+            "coverage": self.coverage,
+            "residual_position": self.residual_position,
+            "residual_heading": self.residual_heading,
+            "timing": self.timing.to_dict(),
         }
+
+
+def unsound_combination(config: ControllerConfig) -> tuple[str, str] | None:
+    """Why ``config`` combines options unsoundly: (field, reason), or None if it is sound.
+
+    * ``delay_compensated`` + ``packetized``: its model holds the last command for
+      the delay, but a plan buffer plays the previous plan's next inputs instead.
+    * ``wireless_aware`` without ``packetized``: one command cannot carry the inputs
+      of the slots after its predicted effect time (use ``delay_compensated``).
+    * ``tube: true`` on ``nmpc`` or ``tube``: that is ``variant: tube``.
+    * ``residual``/``quantile`` tightening outside ``wireless_aware``: they size the
+      error left after the effect time is predicted; without the prediction a
+      command is late by the whole delay d, not by the residual.
+    * ``residual`` without ``slew_limit``: the bound is the slew limit times the
+      timing residual; with no limit the input may jump by 2 v_max (the ``state`` rule).
+    * ``wireless_aware`` with ``tube`` and the ``state`` rule but a ``delta_p99`` of the
+      delay itself is allowed (conservative, sound); ``paper`` stays as the labelled rule.
+    """
+    if config.variant == "delay_compensated" and config.packetized:
+        return (
+            "packetized",
+            "cannot combine with variant delay_compensated: its model holds the last "
+            "command for the delay, a plan buffer plays the previous plan; use "
+            "variant wireless_aware",
+        )
+    if config.variant == "wireless_aware" and not config.packetized:
+        return (
+            "packetized",
+            "must be true for variant wireless_aware: a single command cannot carry the "
+            "inputs after its predicted effect time (use variant delay_compensated)",
+        )
+    if config.tube and config.variant in ("nmpc", "tube"):
+        return ("tube", "is for delay_compensated / wireless_aware; use variant: tube")
+    if config.tightening in RESIDUAL_TIGHTENINGS and config.tube_on:
+        if config.variant != "wireless_aware":
+            return (
+                "tightening",
+                f"{config.tightening!r} needs variant wireless_aware: without the "
+                "effect-time prediction a command is late by the whole delay",
+            )
+        if config.tightening == "residual" and config.slew_limit is None:
+            return (
+                "tightening",
+                "'residual' bounds the error by slew_limit x timing residual; set slew_limit",
+            )
+    return None
 
 
 MARGIN_VARIANTS = ("nmpc", "tube")
@@ -289,6 +436,10 @@ MARGIN_VARIANTS = ("nmpc", "tube")
 
 MARGIN_FIELDS = ("delta_p99", "tightening")
 """Fields that only move the tube's margins."""
+
+
+MARGIN_ONLY_FIELDS = ("tube", "coverage", "residual_position", "residual_heading")
+"""Fields that only move the margins of every variant."""
 
 
 def structure_key(config: ControllerConfig) -> dict[str, Any]:
@@ -301,8 +452,13 @@ def structure_key(config: ControllerConfig) -> dict[str, Any]:
     for the delay-compensated variant, whose model they are part of.
     """
     key = config.to_dict()
-    for name in MARGIN_FIELDS:
+    for name in MARGIN_FIELDS + MARGIN_ONLY_FIELDS:
         key.pop(name)
+    if config.variant != "wireless_aware":
+        key.pop("timing")
+        key.pop("delay_prediction")
+    else:
+        key["timing"] = config.hold_stages  # the figures are per-tick parameters
     if config.variant in MARGIN_VARIANTS:
         key["variant"] = "+".join(MARGIN_VARIANTS)
         key.pop("nominal_delay")

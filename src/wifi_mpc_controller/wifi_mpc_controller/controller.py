@@ -51,6 +51,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from wifi_mpc_controller.backends import Backend, BackendOutcome, Plan, make_backend
 from wifi_mpc_controller.config import ControllerConfig, structure_differences
+from wifi_mpc_controller.detour import detour_reference
 from wifi_mpc_controller.margins import Margins, tube_margins
 from wifi_mpc_controller.ocp import (
     INPUT_SIZE,
@@ -58,6 +59,7 @@ from wifi_mpc_controller.ocp import (
     StageModel,
     make_obstacle_set,
 )
+from wifi_mpc_controller.wireless import Playback, TickPrediction
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 
 FloatArray = NDArray[np.float64]
@@ -91,6 +93,8 @@ class ControlResult:
         predicted_states: (N+1, 3) [px m, py m, theta rad] of the plan in use.
         predicted_inputs: (N, 2) [m/s, rad/s] of the plan in use.
         margins: tightening used: "obstacle" [m], "v" [m/s], "omega" [rad/s].
+        plan_stamp: start of the plan's slot 0 [s] (the tick); NaN unless packetized.
+        effect_time: predicted time the plan takes effect [s] (wireless_aware; else NaN).
     """
 
     u: FloatArray
@@ -102,6 +106,8 @@ class ControlResult:
     predicted_states: FloatArray
     predicted_inputs: FloatArray
     margins: dict[str, float] = field(default_factory=dict)
+    plan_stamp: float = math.nan
+    effect_time: float = math.nan
 
 
 def _validate_obstacles(
@@ -149,6 +155,10 @@ class Controller:
         self._u_limit = np.array([config.v_max, config.omega_max])
         self._detour_sides: dict[int, float] = {}
         self._rollout = self.model.step.mapaccum(config.horizon)
+        self._playback = Playback(config) if self.model.wireless else None
+        self._tick = 0
+        self._now = 0.0
+        self._prediction: TickPrediction | None = None
         self._apply_margins(tube_margins(config))
         self.reseeds = 0
         """Calls that also solved from a moving (pure-pursuit) seed: the warm start was stalled."""
@@ -199,6 +209,25 @@ class Controller:
 
     def reset(self) -> None:
         """Forget the previous plan and the solver's warm-start data (next call starts cold)."""
+        self._forget()
+        self._tick = 0
+        if self._playback is not None:
+            self._playback.reset()
+
+    def predict_state(self, state: ArrayLike, start: float, end: float) -> FloatArray:
+        """The state at ``end`` [s] from ``state`` at ``start`` under the predicted playback
+        of the plans sent so far (``wireless_aware``; the one-step prediction whose error
+        sizes the ``quantile`` tube). Outside :meth:`solve`, so not in its timing.
+
+        Raises:
+            ControllerInputError: the variant keeps no playback model.
+        """
+        if self._playback is None:
+            raise ControllerInputError("predict_state: only variant wireless_aware predicts")
+        return self._playback.integrate(_array("state", state, (STATE_SIZE,)), start, end)
+
+    def _forget(self) -> None:
+        """Drop the plan and the warm-start data (the clock and the sent plans stay)."""
         self._plan = None
         self._plan_age = 0
         self._detour_sides.clear()
@@ -211,6 +240,7 @@ class Controller:
         reference_states: ArrayLike,
         reference_inputs: ArrayLike,
         u_prev: ArrayLike,
+        now: float | None = None,
     ) -> ControlResult:
         """Compute the command for ``state`` [px, py, theta].
 
@@ -218,26 +248,44 @@ class Controller:
             state: (3,) measured state [m, m, rad].
             reference_states: (N+1, 3) reference over the horizon, first row at now.
             reference_inputs: (N, 2) feed-forward inputs [m/s, rad/s].
-            u_prev: (2,) the last command sent [m/s, rad/s].
+            u_prev: (2,) the last command sent [m/s, rad/s] (``wireless_aware`` uses
+                its own prediction of the input in effect instead).
+            now: the tick's time on the control clock [s] (``wireless_aware``; default
+                ``ticks since reset * dt``).
         """
         start = time.perf_counter()
+        tick_time = self._tick * self.config.dt if now is None else float(now)
+        self._now = tick_time
+        self._tick += 1
+        self._prediction = None
         n = self.config.horizon
         x = _array("state", state, (STATE_SIZE,))
         x_ref = _array("reference_states", reference_states, (n + 1, STATE_SIZE)).copy()
         u_ref = _array("reference_inputs", reference_inputs, (n, INPUT_SIZE))
         u_last = _array("u_prev", u_prev, (INPUT_SIZE,))
         if not np.isfinite(x.sum() + x_ref.sum() + u_ref.sum() + u_last.sum()):
-            self.reset()
+            self._forget()
             return self._brake(x, start, "invalid_input: non-finite state, reference or u_prev")
         # headings: make the reference continuous and within pi of the measured heading
         headings = x_ref[:, 2]
         jumps = np.diff(headings)
         headings[1:] -= _TWO_PI * np.cumsum(np.round(jumps / _TWO_PI))
         headings += _TWO_PI * round((x[2] - headings[0]) / _TWO_PI)
+        hold = np.zeros(0)
+        side_state = x  # the detour's side: from where the new plan starts acting
+        if self._playback is not None:
+            self._prediction = self._playback.prepare(x, tick_time)
+            side_state = self._prediction.state
         if self.config.reference_detour and self.model.obstacles.count:
-            x_ref = self._detoured(x, x_ref)
-        z_init = np.concatenate([x, u_last]) if self.model.delay_compensated else x
-        parameters = np.concatenate([z_init, x_ref.ravel(), u_ref.ravel(), self._tightening])
+            x_ref = self._detoured(side_state, x_ref)
+        if self._prediction is not None:
+            z_init = np.concatenate([self._prediction.state, self._prediction.u_in])
+            hold = self._prediction.hold
+        elif self.model.delay_compensated:
+            z_init = np.concatenate([x, u_last])
+        else:
+            z_init = x
+        parameters = np.concatenate([z_init, x_ref.ravel(), u_ref.ravel(), hold, self._tightening])
         guess = self._warm_start(z_init, x_ref, u_ref)
         try:
             outcome = self._solve_from(parameters, guess, z_init, x_ref, u_ref)
@@ -250,20 +298,44 @@ class Controller:
         if outcome.success and finite:
             self._plan = plan
             self._plan_age = 0
-            u = np.clip(plan.inputs[0], -self._u_limit, self._u_limit)
-            return ControlResult(
-                u=u,
-                success=True,
-                status=outcome.status,
-                fallback=FALLBACK_NONE,
-                cost=outcome.cost,
-                predicted_states=plan.states[:, :STATE_SIZE].copy(),
-                predicted_inputs=plan.inputs.copy(),
-                margins=self.margins.to_dict(),
-                # last: the call's own work (copies, margins) is inside the time
-                solve_time=time.perf_counter() - start,
-            )
+            inputs = np.clip(plan.inputs, -self._u_limit, self._u_limit)
+            return self._result(x, start, inputs, plan.states, outcome.status, outcome.cost)
         return self._fall_back(x, start, outcome.status)
+
+    def _result(
+        self,
+        x: FloatArray,
+        start: float,
+        inputs: FloatArray,
+        states: FloatArray,
+        status: str,
+        cost: float,
+        fallback: str = FALLBACK_NONE,
+    ) -> ControlResult:
+        """The call's result; a wireless-aware plan is recorded as sent."""
+        prediction = self._prediction
+        u = inputs[0]
+        stamp = effect = math.nan
+        if self.config.packetized:
+            stamp = self._now
+        if self._playback is not None and prediction is not None:
+            u = inputs[prediction.slot]
+            self._playback.record(self._tick - 1, prediction, inputs)
+            effect = prediction.effect
+        return ControlResult(
+            u=np.array(u, dtype=float),
+            success=fallback == FALLBACK_NONE,
+            status=status,
+            fallback=fallback,
+            cost=cost,
+            predicted_states=states[:, :STATE_SIZE].copy(),
+            predicted_inputs=inputs.copy(),
+            margins=self.margins.to_dict(),
+            plan_stamp=stamp,
+            effect_time=effect,
+            # last: the call's own work (copies, margins, prediction) is inside the time
+            solve_time=time.perf_counter() - start,
+        )
 
     # ---- warm start, stall re-seeding and fallbacks -------------------------
     def _stalled(self, guess: Plan, u_ref: FloatArray) -> bool:
@@ -288,9 +360,18 @@ class Controller:
         lower, upper = self._input_lower, self._input_upper
         dt = self.config.dt
         n = self.config.horizon
+        # how long each stage's input acts (wireless-aware: the hold stages' a_k)
+        acting = [dt] * n
+        if self._prediction is not None:
+            for k, duration in enumerate(self._prediction.hold[0::2].tolist()):
+                acting[k] = duration
         inputs = np.zeros((n, INPUT_SIZE))
         px, py, theta = (float(value) for value in z_init[:STATE_SIZE])
         for k in range(n):
+            duration = acting[k]
+            if duration <= 0.0:  # never played: keep the input in effect
+                inputs[k] = z_init[STATE_SIZE:] if self.model.augmented else 0.0
+                continue
             dx, dy = float(targets[k, 0]) - px, float(targets[k, 1]) - py
             error = (math.atan2(dy, dx) - theta + math.pi) % _TWO_PI - math.pi
             omega = min(max(error / dt, float(lower[1])), float(upper[1]))
@@ -298,71 +379,34 @@ class Controller:
             v = min(speed, float(upper[0]))
             inputs[k] = (v, omega)
             if abs(omega) < 1e-9:
-                px += v * dt * math.cos(theta)
-                py += v * dt * math.sin(theta)
+                px += v * duration * math.cos(theta)
+                py += v * duration * math.sin(theta)
             else:
-                turned = theta + omega * dt
+                turned = theta + omega * duration
                 px += v / omega * (math.sin(turned) - math.sin(theta))
                 py -= v / omega * (math.cos(turned) - math.cos(theta))
                 theta = turned
-        trajectory = np.asarray(self._rollout(z_init, inputs.T), dtype=float).T
-        states = np.vstack([z_init, trajectory])
+        if self._prediction is None:
+            trajectory = np.asarray(self._rollout(z_init, inputs.T), dtype=float).T
+            states = np.vstack([z_init, trajectory])
+        else:
+            rows = [np.asarray(z_init, dtype=float)]
+            hold = self._prediction.hold
+            for k in range(n):
+                if k < self.model.hold_stages:
+                    step = self.model.hold_step(rows[-1], inputs[k], hold[2 * k : 2 * k + 2])
+                else:
+                    step = self.model.step(rows[-1], inputs[k])
+                rows.append(np.asarray(step, dtype=float).ravel())
+            states = np.vstack(rows)
         slacks = np.zeros((n, self.model.ns))
         return Plan(states=states, inputs=inputs, slacks=slacks)
 
     def _detoured(self, x: FloatArray, x_ref: FloatArray) -> FloatArray:
-        """``x_ref`` with rows 1..N pushed round the obstacles (see the module docstring).
-
-        Plain Python on N x M scalars: for N = 10 rows and a few obstacles this is several
-        times faster than the same arithmetic on small numpy arrays.
-        """
-        rows = x_ref[1:].tolist()
-        moved = [False] * len(rows)
-        margin = self.config.detour_margin
-        for index, (cx, cy, clearance) in enumerate(self._obstacle_rows):
-            radius = clearance + margin
-            radius_squared = radius * radius
-            inside = [
-                k
-                for k, (px, py, _heading) in enumerate(rows)
-                if (px - cx) * (px - cx) + (py - cy) * (py - cy) < radius_squared
-            ]
-            if not inside:
-                self._detour_sides.pop(index, None)
-                continue
-            side = self._detour_sides.get(index)
-            if side is None:
-                nearest = min(inside, key=lambda k: (rows[k][0] - cx) ** 2 + (rows[k][1] - cy) ** 2)
-                heading = rows[nearest][2]
-                lateral = -math.sin(heading) * (x[0] - cx) + math.cos(heading) * (x[1] - cy)
-                side = -1.0 if lateral < 0.0 else 1.0
-                self._detour_sides[index] = side
-            for k in inside:
-                px, py, heading = rows[k]
-                nx, ny = -side * math.sin(heading), side * math.cos(heading)
-                ox, oy = px - cx, py - cy
-                along = ox * nx + oy * ny
-                # smallest t >= 0 with |offset + t n| = radius
-                shift = -along + math.sqrt(
-                    max(along * along - ox * ox - oy * oy + radius_squared, 0.0)
-                )
-                rows[k][0] = px + shift * nx
-                rows[k][1] = py + shift * ny
-                moved[k] = True
-        if not any(moved):
-            return x_ref
-        previous_x, previous_y = float(x_ref[0, 0]), float(x_ref[0, 1])
-        detoured = x_ref.copy()
-        count = len(rows)
-        for k, (px, py, reference_heading) in enumerate(rows):
-            heading = reference_heading
-            # rows whose point moved, and the row leading into a moved point
-            if moved[k] or (k + 1 < count and moved[k + 1]):
-                direction = math.atan2(py - previous_y, px - previous_x)
-                heading += (direction - heading + math.pi) % _TWO_PI - math.pi
-            detoured[k + 1] = (px, py, heading)
-            previous_x, previous_y = px, py
-        return detoured
+        """``x_ref`` with rows 1..N pushed round the obstacles (see the module docstring)."""
+        return detour_reference(
+            x, x_ref, self._obstacle_rows, self.config.detour_margin, self._detour_sides
+        )
 
     def _solve_from(
         self,
@@ -411,7 +455,7 @@ class Controller:
             return Plan(states=states, inputs=guess.inputs, slacks=guess.slacks)
         inputs = np.clip(u_ref, lower, upper)
         states = x_ref.copy()
-        if self.model.delay_compensated:
+        if self.model.augmented:
             previous = np.vstack([z_init[STATE_SIZE:], inputs])
             states = np.hstack([states, previous])
         states[0] = z_init
@@ -423,36 +467,24 @@ class Controller:
             shifted = self._shifted(self._plan)
             self._plan = shifted
             self._plan_age += 1
-            u = np.clip(shifted.inputs[0], -self._u_limit, self._u_limit)
-            return ControlResult(
-                u=u,
-                success=False,
-                status=status,
-                fallback=FALLBACK_SHIFTED,
-                cost=float("nan"),
-                predicted_states=shifted.states[:, :STATE_SIZE].copy(),
-                predicted_inputs=shifted.inputs.copy(),
-                margins=self.margins.to_dict(),
-                # last: the call's own work (copies, margins) is inside the time
-                solve_time=time.perf_counter() - start,
+            inputs = np.clip(shifted.inputs, -self._u_limit, self._u_limit)
+            return self._result(
+                x, start, inputs, shifted.states, status, math.nan, FALLBACK_SHIFTED
             )
-        self.reset()
+        self._forget()  # the sent plans stay: the brake plan is recorded as sent too
         return self._brake(x, start, status)
 
     def _brake(self, x: FloatArray, start: float, status: str) -> ControlResult:
         n = self.config.horizon
         hold = np.where(np.isfinite(x), x, 0.0)
-        return ControlResult(
-            u=np.zeros(INPUT_SIZE),
-            success=False,
-            status=status,
-            fallback=FALLBACK_BRAKE,
-            cost=float("nan"),
-            predicted_states=np.tile(hold, (n + 1, 1)),
-            predicted_inputs=np.zeros((n, INPUT_SIZE)),
-            margins=self.margins.to_dict(),
-            # last: the call's own work (copies, margins) is inside the time
-            solve_time=time.perf_counter() - start,
+        return self._result(
+            hold,
+            start,
+            np.zeros((n, INPUT_SIZE)),
+            np.tile(hold, (n + 1, 1)),
+            status,
+            math.nan,
+            FALLBACK_BRAKE,
         )
 
 

@@ -46,10 +46,42 @@ Two rules, selected by ``ControllerConfig.tightening``:
 
 Both margins vanish at delta_P99 = 0 and grow with it. Non-tube variants use no
 margins.
+
+``residual`` (wireless-aware controller, written-down bound):
+    The plan buffer plays the previous plans until the new plan takes effect at
+    t_e, which the controller predicts; the residual timing error is
+    delta = P(coverage) of |t_e - t_e_hat| (``timing.service_spread``, the
+    service-time spread: the TWT release is deterministic). While the effect is
+    late or early by up to delta, the played input differs from the predicted one
+    by the jump at the switch, which the OCP's slew rows bound by
+    (dv, domega) = ``slew_limit`` (the first played input against the input in
+    effect). Starting from the same state, over that window the heading drifts by
+    at most domega * delta and the positions by dv * delta + v_max domega delta^2 / 2;
+    until a plan computed from the deviated state takes effect (at most
+    T_c = h + the worst predicted delay later) the heading error moves the positions
+    apart by at most v_max * domega * delta * T_c more. So
+
+        e_p = delta (dv + v_max domega (delta / 2 + T_c))   [m]
+        e_theta = domega delta                             [rad]
+
+    with the recovery headroom of the ``state`` rule (e_p / (N h), e_theta / (N h)).
+    It holds for the packets whose timing error is within delta (the stated
+    coverage per packet); a lost plan is not covered (its successor replaces it
+    one period later; the measured error of the ``quantile`` rule includes losses).
+
+``quantile`` (wireless-aware controller, conformal style):
+    The obstacle margin is the finite-sample quantile of the one-step position
+    prediction error |x(t_{k+1}) - x_hat(t_{k+1} | t_k)| measured on calibration
+    rollouts (their own seeds' streams, none of the evaluated ones): the
+    ceil((n + 1) coverage)-th smallest of n scores (``residual_position``), the
+    heading's likewise; input headroom as above. Consecutive errors of a rollout
+    are correlated, not exchangeable, so the nominal coverage is checked on
+    held-out rollouts (tests/controller/test_wireless.py, docs/controller.md).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from wifi_mpc_controller.config import ControllerConfig
@@ -107,9 +139,33 @@ def paper_rule_margins(delta_p99: float, l_u: float = UNICYCLE_L_U) -> tuple[flo
     return 0.0, epsilon, epsilon
 
 
+def residual_bound(config: ControllerConfig) -> tuple[float, float]:
+    """The ``residual`` rule's one-step deviation bound (e_p [m], e_theta [rad])."""
+    if config.slew_limit is None:
+        return math.inf, math.inf
+    dv, domega = config.slew_limit
+    delta = config.timing.service_spread
+    settle = config.dt + config.timing.worst_delay()
+    position = delta * (dv + config.v_max * domega * (0.5 * delta + settle))
+    return position, domega * delta
+
+
 def tube_margins(config: ControllerConfig) -> Margins:
-    """The margins ``config`` asks for (zero unless ``variant == "tube"``)."""
-    if config.variant != "tube" or config.delta_p99 == 0.0:
+    """The margins ``config`` asks for (zero unless the tube is on, see ``tube_on``)."""
+    if not config.tube_on:
+        return Margins()
+    recovery = config.horizon * config.dt
+    if config.tightening in ("residual", "quantile"):
+        if config.tightening == "residual":
+            position, heading = residual_bound(config)
+        else:
+            position, heading = config.residual_position, config.residual_heading
+        return Margins(
+            obstacle=position,
+            v=min(position / recovery, (1.0 - MIN_INPUT_FRACTION) * config.v_max),
+            omega=min(heading / recovery, (1.0 - MIN_INPUT_FRACTION) * config.omega_max),
+        )
+    if config.delta_p99 == 0.0:
         return Margins()
     if config.tightening == "paper":
         obstacle, v_margin, omega_margin = paper_rule_margins(config.delta_p99)

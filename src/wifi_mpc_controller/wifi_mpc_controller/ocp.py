@@ -24,6 +24,18 @@ fatrop needs, and it constrains x_1 .. x_N (x_0 is given). The
 delay-compensated variant adds, at stage 0, the same obstacle constraint on the
 first state reached when the command lands only after tau_max.
 
+The wireless-aware variant (packetized plans played by the actuator's buffer)
+augments the state with the input in effect, [px, py, theta, v_in, omega_in],
+and gives its first ``hold_stages`` stages two per-tick parameters: the time
+``a_k`` [s] (in [0, h]) for which the stage's new input acts, and ``c_k`` (1 if it
+acts at all, else 0). ``z_init`` is then the state predicted at the plan's effect
+time (the previous plans played up to it), the stages before the effect slot
+have ``a_k = 0`` (their inputs are never played: the state stays put and the
+input in effect is carried), the effect slot acts for the rest of its slot and
+the later stages for h. With ``slew_limit`` = (dv, domega) every stage adds
+|u_k - u_in| <= (dv, domega) (u_in = the carried input in effect; the first
+played input's jump from the previous plan is limited too), as four rows >= 0.
+
 Two transcriptions of the same problem:
 * multiple shooting, variables ordered [z_0, u_0, s_0, z_1, u_1, s_1, ..., z_N]
   and constraints stage by stage (IPOPT, fatrop);
@@ -49,6 +61,8 @@ STATE_SIZE = 3
 INPUT_SIZE = 2
 TIGHTENING_SIZE = 3
 """Parameters [m_o [m], m_v [m/s], m_omega [rad/s]] at the end of the parameter vector."""
+HOLD_SIZE = 2
+"""Per-tick parameters of each hold stage: [acting time a_k [s], acts c_k [0/1]]."""
 _DISTANCE_EPS = 1e-9  # [m^2] keeps the distance smooth at an obstacle's centre
 
 
@@ -61,6 +75,17 @@ def integrate(state: ca.SX, control: ca.SX, duration: float, integrator: str) ->
     """One step of length ``duration`` [s] with constant input: Euler or classical RK4."""
     if duration == 0.0:
         return state
+    if integrator == "euler":
+        return state + duration * unicycle_rhs(state, control)
+    k1 = unicycle_rhs(state, control)
+    k2 = unicycle_rhs(state + 0.5 * duration * k1, control)
+    k3 = unicycle_rhs(state + 0.5 * duration * k2, control)
+    k4 = unicycle_rhs(state + duration * k3, control)
+    return state + duration / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def integrate_for(state: ca.SX, control: ca.SX, duration: ca.SX, integrator: str) -> ca.SX:
+    """:func:`integrate` over a symbolic ``duration`` [s] (a parameter of the OCP)."""
     if integrator == "euler":
         return state + duration * unicycle_rhs(state, control)
     k1 = unicycle_rhs(state, control)
@@ -115,7 +140,11 @@ class StageModel:
         self.obstacles = obstacles
         self.horizon = config.horizon
         self.delay_compensated = config.variant == "delay_compensated"
-        self.nz = STATE_SIZE + (INPUT_SIZE if self.delay_compensated else 0)
+        self.wireless = config.variant == "wireless_aware"
+        self.augmented = self.delay_compensated or self.wireless
+        self.hold_stages = config.hold_stages
+        self.slew = config.slew_limit if self.augmented else None
+        self.nz = STATE_SIZE + (INPUT_SIZE if self.augmented else 0)
         self.nu = INPUT_SIZE
         # one slack per stage, shared by that stage's obstacle rows (an L-infinity exact
         # penalty: as exact as one slack per row, with fewer variables)
@@ -133,8 +162,15 @@ class StageModel:
         z_next = self._step(z, u, config.nominal_delay)
         self.step = ca.Function("step", [z, u], [z_next])
         self.obstacle_count = obstacles.count
-        clearance = self._clearance(z_next[:2], s, margin)
+        clearance = ca.vertcat(self._clearance(z_next[:2], s, margin), self._slew_rows(z, u))
         self.stage_constraint = ca.Function("stage_constraint", [z, u, s, margin], [clearance])
+        hold = ca.SX.sym("hold", HOLD_SIZE)
+        acting = integrate_for(z[:STATE_SIZE], u, hold[0], config.integrator)
+        carried = hold[1] * u + (1 - hold[1]) * z[STATE_SIZE:] if self.augmented else u
+        held_next = ca.vertcat(acting, carried) if self.augmented else acting
+        self.hold_step = ca.Function("hold_step", [z, u, hold], [held_next])
+        held_rows = ca.vertcat(self._clearance(held_next[:2], s, margin), self._slew_rows(z, u))
+        self.hold_constraint = ca.Function("hold_constraint", [z, u, s, margin, hold], [held_rows])
         if self.guard_active:
             guard_next = self._step(z, u, config.tau_max)
             guard = ca.vertcat(clearance, self._clearance(guard_next[:2], s, margin))
@@ -147,11 +183,19 @@ class StageModel:
     def _step(self, z: ca.SX, u: ca.SX, delay: float) -> ca.SX:
         dt = self.config.dt
         integrator = self.config.integrator
+        if self.wireless:
+            return ca.vertcat(integrate(z[:STATE_SIZE], u, dt, integrator), u)
         if not self.delay_compensated:
             return integrate(z, u, dt, integrator)
         hold = min(delay, dt)  # a delay of a step or more: the new input acts next step
         held = integrate(z[:STATE_SIZE], z[STATE_SIZE:], hold, integrator)
         return ca.vertcat(integrate(held, u, dt - hold, integrator), u)
+
+    def _slew_rows(self, z: ca.SX, u: ca.SX) -> ca.SX:
+        """u - u_in, bounded by [-slew_limit, slew_limit] (:meth:`stage_bounds`)."""
+        if self.slew is None:
+            return ca.SX(0, 1)
+        return u - z[STATE_SIZE:]
 
     def _clearance(self, position: ca.SX, slack: ca.SX, margin: ca.SX) -> ca.SX:
         rows = []
@@ -182,6 +226,25 @@ class StageModel:
         u_error = u - u_ref if self.config.input_cost == "deviation" else u
         return ca.vertcat(ca.DM(q_root) @ (z[:STATE_SIZE] - x_ref), ca.DM(r_root) @ u_error)
 
+    def residual_at(
+        self, stage: int, z: ca.SX, u: ca.SX, x_ref: ca.SX, u_ref: ca.SX, p: ca.SX
+    ) -> ca.SX:
+        """Stage residual; a hold stage splits its input weight by its acting share
+        w = a_k / h: sqrt(w) R (u - u_ref) while it acts, sqrt(1 - w) R (u - u_in) for the
+        rest of its slot (an input that never acts stays at the input in effect, so an
+        early or late effect changes little)."""
+        if stage >= self.hold_stages:
+            return self.stage_residual(z, u, x_ref, u_ref)
+        share = self.hold_parameters(p)[stage][0] / self.config.dt
+        r_root = ca.DM(matrix_square_root(np.array(self.config.R)))
+        q_root = ca.DM(matrix_square_root(np.array(self.config.Q)))
+        u_error = u - u_ref if self.config.input_cost == "deviation" else u
+        return ca.vertcat(
+            q_root @ (z[:STATE_SIZE] - x_ref),
+            ca.sqrt(share) * (r_root @ u_error),
+            ca.sqrt(1.0 - share) * (r_root @ (u - z[STATE_SIZE:])),
+        )
+
     def terminal_residual(self, z: ca.SX, x_ref: ca.SX) -> ca.SX:
         """Least-squares residual of the terminal cost."""
         root = matrix_square_root(np.array(self.config.terminal_weight))
@@ -195,10 +258,29 @@ class StageModel:
         return weight * (ca.sum1(s) + ca.sumsqr(s))
 
     def parameter_size(self) -> int:
-        """Length of the parameter vector [z_init, x_ref (N+1)x3, u_ref Nx2, m_o, m_v, m_omega]."""
+        """Length of the parameter vector [z_init, x_ref (N+1)x3, u_ref Nx2, hold
+        (hold_stages x 2), m_o, m_v, m_omega]."""
         return (
-            self.nz + (self.horizon + 1) * STATE_SIZE + self.horizon * INPUT_SIZE + TIGHTENING_SIZE
+            self.nz
+            + (self.horizon + 1) * STATE_SIZE
+            + self.horizon * INPUT_SIZE
+            + self.hold_stages * HOLD_SIZE
+            + TIGHTENING_SIZE
         )
+
+    def hold_parameters(self, p: ca.SX) -> list[ca.SX]:
+        """[a_k, c_k] of each hold stage (views of the parameter vector)."""
+        end = int(p.shape[0]) - TIGHTENING_SIZE
+        start = end - self.hold_stages * HOLD_SIZE
+        return [
+            p[start + HOLD_SIZE * k : start + HOLD_SIZE * (k + 1)] for k in range(self.hold_stages)
+        ]
+
+    def dynamics_at(self, stage: int, z: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
+        """z_{k+1} of ``stage`` (a hold stage reads its acting time from ``p``)."""
+        if stage < self.hold_stages:
+            return self.hold_step(z, u, self.hold_parameters(p)[stage])
+        return self.step(z, u)
 
     @staticmethod
     def tightening_parameters(margins: Margins) -> FloatArray:
@@ -217,16 +299,36 @@ class StageModel:
         for _ in range(self.horizon):
             u_refs.append(p[offset : offset + INPUT_SIZE])
             offset += INPUT_SIZE
-        return z_init, x_refs, u_refs, p[offset : offset + TIGHTENING_SIZE]
+        end = int(p.shape[0])
+        return z_init, x_refs, u_refs, p[end - TIGHTENING_SIZE : end]
+
+    def stage_bounds(self, stage: int) -> tuple[list[float], list[float]]:
+        """Lower and upper bounds of ``stage``'s rows: obstacle rows >= 0, slew rows in
+        [-slew_limit, slew_limit]."""
+        count = self.stage_constraint_size(stage)
+        lower, upper = [0.0] * count, [np.inf] * count
+        if self.slew is not None:
+            start = self.obstacle_count  # the slew rows follow the stage's obstacle rows
+            for i, limit in enumerate(self.slew):
+                lower[start + i], upper[start + i] = -limit, limit
+        return lower, upper
 
     def stage_constraint_size(self, stage: int) -> int:
-        """Number of obstacle rows of ``stage``."""
+        """Number of obstacle (and slew) rows of ``stage``."""
+        slew = 0 if self.slew is None else INPUT_SIZE
         if stage == 0 and self.guard_active:
-            return 2 * self.obstacle_count
-        return self.obstacle_count
+            return 2 * self.obstacle_count + slew
+        return self.obstacle_count + slew
 
-    def constraint_at(self, stage: int, z: ca.SX, u: ca.SX, s: ca.SX, margin: ca.SX) -> ca.SX:
-        """Obstacle rows of ``stage`` (>= 0 when satisfied) for obstacle margin ``margin`` [m]."""
+    def constraint_at(
+        self, stage: int, z: ca.SX, u: ca.SX, s: ca.SX, margin: ca.SX, p: ca.SX | None = None
+    ) -> ca.SX:
+        """Obstacle (and slew) rows of ``stage`` (>= 0 when satisfied), obstacle margin
+        ``margin`` [m]; ``p`` (the parameter vector) is needed by the hold stages."""
+        if stage < self.hold_stages:
+            if p is None:
+                raise ValueError("constraint_at: a hold stage needs the parameter vector")
+            return self.hold_constraint(z, u, s, margin, self.hold_parameters(p)[stage])
         function = self.first_stage_constraint if stage == 0 else self.stage_constraint
         return function(z, u, s, margin)
 
@@ -293,15 +395,16 @@ def multiple_shooting(model: StageModel) -> Transcription:
         lbw += [-np.inf] * model.nz + list(u_low) + [0.0] * model.ns
         ubw += [np.inf] * model.nz + list(u_high) + [np.inf] * model.ns
         # fatrop's order: the gap-closing rows of a stage first, then its path rows
-        g_parts.append(zs[k + 1] - model.step(zs[k], u))
+        g_parts.append(zs[k + 1] - model.dynamics_at(k, zs[k], u, p))
         lbg += [0.0] * model.nz
         ubg += [0.0] * model.nz
         rows = model.stage_constraint_size(k)
         if rows:
-            g_parts.append(model.constraint_at(k, zs[k], u, s, tightening[0]))
-            lbg += [0.0] * rows
-            ubg += [np.inf] * rows
-        residuals.append(model.stage_residual(zs[k], u, x_refs[k], u_refs[k]))
+            g_parts.append(model.constraint_at(k, zs[k], u, s, tightening[0], p))
+            lower, upper = model.stage_bounds(k)
+            lbg += lower
+            ubg += upper
+        residuals.append(model.residual_at(k, zs[k], u, x_refs[k], u_refs[k], p))
         slack_terms.append(model.slack_cost(s))
     w_parts.append(zs[n])
     lbw += [-np.inf] * model.nz
@@ -336,6 +439,8 @@ def single_shooting(model: StageModel) -> Transcription:
     lbw: list[float] = []
     ubw: list[float] = []
     g_parts: list[ca.SX] = []
+    lbg: list[float] = []
+    ubg: list[float] = []
     residuals: list[ca.SX] = []
     slack_terms: list[ca.SX] = []
     input_slots: list[list[int]] = []
@@ -349,16 +454,18 @@ def single_shooting(model: StageModel) -> Transcription:
         lbw += list(u_low) + [0.0] * model.ns
         ubw += list(u_high) + [np.inf] * model.ns
         if model.stage_constraint_size(k):
-            g_parts.append(model.constraint_at(k, z, u, s, tightening[0]))
-        residuals.append(model.stage_residual(z, u, x_refs[k], u_refs[k]))
+            g_parts.append(model.constraint_at(k, z, u, s, tightening[0], p))
+            lower, upper = model.stage_bounds(k)
+            lbg += lower
+            ubg += upper
+        residuals.append(model.residual_at(k, z, u, x_refs[k], u_refs[k], p))
         slack_terms.append(model.slack_cost(s))
-        z = model.step(z, u)
+        z = model.dynamics_at(k, z, u, p)
         states.append(z)
     residuals.append(model.terminal_residual(z, x_refs[n]))
     residual = ca.vertcat(*residuals)
     g = ca.vertcat(*g_parts) if g_parts else ca.SX(0, 1)
     slack_cost_total = ca.sum1(ca.vertcat(*slack_terms)) if slack_terms else ca.SX(0)
-    rows = int(g.shape[0])
     return Transcription(
         w=ca.vertcat(*w_parts),
         p=p,
@@ -368,8 +475,8 @@ def single_shooting(model: StageModel) -> Transcription:
         g=g,
         lbw=np.array(lbw),
         ubw=np.array(ubw),
-        lbg=np.zeros(rows),
-        ubg=np.full(rows, np.inf),
+        lbg=np.array(lbg),
+        ubg=np.array(ubg),
         states=ca.horzcat(*states),
         input_slots=np.array(input_slots, dtype=np.int64),
     )

@@ -6,7 +6,8 @@ One rollout of a scenario, on one simulated clock (``t_k = k * dt``):
    arrival times, stale ones are discarded, the timeout brakes);
 2. the controller reads the odometry measurement and solves against the
    time-indexed reference over its horizon;
-3. the command is sent at ``t_k + compute_time`` (``batch.compute_time``: a
+3. the command (``controller.packetized``: the whole plan, stamped ``t_k``, for
+   the plant's plan buffer) is sent at ``t_k + compute_time`` (``batch.compute_time``: a
    fixed value, deterministic bit for bit, or ``"measured"``: the solve's wall
    time), passes :meth:`LinkScheduler.transmit` at that instant, so the TWT
    phase of the control timeline decides its wait, and is submitted to the
@@ -27,6 +28,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from unicycle_sim.plan_buffer import StampedPlan
 from unicycle_sim.plant import UnicyclePlant
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
@@ -52,8 +54,9 @@ class SolvingController(Protocol):
         reference_states: FloatArray,
         reference_inputs: FloatArray,
         u_prev: FloatArray,
+        now: float | None = None,
     ) -> ControlResult:
-        """One control step."""
+        """One control step (``now``: the tick [s])."""
 
     def reset(self) -> None:
         """Forget the warm start."""
@@ -314,6 +317,9 @@ def run_rollout(
     fallback: list[str] = []
     margins: dict[str, float] = {}
     u_prev = np.zeros(2)
+    packetized = scenario.controller.packetized
+    predicted_next = np.full((steps, 3), math.nan)
+    effect_times = np.full(steps, math.nan)
 
     clock = time.perf_counter
     call_time = 0.0
@@ -327,13 +333,26 @@ def run_rollout(
         measurement = plant.measure()
         measurements[k] = measurement
         called = clock()
-        result = controller.solve(
-            measurement,
-            reference_table[k : k + horizon + 1],
-            reference_inputs[k : k + horizon],
-            u_prev,
-        )
+        if packetized:
+            result = controller.solve(
+                measurement,
+                reference_table[k : k + horizon + 1],
+                reference_inputs[k : k + horizon],
+                u_prev,
+                now=t_k,
+            )
+        else:
+            result = controller.solve(
+                measurement,
+                reference_table[k : k + horizon + 1],
+                reference_inputs[k : k + horizon],
+                u_prev,
+            )
         call_time += clock() - called
+        if math.isfinite(result.effect_time) and isinstance(controller, Controller):
+            # the one-step prediction whose error sizes the quantile tube (not timed)
+            predicted_next[k] = controller.predict_state(measurement, t_k, t_k + dt)
+            effect_times[k] = result.effect_time
         u = result.u
         commands[k] = u
         solve_times[k] = result.solve_time
@@ -352,7 +371,11 @@ def run_rollout(
         if ok:
             delays[k] = delay
             delivered[k] = True
-            plant.submit(k, send_time, send_time + delay, float(u[0]), float(u[1]))
+            if packetized:
+                plan = StampedPlan.of(k, t_k, dt, result.predicted_inputs, send_time)
+                plant.submit_plan(plan, send_time + delay)
+            else:
+                plant.submit(k, send_time, send_time + delay, float(u[0]), float(u[1]))
         u_prev = np.array(u, dtype=float)
     plant.advance_to(steps * dt)
     states[steps] = plant.state
@@ -393,4 +416,7 @@ def run_rollout(
         discarded=len(plant.discarded),
         timeouts=len(plant.timeouts),
         metrics=metrics,
+        extra={"predicted_next": predicted_next, "effect_times": effect_times}
+        if packetized
+        else {},
     )

@@ -51,7 +51,8 @@ from wifi_nmpc_bringup.batch.loop import (
     run_rollout,
     warm_link_tables,
 )
-from wifi_nmpc_bringup.config.calibration import Calibration, calibrated_scenario
+from wifi_nmpc_bringup.batch.residuals import batch_calibrated
+from wifi_nmpc_bringup.config.calibration import Calibration
 from wifi_nmpc_bringup.config.scenario import Scenario, scenario_from_dict
 from wifi_nmpc_common.errors import WifiNmpcError
 
@@ -158,7 +159,7 @@ def run_job(job: Job, caches: WorkerCaches) -> Any:
         start = time.perf_counter()
         scenario = caches.scenario(job[1])
         tables = caches.contention(scenario)
-        calibrated, calibration = calibrated_scenario(scenario, tables)
+        calibrated, calibration = batch_calibrated(scenario, tables)
         if tables is not None and precomputable_link(calibrated):
             # the rollouts' link draws do not depend on the controller: run them
             # once here; the tables stay in this worker

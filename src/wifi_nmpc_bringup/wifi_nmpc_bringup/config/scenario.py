@@ -94,17 +94,24 @@ class BatchConfig:
             timeline) to calibrate the tube when ``controller.calibrate`` is true.
         lap_tolerance: a rollout completes the lap when its final position
             error and its closest approach to each lobe tip are below this [m].
+        residual_rollouts: calibration rollouts of the ``quantile`` tube (their
+            one-step prediction errors size it), in [1, 1000].
     """
 
     compute_time: float | str = 0.005
     calibration_packets: int = 2000
     lap_tolerance: float = 0.5
+    residual_rollouts: int = 2
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], field: str = "batch") -> BatchConfig:
         """Validate ``data`` and build the config; unknown keys are rejected."""
         require_mapping(field, data)
-        reject_unknown_keys(field, data, ("compute_time", "calibration_packets", "lap_tolerance"))
+        reject_unknown_keys(
+            field,
+            data,
+            ("compute_time", "calibration_packets", "lap_tolerance", "residual_rollouts"),
+        )
         defaults = cls()
         raw = data.get("compute_time", defaults.compute_time)
         compute_time: float | str
@@ -127,6 +134,12 @@ class BatchConfig:
             ),
             lap_tolerance=require_positive(
                 f"{field}.lap_tolerance", data.get("lap_tolerance", defaults.lap_tolerance)
+            ),
+            residual_rollouts=require_int(
+                f"{field}.residual_rollouts",
+                data.get("residual_rollouts", defaults.residual_rollouts),
+                low=1,
+                high=1000,
             ),
         )
 

@@ -1,0 +1,74 @@
+"""The reference detour round on-path obstacles (see wifi_mpc_controller.controller)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+_TWO_PI = 2.0 * math.pi
+
+
+def detour_reference(
+    x: FloatArray,
+    x_ref: FloatArray,
+    obstacle_rows: Sequence[tuple[float, float, float]],
+    margin: float,
+    sides: dict[int, float],
+) -> FloatArray:
+    """``x_ref`` with rows 1..N pushed round the obstacles (controller module docstring).
+
+    ``obstacle_rows``: (x, y, clearance radius incl. margins) [m]; ``margin``: the detour
+    margin [m]; ``sides``: per obstacle index the side chosen (kept between calls).
+
+    Plain Python on N x M scalars: for N = 10 rows and a few obstacles this is several
+    times faster than the same arithmetic on small numpy arrays.
+    """
+    rows = x_ref[1:].tolist()
+    moved = [False] * len(rows)
+    for index, (cx, cy, clearance) in enumerate(obstacle_rows):
+        radius = clearance + margin
+        radius_squared = radius * radius
+        inside = [
+            k
+            for k, (px, py, _heading) in enumerate(rows)
+            if (px - cx) * (px - cx) + (py - cy) * (py - cy) < radius_squared
+        ]
+        if not inside:
+            sides.pop(index, None)
+            continue
+        side = sides.get(index)
+        if side is None:
+            nearest = min(inside, key=lambda k: (rows[k][0] - cx) ** 2 + (rows[k][1] - cy) ** 2)
+            heading = rows[nearest][2]
+            lateral = -math.sin(heading) * (x[0] - cx) + math.cos(heading) * (x[1] - cy)
+            side = -1.0 if lateral < 0.0 else 1.0
+            sides[index] = side
+        for k in inside:
+            px, py, heading = rows[k]
+            nx, ny = -side * math.sin(heading), side * math.cos(heading)
+            ox, oy = px - cx, py - cy
+            along = ox * nx + oy * ny
+            # smallest t >= 0 with |offset + t n| = radius
+            shift = -along + math.sqrt(max(along * along - ox * ox - oy * oy + radius_squared, 0.0))
+            rows[k][0] = px + shift * nx
+            rows[k][1] = py + shift * ny
+            moved[k] = True
+    if not any(moved):
+        return x_ref
+    previous_x, previous_y = float(x_ref[0, 0]), float(x_ref[0, 1])
+    detoured = x_ref.copy()
+    count = len(rows)
+    for k, (px, py, reference_heading) in enumerate(rows):
+        heading = reference_heading
+        # rows whose point moved, and the row leading into a moved point
+        if moved[k] or (k + 1 < count and moved[k + 1]):
+            direction = math.atan2(py - previous_y, px - previous_x)
+            heading += (direction - heading + math.pi) % _TWO_PI - math.pi
+        detoured[k + 1] = (px, py, heading)
+        previous_x, previous_y = px, py
+    return detoured

@@ -1,0 +1,180 @@
+"""The wireless-aware controller's model of the link and of the actuator's plan buffer.
+
+Per tick ``t_k`` (:meth:`Playback.prepare`):
+
+1. the plan about to be computed is sent at ``s = t_k + send_offset`` and is
+   predicted to take effect at ``t_e`` (:meth:`LinkTiming.effect_time`: the next
+   TWT service period after ``s``, behind the previous frame, plus the mean
+   service time; ``delay_prediction: constant``: ``t_k + nominal_delay``);
+2. until ``t_e`` the buffer plays the plans already sent, each from its own
+   predicted effect time, by their stamps (the newest in effect wins; a plan that
+   ran out brakes): the state at ``t_e`` is predicted from the measured state by
+   the exact arcs of that input signal;
+3. the OCP starts there (``z_init = [x(t_e), u_in]``, ``u_in`` the input in effect
+   just before ``t_e``) on the tick's slot grid: the stages before the slot of
+   ``t_e`` do not act, that slot acts for the rest of it (``a_m``), later ones for h
+   (the hold parameters of :mod:`wifi_mpc_controller.ocp`).
+
+After the solve :meth:`Playback.record` keeps the plan as sent, so the next
+tick knows what plays. The buffer's timeout is not modelled: the prediction
+assumes every plan arrives (a lost one shows up as prediction error).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wifi_mpc_controller.config import ControllerConfig
+from wifi_mpc_controller.ocp import HOLD_SIZE
+from wifi_nmpc_common.world.dynamics import arc_step
+
+FloatArray = NDArray[np.float64]
+
+KEPT_PLANS = 8
+"""Plans remembered: more than can be in flight at once (worst delay < 8 h)."""
+
+_BOUNDARY = 1e-9  # [s] a time this close to a slot boundary belongs to the later slot
+
+
+@dataclass(frozen=True)
+class SentPlan:
+    """A plan as sent: seq, stamp [s], inputs (N, 2), predicted effect time [s]."""
+
+    seq: int
+    stamp: float
+    inputs: FloatArray
+    effect: float
+
+
+@dataclass(frozen=True)
+class TickPrediction:
+    """What :meth:`Playback.prepare` predicts for one tick.
+
+    Attributes:
+        now: the tick t_k [s]; send: the send time [s]; effect: predicted t_e [s].
+        state: predicted state at t_e [m, m, rad]; u_in: input in effect before t_e.
+        slot: index m of the slot containing t_e; clipped: t_e was beyond the hold
+            stages and was moved to their end.
+        hold: (hold_stages * 2,) the OCP's hold parameters [a_k s, c_k].
+    """
+
+    now: float
+    send: float
+    effect: float
+    state: FloatArray
+    u_in: FloatArray
+    slot: int
+    clipped: bool
+    hold: FloatArray
+
+
+class Playback:
+    """The actuator's plan buffer as the controller predicts it (see the module docstring)."""
+
+    def __init__(self, config: ControllerConfig) -> None:
+        self.config = config
+        self._plans: deque[SentPlan] = deque(maxlen=KEPT_PLANS)
+        self._busy_until = -math.inf
+
+    def reset(self) -> None:
+        """Forget the plans sent (a new run)."""
+        self._plans.clear()
+        self._busy_until = -math.inf
+
+    def effect_time(self, now: float) -> float:
+        """Predicted effect time [s] of a plan computed at tick ``now`` [s]."""
+        config = self.config
+        if config.delay_prediction == "constant":
+            return now + config.nominal_delay
+        send = now + config.timing.send_offset
+        return config.timing.effect_time(send, self._busy_until)
+
+    def _in_effect(self, time: float) -> SentPlan | None:
+        """The plan the buffer plays at ``time`` (newest seq whose effect is <= time)."""
+        best = None
+        for plan in self._plans:
+            if plan.effect <= time and (best is None or plan.seq > best.seq):
+                best = plan
+        return best
+
+    def input_at(self, time: float) -> FloatArray:
+        """The input the buffer is predicted to play at ``time`` [m/s, rad/s]."""
+        plan = self._in_effect(time)
+        if plan is None:
+            return np.zeros(2)
+        slot = self._slot(plan, time)
+        if slot >= plan.inputs.shape[0]:
+            return np.zeros(2)
+        return np.asarray(plan.inputs[slot], dtype=float)
+
+    def _slot(self, plan: SentPlan, time: float) -> int:
+        if time < plan.stamp:
+            return 0
+        return math.floor((time - plan.stamp) / self.config.dt + _BOUNDARY)
+
+    def integrate(self, state: FloatArray, start: float, end: float) -> FloatArray:
+        """The state at ``end`` from ``state`` at ``start`` under the predicted playback.
+
+        Walks the segments of constant input: the plan in effect plays its slot until
+        the slot ends or a newer plan takes effect, whichever is first.
+        """
+        px, py, theta = (float(value) for value in state)
+        dt = self.config.dt
+        time = start
+        plans = list(self._plans)
+        while time < end:
+            plan = self._in_effect(time)
+            switch = min(
+                (p.effect for p in plans if p.effect > time and (plan is None or p.seq > plan.seq)),
+                default=math.inf,
+            )
+            if plan is None:
+                v = omega = 0.0
+                boundary = math.inf
+            else:
+                slot = self._slot(plan, time)
+                if slot >= plan.inputs.shape[0]:
+                    v = omega = 0.0
+                    boundary = math.inf
+                else:
+                    v, omega = float(plan.inputs[slot, 0]), float(plan.inputs[slot, 1])
+                    boundary = plan.stamp + (slot + 1) * dt
+            segment_end = min(switch, boundary, end)
+            if segment_end <= time:  # rounding at a boundary: step past it
+                segment_end = min(time + _BOUNDARY, end)
+            px, py, theta = arc_step(px, py, theta, v, omega, segment_end - time)
+            time = segment_end
+        return np.array((px, py, theta))
+
+    def prepare(self, state: FloatArray, now: float) -> TickPrediction:
+        """The tick's prediction and the OCP's hold parameters (module docstring)."""
+        config = self.config
+        dt, stages = config.dt, config.hold_stages
+        effect = max(self.effect_time(now), now)
+        clipped = False
+        latest = now + stages * dt - 1e-6
+        if effect > latest:
+            effect, clipped = latest, True
+        slot = min(math.floor((effect - now) / dt + _BOUNDARY), stages - 1)
+        hold = np.zeros(stages * HOLD_SIZE)
+        for k in range(stages):
+            if k == slot:
+                hold[HOLD_SIZE * k : HOLD_SIZE * (k + 1)] = (now + (k + 1) * dt - effect, 1.0)
+            elif k > slot:
+                hold[HOLD_SIZE * k : HOLD_SIZE * (k + 1)] = (dt, 1.0)
+        predicted = self.integrate(state, now, effect)
+        u_in = self.input_at(effect - 1e-9) if effect > now else self.input_at(now)
+        send = now + config.timing.send_offset
+        return TickPrediction(now, send, effect, predicted, u_in, slot, clipped, hold)
+
+    def record(self, seq: int, prediction: TickPrediction, inputs: FloatArray) -> None:
+        """Keep the plan sent at this tick (it plays from ``prediction.effect``)."""
+        self._plans.append(
+            SentPlan(seq, prediction.now, np.array(inputs, dtype=float), prediction.effect)
+        )
+        self._busy_until = max(self._busy_until, prediction.effect)
