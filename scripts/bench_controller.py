@@ -7,6 +7,12 @@ time and tracking RMSE per backend, the P99 ratio against IPOPT and the RMSE
 difference.
 
     python scripts/bench_controller.py [--steps 200] [--backends rti fatrop ipopt]
+    python scripts/bench_controller.py --wireless S3w   # + the wireless-aware controller
+
+With ``--wireless SCENARIO`` each backend also runs the wireless-aware controller of
+that scenario (calibrated from its link): its plans are played by the plant's plan
+buffer from their predicted effect times (the TWT schedule of the scenario's link),
+and a second table prints its P99 against the standard NMPC's on the same backend.
 """
 
 from __future__ import annotations
@@ -104,6 +110,94 @@ def benchmark(
     return figures
 
 
+def wireless_benchmark(
+    backends: Sequence[str], steps: int, scenario_name: str, repeats: int = 3
+) -> list[BackendFigures]:
+    """The wireless-aware controller of ``scenario_name`` per backend (figures as above).
+
+    The plant (unicycle_sim's, with its plan buffer) receives each plan at the
+    controller's predicted effect time, so the loop is deterministic and the
+    per-step minimum over repeats applies as in :func:`benchmark`.
+    """
+    from unicycle_sim.plan_buffer import StampedPlan
+    from unicycle_sim.plant import PlantConfig, UnicyclePlant
+    from wifi_nmpc_bringup.batch.loop import calibrated_scenario
+    from wifi_nmpc_bringup.config.scenario import load_scenario
+    from wifi_nmpc_common.world.world import World
+
+    scenario, _ = calibrated_scenario(load_scenario(scenario_name))
+    if scenario.controller.variant != "wireless_aware":
+        raise WifiNmpcError(f"--wireless {scenario_name}: its controller is not wireless_aware")
+    world = World(scenario.world)
+    reference = world.reference
+    figures = []
+    for backend in backends:
+        config = ControllerConfig.from_dict({**scenario.controller.to_dict(), "backend": backend})
+        controller = make_controller(
+            config, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
+        )
+        dt, n = config.dt, config.horizon
+        runs = []
+        for _ in range(repeats + 1):  # the first run is an untimed warm-up
+            controller.reset()
+            plant = UnicyclePlant(PlantConfig(), reference.state(0.0))
+            states, times, success = [plant.state], [], []
+            for k in range(steps):
+                now = k * dt
+                plant.advance_to(now)
+                horizon_times = (k + np.arange(n + 1, dtype=float)) * dt
+                result = controller.solve(
+                    plant.state,
+                    reference.states(horizon_times),
+                    reference.inputs(horizon_times[:n]),
+                    np.zeros(2),
+                    now=now,
+                )
+                plan = StampedPlan.of(k, now, dt, result.predicted_inputs)
+                plant.submit_plan(plan, max(result.effect_time, now))
+                times.append(result.solve_time)
+                success.append(result.success)
+            plant.advance_to(steps * dt)
+            states.append(plant.state)
+            runs.append((np.array(times), np.array(success), plant.state))
+        timed = runs[1:]
+        table = np.vstack([t for t, _, _ in timed])
+        per_step = np.min(table, axis=0)
+        reference_path = reference.states(np.arange(steps + 1, dtype=float) * dt)
+        del states
+        figures.append(
+            BackendFigures(
+                backend=backend,
+                median=float(np.median(per_step)),
+                p99=float(np.percentile(per_step, 99)),
+                max=float(np.max(per_step)),
+                raw_p99=float(np.percentile(table, 99)),
+                rmse=float(np.linalg.norm(timed[0][2][:2] - reference_path[-1, :2])),
+                violation_rate=0.0,
+                failures=int(np.sum(~timed[0][1])),
+            )
+        )
+    return figures
+
+
+def format_wireless_table(
+    standard: Sequence[BackendFigures], wireless: Sequence[BackendFigures]
+) -> str:
+    """The wireless-aware controller's solve times against the standard NMPC's, per backend."""
+    lines = [
+        f"{'backend':<8} {'std P99 ms':>11} {'new P99 ms':>11} {'ratio':>7} "
+        f"{'std median':>11} {'new median':>11} {'new raw P99':>12} {'<= 1.5x':>8}"
+    ]
+    for std, new in zip(standard, wireless, strict=True):
+        ratio = new.p99 / std.p99
+        lines.append(
+            f"{new.backend:<8} {1e3 * std.p99:>11.3f} {1e3 * new.p99:>11.3f} {ratio:>6.2f}x "
+            f"{1e3 * std.median:>11.3f} {1e3 * new.median:>11.3f} {1e3 * new.raw_p99:>12.3f} "
+            f"{'yes' if ratio <= 1.5 else 'NO':>8}"
+        )
+    return "\n".join(lines)
+
+
 def format_table(figures: Sequence[BackendFigures]) -> str:
     """The benchmark table, with ratios against IPOPT when it ran."""
     lines = [
@@ -159,6 +253,11 @@ def main(argv: list[str] | None = None) -> int:
         "and --nominal-delay",
     )
     parser.add_argument("--nominal-delay", type=float, help="controller nominal_delay [s]")
+    parser.add_argument(
+        "--wireless",
+        metavar="SCENARIO",
+        help="also run this scenario's wireless-aware controller (e.g. S3w) per backend",
+    )
     args = parser.parse_args(argv)
     if args.steps < 1:
         print("bench_controller: --steps must be an integer in [1, inf)", file=sys.stderr)
@@ -185,6 +284,11 @@ def main(argv: list[str] | None = None) -> int:
         figures = benchmark(
             args.backends, args.steps, args.variant, args.repeats, overrides, args.delay
         )
+        wireless = (
+            wireless_benchmark(args.backends, args.steps, args.wireless, args.repeats)
+            if args.wireless
+            else None
+        )
     except WifiNmpcError as error:
         print(f"bench_controller: {error}", file=sys.stderr)
         return 2
@@ -196,6 +300,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(format_table(figures))
     print(target_verdict(figures))
+    if wireless is not None:
+        print(
+            f"wireless-aware controller of {args.wireless} (plans played from their predicted "
+            "effect times) against the standard NMPC above, same backend; the final position "
+            "error stands in the RMSE column of its figures"
+        )
+        print(format_wireless_table(figures, wireless))
     return 0
 
 

@@ -254,6 +254,8 @@ class UnicyclePlant:
         Raises:
             PlantError: ``arrival_time`` lies in the plant's past or a value is not finite.
         """
+        if self._buffer is not None:
+            raise PlantError("a plant that plays plans cannot also play single commands")
         if not (math.isfinite(arrival_time) and math.isfinite(v) and math.isfinite(omega)):
             raise PlantError(f"command {seq}: arrival_time, v and omega must be finite")
         if arrival_time < self._time:
@@ -270,7 +272,12 @@ class UnicyclePlant:
 
         Returns:
             True if it took effect, False if it was stale and discarded.
+
+        Raises:
+            PlantError: the plant plays plans (packetized mode).
         """
+        if self._buffer is not None:
+            raise PlantError("a plant that plays plans cannot also play single commands")
         return self._take_effect(
             _Pending(self._time, int(seq), self._time if send_time is None else send_time, v, omega)
         )

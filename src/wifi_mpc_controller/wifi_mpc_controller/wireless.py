@@ -35,8 +35,8 @@ from wifi_nmpc_common.world.dynamics import arc_step
 
 FloatArray = NDArray[np.float64]
 
-KEPT_PLANS = 8
-"""Plans remembered: more than can be in flight at once (worst delay < 8 h)."""
+KEPT_PLANS = 4
+"""Plans remembered: more than can be in flight at once (the worst delay is < 3 h)."""
 
 _BOUNDARY = 1e-9  # [s] a time this close to a slot boundary belongs to the later slot
 
@@ -96,11 +96,10 @@ class Playback:
 
     def _in_effect(self, time: float) -> SentPlan | None:
         """The plan the buffer plays at ``time`` (newest seq whose effect is <= time)."""
-        best = None
-        for plan in self._plans:
-            if plan.effect <= time and (best is None or plan.seq > best.seq):
-                best = plan
-        return best
+        for plan in reversed(self._plans):  # appended in seq order: newest first
+            if plan.effect <= time:
+                return plan
+        return None
 
     def input_at(self, time: float) -> FloatArray:
         """The input the buffer is predicted to play at ``time`` [m/s, rad/s]."""
@@ -129,10 +128,11 @@ class Playback:
         plans = list(self._plans)
         while time < end:
             plan = self._in_effect(time)
-            switch = min(
-                (p.effect for p in plans if p.effect > time and (plan is None or p.seq > plan.seq)),
-                default=math.inf,
-            )
+            newest = -1 if plan is None else plan.seq
+            switch = math.inf
+            for other in plans:
+                if other.seq > newest and time < other.effect < switch:
+                    switch = other.effect
             if plan is None:
                 v = omega = 0.0
                 boundary = math.inf

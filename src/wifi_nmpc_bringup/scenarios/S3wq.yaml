@@ -86,7 +86,7 @@ controller:
   tube: true
   delay_prediction: twt
   slew_limit: [0.15, 0.75]
-  coverage: 0.99
+  coverage: 0.95  # the quantile tube's stated level, checked on held-out rollouts
   residual_position: 0.0
   residual_heading: 0.0
   # near-hard obstacle constraints (exact penalty); the deadlock in front of the on-path

@@ -1,0 +1,184 @@
+"""The wireless-aware controller: effect-time prediction, slew limits, unsound combinations."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from unicycle_sim.plan_buffer import StampedPlan
+from unicycle_sim.plant import PlantConfig, UnicyclePlant
+from wifi6_link_emulator.config import TwtConfig
+from wifi6_link_emulator.twt import twt_wait_scalar
+from wifi_mpc_controller.config import ControllerConfig
+from wifi_mpc_controller.controller import make_controller
+from wifi_mpc_controller.margins import residual_bound, tube_margins
+from wifi_mpc_controller.timing import LinkTiming
+from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.world.world import World
+
+TIMING = {
+    "wake_interval": 0.19,
+    "wake_duration": 0.005,
+    "phase": 0.03,
+    "send_offset": 0.002,
+    "service_mean": 0.002,
+    "service_spread": 0.003,
+}
+SLEW = [0.15, 0.75]
+
+
+def wireless_config(**changes: object) -> ControllerConfig:
+    data: dict[str, object] = {
+        "variant": "wireless_aware",
+        "packetized": True,
+        "integrator": "rk4",
+        "horizon": 12,
+        "slew_limit": SLEW,
+        "tube": True,
+        "tightening": "residual",
+        "timing": TIMING,
+    }
+    data.update(changes)
+    return ControllerConfig.from_dict(data)
+
+
+@pytest.mark.parametrize("send", [0.0, 0.004, 0.005, 0.031, 0.034, 0.1, 0.2199, 0.221, 1.7, 3.9])
+def test_release_time_is_the_next_service_period(send: float) -> None:
+    timing = LinkTiming.from_dict(TIMING)
+    interval, duration, phase = 0.19, 0.005, 0.03
+    # closed form: inside a window (offset < duration) at once, else the next window start
+    offset = (send - phase) % interval
+    expected = send if offset < duration else send - offset + interval
+    assert timing.release_time(send) == pytest.approx(expected, abs=1e-12)
+    # the same as the link's own TWT model
+    twt = TwtConfig.from_dict(
+        {"enabled": True, "wake_interval": interval, "wake_duration": duration, "phase": phase}
+    )
+    assert timing.release_time(send) == pytest.approx(send + twt_wait_scalar(send, twt)[0])
+    # effect: behind the previous frame, plus the service time
+    assert timing.effect_time(send) == pytest.approx(expected + 0.002)
+    assert timing.effect_time(send, busy_until=expected + 0.01) == pytest.approx(expected + 0.012)
+
+
+def test_no_twt_means_send_plus_service() -> None:
+    timing = LinkTiming.from_dict({"send_offset": 0.002, "service_mean": 0.0015})
+    assert timing.effect_time(0.302) == pytest.approx(0.3035)
+    with pytest.raises(ConfigError, match="wake_duration"):
+        LinkTiming.from_dict({"wake_interval": 0.1, "wake_duration": 0.1})
+
+
+def test_predicted_effect_times_follow_the_schedule() -> None:
+    config = wireless_config()
+    world = World()
+    controller = make_controller(config, world.obstacle_tuples(), world.robot_radius)
+    reference = world.reference
+    timing = config.timing
+    busy = -math.inf
+    for k in range(12):
+        now = k * config.dt
+        times = now + np.arange(config.horizon + 1) * config.dt
+        result = controller.solve(
+            reference.state(now),
+            reference.states(times),
+            reference.inputs(times[:-1]),
+            np.zeros(2),
+            now=now,
+        )
+        expected = max(timing.release_time(now + timing.send_offset), busy) + timing.service_mean
+        assert result.effect_time == pytest.approx(expected, abs=1e-12)
+        busy = expected
+        assert result.plan_stamp == pytest.approx(now)
+
+
+def run_packetized(config: ControllerConfig, steps: int) -> tuple[list[np.ndarray], float]:
+    """Closed loop: each plan reaches the plan buffer at its predicted effect time."""
+    world = World()
+    controller = make_controller(config, world.obstacle_tuples(), world.robot_radius)
+    reference = world.reference
+    plant = UnicyclePlant(PlantConfig(), reference.state(0.0))
+    plans, worst = [], 0.0
+    for k in range(steps):
+        now = k * config.dt
+        plant.advance_to(now)
+        if k > 0:  # the previous tick's one-step prediction against the plant
+            worst = max(worst, float(np.linalg.norm(plant.state[:2] - predicted[:2])))
+        times = now + np.arange(config.horizon + 1) * config.dt
+        result = controller.solve(
+            plant.state,
+            reference.states(times),
+            reference.inputs(times[:-1]),
+            np.zeros(2),
+            now=now,
+        )
+        assert result.success, result.status
+        predicted = controller.predict_state(plant.state, now, now + config.dt)
+        plant.submit_plan(
+            StampedPlan.of(k, now, config.dt, result.predicted_inputs), result.effect_time
+        )
+        plans.append(result.predicted_inputs)
+    return plans, worst
+
+
+def test_slew_limits_are_honoured_by_every_plan_and_prediction_is_exact() -> None:
+    config = wireless_config()
+    plans, worst = run_packetized(config, 40)
+    limit = np.array(SLEW) + 1e-6
+    for inputs in plans:
+        assert np.all(np.abs(np.diff(inputs, axis=0)) <= limit)
+    # each plan's first input against the plan in effect before it: the played jump
+    for previous, current in zip(plans, plans[1:], strict=False):
+        assert np.all(np.abs(current[0] - previous[1]) <= 2 * limit)
+    # exact timing (no service spread in this loop): one-step prediction within rounding
+    assert worst < 1e-6
+
+
+def test_residual_bound_follows_slew_and_timing() -> None:
+    config = wireless_config()
+    position, heading = residual_bound(config)
+    dv, domega = SLEW
+    delta = TIMING["service_spread"]
+    settle = config.dt + config.timing.worst_delay()
+    assert position == pytest.approx(delta * (dv + 0.8 * domega * (delta / 2 + settle)))
+    assert heading == pytest.approx(domega * delta)
+    margins = tube_margins(config)
+    assert margins.obstacle == pytest.approx(position)
+    tighter = wireless_config(slew_limit=[0.05, 0.25])
+    assert tube_margins(tighter).obstacle < margins.obstacle
+    assert tube_margins(wireless_config(tube=False)).obstacle == 0.0
+    quantile = wireless_config(tightening="quantile", residual_position=0.004)
+    assert tube_margins(quantile).obstacle == pytest.approx(0.004)
+
+
+@pytest.mark.parametrize(
+    ("changes", "field", "reason"),
+    [
+        ({"variant": "delay_compensated", "packetized": True}, "packetized", "plan buffer"),
+        ({"packetized": False}, "packetized", "single command"),
+        ({"variant": "nmpc", "packetized": False, "tube": True}, "tube", "variant: tube"),
+        (
+            {"variant": "tube", "packetized": False, "tube": False, "tightening": "residual"},
+            "tightening",
+            "whole delay",
+        ),
+        ({"slew_limit": None}, "tightening", "slew_limit"),
+    ],
+)
+def test_unsound_combinations_are_rejected(
+    changes: dict[str, object], field: str, reason: str
+) -> None:
+    with pytest.raises(ConfigError, match=reason) as caught:
+        wireless_config(**changes)
+    assert caught.value.field == f"controller.{field}"
+
+
+def test_sound_combinations_are_accepted() -> None:
+    dc_tube = ControllerConfig.from_dict(
+        {"variant": "delay_compensated", "tube": True, "delta_p99": 0.01}
+    )
+    assert dc_tube.tube_on and tube_margins(dc_tube).obstacle > 0.0
+    assert wireless_config(tightening="paper").tube_on
+    constant = wireless_config(delay_prediction="constant", nominal_delay=0.05, tau_max=0.05)
+    assert constant.hold_stages == 1
+    assert wireless_config().hold_stages == 2  # worst delay 0.194 s < 2 h
