@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -99,11 +100,12 @@ def run_packetized(config: ControllerConfig, steps: int) -> tuple[list[np.ndarra
     reference = world.reference
     plant = UnicyclePlant(PlantConfig(), reference.state(0.0))
     plans, worst = [], 0.0
+    predicted = plant.state
     for k in range(steps):
         now = k * config.dt
         plant.advance_to(now)
-        if k > 0:  # the previous tick's one-step prediction against the plant
-            worst = max(worst, float(np.linalg.norm(plant.state[:2] - predicted[:2])))
+        # the previous tick's one-step prediction against the plant
+        worst = max(worst, float(np.linalg.norm(plant.state[:2] - predicted[:2])))
         times = now + np.arange(config.horizon + 1) * config.dt
         result = controller.solve(
             plant.state,
@@ -128,7 +130,7 @@ def test_slew_limits_are_honoured_by_every_plan_and_prediction_is_exact() -> Non
     for inputs in plans:
         assert np.all(np.abs(np.diff(inputs, axis=0)) <= limit)
     # each plan's first input against the plan in effect before it: the played jump
-    for previous, current in zip(plans, plans[1:], strict=False):
+    for previous, current in itertools.pairwise(plans):
         assert np.all(np.abs(current[0] - previous[1]) <= 2 * limit)
     # exact timing (no service spread in this loop): one-step prediction within rounding
     assert worst < 1e-6
