@@ -121,7 +121,7 @@ def wireless_benchmark(
     """
     from unicycle_sim.plan_buffer import StampedPlan
     from unicycle_sim.plant import PlantConfig, UnicyclePlant
-    from wifi_nmpc_bringup.batch.loop import calibrated_scenario
+    from wifi_nmpc_bringup.config.calibration import calibrated_scenario
     from wifi_nmpc_bringup.config.scenario import load_scenario
     from wifi_nmpc_common.world.world import World
 

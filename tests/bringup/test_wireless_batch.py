@@ -5,12 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wifi_nmpc_bringup.batch.loop import calibrated_scenario, run_rollout
+from wifi_nmpc_bringup.batch.loop import run_rollout
 from wifi_nmpc_bringup.batch.residuals import (
     CALIBRATION_ROLLOUT_BASE,
+    batch_calibrated,
     conformal_quantile,
     prediction_errors,
 )
+from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import load_scenario
 
 
@@ -34,7 +36,7 @@ def test_calibration_fills_the_link_timing() -> None:
 
 def test_quantile_tube_covers_held_out_rollouts() -> None:
     base = load_scenario("S3wq").replace(steps=80, rollouts=2)
-    scenario, calibration = calibrated_scenario(base)
+    scenario, calibration = batch_calibrated(base)
     assert calibration is not None and calibration.residuals is not None
     residuals = calibration.residuals
     assert residuals.rollouts == (CALIBRATION_ROLLOUT_BASE, CALIBRATION_ROLLOUT_BASE + 1)
