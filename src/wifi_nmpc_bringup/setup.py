@@ -25,6 +25,7 @@ setup(
     entry_points={
         "console_scripts": [
             "experiment = wifi_nmpc_bringup.experiments.run:main",
+            "wireless_report = wifi_nmpc_bringup.experiments.wireless:main",
             "orchestrate = wifi_nmpc_bringup.graph.orchestrate:main",
             "recorder_node = wifi_nmpc_bringup.graph.recorder_node:main",
             "replay = wifi_nmpc_bringup.graph.ros_replay:main",

@@ -21,6 +21,10 @@ def test_conformal_quantile_rank() -> None:
     assert conformal_quantile(scores, 0.9) == 19.0  # ceil(21 * 0.9) = 19th smallest
     assert conformal_quantile(scores, 0.99) == 20.0  # rank 21 > n: the largest
     assert conformal_quantile(np.array([]), 0.9) == 0.0
+    # training-conditional: Binomial(20, 0.9) <= k - 1 with probability >= 0.9 -> k = 20
+    assert conformal_quantile(scores, 0.9, confidence=0.9) == 20.0
+    many = np.arange(1.0, 401.0)
+    assert conformal_quantile(many, 0.95, confidence=0.9) > conformal_quantile(many, 0.95)
 
 
 def test_calibration_fills_the_link_timing() -> None:
@@ -39,7 +43,8 @@ def test_quantile_tube_covers_held_out_rollouts() -> None:
     scenario, calibration = batch_calibrated(base)
     assert calibration is not None and calibration.residuals is not None
     residuals = calibration.residuals
-    assert residuals.rollouts == (CALIBRATION_ROLLOUT_BASE, CALIBRATION_ROLLOUT_BASE + 1)
+    count = base.batch.residual_rollouts
+    assert residuals.rollouts == tuple(CALIBRATION_ROLLOUT_BASE + i for i in range(count))
     assert scenario.controller.residual_position == residuals.position > 0.0
     level = scenario.controller.coverage
     held_out = []

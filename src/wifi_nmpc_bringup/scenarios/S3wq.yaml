@@ -123,4 +123,4 @@ batch:
   compute_time: 0.002
   calibration_packets: 2000
   lap_tolerance: 0.5
-  residual_rollouts: 2
+  residual_rollouts: 4

@@ -15,6 +15,7 @@ import math
 from collections.abc import Callable
 
 import numpy as np
+from scipy import stats
 from numpy.typing import NDArray
 
 from wifi6_link_emulator.contention import ContentionModel
@@ -34,16 +35,27 @@ CALIBRATION_ROLLOUT_BASE = 1_000_000
 """First rollout index of the residual calibration (evaluated rollouts are below 100 000)."""
 
 
-def conformal_quantile(scores: FloatArray, coverage: float) -> float:
-    """The ceil((n + 1) coverage)-th smallest of n scores (the largest if that is > n).
+CONFIDENCE = 0.9
+"""Probability that the calibrated quantile covers at least ``coverage`` of new scores."""
 
-    For exchangeable scores a new score is below it with probability >= coverage.
+
+def conformal_quantile(
+    scores: FloatArray, coverage: float, confidence: float | None = None
+) -> float:
+    """The k-th smallest of n scores: k = ceil((n + 1) coverage) (split conformal), or,
+    with ``confidence``, the smallest k with P(Binomial(n, coverage) <= k - 1) >=
+    confidence (training-conditional: the quantile covers at least ``coverage`` of
+    new exchangeable scores with probability >= ``confidence``). The largest score
+    if k > n.
     """
     values = np.sort(np.asarray(scores, dtype=float).ravel())
     values = values[np.isfinite(values)]
     if values.size == 0:
         return 0.0
-    rank = math.ceil((values.size + 1) * coverage)
+    if confidence is None:
+        rank = math.ceil((values.size + 1) * coverage)
+    else:
+        rank = int(stats.binom.ppf(confidence, values.size, coverage)) + 1
     return float(values[min(rank, values.size) - 1])
 
 
@@ -80,8 +92,8 @@ def calibrate_residuals(
     pooled_position = np.concatenate(positions)
     pooled_heading = np.concatenate(headings)
     return ResidualCalibration(
-        position=conformal_quantile(pooled_position, controller.coverage),
-        heading=conformal_quantile(pooled_heading, controller.coverage),
+        position=conformal_quantile(pooled_position, controller.coverage, CONFIDENCE),
+        heading=conformal_quantile(pooled_heading, controller.coverage, CONFIDENCE),
         coverage=controller.coverage,
         scores=int(np.sum(np.isfinite(pooled_position))),
         rollouts=indices,
