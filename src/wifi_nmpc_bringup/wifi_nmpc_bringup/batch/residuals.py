@@ -15,8 +15,8 @@ import math
 from collections.abc import Callable
 
 import numpy as np
-from scipy import stats
 from numpy.typing import NDArray
+from scipy import stats
 
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.streams import contention_tables
