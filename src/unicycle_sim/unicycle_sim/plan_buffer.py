@@ -38,6 +38,9 @@ BRAKE_NONE = ""
 BRAKE_RUN_OUT = "run_out"
 BRAKE_TIMEOUT = "timeout"
 
+_GRID_TOLERANCE = 1e-6
+"""Point times on the wire may be off the slot grid by this much [s] (integer ns)."""
+
 _SLOT_TOLERANCE = 1e-9
 """A time within this of a slot boundary belongs to the later slot [s] (float rounding)."""
 
@@ -87,6 +90,31 @@ class StampedPlan:
             raise PlanError(f"plan {seq}: dt must be in (0, inf) [s], got {dt!r}")
         table = tuple((float(v), float(w)) for v, w in rows.tolist())
         return cls(int(seq), float(stamp), float(dt), table, float(send_time))
+
+    @classmethod
+    def from_points(
+        cls,
+        seq: int,
+        stamp: float,
+        offsets: Sequence[float],
+        inputs: Sequence[Sequence[float]],
+        send_time: float = math.nan,
+    ) -> StampedPlan:
+        """Build a plan from point offsets after the stamp [s] (0, dt, 2 dt, ...), as a
+        trajectory message carries them.
+
+        Raises:
+            PlanError: the offsets are not 0, dt, 2 dt, ... (within 1 us) or a value is bad.
+        """
+        if len(offsets) < 1 or len(offsets) != len(inputs):
+            raise PlanError(f"plan {seq}: needs one offset per input, at least one")
+        dt = offsets[1] - offsets[0] if len(offsets) > 1 else math.inf
+        uniform = all(abs(offset - j * dt) <= _GRID_TOLERANCE for j, offset in enumerate(offsets))
+        if abs(offsets[0]) > _GRID_TOLERANCE or (len(offsets) > 1 and not uniform):
+            raise PlanError(f"plan {seq}: point times must be 0, dt, 2 dt, ... after the stamp")
+        if not math.isfinite(dt):
+            raise PlanError(f"plan {seq}: a one-point plan carries no slot length")
+        return cls.of(seq, stamp, dt, inputs, send_time)
 
     @property
     def slots(self) -> int:

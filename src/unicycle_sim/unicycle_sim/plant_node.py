@@ -1,7 +1,10 @@
 """ROS 2 node ``plant``: the unicycle robot, its world, and (optionally) the clock.
 
 Integrates :class:`unicycle_sim.plant.UnicyclePlant` exactly, applies each
-``/cmd_vel`` Twist at the time it arrives, brakes on command timeout (the
+``/cmd_vel`` Twist at the time it arrives (``command_kind: twist_stamped``: a
+TwistStamped, discarded when older than the one in effect; ``plan``: each
+trajectory_msgs/MultiDOFJointTrajectory on ``/plan`` goes to the plant's plan
+buffer, :mod:`unicycle_sim.plan_buffer`), brakes on command timeout (the
 core's ``plant.command_timeout``), and publishes
 
 - ``/odom`` (nav_msgs/Odometry): the odometry measurement at ``odom_rate``;
@@ -32,13 +35,14 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from unicycle_sim.lockstep import (
@@ -53,6 +57,7 @@ from unicycle_sim.lockstep import (
     Start,
     Warn,
 )
+from unicycle_sim.plan_buffer import PlanError, StampedPlan
 from unicycle_sim.plant import PlantConfig, UnicyclePlant
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.rng import child_rng
@@ -70,7 +75,7 @@ from wifi_nmpc_common.run import RunConfig
 from wifi_nmpc_common.wire import (
     CLOCK_QOS,
     CLOCK_TOPIC,
-    CMD_VEL_TOPIC,
+    COMMAND_KINDS,
     GROUND_TRUTH_TOPIC,
     LATCHED_QOS,
     LATENCY_QOS,
@@ -84,6 +89,7 @@ from wifi_nmpc_common.wire import (
     STATUS_QOS,
     STATUS_TOPIC,
     PacketRecord,
+    command_topics,
     ns_to_seconds,
     quaternion_of_yaw,
     seconds_to_ns,
@@ -176,6 +182,9 @@ class PlantNode(Node):
         cmd_reliability = declare_string(
             self, "cmd_reliability", "best_effort", "QoS of /cmd_vel", RELIABILITY_CHOICES
         )
+        kind = declare_string(
+            self, "command_kind", "twist", "what arrives from the link", COMMAND_KINDS
+        )
         odom_reliability = declare_string(
             self, "odom_reliability", "reliable", "QoS of /odom", RELIABILITY_CHOICES
         )
@@ -206,7 +215,16 @@ class PlantNode(Node):
             if self._publish_clock
             else None
         )
-        self.create_subscription(Twist, CMD_VEL_TOPIC, self._on_cmd, make_qos(cmd_reliability, 10))
+        handlers = {
+            "twist": (Twist, self._on_cmd),
+            "twist_stamped": (TwistStamped, self._on_cmd_stamped),
+            "plan": (MultiDOFJointTrajectory, self._on_plan),
+        }
+        message_type, handler = handlers[kind]
+        self._command_topic = command_topics(kind)[1]
+        self.create_subscription(
+            message_type, self._command_topic, handler, make_qos(cmd_reliability, 10)
+        )
         self._cmd_seq = 0
         self.rejected = 0
         self._started = False
@@ -272,7 +290,7 @@ class PlantNode(Node):
             and self.count_publishers(self._odom_link_topic) < 1
         ):
             return False  # the link's odometry output is not up yet
-        return self._wait_for_subscribers == 0 or self.count_publishers(CMD_VEL_TOPIC) >= 1
+        return self._wait_for_subscribers == 0 or self.count_publishers(self._command_topic) >= 1
 
     def _odometry(self, state: Any, ns: int) -> Odometry:
         message = Odometry()
@@ -352,19 +370,51 @@ class PlantNode(Node):
         self.context.try_shutdown()
 
     # -- commands -------------------------------------------------------------------------
-    def _on_cmd(self, message: Twist) -> None:
+    def _on_cmd(self, message: Twist, seq: int | None = None) -> None:
         problem = twist_problem(message, self._max_linear, self._max_angular)
         if problem:
-            self.rejected += 1
-            self.get_logger().warning(f"rejected /cmd_vel: {problem}")
-            if self._lockstep is not None:
-                self._lockstep.on_command()
+            self._reject(problem)
             return
         if not self._started or self._finished:
             return
         t = max(self._plant_time(self._now_ns()), self.plant.time)
         self.plant.advance_to(t)
-        self.plant.apply_now(self._cmd_seq, float(message.linear.x), float(message.angular.z))
+        order = self._cmd_seq if seq is None else seq
+        self.plant.apply_now(order, float(message.linear.x), float(message.angular.z))
+        self._cmd_seq += 1
+        if self._lockstep is not None:
+            self._lockstep.on_command()
+
+    def _reject(self, problem: str) -> None:
+        self.rejected += 1
+        self.get_logger().warning(f"rejected {self._command_topic}: {problem}")
+        if self._lockstep is not None:
+            self._lockstep.on_command()
+
+    def _on_cmd_stamped(self, message: TwistStamped) -> None:
+        """A TwistStamped: its stamp [ns] orders it (an older one arriving late is stale)."""
+        self._on_cmd(message.twist, stamp_to_ns(message.header.stamp))
+
+    def _on_plan(self, message: MultiDOFJointTrajectory) -> None:
+        """A plan for the plan buffer: slot 0 starts at its stamp, seq = the stamp [ns]."""
+        stamp_ns = stamp_to_ns(message.header.stamp)
+        try:
+            inputs = []
+            for point in message.points:
+                twist = point.velocities[0] if point.velocities else Twist()
+                problem = twist_problem(twist, self._max_linear, self._max_angular)
+                if problem:
+                    raise PlanError(problem)
+                inputs.append((float(twist.linear.x), float(twist.angular.z)))
+            offsets = [stamp_to_ns(p.time_from_start) / NS for p in message.points]
+            plan = StampedPlan.from_points(stamp_ns, self._plant_time(stamp_ns), offsets, inputs)
+        except PlanError as error:
+            self._reject(f"plan stamped {stamp_ns / NS:.3f} s: {error}")
+            return
+        if not self._started or self._finished:
+            return
+        self.plant.advance_to(max(self._plant_time(self._now_ns()), self.plant.time))
+        self.plant.apply_plan_now(plan)
         self._cmd_seq += 1
         if self._lockstep is not None:
             self._lockstep.on_command()

@@ -10,7 +10,9 @@ ticks), and only once the command and status publishers have matched
 ``max_odom_age`` [s] at a tick is waited for (up to ``odom_wait_timeout``
 wall seconds), so in simulated time each tick uses the state of that tick.
 
-Out: the command (geometry_msgs/Twist on ``/wifi/cmd_vel_tx``), sent
+Out: the command (``command_kind``: geometry_msgs/Twist or TwistStamped on
+``/wifi/cmd_vel_tx``, or the whole plan, trajectory_msgs/MultiDOFJointTrajectory on
+``/wifi/plan_tx``, as :data:`wifi_nmpc_common.wire.COMMAND_KINDS` describes), sent
 ``send_offset`` [s] after the tick on the node clock (0: at once), and one
 ``/controller/status`` (diagnostic_msgs/DiagnosticArray) per tick: header
 stamp = tick time, one status ``controller`` (level OK, WARN on a fallback,
@@ -26,13 +28,15 @@ import time
 from collections import deque
 
 import numpy as np
+from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.controller import ControlResult, make_controller
@@ -48,9 +52,10 @@ from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
 from wifi_nmpc_common.wire import (
     CLOCK_QOS,
     CLOCK_TOPIC,
-    CMD_TX_TOPIC,
+    COMMAND_KINDS,
     LATCHED_QOS,
     ODOM_TOPIC,
+    PLAN_JOINT,
     REFERENCE_PATH_TOPIC,
     RELIABILITY_CHOICES,
     STATUS_HARDWARE_ID,
@@ -58,6 +63,8 @@ from wifi_nmpc_common.wire import (
     STATUS_QOS,
     STATUS_TOPIC,
     ControllerStatus,
+    command_topics,
+    ns_to_sec_nanosec,
     ns_to_seconds,
     seconds_to_ns,
     stamp_to_ns,
@@ -66,6 +73,32 @@ from wifi_nmpc_common.wire import (
 from wifi_nmpc_common.world.world import World, WorldConfig
 
 ODOM_BUFFER = 16  # odometry messages held (0.3 s at 50 Hz)
+_MESSAGE_TYPES = {"twist": Twist, "twist_stamped": TwistStamped, "plan": MultiDOFJointTrajectory}
+
+
+def command_message(kind: str, tick_ns: int, dt: float, result: ControlResult) -> object:
+    """The command of ``result`` as ``kind`` (see wire.COMMAND_KINDS), stamped ``tick_ns``."""
+    if kind == "plan":
+        message = MultiDOFJointTrajectory()
+        message.header.stamp = time_msg(tick_ns)
+        message.joint_names = [PLAN_JOINT]
+        for j, (v, omega) in enumerate(result.predicted_inputs.tolist()):
+            point = MultiDOFJointTrajectoryPoint()
+            twist = Twist()
+            twist.linear.x, twist.angular.z = float(v), float(omega)
+            point.velocities = [twist]
+            sec, nanosec = ns_to_sec_nanosec(seconds_to_ns(j * dt))
+            point.time_from_start = Duration(sec=sec, nanosec=nanosec)
+            message.points.append(point)
+        return message
+    twist = Twist()
+    twist.linear.x, twist.angular.z = float(result.u[0]), float(result.u[1])
+    if kind == "twist":
+        return twist
+    stamped = TwistStamped()
+    stamped.header.stamp = time_msg(tick_ns)
+    stamped.twist = twist
+    return stamped
 
 
 class ControllerNode(Node):
@@ -106,6 +139,9 @@ class ControllerNode(Node):
         cmd_reliability = declare_string(
             self, "cmd_reliability", "reliable", "QoS of the command out", RELIABILITY_CHOICES
         )
+        self._kind = declare_string(
+            self, "command_kind", "twist", "what the controller sends", COMMAND_KINDS
+        )
         self.config = ControllerConfig.from_dict(sections["controller"], "controller")
         world = World(WorldConfig.from_dict(sections["world"], "world"))
         self.reference = world.reference
@@ -115,7 +151,11 @@ class ControllerNode(Node):
         self._dt = float(self.config.dt)
         self._horizon = int(self.config.horizon)
 
-        self._cmd_pub = self.create_publisher(Twist, CMD_TX_TOPIC, make_qos(cmd_reliability, 10))
+        self._cmd_pub = self.create_publisher(
+            _MESSAGE_TYPES[self._kind],
+            command_topics(self._kind)[0],
+            make_qos(cmd_reliability, 10),
+        )
         self._status_pub = self.create_publisher(
             DiagnosticArray, STATUS_TOPIC, qos_profile(STATUS_QOS)
         )
@@ -134,7 +174,7 @@ class ControllerNode(Node):
         self._u_prev = np.zeros(2)
         # commands waiting for their send time (send_offset > 0): sent from the /clock
         # callback in simulated time (exact), from a 1 ms timer on the wall clock otherwise
-        self._outbox: list[tuple[int, Twist]] = []
+        self._outbox: list[tuple[int, object]] = []
         self.create_timer(self._dt, self._on_timer)
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.005, self._check_wait, clock=steady)
@@ -242,13 +282,12 @@ class ControllerNode(Node):
             self.reference.states(times),
             self.reference.inputs(times[:-1]),
             self._u_prev,
+            now=t if self.config.packetized else None,
         )
         self._u_prev = np.array(result.u, dtype=float)
         self._ticks += 1
         send_ns = tick_ns + seconds_to_ns(self._send_offset)
-        command = Twist()
-        command.linear.x = float(result.u[0])
-        command.angular.z = float(result.u[1])
+        command = command_message(self._kind, tick_ns, self._dt, result)
         self._publish_status(tick, tick_ns, send_ns, odom_ns, result)
         if send_ns <= self.get_clock().now().nanoseconds:
             self._cmd_pub.publish(command)

@@ -41,6 +41,30 @@ STATUS_TOPIC = "/controller/status"
 OBSTACLES_TOPIC = "/obstacles"
 REFERENCE_PATH_TOPIC = "/reference_path"
 
+PLAN_TX_TOPIC = "/wifi/plan_tx"  # controller -> link (packetized plans)
+PLAN_TOPIC = "/plan"  # link -> plant
+
+# -- commands ------------------------------------------------------------------------------
+COMMAND_KINDS = ("twist", "twist_stamped", "plan")
+"""What the controller sends: a Twist (the default), a TwistStamped (the stamp is the
+tick: the plant discards a command older than the one in effect, as the batch loop's
+plant does), or the whole plan (trajectory_msgs/MultiDOFJointTrajectory: header stamp =
+the tick = slot 0's start; one joint, :data:`PLAN_JOINT`; point j has time_from_start
+j * h and velocities = [Twist(linear.x = v_j, angular.z = omega_j)]) for the plant's
+plan buffer. A plan's and a TwistStamped's sequence number on the wire is its stamp [ns]."""
+COMMAND_TYPES = {
+    "twist": "geometry_msgs/msg/Twist",
+    "twist_stamped": "geometry_msgs/msg/TwistStamped",
+    "plan": "trajectory_msgs/msg/MultiDOFJointTrajectory",
+}
+PLAN_JOINT = "base"
+
+
+def command_topics(kind: str) -> tuple[str, str]:
+    """(controller -> link, link -> plant) topics of command kind ``kind``."""
+    return (PLAN_TX_TOPIC, PLAN_TOPIC) if kind == "plan" else (CMD_TX_TOPIC, CMD_VEL_TOPIC)
+
+
 CMD_LINK = 0  # link_index of the command link in the /wifi/latency records
 ODOM_LINK = 1  # link_index of the odometry link (graph.link_odom)
 

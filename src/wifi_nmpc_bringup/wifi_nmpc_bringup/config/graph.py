@@ -12,6 +12,9 @@
                               #   (null: batch.compute_time when it is a number, else 0)
       startup_timeout: 120.0  # [s] wall time for the nodes to come up
       flush_period: 0.5       # [s] recorder flush period
+      command: twist          # twist | twist_stamped | plan (wifi_nmpc_common.wire
+                              #   COMMAND_KINDS); a packetized controller sends plans,
+                              #   so it needs (and is resolved to) plan
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from wifi_nmpc_common.validation import (
     require_mapping,
     require_range,
 )
+from wifi_nmpc_common.wire import COMMAND_KINDS
 
 TIME_MODES = ("sim", "real")
 
@@ -43,6 +47,7 @@ class GraphConfig:
     send_offset: float | None = None
     startup_timeout: float = 120.0
     flush_period: float = 0.5
+    command: str = "twist"
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], field: str = "graph") -> GraphConfig:
@@ -57,6 +62,9 @@ class GraphConfig:
             else require_range(f"{field}.send_offset", offset_raw, 0.0, 1.0)
         )
         return cls(
+            command=require_choice(
+                f"{field}.command", data.get("command", d.command), COMMAND_KINDS
+            ),
             time_mode=require_choice(
                 f"{field}.time_mode", data.get("time_mode", d.time_mode), TIME_MODES
             ),

@@ -37,8 +37,7 @@ from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.wire import (
     CLOCK_TOPIC,
-    CMD_TX_TOPIC,
-    CMD_VEL_TOPIC,
+    COMMAND_TYPES,
     GROUND_TRUTH_TOPIC,
     LATENCY_TOPIC,
     OBSTACLES_TOPIC,
@@ -46,6 +45,7 @@ from wifi_nmpc_common.wire import (
     ODOM_TOPIC,
     REFERENCE_PATH_TOPIC,
     STATUS_TOPIC,
+    command_topics,
 )
 
 NODE_NAMES = ("recorder", "link_emulator", "controller", "plant")
@@ -55,8 +55,6 @@ GRAPH_TOPICS = {
     CLOCK_TOPIC: "rosgraph_msgs/msg/Clock",
     ODOM_TOPIC: "nav_msgs/msg/Odometry",
     GROUND_TRUTH_TOPIC: "nav_msgs/msg/Odometry",
-    CMD_TX_TOPIC: "geometry_msgs/msg/Twist",
-    CMD_VEL_TOPIC: "geometry_msgs/msg/Twist",
     LATENCY_TOPIC: "std_msgs/msg/Float64MultiArray",
     STATUS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
     OBSTACLES_TOPIC: "visualization_msgs/msg/MarkerArray",
@@ -107,6 +105,8 @@ def send_offset_of(scenario: Scenario, graph: GraphConfig) -> float:
 def topics_of(graph: GraphConfig) -> dict[str, str]:
     """Topic -> type of every topic the graph of ``graph`` publishes."""
     topics = dict(GRAPH_TOPICS)
+    for topic in command_topics(graph.command):
+        topics[topic] = COMMAND_TYPES[graph.command]
     if graph.time_mode == "real":
         topics.pop(CLOCK_TOPIC)
     if graph.link_odom:
@@ -120,7 +120,7 @@ def required_subscribers(graph: GraphConfig) -> list[str]:
         f"{ODOM_RX_TOPIC if graph.link_odom else ODOM_TOPIC}=controller",
         f"{ODOM_TOPIC}=recorder",
         f"{GROUND_TRUTH_TOPIC}=recorder",
-        f"{CMD_VEL_TOPIC}=recorder",
+        f"{command_topics(graph.command)[1]}=recorder",
     ]
     if graph.time_mode == "sim":
         pairs += [f"{CLOCK_TOPIC}={node}" for node in ("controller", "link_emulator", "recorder")]
@@ -161,9 +161,9 @@ def node_parameters(
         # real time: SCHED_FIFO delivery thread where permitted (the node warns otherwise)
         "realtime_priority": 0 if sim else 50,
         "cmd": {
-            "input_topic": CMD_TX_TOPIC,
-            "output_topic": CMD_VEL_TOPIC,
-            "message_type": "geometry_msgs/msg/Twist",
+            "input_topic": command_topics(graph.command)[0],
+            "output_topic": command_topics(graph.command)[1],
+            "message_type": COMMAND_TYPES[graph.command],
             "reliability": "best_effort",
         },
     }
@@ -177,6 +177,7 @@ def node_parameters(
     controller = {
         **common,
         "config_file": str(node_files["controller"]),
+        "command_kind": graph.command,
         "odom_topic": ODOM_RX_TOPIC if graph.link_odom else ODOM_TOPIC,
         "send_offset": send_offset_of(scenario, graph),
         # sim: each tick waits for the odometry of that tick; real: the latest one;
@@ -195,6 +196,7 @@ def node_parameters(
     plant = {
         **common,
         "config_file": str(node_files["plant"]),
+        "command_kind": graph.command,
         "rollout": rollout,
         "odom_rate": graph.odom_rate,
         "publish_clock": sim,
@@ -257,6 +259,17 @@ def prepare_run(
     graph = scenario.graph_config
     if time_mode is not None:
         graph = graph.replace(time_mode=time_mode)
+    if scenario.controller.packetized and graph.command != "plan":
+        if graph.command != "twist":
+            raise ConfigError(
+                "graph.command",
+                f"a packetized controller sends plans: must be 'plan', got {graph.command!r}",
+            )
+        graph = graph.replace(command="plan")
+    elif not scenario.controller.packetized and graph.command == "plan":
+        raise ConfigError(
+            "graph.command", "'plan' needs a packetized controller (controller.packetized: true)"
+        )
     resolved, calibration = calibrated_scenario(scenario)
     resolved = resolved.replace(graph=graph)
     directory.mkdir(parents=True, exist_ok=True)
