@@ -125,3 +125,31 @@ def test_odometry_over_a_second_link(tmp_path: Path, ros_domain_id: int) -> None
     ages = [float(s["tick_time"]) - float(s["odom_stamp"]) for s in bag.status[1:]]
     assert ages and min(ages) > 0.0
     assert len(bag.status) == 20
+
+
+# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
+@pytest.mark.flaky(reruns=2, reruns_delay=2)
+def test_packetized_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
+    """S3w: plans over the link to the plant's plan buffer; the graph is the batch loop."""
+    result = run_graph(
+        "S3w", tmp_path, "sim", duration=DURATION, domain_id=ros_domain_id, progress=None
+    )
+    assert result.success, {n: p.read_text()[-2000:] for n, p in result.log_paths.items()}
+    run = result.run
+    assert run.graph.command == "plan"
+    types = topics_of(run.graph)
+    assert types["/wifi/plan_tx"] == types["/plan"] == "trajectory_msgs/msg/MultiDOFJointTrajectory"
+    _check_bag(result.bag_path, types)
+    data = read_bag_data(result.bag_path)
+    steps = round(DURATION / run.scenario.dt)
+    assert data.topic_counts["/controller/status"] == steps
+    assert data.topic_counts["/wifi/plan_tx"] == steps
+    # the same plans, the same delays, the same states as the batch loop's plan buffer
+    analysis = analyse_bag(result.bag_path)
+    scenario, _ = calibrated_scenario(run.scenario.replace(steps=steps))
+    assert scenario.controller.timing == run.scenario.controller.timing
+    batch = run_rollout(scenario, 0)
+    sent = min(len(analysis.delays), steps)
+    assert np.allclose(analysis.delays[:sent], batch.delays[:sent], equal_nan=True)
+    assert np.max(np.abs(analysis.states - batch.states[1:])) < 1e-6
+    assert math.isclose(analysis.metrics.rmse, batch.metrics.rmse, rel_tol=1e-6)
