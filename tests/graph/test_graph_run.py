@@ -153,3 +153,25 @@ def test_packetized_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_i
     assert np.allclose(analysis.delays[:sent], batch.delays[:sent], equal_nan=True)
     assert np.max(np.abs(analysis.states - batch.states[1:])) < 1e-6
     assert math.isclose(analysis.metrics.rmse, batch.metrics.rmse, rel_tol=1e-6)
+
+
+# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
+@pytest.mark.flaky(reruns=2, reruns_delay=2)
+def test_twist_stamped_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
+    """graph.command twist_stamped: the stamp orders commands, stale ones are discarded."""
+    data = load_scenario("S3").to_dict()
+    data["graph"] = {"command": "twist_stamped"}
+    scenario_file = tmp_path / "S3_stamped.yaml"
+    scenario_file.write_text(yaml.safe_dump(data))
+    result = run_graph(
+        scenario_file, tmp_path, "sim", duration=2.0, domain_id=ros_domain_id, progress=None
+    )
+    assert result.success, {n: p.read_text()[-2000:] for n, p in result.log_paths.items()}
+    types = topics_of(result.run.graph)
+    assert types["/cmd_vel"] == "geometry_msgs/msg/TwistStamped"
+    _check_bag(result.bag_path, types)
+    analysis = analyse_bag(result.bag_path)
+    steps = 20
+    scenario, _ = calibrated_scenario(result.run.scenario.replace(steps=steps))
+    batch = run_rollout(scenario, 0)
+    assert np.max(np.abs(analysis.states - batch.states[1:])) < 1e-6
