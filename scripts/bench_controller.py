@@ -136,7 +136,7 @@ def wireless_benchmark(
         controller = make_controller(
             config, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
         )
-        dt, n = config.dt, config.horizon
+        dt, n = config.dt, config.reference_rows - 1  # N (+ the plan's lead)
         runs = []
         for _ in range(repeats + 1):  # the first run is an untimed warm-up
             controller.reset()
@@ -153,7 +153,7 @@ def wireless_benchmark(
                     np.zeros(2),
                     now=now,
                 )
-                plan = StampedPlan.of(k, now, dt, result.predicted_inputs)
+                plan = StampedPlan.of(k, result.plan_stamp, dt, result.predicted_inputs)
                 plant.submit_plan(plan, max(result.effect_time, now))
                 times.append(result.solve_time)
                 success.append(result.success)

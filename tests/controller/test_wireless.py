@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
 import pytest
 
-from unicycle_sim.plan_buffer import StampedPlan
+from unicycle_sim.plan_buffer import PlanBuffer, StampedPlan
 from unicycle_sim.plant import PlantConfig, UnicyclePlant
 from wifi6_link_emulator.config import TwtConfig
 from wifi6_link_emulator.twt import twt_wait_scalar
@@ -35,7 +34,7 @@ def wireless_config(**changes: object) -> ControllerConfig:
         "variant": "wireless_aware",
         "packetized": True,
         "integrator": "rk4",
-        "horizon": 12,
+        "horizon": 10,
         "slew_limit": SLEW,
         "tube": True,
         "tightening": "residual",
@@ -79,7 +78,7 @@ def test_predicted_effect_times_follow_the_schedule() -> None:
     busy = -math.inf
     for k in range(12):
         now = k * config.dt
-        times = now + np.arange(config.horizon + 1) * config.dt
+        times = now + np.arange(config.reference_rows) * config.dt
         result = controller.solve(
             reference.state(now),
             reference.states(times),
@@ -90,7 +89,8 @@ def test_predicted_effect_times_follow_the_schedule() -> None:
         expected = max(timing.release_time(now + timing.send_offset), busy) + timing.service_mean
         assert result.effect_time == pytest.approx(expected, abs=1e-12)
         busy = expected
-        assert result.plan_stamp == pytest.approx(now)
+        slot = np.floor((expected - now) / config.dt + 1e-9)
+        assert result.plan_stamp == pytest.approx(now + slot * config.dt)
 
 
 def run_packetized(config: ControllerConfig, steps: int) -> tuple[list[np.ndarray], float]:
@@ -99,6 +99,7 @@ def run_packetized(config: ControllerConfig, steps: int) -> tuple[list[np.ndarra
     controller = make_controller(config, world.obstacle_tuples(), world.robot_radius)
     reference = world.reference
     plant = UnicyclePlant(PlantConfig(), reference.state(0.0))
+    replica = PlanBuffer(command_timeout=None)
     plans, worst = [], 0.0
     predicted = plant.state
     for k in range(steps):
@@ -106,7 +107,7 @@ def run_packetized(config: ControllerConfig, steps: int) -> tuple[list[np.ndarra
         plant.advance_to(now)
         # the previous tick's one-step prediction against the plant
         worst = max(worst, float(np.linalg.norm(plant.state[:2] - predicted[:2])))
-        times = now + np.arange(config.horizon + 1) * config.dt
+        times = now + np.arange(config.reference_rows) * config.dt
         result = controller.solve(
             plant.state,
             reference.states(times),
@@ -116,10 +117,12 @@ def run_packetized(config: ControllerConfig, steps: int) -> tuple[list[np.ndarra
         )
         assert result.success, result.status
         predicted = controller.predict_state(plant.state, now, now + config.dt)
-        plant.submit_plan(
-            StampedPlan.of(k, now, config.dt, result.predicted_inputs), result.effect_time
-        )
-        plans.append(result.predicted_inputs)
+        plan = StampedPlan.of(k, result.plan_stamp, config.dt, result.predicted_inputs)
+        # a replica of the plant's buffer: what plays until the plan takes effect
+        in_effect = replica.input_at(result.effect_time - 1e-9)
+        replica.accept(plan, result.effect_time)
+        plant.submit_plan(plan, result.effect_time)
+        plans.append(np.vstack([in_effect, result.predicted_inputs]))
     return plans, worst
 
 
@@ -127,11 +130,8 @@ def test_slew_limits_are_honoured_by_every_plan_and_prediction_is_exact() -> Non
     config = wireless_config()
     plans, worst = run_packetized(config, 40)
     limit = np.array(SLEW) + 1e-6
-    for inputs in plans:
+    for inputs in plans:  # row 0: the input in effect, then the plan: every jump played
         assert np.all(np.abs(np.diff(inputs, axis=0)) <= limit)
-    # each plan's first input against the plan in effect before it: the played jump
-    for previous, current in itertools.pairwise(plans):
-        assert np.all(np.abs(current[0] - previous[1]) <= 2 * limit)
     # exact timing (no service spread in this loop): one-step prediction within rounding
     assert worst < 1e-6
 
@@ -182,5 +182,7 @@ def test_sound_combinations_are_accepted() -> None:
     assert dc_tube.tube_on and tube_margins(dc_tube).obstacle > 0.0
     assert wireless_config(tightening="paper").tube_on
     constant = wireless_config(delay_prediction="constant", nominal_delay=0.05, tau_max=0.05)
-    assert constant.hold_stages == 1
-    assert wireless_config().hold_stages == 2  # worst delay 0.194 s < 2 h
+    assert constant.reference_lead == 0 and constant.hold_stages == 1
+    config = wireless_config()
+    assert config.reference_lead == 1  # worst delay 0.194 s: the effect slot is 0 or 1
+    assert config.reference_rows == config.horizon + 2

@@ -181,13 +181,25 @@ class ControllerConfig:
         return self.variant == "tube" or self.tube
 
     @property
-    def hold_stages(self) -> int:
-        """Stages of the wireless-aware OCP whose input acts for a per-tick duration
-        (the predicted effect time can fall into them); 0 for the other variants."""
+    def reference_lead(self) -> int:
+        """Slots by which a wireless-aware plan may start after its tick [steps]: the
+        predicted effect time falls at most this many slots later (0 for the others)."""
         if self.variant != "wireless_aware":
             return 0
         worst = self.timing.worst_delay() if self.delay_prediction == "twt" else self.nominal_delay
-        return max(1, min(self.horizon, math.floor(worst / self.dt + 1e-9) + 1))
+        return max(0, min(self.horizon, math.floor(worst / self.dt + 1e-9)))
+
+    @property
+    def hold_stages(self) -> int:
+        """Stages of the OCP whose input acts for a per-tick time: 1 (the first) for
+        ``wireless_aware``, else 0."""
+        return 1 if self.variant == "wireless_aware" else 0
+
+    @property
+    def reference_rows(self) -> int:
+        """Reference states :meth:`Controller.solve` takes: N + 1 + :attr:`reference_lead`
+        (the plan starts at the slot of its predicted effect time)."""
+        return self.horizon + 1 + self.reference_lead
 
     @property
     def terminal_weight(self) -> Matrix:
@@ -458,7 +470,7 @@ def structure_key(config: ControllerConfig) -> dict[str, Any]:
         key.pop("timing")
         key.pop("delay_prediction")
     else:
-        key["timing"] = config.hold_stages  # the figures are per-tick parameters
+        key["timing"] = config.reference_lead  # the figures are per-tick parameters
     if config.variant in MARGIN_VARIANTS:
         key["variant"] = "+".join(MARGIN_VARIANTS)
         key.pop("nominal_delay")

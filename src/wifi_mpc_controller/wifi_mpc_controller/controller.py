@@ -158,6 +158,7 @@ class Controller:
         self._playback = Playback(config) if self.model.wireless else None
         self._tick = 0
         self._now = 0.0
+        self._plan_stamp = math.nan
         self._prediction: TickPrediction | None = None
         self._apply_margins(tube_margins(config))
         self.reseeds = 0
@@ -211,6 +212,7 @@ class Controller:
         """Forget the previous plan and the solver's warm-start data (next call starts cold)."""
         self._forget()
         self._tick = 0
+        self._plan_stamp = math.nan
         if self._playback is not None:
             self._playback.reset()
 
@@ -246,8 +248,10 @@ class Controller:
 
         Args:
             state: (3,) measured state [m, m, rad].
-            reference_states: (N+1, 3) reference over the horizon, first row at now.
-            reference_inputs: (N, 2) feed-forward inputs [m/s, rad/s].
+            reference_states: (R, 3) reference over the horizon, first row at now;
+                R = ``config.reference_rows`` (N + 1, or for ``wireless_aware`` N + 1 +
+                its ``reference_lead``: the plan starts at its effect slot).
+            reference_inputs: (R - 1, 2) feed-forward inputs [m/s, rad/s].
             u_prev: (2,) the last command sent [m/s, rad/s] (``wireless_aware`` uses
                 its own prediction of the input in effect instead).
             now: the tick's time on the control clock [s] (``wireless_aware``; default
@@ -260,8 +264,9 @@ class Controller:
         self._prediction = None
         n = self.config.horizon
         x = _array("state", state, (STATE_SIZE,))
-        x_ref = _array("reference_states", reference_states, (n + 1, STATE_SIZE)).copy()
-        u_ref = _array("reference_inputs", reference_inputs, (n, INPUT_SIZE))
+        rows = self.config.reference_rows
+        x_ref = _array("reference_states", reference_states, (rows, STATE_SIZE)).copy()
+        u_ref = _array("reference_inputs", reference_inputs, (rows - 1, INPUT_SIZE))
         u_last = _array("u_prev", u_prev, (INPUT_SIZE,))
         if not np.isfinite(x.sum() + x_ref.sum() + u_ref.sum() + u_last.sum()):
             self._forget()
@@ -276,6 +281,9 @@ class Controller:
         if self._playback is not None:
             self._prediction = self._playback.prepare(x, tick_time)
             side_state = self._prediction.state
+        if rows > n + 1:  # the plan starts at the slot of its predicted effect time
+            lead = 0 if self._prediction is None else self._prediction.slot
+            x_ref, u_ref = x_ref[lead : lead + n + 1], u_ref[lead : lead + n]
         if self.config.reference_detour and self.model.obstacles.count:
             x_ref = self._detoured(side_state, x_ref)
         if self._prediction is not None:
@@ -317,10 +325,10 @@ class Controller:
         u = inputs[0]
         stamp = effect = math.nan
         if self.config.packetized:
-            stamp = self._now
+            stamp = self._now if prediction is None else prediction.stamp
         if self._playback is not None and prediction is not None:
-            u = inputs[prediction.slot]
             self._playback.record(self._tick - 1, prediction, inputs)
+            self._plan_stamp = prediction.stamp
             effect = prediction.effect
         return ControlResult(
             u=np.array(u, dtype=float),
@@ -438,10 +446,19 @@ class Controller:
         self.backend.restore_warm_start(warm_data)
         return warm
 
+    def _shift(self) -> int:
+        """Slots from the previous plan's grid to this one's: 1 (a tick), or for the
+        wireless-aware plan the change of its stamp (0, 1, 2, ...)."""
+        if self._prediction is None or math.isnan(self._plan_stamp):
+            return 1
+        slots = round((self._prediction.stamp - self._plan_stamp) / self.config.dt)
+        return min(max(slots, 0), self.config.horizon - 1)
+
     def _shifted(self, plan: Plan) -> Plan:
-        states = np.vstack([plan.states[1:], plan.states[-1:]])
-        inputs = np.vstack([plan.inputs[1:], plan.inputs[-1:]])
-        slacks = np.vstack([plan.slacks[1:], plan.slacks[-1:]])
+        k = self._shift()
+        states = np.vstack([plan.states[k:], np.repeat(plan.states[-1:], k, axis=0)])
+        inputs = np.vstack([plan.inputs[k:], np.repeat(plan.inputs[-1:], k, axis=0)])
+        slacks = np.vstack([plan.slacks[k:], np.repeat(plan.slacks[-1:], k, axis=0)])
         return Plan(states=states, inputs=inputs, slacks=slacks)
 
     def _warm_start(self, z_init: FloatArray, x_ref: FloatArray, u_ref: FloatArray) -> Plan:

@@ -149,7 +149,7 @@ class ControllerNode(Node):
             self.config, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
         )
         self._dt = float(self.config.dt)
-        self._horizon = int(self.config.horizon)
+        self._horizon = int(self.config.reference_rows) - 1  # N (+ the plan's lead)
 
         self._cmd_pub = self.create_publisher(
             _MESSAGE_TYPES[self._kind],
@@ -185,7 +185,7 @@ class ControllerNode(Node):
                 0.001, lambda: self._send_due(self.get_clock().now().nanoseconds), clock=steady
             )
         self.get_logger().info(
-            f"ready; {self.config.variant} / {self.config.backend}, N = {self._horizon}, "
+            f"ready; {self.config.variant} / {self.config.backend}, N = {self.config.horizon}, "
             f"h = {self._dt:g} s, margins {self.controller.margins.to_dict()}"
         )
 
@@ -287,7 +287,10 @@ class ControllerNode(Node):
         self._u_prev = np.array(result.u, dtype=float)
         self._ticks += 1
         send_ns = tick_ns + seconds_to_ns(self._send_offset)
-        command = command_message(self._kind, tick_ns, self._dt, result)
+        stamp_ns = tick_ns  # a plan's slot 0 starts at its stamp (its effect slot)
+        if self.config.packetized:
+            stamp_ns += seconds_to_ns(round(result.plan_stamp / self._dt - tick) * self._dt)
+        command = command_message(self._kind, stamp_ns, self._dt, result)
         self._publish_status(tick, tick_ns, send_ns, odom_ns, result)
         if send_ns <= self.get_clock().now().nanoseconds:
             self._cmd_pub.publish(command)

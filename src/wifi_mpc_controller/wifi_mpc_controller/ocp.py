@@ -26,15 +26,14 @@ first state reached when the command lands only after tau_max.
 
 The wireless-aware variant (packetized plans played by the actuator's buffer)
 augments the state with the input in effect, [px, py, theta, v_in, omega_in],
-and gives its first ``hold_stages`` stages two per-tick parameters: the time
-``a_k`` [s] (in [0, h]) for which the stage's new input acts, and ``c_k`` (1 if it
-acts at all, else 0). ``z_init`` is then the state predicted at the plan's effect
-time (the previous plans played up to it), the stages before the effect slot
-have ``a_k = 0`` (their inputs are never played: the state stays put and the
-input in effect is carried), the effect slot acts for the rest of its slot and
-the later stages for h. With ``slew_limit`` = (dv, domega) every stage adds
-|u_k - u_in| <= (dv, domega) (u_in = the carried input in effect; the first
-played input's jump from the previous plan is limited too), as four rows >= 0.
+and its first stage (``hold_stages`` = 1) takes two per-tick parameters: the
+time ``a_0`` [s] (in [0, h]) for which its input acts, and ``c_0`` (1: it acts).
+``z_init`` is the state predicted at the plan's effect time t_e (the previous
+plans played up to it); the plan starts at the slot of t_e, so stage 0 acts
+from t_e to that slot's end and the later stages for h. With ``slew_limit`` =
+(dv, domega) every stage adds |u_k - u_in| <= (dv, domega) (u_in = the carried
+input: at stage 0 the input in effect, so the jump at the switch is limited
+too), as two two-sided rows.
 
 Two transcriptions of the same problem:
 * multiple shooting, variables ordered [z_0, u_0, s_0, z_1, u_1, s_1, ..., z_N]

@@ -11,9 +11,10 @@ Per tick ``t_k`` (:meth:`Playback.prepare`):
    ran out brakes): the state at ``t_e`` is predicted from the measured state by
    the exact arcs of that input signal;
 3. the OCP starts there (``z_init = [x(t_e), u_in]``, ``u_in`` the input in effect
-   just before ``t_e``) on the tick's slot grid: the stages before the slot of
-   ``t_e`` do not act, that slot acts for the rest of it (``a_m``), later ones for h
-   (the hold parameters of :mod:`wifi_mpc_controller.ocp`).
+   just before ``t_e``) and its plan starts at the slot m of ``t_e``: stamp
+   ``t_k + m h``, stage 0 acts from ``t_e`` to the end of that slot (``a_0``, the
+   hold parameter of :mod:`wifi_mpc_controller.ocp`), later stages for h, against
+   the reference from ``t_k + m h`` on (``reference_rows`` = N + 1 + the largest m).
 
 After the solve :meth:`Playback.record` keeps the plan as sent, so the next
 tick knows what plays. The buffer's timeout is not modelled: the prediction
@@ -30,7 +31,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wifi_mpc_controller.config import ControllerConfig
-from wifi_mpc_controller.ocp import HOLD_SIZE
 from wifi_nmpc_common.world.dynamics import arc_step
 
 FloatArray = NDArray[np.float64]
@@ -58,9 +58,11 @@ class TickPrediction:
     Attributes:
         now: the tick t_k [s]; send: the send time [s]; effect: predicted t_e [s].
         state: predicted state at t_e [m, m, rad]; u_in: input in effect before t_e.
-        slot: index m of the slot containing t_e; clipped: t_e was beyond the hold
-            stages and was moved to their end.
-        hold: (hold_stages * 2,) the OCP's hold parameters [a_k s, c_k].
+        slot: index m of the slot (after the tick) containing t_e; stamp: its start,
+            t_k + m h [s], the plan's slot 0; clipped: t_e was beyond the
+            ``reference_lead`` and was moved to its end.
+        hold: the OCP's hold parameters [a_0 s, c_0 = 1]: stage 0 acts from t_e to
+            the end of its slot.
     """
 
     now: float
@@ -69,6 +71,7 @@ class TickPrediction:
     state: FloatArray
     u_in: FloatArray
     slot: int
+    stamp: float
     clipped: bool
     hold: FloatArray
 
@@ -154,27 +157,23 @@ class Playback:
     def prepare(self, state: FloatArray, now: float) -> TickPrediction:
         """The tick's prediction and the OCP's hold parameters (module docstring)."""
         config = self.config
-        dt, stages = config.dt, config.hold_stages
+        dt, lead = config.dt, config.reference_lead
         effect = max(self.effect_time(now), now)
         clipped = False
-        latest = now + stages * dt - 1e-6
+        latest = now + (lead + 1) * dt - 1e-6
         if effect > latest:
             effect, clipped = latest, True
-        slot = min(math.floor((effect - now) / dt + _BOUNDARY), stages - 1)
-        hold = np.zeros(stages * HOLD_SIZE)
-        for k in range(stages):
-            if k == slot:
-                hold[HOLD_SIZE * k : HOLD_SIZE * (k + 1)] = (now + (k + 1) * dt - effect, 1.0)
-            elif k > slot:
-                hold[HOLD_SIZE * k : HOLD_SIZE * (k + 1)] = (dt, 1.0)
+        slot = min(math.floor((effect - now) / dt + _BOUNDARY), lead)
+        stamp = now + slot * dt
+        hold = np.array([stamp + dt - effect, 1.0])
         predicted = self.integrate(state, now, effect)
         u_in = self.input_at(effect - 1e-9) if effect > now else self.input_at(now)
         send = now + config.timing.send_offset
-        return TickPrediction(now, send, effect, predicted, u_in, slot, clipped, hold)
+        return TickPrediction(now, send, effect, predicted, u_in, slot, stamp, clipped, hold)
 
     def record(self, seq: int, prediction: TickPrediction, inputs: FloatArray) -> None:
         """Keep the plan sent at this tick (it plays from ``prediction.effect``)."""
         self._plans.append(
-            SentPlan(seq, prediction.now, np.array(inputs, dtype=float), prediction.effect)
+            SentPlan(seq, prediction.stamp, np.array(inputs, dtype=float), prediction.effect)
         )
         self._busy_until = max(self._busy_until, prediction.effect)

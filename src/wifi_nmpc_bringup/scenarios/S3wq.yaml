@@ -66,7 +66,7 @@ link:
     bad_snr_drop_db: 10.0
 controller:
   variant: wireless_aware
-  horizon: 12  # N + hold stages: the lookahead after the predicted effect time of the standard N = 10
+  horizon: 10
   dt: 0.1
   Q: [[10.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, 1.0]]
   R: [[1.0, 0.0], [0.0, 0.5]]
@@ -99,7 +99,7 @@ controller:
   rti_step_tolerance: 1.0e-10
   stall_speed: 0.05
   reference_detour: true
-  detour_margin: 0.03
+  detour_margin: 0.05  # the plan acts from its effect time: start the detour earlier (N = 10 parks at 0.03)
   calibrate: true
 plant:
   command_timeout: 0.5

@@ -274,7 +274,7 @@ def run_rollout(
         controller = build_controller(scenario)
     controller.reset()
     steps, dt = scenario.steps, scenario.dt
-    horizon = scenario.controller.horizon
+    horizon = scenario.controller.reference_rows - 1  # N (+ the wireless plan's lead)
     compute = scenario.batch.compute_time
     measured = isinstance(compute, str)
     fixed_compute = 0.0 if measured else float(compute)
@@ -341,6 +341,7 @@ def run_rollout(
                 u_prev,
                 now=t_k,
             )
+            plan_stamp = result.plan_stamp
         else:
             result = controller.solve(
                 measurement,
@@ -372,7 +373,7 @@ def run_rollout(
             delays[k] = delay
             delivered[k] = True
             if packetized:
-                plan = StampedPlan.of(k, t_k, dt, result.predicted_inputs, send_time)
+                plan = StampedPlan.of(k, plan_stamp, dt, result.predicted_inputs, send_time)
                 plant.submit_plan(plan, send_time + delay)
             else:
                 plant.submit(k, send_time, send_time + delay, float(u[0]), float(u[1]))
