@@ -106,3 +106,14 @@ def test_plant_timeout_in_packetized_mode_and_no_mixing() -> None:
     single.submit(0, 0.0, 0.01, 0.1, 0.0)
     with pytest.raises(PlantError):
         single.submit_plan(plan(1, 0.0, [[0.1, 0.0]]), 0.02)
+
+
+def test_plan_from_wire_point_times() -> None:
+    # header stamp (the tick) 2.0 s, points at 0.1, 0.2, 0.3 s after it: slot 0 at 2.1 s
+    plan = StampedPlan.from_points(7, 2.0, [0.1, 0.2, 0.3], [[0.1, 0.0], [0.2, 0.0], [0.3, 0.0]])
+    assert plan.stamp == pytest.approx(2.1) and plan.dt == pytest.approx(0.1)
+    assert plan.slots == 3 and plan.seq == 7
+    with pytest.raises(PlanError):
+        StampedPlan.from_points(7, 2.0, [0.0, 0.1, 0.25], [[0.1, 0.0]] * 3)  # not uniform
+    with pytest.raises(PlanError):
+        StampedPlan.from_points(7, 2.0, [0.0], [[0.1, 0.0]])  # no slot length

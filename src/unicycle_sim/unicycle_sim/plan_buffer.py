@@ -95,26 +95,28 @@ class StampedPlan:
     def from_points(
         cls,
         seq: int,
-        stamp: float,
+        origin: float,
         offsets: Sequence[float],
         inputs: Sequence[Sequence[float]],
         send_time: float = math.nan,
     ) -> StampedPlan:
-        """Build a plan from point offsets after the stamp [s] (0, dt, 2 dt, ...), as a
-        trajectory message carries them.
+        """Build a plan from point times after ``origin`` [s], as a trajectory message
+        carries them: offsets o_0, o_0 + dt, o_0 + 2 dt, ... (o_0 >= 0); slot 0 starts
+        at ``origin + o_0``.
 
         Raises:
-            PlanError: the offsets are not 0, dt, 2 dt, ... (within 1 us) or a value is bad.
+            PlanError: fewer than two points, offsets off a uniform grid (by more than
+                1 us) or negative, or a bad value.
         """
-        if len(offsets) < 1 or len(offsets) != len(inputs):
-            raise PlanError(f"plan {seq}: needs one offset per input, at least one")
-        dt = offsets[1] - offsets[0] if len(offsets) > 1 else math.inf
-        uniform = all(abs(offset - j * dt) <= _GRID_TOLERANCE for j, offset in enumerate(offsets))
-        if abs(offsets[0]) > _GRID_TOLERANCE or (len(offsets) > 1 and not uniform):
-            raise PlanError(f"plan {seq}: point times must be 0, dt, 2 dt, ... after the stamp")
-        if not math.isfinite(dt):
-            raise PlanError(f"plan {seq}: a one-point plan carries no slot length")
-        return cls.of(seq, stamp, dt, inputs, send_time)
+        if len(offsets) < 2 or len(offsets) != len(inputs):
+            raise PlanError(f"plan {seq}: needs one time per input, at least two")
+        dt = offsets[1] - offsets[0]
+        uniform = all(
+            abs(offset - offsets[0] - j * dt) <= _GRID_TOLERANCE for j, offset in enumerate(offsets)
+        )
+        if offsets[0] < -_GRID_TOLERANCE or not uniform:
+            raise PlanError(f"plan {seq}: point times must be o, o + dt, o + 2 dt, ... (o >= 0)")
+        return cls.of(seq, origin + max(offsets[0], 0.0), dt, inputs, send_time)
 
     @property
     def slots(self) -> int:

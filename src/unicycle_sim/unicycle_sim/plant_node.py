@@ -396,7 +396,8 @@ class PlantNode(Node):
         self._on_cmd(message.twist, stamp_to_ns(message.header.stamp))
 
     def _on_plan(self, message: MultiDOFJointTrajectory) -> None:
-        """A plan for the plan buffer: slot 0 starts at its stamp, seq = the stamp [ns]."""
+        """A plan for the plan buffer: seq = its stamp (the tick) [ns]; slot j starts
+        ``time_from_start`` of point j after it."""
         stamp_ns = stamp_to_ns(message.header.stamp)
         try:
             inputs = []

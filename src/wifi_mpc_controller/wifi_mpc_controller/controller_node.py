@@ -76,8 +76,12 @@ ODOM_BUFFER = 16  # odometry messages held (0.3 s at 50 Hz)
 _MESSAGE_TYPES = {"twist": Twist, "twist_stamped": TwistStamped, "plan": MultiDOFJointTrajectory}
 
 
-def command_message(kind: str, tick_ns: int, dt: float, result: ControlResult) -> object:
-    """The command of ``result`` as ``kind`` (see wire.COMMAND_KINDS), stamped ``tick_ns``."""
+def command_message(
+    kind: str, tick_ns: int, dt: float, result: ControlResult, lead: int = 0
+) -> object:
+    """The command of ``result`` as ``kind`` (see wire.COMMAND_KINDS), stamped ``tick_ns``;
+    a plan's point j starts ``(lead + j) dt`` after the stamp (its first slot is the
+    slot of its predicted effect time)."""
     if kind == "plan":
         message = MultiDOFJointTrajectory()
         message.header.stamp = time_msg(tick_ns)
@@ -87,7 +91,7 @@ def command_message(kind: str, tick_ns: int, dt: float, result: ControlResult) -
             twist = Twist()
             twist.linear.x, twist.angular.z = float(v), float(omega)
             point.velocities = [twist]
-            sec, nanosec = ns_to_sec_nanosec(seconds_to_ns(j * dt))
+            sec, nanosec = ns_to_sec_nanosec(seconds_to_ns((lead + j) * dt))
             point.time_from_start = Duration(sec=sec, nanosec=nanosec)
             message.points.append(point)
         return message
@@ -287,10 +291,8 @@ class ControllerNode(Node):
         self._u_prev = np.array(result.u, dtype=float)
         self._ticks += 1
         send_ns = tick_ns + seconds_to_ns(self._send_offset)
-        stamp_ns = tick_ns  # a plan's slot 0 starts at its stamp (its effect slot)
-        if self.config.packetized:
-            stamp_ns += seconds_to_ns(round(result.plan_stamp / self._dt - tick) * self._dt)
-        command = command_message(self._kind, stamp_ns, self._dt, result)
+        lead = round(result.plan_stamp / self._dt) - tick if self.config.packetized else 0
+        command = command_message(self._kind, tick_ns, self._dt, result, lead)
         self._publish_status(tick, tick_ns, send_ns, odom_ns, result)
         if send_ns <= self.get_clock().now().nanoseconds:
             self._cmd_pub.publish(command)

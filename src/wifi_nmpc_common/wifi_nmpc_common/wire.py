@@ -49,9 +49,11 @@ COMMAND_KINDS = ("twist", "twist_stamped", "plan")
 """What the controller sends: a Twist (the default), a TwistStamped (the stamp is the
 tick: the plant discards a command older than the one in effect, as the batch loop's
 plant does), or the whole plan (trajectory_msgs/MultiDOFJointTrajectory: header stamp =
-the tick = slot 0's start; one joint, :data:`PLAN_JOINT`; point j has time_from_start
-j * h and velocities = [Twist(linear.x = v_j, angular.z = omega_j)]) for the plant's
-plan buffer. A plan's and a TwistStamped's sequence number on the wire is its stamp [ns]."""
+the tick; one joint, :data:`PLAN_JOINT`; point j has time_from_start (m + j) h, slot j's
+start after the tick (m: the slot of the plan's predicted effect time, 0 unless the
+controller predicts it), and velocities = [Twist(linear.x = v_j, angular.z = omega_j)])
+for the plant's plan buffer. A plan's and a TwistStamped's sequence number on the wire
+is its header stamp [ns] (the tick: strictly increasing)."""
 COMMAND_TYPES = {
     "twist": "geometry_msgs/msg/Twist",
     "twist_stamped": "geometry_msgs/msg/TwistStamped",
