@@ -12,3 +12,4 @@ controller:
     odom_topic: /odom
     odom_reliability: reliable
     cmd_reliability: reliable    # QoS of /wifi/cmd_vel_tx
+    command_kind: twist          # twist | twist_stamped | plan (wifi_nmpc_common.wire.COMMAND_KINDS)

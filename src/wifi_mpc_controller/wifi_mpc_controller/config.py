@@ -9,8 +9,8 @@ robot) and is documented in ``docs/controller.md``.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -18,16 +18,8 @@ import numpy as np
 from wifi_mpc_controller.timing import LinkTiming
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.run import DEFAULT_DT
-from wifi_nmpc_common.validation import (
-    reject_unknown_keys,
-    require_choice,
-    require_int,
-    require_mapping,
-    require_non_negative,
-    require_number,
-    require_positive,
-    require_range,
-)
+from wifi_nmpc_common.schema import Section, setting, subsection
+from wifi_nmpc_common.validation import require_number
 
 VARIANTS = ("nmpc", "delay_compensated", "tube", "wireless_aware")
 BACKENDS = ("rti", "ipopt", "fatrop")
@@ -71,109 +63,180 @@ def _as_matrix(field: str, value: object, size: int) -> Matrix:
     return tuple(tuple(float(x) for x in row) for row in matrix)
 
 
-def _matrix_to_list(matrix: Matrix) -> list[list[float]]:
-    return [list(row) for row in matrix]
+def _weight(size: int) -> Callable[[str, Any], Matrix]:
+    return lambda field, value: _as_matrix(field, value, size)
 
 
 @dataclass(frozen=True)
-class ControllerConfig:
+class ControllerConfig(Section):
     """Everything the OCP builder and the controllers need (section ``controller``).
 
-    Attributes:
-        variant: ``nmpc`` (paper IV-A), ``delay_compensated`` (IV-B, state augmented
-            with the previously applied input), ``tube`` (IV-C) or ``wireless_aware``
-            (packetized plan, per-tick predicted effect time, slew limits; see
-            ``docs/controller.md``).
-        horizon: prediction horizon N [steps], >= 1.
-        dt: control period and prediction step h [s].
-        Q: state weight on [px, py, theta] error (3x3, PSD).
-        R: input weight (2x2, PSD) on ``u - u_ref`` (``input_cost: deviation``,
-            default) or on ``u`` itself (``input_cost: absolute``, the paper's
-            literal stage cost, which biases the speed down).
-        Q_terminal: terminal weight on the final state error (3x3, PSD); default Q.
-        v_max: |v| <= v_max [m/s].
-        omega_max: |omega| <= omega_max [rad/s] (paper silent; default 2.0).
-        backend: solver backend, ``rti`` (default, fastest), ``ipopt`` or ``fatrop``.
-        integrator: ``euler`` (the paper's) or ``rk4`` discretisation of eq. (1).
-        nominal_delay: delay the delay-compensated variant predicts [s], >= 0; the
-            model holds the previous input for min(nominal_delay, dt) of each step
-            (a delay of a whole step or more: the new command acts from the next step).
-        tau_max: largest delay the delay-compensated variant guards the first
-            predicted state against [s], >= nominal_delay (P99 of the latency).
-        delta_p99: P99(|d - d_bar|) used by the tube [s], >= 0 (the ``state`` rule is
-            derived for delta_p99 < dt; beyond, and whenever an input set would
-            empty, the input margins are clipped and flagged).
-        tightening: ``state`` (default, derived from the deviation a held input
-            causes) or ``paper`` (epsilon = L_u * delta_P99 on both inputs).
-        obstacle_slack_weight: 0 = hard obstacle constraints; > 0 = soft with an
-            exact L1 penalty of this weight plus a quadratic term [1/m].
-        clearance_buffer: extra clearance on every obstacle [m] (default 5 mm): absorbs
-            solver tolerance and the Euler-vs-exact-arc mismatch, so a plan that
-            touches a constraint does not count as a violation of the true disc.
-        max_iterations: iteration limit of the NLP backends (ipopt, fatrop).
-        rti_qp_solver: QP solver of the RTI backend: ``daqp`` (default), ``qpoases``,
-            ``qrqp``, ``osqp`` or ``piqp``.
-        rti_iterations: most SQP iterations per tick of the RTI backend (1 = real-time
-            iteration, the default).
-        rti_step_tolerance: further iterations stop once the step's largest entry is
-            below this [input units]; 0 runs all ``rti_iterations``.
-        stall_speed: a warm start whose planned speeds are all below this [m/s] while
-            the reference moves faster is "stalled": the controller also solves from
-            a moving seed and keeps the cheaper answer; 0 = off (default 0.05).
-        reference_detour: push the reference points inside an obstacle's clearance
-            disc (inflated by ``detour_margin``) sideways to its boundary, so that
-            (near-)hard obstacle constraints do not deadlock (default true).
-        detour_margin: inflation of the clearance disc for the detour [m] (default
-            0.03), in [0, 10]; below ~0.02 m the robot can still meet the constraint
-            head on under 90 ms delays and park (docs/controller.md).
-        packetized: send the whole plan (inputs over the horizon, stamped) for the
-            actuator's plan buffer instead of one command (default false).
-        tube: add the tube's margins to ``delay_compensated`` or ``wireless_aware``
-            (``variant: tube`` is the paper's tube on the plain NMPC).
-        delay_prediction: how ``wireless_aware`` predicts a plan's effect time:
-            ``twt`` (the schedule in ``timing``) or ``constant`` (``nominal_delay``).
-        slew_limit: ``[dv m/s, domega rad/s]`` bound on |u_k - u_{k-1}| per step (and
-            on the jump from the input in effect), or None (no limit).
-        coverage: level of the residual tube [-] in (0, 1): the quantile of the
-            ``quantile`` rule and the timing quantile of the ``residual`` bound.
-        residual_position: measured one-step position prediction error quantile
-            [m] (the ``quantile`` rule's obstacle margin; filled by calibration).
-        residual_heading: the same for the heading [rad].
-        timing: the link's schedule and service times (:class:`LinkTiming`).
+    Each field's description, unit and range are declared below
+    (:mod:`wifi_nmpc_common.schema`); ``docs/controller.md`` explains the
+    choices. Cross-field rule: ``tau_max >= nominal_delay``.
     """
 
-    variant: str = "nmpc"
-    horizon: int = 10
-    dt: float = DEFAULT_DT
-    Q: Matrix = ((10.0, 0.0, 0.0), (0.0, 10.0, 0.0), (0.0, 0.0, 1.0))
-    R: Matrix = ((1.0, 0.0), (0.0, 0.5))
-    Q_terminal: Matrix | None = None
-    v_max: float = 0.8
-    omega_max: float = 2.0
-    backend: str = "rti"
-    integrator: str = "euler"
-    input_cost: str = "deviation"
-    nominal_delay: float = 0.0
-    tau_max: float = 0.0
-    delta_p99: float = 0.0
-    tightening: str = "state"
-    obstacle_slack_weight: float = 1000.0
-    clearance_buffer: float = 0.005
-    max_iterations: int = 200
-    rti_qp_solver: str = "daqp"
-    rti_iterations: int = 1
-    rti_step_tolerance: float = 1e-10
-    stall_speed: float = 0.05
-    reference_detour: bool = True
-    detour_margin: float = 0.03
-    packetized: bool = False
-    tube: bool = False
-    delay_prediction: str = "twt"
-    slew_limit: tuple[float, float] | None = None
-    coverage: float = 0.99
-    residual_position: float = 0.0
-    residual_heading: float = 0.0
-    timing: LinkTiming = field(default_factory=LinkTiming)
+    FIELD = "controller"
+
+    variant: str = setting(
+        "nmpc",
+        "nmpc (paper IV-A), delay_compensated (IV-B, state augmented with the previously "
+        "applied input), tube (IV-C) or wireless_aware (packetized plan, TWT-aware effect "
+        "time, slew limits, residual tube)",
+        choices=VARIANTS,
+    )
+    horizon: int = setting(10, "prediction horizon N", "steps", low=1, high=500)
+    dt: float = setting(
+        DEFAULT_DT, "control period and prediction step h", "s", low=0.0, low_open=True
+    )
+    Q: Matrix = setting(
+        ((10.0, 0.0, 0.0), (0.0, 10.0, 0.0), (0.0, 0.0, 1.0)),
+        "state weight on the [px, py, theta] error (3 diagonal entries or 3x3, PSD)",
+        parse=_weight(3),
+    )
+    R: Matrix = setting(
+        ((1.0, 0.0), (0.0, 0.5)),
+        "input weight (2 diagonal entries or 2x2, PSD) on u - u_ref (input_cost deviation) "
+        "or on u (absolute, the paper's literal stage cost)",
+        parse=_weight(2),
+    )
+    Q_terminal: Matrix | None = setting(
+        None, "terminal weight on the final state error (3x3, PSD); null: Q", parse=_weight(3)
+    )
+    v_max: float = setting(0.8, "|v| <= v_max", "m/s", low=0.0, low_open=True)
+    omega_max: float = setting(
+        2.0,
+        "|omega| <= omega_max (the paper is silent; our choice)",
+        "rad/s",
+        low=0.0,
+        low_open=True,
+    )
+    backend: str = setting("rti", "solver backend (rti: fastest)", choices=BACKENDS)
+    integrator: str = setting(
+        "euler", "discretisation of eq. (1): euler (the paper's) or rk4", choices=INTEGRATORS
+    )
+    input_cost: str = setting(
+        "deviation", "what R weighs: u - u_ref (deviation) or u (absolute)", choices=INPUT_COSTS
+    )
+    nominal_delay: float = setting(
+        0.0,
+        "delay the delay-compensated variant predicts; the model holds the previous input for "
+        "min(nominal_delay, dt) of each step",
+        "s",
+        low=0.0,
+    )
+    tau_max: float = setting(
+        0.0,
+        "largest delay the delay-compensated variant guards the first predicted state against "
+        "(P99 of the latency), >= nominal_delay",
+        "s",
+        low=0.0,
+    )
+    delta_p99: float = setting(
+        0.0,
+        "P99(|d - d_bar|) the tube uses (the state rule is derived for delta_p99 < dt; beyond, "
+        "the input margins are clipped and flagged)",
+        "s",
+        low=0.0,
+    )
+    tightening: str = setting(
+        "state",
+        "state (derived from the deviation a held input causes), paper (epsilon = L_u * "
+        "delta_P99 on both inputs), residual (slew limit x timing residual, wireless_aware) or "
+        "quantile (measured one-step prediction error, wireless_aware)",
+        choices=TIGHTENINGS,
+    )
+    obstacle_slack_weight: float = setting(
+        1000.0,
+        "0: hard obstacle constraints; > 0: soft, exact L1 penalty of this weight plus a "
+        "quadratic term",
+        "1/m",
+        low=0.0,
+    )
+    clearance_buffer: float = setting(
+        0.005,
+        "extra clearance on every obstacle (absorbs solver tolerance and the Euler-vs-exact-arc "
+        "mismatch)",
+        "m",
+        low=0.0,
+        high=1.0,
+    )
+    max_iterations: int = setting(
+        200, "iteration limit of the NLP backends (ipopt, fatrop)", low=1, high=100_000
+    )
+    rti_qp_solver: str = setting("daqp", "QP solver of the RTI backend", choices=RTI_QP_SOLVERS)
+    rti_iterations: int = setting(
+        1,
+        "most SQP iterations per tick of the RTI backend (1: real-time iteration)",
+        low=1,
+        high=100,
+    )
+    rti_step_tolerance: float = setting(
+        1e-10,
+        "further RTI iterations stop once the step's largest entry is below this; 0 runs all",
+        "input units",
+        low=0.0,
+    )
+    stall_speed: float = setting(
+        0.05,
+        "a warm start whose planned speeds are all below this while the reference moves faster "
+        "is stalled: the controller also solves from a moving seed; 0: off",
+        "m/s",
+        low=0.0,
+    )
+    reference_detour: bool = setting(
+        True,
+        "push reference points inside an obstacle's clearance disc sideways to its boundary "
+        "(no deadlock with near-hard obstacle constraints)",
+    )
+    detour_margin: float = setting(
+        0.03,
+        "inflation of the clearance disc for the detour (below ~0.02 m the robot can meet the "
+        "constraint head on under 90 ms delays and park)",
+        "m",
+        low=0.0,
+        high=10.0,
+    )
+    packetized: bool = setting(
+        False,
+        "send the whole plan (inputs over the horizon, stamped) for the actuator's plan buffer "
+        "instead of one command",
+    )
+    tube: bool = setting(
+        False, "the tube's margins on delay_compensated or wireless_aware (tube: variant tube)"
+    )
+    delay_prediction: str = setting(
+        "twt",
+        "how wireless_aware predicts a plan's effect time: twt (the schedule in timing) or "
+        "constant (nominal_delay)",
+        choices=DELAY_PREDICTIONS,
+    )
+    slew_limit: tuple[float, float] | None = setting(
+        None,
+        "[dv, domega] bound on |u_k - u_(k-1)| per step and on the jump from the input in "
+        "effect; null: none",
+        "m/s, rad/s",
+        low=0.0,
+        low_open=True,
+    )
+    coverage: float = setting(
+        0.99,
+        "level of the residual tube: the quantile rule's quantile and the timing quantile of "
+        "the residual bound",
+        low=0.5,
+        high=0.9999,
+    )
+    residual_position: float = setting(
+        0.0,
+        "measured one-step position prediction error quantile (the quantile rule's obstacle "
+        "margin; filled by the batch calibration)",
+        "m",
+        low=0.0,
+    )
+    residual_heading: float = setting(0.0, "the same for the heading", "rad", low=0.0)
+    timing: LinkTiming = subsection(
+        LinkTiming, "the link's schedule and service times (filled by calibrate: true)"
+    )
 
     @property
     def tube_on(self) -> bool:
@@ -197,7 +260,7 @@ class ControllerConfig:
 
     @property
     def reference_rows(self) -> int:
-        """Reference states :meth:`Controller.solve` takes: N + 1 + :attr:`reference_lead`
+        """Reference states ``Controller.solve`` takes: N + 1 + :attr:`reference_lead`
         (the plan starts at the slot of its predicted effect time)."""
         return self.horizon + 1 + self.reference_lead
 
@@ -206,130 +269,18 @@ class ControllerConfig:
         """The terminal weight in use: ``Q_terminal`` or, when unset, ``Q``."""
         return self.Q if self.Q_terminal is None else self.Q_terminal
 
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], field: str = "controller") -> ControllerConfig:
-        """Validate ``data`` (unknown keys rejected) and build the config.
-
-        Raises:
-            ConfigError: naming the dotted field and its allowed range.
-        """
-        data = require_mapping(field, data)
-        known = [f for f in cls.__dataclass_fields__]
-        reject_unknown_keys(field, data, known)
-        defaults = cls()
-
-        def get(name: str) -> Any:
-            return data.get(name, getattr(defaults, name))
-
-        def path(name: str) -> str:
-            return f"{field}.{name}" if field else name
-
-        variant = require_choice(path("variant"), get("variant"), VARIANTS)
-        horizon = require_int(path("horizon"), get("horizon"), low=1, high=500)
-        dt = require_positive(path("dt"), get("dt"))
-        q_matrix = _as_matrix(path("Q"), get("Q"), 3)
-        r_matrix = _as_matrix(path("R"), get("R"), 2)
-        raw_terminal = data.get("Q_terminal")
-        q_terminal = (
-            None if raw_terminal is None else _as_matrix(path("Q_terminal"), raw_terminal, 3)
-        )
-        v_max = require_positive(path("v_max"), get("v_max"))
-        omega_max = require_positive(path("omega_max"), get("omega_max"))
-        backend = require_choice(path("backend"), get("backend"), BACKENDS)
-        integrator = require_choice(path("integrator"), get("integrator"), INTEGRATORS)
-        input_cost = require_choice(path("input_cost"), get("input_cost"), INPUT_COSTS)
-        nominal_delay = require_non_negative(path("nominal_delay"), get("nominal_delay"))
-        tau_max = require_non_negative(path("tau_max"), get("tau_max"))
-        if tau_max < nominal_delay:
+    def check(self, field: str) -> None:
+        """``tau_max >= nominal_delay``; no unsound combination (:func:`unsound_combination`)."""
+        if self.tau_max < self.nominal_delay:
+            name = f"{field}.tau_max" if field else "tau_max"
             raise ConfigError(
-                path("tau_max"),
-                f"must be in [nominal_delay, inf) = [{nominal_delay:g}, inf), got {tau_max:g}",
+                name,
+                f"must be in [nominal_delay, inf) = [{self.nominal_delay:g}, inf), "
+                f"got {self.tau_max:g}",
             )
-        delta_p99 = require_non_negative(path("delta_p99"), get("delta_p99"))
-        tightening = require_choice(path("tightening"), get("tightening"), TIGHTENINGS)
-        slack = require_non_negative(path("obstacle_slack_weight"), get("obstacle_slack_weight"))
-        clearance_buffer = require_range(
-            path("clearance_buffer"), get("clearance_buffer"), 0.0, 1.0
-        )
-        max_iterations = require_int(path("max_iterations"), get("max_iterations"), 1, 100000)
-        rti_qp_solver = require_choice(path("rti_qp_solver"), get("rti_qp_solver"), RTI_QP_SOLVERS)
-        rti_iterations = require_int(path("rti_iterations"), get("rti_iterations"), 1, 100)
-        rti_step_tolerance = require_non_negative(
-            path("rti_step_tolerance"), get("rti_step_tolerance")
-        )
-        stall_speed = require_non_negative(path("stall_speed"), get("stall_speed"))
-        reference_detour = get("reference_detour")
-        if not isinstance(reference_detour, bool):
-            raise ConfigError(path("reference_detour"), "must be true or false")
-        detour_margin = require_range(path("detour_margin"), get("detour_margin"), 0.0, 10.0)
-        flags = {}
-        for name in ("packetized", "tube"):
-            flags[name] = get(name)
-            if not isinstance(flags[name], bool):
-                raise ConfigError(path(name), "must be true or false")
-        delay_prediction = require_choice(
-            path("delay_prediction"), get("delay_prediction"), DELAY_PREDICTIONS
-        )
-        raw_slew = get("slew_limit")
-        slew_limit = None
-        if raw_slew is not None:
-            if isinstance(raw_slew, (str, bytes)) or not isinstance(raw_slew, Sequence):
-                raise ConfigError(path("slew_limit"), "must be [dv m/s, domega rad/s] or null")
-            if len(raw_slew) != 2:
-                raise ConfigError(path("slew_limit"), "must be [dv m/s, domega rad/s] or null")
-            slew_limit = (
-                require_positive(path("slew_limit[0]"), raw_slew[0]),
-                require_positive(path("slew_limit[1]"), raw_slew[1]),
-            )
-        coverage = require_range(path("coverage"), get("coverage"), 0.5, 0.9999)
-        residual_position = require_non_negative(
-            path("residual_position"), get("residual_position")
-        )
-        residual_heading = require_non_negative(path("residual_heading"), get("residual_heading"))
-        raw_timing = get("timing")
-        timing = (
-            raw_timing
-            if isinstance(raw_timing, LinkTiming)
-            else LinkTiming.from_dict(raw_timing, path("timing"))
-        )
-        config = cls(
-            variant=variant,
-            horizon=horizon,
-            dt=dt,
-            Q=q_matrix,
-            R=r_matrix,
-            Q_terminal=q_terminal,
-            v_max=v_max,
-            omega_max=omega_max,
-            backend=backend,
-            integrator=integrator,
-            input_cost=input_cost,
-            nominal_delay=nominal_delay,
-            tau_max=tau_max,
-            delta_p99=delta_p99,
-            tightening=tightening,
-            obstacle_slack_weight=slack,
-            clearance_buffer=clearance_buffer,
-            max_iterations=max_iterations,
-            rti_qp_solver=rti_qp_solver,
-            rti_iterations=rti_iterations,
-            rti_step_tolerance=rti_step_tolerance,
-            stall_speed=stall_speed,
-            reference_detour=reference_detour,
-            detour_margin=detour_margin,
-            packetized=flags["packetized"],
-            tube=flags["tube"],
-            delay_prediction=delay_prediction,
-            slew_limit=slew_limit,
-            coverage=coverage,
-            residual_position=residual_position,
-            residual_heading=residual_heading,
-            timing=timing,
-        )
-        reason = unsound_combination(config)
+        reason = unsound_combination(self)
         if reason is not None:
-            raise ConfigError(reason[0] if not field else f"{field}.{reason[0]}", reason[1])
-        return config
+            raise ConfigError(f"{field}.{reason[0]}" if field else reason[0], reason[1])
 
     def with_timing(self, timing: LinkTiming) -> ControllerConfig:
         """This config with the link's timing figures (``calibrate: true``)."""
@@ -359,43 +310,6 @@ class ControllerConfig:
         data["tau_max"] = max(d_bar, d_bar if p99 is None else p99)
         return ControllerConfig.from_dict(data)
 
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-data form that :meth:`from_dict` reads back to an equal config."""
-        return {
-            "variant": self.variant,
-            "horizon": self.horizon,
-            "dt": self.dt,
-            "Q": _matrix_to_list(self.Q),
-            "R": _matrix_to_list(self.R),
-            "Q_terminal": None if self.Q_terminal is None else _matrix_to_list(self.Q_terminal),
-            "v_max": self.v_max,
-            "omega_max": self.omega_max,
-            "backend": self.backend,
-            "integrator": self.integrator,
-            "input_cost": self.input_cost,
-            "nominal_delay": self.nominal_delay,
-            "tau_max": self.tau_max,
-            "delta_p99": self.delta_p99,
-            "tightening": self.tightening,
-            "obstacle_slack_weight": self.obstacle_slack_weight,
-            "clearance_buffer": self.clearance_buffer,
-            "max_iterations": self.max_iterations,
-            "rti_qp_solver": self.rti_qp_solver,
-            "rti_iterations": self.rti_iterations,
-            "rti_step_tolerance": self.rti_step_tolerance,
-            "stall_speed": self.stall_speed,
-            "reference_detour": self.reference_detour,
-            "detour_margin": self.detour_margin,
-            "packetized": self.packetized,
-            "tube": self.tube,
-            "delay_prediction": self.delay_prediction,
-            "slew_limit": None if self.slew_limit is None else list(self.slew_limit),
-            "coverage": self.coverage,
-            "residual_position": self.residual_position,
-            "residual_heading": self.residual_heading,
-            "timing": self.timing.to_dict(),
-        }
-
 
 def unsound_combination(config: ControllerConfig) -> tuple[str, str] | None:
     """Why ``config`` combines options unsoundly: (field, reason), or None if it is sound.
@@ -410,8 +324,6 @@ def unsound_combination(config: ControllerConfig) -> tuple[str, str] | None:
       command is late by the whole delay d, not by the residual.
     * ``residual`` without ``slew_limit``: the bound is the slew limit times the
       timing residual; with no limit the input may jump by 2 v_max (the ``state`` rule).
-    * ``wireless_aware`` with ``tube`` and the ``state`` rule but a ``delta_p99`` of the
-      delay itself is allowed (conservative, sound); ``paper`` stays as the labelled rule.
     """
     if config.variant == "delay_compensated" and config.packetized:
         return (

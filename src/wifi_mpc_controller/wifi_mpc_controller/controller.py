@@ -45,6 +45,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -70,9 +71,16 @@ RESEED_ITERATIONS = 5
 """Least SQP iterations (RTI backend) from a re-seed: its answer is compared by cost with
 the stalled warm start's, which has had many ticks to converge."""
 
-FALLBACK_NONE = ""
-FALLBACK_SHIFTED = "shifted_plan"
-FALLBACK_BRAKE = "brake"
+
+class Fallback(StrEnum):
+    """What the controller sent instead of a solved plan's first input.
+
+    The values are the strings results, bags and statuses carry (``""``: none).
+    """
+
+    NONE = ""  # the solver converged
+    SHIFTED_PLAN = "shifted_plan"  # the previous plan, shifted by one step
+    BRAKE = "brake"  # zero input: no plan left
 
 
 class ControllerInputError(WifiNmpcError, ValueError):
@@ -87,7 +95,7 @@ class ControlResult:
         u: command to send now [v m/s, omega rad/s], shape (2,).
         success: the solver converged (False on every fallback).
         status: solver status text (or ``invalid_input``).
-        fallback: "" (none), "shifted_plan" or "brake".
+        fallback: :class:`Fallback` (a str: "" none, "shifted_plan" or "brake").
         cost: optimal cost of the solved problem (NaN on fallback).
         solve_time: wall time of the whole call [s].
         predicted_states: (N+1, 3) [px m, py m, theta rad] of the plan in use.
@@ -100,7 +108,7 @@ class ControlResult:
     u: FloatArray
     success: bool
     status: str
-    fallback: str
+    fallback: Fallback
     cost: float
     solve_time: float
     predicted_states: FloatArray
@@ -318,7 +326,7 @@ class Controller:
         states: FloatArray,
         status: str,
         cost: float,
-        fallback: str = FALLBACK_NONE,
+        fallback: Fallback = Fallback.NONE,
     ) -> ControlResult:
         """The call's result; a wireless-aware plan is recorded as sent."""
         prediction = self._prediction
@@ -332,7 +340,7 @@ class Controller:
             effect = prediction.effect
         return ControlResult(
             u=np.array(u, dtype=float),
-            success=fallback == FALLBACK_NONE,
+            success=fallback == Fallback.NONE,
             status=status,
             fallback=fallback,
             cost=cost,
@@ -486,7 +494,7 @@ class Controller:
             self._plan_age += 1
             inputs = np.clip(shifted.inputs, -self._u_limit, self._u_limit)
             return self._result(
-                x, start, inputs, shifted.states, status, math.nan, FALLBACK_SHIFTED
+                x, start, inputs, shifted.states, status, math.nan, Fallback.SHIFTED_PLAN
             )
         self._forget()  # the sent plans stay: the brake plan is recorded as sent too
         return self._brake(x, start, status)
@@ -501,7 +509,7 @@ class Controller:
             np.tile(hold, (n + 1, 1)),
             status,
             math.nan,
-            FALLBACK_BRAKE,
+            Fallback.BRAKE,
         )
 
 

@@ -24,72 +24,50 @@ them into ``controller.timing``); the controller never imports the link package.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
 from wifi_nmpc_common.errors import ConfigError
-from wifi_nmpc_common.validation import (
-    reject_unknown_keys,
-    require_mapping,
-    require_non_negative,
-    require_range,
-)
+from wifi_nmpc_common.schema import Section, setting
 
 _WINDOW_TOLERANCE = 1e-9
 """A send time within this of a window start counts as at the start [s] (float rounding)."""
 
 
 @dataclass(frozen=True)
-class LinkTiming:
+class LinkTiming(Section):
     """Section ``controller.timing``: the link's schedule and service-time figures.
 
-    Attributes:
-        wake_interval: TWT wake interval [s]; 0 = no TWT (always awake).
-        wake_duration: TWT wake (service period) duration [s], < wake_interval.
-        phase: start of the first wake window on the control clock [s].
-        send_offset: time from the tick to handing the packet to the MAC [s]
-            (the compute time).
-        service_mean: mean time from release to delivery [s] (contention + PHY).
-        service_spread: P99 of |service - service_mean| [s]: the residual timing error.
-        loss_rate: share of packets lost [-] (records; the buffer plays through).
+    Cross-field rule: ``wake_duration < wake_interval`` when TWT is on.
     """
 
-    wake_interval: float = 0.0
-    wake_duration: float = 0.0
-    phase: float = 0.0
-    send_offset: float = 0.0
-    service_mean: float = 0.0
-    service_spread: float = 0.0
-    loss_rate: float = 0.0
+    FIELD = "controller.timing"
 
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], field: str = "controller.timing") -> LinkTiming:
-        """Validate ``data`` (unknown keys rejected) and build the section.
+    wake_interval: float = setting(0.0, "TWT wake interval; 0: no TWT (always awake)", "s", low=0.0)
+    wake_duration: float = setting(0.0, "TWT wake (service period) duration", "s", low=0.0)
+    phase: float = setting(0.0, "start of the first wake window on the control clock", "s", low=0.0)
+    send_offset: float = setting(
+        0.0, "time from the tick to handing the packet to the MAC (compute time)", "s", low=0.0
+    )
+    service_mean: float = setting(
+        0.0, "mean time from release to delivery (contention + PHY)", "s", low=0.0
+    )
+    service_spread: float = setting(
+        0.0,
+        "quantile (coverage) of |service - service_mean|: the residual timing error",
+        "s",
+        low=0.0,
+    )
+    loss_rate: float = setting(0.0, "share of packets lost (records)", low=0.0, high=1.0)
 
-        Raises:
-            ConfigError: naming the dotted field and its allowed range.
-        """
-        data = require_mapping(field, data)
-        names = list(cls.__dataclass_fields__)
-        reject_unknown_keys(field, data, names)
-        defaults = cls()
-        values = {
-            name: require_non_negative(f"{field}.{name}", data.get(name, getattr(defaults, name)))
-            for name in names
-        }
-        values["loss_rate"] = require_range(f"{field}.loss_rate", values["loss_rate"], 0.0, 1.0)
-        interval, duration = values["wake_interval"], values["wake_duration"]
-        if interval > 0.0 and not duration < interval:
+    def check(self, field: str) -> None:
+        """``wake_duration < wake_interval`` when TWT is on."""
+        if self.wake_interval > 0.0 and not self.wake_duration < self.wake_interval:
+            name = f"{field}.wake_duration" if field else "wake_duration"
             raise ConfigError(
-                f"{field}.wake_duration",
-                f"must be in [0, wake_interval) = [0, {interval:g}) [s], got {duration:g}",
+                name,
+                f"must be in [0, wake_interval) = [0, {self.wake_interval:g}) [s], "
+                f"got {self.wake_duration:g}",
             )
-        return cls(**values)
-
-    def to_dict(self) -> dict[str, float]:
-        """Plain mapping that :meth:`from_dict` reads back."""
-        return {name: float(getattr(self, name)) for name in self.__dataclass_fields__}
 
     @property
     def twt(self) -> bool:

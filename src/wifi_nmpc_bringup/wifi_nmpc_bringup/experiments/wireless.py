@@ -29,11 +29,9 @@ from scipy import stats
 
 from wifi_nmpc_bringup.batch.residuals import prediction_errors
 from wifi_nmpc_bringup.config.scenario import Scenario, load_scenario
-from wifi_nmpc_bringup.experiments.run import (
-    PAPER_TABLE_II,
-    ConditionResult,
-    run_experiment,
-)
+from wifi_nmpc_bringup.experiments.paper import PAPER_TABLE_II
+from wifi_nmpc_bringup.experiments.results import ConditionResult
+from wifi_nmpc_bringup.experiments.run import run_experiment
 from wifi_nmpc_common.errors import WifiNmpcError
 
 DEFAULT_CONDITIONS = ("S1", "S3", "S3tp", "S3t", "S3dc", "S3w", "S3wq")
