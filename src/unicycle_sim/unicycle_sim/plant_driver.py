@@ -13,7 +13,7 @@ plant applies it at its arrival time, and runs the clock in one of two modes:
   :class:`~unicycle_sim.lockstep.AdvanceTo` and passes the rest on.
 
 What is left for the node (publishing odometry, ``/clock``, the world, logging,
-stopping) comes back as the lockstep's action classes.
+stopping) comes back as :mod:`unicycle_sim.actions`.
 """
 
 from __future__ import annotations
@@ -25,17 +25,16 @@ from typing import Any
 
 import numpy as np
 
-from unicycle_sim.lockstep import (
+from unicycle_sim.actions import (
     Action,
     AdvanceTo,
     Finish,
-    Lockstep,
-    LockstepConfig,
     LogProgress,
     PublishOdometry,
     Start,
     Warn,
 )
+from unicycle_sim.lockstep import Lockstep, LockstepConfig
 from unicycle_sim.plan_buffer import PlanError, StampedPlan
 from unicycle_sim.plant import UnicyclePlant
 from wifi_nmpc_common.errors import ConfigError

@@ -33,7 +33,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from wifi_mpc_controller.controller import ControlResult, Fallback
+from wifi_mpc_controller.controller import Fallback, SolvingController
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
     COMMAND_KINDS,
@@ -126,19 +126,6 @@ class Log:
 
 
 Action = SendCommand | PublishStatus | Log
-
-
-class SolvingController(Protocol):
-    """What the loop needs of the controller (``controller.Controller``)."""
-
-    def solve(
-        self,
-        state: FloatArray,
-        reference_states: FloatArray,
-        reference_inputs: FloatArray,
-        u_prev: FloatArray,
-        now: float | None = None,
-    ) -> ControlResult: ...
 
 
 class Reference(Protocol):

@@ -46,6 +46,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -116,6 +117,23 @@ class ControlResult:
     margins: dict[str, float] = field(default_factory=dict)
     plan_stamp: float = math.nan
     effect_time: float = math.nan
+
+
+class SolvingController(Protocol):
+    """What a closed loop needs of a controller (:class:`Controller` is one)."""
+
+    def solve(
+        self,
+        state: FloatArray,
+        reference_states: FloatArray,
+        reference_inputs: FloatArray,
+        u_prev: FloatArray,
+        now: float | None = None,
+    ) -> ControlResult:
+        """One control step (``now``: the tick [s], for the wireless-aware variant)."""
+
+    def reset(self) -> None:
+        """Forget the warm start."""
 
 
 def _validate_obstacles(

@@ -23,18 +23,21 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from unicycle_sim.plan_buffer import StampedPlan
 from unicycle_sim.plant import UnicyclePlant
-from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
-from wifi_mpc_controller.controller import Controller, ControlResult, make_controller
+from wifi_mpc_controller.controller import (
+    Controller,
+    SolvingController,
+    make_controller,
+)
 from wifi_nmpc_bringup.config.calibration import nominal_compute_time
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics
@@ -43,23 +46,6 @@ from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.world.world import World
 
 FloatArray = NDArray[np.float64]
-
-
-class SolvingController(Protocol):
-    """What the loop needs of a controller (``wifi_mpc_controller.controller.Controller``)."""
-
-    def solve(
-        self,
-        state: FloatArray,
-        reference_states: FloatArray,
-        reference_inputs: FloatArray,
-        u_prev: FloatArray,
-        now: float | None = None,
-    ) -> ControlResult:
-        """One control step (``now``: the tick [s])."""
-
-    def reset(self) -> None:
-        """Forget the warm start."""
 
 
 @dataclass
@@ -116,17 +102,6 @@ class RolloutResult:
     def solver_time_total(self) -> float:
         """Sum of the solve times [s]."""
         return float(np.sum(self.solve_times))
-
-
-def build_contention_model(link: LinkConfig, seed: int) -> ContentionModel:
-    """The link's contention delay tables for ``seed`` (``child_rng(seed, "link", "tables")``).
-
-    Each table of :class:`ContentionModel` comes from its own stream (the
-    model's entropy, contenders, channel state), so its content never depends
-    on which tables were built before: one model can serve every rollout of a
-    scenario, and a rollout's result is the same with a shared model or a fresh one.
-    """
-    return contention_tables(link, seed)
 
 
 @dataclass(frozen=True)
@@ -245,7 +220,8 @@ def run_rollout(
             (see :func:`calibrated_scenario`).
         rollout: rollout index; it selects the random streams.
         controller: a controller built for ``scenario`` (reset here); built if None.
-        contention: the scenario's :func:`build_contention_model` (built if None;
+        contention: the scenario's contention tables
+            (:func:`~wifi6_link_emulator.streams.contention_tables`; built if None;
             not used with ``link_outcomes``).
         link_outcomes: this rollout's :func:`rollout_link_outcomes` (None: the
             loop runs the link scheduler itself); the results are the same.
@@ -294,7 +270,7 @@ def run_rollout(
         outcome_delivered = link_outcomes.delivered.tolist()
     elif link_enabled:
         if contention is None:
-            contention = build_contention_model(scenario.link, scenario.seed)
+            contention = contention_tables(scenario.link, scenario.seed)
         scheduler = LinkScheduler(
             scenario.link, rollout_link_rng(scenario.seed, rollout), contention
         )
