@@ -3,12 +3,10 @@
     controller = make_controller(config, obstacles=[(x, y, r), ...], robot_radius=r)
     result = controller.solve(state, reference_states, reference_inputs, u_prev)
 
-The OCP and its solver are built once (in :func:`make_controller`); every call
-warm-starts from the shifted previous solution. A solver failure never leaves
-the robot without a command: the controller falls back to the shifted previous
-plan (while it lasts), else brakes, and says so in ``ControlResult.fallback``.
-A non-finite state or reference also brakes, with a flagged result, instead of
-raising.
+The OCP and its solver are built once (:func:`make_controller`); every call warm-starts
+from the shifted previous solution. A solver failure falls back to the shifted previous
+plan (while it lasts), else brakes (``ControlResult.fallback``); so does a non-finite
+state or reference, with a flagged result, instead of raising.
 
 Obstacles on the reference (the deadlock remedy). The scenarios' obstacles sit
 on the time-indexed path, so with (near-)hard obstacle constraints the tracking
@@ -53,7 +51,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from wifi_mpc_controller.backends import Backend, BackendOutcome, Plan, make_backend
 from wifi_mpc_controller.config import ControllerConfig, structure_differences
-from wifi_mpc_controller.detour import detour_reference
+from wifi_mpc_controller.detour import detour_reference, pursuit_inputs, validate_obstacles
 from wifi_mpc_controller.margins import Margins, tube_margins
 from wifi_mpc_controller.ocp import (
     INPUT_SIZE,
@@ -136,24 +134,6 @@ class SolvingController(Protocol):
         """Forget the warm start."""
 
 
-def _validate_obstacles(
-    obstacles: Sequence[tuple[float, float, float]], robot_radius: float
-) -> list[tuple[float, float, float]]:
-    checked = []
-    for i, obstacle in enumerate(obstacles):
-        if len(obstacle) != 3:
-            raise ConfigError(f"obstacles[{i}]", "must be (x [m], y [m], radius [m])")
-        x, y, radius = (float(value) for value in obstacle)
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise ConfigError(f"obstacles[{i}]", "centre must be finite")
-        if not math.isfinite(radius) or radius < 0.0:
-            raise ConfigError(f"obstacles[{i}].radius", f"must be in [0, inf), got {radius:g}")
-        checked.append((x, y, radius))
-    if not math.isfinite(robot_radius) or robot_radius < 0.0:
-        raise ConfigError("robot_radius", f"must be in [0, inf), got {robot_radius:g}")
-    return checked
-
-
 def _array(name: str, value: ArrayLike, shape: tuple[int, ...]) -> FloatArray:
     array = np.asarray(value, dtype=float)
     if array.shape != shape:
@@ -171,7 +151,7 @@ class Controller:
         robot_radius: float = 0.0,
     ) -> None:
         self.config = config
-        self.obstacles = _validate_obstacles(obstacles, float(robot_radius))
+        self.obstacles = validate_obstacles(obstacles, float(robot_radius))
         self.robot_radius = float(robot_radius)
         obstacle_set = make_obstacle_set(self.obstacles, self.robot_radius, config.clearance_buffer)
         self.model = StageModel(config, obstacle_set)
@@ -243,9 +223,8 @@ class Controller:
             self._playback.reset()
 
     def predict_state(self, state: ArrayLike, start: float, end: float) -> FloatArray:
-        """The state at ``end`` [s] from ``state`` at ``start`` under the predicted playback
-        of the plans sent so far (``wireless_aware``; the one-step prediction whose error
-        sizes the ``quantile`` tube). Outside :meth:`solve`, so not in its timing.
+        """The state at ``end`` [s] from ``state`` at ``start`` under the predicted playback of
+        the plans sent (``wireless_aware``; outside :meth:`solve`, so not in its timing).
 
         Raises:
             ControllerInputError: the variant keeps no playback model.
@@ -333,12 +312,11 @@ class Controller:
             self._plan = plan
             self._plan_age = 0
             inputs = np.clip(plan.inputs, -self._u_limit, self._u_limit)
-            return self._result(x, start, inputs, plan.states, outcome.status, outcome.cost)
+            return self._result(start, inputs, plan.states, outcome.status, outcome.cost)
         return self._fall_back(x, start, outcome.status)
 
     def _result(
         self,
-        x: FloatArray,
         start: float,
         inputs: FloatArray,
         states: FloatArray,
@@ -399,27 +377,8 @@ class Controller:
         if self._prediction is not None:
             for k, duration in enumerate(self._prediction.hold[0::2].tolist()):
                 acting[k] = duration
-        inputs = np.zeros((n, INPUT_SIZE))
-        px, py, theta = (float(value) for value in z_init[:STATE_SIZE])
-        for k in range(n):
-            duration = acting[k]
-            if duration <= 0.0:  # never played: keep the input in effect
-                inputs[k] = z_init[STATE_SIZE:] if self.model.augmented else 0.0
-                continue
-            dx, dy = float(targets[k, 0]) - px, float(targets[k, 1]) - py
-            error = (math.atan2(dy, dx) - theta + math.pi) % _TWO_PI - math.pi
-            omega = min(max(error / dt, float(lower[1])), float(upper[1]))
-            speed = math.hypot(dx, dy) / dt * max(math.cos(error), 0.0)
-            v = min(speed, float(upper[0]))
-            inputs[k] = (v, omega)
-            if abs(omega) < 1e-9:
-                px += v * duration * math.cos(theta)
-                py += v * duration * math.sin(theta)
-            else:
-                turned = theta + omega * duration
-                px += v / omega * (math.sin(turned) - math.sin(theta))
-                py -= v / omega * (math.cos(turned) - math.cos(theta))
-                theta = turned
+        held = z_init[STATE_SIZE:] if self.model.augmented else np.zeros(INPUT_SIZE)
+        inputs = pursuit_inputs(z_init[:STATE_SIZE], held, targets, acting, dt, lower, upper)
         if self._prediction is None:
             trajectory = np.asarray(self._rollout(z_init, inputs.T), dtype=float).T
             states = np.vstack([z_init, trajectory])
@@ -511,24 +470,16 @@ class Controller:
             self._plan = shifted
             self._plan_age += 1
             inputs = np.clip(shifted.inputs, -self._u_limit, self._u_limit)
-            return self._result(
-                x, start, inputs, shifted.states, status, math.nan, Fallback.SHIFTED_PLAN
-            )
+            fallback = Fallback.SHIFTED_PLAN
+            return self._result(start, inputs, shifted.states, status, math.nan, fallback)
         self._forget()  # the sent plans stay: the brake plan is recorded as sent too
         return self._brake(x, start, status)
 
     def _brake(self, x: FloatArray, start: float, status: str) -> ControlResult:
         n = self.config.horizon
         hold = np.where(np.isfinite(x), x, 0.0)
-        return self._result(
-            hold,
-            start,
-            np.zeros((n, INPUT_SIZE)),
-            np.tile(hold, (n + 1, 1)),
-            status,
-            math.nan,
-            Fallback.BRAKE,
-        )
+        zeros, states = np.zeros((n, INPUT_SIZE)), np.tile(hold, (n + 1, 1))
+        return self._result(start, zeros, states, status, math.nan, Fallback.BRAKE)
 
 
 def make_controller(

@@ -1,4 +1,5 @@
-"""The reference detour round on-path obstacles (see wifi_mpc_controller.controller)."""
+"""Obstacles and the controller's reference shaping: validation, the detour round on-path
+obstacles and the pure-pursuit seed (see wifi_mpc_controller.controller)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+
+from wifi_nmpc_common.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
 
@@ -72,3 +75,63 @@ def detour_reference(
         detoured[k + 1] = (px, py, heading)
         previous_x, previous_y = px, py
     return detoured
+
+
+def pursuit_inputs(
+    state: FloatArray,
+    held: FloatArray,
+    targets: FloatArray,
+    acting: Sequence[float],
+    dt: float,
+    lower: FloatArray,
+    upper: FloatArray,
+) -> FloatArray:
+    """Pure-pursuit inputs (N, 2) from ``state`` [m, m, rad] through ``targets`` (N, 2) [m].
+
+    Stage k acts for ``acting[k]`` [s] (0: never played, it keeps ``held``, the input
+    in effect); each turns towards its target (rate within [lower, upper]) at the speed
+    that reaches it in one step h = ``dt``, scaled by the cosine of the heading error,
+    on the exact unicycle arc.
+    """
+    n = len(acting)
+    inputs = np.zeros((n, 2))
+    px, py, theta = (float(value) for value in state)
+    for k in range(n):
+        duration = acting[k]
+        if duration <= 0.0:  # never played: keep the input in effect
+            inputs[k] = held
+            continue
+        dx, dy = float(targets[k, 0]) - px, float(targets[k, 1]) - py
+        error = (math.atan2(dy, dx) - theta + math.pi) % _TWO_PI - math.pi
+        omega = min(max(error / dt, float(lower[1])), float(upper[1]))
+        speed = math.hypot(dx, dy) / dt * max(math.cos(error), 0.0)
+        v = min(speed, float(upper[0]))
+        inputs[k] = (v, omega)
+        if abs(omega) < 1e-9:
+            px += v * duration * math.cos(theta)
+            py += v * duration * math.sin(theta)
+        else:
+            turned = theta + omega * duration
+            px += v / omega * (math.sin(turned) - math.sin(theta))
+            py -= v / omega * (math.cos(turned) - math.cos(theta))
+            theta = turned
+    return inputs
+
+
+def validate_obstacles(
+    obstacles: Sequence[tuple[float, float, float]], robot_radius: float
+) -> list[tuple[float, float, float]]:
+    """The obstacles [(x, y, r)] [m] as floats; ConfigError naming a bad one or the radius."""
+    checked = []
+    for i, obstacle in enumerate(obstacles):
+        if len(obstacle) != 3:
+            raise ConfigError(f"obstacles[{i}]", "must be (x [m], y [m], radius [m])")
+        x, y, radius = (float(value) for value in obstacle)
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise ConfigError(f"obstacles[{i}]", "centre must be finite")
+        if not math.isfinite(radius) or radius < 0.0:
+            raise ConfigError(f"obstacles[{i}].radius", f"must be in [0, inf), got {radius:g}")
+        checked.append((x, y, radius))
+    if not math.isfinite(robot_radius) or robot_radius < 0.0:
+        raise ConfigError("robot_radius", f"must be in [0, inf), got {robot_radius:g}")
+    return checked
