@@ -33,7 +33,7 @@ class _Controller:
     def reset(self) -> None:
         """Nothing to forget."""
 
-    def solve(self, state, reference_states, reference_inputs, u_prev) -> ControlResult:  # type: ignore[no-untyped-def]
+    def solve(self, state, reference_states, reference_inputs, u_prev, now=None) -> ControlResult:  # type: ignore[no-untyped-def]
         assert reference_states.shape == (11, 3) and reference_inputs.shape == (10, 2)
         self.states.append(np.array(state))
         return ControlResult(

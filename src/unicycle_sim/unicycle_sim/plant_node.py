@@ -1,8 +1,8 @@
 """ROS 2 node ``plant``: the unicycle robot, its world, and (optionally) the clock.
 
 Runs :class:`~unicycle_sim.plant_driver.PlantDriver` (the exact unicycle, each
-``/cmd_vel`` Twist applied when it arrives, malformed ones rejected; the start,
-real-time and lockstep rules: that module) and publishes ``/odom`` and
+``/cmd_vel`` Twist applied when it arrives, malformed ones rejected; ``command_kind``:
+that module; the start, real-time and lockstep rules too) and publishes ``/odom`` and
 ``/plant/ground_truth`` (nav_msgs/Odometry) at ``odom_rate``, ``/obstacles``
 (MarkerArray) and ``/reference_path`` (Path, header stamp = the reference's time
 origin t0), latched, and with ``publish_clock`` ``/clock``, the lockstep fed the
@@ -14,16 +14,18 @@ from __future__ import annotations
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from unicycle_sim import actions as act
+from unicycle_sim import plant_driver as drv
 from unicycle_sim.lockstep import Lockstep
 from unicycle_sim.plant import FloatArray, PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig, reference_poses
@@ -65,7 +67,15 @@ class PlantNode(Node):
             clock_qos = qos_profile(wire.CLOCK_QOS)
             self._clock_pub = self.create_publisher(Clock, wire.CLOCK_TOPIC, clock_qos)
         cmd_qos = make_qos(s.cmd_reliability, 10)
-        self.create_subscription(Twist, wire.CMD_VEL_TOPIC, self._on_cmd, cmd_qos)
+        self._command_topic = wire.command_topics(s.command_kind)[1]
+        kinds = {"twist": Twist, "twist_stamped": TwistStamped, "plan": MultiDOFJointTrajectory}
+        on = {  # a TwistStamped's / a plan's header stamp is its sequence number
+            "twist": self._on_cmd,
+            "twist_stamped": lambda m: self._on_cmd(m.twist, wire.stamp_to_ns(m.header.stamp)),
+            "plan": lambda m: self._do(self.driver.on_plan_message(m, self._now_ns())),
+        }
+        sub = self.create_subscription
+        sub(kinds[s.command_kind], self._command_topic, on[s.command_kind], cmd_qos)
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
         if lockstep is not None:
             sub = self.create_subscription
@@ -95,7 +105,7 @@ class PlantNode(Node):
         if lockstep_link and self.count_publishers(self.settings.odom_link_topic) < 1:
             return False  # the link's odometry output is not up yet
         wait = self.settings.wait_for_subscribers
-        return wait == 0 or self.count_publishers(wire.CMD_VEL_TOPIC) >= 1
+        return wait == 0 or self.count_publishers(self._command_topic) >= 1
 
     def _now_ns(self) -> int:
         lockstep = self.driver.lockstep
@@ -141,10 +151,9 @@ class PlantNode(Node):
             path.poses.append(pose)
         self._path_pub.publish(path)
 
-    def _on_cmd(self, message: Twist) -> None:
-        linear = (message.linear.x, message.linear.y, message.linear.z)
-        angular = (message.angular.x, message.angular.y, message.angular.z)
-        self._do(self.driver.on_command(linear, angular, self._now_ns()))
+    def _on_cmd(self, message: Twist, stamp_ns: int | None = None) -> None:
+        linear, angular = drv.twist_vectors(message)
+        self._do(self.driver.on_command(linear, angular, self._now_ns(), stamp_ns))
 
     def _on_realtime_timer(self) -> None:
         now = self.get_clock().now().nanoseconds

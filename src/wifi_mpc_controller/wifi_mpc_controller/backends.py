@@ -31,13 +31,9 @@ from wifi_mpc_controller.codegen import (
     VirtualMachineFunction,
     compile_vector_function,
 )
-from wifi_mpc_controller.ocp import (
-    INPUT_SIZE,
-    StageModel,
-    input_margin_map,
-    multiple_shooting,
-)
+from wifi_mpc_controller.ocp import INPUT_SIZE, StageModel
 from wifi_mpc_controller.rti import CONDENSED, SPARSE, SPARSE_QP_SOLVER, StructureError, build_tick
+from wifi_mpc_controller.transcription import input_margin_map, multiple_shooting
 
 FloatArray = NDArray[np.float64]
 

@@ -8,21 +8,25 @@ robot) and is documented in ``docs/controller.md``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from wifi_mpc_controller.timing import LinkTiming
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.run import DEFAULT_DT
-from wifi_nmpc_common.schema import Section, setting
+from wifi_nmpc_common.schema import Section, setting, subsection
 from wifi_nmpc_common.validation import require_number
 
-VARIANTS = ("nmpc", "delay_compensated", "tube")
+VARIANTS = ("nmpc", "delay_compensated", "tube", "wireless_aware")
 BACKENDS = ("rti", "ipopt", "fatrop")
 INTEGRATORS = ("euler", "rk4")
-TIGHTENINGS = ("state", "paper")
+TIGHTENINGS = ("state", "paper", "residual", "quantile")
+DELAY_PREDICTIONS = ("twt", "constant")
+RESIDUAL_TIGHTENINGS = ("residual", "quantile")
 INPUT_COSTS = ("deviation", "absolute")
 RTI_QP_SOLVERS = ("daqp", "qpoases", "qrqp", "osqp", "piqp", "hpipm")
 
@@ -77,7 +81,8 @@ class ControllerConfig(Section):
     variant: str = setting(
         "nmpc",
         "nmpc (paper IV-A), delay_compensated (IV-B, state augmented with the previously "
-        "applied input) or tube (IV-C)",
+        "applied input), tube (IV-C) or wireless_aware (packetized plan, TWT-aware effect "
+        "time, slew limits, residual tube)",
         choices=VARIANTS,
     )
     horizon: int = setting(10, "prediction horizon N", "steps", low=1, high=500)
@@ -136,8 +141,9 @@ class ControllerConfig(Section):
     )
     tightening: str = setting(
         "state",
-        "state (derived from the deviation a held input causes) or paper (epsilon = L_u * "
-        "delta_P99 on both inputs)",
+        "state (derived from the deviation a held input causes), paper (epsilon = L_u * "
+        "delta_P99 on both inputs), residual (slew limit x timing residual, wireless_aware) or "
+        "quantile (measured one-step prediction error, wireless_aware)",
         choices=TIGHTENINGS,
     )
     obstacle_slack_weight: float = setting(
@@ -204,6 +210,72 @@ class ControllerConfig(Section):
         low=0.0,
         high=10.0,
     )
+    packetized: bool = setting(
+        False,
+        "send the whole plan (inputs over the horizon, stamped) for the actuator's plan buffer "
+        "instead of one command",
+    )
+    tube: bool = setting(
+        False, "the tube's margins on delay_compensated or wireless_aware (tube: variant tube)"
+    )
+    delay_prediction: str = setting(
+        "twt",
+        "how wireless_aware predicts a plan's effect time: twt (the schedule in timing) or "
+        "constant (nominal_delay)",
+        choices=DELAY_PREDICTIONS,
+    )
+    slew_limit: tuple[float, float] | None = setting(
+        None,
+        "[dv, domega] bound on |u_k - u_(k-1)| per step and on the jump from the input in "
+        "effect; null: none",
+        "m/s, rad/s",
+        low=0.0,
+        low_open=True,
+    )
+    coverage: float = setting(
+        0.99,
+        "level of the residual tube: the quantile rule's quantile and the timing quantile of "
+        "the residual bound",
+        low=0.5,
+        high=0.9999,
+    )
+    residual_position: float = setting(
+        0.0,
+        "measured one-step position prediction error quantile (the quantile rule's obstacle "
+        "margin; filled by the batch calibration)",
+        "m",
+        low=0.0,
+    )
+    residual_heading: float = setting(0.0, "the same for the heading", "rad", low=0.0)
+    timing: LinkTiming = subsection(
+        LinkTiming, "the link's schedule and service times (filled by calibrate: true)"
+    )
+
+    @property
+    def tube_on(self) -> bool:
+        """Whether the tube's margins apply (``variant: tube`` or ``tube: true``)."""
+        return self.variant == "tube" or self.tube
+
+    @property
+    def reference_lead(self) -> int:
+        """Slots by which a wireless-aware plan may start after its tick [steps]: the
+        predicted effect time falls at most this many slots later (0 for the others)."""
+        if self.variant != "wireless_aware":
+            return 0
+        worst = self.timing.worst_delay() if self.delay_prediction == "twt" else self.nominal_delay
+        return max(0, min(self.horizon, math.floor(worst / self.dt + 1e-9)))
+
+    @property
+    def hold_stages(self) -> int:
+        """Stages of the OCP whose input acts for a per-tick time: 1 (the first) for
+        ``wireless_aware``, else 0."""
+        return 1 if self.variant == "wireless_aware" else 0
+
+    @property
+    def reference_rows(self) -> int:
+        """Reference states ``Controller.solve`` takes: N + 1 + :attr:`reference_lead`
+        (the plan starts at the slot of its predicted effect time)."""
+        return self.horizon + 1 + self.reference_lead
 
     @property
     def terminal_weight(self) -> Matrix:
@@ -211,7 +283,7 @@ class ControllerConfig(Section):
         return self.Q if self.Q_terminal is None else self.Q_terminal
 
     def check(self, field: str) -> None:
-        """``tau_max >= nominal_delay``."""
+        """``tau_max >= nominal_delay``; no unsound combination (:func:`unsound_combination`)."""
         if self.tau_max < self.nominal_delay:
             name = f"{field}.tau_max" if field else "tau_max"
             raise ConfigError(
@@ -219,6 +291,18 @@ class ControllerConfig(Section):
                 f"must be in [nominal_delay, inf) = [{self.nominal_delay:g}, inf), "
                 f"got {self.tau_max:g}",
             )
+        reason = unsound_combination(self)
+        if reason is not None:
+            raise ConfigError(f"{field}.{reason[0]}" if field else reason[0], reason[1])
+
+    def with_timing(self, timing: LinkTiming) -> ControllerConfig:
+        """This config with the link's timing figures (``calibrate: true``)."""
+        return ControllerConfig.from_dict({**self.to_dict(), "timing": timing.to_dict()})
+
+    def with_residuals(self, position: float, heading: float) -> ControllerConfig:
+        """This config with the measured prediction-error quantiles [m], [rad]."""
+        data = {**self.to_dict(), "residual_position": position, "residual_heading": heading}
+        return ControllerConfig.from_dict(data)
 
     def with_latency(
         self, d_bar: float, delta_p99: float, p99: float | None = None
@@ -240,11 +324,59 @@ class ControllerConfig(Section):
         return ControllerConfig.from_dict(data)
 
 
+def unsound_combination(config: ControllerConfig) -> tuple[str, str] | None:
+    """Why ``config`` combines options unsoundly: (field, reason), or None if it is sound.
+
+    * ``delay_compensated`` + ``packetized``: its model holds the last command for
+      the delay, but a plan buffer plays the previous plan's next inputs instead.
+    * ``wireless_aware`` without ``packetized``: one command cannot carry the inputs
+      of the slots after its predicted effect time (use ``delay_compensated``).
+    * ``tube: true`` on ``nmpc`` or ``tube``: that is ``variant: tube``.
+    * ``residual``/``quantile`` tightening outside ``wireless_aware``: they size the
+      error left after the effect time is predicted; without the prediction a
+      command is late by the whole delay d, not by the residual.
+    * ``residual`` without ``slew_limit``: the bound is the slew limit times the
+      timing residual; with no limit the input may jump by 2 v_max (the ``state`` rule).
+    """
+    if config.variant == "delay_compensated" and config.packetized:
+        return (
+            "packetized",
+            "cannot combine with variant delay_compensated: its model holds the last "
+            "command for the delay, a plan buffer plays the previous plan; use "
+            "variant wireless_aware",
+        )
+    if config.variant == "wireless_aware" and not config.packetized:
+        return (
+            "packetized",
+            "must be true for variant wireless_aware: a single command cannot carry the "
+            "inputs after its predicted effect time (use variant delay_compensated)",
+        )
+    if config.tube and config.variant in ("nmpc", "tube"):
+        return ("tube", "is for delay_compensated / wireless_aware; use variant: tube")
+    if config.tightening in RESIDUAL_TIGHTENINGS and config.tube_on:
+        if config.variant != "wireless_aware":
+            return (
+                "tightening",
+                f"{config.tightening!r} needs variant wireless_aware: without the "
+                "effect-time prediction a command is late by the whole delay",
+            )
+        if config.tightening == "residual" and config.slew_limit is None:
+            return (
+                "tightening",
+                "'residual' bounds the error by slew_limit x timing residual; set slew_limit",
+            )
+    return None
+
+
 MARGIN_VARIANTS = ("nmpc", "tube")
 """Variants whose OCPs differ only in the tube's margins (parameters of one build)."""
 
 MARGIN_FIELDS = ("delta_p99", "tightening")
 """Fields that only move the tube's margins."""
+
+
+MARGIN_ONLY_FIELDS = ("tube", "coverage", "residual_position", "residual_heading")
+"""Fields that only move the margins of every variant."""
 
 
 def structure_key(config: ControllerConfig) -> dict[str, Any]:
@@ -257,8 +389,13 @@ def structure_key(config: ControllerConfig) -> dict[str, Any]:
     for the delay-compensated variant, whose model they are part of.
     """
     key = config.to_dict()
-    for name in MARGIN_FIELDS:
+    for name in MARGIN_FIELDS + MARGIN_ONLY_FIELDS:
         key.pop(name)
+    if config.variant != "wireless_aware":
+        key.pop("timing")
+        key.pop("delay_prediction")
+    else:
+        key["timing"] = config.reference_lead  # the figures are per-tick parameters
     if config.variant in MARGIN_VARIANTS:
         key["variant"] = "+".join(MARGIN_VARIANTS)
         key.pop("nominal_delay")

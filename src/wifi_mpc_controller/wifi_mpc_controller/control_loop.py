@@ -23,6 +23,7 @@ callables (the node clock [ns], a monotonic wall clock [s]) so tests drive them.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,6 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 from wifi_mpc_controller.controller import Fallback, SolvingController
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
+    COMMAND_KINDS,
     ODOM_TOPIC,
     RELIABILITY_CHOICES,
     ControllerStatus,
@@ -78,6 +80,11 @@ class ControllerNodeConfig(Section):
     cmd_reliability: str = setting(
         "reliable", "QoS of the command out", choices=RELIABILITY_CHOICES
     )
+    command_kind: str = setting(
+        "twist",
+        "what the controller sends: twist, twist_stamped or plan (wire.COMMAND_KINDS)",
+        choices=COMMAND_KINDS,
+    )
 
 
 class Level(IntEnum):
@@ -90,10 +97,15 @@ class Level(IntEnum):
 
 @dataclass(frozen=True)
 class SendCommand:
-    """Publish the command ``v`` [m/s], ``omega`` [rad/s]."""
+    """Publish the command ``v`` [m/s], ``omega`` [rad/s] of the tick ``tick_ns`` [ns]; a
+    packetized controller's whole plan (``plan``: (v, omega) per slot, slot j starting
+    ``(lead + j) h`` after the tick)."""
 
     v: float
     omega: float
+    tick_ns: int = 0
+    plan: tuple[tuple[float, float], ...] = ()
+    lead: int = 0
 
 
 @dataclass(frozen=True)
@@ -254,7 +266,11 @@ class ControlLoop:
         t = ns_to_seconds(tick_ns - self.t0_ns)
         times = t + self.dt * np.arange(self.horizon + 1)
         result = self.controller.solve(
-            state, self.reference.states(times), self.reference.inputs(times[:-1]), self._u_prev
+            state,
+            self.reference.states(times),
+            self.reference.inputs(times[:-1]),
+            self._u_prev,
+            now=t,
         )
         self._u_prev = np.array(result.u, dtype=float)
         self.ticks += 1
@@ -275,7 +291,12 @@ class ControlLoop:
             margin_v=float(margins.get("v", 0.0)),
             margin_omega=float(margins.get("omega", 0.0)),
         )
-        command = SendCommand(float(result.u[0]), float(result.u[1]))
+        plan: tuple[tuple[float, float], ...] = ()
+        lead = 0
+        if math.isfinite(result.plan_stamp):  # packetized: the plan, from its effect slot
+            plan = tuple((float(v), float(w)) for v, w in result.predicted_inputs.tolist())
+            lead = round(result.plan_stamp / self.dt) - round(t / self.dt)
+        command = SendCommand(float(result.u[0]), float(result.u[1]), tick_ns, plan, lead)
         actions: list[Action] = [
             PublishStatus(status, status_level(result.fallback), str(result.status))
         ]

@@ -24,11 +24,23 @@ fatrop needs, and it constrains x_1 .. x_N (x_0 is given). The
 delay-compensated variant adds, at stage 0, the same obstacle constraint on the
 first state reached when the command lands only after tau_max.
 
-Two transcriptions of the same problem:
-* multiple shooting, variables ordered [z_0, u_0, s_0, z_1, u_1, s_1, ..., z_N]
-  and constraints stage by stage (IPOPT, fatrop);
-* single shooting (states eliminated, variables [u_0, s_0, ..., u_{N-1},
-  s_{N-1}]), the condensed form the real-time iteration solves.
+The wireless-aware variant (packetized plans played by the actuator's buffer)
+augments the state with the input in effect, [px, py, theta, v_in, omega_in],
+and its first stage (``hold_stages`` = 1) takes two per-tick parameters: the
+time ``a_0`` [s] (in [0, h]) for which its input acts, and ``c_0`` (1: it acts).
+``z_init`` is the state predicted at the plan's effect time t_e (the previous
+plans played up to it); the plan starts at the slot of t_e, so stage 0 acts
+from t_e to that slot's end and the later stages for h. With ``slew_limit`` =
+(dv, domega) every stage adds |u_k - u_in| <= (dv, domega) (u_in = the carried
+input: at stage 0 the input in effect, so the jump at the switch is limited
+too), as two two-sided rows.
+
+Moving discs (``moving_clearance``): one more row per disc per stage on the same
+position, whose centre at the stage's end is a parameter (after the reference, before
+the hold parameters and the tightening, which stays the vector's tail).
+
+The two transcriptions of the problem (multiple and single shooting) are in
+:mod:`wifi_mpc_controller.transcription`.
 """
 
 from __future__ import annotations
@@ -49,6 +61,8 @@ STATE_SIZE = 3
 INPUT_SIZE = 2
 TIGHTENING_SIZE = 3
 """Parameters [m_o [m], m_v [m/s], m_omega [rad/s]] at the end of the parameter vector."""
+HOLD_SIZE = 2
+"""Per-tick parameters of each hold stage: [acting time a_k [s], acts c_k [0/1]]."""
 _DISTANCE_EPS = 1e-9  # [m^2] keeps the distance smooth at an obstacle's centre
 
 
@@ -61,6 +75,17 @@ def integrate(state: ca.SX, control: ca.SX, duration: float, integrator: str) ->
     """One step of length ``duration`` [s] with constant input: Euler or classical RK4."""
     if duration == 0.0:
         return state
+    if integrator == "euler":
+        return state + duration * unicycle_rhs(state, control)
+    k1 = unicycle_rhs(state, control)
+    k2 = unicycle_rhs(state + 0.5 * duration * k1, control)
+    k3 = unicycle_rhs(state + 0.5 * duration * k2, control)
+    k4 = unicycle_rhs(state + duration * k3, control)
+    return state + duration / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def integrate_for(state: ca.SX, control: ca.SX, duration: ca.SX, integrator: str) -> ca.SX:
+    """:func:`integrate` over a symbolic ``duration`` [s] (a parameter of the OCP)."""
     if integrator == "euler":
         return state + duration * unicycle_rhs(state, control)
     k1 = unicycle_rhs(state, control)
@@ -124,7 +149,11 @@ class StageModel:
         self.moving_count = int(self.moving_clearance.size)
         self.horizon = config.horizon
         self.delay_compensated = config.variant == "delay_compensated"
-        self.nz = STATE_SIZE + (INPUT_SIZE if self.delay_compensated else 0)
+        self.wireless = config.variant == "wireless_aware"
+        self.augmented = self.delay_compensated or self.wireless
+        self.hold_stages = config.hold_stages
+        self.slew = config.slew_limit if self.augmented else None
+        self.nz = STATE_SIZE + (INPUT_SIZE if self.augmented else 0)
         self.nu = INPUT_SIZE
         # one slack per stage, shared by that stage's obstacle rows (an L-infinity exact
         # penalty: as exact as one slack per row, with fewer variables)
@@ -143,8 +172,15 @@ class StageModel:
         z_next = self._step(z, u, config.nominal_delay)
         self.step = ca.Function("step", [z, u], [z_next])
         self.obstacle_count = obstacles.count
-        clearance = self._clearance(z_next[:2], s, margin)
+        clearance = ca.vertcat(self._clearance(z_next[:2], s, margin), self._slew_rows(z, u))
         self.stage_constraint = ca.Function("stage_constraint", [z, u, s, margin], [clearance])
+        hold = ca.SX.sym("hold", HOLD_SIZE)
+        acting = integrate_for(z[:STATE_SIZE], u, hold[0], config.integrator)
+        carried = hold[1] * u + (1 - hold[1]) * z[STATE_SIZE:] if self.augmented else u
+        held_next = ca.vertcat(acting, carried) if self.augmented else acting
+        self.hold_step = ca.Function("hold_step", [z, u, hold], [held_next])
+        held_rows = ca.vertcat(self._clearance(held_next[:2], s, margin), self._slew_rows(z, u))
+        self.hold_constraint = ca.Function("hold_constraint", [z, u, s, margin, hold], [held_rows])
         if self.guard_active:
             guard_next = self._step(z, u, config.tau_max)
             guard = ca.vertcat(clearance, self._clearance(guard_next[:2], s, margin))
@@ -159,6 +195,11 @@ class StageModel:
                 "moving_constraint",
                 [z, u, s, margin, centres],
                 [self._moving_clearance(z_next[:2], s, margin, centres)],
+            )
+            self.moving_hold_constraint = ca.Function(
+                "moving_hold_constraint",
+                [z, u, s, margin, hold, centres],
+                [self._moving_clearance(held_next[:2], s, margin, centres)],
             )
 
     def _moving_clearance(
@@ -177,11 +218,19 @@ class StageModel:
     def _step(self, z: ca.SX, u: ca.SX, delay: float) -> ca.SX:
         dt = self.config.dt
         integrator = self.config.integrator
+        if self.wireless:
+            return ca.vertcat(integrate(z[:STATE_SIZE], u, dt, integrator), u)
         if not self.delay_compensated:
             return integrate(z, u, dt, integrator)
         hold = min(delay, dt)  # a delay of a step or more: the new input acts next step
         held = integrate(z[:STATE_SIZE], z[STATE_SIZE:], hold, integrator)
         return ca.vertcat(integrate(held, u, dt - hold, integrator), u)
+
+    def _slew_rows(self, z: ca.SX, u: ca.SX) -> ca.SX:
+        """u - u_in, bounded by [-slew_limit, slew_limit] (:meth:`stage_bounds`)."""
+        if self.slew is None:
+            return ca.SX(0, 1)
+        return u - z[STATE_SIZE:]
 
     def _clearance(self, position: ca.SX, slack: ca.SX, margin: ca.SX) -> ca.SX:
         rows = []
@@ -193,6 +242,18 @@ class StageModel:
                 row = row + slack[0]
             rows.append(row)
         return ca.vertcat(*rows) if rows else ca.SX(0, 1)
+
+    def rollout(self, z_init: FloatArray, inputs: FloatArray, hold: FloatArray) -> FloatArray:
+        """The states (N+1, nz) of ``inputs`` (N, 2) from ``z_init``, numerically: the hold
+        stages with their [a_k, c_k] from ``hold`` (flat), the others a full step."""
+        rows = [np.asarray(z_init, dtype=float)]
+        for k, u in enumerate(inputs):
+            if k < self.hold_stages:
+                step = self.hold_step(rows[-1], u, hold[HOLD_SIZE * k : HOLD_SIZE * (k + 1)])
+            else:
+                step = self.step(rows[-1], u)
+            rows.append(np.asarray(step, dtype=float).ravel())
+        return np.vstack(rows)
 
     # ---- bounds -------------------------------------------------------------
     def input_limits(self) -> FloatArray:
@@ -212,6 +273,25 @@ class StageModel:
         u_error = u - u_ref if self.config.input_cost == "deviation" else u
         return ca.vertcat(ca.DM(q_root) @ (z[:STATE_SIZE] - x_ref), ca.DM(r_root) @ u_error)
 
+    def residual_at(
+        self, stage: int, z: ca.SX, u: ca.SX, x_ref: ca.SX, u_ref: ca.SX, p: ca.SX
+    ) -> ca.SX:
+        """Stage residual; a hold stage splits its input weight by its acting share
+        w = a_k / h: sqrt(w) R (u - u_ref) while it acts, sqrt(1 - w) R (u - u_in) for the
+        rest of its slot (an input that never acts stays at the input in effect, so an
+        early or late effect changes little)."""
+        if stage >= self.hold_stages:
+            return self.stage_residual(z, u, x_ref, u_ref)
+        share = self.hold_parameters(p)[stage][0] / self.config.dt
+        r_root = ca.DM(matrix_square_root(np.array(self.config.R)))
+        q_root = ca.DM(matrix_square_root(np.array(self.config.Q)))
+        u_error = u - u_ref if self.config.input_cost == "deviation" else u
+        return ca.vertcat(
+            q_root @ (z[:STATE_SIZE] - x_ref),
+            ca.sqrt(share) * (r_root @ u_error),
+            ca.sqrt(1.0 - share) * (r_root @ (u - z[STATE_SIZE:])),
+        )
+
     def terminal_residual(self, z: ca.SX, x_ref: ca.SX) -> ca.SX:
         """Least-squares residual of the terminal cost."""
         root = matrix_square_root(np.array(self.config.terminal_weight))
@@ -227,13 +307,15 @@ class StageModel:
     def parameter_size(self) -> int:
         """Length of the parameter vector.
 
-        [z_init, x_ref (N+1)x3, u_ref Nx2, (moving centres N x M x 2), m_o, m_v, m_omega].
+        [z_init, x_ref (N+1)x3, u_ref Nx2, (moving centres N x M x 2), hold
+        (hold_stages x 2), m_o, m_v, m_omega].
         """
         return (
             self.nz
             + (self.horizon + 1) * STATE_SIZE
             + self.horizon * INPUT_SIZE
             + self.moving_parameter_size()
+            + self.hold_stages * HOLD_SIZE
             + TIGHTENING_SIZE
         )
 
@@ -248,6 +330,21 @@ class StageModel:
         start = self.nz + (self.horizon + 1) * STATE_SIZE + self.horizon * INPUT_SIZE
         width = 2 * self.moving_count
         return p[start + stage * width : start + (stage + 1) * width]
+
+    def hold_parameters(self, p: ca.SX) -> list[ca.SX]:
+        """[a_k, c_k] of each hold stage (views of the parameter vector, after the moving
+        discs' centres and before the tightening)."""
+        end = int(p.shape[0]) - TIGHTENING_SIZE
+        start = end - self.hold_stages * HOLD_SIZE
+        return [
+            p[start + HOLD_SIZE * k : start + HOLD_SIZE * (k + 1)] for k in range(self.hold_stages)
+        ]
+
+    def dynamics_at(self, stage: int, z: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
+        """z_{k+1} of ``stage`` (a hold stage reads its acting time from ``p``)."""
+        if stage < self.hold_stages:
+            return self.hold_step(z, u, self.hold_parameters(p)[stage])
+        return self.step(z, u)
 
     @staticmethod
     def tightening_parameters(margins: Margins) -> FloatArray:
@@ -266,179 +363,46 @@ class StageModel:
         for _ in range(self.horizon):
             u_refs.append(p[offset : offset + INPUT_SIZE])
             offset += INPUT_SIZE
-        # the tightening is the vector's tail (moving discs' centres, if any, before it)
+        # the tightening is the vector's tail (moving centres and hold stages before it)
         size = self.parameter_size()
         return z_init, x_refs, u_refs, p[size - TIGHTENING_SIZE : size]
 
+    def stage_bounds(self, stage: int) -> tuple[list[float], list[float]]:
+        """Lower and upper bounds of ``stage``'s rows: obstacle rows >= 0, slew rows in
+        [-slew_limit, slew_limit]."""
+        count = self.stage_constraint_size(stage)
+        lower, upper = [0.0] * count, [np.inf] * count
+        if self.slew is not None:
+            start = self.obstacle_count  # the slew rows follow the stage's static obstacle rows
+            for i, limit in enumerate(self.slew):
+                lower[start + i], upper[start + i] = -limit, limit
+        return lower, upper
+
     def stage_constraint_size(self, stage: int) -> int:
-        """Number of obstacle rows of ``stage`` (static, then moving discs)."""
+        """Number of rows of ``stage``: static obstacles, slew, (guard), moving discs."""
+        slew = 0 if self.slew is None else INPUT_SIZE
         if stage == 0 and self.guard_active:
-            return 2 * self.obstacle_count + self.moving_count
-        return self.obstacle_count + self.moving_count
+            return 2 * self.obstacle_count + slew + self.moving_count
+        return self.obstacle_count + slew + self.moving_count
 
     def constraint_at(
-        self,
-        stage: int,
-        z: ca.SX,
-        u: ca.SX,
-        s: ca.SX,
-        margin: ca.SX,
-        centres: ca.SX | None = None,
+        self, stage: int, z: ca.SX, u: ca.SX, s: ca.SX, margin: ca.SX, p: ca.SX | None = None
     ) -> ca.SX:
-        """Obstacle rows of ``stage`` (>= 0 when satisfied) for obstacle margin ``margin`` [m].
-
-        ``centres``: the moving discs' centres of the stage (:meth:`stage_centres`).
-        """
+        """Rows of ``stage`` (>= 0 when satisfied; slew rows within their bounds), obstacle
+        margin ``margin`` [m]; ``p`` (the parameter vector) gives the hold stages' acting
+        times and the moving discs' centres (:meth:`stage_centres`), so both need it."""
+        if (stage < self.hold_stages or self.moving_count) and p is None:
+            raise ValueError("constraint_at: hold stages and moving discs need the parameters")
+        centres = None if p is None else self.stage_centres(p, stage)
+        if stage < self.hold_stages:
+            assert p is not None
+            hold = self.hold_parameters(p)[stage]
+            rows = self.hold_constraint(z, u, s, margin, hold)
+            if centres is not None:
+                rows = ca.vertcat(rows, self.moving_hold_constraint(z, u, s, margin, hold, centres))
+            return rows
         function = self.first_stage_constraint if stage == 0 else self.stage_constraint
         rows = function(z, u, s, margin)
-        if self.moving_count and centres is not None:
+        if centres is not None:
             rows = ca.vertcat(rows, self.moving_constraint(z, u, s, margin, centres))
         return rows
-
-
-@dataclass
-class Transcription:
-    """A transcribed NLP: variables, parameters, cost, residual, constraints and bounds.
-
-    ``lbw``/``ubw`` hold the untightened input limits; ``input_slots`` (N, 2)
-    are the positions of [v_k, omega_k] in ``w``, where the input margins of
-    the parameter vector tighten them (:func:`input_margin_map`).
-    """
-
-    w: ca.SX
-    p: ca.SX
-    cost: ca.SX
-    residual: ca.SX
-    slack_cost_total: ca.SX
-    g: ca.SX
-    lbw: FloatArray
-    ubw: FloatArray
-    lbg: FloatArray
-    ubg: FloatArray
-    states: ca.SX  # (nz, N+1) predicted states as expressions of w and p
-    input_slots: NDArray[np.int64]
-
-
-def input_margin_map(problem: Transcription) -> FloatArray:
-    """(len(w), 2) matrix M with lbw + M [m_v, m_omega] the tightened lower bounds."""
-    size = int(problem.w.shape[0])
-    mapping = np.zeros((size, INPUT_SIZE))
-    for column in range(INPUT_SIZE):
-        mapping[problem.input_slots[:, column], column] = 1.0
-    return mapping
-
-
-def multiple_shooting(model: StageModel) -> Transcription:
-    """Stage-ordered multiple-shooting NLP (fatrop's structure, also used by IPOPT).
-
-    z_0 = z_init is not a constraint row here: the solver fixes z_0 by setting its
-    bounds to z_init at each call (fatrop's structure detection reads an equality
-    row on z_0 as a dynamics gap).
-    """
-    n = model.horizon
-    p = ca.SX.sym("p", model.parameter_size())
-    _, x_refs, u_refs, tightening = model.split_parameters(p)
-    u_high = model.input_limits()
-    u_low = -u_high
-    w_parts: list[ca.SX] = []
-    lbw: list[float] = []
-    ubw: list[float] = []
-    g_parts: list[ca.SX] = []
-    lbg: list[float] = []
-    ubg: list[float] = []
-    residuals: list[ca.SX] = []
-    slack_terms: list[ca.SX] = []
-    input_slots: list[list[int]] = []
-    zs = [ca.SX.sym(f"z{k}", model.nz) for k in range(n + 1)]
-    for k in range(n):
-        u = ca.SX.sym(f"u{k}", model.nu)
-        s = ca.SX.sym(f"s{k}", model.ns)
-        input_slots.append([len(lbw) + model.nz + i for i in range(model.nu)])
-        w_parts += [zs[k], u, s]
-        lbw += [-np.inf] * model.nz + list(u_low) + [0.0] * model.ns
-        ubw += [np.inf] * model.nz + list(u_high) + [np.inf] * model.ns
-        # fatrop's order: the gap-closing rows of a stage first, then its path rows
-        g_parts.append(zs[k + 1] - model.step(zs[k], u))
-        lbg += [0.0] * model.nz
-        ubg += [0.0] * model.nz
-        rows = model.stage_constraint_size(k)
-        if rows:
-            g_parts.append(
-                model.constraint_at(k, zs[k], u, s, tightening[0], model.stage_centres(p, k))
-            )
-            lbg += [0.0] * rows
-            ubg += [np.inf] * rows
-        residuals.append(model.stage_residual(zs[k], u, x_refs[k], u_refs[k]))
-        slack_terms.append(model.slack_cost(s))
-    w_parts.append(zs[n])
-    lbw += [-np.inf] * model.nz
-    ubw += [np.inf] * model.nz
-    residuals.append(model.terminal_residual(zs[n], x_refs[n]))
-    residual = ca.vertcat(*residuals)
-    slack_cost_total = ca.sum1(ca.vertcat(*slack_terms)) if slack_terms else ca.SX(0)
-    return Transcription(
-        w=ca.vertcat(*w_parts),
-        p=p,
-        cost=ca.sumsqr(residual) + slack_cost_total,
-        residual=residual,
-        slack_cost_total=slack_cost_total,
-        g=ca.vertcat(*g_parts),
-        lbw=np.array(lbw),
-        ubw=np.array(ubw),
-        lbg=np.array(lbg),
-        ubg=np.array(ubg),
-        states=ca.horzcat(*zs),
-        input_slots=np.array(input_slots, dtype=np.int64),
-    )
-
-
-def single_shooting(model: StageModel) -> Transcription:
-    """Condensed NLP: states eliminated, variables [u_0, s_0, ..., u_{N-1}, s_{N-1}]."""
-    n = model.horizon
-    p = ca.SX.sym("p", model.parameter_size())
-    z_init, x_refs, u_refs, tightening = model.split_parameters(p)
-    u_high = model.input_limits()
-    u_low = -u_high
-    w_parts: list[ca.SX] = []
-    lbw: list[float] = []
-    ubw: list[float] = []
-    g_parts: list[ca.SX] = []
-    residuals: list[ca.SX] = []
-    slack_terms: list[ca.SX] = []
-    input_slots: list[list[int]] = []
-    z = z_init
-    states = [z]
-    for k in range(n):
-        u = ca.SX.sym(f"u{k}", model.nu)
-        s = ca.SX.sym(f"s{k}", model.ns)
-        input_slots.append([len(lbw) + i for i in range(model.nu)])
-        w_parts += [u, s]
-        lbw += list(u_low) + [0.0] * model.ns
-        ubw += list(u_high) + [np.inf] * model.ns
-        if model.stage_constraint_size(k):
-            g_parts.append(
-                model.constraint_at(k, z, u, s, tightening[0], model.stage_centres(p, k))
-            )
-        residuals.append(model.stage_residual(z, u, x_refs[k], u_refs[k]))
-        slack_terms.append(model.slack_cost(s))
-        z = model.step(z, u)
-        states.append(z)
-    residuals.append(model.terminal_residual(z, x_refs[n]))
-    residual = ca.vertcat(*residuals)
-    g = ca.vertcat(*g_parts) if g_parts else ca.SX(0, 1)
-    slack_cost_total = ca.sum1(ca.vertcat(*slack_terms)) if slack_terms else ca.SX(0)
-    rows = int(g.shape[0])
-    return Transcription(
-        w=ca.vertcat(*w_parts),
-        p=p,
-        cost=ca.sumsqr(residual) + slack_cost_total,
-        residual=residual,
-        slack_cost_total=slack_cost_total,
-        g=g,
-        lbw=np.array(lbw),
-        ubw=np.array(ubw),
-        lbg=np.zeros(rows),
-        ubg=np.full(rows, np.inf),
-        states=ca.horzcat(*states),
-        input_slots=np.array(input_slots, dtype=np.int64),
-    )

@@ -9,7 +9,7 @@ the cost and states at w + step, and the largest violation of the QP's
 linearised constraints by the answer (the success test: the status of a
 QP solver embedded in a Function is not observable from outside).
 
-Two transcriptions of the same OCP (:mod:`wifi_mpc_controller.ocp`):
+Two transcriptions of the same OCP (:mod:`wifi_mpc_controller.transcription`):
 
 * ``condensed``: single shooting, variables [u_k, s_k]; a dense QP (daqp by
   default) warm-started with the previous multipliers shifted one stage. Cheapest
@@ -36,9 +36,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from wifi_mpc_controller.ocp import (
-    INPUT_SIZE,
-    StageModel,
+from wifi_mpc_controller.ocp import INPUT_SIZE, StageModel
+from wifi_mpc_controller.transcription import (
     Transcription,
     input_margin_map,
     multiple_shooting,

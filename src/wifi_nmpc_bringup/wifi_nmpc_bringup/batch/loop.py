@@ -6,7 +6,8 @@ One rollout of a scenario, on one simulated clock (``t_k = k * dt``):
    arrival times, stale ones are discarded, the timeout brakes);
 2. the controller reads the odometry measurement and solves against the
    time-indexed reference over its horizon;
-3. the command is sent at ``t_k + compute_time`` (``batch.compute_time``: a
+3. the command (``controller.packetized``: the whole plan, stamped ``t_k``, for
+   the plant's plan buffer) is sent at ``t_k + compute_time`` (``batch.compute_time``: a
    fixed value, deterministic bit for bit, or ``"measured"``: the solve's wall
    time), passes :meth:`LinkScheduler.transmit` at that instant, so the TWT
    phase of the control timeline decides its wait, and is submitted to the
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from unicycle_sim.plan_buffer import StampedPlan
 from unicycle_sim.plant import UnicyclePlant
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.scheduler import LinkScheduler
@@ -265,7 +267,7 @@ def run_rollout(
         controller = build_controller(scenario)
     controller.reset()
     steps, dt = scenario.steps, scenario.dt
-    horizon = scenario.controller.horizon
+    horizon = scenario.controller.reference_rows - 1  # N (+ the wireless plan's lead)
     compute = scenario.batch.compute_time
     measured = isinstance(compute, str)
     fixed_compute = 0.0 if measured else float(compute)
@@ -311,6 +313,9 @@ def run_rollout(
     fallback: list[str] = []
     margins: dict[str, float] = {}
     u_prev = np.zeros(2)
+    packetized = scenario.controller.packetized
+    predicted_next = np.full((steps, 3), math.nan)
+    effect_times = np.full(steps, math.nan)
 
     clock = time.perf_counter
     call_time = 0.0
@@ -334,7 +339,7 @@ def run_rollout(
             continue
         measurements[k] = measurement
         called = clock()
-        if centres is None:
+        if centres is None and not packetized:
             result = controller.solve(
                 measurement,
                 reference_table[k : k + horizon + 1],
@@ -347,9 +352,15 @@ def run_rollout(
                 reference_table[k : k + horizon + 1],
                 reference_inputs[k : k + horizon],
                 u_prev,
-                centres,
+                moving_centres=centres,
+                now=t_k if packetized else None,
             )
+        plan_stamp = result.plan_stamp
         call_time += clock() - called
+        if math.isfinite(result.effect_time) and isinstance(controller, Controller):
+            # the one-step prediction whose error sizes the quantile tube (not timed)
+            predicted_next[k] = controller.predict_state(measurement, t_k, t_k + dt)
+            effect_times[k] = result.effect_time
         u = result.u
         commands[k] = u
         solve_times[k] = result.solve_time
@@ -368,7 +379,11 @@ def run_rollout(
         if ok:
             delays[k] = delay
             delivered[k] = True
-            plant.submit(k, send_time, send_time + delay, float(u[0]), float(u[1]))
+            if packetized:
+                plan = StampedPlan.of(k, plan_stamp, dt, result.predicted_inputs, send_time)
+                plant.submit_plan(plan, send_time + delay)
+            else:
+                plant.submit(k, send_time, send_time + delay, float(u[0]), float(u[1]))
         u_prev = np.array(u, dtype=float)
     plant.advance_to(steps * dt)
     states[steps] = plant.state
@@ -421,5 +436,10 @@ def run_rollout(
             "perception_age": feedback.perception_ages(),
             "odometry_lost": feedback.odometry_lost(),
             "twt_phase": scenario.rollout_link(rollout).twt.phase,
+            **(
+                {"predicted_next": predicted_next, "effect_times": effect_times}
+                if packetized
+                else {}
+            ),
         },
     )

@@ -12,6 +12,9 @@
                               #   (null: batch.compute_time when it is a number, else 0)
       startup_timeout: 120.0  # [s] wall time for the nodes to come up
       flush_period: 0.5       # [s] recorder flush period
+      command: twist          # twist | twist_stamped | plan (wifi_nmpc_common.wire
+                              #   COMMAND_KINDS); a packetized controller sends plans,
+                              #   so it needs (and is resolved to) plan
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from wifi_nmpc_common.schema import Section, setting
+from wifi_nmpc_common.wire import COMMAND_KINDS
 
 TIME_MODES = ("sim", "real")
 
@@ -52,6 +56,12 @@ class GraphConfig(Section):
         120.0, "wall time for the nodes to come up", "s", low=1.0, high=3600.0
     )
     flush_period: float = setting(0.5, "recorder flush period", "s", low=0.01, high=60.0)
+    command: str = setting(
+        "twist",
+        "what the controller sends: twist, twist_stamped (stale ones discarded) or plan "
+        "(packetized controller)",
+        choices=COMMAND_KINDS,
+    )
 
     def replace(self, **changes: Any) -> GraphConfig:
         """A copy with ``changes``, validated again."""

@@ -35,8 +35,8 @@ import yaml
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.streams import contention_tables
 from wifi_nmpc_bringup.batch.loop import NO_ODOMETRY, build_controller, run_rollout
+from wifi_nmpc_bringup.batch.residuals import batch_calibrated
 from wifi_nmpc_bringup.batch.workers import single_threaded_blas
-from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import scenario_from_dict, scenario_path
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.world.reference import Lemniscate, ReferenceConfig
@@ -167,7 +167,7 @@ def run_cell(raw: Mapping[str, Any], contention: ContentionModel | None = None) 
         if scenario.link.enabled and contention is None:
             contention = contention_tables(scenario.link, scenario.seed)
         try:
-            scenario, calibration = calibrated_scenario(scenario, contention)
+            scenario, calibration = batch_calibrated(scenario, contention)
         except ConfigError as error:
             result["error"] = str(error)
             result["wall_time"] = time.perf_counter() - start
