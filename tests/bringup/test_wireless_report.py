@@ -46,3 +46,18 @@ def test_bad_arguments_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["--scenarios", "S1", "--new", "S3w", "--rollouts", "1", "--workers", "1"]
     assert main(argv) == 2  # the new controller's condition did not run
     assert capsys.readouterr().err.strip().splitlines()[-1].startswith("wireless_report:")
+
+
+def test_random_phase_draws_per_rollout_and_reaches_the_controller() -> None:
+    from wifi_nmpc_bringup.config.calibration import calibrated_scenario, rollout_controller
+
+    (pinned,) = paired_scenarios(["S3w"], 2)
+    (drawn,) = paired_scenarios(["S3w"], 2, random_phase=True)
+    assert pinned.twt_phase_pinned and not drawn.twt_phase_pinned
+    resolved, _ = calibrated_scenario(drawn)
+    phases = [resolved.rollout_link(r).twt.phase for r in range(2)]
+    assert phases[0] != phases[1]
+    for r, phase in enumerate(phases):  # the controller's timing has the rollout's phase
+        assert rollout_controller(resolved, r).timing.phase == phase
+    resolved_pinned, _ = calibrated_scenario(pinned)
+    assert rollout_controller(resolved_pinned, 1) is resolved_pinned.controller

@@ -28,14 +28,18 @@ class _Controller:
 
     def __init__(self, fallback: str = "") -> None:
         self.states: list[np.ndarray] = []
+        self.stamps: list[tuple[float | None, float | None]] = []  # (now, measured_at) [s]
         self.fallback = fallback
 
     def reset(self) -> None:
         """Nothing to forget."""
 
-    def solve(self, state, reference_states, reference_inputs, u_prev, now=None) -> ControlResult:  # type: ignore[no-untyped-def]
+    def solve(  # type: ignore[no-untyped-def]
+        self, state, reference_states, reference_inputs, u_prev, now=None, measured_at=None
+    ) -> ControlResult:
         assert reference_states.shape == (11, 3) and reference_inputs.shape == (10, 2)
         self.states.append(np.array(state))
+        self.stamps.append((now, measured_at))
         return ControlResult(
             u=np.array([float(state[0]), 0.1]),
             success=not self.fallback,
@@ -121,6 +125,7 @@ def test_stale_odometry_is_used_after_the_wait_with_a_warning() -> None:
     actions = loop.on_wait_check()
     assert isinstance(actions[0], Log) and actions[0].warning and "100.0 ms old" in actions[0].text
     assert isinstance(actions[1], PublishStatus) and actions[1].status.odom_ns == 0
+    assert controller.stamps[-1] == (0.1, 0.0)  # the tick, and the odometry's own stamp
 
 
 def test_a_second_tick_while_one_waits_skips_the_first() -> None:

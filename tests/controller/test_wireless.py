@@ -136,6 +136,41 @@ def test_slew_limits_are_honoured_by_every_plan_and_prediction_is_exact() -> Non
     assert worst < 1e-6
 
 
+def test_old_odometry_is_predicted_forward_through_the_plans_sent() -> None:
+    """A controller given the state of 0.2 s ago with its stamp (odometry over the link)
+    plans as one given the state at the tick: it predicts from the stamp through the
+    plans in effect since (exact timing, so the plans agree to rounding)."""
+    config = wireless_config()
+    world = World()
+    fresh = make_controller(config, world.obstacle_tuples(), world.robot_radius)
+    aged = make_controller(config, world.obstacle_tuples(), world.robot_radius)
+    reference = world.reference
+    plant = UnicyclePlant(PlantConfig(), reference.state(0.0))
+    history, age = [], 2  # [steps]
+    for k in range(30):
+        now = k * config.dt
+        plant.advance_to(now)
+        history.append(plant.state)
+        times = now + np.arange(config.reference_rows) * config.dt
+        arguments = (reference.states(times), reference.inputs(times[:-1]), np.zeros(2))
+        result = fresh.solve(plant.state, *arguments, now=now)
+        old = max(k - age, 0)
+        delayed = aged.solve(history[old], *arguments, now=now, measured_at=old * config.dt)
+        assert result.success and delayed.success
+        assert delayed.effect_time == result.effect_time
+        assert np.allclose(delayed.predicted_inputs, result.predicted_inputs, atol=1e-6)
+        plan = StampedPlan.of(k, result.plan_stamp, config.dt, result.predicted_inputs)
+        plant.submit_plan(plan, result.effect_time)
+    # without its stamp the old state is taken as the tick's: the plans differ
+    lagging = make_controller(config, world.obstacle_tuples(), world.robot_radius)
+    for k in range(30):
+        now = k * config.dt
+        times = now + np.arange(config.reference_rows) * config.dt
+        arguments = (reference.states(times), reference.inputs(times[:-1]), np.zeros(2))
+        last = lagging.solve(history[max(k - age, 0)], *arguments, now=now)
+    assert not np.allclose(last.predicted_inputs, result.predicted_inputs, atol=1e-3)
+
+
 def test_residual_bound_follows_slew_and_timing() -> None:
     config = wireless_config()
     position, heading = residual_bound(config)

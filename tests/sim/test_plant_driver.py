@@ -102,3 +102,25 @@ def test_required_subscribers_are_topic_node_pairs() -> None:
     assert config.required_pairs() == [("/odom", "controller")]
     with pytest.raises(ConfigError, match=r"plant\.required_subscribers.*topic=node"):
         PlantNodeConfig.from_dict({"required_subscribers": ["/odom"]}, "plant")
+
+
+def test_ready_to_start_needs_every_part_of_the_graph() -> None:
+    driver = _driver(required_subscribers=["/odom=controller"], command_kind="plan")
+    graph = {"subscribers": 1, "nodes": {"controller"}, "publishers": {"/plan": 1}}
+
+    def ready() -> bool:
+        return driver.ready_to_start(
+            lambda topic: graph["subscribers"] if topic == "/odom" else 0,  # type: ignore[return-value]
+            lambda topic: graph["nodes"] if topic == "/odom" else set(),  # type: ignore[return-value]
+            lambda topic: graph["publishers"].get(topic, 0),  # type: ignore[attr-defined]
+        )
+
+    assert ready()
+    graph["subscribers"] = 0
+    assert not ready()  # no odometry subscriber yet
+    graph["subscribers"], graph["nodes"] = 1, {"recorder"}
+    assert not ready()  # the controller has not subscribed
+    graph["nodes"], graph["publishers"] = {"controller"}, {"/cmd_vel": 1}
+    assert not ready()  # a publisher, but not of this command kind's topic
+    idle = _driver(wait_for_subscribers=0)
+    assert idle.ready_to_start(lambda _: 0, lambda _: set(), lambda _: 0)

@@ -43,6 +43,7 @@ from wifi_nmpc_common.wire import (
     COMMAND_KINDS,
     NS,
     ODOM_RX_TOPIC,
+    ODOM_TOPIC,
     RELIABILITY_CHOICES,
     command_topics,
     ns_to_seconds,
@@ -196,6 +197,28 @@ class PlantDriver:
     def plant_time(self, ns: int) -> float:
         """Plant time [s] of node time ``ns`` [ns]."""
         return ns_to_seconds(ns - self.t0_ns)
+
+    def ready_to_start(
+        self,
+        subscribers: Callable[[str], int],
+        subscriber_nodes: Callable[[str], set[str]],
+        publishers: Callable[[str], int],
+    ) -> bool:
+        """Whether the graph is up: ``wait_for_subscribers`` on the odometry, every
+        required ``(topic, node)`` subscription, the link's odometry output (lockstep
+        with odometry over the link) and a command publisher (unless waiting for none).
+
+        Args: the node's graph queries, topic -> count or names of the nodes.
+        """
+        s = self.settings
+        if subscribers(ODOM_TOPIC) < s.wait_for_subscribers:
+            return False
+        if any(node not in subscriber_nodes(topic) for topic, node in s.required_pairs()):
+            return False
+        if self.lockstep is not None and s.odom_through_link and publishers(s.odom_link_topic) < 1:
+            return False  # the link's odometry output is not up yet
+        command_topic = command_topics(s.command_kind)[1]
+        return s.wait_for_subscribers == 0 or publishers(command_topic) >= 1
 
     def on_command(
         self,

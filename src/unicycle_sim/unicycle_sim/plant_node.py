@@ -45,7 +45,6 @@ class PlantNode(Node):
         super().__init__("plant")
         sections = declare_config_file(self, ("run", "plant", "world"))
         s = self.settings = declare_section(self, PlantNodeConfig)
-        self._required = s.required_pairs()
         run = RunConfig.from_dict(sections["run"], "run")
         plant_config = PlantConfig.from_dict(sections["plant"], "plant")
         self.world = World(WorldConfig.from_dict(sections["world"], "world"))
@@ -96,16 +95,10 @@ class PlantNode(Node):
         )
 
     def _ready_to_start(self) -> bool:
-        if self.count_subscribers(wire.ODOM_TOPIC) < self.settings.wait_for_subscribers:
-            return False
-        infos = self.get_subscriptions_info_by_topic
-        if any(node not in {i.node_name for i in infos(topic)} for topic, node in self._required):
-            return False
-        lockstep_link = self.driver.lockstep is not None and self.settings.odom_through_link
-        if lockstep_link and self.count_publishers(self.settings.odom_link_topic) < 1:
-            return False  # the link's odometry output is not up yet
-        wait = self.settings.wait_for_subscribers
-        return wait == 0 or self.count_publishers(self._command_topic) >= 1
+        def nodes(topic: str) -> set[str]:
+            return {info.node_name for info in self.get_subscriptions_info_by_topic(topic)}
+
+        return self.driver.ready_to_start(self.count_subscribers, nodes, self.count_publishers)
 
     def _now_ns(self) -> int:
         lockstep = self.driver.lockstep

@@ -271,6 +271,7 @@ class ControlLoop:
             self.reference.inputs(times[:-1]),
             self._u_prev,
             now=t,
+            measured_at=ns_to_seconds(odom_ns - self.t0_ns),
         )
         self._u_prev = np.array(result.u, dtype=float)
         self.ticks += 1

@@ -26,14 +26,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from wifi_mpc_controller.backends import Backend, BackendOutcome, Plan, make_backend
 from wifi_mpc_controller.config import ControllerConfig, structure_differences
-from wifi_mpc_controller.detour import detour_reference, pursuit_inputs, validate_obstacles
+from wifi_mpc_controller.detour import detour_reference, pursuit_inputs, stalled, validate_obstacles
 from wifi_mpc_controller.margins import Margins, tube_margins
-from wifi_mpc_controller.ocp import (
-    INPUT_SIZE,
-    STATE_SIZE,
-    StageModel,
-    make_obstacle_set,
-)
+from wifi_mpc_controller.ocp import INPUT_SIZE, STATE_SIZE, StageModel, make_obstacle_set
 from wifi_mpc_controller.wireless import Playback, TickPrediction
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 
@@ -103,9 +98,11 @@ class SolvingController(Protocol):
         u_prev: FloatArray,
         moving_centres: FloatArray | None = None,
         now: float | None = None,
+        measured_at: float | None = None,
     ) -> ControlResult:
         """One control step (``moving_centres``: predicted moving discs [m], see
-        :meth:`Controller.solve`; ``now``: the tick [s], for the wireless-aware variant)."""
+        :meth:`Controller.solve`; ``now``: the tick [s] and ``measured_at``: the state's
+        stamp [s], for the wireless-aware variant)."""
 
     def reset(self) -> None:
         """Forget the warm start."""
@@ -198,6 +195,8 @@ class Controller:
             )
         self.config = config
         self._apply_margins(tube_margins(config))
+        if self._playback is not None:  # its timing may differ (e.g. the TWT phase)
+            self._playback = Playback(config)
         self.reset()
 
     def reset(self) -> None:
@@ -235,6 +234,7 @@ class Controller:
         u_prev: ArrayLike,
         moving_centres: ArrayLike | None = None,
         now: float | None = None,
+        measured_at: float | None = None,
     ) -> ControlResult:
         """Compute the command for ``state`` [px, py, theta].
 
@@ -251,6 +251,9 @@ class Controller:
                 ``wireless_aware`` uses the N rows from its plan's effect slot).
             now: the tick's time on the control clock [s] (``wireless_aware``; default
                 ``ticks since reset * dt``).
+            measured_at: when ``state`` was measured [s] (the odometry's stamp, <= now;
+                default ``now``): ``wireless_aware`` predicts from there, through the
+                plans it sent, to the effect time; the other variants ignore it.
         """
         start = time.perf_counter()
         tick_time = self._tick * self.config.dt if now is None else float(now)
@@ -274,7 +277,8 @@ class Controller:
         hold = np.zeros(0)
         side_state = x  # the detour's side: from where the new plan starts acting
         if self._playback is not None:
-            self._prediction = self._playback.prepare(x, tick_time)
+            stamp = tick_time if measured_at is None else min(float(measured_at), tick_time)
+            self._prediction = self._playback.prepare(x, tick_time, stamp)
             side_state = self._prediction.state
         lead = 0  # the plan starts at the slot of its predicted effect time
         if rows > n + 1:
@@ -328,7 +332,6 @@ class Controller:
     ) -> ControlResult:
         """The call's result; a wireless-aware plan is recorded as sent."""
         prediction = self._prediction
-        u = inputs[0]
         stamp = effect = math.nan
         if self.config.packetized:
             stamp = self._now if prediction is None else prediction.stamp
@@ -337,7 +340,7 @@ class Controller:
             self._plan_stamp = prediction.stamp
             effect = prediction.effect
         return ControlResult(
-            u=np.array(u, dtype=float),
+            u=np.array(inputs[0], dtype=float),
             success=fallback == Fallback.NONE,
             status=status,
             fallback=fallback,
@@ -354,12 +357,7 @@ class Controller:
     # ---- warm start, stall re-seeding and fallbacks -------------------------
     def _stalled(self, guess: Plan, u_ref: FloatArray) -> bool:
         """The warm start stands still while the reference moves (wifi_mpc_controller.detour)."""
-        speed = self.config.stall_speed
-        if speed <= 0.0 or self._plan is None:
-            return False
-        plan_speed = float(np.max(np.abs(guess.inputs[:, 0])))
-        reference_speed = float(np.max(np.abs(u_ref[:, 0])))
-        return plan_speed < speed < reference_speed
+        return self._plan is not None and stalled(guess.inputs, u_ref, self.config.stall_speed)
 
     def _pursuit_guess(self, z_init: FloatArray, targets: FloatArray) -> Plan:
         """Inputs steering from ``z_init`` through the points ``targets`` (N, 2) [m].

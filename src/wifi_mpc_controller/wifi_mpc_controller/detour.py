@@ -147,6 +147,14 @@ def pursuit_inputs(
     return inputs
 
 
+def stalled(inputs: FloatArray, u_ref: FloatArray, speed: float) -> bool:
+    """Every planned speed of ``inputs`` (N, 2) is below ``speed`` [m/s] while the
+    reference ``u_ref`` (N, 2) moves faster (``speed`` <= 0: never)."""
+    if speed <= 0.0:
+        return False
+    return float(np.max(np.abs(inputs[:, 0]))) < speed < float(np.max(np.abs(u_ref[:, 0])))
+
+
 def validate_obstacles(
     obstacles: Sequence[tuple[float, float, float]], robot_radius: float
 ) -> list[tuple[float, float, float]]:

@@ -9,7 +9,9 @@ Per tick ``t_k`` (:meth:`Playback.prepare`):
 2. until ``t_e`` the buffer plays the plans already sent, each from its own
    predicted effect time, by their stamps (the newest in effect wins; a plan that
    ran out brakes): the state at ``t_e`` is predicted from the measured state by
-   the exact arcs of that input signal;
+   the exact arcs of that input signal, from the measurement's stamp on (odometry
+   that came over the link is older than the tick: the plans in effect since its
+   stamp are played from there);
 3. the OCP starts there (``z_init = [x(t_e), u_in]``, ``u_in`` the input in effect
    just before ``t_e``) and its plan starts at the slot m of ``t_e``: stamp
    ``t_k + m h``, stage 0 acts from ``t_e`` to the end of that slot (``a_0``, the
@@ -35,8 +37,9 @@ from wifi_nmpc_common.world.dynamics import arc_step
 
 FloatArray = NDArray[np.float64]
 
-KEPT_PLANS = 4
-"""Plans remembered: more than can be in flight at once (the worst delay is < 3 h)."""
+KEPT_PLANS = 16
+"""Plans remembered: more than can be in flight at once (the worst delay is < 3 h), and
+those in effect since a measurement up to 1.2 s old (odometry over the link)."""
 
 _BOUNDARY = 1e-9  # [s] a time this close to a slot boundary belongs to the later slot
 
@@ -154,8 +157,12 @@ class Playback:
             time = segment_end
         return np.array((px, py, theta))
 
-    def prepare(self, state: FloatArray, now: float) -> TickPrediction:
-        """The tick's prediction and the OCP's hold parameters (module docstring)."""
+    def prepare(
+        self, state: FloatArray, now: float, measured_at: float | None = None
+    ) -> TickPrediction:
+        """The tick's prediction and the OCP's hold parameters (module docstring);
+        ``state`` was measured at ``measured_at`` [s] (default ``now``): the prediction
+        runs from there through the plans in effect since."""
         config = self.config
         dt, lead = config.dt, config.reference_lead
         effect = max(self.effect_time(now), now)
@@ -166,7 +173,8 @@ class Playback:
         slot = min(math.floor((effect - now) / dt + _BOUNDARY), lead)
         stamp = now + slot * dt
         hold = np.array([stamp + dt - effect, 1.0])
-        predicted = self.integrate(state, now, effect)
+        start = now if measured_at is None else min(measured_at, now)
+        predicted = self.integrate(state, start, effect)
         u_in = self.input_at(effect - 1e-9) if effect > now else self.input_at(now)
         send = now + config.timing.send_offset
         return TickPrediction(now, send, effect, predicted, u_in, slot, stamp, clipped, hold)

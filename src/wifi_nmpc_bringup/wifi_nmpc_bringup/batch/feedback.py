@@ -106,6 +106,11 @@ class OdometryFeed:
         """Odometry messages the link dropped."""
         return self._flow.lost
 
+    @property
+    def held_stamp(self) -> float | None:
+        """The stamp [s] of the odometry the controller holds (None: none yet)."""
+        return None if self._held is None else self._held[0]
+
     def measurement_at(self, tick: float) -> FloatArray | None:
         """Publish every odometry instant up to ``tick`` [s]; the one the controller has.
 

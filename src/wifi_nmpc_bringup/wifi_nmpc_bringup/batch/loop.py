@@ -39,7 +39,7 @@ from wifi_mpc_controller.controller import (
     make_controller,
 )
 from wifi_nmpc_bringup.batch.feedback import feedback_path
-from wifi_nmpc_bringup.config.calibration import nominal_compute_time
+from wifi_nmpc_bringup.config.calibration import nominal_compute_time, rollout_controller
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics
 from wifi_nmpc_common.errors import ConfigError
@@ -265,6 +265,9 @@ def run_rollout(
     reference = world.reference
     if controller is None:
         controller = build_controller(scenario)
+    config = rollout_controller(scenario, rollout)
+    if config is not scenario.controller and isinstance(controller, Controller):
+        controller.retune(config)  # this rollout's TWT phase in the controller's timing
     controller.reset()
     steps, dt = scenario.steps, scenario.dt
     horizon = scenario.controller.reference_rows - 1  # N (+ the wireless plan's lead)
@@ -323,11 +326,13 @@ def run_rollout(
     for k in range(steps):
         t_k = k * dt
         measurement: FloatArray | None
+        measured_at: float | None = t_k
         if feedback.odometry is None:
             plant.advance_to(t_k)
             measurement = plant.measure()
         else:
             measurement = feedback.odometry.measurement_at(t_k)
+            measured_at = feedback.odometry.held_stamp
         states[k] = plant.state
         applied[k] = plant.applied_input
         applied_seq[k] = plant.applied_seq
@@ -354,6 +359,7 @@ def run_rollout(
                 u_prev,
                 moving_centres=centres,
                 now=t_k if packetized else None,
+                measured_at=measured_at if packetized else None,
             )
         plan_stamp = result.plan_stamp
         call_time += clock() - called

@@ -24,6 +24,7 @@ from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.model import LatencyModel, LatencySamples
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
 from wifi6_link_emulator.streams import contention_tables
+from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.timing import LinkTiming
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.errors import ConfigError
@@ -130,6 +131,17 @@ def link_timing(
         service_spread=spread,
         loss_rate=float(np.mean(samples.dropped)) if samples.dropped.size else 0.0,
     )
+
+
+def rollout_controller(scenario: Scenario, rollout: int) -> ControllerConfig:
+    """The controller section of rollout ``rollout``: for ``wireless_aware`` with a TWT
+    phase drawn per rollout, its ``timing.phase`` is that rollout's phase (the station
+    knows its TWT agreement: the schedule is negotiated, not measured); else unchanged."""
+    config = scenario.controller
+    if config.variant != "wireless_aware" or scenario.twt_phase_pinned or not config.timing.twt:
+        return config
+    phase = float(scenario.rollout_link(rollout).twt.phase)
+    return config.with_timing(dataclasses.replace(config.timing, phase=phase))
 
 
 def nominal_compute_time(scenario: Scenario) -> float:

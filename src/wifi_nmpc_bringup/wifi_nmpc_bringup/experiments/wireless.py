@@ -2,15 +2,19 @@
 
     wireless_report                         # S1 S3 S3tp S3t S3dc S3w S3wq, seed 3, 16 rollouts
     wireless_report --rollouts 4 --output results/experiments/wireless_quick
+    wireless_report --twt-phase random      # each rollout's TWT phase drawn from seed 3
 
 Every condition runs with the same seed (S3's, 3), so rollout ``r`` of each one
 sees the same link draws (``child_rng(3, "rollout", r, ...)``): differences are
-paired. Per condition: the violation rate and RMSE as mean with a 95 %
-confidence interval over rollouts (Student t), the one-step prediction error
-and the held-out coverage of the residual tube (wireless-aware conditions), the
-P99 solve time; per other condition, the paired difference to the new
-controller with its 95 % interval. The paper's Table II rows (S1, S3, S4: its
-tube) are printed beside. Writes ``headline.md`` and ``headline.json``.
+paired. The scenario files pin the TWT phase (0, as Table II); ``--twt-phase random``
+draws it per rollout instead (the stress suite's rule, ``child_rng(3, "rollout", r,
+"twt_phase")``: rollout r has the same phase in every condition, still paired; the
+wireless-aware controller's timing gets that phase). Per condition: the violation rate
+and RMSE as mean with a 95 % confidence interval over rollouts (Student t), the
+one-step prediction error and the held-out coverage of the residual tube (wireless-aware
+conditions), the P99 solve time; per other condition, the paired difference to the new
+controller with its 95 % interval. The paper's Table II rows (S1, S3, S4: its tube)
+are printed beside. Writes ``headline.md`` and ``headline.json``.
 """
 
 from __future__ import annotations
@@ -192,11 +196,16 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def paired_scenarios(names: Sequence[str], rollouts: int | None) -> list[Scenario]:
-    """The named scenarios on S3's seed (and ``rollouts`` each, if given)."""
+def paired_scenarios(
+    names: Sequence[str], rollouts: int | None, random_phase: bool = False
+) -> list[Scenario]:
+    """The named scenarios on S3's seed (and ``rollouts`` each, if given; with
+    ``random_phase`` the TWT phase drawn per rollout)."""
     scenarios = []
     for name in names:
         scenario = load_scenario(name).replace(seed=PAIRED_SEED)
+        if random_phase:
+            scenario = scenario.replace(twt_phase_pinned=False)
         if rollouts is not None:
             scenario = scenario.replace(rollouts=rollouts)
         scenarios.append(scenario)
@@ -211,12 +220,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rollouts", type=int, default=16, help="rollouts per condition")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--output", default="results/experiments/wireless")
+    parser.add_argument(
+        "--twt-phase",
+        default="pinned",
+        help="pinned (the files' phase, 0) or random (drawn per rollout from the seed)",
+    )
     args = parser.parse_args(argv)
+    if args.twt_phase not in ("pinned", "random"):
+        print("wireless_report: --twt-phase must be pinned or random", file=sys.stderr)
+        return EXIT_BAD_INPUT
     if args.rollouts < 1:
         print("wireless_report: --rollouts must be an integer in [1, inf)", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        scenarios = paired_scenarios(args.scenarios, args.rollouts)
+        scenarios = paired_scenarios(args.scenarios, args.rollouts, args.twt_phase == "random")
         result = run_experiment(scenarios, workers=args.workers, progress=sys.stderr)
         table = headline(result.conditions, args.new)
     except WifiNmpcError as error:

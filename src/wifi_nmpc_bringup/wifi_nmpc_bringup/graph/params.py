@@ -31,7 +31,11 @@ from typing import Any
 
 import yaml
 
-from wifi_nmpc_bringup.config.calibration import Calibration, calibrated_scenario
+from wifi_nmpc_bringup.config.calibration import (
+    Calibration,
+    calibrated_scenario,
+    rollout_controller,
+)
 from wifi_nmpc_bringup.config.graph import GraphConfig
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.errors import ConfigError
@@ -66,7 +70,8 @@ def node_sections(scenario: Scenario, rollout: int = 0) -> dict[str, dict[str, A
     """``node name -> {section: mapping}``: what each node reads from its ``config_file``.
 
     The link emulator gets rollout ``rollout``'s link: its TWT phase drawn from the
-    seed unless the scenario pins it (:meth:`Scenario.rollout_link`), as in the batch loop.
+    seed unless the scenario pins it (:meth:`Scenario.rollout_link`), as in the batch loop;
+    a wireless-aware controller gets that phase in its timing (``rollout_controller``).
 
     Raises:
         ConfigError: ``scenario`` still asks for calibration (resolve it first).
@@ -79,7 +84,10 @@ def node_sections(scenario: Scenario, rollout: int = 0) -> dict[str, dict[str, A
     world = scenario.world.to_dict()
     return {
         "link_emulator": {"run": run, "link": scenario.rollout_link(rollout).to_dict()},
-        "controller": {"controller": scenario.controller.to_dict(), "world": world},
+        "controller": {
+            "controller": rollout_controller(scenario, rollout).to_dict(),
+            "world": world,
+        },
         "plant": {"run": run, "plant": scenario.plant.to_dict(), "world": world},
     }
 
