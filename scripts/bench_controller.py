@@ -19,6 +19,13 @@ stage-structured (hpipm) QP at every N.
 
     python scripts/bench_controller.py [--steps 200] [--backends rti fatrop ipopt]
     python scripts/bench_controller.py --integrator rk4 --horizons 10,20,40,80
+    python scripts/bench_controller.py --wireless S3w   # + the wireless-aware controller
+
+With ``--wireless SCENARIO`` each backend also runs the wireless-aware controller of
+that scenario (calibrated from its link): its plans are played by the plant's plan
+buffer from their predicted effect times (the TWT schedule of the scenario's link),
+and a second table prints its raw P99 against the standard NMPC's on the same backend
+(same run), with the per-step-minimum P99s as the secondary figure.
 """
 
 from __future__ import annotations
@@ -193,6 +200,113 @@ def _describe(backend: object) -> str:
     return f"{layout.transcription} QP, {layout.qp_solver}, {runs}"
 
 
+def wireless_benchmark(
+    backends: Sequence[str], steps: int, scenario_name: str, repeats: int = 3
+) -> list[BackendFigures]:
+    """The wireless-aware controller of ``scenario_name`` per backend (figures as above).
+
+    The plant (unicycle_sim's, with its plan buffer) receives each plan at the
+    controller's predicted effect time, so the loop is deterministic (checked) and the
+    per-step minimum over the repeats applies as in :func:`benchmark`. Raw times are
+    the headline, as there; RMSE [m] and violations over the states at the ticks.
+    """
+    from unicycle_sim.plan_buffer import StampedPlan
+    from unicycle_sim.plant import PlantConfig, UnicyclePlant
+    from wifi_nmpc_bringup.config.calibration import calibrated_scenario
+    from wifi_nmpc_bringup.config.scenario import load_scenario
+
+    scenario, _ = calibrated_scenario(load_scenario(scenario_name))
+    if scenario.controller.variant != "wireless_aware":
+        raise WifiNmpcError(f"--wireless {scenario_name}: its controller is not wireless_aware")
+    world = World(scenario.world)
+    reference = world.reference
+    figures = []
+    for backend in backends:
+        config = ControllerConfig.from_dict({**scenario.controller.to_dict(), "backend": backend})
+        controller = make_controller(
+            config,
+            obstacles=world.obstacle_tuples(),  # type: ignore[attr-defined]
+            robot_radius=world.robot_radius,  # type: ignore[attr-defined]
+        )
+        dt, n = config.dt, config.reference_rows - 1  # N (+ the plan's lead)
+        runs: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        backend_times: list[float] = []
+        backend_cpu: list[float] = []
+        for repeat in range(repeats + 1):  # the first run is an untimed warm-up
+            if repeat == 1:
+                backend_times, backend_cpu = _time_backend_calls(controller)
+            controller.reset()
+            plant = UnicyclePlant(PlantConfig(), reference.state(0.0))
+            states, times, success = [], [], []
+            for k in range(steps):
+                now = k * dt
+                plant.advance_to(now)
+                states.append(plant.state)
+                horizon_times = (k + np.arange(n + 1, dtype=float)) * dt
+                result = controller.solve(
+                    plant.state,
+                    reference.states(horizon_times),
+                    reference.inputs(horizon_times[:n]),
+                    np.zeros(2),
+                    now=now,
+                )
+                plan = StampedPlan.of(k, result.plan_stamp, dt, result.predicted_inputs)
+                plant.submit_plan(plan, max(result.effect_time, now))
+                times.append(result.solve_time)
+                success.append(result.success)
+            plant.advance_to(steps * dt)
+            states.append(plant.state)
+            runs.append((np.array(times), np.array(success), np.array(states)))
+        timed = runs[1:]
+        first = timed[0][2]
+        if any(not np.allclose(r[2], first, atol=1e-9) for r in timed[1:]):
+            raise WifiNmpcError(f"backend {backend}: repeats of the wireless loop differ")
+        raw = np.concatenate([t for t, _, _ in timed])
+        minima = np.min(np.vstack([t for t, _, _ in timed]), axis=0)
+        reference_path = reference.states(np.arange(steps + 1, dtype=float) * dt)
+        errors = np.linalg.norm(first[:, :2] - reference_path[:, :2], axis=1)
+        violations = np.mean([world.violates(state) for state in first[1:]])  # type: ignore[attr-defined]
+        inner = np.asarray(backend_times)
+        figures.append(
+            BackendFigures(
+                backend=backend,
+                median=float(np.median(raw)),
+                p99=float(np.percentile(raw, 99)),
+                max=float(np.max(raw)),
+                min_p99=float(np.percentile(minima, 99)),
+                rmse=float(np.sqrt(np.mean(errors**2))),
+                violation_rate=float(violations),
+                failures=int(np.sum(~timed[0][1])),
+                solver=_describe(controller.backend),
+                backend_median=float(np.median(inner)),
+                backend_p99=float(np.percentile(inner, 99)),
+                backend_cpu_median=float(np.median(backend_cpu)),
+            )
+        )
+    return figures
+
+
+def format_wireless_table(
+    standard: Sequence[BackendFigures], wireless: Sequence[BackendFigures]
+) -> str:
+    """The wireless-aware controller's raw solve times against the standard NMPC's (same
+    run), per backend; the per-step-minimum P99s as the secondary figure."""
+    lines = [
+        f"{'backend':<8} {'std raw P99':>11} {'new raw P99':>11} {'ratio':>7} "
+        f"{'std raw med':>11} {'new raw med':>11} {'min-rep ratio':>13} {'new RMSE m':>10} "
+        f"{'viol %':>7} {'<= 1.5x':>8}"
+    ]
+    for std, new in zip(standard, wireless, strict=True):
+        ratio = new.p99 / std.p99
+        lines.append(
+            f"{new.backend:<8} {1e3 * std.p99:>11.3f} {1e3 * new.p99:>11.3f} {ratio:>6.2f}x "
+            f"{1e3 * std.median:>11.3f} {1e3 * new.median:>11.3f} "
+            f"{new.min_p99 / std.min_p99:>12.2f}x {new.rmse:>10.4f} "
+            f"{100 * new.violation_rate:>7.1f} {_mark(ratio <= 1.5):>8}"
+        )
+    return "\n".join(lines)
+
+
 def format_table(figures: Sequence[BackendFigures]) -> str:
     """The benchmark table (raw times first), with ratios against IPOPT when it ran."""
     lines = [
@@ -357,6 +471,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--horizon-worker", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--overrides", default="{}", help=argparse.SUPPRESS)
+    parser.add_argument(
+        "--wireless",
+        metavar="SCENARIO",
+        help="also run this scenario's wireless-aware controller (e.g. S3w) per backend",
+    )
     args = parser.parse_args(argv)
     if args.horizon_worker is not None:  # internal: one horizon point, JSON on stdout
         point = horizon_point(args.horizon_worker, args.steps, json.loads(args.overrides))
@@ -410,6 +529,11 @@ def main(argv: list[str] | None = None) -> int:
             if args.condensing_horizon is None:  # and the stage-structured QP at every N
                 sparse = {**overrides, "rti_condensing_horizon": 0}
                 series.append((sparse, horizon_scaling(horizons, args.horizon_steps, sparse)))
+        wireless = (
+            wireless_benchmark(args.backends, args.steps, args.wireless, args.repeats)
+            if args.wireless
+            else None
+        )
     except WifiNmpcError as error:
         print(f"bench_controller: {error}", file=sys.stderr)
         return 2
@@ -422,6 +546,13 @@ def main(argv: list[str] | None = None) -> int:
     print(format_table(figures))
     print("; ".join(f"{f.backend}: {f.solver}" for f in figures if f.backend == "rti"))
     print(target_verdict(figures))
+    if wireless is not None:
+        print(
+            f"wireless-aware controller of {args.wireless} (plans played from their predicted "
+            f"effect times) against the standard NMPC above, same backend, same run, "
+            f"{args.repeats} repeats"
+        )
+        print(format_wireless_table(figures, wireless))
     for settings, points in series:
         print(
             f"horizon scaling, rti, {args.horizon_steps} steps per N, each N in a fresh process "

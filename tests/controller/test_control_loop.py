@@ -28,6 +28,7 @@ class _Controller:
 
     def __init__(self, fallback: str = "") -> None:
         self.states: list[np.ndarray] = []
+        self.stamps: list[tuple[float | None, float | None]] = []  # (now, measured_at) [s]
         self.fallback = fallback
         self.resets = 0
 
@@ -35,9 +36,12 @@ class _Controller:
         """Nothing to forget (counted: a stale tick drops the warm start)."""
         self.resets += 1
 
-    def solve(self, state, reference_states, reference_inputs, u_prev) -> ControlResult:  # type: ignore[no-untyped-def]
+    def solve(  # type: ignore[no-untyped-def]
+        self, state, reference_states, reference_inputs, u_prev, now=None, measured_at=None
+    ) -> ControlResult:
         assert reference_states.shape == (11, 3) and reference_inputs.shape == (10, 2)
         self.states.append(np.array(state))
+        self.stamps.append((now, measured_at))
         return ControlResult(
             u=np.array([float(state[0]), 0.1]),
             success=not self.fallback,

@@ -139,9 +139,9 @@ class SpeedCapped(StageModel):
         return super().stage_constraint_size(stage) + 1
 
     def constraint_at(
-        self, stage: int, z: ca.SX, u: ca.SX, s: ca.SX, margin: ca.SX, centres: ca.SX | None = None
+        self, stage: int, z: ca.SX, u: ca.SX, s: ca.SX, margin: ca.SX, p: ca.SX | None = None
     ) -> ca.SX:
-        return ca.vertcat(super().constraint_at(stage, z, u, s, margin, centres), 0.3 - u[0])
+        return ca.vertcat(super().constraint_at(stage, z, u, s, margin, p), 0.3 - u[0])
 
 
 def make_model(config: ControllerConfig, cls: type[StageModel] = StageModel) -> StageModel:
@@ -175,15 +175,9 @@ def test_non_stage_wise_rows_fall_back_to_condensing() -> None:
             return super().stage_constraint_size(stage) + (1 if stage == 1 else 0)
 
         def constraint_at(
-            self,
-            stage: int,
-            z: ca.SX,
-            u: ca.SX,
-            s: ca.SX,
-            margin: ca.SX,
-            centres: ca.SX | None = None,
+            self, stage: int, z: ca.SX, u: ca.SX, s: ca.SX, margin: ca.SX, p: ca.SX | None = None
         ) -> ca.SX:
-            rows = super().constraint_at(stage, z, u, s, margin, centres)
+            rows = super().constraint_at(stage, z, u, s, margin, p)
             if stage == 0:
                 self.previous_input = u
             if stage == 1:

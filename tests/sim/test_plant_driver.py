@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -112,3 +113,25 @@ def test_lockstep_timeouts_fail_the_run() -> None:
     lockstep.timeouts = 3
     assert driver.run_failure() == "run failed: 3 lockstep timeouts"
     assert _driver().run_failure() is None  # real time: no lockstep
+
+
+def test_ready_to_start_needs_every_part_of_the_graph() -> None:
+    driver = _driver(required_subscribers=["odom=controller"], command_kind="plan")
+    graph: dict[str, Any] = {"subscribers": 1, "nodes": {"controller"}, "publishers": {"plan": 1}}
+
+    def ready() -> bool:
+        return driver.ready_to_start(
+            lambda: int(graph["subscribers"]),
+            lambda topic, node: topic == "odom" and node in graph["nodes"],
+            lambda topic: int(graph["publishers"].get(topic, 0)),
+        )
+
+    assert ready()
+    graph["subscribers"] = 0
+    assert not ready()  # no odometry subscriber yet
+    graph["subscribers"], graph["nodes"] = 1, {"recorder"}
+    assert not ready()  # the controller has not subscribed
+    graph["nodes"], graph["publishers"] = {"controller"}, {"cmd_vel": 1}
+    assert not ready()  # a publisher, but not of this command kind's topic
+    idle = _driver(wait_for_subscribers=0)
+    assert idle.ready_to_start(lambda: 0, lambda _t, _n: False, lambda _: 0)

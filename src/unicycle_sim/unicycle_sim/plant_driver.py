@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -34,17 +35,42 @@ from unicycle_sim.actions import (
     Warn,
 )
 from unicycle_sim.lockstep import Lockstep, LockstepConfig
+from unicycle_sim.plan_buffer import PlanError, StampedPlan
 from unicycle_sim.plant import UnicyclePlant
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
+    COMMAND_KINDS,
     NS,
     ODOM_RX_TOPIC,
     RELIABILITY_CHOICES,
+    command_topics,
     ns_to_seconds,
     seconds_to_ns,
+    stamp_to_ns,
 )
 from wifi_nmpc_common.world.world import World
+
+Twist6 = tuple[Sequence[float], Sequence[float]]
+"""A Twist as (linear x/y/z, angular x/y/z)."""
+
+
+def twist_vectors(message: Any) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """(linear x/y/z, angular x/y/z) of a geometry_msgs/Twist (read duck-typed)."""
+    linear, angular = message.linear, message.angular
+    return (linear.x, linear.y, linear.z), (angular.x, angular.y, angular.z)
+
+
+def plan_points(points: Sequence[Any]) -> tuple[list[float], list[Twist6]]:
+    """(time_from_start [s], Twist) of a MultiDOFJointTrajectory's points (duck-typed;
+    a point without velocities counts as a zero Twist)."""
+    offsets = [stamp_to_ns(p.time_from_start) / NS for p in points]
+    zero: Twist6 = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    twists: list[Twist6] = [
+        twist_vectors(p.velocities[0]) if p.velocities else zero for p in points
+    ]
+    return offsets, twists
+
 
 PROGRESS_PERIOD = 2.0  # [s] plant time between progress lines in real time
 _PLANAR_TOLERANCE = 1e-9
@@ -84,6 +110,12 @@ class PlantNodeConfig(Section):
         10.0, "largest accepted |angular.z|", "rad/s", low=0.0, high=100.0, dynamic=True
     )
     cmd_reliability: str = setting("best_effort", "QoS of /cmd_vel", choices=RELIABILITY_CHOICES)
+    command_kind: str = setting(
+        "twist",
+        "what arrives from the link: twist, twist_stamped (stale ones discarded) or plan "
+        "(wire.COMMAND_KINDS)",
+        choices=COMMAND_KINDS,
+    )
     odom_reliability: str = setting("reliable", "QoS of /odom", choices=RELIABILITY_CHOICES)
     frame_id: str = setting("odom", "fixed frame")
     child_frame_id: str = setting("base_link", "robot frame")
@@ -165,21 +197,90 @@ class PlantDriver:
         """Plant time [s] of node time ``ns`` [ns]."""
         return ns_to_seconds(ns - self.t0_ns)
 
+    def ready_to_start(
+        self,
+        odom_subscribers: Callable[[], int],
+        receives: Callable[[str, str], bool],
+        publishers: Callable[[str], int],
+    ) -> bool:
+        """Whether the graph is up: ``wait_for_subscribers`` matched on the odometry, every
+        required ``(topic, node)`` subscription able to receive, the link's odometry
+        output (lockstep with odometry over the link) and a command publisher (unless
+        waiting for none).
+
+        Args: the node's graph queries on topic names as configured (the node resolves
+        them against its namespace and remaps): matched odometry subscriptions,
+        whether ``node`` has a subscription on ``topic`` that receives its publishers,
+        and the publisher count of ``topic``.
+        """
+        s = self.settings
+        if odom_subscribers() < s.wait_for_subscribers:
+            return False
+        if not all(receives(topic, node) for topic, node in s.required_pairs()):
+            return False
+        if self.lockstep is not None and s.odom_through_link and publishers(s.odom_link_topic) < 1:
+            return False  # the link's odometry output is not up yet
+        command_topic = command_topics(s.command_kind)[1]
+        return s.wait_for_subscribers == 0 or publishers(command_topic) >= 1
+
     def on_command(
-        self, linear: Sequence[float], angular: Sequence[float], now_ns: int
+        self,
+        linear: Sequence[float],
+        angular: Sequence[float],
+        now_ns: int,
+        stamp_ns: int | None = None,
     ) -> list[Action]:
-        """A Twist arrived at node time ``now_ns``: apply it now, or reject it with a warning."""
+        """A Twist arrived at node time ``now_ns``: apply it now, or reject it with a warning.
+
+        ``stamp_ns`` (TwistStamped): the command's order; one older than the command in
+        effect is stale and discarded, as in the batch loop.
+        """
         s = self.settings
         problem = twist_problem(linear, angular, s.max_linear_speed, s.max_angular_speed)
         if problem:
-            self.rejected += 1
-            if self.lockstep is not None:
-                self.lockstep.on_command()
-            return [Warn(f"rejected /cmd_vel: {problem}")]
+            return self._reject(f"rejected {command_topics(s.command_kind)[1]}: {problem}")
         if not self.started or self.finished:
             return []
         self.plant.advance_to(max(self.plant_time(now_ns), self.plant.time))
-        self.plant.apply_now(self.commands, float(linear[0]), float(angular[2]))
+        order = self.commands if stamp_ns is None else stamp_ns
+        self.plant.apply_now(order, float(linear[0]), float(angular[2]))
+        return self._taken()
+
+    def on_plan(
+        self, stamp_ns: int, offsets: Sequence[float], twists: Sequence[Twist6], now_ns: int
+    ) -> list[Action]:
+        """A plan arrived at node time ``now_ns``: header stamp ``stamp_ns`` [ns] (its
+        sequence number), slot j starting ``offsets[j]`` [s] after it with the Twist
+        ``twists[j]`` = (linear, angular); offered to the plant's plan buffer."""
+        s = self.settings
+        try:
+            inputs = []
+            for linear, angular in twists:
+                problem = twist_problem(linear, angular, s.max_linear_speed, s.max_angular_speed)
+                if problem:
+                    raise PlanError(problem)
+                inputs.append((float(linear[0]), float(angular[2])))
+            plan = StampedPlan.from_points(stamp_ns, self.plant_time(stamp_ns), offsets, inputs)
+        except PlanError as error:
+            return self._reject(f"rejected plan stamped {ns_to_seconds(stamp_ns):.3f} s: {error}")
+        if not self.started or self.finished:
+            return []
+        self.plant.advance_to(max(self.plant_time(now_ns), self.plant.time))
+        self.plant.apply_plan_now(plan)
+        return self._taken()
+
+    def on_plan_message(self, message: Any, now_ns: int) -> list[Action]:
+        """:meth:`on_plan` of a trajectory_msgs/MultiDOFJointTrajectory (read duck-typed)."""
+        offsets, twists = plan_points(message.points)
+        return self.on_plan(stamp_to_ns(message.header.stamp), offsets, twists, now_ns)
+
+    def _reject(self, text: str) -> list[Action]:
+        self.rejected += 1
+        if self.lockstep is not None:
+            self.lockstep.on_command()
+        return [Warn(text)]
+
+    def _taken(self) -> list[Action]:
         self.commands += 1
         if self.lockstep is not None:
             self.lockstep.on_command()

@@ -1,8 +1,8 @@
 """ROS 2 node ``plant``: the unicycle robot, its world, and (optionally) the clock.
 
 Runs :class:`~unicycle_sim.plant_driver.PlantDriver` (the exact unicycle, each
-``/cmd_vel`` Twist applied when it arrives, malformed ones rejected; the start,
-real-time and lockstep rules: that module) and publishes ``/odom`` and
+``/cmd_vel`` Twist applied when it arrives, malformed ones rejected; ``command_kind``:
+that module; the start, real-time and lockstep rules too) and publishes ``/odom`` and
 ``/plant/ground_truth`` (nav_msgs/Odometry) at ``odom_rate``, ``/obstacles``
 (MarkerArray) and ``/reference_path`` (Path, header stamp = the reference's time
 origin t0), latched, and with ``publish_clock`` ``/clock``, the lockstep fed the
@@ -14,19 +14,22 @@ from __future__ import annotations
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
-from visualization_msgs.msg import Marker, MarkerArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from unicycle_sim import actions as act
+from unicycle_sim import plant_driver as drv
+from unicycle_sim import ros_messages as msgs
 from unicycle_sim.lockstep import Lockstep
 from unicycle_sim.plant import FloatArray, PlantConfig, UnicyclePlant
-from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig, reference_poses
+from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig
 from wifi_nmpc_common import wire
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.ros_graph import receives
@@ -44,7 +47,6 @@ class PlantNode(Node):
         super().__init__("plant")
         sections = declare_config_file(self, ("run", "plant", "world"))
         s = self.settings = declare_section(self, PlantNodeConfig, on_change=self._on_settings)
-        self._required = [(self.resolve_topic_name(t), n) for t, n in s.required_pairs()]
         run = RunConfig.from_dict(sections["run"], "run")
         plant_config = PlantConfig.from_dict(sections["plant"], "plant")
         self.world = World(WorldConfig.from_dict(sections["world"], "world"))
@@ -66,10 +68,16 @@ class PlantNode(Node):
             clock_qos = qos_profile(wire.CLOCK_QOS)
             self._clock_pub = self.create_publisher(Clock, wire.CLOCK_TOPIC, clock_qos)
         cmd_qos = make_qos(s.cmd_reliability, 10)
-        self._cmd_sub = self.create_subscription(Twist, wire.CMD_VEL_TOPIC, self._on_cmd, cmd_qos)
+        kinds = {"twist": Twist, "twist_stamped": TwistStamped, "plan": MultiDOFJointTrajectory}
+        on = {  # a TwistStamped's / a plan's header stamp is its sequence number
+            "twist": self._on_cmd,
+            "twist_stamped": lambda m: self._on_cmd(m.twist, wire.stamp_to_ns(m.header.stamp)),
+            "plan": lambda m: self._do(self.driver.on_plan_message(m, self._now_ns())),
+        }
+        sub, kind = self.create_subscription, s.command_kind
+        sub(kinds[kind], wire.command_topics(kind)[1], on[kind], cmd_qos)
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
         if lockstep is not None:
-            sub = self.create_subscription
             status_qos, record_qos = qos_profile(wire.STATUS_QOS), qos_profile(wire.LATENCY_QOS)
             sub(DiagnosticArray, wire.STATUS_TOPIC, self._on_status, status_qos)
             sub(Float64MultiArray, wire.LATENCY_TOPIC, self._on_record, record_qos)
@@ -90,63 +98,32 @@ class PlantNode(Node):
         self.settings = self.driver.settings = settings
 
     def _ready_to_start(self) -> bool:
-        s = self.settings
-        if self._odom_pub.get_subscription_count() < s.wait_for_subscribers:  # matched ones
-            return False
-        if not all(receives(self, topic, node) for topic, node in self._required):
-            return False
-        through_link = self.driver.lockstep is not None and s.odom_through_link
-        if through_link and not self.count_publishers(self.resolve_topic_name(s.odom_link_topic)):
-            return False  # the link's odometry output is not up yet
-        return s.wait_for_subscribers == 0 or self.count_publishers(self._cmd_sub.topic_name) >= 1
+        resolve = self.resolve_topic_name
+        return self.driver.ready_to_start(
+            self._odom_pub.get_subscription_count,
+            lambda topic, node: receives(self, resolve(topic), node),
+            lambda topic: self.count_publishers(resolve(topic)),
+        )
 
     def _now_ns(self) -> int:
         lockstep = self.driver.lockstep
         return lockstep.now_ns if lockstep is not None else self.get_clock().now().nanoseconds
 
     def _odometry(self, state: FloatArray, ns: int) -> Odometry:
-        message = Odometry()
-        message.header.stamp = time_msg(ns)
-        message.header.frame_id = self.settings.frame_id
-        message.child_frame_id = self.settings.child_frame_id
-        pose = message.pose.pose
-        pose.position.x, pose.position.y = float(state[0]), float(state[1])
-        q = pose.orientation
-        q.x, q.y, q.z, q.w = wire.quaternion_of_yaw(float(state[2]))
-        v, omega = self.driver.plant.applied_input
-        message.twist.twist.linear.x, message.twist.twist.angular.z = float(v), float(omega)
-        return message
+        s, applied = self.settings, self.driver.plant.applied_input
+        return msgs.odometry_message(state, applied, ns, s.frame_id, s.child_frame_id)
 
     def _publish_world(self) -> None:
         started, t0_ns = self.driver.started, self.driver.t0_ns
         stamp = time_msg(t0_ns if started else self._now_ns())  # markers: any time
-        markers = MarkerArray()
-        for index, obstacle in enumerate(self.world.obstacles):
-            marker = Marker(ns="obstacles", id=index, type=Marker.CYLINDER, action=Marker.ADD)
-            marker.header.frame_id, marker.header.stamp = self.settings.frame_id, stamp
-            marker.pose.position.x, marker.pose.position.y = float(obstacle.x), float(obstacle.y)
-            marker.pose.orientation.w = 1.0
-            marker.scale.x = marker.scale.y = 2.0 * float(obstacle.radius)
-            marker.scale.z, marker.color.r, marker.color.a = 0.3, 1.0, 0.8
-            markers.markers.append(marker)
-        self._obstacle_pub.publish(markers)
-        if not started:
-            return  # the path's stamp is the time origin t0: only once the run started
-        path = Path()
-        path.header.frame_id, path.header.stamp = self.settings.frame_id, stamp
-        for ns, x, y, yaw in reference_poses(self.world, self._dt_ns, t0_ns):
-            pose = PoseStamped()
-            pose.header.frame_id, pose.header.stamp = self.settings.frame_id, time_msg(ns)
-            pose.pose.position.x, pose.pose.position.y = x, y
-            q = pose.pose.orientation
-            q.x, q.y, q.z, q.w = wire.quaternion_of_yaw(yaw)
-            path.poses.append(pose)
-        self._path_pub.publish(path)
+        self._obstacle_pub.publish(msgs.obstacle_markers(self.world, self.settings.frame_id, stamp))
+        if started:  # the path's stamp is the time origin t0: only once the run started
+            frame = self.settings.frame_id
+            self._path_pub.publish(msgs.reference_path(self.world, self._dt_ns, t0_ns, frame))
 
-    def _on_cmd(self, message: Twist) -> None:
-        linear = (message.linear.x, message.linear.y, message.linear.z)
-        angular = (message.angular.x, message.angular.y, message.angular.z)
-        self._do(self.driver.on_command(linear, angular, self._now_ns()))
+    def _on_cmd(self, message: Twist, stamp_ns: int | None = None) -> None:
+        linear, angular = drv.twist_vectors(message)
+        self._do(self.driver.on_command(linear, angular, self._now_ns(), stamp_ns))
 
     def _on_realtime_timer(self) -> None:
         now = self.get_clock().now().nanoseconds

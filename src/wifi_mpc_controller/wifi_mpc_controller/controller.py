@@ -3,40 +3,13 @@
     controller = make_controller(config, obstacles=[(x, y, r), ...], robot_radius=r)
     result = controller.solve(state, reference_states, reference_inputs, u_prev)
 
-The OCP and its solver are built once (in :func:`make_controller`); every call
-warm-starts from the shifted previous solution. A solver failure never leaves
-the robot without a command: the controller falls back to the shifted previous
-plan (while it lasts), else brakes, and says so in ``ControlResult.fallback``.
-A non-finite state or reference also brakes, with a flagged result, instead of
-raising.
+The OCP and its solver are built once (:func:`make_controller`); every call warm-starts
+from the shifted previous solution. A solver failure falls back to the shifted previous
+plan (while it lasts), else brakes (``ControlResult.fallback``); so does a non-finite
+state or reference, with a flagged result, instead of raising.
 
-Obstacles on the reference (the deadlock remedy). The scenarios' obstacles sit
-on the time-indexed path, so with (near-)hard obstacle constraints the tracking
-OCP has a local minimum in front of each one: the robot parks on the constraint
-boundary facing the disc while the reference runs on through it. There the plan
-stands still (v = 0 along the horizon), and the unicycle linearised at rest is
-not controllable (d position / d omega = 0), so neither an RTI step nor IPOPT
-from that warm start sees any gain in turning. Re-seeding alone (below) does not
-remove it: with the reference behind the obstacle, waiting is a true local
-minimum of the 1 s horizon problem (IPOPT re-seeded from moving guesses still
-waits ~8 steps per obstacle). Two remedies, each a config option:
-
-* ``reference_detour`` (default on): the reference points of the horizon that lie
-  inside an obstacle's clearance disc inflated by ``detour_margin`` are pushed
-  sideways, along the reference's normal, to that disc's boundary; their
-  headings become the pushed path's direction. The side is chosen once per
-  obstacle pass, as the side of the reference line (through the point nearest
-  the obstacle) the robot is on, and kept while the horizon's reference is in
-  the disc, so the plan cannot flip sides. The OCP's constraints are unchanged
-  (still hard); only its target is the nearest collision-free path, so the cost
-  no longer pulls the robot into the disc. The margin makes the detour start
-  before the robot meets the constraint (at margin 0 it still meets it head on
-  and parks). RMSE is still measured against the original reference.
-* ``stall_speed`` (> 0 on): if the warm start is stalled (every planned speed
-  below it while the reference moves faster), the controller also solves from a
-  moving seed (pure pursuit of the, possibly detoured, reference, rolled out
-  through the model: v > 0, controllable) and keeps the lower-cost answer.
-  Both run on every backend.
+Obstacles on the reference (the deadlock remedy: ``reference_detour`` and the
+stalled-warm-start re-seed ``stall_speed``): see :mod:`wifi_mpc_controller.detour`.
 """
 
 from __future__ import annotations
@@ -53,13 +26,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from wifi_mpc_controller.backends import Backend, BackendOutcome, Plan, make_backend
 from wifi_mpc_controller.config import ControllerConfig, structure_differences
+from wifi_mpc_controller.detour import detour_reference, pursuit_inputs, stalled, validate_obstacles
 from wifi_mpc_controller.margins import Margins, tube_margins
-from wifi_mpc_controller.ocp import (
-    INPUT_SIZE,
-    STATE_SIZE,
-    StageModel,
-    make_obstacle_set,
-)
+from wifi_mpc_controller.ocp import INPUT_SIZE, STATE_SIZE, StageModel, make_obstacle_set
+from wifi_mpc_controller.wireless import Playback, TickPrediction
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 
 FloatArray = NDArray[np.float64]
@@ -100,6 +70,8 @@ class ControlResult:
         predicted_states: (N+1, 3) [px m, py m, theta rad] of the plan in use.
         predicted_inputs: (N, 2) [m/s, rad/s] of the plan in use.
         margins: tightening used: "obstacle" [m], "v" [m/s], "omega" [rad/s].
+        plan_stamp: start of the plan's slot 0 [s] (the tick); NaN unless packetized.
+        effect_time: predicted time the plan takes effect [s] (wireless_aware; else NaN).
     """
 
     u: FloatArray
@@ -111,6 +83,8 @@ class ControlResult:
     predicted_states: FloatArray
     predicted_inputs: FloatArray
     margins: dict[str, float] = field(default_factory=dict)
+    plan_stamp: float = math.nan
+    effect_time: float = math.nan
 
 
 class SolvingController(Protocol):
@@ -123,29 +97,15 @@ class SolvingController(Protocol):
         reference_inputs: FloatArray,
         u_prev: FloatArray,
         moving_centres: FloatArray | None = None,
+        now: float | None = None,
+        measured_at: float | None = None,
     ) -> ControlResult:
-        """One control step (``moving_centres``: (N, M, 2) predicted moving discs [m])."""
+        """One control step (``moving_centres``: predicted moving discs [m], see
+        :meth:`Controller.solve`; ``now``: the tick [s] and ``measured_at``: the state's
+        stamp [s], for the wireless-aware variant)."""
 
     def reset(self) -> None:
         """Forget the warm start."""
-
-
-def _validate_obstacles(
-    obstacles: Sequence[tuple[float, float, float]], robot_radius: float
-) -> list[tuple[float, float, float]]:
-    checked = []
-    for i, obstacle in enumerate(obstacles):
-        if len(obstacle) != 3:
-            raise ConfigError(f"obstacles[{i}]", "must be (x [m], y [m], radius [m])")
-        x, y, radius = (float(value) for value in obstacle)
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise ConfigError(f"obstacles[{i}]", "centre must be finite")
-        if not math.isfinite(radius) or radius < 0.0:
-            raise ConfigError(f"obstacles[{i}].radius", f"must be in [0, inf), got {radius:g}")
-        checked.append((x, y, radius))
-    if not math.isfinite(robot_radius) or robot_radius < 0.0:
-        raise ConfigError("robot_radius", f"must be in [0, inf), got {robot_radius:g}")
-    return checked
 
 
 def _array(name: str, value: ArrayLike, shape: tuple[int, ...]) -> FloatArray:
@@ -166,7 +126,7 @@ class Controller:
         moving_radii: Sequence[float] = (),
     ) -> None:
         self.config = config
-        self.obstacles = _validate_obstacles(obstacles, float(robot_radius))
+        self.obstacles = validate_obstacles(obstacles, float(robot_radius))
         self.robot_radius = float(robot_radius)
         obstacle_set = make_obstacle_set(self.obstacles, self.robot_radius, config.clearance_buffer)
         self.moving_radii = tuple(float(radius) for radius in moving_radii)
@@ -184,6 +144,11 @@ class Controller:
         self._u_limit = np.array([config.v_max, config.omega_max])
         self._detour_sides: dict[int, float] = {}
         self._rollout = self.model.step.mapaccum(config.horizon)
+        self._playback = Playback(config) if self.model.wireless else None
+        self._tick = 0
+        self._now = 0.0
+        self._plan_stamp = math.nan
+        self._prediction: TickPrediction | None = None
         self._apply_margins(tube_margins(config))
         self.reseeds = 0
         """Calls that also solved from a moving (pure-pursuit) seed: the warm start was stalled."""
@@ -230,10 +195,31 @@ class Controller:
             )
         self.config = config
         self._apply_margins(tube_margins(config))
+        if self._playback is not None:  # its timing may differ (e.g. the TWT phase)
+            self._playback = Playback(config)
         self.reset()
 
     def reset(self) -> None:
         """Forget the previous plan and the solver's warm-start data (next call starts cold)."""
+        self._forget()
+        self._tick = 0
+        self._plan_stamp = math.nan
+        if self._playback is not None:
+            self._playback.reset()
+
+    def predict_state(self, state: ArrayLike, start: float, end: float) -> FloatArray:
+        """The state at ``end`` [s] from ``state`` at ``start`` under the predicted playback of
+        the plans sent (``wireless_aware``; outside :meth:`solve`, so not in its timing).
+
+        Raises:
+            ControllerInputError: the variant keeps no playback model.
+        """
+        if self._playback is None:
+            raise ControllerInputError("predict_state: only variant wireless_aware predicts")
+        return self._playback.integrate(_array("state", state, (STATE_SIZE,)), start, end)
+
+    def _forget(self) -> None:
+        """Drop the plan and the warm-start data (the clock and the sent plans stay)."""
         self._plan = None
         self._plan_age = 0
         self._detour_sides.clear()
@@ -247,44 +233,77 @@ class Controller:
         reference_inputs: ArrayLike,
         u_prev: ArrayLike,
         moving_centres: ArrayLike | None = None,
+        now: float | None = None,
+        measured_at: float | None = None,
     ) -> ControlResult:
         """Compute the command for ``state`` [px, py, theta].
 
         Args:
             state: (3,) measured state [m, m, rad].
-            reference_states: (N+1, 3) reference over the horizon, first row at now.
-            reference_inputs: (N, 2) feed-forward inputs [m/s, rad/s].
-            u_prev: (2,) the last command sent [m/s, rad/s].
-            moving_centres: (N, M, 2) predicted centres of the M moving discs at
-                ``t + (k+1) h``, k = 0..N-1 [m] (required when built with moving discs).
+            reference_states: (R, 3) reference over the horizon, first row at now;
+                R = ``config.reference_rows`` (N + 1, or for ``wireless_aware`` N + 1 +
+                its ``reference_lead``: the plan starts at its effect slot).
+            reference_inputs: (R - 1, 2) feed-forward inputs [m/s, rad/s].
+            u_prev: (2,) the last command sent [m/s, rad/s] (``wireless_aware`` uses
+                its own prediction of the input in effect instead).
+            moving_centres: (R - 1, M, 2) predicted centres of the M moving discs at
+                ``t + (k+1) h``, k = 0..R-2 [m] (required when built with moving discs;
+                ``wireless_aware`` uses the N rows from its plan's effect slot).
+            now: the tick's time on the control clock [s] (``wireless_aware``; default
+                ``ticks since reset * dt``).
+            measured_at: when ``state`` was measured [s] (the odometry's stamp, <= now;
+                default ``now``): ``wireless_aware`` predicts from there, through the
+                plans it sent, to the effect time; the other variants ignore it.
         """
         start = time.perf_counter()
+        tick_time = self._tick * self.config.dt if now is None else float(now)
+        self._now = tick_time
+        self._tick += 1
+        self._prediction = None
         n = self.config.horizon
         x = _array("state", state, (STATE_SIZE,))
-        x_ref = _array("reference_states", reference_states, (n + 1, STATE_SIZE)).copy()
-        u_ref = _array("reference_inputs", reference_inputs, (n, INPUT_SIZE))
+        rows = self.config.reference_rows
+        x_ref = _array("reference_states", reference_states, (rows, STATE_SIZE)).copy()
+        u_ref = _array("reference_inputs", reference_inputs, (rows - 1, INPUT_SIZE))
         u_last = _array("u_prev", u_prev, (INPUT_SIZE,))
         if not np.isfinite(x.sum() + x_ref.sum() + u_ref.sum() + u_last.sum()):
-            self.reset()
+            self._forget()
             return self._brake(x, start, "invalid_input: non-finite state, reference or u_prev")
         # headings: make the reference continuous and within pi of the measured heading
         headings = x_ref[:, 2]
         jumps = np.diff(headings)
         headings[1:] -= _TWO_PI * np.cumsum(np.round(jumps / _TWO_PI))
         headings += _TWO_PI * round((x[2] - headings[0]) / _TWO_PI)
+        hold = np.zeros(0)
+        side_state = x  # the detour's side: from where the new plan starts acting
+        if self._playback is not None:
+            stamp = tick_time if measured_at is None else min(float(measured_at), tick_time)
+            self._prediction = self._playback.prepare(x, tick_time, stamp)
+            side_state = self._prediction.state
+        lead = 0  # the plan starts at the slot of its predicted effect time
+        if rows > n + 1:
+            lead = 0 if self._prediction is None else self._prediction.slot
+            x_ref, u_ref = x_ref[lead : lead + n + 1], u_ref[lead : lead + n]
         if self.config.reference_detour and self.model.obstacles.count:
-            x_ref = self._detoured(x, x_ref)
-        z_init = np.concatenate([x, u_last]) if self.model.delay_compensated else x
+            x_ref = self._detoured(side_state, x_ref)
+        if self._prediction is not None:
+            z_init = np.concatenate([self._prediction.state, self._prediction.u_in])
+            hold = self._prediction.hold
+        elif self.model.delay_compensated:
+            z_init = np.concatenate([x, u_last])
+        else:
+            z_init = x
         centres = self._no_centres
         if self.model.moving_count:
-            shape = (n, self.model.moving_count, 2)
+            shape = (rows - 1, self.model.moving_count, 2)
             given = np.full(shape, np.nan) if moving_centres is None else moving_centres
-            centres = _array("moving_centres", given, shape).ravel()
+            stages = _array("moving_centres", given, shape)[lead : lead + n]
+            centres = stages.ravel()
             if not np.isfinite(centres.sum()):
-                self.reset()
+                self._forget()
                 return self._brake(x, start, "invalid_input: non-finite moving obstacle centres")
         parameters = np.concatenate(
-            [z_init, x_ref.ravel(), u_ref.ravel(), centres, self._tightening]
+            [z_init, x_ref.ravel(), u_ref.ravel(), centres, hold, self._tightening]
         )
         guess = self._warm_start(z_init, x_ref, u_ref)
         try:
@@ -298,30 +317,47 @@ class Controller:
         if outcome.success and finite:
             self._plan = plan
             self._plan_age = 0
-            u = np.clip(plan.inputs[0], -self._u_limit, self._u_limit)
-            return ControlResult(
-                u=u,
-                success=True,
-                status=outcome.status,
-                fallback=Fallback.NONE,
-                cost=outcome.cost,
-                predicted_states=plan.states[:, :STATE_SIZE].copy(),
-                predicted_inputs=plan.inputs.copy(),
-                margins=self.margins.to_dict(),
-                # last: the call's own work (copies, margins) is inside the time
-                solve_time=time.perf_counter() - start,
-            )
+            inputs = np.clip(plan.inputs, -self._u_limit, self._u_limit)
+            return self._result(start, inputs, plan.states, outcome.status, outcome.cost)
         return self._fall_back(x, start, outcome.status)
+
+    def _result(
+        self,
+        start: float,
+        inputs: FloatArray,
+        states: FloatArray,
+        status: str,
+        cost: float,
+        fallback: Fallback = Fallback.NONE,
+    ) -> ControlResult:
+        """The call's result; a wireless-aware plan is recorded as sent."""
+        prediction = self._prediction
+        stamp = effect = math.nan
+        if self.config.packetized:
+            stamp = self._now if prediction is None else prediction.stamp
+        if self._playback is not None and prediction is not None:
+            self._playback.record(self._tick - 1, prediction, inputs)
+            self._plan_stamp = prediction.stamp
+            effect = prediction.effect
+        return ControlResult(
+            u=np.array(inputs[0], dtype=float),
+            success=fallback == Fallback.NONE,
+            status=status,
+            fallback=fallback,
+            cost=cost,
+            predicted_states=states[:, :STATE_SIZE].copy(),
+            predicted_inputs=inputs.copy(),
+            margins=self.margins.to_dict(),
+            plan_stamp=stamp,
+            effect_time=effect,
+            # last: the call's own work (copies, margins, prediction) is inside the time
+            solve_time=time.perf_counter() - start,
+        )
 
     # ---- warm start, stall re-seeding and fallbacks -------------------------
     def _stalled(self, guess: Plan, u_ref: FloatArray) -> bool:
-        """The warm start stands still while the reference moves (see module docstring)."""
-        speed = self.config.stall_speed
-        if speed <= 0.0 or self._plan is None:
-            return False
-        plan_speed = float(np.max(np.abs(guess.inputs[:, 0])))
-        reference_speed = float(np.max(np.abs(u_ref[:, 0])))
-        return plan_speed < speed < reference_speed
+        """The warm start stands still while the reference moves (wifi_mpc_controller.detour)."""
+        return self._plan is not None and stalled(guess.inputs, u_ref, self.config.stall_speed)
 
     def _pursuit_guess(self, z_init: FloatArray, targets: FloatArray) -> Plan:
         """Inputs steering from ``z_init`` through the points ``targets`` (N, 2) [m].
@@ -336,81 +372,26 @@ class Controller:
         lower, upper = self._input_lower, self._input_upper
         dt = self.config.dt
         n = self.config.horizon
-        inputs = np.zeros((n, INPUT_SIZE))
-        px, py, theta = (float(value) for value in z_init[:STATE_SIZE])
-        for k in range(n):
-            dx, dy = float(targets[k, 0]) - px, float(targets[k, 1]) - py
-            error = (math.atan2(dy, dx) - theta + math.pi) % _TWO_PI - math.pi
-            omega = min(max(error / dt, float(lower[1])), float(upper[1]))
-            speed = math.hypot(dx, dy) / dt * max(math.cos(error), 0.0)
-            v = min(speed, float(upper[0]))
-            inputs[k] = (v, omega)
-            if abs(omega) < 1e-9:
-                px += v * dt * math.cos(theta)
-                py += v * dt * math.sin(theta)
-            else:
-                turned = theta + omega * dt
-                px += v / omega * (math.sin(turned) - math.sin(theta))
-                py -= v / omega * (math.cos(turned) - math.cos(theta))
-                theta = turned
-        trajectory = np.asarray(self._rollout(z_init, inputs.T), dtype=float).T
-        states = np.vstack([z_init, trajectory])
+        # how long each stage's input acts (wireless-aware: the hold stages' a_k)
+        acting = [dt] * n
+        if self._prediction is not None:
+            for k, duration in enumerate(self._prediction.hold[0::2].tolist()):
+                acting[k] = duration
+        held = z_init[STATE_SIZE:] if self.model.augmented else np.zeros(INPUT_SIZE)
+        inputs = pursuit_inputs(z_init[:STATE_SIZE], held, targets, acting, dt, lower, upper)
+        if self._prediction is None:
+            trajectory = np.asarray(self._rollout(z_init, inputs.T), dtype=float).T
+            states = np.vstack([z_init, trajectory])
+        else:
+            states = self.model.rollout(z_init, inputs, self._prediction.hold)
         slacks = np.zeros((n, self.model.ns))
         return Plan(states=states, inputs=inputs, slacks=slacks)
 
     def _detoured(self, x: FloatArray, x_ref: FloatArray) -> FloatArray:
-        """``x_ref`` with rows 1..N pushed round the obstacles (see the module docstring).
-
-        Plain Python on N x M scalars: for N = 10 rows and a few obstacles this is several
-        times faster than the same arithmetic on small numpy arrays.
-        """
-        rows = x_ref[1:].tolist()
-        moved = [False] * len(rows)
-        margin = self.config.detour_margin
-        for index, (cx, cy, clearance) in enumerate(self._obstacle_rows):
-            radius = clearance + margin
-            radius_squared = radius * radius
-            inside = [
-                k
-                for k, (px, py, _heading) in enumerate(rows)
-                if (px - cx) * (px - cx) + (py - cy) * (py - cy) < radius_squared
-            ]
-            if not inside:
-                self._detour_sides.pop(index, None)
-                continue
-            side = self._detour_sides.get(index)
-            if side is None:
-                nearest = min(inside, key=lambda k: (rows[k][0] - cx) ** 2 + (rows[k][1] - cy) ** 2)
-                heading = rows[nearest][2]
-                lateral = -math.sin(heading) * (x[0] - cx) + math.cos(heading) * (x[1] - cy)
-                side = -1.0 if lateral < 0.0 else 1.0
-                self._detour_sides[index] = side
-            for k in inside:
-                px, py, heading = rows[k]
-                nx, ny = -side * math.sin(heading), side * math.cos(heading)
-                ox, oy = px - cx, py - cy
-                along = ox * nx + oy * ny
-                # smallest t >= 0 with |offset + t n| = radius
-                shift = -along + math.sqrt(
-                    max(along * along - ox * ox - oy * oy + radius_squared, 0.0)
-                )
-                rows[k][0] = px + shift * nx
-                rows[k][1] = py + shift * ny
-                moved[k] = True
-        if not any(moved):
-            return x_ref
-        previous_x, previous_y = float(x_ref[0, 0]), float(x_ref[0, 1])
-        detoured = x_ref.copy()
-        count = len(rows)
-        for k, (px, py, reference_heading) in enumerate(rows):
-            heading = reference_heading
-            # rows whose point moved, and the row leading into a moved point
-            if moved[k] or (k + 1 < count and moved[k + 1]):
-                direction = math.atan2(py - previous_y, px - previous_x)
-                heading += (direction - heading + math.pi) % _TWO_PI - math.pi
-            detoured[k + 1] = (px, py, heading)
-            previous_x, previous_y = px, py
-        return detoured
+        """``x_ref`` with rows 1..N pushed round the obstacles (wifi_mpc_controller.detour)."""
+        return detour_reference(
+            x, x_ref, self._obstacle_rows, self.config.detour_margin, self._detour_sides
+        )
 
     def _solve_from(
         self,
@@ -442,10 +423,19 @@ class Controller:
         self.backend.restore_warm_start(warm_data)
         return warm
 
+    def _shift(self) -> int:
+        """Slots from the previous plan's grid to this one's: 1 (a tick), or for the
+        wireless-aware plan the change of its stamp (0, 1, 2, ...)."""
+        if self._prediction is None or math.isnan(self._plan_stamp):
+            return 1
+        slots = round((self._prediction.stamp - self._plan_stamp) / self.config.dt)
+        return min(max(slots, 0), self.config.horizon - 1)
+
     def _shifted(self, plan: Plan) -> Plan:
-        states = np.vstack([plan.states[1:], plan.states[-1:]])
-        inputs = np.vstack([plan.inputs[1:], plan.inputs[-1:]])
-        slacks = np.vstack([plan.slacks[1:], plan.slacks[-1:]])
+        k = self._shift()
+        states = np.vstack([plan.states[k:], np.repeat(plan.states[-1:], k, axis=0)])
+        inputs = np.vstack([plan.inputs[k:], np.repeat(plan.inputs[-1:], k, axis=0)])
+        slacks = np.vstack([plan.slacks[k:], np.repeat(plan.slacks[-1:], k, axis=0)])
         return Plan(states=states, inputs=inputs, slacks=slacks)
 
     def _warm_start(self, z_init: FloatArray, x_ref: FloatArray, u_ref: FloatArray) -> Plan:
@@ -459,7 +449,7 @@ class Controller:
             return Plan(states=states, inputs=guess.inputs, slacks=guess.slacks)
         inputs = np.clip(u_ref, lower, upper)
         states = x_ref.copy()
-        if self.model.delay_compensated:
+        if self.model.augmented:
             previous = np.vstack([z_init[STATE_SIZE:], inputs])
             states = np.hstack([states, previous])
         states[0] = z_init
@@ -471,37 +461,17 @@ class Controller:
             shifted = self._shifted(self._plan)
             self._plan = shifted
             self._plan_age += 1
-            u = np.clip(shifted.inputs[0], -self._u_limit, self._u_limit)
-            return ControlResult(
-                u=u,
-                success=False,
-                status=status,
-                fallback=Fallback.SHIFTED_PLAN,
-                cost=float("nan"),
-                predicted_states=shifted.states[:, :STATE_SIZE].copy(),
-                predicted_inputs=shifted.inputs.copy(),
-                margins=self.margins.to_dict(),
-                # last: the call's own work (copies, margins) is inside the time
-                solve_time=time.perf_counter() - start,
-            )
-        self.reset()
+            inputs = np.clip(shifted.inputs, -self._u_limit, self._u_limit)
+            fallback = Fallback.SHIFTED_PLAN
+            return self._result(start, inputs, shifted.states, status, math.nan, fallback)
+        self._forget()  # the sent plans stay: the brake plan is recorded as sent too
         return self._brake(x, start, status)
 
     def _brake(self, x: FloatArray, start: float, status: str) -> ControlResult:
         n = self.config.horizon
         hold = np.where(np.isfinite(x), x, 0.0)
-        return ControlResult(
-            u=np.zeros(INPUT_SIZE),
-            success=False,
-            status=status,
-            fallback=Fallback.BRAKE,
-            cost=float("nan"),
-            predicted_states=np.tile(hold, (n + 1, 1)),
-            predicted_inputs=np.zeros((n, INPUT_SIZE)),
-            margins=self.margins.to_dict(),
-            # last: the call's own work (copies, margins) is inside the time
-            solve_time=time.perf_counter() - start,
-        )
+        zeros, states = np.zeros((n, INPUT_SIZE)), np.tile(hold, (n + 1, 1))
+        return self._result(start, zeros, states, status, math.nan, Fallback.BRAKE)
 
 
 def make_controller(

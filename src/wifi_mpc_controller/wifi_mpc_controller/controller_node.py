@@ -8,7 +8,8 @@ header stamp of the latched ``/reference_path`` (the tick rules: see that
 module). This node turns messages into the loop's events and its actions into
 messages.
 
-Out: the command (geometry_msgs/Twist on ``/wifi/cmd_vel_tx``), sent
+Out: the command (``command_kind``, :data:`wifi_nmpc_common.wire.COMMAND_KINDS`:
+Twist / TwistStamped on ``/wifi/cmd_vel_tx`` or the plan on ``/wifi/plan_tx``), sent
 ``send_offset`` [s] after the tick on the node clock (0: at once), and one
 ``/controller/status`` (diagnostic_msgs/DiagnosticArray) per tick: header
 stamp = tick time, one status ``controller`` (level OK, WARN on a fallback,
@@ -21,13 +22,16 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Header
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.control_loop import (
@@ -46,17 +50,44 @@ from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
 from wifi_nmpc_common.wire import (
     CLOCK_QOS,
     CLOCK_TOPIC,
-    CMD_TX_TOPIC,
     LATCHED_QOS,
+    PLAN_JOINT,
     REFERENCE_PATH_TOPIC,
     STATUS_HARDWARE_ID,
     STATUS_NAME,
     STATUS_QOS,
     STATUS_TOPIC,
+    command_topics,
+    ns_to_sec_nanosec,
+    seconds_to_ns,
     stamp_to_ns,
     yaw_of,
 )
 from wifi_nmpc_common.world.world import World, WorldConfig
+
+_MESSAGE_TYPES = {"twist": Twist, "twist_stamped": TwistStamped, "plan": MultiDOFJointTrajectory}
+
+
+def command_message(kind: str, command: SendCommand, dt: float) -> object:
+    """``command`` as the message of ``kind`` (wire.COMMAND_KINDS), stamped at its tick."""
+    twist = Twist()
+    twist.linear.x, twist.angular.z = command.v, command.omega
+    if kind == "twist":
+        return twist
+    if kind == "twist_stamped":
+        return TwistStamped(header=Header(stamp=time_msg(command.tick_ns)), twist=twist)
+    message = MultiDOFJointTrajectory(joint_names=[PLAN_JOINT])
+    message.header.stamp = time_msg(command.tick_ns)
+    for j, (v, omega) in enumerate(command.plan):
+        slot = Twist()
+        slot.linear.x, slot.angular.z = v, omega
+        sec, nanosec = ns_to_sec_nanosec(seconds_to_ns((command.lead + j) * dt))
+        start = Duration(sec=sec, nanosec=nanosec)
+        message.points.append(
+            MultiDOFJointTrajectoryPoint(velocities=[slot], time_from_start=start)
+        )
+    return message
+
 
 _LEVELS = {
     Level.OK: DiagnosticStatus.OK,
@@ -82,15 +113,18 @@ class ControllerNode(Node):
             self.controller,
             world.reference,
             float(self.config.dt),
-            int(self.config.horizon),
+            int(self.config.reference_rows) - 1,  # N (+ the wireless plan's lead)
             settings,
             clock=lambda: self.get_clock().now().nanoseconds,
             wall=time.monotonic,
         )
         self._wait_cmd = settings.wait_for_cmd_subscribers
         self._wait_status = settings.wait_for_status_subscribers
+        self._kind = settings.command_kind
         self._cmd_pub = self.create_publisher(
-            Twist, CMD_TX_TOPIC, make_qos(settings.cmd_reliability, 10)
+            _MESSAGE_TYPES[self._kind],
+            command_topics(self._kind)[0],
+            make_qos(settings.cmd_reliability, 10),
         )
         self._status_pub = self.create_publisher(
             DiagnosticArray, STATUS_TOPIC, qos_profile(STATUS_QOS)
@@ -143,10 +177,8 @@ class ControllerNode(Node):
     def _do(self, actions: list[Action]) -> None:
         for action in actions:
             match action:
-                case SendCommand(v=v, omega=omega):
-                    command = Twist()
-                    command.linear.x, command.angular.z = v, omega
-                    self._cmd_pub.publish(command)
+                case SendCommand():
+                    self._cmd_pub.publish(command_message(self._kind, action, self.config.dt))
                 case PublishStatus(status=status, level=level, message=text):
                     entry = DiagnosticStatus(
                         name=STATUS_NAME, hardware_id=STATUS_HARDWARE_ID, message=text

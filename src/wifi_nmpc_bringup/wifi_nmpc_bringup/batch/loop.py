@@ -6,7 +6,8 @@ One rollout of a scenario, on one simulated clock (``t_k = k * dt``):
    arrival times, stale ones are discarded, the timeout brakes);
 2. the controller reads the odometry measurement and solves against the
    time-indexed reference over its horizon;
-3. the command is sent at ``t_k + compute_time`` (``batch.compute_time``: a
+3. the command (``controller.packetized``: the whole plan, stamped ``t_k``, for
+   the plant's plan buffer) is sent at ``t_k + compute_time`` (``batch.compute_time``: a
    fixed value, deterministic bit for bit, or ``"measured"``: the solve's wall
    time), passes :meth:`LinkScheduler.transmit` at that instant, so the TWT
    phase of the control timeline decides its wait, and is submitted to the
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from unicycle_sim.plan_buffer import StampedPlan
 from unicycle_sim.plant import UnicyclePlant
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.scheduler import LinkScheduler
@@ -37,7 +39,7 @@ from wifi_mpc_controller.controller import (
     make_controller,
 )
 from wifi_nmpc_bringup.batch.feedback import feedback_path
-from wifi_nmpc_bringup.config.calibration import nominal_compute_time
+from wifi_nmpc_bringup.config.calibration import nominal_compute_time, rollout_controller
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics
 from wifi_nmpc_common.errors import ConfigError
@@ -263,9 +265,12 @@ def run_rollout(
     reference = world.reference
     if controller is None:
         controller = build_controller(scenario)
+    config = rollout_controller(scenario, rollout)
+    if config is not scenario.controller and isinstance(controller, Controller):
+        controller.retune(config)  # this rollout's TWT phase in the controller's timing
     controller.reset()
     steps, dt = scenario.steps, scenario.dt
-    horizon = scenario.controller.horizon
+    horizon = scenario.controller.reference_rows - 1  # N (+ the wireless plan's lead)
     compute = scenario.batch.compute_time
     measured = isinstance(compute, str)
     fixed_compute = 0.0 if measured else float(compute)
@@ -311,6 +316,9 @@ def run_rollout(
     fallback: list[str] = []
     margins: dict[str, float] = {}
     u_prev = np.zeros(2)
+    packetized = scenario.controller.packetized
+    predicted_next = np.full((steps, 3), math.nan)
+    effect_times = np.full(steps, math.nan)
 
     clock = time.perf_counter
     call_time = 0.0
@@ -318,11 +326,13 @@ def run_rollout(
     for k in range(steps):
         t_k = k * dt
         measurement: FloatArray | None
+        measured_at: float | None = t_k
         if feedback.odometry is None:
             plant.advance_to(t_k)
             measurement = plant.measure()
         else:
             measurement = feedback.odometry.measurement_at(t_k)
+            measured_at = feedback.odometry.held_stamp
         states[k] = plant.state
         applied[k] = plant.applied_input
         applied_seq[k] = plant.applied_seq
@@ -334,7 +344,7 @@ def run_rollout(
             continue
         measurements[k] = measurement
         called = clock()
-        if centres is None:
+        if centres is None and not packetized:
             result = controller.solve(
                 measurement,
                 reference_table[k : k + horizon + 1],
@@ -347,9 +357,16 @@ def run_rollout(
                 reference_table[k : k + horizon + 1],
                 reference_inputs[k : k + horizon],
                 u_prev,
-                centres,
+                moving_centres=centres,
+                now=t_k if packetized else None,
+                measured_at=measured_at if packetized else None,
             )
+        plan_stamp = result.plan_stamp
         call_time += clock() - called
+        if math.isfinite(result.effect_time) and isinstance(controller, Controller):
+            # the one-step prediction whose error sizes the quantile tube (not timed)
+            predicted_next[k] = controller.predict_state(measurement, t_k, t_k + dt)
+            effect_times[k] = result.effect_time
         u = result.u
         commands[k] = u
         solve_times[k] = result.solve_time
@@ -368,7 +385,11 @@ def run_rollout(
         if ok:
             delays[k] = delay
             delivered[k] = True
-            plant.submit(k, send_time, send_time + delay, float(u[0]), float(u[1]))
+            if packetized:
+                plan = StampedPlan.of(k, plan_stamp, dt, result.predicted_inputs, send_time)
+                plant.submit_plan(plan, send_time + delay)
+            else:
+                plant.submit(k, send_time, send_time + delay, float(u[0]), float(u[1]))
         u_prev = np.array(u, dtype=float)
     plant.advance_to(steps * dt)
     states[steps] = plant.state
@@ -421,5 +442,10 @@ def run_rollout(
             "perception_age": feedback.perception_ages(),
             "odometry_lost": feedback.odometry_lost(),
             "twt_phase": scenario.rollout_link(rollout).twt.phase,
+            **(
+                {"predicted_next": predicted_next, "effect_times": effect_times}
+                if packetized
+                else {}
+            ),
         },
     )

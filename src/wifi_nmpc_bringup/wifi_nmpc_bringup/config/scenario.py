@@ -123,6 +123,13 @@ class BatchConfig(Section):
         low=0.0,
         low_open=True,
     )
+    residual_rollouts: int = setting(
+        2,
+        "calibration rollouts of the wireless-aware controller's quantile tube (their "
+        "one-step prediction errors size it)",
+        low=1,
+        high=1000,
+    )
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,64 @@
+"""The plant's outgoing messages built from core values (ROS layer, imports message types).
+
+The plant node publishes what these return; the values come from the ROS-free
+cores (:mod:`unicycle_sim.plant_driver`, :mod:`wifi_nmpc_common.world`).
+"""
+
+from __future__ import annotations
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry, Path
+from visualization_msgs.msg import Marker, MarkerArray
+
+from unicycle_sim.plant import FloatArray
+from unicycle_sim.plant_driver import reference_poses
+from wifi_nmpc_common import wire
+from wifi_nmpc_common.ros_types import time_msg
+from wifi_nmpc_common.world.world import World
+
+
+def odometry_message(
+    state: FloatArray, applied: FloatArray, ns: int, frame_id: str, child_frame_id: str
+) -> Odometry:
+    """Pose ``state`` [px [m], py [m], theta [rad]] and twist ``applied`` [v [m/s],
+    omega [rad/s]] at time ``ns`` [ns]."""
+    message = Odometry()
+    message.header.stamp = time_msg(ns)
+    message.header.frame_id = frame_id
+    message.child_frame_id = child_frame_id
+    pose = message.pose.pose
+    pose.position.x, pose.position.y = float(state[0]), float(state[1])
+    q = pose.orientation
+    q.x, q.y, q.z, q.w = wire.quaternion_of_yaw(float(state[2]))
+    message.twist.twist.linear.x = float(applied[0])
+    message.twist.twist.angular.z = float(applied[1])
+    return message
+
+
+def obstacle_markers(world: World, frame_id: str, stamp: Time) -> MarkerArray:
+    """The static obstacles as cylinders (diameter = 2 radius [m])."""
+    markers = MarkerArray()
+    for index, obstacle in enumerate(world.obstacles):
+        marker = Marker(ns="obstacles", id=index, type=Marker.CYLINDER, action=Marker.ADD)
+        marker.header.frame_id, marker.header.stamp = frame_id, stamp
+        marker.pose.position.x, marker.pose.position.y = float(obstacle.x), float(obstacle.y)
+        marker.pose.orientation.w = 1.0
+        marker.scale.x = marker.scale.y = 2.0 * float(obstacle.radius)
+        marker.scale.z, marker.color.r, marker.color.a = 0.3, 1.0, 0.8
+        markers.markers.append(marker)
+    return markers
+
+
+def reference_path(world: World, dt_ns: int, t0_ns: int, frame_id: str) -> Path:
+    """The time-indexed reference from the time origin ``t0_ns`` [ns], one pose per step."""
+    path = Path()
+    path.header.frame_id, path.header.stamp = frame_id, time_msg(t0_ns)
+    for ns, x, y, yaw in reference_poses(world, dt_ns, t0_ns):
+        pose = PoseStamped()
+        pose.header.frame_id, pose.header.stamp = frame_id, time_msg(ns)
+        pose.pose.position.x, pose.pose.position.y = x, y
+        q = pose.pose.orientation
+        q.x, q.y, q.z, q.w = wire.quaternion_of_yaw(yaw)
+        path.poses.append(pose)
+    return path
