@@ -22,23 +22,19 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from builtin_interfaces.msg import Duration
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Twist, TwistStamped
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Header
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
+from wifi_mpc_controller import ros_messages as msgs
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.control_loop import (
     Action,
     ControllerNodeConfig,
     ControlLoop,
-    Level,
     Log,
     PublishStatus,
     SendCommand,
@@ -46,54 +42,19 @@ from wifi_mpc_controller.control_loop import (
 from wifi_mpc_controller.controller import make_controller
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
-from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
+from wifi_nmpc_common.ros_types import make_qos, qos_profile
 from wifi_nmpc_common.wire import (
     CLOCK_QOS,
     CLOCK_TOPIC,
     LATCHED_QOS,
-    PLAN_JOINT,
     REFERENCE_PATH_TOPIC,
-    STATUS_HARDWARE_ID,
-    STATUS_NAME,
     STATUS_QOS,
     STATUS_TOPIC,
     command_topics,
-    ns_to_sec_nanosec,
-    seconds_to_ns,
     stamp_to_ns,
     yaw_of,
 )
 from wifi_nmpc_common.world.world import World, WorldConfig
-
-_MESSAGE_TYPES = {"twist": Twist, "twist_stamped": TwistStamped, "plan": MultiDOFJointTrajectory}
-
-
-def command_message(kind: str, command: SendCommand, dt: float) -> object:
-    """``command`` as the message of ``kind`` (wire.COMMAND_KINDS), stamped at its tick."""
-    twist = Twist()
-    twist.linear.x, twist.angular.z = command.v, command.omega
-    if kind == "twist":
-        return twist
-    if kind == "twist_stamped":
-        return TwistStamped(header=Header(stamp=time_msg(command.tick_ns)), twist=twist)
-    message = MultiDOFJointTrajectory(joint_names=[PLAN_JOINT])
-    message.header.stamp = time_msg(command.tick_ns)
-    for j, (v, omega) in enumerate(command.plan):
-        slot = Twist()
-        slot.linear.x, slot.angular.z = v, omega
-        sec, nanosec = ns_to_sec_nanosec(seconds_to_ns((command.lead + j) * dt))
-        start = Duration(sec=sec, nanosec=nanosec)
-        message.points.append(
-            MultiDOFJointTrajectoryPoint(velocities=[slot], time_from_start=start)
-        )
-    return message
-
-
-_LEVELS = {
-    Level.OK: DiagnosticStatus.OK,
-    Level.WARN: DiagnosticStatus.WARN,
-    Level.ERROR: DiagnosticStatus.ERROR,
-}
 
 
 class ControllerNode(Node):
@@ -122,7 +83,7 @@ class ControllerNode(Node):
         self._wait_status = settings.wait_for_status_subscribers
         self._kind = settings.command_kind
         self._cmd_pub = self.create_publisher(
-            _MESSAGE_TYPES[self._kind],
+            msgs.MESSAGE_TYPES[self._kind],
             command_topics(self._kind)[0],
             make_qos(settings.cmd_reliability, 10),
         )
@@ -178,17 +139,9 @@ class ControllerNode(Node):
         for action in actions:
             match action:
                 case SendCommand():
-                    self._cmd_pub.publish(command_message(self._kind, action, self.config.dt))
+                    self._cmd_pub.publish(msgs.command_message(self._kind, action, self.config.dt))
                 case PublishStatus(status=status, level=level, message=text):
-                    entry = DiagnosticStatus(
-                        name=STATUS_NAME, hardware_id=STATUS_HARDWARE_ID, message=text
-                    )
-                    entry.level = _LEVELS[level]
-                    entry.values = [KeyValue(key=k, value=v) for k, v in status.to_values().items()]
-                    message = DiagnosticArray()
-                    message.header.stamp = time_msg(status.tick_ns)
-                    message.status = [entry]
-                    self._status_pub.publish(message)
+                    self._status_pub.publish(msgs.status_message(status, level, text))
                 case Log(text=text, warning=True):  # rclpy: one severity per call site
                     self.get_logger().warning(text)
                 case Log(text=text):

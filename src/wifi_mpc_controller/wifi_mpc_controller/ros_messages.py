@@ -1,0 +1,65 @@
+"""The controller's outgoing messages built from core values (ROS layer, imports message types).
+
+The controller node publishes what these return; the values come from the ROS-free
+:mod:`wifi_mpc_controller.control_loop`.
+"""
+
+from __future__ import annotations
+
+from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist, TwistStamped
+from std_msgs.msg import Header
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from wifi_mpc_controller.control_loop import Level, SendCommand
+from wifi_nmpc_common.ros_types import time_msg
+from wifi_nmpc_common.wire import (
+    PLAN_JOINT,
+    STATUS_HARDWARE_ID,
+    STATUS_NAME,
+    ControllerStatus,
+    ns_to_sec_nanosec,
+    seconds_to_ns,
+)
+
+MESSAGE_TYPES = {"twist": Twist, "twist_stamped": TwistStamped, "plan": MultiDOFJointTrajectory}
+
+
+def command_message(kind: str, command: SendCommand, dt: float) -> object:
+    """``command`` as the message of ``kind`` (wire.COMMAND_KINDS), stamped at its tick."""
+    twist = Twist()
+    twist.linear.x, twist.angular.z = command.v, command.omega
+    if kind == "twist":
+        return twist
+    if kind == "twist_stamped":
+        return TwistStamped(header=Header(stamp=time_msg(command.tick_ns)), twist=twist)
+    message = MultiDOFJointTrajectory(joint_names=[PLAN_JOINT])
+    message.header.stamp = time_msg(command.tick_ns)
+    for j, (v, omega) in enumerate(command.plan):
+        slot = Twist()
+        slot.linear.x, slot.angular.z = v, omega
+        sec, nanosec = ns_to_sec_nanosec(seconds_to_ns((command.lead + j) * dt))
+        start = Duration(sec=sec, nanosec=nanosec)
+        message.points.append(
+            MultiDOFJointTrajectoryPoint(velocities=[slot], time_from_start=start)
+        )
+    return message
+
+
+LEVELS = {
+    Level.OK: DiagnosticStatus.OK,
+    Level.WARN: DiagnosticStatus.WARN,
+    Level.ERROR: DiagnosticStatus.ERROR,
+}
+
+
+def status_message(status: ControllerStatus, level: Level, text: str) -> DiagnosticArray:
+    """One ``/controller/status`` array: the status ``controller`` of tick ``status.tick_ns``."""
+    entry = DiagnosticStatus(name=STATUS_NAME, hardware_id=STATUS_HARDWARE_ID, message=text)
+    entry.level = LEVELS[level]
+    entry.values = [KeyValue(key=k, value=v) for k, v in status.to_values().items()]
+    message = DiagnosticArray()
+    message.header.stamp = time_msg(status.tick_ns)
+    message.status = [entry]
+    return message
