@@ -6,8 +6,7 @@ them to the :class:`~wifi6_link_emulator.delay_line.DelayLine`, which asks the
 latency model (:class:`~wifi6_link_emulator.scheduler.LinkScheduler`) for the
 packet's fate at its actual arrival time on the node's clock (so the TWT phase
 is the real one); the same bytes leave on ``<link>.output_topic`` at
-``arrival + delay``, or are dropped; one :class:`~wifi_nmpc_common.wire.PacketRecord`
-per packet on ``record_topic``.
+``arrival + delay`` or are dropped; a PacketRecord (wire) per packet on ``record_topic``.
 
 Timing: with ``use_sim_time`` deliveries happen in the ``/clock`` callback
 when the clock reaches them (deterministic); in real time a delivery thread
