@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from wifi6_link_emulator.burst import BurstProcess
 from wifi6_link_emulator.config import LinkConfig
-from wifi6_link_emulator.contention import ContentionModel
+from wifi6_link_emulator.contention import EXACT_CONTENDERS, ContentionModel
 from wifi6_link_emulator.model import LatencySamples, queue_delays
 from wifi6_link_emulator.mu_scheduler import OfdmaAirtime
 from wifi6_link_emulator.ofdma_context import (
@@ -368,9 +368,13 @@ class OfdmaTables:
         deferral = np.zeros(k.shape)
         windowed = math.isfinite(self.window)
         combo = k * 2 + state
-        for value in np.unique(combo):
-            sel = combo == value
-            table = self.table(int(value) // 2, int(value) % 2)
+        # one sort, then contiguous groups: index arrays per (k, state), no full-size masks
+        order = np.argsort(combo, kind="stable")
+        grouped = combo[order]
+        cuts = np.flatnonzero(grouped[1:] != grouped[:-1]) + 1
+        for sel in np.split(order, cuts) if k.size else []:
+            value = int(combo[sel[0]])
+            table = self.table(value // 2, value % 2)
             idx = np.minimum((u[sel] * table.service.size).astype(np.int64), table.service.size - 1)
             drawn = table.select(idx)
             out.service[sel] = drawn.service
@@ -414,8 +418,10 @@ class OfdmaLatencyModel:
         config = self.config
         arrival = np.asarray(arrival_times, dtype=np.float64).ravel()
         n = arrival.size
-        order = np.argsort(arrival, kind="stable")
-        sorted_arrival = arrival[order]
+        # the control timeline is in order: no sort and no inverse permutation then
+        in_order = bool(np.all(arrival[1:] >= arrival[:-1]))
+        order = np.arange(n) if in_order else np.argsort(arrival, kind="stable")
+        sorted_arrival = arrival if in_order else arrival[order]
         wait = twt_wait(sorted_arrival, config.twt)
         since = wait.since_start
         extra = np.zeros(n)
@@ -424,7 +430,9 @@ class OfdmaLatencyModel:
             since = np.zeros(n)
         k = stations_with_data(self.contention, self._law, since, self._rng.random(n))
         u, state = self._burst.sample(n)
-        tabulated = self.contention.tabulated_contenders(k, self._rng.random(n))
+        pick = self._rng.random(n)  # drawn either way: the stream does not depend on k
+        exact = not n or int(k.max()) <= EXACT_CONTENDERS
+        tabulated = k if exact else self.contention.tabulated_contenders(k, pick)
         # deferral: the Trigger would fall after the wake window (UORA: rounds are the windows)
         run, deferral = self.tables.draw(tabulated, u, state, since)
         release = sorted_arrival + wait.wait + extra
@@ -440,23 +448,32 @@ class OfdmaLatencyModel:
             "phy": run.phy,
             "impairment": imp,
         }
-        inverse = np.empty_like(order)
-        inverse[order] = np.arange(n)
+        inverse = None
+        if not in_order:
+            inverse = np.empty_like(order)
+            inverse[order] = np.arange(n)
         d = run.dropped
+        any_dropped = bool(d.any())
+
+        def back(values: NDArray[Any]) -> NDArray[Any]:
+            return values if inverse is None else values[inverse]
 
         def nan_where_dropped(values: NDArray[np.floating[Any]]) -> NDArray[np.float64]:
-            result: NDArray[np.float64] = np.where(d, np.nan, values)[inverse]
+            result: NDArray[np.float64] = back(
+                np.where(d, np.nan, values) if any_dropped else values
+            )
             return result
 
+        block_ack = nan_where_dropped(run.block_ack)
         return OfdmaSamples(
             arrival,
             nan_where_dropped(delay),
-            d[inverse],
+            back(d),
             {name: nan_where_dropped(value) for name, value in parts.items()},
-            k[inverse],
-            run.attempts[inverse],
-            nan_where_dropped(run.block_ack),
-            block_ack=nan_where_dropped(run.block_ack),
+            back(k),
+            back(run.attempts),
+            block_ack,
+            block_ack=block_ack,
         )
 
 

@@ -52,6 +52,15 @@ def stations_with_data(
     EDCA for everyone, so under OFDMA the others' queues are those of an SU BSS
     with the same load (a simplification: the Triggers drain them faster).
     """
+    if since.size and bool((since == since[0]).all()):
+        # one context (the control timeline): index the one table's contenders only
+        table = contention.access_table(law.twt, float(since[0]))
+        contenders = table.contenders
+        if contenders is not None:
+            idx = (u * contenders.size).astype(np.int64)
+            np.minimum(idx, contenders.size - 1, out=idx)
+            result: NDArray[np.int64] = contenders[idx]
+            return result
     state = np.zeros(since.shape, dtype=np.int64)
     return contention.draw_access(law.twt, since, u, state)[4]
 
