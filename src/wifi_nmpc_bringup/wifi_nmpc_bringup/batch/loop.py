@@ -357,6 +357,10 @@ def run_rollout(
         fallback.append(result.fallback)
         margins = result.margins
         send_time = t_k + (result.solve_time if measured else fixed_compute)
+        if k and send_time < send_times[k - 1]:
+            # a measured solve longer than the tick: the commands leave in order (one
+            # MAC queue; the link scheduler refuses a decreasing hand-over time)
+            send_time = float(send_times[k - 1])
         send_times[k] = send_time
         if outcome_delays is not None and outcome_delivered is not None:
             delay, ok = outcome_delays[k], outcome_delivered[k]
