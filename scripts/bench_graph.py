@@ -1,0 +1,273 @@
+#!/usr/bin/env python3
+"""The simulated-time graph against the batch loop, same run (``make bench``).
+
+Runs ``orchestrate <scenario> --time-mode sim`` (the console script, a child
+process, as a user starts it), samples the CPU time of orchestrate and of each
+node process from ``/proc`` every 0.25 s while the robot runs, then, in this
+process right after, the batch loop of the same scenario and rollout (the same
+controller on the same states: graph == batch). Prints:
+
+* the controller's solve time inside the graph (``solve_time`` of
+  ``/controller/status``, read from the bag) against the same calls in the
+  batch loop (standalone): median and P99 of each and the ratios graph /
+  standalone; target: both ratios <= 1.2;
+* robot time / wall time of the graph (wall time from the plant's start to its
+  end, as orchestrate reports it); target >= 10x;
+* graph == batch: largest |state difference| between the bag and the batch loop
+  (target < 1e-6 m, as tests/graph asserts);
+* each process's CPU share of one core while the robot runs [%];
+* the load average before and after (the machine is shared).
+
+    python scripts/bench_graph.py                      # S2, 20 s of robot time
+    python scripts/bench_graph.py --quick              # S2, 2 s (the test suite's mode)
+    python scripts/bench_graph.py --scenario S3 --duration 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from wifi_nmpc_bringup.bags.analysis import analyse_bag
+from wifi_nmpc_bringup.batch.loop import run_rollout
+from wifi_nmpc_bringup.config.calibration import calibrated_scenario
+from wifi_nmpc_bringup.config.scenario import load_scenario
+
+SPEED_TARGET = 10.0  # [-] robot time / wall time
+SOLVE_RATIO_TARGET = 1.2  # [-] graph / standalone, median and P99
+EXACT_TARGET = 1e-6  # [m]
+NODES = ("recorder_node", "link_emulator_node", "controller_node", "plant_node")
+_TICK = os.sysconf("SC_CLK_TCK")
+
+
+@dataclass
+class CpuSampler:
+    """CPU seconds of a process tree, sampled from /proc while a flag is set."""
+
+    root: int
+    period: float = 0.25
+    # name -> (first cpu [s], first wall [s], last cpu [s], last wall [s])
+    figures: dict[str, tuple[float, float, float, float]] = field(default_factory=dict)
+    active: threading.Event = field(default_factory=threading.Event)
+    done: threading.Event = field(default_factory=threading.Event)
+
+    def _tree(self) -> dict[int, tuple[int, str, float]]:
+        """pid -> (ppid, name, cpu seconds) of every process."""
+        table: dict[int, tuple[int, str, float]] = {}
+        for entry in os.listdir("/proc"):
+            if not entry.isdigit():
+                continue
+            try:
+                stat = Path(f"/proc/{entry}/stat").read_text()
+                cmdline = Path(f"/proc/{entry}/cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            rest = stat[stat.rindex(")") + 2 :].split()
+            cpu = (int(rest[11]) + int(rest[12])) / _TICK  # utime + stime
+            words = [w.decode(errors="replace") for w in cmdline[:3]]
+            name = next((n for n in NODES for w in words if w.endswith(n)), "")
+            table[int(entry)] = (int(rest[1]), name, cpu)
+        return table
+
+    def _sample(self) -> None:
+        table = self._tree()
+        now = time.monotonic()
+        members = {self.root}
+        grew = True
+        while grew:
+            grew = False
+            for pid, (ppid, _name, _cpu) in table.items():
+                if ppid in members and pid not in members:
+                    members.add(pid)
+                    grew = True
+        totals: dict[str, float] = {}
+        for pid in members:
+            if pid not in table:
+                continue
+            _ppid, name, cpu = table[pid]
+            key = "orchestrate" if pid == self.root else (name or "other")
+            totals[key] = totals.get(key, 0.0) + cpu
+        for key, cpu in totals.items():
+            first = self.figures.get(key)
+            if first is None:
+                self.figures[key] = (cpu, now, cpu, now)
+            else:
+                self.figures[key] = (first[0], first[1], cpu, now)
+
+    def run(self) -> None:
+        """Sample while ``active`` is set, until ``done``."""
+        while not self.done.is_set():
+            if self.active.is_set():
+                self._sample()
+            time.sleep(self.period)
+
+    def shares(self) -> dict[str, float]:
+        """CPU share of one core [%] of each process over the sampled window."""
+        return {
+            key: 100.0 * (cpu1 - cpu0) / (wall1 - wall0)
+            for key, (cpu0, wall0, cpu1, wall1) in self.figures.items()
+            if wall1 > wall0
+        }
+
+
+@dataclass
+class GraphFigures:
+    """What one benchmark run measured."""
+
+    robot_time: float  # [s]
+    wall_time: float  # [s]
+    graph_solve: np.ndarray  # [s]
+    batch_solve: np.ndarray  # [s]
+    state_diff: float  # [m]
+    cpu: dict[str, float]  # [%]
+    load: tuple[float, float]  # 1-min load average before, after
+
+    @property
+    def speed(self) -> float:
+        """Robot time / wall time [-]."""
+        return self.robot_time / self.wall_time
+
+    def solve_figures(self) -> dict[str, tuple[float, float]]:
+        """'median' / 'P99': (graph [s], standalone [s])."""
+        g, b = self.graph_solve[np.isfinite(self.graph_solve)], self.batch_solve
+        b = b[np.isfinite(b)]
+        return {
+            "median": (float(np.median(g)), float(np.median(b))),
+            "P99": (float(np.percentile(g, 99)), float(np.percentile(b, 99))),
+        }
+
+
+def _mark(ok: bool) -> str:
+    return "meets" if ok else "MISSES"
+
+
+def run_once(scenario_name: str, duration: float, output: Path, timeout: float) -> GraphFigures:
+    """One graph run and the batch loop after it (see the module docstring)."""
+    load_before = os.getloadavg()[0]
+    command = [
+        sys.executable,
+        "-m",
+        "wifi_nmpc_bringup.graph.orchestrate",
+        scenario_name,
+        "--time-mode",
+        "sim",
+        "--duration",
+        f"{duration:g}",
+        "--output",
+        str(output),
+    ]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    sampler = CpuSampler(process.pid)
+    thread = threading.Thread(target=sampler.run, daemon=True)
+    thread.start()
+    lines: list[str] = []
+    plant_log: Path | None = None
+    assert process.stdout is not None
+    for line in process.stdout:
+        lines.append(line.rstrip())
+        found = re.search(r"run directory (\S+)", line)
+        if found:
+            plant_log = Path(found.group(1)) / "logs" / "plant.log"
+        if "plant up" in line and plant_log is not None:
+            _watch_start(plant_log, sampler, process)
+    code = process.wait(timeout=timeout)
+    sampler.done.set()
+    thread.join()
+    text = "\n".join(lines)
+    bag = re.search(r"^bag: (\S+)", text, re.MULTILINE)
+    wall = re.search(r"\(wall ([0-9.]+) s\)", text)
+    if code != 0 or bag is None or wall is None:
+        raise SystemExit(f"bench_graph: orchestrate failed (exit {code}):\n{text[-3000:]}")
+    analysis = analyse_bag(Path(bag.group(1)))
+    scenario = load_scenario(scenario_name)
+    steps = round(duration / scenario.dt)
+    calibrated, _ = calibrated_scenario(scenario.replace(steps=steps))
+    batch = run_rollout(calibrated, 0)
+    count = min(len(analysis.states), len(batch.states) - 1)
+    diff = float(np.max(np.abs(analysis.states[:count] - batch.states[1 : count + 1])))
+    return GraphFigures(
+        robot_time=duration,
+        wall_time=float(wall.group(1)),
+        graph_solve=np.asarray(analysis.solve_times, dtype=float),
+        batch_solve=np.asarray(batch.solve_times, dtype=float),
+        state_diff=diff,
+        cpu=sampler.shares(),
+        load=(load_before, os.getloadavg()[0]),
+    )
+
+
+def _watch_start(plant_log: Path, sampler: CpuSampler, process: subprocess.Popen[str]) -> None:
+    """Sample from the plant's start to its finish (a thread: stdout keeps flowing)."""
+
+    def watch() -> None:
+        while process.poll() is None:
+            text = plant_log.read_text(errors="replace") if plant_log.exists() else ""
+            if "finished at plant time" in text:
+                sampler.active.clear()  # the window ends with the robot's run
+                return
+            if "started: t0" in text:
+                sampler.active.set()
+            time.sleep(0.05)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def report(figures: GraphFigures, scenario: str) -> str:
+    """The printed table: each figure against its target, ratios from this run."""
+    rows = [f"scenario {scenario}, load average {figures.load[0]:.2f} -> {figures.load[1]:.2f}"]
+    for name, (graph, alone) in figures.solve_figures().items():
+        ratio = graph / alone
+        rows.append(
+            f"solve {name:6s}: graph {graph * 1e3:7.3f} ms, standalone {alone * 1e3:7.3f} ms, "
+            f"ratio {ratio:5.2f} (target <= {SOLVE_RATIO_TARGET:g}: {_mark(ratio <= 1.2)})"
+        )
+    rows.append(
+        f"speed       : {figures.robot_time:g} s robot time in {figures.wall_time:.2f} s wall, "
+        f"{figures.speed:.2f}x real time (target >= {SPEED_TARGET:g}x: "
+        f"{_mark(figures.speed >= SPEED_TARGET)})"
+    )
+    rows.append(
+        f"graph==batch: max |state diff| {figures.state_diff:.2e} m (target < {EXACT_TARGET:g}: "
+        f"{_mark(figures.state_diff < EXACT_TARGET)})"
+    )
+    cpu = figures.cpu
+    order = ["plant_node", "controller_node", "link_emulator_node", "recorder_node", "orchestrate"]
+    shares = ", ".join(f"{k} {cpu[k]:.0f} %" for k in order if k in cpu)
+    rows.append(f"CPU (% of one core while the robot runs): {shares}; sum {sum(cpu.values()):.0f} %")
+    return "\n".join(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse the command line, run, print."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="S2", help="scenario file or shipped name")
+    parser.add_argument("--duration", type=float, default=None, help="robot time [s]")
+    parser.add_argument("--quick", action="store_true", help="2 s of robot time")
+    parser.add_argument("--output", type=Path, default=None, help="run directory parent")
+    args = parser.parse_args(argv)
+    duration = args.duration if args.duration is not None else (2.0 if args.quick else None)
+    if duration is None:
+        scenario = load_scenario(args.scenario)
+        duration = scenario.steps * scenario.dt
+    if not duration > 0.0:
+        print(f"bench_graph: --duration must be in (0, inf) s, got {duration}", file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory(prefix="bench_graph_") as scratch:
+        output = args.output or Path(scratch)
+        figures = run_once(args.scenario, duration, output, timeout=60.0 + 20.0 * duration)
+    print(report(figures, args.scenario))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
