@@ -11,8 +11,9 @@ controller on the same states: graph == batch). Prints:
   ``/controller/status``, read from the bag) against the same calls in the
   batch loop (standalone): median and P99 of each and the ratios graph /
   standalone; target: both ratios <= 1.2;
-* robot time / wall time of the graph (wall time from the plant's start to its
-  end, as orchestrate reports it); target >= 10x;
+* robot time / wall time of the graph (wall time from the plant's start, t0,
+  to its finish, from its log lines); target >= 10x. Also with discovery:
+  orchestrate's wall time, from the plant's launch;
 * graph == batch: largest |state difference| between the bag and the batch loop
   (target < 1e-6 m, as tests/graph asserts);
 * each process's CPU share of one core while the robot runs [%];
@@ -125,7 +126,8 @@ class GraphFigures:
     """What one benchmark run measured."""
 
     robot_time: float  # [s]
-    wall_time: float  # [s]
+    wall_time: float  # [s] orchestrate's: from the plant's launch (discovery included)
+    run_wall: float  # [s] from the plant's start (t0) to its finish
     graph_solve: np.ndarray  # [s]
     batch_solve: np.ndarray  # [s]
     state_diff: float  # [m]
@@ -134,8 +136,8 @@ class GraphFigures:
 
     @property
     def speed(self) -> float:
-        """Robot time / wall time [-]."""
-        return self.robot_time / self.wall_time
+        """Robot time / wall time of the run (start to finish) [-]."""
+        return self.robot_time / self.run_wall
 
     def solve_figures(self) -> dict[str, tuple[float, float]]:
         """'median' / 'P99': (graph [s], standalone [s])."""
@@ -188,6 +190,8 @@ def run_once(scenario_name: str, duration: float, output: Path, timeout: float) 
     wall = re.search(r"\(wall ([0-9.]+) s\)", text)
     if code != 0 or bag is None or wall is None:
         raise SystemExit(f"bench_graph: orchestrate failed (exit {code}):\n{text[-3000:]}")
+    assert plant_log is not None
+    run_wall = _run_wall(plant_log.read_text(errors="replace"))
     analysis = analyse_bag(Path(bag.group(1)))
     scenario = load_scenario(scenario_name)
     steps = round(duration / scenario.dt)
@@ -198,12 +202,25 @@ def run_once(scenario_name: str, duration: float, output: Path, timeout: float) 
     return GraphFigures(
         robot_time=duration,
         wall_time=float(wall.group(1)),
+        run_wall=run_wall,
         graph_solve=np.asarray(analysis.solve_times, dtype=float),
         batch_solve=np.asarray(batch.solve_times, dtype=float),
         state_diff=diff,
         cpu=sampler.shares(),
         load=(load_before, os.getloadavg()[0]),
     )
+
+
+def _run_wall(plant_log: str) -> float:
+    """Wall time [s] between the plant's ``started`` and ``finished`` log lines."""
+    stamps = {}
+    for line in plant_log.splitlines():
+        found = re.match(r"\[INFO\] \[([0-9.]+)\] \[plant\]: (started|finished)", line)
+        if found:
+            stamps[found.group(2)] = float(found.group(1))
+    if len(stamps) != 2:
+        raise SystemExit(f"bench_graph: no start/finish lines in the plant's log:\n{plant_log}")
+    return stamps["finished"] - stamps["started"]
 
 
 def _watch_start(plant_log: Path, sampler: CpuSampler, process: subprocess.Popen[str]) -> None:
@@ -232,9 +249,10 @@ def report(figures: GraphFigures, scenario: str) -> str:
             f"ratio {ratio:5.2f} (target <= {SOLVE_RATIO_TARGET:g}: {_mark(ratio <= 1.2)})"
         )
     rows.append(
-        f"speed       : {figures.robot_time:g} s robot time in {figures.wall_time:.2f} s wall, "
-        f"{figures.speed:.2f}x real time (target >= {SPEED_TARGET:g}x: "
-        f"{_mark(figures.speed >= SPEED_TARGET)})"
+        f"speed       : {figures.robot_time:g} s robot time in {figures.run_wall:.2f} s wall "
+        f"(start to finish), {figures.speed:.2f}x real time (target >= {SPEED_TARGET:g}x: "
+        f"{_mark(figures.speed >= SPEED_TARGET)}); with discovery (orchestrate's wall) "
+        f"{figures.wall_time:.2f} s, {figures.robot_time / figures.wall_time:.2f}x"
     )
     rows.append(
         f"graph==batch: max |state diff| {figures.state_diff:.2e} m (target < {EXACT_TARGET:g}: "
@@ -243,7 +261,8 @@ def report(figures: GraphFigures, scenario: str) -> str:
     cpu = figures.cpu
     order = ["plant_node", "controller_node", "link_emulator_node", "recorder_node", "orchestrate"]
     shares = ", ".join(f"{k} {cpu[k]:.0f} %" for k in order if k in cpu)
-    rows.append(f"CPU (% of one core while the robot runs): {shares}; sum {sum(cpu.values()):.0f} %")
+    total = sum(cpu.values())
+    rows.append(f"CPU (% of one core while the robot runs): {shares}; sum {total:.0f} %")
     return "\n".join(rows)
 
 

@@ -3,12 +3,10 @@
 In simulated time the plant node owns ``/clock``. :class:`Lockstep` decides,
 event by event, when the clock moves and where it stops, so that the graph
 never outruns the controller or the link emulator. The node tells it what
-arrived (:meth:`Lockstep.on_status`, :meth:`Lockstep.on_record`,
-:meth:`Lockstep.on_command`, :meth:`Lockstep.on_odometry_delivered`) and
-polls :meth:`Lockstep.step` with the wall time; each poll answers with the
-actions to carry out, in order (:mod:`unicycle_sim.actions`: ``Start``,
-``AdvanceTo``, ``PublishOdometry``, ``PublishClock``, ``LogProgress``, ``Warn``,
-``Finish``), or with nothing while it waits.
+arrived (``on_status``, ``on_record``, ``on_command``, ``on_odometry_delivered``)
+and then calls :meth:`Lockstep.step` with the wall time while :meth:`Lockstep.due`
+(a slow timer for the start and deadlines); a step returns the actions to carry out
+(:mod:`unicycle_sim.actions`), in order, or nothing while it waits.
 
 The instants, on the simulated clock (every time an integer in [ns]):
 
@@ -245,6 +243,21 @@ class Lockstep:
             self._odom_early[stamp_ns] += 1
 
     # -- decisions --------------------------------------------------------------------------
+    def due(self, wall: float) -> bool:
+        """After the start: a :meth:`step` at wall time ``wall`` [s] acts (no need to poll)."""
+        if not self._started or self._finished:
+            return False
+        return self._wait_done() or wall >= self._wait_deadline or self._repeat_due(wall)
+
+    def _repeat_due(self, wall: float) -> bool:
+        """The handshake publishes clock and odometry 0 again (the controller has not answered)."""
+        return (
+            not self.config.odom_through_link
+            and self._waiting == Wait("status", 0)
+            and self._last_status_tick < 0
+            and wall >= self._handshake_next
+        )
+
     def step(self, wall: float, ready: bool = True) -> list[Action]:
         """What to do now.
 
@@ -263,12 +276,7 @@ class Lockstep:
             actions += self._start(wall)
         if self._finished:
             return actions
-        if (
-            not self.config.odom_through_link
-            and self._waiting == Wait("status", 0)
-            and self._last_status_tick < 0
-            and wall >= self._handshake_next
-        ):
+        if self._repeat_due(wall):
             # handshake: keep clock 0 and odometry 0 coming until the controller answered tick 0
             actions += [self._odometry(0), PublishClock(0)]
             self._handshake_next = wall + self.config.handshake_period

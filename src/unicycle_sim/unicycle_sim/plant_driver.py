@@ -8,9 +8,13 @@ plant applies it at its arrival time, and runs the clock in one of two modes:
 - real time (:meth:`PlantDriver.on_realtime_tick`, at the odometry rate on the
   node clock): start once the graph is ready, advance the plant to now, publish
   odometry, log progress every 2 s, finish at ``end_time``;
-- lockstep simulated time (:meth:`PlantDriver.on_lockstep_timer`): the
-  :class:`~unicycle_sim.lockstep.Lockstep` decides; the driver carries out its
-  :class:`~unicycle_sim.lockstep.AdvanceTo` and passes the rest on.
+- lockstep simulated time: the :class:`~unicycle_sim.lockstep.Lockstep`
+  decides; the driver carries out its :class:`~unicycle_sim.lockstep.AdvanceTo`
+  and passes the rest on. It steps after each event the lockstep waits for
+  (``on_status``, ``on_record``, ``on_command``, ``on_odometry_delivered``)
+  as long as a step acts, and from a slow timer (``PlantDriver.TIMER_PERIOD``,
+  :meth:`PlantDriver.on_lockstep_timer`) for
+  the start, the deadlines and the handshake's repeats: no polling.
 
 What is left for the node (publishing odometry, ``/clock``, the world, logging,
 stopping) comes back as :mod:`unicycle_sim.actions`.
@@ -21,6 +25,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -149,6 +154,8 @@ class PlantDriver:
         lockstep: the lockstep of simulated time (None: real time).
     """
 
+    TIMER_PERIOD: ClassVar[float] = 0.01  # [s] wall: lockstep start, deadlines, handshake
+
     def __init__(
         self, plant: UnicyclePlant, settings: PlantNodeConfig, lockstep: Lockstep | None
     ) -> None:
@@ -166,24 +173,29 @@ class PlantDriver:
         return ns_to_seconds(ns - self.t0_ns)
 
     def on_command(
-        self, linear: Sequence[float], angular: Sequence[float], now_ns: int
+        self, linear: Sequence[float], angular: Sequence[float], now_ns: int, wall: float = 0.0
     ) -> list[Action]:
-        """A Twist arrived at node time ``now_ns``: apply it now, or reject it with a warning."""
+        """A Twist arrived at node time ``now_ns``: apply it now, or reject it with a warning.
+
+        In lockstep, then every step that is due at wall time ``wall`` [s] (:meth:`steps`).
+        """
         s = self.settings
         problem = twist_problem(linear, angular, s.max_linear_speed, s.max_angular_speed)
         if problem:
             self.rejected += 1
-            if self.lockstep is not None:
-                self.lockstep.on_command()
-            return [Warn(f"rejected /cmd_vel: {problem}")]
+            if self.lockstep is None:
+                return [Warn(f"rejected /cmd_vel: {problem}")]
+            self.lockstep.on_command()
+            return [Warn(f"rejected /cmd_vel: {problem}"), *self.steps(wall)]
         if not self.started or self.finished:
             return []
         self.plant.advance_to(max(self.plant_time(now_ns), self.plant.time))
         self.plant.apply_now(self.commands, float(linear[0]), float(angular[2]))
         self.commands += 1
-        if self.lockstep is not None:
-            self.lockstep.on_command()
-        return []
+        if self.lockstep is None:
+            return []
+        self.lockstep.on_command()
+        return self.steps(wall)
 
     def on_realtime_tick(self, now_ns: int, ready: Callable[[], bool]) -> list[Action]:
         """Real time: the odometry timer fired at node time ``now_ns`` (``ready``: may start)."""
@@ -202,14 +214,46 @@ class PlantDriver:
         return actions
 
     def on_lockstep_timer(self, wall: float, ready: Callable[[], bool]) -> list[Action]:
-        """Lockstep: one step of simulated time at wall time ``wall`` [s] (``ready``: may start)."""
-        assert self.lockstep is not None
-        return self._carry_out(self.lockstep.step(wall, self.lockstep.started or ready()))
+        """Lockstep: the slow timer at wall time ``wall`` [s] (``ready``: may start).
 
-    def on_record(self, link_index: int, seq: int, delivery_ns: int | None) -> list[Action]:
-        """Lockstep: a link's record arrived."""
+        One step (the start, a deadline, a handshake repeat), then every step
+        that is due (:meth:`steps`).
+        """
         assert self.lockstep is not None
-        return self._carry_out(self.lockstep.on_record(link_index, seq, delivery_ns))
+        actions = self._carry_out(self.lockstep.step(wall, self.lockstep.started or ready()))
+        return actions + self.steps(wall)
+
+    def steps(self, wall: float) -> list[Action]:
+        """Lockstep: step simulated time while a step acts at wall time ``wall`` [s].
+
+        Called after every event the lockstep may wait for, so the clock moves
+        as soon as the awaited message is in, without polling.
+        """
+        assert self.lockstep is not None
+        actions: list[Action] = []
+        while self.lockstep.due(wall):
+            actions += self._carry_out(self.lockstep.step(wall))
+        return actions
+
+    def on_record(
+        self, link_index: int, seq: int, delivery_ns: int | None, wall: float = 0.0
+    ) -> list[Action]:
+        """Lockstep: a link's record arrived at wall time ``wall`` [s]."""
+        assert self.lockstep is not None
+        actions = self._carry_out(self.lockstep.on_record(link_index, seq, delivery_ns))
+        return actions + self.steps(wall)
+
+    def on_status(self, tick: int, send_ns: int | None, wall: float) -> list[Action]:
+        """Lockstep: the controller's status of ``tick`` arrived at wall time ``wall`` [s]."""
+        assert self.lockstep is not None
+        self.lockstep.on_status(tick, send_ns)
+        return self.steps(wall)
+
+    def on_odometry_delivered(self, stamp_ns: int, wall: float) -> list[Action]:
+        """Lockstep: the plant saw link 1 deliver the odometry stamped ``stamp_ns`` [ns]."""
+        assert self.lockstep is not None
+        self.lockstep.on_odometry_delivered(stamp_ns)
+        return self.steps(wall)
 
     def _carry_out(self, actions: list[Action]) -> list[Action]:
         """Apply what concerns the plant; return the rest (in order) for the node."""

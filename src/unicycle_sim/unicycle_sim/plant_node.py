@@ -75,7 +75,7 @@ class PlantNode(Node):
             if s.odom_through_link:  # best effort matches the link's output whatever its QoS
                 qos = make_qos("best_effort", 100)
                 sub(Odometry, s.odom_link_topic, self._on_odometry_delivered, qos)
-            self.create_timer(0.0005, self._on_lockstep_timer, clock=steady)
+            self.create_timer(PlantDriver.TIMER_PERIOD, self._on_lockstep_timer, clock=steady)
         else:
             self.create_timer(1.0 / s.odom_rate, self._on_realtime_timer)
         self.create_timer(s.marker_period, self._publish_world, clock=steady)
@@ -144,7 +144,7 @@ class PlantNode(Node):
     def _on_cmd(self, message: Twist) -> None:
         linear = (message.linear.x, message.linear.y, message.linear.z)
         angular = (message.angular.x, message.angular.y, message.angular.z)
-        self._do(self.driver.on_command(linear, angular, self._now_ns()))
+        self._do(self.driver.on_command(linear, angular, self._now_ns(), time.monotonic()))
 
     def _on_realtime_timer(self) -> None:
         now = self.get_clock().now().nanoseconds
@@ -154,20 +154,20 @@ class PlantNode(Node):
         self._do(self.driver.on_lockstep_timer(time.monotonic(), self._ready_to_start))
 
     def _on_status(self, message: DiagnosticArray) -> None:
-        assert self.driver.lockstep is not None
         for status in message.status:
             tick = wire.status_tick({kv.key: kv.value for kv in status.values})
             if tick is not None:
-                self.driver.lockstep.on_status(*tick)
+                self._do(self.driver.on_status(*tick, time.monotonic()))
 
     def _on_record(self, message: Float64MultiArray) -> None:
         record = wire.PacketRecord.from_data(list(message.data))
         if record is not None:
-            self._do(self.driver.on_record(record.link_index, record.seq, record.delivery_ns()))
+            link, seq, delivery = record.link_index, record.seq, record.delivery_ns()
+            self._do(self.driver.on_record(link, seq, delivery, time.monotonic()))
 
     def _on_odometry_delivered(self, message: Odometry) -> None:
-        assert self.driver.lockstep is not None
-        self.driver.lockstep.on_odometry_delivered(wire.stamp_to_ns(message.header.stamp))
+        stamp = wire.stamp_to_ns(message.header.stamp)
+        self._do(self.driver.on_odometry_delivered(stamp, time.monotonic()))
 
     def _do(self, actions: list[act.Action]) -> None:
         for action in actions:

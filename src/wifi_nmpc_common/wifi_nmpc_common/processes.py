@@ -12,7 +12,7 @@ import contextlib
 import os
 import signal
 import subprocess
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -39,14 +39,20 @@ class ManagedProcess:
         return self.log_path.read_text(errors="replace")
 
 
-def _default_sigint() -> None:
-    """In the child, before exec: SIGINT back to its default action.
+def _child_setup(niceness: int) -> Callable[[], None]:
+    """What the child runs before exec: SIGINT back to its default action, then ``nice``.
 
     A shell without job control starts background commands with SIGINT ignored,
     and an ignored signal stays ignored across exec: the child (a node, Python)
     would never see the SIGINT that :func:`stop_process` sends first.
     """
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+    def setup() -> None:
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        if niceness:
+            os.nice(niceness)
+
+    return setup
 
 
 def start_process(
@@ -55,8 +61,12 @@ def start_process(
     env: Mapping[str, str] | None = None,
     log_path: Path | None = None,
     cwd: Path | None = None,
+    niceness: int = 0,
 ) -> ManagedProcess:
-    """Start ``command`` in a new session; stdout and stderr go to ``log_path``."""
+    """Start ``command`` in a new session; stdout and stderr go to ``log_path``.
+
+    ``niceness`` [0, 19] is added to the child's nice value (lower CPU priority).
+    """
     log_file: IO[bytes] | None = None
     if log_path is not None:
         log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -69,7 +79,7 @@ def start_process(
         stdout=log_file if log_file is not None else subprocess.DEVNULL,
         stderr=subprocess.STDOUT if log_file is not None else subprocess.DEVNULL,
         start_new_session=True,
-        preexec_fn=_default_sigint,  # noqa: PLW1509 - only resets one signal disposition
+        preexec_fn=_child_setup(niceness),  # noqa: PLW1509 - a signal disposition and nice
     )
     return ManagedProcess(name=name, popen=popen, log_path=log_path, log_file=log_file)
 

@@ -47,6 +47,9 @@ GRAPH_PROCESSES = (
     ("controller", "wifi_mpc_controller", "controller_node", "ready;"),
     ("plant", "unicycle_sim", "plant_node", "ready;"),
 )
+# nice value added per process: the recorder is off the control path (nobody waits for
+# it; reliable QoS, it catches up), so it yields the CPU to the solver and the clock
+NICENESS = {"recorder": 10}
 _PROGRESS = re.compile(r"progress: (.*)$", re.MULTILINE)
 
 
@@ -152,7 +155,8 @@ def run_graph(
             log_path = directory / "logs" / f"{name}.log"
             result.log_paths[name] = log_path
             command = [str(executables[name]), "--ros-args", "--params-file", str(run.params_file)]
-            process = start_process(name, command, env=env, log_path=log_path)
+            niceness = NICENESS.get(name, 0)
+            process = start_process(name, command, env=env, log_path=log_path, niceness=niceness)
             started.append(process)
             if not _wait_for_line(process, ready, run.graph.startup_timeout):
                 result.failed.append(name)
