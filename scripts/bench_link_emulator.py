@@ -62,6 +62,7 @@ class Condition:
     p99_ms: float = float("nan")
     max_ms: float = float("nan")
     mean_delay_ms: float = float("nan")
+    cpu_percent: float = float("nan")  # the node's CPU time / wall time while sending [%]
     lag_trend_ms: float = float("nan")
     node_p50_ms: float = float("nan")
     node_p99_ms: float = float("nan")
@@ -140,6 +141,7 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
         time.sleep(1.0)  # let the node's output and record publishers match us too
         period = 1.0 / condition.rate_hz
         count = round(condition.duration * condition.rate_hz)
+        cpu_start = _cpu_seconds(process.popen.pid)
         start = time.monotonic()
         for index in range(count):
             target = start + index * period
@@ -150,6 +152,9 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
             message.frame_id = str(index)
             publisher.publish(message)
         condition.sent = count
+        condition.cpu_percent = (
+            100.0 * (_cpu_seconds(process.popen.pid) - cpu_start) / (time.monotonic() - start)
+        )
         time.sleep(1.0)
         executor.shutdown(timeout_sec=2.0)
         spinner.join(timeout=2.0)
@@ -185,11 +190,19 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
     return condition
 
 
+def _cpu_seconds(pid: int) -> float:
+    """CPU time (user + system) [s] of process ``pid`` so far, from /proc."""
+    stat = Path(f"/proc/{pid}/stat").read_text()
+    fields = stat[stat.rindex(")") + 2 :].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the conditions and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short runs (10 s and 3 s)")
-    parser.add_argument("--domain-id", type=int, default=190 + os.getpid() % 30)
+    default_domain = int(os.environ.get("ROS_DOMAIN_ID", 190 + os.getpid() % 30))
+    parser.add_argument("--domain-id", type=int, default=default_domain)
     parser.add_argument("--json", type=Path, default=None, help="write the figures here")
     args = parser.parse_args(argv)
     slow, fast = (10.0, 3.0) if args.quick else (30.0, 10.0)
@@ -209,13 +222,13 @@ def main(argv: list[str] | None = None) -> int:
     print("  node: the node's publish instant; receiver: arrival in this process (+ DDS hop)")
     print(
         f"{'condition':37s} {'sent':>5s} {'rx':>5s} | {'node P50':>8s} {'P99':>6s} "
-        f"{'max':>6s} {'trend':>7s} | {'rx P50':>6s} {'P99':>6s} {'max':>6s}"
+        f"{'max':>6s} {'trend':>7s} | {'rx P50':>6s} {'P99':>6s} {'max':>6s} | {'CPU %':>5s}"
     )
     for c in conditions:
         print(
             f"{c.label:37s} {c.sent:5d} {c.matched:5d} | {c.node_p50_ms:8.3f} "
             f"{c.node_p99_ms:6.3f} {c.node_max_ms:6.3f} {c.node_trend_ms:+7.3f} | "
-            f"{c.p50_ms:6.3f} {c.p99_ms:6.3f} {c.max_ms:6.3f}"
+            f"{c.p50_ms:6.3f} {c.p99_ms:6.3f} {c.max_ms:6.3f} | {c.cpu_percent:5.1f}"
         )
     for slow_run, fast_run in ((conditions[0], conditions[2]), (conditions[3], conditions[4])):
         scheduling = "SCHED_FIFO 50" if slow_run.priority else "normal scheduling"
@@ -225,6 +238,13 @@ def main(argv: list[str] | None = None) -> int:
             f"{verdict}); lag trend at 1 kHz (median lateness, last fifth - first fifth) "
             f"{fast_run.node_trend_ms:+.3f} ms"
         )
+    rx_verdict = "met" if conditions[0].p99_ms <= 1.0 else "NOT met"
+    cpu_verdict = "met" if conditions[2].cpu_percent < 50.0 else "NOT met"
+    print(
+        f"receiver side: P99 at 10 Hz {conditions[0].p99_ms:.3f} ms (target <= 1 ms: "
+        f"{rx_verdict}), transport floor P50 {conditions[1].p50_ms:.3f} ms; node CPU at "
+        f"1 kHz {conditions[2].cpu_percent:.1f} % of a core (target < 50 %: {cpu_verdict})"
+    )
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -102,3 +102,23 @@ def test_required_subscribers_are_topic_node_pairs() -> None:
     assert config.required_pairs() == [("/odom", "controller")]
     with pytest.raises(ConfigError, match=r"plant\.required_subscribers.*topic=node"):
         PlantNodeConfig.from_dict({"required_subscribers": ["/odom"]}, "plant")
+
+
+def test_lockstep_steps_on_the_awaited_event_not_on_a_timer() -> None:
+    settings = PlantNodeConfig.from_dict({"publish_clock": True, "end_time": 1.0})
+    lockstep = Lockstep(settings.lockstep_config(100 * MS))
+    driver = _driver(lockstep, publish_clock=True)
+    driver.on_lockstep_timer(0.0, lambda: True)  # start: waits for the status of tick 0
+    assert not lockstep.due(0.0)  # nothing came: no step acts (no need to poll)
+    assert driver.steps(0.0) == []
+    # the status of tick 0 arrives: the clock moves at once to its send time
+    actions = driver.on_status(0, 2 * MS, 0.0)
+    assert PublishClock(2 * MS) in actions
+    assert not lockstep.due(0.0)  # now waiting for the link's record
+    # the record announces a delivery at 3 ms: the clock moves there and waits for the Twist
+    assert PublishClock(3 * MS) in driver.on_record(0, 0, 3 * MS, 0.0)
+    actions = driver.on_command((0.5, 0.0, 0.0), (0.0, 0.0, 0.0), lockstep.now_ns, 0.0)
+    assert driver.commands == 1
+    assert PublishClock(20 * MS) in actions  # on to the next odometry instant (50 Hz)
+    # a deadline passes without the event: the slow timer's wall time makes a step due
+    assert lockstep.due(0.0) is False and lockstep.due(1e6) is True

@@ -1,0 +1,57 @@
+"""The graph benchmark scripts in their quick mode: they run, print, their figures are finite.
+
+No timing is asserted (the machine is shared): only that each figure is printed
+and is a finite number.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
+_NUMBER = r"([-+0-9.eE]+|nan|inf)"
+
+
+def _run(script: str, env: dict[str, str], *args: str) -> str:
+    command = [sys.executable, str(SCRIPTS / script), *args]
+    done = subprocess.run(
+        command, check=False, env=env, capture_output=True, text=True, timeout=600
+    )
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return done.stdout
+
+
+def _finite(pattern: str, text: str) -> list[float]:
+    values = [float(v) for v in re.findall(pattern, text)]
+    assert values, f"{pattern!r} not in:\n{text}"
+    assert all(math.isfinite(v) for v in values), text
+    return values
+
+
+# DDS discovery on 2 shared cores: a rerun, not a looser check
+@pytest.mark.flaky(reruns=1, reruns_delay=2)
+def test_bench_graph_quick_prints_finite_figures(ros_env: dict[str, str]) -> None:
+    out = _run("bench_graph.py", ros_env, "--quick")
+    _finite(rf"solve median: graph +{_NUMBER} ms, standalone +{_NUMBER} ms", out)
+    _finite(rf"solve P99 +: graph +{_NUMBER} ms, standalone +{_NUMBER} ms", out)
+    _finite(rf"ratio +{_NUMBER}", out)
+    _finite(rf"{_NUMBER}x real time", out)
+    (diff,) = _finite(rf"max \|state diff\| {_NUMBER} m", out)
+    assert diff < 1e-6  # graph == batch (an exactness check, not a timing)
+    shares = _finite(rf"_node {_NUMBER} %", out)
+    assert len(shares) == 4
+
+
+@pytest.mark.flaky(reruns=1, reruns_delay=2)
+def test_bench_link_emulator_quick_prints_finite_figures(ros_env: dict[str, str]) -> None:
+    out = _run("bench_link_emulator.py", ros_env, "--quick")
+    _finite(rf"receiver side: P99 at 10 Hz {_NUMBER} ms", out)
+    _finite(rf"transport floor P50 {_NUMBER} ms", out)
+    _finite(rf"1 kHz {_NUMBER} % of a core", out)
+    _finite(rf"load average {_NUMBER}", out)
