@@ -9,8 +9,10 @@ controller on the same states: graph == batch). Prints:
 
 * the controller's solve time inside the graph (``solve_time`` of
   ``/controller/status``, read from the bag) against the same calls in the
-  batch loop (standalone): median and P99 of each and the ratios graph /
-  standalone; target: both ratios <= 1.2;
+  batch loop (standalone, back to back): median and P99 of each and the ratios
+  graph / standalone; target: both ratios <= 1.2. Also the batch loop paced
+  (sleeping the graph's mean wall time per tick before each solve): the same
+  idle-then-solve rhythm without the graph's other processes;
 * robot time / wall time of the graph (wall time from the plant's start, t0,
   to its finish, from its log lines); target >= 10x. Also with discovery:
   orchestrate's wall time, from the plant's launch;
@@ -36,11 +38,12 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from wifi_nmpc_bringup.bags.analysis import analyse_bag
-from wifi_nmpc_bringup.batch.loop import run_rollout
+from wifi_nmpc_bringup.batch.loop import build_controller, run_rollout
 from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import load_scenario
 
@@ -130,6 +133,7 @@ class GraphFigures:
     run_wall: float  # [s] from the plant's start (t0) to its finish
     graph_solve: np.ndarray  # [s]
     batch_solve: np.ndarray  # [s]
+    paced_solve: np.ndarray  # [s] the batch loop, sleeping the graph's wall time per tick
     state_diff: float  # [m]
     cpu: dict[str, float]  # [%]
     load: tuple[float, float]  # 1-min load average before, after
@@ -139,13 +143,13 @@ class GraphFigures:
         """Robot time / wall time of the run (start to finish) [-]."""
         return self.robot_time / self.run_wall
 
-    def solve_figures(self) -> dict[str, tuple[float, float]]:
-        """'median' / 'P99': (graph [s], standalone [s])."""
-        g, b = self.graph_solve[np.isfinite(self.graph_solve)], self.batch_solve
-        b = b[np.isfinite(b)]
+    def solve_figures(self) -> dict[str, tuple[float, float, float]]:
+        """'median' / 'P99': (graph, standalone back to back, standalone paced) [s]."""
+        arrays = (self.graph_solve, self.batch_solve, self.paced_solve)
+        g, b, p = (a[np.isfinite(a)] for a in arrays)
         return {
-            "median": (float(np.median(g)), float(np.median(b))),
-            "P99": (float(np.percentile(g, 99)), float(np.percentile(b, 99))),
+            "median": (float(np.median(g)), float(np.median(b)), float(np.median(p))),
+            "P99": tuple(float(np.percentile(a, 99)) for a in (g, b, p)),  # type: ignore[dict-item]
         }
 
 
@@ -197,6 +201,8 @@ def run_once(scenario_name: str, duration: float, output: Path, timeout: float) 
     steps = round(duration / scenario.dt)
     calibrated, _ = calibrated_scenario(scenario.replace(steps=steps))
     batch = run_rollout(calibrated, 0)
+    pacer = PacedController(build_controller(calibrated), run_wall / steps)
+    paced = run_rollout(calibrated, 0, pacer)  # type: ignore[arg-type]
     count = min(len(analysis.states), len(batch.states) - 1)
     diff = float(np.max(np.abs(analysis.states[:count] - batch.states[1 : count + 1])))
     return GraphFigures(
@@ -205,10 +211,30 @@ def run_once(scenario_name: str, duration: float, output: Path, timeout: float) 
         run_wall=run_wall,
         graph_solve=np.asarray(analysis.solve_times, dtype=float),
         batch_solve=np.asarray(batch.solve_times, dtype=float),
+        paced_solve=np.asarray(paced.solve_times, dtype=float),
         state_diff=diff,
         cpu=sampler.shares(),
         load=(load_before, os.getloadavg()[0]),
     )
+
+
+class PacedController:
+    """A controller that sleeps ``pause`` [s] before each solve (outside its timed call).
+
+    The batch loop at the graph's pace: the solver then runs after an idle period,
+    as in the graph, but without the graph's other processes.
+    """
+
+    def __init__(self, inner: Any, pause: float) -> None:
+        self.inner, self.pause = inner, pause
+
+    def solve(self, *args: Any, **kwargs: Any) -> Any:
+        """Sleep, then the inner controller's solve."""
+        time.sleep(self.pause)
+        return self.inner.solve(*args, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.inner, name)
 
 
 def _run_wall(plant_log: str) -> float:
@@ -242,11 +268,12 @@ def _watch_start(plant_log: Path, sampler: CpuSampler, process: subprocess.Popen
 def report(figures: GraphFigures, scenario: str) -> str:
     """The printed table: each figure against its target, ratios from this run."""
     rows = [f"scenario {scenario}, load average {figures.load[0]:.2f} -> {figures.load[1]:.2f}"]
-    for name, (graph, alone) in figures.solve_figures().items():
+    for name, (graph, alone, paced) in figures.solve_figures().items():
         ratio = graph / alone
         rows.append(
             f"solve {name:6s}: graph {graph * 1e3:7.3f} ms, standalone {alone * 1e3:7.3f} ms, "
-            f"ratio {ratio:5.2f} (target <= {SOLVE_RATIO_TARGET:g}: {_mark(ratio <= 1.2)})"
+            f"ratio {ratio:5.2f} (target <= {SOLVE_RATIO_TARGET:g}: {_mark(ratio <= 1.2)}); "
+            f"standalone paced {paced * 1e3:7.3f} ms, graph / paced {graph / paced:5.2f}"
         )
     rows.append(
         f"speed       : {figures.robot_time:g} s robot time in {figures.run_wall:.2f} s wall "
