@@ -28,7 +28,8 @@ def _run(script: str, env: dict[str, str], *args: str) -> str:
 
 
 def _finite(pattern: str, text: str) -> list[float]:
-    values = [float(v) for v in re.findall(pattern, text)]
+    found = re.findall(pattern, text)
+    values = [float(v) for hit in found for v in (hit if isinstance(hit, tuple) else (hit,))]
     assert values, f"{pattern!r} not in:\n{text}"
     assert all(math.isfinite(v) for v in values), text
     return values
