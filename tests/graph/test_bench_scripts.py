@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.ros
+
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 _NUMBER = r"([-+0-9.eE]+|nan|inf)"
 
