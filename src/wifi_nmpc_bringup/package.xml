@@ -12,6 +12,7 @@
   <exec_depend>unicycle_sim</exec_depend>
   <exec_depend>wifi_mpc_controller</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <!-- pip keys of rosdep (rosdep install runs pip; requirements-ros.txt pins them):
        python3-rosbags-pip, and mcap-ros2-support whose pip package depends on mcap -->
   <exec_depend>python3-rosbags-pip</exec_depend>
@@ -22,7 +23,6 @@
   <!-- scenario.launch.py (ros2 launch); not needed by orchestrate -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>

@@ -131,7 +131,7 @@ def test_stale_odometry_brakes_after_the_wait_with_an_error() -> None:
     assert isinstance(status, PublishStatus) and status.level == Level.ERROR
     assert status.status.fallback == "brake" and status.status.odom_ns == 0
     assert status.message.startswith("stale_odometry: ")
-    assert command == SendCommand(0.0, 0.0)
+    assert isinstance(command, SendCommand) and (command.v, command.omega) == (0.0, 0.0)
     assert len(controller.states) == 1  # tick 0 only: the stale tick did not solve
     assert controller.resets == 1
 

@@ -117,9 +117,10 @@ def test_stop_signal_to_orchestrate_stops_every_child_and_closes_the_bag(
 
 def test_sigterm_to_experiment_stops_its_workers(tmp_path: Path) -> None:
     run = subprocess.Popen(
+        # long enough (about 10^5 solves) that the signal always finds it running
         [sys.executable, "-m", "wifi_nmpc_bringup.experiments.run", "--scenarios", "S2",
-         "--rollouts", "8", "--workers", "2", "--output", str(tmp_path), "--no-figures",
-         "--quiet"],
+         "--rollouts", "64", "--steps", "2000", "--workers", "2", "--output", str(tmp_path),
+         "--no-figures", "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
     )  # fmt: skip
     try:

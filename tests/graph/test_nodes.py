@@ -172,7 +172,7 @@ def test_plant_rejects_malformed_twists(processes: ProcessPool, ros_domain_id: i
             spin_for(0.1)
         spin_for(0.5)
         assert math.dist(poses[-1], start) < 1e-12, "a rejected Twist moved the robot"
-        assert plant.log_text().count("rejected /cmd_vel") >= 4
+        assert plant.log_text().count("rejected cmd_vel") >= 4
         good = Twist()
         good.linear.x = 0.3
         for _ in range(5):

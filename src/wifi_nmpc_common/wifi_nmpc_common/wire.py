@@ -77,8 +77,8 @@ def resolve_topic(name: str, namespace: str = "/") -> str:
     return f"{base}/{name}"
 
 
-PLAN_TX_TOPIC = "/wifi/plan_tx"  # controller -> link (packetized plans)
-PLAN_TOPIC = "/plan"  # link -> plant
+PLAN_TX_TOPIC = "wifi/plan_tx"  # controller -> link (packetized plans)
+PLAN_TOPIC = "plan"  # link -> plant
 
 # -- commands ------------------------------------------------------------------------------
 COMMAND_KINDS = ("twist", "twist_stamped", "plan")
