@@ -64,6 +64,7 @@ class CpuSampler:
     figures: dict[str, tuple[float, float, float, float]] = field(default_factory=dict)
     active: threading.Event = field(default_factory=threading.Event)
     done: threading.Event = field(default_factory=threading.Event)
+    lock: threading.Lock = field(default_factory=threading.Lock)
 
     def _tree(self) -> dict[int, tuple[int, str, float]]:
         """pid -> (ppid, name, cpu seconds) of every process."""
@@ -82,6 +83,11 @@ class CpuSampler:
             name = next((n for n in NODES for w in words if w.endswith(n)), "")
             table[int(entry)] = (int(rest[1]), name, cpu)
         return table
+
+    def sample(self) -> None:
+        """One sample now (also taken at the window's edges: a short run gets two)."""
+        with self.lock:
+            self._sample()
 
     def _sample(self) -> None:
         table = self._tree()
@@ -112,7 +118,7 @@ class CpuSampler:
         """Sample while ``active`` is set, until ``done``."""
         while not self.done.is_set():
             if self.active.is_set():
-                self._sample()
+                self.sample()
             time.sleep(self.period)
 
     def shares(self) -> dict[str, float]:
@@ -256,9 +262,11 @@ def _watch_start(plant_log: Path, sampler: CpuSampler, process: subprocess.Popen
         while process.poll() is None:
             text = plant_log.read_text(errors="replace") if plant_log.exists() else ""
             if "finished at plant time" in text:
-                sampler.active.clear()  # the window ends with the robot's run
+                sampler.sample()  # the window ends with the robot's run
+                sampler.active.clear()
                 return
-            if "started: t0" in text:
+            if "started: t0" in text and not sampler.active.is_set():
+                sampler.sample()  # and starts with it, whatever the sampling period
                 sampler.active.set()
             time.sleep(0.05)
 

@@ -1,15 +1,14 @@
 """The lockstep of simulated time (pure core): which instant comes next, what to wait for.
 
-In simulated time the plant node owns ``/clock``. :class:`Lockstep` decides,
-event by event, when the clock moves and where it stops, so that the graph
-never outruns the controller or the link emulator. The node tells it what
-arrived (``on_status``, ``on_record``, ``on_command``, ``on_odometry_delivered``)
-and then calls :meth:`Lockstep.step` with the wall time while :meth:`Lockstep.due`
-(a slow timer for the start and deadlines); a step returns the actions to carry out
+In simulated time the plant node owns ``/clock``. :class:`Lockstep` decides, event by
+event, when the clock moves and where it stops (the graph never outruns the controller
+or the link emulator). The node tells it what
+arrived (``on_status``, ``on_record``, ``on_command``, ``on_odometry_delivered``), then
+calls :meth:`Lockstep.step` with the wall time while :meth:`Lockstep.due` (and from a
+slow timer for the start and deadlines); a step returns the actions to carry out
 (:mod:`unicycle_sim.actions`), in order, or nothing while it waits.
 
 The instants, on the simulated clock (every time an integer in [ns]):
-
 - **tick** k (k h): odometry and ``/clock`` at k h; wait for the controller's
   status of tick k. Before the first tick the clock stays at 0 and the
   odometry and clock of 0 are repeated every ``handshake_period`` until the
@@ -18,8 +17,8 @@ The instants, on the simulated clock (every time an integer in [ns]):
   of every command sent so far (one per status);
 - **delivery** of a command (the record's ``delivery_time``): ``/clock``; wait
   for the Twist to reach the plant;
-- **odometry** instants (every ``odom_period``): odometry and ``/clock``;
-- deliveries announced on further links: ``/clock`` only.
+- **odometry** instants (every ``odom_period``): odometry and ``/clock``; deliveries
+  announced on further links: ``/clock`` only.
 
 With ``odom_through_link`` the odometry crosses link 1 before it reaches the
 controller. Then the clock stops at each odometry instant until link 1's
@@ -31,14 +30,13 @@ is accounted for. The handshake runs at the delivery of the odometry of t0
 controller answers tick 0. If it does not within ``handshake_period`` (the
 link dropped that odometry, or it was lost because the controller had not yet
 discovered the link's output), the odometry of t0 is published again at the
-current time, and the clock moves on only up to its delivery; each repeat
-waits twice as long as the one before (a repeat moves the clock on a little,
-so a slow discovery must cost few of them). The lockstep does not wait for the
-status of a tick before the controller's first status (without odometry the
-controller skips its ticks).
+current time, and the clock moves on only up to its delivery; each repeat waits
+twice as long as the one before (a slow discovery must cost few repeats). No
+wait for a tick's status before the controller's first status (without odometry
+it skips its ticks).
 
-Each wait ends after ``timeout`` wall seconds (``handshake_timeout`` for the
-handshake) with a :class:`Warn`, so a lost message cannot hang the run.
+Each wait ends after ``timeout`` (``handshake_timeout``) wall seconds with a
+:class:`Warn`: a lost message cannot hang the run.
 """
 
 from __future__ import annotations
