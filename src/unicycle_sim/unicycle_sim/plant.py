@@ -156,6 +156,15 @@ class AppliedCommand:
     omega: float
 
 
+@dataclass(frozen=True)
+class ReceivedCommand:
+    """A command that reached the plant (applied or discarded as stale): the robot side's
+    report of it, ``seq`` [-] and ``arrival_time`` [s] on the plant's clock."""
+
+    seq: int
+    arrival_time: float
+
+
 @dataclass(order=True)
 class _Pending:
     arrival_time: float
@@ -200,6 +209,8 @@ class UnicyclePlant:
         self._odometry_sigma = np.asarray(config.odometry_noise_std, dtype=float)
         self._has_odometry_noise = bool(np.any(self._odometry_sigma > 0.0))
         self.applied: list[AppliedCommand] = []
+        self.received: list[ReceivedCommand] = []
+        """Every command that reached the plant, in arrival order (what the robot reports)."""
         self.discarded: list[int] = []
         self.timeouts: list[float] = []
 
@@ -273,6 +284,7 @@ class UnicyclePlant:
         )
 
     def _take_effect(self, command: _Pending) -> bool:
+        self.received.append(ReceivedCommand(command.seq, command.arrival_time))
         if command.seq <= self._applied_seq:
             self.discarded.append(command.seq)
             return False

@@ -172,15 +172,17 @@ class Controller:
             )
         ]
 
-    def retune(self, config: ControllerConfig) -> None:
-        """Switch to ``config`` without rebuilding the solver, and reset.
+    def retune(self, config: ControllerConfig, reset: bool = True) -> None:
+        """Switch to ``config`` without rebuilding the solver, and reset (unless ``reset`` is False).
 
         Allowed when ``config`` has this controller's OCP structure (the same
         :func:`~wifi_mpc_controller.config.structure_key`): it may differ in the
         tube's figures (``variant`` nmpc/tube, ``delta_p99``, ``tightening``, and
         for those variants ``nominal_delay``/``tau_max``), which only move the
         margins, i.e. the OCP's parameters. The result is the same as a new
-        controller built for ``config``.
+        controller built for ``config``. With ``reset=False`` the previous plan stays
+        the warm start (the online adaptation: the margins move a little, the plan
+        is still close).
 
         Raises:
             ConfigError: ``config`` changes the OCP's structure (names the first field).
@@ -195,7 +197,8 @@ class Controller:
             )
         self.config = config
         self._apply_margins(tube_margins(config))
-        self.reset()
+        if reset:
+            self.reset()
 
     def reset(self) -> None:
         """Forget the previous plan and the solver's warm-start data (next call starts cold)."""

@@ -8,7 +8,7 @@ One rollout of a scenario, on one simulated clock (``t_k = k * dt``):
    time-indexed reference over its horizon;
 3. the command is sent at ``t_k + compute_time`` (``batch.compute_time``: a
    fixed value, deterministic bit for bit, or ``"measured"``: the solve's wall
-   time), passes :meth:`LinkScheduler.transmit` at that instant, so the TWT
+   time), passes the link (:class:`ScheduledLink`: the link and its changes) at that instant, so the TWT
    phase of the control timeline decides its wait, and is submitted to the
    plant with arrival time ``send_time + delay`` (a lost command is not).
 
@@ -30,10 +30,11 @@ from numpy.typing import NDArray
 from unicycle_sim.plant import UnicyclePlant
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
-from wifi6_link_emulator.scheduler import LinkScheduler
-from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
+from wifi6_link_emulator.schedule import ScheduledLink
+from wifi6_link_emulator.streams import contention_tables
 from wifi_mpc_controller.controller import Controller, ControlResult, make_controller
 from wifi_nmpc_bringup.config.calibration import nominal_compute_time
+from wifi_nmpc_bringup.batch.monitoring import RolloutMonitor
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics
 from wifi_nmpc_common.errors import ConfigError
@@ -161,7 +162,7 @@ def rollout_link_outcomes(
         ConfigError: the link is disabled or the compute time is ``measured``
             (the send times then depend on the solver).
     """
-    if not scenario.link.enabled:
+    if not scenario.link_schedule.enabled:
         raise ConfigError("link.enabled", "an ideal link has no outcomes to precompute")
     if isinstance(scenario.batch.compute_time, str):
         raise ConfigError(
@@ -169,7 +170,7 @@ def rollout_link_outcomes(
         )
     steps, dt = scenario.steps, scenario.dt
     fixed_compute = float(scenario.batch.compute_time)
-    scheduler = LinkScheduler(scenario.link, rollout_link_rng(scenario.seed, rollout), contention)
+    scheduler = ScheduledLink(scenario.link_schedule, scenario.seed, rollout, contention)
     # the same float expression as the rollout loop's send time
     send_times = [k * dt + fixed_compute for k in range(steps)]
     delays = np.full(steps, math.nan)
@@ -185,7 +186,7 @@ def rollout_link_outcomes(
 
 def precomputable_link(scenario: Scenario) -> bool:
     """Whether the rollouts' link outcomes can be run before the rollouts (enabled, fixed time)."""
-    return bool(scenario.link.enabled) and not isinstance(scenario.batch.compute_time, str)
+    return scenario.link_schedule.enabled and not isinstance(scenario.batch.compute_time, str)
 
 
 def warm_link_tables(scenario: Scenario, contention: ContentionModel) -> int:
@@ -202,13 +203,11 @@ def warm_link_tables(scenario: Scenario, contention: ContentionModel) -> int:
     Returns:
         The number of tables the model holds afterwards.
     """
-    if not scenario.link.enabled:
+    if not scenario.link_schedule.enabled:
         return 0
     sends = np.arange(scenario.steps, dtype=float) * scenario.dt + nominal_compute_time(scenario)
     for rollout in range(scenario.rollouts):
-        scheduler = LinkScheduler(
-            scenario.link, rollout_link_rng(scenario.seed, rollout), contention
-        )
+        scheduler = ScheduledLink(scenario.link_schedule, scenario.seed, rollout, contention)
         for send_time in sends.tolist():
             scheduler.transmit(send_time)
     return contention.table_count
@@ -281,7 +280,7 @@ def run_rollout(
         scenario.plant.start_state(reference.state(0.0)),
         child_rng(scenario.seed, "rollout", rollout, "plant"),
     )
-    link_enabled = bool(scenario.link.enabled)
+    link_enabled = scenario.link_schedule.enabled
     scheduler = None
     # precomputed outcomes as Python lists: the loop reads one float and one bool
     outcome_delays: list[float] | None = None
@@ -292,9 +291,7 @@ def run_rollout(
     elif link_enabled:
         if contention is None:
             contention = build_contention_model(scenario.link, scenario.seed)
-        scheduler = LinkScheduler(
-            scenario.link, rollout_link_rng(scenario.seed, rollout), contention
-        )
+        scheduler = ScheduledLink(scenario.link_schedule, scenario.seed, rollout, contention)
 
     times = np.arange(steps + 1, dtype=float) * dt
     # The reference over every horizon, evaluated once: row k + j is t_k + j*dt.
@@ -314,6 +311,8 @@ def run_rollout(
     fallback: list[str] = []
     margins: dict[str, float] = {}
     u_prev = np.zeros(2)
+    # section monitor: estimates from the robot's reports, retunes the controller
+    watch = RolloutMonitor(scenario, controller, fixed_compute) if scenario.monitor.enabled else None
 
     clock = time.perf_counter
     call_time = 0.0
@@ -326,6 +325,8 @@ def run_rollout(
         applied_seq[k] = plant.applied_seq
         measurement = plant.measure()
         measurements[k] = measurement
+        if watch is not None:
+            watch.tick(t_k, plant)
         called = clock()
         result = controller.solve(
             measurement,
@@ -349,6 +350,8 @@ def run_rollout(
         else:
             outcome = scheduler.transmit(send_time)
             delay, ok = float(outcome.delay), bool(outcome.delivered)
+        if watch is not None:
+            watch.sent(k, send_time, delay, ok)
         if ok:
             delays[k] = delay
             delivered[k] = True
@@ -393,4 +396,5 @@ def run_rollout(
         discarded=len(plant.discarded),
         timeouts=len(plant.timeouts),
         metrics=metrics,
+        extra={} if watch is None else {"monitor": watch.result()},
     )

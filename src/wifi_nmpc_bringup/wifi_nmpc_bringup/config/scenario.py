@@ -22,6 +22,8 @@ Top-level keys (``docs/experiments.md`` lists every nested key)::
     world: {...}            # unicycle_sim WorldConfig
     batch: {...}            # batch-loop settings (BatchConfig below), optional
     graph: {...}            # ROS graph settings, optional (config.graph.GraphConfig)
+    link_changes: [...]     # link changes mid-run, optional (wifi6_link_emulator.schedule)
+    monitor: {...}          # online latency monitor, optional (wifi_mpc_controller MonitorConfig)
 
 ``seed`` and ``dt`` are validated by :class:`wifi_nmpc_common.run.RunConfig`, the
 class the nodes read their section ``run`` with. ``controller.calibrate`` is a
@@ -43,7 +45,9 @@ import yaml
 
 from unicycle_sim.plant import PlantConfig
 from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.schedule import LinkChange, LinkSchedule
 from wifi_mpc_controller.config import ControllerConfig
+from wifi_mpc_controller.monitor_config import MonitorConfig
 from wifi_nmpc_bringup.config.graph import GraphConfig
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.run import RunConfig
@@ -76,6 +80,8 @@ TOP_LEVEL_KEYS = (
     "world",
     "batch",
     "graph",
+    "link_changes",
+    "monitor",
 )
 
 _DT_TOLERANCE = 1e-12
@@ -153,6 +159,13 @@ class Scenario:
     batch: BatchConfig = field(default_factory=BatchConfig)
     graph: GraphConfig | None = None
     source: str = ""
+    link_changes: tuple[LinkChange, ...] = ()
+    monitor: MonitorConfig = field(default_factory=MonitorConfig)
+
+    @property
+    def link_schedule(self) -> LinkSchedule:
+        """The link and its changes mid-run (``link_changes``)."""
+        return LinkSchedule(self.link, self.link_changes)
 
     @property
     def duration(self) -> float:
@@ -189,6 +202,10 @@ class Scenario:
         }
         if self.graph is not None:
             data["graph"] = self.graph.to_dict()
+        if self.link_changes:
+            data["link_changes"] = self.link_schedule.to_list()
+        if self.monitor != MonitorConfig():
+            data["monitor"] = self.monitor.to_dict()
         return data
 
     def replace(self, **changes: Any) -> Scenario:
@@ -226,6 +243,8 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
     rollouts = require_int("rollouts", data.get("rollouts", 8), low=1, high=100_000)
 
     link = LinkConfig.from_dict(require_mapping("link", data["link"]), "link")
+    schedule = LinkSchedule.from_list(link, data.get("link_changes"), "link_changes")
+    monitor = MonitorConfig.from_dict(require_mapping("monitor", data.get("monitor", {})), "monitor")
 
     controller_data = dict(require_mapping("controller", data["controller"]))
     calibrate = require_bool(
@@ -276,6 +295,8 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
         batch=batch,
         graph=graph,
         source=source,
+        link_changes=schedule.changes,
+        monitor=monitor,
     )
 
 

@@ -1,0 +1,157 @@
+"""Link changes mid-run: a schedule of link configurations and a link that follows it.
+
+Scenario key ``link_changes`` (a list, in increasing time)::
+
+    link_changes:
+      - {at: 10.0, link: {twt: {wake_interval: 0.19}}}        # [s] on the link's clock
+      - {at: 15.0, link: {contention: {n_stations: 32}}}
+
+Each entry's ``link`` holds overrides merged into the configuration in force before
+it (:meth:`LinkConfig.updated`), validated as a whole. :class:`ScheduledLink` sends
+each packet with the configuration in force at its arrival: segment 0 (before the
+first change) is exactly :class:`LinkScheduler` on the rollout's stream, so a
+schedule without changes gives the same outcomes bit for bit; segment ``i >= 1``
+has its own scheduler on ``child_rng(seed, "rollout", r, link_name, "segment", i)``
+and the contention tables of its configuration. At a change the new segment starts
+with an empty MAC queue and a fresh burst state (the old segment's frame in
+service, if any, is not carried over; with control traffic it is at most one frame).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.contention import ContentionModel
+from wifi6_link_emulator.scheduler import LinkScheduler, PacketOutcome
+from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
+from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.rng import child_rng
+from wifi_nmpc_common.validation import reject_unknown_keys, require_mapping, require_range
+
+
+@dataclass(frozen=True)
+class LinkChange:
+    """From ``at`` [s] on, the link runs ``config`` (``overrides`` as written)."""
+
+    at: float
+    overrides: Mapping[str, Any]
+    config: LinkConfig
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario entry ``{at, link}``."""
+        return {"at": self.at, "link": dict(self.overrides)}
+
+
+@dataclass(frozen=True)
+class LinkSchedule:
+    """The base configuration and its changes, in time order."""
+
+    base: LinkConfig
+    changes: tuple[LinkChange, ...] = ()
+
+    @classmethod
+    def from_list(
+        cls, base: LinkConfig, data: Sequence[Any] | None, field: str = "link_changes"
+    ) -> LinkSchedule:
+        """Validate the ``link_changes`` entries against ``base``.
+
+        Raises:
+            ConfigError: an entry is malformed, its time is not after the previous one
+                (or negative), or its overrides give an invalid link (names the entry).
+        """
+        if data is None:
+            return cls(base)
+        if isinstance(data, (str, bytes, Mapping)) or not isinstance(data, Sequence):
+            raise ConfigError(field, "must be a list of {at: [s], link: {...}} entries")
+        changes: list[LinkChange] = []
+        current, previous = base, -1.0
+        for index, entry in enumerate(data):
+            where = f"{field}[{index}]"
+            mapping = require_mapping(where, entry)
+            reject_unknown_keys(where, mapping, ("at", "link"))
+            if "at" not in mapping or "link" not in mapping:
+                raise ConfigError(where, "needs 'at' [s] and 'link' (overrides)")
+            at = require_range(f"{where}.at", mapping["at"], 0.0)
+            if at <= previous:
+                raise ConfigError(
+                    f"{where}.at", f"must be in ({previous:g}, inf) (after the previous change)"
+                )
+            overrides = require_mapping(f"{where}.link", mapping["link"])
+            try:
+                current = current.updated(overrides)
+            except ConfigError as error:
+                raise ConfigError(f"{where}.link.{error.field.removeprefix('link.')}", str(error))
+            changes.append(LinkChange(at, dict(overrides), current))
+            previous = at
+        return cls(base, tuple(changes))
+
+    def to_list(self) -> list[dict[str, Any]]:
+        """The ``link_changes`` entries."""
+        return [change.to_dict() for change in self.changes]
+
+    @property
+    def configs(self) -> tuple[LinkConfig, ...]:
+        """The configuration of every segment, segment 0 first."""
+        return (self.base, *(change.config for change in self.changes))
+
+    @property
+    def enabled(self) -> bool:
+        """Some segment is a real (not ideal) link."""
+        return any(config.enabled for config in self.configs)
+
+    def segment(self, time: float) -> int:
+        """Index of the segment in force at ``time`` [s]."""
+        index = 0
+        for i, change in enumerate(self.changes, start=1):
+            if time >= change.at:
+                index = i
+        return index
+
+    def config_at(self, time: float) -> LinkConfig:
+        """The configuration in force at ``time`` [s]."""
+        return self.configs[self.segment(time)]
+
+
+class ScheduledLink:
+    """A :class:`LinkScheduler` per segment; each packet goes through its arrival's segment.
+
+    Args:
+        schedule: configurations and change times.
+        seed: the scenario seed; rollout: the rollout index; link_name: the stream name.
+        contention: the base configuration's tables (built if None); the other
+            segments build theirs from :func:`contention_tables`.
+    """
+
+    def __init__(
+        self,
+        schedule: LinkSchedule,
+        seed: int,
+        rollout: int,
+        contention: ContentionModel | None = None,
+        link_name: str = "link",
+    ) -> None:
+        self.schedule = schedule
+        self._seed = seed
+        self._rollout = rollout
+        self._link_name = link_name
+        base_tables = contention or contention_tables(schedule.base, seed)
+        self._schedulers: dict[int, LinkScheduler] = {
+            0: LinkScheduler(schedule.base, rollout_link_rng(seed, rollout, link_name), base_tables)
+        }
+
+    def scheduler(self, segment: int) -> LinkScheduler:
+        """The scheduler of ``segment`` (built on first use)."""
+        if segment not in self._schedulers:
+            config = self.schedule.configs[segment]
+            rng = child_rng(self._seed, "rollout", self._rollout, self._link_name, "segment", segment)
+            self._schedulers[segment] = LinkScheduler(
+                config, rng, contention_tables(config, self._seed)
+            )
+        return self._schedulers[segment]
+
+    def transmit(self, arrival_time: float) -> PacketOutcome:
+        """Send a packet handed to the MAC at ``arrival_time`` [s] (the link's clock)."""
+        return self.scheduler(self.schedule.segment(arrival_time)).transmit(arrival_time)

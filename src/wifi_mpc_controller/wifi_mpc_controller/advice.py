@@ -1,0 +1,102 @@
+"""TWT advice relative to the control timeline, from the monitor's fit (pure).
+
+The control loop ticks at ``t0 + k h`` and hands its command to the MAC
+``send_offset`` later. A command goes out at once when it arrives inside a service
+period, so the advice is
+
+* interval: ``h`` (the largest interval that divides h: every command meets the
+  schedule at the same point; keep the measured one if it already divides h);
+* wake offset: the service period starts ``margin`` before the send,
+  ``(send_offset - margin) mod interval`` after each tick;
+* shift: how far the measured schedule must move to get there (what a station asks
+  for when it renegotiates the TWT agreement), in ``[0, interval)``.
+
+Expected figures: ``current_*`` are the monitor's predictions for the next sends
+under the measured schedule; ``advised_*`` assume every command goes out at once
+(wait 0) with the residual delays ``d_i - wait(s_i)`` the monitor measured (its
+fitted model). The link model's own figures at the
+advised point come from ``wifi_nmpc_bringup.design`` (``--from-bag``).
+
+All times [s].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+from wifi_mpc_controller.monitor import LatencyEstimate
+
+
+@dataclass(frozen=True)
+class TwtAdvice:
+    """TWT settings for the control timeline and what they are expected to give [s]."""
+
+    measured_interval: float
+    measured_offset: float
+    interval: float
+    wake_offset: float
+    shift: float
+    aligned_now: bool
+    current_d_bar: float
+    current_delta_p99: float
+    advised_d_bar: float
+    advised_delta_p99: float
+
+    def to_dict(self) -> dict[str, float | bool]:
+        """Plain mapping (JSON-ready)."""
+        return asdict(self)
+
+    def describe(self) -> str:
+        """One line of text."""
+        ms = 1e3
+        return (
+            f"TWT measured: interval {ms * self.measured_interval:.1f} ms, wake start "
+            f"{ms * self.measured_offset:.1f} ms after the tick; advice: interval "
+            f"{ms * self.interval:.1f} ms, wake offset {ms * self.wake_offset:.2f} ms after the "
+            f"tick (shift the schedule by {ms * self.shift:.1f} ms); expected d_bar "
+            f"{ms * self.current_d_bar:.2f} -> {ms * self.advised_d_bar:.2f} ms, delta_P99 "
+            f"{ms * self.current_delta_p99:.2f} -> {ms * self.advised_delta_p99:.2f} ms"
+        )
+
+
+def twt_advice(
+    estimate: LatencyEstimate,
+    control_period: float,
+    send_offset: float,
+    margin: float,
+    timeline_origin: float = 0.0,
+) -> TwtAdvice | None:
+    """The advice of the module docstring; None without a fitted schedule.
+
+    Args:
+        estimate: the monitor's latest estimate (its clock is the observations').
+        control_period: h [s].
+        send_offset: time from a tick to the command's send [s].
+        margin: the wake start leads the send by this [s].
+        timeline_origin: a tick instant ``t0`` on the estimate's clock [s].
+    """
+    interval = estimate.twt_interval
+    if not math.isfinite(interval):
+        return None
+    measured_offset = (estimate.twt_wake_start - timeline_origin) % interval
+    ratio = control_period / interval
+    divides = abs(ratio - round(ratio)) < 1e-3 * max(ratio, 1.0) and round(ratio) >= 1
+    advised_interval = interval if divides else control_period
+    wake_offset = (send_offset - margin) % advised_interval
+    shift = (wake_offset - measured_offset) % advised_interval
+    # the wait every command sees now (send offset after the measured wake start)
+    send_after_wake = (send_offset - measured_offset) % interval
+    waits_now = divides and send_after_wake > estimate.twt_duration
+    return TwtAdvice(
+        measured_interval=interval,
+        measured_offset=measured_offset,
+        interval=advised_interval,
+        wake_offset=wake_offset,
+        shift=shift,
+        aligned_now=divides and not waits_now,
+        current_d_bar=estimate.predicted_d_bar,
+        current_delta_p99=estimate.predicted_delta_p99,
+        advised_d_bar=estimate.residual_mean,
+        advised_delta_p99=estimate.residual_delta_p99,
+    )
