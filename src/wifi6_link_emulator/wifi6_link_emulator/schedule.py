@@ -83,7 +83,8 @@ class LinkSchedule:
             try:
                 current = current.updated(overrides)
             except ConfigError as error:
-                raise ConfigError(f"{where}.link.{error.field.removeprefix('link.')}", str(error))
+                field_name = error.field.removeprefix("link.")
+                raise ConfigError(f"{where}.link.{field_name}", str(error)) from error
             changes.append(LinkChange(at, dict(overrides), current))
             previous = at
         return cls(base, tuple(changes))
@@ -146,7 +147,9 @@ class ScheduledLink:
         """The scheduler of ``segment`` (built on first use)."""
         if segment not in self._schedulers:
             config = self.schedule.configs[segment]
-            rng = child_rng(self._seed, "rollout", self._rollout, self._link_name, "segment", segment)
+            rng = child_rng(
+                self._seed, "rollout", self._rollout, self._link_name, "segment", segment
+            )
             self._schedulers[segment] = LinkScheduler(
                 config, rng, contention_tables(config, self._seed)
             )

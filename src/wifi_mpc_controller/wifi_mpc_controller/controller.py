@@ -173,7 +173,7 @@ class Controller:
         ]
 
     def retune(self, config: ControllerConfig, reset: bool = True) -> None:
-        """Switch to ``config`` without rebuilding the solver, and reset (unless ``reset`` is False).
+        """Switch to ``config`` without rebuilding the solver, and reset (unless not ``reset``).
 
         Allowed when ``config`` has this controller's OCP structure (the same
         :func:`~wifi_mpc_controller.config.structure_key`): it may differ in the

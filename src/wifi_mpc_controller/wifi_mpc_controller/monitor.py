@@ -39,6 +39,7 @@ import math
 from collections import deque
 from dataclasses import asdict, dataclass, fields
 from statistics import NormalDist
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,10 +69,10 @@ class LatencyEstimate:
 
     ``*_low``/``*_high`` are the bounds at the configured confidence.
     ``change_pending``: deviations from the prediction have begun that may become a
-    change (the adaptation waits). ``predicted_*`` are the figures for the control timeline's next sends under the
-    fitted TWT schedule (the empirical ones when no schedule fits); ``residual_*`` those
-    of the delays less their fitted TWT wait (what a command sent inside the service
-    period would see).
+    change (the adaptation waits). ``predicted_*`` are the figures for the control
+    timeline's next sends under the fitted TWT schedule (the empirical ones when no
+    schedule fits); ``residual_*`` those of the delays less their fitted TWT wait
+    (what a command sent inside the service period would see).
     """
 
     time: float
@@ -188,6 +189,7 @@ class LatencyMonitor:
         self.changes = 0
         self.change_times: list[float] = []
         self._window_start = -math.inf
+        self._refit_every = max(config.min_samples, round(config.window / self.dt / 2))
 
     # -- observations ----------------------------------------------------------------
     def sent(self, seq: int, send_time: float) -> None:
@@ -217,13 +219,38 @@ class LatencyMonitor:
                 del self._pending[seq]
                 self._fresh.append(_Sample(seq, send, math.nan))
         fresh, self._fresh = sorted(self._fresh, key=lambda s: s.seq), []
+        since_fit = 0
         for sample in fresh:
             self._test_change(sample)
             self._samples.append(sample)
+            since_fit += 1
+            # many samples at once (a bag, the oracle): the test's prediction keeps up
+            due = self.config.min_samples if self._fit is None else self._refit_every
+            if since_fit >= due and sample is not fresh[-1]:
+                self._trim(sample.send)
+                self._refit()
+                since_fit = 0
+        self._trim(now)
+        return self._estimate(now)
+
+    def _trim(self, now: float) -> None:
         start = max(now - self.config.window, self._window_start)
         while self._samples and self._samples[0].send < start:
             self._samples.popleft()
-        return self._estimate(now)
+
+    def _refit(self) -> tuple[TwtFit | None, FloatArray, FloatArray]:
+        """Fit the schedule to the window; (fit, send times, residuals) of its deliveries."""
+        delivered = [s for s in self._samples if math.isfinite(s.delay)]
+        sends = np.array([s.send for s in delivered], dtype=float)
+        delays = np.array([s.delay for s in delivered], dtype=float)
+        fit = fit_twt(sends, delays, self._candidates, self.config.coherence, self.dt)
+        self._fit = fit
+        residuals = delays - (fit.wait(sends) if fit is not None else 0.0)
+        if residuals.size:
+            self._residual_median = float(np.median(residuals))
+            mad = float(np.median(np.abs(residuals - self._residual_median)))
+            self._residual_scale = max(self.config.change_floor, _MAD_TO_SIGMA * mad)
+        return fit, sends, residuals
 
     def _predict(self, send: float) -> float:
         wait = float(self._fit.wait(np.array([send]))[0]) if self._fit is not None else 0.0
@@ -260,14 +287,13 @@ class LatencyMonitor:
         delays = np.array([s.delay for s in samples], dtype=float)
         ok = np.isfinite(delays)
         d = delays[ok]
-        sends = np.array([s.send for s in samples], dtype=float)[ok]
         seqs = np.array([s.seq for s in samples], dtype=np.int64)[ok]
         n, lost = int(d.size), int(np.count_nonzero(~ok))
         nan = math.nan
         loss_low, loss_high = wilson_interval(lost, n + lost, config.confidence)
         loss_rate = lost / (n + lost) if n + lost else nan
         if n == 0:
-            empty = {f.name: nan for f in fields(LatencyEstimate)}
+            empty: dict[str, Any] = {f.name: nan for f in fields(LatencyEstimate)}
             empty.update(time=now, source=config.source, valid=False, samples=0, lost=lost)
             empty.update(loss_rate=loss_rate, loss_low=loss_low, loss_high=loss_high)
             empty.update(twt_aliased=False, changes=self.changes, last_change=self._last_change())
@@ -282,12 +308,7 @@ class LatencyMonitor:
         deviations = np.sort(np.abs(d - mean))
         delta = float(np.percentile(deviations, 99.0))
         delta_low, delta_high = order_statistic_bounds(deviations, 0.99, config.confidence)
-        fit = fit_twt(sends, d, self._candidates, config.coherence, self.dt)
-        self._fit = fit
-        residuals = d - (fit.wait(sends) if fit is not None else 0.0)
-        self._residual_median = float(np.median(residuals))
-        mad = float(np.median(np.abs(residuals - self._residual_median)))
-        self._residual_scale = max(config.change_floor, _MAD_TO_SIGMA * mad)
+        fit, _, residuals = self._refit()
         residual_mean = float(residuals.mean())
         residual_delta = float(np.percentile(np.abs(residuals - residual_mean), 99.0))
         predicted = (mean, p99, delta)
@@ -338,7 +359,10 @@ class LatencyMonitor:
         last = self._last_send if math.isfinite(self._last_send) else now
         count = max(1, round(PREDICTION_WINDOWS * self.config.window / self.dt))
         future = last + self.dt * np.arange(1, count + 1, dtype=float)
-        delays = (fit.wait(future)[:, None] + residuals[None, :]).ravel()
+        # each distinct wait once: repeating the residuals for equal waits would only
+        # move numpy's interpolated percentiles towards the extremes
+        waits = np.unique(np.round(fit.wait(future), 9))
+        delays = (waits[:, None] + residuals[None, :]).ravel()
         mean = float(delays.mean())
         p99 = float(np.percentile(delays, 99.0))
         return mean, p99, float(np.percentile(np.abs(delays - mean), 99.0))

@@ -48,9 +48,9 @@ class TwtFit:
             (the phase of the schedule is ``wake_start mod T``).
         duration: commands sent up to this long after the wake start go out at once [s].
         coherence: mean resultant length of the deliveries modulo T, in [0, 1].
-        aliased: T divides the control period within 0.1 % (and is then set to h / m
-            exactly): the interval cannot be told apart from its divisors (nor TWT
-            from a fixed delay).
+        aliased: T is a divisor h / m of the control period (chosen whenever that
+            divisor lines the deliveries up to ``coherence`` as well): the interval
+            cannot be told apart from its divisors (nor TWT from a fixed delay).
     """
 
     interval: float
@@ -85,7 +85,7 @@ def resultant_lengths(times: FloatArray, intervals: FloatArray) -> FloatArray:
 
 def candidate_intervals(low: float, high: float, step: float) -> FloatArray:
     """The grid ``low, low + step, ..., high`` of candidate wake intervals [s]."""
-    count = int(math.floor((high - low) / step + 1e-9)) + 1
+    count = math.floor((high - low) / step + 1e-9) + 1
     grid: FloatArray = low + step * np.arange(count, dtype=float)
     return grid
 
@@ -134,10 +134,12 @@ def fit_twt(
         curvature = left - 2.0 * mid + right
         if curvature < 0.0:
             interval += 0.5 * (left - right) / curvature * float(fine[1] - fine[0])
-    ratio = control_period / interval
-    aliased = abs(ratio - round(ratio)) < 1e-3 * max(ratio, 1.0) and round(ratio) >= 1
-    if aliased:  # the control stream repeats every h: the interval is h / m exactly
-        interval = control_period / round(ratio)
+    # a divisor h / m of the control period that lines the deliveries up as well is
+    # preferred: the control stream repeats every h, so nothing tells them apart
+    divisor = control_period / max(1, round(control_period / interval))
+    aliased = bool(resultant_lengths(relative, np.array([divisor]))[0] >= coherence)
+    if aliased:
+        interval = divisor
     angles = (2.0 * math.pi / interval) * relative
     mean_angle = math.atan2(float(np.sin(angles).mean()), float(np.cos(angles).mean()))
     centre_time = mean_angle * interval / (2.0 * math.pi)

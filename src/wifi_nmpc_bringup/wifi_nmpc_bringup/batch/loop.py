@@ -8,7 +8,8 @@ One rollout of a scenario, on one simulated clock (``t_k = k * dt``):
    time-indexed reference over its horizon;
 3. the command is sent at ``t_k + compute_time`` (``batch.compute_time``: a
    fixed value, deterministic bit for bit, or ``"measured"``: the solve's wall
-   time), passes the link (:class:`ScheduledLink`: the link and its changes) at that instant, so the TWT
+   time), passes the link (:class:`ScheduledLink`: the link and its changes
+   mid-run) at that instant, so the TWT
    phase of the control timeline decides its wait, and is submitted to the
    plant with arrival time ``send_time + delay`` (a lost command is not).
 
@@ -33,8 +34,8 @@ from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.schedule import ScheduledLink
 from wifi6_link_emulator.streams import contention_tables
 from wifi_mpc_controller.controller import Controller, ControlResult, make_controller
-from wifi_nmpc_bringup.config.calibration import nominal_compute_time
 from wifi_nmpc_bringup.batch.monitoring import RolloutMonitor
+from wifi_nmpc_bringup.config.calibration import nominal_compute_time
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics
 from wifi_nmpc_common.errors import ConfigError
@@ -312,7 +313,9 @@ def run_rollout(
     margins: dict[str, float] = {}
     u_prev = np.zeros(2)
     # section monitor: estimates from the robot's reports, retunes the controller
-    watch = RolloutMonitor(scenario, controller, fixed_compute) if scenario.monitor.enabled else None
+    watch = None
+    if scenario.monitor.enabled:
+        watch = RolloutMonitor(scenario, controller, fixed_compute)
 
     clock = time.perf_counter
     call_time = 0.0

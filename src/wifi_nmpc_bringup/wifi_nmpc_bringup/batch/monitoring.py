@@ -51,7 +51,7 @@ TRACE_FIELDS = (
 def retunable_of(controller: object) -> LatencyRetunable | None:
     """The controller's :class:`LatencyRetunable` (its own, or :class:`ControllerRetuner`)."""
     if hasattr(controller, "retune_latency") and hasattr(controller, "current"):
-        return controller  # type: ignore[return-value]
+        return controller
     if isinstance(controller, Controller):
         return ControllerRetuner(controller)
     return None

@@ -244,7 +244,8 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
 
     link = LinkConfig.from_dict(require_mapping("link", data["link"]), "link")
     schedule = LinkSchedule.from_list(link, data.get("link_changes"), "link_changes")
-    monitor = MonitorConfig.from_dict(require_mapping("monitor", data.get("monitor", {})), "monitor")
+    monitor_data = require_mapping("monitor", data.get("monitor", {}))
+    monitor = MonitorConfig.from_dict(monitor_data, "monitor")
 
     controller_data = dict(require_mapping("controller", data["controller"]))
     calibrate = require_bool(
