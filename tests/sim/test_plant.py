@@ -178,3 +178,13 @@ def test_start_state_defaults_to_the_reference() -> None:
     assert np.array_equal(PlantConfig().start_state([1.5, 0.0, 1.0]), [1.5, 0.0, 1.0])
     config = PlantConfig(initial_state=(0.0, 1.0, 2.0), initial_offset=(0.1, 0.0, -0.5))
     np.testing.assert_allclose(config.start_state([9.0, 9.0, 9.0]), [0.1, 1.0, 1.5])
+
+
+def test_the_plant_reports_every_command_that_reached_it() -> None:
+    plant = UnicyclePlant(PlantConfig(), [0.0, 0.0, 0.0])
+    plant.submit(0, 0.0, 0.05, 0.1, 0.0)
+    plant.submit(2, 0.2, 0.21, 0.1, 0.0)
+    plant.submit(1, 0.1, 0.3, 0.1, 0.0)  # stale on arrival: discarded, still reported
+    plant.advance_to(0.4)
+    assert [(r.seq, r.arrival_time) for r in plant.received] == [(0, 0.05), (2, 0.21), (1, 0.3)]
+    assert plant.discarded == [1]
