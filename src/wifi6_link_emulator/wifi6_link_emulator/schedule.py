@@ -15,6 +15,10 @@ has its own scheduler on ``child_rng(seed, "rollout", r, link_name, "segment", i
 and the contention tables of its configuration. At a change the new segment starts
 with an empty MAC queue and a fresh burst state (the old segment's frame in
 service, if any, is not carried over; with control traffic it is at most one frame).
+
+:meth:`ScheduledLink.renegotiate` adds a change during the run: the TWT schedule a
+station asks for when it renegotiates its agreement (the controller's TWT advice,
+``monitor.apply_advice``), taking effect at the given time.
 """
 
 from __future__ import annotations
@@ -142,11 +146,27 @@ class ScheduledLink:
         self._schedulers: dict[int, LinkScheduler] = {
             0: LinkScheduler(schedule.base, rollout_link_rng(seed, rollout, link_name), base_tables)
         }
+        self.renegotiations: list[LinkChange] = []
+        """Changes made in the run (:meth:`renegotiate`), after the schedule's own."""
+
+    def segment(self, time: float) -> int:
+        """Index of the segment in force at ``time`` [s] (the renegotiated ones count too)."""
+        index = self.schedule.segment(time)
+        for i, change in enumerate(self.renegotiations, start=len(self.schedule.changes) + 1):
+            if time >= change.at:
+                index = i
+        return index
+
+    def config_at(self, time: float) -> LinkConfig:
+        """The configuration in force at ``time`` [s]."""
+        configs = self.schedule.configs + tuple(c.config for c in self.renegotiations)
+        return configs[self.segment(time)]
 
     def scheduler(self, segment: int) -> LinkScheduler:
         """The scheduler of ``segment`` (built on first use)."""
         if segment not in self._schedulers:
-            config = self.schedule.configs[segment]
+            configs = self.schedule.configs + tuple(c.config for c in self.renegotiations)
+            config = configs[segment]
             rng = child_rng(
                 self._seed, "rollout", self._rollout, self._link_name, "segment", segment
             )
@@ -155,6 +175,39 @@ class ScheduledLink:
             )
         return self._schedulers[segment]
 
+    def renegotiate(
+        self, at: float, interval: float, wake_time: float, duration: float, tolerance: float
+    ) -> bool:
+        """From ``at`` [s] on, the TWT schedule the station asked for (a renegotiated agreement).
+
+        Args:
+            at: when the new agreement takes effect (not before the last change) [s].
+            interval: wake interval [s]; wake_time: a wake start [s] (the link's clock);
+            duration: wake duration [s].
+            tolerance: nothing changes when the schedule in force has this interval and
+                duration and its wake starts are within this of ``wake_time`` [s].
+
+        Returns:
+            Whether the schedule changed.
+        """
+        current = self.config_at(at).twt
+        phase = wake_time % interval
+        apart = abs((current.phase - phase + interval / 2.0) % interval - interval / 2.0)
+        same = (
+            current.enabled
+            and abs(current.wake_interval - interval) <= 1e-9
+            and abs(current.wake_duration - duration) <= tolerance
+            and apart <= tolerance
+        )
+        last = max([c.at for c in self.schedule.changes + tuple(self.renegotiations)] + [0.0])
+        if same or at < last:
+            return False
+        overrides = {"twt": {"enabled": True, "wake_interval": interval, "phase": phase,
+                             "wake_duration": duration}}  # fmt: skip
+        config = self.config_at(at).updated(overrides)
+        self.renegotiations.append(LinkChange(at, overrides, config))
+        return True
+
     def transmit(self, arrival_time: float) -> PacketOutcome:
         """Send a packet handed to the MAC at ``arrival_time`` [s] (the link's clock)."""
-        return self.scheduler(self.schedule.segment(arrival_time)).transmit(arrival_time)
+        return self.scheduler(self.segment(arrival_time)).transmit(arrival_time)

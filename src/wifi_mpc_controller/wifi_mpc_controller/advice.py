@@ -6,8 +6,12 @@ period, so the advice is
 
 * interval: ``h`` (the largest interval that divides h: every command meets the
   schedule at the same point; keep the measured one if it already divides h);
-* wake offset: the service period starts ``margin`` before the send,
-  ``(send_offset - margin) mod interval`` after each tick;
+* wake offset: the service period starts ``margin`` before the early sends (the 5th
+  percentile of the send offsets after the tick), ``(P5 - margin) mod interval``
+  after each tick;
+* wake duration: long enough for the late sends too, ``P95 - P5 + 2 margin`` (at
+  most half the interval; a command handed over after the service period waits a
+  whole interval);
 * shift: how far the measured schedule must move to get there (what a station asks
   for when it renegotiates the TWT agreement), in ``[0, interval)``.
 
@@ -25,7 +29,12 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+import numpy as np
+from numpy.typing import NDArray
+
 from wifi_mpc_controller.monitor import LatencyEstimate
+
+FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -36,6 +45,8 @@ class TwtAdvice:
     measured_offset: float
     interval: float
     wake_offset: float
+    wake_time: float
+    duration: float
     shift: float
     aligned_now: bool
     current_d_bar: float
@@ -54,7 +65,8 @@ class TwtAdvice:
             f"TWT measured: interval {ms * self.measured_interval:.1f} ms, wake start "
             f"{ms * self.measured_offset:.1f} ms after the tick; advice: interval "
             f"{ms * self.interval:.1f} ms, wake offset {ms * self.wake_offset:.2f} ms after the "
-            f"tick (shift the schedule by {ms * self.shift:.1f} ms); expected d_bar "
+            f"tick, duration {ms * self.duration:.2f} ms (shift the schedule by "
+            f"{ms * self.shift:.1f} ms); expected d_bar "
             f"{ms * self.current_d_bar:.2f} -> {ms * self.advised_d_bar:.2f} ms, delta_P99 "
             f"{ms * self.current_delta_p99:.2f} -> {ms * self.advised_delta_p99:.2f} ms"
         )
@@ -63,27 +75,32 @@ class TwtAdvice:
 def twt_advice(
     estimate: LatencyEstimate,
     control_period: float,
-    send_offset: float,
+    send_offsets: FloatArray,
     margin: float,
     timeline_origin: float = 0.0,
 ) -> TwtAdvice | None:
-    """The advice of the module docstring; None without a fitted schedule.
+    """The advice of the module docstring; None without a fitted schedule or sends.
 
     Args:
         estimate: the monitor's latest estimate (its clock is the observations').
         control_period: h [s].
-        send_offset: time from a tick to the command's send [s].
-        margin: the wake start leads the send by this [s].
-        timeline_origin: a tick instant ``t0`` on the estimate's clock [s].
+        send_offsets: recent sends' times after their tick [s].
+        margin: the wake start leads the early sends by this [s].
+        timeline_origin: a tick instant on the estimate's clock [s]; ``wake_time`` is
+            the advised wake start after it.
     """
     interval = estimate.twt_interval
-    if not math.isfinite(interval):
+    offsets = np.asarray(send_offsets, dtype=float)
+    if not math.isfinite(interval) or offsets.size == 0:
         return None
+    early, late = (float(v) for v in np.percentile(offsets, [5.0, 95.0]))
+    send_offset = early
     measured_offset = (estimate.twt_wake_start - timeline_origin) % interval
     ratio = control_period / interval
     divides = abs(ratio - round(ratio)) < 1e-3 * max(ratio, 1.0) and round(ratio) >= 1
     advised_interval = interval if divides else control_period
     wake_offset = (send_offset - margin) % advised_interval
+    duration = min(late - early + 2.0 * margin, advised_interval / 2.0)
     shift = (wake_offset - measured_offset) % advised_interval
     # the wait every command sees now (send offset after the measured wake start)
     send_after_wake = (send_offset - measured_offset) % interval
@@ -93,6 +110,8 @@ def twt_advice(
         measured_offset=measured_offset,
         interval=advised_interval,
         wake_offset=wake_offset,
+        wake_time=timeline_origin + wake_offset,
+        duration=duration,
         shift=shift,
         aligned_now=divides and not waits_now,
         current_d_bar=estimate.predicted_d_bar,

@@ -210,6 +210,15 @@ class LatencyMonitor:
         delay = math.nan if arrival_time is None else max(0.0, arrival_time - send_time)
         self._fresh.append(_Sample(int(seq), float(send_time), delay))
 
+    def restart(self, time: float) -> None:
+        """A known change at ``time`` [s] (e.g. a renegotiated schedule): the window restarts."""
+        self._window_start = time
+        self._samples = deque(s for s in self._samples if s.send >= time)
+        self._fit = None
+        self._residual_median = 0.0
+        self._residual_scale = self.config.change_floor
+        self._run = []
+
     # -- estimation ------------------------------------------------------------------
     def update(self, now: float) -> LatencyEstimate:
         """Resolve losses, test for a change, and estimate at ``now`` [s]."""

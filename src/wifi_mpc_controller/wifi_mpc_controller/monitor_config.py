@@ -50,7 +50,11 @@ class MonitorConfig:
             and P99 may rise / fall [s/s].
         hysteresis: relative change below which the used figures stay, in [0, 1].
         hysteresis_abs: absolute change below which they stay [s].
-        advice_margin: the advised wake start leads the command's send by this [s].
+        advice_margin: the advised wake start leads the early sends by this [s].
+        advice_after: no advice before this long after the first tick [s].
+        apply_advice: the link follows the advice (emulates the station renegotiating
+            its TWT agreement: graph and batch); advice_tolerance: only when the
+            advised wake start differs from the schedule in force by more than this [s].
     """
 
     enabled: bool = False
@@ -71,7 +75,10 @@ class MonitorConfig:
     rate_down: float = 0.05
     hysteresis: float = 0.1
     hysteresis_abs: float = 0.001
-    advice_margin: float = 0.0005
+    advice_margin: float = 0.0015
+    advice_after: float = 2.0
+    apply_advice: bool = False
+    advice_tolerance: float = 0.002
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], field: str = "monitor") -> MonitorConfig:
@@ -127,6 +134,9 @@ class MonitorConfig:
             hysteresis=number("hysteresis", 0.0, 1.0),
             hysteresis_abs=number("hysteresis_abs", 0.0, 1.0),
             advice_margin=number("advice_margin", 0.0, 1.0),
+            advice_after=number("advice_after", 0.0, 1e6),
+            apply_advice=require_bool(f"{field}.apply_advice", get("apply_advice")),
+            advice_tolerance=number("advice_tolerance", 0.0, 1.0),
         )
 
     def to_dict(self) -> dict[str, Any]:

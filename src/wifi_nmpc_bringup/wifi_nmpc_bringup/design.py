@@ -3,6 +3,7 @@
     design --d-bar 0.00214 --delta-p99 0.00192 --p99 0.00303 --p 0.128 --twt-interval 0.1
     design --stas 8 --twt-interval 0.1            # statistics from wifi6_link_emulator
     design --paper                                # the paper's two configurations (Table I)
+    design --from-bag results/graph/S2_real_.../bag  # monitor + TWT advice from a recorded run
 
 Given d_bar, delta_P99 (and optionally the absolute P99 and the burst parameter
 p) it prints L_u, the feasibility verdict of eq. (8), the tube margins of both
@@ -40,6 +41,7 @@ from wifi_mpc_controller.margins import (
     paper_rule_margins,
     state_rule_margins,
 )
+from wifi_nmpc_bringup.twt_advice import advise_from_bag, format_bag_advice
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.validation import require_non_negative, require_range
@@ -291,6 +293,13 @@ def _parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--dt", type=float, default=0.1, help="control period h [s]")
     parser.add_argument("--horizon", type=int, default=10, help="N")
+    parser.add_argument(
+        "--from-bag", type=Path, help="bag of a run: latency monitor and TWT advice (twt_advice)"
+    )
+    parser.add_argument("--scenario", help="the bag's scenario (default <bag>/../scenario.yaml)")
+    parser.add_argument(
+        "--source", default="oracle", help="monitor source for --from-bag (oracle: /wifi/latency)"
+    )
     parser.add_argument("--omega-max", type=float, default=2.0, help="[rad/s]")
     parser.add_argument("--v-max", type=float, default=0.8, help="[m/s]")
     return parser
@@ -300,6 +309,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Parse arguments, print the design report; bad input: one line, exit code 2."""
     args = _parser().parse_args(argv)
     try:
+        if args.from_bag is not None:
+            report = advise_from_bag(args.from_bag, args.scenario, args.source, args.packets)
+            print(format_bag_advice(report))
+            return 0
         config = ControllerConfig.from_dict(
             {
                 "dt": args.dt,

@@ -187,7 +187,9 @@ def rollout_link_outcomes(
 
 def precomputable_link(scenario: Scenario) -> bool:
     """Whether the rollouts' link outcomes can be run before the rollouts (enabled, fixed time)."""
-    return scenario.link_schedule.enabled and not isinstance(scenario.batch.compute_time, str)
+    fixed = not isinstance(scenario.batch.compute_time, str)
+    # a link that follows the controller's TWT advice depends on the run
+    return scenario.link_schedule.enabled and fixed and not scenario.monitor.apply_advice
 
 
 def warm_link_tables(scenario: Scenario, contention: ContentionModel) -> int:
@@ -315,7 +317,7 @@ def run_rollout(
     # section monitor: estimates from the robot's reports, retunes the controller
     watch = None
     if scenario.monitor.enabled:
-        watch = RolloutMonitor(scenario, controller, fixed_compute)
+        watch = RolloutMonitor(scenario, controller)
 
     clock = time.perf_counter
     call_time = 0.0
@@ -329,7 +331,7 @@ def run_rollout(
         measurement = plant.measure()
         measurements[k] = measurement
         if watch is not None:
-            watch.tick(t_k, plant)
+            watch.tick(t_k, plant, scheduler)
         called = clock()
         result = controller.solve(
             measurement,

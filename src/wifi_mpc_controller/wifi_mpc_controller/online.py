@@ -1,0 +1,143 @@
+"""The monitor, the adaptation and the advice of one control loop, together (pure).
+
+Used by the batch loop (``wifi_nmpc_bringup.batch.monitoring``) and the controller
+node: observations in (:meth:`OnlineMonitor.sent`, :meth:`~OnlineMonitor.received`,
+:meth:`~OnlineMonitor.observe`), one :meth:`~OnlineMonitor.tick` per control tick
+(estimate, retune through the :class:`~wifi_mpc_controller.adaptation.LatencyRetunable`,
+advice), and the monitor's status key/values (``wifi_nmpc_common.wire.MonitorKey``).
+The advice is given once ``advice_after`` seconds have passed since the first tick.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from wifi_mpc_controller.adaptation import DelayFigures, LatencyAdapter, LatencyRetunable
+from wifi_mpc_controller.advice import TwtAdvice, twt_advice
+from wifi_mpc_controller.monitor import LatencyEstimate, LatencyMonitor
+from wifi_mpc_controller.monitor_config import MonitorConfig
+from wifi_nmpc_common.wire import MonitorKey
+
+SEND_HISTORY = 200
+"""Send offsets after the tick kept for the advice."""
+
+
+class OnlineMonitor:
+    """See the module docstring.
+
+    Args:
+        config: section ``monitor``.
+        control_period: h [s].
+        initial: the delay figures the controller starts with [s].
+        retunable: the controller's retuning interface (None: estimate only).
+    """
+
+    def __init__(
+        self,
+        config: MonitorConfig,
+        control_period: float,
+        initial: DelayFigures,
+        retunable: LatencyRetunable | None = None,
+    ) -> None:
+        self.config = config
+        self.dt = control_period
+        self.monitor = LatencyMonitor(config, control_period)
+        self.adapter = LatencyAdapter(config, initial)
+        self.retunable = retunable if config.adapt else None
+        if self.retunable is not None and self.retunable.current() != initial:
+            self.retunable.retune_latency(initial)
+        self._offsets: deque[float] = deque(maxlen=SEND_HISTORY)
+        self._first_tick = math.nan
+        self._last_tick = math.nan
+        self.estimate: LatencyEstimate | None = None
+        self.advice: TwtAdvice | None = None
+        self.retunes = 0
+
+    # -- observations ----------------------------------------------------------------
+    def _send_offset(self, send_time: float) -> None:
+        if math.isfinite(self._last_tick):
+            self._offsets.append((send_time - self._last_tick) % self.dt)
+
+    def sent(self, seq: int, send_time: float) -> None:
+        """Command ``seq`` left at ``send_time`` [s] (feedback: its report comes later)."""
+        self._send_offset(send_time)
+        if self.config.source == "feedback":
+            self.monitor.sent(seq, send_time)
+
+    def received(self, seq: int, arrival_time: float) -> None:
+        """The robot reports command ``seq`` arrived at ``arrival_time`` [s]."""
+        self.monitor.received(seq, arrival_time)
+
+    def observe(self, seq: int, send_time: float, arrival_time: float | None) -> None:
+        """A resolved command (oracle records): sent, and arrived (None: lost) [s]."""
+        self.monitor.observe(seq, send_time, arrival_time)
+
+    # -- per tick --------------------------------------------------------------------
+    def tick(self, now: float) -> LatencyEstimate:
+        """Estimate at the tick ``now`` [s], retune the controller, renew the advice."""
+        if math.isnan(self._first_tick):
+            self._first_tick = now
+        self._last_tick = now
+        estimate = self.monitor.update(now)
+        figures = self.adapter.step(now, estimate)
+        if figures is not None and self.retunable is not None:
+            self.retunable.retune_latency(figures)
+            self.retunes += 1
+        self.estimate = estimate
+        if now - self._first_tick >= self.config.advice_after and estimate.valid:
+            offsets = np.array(self._offsets, dtype=float)
+            self.advice = twt_advice(estimate, self.dt, offsets, self.config.advice_margin, now)
+        return estimate
+
+    def renegotiated(self, time: float) -> None:
+        """The link's schedule changed at ``time`` [s] (the advice was applied): start over."""
+        self.monitor.restart(time)
+        self._first_tick = time
+        self.advice = None
+
+    @property
+    def figures(self) -> DelayFigures:
+        """The delay figures in use [s]."""
+        return self.adapter.figures
+
+    def status_values(self) -> dict[MonitorKey, float | int | bool | str]:
+        """The monitor's status (``wifi_nmpc_common.wire.monitor_values`` formats it)."""
+        e, used = self.estimate, self.figures
+        values: dict[MonitorKey, float | int | bool | str] = {
+            MonitorKey.SOURCE: self.config.source,
+            MonitorKey.USED_NOMINAL_DELAY: used.nominal_delay,
+            MonitorKey.USED_DELTA_P99: used.delta_p99,
+            MonitorKey.USED_TAU_MAX: used.tau_max,
+        }
+        if e is not None:
+            values.update(
+                {
+                    MonitorKey.VALID: e.valid,
+                    MonitorKey.SAMPLES: e.samples,
+                    MonitorKey.D_BAR: e.d_bar,
+                    MonitorKey.DELTA_P99: e.delta_p99,
+                    MonitorKey.DELTA_P99_HIGH: e.delta_p99_high,
+                    MonitorKey.P99: e.p99,
+                    MonitorKey.LOSS_RATE: e.loss_rate,
+                    MonitorKey.BURST_P: e.burst_p,
+                    MonitorKey.TWT_INTERVAL: e.twt_interval,
+                    MonitorKey.TWT_WAKE_START: e.twt_wake_start,
+                    MonitorKey.PREDICTED_DELTA_P99: e.predicted_delta_p99,
+                    MonitorKey.CHANGES: e.changes,
+                }
+            )
+        if self.advice is not None:
+            a = self.advice
+            values.update(
+                {
+                    MonitorKey.ADVICE_INTERVAL: a.interval,
+                    MonitorKey.ADVICE_WAKE_OFFSET: a.wake_offset,
+                    MonitorKey.ADVICE_WAKE_TIME: a.wake_time,
+                    MonitorKey.ADVICE_DURATION: a.duration,
+                    MonitorKey.ADVICE_DELTA_P99: a.advised_delta_p99,
+                }
+            )
+        return values
