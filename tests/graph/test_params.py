@@ -12,6 +12,7 @@ import yaml
 from unicycle_sim.plant import PlantConfig
 from wifi6_link_emulator.config import LinkConfig
 from wifi_mpc_controller.config import ControllerConfig
+from wifi_mpc_controller.monitor_config import MonitorConfig
 from wifi_nmpc_bringup.bags.analysis import main as analyse_main
 from wifi_nmpc_bringup.bags.analysis import sample_states
 from wifi_nmpc_bringup.config.calibration import calibrated_scenario
@@ -61,8 +62,10 @@ def test_each_node_gets_its_resolved_sections_and_they_validate(tmp_path: Path) 
     assert calibration is not None
     sections = node_sections(resolved)
     assert set(sections["plant"]) == {"run", "plant", "world"}
-    assert set(sections["controller"]) == {"controller", "world"}
-    assert set(sections["link_emulator"]) == {"run", "link"}
+    assert set(sections["controller"]) == {"controller", "world", "monitor"}
+    assert set(sections["link_emulator"]) == {"run", "link", "link_changes"}
+    assert MonitorConfig.from_dict(sections["controller"]["monitor"]) == resolved.monitor
+    assert sections["link_emulator"]["link_changes"] == {"changes": []}
     assert "calibrate" not in sections["controller"]["controller"]
     # the classes the nodes validate with read back exactly the resolved scenario
     assert RunConfig.from_dict(sections["plant"]["run"]) == resolved.run

@@ -78,6 +78,14 @@ class LinkNodeConfig(Section):
         low=0.0,
         high=1.0,
     )
+    follow_twt_advice: bool = setting(
+        False,
+        "renegotiate the command link's TWT schedule to the controller's advice "
+        "(scenario monitor.apply_advice)",
+    )
+    advice_tolerance: float = setting(
+        0.002, "ignore advice this close to the schedule in force", "s", low=0.0, high=1.0
+    )
     realtime_priority: int = setting(
         0,
         "real time: SCHED_FIFO priority of the delivery thread (0: normal scheduling; "

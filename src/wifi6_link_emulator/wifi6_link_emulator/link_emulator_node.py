@@ -7,7 +7,9 @@ latency model (:class:`~wifi6_link_emulator.scheduler.LinkScheduler`) for the
 packet's fate at its actual arrival time on the node's clock (so the TWT phase
 is the real one); the same bytes leave on ``<link>.output_topic`` at
 ``arrival + delay``, or are dropped. Every packet gives one
-:class:`~wifi_nmpc_common.wire.PacketRecord` on ``record_topic``.
+:class:`~wifi_nmpc_common.wire.PacketRecord` on ``record_topic``. The command
+link follows ``link_changes`` (:class:`~wifi6_link_emulator.schedule.ScheduledLink`)
+and, with ``follow_twt_advice``, the controller's TWT advice on ``/controller/status``.
 
 Timing: with ``use_sim_time`` deliveries happen in the ``/clock`` callback
 when the clock reaches them (deterministic); in real time a delivery thread
@@ -21,6 +23,7 @@ import sys
 import time
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
@@ -36,8 +39,7 @@ from wifi6_link_emulator.delay_line import (
     Releaser,
     hop_defaults,
 )
-from wifi6_link_emulator.scheduler import LinkScheduler
-from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
+from wifi6_link_emulator.schedule import ScheduledLink, follow_advice, hop_schedulers
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
 from wifi_nmpc_common.ros_types import make_qos, message_class, qos_profile
@@ -46,7 +48,9 @@ from wifi_nmpc_common.wire import (
     CLOCK_QOS,
     CLOCK_TOPIC,
     LATENCY_QOS,
+    MONITOR_STATUS_NAME,
     PACKET_RECORD_FIELDS,
+    STATUS_TOPIC,
     stamp_to_ns,
 )
 
@@ -58,7 +62,7 @@ class LinkEmulatorNode(Node):
 
     def __init__(self) -> None:
         super().__init__("link_emulator")
-        sections = declare_config_file(self, ("run", "link"))
+        sections = declare_config_file(self, ("run", "link", "link_changes"))
         self.settings = declare_section(self, LinkNodeConfig)
         seed = RunConfig.from_dict(sections["run"], "run").seed
         model = LinkConfig.from_dict(sections["link"], "link")
@@ -67,14 +71,18 @@ class LinkEmulatorNode(Node):
             declare_section(self, HopConfig, f"{name}.", hop_defaults(name))
             for name in self.settings.links
         ]
-        hops = [
-            # the batch loop's streams (wifi6_link_emulator.streams): a graph run
-            # reproduces the batch rollout packet by packet
-            Hop(index, name, self._scheduler(model, seed, index, name))
-            for index, name in enumerate(self.settings.links)
-        ]
-        origin_ns = 0 if self._sim_time else self.get_clock().now().nanoseconds
-        line = DelayLine(hops, self.settings.max_queue, origin_ns)
+        # the batch loop's streams (wifi6_link_emulator.streams): a graph run
+        # reproduces the batch rollout packet by packet
+        names = self.settings.links
+        schedulers = hop_schedulers(
+            model, sections["link_changes"], seed, self.settings.rollout, names
+        )
+        hops = [Hop(i, name, schedulers[i]) for i, name in enumerate(names)]
+        self._origin_ns = 0 if self._sim_time else self.get_clock().now().nanoseconds
+        line = DelayLine(hops, self.settings.max_queue, self._origin_ns)
+        self._cmd = hops[0].scheduler
+        if self.settings.follow_twt_advice and isinstance(self._cmd, ScheduledLink):
+            self.create_subscription(DiagnosticArray, STATUS_TOPIC, self._on_status, 10)
         self.releaser = Releaser(line, self._send, measure=not self._sim_time)
         self._outputs: list[Any] = [None] * len(hops)
         self._types = [hop.message_type for hop in self._hops]
@@ -100,20 +108,17 @@ class LinkEmulatorNode(Node):
             # GIL over every 5 ms by default, which would be the delivery jitter.
             sys.setswitchinterval(_GIL_SWITCH_INTERVAL)
             self.releaser.start(self.settings.realtime_priority, self.get_logger().warning)
-        summary = ", ".join(
-            f"{name}: {hop.input_topic} -> {hop.output_topic}"
-            for name, hop in zip(self.settings.links, self._hops, strict=True)
-        )
+        hops_text = (f"{h.input_topic} -> {h.output_topic}" for h in self._hops)
         state = "enabled" if model.enabled else "ideal (disabled)"
-        self.get_logger().info(f"ready; model {state}; {summary}")
+        self.get_logger().info(f"ready; model {state}; {', '.join(hops_text)}")
 
-    def _scheduler(
-        self, model: LinkConfig, seed: int, index: int, name: str
-    ) -> LinkScheduler | None:
-        if not model.enabled:
-            return None
-        stream = rollout_link_rng(seed, self.settings.rollout, "link" if index == 0 else name)
-        return LinkScheduler(model, stream, contention_tables(model, seed))
+    def _on_status(self, message: DiagnosticArray) -> None:
+        """The controller's TWT advice: renegotiate the command link's schedule."""
+        named = {s.name: {kv.key: kv.value for kv in s.values} for s in message.status}
+        now_ns, tolerance = self.get_clock().now().nanoseconds, self.settings.advice_tolerance
+        values = named.get(MONITOR_STATUS_NAME, {})
+        if applied := follow_advice(self._cmd, values, now_ns, self._origin_ns, tolerance):
+            self.get_logger().info(f"TWT renegotiated (interval, phase, duration): {applied}")
 
     def _connect(self, index: int, type_name: str) -> None:
         hop = self._hops[index]

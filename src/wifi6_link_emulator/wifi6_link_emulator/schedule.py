@@ -34,6 +34,7 @@ from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.validation import reject_unknown_keys, require_mapping, require_range
+from wifi_nmpc_common.wire import NS, monitor_advice
 
 
 @dataclass(frozen=True)
@@ -146,6 +147,8 @@ class ScheduledLink:
         self._schedulers: dict[int, LinkScheduler] = {
             0: LinkScheduler(schedule.base, rollout_link_rng(seed, rollout, link_name), base_tables)
         }
+        # tables by PHY/contention/channel: a change of the TWT schedule keeps them
+        self._tables = {ContentionModel.key_of(schedule.base): base_tables}
         self.renegotiations: list[LinkChange] = []
         """Changes made in the run (:meth:`renegotiate`), after the schedule's own."""
 
@@ -170,9 +173,10 @@ class ScheduledLink:
             rng = child_rng(
                 self._seed, "rollout", self._rollout, self._link_name, "segment", segment
             )
-            self._schedulers[segment] = LinkScheduler(
-                config, rng, contention_tables(config, self._seed)
-            )
+            key = ContentionModel.key_of(config)
+            if key not in self._tables:
+                self._tables[key] = contention_tables(config, self._seed)
+            self._schedulers[segment] = LinkScheduler(config, rng, self._tables[key])
         return self._schedulers[segment]
 
     def renegotiate(
@@ -184,8 +188,9 @@ class ScheduledLink:
             at: when the new agreement takes effect (not before the last change) [s].
             interval: wake interval [s]; wake_time: a wake start [s] (the link's clock);
             duration: wake duration [s].
-            tolerance: nothing changes when the schedule in force has this interval and
-                duration and its wake starts are within this of ``wake_time`` [s].
+            tolerance: nothing changes when the schedule in force has this interval, its
+                wake starts are within this of ``wake_time`` and its duration within this
+                (or a quarter) of ``duration`` [s].
 
         Returns:
             Whether the schedule changed.
@@ -196,7 +201,7 @@ class ScheduledLink:
         same = (
             current.enabled
             and abs(current.wake_interval - interval) <= 1e-9
-            and abs(current.wake_duration - duration) <= tolerance
+            and abs(current.wake_duration - duration) <= max(tolerance, 0.25 * duration)
             and apart <= tolerance
         )
         last = max([c.at for c in self.schedule.changes + tuple(self.renegotiations)] + [0.0])
@@ -206,8 +211,64 @@ class ScheduledLink:
                              "wake_duration": duration}}  # fmt: skip
         config = self.config_at(at).updated(overrides)
         self.renegotiations.append(LinkChange(at, overrides, config))
+        self.scheduler(len(self.schedule.changes) + len(self.renegotiations))  # built now
         return True
 
     def transmit(self, arrival_time: float) -> PacketOutcome:
         """Send a packet handed to the MAC at ``arrival_time`` [s] (the link's clock)."""
         return self.scheduler(self.segment(arrival_time)).transmit(arrival_time)
+
+
+def follow_advice(
+    link: ScheduledLink,
+    values: Mapping[str, str],
+    now_ns: int,
+    origin_ns: int,
+    tolerance: float,
+) -> tuple[float, float, float] | None:
+    """Renegotiate ``link`` to the TWT advice in a monitor status's key/values.
+
+    Args:
+        values: the ``latency_monitor`` status (``wifi_nmpc_common.wire.MonitorKey``).
+        now_ns: the node clock [ns]; origin_ns: its model timeline's 0 [ns].
+        tolerance: see :meth:`ScheduledLink.renegotiate` [s].
+
+    Returns:
+        ``(interval, phase, duration)`` [s] of the new schedule, or None (no advice, or
+        the schedule in force already is it).
+    """
+    advice = monitor_advice(values)
+    if advice is None:
+        return None
+    interval, wake_time, duration = advice
+    now = (now_ns - origin_ns) / NS
+    wake = wake_time - origin_ns / NS
+    if not link.renegotiate(now, interval, wake, duration, tolerance):
+        return None
+    return interval, wake % interval, duration
+
+
+def hop_schedulers(
+    model: LinkConfig,
+    changes: Mapping[str, Any],
+    seed: int,
+    rollout: int,
+    names: Sequence[str],
+) -> list[ScheduledLink | LinkScheduler | None]:
+    """The link emulator's model of each hop (None: an ideal hop).
+
+    The first hop (the command link) follows ``changes`` (section ``link_changes``:
+    ``{"changes": [...]}``) as a :class:`ScheduledLink`; the others are plain
+    schedulers on their own streams (``rollout_link_rng(seed, rollout, name)``).
+    """
+    schedule = LinkSchedule.from_list(model, changes.get("changes"), "link_changes.changes")
+    tables = contention_tables(model, seed)
+    hops: list[ScheduledLink | LinkScheduler | None] = []
+    for index, name in enumerate(names):
+        if index == 0 and schedule.enabled:
+            hops.append(ScheduledLink(schedule, seed, rollout, tables))
+        elif model.enabled:
+            hops.append(LinkScheduler(model, rollout_link_rng(seed, rollout, name), tables))
+        else:
+            hops.append(None)
+    return hops

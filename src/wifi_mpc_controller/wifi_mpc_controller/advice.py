@@ -4,8 +4,9 @@ The control loop ticks at ``t0 + k h`` and hands its command to the MAC
 ``send_offset`` later. A command goes out at once when it arrives inside a service
 period, so the advice is
 
-* interval: ``h`` (the largest interval that divides h: every command meets the
-  schedule at the same point; keep the measured one if it already divides h);
+* interval: ``h``, the largest interval that divides h (every command meets the
+  schedule at the same point, with the fewest wake-ups); a measured divisor of h is
+  not kept: the control stream cannot tell the divisors apart (``aliased``);
 * wake offset: the service period starts ``margin`` before the early sends (the 5th
   percentile of the send offsets after the tick), ``(P5 - margin) mod interval``
   after each tick;
@@ -98,7 +99,7 @@ def twt_advice(
     measured_offset = (estimate.twt_wake_start - timeline_origin) % interval
     ratio = control_period / interval
     divides = abs(ratio - round(ratio)) < 1e-3 * max(ratio, 1.0) and round(ratio) >= 1
-    advised_interval = interval if divides else control_period
+    advised_interval = control_period
     wake_offset = (send_offset - margin) % advised_interval
     duration = min(late - early + 2.0 * margin, advised_interval / 2.0)
     shift = (wake_offset - measured_offset) % advised_interval

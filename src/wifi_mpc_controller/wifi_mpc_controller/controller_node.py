@@ -13,7 +13,9 @@ Out: the command (geometry_msgs/Twist on ``/wifi/cmd_vel_tx``), sent
 ``/controller/status`` (diagnostic_msgs/DiagnosticArray) per tick: header
 stamp = tick time, one status ``controller`` (level OK, WARN on a fallback,
 ERROR on brake; message = solver status) whose key/values are
-:class:`wifi_nmpc_common.wire.StatusKey`.
+:class:`wifi_nmpc_common.wire.StatusKey`; with section ``monitor`` enabled a second
+status ``latency_monitor`` (:class:`~wifi_nmpc_common.wire.MonitorKey`: estimates,
+the figures in use, TWT advice) from :class:`~wifi_mpc_controller.online.OnlineMonitor`.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
 
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.control_loop import (
@@ -40,19 +43,27 @@ from wifi_mpc_controller.control_loop import (
     SendCommand,
 )
 from wifi_mpc_controller.controller import make_controller
+from wifi_mpc_controller.online import node_monitor
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
 from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
 from wifi_nmpc_common.wire import (
     CLOCK_QOS,
     CLOCK_TOPIC,
+    CMD_LINK,
     CMD_TX_TOPIC,
     LATCHED_QOS,
+    LATENCY_QOS,
+    LATENCY_TOPIC,
+    MONITOR_STATUS_NAME,
+    NS,
     REFERENCE_PATH_TOPIC,
     STATUS_HARDWARE_ID,
     STATUS_NAME,
     STATUS_QOS,
     STATUS_TOPIC,
+    PacketRecord,
+    monitor_values,
     stamp_to_ns,
     yaw_of,
 )
@@ -70,13 +81,19 @@ class ControllerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("controller")
-        sections = declare_config_file(self, ("controller", "world"))
+        sections = declare_config_file(self, ("controller", "world", "monitor"))
         settings = declare_section(self, ControllerNodeConfig)
         self.config = ControllerConfig.from_dict(sections["controller"], "controller")
         world = World(WorldConfig.from_dict(sections["world"], "world"))
         self.controller = make_controller(
             self.config, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
         )
+        # the latency monitor (section monitor): in the graph from the emulator's records
+        self.online = node_monitor(sections["monitor"], self.controller)
+        if self.online is not None:
+            self.create_subscription(
+                Float64MultiArray, LATENCY_TOPIC, self._on_record, qos_profile(LATENCY_QOS)
+            )
         self.loop = ControlLoop(
             self.controller,
             world.reference,
@@ -129,6 +146,12 @@ class ControllerNode(Node):
         stamp = stamp_to_ns(message.header.stamp)
         self._do(self.loop.on_odometry(stamp, state, self._matched()))
 
+    def _on_record(self, message: Float64MultiArray) -> None:
+        record = PacketRecord.from_data(list(message.data))
+        if self.online is not None and record is not None and record.link_index == CMD_LINK:
+            arrival = record.clock_origin + record.delivery_time if record.delivered else None
+            self.online.observe(record.seq, record.clock_origin + record.arrival_time, arrival)
+
     def _on_clock(self, message: Clock) -> None:
         self._do(self.loop.on_clock(stamp_to_ns(message.clock)))
 
@@ -142,6 +165,8 @@ class ControllerNode(Node):
                     command = Twist()
                     command.linear.x, command.angular.z = v, omega
                     self._cmd_pub.publish(command)
+                    if self.online is not None:
+                        self.online.sent(self.loop.ticks, self.get_clock().now().nanoseconds / NS)
                 case PublishStatus(status=status, level=level, message=text):
                     entry = DiagnosticStatus(
                         name=STATUS_NAME, hardware_id=STATUS_HARDWARE_ID, message=text
@@ -151,6 +176,12 @@ class ControllerNode(Node):
                     message = DiagnosticArray()
                     message.header.stamp = time_msg(status.tick_ns)
                     message.status = [entry]
+                    if self.online is not None:
+                        self.online.tick(status.tick_ns / NS)
+                        values = monitor_values(self.online.status_values())
+                        watch = DiagnosticStatus(name=MONITOR_STATUS_NAME, message="")
+                        watch.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+                        message.status.append(watch)
                     self._status_pub.publish(message)
                 case Log(text=text, warning=True):  # rclpy: one severity per call site
                     self.get_logger().warning(text)

@@ -12,13 +12,22 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
-from wifi_mpc_controller.adaptation import DelayFigures, LatencyAdapter, LatencyRetunable
+from wifi_mpc_controller.adaptation import (
+    ControllerRetuner,
+    DelayFigures,
+    LatencyAdapter,
+    LatencyRetunable,
+)
 from wifi_mpc_controller.advice import TwtAdvice, twt_advice
+from wifi_mpc_controller.controller import Controller
 from wifi_mpc_controller.monitor import LatencyEstimate, LatencyMonitor
 from wifi_mpc_controller.monitor_config import MonitorConfig
+from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.wire import MonitorKey
 
 SEND_HISTORY = 200
@@ -141,3 +150,28 @@ class OnlineMonitor:
                 }
             )
         return values
+
+
+def node_monitor(section: Mapping[str, Any], controller: Controller) -> OnlineMonitor | None:
+    """The controller node's monitor from its section ``monitor`` (None: disabled).
+
+    The graph carries no robot reports of the commands (the plant applies plain
+    ``Twist`` messages), so a graph run needs ``source: oracle`` (the emulator's
+    ``/wifi/latency`` records).
+
+    Raises:
+        ConfigError: the section is invalid, or asks for ``feedback``.
+    """
+    config = MonitorConfig.from_dict(section, "monitor")
+    if not config.enabled:
+        return None
+    if config.source != "oracle":
+        raise ConfigError(
+            "monitor.source",
+            "must be 'oracle' in the graph (it carries no command reports yet), got "
+            f"{config.source!r}",
+        )
+    settings = controller.config
+    initial = DelayFigures(settings.nominal_delay, settings.delta_p99, settings.tau_max)
+    retunable = ControllerRetuner(controller) if config.adapt else None
+    return OnlineMonitor(config, settings.dt, initial, retunable)

@@ -159,17 +159,23 @@ def bag_commands(path: Path, source: str) -> tuple[FloatArray, FloatArray, Float
     return sends, arrivals, ticks
 
 
-def advise_from_bag(
-    path: Path,
-    scenario: Scenario | str | Path | None = None,
+def advise_from_commands(
+    sends: FloatArray,
+    arrivals: FloatArray,
+    ticks: FloatArray,
+    scenario: Scenario,
     source: str = "oracle",
     packets: int = 1000,
 ) -> BagAdvice:
-    """The monitor's estimate, its advice and the model's figures for a recorded run."""
-    resolved = scenario_for_bag(path, scenario)
-    config = MonitorConfig.from_dict({**resolved.monitor.to_dict(), "source": source})
-    sends, arrivals, ticks = bag_commands(path, source)
-    dt = resolved.dt
+    """The monitor's estimate, its advice and the model's figures for a run's commands.
+
+    Args:
+        sends: send times [s]; arrivals: arrival times [s] (NaN: lost); ticks: the
+            controller's tick times [s], all on one clock.
+        scenario: the run's scenario (its link is the model; its monitor the settings).
+    """
+    config = MonitorConfig.from_dict({**scenario.monitor.to_dict(), "source": source})
+    dt = scenario.dt
     estimate = monitor_from_records(sends, arrivals, config, dt)
     # each send after the latest tick at or before it
     index = np.clip(np.searchsorted(ticks, sends, side="right") - 1, 0, ticks.size - 1)
@@ -177,13 +183,27 @@ def advise_from_bag(
     window = offsets[-round(config.window / dt) :]
     advice = twt_advice(estimate, dt, window, config.advice_margin, float(ticks[-1]))
     current = advised = None
-    if advice is not None and resolved.link.enabled:
-        link = resolved.link.updated({"twt": {"wake_duration": advice.duration}})
+    if advice is not None and scenario.link.enabled:
+        link = scenario.link.updated({"twt": {"wake_duration": advice.duration}})
         current = model_point(
-            resolved.link, dt, offsets, advice.measured_interval, advice.measured_offset, packets, 1
-        )
+            scenario.link, dt, offsets, advice.measured_interval, advice.measured_offset,
+            packets, 1,
+        )  # fmt: skip
         advised = best_point(twt_sweep(link, dt, offsets, [advice.interval], packets))
     return BagAdvice(source, int(sends.size), estimate, advice, offsets, current, advised)
+
+
+def advise_from_bag(
+    path: Path,
+    scenario: Scenario | str | Path | None = None,
+    source: str = "oracle",
+    packets: int = 1000,
+) -> BagAdvice:
+    """:func:`advise_from_commands` for a recorded run (its scenario beside the bag)."""
+    sends, arrivals, ticks = bag_commands(path, source)
+    return advise_from_commands(
+        sends, arrivals, ticks, scenario_for_bag(path, scenario), source, packets
+    )
 
 
 def format_bag_advice(report: BagAdvice) -> str:

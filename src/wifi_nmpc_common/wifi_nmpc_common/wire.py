@@ -216,13 +216,13 @@ class MonitorKey(StrEnum):
 
 
 def monitor_values(values: Mapping[MonitorKey, float | int | bool | str]) -> dict[str, str]:
-    """The monitor's key/values as the status carries them (floats with 9 digits)."""
+    """The monitor's key/values as the status carries them (floats exactly: ``repr``)."""
     text = {}
     for key, value in values.items():
         if isinstance(value, bool):
             text[key.value] = "true" if value else "false"
         elif isinstance(value, float):
-            text[key.value] = f"{value:.9g}"
+            text[key.value] = repr(value)  # absolute times [s] need all 17 digits
         else:
             text[key.value] = str(value)
     return text

@@ -76,9 +76,15 @@ def node_sections(scenario: Scenario) -> dict[str, dict[str, Any]]:
         )
     run = scenario.run.to_dict()
     world = scenario.world.to_dict()
+    monitor = scenario.monitor.to_dict()
+    changes = {"changes": scenario.link_schedule.to_list()}
     return {
-        "link_emulator": {"run": run, "link": scenario.link.to_dict()},
-        "controller": {"controller": scenario.controller.to_dict(), "world": world},
+        "link_emulator": {"run": run, "link": scenario.link.to_dict(), "link_changes": changes},
+        "controller": {
+            "controller": scenario.controller.to_dict(),
+            "world": world,
+            "monitor": monitor,
+        },
         "plant": {"run": run, "plant": scenario.plant.to_dict(), "world": world},
     }
 
@@ -160,6 +166,9 @@ def node_parameters(
         "links": links,
         # real time: SCHED_FIFO delivery thread where permitted (the node warns otherwise)
         "realtime_priority": 0 if sim else 50,
+        # the controller's TWT advice renegotiates the command link (monitor.apply_advice)
+        "follow_twt_advice": scenario.monitor.enabled and scenario.monitor.apply_advice,
+        "advice_tolerance": scenario.monitor.advice_tolerance,
         "cmd": {
             "input_topic": CMD_TX_TOPIC,
             "output_topic": CMD_VEL_TOPIC,
