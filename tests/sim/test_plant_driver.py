@@ -14,6 +14,7 @@ from unicycle_sim.lockstep import (
     LogProgress,
     PublishClock,
     PublishOdometry,
+    ReportCommand,
     Start,
     Warn,
 )
@@ -51,7 +52,9 @@ def test_real_time_starts_when_ready_advances_and_finishes() -> None:
     assert not driver.started
     assert driver.on_realtime_tick(1 * NS, lambda: True) == [Start(1 * NS), PublishOdometry(NS)]
     assert driver.t0_ns == NS and driver.plant_time(NS + 20 * MS) == pytest.approx(0.02)
-    assert driver.on_command((0.5, 0.0, 0.0), (0.0, 0.0, 0.0), NS + 10 * MS) == []
+    # an applied command is echoed (the latency monitor's feedback), stamped on arrival
+    echo = driver.on_command((0.5, 0.0, 0.0), (0.0, 0.0, 0.0), NS + 10 * MS)
+    assert echo == [ReportCommand(NS + 10 * MS, 0.5, 0.0)]
     actions = driver.on_realtime_tick(NS + 60 * MS, lambda: True)
     assert actions == [PublishOdometry(NS + 60 * MS), Finish()]
     assert driver.plant.time == pytest.approx(0.06)

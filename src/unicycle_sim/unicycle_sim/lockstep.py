@@ -146,7 +146,19 @@ class Finish:
     """The run is over: stop the node."""
 
 
-Action = Start | AdvanceTo | PublishOdometry | PublishClock | LogProgress | Warn | Finish
+@dataclass(frozen=True)
+class ReportCommand:
+    """Report the command ``v`` [m/s], ``omega`` [rad/s] that reached the plant at
+    ``time_ns`` [ns] (the robot's echo: ``wifi_nmpc_common.wire.CMD_RECEIVED_TOPIC``)."""
+
+    time_ns: int
+    v: float
+    omega: float
+
+
+Action = (
+    Start | AdvanceTo | PublishOdometry | PublishClock | LogProgress | Warn | Finish | ReportCommand
+)
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,7 @@ from unicycle_sim.lockstep import (
     LockstepConfig,
     LogProgress,
     PublishOdometry,
+    ReportCommand,
     Start,
     Warn,
 )
@@ -184,7 +185,8 @@ class PlantDriver:
         self.commands += 1
         if self.lockstep is not None:
             self.lockstep.on_command()
-        return []
+        # the robot's echo of the command it received (the latency monitor's feedback)
+        return [ReportCommand(now_ns, float(linear[0]), float(angular[2]))]
 
     def on_realtime_tick(self, now_ns: int, ready: Callable[[], bool]) -> list[Action]:
         """Real time: the odometry timer fired at node time ``now_ns`` (``ready``: may start)."""

@@ -6,7 +6,8 @@ real-time and lockstep rules: that module) and publishes ``/odom`` and
 ``/plant/ground_truth`` (nav_msgs/Odometry) at ``odom_rate``, ``/obstacles``
 (MarkerArray) and ``/reference_path`` (Path, header stamp = the reference's time
 origin t0), latched, and with ``publish_clock`` ``/clock``, the lockstep fed the
-controller's statuses, the ``/wifi/latency`` records and the delivered odometry.
+controller's statuses, the ``/wifi/latency`` records and the delivered odometry;
+each command that reached the robot is echoed on ``/plant/cmd_received`` (TwistStamped).
 """
 
 from __future__ import annotations
@@ -15,13 +16,13 @@ import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from unicycle_sim import lockstep as ls
@@ -48,19 +49,17 @@ class PlantNode(Node):
         plant_config = PlantConfig.from_dict(sections["plant"], "plant")
         self.world = World(WorldConfig.from_dict(sections["world"], "world"))
         self._dt_ns = wire.seconds_to_ns(run.dt)
-        plant = UnicyclePlant(
-            plant_config,
-            plant_config.start_state(self.world.reference.state(0.0)),
-            child_rng(run.seed, "rollout", s.rollout, "plant"),
-        )
+        rng = child_rng(run.seed, "rollout", s.rollout, "plant")
+        start = plant_config.start_state(self.world.reference.state(0.0))
+        plant = UnicyclePlant(plant_config, start, rng)
         lockstep = ls.Lockstep(s.lockstep_config(self._dt_ns)) if s.publish_clock else None
         self.driver = PlantDriver(plant, s, lockstep)
-        odom_qos = make_qos(s.odom_reliability, 10)
-        latched = qos_profile(wire.LATCHED_QOS)
+        odom_qos, latched = make_qos(s.odom_reliability, 10), qos_profile(wire.LATCHED_QOS)
         self._odom_pub = self.create_publisher(Odometry, wire.ODOM_TOPIC, odom_qos)
         self._truth_pub = self.create_publisher(Odometry, wire.GROUND_TRUTH_TOPIC, odom_qos)
         self._obstacle_pub = self.create_publisher(MarkerArray, wire.OBSTACLES_TOPIC, latched)
         self._path_pub = self.create_publisher(Path, wire.REFERENCE_PATH_TOPIC, latched)
+        self._echo_pub = self.create_publisher(TwistStamped, wire.CMD_RECEIVED_TOPIC, odom_qos)
         if lockstep is not None:
             clock_qos = qos_profile(wire.CLOCK_QOS)
             self._clock_pub = self.create_publisher(Clock, wire.CLOCK_TOPIC, clock_qos)
@@ -80,10 +79,8 @@ class PlantNode(Node):
             self.create_timer(1.0 / s.odom_rate, self._on_realtime_timer)
         self.create_timer(s.marker_period, self._publish_world, clock=steady)
         mode = "lockstep simulated time (owns /clock)" if lockstep else "node clock"
-        self.get_logger().info(
-            f"ready; {mode}; dt {run.dt:g} s; odom {s.odom_rate:g} Hz; end_time "
-            f"{s.end_time:g} s; waiting for {s.wait_for_subscribers} subscriber(s)"
-        )
+        wait = f"end_time {s.end_time:g} s; waiting for {s.wait_for_subscribers} subscriber(s)"
+        self.get_logger().info(f"ready; {mode}; dt {run.dt:g} s; odom {s.odom_rate:g} Hz; {wait}")
 
     def _ready_to_start(self) -> bool:
         if self.count_subscribers(wire.ODOM_TOPIC) < self.settings.wait_for_subscribers:
@@ -184,6 +181,10 @@ class PlantNode(Node):
                     self.get_logger().info(self.driver.progress_line())
                 case ls.Warn(message=text):
                     self.get_logger().warning(text)
+                case ls.ReportCommand(time_ns=ns, v=v, omega=omega):
+                    echo = TwistStamped(header=Header(stamp=time_msg(ns)))
+                    echo.twist.linear.x, echo.twist.angular.z = v, omega
+                    self._echo_pub.publish(echo)
                 case ls.Finish():
                     self.get_logger().info(self.driver.finish_line())
                     self.context.try_shutdown()

@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
@@ -50,7 +50,7 @@ from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
 from wifi_nmpc_common.wire import (
     CLOCK_QOS,
     CLOCK_TOPIC,
-    CMD_LINK,
+    CMD_RECEIVED_TOPIC,
     CMD_TX_TOPIC,
     LATCHED_QOS,
     LATENCY_QOS,
@@ -62,7 +62,6 @@ from wifi_nmpc_common.wire import (
     STATUS_NAME,
     STATUS_QOS,
     STATUS_TOPIC,
-    PacketRecord,
     monitor_values,
     stamp_to_ns,
     yaw_of,
@@ -88,12 +87,13 @@ class ControllerNode(Node):
         self.controller = make_controller(
             self.config, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
         )
-        # the latency monitor (section monitor): in the graph from the emulator's records
+        # the latency monitor (section monitor): the robot's echoes, or the link's records
         self.online = node_monitor(sections["monitor"], self.controller)
-        if self.online is not None:
-            self.create_subscription(
-                Float64MultiArray, LATENCY_TOPIC, self._on_record, qos_profile(LATENCY_QOS)
-            )
+        if self.online is not None and self.online.config.source == "feedback":
+            self.create_subscription(TwistStamped, CMD_RECEIVED_TOPIC, self._on_echo, 100)
+        elif self.online is not None:
+            qos = qos_profile(LATENCY_QOS)
+            self.create_subscription(Float64MultiArray, LATENCY_TOPIC, self._on_record, qos)
         self.loop = ControlLoop(
             self.controller,
             world.reference,
@@ -146,11 +146,11 @@ class ControllerNode(Node):
         stamp = stamp_to_ns(message.header.stamp)
         self._do(self.loop.on_odometry(stamp, state, self._matched()))
 
+    def _on_echo(self, m: TwistStamped) -> None:
+        self.online.echoed(m.twist.linear.x, m.twist.angular.z, stamp_to_ns(m.header.stamp) / NS)
+
     def _on_record(self, message: Float64MultiArray) -> None:
-        record = PacketRecord.from_data(list(message.data))
-        if self.online is not None and record is not None and record.link_index == CMD_LINK:
-            arrival = record.clock_origin + record.delivery_time if record.delivered else None
-            self.online.observe(record.seq, record.clock_origin + record.arrival_time, arrival)
+        self.online.record(list(message.data))
 
     def _on_clock(self, message: Clock) -> None:
         self._do(self.loop.on_clock(stamp_to_ns(message.clock)))
@@ -166,7 +166,8 @@ class ControllerNode(Node):
                     command.linear.x, command.angular.z = v, omega
                     self._cmd_pub.publish(command)
                     if self.online is not None:
-                        self.online.sent(self.loop.ticks, self.get_clock().now().nanoseconds / NS)
+                        now = self.get_clock().now().nanoseconds / NS
+                        self.online.sent(self.loop.ticks, now, (v, omega))
                 case PublishStatus(status=status, level=level, message=text):
                     entry = DiagnosticStatus(
                         name=STATUS_NAME, hardware_id=STATUS_HARDWARE_ID, message=text

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -27,8 +27,7 @@ from wifi_mpc_controller.advice import TwtAdvice, twt_advice
 from wifi_mpc_controller.controller import Controller
 from wifi_mpc_controller.monitor import LatencyEstimate, LatencyMonitor
 from wifi_mpc_controller.monitor_config import MonitorConfig
-from wifi_nmpc_common.errors import ConfigError
-from wifi_nmpc_common.wire import MonitorKey
+from wifi_nmpc_common.wire import CMD_LINK, MonitorKey, PacketRecord
 
 SEND_HISTORY = 200
 """Send offsets after the tick kept for the advice."""
@@ -59,6 +58,7 @@ class OnlineMonitor:
         if self.retunable is not None and self.retunable.current() != initial:
             self.retunable.retune_latency(initial)
         self._offsets: deque[float] = deque(maxlen=SEND_HISTORY)
+        self._by_command: dict[tuple[float, float], int] = {}
         self._first_tick = math.nan
         self._last_tick = math.nan
         self.estimate: LatencyEstimate | None = None
@@ -70,11 +70,25 @@ class OnlineMonitor:
         if math.isfinite(self._last_tick):
             self._offsets.append((send_time - self._last_tick) % self.dt)
 
-    def sent(self, seq: int, send_time: float) -> None:
-        """Command ``seq`` left at ``send_time`` [s] (feedback: its report comes later)."""
+    def sent(self, seq: int, send_time: float, command: tuple[float, float] | None = None) -> None:
+        """Command ``seq`` (``(v, omega)``) left at ``send_time`` [s] (its report comes later)."""
         self._send_offset(send_time)
         if self.config.source == "feedback":
             self.monitor.sent(seq, send_time)
+            if command is not None:
+                self._by_command[command] = seq
+                while len(self._by_command) > SEND_HISTORY:
+                    del self._by_command[next(iter(self._by_command))]
+
+    def echoed(self, v: float, omega: float, arrival_time: float) -> None:
+        """The robot echoes the command ``(v, omega)`` it received at ``arrival_time`` [s].
+
+        The command is known by its values (floats arrive bit for bit); of two equal
+        commands in flight the older one counts as lost.
+        """
+        seq = self._by_command.pop((v, omega), None)
+        if seq is not None:
+            self.monitor.received(seq, arrival_time)
 
     def received(self, seq: int, arrival_time: float) -> None:
         """The robot reports command ``seq`` arrived at ``arrival_time`` [s]."""
@@ -83,6 +97,14 @@ class OnlineMonitor:
     def observe(self, seq: int, send_time: float, arrival_time: float | None) -> None:
         """A resolved command (oracle records): sent, and arrived (None: lost) [s]."""
         self.monitor.observe(seq, send_time, arrival_time)
+
+    def record(self, data: Sequence[float]) -> None:
+        """A ``/wifi/latency`` record (``PacketRecord.to_data``); the command link's count."""
+        record = PacketRecord.from_data(data)
+        if record is None or record.link_index != CMD_LINK:
+            return
+        arrival = record.clock_origin + record.delivery_time if record.delivered else None
+        self.observe(record.seq, record.clock_origin + record.arrival_time, arrival)
 
     # -- per tick --------------------------------------------------------------------
     def tick(self, now: float) -> LatencyEstimate:
@@ -155,22 +177,16 @@ class OnlineMonitor:
 def node_monitor(section: Mapping[str, Any], controller: Controller) -> OnlineMonitor | None:
     """The controller node's monitor from its section ``monitor`` (None: disabled).
 
-    The graph carries no robot reports of the commands (the plant applies plain
-    ``Twist`` messages), so a graph run needs ``source: oracle`` (the emulator's
-    ``/wifi/latency`` records).
+    ``feedback``: the plant's echo of each command it received
+    (``wifi_nmpc_common.wire.CMD_RECEIVED_TOPIC``), matched by value to the sends;
+    ``oracle``: the emulator's ``/wifi/latency`` records.
 
     Raises:
-        ConfigError: the section is invalid, or asks for ``feedback``.
+        ConfigError: the section is invalid.
     """
     config = MonitorConfig.from_dict(section, "monitor")
     if not config.enabled:
         return None
-    if config.source != "oracle":
-        raise ConfigError(
-            "monitor.source",
-            "must be 'oracle' in the graph (it carries no command reports yet), got "
-            f"{config.source!r}",
-        )
     settings = controller.config
     initial = DelayFigures(settings.nominal_delay, settings.delta_p99, settings.tau_max)
     retunable = ControllerRetuner(controller) if config.adapt else None

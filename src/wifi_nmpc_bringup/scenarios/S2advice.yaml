@@ -3,10 +3,10 @@
 # offset and duration the controller advises, once advice_after seconds have passed (issue 12).
 # In real time (orchestrate S2advice --time-mode real) the schedule starts with the link node,
 # so the commands first miss the service period; the renegotiation brings them back into it.
-# The new section: monitor (wifi_mpc_controller.monitor_config.MonitorConfig); the graph
-# carries no robot reports of the commands, so it reads the emulator's records (oracle).
+# The new section: monitor (wifi_mpc_controller.monitor_config.MonitorConfig); feedback: the
+# plant's echo of each command it received (/plant/cmd_received), matched to the sends.
 name: S2advice
-description: S2 with the latency monitor (oracle) and its TWT advice applied after 8 s
+description: S2 with the latency monitor (feedback) and its TWT advice applied after 8 s
 seed: 2
 steps: 200
 dt: 0.1
@@ -113,7 +113,7 @@ batch:
   lap_tolerance: 0.5
 monitor:
   enabled: true
-  source: oracle
+  source: feedback
   window: 4.0
   min_samples: 6
   confidence: 0.95

@@ -37,6 +37,9 @@ CMD_TX_TOPIC = "/wifi/cmd_vel_tx"  # controller -> link
 CMD_VEL_TOPIC = "/cmd_vel"  # link -> plant
 ODOM_RX_TOPIC = "/wifi/odom_rx"  # link -> controller (odometry over the second link)
 LATENCY_TOPIC = "/wifi/latency"
+# plant -> controller: geometry_msgs/TwistStamped, each command as it reached the robot,
+# stamped with that instant (as diff_drive_controller's cmd_vel_out); the monitor's feedback
+CMD_RECEIVED_TOPIC = "/plant/cmd_received"
 STATUS_TOPIC = "/controller/status"
 OBSTACLES_TOPIC = "/obstacles"
 REFERENCE_PATH_TOPIC = "/reference_path"
