@@ -85,7 +85,7 @@ def twt_advice(
     Args:
         estimate: the monitor's latest estimate (its clock is the observations').
         control_period: h [s].
-        send_offsets: recent sends' times after their tick [s].
+        send_offsets: recent sends' times after a tick of the timeline, mod h [s].
         margin: the wake start leads the early sends by this [s].
         timeline_origin: a tick instant on the estimate's clock [s]; ``wake_time`` is
             the advised wake start after it.
@@ -94,7 +94,13 @@ def twt_advice(
     offsets = np.asarray(send_offsets, dtype=float)
     if not math.isfinite(interval) or offsets.size == 0:
         return None
-    early, late = (float(v) for v in np.percentile(offsets, [5.0, 95.0]))
+    # the offsets are circular (mod h): unwrap them around their circular mean first
+    angles = (2.0 * math.pi / control_period) * offsets
+    centre = math.atan2(float(np.sin(angles).mean()), float(np.cos(angles).mean()))
+    centre *= control_period / (2.0 * math.pi)
+    half = control_period / 2.0
+    unwrapped = np.mod(offsets - centre + half, control_period) - half + centre
+    early, late = (float(v) for v in np.percentile(unwrapped, [5.0, 95.0]))
     send_offset = early
     measured_offset = (estimate.twt_wake_start - timeline_origin) % interval
     ratio = control_period / interval

@@ -60,15 +60,16 @@ class OnlineMonitor:
         self._offsets: deque[float] = deque(maxlen=SEND_HISTORY)
         self._by_command: dict[tuple[float, float], int] = {}
         self._first_tick = math.nan
-        self._last_tick = math.nan
+        self._origin = math.nan  # the first tick: the timeline the send offsets refer to
         self.estimate: LatencyEstimate | None = None
         self.advice: TwtAdvice | None = None
         self.retunes = 0
 
     # -- observations ----------------------------------------------------------------
     def _send_offset(self, send_time: float) -> None:
-        if math.isfinite(self._last_tick):
-            self._offsets.append((send_time - self._last_tick) % self.dt)
+        # after the first tick, not the last: a tick's own jitter stays out of the advice
+        if math.isfinite(self._origin):
+            self._offsets.append((send_time - self._origin) % self.dt)
 
     def sent(self, seq: int, send_time: float, command: tuple[float, float] | None = None) -> None:
         """Command ``seq`` (``(v, omega)``) left at ``send_time`` [s] (its report comes later)."""
@@ -111,7 +112,8 @@ class OnlineMonitor:
         """Estimate at the tick ``now`` [s], retune the controller, renew the advice."""
         if math.isnan(self._first_tick):
             self._first_tick = now
-        self._last_tick = now
+        if math.isnan(self._origin):
+            self._origin = now
         estimate = self.monitor.update(now)
         figures = self.adapter.step(now, estimate)
         if figures is not None and self.retunable is not None:
@@ -120,7 +122,8 @@ class OnlineMonitor:
         self.estimate = estimate
         if now - self._first_tick >= self.config.advice_after and estimate.valid:
             offsets = np.array(self._offsets, dtype=float)
-            self.advice = twt_advice(estimate, self.dt, offsets, self.config.advice_margin, now)
+            margin = self.config.advice_margin
+            self.advice = twt_advice(estimate, self.dt, offsets, margin, self._origin)
         return estimate
 
     def renegotiated(self, time: float) -> None:
