@@ -168,6 +168,10 @@ def test_order_statistic_and_wilson_bounds() -> None:
     low, high = order_statistic_bounds(values, 0.99, 0.95)
     assert low < math.log(100.0) < high
     assert order_statistic_bounds(values[:20], 0.99, 0.95)[1] == math.inf
+    for n in (3, 20, 200):  # the bounds hold the point estimate
+        sample = np.sort(values[:: 2000 // n][:n])
+        low, high = order_statistic_bounds(sample, 0.99, 0.95)
+        assert low <= float(np.percentile(sample, 99.0)) <= high
     low, high = wilson_interval(8, 100, 0.95)
     assert low < 0.08 < high and low >= 0.0 and high <= 1.0
 

@@ -79,6 +79,7 @@ def twt_advice(
     send_offsets: FloatArray,
     margin: float,
     timeline_origin: float = 0.0,
+    tolerance: float = 0.002,
 ) -> TwtAdvice | None:
     """The advice of the module docstring; None without a fitted schedule or sends.
 
@@ -89,6 +90,8 @@ def twt_advice(
         margin: the wake start leads the early sends by this [s].
         timeline_origin: a tick instant on the estimate's clock [s]; ``wake_time`` is
             the advised wake start after it.
+        tolerance: ``aligned_now`` while the commands' predicted mean wait for the
+            schedule is at most this [s] (then the advice need not be acted on).
     """
     interval = estimate.twt_interval
     offsets = np.asarray(send_offsets, dtype=float)
@@ -103,15 +106,12 @@ def twt_advice(
     early, late = (float(v) for v in np.percentile(unwrapped, [5.0, 95.0]))
     send_offset = early
     measured_offset = (estimate.twt_wake_start - timeline_origin) % interval
-    ratio = control_period / interval
-    divides = abs(ratio - round(ratio)) < 1e-3 * max(ratio, 1.0) and round(ratio) >= 1
     advised_interval = control_period
     wake_offset = (send_offset - margin) % advised_interval
     duration = min(late - early + 2.0 * margin, advised_interval / 2.0)
     shift = (wake_offset - measured_offset) % advised_interval
-    # the wait every command sees now (send offset after the measured wake start)
-    send_after_wake = (send_offset - measured_offset) % interval
-    waits_now = divides and send_after_wake > estimate.twt_duration
+    # the commands wait for the schedule now: their predicted delay exceeds the residual
+    waits_now = estimate.predicted_d_bar - estimate.residual_mean > tolerance
     return TwtAdvice(
         measured_interval=interval,
         measured_offset=measured_offset,
@@ -120,7 +120,7 @@ def twt_advice(
         wake_time=timeline_origin + wake_offset,
         duration=duration,
         shift=shift,
-        aligned_now=divides and not waits_now,
+        aligned_now=not waits_now,
         current_d_bar=estimate.predicted_d_bar,
         current_delta_p99=estimate.predicted_delta_p99,
         advised_d_bar=estimate.residual_mean,

@@ -122,10 +122,11 @@ def order_statistic_bounds(
         return math.nan, math.nan
     z = NormalDist().inv_cdf(0.5 + confidence / 2.0)
     spread = z * math.sqrt(n * quantile * (1.0 - quantile))
+    # 1-based ranks j <= k with P(X_(j) <= x_q <= X_(k)) ~ confidence
     low_rank = math.floor(n * quantile - spread)
     high_rank = math.ceil(n * quantile + spread)
-    low = float(sorted_values[low_rank]) if low_rank >= 0 else -math.inf
-    high = float(sorted_values[high_rank]) if high_rank <= n - 1 else math.inf
+    low = float(sorted_values[low_rank - 1]) if low_rank >= 1 else -math.inf
+    high = float(sorted_values[high_rank - 1]) if high_rank <= n else math.inf
     return low, high
 
 

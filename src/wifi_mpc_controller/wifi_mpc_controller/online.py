@@ -123,7 +123,8 @@ class OnlineMonitor:
         if now - self._first_tick >= self.config.advice_after and estimate.valid:
             offsets = np.array(self._offsets, dtype=float)
             margin = self.config.advice_margin
-            self.advice = twt_advice(estimate, self.dt, offsets, margin, self._origin)
+            tolerance = self.config.advice_tolerance
+            self.advice = twt_advice(estimate, self.dt, offsets, margin, self._origin, tolerance)
         return estimate
 
     def renegotiated(self, time: float) -> None:
@@ -172,6 +173,7 @@ class OnlineMonitor:
                     MonitorKey.ADVICE_WAKE_TIME: a.wake_time,
                     MonitorKey.ADVICE_DURATION: a.duration,
                     MonitorKey.ADVICE_DELTA_P99: a.advised_delta_p99,
+                    MonitorKey.ADVICE_NEEDED: not a.aligned_now,
                 }
             )
         return values

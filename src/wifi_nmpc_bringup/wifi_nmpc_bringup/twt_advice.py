@@ -181,7 +181,8 @@ def advise_from_commands(
     index = np.clip(np.searchsorted(ticks, sends, side="right") - 1, 0, ticks.size - 1)
     offsets = np.mod(sends - ticks[index], dt)
     window = offsets[-round(config.window / dt) :]
-    advice = twt_advice(estimate, dt, window, config.advice_margin, float(ticks[-1]))
+    margin, tolerance = config.advice_margin, config.advice_tolerance
+    advice = twt_advice(estimate, dt, window, margin, float(ticks[-1]), tolerance)
     current = advised = None
     if advice is not None and scenario.link.enabled:
         link = scenario.link.updated({"twt": {"wake_duration": advice.duration}})

@@ -216,6 +216,7 @@ class MonitorKey(StrEnum):
     ADVICE_WAKE_TIME = "advice_wake_time"  # an advised wake start, node clock
     ADVICE_DURATION = "advice_duration"  # wake duration covering the sends
     ADVICE_DELTA_P99 = "advice_delta_p99"  # expected under the monitor's fit
+    ADVICE_NEEDED = "advice_needed"  # "true": the commands wait for the schedule now
 
 
 def monitor_values(values: Mapping[MonitorKey, float | int | bool | str]) -> dict[str, str]:
@@ -232,7 +233,13 @@ def monitor_values(values: Mapping[MonitorKey, float | int | bool | str]) -> dic
 
 
 def monitor_advice(values: Mapping[str, str]) -> tuple[float, float, float] | None:
-    """``(interval, wake time on the node clock, duration)`` [s] of a monitor status, or None."""
+    """``(interval, wake time on the node clock, duration)`` [s] to act on, or None.
+
+    None without advice, or while the monitor says the commands do not wait for the
+    schedule (``advice_needed`` not ``true``).
+    """
+    if values.get(MonitorKey.ADVICE_NEEDED) != "true":
+        return None
     try:
         advice = tuple(
             float(values[key])

@@ -80,7 +80,8 @@ class RolloutMonitor:
             self._reported = len(received)
         estimate = self.online.tick(now)
         advice = self.online.advice
-        if self.config.apply_advice and advice is not None and link is not None:
+        acting = advice is not None and not advice.aligned_now  # the commands wait now
+        if self.config.apply_advice and acting and link is not None and advice is not None:
             tolerance = self.config.advice_tolerance
             interval, wake, duration = advice.interval, advice.wake_time, advice.duration
             if link.renegotiate(now, interval, wake, duration, tolerance):

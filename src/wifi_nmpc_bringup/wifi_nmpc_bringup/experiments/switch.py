@@ -3,11 +3,13 @@
     python -m wifi_nmpc_bringup.experiments.switch S2switch --rollouts 8 --out results/switch
 
 A scenario with ``link_changes`` and a ``monitor`` section (``S2switch``: TWT wake
-interval 100 -> 190 ms at 10 s) is run in the batch loop under four conditions on
+interval 100 -> 190 ms at 10 s) is run in the batch loop under five conditions on
 the same draws (paired, rollout ``r`` of each shares every random stream):
 
 * ``adaptive``: the scenario as written (tube calibrated on the first link, retuned
   online from the monitor);
+* ``adaptive_advice``: the same, and the link follows the monitor's TWT advice
+  (``monitor.apply_advice``: the station renegotiates its schedule);
 * ``fixed``: the same tube, not retuned (the monitor only watches);
 * ``worst_case``: the tube calibrated on the worst segment's link throughout;
 * ``baseline``: the no-delay baseline (ideal link, the standard NMPC; S1's setting).
@@ -47,7 +49,7 @@ from wifi_nmpc_common.errors import WifiNmpcError
 TOLERANCE = 0.10
 """Relative distance of the estimate to the truth that counts as converged."""
 
-CONDITIONS = ("adaptive", "fixed", "worst_case", "baseline")
+CONDITIONS = ("adaptive", "adaptive_advice", "fixed", "worst_case", "baseline")
 
 
 def segment_truth(scenario: Scenario) -> list[Calibration]:
@@ -69,7 +71,7 @@ def _watch_only(scenario: Scenario) -> Any:
 
 
 def conditions(scenario: Scenario, truths: Sequence[Calibration]) -> dict[str, Scenario]:
-    """The four resolved scenarios of the experiment (module docstring)."""
+    """The five resolved scenarios of the experiment (module docstring)."""
     adaptive, _ = calibrated_scenario(scenario)
     baseline_link = LinkConfig.from_dict({"enabled": False})
     baseline = adaptive.replace(
@@ -78,8 +80,10 @@ def conditions(scenario: Scenario, truths: Sequence[Calibration]) -> dict[str, S
         controller=adaptive.controller.with_latency(0.0, 0.0, 0.0),
         monitor=type(scenario.monitor)(),
     ).with_controller(variant="nmpc")
+    advised = type(scenario.monitor).from_dict({**adaptive.monitor.to_dict(), "apply_advice": True})
     return {
         "adaptive": adaptive,
+        "adaptive_advice": adaptive.replace(monitor=advised),
         "fixed": adaptive.replace(monitor=_watch_only(adaptive)),
         "worst_case": _worst(adaptive, truths),
         "baseline": baseline,
@@ -87,12 +91,15 @@ def conditions(scenario: Scenario, truths: Sequence[Calibration]) -> dict[str, S
 
 
 def convergence_times(
-    result: RolloutResult, scenario: Scenario, truths: Sequence[Calibration]
+    result: RolloutResult,
+    scenario: Scenario,
+    truths: Sequence[Calibration],
+    field: str = "predicted_delta_p99",
 ) -> list[float]:
-    """Per change: seconds until the predicted delta_P99 is within 10 % for good (NaN: never)."""
+    """Per change: seconds until the estimate ``field`` is within 10 % for good (NaN: never)."""
     trace = result.extra["monitor"]["trace"]
     times = np.asarray(trace["time"], dtype=float)
-    estimate = np.asarray(trace["predicted_delta_p99"], dtype=float)
+    estimate = np.asarray(trace[field], dtype=float)
     valid = np.asarray(trace["valid"], dtype=bool)
     bounds = [change.at for change in scenario.link_changes] + [math.inf]
     found = []
@@ -153,8 +160,15 @@ def run_switch(scenario: Scenario, rollouts: int, out: Path) -> dict[str, Any]:
                 ]
             ),
         }
+        first = scenario.link_changes[0].at
+        late = [float(np.nanmean(r.delays[r.send_times >= first + 2.0])) for r in rows]
+        entry["mean_delay_from_change_plus_2s"] = _interval(late)
         if rows[0].extra.get("monitor"):
             entry["convergence_s"] = [convergence_times(r, runs[name], truths) for r in rows]
+            entry["convergence_window_s"] = [
+                convergence_times(r, runs[name], truths, "delta_p99") for r in rows
+            ]
+            entry["renegotiations"] = [r.extra["monitor"]["renegotiations"] for r in rows]
             entry["change_times"] = [r.extra["monitor"]["change_times"] for r in rows]
             entry["advice"] = rows[0].extra["monitor"]["advice"]
         summary["conditions"][name] = entry
