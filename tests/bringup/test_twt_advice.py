@@ -15,7 +15,13 @@ from wifi_mpc_controller.monitor_config import MonitorConfig
 from wifi_mpc_controller.online import OnlineMonitor
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.twt_advice import advise_from_commands, best_point, model_point, twt_sweep
-from wifi_nmpc_common.wire import NS, MonitorKey, monitor_advice, monitor_values
+from wifi_nmpc_common.wire import (
+    MONITOR_STATUS_NAME,
+    NS,
+    MonitorKey,
+    monitor_advice,
+    monitor_values,
+)
 
 SEND_OFFSET = 0.002  # [s] after each tick
 
@@ -76,7 +82,8 @@ def test_the_link_follows_the_advice_in_the_monitor_status() -> None:
         outcome = link.transmit(send - 5.0)
         online.observe(k, send, send + outcome.delay if outcome.delivered else None)
         values = monitor_values(online.status_values())
-        result = follow_advice(link, values, round(tick * NS), origin_ns, 0.002)
+        named = {MONITOR_STATUS_NAME: values}
+        result = follow_advice(link, named, round(tick * NS), origin_ns, 0.002)
         applied = applied or result
     assert applied is not None
     interval, phase, duration = applied

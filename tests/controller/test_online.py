@@ -57,8 +57,9 @@ def test_records_of_the_command_link_feed_the_oracle() -> None:
 
 def test_the_node_monitor_follows_the_section() -> None:
     controller = make_controller(ControllerConfig.from_dict({"variant": "tube"}))
-    assert node_monitor({}, controller) is None
+    assert not node_monitor({}, controller).config.enabled
+    assert node_monitor({}, controller).retunable is None
     online = node_monitor({"enabled": True, "source": "feedback"}, controller)
-    assert online is not None and online.retunable is not None
+    assert online.retunable is not None
     with pytest.raises(ConfigError, match=r"^monitor\.window"):
         node_monitor({"enabled": True, "window": -1.0}, controller)

@@ -13,7 +13,6 @@ each command that reached the robot is echoed on ``/plant/cmd_received`` (TwistS
 from __future__ import annotations
 
 import time
-from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
@@ -25,8 +24,9 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-from unicycle_sim import lockstep as ls
-from unicycle_sim.plant import PlantConfig, UnicyclePlant
+from unicycle_sim import actions as act
+from unicycle_sim.lockstep import Lockstep
+from unicycle_sim.plant import FloatArray, PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig, reference_poses
 from wifi_nmpc_common import wire
 from wifi_nmpc_common.rng import child_rng
@@ -52,7 +52,7 @@ class PlantNode(Node):
         rng = child_rng(run.seed, "rollout", s.rollout, "plant")
         start = plant_config.start_state(self.world.reference.state(0.0))
         plant = UnicyclePlant(plant_config, start, rng)
-        lockstep = ls.Lockstep(s.lockstep_config(self._dt_ns)) if s.publish_clock else None
+        lockstep = Lockstep(s.lockstep_config(self._dt_ns)) if s.publish_clock else None
         self.driver = PlantDriver(plant, s, lockstep)
         odom_qos, latched = make_qos(s.odom_reliability, 10), qos_profile(wire.LATCHED_QOS)
         self._odom_pub = self.create_publisher(Odometry, wire.ODOM_TOPIC, odom_qos)
@@ -98,7 +98,7 @@ class PlantNode(Node):
         lockstep = self.driver.lockstep
         return lockstep.now_ns if lockstep is not None else self.get_clock().now().nanoseconds
 
-    def _odometry(self, state: Any, ns: int) -> Odometry:
+    def _odometry(self, state: FloatArray, ns: int) -> Odometry:
         message = Odometry()
         message.header.stamp = time_msg(ns)
         message.header.frame_id = self.settings.frame_id
@@ -166,26 +166,26 @@ class PlantNode(Node):
         assert self.driver.lockstep is not None
         self.driver.lockstep.on_odometry_delivered(wire.stamp_to_ns(message.header.stamp))
 
-    def _do(self, actions: list[ls.Action]) -> None:
+    def _do(self, actions: list[act.Action]) -> None:
         for action in actions:
             match action:
-                case ls.PublishOdometry(time_ns=ns):
+                case act.PublishOdometry(time_ns=ns):
                     self._truth_pub.publish(self._odometry(self.driver.plant.state, ns))
                     self._odom_pub.publish(self._odometry(self.driver.plant.measure(), ns))
-                case ls.PublishClock(time_ns=ns):
+                case act.PublishClock(time_ns=ns):
                     self._clock_pub.publish(Clock(clock=time_msg(ns)))
-                case ls.Start(time_ns=ns):
+                case act.Start(time_ns=ns):
                     self._publish_world()
                     self.get_logger().info(f"started: t0 = {wire.ns_to_seconds(ns):.3f} s")
-                case ls.LogProgress():
+                case act.LogProgress():
                     self.get_logger().info(self.driver.progress_line())
-                case ls.Warn(message=text):
+                case act.Warn(message=text):
                     self.get_logger().warning(text)
-                case ls.ReportCommand(time_ns=ns, v=v, omega=omega):
+                case act.ReportCommand(time_ns=ns, v=v, omega=omega):
                     echo = TwistStamped(header=Header(stamp=time_msg(ns)))
                     echo.twist.linear.x, echo.twist.angular.z = v, omega
                     self._echo_pub.publish(echo)
-                case ls.Finish():
+                case act.Finish():
                     self.get_logger().info(self.driver.finish_line())
                     self.context.try_shutdown()
 

@@ -21,12 +21,12 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -48,7 +48,6 @@ from wifi_nmpc_common.wire import (
     CLOCK_QOS,
     CLOCK_TOPIC,
     LATENCY_QOS,
-    MONITOR_STATUS_NAME,
     PACKET_RECORD_FIELDS,
     STATUS_TOPIC,
     stamp_to_ns,
@@ -84,7 +83,7 @@ class LinkEmulatorNode(Node):
         if self.settings.follow_twt_advice and isinstance(self._cmd, ScheduledLink):
             self.create_subscription(DiagnosticArray, STATUS_TOPIC, self._on_status, 10)
         self.releaser = Releaser(line, self._send, measure=not self._sim_time)
-        self._outputs: list[Any] = [None] * len(hops)
+        self._outputs: list[Publisher | None] = [None] * len(hops)
         self._types = [hop.message_type for hop in self._hops]
         self._records = self.create_publisher(
             Float64MultiArray, self.settings.record_topic, qos_profile(LATENCY_QOS)
@@ -116,8 +115,7 @@ class LinkEmulatorNode(Node):
         """The controller's TWT advice: renegotiate the command link's schedule."""
         named = {s.name: {kv.key: kv.value for kv in s.values} for s in message.status}
         now_ns, tolerance = self.get_clock().now().nanoseconds, self.settings.advice_tolerance
-        values = named.get(MONITOR_STATUS_NAME, {})
-        if applied := follow_advice(self._cmd, values, now_ns, self._origin_ns, tolerance):
+        if applied := follow_advice(self._cmd, named, now_ns, self._origin_ns, tolerance):
             self.get_logger().info(f"TWT renegotiated (interval, phase, duration): {applied}")
 
     def _connect(self, index: int, type_name: str) -> None:
@@ -168,7 +166,9 @@ class LinkEmulatorNode(Node):
             self._send(index, data)
 
     def _send(self, index: int, payload: bytes) -> None:
-        self._outputs[index].publish(payload)
+        output = self._outputs[index]
+        assert output is not None, "a hop sends only once its type is known"
+        output.publish(payload)
 
     def _drain_clock(self) -> None:
         """Take /clock updates that reached us but wait in the executor's queue."""

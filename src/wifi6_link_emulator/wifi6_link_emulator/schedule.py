@@ -34,7 +34,7 @@ from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.validation import reject_unknown_keys, require_mapping, require_range
-from wifi_nmpc_common.wire import NS, monitor_advice
+from wifi_nmpc_common.wire import MONITOR_STATUS_NAME, NS, monitor_advice
 
 
 @dataclass(frozen=True)
@@ -220,16 +220,17 @@ class ScheduledLink:
 
 
 def follow_advice(
-    link: ScheduledLink,
-    values: Mapping[str, str],
+    link: object,
+    statuses: Mapping[str, Mapping[str, str]],
     now_ns: int,
     origin_ns: int,
     tolerance: float,
 ) -> tuple[float, float, float] | None:
-    """Renegotiate ``link`` to the TWT advice in a monitor status's key/values.
+    """Renegotiate ``link`` (a :class:`ScheduledLink`) to the TWT advice of the controller.
 
     Args:
-        values: the ``latency_monitor`` status (``wifi_nmpc_common.wire.MonitorKey``).
+        statuses: name -> key/values of a ``/controller/status`` message; the advice is
+            in ``latency_monitor`` (``wifi_nmpc_common.wire.MonitorKey``).
         now_ns: the node clock [ns]; origin_ns: its model timeline's 0 [ns].
         tolerance: see :meth:`ScheduledLink.renegotiate` [s].
 
@@ -237,8 +238,8 @@ def follow_advice(
         ``(interval, phase, duration)`` [s] of the new schedule, or None (no advice, or
         the schedule in force already is it).
     """
-    advice = monitor_advice(values)
-    if advice is None:
+    advice = monitor_advice(statuses.get(MONITOR_STATUS_NAME, {}))
+    if advice is None or not isinstance(link, ScheduledLink):
         return None
     interval, wake_time, duration = advice
     now = (now_ns - origin_ns) / NS

@@ -89,9 +89,9 @@ class ControllerNode(Node):
         )
         # the latency monitor (section monitor): the robot's echoes, or the link's records
         self.online = node_monitor(sections["monitor"], self.controller)
-        if self.online is not None and self.online.config.source == "feedback":
+        if self.online.config.enabled and self.online.config.source == "feedback":
             self.create_subscription(TwistStamped, CMD_RECEIVED_TOPIC, self._on_echo, 100)
-        elif self.online is not None:
+        elif self.online.config.enabled:
             qos = qos_profile(LATENCY_QOS)
             self.create_subscription(Float64MultiArray, LATENCY_TOPIC, self._on_record, qos)
         self.loop = ControlLoop(
@@ -132,10 +132,11 @@ class ControllerNode(Node):
 
     def _matched(self) -> bool:
         """Our publishers reach the link, the recorder (and the clock owner)."""
-        return (
-            self._cmd_pub.get_subscription_count() >= self._wait_cmd
-            and self._status_pub.get_subscription_count() >= self._wait_status
+        cmd, status = (
+            self._cmd_pub.get_subscription_count(),
+            self._status_pub.get_subscription_count(),
         )
+        return bool(cmd >= self._wait_cmd and status >= self._wait_status)
 
     def _on_path(self, message: Path) -> None:
         self._do(self.loop.on_path(stamp_to_ns(message.header.stamp), self._matched()))
@@ -165,7 +166,7 @@ class ControllerNode(Node):
                     command = Twist()
                     command.linear.x, command.angular.z = v, omega
                     self._cmd_pub.publish(command)
-                    if self.online is not None:
+                    if self.online.config.enabled:
                         now = self.get_clock().now().nanoseconds / NS
                         self.online.sent(self.loop.ticks, now, (v, omega))
                 case PublishStatus(status=status, level=level, message=text):
@@ -177,7 +178,7 @@ class ControllerNode(Node):
                     message = DiagnosticArray()
                     message.header.stamp = time_msg(status.tick_ns)
                     message.status = [entry]
-                    if self.online is not None:
+                    if self.online.config.enabled:
                         self.online.tick(status.tick_ns / NS)
                         values = monitor_values(self.online.status_values())
                         watch = DiagnosticStatus(name=MONITOR_STATUS_NAME, message="")

@@ -179,8 +179,9 @@ class OnlineMonitor:
         return values
 
 
-def node_monitor(section: Mapping[str, Any], controller: Controller) -> OnlineMonitor | None:
-    """The controller node's monitor from its section ``monitor`` (None: disabled).
+def node_monitor(section: Mapping[str, Any], controller: Controller) -> OnlineMonitor:
+    """The controller node's monitor from its section ``monitor`` (``config.enabled`` says
+    whether the node feeds and publishes it).
 
     ``feedback``: the plant's echo of each command it received
     (``wifi_nmpc_common.wire.CMD_RECEIVED_TOPIC``), matched by value to the sends;
@@ -190,9 +191,7 @@ def node_monitor(section: Mapping[str, Any], controller: Controller) -> OnlineMo
         ConfigError: the section is invalid.
     """
     config = MonitorConfig.from_dict(section, "monitor")
-    if not config.enabled:
-        return None
     settings = controller.config
     initial = DelayFigures(settings.nominal_delay, settings.delta_p99, settings.tau_max)
-    retunable = ControllerRetuner(controller) if config.adapt else None
+    retunable = ControllerRetuner(controller) if config.adapt and config.enabled else None
     return OnlineMonitor(config, settings.dt, initial, retunable)
