@@ -14,6 +14,7 @@ from unicycle_sim.plant_driver import PlantNodeConfig
 from wifi6_link_emulator.delay_line import HopConfig, LinkNodeConfig
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.control_loop import ControllerNodeConfig
+from wifi_mpc_controller.monitor_config import MonitorConfig
 from wifi_nmpc_bringup.config.graph import GraphConfig
 from wifi_nmpc_bringup.config.scenario import BatchConfig
 from wifi_nmpc_bringup.graph.recording import RecorderConfig
@@ -38,6 +39,7 @@ SECTIONS: list[type[Section]] = [
     LinkNodeConfig,
     HopConfig,
     RecorderConfig,
+    MonitorConfig,
 ]
 
 

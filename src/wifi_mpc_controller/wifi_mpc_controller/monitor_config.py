@@ -1,144 +1,112 @@
 """Section ``monitor`` of a scenario: the online latency monitor and the adaptation.
 
 Defaults, ranges and their reasons are here, once (``docs/controller.md``, "Online
-latency monitor"). Times [s], rates [s/s].
+latency monitor"); the fields are :mod:`wifi_nmpc_common.schema` settings. Times [s],
+rates [s/s].
 """
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
 from wifi_nmpc_common.errors import ConfigError
-from wifi_nmpc_common.validation import (
-    reject_unknown_keys,
-    require_bool,
-    require_choice,
-    require_int,
-    require_mapping,
-    require_range,
-)
+from wifi_nmpc_common.schema import Section, setting
 
 SOURCES = ("feedback", "oracle")
 """``feedback``: the robot's reports of the commands it received (a real observable);
 ``oracle``: the emulator's ``/wifi/latency`` records (labelled so in results)."""
 
+MAX_CANDIDATES = 100_000
+"""Most candidate TWT intervals of the grid."""
+
 
 @dataclass(frozen=True)
-class MonitorConfig:
-    """The monitor's settings (section ``monitor``).
+class MonitorConfig(Section):
+    """The monitor's settings (section ``monitor``); each field's meaning is its description."""
 
-    Attributes:
-        enabled: run the monitor (default false: the loop is as without it).
-        source: ``feedback`` or ``oracle`` (:data:`SOURCES`).
-        window: sliding window of the estimates, by send time [s], in (0, 600].
-        min_samples: delivered commands in the window before an estimate is valid.
-        confidence: level of the confidence bounds, in (0, 1).
-        loss_timeout: a command not reported this long after its send is lost [s],
-            in (0, 60] (above the largest delay the link can produce).
-        interval_min, interval_max, interval_step: grid of candidate TWT intervals [s].
-        coherence: least mean resultant length of the deliveries modulo a candidate
-            interval for a TWT fit, in (0, 1).
-        change_threshold: a delivery deviating from the monitor's prediction by more
-            than this many robust standard deviations (floored) is an outlier.
-        change_count: consecutive outliers of one sign that declare a change.
-        change_floor: least deviation scale of the change test [s].
-        adapt: retune the controller from the estimates.
-        rate_up, rate_down: largest rate at which the used delta_P99, nominal delay
-            and P99 may rise / fall [s/s].
-        hysteresis: relative change below which the used figures stay, in [0, 1].
-        hysteresis_abs: absolute change below which they stay [s].
-        advice_margin: the advised wake start leads the early sends by this [s].
-        advice_after: no advice before this long after the first tick [s].
-        apply_advice: the link follows the advice (emulates the station renegotiating
-            its TWT agreement: graph and batch); advice_tolerance: only when the
-            advised wake start differs from the schedule in force by more than this [s].
-    """
+    FIELD = "monitor"
 
-    enabled: bool = False
-    source: str = "feedback"
-    window: float = 4.0
-    min_samples: int = 6
-    confidence: float = 0.95
-    loss_timeout: float = 0.5
-    interval_min: float = 0.01
-    interval_max: float = 0.5
-    interval_step: float = 0.0005
-    coherence: float = 0.95
-    change_threshold: float = 4.0
-    change_count: int = 3
-    change_floor: float = 0.002
-    adapt: bool = True
-    rate_up: float = 0.2
-    rate_down: float = 0.05
-    hysteresis: float = 0.1
-    hysteresis_abs: float = 0.001
-    advice_margin: float = 0.0015
-    advice_after: float = 2.0
-    apply_advice: bool = False
-    advice_tolerance: float = 0.002
+    enabled: bool = setting(False, "run the monitor (false: the loop is as without it)")
+    source: str = setting(
+        "feedback", "feedback: the robot's reports; oracle: the emulator's records", choices=SOURCES
+    )
+    window: float = setting(
+        4.0, "sliding window of the estimates, by send time", "s", low=0.0, high=600.0,
+        low_open=True,
+    )  # fmt: skip
+    min_samples: int = setting(
+        6, "delivered commands in the window before an estimate is valid", low=3, high=100_000
+    )
+    confidence: float = setting(
+        0.95, "level of the confidence bounds", low=0.0, high=1.0, low_open=True, high_open=True
+    )
+    loss_timeout: float = setting(
+        0.5, "a command not reported this long after its send is lost", "s", low=0.0,
+        high=60.0, low_open=True,
+    )  # fmt: skip
+    interval_min: float = setting(
+        0.01, "smallest candidate TWT interval", "s", low=0.0, high=10.0, low_open=True
+    )
+    interval_max: float = setting(
+        0.5, "largest candidate TWT interval (above interval_min)", "s", low=0.0, high=10.0,
+        low_open=True,
+    )  # fmt: skip
+    interval_step: float = setting(
+        0.0005, "spacing of the candidate intervals", "s", low=0.0, high=10.0, low_open=True
+    )
+    coherence: float = setting(
+        0.95, "least mean resultant length of the deliveries modulo a fitted interval",
+        low=0.0, high=1.0, low_open=True, high_open=True,
+    )  # fmt: skip
+    change_threshold: float = setting(
+        4.0, "a deviation beyond this many robust standard deviations is an outlier",
+        low=0.0, high=100.0, low_open=True,
+    )  # fmt: skip
+    change_count: int = setting(
+        3, "consecutive outliers of one sign that declare a change", low=1, high=1000
+    )
+    change_floor: float = setting(
+        0.002, "least deviation scale of the change test", "s", low=0.0, high=1.0
+    )
+    adapt: bool = setting(True, "retune the controller from the estimates")
+    rate_up: float = setting(
+        0.2, "largest rate at which the used delay figures rise", "s/s", low=0.0, high=1000.0
+    )
+    rate_down: float = setting(
+        0.05, "largest rate at which the used delay figures fall", "s/s", low=0.0, high=1000.0
+    )
+    hysteresis: float = setting(
+        0.1, "relative change below which the used figures stay", low=0.0, high=1.0
+    )
+    hysteresis_abs: float = setting(
+        0.001, "absolute change below which the used figures stay", "s", low=0.0, high=1.0
+    )
+    advice_margin: float = setting(
+        0.0015, "the advised wake start leads the early sends by this", "s", low=0.0, high=1.0
+    )
+    advice_after: float = setting(
+        2.0, "no advice before this long after the first tick", "s", low=0.0, high=1e6
+    )
+    apply_advice: bool = setting(
+        False, "the link follows the advice (the station renegotiates its TWT agreement)"
+    )
+    advice_tolerance: float = setting(
+        0.002, "advice is acted on only when the commands wait longer, and differs from the "
+        "schedule in force by more", "s", low=0.0, high=1.0,
+    )  # fmt: skip
 
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], field: str = "monitor") -> MonitorConfig:
-        """Validate ``data`` (unknown keys rejected); errors name the dotted field and range."""
-        require_mapping(field, data)
-        names = [f.name for f in dataclasses.fields(cls)]
-        reject_unknown_keys(field, data, names)
-        d = cls()
-
-        def get(name: str) -> Any:
-            return data.get(name, getattr(d, name))
-
-        def number(name: str, low: float, high: float, *, low_open: bool = False) -> float:
-            return require_range(f"{field}.{name}", get(name), low, high, low_open=low_open)
-
-        interval_min = number("interval_min", 0.0, 10.0, low_open=True)
-        interval_max = number("interval_max", 0.0, 10.0, low_open=True)
-        if interval_max <= interval_min:
+    def check(self, field: str) -> None:
+        """interval_max above interval_min; at most :data:`MAX_CANDIDATES` candidates."""
+        span = self.interval_max - self.interval_min
+        if span <= 0.0:
             raise ConfigError(
                 f"{field}.interval_max",
-                f"must be in ({interval_min:g}, 10] (above interval_min), got {interval_max:g}",
+                f"must be in ({self.interval_min:g}, 10] (above interval_min), "
+                f"got {self.interval_max:g}",
             )
-        interval_step = number("interval_step", 0.0, interval_max - interval_min, low_open=True)
-        if (interval_max - interval_min) / interval_step > 100_000:
+        if span / self.interval_step > MAX_CANDIDATES:
             raise ConfigError(
                 f"{field}.interval_step",
-                f"gives more than 100000 candidates; must be in "
-                f"[{(interval_max - interval_min) / 100_000:g}, {interval_max - interval_min:g}]",
+                f"gives more than {MAX_CANDIDATES} candidates; must be in "
+                f"[{span / MAX_CANDIDATES:g}, {span:g}]",
             )
-        confidence = number("confidence", 0.0, 1.0, low_open=True)
-        if confidence >= 1.0:
-            raise ConfigError(f"{field}.confidence", f"must be in (0, 1), got {confidence:g}")
-        coherence = number("coherence", 0.0, 1.0, low_open=True)
-        if coherence >= 1.0:
-            raise ConfigError(f"{field}.coherence", f"must be in (0, 1), got {coherence:g}")
-        return cls(
-            enabled=require_bool(f"{field}.enabled", get("enabled")),
-            source=require_choice(f"{field}.source", get("source"), SOURCES),
-            window=number("window", 0.0, 600.0, low_open=True),
-            min_samples=require_int(f"{field}.min_samples", get("min_samples"), 3, 100_000),
-            confidence=confidence,
-            loss_timeout=number("loss_timeout", 0.0, 60.0, low_open=True),
-            interval_min=interval_min,
-            interval_max=interval_max,
-            interval_step=interval_step,
-            coherence=coherence,
-            change_threshold=number("change_threshold", 0.0, 100.0, low_open=True),
-            change_count=require_int(f"{field}.change_count", get("change_count"), 1, 1000),
-            change_floor=number("change_floor", 0.0, 1.0),
-            adapt=require_bool(f"{field}.adapt", get("adapt")),
-            rate_up=number("rate_up", 0.0, 1000.0),
-            rate_down=number("rate_down", 0.0, 1000.0),
-            hysteresis=number("hysteresis", 0.0, 1.0),
-            hysteresis_abs=number("hysteresis_abs", 0.0, 1.0),
-            advice_margin=number("advice_margin", 0.0, 1.0),
-            advice_after=number("advice_after", 0.0, 1e6),
-            apply_advice=require_bool(f"{field}.apply_advice", get("apply_advice")),
-            advice_tolerance=number("advice_tolerance", 0.0, 1.0),
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain mapping that :meth:`from_dict` reads back."""
-        return dataclasses.asdict(self)
