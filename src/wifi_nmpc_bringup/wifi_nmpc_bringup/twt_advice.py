@@ -3,7 +3,7 @@
 ``design --from-bag BAG`` runs the latency monitor offline over a bag's commands,
 fits the TWT schedule relative to the control timeline (t0 = the header stamp of
 ``/reference_path``, ticks every h), and advises the wake interval and the wake
-offset after the tick. The offset is the best point of the link model's sweep
+offset after the tick. The offset is the best point (least P99 delay) of the link model's sweep
 (:func:`twt_sweep`: the scenario's link with each candidate interval and offset,
 sent at the run's own send offsets after the tick, the calibration's packets and
 statistics) over one interval of offsets; the expected figures are the model's
@@ -108,8 +108,12 @@ def twt_sweep(
 
 
 def best_point(points: Sequence[SweepPoint]) -> SweepPoint:
-    """The point of least delta_P99, then least mean delay."""
-    return min(points, key=lambda p: (round(p.delta_p99, 6), round(p.d_bar, 6)))
+    """The point of least P99 delay, then least delta_P99.
+
+    The P99 (``tau_max``) counts the wait and the spread together: least delta_P99 alone
+    would favour a schedule every command waits for equally long.
+    """
+    return min(points, key=lambda p: (round(p.p99, 6), round(p.delta_p99, 6)))
 
 
 @dataclass(frozen=True)
