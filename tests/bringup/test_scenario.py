@@ -130,3 +130,18 @@ def test_with_controller_revalidates() -> None:
     assert scenario.with_controller(delta_p99=0.003).controller.delta_p99 == 0.003
     with pytest.raises(ConfigError, match="delta_p99"):
         scenario.with_controller(delta_p99=-0.5)
+
+
+def test_link_changes_apply_to_each_rollouts_drawn_twt_phase() -> None:
+    data = load_scenario("S2switch").to_dict()
+    data["link"]["twt"]["phase"] = "random"
+    scenario = scenario_from_dict(data)
+    assert not scenario.twt_phase_pinned
+    phases = set()
+    for rollout in range(3):
+        base, switched = scenario.rollout_link_schedule(rollout).configs
+        assert base == scenario.rollout_link(rollout)
+        assert switched.twt.wake_interval == 0.19
+        assert switched.twt.phase == base.twt.phase  # the change keeps the rollout's phase
+        phases.add(base.twt.phase)
+    assert len(phases) == 3

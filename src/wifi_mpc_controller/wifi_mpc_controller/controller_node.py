@@ -8,12 +8,13 @@ header stamp of the latched ``/reference_path`` (the tick rules: see that
 module). This node turns messages into the loop's events and its actions into
 messages.
 
-Out: the command (geometry_msgs/Twist on ``/wifi/cmd_vel_tx``), sent
-``send_offset`` [s] after the tick on the node clock (0: at once), and one
-``/controller/status`` (diagnostic_msgs/DiagnosticArray) per tick: header
-stamp = tick time, one status ``controller`` (level OK, WARN on a fallback,
-ERROR on brake; message = solver status) whose key/values are
-:class:`wifi_nmpc_common.wire.StatusKey`.
+Out: the command (geometry_msgs/Twist on ``wifi/cmd_vel_tx``), sent ``send_offset``
+[s] after the tick on the node clock (0: at once), and one ``controller/status``
+(diagnostic_msgs/DiagnosticArray) per tick: header stamp = tick time, one status
+``controller`` (level OK, WARN on a fallback, ERROR on brake; message = solver
+status; keys :class:`wifi_nmpc_common.wire.StatusKey`); with section ``monitor``
+enabled a second status ``latency_monitor`` (:class:`~wifi_nmpc_common.wire.MonitorKey`)
+from :class:`~wifi_mpc_controller.online.OnlineMonitor`.
 """
 
 from __future__ import annotations
@@ -22,12 +23,13 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
 
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.control_loop import (
@@ -40,14 +42,20 @@ from wifi_mpc_controller.control_loop import (
     SendCommand,
 )
 from wifi_mpc_controller.controller import make_controller
+from wifi_mpc_controller.online import node_monitor
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
 from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
 from wifi_nmpc_common.wire import (
     CLOCK_QOS,
     CLOCK_TOPIC,
+    CMD_RECEIVED_TOPIC,
     CMD_TX_TOPIC,
     LATCHED_QOS,
+    LATENCY_QOS,
+    LATENCY_TOPIC,
+    MONITOR_STATUS_NAME,
+    NS,
     REFERENCE_PATH_TOPIC,
     STATUS_HARDWARE_ID,
     STATUS_NAME,
@@ -70,7 +78,7 @@ class ControllerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("controller")
-        sections = declare_config_file(self, ("controller", "world"))
+        sections = declare_config_file(self, ("controller", "world", "monitor"))
         # max_odom_age, odom_wait_timeout: settable while running (ros2 param set)
         settings = declare_section(self, ControllerNodeConfig, on_change=self._on_settings)
         self.config = ControllerConfig.from_dict(sections["controller"], "controller")
@@ -78,6 +86,16 @@ class ControllerNode(Node):
         self.controller = make_controller(
             self.config, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
         )
+        # the latency monitor (section monitor): the robot's echoes, or the link's records
+        self.online = node_monitor(sections["monitor"], self.controller)
+        if self.online.config.enabled and self.online.config.source == "feedback":
+            self.create_subscription(TwistStamped, CMD_RECEIVED_TOPIC, self._on_echo, 100)
+        elif self.online.config.enabled:
+            qos = qos_profile(LATENCY_QOS)
+            on_record = self.online.record
+            self.create_subscription(
+                Float64MultiArray, LATENCY_TOPIC, lambda m: on_record(list(m.data)), qos
+            )
         self.loop = ControlLoop(
             self.controller,
             world.reference,
@@ -134,6 +152,9 @@ class ControllerNode(Node):
         stamp = stamp_to_ns(message.header.stamp)
         self._do(self.loop.on_odometry(stamp, state, self._matched()))
 
+    def _on_echo(self, m: TwistStamped) -> None:
+        self.online.echoed(m.twist.linear.x, m.twist.angular.z, stamp_to_ns(m.header.stamp) / NS)
+
     def _on_clock(self, message: Clock) -> None:
         self._do(self.loop.on_clock(stamp_to_ns(message.clock)))
 
@@ -147,6 +168,8 @@ class ControllerNode(Node):
                     command = Twist()
                     command.linear.x, command.angular.z = v, omega
                     self._cmd_pub.publish(command)
+                    now = self.get_clock().now().nanoseconds / NS
+                    self.online.sent(self.loop.ticks, now, (v, omega))
                 case PublishStatus(status=status, level=level, message=text):
                     entry = DiagnosticStatus(
                         name=STATUS_NAME, hardware_id=STATUS_HARDWARE_ID, message=text
@@ -156,6 +179,11 @@ class ControllerNode(Node):
                     message = DiagnosticArray()
                     message.header.stamp = time_msg(status.tick_ns)
                     message.status = [entry]
+                    values = self.online.tick_status(status.tick_ns / NS)
+                    if values is not None:
+                        watch = DiagnosticStatus(name=MONITOR_STATUS_NAME, message="")
+                        watch.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+                        message.status.append(watch)
                     self._status_pub.publish(message)
                 case Log(text=text, warning=True):  # rclpy: one severity per call site
                     self.get_logger().warning(text)

@@ -44,6 +44,7 @@ from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.wire import (
     CLOCK_TOPIC,
+    CMD_RECEIVED_TOPIC,
     CMD_TX_TOPIC,
     CMD_VEL_TOPIC,
     GROUND_TRUTH_TOPIC,
@@ -66,6 +67,7 @@ GRAPH_TOPICS = {
     GROUND_TRUTH_TOPIC: "nav_msgs/msg/Odometry",
     CMD_TX_TOPIC: "geometry_msgs/msg/Twist",
     CMD_VEL_TOPIC: "geometry_msgs/msg/Twist",
+    CMD_RECEIVED_TOPIC: "geometry_msgs/msg/TwistStamped",
     LATENCY_TOPIC: "std_msgs/msg/Float64MultiArray",
     STATUS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
     OBSTACLES_TOPIC: "visualization_msgs/msg/MarkerArray",
@@ -88,9 +90,19 @@ def node_sections(scenario: Scenario, rollout: int = 0) -> dict[str, dict[str, A
         )
     run = scenario.run.to_dict()
     world = scenario.world.to_dict()
+    monitor = scenario.monitor.to_dict()
+    changes = {"changes": scenario.link_schedule.to_list()}
     return {
-        "link_emulator": {"run": run, "link": scenario.rollout_link(rollout).to_dict()},
-        "controller": {"controller": scenario.controller.to_dict(), "world": world},
+        "link_emulator": {
+            "run": run,
+            "link": scenario.rollout_link(rollout).to_dict(),
+            "link_changes": changes,
+        },
+        "controller": {
+            "controller": scenario.controller.to_dict(),
+            "world": world,
+            "monitor": monitor,
+        },
         "plant": {"run": run, "plant": scenario.plant.to_dict(), "world": world},
     }
 
@@ -193,6 +205,9 @@ def node_parameters(
         "links": links,
         # real time: SCHED_FIFO delivery thread where permitted (the node warns otherwise)
         "realtime_priority": 0 if sim else 50,
+        # the controller's TWT advice renegotiates the command link (monitor.apply_advice)
+        "follow_twt_advice": scenario.monitor.enabled and scenario.monitor.apply_advice,
+        "advice_tolerance": scenario.monitor.advice_tolerance,
         "cmd": {
             "input_topic": CMD_TX_TOPIC,
             "output_topic": CMD_VEL_TOPIC,
