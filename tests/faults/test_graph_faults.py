@@ -118,14 +118,14 @@ def test_stop_signal_to_orchestrate_stops_every_child_and_closes_the_bag(
 def test_sigterm_to_experiment_stops_its_workers(tmp_path: Path) -> None:
     run = subprocess.Popen(
         [sys.executable, "-m", "wifi_nmpc_bringup.experiments.run", "--scenarios", "S2",
-         "--rollouts", "8", "--workers", "2", "--output", str(tmp_path), "--no-figures",
+         "--rollouts", "64", "--workers", "2", "--output", str(tmp_path), "--no-figures",
          "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
     )  # fmt: skip
     try:
         _wait_for(lambda: len(process_tree([run.pid])) >= 3, 60.0, "the workers")
         workers = process_tree([run.pid]) - {run.pid}
-        time.sleep(1.0)  # the workers are busy (calibration, rollouts)
+        time.sleep(1.0)  # the workers are busy (calibration, rollouts: 8 took ~1 s alone)
         run.send_signal(signal.SIGTERM)
         _, err = run.communicate(timeout=30.0)
     finally:

@@ -35,6 +35,7 @@ from unicycle_sim.actions import (
     Finish,
     LogProgress,
     PublishOdometry,
+    ReportCommand,
     Start,
     Warn,
 )
@@ -252,7 +253,8 @@ class PlantDriver:
         self.plant.advance_to(max(self.plant_time(now_ns), self.plant.time))
         order = self.commands if stamp_ns is None else stamp_ns
         self.plant.apply_now(order, float(linear[0]), float(angular[2]))
-        return self._taken(wall)
+        # the robot's echo of the command it received (the latency monitor's feedback)
+        return self._taken(wall, [ReportCommand(now_ns, float(linear[0]), float(angular[2]))])
 
     def on_plan(
         self,
@@ -295,12 +297,13 @@ class PlantDriver:
         self.lockstep.on_command()
         return [Warn(text), *self.steps(wall)]
 
-    def _taken(self, wall: float) -> list[Action]:
+    def _taken(self, wall: float, echo: list[Action] | None = None) -> list[Action]:
+        echo = echo or []
         self.commands += 1
         if self.lockstep is None:
-            return []
+            return echo
         self.lockstep.on_command()
-        return self.steps(wall)
+        return [*echo, *self.steps(wall)]
 
     def on_realtime_tick(self, now_ns: int, ready: Callable[[], bool]) -> list[Action]:
         """Real time: the odometry timer fired at node time ``now_ns`` (``ready``: may start)."""

@@ -7,7 +7,7 @@ cores (:mod:`unicycle_sim.plant_driver`, :mod:`wifi_nmpc_common.world`).
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -34,6 +34,14 @@ def odometry_message(
     message.twist.twist.linear.x = float(applied[0])
     message.twist.twist.angular.z = float(applied[1])
     return message
+
+
+def command_echo(ns: int, v: float, omega: float) -> TwistStamped:
+    """The robot's echo of a received command: ``v`` [m/s], ``omega`` [rad/s], stamped ``ns``."""
+    echo = TwistStamped()
+    echo.header.stamp = time_msg(ns)
+    echo.twist.linear.x, echo.twist.angular.z = v, omega
+    return echo
 
 
 def obstacle_markers(world: World, frame_id: str, stamp: Time) -> MarkerArray:

@@ -9,12 +9,13 @@ module). This node turns messages into the loop's events and its actions into
 messages.
 
 Out: the command (``command_kind``, :data:`wifi_nmpc_common.wire.COMMAND_KINDS`:
-Twist / TwistStamped on ``/wifi/cmd_vel_tx`` or the plan on ``/wifi/plan_tx``), sent
+Twist / TwistStamped on ``wifi/cmd_vel_tx`` or the plan on ``wifi/plan_tx``), sent
 ``send_offset`` [s] after the tick on the node clock (0: at once), and one
-``/controller/status`` (diagnostic_msgs/DiagnosticArray) per tick: header
-stamp = tick time, one status ``controller`` (level OK, WARN on a fallback,
-ERROR on brake; message = solver status) whose key/values are
-:class:`wifi_nmpc_common.wire.StatusKey`.
+``controller/status`` (diagnostic_msgs/DiagnosticArray) per tick: header stamp = tick
+time, one status ``controller`` (level OK, WARN on a fallback, ERROR on brake; message =
+solver status; keys :class:`wifi_nmpc_common.wire.StatusKey`); with section ``monitor``
+enabled a second status ``latency_monitor`` (:class:`~wifi_nmpc_common.wire.MonitorKey`)
+from :class:`~wifi_mpc_controller.online.OnlineMonitor`.
 """
 
 from __future__ import annotations
@@ -23,11 +24,13 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray
 
 from wifi_mpc_controller import ros_messages as msgs
 from wifi_mpc_controller.config import ControllerConfig
@@ -40,13 +43,18 @@ from wifi_mpc_controller.control_loop import (
     SendCommand,
 )
 from wifi_mpc_controller.controller import make_controller
+from wifi_mpc_controller.online import node_monitor
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
 from wifi_nmpc_common.ros_types import make_qos, qos_profile
 from wifi_nmpc_common.wire import (
     CLOCK_QOS,
     CLOCK_TOPIC,
+    CMD_RECEIVED_TOPIC,
     LATCHED_QOS,
+    LATENCY_QOS,
+    LATENCY_TOPIC,
+    NS,
     REFERENCE_PATH_TOPIC,
     STATUS_QOS,
     STATUS_TOPIC,
@@ -62,7 +70,7 @@ class ControllerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("controller")
-        sections = declare_config_file(self, ("controller", "world"))
+        sections = declare_config_file(self, ("controller", "world", "monitor"))
         # max_odom_age, odom_wait_timeout: settable while running (ros2 param set)
         settings = declare_section(self, ControllerNodeConfig, on_change=self._on_settings)
         self.config = ControllerConfig.from_dict(sections["controller"], "controller")
@@ -70,6 +78,16 @@ class ControllerNode(Node):
         self.controller = make_controller(
             self.config, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
         )
+        # the latency monitor (section monitor): the robot's echoes, or the link's records
+        self.online = node_monitor(sections["monitor"], self.controller)
+        if self.online.config.enabled and self.online.config.source == "feedback":
+            self.create_subscription(TwistStamped, CMD_RECEIVED_TOPIC, self._on_echo, 100)
+        elif self.online.config.enabled:
+            qos = qos_profile(LATENCY_QOS)
+            on_record = self.online.record
+            self.create_subscription(
+                Float64MultiArray, LATENCY_TOPIC, lambda m: on_record(list(m.data)), qos
+            )
         self.loop = ControlLoop(
             self.controller,
             world.reference,
@@ -129,6 +147,9 @@ class ControllerNode(Node):
         stamp = stamp_to_ns(message.header.stamp)
         self._do(self.loop.on_odometry(stamp, state, self._matched()))
 
+    def _on_echo(self, m: TwistStamped) -> None:
+        self.online.echoed(m.twist.linear.x, m.twist.angular.z, stamp_to_ns(m.header.stamp) / NS)
+
     def _on_clock(self, message: Clock) -> None:
         self._do(self.loop.on_clock(stamp_to_ns(message.clock)))
 
@@ -138,10 +159,13 @@ class ControllerNode(Node):
     def _do(self, actions: list[Action]) -> None:
         for action in actions:
             match action:
-                case SendCommand():
+                case SendCommand(v=v, omega=omega):
                     self._cmd_pub.publish(msgs.command_message(self._kind, action, self.config.dt))
+                    now = self.get_clock().now().nanoseconds / NS
+                    self.online.sent(self.loop.ticks, now, (v, omega))
                 case PublishStatus(status=status, level=level, message=text):
-                    self._status_pub.publish(msgs.status_message(status, level, text))
+                    values = self.online.tick_status(status.tick_ns / NS)
+                    self._status_pub.publish(msgs.status_message(status, level, text, values))
                 case Log(text=text, warning=True):  # rclpy: one severity per call site
                     self.get_logger().warning(text)
                 case Log(text=text):

@@ -6,6 +6,8 @@ The controller node publishes what these return; the values come from the ROS-fr
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
@@ -15,6 +17,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 from wifi_mpc_controller.control_loop import Level, SendCommand
 from wifi_nmpc_common.ros_types import time_msg
 from wifi_nmpc_common.wire import (
+    MONITOR_STATUS_NAME,
     PLAN_JOINT,
     STATUS_HARDWARE_ID,
     STATUS_NAME,
@@ -54,12 +57,25 @@ LEVELS = {
 }
 
 
-def status_message(status: ControllerStatus, level: Level, text: str) -> DiagnosticArray:
-    """One ``/controller/status`` array: the status ``controller`` of tick ``status.tick_ns``."""
+def status_message(
+    status: ControllerStatus,
+    level: Level,
+    text: str,
+    monitor: Mapping[str, str] | None = None,
+) -> DiagnosticArray:
+    """One ``controller/status`` array: the status ``controller`` of tick ``status.tick_ns``.
+
+    With ``monitor`` (the latency monitor's wire strings) a second status
+    ``latency_monitor`` (keys :class:`wifi_nmpc_common.wire.MonitorKey`).
+    """
     entry = DiagnosticStatus(name=STATUS_NAME, hardware_id=STATUS_HARDWARE_ID, message=text)
     entry.level = LEVELS[level]
     entry.values = [KeyValue(key=k, value=v) for k, v in status.to_values().items()]
     message = DiagnosticArray()
     message.header.stamp = time_msg(status.tick_ns)
     message.status = [entry]
+    if monitor is not None:
+        watch = DiagnosticStatus(name=MONITOR_STATUS_NAME, message="")
+        watch.values = [KeyValue(key=k, value=v) for k, v in monitor.items()]
+        message.status.append(watch)
     return message

@@ -22,6 +22,8 @@ Top-level keys (``docs/experiments.md`` lists every nested key)::
     world: {...}            # unicycle_sim WorldConfig
     batch: {...}            # batch-loop settings (BatchConfig below), optional
     graph: {...}            # ROS graph settings, optional (config.graph.GraphConfig)
+    link_changes: [...]     # link changes mid-run, optional (wifi6_link_emulator.schedule)
+    monitor: {...}          # online latency monitor, optional (wifi_mpc_controller MonitorConfig)
 
 ``seed`` and ``dt`` are validated by :class:`wifi_nmpc_common.run.RunConfig`, the
 class the nodes read their section ``run`` with. ``controller.calibrate`` is a
@@ -41,8 +43,10 @@ from typing import Any
 
 from unicycle_sim.plant import PlantConfig
 from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.schedule import LinkChange, LinkSchedule
 from wifi6_link_emulator.streams import TWT_PHASE_RANDOM, rollout_link_config, split_twt_phase
 from wifi_mpc_controller.config import ControllerConfig
+from wifi_mpc_controller.monitor_config import MonitorConfig
 from wifi_nmpc_bringup.config.graph import GraphConfig
 from wifi_nmpc_common.ament import share_directory
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
@@ -77,6 +81,8 @@ TOP_LEVEL_KEYS = (
     "world",
     "batch",
     "graph",
+    "link_changes",
+    "monitor",
 )
 
 _DT_TOLERANCE = 1e-12
@@ -152,6 +158,20 @@ class Scenario:
     source: str = ""
     twt_phase_pinned: bool = True
     """``link.twt.phase`` is a number; else (``random`` or missing) drawn per rollout."""
+    link_changes: tuple[LinkChange, ...] = ()
+    monitor: MonitorConfig = field(default_factory=MonitorConfig)
+
+    @property
+    def link_schedule(self) -> LinkSchedule:
+        """The link and its changes mid-run (``link_changes``), TWT phase as parsed."""
+        return LinkSchedule(self.link, self.link_changes)
+
+    def rollout_link_schedule(self, rollout: int | str) -> LinkSchedule:
+        """Rollout ``rollout``'s link (:meth:`rollout_link`) and the changes applied to it."""
+        base = self.rollout_link(rollout)
+        if base == self.link:
+            return self.link_schedule
+        return LinkSchedule.from_list(base, self.link_schedule.to_list(), "link_changes")
 
     @property
     def duration(self) -> float:
@@ -188,6 +208,10 @@ class Scenario:
         }
         if self.graph is not None:
             data["graph"] = self.graph.to_dict()
+        if self.link_changes:
+            data["link_changes"] = self.link_schedule.to_list()
+        if self.monitor != MonitorConfig():
+            data["monitor"] = self.monitor.to_dict()
         return data
 
     def _link_dict(self) -> dict[str, Any]:
@@ -236,6 +260,9 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
 
     link_data, twt_phase_pinned = split_twt_phase(require_mapping("link", data["link"]))
     link = LinkConfig.from_dict(link_data, "link")
+    schedule = LinkSchedule.from_list(link, data.get("link_changes"), "link_changes")
+    monitor_data = require_mapping("monitor", data.get("monitor", {}))
+    monitor = MonitorConfig.from_dict(monitor_data, "monitor")
 
     controller_data = dict(require_mapping("controller", data["controller"]))
     calibrate = require_bool(
@@ -297,6 +324,8 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
         graph=graph,
         source=source,
         twt_phase_pinned=twt_phase_pinned,
+        link_changes=schedule.changes,
+        monitor=monitor,
     )
 
 
