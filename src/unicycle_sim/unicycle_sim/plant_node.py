@@ -1,13 +1,13 @@
 """ROS 2 node ``plant``: the unicycle robot, its world, and (optionally) the clock.
 
-Runs :class:`~unicycle_sim.plant_driver.PlantDriver` (the exact unicycle, each
-``/cmd_vel`` Twist applied when it arrives, malformed ones rejected; ``command_kind``:
-that module; the start, real-time and lockstep rules too) and publishes ``/odom`` and
-``/plant/ground_truth`` (nav_msgs/Odometry) at ``odom_rate``, ``/obstacles``
-(MarkerArray) and ``/reference_path`` (Path, header stamp = the reference's time
-origin t0), latched, and with ``publish_clock`` ``/clock``, the lockstep fed the
-controller's statuses, the ``/wifi/latency`` records and the delivered odometry.
-A lockstep run with timeouts ends with exit status 1."""
+Runs :class:`~unicycle_sim.plant_driver.PlantDriver` (the exact unicycle; ``cmd_vel``
+commands, or plans with ``command_kind``, applied on arrival, malformed ones rejected;
+start, real-time and lockstep rules: that module). Publishes ``odom`` and
+``plant/ground_truth`` (Odometry) at ``odom_rate``, latched ``obstacles`` (MarkerArray)
+and ``reference_path`` (Path, stamp = the reference's time origin t0), each Twist that
+reached the robot on ``plant/cmd_received`` (TwistStamped, stamped on arrival), and with
+``publish_clock`` ``/clock``, the lockstep fed the statuses, ``wifi/latency`` records
+and delivered odometry. A lockstep run with timeouts ends with exit status 1."""
 
 from __future__ import annotations
 
@@ -51,19 +51,17 @@ class PlantNode(Node):
         plant_config = PlantConfig.from_dict(sections["plant"], "plant")
         self.world = World(WorldConfig.from_dict(sections["world"], "world"))
         self._dt_ns = wire.seconds_to_ns(run.dt)
-        plant = UnicyclePlant(
-            plant_config,
-            plant_config.start_state(self.world.reference.state(0.0)),
-            child_rng(run.seed, "rollout", s.rollout, "plant"),
-        )
+        rng = child_rng(run.seed, "rollout", s.rollout, "plant")
+        start = plant_config.start_state(self.world.reference.state(0.0))
+        plant = UnicyclePlant(plant_config, start, rng)
         lockstep = Lockstep(s.lockstep_config(self._dt_ns)) if s.publish_clock else None
         self.driver = PlantDriver(plant, s, lockstep)
-        odom_qos = make_qos(s.odom_reliability, 10)
-        latched = qos_profile(wire.LATCHED_QOS)
+        odom_qos, latched = make_qos(s.odom_reliability, 10), qos_profile(wire.LATCHED_QOS)
         self._odom_pub = self.create_publisher(Odometry, wire.ODOM_TOPIC, odom_qos)
         self._truth_pub = self.create_publisher(Odometry, wire.GROUND_TRUTH_TOPIC, odom_qos)
         self._obstacle_pub = self.create_publisher(MarkerArray, wire.OBSTACLES_TOPIC, latched)
         self._path_pub = self.create_publisher(Path, wire.REFERENCE_PATH_TOPIC, latched)
+        self._echo_pub = self.create_publisher(TwistStamped, wire.CMD_RECEIVED_TOPIC, odom_qos)
         if lockstep is not None:
             clock_qos = qos_profile(wire.CLOCK_QOS)
             self._clock_pub = self.create_publisher(Clock, wire.CLOCK_TOPIC, clock_qos)
@@ -91,10 +89,8 @@ class PlantNode(Node):
             self.create_timer(1.0 / s.odom_rate, self._on_realtime_timer)
         self.create_timer(s.marker_period, self._publish_world, clock=steady)
         mode = "lockstep simulated time (owns /clock)" if lockstep else "node clock"
-        self.get_logger().info(
-            f"ready; {mode}; dt {run.dt:g} s; odom {s.odom_rate:g} Hz; end_time "
-            f"{s.end_time:g} s; waiting for {s.wait_for_subscribers} subscriber(s)"
-        )
+        wait = f"end_time {s.end_time:g} s; waiting for {s.wait_for_subscribers} subscriber(s)"
+        self.get_logger().info(f"ready; {mode}; dt {run.dt:g} s; odom {s.odom_rate:g} Hz; {wait}")
 
     def _on_settings(self, settings: PlantNodeConfig) -> None:  # max_*_speed (ros2 param set)
         self.settings = self.driver.settings = settings
@@ -166,6 +162,8 @@ class PlantNode(Node):
                     self.get_logger().info(self.driver.progress_line())
                 case act.Warn(message=text):
                     self.get_logger().warning(text)
+                case act.ReportCommand(time_ns=ns, v=v, omega=omega):
+                    self._echo_pub.publish(msgs.command_echo(ns, v, omega))
                 case act.Finish():
                     self.get_logger().info(self.driver.finish_line())
                     if failure := self.driver.run_failure():

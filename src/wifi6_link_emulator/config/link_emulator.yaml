@@ -1,6 +1,6 @@
 # Default parameters of link_emulator_node (ros2 run wifi6_link_emulator
 # link_emulator_node --ros-args --params-file <this file>). The latency model is the
-# `link` section of config_file (sections run, link); empty config_file: the defaults.
+# `link` section of config_file (sections run, link, link_changes); empty config_file: the defaults.
 link_emulator:
   ros__parameters:
     config_file: ""              # the node's sections (e.g. <run>/nodes/link_emulator.yaml)
@@ -11,6 +11,8 @@ link_emulator:
     sim_settle: 0.002            # [s] simulated time: wall wait before stamping an arrival
     max_clock_step: 1.0          # [s] simulated time: largest /clock step (larger, or back: exit 1)
     realtime_priority: 0         # [-] real time: SCHED_FIFO priority of the delivery thread (0: off)
+    follow_twt_advice: false     # renegotiate the command link's TWT to the controller's advice
+    advice_tolerance: 0.002      # [s] advice this close to the schedule in force is ignored
     cmd:
       input_topic: wifi/cmd_vel_tx
       output_topic: cmd_vel

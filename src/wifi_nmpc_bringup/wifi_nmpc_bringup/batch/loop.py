@@ -9,7 +9,8 @@ One rollout of a scenario, on one simulated clock (``t_k = k * dt``):
 3. the command (``controller.packetized``: the whole plan, stamped ``t_k``, for
    the plant's plan buffer) is sent at ``t_k + compute_time`` (``batch.compute_time``: a
    fixed value, deterministic bit for bit, or ``"measured"``: the solve's wall
-   time), passes :meth:`LinkScheduler.transmit` at that instant, so the TWT
+   time), passes the link (:class:`ScheduledLink`: the link and its changes
+   mid-run) at that instant, so the TWT
    phase of the control timeline decides its wait, and is submitted to the
    plant with arrival time ``send_time + delay`` (a lost command is not).
 
@@ -31,14 +32,15 @@ from numpy.typing import NDArray
 from unicycle_sim.plan_buffer import StampedPlan
 from unicycle_sim.plant import UnicyclePlant
 from wifi6_link_emulator.contention import ContentionModel
-from wifi6_link_emulator.scheduler import LinkScheduler
-from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
+from wifi6_link_emulator.schedule import ScheduledLink
+from wifi6_link_emulator.streams import contention_tables
 from wifi_mpc_controller.controller import (
     Controller,
     SolvingController,
     make_controller,
 )
 from wifi_nmpc_bringup.batch.feedback import feedback_path
+from wifi_nmpc_bringup.batch.monitoring import RolloutMonitor
 from wifi_nmpc_bringup.config.calibration import nominal_compute_time, rollout_controller
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics
@@ -143,7 +145,7 @@ def rollout_link_outcomes(
         ConfigError: the link is disabled or the compute time is ``measured``
             (the send times then depend on the solver).
     """
-    if not scenario.link.enabled:
+    if not scenario.link_schedule.enabled:
         raise ConfigError("link.enabled", "an ideal link has no outcomes to precompute")
     if isinstance(scenario.batch.compute_time, str):
         raise ConfigError(
@@ -151,8 +153,8 @@ def rollout_link_outcomes(
         )
     steps, dt = scenario.steps, scenario.dt
     fixed_compute = float(scenario.batch.compute_time)
-    scheduler = LinkScheduler(
-        scenario.rollout_link(rollout), rollout_link_rng(scenario.seed, rollout), contention
+    scheduler = ScheduledLink(
+        scenario.rollout_link_schedule(rollout), scenario.seed, rollout, contention
     )
     # the same float expression as the rollout loop's send time
     send_times = [k * dt + fixed_compute for k in range(steps)]
@@ -170,13 +172,15 @@ def rollout_link_outcomes(
 def precomputable_link(scenario: Scenario) -> bool:
     """Whether the rollouts' link outcomes can be run before the rollouts.
 
-    An enabled link, a fixed compute time, and no odometry over the link (then
-    the ticks before the first odometry arrives send nothing).
+    An enabled link, a fixed compute time, no odometry over the link (then the
+    ticks before the first odometry arrives send nothing), and no link that
+    follows the controller's TWT advice (it depends on the run).
     """
     return (
-        bool(scenario.link.enabled)
+        scenario.link_schedule.enabled
         and not isinstance(scenario.batch.compute_time, str)
         and not scenario.graph_config.link_odom
+        and not scenario.monitor.apply_advice
     )
 
 
@@ -194,12 +198,12 @@ def warm_link_tables(scenario: Scenario, contention: ContentionModel) -> int:
     Returns:
         The number of tables the model holds afterwards.
     """
-    if not scenario.link.enabled:
+    if not scenario.link_schedule.enabled:
         return 0
     sends = np.arange(scenario.steps, dtype=float) * scenario.dt + nominal_compute_time(scenario)
     for rollout in range(scenario.rollouts):
-        scheduler = LinkScheduler(
-            scenario.rollout_link(rollout), rollout_link_rng(scenario.seed, rollout), contention
+        scheduler = ScheduledLink(
+            scenario.rollout_link_schedule(rollout), scenario.seed, rollout, contention
         )
         for send_time in sends.tolist():
             scheduler.transmit(send_time)
@@ -281,7 +285,7 @@ def run_rollout(
         child_rng(scenario.seed, "rollout", rollout, "plant"),
         record_segments=True,
     )
-    link_enabled = bool(scenario.link.enabled)
+    link_enabled = scenario.link_schedule.enabled
     scheduler = None
     # precomputed outcomes as Python lists: the loop reads one float and one bool
     outcome_delays: list[float] | None = None
@@ -292,8 +296,8 @@ def run_rollout(
     elif link_enabled:
         if contention is None:
             contention = contention_tables(scenario.link, scenario.seed)
-        scheduler = LinkScheduler(
-            scenario.rollout_link(rollout), rollout_link_rng(scenario.seed, rollout), contention
+        scheduler = ScheduledLink(
+            scenario.rollout_link_schedule(rollout), scenario.seed, rollout, contention
         )
     feedback = feedback_path(scenario, rollout, plant, contention)
     moving = feedback.perception
@@ -319,6 +323,10 @@ def run_rollout(
     packetized = scenario.controller.packetized
     predicted_next = np.full((steps, 3), math.nan)
     effect_times = np.full(steps, math.nan)
+    # section monitor: estimates from the robot's reports, retunes the controller
+    watch = None
+    if scenario.monitor.enabled:
+        watch = RolloutMonitor(scenario, controller)
 
     clock = time.perf_counter
     call_time = 0.0
@@ -343,6 +351,8 @@ def run_rollout(
             fallback.append(NO_ODOMETRY)
             continue
         measurements[k] = measurement
+        if watch is not None:
+            watch.tick(t_k, plant, scheduler)
         called = clock()
         if centres is None and not packetized:
             result = controller.solve(
@@ -386,6 +396,8 @@ def run_rollout(
         else:
             outcome = scheduler.transmit(send_time)
             delay, ok = float(outcome.delay), bool(outcome.delivered)
+        if watch is not None:
+            watch.sent(k, send_time, delay, ok)
         if ok:
             delays[k] = delay
             delivered[k] = True
@@ -451,5 +463,6 @@ def run_rollout(
                 if packetized
                 else {}
             ),
+            **({} if watch is None else {"monitor": watch.result()}),
         },
     )

@@ -48,6 +48,7 @@ from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.wire import (
     CLOCK_TOPIC,
+    CMD_RECEIVED_TOPIC,
     COMMAND_TYPES,
     GROUND_TRUTH_TOPIC,
     LATENCY_TOPIC,
@@ -68,6 +69,7 @@ GRAPH_TOPICS = {
     CLOCK_TOPIC: "rosgraph_msgs/msg/Clock",
     ODOM_TOPIC: "nav_msgs/msg/Odometry",
     GROUND_TRUTH_TOPIC: "nav_msgs/msg/Odometry",
+    CMD_RECEIVED_TOPIC: "geometry_msgs/msg/TwistStamped",
     LATENCY_TOPIC: "std_msgs/msg/Float64MultiArray",
     STATUS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
     OBSTACLES_TOPIC: "visualization_msgs/msg/MarkerArray",
@@ -91,11 +93,18 @@ def node_sections(scenario: Scenario, rollout: int = 0) -> dict[str, dict[str, A
         )
     run = scenario.run.to_dict()
     world = scenario.world.to_dict()
+    monitor = scenario.monitor.to_dict()
+    changes = {"changes": scenario.link_schedule.to_list()}
     return {
-        "link_emulator": {"run": run, "link": scenario.rollout_link(rollout).to_dict()},
+        "link_emulator": {
+            "run": run,
+            "link": scenario.rollout_link(rollout).to_dict(),
+            "link_changes": changes,
+        },
         "controller": {
             "controller": rollout_controller(scenario, rollout).to_dict(),
             "world": world,
+            "monitor": monitor,
         },
         "plant": {"run": run, "plant": scenario.plant.to_dict(), "world": world},
     }
@@ -127,6 +136,8 @@ def topics_of(graph: GraphConfig) -> dict[str, str]:
     topics = dict(GRAPH_TOPICS)
     for topic in command_topics(graph.command):
         topics[topic] = COMMAND_TYPES[graph.command]
+    if graph.command == "plan":  # the plant echoes Twist commands only, not plans
+        topics.pop(CMD_RECEIVED_TOPIC)
     if graph.time_mode == "real":
         topics.pop(CLOCK_TOPIC)
     if graph.link_odom:
@@ -205,6 +216,9 @@ def node_parameters(
         "links": links,
         # real time: SCHED_FIFO delivery thread where permitted (the node warns otherwise)
         "realtime_priority": 0 if sim else 50,
+        # the controller's TWT advice renegotiates the command link (monitor.apply_advice)
+        "follow_twt_advice": scenario.monitor.enabled and scenario.monitor.apply_advice,
+        "advice_tolerance": scenario.monitor.advice_tolerance,
         "cmd": {
             "input_topic": command_topics(graph.command)[0],
             "output_topic": command_topics(graph.command)[1],
