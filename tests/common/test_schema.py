@@ -3,14 +3,26 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
 
 from unicycle_sim.plant import PlantConfig
 from unicycle_sim.plant_driver import PlantNodeConfig
+from wifi6_link_emulator.access import AccessConfig
+from wifi6_link_emulator.config import (
+    BurstConfig,
+    ChannelConfig,
+    ContentionConfig,
+    LinkConfig,
+    PhyConfig,
+    TrafficConfig,
+    TwtConfig,
+)
 from wifi6_link_emulator.delay_line import HopConfig, LinkNodeConfig
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.control_loop import ControllerNodeConfig
@@ -40,6 +52,14 @@ SECTIONS: list[type[Section]] = [
     HopConfig,
     RecorderConfig,
     MonitorConfig,
+    LinkConfig,
+    PhyConfig,
+    ContentionConfig,
+    ChannelConfig,
+    TwtConfig,
+    TrafficConfig,
+    BurstConfig,
+    AccessConfig,
 ]
 
 
@@ -60,6 +80,9 @@ class _Example(Section):
     offset: float | None = setting(None, "an optional offset", "s", low=0.0, high=1.0)
     noise: tuple[float, float, float] = setting((0.0, 0.0, 0.0), "noise", "m", low=0.0)
     names: tuple[str, ...] = setting((), "names")
+    sizes: tuple[int, ...] = setting((), "sizes", "bytes", low=1, high=9)
+    width: int = setting(20, "a width", "MHz", numbers=(20.0, 40.0))
+    step: float = setting(0.8, "a step", "us", numbers=(0.8, 1.6))
     inner: _Inner = subsection(_Inner, "a nested section")
     items: tuple[_Inner, ...] = setting((), "nested sections")
 
@@ -93,6 +116,10 @@ def test_valid_mappings_round_trip() -> None:
         ({"name": "x", "noise": [0.0, -1.0, 0.0]}, r"example\.noise\[1\]: must be in \[0, inf\)"),
         ({"name": "x", "noise": [0.0]}, r"example\.noise: must have 3 items"),
         ({"name": "x", "names": "a"}, r"example\.names: must be a list of strings"),
+        ({"name": "x", "sizes": [1, 0]}, r"example\.sizes\[1\]: must be an integer in \[1, 9\]"),
+        ({"name": "x", "sizes": 3}, r"example\.sizes: must be a list of integers"),
+        ({"name": "x", "width": 30}, r"example\.width: must be one of \[20\.0, 40\.0\], got 30"),
+        ({"name": "x", "step": 1.0}, r"example\.step: must be one of \[0\.8, 1\.6\], got 1$"),
         ({"name": "x", "inner": {"gain": 0.0}}, r"example\.inner\.gain: must be in \(0, inf\)"),
         ({"name": "x", "items": [{"g": 1}]}, r"example\.items\[0\]\.g: unknown key"),
         ({"name": "x", "typo": 1}, r"example\.typo: unknown key"),
@@ -103,8 +130,41 @@ def test_bad_values_name_the_dotted_field_and_the_range(data: dict, message: str
         _Example.from_dict(data)
 
 
+def test_number_choices_are_taken_as_declared_and_int_tuples_as_ints() -> None:
+    section = _Example.from_dict({"name": "x", "width": 40.0, "step": 1.6000000001, "sizes": [2]})
+    assert section.width == 40 and isinstance(section.width, int)
+    assert section.step == 1.6 and section.sizes == (2,)
+    assert section.to_dict()["sizes"] == [2]
+
+
+@dataclass(frozen=True)
+class _Prepared(Section):
+    FIELD = "prepared"
+
+    mode: str = setting("fixed", "a mode", choices=("fixed", "free"))
+    level: int = setting(1, "a level (free only; fixed: 5)", low=0, high=9)
+
+    @classmethod
+    def prepare(cls, data: Mapping[str, Any], field: str) -> Mapping[str, Any]:
+        if data.get("mode", "fixed") == "fixed":
+            if "level" in data:
+                raise ConfigError(f"{field}.level", "only with mode 'free'")
+            return {**data, "level": 5}
+        return data
+
+
+def test_prepare_sees_the_keys_given_before_the_fields_are_checked() -> None:
+    assert _Prepared.from_dict({}).level == 5
+    assert _Prepared.from_dict({"mode": "free"}).level == 1
+    with pytest.raises(ConfigError, match=r"^prepared\.level: only with mode 'free'"):
+        _Prepared.from_dict({"level": 2})
+    with pytest.raises(ConfigError, match=r"^prepared\.typo: unknown key"):
+        _Prepared.from_dict({"typo": 2, "level": 2})
+
+
 def test_describe_flattens_nested_sections_with_units_and_ranges() -> None:
     rows = {row.name: row for row in describe(_Example)}
+    assert rows["width"].allowed == "one of [20.0, 40.0]"
     assert rows["rate"].unit == "Hz" and rows["rate"].allowed == "[0.1, 1000]"
     assert rows["inner.gain"].allowed == "(0, inf)" and rows["name"].default == "required"
     assert rows["mode"].allowed == "one of ['a', 'b']"

@@ -19,12 +19,17 @@ The one declaration feeds
 
 Rules across fields (``tau_max >= nominal_delay``) and values that are not
 plain numbers, strings or string lists go into the section's
-:meth:`Section.check` or a field ``parse`` function.
+:meth:`Section.check` or a field ``parse`` function. A field whose allowed
+range depends on another field declares no static range; its description
+states the rule and ``check`` enforces it. Rules on which keys are given
+together, and defaults that depend on another key, go into
+:meth:`Section.prepare` (it sees the raw mapping before the fields are checked).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from collections.abc import Callable, Mapping, Sequence
@@ -38,6 +43,7 @@ from wifi_nmpc_common.validation import (
     require_choice,
     require_int,
     require_mapping,
+    require_number,
     require_range,
 )
 
@@ -55,6 +61,8 @@ class Spec:
         low, high: bounds of a number (None: unbounded); ``low_open`` /
             ``high_open`` make them exclusive.
         choices: the allowed strings of a string field.
+        numbers: the allowed values of a number field (a value within rounding of
+            one is taken as it; an ``int`` field gets it as an int).
         parse: ``(dotted_field, raw) -> value`` for values beyond the plain kinds.
         dynamic: as a node parameter, may change while the node runs (validated and
             applied by the node); every other parameter is read once, read-only.
@@ -67,6 +75,7 @@ class Spec:
     low_open: bool = False
     high_open: bool = False
     choices: tuple[str, ...] | None = None
+    numbers: tuple[float, ...] | None = None
     parse: Callable[[str, Any], Any] | None = None
     dynamic: bool = False
 
@@ -74,6 +83,8 @@ class Spec:
         """The allowed values in the usual notation (``[0, 1]``, ``(0, inf)``, choices)."""
         if self.choices is not None:
             return f"one of {list(self.choices)}"
+        if self.numbers is not None:
+            return f"one of {list(self.numbers)}"
         if self.low is None and self.high is None:
             return ""
         left = "(" if self.low_open or self.low is None else "["
@@ -99,6 +110,7 @@ def setting(
     low_open: bool = False,
     high_open: bool = False,
     choices: Sequence[str] | None = None,
+    numbers: Sequence[float] | None = None,
     parse: Callable[[str, Any], Any] | None = None,
     dynamic: bool = False,
 ) -> T:
@@ -111,6 +123,7 @@ def setting(
         low_open=low_open,
         high_open=high_open,
         choices=None if choices is None else tuple(choices),
+        numbers=None if numbers is None else tuple(numbers),
         parse=parse,
         dynamic=dynamic,
     )
@@ -163,6 +176,21 @@ def _number(dotted: str, raw: Any, spec: Spec) -> float:
     )
 
 
+def _one_of_numbers(dotted: str, raw: Any, numbers: tuple[float, ...]) -> float:
+    """The entry of ``numbers`` that ``raw`` is (within rounding)."""
+    number = require_number(dotted, raw)
+    for choice in numbers:
+        if math.isclose(number, choice):
+            return choice
+    raise ConfigError(dotted, f"must be one of {list(numbers)}, got {number:g}")
+
+
+def _integer(dotted: str, raw: Any, spec: Spec) -> int:
+    low = None if spec.low is None else int(spec.low)
+    high = None if spec.high is None else int(spec.high)
+    return require_int(dotted, raw, low=low, high=high)
+
+
 def _sequence(dotted: str, raw: Any, what: str) -> Sequence[Any]:
     if isinstance(raw, (str, bytes)) or not isinstance(raw, Sequence):
         raise ConfigError(dotted, f"must be a list of {what}, got {raw!r}")
@@ -172,10 +200,11 @@ def _sequence(dotted: str, raw: Any, what: str) -> Sequence[Any]:
 def check_value(dotted: str, raw: Any, hint: Any, spec: Spec) -> Any:
     """Validate one raw value against its type hint and spec; return it converted.
 
-    Kinds: ``bool``, ``int``, ``float`` (range of the spec), ``str`` (choices),
-    ``tuple[str, ...]``, ``tuple[float, ...]`` and fixed ``tuple[float, float, ...]``
-    (each item in the spec's range), a nested :class:`Section`, a tuple of
-    sections, ``X | None`` (None allowed), or the spec's ``parse``.
+    Kinds: ``bool``, ``int``, ``float`` (range or numbers of the spec), ``str``
+    (choices), ``tuple[str, ...]``, ``tuple[int, ...]``, ``tuple[float, ...]`` and
+    fixed ``tuple[float, float, ...]`` (each item in the spec's range), a nested
+    :class:`Section`, a tuple of sections, ``X | None`` (None allowed), or the
+    spec's ``parse``.
     """
     inner = _optional_inner(hint)
     if inner is not None:
@@ -188,10 +217,11 @@ def check_value(dotted: str, raw: Any, hint: Any, spec: Spec) -> Any:
         return hint.from_dict(require_mapping(dotted, raw), dotted)
     if hint is bool:
         return require_bool(dotted, raw)
+    if hint in (int, float) and spec.numbers is not None:
+        choice = _one_of_numbers(dotted, raw, spec.numbers)
+        return int(choice) if hint is int else choice
     if hint is int:
-        low = None if spec.low is None else int(spec.low)
-        high = None if spec.high is None else int(spec.high)
-        return require_int(dotted, raw, low=low, high=high)
+        return _integer(dotted, raw, spec)
     if hint is float:
         return _number(dotted, raw, spec)
     if hint is str:
@@ -206,6 +236,9 @@ def check_value(dotted: str, raw: Any, hint: Any, spec: Spec) -> Any:
         if not all(isinstance(item, str) for item in items):
             raise ConfigError(dotted, f"must be a list of strings, got {raw!r}")
         return tuple(items)
+    if args == (int, Ellipsis):
+        items = _sequence(dotted, raw, "integers")
+        return tuple(_integer(f"{dotted}[{i}]", item, spec) for i, item in enumerate(items))
     if args and all(a is float for a in args if a is not Ellipsis):
         items = _sequence(dotted, raw, "numbers")
         if Ellipsis not in args and len(items) != len(args):
@@ -253,6 +286,7 @@ class Section:
         require_mapping(field, data)
         fields = dataclasses.fields(cls)  # type: ignore[arg-type]
         reject_unknown_keys(field, data, [f.name for f in fields])
+        data = cls.prepare(data, field)
         hints = cls.hints()
         values = {}
         for f in fields:
@@ -267,6 +301,17 @@ class Section:
         section = cls(**values)
         section.check(field)
         return section
+
+    @classmethod
+    def prepare(cls, data: Mapping[str, Any], field: str) -> Mapping[str, Any]:
+        """The mapping the fields are checked on (default: ``data`` as given).
+
+        A section overrides it for rules on which keys are given together (raise
+        :class:`ConfigError` naming ``field``'s key) and for defaults that depend
+        on another key (return ``data`` with them added). Runs after the unknown
+        keys are rejected, before any field is checked.
+        """
+        return data
 
     def check(self, field: str) -> None:
         """Rules across fields; raise :class:`ConfigError` naming ``field``'s key."""
