@@ -23,7 +23,7 @@ exchange is reported apart: ``ack``, ``sender_delay``):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Generic, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -81,8 +81,18 @@ def queue_delays(start: NDArray[np.float64], service: NDArray[np.float64]) -> ND
     return result
 
 
-class LatencyModel:
-    """I.i.d./vectorised sampler of the link latency for sweeps and the batch loop."""
+OfdmaT = TypeVar("OfdmaT")
+
+
+class StationLink(Generic[OfdmaT]):
+    """What both link models of one station build first (:class:`LatencyModel`, ``LinkScheduler``).
+
+    From ``rng``, in this order: the contention tables (``contention`` if it was
+    built for ``config``'s tables, else new ones), the burst process, the model's
+    own state (:meth:`_setup`), and with ``access.mode: ofdma`` the OFDMA model
+    that then serves every packet (:meth:`_ofdma_link`; the AP schedules the
+    frames on RUs).
+    """
 
     def __init__(
         self,
@@ -94,12 +104,27 @@ class LatencyModel:
         self._rng = rng
         self.contention = ContentionModel.shared_or_new(config, rng, contention)
         self._burst = BurstProcess(config.burst, rng)
-        self._ofdma: OfdmaLatencyModel | None = None
-        if config.access.mode == "ofdma":  # the AP schedules the frames on RUs
-            # imported here: ofdma builds on this module
-            from wifi6_link_emulator.ofdma import OfdmaLatencyModel
+        self._setup()
+        self._ofdma: OfdmaT | None = None
+        if config.access.mode == "ofdma":
+            self._ofdma = self._ofdma_link()
 
-            self._ofdma = OfdmaLatencyModel(config, rng, self.contention)
+    def _setup(self) -> None:
+        """The model's own state, before the OFDMA model is built (default: none)."""
+
+    def _ofdma_link(self) -> OfdmaT:
+        """The OFDMA counterpart of this model (built from the same ``rng`` and tables)."""
+        raise NotImplementedError
+
+
+class LatencyModel(StationLink["OfdmaLatencyModel"]):
+    """I.i.d./vectorised sampler of the link latency for sweeps and the batch loop."""
+
+    def _ofdma_link(self) -> OfdmaLatencyModel:
+        # imported here: ofdma builds on this module
+        from wifi6_link_emulator.ofdma import OfdmaLatencyModel
+
+        return OfdmaLatencyModel(self.config, self._rng, self.contention)
 
     def arrival_times(self, n_packets: int) -> NDArray[np.float64]:
         """The control timeline ``k h + compute_time`` (+ jitter) of ``n_packets`` [s]."""

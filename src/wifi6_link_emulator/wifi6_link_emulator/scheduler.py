@@ -20,13 +20,9 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-import numpy as np
-
-from wifi6_link_emulator.burst import BurstProcess
-from wifi6_link_emulator.config import LinkConfig
-from wifi6_link_emulator.contention import SINCE_STEP, ContentionModel, DelayTable
+from wifi6_link_emulator.contention import SINCE_STEP, DelayTable
 from wifi6_link_emulator.draws import UniformBlocks
-from wifi6_link_emulator.model import COMPONENTS
+from wifi6_link_emulator.model import COMPONENTS, StationLink
 from wifi6_link_emulator.twt import twt_wait_scalar
 from wifi_nmpc_common.errors import ConfigError
 
@@ -54,31 +50,22 @@ class PacketOutcome:
         return self.delay + self.ack
 
 
-class LinkScheduler:
+class LinkScheduler(StationLink["OfdmaScheduler"]):
     """Stateful per-packet link model driven by real arrival times [s]."""
 
-    def __init__(
-        self,
-        config: LinkConfig,
-        rng: np.random.Generator,
-        contention: ContentionModel | None = None,
-    ) -> None:
-        self.config = config
-        self._rng = rng
-        self.contention = ContentionModel.shared_or_new(config, rng, contention)
-        self._burst = BurstProcess(config.burst, rng)
+    def _setup(self) -> None:
         self._busy_until = -math.inf
         self._last_arrival = -math.inf
-        self._uniform = UniformBlocks(rng).next
+        self._uniform = UniformBlocks(self._rng).next
         self._tables: dict[tuple[float, int], DelayTable] = {}
         self._ppdu = self.contention.airtime.ppdu
-        self._agc_settling = config.channel.agc_settling_us * 1e-6
-        self._ofdma: OfdmaScheduler | None = None
-        if config.access.mode == "ofdma":  # the AP schedules the frames on RUs
-            # imported here: ofdma_events builds on this module
-            from wifi6_link_emulator.ofdma_events import OfdmaScheduler
+        self._agc_settling = self.config.channel.agc_settling_us * 1e-6
 
-            self._ofdma = OfdmaScheduler(config, rng, self.contention)
+    def _ofdma_link(self) -> OfdmaScheduler:
+        # imported here: ofdma_events builds on this module
+        from wifi6_link_emulator.ofdma_events import OfdmaScheduler
+
+        return OfdmaScheduler(self.config, self._rng, self.contention)
 
     @property
     def busy_until(self) -> float:
