@@ -20,6 +20,7 @@ naming it.
 from __future__ import annotations
 
 import copy
+import csv
 import hashlib
 import importlib.util
 import json
@@ -286,3 +287,25 @@ def stored_cell(directory: Path, raw: Mapping[str, Any], code: str = "") -> dict
         return None
     result: dict[str, Any] = data["result"]
     return result
+
+
+def write_rows_csv(
+    path: Path, rows: Sequence[Mapping[str, Any]], float_format: str | None = None
+) -> None:
+    """Tidy rows as CSV: the columns are every key in order of first appearance.
+
+    ``float_format`` (e.g. ``.6g``) formats the float values; None writes them as they are.
+    """
+    fields: list[str] = []
+    for row in rows:
+        fields += [key for key in row if key not in fields]
+    if float_format is not None:
+        rows = [{k: _formatted(v, float_format) for k, v in row.items()} for row in rows]
+    with path.open("w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _formatted(value: Any, float_format: str) -> Any:
+    return format(value, float_format) if isinstance(value, float) else value

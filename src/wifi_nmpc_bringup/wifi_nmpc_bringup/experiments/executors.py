@@ -22,6 +22,7 @@ import multiprocessing
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol, TextIO
 
@@ -188,3 +189,38 @@ def run_cells(
     if progress is not None and todo:
         print(file=progress)
     return [result for result in results if result is not None], skipped
+
+
+@dataclass(frozen=True)
+class StoredRun:
+    """What :func:`run_stored_cells` returns."""
+
+    results: list[dict[str, Any]]
+    """One per cell, in the order of the cells."""
+    skipped: int
+    """Cells resumed from the store (not run again)."""
+    wall: float
+    """Wall time from making the executor to closing it [s]."""
+    executor: str
+    """The executor's name (e.g. ``local pool (2 processes)``)."""
+    workers: int
+    """Its worker count."""
+
+
+def run_stored_cells(
+    cells: Sequence[Cell],
+    store: Path,
+    kind: str,
+    workers: int,
+    scheduler: str | None = None,
+    progress: TextIO | None = None,
+) -> StoredRun:
+    """Make the executor (:func:`make_executor`), :func:`run_cells` on it, close it, time it."""
+    executor = make_executor(kind, workers, scheduler)
+    start = time.perf_counter()
+    try:
+        results, skipped = run_cells(cells, executor, store, progress)
+    finally:
+        executor.close()
+    wall = time.perf_counter() - start
+    return StoredRun(results, skipped, wall, executor.name, executor.workers)

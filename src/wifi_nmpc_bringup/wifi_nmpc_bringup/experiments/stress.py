@@ -17,9 +17,7 @@ and the figures ``fig_stress_violation.png``, ``fig_stress_rmse.png``,
 
 from __future__ import annotations
 
-import csv
 import json
-import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,8 +27,13 @@ import numpy as np
 import yaml
 
 from wifi_nmpc_bringup.config.scenario import scenario_directory
-from wifi_nmpc_bringup.experiments.cells import apply_overrides, load_raw, validate_cell
-from wifi_nmpc_bringup.experiments.executors import make_executor, run_cells
+from wifi_nmpc_bringup.experiments.cells import (
+    apply_overrides,
+    load_raw,
+    validate_cell,
+    write_rows_csv,
+)
+from wifi_nmpc_bringup.experiments.executors import run_stored_cells
 from wifi_nmpc_bringup.experiments.stats import bootstrap_ci, paired_difference
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.rng import child_rng
@@ -265,14 +268,14 @@ def write_suite(
         "summary": output / "summary.json",
     }
     paths["table_md"].write_text(table_markdown(rows, paired), encoding="utf-8")
-    _write_csv(paths["table_csv"], [_flat(row) for row in rows])
-    _write_csv(paths["paired_csv"], [_flat(row) for row in paired])
+    write_rows_csv(paths["table_csv"], [_flat(row) for row in rows], ".6g")
+    write_rows_csv(paths["paired_csv"], [_flat(row) for row in paired], ".6g")
     records = [
         {"regime": regime, "controller": _label(controller), **record}
         for (regime, controller, _raw), result in zip(cells, results, strict=True)
         for record in result["records"]
     ]
-    _write_csv(paths["rollouts_csv"], records)
+    write_rows_csv(paths["rollouts_csv"], records, ".6g")
     summary = {
         "suite": suite.name,
         "conditions": rows,
@@ -303,19 +306,6 @@ def _flat(row: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             flat[f"{prefix}{key}"] = value
     return flat
-
-
-def _write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
-    fields: list[str] = []
-    for row in rows:
-        fields += [key for key in row if key not in fields]
-    with path.open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.DictWriter(handle, fieldnames=fields)
-        writer.writeheader()
-        for row in rows:
-            writer.writerow(
-                {k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()}
-            )
 
 
 def headline(rows: Sequence[Mapping[str, Any]], paired: Sequence[Mapping[str, Any]]) -> list[str]:
@@ -364,15 +354,15 @@ def run_suite(
     """``experiment --suite``: run (resuming finished cells), write and report the suite."""
     suite = load_suite(suite_path(name))
     cells = suite_cells(suite, rollouts)
-    executor = make_executor(executor_kind, workers, scheduler)
-    start = time.perf_counter()
-    try:
-        results, skipped = run_cells(
-            [raw for _r, _c, raw in cells], executor, output / "cells", progress
-        )
-    finally:
-        executor.close()
-    wall = time.perf_counter() - start
+    run = run_stored_cells(
+        [raw for _r, _c, raw in cells],
+        output / "cells",
+        executor_kind,
+        workers,
+        scheduler,
+        progress,
+    )
+    results = run.results
     paths = write_suite(output, suite, cells, results, draw_figures)
     rows = condition_rows(cells, results)
     paired = paired_rows(cells, results, suite)
@@ -381,8 +371,8 @@ def run_suite(
         report(line)
     steps = sum(r["steps"] for r in results)
     report(
-        f"{len(cells)} cells ({skipped} resumed), {steps} rollout-steps in {wall:.1f} s wall "
-        f"on {executor.name}"
+        f"{len(cells)} cells ({run.skipped} resumed), {steps} rollout-steps in {run.wall:.1f} s "
+        f"wall on {run.executor}"
     )
     for key, path in paths.items():
         report(f"{key}: {path}")

@@ -35,7 +35,6 @@ import json
 import math
 import os
 import sys
-import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,8 +44,13 @@ import numpy as np
 import yaml
 
 from wifi_nmpc_bringup.config.scenario import PACKAGE
-from wifi_nmpc_bringup.experiments.cells import apply_overrides, load_raw, validate_cell
-from wifi_nmpc_bringup.experiments.executors import make_executor, run_cells
+from wifi_nmpc_bringup.experiments.cells import (
+    apply_overrides,
+    load_raw,
+    validate_cell,
+    write_rows_csv,
+)
+from wifi_nmpc_bringup.experiments.executors import run_stored_cells
 from wifi_nmpc_bringup.experiments.stats import bootstrap_ci
 from wifi_nmpc_bringup.experiments.stress_figures import draw_heatmap
 from wifi_nmpc_common.ament import share_directory
@@ -266,18 +270,6 @@ def _grid_argument(text: str) -> tuple[str, list[Any]]:
     return key.strip(), [yaml.safe_load(item) for item in items]
 
 
-def _write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
-    import csv
-
-    fields: list[str] = []
-    for row in rows:
-        fields += [key for key in row if key not in fields]
-    with path.open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.DictWriter(handle, fieldnames=fields)
-        writer.writeheader()
-        writer.writerows(rows)
-
-
 def run_sweep(
     spec: SweepSpec,
     output: Path,
@@ -290,19 +282,19 @@ def run_sweep(
 ) -> dict[str, Any]:
     """Validate every cell, run those not done yet, write the table and maps, report."""
     cells = sweep_cells(spec)
-    executor = make_executor(executor_kind, workers, scheduler)
-    start = time.perf_counter()
-    try:
-        results, skipped = run_cells(
-            [raw for _c, _p, raw in cells], executor, output / "cells", progress
-        )
-    finally:
-        executor.close()
-    wall = time.perf_counter() - start
+    run = run_stored_cells(
+        [raw for _c, _p, raw in cells],
+        output / "cells",
+        executor_kind,
+        workers,
+        scheduler,
+        progress,
+    )
+    results, skipped, wall = run.results, run.skipped, run.wall
     output.mkdir(parents=True, exist_ok=True)
     rows = tidy_rows(cells, results)
-    _write_csv(output / "results.csv", rows)
-    _write_csv(
+    write_rows_csv(output / "results.csv", rows)
+    write_rows_csv(
         output / "rollouts.csv",
         [
             {"controller": c, **point, **record}
@@ -311,7 +303,7 @@ def run_sweep(
         ],
     )
     figures = draw_maps(output, spec, rows) if draw_figures else {}
-    speed = throughput(results, executor.workers, wall)
+    speed = throughput(results, run.workers, wall)
     errors = {str(r["id"]): str(r["error"]) for r in results if r.get("error")}
     summary = {
         "spec": {
@@ -322,14 +314,14 @@ def run_sweep(
         },
         "cells": len(cells),
         "skipped": skipped,
-        "executor": executor.name,
+        "executor": run.executor,
         "throughput": speed,
         "errors": errors,
     }
     (output / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
     report(
         f"{len(cells)} cells ({skipped} skipped as done), {int(speed['rollouts_run'])} rollouts "
-        f"run in {wall:.1f} s on {executor.name}"
+        f"run in {wall:.1f} s on {run.executor}"
     )
     if speed["rollout_steps"]:
         report(
