@@ -3,7 +3,9 @@
 Tests that start ROS 2 processes take ``ros_env`` (an environment with a
 ROS_DOMAIN_ID no other test of this session uses) and ``processes`` (starts
 processes in that environment and stops every one of them at teardown, with
-SIGINT first, then escalation).
+SIGINT first, then escalation; ``processes.node`` starts an installed node).
+``ros_probe.open(name)`` gives the test its own node and executor on the
+test's domain, shut down at teardown.
 """
 
 from __future__ import annotations
@@ -13,10 +15,11 @@ import os
 import sys
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import pytest
 
-from wifi_nmpc_common.ament import confined_environment
+from wifi_nmpc_common.ament import confined_environment, find_executable
 from wifi_nmpc_common.dds_domain import domain_sockets
 from wifi_nmpc_common.processes import ManagedProcess, start_process, stop_process
 
@@ -78,6 +81,20 @@ class ProcessPool:
         self.started.append(process)
         return process
 
+    def node(
+        self, name: str, package: str, executable: str, *ros_args: str, **parameters: float | str
+    ) -> ManagedProcess:
+        """Start the installed node ``package``/``executable``.
+
+        ``--ros-args`` then ``ros_args`` (e.g. ``-r``, ``/a:=/b``), then ``-p name:=value``
+        for each of ``parameters``.
+        """
+        args = [*ros_args]
+        for key, value in parameters.items():
+            args += ["-p", f"{key}:={value}"]
+        command = [str(find_executable(package, executable))]
+        return self.start(name, [*command, "--ros-args", *args] if args else command)
+
     def python(self, name: str, *args: str) -> ManagedProcess:
         """Start the venv's Python with ``args``."""
         return self.start(name, [sys.executable, *args])
@@ -96,3 +113,51 @@ def processes(ros_env: dict[str, str], tmp_path: Path) -> Iterator[ProcessPool]:
         yield pool
     finally:
         pool.stop_all()
+
+
+class RosProbe:
+    """The test's own nodes, each in its own context with an executor, on the test's domain."""
+
+    def __init__(self, domain_id: int) -> None:
+        self.domain_id = domain_id
+        self._opened: list[tuple[Any, Any]] = []  # (context, node)
+
+    def open(self, name: str) -> tuple[Any, Any]:
+        """A new node ``name`` and a ``SingleThreadedExecutor`` holding it."""
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        context = Context()
+        rclpy.init(context=context, domain_id=self.domain_id)
+        try:
+            node = Node(name, context=context)
+        except BaseException:
+            rclpy.try_shutdown(context=context)
+            raise
+        self._opened.append((context, node))
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        return node, executor
+
+    def close(self) -> None:
+        """Destroy the nodes and shut their contexts down."""
+        import rclpy
+
+        while self._opened:
+            context, node = self._opened.pop()
+            try:
+                node.destroy_node()
+            finally:
+                rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture
+def ros_probe(ros_domain_id: int) -> Iterator[RosProbe]:
+    """A :class:`RosProbe` on this test's ROS domain, shut down at teardown."""
+    probe = RosProbe(ros_domain_id)
+    try:
+        yield probe
+    finally:
+        probe.close()

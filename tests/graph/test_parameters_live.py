@@ -11,10 +11,8 @@ from typing import TYPE_CHECKING, Any
 
 import pytest
 
-from wifi_nmpc_common.ament import find_executable
-
 if TYPE_CHECKING:
-    from conftest import ProcessPool
+    from conftest import ProcessPool, RosProbe
 
 pytestmark = pytest.mark.ros
 
@@ -58,108 +56,79 @@ class _ParameterClient:
 
 
 def test_controller_refuses_read_once_parameters_and_applies_dynamic_ones(
-    processes: ProcessPool, ros_domain_id: int
+    processes: ProcessPool, ros_probe: RosProbe
 ) -> None:
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from nav_msgs.msg import Odometry, Path
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
 
     from wifi_nmpc_common.ros_types import make_qos, time_msg
 
-    controller = processes.start(
+    controller = processes.node(
         "controller",
-        [
-            str(find_executable("wifi_mpc_controller", "controller_node")),
-            "--ros-args",
-            "-p",
-            "max_odom_age:=0.05",
-            "-p",
-            "odom_wait_timeout:=0.0",
-        ],
+        "wifi_mpc_controller",
+        "controller_node",
+        max_odom_age=0.05,
+        odom_wait_timeout=0.0,
     )
-    context = Context()
-    rclpy.init(context=context, domain_id=ros_domain_id)
     levels: list[int] = []
-    try:
-        node = Node("param_probe", context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        params = _ParameterClient(node, executor, "/controller")
-        # read once: refused, value unchanged
-        for name, value in (("odom_topic", "/foo"), ("cmd_reliability", "garbage")):
-            assert params.read_only(name), name
-            before = params.value(name)
-            result = params.set_value(name, value)
-            assert not result.successful and "read-only" in result.reason, (name, result)
-            assert params.value(name) == before
-        # dynamic: validated (range) and applied
-        assert not params.read_only("max_odom_age")
-        refused = params.set_value("max_odom_age", -1.0)
-        assert not refused.successful and "max_odom_age" in refused.reason, refused
-        assert params.value("max_odom_age") == 0.05
+    node, executor = ros_probe.open("param_probe")
+    params = _ParameterClient(node, executor, "/controller")
+    # read once: refused, value unchanged
+    for name, value in (("odom_topic", "/foo"), ("cmd_reliability", "garbage")):
+        assert params.read_only(name), name
+        before = params.value(name)
+        result = params.set_value(name, value)
+        assert not result.successful and "read-only" in result.reason, (name, result)
+        assert params.value(name) == before
+    # dynamic: validated (range) and applied
+    assert not params.read_only("max_odom_age")
+    refused = params.set_value("max_odom_age", -1.0)
+    assert not refused.successful and "max_odom_age" in refused.reason, refused
+    assert params.value("max_odom_age") == 0.05
 
-        def on_status(message: DiagnosticArray) -> None:
-            levels.extend(ord(status.level) for status in message.status)
+    def on_status(message: DiagnosticArray) -> None:
+        levels.extend(ord(status.level) for status in message.status)
 
-        node.create_subscription(DiagnosticArray, "/controller/status", on_status, 100)
-        path_pub = node.create_publisher(
-            Path, "/reference_path", make_qos("reliable", 1, "transient_local")
-        )
-        odom_pub = node.create_publisher(Odometry, "/odom", 10)
-        path = Path()
-        path.header.stamp = time_msg(node.get_clock().now().nanoseconds)
-        path_pub.publish(path)
+    node.create_subscription(DiagnosticArray, "/controller/status", on_status, 100)
+    path_pub = node.create_publisher(
+        Path, "/reference_path", make_qos("reliable", 1, "transient_local")
+    )
+    odom_pub = node.create_publisher(Odometry, "/odom", 10)
+    path = Path()
+    path.header.stamp = time_msg(node.get_clock().now().nanoseconds)
+    path_pub.publish(path)
 
-        def feed(seconds: float) -> None:  # odometry 0.3 s old at about 50 Hz
-            end = time.monotonic() + seconds
-            while time.monotonic() < end:
-                odometry = Odometry()
-                odometry.pose.pose.orientation.w = 1.0
-                odometry.header.stamp = time_msg(node.get_clock().now().nanoseconds - 300_000_000)
-                odom_pub.publish(odometry)
-                executor.spin_once(timeout_sec=0.02)
+    def feed(seconds: float) -> None:  # odometry 0.3 s old at about 50 Hz
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            odometry = Odometry()
+            odometry.pose.pose.orientation.w = 1.0
+            odometry.header.stamp = time_msg(node.get_clock().now().nanoseconds - 300_000_000)
+            odom_pub.publish(odometry)
+            executor.spin_once(timeout_sec=0.02)
 
-        deadline = time.monotonic() + 60.0
-        while len(levels) < 3 and time.monotonic() < deadline:
-            feed(0.2)
-        assert levels and all(level == ord(DiagnosticStatus.ERROR) for level in levels), levels
-        accepted = params.set_value("max_odom_age", 0.5)
-        assert accepted.successful, accepted
-        assert params.value("max_odom_age") == 0.5
-        levels.clear()
-        feed(1.0)
-        # the same 0.3 s old odometry is fresh enough now: the controller solves
-        assert levels and ord(DiagnosticStatus.ERROR) not in levels[1:], levels
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
+    deadline = time.monotonic() + 60.0
+    while len(levels) < 3 and time.monotonic() < deadline:
+        feed(0.2)
+    assert levels and all(level == ord(DiagnosticStatus.ERROR) for level in levels), levels
+    accepted = params.set_value("max_odom_age", 0.5)
+    assert accepted.successful, accepted
+    assert params.value("max_odom_age") == 0.5
+    levels.clear()
+    feed(1.0)
+    # the same 0.3 s old odometry is fresh enough now: the controller solves
+    assert levels and ord(DiagnosticStatus.ERROR) not in levels[1:], levels
     assert controller.returncode is None, controller.log_text()
 
 
 def test_plant_speed_limits_are_settable_and_validated(
-    processes: ProcessPool, ros_domain_id: int
+    processes: ProcessPool, ros_probe: RosProbe
 ) -> None:
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-
-    plant = processes.start("plant", [str(find_executable("unicycle_sim", "plant_node"))])
-    context = Context()
-    rclpy.init(context=context, domain_id=ros_domain_id)
-    try:
-        node = Node("param_probe", context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        params = _ParameterClient(node, executor, "/plant")
-        assert not params.set_value("odom_rate", 10.0).successful  # read once
-        assert not params.set_value("max_linear_speed", 500.0).successful  # out of range
-        assert params.set_value("max_linear_speed", 0.5).successful
-        assert params.value("max_linear_speed") == 0.5
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
+    plant = processes.node("plant", "unicycle_sim", "plant_node")
+    node, executor = ros_probe.open("param_probe")
+    params = _ParameterClient(node, executor, "/plant")
+    assert not params.set_value("odom_rate", 10.0).successful  # read once
+    assert not params.set_value("max_linear_speed", 500.0).successful  # out of range
+    assert params.set_value("max_linear_speed", 0.5).successful
+    assert params.value("max_linear_speed") == 0.5
     assert plant.returncode is None, plant.log_text()
