@@ -75,17 +75,11 @@ def integrate(state: ca.SX, control: ca.SX, duration: float, integrator: str) ->
     """One step of length ``duration`` [s] with constant input: Euler or classical RK4."""
     if duration == 0.0:
         return state
-    if integrator == "euler":
-        return state + duration * unicycle_rhs(state, control)
-    k1 = unicycle_rhs(state, control)
-    k2 = unicycle_rhs(state + 0.5 * duration * k1, control)
-    k3 = unicycle_rhs(state + 0.5 * duration * k2, control)
-    k4 = unicycle_rhs(state + duration * k3, control)
-    return state + duration / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return integrate_for(state, control, duration, integrator)
 
 
-def integrate_for(state: ca.SX, control: ca.SX, duration: ca.SX, integrator: str) -> ca.SX:
-    """:func:`integrate` over a symbolic ``duration`` [s] (a parameter of the OCP)."""
+def integrate_for(state: ca.SX, control: ca.SX, duration: ca.SX | float, integrator: str) -> ca.SX:
+    """:func:`integrate` over a ``duration`` [s] that may be symbolic (a parameter of the OCP)."""
     if integrator == "euler":
         return state + duration * unicycle_rhs(state, control)
     k1 = unicycle_rhs(state, control)

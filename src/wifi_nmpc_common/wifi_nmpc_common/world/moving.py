@@ -117,6 +117,16 @@ class MovingObstacle:
             "loop": self.loop,
         }
 
+    def _polyline(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """(corners (closed when looping), legs, leg lengths, arc length at each corner) [m]."""
+        points = np.asarray(self.waypoints, dtype=float)
+        if self.loop:
+            points = np.vstack([points, points[:1]])
+        legs = np.diff(points, axis=0)
+        lengths = np.hypot(legs[:, 0], legs[:, 1])
+        arc = np.concatenate([[0.0], np.cumsum(lengths)])
+        return points, legs, lengths, arc
+
     def centre(self, times: FloatArray | Sequence[float]) -> FloatArray:
         """Centres at ``times`` [s] as an (n, 2) array [m]."""
         t = np.asarray(times, dtype=float).reshape(-1)
@@ -125,12 +135,7 @@ class MovingObstacle:
                 :, None
             ] * np.asarray(self.velocity, dtype=float)
             return moved
-        points = np.asarray(self.waypoints, dtype=float)
-        if self.loop:
-            points = np.vstack([points, points[:1]])
-        legs = np.diff(points, axis=0)
-        lengths = np.hypot(legs[:, 0], legs[:, 1])
-        arc = np.concatenate([[0.0], np.cumsum(lengths)])
+        points, _legs, _lengths, arc = self._polyline()
         total = float(arc[-1])
         s = np.maximum(t, 0.0) * self.speed
         s = np.mod(s, total) if self.loop and total > 0.0 else np.minimum(s, total)
@@ -143,12 +148,7 @@ class MovingObstacle:
         t = np.asarray(times, dtype=float).reshape(-1)
         if self.velocity is not None:
             return np.tile(np.asarray(self.velocity, dtype=float), (t.size, 1))
-        points = np.asarray(self.waypoints, dtype=float)
-        if self.loop:
-            points = np.vstack([points, points[:1]])
-        legs = np.diff(points, axis=0)
-        lengths = np.hypot(legs[:, 0], legs[:, 1])
-        arc = np.concatenate([[0.0], np.cumsum(lengths)])
+        _points, legs, lengths, arc = self._polyline()
         total = float(arc[-1])
         s = np.maximum(t, 0.0) * self.speed
         moving = np.ones(t.size, dtype=bool)
