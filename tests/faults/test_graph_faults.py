@@ -5,7 +5,9 @@ Each test has its own ROS_DOMAIN_ID (conftest) and runs a few seconds of simulat
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -18,6 +20,7 @@ import pytest
 from wifi_nmpc_bringup.graph.orchestrate import prepare_graph_run
 from wifi_nmpc_common.ament import find_executable
 from wifi_nmpc_common.dds_domain import process_tree, socket_inodes
+from wifi_nmpc_common.processes import stop_process
 
 if TYPE_CHECKING:
     from conftest import ProcessPool
@@ -55,6 +58,41 @@ while rclpy.ok():
         kv = [KeyValue(key="tick", value="abc"), KeyValue(key="send_time", value="x")]
         status.publish(DiagnosticArray(status=[DiagnosticStatus(name="controller", values=kv)]))
     rclpy.spin_once(node, timeout_sec=0.05)
+"""
+
+
+# a sender that bursts Twists at 1 kHz into the link's input and counts the link's records
+_BURST = r"""
+import json, sys, time, rclpy
+from geometry_msgs.msg import Twist
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray
+rclpy.init()
+node = rclpy.create_node("burst")
+count = int(sys.argv[1])
+records = []
+sub = node.create_subscription(
+    Float64MultiArray, "/wifi/latency", lambda m: records.append(list(m.data)),
+    QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
+pub = node.create_publisher(Twist, "/wifi/cmd_vel_tx", 10)
+while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
+    rclpy.spin_once(node, timeout_sec=0.05)
+pub.publish(Twist())  # one packet first: the link has the sender's sequence base
+while not records:
+    rclpy.spin_once(node, timeout_sec=0.1)
+for _ in range(count - 1):  # 1 kHz: far above what the link takes in (sim_settle)
+    pub.publish(Twist())
+    time.sleep(0.001)
+deadline = time.monotonic() + 20.0
+while time.monotonic() < deadline and records[-1][1] + 1 < count:
+    rclpy.spin_once(node, timeout_sec=0.1)
+reasons = {}
+for r in records:
+    reasons[int(r[7])] = reasons.get(int(r[7]), 0) + 1
+print("burst done", json.dumps({"records": len(records), "seqs": len({r[1] for r in records}),
+      "last_seq": records[-1][1], "reasons": reasons}), flush=True)
+while rclpy.ok():
+    rclpy.spin_once(node, timeout_sec=0.1)
 """
 
 
@@ -223,3 +261,33 @@ def test_nodes_bind_only_loopback(processes: ProcessPool) -> None:
     for address in addresses:
         first_octet = int(address[-2:], 16)
         assert first_octet == 127 or 224 <= first_octet <= 239, addresses
+
+
+def test_input_overflow_is_recorded_and_the_counters_reconcile(processes: ProcessPool) -> None:
+    count = 3000
+    # in simulated time each arrival waits sim_settle: the link takes in at most 200 per s
+    link = processes.start(
+        "link",
+        [str(find_executable("wifi6_link_emulator", "link_emulator_node")), "--ros-args",
+         "-p", "cmd.depth:=1", "-p", "use_sim_time:=true", "-p", "sim_settle:=0.005"],
+    )  # fmt: skip
+    _wait_for(lambda: "ready;" in link.log_text(), 60.0, "the link emulator")
+    burst = processes.python("burst", "-c", _BURST, str(count))
+    _wait_for(lambda: "burst done" in burst.log_text(), 90.0, "the burst")
+    seen = json.loads(burst.log_text().split("burst done", 1)[1].splitlines()[0])
+    assert stop_process(link) == 0
+    # the link's own counters: every packet sent is in, as taken in or as input overflow
+    summary = re.search(
+        r"cmd: (\d+) in = (\d+) delivered \+ (\d+) dropped \((\d+) model, (\d+) queue_cap, "
+        r"(\d+) input_overflow\) \+ (\d+) in flight at exit; 0 sent before the first arrival",
+        link.log_text(),
+    )
+    assert summary is not None, link.log_text()
+    taken_in, delivered, dropped, model, cap, overflow, flight = map(int, summary.groups())
+    assert taken_in == count == delivered + dropped + flight  # (no /clock: delayed ones wait)
+    assert dropped == model + cap + overflow and cap == 0
+    assert overflow > count // 2, "the burst did not overflow the input (depth 1)"
+    # one record per packet, the overflow ones with reason INPUT_OVERFLOW
+    assert seen["records"] == seen["seqs"] == count and seen["last_seq"] == count - 1, seen
+    expected = {"0": delivered + flight, "1": model, "3": overflow}
+    assert seen["reasons"] == {k: v for k, v in expected.items() if v}, seen

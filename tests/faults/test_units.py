@@ -87,6 +87,41 @@ def test_drop_reasons_are_recorded_and_counters_reconcile() -> None:
     assert line.reconciles() and line.hops[0].delivered == 1
 
 
+def test_sender_sequence_gaps_are_input_overflow_records_and_counters_reconcile() -> None:
+    line = DelayLine([Hop(0, "cmd", None), Hop(1, "odom", None)], 100)
+    sent = [3, 4, 7, 8, 12]  # the sender's publication sequence numbers the link saw
+    arrivals = [line.arrive(0, b"x", k * MS, seq) for k, seq in enumerate(sent)]
+    overflow = [r for a in arrivals for r in a.overflow]
+    assert [len(a.overflow) for a in arrivals] == [0, 0, 2, 0, 3]
+    assert all(r.dropped and r.reason == DropReason.INPUT_OVERFLOW for r in overflow)
+    records = sorted([a.record for a in arrivals] + overflow, key=lambda r: r.seq)
+    assert [r.seq for r in records] == list(range(10))  # one record per packet, no gap
+    assert overflow[0].arrival_time == 0.002  # when the gap was seen
+    hop = line.hops[0]
+    # sent after the first arrival = taken in + input overflow; 2 before it, apart
+    assert sent[-1] - sent[0] + 1 == hop.delivered + hop.dropped_by[DropReason.INPUT_OVERFLOW]
+    assert hop.leading == 2 and line.reconciles()
+    assert "5 input_overflow" in line.summary()[0] and "2 sent before" in line.summary()[0]
+    decoded = PacketRecord.from_data(overflow[0].to_data())
+    assert decoded is not None and decoded.reason == DropReason.INPUT_OVERFLOW
+
+
+@pytest.mark.parametrize("unknown", [None, 0, 2**64 - 1])
+def test_an_unknown_sender_sequence_counts_no_overflow(unknown: int | None) -> None:
+    line = DelayLine([Hop(0, "cmd", None)], 100)
+    assert line.arrive(0, b"x", 0, 5).overflow == ()
+    assert line.arrive(0, b"x", 1, unknown).overflow == ()
+    assert line.arrive(0, b"x", 2, 6).overflow == ()  # 5 -> 6: no gap
+
+
+def test_a_second_sender_makes_the_sequence_ambiguous_not_overflow() -> None:
+    line = DelayLine([Hop(0, "cmd", None)], 100)
+    for seq in (10, 11, 1, 12, 2, 40):  # two writers interleaved
+        assert line.arrive(0, b"x", 0, seq).overflow == ()
+    assert line.hops[0].ambiguous and "ambiguous" in line.summary()[0]
+    assert line.hops[0].dropped == 0 and line.reconciles()
+
+
 def test_old_records_without_reason_read_drops_as_model() -> None:
     old = PacketRecord.from_data([0.0, 3.0, 0.3, math.nan, 1.0, math.nan, 0.0])
     assert old is not None and old.dropped and old.reason == DropReason.MODEL

@@ -10,6 +10,19 @@ dropped when the model drops it, when its delay is not finite, or when
 ``max_queue`` packets are already in flight. The node only moves bytes and
 clocks around it (``link_emulator_node``).
 
+Input overflow: a packet can also be lost before the line sees it, in the
+node's DDS input history (keep-last ``depth``: overwritten when the node falls
+behind; Fast DDS reports no sample-lost event for it). The node passes each
+arrival's ``sender_seq``, the DDS publication sequence number the sender's
+writer stamped on it (1, 2, ...; rclpy's message info), and a gap in it is a
+packet the sender published and the link never saw: one record per missing
+packet, reason ``INPUT_OVERFLOW``, arrival time = when the gap was seen, before
+the arrival's own record. The first arrival of a hop sets the base (what the
+sender published before it is counted apart, ``leading``, not as overflow: it
+may predate the link's subscription); a sequence that does not increase means
+several senders (or a restarted one) on the input: gaps are no longer counted
+for that hop (``ambiguous``).
+
 :class:`Releaser` puts a lock in front of the line and releases its packets
 either from a clock callback (simulated time: exactly when the clock reaches
 them) or from a thread on the wall clock (real time: it sleeps until shortly
@@ -125,7 +138,7 @@ class HopConfig(Section):
     depth: int = setting(
         1000,
         "QoS history depth of the input and output (deep: at 10 the input lost 16 % of a "
-        "1 kHz stream in DDS history overwrites, which no event reports)",
+        "1 kHz stream in DDS history overwrites; each is recorded as input_overflow)",
         low=1,
         high=10_000,
     )
@@ -141,6 +154,9 @@ def hop_defaults(name: str) -> dict[str, str]:
     return {"input_topic": source, "output_topic": sink, "message_type": kind}
 
 
+_UNKNOWN_SEQ = 2**64 - 1  # rmw's RMW_MESSAGE_INFO_SEQUENCE_NUMBER_UNSUPPORTED
+
+
 @dataclass
 class Hop:
     """One hop's model and counters (``scheduler`` None: the ideal link)."""
@@ -152,6 +168,9 @@ class Hop:
     delivered: int = 0
     dropped: int = 0  # every drop, whatever the reason
     dropped_by: dict[DropReason, int] = field(default_factory=dict)  # drops per reason
+    sender_seq: int | None = None  # the last sender sequence number seen (None: none yet)
+    leading: int = 0  # packets the sender published before the first arrival (not in)
+    ambiguous: bool = False  # the sender sequence went back: gaps no longer counted
 
     def count_drop(self, reason: DropReason) -> None:
         """Count one dropped packet of ``reason``."""
@@ -173,6 +192,7 @@ class Arrival:
 
     record: PacketRecord
     send_now: bool
+    overflow: tuple[PacketRecord, ...] = ()  # input-overflow records of a sequence gap before it
 
 
 class DelayLine:
@@ -191,10 +211,17 @@ class DelayLine:
         self._queue: list[_Pending] = []
         self._order = 0
 
-    def arrive(self, hop_index: int, payload: bytes, now_ns: int) -> Arrival:
-        """A packet enters hop ``hop_index`` at node time ``now_ns`` [ns]."""
+    def arrive(
+        self, hop_index: int, payload: bytes, now_ns: int, sender_seq: int | None = None
+    ) -> Arrival:
+        """A packet enters hop ``hop_index`` at node time ``now_ns`` [ns].
+
+        ``sender_seq``: its sender's sequence number (see the module; None, 0 or
+        ``2**64 - 1``: unknown).
+        """
         hop = self.hops[hop_index]
         arrival = ns_to_seconds(now_ns - self.origin_ns)
+        overflow = self._overflow(hop, sender_seq, arrival)
         seq = hop.seq
         hop.seq += 1
         if hop.scheduler is None:
@@ -220,13 +247,44 @@ class DelayLine:
         )
         if not delivered:
             hop.count_drop(reason)
-            return Arrival(record, send_now=False)
+            return Arrival(record, False, overflow)
         if due_ns <= now_ns:
             hop.delivered += 1
-            return Arrival(record, send_now=True)
+            return Arrival(record, True, overflow)
         heapq.heappush(self._queue, _Pending(due_ns, self._order, hop.index, bytes(payload)))
         self._order += 1
-        return Arrival(record, send_now=False)
+        return Arrival(record, False, overflow)
+
+    def _overflow(
+        self, hop: Hop, sender_seq: int | None, arrival: float
+    ) -> tuple[PacketRecord, ...]:
+        """Count and record the packets of a gap in the sender's sequence (see the module)."""
+        if sender_seq is None or not 0 < sender_seq < _UNKNOWN_SEQ or hop.ambiguous:
+            return ()  # unknown (rmw: 0 or RMW_MESSAGE_INFO_SEQUENCE_NUMBER_UNSUPPORTED)
+        last, hop.sender_seq = hop.sender_seq, sender_seq
+        if last is None:
+            hop.leading = max(0, sender_seq - 1)
+            return ()
+        if sender_seq <= last:
+            hop.ambiguous = True
+            return ()
+        records = []
+        for _ in range(sender_seq - last - 1):
+            records.append(
+                PacketRecord(
+                    link_index=hop.index,
+                    seq=hop.seq,
+                    arrival_time=arrival,
+                    delay=math.nan,
+                    dropped=True,
+                    delivery_time=math.nan,
+                    clock_origin=ns_to_seconds(self.origin_ns),
+                    reason=DropReason.INPUT_OVERFLOW,
+                )
+            )
+            hop.seq += 1
+            hop.count_drop(DropReason.INPUT_OVERFLOW)
+        return tuple(records)
 
     def next_due_ns(self) -> int | None:
         """Due time of the next packet in flight [ns]; None when none is."""
@@ -265,9 +323,14 @@ class DelayLine:
             reasons = ", ".join(
                 f"{h.dropped_by.get(r, 0)} {r.name.lower()}" for r in DropReason if r
             )
+            sender = (
+                "; sender sequence ambiguous (several senders): input overflow not counted"
+                if h.ambiguous
+                else f"; {h.leading} sent before the first arrival"
+            )
             lines.append(
                 f"{h.name}: {h.seq} in = {h.delivered} delivered + {h.dropped} dropped "
-                f"({reasons}) + {self.in_flight_of(h.index)} in flight at exit"
+                f"({reasons}) + {self.in_flight_of(h.index)} in flight at exit{sender}"
             )
         return lines
 
@@ -316,10 +379,12 @@ class Releaser:
         self._running = True
         self._thread: threading.Thread | None = None
 
-    def arrive(self, hop_index: int, payload: bytes, now_ns: int) -> Arrival:
+    def arrive(
+        self, hop_index: int, payload: bytes, now_ns: int, sender_seq: int | None = None
+    ) -> Arrival:
         """:meth:`DelayLine.arrive` under the lock (wakes the release thread)."""
         with self._lock:
-            arrival = self.line.arrive(hop_index, payload, now_ns)
+            arrival = self.line.arrive(hop_index, payload, now_ns, sender_seq)
             self._lock.notify()
         return arrival
 

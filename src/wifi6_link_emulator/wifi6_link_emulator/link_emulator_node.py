@@ -6,7 +6,8 @@ them to the :class:`~wifi6_link_emulator.delay_line.DelayLine`, which asks the
 latency model (:class:`~wifi6_link_emulator.scheduler.LinkScheduler`) for the
 packet's fate at its actual arrival time on the node's clock (so the TWT phase
 is the real one); the same bytes leave on ``<link>.output_topic`` at
-``arrival + delay`` or are dropped; a PacketRecord (wire) per packet on ``record_topic``.
+``arrival + delay`` or are dropped; a PacketRecord (wire) per packet on ``record_topic``
+(and per packet lost in the input's DDS history: ``INPUT_OVERFLOW``, see ``delay_line``).
 The command link follows ``link_changes`` (:class:`~wifi6_link_emulator.schedule.ScheduledLink`)
 and, with ``follow_twt_advice``, the controller's TWT advice on ``controller/status``.
 
@@ -26,7 +27,7 @@ from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.delay_line import (
@@ -88,7 +89,8 @@ class LinkEmulatorNode(Node):
             Float64MultiArray, self.settings.record_topic, qos_profile(LATENCY_QOS)
         )
         fields = ",".join(PACKET_RECORD_FIELDS)
-        self._layout = [MultiArrayDimension(label=fields, size=len(PACKET_RECORD_FIELDS), stride=1)]
+        dim = MultiArrayDimension(label=fields, size=len(PACKET_RECORD_FIELDS), stride=1)
+        self._layout = MultiArrayLayout(dim=[dim])
         self._sim_clock_ns = 0
         self._clock_guard = ClockGuard(seconds_to_ns(self.settings.max_clock_step))
         for index, type_name in enumerate(self._types):
@@ -129,7 +131,7 @@ class LinkEmulatorNode(Node):
         self.create_subscription(
             cls,
             hop.input_topic,
-            lambda data, index=index: self._on_message(index, data),
+            lambda data, info, index=index: self._on_message(index, data, info),
             make_qos(hop.input_reliability, hop.depth),
             raw=True,
         )
@@ -144,7 +146,7 @@ class LinkEmulatorNode(Node):
         if all(self._types):
             self._graph_timer.cancel()
 
-    def _on_message(self, index: int, data: bytes) -> None:
+    def _on_message(self, index: int, data: bytes, info: dict[str, int]) -> None:
         if self._sim_time:
             # In simulated time the /clock update that released this packet may still
             # wait in our queue (or be a moment behind it on the wire): take every
@@ -157,11 +159,9 @@ class LinkEmulatorNode(Node):
             now_ns = max(self.get_clock().now().nanoseconds, self._sim_clock_ns)
         else:
             now_ns = self.get_clock().now().nanoseconds
-        arrival = self.releaser.arrive(index, data, now_ns)
-        record = Float64MultiArray()
-        record.layout.dim = self._layout
-        record.data = arrival.record.to_data()
-        self._records.publish(record)
+        arrival = self.releaser.arrive(index, data, now_ns, info.get("publication_sequence_number"))
+        for each in (*arrival.overflow, arrival.record):
+            self._records.publish(Float64MultiArray(layout=self._layout, data=each.to_data()))
         if arrival.send_now:
             self._send(index, data)
 
