@@ -17,10 +17,12 @@ from typing import TYPE_CHECKING
 
 import pytest
 
+from wifi_nmpc_bringup.bags.analysis import analyse_bag, read_bag_data
 from wifi_nmpc_bringup.graph.orchestrate import prepare_graph_run
 from wifi_nmpc_common.ament import find_executable
 from wifi_nmpc_common.dds_domain import process_tree, socket_inodes
 from wifi_nmpc_common.processes import stop_process
+from wifi_nmpc_common.wire import IN_OBSTACLE, StatusKey, status_float
 
 if TYPE_CHECKING:
     from conftest import ProcessPool
@@ -291,3 +293,30 @@ def test_input_overflow_is_recorded_and_the_counters_reconcile(processes: Proces
     assert seen["records"] == seen["seqs"] == count and seen["last_seq"] == count - 1, seen
     expected = {"0": delivered + flight, "1": model, "3": overflow}
     assert seen["reasons"] == {k: v for k, v in expected.items() if v}, seen
+
+
+def test_a_robot_driven_into_an_obstacle_reports_error_and_the_counters_reconcile(
+    tmp_path: Path, ros_env: dict[str, str], crossing_file: Path
+) -> None:
+    # a disc crossing the path at 4 m/s, too fast to avoid (the batch controller, which
+    # is told of it, still enters it), about 1.4 s in
+    scenario = crossing_file
+    done = subprocess.run(
+        [sys.executable, "-m", "wifi_nmpc_bringup.graph.orchestrate", str(scenario),
+         "--time-mode", "sim", "--duration", "3", "--output", str(tmp_path)],
+        env=ros_env, capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "ticks IN OBSTACLE" in done.stdout
+    bag = next(tmp_path.glob("S1crossing_*/bag"))
+    statuses = read_bag_data(bag).status
+    inside = [s for s in statuses if status_float(s, StatusKey.CLEARANCE) < 0.0]
+    assert inside, "the robot never entered the disc"
+    assert all(s["level"] == "2" and s["message"].startswith(IN_OBSTACLE) for s in inside)
+    outside = [s for s in statuses if status_float(s, StatusKey.CLEARANCE) >= 0.0]
+    assert all(not s["message"].startswith(IN_OBSTACLE) for s in outside)
+    analysis = analyse_bag(bag)
+    assert analysis.in_obstacle_ticks == len(inside)
+    # every command the controller sent was numbered by the link, none overflowed
+    assert analysis.ticks == analysis.link_in == len(statuses) and analysis.not_counted == 0
+    assert analysis.input_overflow == 0 and analysis.missing_records == 0

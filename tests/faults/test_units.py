@@ -6,18 +6,37 @@ import math
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
 from wifi6_link_emulator.delay_line import DelayLine, Hop
+from wifi_mpc_controller.control_loop import (
+    ControllerNodeConfig,
+    ControlLoop,
+    Level,
+    PublishStatus,
+    tick_level,
+)
+from wifi_mpc_controller.controller import ControlResult, Fallback
 from wifi_mpc_controller.resources import check_build_fits, estimated_build_memory
 from wifi_nmpc_bringup.bags.analysis import scenario_for_bag
 from wifi_nmpc_bringup.bags.bagfile import BagWriter, read_raw, recover_bag
-from wifi_nmpc_bringup.config.scenario import load_scenario, scenario_path
+from wifi_nmpc_bringup.batch.loop import run_rollout
+from wifi_nmpc_bringup.config.scenario import Scenario, load_scenario, scenario_path
+from wifi_nmpc_bringup.experiments import cells
 from wifi_nmpc_common.clock_guard import ClockGuard
 from wifi_nmpc_common.dds_domain import DomainError, owned_domain
 from wifi_nmpc_common.errors import BagError, ClockJumpError, ConfigError
-from wifi_nmpc_common.wire import DropReason, PacketRecord, StatusKey, status_float, status_tick
+from wifi_nmpc_common.wire import (
+    IN_OBSTACLE,
+    DropReason,
+    PacketRecord,
+    StatusKey,
+    status_float,
+    status_tick,
+)
+from wifi_nmpc_common.world.world import World, WorldConfig
 from wifi_nmpc_common.yaml_files import load_yaml_text
 
 MS = 1_000_000
@@ -217,3 +236,63 @@ def test_start_inside_an_obstacle_is_refused(tmp_path: Path) -> None:
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(ConfigError, match=r"world.obstacles\[0\]"):
         load_scenario(path)
+
+
+class _Solver:
+    """Solves every tick with the solver status ``QP_Solved`` (a fake controller)."""
+
+    def reset(self) -> None:
+        """Nothing to forget."""
+
+    def solve(self, state, *args, **kwargs) -> ControlResult:  # type: ignore[no-untyped-def]
+        return ControlResult(
+            u=np.zeros(2), success=True, status="QP_Solved", fallback=Fallback.NONE, cost=0.0,
+            solve_time=0.0, predicted_states=np.zeros((11, 3)), predicted_inputs=np.zeros((10, 2)),
+        )  # fmt: skip
+
+
+def test_a_tick_with_the_robot_in_an_obstacle_is_an_error_naming_it() -> None:
+    # one static disc at (2, 0), one moving disc from (0, 3) down at 1 m/s (at y = 0: t = 3 s)
+    config = WorldConfig.from_dict(
+        {
+            "obstacles": [{"x": 2.0, "y": 0.0, "radius": 0.2}],
+            "moving_obstacles": [{"radius": 0.2, "start": [0.0, 3.0], "velocity": [0.0, -1.0]}],
+        }
+    )
+    world = World(config)
+    now = [0]
+    loop = ControlLoop(
+        _Solver(), world.reference, 0.1, 10, ControllerNodeConfig(),
+        clock=lambda: now[0], wall=lambda: 0.0, clearance=world.clearance_at,
+    )  # fmt: skip
+    loop.on_path(0, True)
+
+    def tick(t: float, x: float, y: float) -> PublishStatus:
+        now[0] = round(t * 1e9)
+        actions = loop.on_odometry(now[0], np.array([x, y, 0.0]), True)  # tick 0: at t0
+        actions += loop.on_timer(True) if t > 0 else []
+        return next(a for a in actions if isinstance(a, PublishStatus))
+
+    far = tick(0.0, 0.0, 0.0)  # at t = 0 the moving disc is 3 m away
+    assert far.level == Level.OK and far.message == "QP_Solved"
+    static = tick(1.0, 2.05, 0.0)  # robot disc (r 0.1) 0.25 m into the static disc
+    assert static.level == Level.ERROR and static.message.startswith(f"{IN_OBSTACLE}: ")
+    assert "QP_Solved" in static.message and static.status.clearance == pytest.approx(-0.25)
+    moving = tick(3.0, 0.0, 0.1)  # the moving disc is at (0, 0) at 3 s
+    assert moving.level == Level.ERROR and moving.status.clearance == pytest.approx(-0.2)
+    assert status_float(moving.status.to_values(), StatusKey.CLEARANCE) == pytest.approx(-0.2)
+    assert tick(3.1, 1.0, 1.0).level == Level.OK  # out again
+    assert tick_level("brake", "x", 1.0) == (Level.ERROR, "x")  # the brake stays ERROR
+
+
+def test_the_batch_rollout_reports_the_ticks_in_an_obstacle(crossing: Scenario) -> None:
+    result = run_rollout(crossing.replace(steps=20), 0)
+    world = World(crossing.world)
+    gaps = [world.clearance_at(m, k * crossing.dt) for k, m in enumerate(result.measurements)]
+    inside = [k for k, gap in enumerate(gaps) if gap < 0.0]
+    assert inside and min(inside) > 5  # entered mid-run, not at the start
+    assert result.extra["in_obstacle_ticks"] == len(inside)
+    levels = result.extra["levels"].tolist()
+    assert [k for k, level in enumerate(levels) if level == Level.ERROR] == inside
+    assert all(not f for f in result.fallback)  # the solver itself said nothing
+    assert cells.rollout_record(result)["ticks_in_obstacle"] == len(inside)

@@ -16,7 +16,10 @@
 - the command leaves ``send_offset`` after its tick: at once when that time
   has come, else from the outbox when the clock reaches it
   (:meth:`ControlLoop.on_clock`);
-- no tick before the node's publishers are matched (``matched`` of each event).
+- no tick before the node's publishers are matched (``matched`` of each event);
+- a tick whose odometry puts the robot's disc over an obstacle's (``clearance``:
+  the world's, moving obstacles where they were at the odometry's stamp) has
+  level ERROR and the message ``in_obstacle: ...`` (:func:`tick_level`).
 
 Each event returns the :class:`SendCommand`, :class:`PublishStatus` and
 :class:`Log` actions the node carries out, in order. Clocks are given as
@@ -45,6 +48,7 @@ from wifi_mpc_controller.odometry import (
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
     COMMAND_KINDS,
+    IN_OBSTACLE,
     ODOM_TOPIC,
     RELIABILITY_CHOICES,
     ControllerStatus,
@@ -156,6 +160,21 @@ def status_level(fallback: str) -> Level:
     return Level.WARN if fallback else Level.OK
 
 
+def tick_level(fallback: str, status: str, clearance: float) -> tuple[Level, str]:
+    """The level and message of a tick: ERROR, ``in_obstacle: ...`` while the robot's disc
+    overlaps an obstacle's (``clearance`` < 0 [m]); else :func:`status_level`, ``status``.
+
+    ROS diagnostics: ERROR is a fault of the component's function (here: the robot is
+    in collision with the world), WARN a degraded one (a fallback plan).
+    """
+    if clearance < 0.0:
+        return (
+            Level.ERROR,
+            f"{IN_OBSTACLE}: robot disc {-clearance:.3f} m into an obstacle; {status}",
+        )
+    return status_level(fallback), status
+
+
 class ControlLoop:
     """The tick logic of the controller node; see the module docstring.
 
@@ -165,6 +184,8 @@ class ControlLoop:
         dt: control period h [s]; horizon: N.
         settings: the node's timing parameters.
         clock: the node's clock [ns]; wall: a monotonic wall clock [s].
+        clearance: the robot disc's gap to the obstacles [m] at a state at reference time
+            t [s] (``World.clearance_at``); None: not checked.
     """
 
     def __init__(
@@ -176,8 +197,10 @@ class ControlLoop:
         settings: ControllerNodeConfig,
         clock: Callable[[], int],
         wall: Callable[[], float],
+        clearance: Callable[[FloatArray, float], float] | None = None,
     ) -> None:
         self.controller = controller
+        self._clearance = clearance
         self.reference = reference
         self.dt = dt
         self.horizon = horizon
@@ -307,6 +330,12 @@ class ControlLoop:
         self.ticks += 1
         send_ns = tick_ns + seconds_to_ns(self.settings.send_offset)
         margins = result.margins or {}
+        odom_t = ns_to_seconds(odom_ns - self.t0_ns)
+        gap = (
+            math.inf
+            if self._clearance is None
+            else self._clearance(self._odom_for(tick_ns)[1], odom_t)
+        )
         status = ControllerStatus(
             tick=round(t / self.dt),
             tick_ns=tick_ns,
@@ -321,6 +350,7 @@ class ControlLoop:
             margin_obstacle=float(margins.get("obstacle", 0.0)),
             margin_v=float(margins.get("v", 0.0)),
             margin_omega=float(margins.get("omega", 0.0)),
+            clearance=gap,
         )
         plan: tuple[tuple[float, float], ...] = ()
         lead = 0
@@ -329,7 +359,7 @@ class ControlLoop:
             lead = round(result.plan_stamp / self.dt) - round(t / self.dt)
         command = SendCommand(float(result.u[0]), float(result.u[1]), tick_ns, plan, lead)
         actions: list[Action] = [
-            PublishStatus(status, status_level(result.fallback), str(result.status))
+            PublishStatus(status, *tick_level(result.fallback, str(result.status), gap))
         ]
         if send_ns <= self._clock():
             return [*actions, command]

@@ -12,8 +12,9 @@ Out: the command (``command_kind``, :data:`wifi_nmpc_common.wire.COMMAND_KINDS`:
 Twist / TwistStamped on ``wifi/cmd_vel_tx`` or the plan on ``wifi/plan_tx``), sent
 ``send_offset`` [s] after the tick on the node clock (0: at once), and one
 ``controller/status`` (diagnostic_msgs/DiagnosticArray) per tick: header stamp = tick
-time, one status ``controller`` (level OK, WARN on a fallback, ERROR on brake; message =
-solver status; keys :class:`wifi_nmpc_common.wire.StatusKey`); with section ``monitor``
+time, one status ``controller`` (level OK, WARN on a fallback, ERROR on brake and while the
+odometry puts the robot in an obstacle, message ``in_obstacle: ...``; else message = solver
+status; keys :class:`wifi_nmpc_common.wire.StatusKey`); with section ``monitor``
 enabled a second status ``latency_monitor`` (:class:`~wifi_nmpc_common.wire.MonitorKey`)
 from :class:`~wifi_mpc_controller.online.OnlineMonitor`.
 """
@@ -96,6 +97,7 @@ class ControllerNode(Node):
             settings,
             clock=lambda: self.get_clock().now().nanoseconds,
             wall=time.monotonic,
+            clearance=world.clearance_at,  # status ERROR while the robot is in an obstacle
         )
         self._wait_cmd = settings.wait_for_cmd_subscribers
         self._wait_status = settings.wait_for_status_subscribers

@@ -146,17 +146,10 @@ def ns_to_sec_nanosec(ns: int) -> tuple[int, int]:
 class Quaternion(Protocol):
     """What a ``geometry_msgs/Quaternion`` offers."""
 
-    @property
-    def x(self) -> float: ...
-
-    @property
-    def y(self) -> float: ...
-
-    @property
-    def z(self) -> float: ...
-
-    @property
-    def w(self) -> float: ...
+    x: float
+    y: float
+    z: float
+    w: float
 
 
 def yaw_of(q: Quaternion) -> float:
@@ -172,6 +165,7 @@ def quaternion_of_yaw(yaw: float) -> tuple[float, float, float, float]:
 # -- /controller/status --------------------------------------------------------------------
 STATUS_NAME = "controller"  # DiagnosticStatus.name of the controller's status
 STATUS_HARDWARE_ID = "wifi_mpc_controller"
+IN_OBSTACLE = "in_obstacle"  # message prefix of a tick whose robot disc overlaps an obstacle
 
 
 class StatusKey(StrEnum):
@@ -190,6 +184,7 @@ class StatusKey(StrEnum):
     MARGIN_OBSTACLE = "margin_obstacle"  # [m]
     MARGIN_V = "margin_v"  # [m/s]
     MARGIN_OMEGA = "margin_omega"  # [rad/s]
+    CLEARANCE = "clearance"  # [m] robot disc to the nearest obstacle disc at the odometry (< 0: in)
 
 
 @dataclass(frozen=True)
@@ -201,6 +196,8 @@ class ControllerStatus:
         solve_time: [s]; success: solver converged; fallback: "" or its kind.
         cost: objective; v [m/s], omega [rad/s]: the command.
         margin_obstacle [m], margin_v [m/s], margin_omega [rad/s]: tube margins.
+        clearance: the robot's disc to the nearest obstacle disc at the odometry used [m]
+            (moving ones where they were then; < 0: inside, level ERROR, :data:`IN_OBSTACLE`).
     """
 
     tick: int
@@ -216,6 +213,7 @@ class ControllerStatus:
     margin_obstacle: float = 0.0
     margin_v: float = 0.0
     margin_omega: float = 0.0
+    clearance: float = math.inf
 
     def to_values(self) -> dict[str, str]:
         """The key/value pairs, formatted as the status message carries them."""
@@ -233,6 +231,7 @@ class ControllerStatus:
             StatusKey.MARGIN_OBSTACLE: f"{self.margin_obstacle:.9g}",
             StatusKey.MARGIN_V: f"{self.margin_v:.9g}",
             StatusKey.MARGIN_OMEGA: f"{self.margin_omega:.9g}",
+            StatusKey.CLEARANCE: f"{self.clearance:.9g}",
         }
         return {key.value: value for key, value in values.items()}
 

@@ -23,6 +23,15 @@ topics under the namespace (``/robot1/controller/status``); the analysis finds
 the namespace from where the controller's status topic lies
 (:func:`bag_namespace`).
 
+Counters: the command link's records reconcile with the controller's ticks
+(one command each): ``commands_sent = link_in + not_counted``, where ``link_in``
+(the link's record numbering) = taken in + ``input_overflow`` (records of reason
+``INPUT_OVERFLOW``: lost in the link's DDS input, never seen by its model; they
+are left out of the delay statistics and the model check) and ``not_counted``
+the commands the link did not number (before its first arrival or after it
+stopped). ``in_obstacle_ticks``: statuses whose odometry put the robot in an
+obstacle (``clearance`` < 0, level ERROR).
+
 The scenario comes from ``<bag>/../scenario.yaml`` (written by ``orchestrate``)
 or ``--scenario``. Figures are those of the batch experiments
 (:mod:`wifi_nmpc_bringup.experiments.figures`): trajectories, error CDF, violation rate,
@@ -61,6 +70,7 @@ from wifi_nmpc_common.wire import (
     ODOM_TOPIC,
     REFERENCE_PATH_TOPIC,
     STATUS_TOPIC,
+    DropReason,
     PacketRecord,
     StatusKey,
     normalise_namespace,
@@ -220,6 +230,9 @@ class BagAnalysis:
     dropped: NDArray[np.bool_]
     arrival_times: FloatArray
     missing_records: int = 0  # /wifi/latency records of the command link absent from the bag
+    input_overflow: int = 0  # commands lost in the link's DDS input (records INPUT_OVERFLOW)
+    link_in: int = 0  # commands the link numbered (taken in + input overflow)
+    in_obstacle_ticks: int = 0  # ticks whose odometry put the robot's disc in an obstacle
 
     def one_line(self) -> str:
         """The run in one line (orchestrate prints it)."""
@@ -232,7 +245,15 @@ class BagAnalysis:
             f"delay mean {1e3 * self.latency.mean:.2f} ms / P99 {1e3 * self.latency.p99:.2f} ms, "
             f"loss {100 * self.latency.loss_rate:.1f} %, lap {'yes' if m.lap_completed else 'no'}"
             + (f", {self.missing_records} link records MISSING" if self.missing_records else "")
+            + (f", {self.input_overflow} INPUT OVERFLOW" if self.input_overflow else "")
+            + (f", {self.in_obstacle_ticks} ticks IN OBSTACLE" if self.in_obstacle_ticks else "")
+            + (f", {self.not_counted} sent not counted by the link" if self.not_counted else "")
         )
+
+    @property
+    def not_counted(self) -> int:
+        """Commands sent (one per tick) that the link did not number: ticks - link_in."""
+        return self.ticks - self.link_in if self.link_in else 0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain mapping (JSON-ready) of the figures, without the arrays."""
@@ -249,6 +270,11 @@ class BagAnalysis:
             "topic_counts": dict(self.topic_counts),
             "duration": self.duration,
             "missing_records": self.missing_records,
+            "commands_sent": self.ticks,
+            "link_in": self.link_in,
+            "input_overflow": self.input_overflow,
+            "not_counted": self.not_counted,
+            "in_obstacle_ticks": self.in_obstacle_ticks,
         }
 
 
@@ -371,6 +397,9 @@ def analyse_bag(
     )
     # records the bag lacks (a sequence gap: lost before the recorder listened)
     missing = (cmd[-1].seq + 1 - len(cmd)) if cmd else 0
+    link_in = cmd[-1].seq + 1 if cmd else 0
+    overflow = sum(1 for r in cmd if r.reason == DropReason.INPUT_OVERFLOW)
+    cmd = [r for r in cmd if r.reason != DropReason.INPUT_OVERFLOW]  # the model never saw them
     arrivals = np.array([r.arrival_time for r in cmd])
     delays = np.array([r.delay for r in cmd])
     dropped = np.array([r.dropped for r in cmd], dtype=bool)
@@ -398,6 +427,9 @@ def analyse_bag(
         dropped=dropped,
         arrival_times=arrivals,
         missing_records=missing,
+        input_overflow=overflow,
+        link_in=link_in,
+        in_obstacle_ticks=sum(1 for s in status if status_float(s, StatusKey.CLEARANCE) < 0.0),
     )
 
 

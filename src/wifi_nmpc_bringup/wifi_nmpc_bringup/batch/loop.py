@@ -14,6 +14,11 @@ One rollout of a scenario, on one simulated clock (``t_k = k * dt``):
    phase of the control timeline decides its wait, and is submitted to the
    plant with arrival time ``send_time + delay`` (a lost command is not).
 
+Each step's status level is the graph controller's (``control_loop.tick_level``):
+ERROR while the measurement puts the robot's disc in an obstacle (static, or moving
+where it was at the measurement's time): ``extra["levels"]`` (-1: no tick),
+``extra["in_obstacle_ticks"]``.
+
 Every random draw comes from the scenario seed through ``child_rng(seed,
 "rollout", r, <component>)``, so a rollout is reproducible on its own,
 whatever ran before it in the same process.
@@ -34,6 +39,7 @@ from unicycle_sim.plant import UnicyclePlant
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.schedule import ScheduledLink
 from wifi6_link_emulator.streams import contention_tables
+from wifi_mpc_controller.control_loop import tick_level
 from wifi_mpc_controller.controller import (
     Controller,
     SolvingController,
@@ -46,7 +52,7 @@ from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_bringup.experiments.metrics import RolloutMetrics, rollout_metrics
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.rng import child_rng
-from wifi_nmpc_common.world.clearance import continuous_safety
+from wifi_nmpc_common.world.clearance import continuous_safety, disc_clearance
 from wifi_nmpc_common.world.world import World
 
 FloatArray = NDArray[np.float64]
@@ -311,6 +317,7 @@ def run_rollout(
     applied = np.empty((steps + 1, 2))
     applied_seq = np.empty(steps + 1, dtype=np.int64)
     measurements = np.empty((steps, 3))
+    measured_times = np.full(steps, math.nan)  # [s] when each measurement was taken
     commands = np.empty((steps, 2))
     solve_times = np.empty(steps)
     send_times = np.empty(steps)
@@ -351,6 +358,7 @@ def run_rollout(
             fallback.append(NO_ODOMETRY)
             continue
         measurements[k] = measurement
+        measured_times[k] = t_k if measured_at is None else measured_at
         if watch is not None:
             watch.tick(t_k, plant, scheduler)
         called = clock()
@@ -423,6 +431,20 @@ def run_rollout(
         checkpoints=lap_checkpoints(world),
         lap_tolerance=scenario.batch.lap_tolerance,
     )
+    ticked = np.isfinite(measured_times)
+    gaps = np.full(steps, math.inf)
+    obstacles = np.array(world.obstacle_tuples()).reshape(-1, 3)
+    gaps[ticked] = disc_clearance(
+        measurements[ticked], measured_times[ticked], obstacles, world.moving_obstacles,
+        world.robot_radius,
+    )  # fmt: skip
+    levels = np.array(
+        [
+            int(tick_level(name, "", gap)[0]) if ok else -1
+            for name, gap, ok in zip(fallback, gaps, ticked, strict=True)
+        ],
+        dtype=np.int64,
+    )
     safety = continuous_safety(
         np.array(plant.segments),
         np.array(world.obstacle_tuples()).reshape(-1, 3),
@@ -454,6 +476,8 @@ def run_rollout(
         metrics=metrics,
         extra={
             "safety": safety.to_dict(),
+            "levels": levels,
+            "in_obstacle_ticks": int(np.sum(gaps < 0.0)),
             "odometry_age": feedback.odometry_ages(),
             "perception_age": feedback.perception_ages(),
             "odometry_lost": feedback.odometry_lost(),

@@ -222,6 +222,7 @@ def rollout_record(outcome: Any) -> dict[str, Any]:
         "perception_age_mean": _mean(outcome.extra["perception_age"]),
         "odometry_lost": int(outcome.extra["odometry_lost"]),
         "ticks_without_odometry": sum(1 for name in outcome.fallback if name == NO_ODOMETRY),
+        "ticks_in_obstacle": int(outcome.extra.get("in_obstacle_ticks", 0)),
         "steps": int(outcome.commands.shape[0]),
         "solve_time_total": float(outcome.solver_time_total),
         "solver_p99": float(metrics.solver_p99),

@@ -99,6 +99,26 @@ def _gaps(
     return np.concatenate(columns, axis=1) - robot_radius
 
 
+def disc_clearance(
+    points: FloatArray,
+    times: FloatArray,
+    static: FloatArray,
+    moving: Sequence[MovingObstacle],
+    robot_radius: float,
+) -> FloatArray:
+    """(n,) smallest gap [m] of the robot disc at ``points`` (n, >=2) to any obstacle disc.
+
+    ``static``: (m, 3) rows (x, y, radius) [m]; ``moving``: discs where they are at
+    ``times`` (n,) [s]. Negative: the discs overlap (a violation); inf without obstacles.
+    """
+    at = np.asarray(points, dtype=float).reshape(-1, np.shape(points)[-1])[:, :2]
+    gaps = _gaps(at, np.asarray(times, dtype=float).reshape(-1), static, moving, robot_radius)
+    if gaps.shape[1] == 0:
+        return np.full(at.shape[0], math.inf)
+    smallest: FloatArray = np.min(gaps, axis=1)
+    return smallest
+
+
 def _episodes_and_time(
     gap: FloatArray, tau: FloatArray, same: NDArray[np.bool_], joined: NDArray[np.bool_]
 ) -> tuple[float, int]:

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.schema import Section, required, setting, subsection
+from wifi_nmpc_common.world.clearance import disc_clearance
 from wifi_nmpc_common.world.moving import MovingObstacle, parse_moving_obstacles
 from wifi_nmpc_common.world.reference import Lemniscate, ReferenceConfig
 
@@ -130,6 +131,13 @@ class World:
             return math.inf
         px, py = float(state[0]), float(state[1])
         return min(o.distance(px, py) - o.radius - self.robot_radius for o in self.obstacles)
+
+    def clearance_at(self, state: FloatArray | Sequence[float], time: float) -> float:
+        """:meth:`clearance` [m] counting the moving obstacles where they are at ``time`` [s]."""
+        static = np.column_stack([self._centres, self._radii])
+        point = np.asarray(state, dtype=float)[None, :2]
+        moving, radius = self.moving_obstacles, self.robot_radius
+        return float(disc_clearance(point, np.array([time]), static, moving, radius)[0])
 
     def violates(self, state: FloatArray | Sequence[float]) -> bool:
         """True if the robot's disc overlaps an obstacle's disc (strictly)."""
