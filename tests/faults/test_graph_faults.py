@@ -20,7 +20,7 @@ import pytest
 from wifi_nmpc_bringup.bags.analysis import analyse_bag, read_bag_data
 from wifi_nmpc_bringup.graph.orchestrate import prepare_graph_run
 from wifi_nmpc_common.ament import find_executable
-from wifi_nmpc_common.dds_domain import process_tree, socket_inodes
+from wifi_nmpc_common.dds_domain import owned_domain, process_tree, socket_inodes
 from wifi_nmpc_common.processes import stop_process
 from wifi_nmpc_common.wire import IN_OBSTACLE, StatusKey, status_float
 
@@ -192,6 +192,27 @@ def test_a_domain_with_foreign_participants_is_refused(
     assert done.returncode == 2, done.stdout + done.stderr
     assert "foreign participants" in done.stderr
     assert not list(tmp_path.glob("*/logs/*.log"))  # no node was started
+
+
+@pytest.mark.parametrize(("low", "high"), [(101, 214), (215, 232)])
+def test_a_foreign_participant_on_a_domain_above_100_is_refused(
+    low: int, high: int, processes: ProcessPool, tmp_path: Path, ros_env: dict[str, str]
+) -> None:
+    # 101..214: ports among the ephemeral ones (the participant's unicast pair counts)
+    with owned_domain(None, low, high) as domain:
+        pass
+    foreign = processes.start(
+        "foreign", [sys.executable, "-c", _PUBLISHER, "idle"], ROS_DOMAIN_ID=str(domain)
+    )
+    _wait_for(lambda: "forger ready" in foreign.log_text(), 30.0, "the foreign participant")
+    done = subprocess.run(
+        [sys.executable, "-m", "wifi_nmpc_bringup.graph.orchestrate", "S2", "--duration", "2",
+         "--output", str(tmp_path), "--domain-id", str(domain)],
+        env={**ros_env, "ROS_DOMAIN_ID": str(domain)}, capture_output=True, text=True,
+        timeout=120, check=False,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert f"ROS domain {domain} has foreign participants" in done.stderr
 
 
 def test_a_foreign_participant_joining_fails_the_run(

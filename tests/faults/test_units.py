@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import math
 import os
+import socket
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +29,15 @@ from wifi_nmpc_bringup.batch.loop import run_rollout
 from wifi_nmpc_bringup.config.scenario import Scenario, load_scenario, scenario_path
 from wifi_nmpc_bringup.experiments import cells
 from wifi_nmpc_common.clock_guard import ClockGuard
-from wifi_nmpc_common.dds_domain import DomainError, owned_domain
+from wifi_nmpc_common.dds_domain import (
+    DOMAIN_MAX,
+    DomainError,
+    domain_ports,
+    domain_sockets,
+    ephemeral_range,
+    owned_domain,
+    watchable,
+)
 from wifi_nmpc_common.errors import BagError, ClockJumpError, ConfigError
 from wifi_nmpc_common.wire import (
     IN_OBSTACLE,
@@ -227,6 +238,59 @@ def test_a_run_owns_its_domain() -> None:
         assert first != second
         with pytest.raises(DomainError, match="another run holds it"), owned_domain(first):
             pass
+
+
+def _free_domain(low: int, high: int) -> int:
+    with owned_domain(None, low, high) as domain:
+        return domain
+
+
+def _bound(port: int) -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", port))
+    return sock
+
+
+def test_every_valid_domain_is_watched() -> None:
+    low, high = ephemeral_range()
+    assert DOMAIN_MAX == 232 and domain_ports(232).stop == 65536  # 7400 + 250 * 232 + 11 fits
+    assert domain_ports(232).start + 11 <= 65535 < domain_ports(233).start + 11
+    # Linux's default 32768-60999: 0..100 and 215..232 lie outside, 101..214 overlap
+    watched = [d for d in range(DOMAIN_MAX + 1) if watchable(d)]
+    assert all(domain_ports(d).stop <= low or domain_ports(d).start > high for d in watched)
+    if (low, high) == (32768, 60999):
+        assert watched == [*range(101), *range(215, 233)]
+
+
+def test_a_participant_in_the_ephemeral_range_is_seen_by_its_unicast_pair() -> None:
+    domain = _free_domain(101, 214)
+    assert not watchable(domain)
+    base = domain_ports(domain).start
+    with _bound(base + 12) as meta:  # one socket: any process's sender could sit there
+        assert domain_sockets(domain) == []
+        with _bound(base + 13):  # the pair of participant 1, in one process
+            assert domain_sockets(domain) == [base + 12, base + 13]
+            assert domain_sockets(domain, exclude_pids=[os.getpid()]) == []
+        other = subprocess.Popen(  # the pair's second port held by another process
+            [sys.executable, "-c", f"import socket, sys; s = socket.socket(socket.AF_INET, "
+             f"socket.SOCK_DGRAM); s.bind(('127.0.0.1', {base + 13})); print(1, flush=True); "
+             "sys.stdin.read()"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        try:
+            assert other.stdout is not None and other.stdout.readline().strip() == "1"
+            assert domain_sockets(domain) == []
+        finally:
+            other.kill()
+            other.wait()
+        assert meta.getsockname()[1] == base + 12
+
+
+def test_any_socket_counts_on_a_domain_above_the_ephemeral_range() -> None:
+    domain = _free_domain(215, DOMAIN_MAX)
+    assert watchable(domain)
+    with _bound(domain_ports(domain).start + 100):
+        assert domain_sockets(domain) == [domain_ports(domain).start + 100]
 
 
 def test_start_inside_an_obstacle_is_refused(tmp_path: Path) -> None:

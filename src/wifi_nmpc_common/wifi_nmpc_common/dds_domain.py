@@ -8,10 +8,17 @@ a domain nobody uses, holds a lock file on it (two orchestrators started at
 the same moment pick different domains), and watches for sockets on the
 domain's ports that belong to no process of the run (a foreign node joined).
 
-Sockets that send bind ephemeral ports (``ip_local_port_range``, usually from
-32768), which overlap the ports of domains above ~100: there a socket on a
-domain port may be anyone's sender, so only domains below the ephemeral range
-are watched (:func:`watchable`), and a free domain is picked among them.
+Every valid domain is watched: 0 ..232 (:data:`DOMAIN_MAX`, the largest whose
+ports fit below 65536: a participant p of domain d binds the metatraffic and user
+unicast ports ``7400 + 250 d + 10 + 2p`` and ``+ 11 + 2p``, and the discovery
+multicast port ``7400 + 250 d``). Sockets that send bind ephemeral ports
+(``ip_local_port_range``, 32768-60999 on Linux by default), which overlap the
+ports of domains 101..214: there a socket on a domain port may be anyone's
+sender, so on those domains (not :func:`watchable`) only the participant's
+signature counts: one process (:func:`participant_ports`) holding both ports of
+a unicast pair. Below and above the ephemeral range (0..100 and 215..232 by
+default) any socket on the domain's ports counts. A free domain is picked among
+the watchable ones first.
 """
 
 from __future__ import annotations
@@ -36,22 +43,25 @@ class DomainError(WifiNmpcError):
 
 
 def domain_ports(domain: int) -> range:
-    """The UDP ports the participants of ``domain`` bind."""
+    """The UDP ports the participants of ``domain`` bind (below 65536)."""
     low = PORT_BASE + DOMAIN_GAIN * domain
-    return range(low, low + DOMAIN_GAIN)
+    return range(low, min(low + DOMAIN_GAIN, 65536))
 
 
-def ephemeral_floor() -> int:
-    """The lowest ephemeral port of this host (senders bind ports from here on)."""
+def ephemeral_range() -> tuple[int, int]:
+    """The ephemeral ports ``(lowest, highest)`` of this host (senders bind these)."""
     try:
-        return int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
-    except (OSError, ValueError, IndexError):
-        return 32768
+        low, high = Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[:2]
+        return int(low), int(high)
+    except (OSError, ValueError):
+        return 32768, 60999
 
 
 def watchable(domain: int) -> bool:
-    """Whether the ports of ``domain`` lie below the ephemeral range (see the module)."""
-    return domain_ports(domain).stop <= ephemeral_floor()
+    """Whether no port of ``domain`` is an ephemeral port (see the module)."""
+    low, high = ephemeral_range()
+    ports = domain_ports(domain)
+    return ports.stop <= low or ports.start > high
 
 
 def udp_sockets() -> dict[int, int]:
@@ -101,18 +111,46 @@ def socket_inodes(pids: Iterable[int]) -> set[int]:
     return inodes
 
 
+def _socket_owners(inodes: set[int]) -> dict[int, set[int]]:
+    """inode -> the pids (of those this user may inspect) holding that socket."""
+    owners: dict[int, set[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit() and inodes:
+            for inode in socket_inodes([int(entry.name)]) & inodes:
+                owners.setdefault(inode, set()).add(int(entry.name))
+    return owners
+
+
+def participant_ports(domain: int, sockets: dict[int, int]) -> list[int]:
+    """The unicast pairs of ``domain`` among ``sockets`` (inode -> port) held by one process.
+
+    A pair whose owners cannot be seen (another user's processes) counts.
+    """
+    base, stop = domain_ports(domain).start, domain_ports(domain).stop
+    by_port: dict[int, set[int]] = {}
+    for inode, port in sockets.items():
+        by_port.setdefault(port, set()).add(inode)
+    pairs = [m for m in range(base + 10, stop - 1, 2) if m in by_port and m + 1 in by_port]
+    owners = _socket_owners({i for m in pairs for i in by_port[m] | by_port[m + 1]})
+    found: list[int] = []
+    for meta in pairs:
+        pids = [set().union(*(owners.get(i, set()) for i in by_port[p])) for p in (meta, meta + 1)]
+        if not pids[0] or not pids[1] or pids[0] & pids[1]:
+            found += [meta, meta + 1]
+    return found
+
+
 def domain_sockets(domain: int, exclude_pids: Iterable[int] = ()) -> list[int]:
     """Ports of ``domain`` bound by sockets of processes other than ``exclude_pids`` (and kin).
 
-    Always empty for a domain that is not :func:`watchable`.
+    On a domain that is not :func:`watchable`, only participants' unicast pairs.
     """
-    if not watchable(domain):
-        return []
     ports = domain_ports(domain)
     own = socket_inodes(process_tree(exclude_pids))
-    return sorted(
-        port for inode, port in udp_sockets().items() if port in ports and inode not in own
-    )
+    foreign = {i: port for i, port in udp_sockets().items() if port in ports and i not in own}
+    if watchable(domain):
+        return sorted(foreign.values())
+    return participant_ports(domain, foreign)
 
 
 def _lock_path(domain: int) -> Path:
@@ -148,11 +186,11 @@ def owned_domain(domain: int | None, low: int = 1, high: int = DOMAIN_MAX) -> It
             raise DomainError(f"ROS domain {domain} has foreign participants ({who})")
         chosen = domain
     else:
-        high = min(high, (ephemeral_floor() - PORT_BASE) // DOMAIN_GAIN - 1)
         span = high - low + 1
         start = os.getpid() % span
-        for offset in range(span):
-            candidate = low + (start + offset) % span
+        rotated = [low + (start + offset) % span for offset in range(span)]
+        # the fully watched domains first (any foreign socket seen), then the others
+        for candidate in sorted(rotated, key=lambda d: not watchable(d)):
             handle = _try_lock(candidate)
             if handle is None:
                 continue
