@@ -74,3 +74,6 @@
 - {id: recorder-flush-period-zero, command: ["{lib}/wifi_nmpc_bringup/recorder_node", --ros-args, -p, "flush_period:=0.0", -p, "output:={tmp}/bag"], expect: "flush_period"}
 - {id: recorder-output-unwritable, command: ["{lib}/wifi_nmpc_bringup/recorder_node", --ros-args, -p, "output:={unwritable}/bag"], expect: "output"}
 - {id: recorder-output-missing, command: ["{lib}/wifi_nmpc_bringup/recorder_node"], expect: "output"}
+- {id: link-depth-zero, command: ["{lib}/wifi6_link_emulator/link_emulator_node", --ros-args, -p, "cmd.depth:=0"], expect: "cmd.depth"}
+- {id: link-max-queue-zero, command: ["{lib}/wifi6_link_emulator/link_emulator_node", --ros-args, -p, "max_queue:=0"], expect: "max_queue"}
+- {id: orchestrate-domain-negative, command: [orchestrate, S2, --domain-id, "-1"], expect: "--domain-id"}

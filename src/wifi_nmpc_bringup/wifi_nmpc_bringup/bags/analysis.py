@@ -247,7 +247,11 @@ class BagAnalysis:
             + (f", {self.missing_records} link records MISSING" if self.missing_records else "")
             + (f", {self.input_overflow} INPUT OVERFLOW" if self.input_overflow else "")
             + (f", {self.in_obstacle_ticks} ticks IN OBSTACLE" if self.in_obstacle_ticks else "")
-            + (f", {self.not_counted} sent not counted by the link" if self.not_counted else "")
+            + (
+                f", {self.ticks} commands sent, {self.link_in} counted by the link"
+                if self.not_counted
+                else ""
+            )
         )
 
     @property
