@@ -117,7 +117,8 @@ def test_controller_refuses_read_once_parameters_and_applies_dynamic_ones(
             end = time.monotonic() + seconds
             while time.monotonic() < end:
                 odometry = Odometry()
-                odometry.pose.pose.orientation.w = 1.0
+                odometry.pose.pose.position.x = 1.5  # the reference's start; (0, 0) is in an
+                odometry.pose.pose.orientation.w = 1.0  # obstacle: status ERROR in_obstacle
                 odometry.header.stamp = time_msg(node.get_clock().now().nanoseconds - 300_000_000)
                 odom_pub.publish(odometry)
                 executor.spin_once(timeout_sec=0.02)
