@@ -292,6 +292,7 @@ class UnicyclePlant:
             True if it was accepted, False if it was stale and discarded.
         """
         buffer = self._ensure_buffer()
+        self.received.append(ReceivedCommand(plan.seq, self._time))
         accepted = buffer.accept(plan, self._time)
         if not accepted:
             self.discarded.append(plan.seq)
@@ -327,6 +328,7 @@ class UnicyclePlant:
             self._time = event_time
             while self._pending_plans and self._pending_plans[0][0] <= self._time:
                 _, _, plan = heapq.heappop(self._pending_plans)
+                self.received.append(ReceivedCommand(plan.seq, self._time))
                 if not buffer.accept(plan, self._time):
                     self.discarded.append(plan.seq)
             self._play(buffer)

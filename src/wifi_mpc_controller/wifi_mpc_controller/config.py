@@ -27,6 +27,7 @@ BACKENDS = ("rti", "ipopt", "fatrop")
 INTEGRATORS = ("euler", "rk4")
 TIGHTENINGS = ("state", "paper", "residual", "quantile")
 DELAY_PREDICTIONS = ("twt", "constant")
+PLAYBACKS = ("predicted", "acknowledged")
 RESIDUAL_TIGHTENINGS = ("residual", "quantile")
 INPUT_COSTS = ("deviation", "absolute")
 RTI_QP_SOLVERS = ("daqp", "qpoases", "qrqp", "osqp", "piqp", "hpipm")
@@ -224,6 +225,13 @@ class ControllerConfig(Section):
         "how wireless_aware predicts a plan's effect time: twt (the schedule in timing) or "
         "constant (nominal_delay)",
         choices=DELAY_PREDICTIONS,
+    )
+    playback: str = setting(
+        "predicted",
+        "what wireless_aware assumes the actuator plays: predicted (every plan arrives at its "
+        "predicted effect time) or acknowledged (the robot's reports of the plans it received: "
+        "reported plans from their arrival, unreported ones past their time lost)",
+        choices=PLAYBACKS,
     )
     slew_limit: tuple[float, float] | None = setting(
         None,

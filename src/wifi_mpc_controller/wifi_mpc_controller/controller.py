@@ -146,6 +146,7 @@ class Controller:
         self._rollout = self.model.step.mapaccum(config.horizon)
         self._playback = Playback(config) if self.model.wireless else None
         self._tick = 0
+        self._seq = 0
         self._now = 0.0
         self._plan_stamp = math.nan
         self._prediction: TickPrediction | None = None
@@ -176,13 +177,9 @@ class Controller:
         """Switch to ``config`` without rebuilding the solver, and reset (unless not ``reset``).
 
         Allowed when ``config`` has this controller's OCP structure (the same
-        :func:`~wifi_mpc_controller.config.structure_key`): it may differ in the
-        tube's figures (``variant`` nmpc/tube, ``delta_p99``, ``tightening``, and
-        for those variants ``nominal_delay``/``tau_max``), which only move the
-        margins, i.e. the OCP's parameters. The result is the same as a new
-        controller built for ``config``. With ``reset=False`` the previous plan stays
-        the warm start (the online adaptation: the margins move a little, the plan
-        is still close).
+        :func:`~wifi_mpc_controller.config.structure_key`): the tube's figures may differ
+        (they move only the OCP's margin parameters); the result is that of a new build.
+        ``reset=False`` keeps the previous plan as the warm start (online adaptation).
 
         Raises:
             ConfigError: ``config`` changes the OCP's structure (names the first field).
@@ -210,13 +207,15 @@ class Controller:
         if self._playback is not None:
             self._playback.reset()
 
-    def predict_state(self, state: ArrayLike, start: float, end: float) -> FloatArray:
-        """The state at ``end`` [s] from ``state`` at ``start`` under the predicted playback of
-        the plans sent (``wireless_aware``; outside :meth:`solve`, so not in its timing).
+    def acknowledge(self, receptions: Sequence[tuple[int, float]], known_until: float) -> None:
+        """The robot's report (:meth:`~wifi_mpc_controller.wireless.Playback.acknowledge`);
+        used with ``playback: acknowledged`` only."""
+        if self._playback is not None and self.config.playback == "acknowledged":
+            self._playback.acknowledge(receptions, known_until)
 
-        Raises:
-            ControllerInputError: the variant keeps no playback model.
-        """
+    def predict_state(self, state: ArrayLike, start: float, end: float) -> FloatArray:
+        """The state at ``end`` [s] from ``state`` at ``start`` under the predicted playback
+        (``wireless_aware``, else ControllerInputError; outside :meth:`solve`'s timing)."""
         if self._playback is None:
             raise ControllerInputError("predict_state: only variant wireless_aware predicts")
         return self._playback.integrate(_array("state", state, (STATE_SIZE,)), start, end)
@@ -260,7 +259,8 @@ class Controller:
         """
         start = time.perf_counter()
         tick_time = self._tick * self.config.dt if now is None else float(now)
-        self._now = tick_time
+        self._now = tick_time  # seq: the tick's control step (as the loop and the robot count)
+        self._seq = self._tick if now is None else round(tick_time / self.config.dt)
         self._tick += 1
         self._prediction = None
         n = self.config.horizon
@@ -339,7 +339,7 @@ class Controller:
         if self.config.packetized:
             stamp = self._now if prediction is None else prediction.stamp
         if self._playback is not None and prediction is not None:
-            self._playback.record(self._tick - 1, prediction, inputs)
+            self._playback.record(self._seq, prediction, inputs)
             self._plan_stamp = prediction.stamp
             effect = prediction.effect
         return ControlResult(

@@ -58,6 +58,13 @@ class LinkTiming(Section):
         low=0.0,
     )
     loss_rate: float = setting(0.0, "share of packets lost (records)", low=0.0, high=1.0)
+    actuator_timeout: float = setting(
+        0.0,
+        "the actuator's plan-buffer timeout (plant.command_timeout): it brakes when no plan "
+        "was accepted for this long; 0: none",
+        "s",
+        low=0.0,
+    )
 
     def check(self, field: str) -> None:
         """``wake_duration < wake_interval`` when TWT is on."""

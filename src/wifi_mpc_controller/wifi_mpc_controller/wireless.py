@@ -19,14 +19,27 @@ Per tick ``t_k`` (:meth:`Playback.prepare`):
    the reference from ``t_k + m h`` on (``reference_rows`` = N + 1 + the largest m).
 
 After the solve :meth:`Playback.record` keeps the plan as sent, so the next
-tick knows what plays. The buffer's timeout is not modelled: the prediction
-assumes every plan arrives (a lost one shows up as prediction error).
+tick knows what plays.
+
+What the robot reports (``playback: acknowledged``, :meth:`Playback.acknowledge`):
+the receptions of plans (seq, arrival) known up to an instant ``known_until`` (the
+robot's reports travel with its odometry, so the batch loop gives those up to the
+odometry's stamp). A plan reported received plays from its arrival; a plan not
+reported though its predicted effect lies more than ``service_spread`` before
+``known_until`` was lost and never plays; the rest (in flight) play from their
+predicted effect. With ``playback: predicted`` (or no report yet) every plan is
+assumed to arrive at its predicted effect. Either way the buffer's timeout
+(``timing.actuator_timeout``) is modelled: the buffer brakes when the plan in
+effect was accepted that long ago, so after a lost burst the prediction stops the
+robot where the robot stopped.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,11 +99,40 @@ class Playback:
         self.config = config
         self._plans: deque[SentPlan] = deque(maxlen=KEPT_PLANS)
         self._busy_until = -math.inf
+        self._arrivals: dict[int, float] = {}
+        self._known_until = -math.inf
+        self._playing: list[SentPlan] = []  # the plans as they play (see _update)
 
     def reset(self) -> None:
-        """Forget the plans sent (a new run)."""
+        """Forget the plans sent and the robot's reports (a new run)."""
         self._plans.clear()
         self._busy_until = -math.inf
+        self._arrivals.clear()
+        self._known_until = -math.inf
+        self._playing = []
+
+    def acknowledge(self, receptions: Iterable[tuple[int, float]], known_until: float) -> None:
+        """The robot's report: plans ``(seq, arrival [s])`` it received, complete up to
+        ``known_until`` [s] (every plan that arrived by then is in ``receptions``)."""
+        for seq, arrival in receptions:
+            self._arrivals[int(seq)] = float(arrival)
+        self._known_until = max(self._known_until, float(known_until))
+        if len(self._arrivals) > 4 * KEPT_PLANS and self._plans:
+            oldest = self._plans[0].seq
+            self._arrivals = {k: v for k, v in self._arrivals.items() if k >= oldest}
+        self._update()
+
+    def _update(self) -> None:
+        """The plans as the buffer plays them: reported arrivals, lost plans dropped."""
+        playing = []
+        grace = self.config.timing.service_spread
+        for plan in self._plans:
+            arrival = self._arrivals.get(plan.seq)
+            if arrival is not None:
+                playing.append(dataclasses.replace(plan, effect=arrival))
+            elif plan.effect + grace >= self._known_until:
+                playing.append(plan)
+        self._playing = playing
 
     def effect_time(self, now: float) -> float:
         """Predicted effect time [s] of a plan computed at tick ``now`` [s]."""
@@ -102,15 +144,20 @@ class Playback:
 
     def _in_effect(self, time: float) -> SentPlan | None:
         """The plan the buffer plays at ``time`` (newest seq whose effect is <= time)."""
-        for plan in reversed(self._plans):  # appended in seq order: newest first
+        for plan in reversed(self._playing):  # in seq order: newest first
             if plan.effect <= time:
                 return plan
         return None
 
+    def _timeout(self, plan: SentPlan) -> float:
+        """When the buffer brakes if nothing newer than ``plan`` arrives [s] (inf: never)."""
+        timeout = self.config.timing.actuator_timeout
+        return plan.effect + timeout if timeout > 0.0 else math.inf
+
     def input_at(self, time: float) -> FloatArray:
         """The input the buffer is predicted to play at ``time`` [m/s, rad/s]."""
         plan = self._in_effect(time)
-        if plan is None:
+        if plan is None or time >= self._timeout(plan):
             return np.zeros(2)
         slot = self._slot(plan, time)
         if slot >= plan.inputs.shape[0]:
@@ -131,7 +178,7 @@ class Playback:
         px, py, theta = (float(value) for value in state)
         dt = self.config.dt
         time = start
-        plans = list(self._plans)
+        plans = self._playing
         while time < end:
             plan = self._in_effect(time)
             newest = -1 if plan is None else plan.seq
@@ -139,7 +186,8 @@ class Playback:
             for other in plans:
                 if other.seq > newest and time < other.effect < switch:
                     switch = other.effect
-            if plan is None:
+            timeout = math.inf if plan is None else self._timeout(plan)
+            if plan is None or time >= timeout:
                 v = omega = 0.0
                 boundary = math.inf
             else:
@@ -149,7 +197,7 @@ class Playback:
                     boundary = math.inf
                 else:
                     v, omega = float(plan.inputs[slot, 0]), float(plan.inputs[slot, 1])
-                    boundary = plan.stamp + (slot + 1) * dt
+                    boundary = min(plan.stamp + (slot + 1) * dt, timeout)
             segment_end = min(switch, boundary, end)
             if segment_end <= time:  # rounding at a boundary: step past it
                 segment_end = min(time + _BOUNDARY, end)
@@ -185,3 +233,4 @@ class Playback:
             SentPlan(seq, prediction.stamp, np.array(inputs, dtype=float), prediction.effect)
         )
         self._busy_until = max(self._busy_until, prediction.effect)
+        self._update()

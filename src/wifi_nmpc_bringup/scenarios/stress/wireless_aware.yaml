@@ -73,7 +73,7 @@ link:
     bad_snr_drop_db: 10.0
 controller:
   variant: wireless_aware
-  horizon: 10
+  horizon: 20  # 2 s: the ablations on design seed 11 (docs/experiments.md): 0.453 -> 0.368 m
   dt: 0.1
   Q: [[10.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, 1.0]]
   R: [[1.0, 0.0], [0.0, 0.5]]
@@ -86,14 +86,15 @@ controller:
   nominal_delay: 0.0
   tau_max: 0.0
   delta_p99: 0.0
-  tightening: residual
+  tightening: quantile  # conformal: the measured one-step prediction error (calibration rollouts)
   # wireless-aware: the whole plan goes to the plant's plan buffer; its effect time is
   # predicted from the TWT schedule (timing: filled by calibrate); |u_k - u_k-1| limited
   packetized: true
   tube: true
   delay_prediction: twt
-  slew_limit: [0.15, 0.75]
-  coverage: 0.99
+  playback: acknowledged  # the robot's reports of the plans it received (with its odometry)
+  slew_limit: null  # on the ideal link the S3 limits cost +0.11 m RMSE (ablation)
+  coverage: 0.7  # chosen on design seed 11 from {0.5, 0.7, 0.85, 0.95}
   residual_position: 0.0
   residual_heading: 0.0
   # near-hard obstacle constraints (exact penalty); the deadlock in front of the on-path
@@ -103,6 +104,7 @@ controller:
   max_iterations: 200
   rti_qp_solver: daqp
   rti_iterations: 1
+  rti_condensing_horizon: 20  # N = 20 stays the condensed, compiled RTI tick
   rti_step_tolerance: 1.0e-10
   stall_speed: 0.05
   reference_detour: true
@@ -134,6 +136,7 @@ batch:
   compute_time: 0.002
   calibration_packets: 2000
   lap_tolerance: 0.5
+  residual_rollouts: 4  # calibration rollouts of the quantile tube (indices 1 000 000 + i)
 graph:
   link_odom: true   # odometry over its own link flow (also in the batch loop)
   odom_rate: 20.0   # [Hz] (the graph default is 50 Hz; 20 Hz: a robot reporting over Wi-Fi)

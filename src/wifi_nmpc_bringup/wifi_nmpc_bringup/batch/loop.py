@@ -327,6 +327,10 @@ def run_rollout(
     watch = None
     if scenario.monitor.enabled:
         watch = RolloutMonitor(scenario, controller)
+    # the robot's reports of the plans it received travel with its odometry: the
+    # controller knows those that arrived by the odometry's stamp
+    acknowledged = packetized and scenario.controller.playback == "acknowledged"
+    reported = 0
 
     clock = time.perf_counter
     call_time = 0.0
@@ -351,6 +355,16 @@ def run_rollout(
             fallback.append(NO_ODOMETRY)
             continue
         measurements[k] = measurement
+        if acknowledged and isinstance(controller, Controller) and measured_at is not None:
+            received = plant.received
+            known = reported
+            while known < len(received) and received[known].arrival_time <= measured_at:
+                known += 1
+            controller.acknowledge(
+                [(report.seq, report.arrival_time) for report in received[reported:known]],
+                measured_at,
+            )
+            reported = known
         if watch is not None:
             watch.tick(t_k, plant, scheduler)
         called = clock()
@@ -375,7 +389,8 @@ def run_rollout(
         call_time += clock() - called
         if math.isfinite(result.effect_time) and isinstance(controller, Controller):
             # the one-step prediction whose error sizes the quantile tube (not timed)
-            predicted_next[k] = controller.predict_state(measurement, t_k, t_k + dt)
+            start_at = t_k if measured_at is None else min(measured_at, t_k)
+            predicted_next[k] = controller.predict_state(measurement, start_at, t_k + dt)
             effect_times[k] = result.effect_time
         u = result.u
         commands[k] = u

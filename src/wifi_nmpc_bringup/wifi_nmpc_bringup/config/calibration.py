@@ -179,7 +179,10 @@ def calibrate(scenario: Scenario, contention: ContentionModel | None = None) -> 
         delta_p99=float(statistics.delta_p99),
         packets=packets,
         compute_time=compute,
-        timing=link_timing(scenario.link, samples, compute, scenario.controller.coverage)
+        timing=dataclasses.replace(
+            link_timing(scenario.link, samples, compute, scenario.controller.coverage),
+            actuator_timeout=scenario.plant.command_timeout or 0.0,
+        )
         if wireless
         else None,
     )
