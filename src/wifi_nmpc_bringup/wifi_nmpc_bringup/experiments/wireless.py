@@ -1,6 +1,6 @@
 """The wireless-aware controller's headline table: paired rollouts on one link's draws.
 
-    wireless_report                         # S1 S3 S3tp S3t S3dc S3w S3wq, seed 3, 16 rollouts
+    wireless_report                         # S1 S3 S3tp S3t S3dc S3w S3wq S3wa, seed 3, 16 rollouts
     wireless_report --rollouts 4 --output results/experiments/wireless_quick
     wireless_report --twt-phase random      # each rollout's TWT phase drawn from seed 3
 
@@ -38,7 +38,7 @@ from wifi_nmpc_bringup.experiments.results import ConditionResult
 from wifi_nmpc_bringup.experiments.run import run_experiment
 from wifi_nmpc_common.errors import WifiNmpcError
 
-DEFAULT_CONDITIONS = ("S1", "S3", "S3tp", "S3t", "S3dc", "S3w", "S3wq")
+DEFAULT_CONDITIONS = ("S1", "S3", "S3tp", "S3t", "S3dc", "S3w", "S3wq", "S3wa")
 """Baseline (no delay), standard, paper tube, our state-rule tube, delay-comp, new (x2)."""
 
 PAIRED_SEED = 3
@@ -216,7 +216,9 @@ def main(argv: list[str] | None = None) -> int:
     """Run the paired conditions and write the headline table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", nargs="+", default=list(DEFAULT_CONDITIONS))
-    parser.add_argument("--new", default="S3w", help="the new controller's condition")
+    parser.add_argument(
+        "--new", default="S3wa", help="the new controller's condition (S3wa: the stress design)"
+    )
     parser.add_argument("--rollouts", type=int, default=16, help="rollouts per condition")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--output", default="results/experiments/wireless")
