@@ -35,6 +35,7 @@ from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
+from wifi_mpc_controller.controller import Controller
 from wifi_nmpc_bringup.config.graph import GraphConfig
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.world.moving import (
@@ -273,3 +274,29 @@ def feedback_path(
         else None
     )
     return FeedbackPath(odometry, perception)
+
+
+class PlanReports:
+    """The robot's reports of the plans it received, passed to the controller with its odometry.
+
+    The batch counterpart of the graph's ``plant/cmd_received`` echoes: the reports
+    travel with the odometry, so the controller knows the receptions up to the
+    stamp of the odometry it has (``controller.playback: acknowledged``).
+    """
+
+    def __init__(self, plant: UnicyclePlant, controller: Controller) -> None:
+        self._plant = plant
+        self._controller = controller
+        self._reported = 0
+
+    def known_until(self, measured_at: float) -> None:
+        """Acknowledge every reception that arrived by ``measured_at`` [s]."""
+        received = self._plant.received
+        known = self._reported
+        while known < len(received) and received[known].arrival_time <= measured_at:
+            known += 1
+        self._controller.acknowledge(
+            [(report.seq, report.arrival_time) for report in received[self._reported : known]],
+            measured_at,
+        )
+        self._reported = known

@@ -45,7 +45,7 @@ from wifi_mpc_controller.controller import (
     SolvingController,
     make_controller,
 )
-from wifi_nmpc_bringup.batch.feedback import feedback_path
+from wifi_nmpc_bringup.batch.feedback import PlanReports, feedback_path
 from wifi_nmpc_bringup.batch.monitoring import RolloutMonitor
 from wifi_nmpc_bringup.config.calibration import nominal_compute_time, rollout_controller
 from wifi_nmpc_bringup.config.scenario import Scenario
@@ -334,10 +334,9 @@ def run_rollout(
     watch = None
     if scenario.monitor.enabled:
         watch = RolloutMonitor(scenario, controller)
-    # the robot's reports of the plans it received travel with its odometry: the
-    # controller knows those that arrived by the odometry's stamp
-    acknowledged = packetized and scenario.controller.playback == "acknowledged"
-    reported = 0
+    reports = None
+    if packetized and scenario.controller.playback == "acknowledged":
+        reports = PlanReports(plant, controller) if isinstance(controller, Controller) else None
 
     clock = time.perf_counter
     call_time = 0.0
@@ -363,16 +362,8 @@ def run_rollout(
             continue
         measurements[k] = measurement
         measured_times[k] = t_k if measured_at is None else measured_at
-        if acknowledged and isinstance(controller, Controller) and measured_at is not None:
-            received = plant.received
-            known = reported
-            while known < len(received) and received[known].arrival_time <= measured_at:
-                known += 1
-            controller.acknowledge(
-                [(report.seq, report.arrival_time) for report in received[reported:known]],
-                measured_at,
-            )
-            reported = known
+        if reports is not None and measured_at is not None:
+            reports.known_until(measured_at)
         if watch is not None:
             watch.tick(t_k, plant, scheduler)
         called = clock()
