@@ -21,6 +21,7 @@ from wifi_nmpc_bringup.experiments.metrics import (
     tracking_errors,
     violation_flags,
 )
+from wifi_nmpc_common.errors import ConfigError
 
 OBSTACLES = np.array([[0.0, 0.0, 0.15]])
 
@@ -83,3 +84,23 @@ def test_mean_std_and_condition_summary() -> None:
 def test_worker_errors_reach_the_parent() -> None:
     with WorkerPool(1) as pool, pytest.raises(WorkerError, match="unknown job kind"):
         list(pool.run([("tag", ("bogus",))]))
+
+
+def test_violation_and_collision_rates_count_moving_discs_where_they_are() -> None:
+    # the robot waits at the origin; a disc r = 0.25 m passes along y = 0 at 1 m/s from x = -2:
+    # its centre is at x = t - 2, so the discs (robot r = 0.1) overlap for |t - 2| < 0.35 s and
+    # the centre is inside for |t - 2| < 0.25 s; samples every 0.1 s over [0.1, 4.0]
+    from wifi_nmpc_common.world.moving import MovingObstacle
+
+    times = np.arange(1, 41) * 0.1
+    states = np.zeros((times.size, 3))
+    disc = MovingObstacle(0.25, (-2.0, 0.0), velocity=(1.0, 0.0))
+    static = np.zeros((0, 3))
+    metrics = rollout_metrics(states, states, static, 0.1, np.zeros(3), times=times, moving=[disc])
+    assert metrics.violation_rate == pytest.approx(7 / 40)  # t = 1.7 ... 2.3
+    assert metrics.collision_rate == pytest.approx(5 / 40)  # t = 1.8 ... 2.2
+    assert metrics.min_clearance == pytest.approx(-0.35)
+    # without the moving disc nothing is violated (the old, static-only count)
+    assert rollout_metrics(states, states, static, 0.1, np.zeros(3)).violation_rate == 0.0
+    with pytest.raises(ConfigError, match="times"):
+        rollout_metrics(states, states, static, 0.1, np.zeros(3), moving=[disc])

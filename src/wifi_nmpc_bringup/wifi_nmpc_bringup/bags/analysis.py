@@ -395,6 +395,8 @@ def analyse_bag(
         solve_times,
         checkpoints=lap_checkpoints(world),
         lap_tolerance=resolved.batch.lap_tolerance,
+        times=times,
+        moving=world.moving_obstacles,
     )
     cmd = sorted(
         {r.seq: r for r in data.records if r.link_index == CMD_LINK}.values(), key=lambda r: r.seq

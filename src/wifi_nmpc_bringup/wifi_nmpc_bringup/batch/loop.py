@@ -436,6 +436,8 @@ def run_rollout(
         solve_times,
         checkpoints=lap_checkpoints(world),
         lap_tolerance=scenario.batch.lap_tolerance,
+        times=times[1:],
+        moving=world.moving_obstacles,
     )
     ticked = np.isfinite(measured_times)
     gaps = np.full(steps, math.inf)

@@ -5,7 +5,8 @@ Definitions (``../shared/DESIGN.md``, shared definitions):
 - tracking error: Euclidean position error against the time-indexed reference
   at each sample [m]; RMSE is its root mean square over all samples;
 - violation: a sample at which the robot's disc (``robot_radius``) overlaps an
-  obstacle's disc; violation rate = violating samples / all samples;
+  obstacle's disc (static, or moving where it is at the sample's instant);
+  violation rate = violating samples / all samples;
 - collision: the robot's centre inside an obstacle's disc, counted apart;
 - solver time: wall time of one controller solve [s]; median, P99, max;
 - lap completed: the final position error and the closest approach to each
@@ -26,6 +27,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.world.clearance import disc_clearance
+from wifi_nmpc_common.world.moving import MovingObstacle
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -200,21 +205,35 @@ def rollout_metrics(
     solve_times: ArrayLike,
     checkpoints: ArrayLike | None = None,
     lap_tolerance: float = 0.5,
+    times: ArrayLike | None = None,
+    moving: Sequence[MovingObstacle] = (),
 ) -> RolloutMetrics:
     """All metrics of one run from plain arrays.
 
     Args:
         states: (n, >=2) robot states at the evaluated samples.
         reference: (n, >=2) reference states at the same samples.
-        obstacles: (m, 3) rows ``(x, y, radius)`` [m].
+        obstacles: (m, 3) rows ``(x, y, radius)`` [m] of the static discs.
         robot_radius: [m].
         solve_times: per-solve wall times [s].
         checkpoints: (k, 2) lap checkpoints; none = only the final error counts.
         lap_tolerance: [m], see :func:`lap_completed`.
+        times: (n,) instants of the samples [s]; needed with ``moving``.
+        moving: moving discs, taken where they are at each sample's instant (the
+            violation and collision rates count them as the static ones).
     """
     errors = tracking_errors(states, reference)
-    gaps = clearances(states, obstacles, robot_radius)
-    centre_gaps = clearances(states, obstacles, 0.0)
+    if moving:
+        if times is None:
+            raise ConfigError("times", "moving obstacles need the samples' times [s]")
+        samples = np.asarray(states, dtype=float)
+        rows = _obstacle_rows(obstacles)
+        at = np.asarray(times, dtype=float)
+        gaps = disc_clearance(samples, at, rows, moving, robot_radius)
+        centre_gaps = disc_clearance(samples, at, rows, moving, 0.0)
+    else:
+        gaps = clearances(states, obstacles, robot_radius)
+        centre_gaps = clearances(states, obstacles, 0.0)
     solver = solver_time_summary(solve_times)
     points = np.zeros((0, 2)) if checkpoints is None else checkpoints
     return RolloutMetrics(
