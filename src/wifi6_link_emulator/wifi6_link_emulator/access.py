@@ -76,6 +76,20 @@ class AccessConfig:
     """Packet extension after the TB / MU PPDU data [us]: 0, 4, 8, 12, 16."""
     sigb_mcs: int = 0
     """HE-SIG-B MCS of the MU PPDU, 0-5."""
+    trigger: str = "scheduled"
+    """When the AP triggers: "scheduled" (Trigger-only access, the AP knows every buffer and
+    schedules the robot's frame at its release) or "txop" (ns-3 3.37's OFDMA: the stations keep
+    their EDCA, the AP sends a DL MU PPDU or a Basic Trigger only when it wins a TXOP)."""
+
+    @property
+    def scheduled_triggers(self) -> bool:
+        """OFDMA with Trigger-only access: the episode model of :mod:`.ofdma` serves the robot."""
+        return self.mode == "ofdma" and self.trigger == "scheduled"
+
+    @property
+    def txop_triggers(self) -> bool:
+        """OFDMA as ns-3 3.37 runs it: the robot on EDCA, the AP's TXOPs as MU exchanges."""
+        return self.mode == "ofdma" and self.trigger == "txop"
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], field: str = "link.access") -> AccessConfig:
@@ -136,6 +150,15 @@ class AccessConfig:
             PACKET_EXTENSIONS_US,
         )
         sigb = require_int(f"{field}.sigb_mcs", data.get("sigb_mcs", d.sigb_mcs), 0, 5)
+        trigger = require_choice(
+            f"{field}.trigger", data.get("trigger", d.trigger), ("scheduled", "txop")
+        )
+        if trigger == "txop" and (direction, uplink) != ("uplink", "scheduled"):
+            raise ConfigError(
+                f"{field}.trigger",
+                "'txop' (the AP's DL MU PPDUs and Basic Triggers) needs direction 'uplink' "
+                "and uplink_access 'scheduled'",
+            )
         return cls(
             mode,
             direction,
@@ -150,6 +173,7 @@ class AccessConfig:
             gi,
             pe,
             sigb,
+            trigger,
         )
 
     def to_dict(self) -> dict[str, Any]:
