@@ -56,6 +56,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from wifi6_link_emulator.bss_mu import MuAccessPoint, MuTimes, mu_times
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.phy import ACK_BYTES, airtime, non_ht_duration
 
@@ -133,6 +134,7 @@ def simulate_bss(
     exchangeable: bool = False,
     warm_up: float = WARM_UP,
     eifs_slots: int = 0,
+    mu: MuTimes | None = None,
 ) -> BssRun:
     """Simulate ``n_samples`` robot probes (see the module doc).
 
@@ -142,6 +144,9 @@ def simulate_bss(
     ``exchangeable``: the other stations' frames are the robot's size and
     channel; at an SP start with ``since`` 0 every station's first frame then
     counts as a sample (about n times fewer rows).
+
+    ``mu``: the AP (with downlink traffic) serves its TXOPs as OFDMA exchanges
+    and may trigger the stations (:mod:`.bss_mu`); None: SU frames only.
 
     ``windows``: number of backoff values per stage (CW_i + 1). ``doze`` None:
     steady episodes; else a TWT SP start after ``doze`` [s] of buffering, the
@@ -245,6 +250,7 @@ def simulate_bss(
             due = nxt <= upto[:, None]
 
     ppdu, success, failure = times.ppdu, times.success, times.failure
+    mu_ap = MuAccessPoint(mu, R, S, S - 1) if mu is not None and has_ap else None
     while R:
         empty = q == 0
         # after a collision the stations that only heard it defer EIFS: their slot
@@ -267,6 +273,10 @@ def simulate_bss(
             np.where(tx, success[size], 0.0).sum(axis=1),
             np.where(tx, failure[size], 0.0).max(axis=1),
         )
+        if mu_ap is not None:  # the AP's lone TXOPs: a DL MU PPDU or a Basic Trigger
+            won = ok & tx[:, -1]
+            served = mu_ap.serve(won, start, q, size, per, rng)
+            busy = np.where(won, served.busy, busy)
         # idle slots on each station's own grid, +1 at the AIFS boundary if it was reached
         elapsed = e[:, None] - shift
         c = np.where(tx, c, np.maximum(c - np.where(elapsed >= 0.0, elapsed + 1.0, 0.0), 0.0))
@@ -280,6 +290,13 @@ def simulate_bss(
         stage = np.where(finished, 0, stage + failed)
         tries[finished] = 0
         q -= finished & (q < SATURATED)
+        if mu_ap is not None:  # frames the MU exchange took (the AP: its DL frames)
+            q[:, -1] += won & (q[:, -1] < SATURATED)
+            q -= np.where(q < SATURATED, served.sent, 0)
+            by_tb = served.sent > 0
+            by_tb[:, -1] = False
+            tries[by_tb] = 0
+            finished = finished | by_tb
         refresh = finished.copy()
         refresh[:, 0] = False
         if refresh.any():
@@ -305,8 +322,16 @@ def simulate_bss(
             r = np.flatnonzero(robot_done)
             at = (row_id[r], done[r])
             ok_r = ok[r]
-            out_delay[at] = start[r] + ppdu[0] - probe_at[r]
-            out_sender[at] = start[r] + np.where(ok_r, success[0], failure[0]) - probe_at[r]
+            end = start[r] + ppdu[0]
+            sender_end = start[r] + np.where(ok_r, success[0], failure[0])
+            if mu_ap is not None:  # sent in a TB PPDU of the AP's Basic Trigger
+                triggered = served.robot[r]
+                end = np.where(triggered, start[r] + served.robot_end[r], end)
+                sender_end = np.where(triggered, start[r] + served.robot_ack[r], sender_end)
+                ok_r = ok_r | triggered
+                robot_tries[r] += triggered
+            out_delay[at] = end - probe_at[r]
+            out_sender[at] = sender_end - probe_at[r]
             out_drop[at] = ~ok_r
             out_tries[at] = robot_tries[r]
             out_backlog[at] = backlog_at[r]
@@ -319,6 +344,8 @@ def simulate_bss(
         if not live.all():
             q, stage, tries, size = q[live], stage[live], tries[live], size[live]
             c, nxt, shift = c[live], nxt[live], shift[live]
+            if mu_ap is not None:
+                mu_ap.keep(np.asarray(live, dtype=bool))
             tb, done, row_id = tb[live], done[live], row_id[live]
             probe_at, backlog_at, pending = probe_at[live], backlog_at[live], pending[live]
             if pool:
@@ -408,6 +435,8 @@ def robot_access(
     windows = edca.contention_windows(min(max(contention.retry_limit, 1), 32)) + 1
     sizes, _ = contention.other_frame_mix(payload)
     sizes_are_the_robots = all(b == payload for b in sizes)
+    # ns-3 3.37's OFDMA: the AP's TXOPs as MU exchanges, the stations on EDCA
+    mu = mu_times(config, (payload, *sizes)) if config.access.txop_triggers else None
     return simulate_bss(
         windows,
         edca.aifs,
@@ -426,4 +455,5 @@ def robot_access(
         exchangeable=sizes_are_the_robots and down_rate == 0.0,
         warm_up=warm_up,
         eifs_slots=eifs_slots(config, edca.slot),
+        mu=mu,
     )

@@ -256,7 +256,9 @@ class ContentionModel:
     def key_of(config: LinkConfig) -> tuple[object, ...]:
         """What the tables depend on (configs with equal keys may share a model)."""
         c = config
-        return (c.phy, c.contention, c.channel, c.burst.model, c.burst.bad_snr_drop_db)
+        # the AP's TXOPs as MU exchanges (``access.trigger: txop``) change the BSS itself
+        mu = c.access if c.access.txop_triggers else None
+        return (c.phy, c.contention, c.channel, c.burst.model, c.burst.bad_snr_drop_db, mu)
 
     @classmethod
     def shared_or_new(

@@ -95,7 +95,7 @@ class LatencyModel:
         self.contention = ContentionModel.shared_or_new(config, rng, contention)
         self._burst = BurstProcess(config.burst, rng)
         self._ofdma: OfdmaLatencyModel | None = None
-        if config.access.mode == "ofdma":  # the AP schedules the frames on RUs
+        if config.access.scheduled_triggers:  # the AP schedules the frames on RUs
             # imported here: ofdma builds on this module
             from wifi6_link_emulator.ofdma import OfdmaLatencyModel
 

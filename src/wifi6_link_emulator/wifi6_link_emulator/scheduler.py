@@ -74,7 +74,7 @@ class LinkScheduler:
         self._ppdu = self.contention.airtime.ppdu
         self._agc_settling = config.channel.agc_settling_us * 1e-6
         self._ofdma: OfdmaScheduler | None = None
-        if config.access.mode == "ofdma":  # the AP schedules the frames on RUs
+        if config.access.scheduled_triggers:  # the AP schedules the frames on RUs
             # imported here: ofdma_events builds on this module
             from wifi6_link_emulator.ofdma_events import OfdmaScheduler
 
