@@ -240,16 +240,26 @@ def simulate_bss(
                 backlog_at = np.where(robot, queued, backlog_at)
             np.add(q, due, out=q, where=due & (q < QUEUE_LIMIT))
             rows_due, cols_due = np.nonzero(due)
-            step = np.empty(rows_due.size)
-            for j in np.unique(cols_due):
-                sel = cols_due == j
-                step[sel] = _gaps(laws[j], rng, int(sel.sum())) if j else np.inf
+            step = np.full(rows_due.size, np.inf)  # the robot's next probe: set apart
+            # the other stations share one law: one draw in the column order of one
+            # call per column (the same stream and values; the AP's come after)
+            other = (cols_due >= 1) & (cols_due <= n_others)
+            if other.any():
+                index = np.flatnonzero(other)
+                index = index[np.argsort(cols_due[index], kind="stable")]
+                step[index] = _gaps(others, rng, index.size)
+            if has_ap:
+                at_ap = cols_due == S - 1
+                if at_ap.any():
+                    step[at_ap] = _gaps(laws[-1], rng, int(at_ap.sum()))
             new = nxt[rows_due, cols_due] + step
             new[new >= horizon] = np.inf
             nxt[rows_due, cols_due] = new
             due = nxt <= upto[:, None]
 
     ppdu, success, failure = times.ppdu, times.success, times.failure
+    size_cdf = times.mix.cumsum()
+    size_cdf /= size_cdf[-1]
     mu_ap = MuAccessPoint(mu, R, S, S - 1) if mu is not None and has_ap else None
     while R:
         empty = q == 0
@@ -300,7 +310,8 @@ def simulate_bss(
         refresh = finished.copy()
         refresh[:, 0] = False
         if refresh.any():
-            size[refresh] = 1 + rng.choice(n_sizes, size=int(refresh.sum()), p=times.mix)
+            # = rng.choice(n_sizes, p=times.mix): the same uniforms, without its checks
+            size[refresh] = 1 + size_cdf.searchsorted(rng.random(int(refresh.sum())), "right")
         c[tx] = rng.integers(0, windows[np.minimum(stage[tx], last_stage)])
         tb = start + busy
         first = finished & pending
