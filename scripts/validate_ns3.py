@@ -46,10 +46,12 @@ BACKGROUND_UDP = 1000
 # tables are stationary)
 MEASURE_FROM = 5.0
 # ns-3's RrMultiUserScheduler as ``link.access`` (:mod:`wifi6_link_emulator.access`):
-# UL OFDMA by Basic Triggers to at most 9 stations (its NStations), RU size by the
-# stations served, TB PPDUs with 2x HE-LTF and 1.6 us GI
+# the AP's TXOPs as DL MU PPDUs / Basic Triggers, the stations on EDCA (``trigger:
+# txop``); at most 9 stations (its NStations), RU size by the stations served, TB
+# PPDUs with 2x HE-LTF and 1.6 us GI
 OFDMA_ACCESS: dict[str, Any] = {
     "mode": "ofdma",
+    "trigger": "txop",
     "direction": "uplink",
     "uplink_access": "scheduled",
     "max_users": 9,
@@ -57,6 +59,11 @@ OFDMA_ACCESS: dict[str, Any] = {
     "he_ltf": 2,
     "guard_interval_us": 1.6,
 }
+# the MSDU lifetime in ns-3 (WifiMacQueue MaxDelay) where queues stay full: the model
+# has none. With ns-3's 500 ms a saturated queue's head frame is always about to
+# expire, a retransmission finds it expired and the EDCAF restarts at CWmin: 32
+# saturated stations then contend at CWmin and collapse (398 frames/s at the AP)
+NO_LIFETIME_MS = 60000.0
 
 
 @dataclass(frozen=True)
@@ -77,6 +84,8 @@ class Case:
     """[s] between the robot's packets in ns-3 (its load stays below 0.1 Mb/s)."""
     yans: bool = False
     """ns-3's YANS PHY instead of the spectrum PHY (SU only; the same timing, faster)."""
+    mac_lifetime_ms: float = 500.0
+    """ns-3's MSDU lifetime [ms] (its default 500; ``NO_LIFETIME_MS`` where queues fill)."""
 
     def label(self) -> str:
         load = f"UL {self.ul_mbps:g}"
@@ -91,16 +100,43 @@ CASES = (
     Case("A", 8, 0.0),
     Case("B", 8, 2.0),
     Case("C", 8, 1.0, 1.0),
-    Case("D", 8, 4.0, saturated=True),
+    Case("D", 8, 4.0, saturated=True, mac_lifetime_ms=NO_LIFETIME_MS),
     Case("E", 32, 0.25, sim_time=12.0, robot_period=0.01),
     Case("F", 32, 0.5, sim_time=12.0, robot_period=0.01),
-    Case("G", 8, 0.0, kind="saturated", saturated=True, sim_time=8.0, robot_period=0.01),
+    Case(
+        "G",
+        8,
+        0.0,
+        kind="saturated",
+        saturated=True,
+        sim_time=8.0,
+        robot_period=0.01,
+        yans=True,
+        mac_lifetime_ms=NO_LIFETIME_MS,
+    ),
     # the robot's share of a saturated 32-station medium is ~90 frames/s: it sends 20/s
     Case(
-        "H", 32, 0.0, kind="saturated", saturated=True, sim_time=20.0, robot_period=0.05, yans=True
+        "H",
+        32,
+        0.0,
+        kind="saturated",
+        saturated=True,
+        sim_time=20.0,
+        robot_period=0.05,
+        yans=True,
+        mac_lifetime_ms=NO_LIFETIME_MS,
     ),
     # 32 stations just above the capacity (31 Mb/s offered): saturated queues by load
-    Case("L", 32, 1.0, saturated=True, sim_time=20.0, robot_period=0.05, yans=True),
+    Case(
+        "L",
+        32,
+        1.0,
+        saturated=True,
+        sim_time=20.0,
+        robot_period=0.05,
+        yans=True,
+        mac_lifetime_ms=NO_LIFETIME_MS,
+    ),
     Case("I", 8, 1.0, 1.0, ofdma=True),
     Case("J", 32, 0.25, 0.25, ofdma=True, sim_time=12.0, robot_period=0.01),
     Case("K", 32, 0.25, 0.25, sim_time=12.0, robot_period=0.01),
@@ -127,8 +163,9 @@ def link_section(case: Case) -> dict[str, Any]:
         "twt": {"enabled": False},
         "traffic": {"control_period": case.robot_period},
     }
-    if case.ofdma:
+    if case.ofdma:  # BlockAck agreements in ns-3's OFDMA runs: SU frames get a BlockAck too
         section["access"] = OFDMA_ACCESS
+        section["phy"]["ack"] = "block_ack"
     return section
 
 
@@ -151,6 +188,7 @@ def run_ns3(case: Case, seed: int, rerun: bool) -> Path:
         f"--robotBytes={ROBOT_UDP}",
         f"--seed={seed}",
         f"--yans={int(case.yans)}",
+        f"--macLifetimeMs={case.mac_lifetime_ms:g}",
         f"--out={out}.part",
     ]
     subprocess.run(args, check=True, capture_output=True, text=True)

@@ -155,6 +155,60 @@ RobotPsduTx(WifiConstPsduMap psdus, WifiTxVector txVector, double)
     }
 }
 
+// --airtime: PPDUs of every device by preamble type (an HE TB PPDU of several stations
+// counted once) and the robot's PHY state durations, within the measurement
+std::map<int, std::pair<uint64_t, double>> g_formats;
+std::map<int, uint64_t> g_robotFormats;
+std::map<int, double> g_robotStates;
+double g_lastTb = -1.0;
+
+void
+AnyPsduTx(WifiConstPsduMap psdus, WifiTxVector txVector, double)
+{
+    double now = Simulator::Now().GetSeconds();
+    if (now < g_measureFrom)
+    {
+        return;
+    }
+    int preamble = static_cast<int>(txVector.GetPreambleType());
+    if (txVector.GetPreambleType() == WIFI_PREAMBLE_HE_TB)
+    {
+        if (now == g_lastTb)
+        {
+            return;
+        }
+        g_lastTb = now;
+    }
+    auto& entry = g_formats[preamble];
+    entry.first += 1;
+    entry.second += WifiPhy::CalculateTxDuration(psdus, txVector, WIFI_PHY_BAND_5GHZ).GetSeconds();
+}
+
+void
+RobotFormat(WifiConstPsduMap psdus, WifiTxVector txVector, double)
+{
+    if (Simulator::Now().GetSeconds() < g_measureFrom)
+    {
+        return;
+    }
+    for (const auto& [staId, psdu] : psdus)
+    {
+        if (psdu->GetSize() > g_robotBytes)
+        {
+            g_robotFormats[static_cast<int>(txVector.GetPreambleType())] += 1;
+        }
+    }
+}
+
+void
+RobotState(Time start, Time duration, WifiPhyState state)
+{
+    if (start.GetSeconds() >= g_measureFrom)
+    {
+        g_robotStates[static_cast<int>(state)] += duration.GetSeconds();
+    }
+}
+
 } // namespace
 
 int
@@ -173,6 +227,8 @@ main(int argc, char* argv[])
     std::string out = "";
     double accessReqMs = 0.0;
     bool yans = false;
+    bool airtimeStats = false;
+    double macLifetimeMs = 500.0;
 
     CommandLine cmd(__FILE__);
     cmd.AddValue("nSta", "stations incl. the robot", nSta);
@@ -187,10 +243,18 @@ main(int argc, char* argv[])
     cmd.AddValue("robotPeriod", "robot send period [s]", robotPeriod);
     cmd.AddValue("accessReqMs", "OFDMA: AP's channel-access request interval [ms] (0: off)", accessReqMs);
     cmd.AddValue("yans", "YANS PHY instead of the spectrum PHY (SU only; faster)", yans);
+    cmd.AddValue("macLifetimeMs",
+                 "WifiMacQueue MaxDelay, the MSDU lifetime [ms] (ns-3's default 500)",
+                 macLifetimeMs);
+    cmd.AddValue("airtime", "print PPDU counts/airtime by format and the robot's PHY states",
+                 airtimeStats);
     cmd.AddValue("out", "per-packet output file (default stdout)", out);
     cmd.Parse(argc, argv);
     g_robotBytes = robotBytes;
 
+    // the MSDU lifetime of every MAC queue (ns-3's 500 ms default, the standard's
+    // dot11EDCATableMSDULifetime of 500 TU): a frame older than this is discarded
+    Config::SetDefault("ns3::WifiMacQueue::MaxDelay", TimeValue(MilliSeconds(macLifetimeMs)));
     RngSeedManager::SetSeed(7);
     RngSeedManager::SetRun(seed);
 
@@ -343,12 +407,26 @@ main(int argc, char* argv[])
     Ptr<WifiNetDevice> apWifi = DynamicCast<WifiNetDevice>(apDev.Get(0));
     apWifi->GetMac()->TraceConnectWithoutContext("MacRx", MakeCallback(&ApMacRx));
 
+    if (airtimeStats)
+    {
+        for (uint32_t i = 0; i < all.GetN(); ++i)
+        {
+            DynamicCast<WifiNetDevice>(all.Get(i))
+                ->GetPhy()
+                ->TraceConnectWithoutContext("PhyTxPsduBegin", MakeCallback(&AnyPsduTx));
+        }
+        robotDev->GetPhy()->TraceConnectWithoutContext("PhyTxPsduBegin",
+                                                       MakeCallback(&RobotFormat));
+        robotDev->GetPhy()->GetState()->TraceConnectWithoutContext("State",
+                                                                   MakeCallback(&RobotState));
+    }
     Simulator::Stop(Seconds(simTime + 1.0));
     Simulator::Run();
 
     FILE* file = out.empty() ? stdout : std::fopen(out.c_str(), "w");
     std::fprintf(file,
-                 "# nSta %u bgUlMbps %g bgDlMbps %g bgBytes %u bgKind %s ofdma %d simTime %g seed %u\n",
+                 "# nSta %u bgUlMbps %g bgDlMbps %g bgBytes %u bgKind %s ofdma %d simTime %g seed %u "
+                 "macLifetimeMs %g\n",
                  nSta,
                  bgUlMbps,
                  bgDlMbps,
@@ -356,11 +434,31 @@ main(int argc, char* argv[])
                  bgKind.c_str(),
                  ofdma ? 1 : 0,
                  simTime,
-                 seed);
+                 seed,
+                 macLifetimeMs);
     std::fprintf(file, "# robot_ppdu_us %.3f\n", g_ppdu * 1e6);
     std::fprintf(file,
                  "# ap_rx_frames_per_s %.1f\n",
                  g_apRx / std::max(1e-9, simTime + 1.0 - g_measureFrom));
+    for (const auto& [preamble, entry] : g_formats)
+    {
+        std::fprintf(file,
+                     "# airtime preamble %d ppdus %lu seconds %.6f\n",
+                     preamble,
+                     static_cast<unsigned long>(entry.first),
+                     entry.second);
+    }
+    for (const auto& [preamble, count] : g_robotFormats)
+    {
+        std::fprintf(file,
+                     "# robot_ppdus preamble %d count %lu\n",
+                     preamble,
+                     static_cast<unsigned long>(count));
+    }
+    for (const auto& [state, seconds] : g_robotStates)
+    {
+        std::fprintf(file, "# robot_phy_state %d seconds %.6f\n", state, seconds);
+    }
     uint32_t seq = 0;
     for (uint64_t uid : g_order)
     {
