@@ -102,7 +102,9 @@ CASES = (
     Case("C", 8, 1.0, 1.0),
     Case("D", 8, 4.0, saturated=True, mac_lifetime_ms=NO_LIFETIME_MS),
     Case("E", 32, 0.25, sim_time=12.0, robot_period=0.01),
-    Case("F", 32, 0.5, sim_time=12.0, robot_period=0.01),
+    # F's median sits on the edge of the immediate-access atom (~55 % of the
+    # frames): 36.5 s measured (3650 packets) to resolve it
+    Case("F", 32, 0.5, sim_time=42.0, robot_period=0.01),
     Case(
         "G",
         8,
