@@ -110,6 +110,24 @@ class AccessConfig(Section):
         0.0, "packet extension after the TB / MU PPDU data", "us", numbers=PACKET_EXTENSIONS_US
     )
     sigb_mcs: int = setting(0, "HE-SIG-B MCS of the MU PPDU", low=0, high=5)
+    trigger: str = setting(
+        "scheduled",
+        "when the AP triggers: scheduled (Trigger-only access, the AP knows every buffer and "
+        "schedules the robot's frame at its release) or txop (ns-3 3.37's OFDMA: the stations "
+        "keep their EDCA, the AP sends a DL MU PPDU or a Basic Trigger only when it wins a "
+        "TXOP; direction uplink, uplink_access scheduled)",
+        choices=("scheduled", "txop"),
+    )
+
+    @property
+    def scheduled_triggers(self) -> bool:
+        """OFDMA with Trigger-only access: the episode model of :mod:`.ofdma` serves the robot."""
+        return self.mode == "ofdma" and self.trigger == "scheduled"
+
+    @property
+    def txop_triggers(self) -> bool:
+        """OFDMA as ns-3 3.37 runs it: the robot on EDCA, the AP's TXOPs as MU exchanges."""
+        return self.mode == "ofdma" and self.trigger == "txop"
 
     @classmethod
     def prepare(cls, data: Mapping[str, Any], field: str) -> Mapping[str, Any]:
@@ -124,6 +142,15 @@ class AccessConfig(Section):
         require_int(f"{field}.max_users", self.max_users, 1, _rus_fit(self.ru_tones))
         if self.uplink_access == "uora" and self.direction == "downlink":
             raise ConfigError(f"{field}.uplink_access", "'uora' needs direction 'uplink'")
+        if self.trigger == "txop" and (self.direction, self.uplink_access) != (
+            "uplink",
+            "scheduled",
+        ):
+            raise ConfigError(
+                f"{field}.trigger",
+                "'txop' (the AP's DL MU PPDUs and Basic Triggers) needs direction 'uplink' "
+                "and uplink_access 'scheduled'",
+            )
         require_int(f"{field}.ocw_max", self.ocw_max, self.ocw_min, 127)
         allowed = HE_TB_LTF_GI if self.direction == "uplink" else HE_MU_LTF_GI
         if (self.he_ltf, self.guard_interval_us) not in allowed:

@@ -106,7 +106,7 @@ class StationLink(Generic[OfdmaT]):
         self._burst = BurstProcess(config.burst, rng)
         self._setup()
         self._ofdma: OfdmaT | None = None
-        if config.access.mode == "ofdma":
+        if config.access.scheduled_triggers:  # the AP schedules the frames on RUs
             self._ofdma = self._ofdma_link()
 
     def _setup(self) -> None:
