@@ -29,6 +29,7 @@ class _Controller:
     def __init__(self, fallback: str = "") -> None:
         self.states: list[np.ndarray] = []
         self.stamps: list[tuple[float | None, float | None]] = []  # (now, measured_at) [s]
+        self.moving: list[np.ndarray | None] = []  # the moving discs' predicted centres
         self.fallback = fallback
         self.resets = 0
 
@@ -37,10 +38,18 @@ class _Controller:
         self.resets += 1
 
     def solve(  # type: ignore[no-untyped-def]
-        self, state, reference_states, reference_inputs, u_prev, now=None, measured_at=None
+        self,
+        state,
+        reference_states,
+        reference_inputs,
+        u_prev,
+        moving_centres=None,
+        now=None,
+        measured_at=None,
     ) -> ControlResult:
         assert reference_states.shape == (11, 3) and reference_inputs.shape == (10, 2)
         self.states.append(np.array(state))
+        self.moving.append(moving_centres)
         self.stamps.append((now, measured_at))
         return ControlResult(
             u=np.array([float(state[0]), 0.1]),
@@ -169,8 +178,8 @@ def test_send_offset_holds_the_command_until_the_clock_reaches_it() -> None:
     assert [type(a) for a in actions] == [PublishStatus]
     assert actions[0].status.send_ns == 2 * MS  # type: ignore[union-attr]
     assert loop.waiting_commands == 1
-    assert loop.on_clock(1 * MS) == []
-    assert loop.on_clock(2 * MS) == [SendCommand(3.0, 0.1)]
+    assert loop.on_clock(1 * MS, True) == []
+    assert loop.on_clock(2 * MS, True) == [SendCommand(3.0, 0.1)]
     assert loop.waiting_commands == 0
 
 

@@ -12,6 +12,7 @@ from unicycle_sim.actions import (
     Finish,
     LogProgress,
     PublishClock,
+    PublishObstacles,
     PublishOdometry,
     Start,
     Warn,
@@ -178,30 +179,30 @@ def test_progress_every_n_ticks() -> None:
 
 
 # -- odometry over a second link (graph.link_odom) -----------------------------------------
-def test_odometry_link_start_waits_for_the_record_then_the_delivery_and_tick_0() -> None:
+def test_odometry_link_start_publishes_the_odometry_of_t0_once_and_repeats_the_clock() -> None:
+    """The handshake: no repeat of the odometry through the link (it would draw again)."""
     lockstep, actions = _started(odom_through_link=True)
     # the clock first (the link stamps the arrival with it), then the odometry of t0
     assert actions == [Start(0), PublishClock(0), PublishOdometry(0)]
-    assert lockstep.step(0.01) == []  # no record of the odometry yet
-    lockstep.on_record(1, 0, 1 * MS)
-    assert lockstep.step(0.02) == [AdvanceTo(1 * MS), PublishClock(1 * MS)]
-    assert lockstep.waiting == Wait("handshake", 0)
-    _status(lockstep, 0)
-    assert lockstep.step(0.03) == []  # the plant has not seen the delivered odometry yet
-    lockstep.on_odometry_delivered(0)
-    # tick 0's command leaves at its send time
-    assert lockstep.step(0.04) == [AdvanceTo(SEND), PublishClock(SEND)]
-    assert lockstep.waiting == Wait("record", 1)
+    assert lockstep.waiting == Wait("status", 0)
+    assert lockstep.step(0.1) == []
+    assert lockstep.step(0.2) == [PublishClock(0)]  # the clock alone
+    # the controller skips tick 0 (no odometry arrived by t0): a status without send time
+    lockstep.on_status(0, None)
+    assert lockstep.step(0.25) == []  # the odometry's record is not in yet
+    lockstep.on_record(1, 0, 90 * MS)
+    # nothing sent at tick 0: straight on to the odometry of 20 ms
+    assert lockstep.step(0.3) == [AdvanceTo(ODOM), PublishClock(ODOM), PublishOdometry(ODOM)]
+    assert lockstep.waiting == Wait("flow_record", 2)
 
 
 def _past_handshake(**changes: object) -> Lockstep:
+    """Tick 0 skipped by the controller (the odometry of t0 delivered at 1 ms)."""
     lockstep, _ = _started(odom_through_link=True, **changes)
+    lockstep.on_status(0, None)
     lockstep.on_record(1, 0, 1 * MS)
-    lockstep.step(0.0)
-    _status(lockstep, 0)
+    assert lockstep.step(0.0) == [AdvanceTo(1 * MS), PublishClock(1 * MS)]
     lockstep.on_odometry_delivered(0)
-    lockstep.step(0.0)  # send instant
-    lockstep.on_record(0, 0, None)
     return lockstep
 
 
@@ -213,11 +214,11 @@ def test_odometry_link_clock_stops_at_a_delivery_until_the_plant_sees_it() -> No
     for stamp, seq in seqs.items():
         actions = lockstep.step(0.0)
         assert _published(actions) == [("clock", stamp), ("odom", stamp)]
-        assert lockstep.waiting == Wait("odom_record", seq + 1)
+        assert lockstep.waiting == Wait("flow_record", seq + 1)
         assert lockstep.step(0.0) == []  # the clock waits for the link's record
         lockstep.on_record(1, seq, deliveries.get(stamp))  # None: dropped
     assert lockstep.step(0.0) == [AdvanceTo(99 * MS), PublishClock(99 * MS)]
-    assert lockstep.waiting == Wait("odom_delivery", 2)
+    assert lockstep.waiting == Wait("flow_delivery", 2)
     for wall in (0.1, 0.5, 1.9):
         assert lockstep.step(wall) == []  # not past the delivery before the plant sees it
     lockstep.on_odometry_delivered(80 * MS)
@@ -233,7 +234,7 @@ def test_odometry_link_tick_waits_for_every_odometry_record_and_delivery() -> No
     lockstep.on_record(1, 1, 150 * MS)
     actions = lockstep.step(0.0)
     assert actions[:2] == [AdvanceTo(SEND + H), PublishClock(SEND + H)]  # tick 1's send
-    lockstep.on_record(0, 1, None)
+    lockstep.on_record(0, 0, None)
     assert lockstep.step(0.0) == [AdvanceTo(150 * MS), PublishClock(150 * MS)]
     lockstep.on_odometry_delivered(H)
     assert _published(lockstep.step(0.0)) == [("clock", 2 * H), ("odom", 2 * H)]
@@ -255,76 +256,65 @@ def test_odometry_link_odometry_delivered_before_it_is_due_counts() -> None:
     assert _published(lockstep.step(0.0)) == [("clock", 40 * MS), ("odom", 40 * MS)]
 
 
-def test_odometry_link_ticks_before_the_first_status_are_not_waited_for() -> None:
+def test_odometry_link_every_tick_waits_for_its_status_skipped_ones_too() -> None:
+    """Before any odometry arrives the controller skips ticks; it still answers each."""
     lockstep, _ = _started(odom_through_link=True, odom_period_ns=H)
+    lockstep.on_status(0, None)
     lockstep.on_record(1, 0, 150 * MS)  # the odometry of t0 takes longer than h
-    # tick 1 comes first; the controller has no odometry and skips it
     assert _published(lockstep.step(0.0)) == [("clock", H), ("odom", H)]
-    assert lockstep.waiting == Wait("odom_record", 2)
+    assert lockstep.waiting == Wait("status", 1)
     lockstep.on_record(1, 1, 160 * MS)
+    assert lockstep.step(0.0) == []  # no status of tick 1 yet
+    lockstep.on_status(1, None)  # skipped: nothing is sent, no record to wait for
     assert lockstep.step(0.0) == [AdvanceTo(150 * MS), PublishClock(150 * MS)]
-    assert lockstep.waiting == Wait("handshake", 0)
-
-
-def test_odometry_link_handshake_publishes_the_odometry_of_t0_again() -> None:
-    """The first delivery was lost to the controller: the odometry of t0 goes again."""
-    lockstep, _ = _started(odom_through_link=True)
-    lockstep.on_record(1, 0, 1 * MS)
-    lockstep.step(10.0)
-    lockstep.on_odometry_delivered(0)
-    assert lockstep.step(10.1) == []
-    # no status within the handshake period: the odometry of t0 again, at 1 ms, no clock
-    assert lockstep.step(10.2) == [PublishOdometry(0)]
-    assert lockstep.waiting == Wait("odom_record", 2)
-    lockstep.on_record(1, 1, 1_500_000)
-    assert lockstep.step(10.3) == [AdvanceTo(1_500_000), PublishClock(1_500_000)]
-    assert lockstep.waiting == Wait("handshake", 0)
-    lockstep.on_odometry_delivered(0)
-    _status(lockstep, 0)
-    assert lockstep.step(10.4) == [AdvanceTo(SEND), PublishClock(SEND)]
-
-
-def test_odometry_link_handshake_repeats_back_off() -> None:
-    lockstep, _ = _started(odom_through_link=True, handshake_period=0.25)
-    repeats = []
-    wall = 0.0
-    for seq in range(4):
-        lockstep.on_record(1, seq, None)  # every odometry of t0 dropped
-        assert lockstep.step(wall) == []  # the record is in: hold the clock
-        while not lockstep.step(wall):
-            wall += 0.125
-        repeats.append(wall)
-    # 0.25 s after the first, then 0.5 s, 1 s, 2 s after the one before
-    assert repeats == [0.25, 0.75, 1.75, 3.75]
-    assert lockstep.now_ns == 0
-
-
-def test_odometry_link_dropped_odometry_of_t0_holds_the_clock_and_goes_again() -> None:
-    lockstep, _ = _started(odom_through_link=True)
-    lockstep.on_record(1, 0, None)  # the link dropped it
-    assert lockstep.step(0.0) == []  # the clock holds at 0
-    assert lockstep.waiting == Wait("handshake", 0)
-    assert lockstep.now_ns == 0
-    assert lockstep.step(0.2) == [PublishOdometry(0)]
+    assert lockstep.waiting == Wait("flow_delivery", 1)
 
 
 def test_odometry_link_handshake_gives_up_after_its_timeout() -> None:
     lockstep, _ = _started(odom_through_link=True, handshake_timeout=1.0)
+    lockstep.on_record(1, 0, None)
     wall = 0.0
-    seq = 0
     while True:
-        if lockstep.waiting == Wait("odom_record", seq + 1):
-            lockstep.on_record(1, seq, None)
-            seq += 1
         wall += 0.1
         actions = lockstep.step(wall)
         if any(isinstance(a, Warn) for a in actions):
             break
         assert wall < 2.0
-    assert "no ('handshake', 0) within 1 s" in str(actions[0])
+    assert any("no ('status', 0) within 1 s" in str(a) for a in actions)
     assert 0.9 <= wall <= 1.1
-    # the run goes on without tick 0: the odometry of 20 ms
-    assert _published(actions[1:]) == [("clock", 20 * MS), ("odom", 20 * MS)]
+    # the run goes on: the odometry of 20 ms
+    assert ("odom", 20 * MS) in _published(actions)
+
+
+# -- the moving discs' state (world.moving_obstacles) ---------------------------------------
+def test_moving_discs_state_goes_out_once_at_the_start_and_after_each_ticks_clock() -> None:
+    lockstep, actions = _started(odom_period_ns=H, moving_obstacles=True)
+    assert actions[:2] == [Start(0), PublishObstacles(0)]
+    assert PublishObstacles(0) not in lockstep.step(0.2)  # not repeated by the handshake
+    _status(lockstep, 0)
+    lockstep.step(0.3)  # send instant
+    lockstep.on_record(0, 0, None)
+    assert lockstep.step(0.3) == [
+        AdvanceTo(H),
+        PublishOdometry(H),
+        PublishClock(H),
+        PublishObstacles(H),
+    ]
+
+
+def test_perception_link_waits_for_the_states_record_and_its_delivery() -> None:
+    lockstep, actions = _started(odom_period_ns=H, moving_obstacles=True, obstacles_link=1)
+    assert actions[:2] == [Start(0), PublishObstacles(0)]
+    _status(lockstep, 0)
+    assert lockstep.step(0.0) == []  # tick 0 answered, the state's record not in
+    lockstep.on_record(1, 0, 40 * MS)
+    assert lockstep.step(0.0) == [AdvanceTo(SEND), PublishClock(SEND)]
+    lockstep.on_record(0, 0, None)
+    assert lockstep.step(0.0) == [AdvanceTo(40 * MS), PublishClock(40 * MS)]
+    assert lockstep.waiting == Wait("flow_delivery", 1)
+    assert lockstep.step(0.1) == []  # until the plant sees the delivered state
+    lockstep.on_delivered(1, 0)
+    assert lockstep.step(0.2)[-1] == PublishObstacles(H)
 
 
 def test_without_odometry_link_its_deliveries_are_not_waited_for() -> None:

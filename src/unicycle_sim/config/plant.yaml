@@ -13,6 +13,8 @@ plant:
     lockstep_timeout: 2.0        # [s] wall time the lockstep waits for an event
     odom_through_link: false     # lockstep: the odometry crosses link 1 (graph.link_odom)
     odom_link_topic: wifi/odom_rx   # link 1's odometry output, watched by the lockstep
+    obstacles_through_link: false   # lockstep: the moving discs' state crosses the perception link
+    obstacles_link_topic: wifi/obstacles_rx   # the perception link's output, watched by the lockstep
     wait_for_subscribers: 1      # [-] /odom subscribers needed to start
     required_subscribers: [""]   # 'topic=node' pairs needed to start
     max_linear_speed: 5.0        # [m/s] larger |linear.x| is rejected

@@ -32,6 +32,13 @@ class PublishOdometry:
 
 
 @dataclass(frozen=True)
+class PublishObstacles:
+    """Publish the moving discs' state true at ``time_ns`` [ns] (stamped with it)."""
+
+    time_ns: int
+
+
+@dataclass(frozen=True)
 class PublishClock:
     """Publish ``/clock`` = ``time_ns`` [ns]."""
 
@@ -66,5 +73,13 @@ class ReportCommand:
 
 
 Action = (
-    Start | AdvanceTo | PublishOdometry | PublishClock | LogProgress | Warn | Finish | ReportCommand
+    Start
+    | AdvanceTo
+    | PublishOdometry
+    | PublishObstacles
+    | PublishClock
+    | LogProgress
+    | Warn
+    | Finish
+    | ReportCommand
 )

@@ -9,10 +9,12 @@ slow timer for the start and deadlines); a step returns the actions to carry out
 (:mod:`unicycle_sim.actions`), in order, or nothing while it waits.
 
 The instants, on the simulated clock (every time an integer in [ns]):
-- **tick** k (k h): odometry and ``/clock`` at k h; wait for the controller's
-  status of tick k. Before the first tick the clock stays at 0 and the
-  odometry and clock of 0 are repeated every ``handshake_period`` until the
-  controller answers tick 0 (the handshake);
+- **tick** k (k h): odometry and ``/clock`` at k h (then, with ``moving_obstacles``,
+  the discs' state of k h); wait for the controller's status of tick k (it reports
+  a tick it skips without odometry too). Before the first tick the clock stays at
+  0 and the odometry and clock of 0 are repeated every ``handshake_period`` until
+  the controller answers tick 0 (the handshake; with odometry over the link only
+  the clock: a repeat through the link would draw from its stream);
 - **send** (the status's ``send_time``): ``/clock``; wait for the link's record
   of every command sent so far (one per status);
 - **delivery** of a command (the record's ``delivery_time``): ``/clock``; wait
@@ -20,20 +22,12 @@ The instants, on the simulated clock (every time an integer in [ns]):
 - **odometry** instants (every ``odom_period``): odometry and ``/clock``; deliveries
   announced on further links: ``/clock`` only.
 
-With ``odom_through_link`` the odometry crosses link 1 before it reaches the
-controller. Then the clock stops at each odometry instant until link 1's
-record of it arrives (delivered at ``delivery_time``, or dropped), and at each
-odometry delivery until the plant itself sees the delivered odometry on the
-link's output; it moves past a tick only once every odometry published so far
-is accounted for. The handshake runs at the delivery of the odometry of t0
-(the controller's tick 0 comes with it): the clock stays there until the
-controller answers tick 0. If it does not within ``handshake_period`` (the
-link dropped that odometry, or it was lost because the controller had not yet
-discovered the link's output), the odometry of t0 is published again at the
-current time, and the clock moves on only up to its delivery; each repeat waits
-twice as long as the one before (a slow discovery must cost few repeats). No
-wait for a tick's status before the controller's first status (without odometry
-it skips its ticks).
+With ``odom_through_link`` the odometry crosses link 1, with ``obstacles_link``
+the discs' state that link, before it reaches the controller (the clock first at
+an instant: the link stamps the arrival with it). Each is a
+:class:`~unicycle_sim.flows.FeedbackFlow`: the clock stops at each publication
+until the link's record arrives, and at each delivery until the plant sees the
+delivered message; it moves past a tick only once every flow is accounted for.
 
 Each wait ends after ``timeout`` (``handshake_timeout``) wall seconds with a
 :class:`Warn`: a lost message cannot hang the run.
@@ -43,7 +37,6 @@ from __future__ import annotations
 
 import bisect
 import math
-from collections import Counter
 from dataclasses import dataclass
 from typing import Literal
 
@@ -53,14 +46,16 @@ from unicycle_sim.actions import (
     Finish,
     LogProgress,
     PublishClock,
+    PublishObstacles,
     PublishOdometry,
     Start,
     Warn,
 )
+from unicycle_sim.flows import FeedbackFlow
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.wire import CMD_LINK, ODOM_LINK, ns_to_seconds
 
-WaitKind = Literal["status", "record", "delivery", "odom_record", "odom_delivery", "handshake"]
+WaitKind = Literal["status", "record", "delivery", "flow_record", "flow_delivery"]
 
 
 @dataclass(frozen=True)
@@ -73,6 +68,8 @@ class LockstepConfig:
         end_ns: end of the run [ns] on the simulated clock; None: never.
         timeout: wall time one wait may last before the lockstep goes on [s].
         odom_through_link: the odometry reaches the controller over link 1.
+        moving_obstacles: publish the moving discs' state at each tick.
+        obstacles_link: the link index their state crosses (None: none).
         handshake_period: wall time between the handshake's repeats [s].
         handshake_timeout: wall time the start may wait for the controller [s].
         progress_every: a :class:`LogProgress` every this many ticks.
@@ -83,6 +80,8 @@ class LockstepConfig:
     end_ns: int | None = None
     timeout: float = 2.0
     odom_through_link: bool = False
+    moving_obstacles: bool = False
+    obstacles_link: int | None = None
     handshake_period: float = 0.2
     handshake_timeout: float = 30.0
     progress_every: int = 20
@@ -112,10 +111,9 @@ class Wait:
 
     ``status``: the controller's status of tick ``value``; ``record``: the
     command link's records of ``value`` commands; ``delivery``: ``value``
-    Twists at the plant; ``odom_record`` / ``odom_delivery``: every odometry
-    published so far recorded by link 1 and every one due so far delivered
-    (``value``: odometry published / deliveries due, for the log);
-    ``handshake``: the controller's first status, odometry over the link.
+    Twists at the plant; ``flow_record`` / ``flow_delivery``: every feedback message
+    published so far recorded by its link and every one due so far delivered
+    (``value``: messages published / deliveries due, for the log).
     """
 
     kind: WaitKind
@@ -143,17 +141,12 @@ class Lockstep:
         self._cmds_received = 0
         self._deliveries: list[int] = []  # due times [ns] of announced command deliveries
         self._deliveries_passed = 0
-        # odometry link (link 1, odom_through_link)
-        self._odom_stamps: list[int] = []  # stamps [ns] of the odometry published; index = seq
-        self._odom_unrecorded: set[int] = set()  # seqs published, no record yet
-        self._odom_deliveries: list[tuple[int, int]] = []  # (due [ns], stamp [ns]), sorted
-        self._odom_awaited: Counter[int] = Counter()  # stamps due, not yet seen delivered
-        self._odom_early: Counter[int] = Counter()  # stamps seen delivered before due
-        self._odom_deliveries_due = 0
-        self._odom_delivered_any = False
-        self._handshake_deadline = 0.0
-        self._handshake_abandoned = False
-        self._handshake_repeats = 0
+        # feedback flows over the link: link index -> flow (odometry: link 1)
+        self._flows: dict[int, FeedbackFlow] = {}
+        if config.odom_through_link:
+            self._flows[ODOM_LINK] = FeedbackFlow()
+        if config.obstacles_link is not None:
+            self._flows[config.obstacles_link] = FeedbackFlow()
         # further links: stop the clock at their deliveries, wait for nobody
         self._other_deliveries: list[int] = []
         # schedule
@@ -189,10 +182,11 @@ class Lockstep:
 
     # -- events -----------------------------------------------------------------------------
     def on_status(self, tick: int, send_ns: int | None) -> None:
-        """The controller reported tick ``tick``, its command leaving at ``send_ns`` [ns]."""
-        self._statuses_seen += 1  # one status per command sent
+        """The controller reported tick ``tick``, its command leaving at ``send_ns`` [ns]
+        (None: a tick skipped without odometry, nothing sent)."""
         self._last_status_tick = max(self._last_status_tick, tick)
         if send_ns is not None:
+            self._statuses_seen += 1  # one per command sent
             self._status_send_ns[tick] = send_ns
 
     def on_record(self, link_index: int, seq: int, delivery_ns: int | None) -> list[Action]:
@@ -216,13 +210,9 @@ class Lockstep:
             # zero delay (due now) too: the lockstep waits for that Twist before going on
             bisect.insort(self._deliveries, delivery_ns)
             return []
-        if link_index == ODOM_LINK and self.config.odom_through_link:
-            self._odom_unrecorded.discard(seq)
-            if delivery_ns is None or not 0 <= seq < len(self._odom_stamps):
-                return []
-            if delivery_ns >= self._now_ns:
-                # due now (zero delay) too: the link published it, the plant waits to see it
-                bisect.insort(self._odom_deliveries, (delivery_ns, self._odom_stamps[seq]))
+        flow = self._flows.get(link_index)
+        if flow is not None:
+            flow.on_record(seq, delivery_ns, self._now_ns)
             return []
         if delivery_ns is not None and delivery_ns >= self._now_ns:
             bisect.insort(self._other_deliveries, delivery_ns)
@@ -234,12 +224,14 @@ class Lockstep:
 
     def on_odometry_delivered(self, stamp_ns: int) -> None:
         """The plant saw the odometry stamped ``stamp_ns`` [ns] on link 1's output."""
-        if not self.config.odom_through_link:
-            return
-        if self._odom_awaited[stamp_ns] > 0:
-            self._odom_awaited[stamp_ns] -= 1
-        else:
-            self._odom_early[stamp_ns] += 1
+        if self.config.odom_through_link:
+            self.on_delivered(ODOM_LINK, stamp_ns)
+
+    def on_delivered(self, link_index: int, stamp_ns: int) -> None:
+        """The plant saw the message stamped ``stamp_ns`` [ns] on link ``link_index``'s output."""
+        flow = self._flows.get(link_index)
+        if flow is not None:
+            flow.on_delivered(stamp_ns)
 
     # -- decisions --------------------------------------------------------------------------
     def due(self, wall: float) -> bool:
@@ -251,8 +243,7 @@ class Lockstep:
     def _repeat_due(self, wall: float) -> bool:
         """The handshake publishes clock and odometry 0 again (the controller has not answered)."""
         return (
-            not self.config.odom_through_link
-            and self._waiting == Wait("status", 0)
+            self._waiting == Wait("status", 0)
             and self._last_status_tick < 0
             and wall >= self._handshake_next
         )
@@ -276,19 +267,13 @@ class Lockstep:
         if self._finished:
             return actions
         if self._repeat_due(wall):
-            # handshake: keep clock 0 and odometry 0 coming until the controller answered tick 0
-            actions += [self._odometry(0), PublishClock(0)]
+            # handshake: keep clock 0 (and odometry 0 unless it crosses the link: a repeat
+            # would draw from its stream) coming until the controller answered tick 0
+            link = self.config.odom_through_link
+            actions += [PublishClock(0)] if link else [self._odometry(0), PublishClock(0)]
             self._handshake_next = wall + self.config.handshake_period
         if not self._wait_done():
             if wall < self._wait_deadline:
-                return actions
-            if self._waiting == Wait("handshake", 0) and wall < self._handshake_deadline:
-                # no answer to the odometry of t0: publish it again, now
-                self._odom_awaited.clear()
-                self._handshake_repeats += 1
-                actions.append(self._odometry(0))
-                self._waiting = Wait("odom_record", len(self._odom_stamps))
-                self._set_deadline(wall, self.config.timeout)
                 return actions
             self.timeouts += 1
             actions.append(
@@ -301,16 +286,9 @@ class Lockstep:
         if self._waiting is not None and self._waiting.kind == "status":
             # the tick was answered: its command leaves at the announced send time
             tick = self._waiting.value
-            send_ns = self._status_send_ns.pop(tick, self._now_ns)
-            self._pending_send = (max(send_ns, self._now_ns), tick)
-        elif (
-            self.config.odom_through_link
-            and self._pending_send is None
-            and 0 in self._status_send_ns
-        ):
-            # the handshake's answer, tick 0 (whenever it came): its command leaves then
-            send_ns = self._status_send_ns.pop(0)
-            self._pending_send = (max(send_ns, self._now_ns), 0)
+            send_ns = self._status_send_ns.pop(tick, None)  # None: skipped, nothing sent
+            if send_ns is not None:
+                self._pending_send = (max(send_ns, self._now_ns), tick)
         self._waiting = None
         actions += self._next_event(wall)
         return actions
@@ -321,14 +299,14 @@ class Lockstep:
         self._now_ns = 0
         actions: list[Action] = [Start(0)]
         if self.config.odom_through_link:
-            # the controller sees odometry only once the link delivers it, i.e. once the
-            # clock moves: the clock starts at once, the handshake waits at the delivery
+            # once, the clock first (the link stamps the arrival with it); the handshake
+            # repeats only the clock
             actions += [PublishClock(0), self._odometry(0)]
-            self._waiting = Wait("odom_record", len(self._odom_stamps))
-        else:
-            self._waiting = Wait("status", 0)
+            self._handshake_next = wall + self.config.handshake_period
+        if self.config.moving_obstacles:
+            actions.append(self._obstacles(0))
+        self._waiting = Wait("status", 0)
         self._set_deadline(wall, self.config.handshake_timeout)
-        self._handshake_deadline = wall + self.config.handshake_timeout
         self._next_tick = 1
         self._next_odom_ns = self.config.odom_period_ns
         return actions
@@ -337,50 +315,31 @@ class Lockstep:
         self._wait_timeout = timeout
         self._wait_deadline = wall + timeout
 
-    def _wait_handshake(self, wall: float) -> None:
-        # each repeat waits twice as long as the one before: a slow discovery of the
-        # link's output by the controller costs few repeats (each moves the clock on)
-        self._waiting = Wait("handshake", 0)
-        self._wait_timeout = self.config.handshake_timeout
-        period = self.config.handshake_period * 2.0 ** min(self._handshake_repeats, 16)
-        self._wait_deadline = min(wall + period, self._handshake_deadline)
-
     def _odometry(self, time_ns: int) -> PublishOdometry:
         self._last_odom_ns = time_ns
         if self.config.odom_through_link:
-            self._odom_unrecorded.add(len(self._odom_stamps))
-            self._odom_stamps.append(time_ns)
+            self._flows[ODOM_LINK].publish(time_ns)
         return PublishOdometry(time_ns)
 
-    def _odom_settled(self) -> bool:
-        """Every odometry published is recorded by link 1, every one due is delivered."""
-        return not self._odom_unrecorded and self._odom_awaited.total() == 0
+    def _obstacles(self, time_ns: int) -> PublishObstacles:
+        if self.config.obstacles_link is not None:
+            self._flows[self.config.obstacles_link].publish(time_ns)
+        return PublishObstacles(time_ns)
 
-    def _in_handshake(self) -> bool:
-        """Odometry over the link, and the controller has not answered yet."""
-        return (
-            self.config.odom_through_link
-            and self._last_status_tick < 0
-            and not self._handshake_abandoned
-        )
-
-    def _expect_status(self) -> bool:
-        """Odometry over the link: the controller has a state, so it answers every tick."""
-        if self._last_status_tick >= 0:
-            return True
-        return self._handshake_abandoned and self._odom_delivered_any
+    def _flows_settled(self) -> bool:
+        """Every feedback message published is recorded, every one due is delivered."""
+        return all(flow.settled() for flow in self._flows.values())
 
     def _wait_done(self) -> bool:
         waiting = self._waiting
         if waiting is None:
             return True
-        if waiting.kind in ("status", "handshake"):
-            odom_known = not self.config.odom_through_link or self._odom_settled()
-            return self._last_status_tick >= waiting.value and odom_known
+        if waiting.kind == "status":
+            return self._last_status_tick >= waiting.value and self._flows_settled()
         if waiting.kind == "record":
             return self._records_seen >= waiting.value
-        if waiting.kind in ("odom_record", "odom_delivery"):
-            return self._odom_settled()
+        if waiting.kind in ("flow_record", "flow_delivery"):
+            return self._flows_settled()
         return self._cmds_received >= waiting.value  # "delivery"
 
     def _give_up(self) -> None:
@@ -390,19 +349,12 @@ class Lockstep:
             return
         if waiting.kind == "delivery":
             self._cmds_received = max(self._cmds_received, waiting.value)
-        if waiting.kind == "handshake":
-            self._handshake_abandoned = True
-        if self.config.odom_through_link and waiting.kind != "record":
-            self._odom_unrecorded.clear()
-            self._odom_awaited.clear()
+        if waiting.kind != "record":
+            for flow in self._flows.values():
+                flow.give_up()
 
     def _next_event(self, wall: float) -> list[Action]:
         config = self.config
-        if self._in_handshake() and all(stamp != 0 for _, stamp in self._odom_deliveries):
-            # no odometry of t0 on its way to the controller: hold the clock (the
-            # handshake publishes it again)
-            self._wait_handshake(wall)
-            return []
         tick_ns = self._next_tick * config.dt_ns
         send = self._pending_send
         candidates = [tick_ns, self._next_odom_ns]
@@ -410,8 +362,8 @@ class Lockstep:
             candidates.append(send[0])
         if self._deliveries:
             candidates.append(self._deliveries[0])
-        if self._odom_deliveries:
-            candidates.append(self._odom_deliveries[0][0])
+        flow_due = [due for flow in self._flows.values() if (due := flow.next_due()) is not None]
+        candidates += flow_due
         while self._other_deliveries and self._other_deliveries[0] <= self._now_ns:
             self._other_deliveries.pop(0)
         if self._other_deliveries:
@@ -439,25 +391,14 @@ class Lockstep:
             actions.append(PublishClock(event_ns))
             self._waiting = Wait("delivery", self._deliveries_passed)
             return actions
-        if self._odom_deliveries and self._odom_deliveries[0][0] == event_ns:
-            # the link publishes these odometry messages when it sees this clock: the clock
-            # stays until the plant sees them too (the controller then has them as well)
-            stamps = []
-            while self._odom_deliveries and self._odom_deliveries[0][0] == event_ns:
-                stamps.append(self._odom_deliveries.pop(0)[1])
-            for stamp in stamps:
-                if self._odom_early[stamp] > 0:
-                    self._odom_early[stamp] -= 1
-                else:
-                    self._odom_awaited[stamp] += 1
-            self._odom_deliveries_due += len(stamps)
-            self._odom_delivered_any = True
+        if event_ns in flow_due:
+            # the link publishes these messages when it sees this clock: the clock stays
+            # until the plant sees them too (the controller then has them as well)
+            for flow in self._flows.values():
+                flow.take_due(event_ns)
             actions.append(PublishClock(event_ns))
-            if 0 in stamps and self._in_handshake():
-                # the odometry of t0: the controller's tick 0 comes with it
-                self._wait_handshake(wall)
-            else:
-                self._waiting = Wait("odom_delivery", self._odom_deliveries_due)
+            due = sum(flow.due for flow in self._flows.values())
+            self._waiting = Wait("flow_delivery", due)
             return actions
         if self._other_deliveries and self._other_deliveries[0] == event_ns:
             self._other_deliveries.pop(0)
@@ -482,13 +423,14 @@ class Lockstep:
                 self._next_odom_ns += config.odom_period_ns
         else:
             actions.append(PublishClock(event_ns))
-        if config.odom_through_link and (event_ns != tick_ns or not self._expect_status()):
-            # know when the link delivers this odometry before the clock moves on; at a
-            # tick before the controller's first status it has no state and skips the
-            # tick: no status to wait for
-            self._waiting = Wait("odom_record", len(self._odom_stamps))
-        elif event_ns == tick_ns:
+        if event_ns == tick_ns:
+            if config.moving_obstacles:
+                actions.append(self._obstacles(event_ns))  # after the clock, as the odometry
+            # the controller answers every tick (a status for a tick it skips too)
             self._waiting = Wait("status", self._next_tick)
+        elif self._flows:
+            # know when the link delivers what was published before the clock moves on
+            self._waiting = Wait("flow_record", sum(f.published for f in self._flows.values()))
         if event_ns == tick_ns:
             if self._next_tick % config.progress_every == 0:
                 actions.append(LogProgress())

@@ -11,10 +11,18 @@ plant applies it at its arrival time, and runs the clock in one of two modes:
 - lockstep simulated time: the :class:`~unicycle_sim.lockstep.Lockstep`
   decides; the driver carries out its :class:`~unicycle_sim.lockstep.AdvanceTo`
   and passes the rest on. It steps after each event the lockstep waits for
-  (``on_status``, ``on_record``, ``on_command``, ``on_odometry_delivered``)
+  (``on_status``, ``on_record``, ``on_command``, ``on_delivered``)
   as long as a step acts, and from a slow timer (``PlantDriver.TIMER_PERIOD``,
   :meth:`PlantDriver.on_lockstep_timer`) for
   the start, the deadlines and the handshake's repeats: no polling.
+
+The plant is integrated only up to where its state is needed (an odometry, a
+command's arrival), not at every instant the clock stops: its segments, and so
+its process-noise draws, are those of the batch loop. The odometry of one instant
+is measured once (a repeat publishes the same measurement: no further noise draw).
+With moving discs (``moving``) their true state at an instant is
+:meth:`PlantDriver.obstacle_state` (published at each tick, in real time with each
+odometry).
 
 What is left for the node (publishing odometry, ``/clock``, the world, logging,
 stopping) comes back as :mod:`unicycle_sim.actions`.
@@ -34,6 +42,7 @@ from unicycle_sim.actions import (
     AdvanceTo,
     Finish,
     LogProgress,
+    PublishObstacles,
     PublishOdometry,
     ReportCommand,
     Start,
@@ -41,19 +50,22 @@ from unicycle_sim.actions import (
 )
 from unicycle_sim.lockstep import Lockstep, LockstepConfig
 from unicycle_sim.plan_buffer import PlanError, StampedPlan
-from unicycle_sim.plant import UnicyclePlant
+from unicycle_sim.plant import FloatArray, UnicyclePlant
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
     COMMAND_KINDS,
+    MOVING_OBSTACLES_RX_TOPIC,
     NS,
     ODOM_RX_TOPIC,
     RELIABILITY_CHOICES,
     command_topics,
+    link_names,
     ns_to_seconds,
     seconds_to_ns,
     stamp_to_ns,
 )
+from wifi_nmpc_common.world.moving import MovingObstacle, ObstacleObservation, observe
 from wifi_nmpc_common.world.world import World
 
 Twist6 = tuple[Sequence[float], Sequence[float]]
@@ -104,6 +116,13 @@ class PlantNodeConfig(Section):
         ODOM_RX_TOPIC,
         "lockstep with odom_through_link: link 1's odometry output, watched for deliveries",
     )
+    obstacles_through_link: bool = setting(
+        False, "lockstep: the moving discs' state crosses the perception link; wait for it"
+    )
+    obstacles_link_topic: str = setting(
+        MOVING_OBSTACLES_RX_TOPIC,
+        "lockstep with obstacles_through_link: the perception link's output, watched",
+    )
     wait_for_subscribers: int = setting(1, "odometry subscribers needed to start", low=0, high=100)
     required_subscribers: tuple[str, ...] = setting(
         (), "'topic=node' entries: the run starts once each node subscribes to that topic"
@@ -141,14 +160,17 @@ class PlantNodeConfig(Section):
             pairs.append((topic, node_name))
         return pairs
 
-    def lockstep_config(self, dt_ns: int) -> LockstepConfig:
-        """The lockstep's timing for control period ``dt_ns`` [ns]."""
+    def lockstep_config(self, dt_ns: int, moving: bool = False) -> LockstepConfig:
+        """The lockstep's timing for control period ``dt_ns`` [ns] (``moving``: discs)."""
+        links = link_names(self.odom_through_link, self.obstacles_through_link)
         return LockstepConfig(
             dt_ns=dt_ns,
             odom_period_ns=max(1, round(NS / self.odom_rate)),
             end_ns=round(self.end_time * NS) if self.end_time > 0.0 else None,
             timeout=self.lockstep_timeout,
             odom_through_link=self.odom_through_link,
+            moving_obstacles=moving,
+            obstacles_link=links.index("obstacles") if "obstacles" in links else None,
         )
 
 
@@ -184,12 +206,17 @@ class PlantDriver:
         plant: the unicycle plant (plant time 0 = node time t0).
         settings: the node's parameters.
         lockstep: the lockstep of simulated time (None: real time).
+        moving: the moving discs (their state: :meth:`obstacle_state`).
     """
 
     TIMER_PERIOD: ClassVar[float] = 0.01  # [s] wall: lockstep start, deadlines, handshake
 
     def __init__(
-        self, plant: UnicyclePlant, settings: PlantNodeConfig, lockstep: Lockstep | None
+        self,
+        plant: UnicyclePlant,
+        settings: PlantNodeConfig,
+        lockstep: Lockstep | None,
+        moving: Sequence[MovingObstacle] = (),
     ) -> None:
         self.plant = plant
         self.settings = settings
@@ -199,6 +226,20 @@ class PlantDriver:
         self.t0_ns = 0
         self.commands = 0
         self.rejected = 0
+        self.moving = tuple(moving)
+        self._measured: tuple[int, FloatArray] | None = None  # (instant [ns], odometry)
+
+    def obstacle_state(self, ns: int) -> ObstacleObservation:
+        """The moving discs' true state at node time ``ns`` [ns]."""
+        return observe(self.moving, self.plant_time(ns))
+
+    def odometry_at(self, ns: int) -> tuple[FloatArray, FloatArray]:
+        """``(true state, measurement)`` [m, m, rad] at node time ``ns`` [ns] (the plant
+        advanced to it; one measurement per instant, a repeat gets the same)."""
+        self.plant.advance_to(max(self.plant_time(ns), self.plant.time))
+        if self._measured is None or self._measured[0] != ns:
+            self._measured = (ns, self.plant.measure())
+        return self.plant.state, self._measured[1]
 
     def plant_time(self, ns: int) -> float:
         """Plant time [s] of node time ``ns`` [ns]."""
@@ -227,6 +268,9 @@ class PlantDriver:
             return False
         if self.lockstep is not None and s.odom_through_link and publishers(s.odom_link_topic) < 1:
             return False  # the link's odometry output is not up yet
+        link = s.obstacles_through_link and self.lockstep is not None
+        if link and publishers(s.obstacles_link_topic) < 1:
+            return False  # the perception link's output is not up yet
         command_topic = command_topics(s.command_kind)[1]
         return s.wait_for_subscribers == 0 or publishers(command_topic) >= 1
 
@@ -316,6 +360,8 @@ class PlantDriver:
         if math.floor(t / PROGRESS_PERIOD) > math.floor(self.plant.time / PROGRESS_PERIOD):
             actions.append(LogProgress())
         self.plant.advance_to(max(t, self.plant.time))
+        if self.moving:  # the discs' state with every odometry
+            actions.append(PublishObstacles(now_ns))
         actions.append(PublishOdometry(now_ns))
         if self.settings.end_time > 0.0 and t >= self.settings.end_time:
             actions += self._carry_out([Finish()])
@@ -363,13 +409,21 @@ class PlantDriver:
         self.lockstep.on_odometry_delivered(stamp_ns)
         return self.steps(wall)
 
+    def on_obstacles_delivered(self, stamp_ns: int, wall: float) -> list[Action]:
+        """Lockstep: the plant saw the perception link deliver the state stamped ``stamp_ns``."""
+        assert self.lockstep is not None
+        index = self.lockstep.config.obstacles_link
+        if index is not None:
+            self.lockstep.on_delivered(index, stamp_ns)
+        return self.steps(wall)
+
     def _carry_out(self, actions: list[Action]) -> list[Action]:
         """Apply what concerns the plant; return the rest (in order) for the node."""
         out: list[Action] = []
         for action in actions:
             match action:
-                case AdvanceTo(time_ns=ns):
-                    self.plant.advance_to(max(ns_to_seconds(ns), self.plant.time))
+                case AdvanceTo():
+                    pass  # integrated where its state is needed (odometry, a command)
                 case Start(time_ns=ns):
                     self.started, self.t0_ns = True, ns
                     out.append(action)

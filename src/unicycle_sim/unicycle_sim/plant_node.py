@@ -5,9 +5,10 @@ commands, or plans with ``command_kind``, applied on arrival, malformed ones rej
 start, real-time and lockstep rules: that module). Publishes ``odom`` and
 ``plant/ground_truth`` (Odometry) at ``odom_rate``, latched ``obstacles`` (MarkerArray)
 and ``reference_path`` (Path, stamp = the reference's time origin t0), each Twist that
-reached the robot on ``plant/cmd_received`` (TwistStamped, stamped on arrival), and with
-``publish_clock`` ``/clock``, the lockstep fed the statuses, ``wifi/latency`` records
-and delivered odometry. A lockstep run with timeouts ends with exit status 1."""
+reached the robot on ``plant/cmd_received`` (TwistStamped, stamped on arrival), the moving
+discs' state on ``obstacles/state`` (wire layout) at each tick, and with ``publish_clock``
+``/clock``, the lockstep fed the statuses, ``wifi/latency`` records and the delivered
+odometry and disc states. A lockstep run with timeouts ends with exit status 1."""
 
 from __future__ import annotations
 
@@ -54,14 +55,19 @@ class PlantNode(Node):
         rng = child_rng(run.seed, "rollout", s.rollout, "plant")
         start = plant_config.start_state(self.world.reference.state(0.0))
         plant = UnicyclePlant(plant_config, start, rng)
-        lockstep = Lockstep(s.lockstep_config(self._dt_ns)) if s.publish_clock else None
-        self.driver = PlantDriver(plant, s, lockstep)
+        moving = self.world.moving_obstacles
+        timing = s.lockstep_config(self._dt_ns, bool(moving))
+        lockstep = Lockstep(timing) if s.publish_clock else None
+        self.driver = PlantDriver(plant, s, lockstep, moving)
         odom_qos, latched = make_qos(s.odom_reliability, 10), qos_profile(wire.LATCHED_QOS)
         self._odom_pub = self.create_publisher(Odometry, wire.ODOM_TOPIC, odom_qos)
         self._truth_pub = self.create_publisher(Odometry, wire.GROUND_TRUTH_TOPIC, odom_qos)
         self._obstacle_pub = self.create_publisher(MarkerArray, wire.OBSTACLES_TOPIC, latched)
         self._path_pub = self.create_publisher(Path, wire.REFERENCE_PATH_TOPIC, latched)
         self._echo_pub = self.create_publisher(TwistStamped, wire.CMD_RECEIVED_TOPIC, odom_qos)
+        if moving:
+            qos, topic = qos_profile(wire.MOVING_OBSTACLES_QOS), wire.MOVING_OBSTACLES_TOPIC
+            self._moving_pub = self.create_publisher(MultiDOFJointTrajectory, topic, qos)
         if lockstep is not None:
             clock_qos = qos_profile(wire.CLOCK_QOS)
             self._clock_pub = self.create_publisher(Clock, wire.CLOCK_TOPIC, clock_qos)
@@ -81,9 +87,11 @@ class PlantNode(Node):
             status_qos, record_qos = qos_profile(wire.STATUS_QOS), qos_profile(wire.LATENCY_QOS)
             sub(DiagnosticArray, wire.STATUS_TOPIC, self._on_status, status_qos)
             sub(Float64MultiArray, wire.LATENCY_TOPIC, self._on_record, record_qos)
-            if s.odom_through_link:  # best effort matches the link's output whatever its QoS
-                qos = make_qos("best_effort", 100)
+            qos = make_qos("best_effort", 100)  # matches the link's output whatever its QoS
+            if s.odom_through_link:
                 sub(Odometry, s.odom_link_topic, self._on_odometry_delivered, qos)
+            if s.obstacles_through_link:
+                sub(MultiDOFJointTrajectory, s.obstacles_link_topic, self._on_seen, qos)
             self.create_timer(PlantDriver.TIMER_PERIOD, self._on_lockstep_timer, clock=steady)
         else:
             self.create_timer(1.0 / s.odom_rate, self._on_realtime_timer)
@@ -147,12 +155,21 @@ class PlantNode(Node):
         stamp = wire.stamp_to_ns(message.header.stamp)
         self._do(self.driver.on_odometry_delivered(stamp, time.monotonic()))
 
+    def _on_seen(self, message: MultiDOFJointTrajectory) -> None:  # the perception link's
+        stamp = wire.stamp_to_ns(message.header.stamp)
+        self._do(self.driver.on_obstacles_delivered(stamp, time.monotonic()))
+
     def _do(self, actions: list[act.Action]) -> None:
         for action in actions:
             match action:
                 case act.PublishOdometry(time_ns=ns):
-                    self._truth_pub.publish(self._odometry(self.driver.plant.state, ns))
-                    self._odom_pub.publish(self._odometry(self.driver.plant.measure(), ns))
+                    truth, measured = self.driver.odometry_at(ns)
+                    self._truth_pub.publish(self._odometry(truth, ns))
+                    self._odom_pub.publish(self._odometry(measured, ns))
+                case act.PublishObstacles(time_ns=ns):
+                    seen = self.driver.obstacle_state(ns)
+                    frame = self.settings.frame_id
+                    self._moving_pub.publish(msgs.obstacles_state(ns, frame, seen))
                 case act.PublishClock(time_ns=ns):
                     self._clock_pub.publish(Clock(clock=time_msg(ns)))
                 case act.Start(time_ns=ns):

@@ -7,14 +7,16 @@ cores (:mod:`unicycle_sim.plant_driver`, :mod:`wifi_nmpc_common.world`).
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped, TwistStamped
+from geometry_msgs.msg import PoseStamped, Transform, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from unicycle_sim.plant import FloatArray
 from unicycle_sim.plant_driver import reference_poses
 from wifi_nmpc_common import wire
 from wifi_nmpc_common.ros_types import time_msg
+from wifi_nmpc_common.world.moving import ObstacleObservation
 from wifi_nmpc_common.world.world import World
 
 
@@ -42,6 +44,24 @@ def command_echo(ns: int, v: float, omega: float) -> TwistStamped:
     echo.header.stamp = time_msg(ns)
     echo.twist.linear.x, echo.twist.angular.z = v, omega
     return echo
+
+
+def obstacles_state(ns: int, frame_id: str, seen: ObstacleObservation) -> MultiDOFJointTrajectory:
+    """The moving discs' state ``seen`` (centres [m], velocities [m/s]) true at ``ns`` [ns], in
+    the layout of ``wire.MOVING_OBSTACLES_TOPIC`` (see ``wire.read_obstacles``)."""
+    message = MultiDOFJointTrajectory(joint_names=wire.obstacle_names(len(seen.centres)))
+    message.header.stamp, message.header.frame_id = time_msg(ns), frame_id
+    point = MultiDOFJointTrajectoryPoint()
+    for (x, y), (vx, vy) in zip(seen.centres.tolist(), seen.velocities.tolist(), strict=True):
+        transform = Transform()
+        transform.translation.x, transform.translation.y = float(x), float(y)
+        transform.rotation.w = 1.0
+        point.transforms.append(transform)
+        twist = Twist()
+        twist.linear.x, twist.linear.y = float(vx), float(vy)
+        point.velocities.append(twist)
+    message.points = [point]
+    return message
 
 
 def obstacle_markers(world: World, frame_id: str, stamp: Time) -> MarkerArray:

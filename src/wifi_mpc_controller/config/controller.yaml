@@ -6,10 +6,14 @@ controller:
     config_file: ""              # the node's sections (e.g. <run>/nodes/controller.yaml)
     max_odom_age: 0.05           # [s] older odometry at a tick is waited for
     odom_wait_timeout: 0.05      # [s] wall time to wait for fresh odometry
+    max_obstacle_age: 0.05       # [s] older moving-disc state at a tick is waited for (odom_wait_timeout)
+    skip_without_odometry: false # tick 0 at t0 and a status per tick skipped without odometry (sim, link_odom)
     send_offset: 0.0             # [s] send the command this long after its tick (sim: the solve time)
     wait_for_cmd_subscribers: 0     # [-] no tick before the command publisher matched this many
     wait_for_status_subscribers: 0  # [-] ... and the status publisher this many
     odom_topic: odom
     odom_reliability: reliable
+    obstacles_topic: obstacles/state   # the moving discs' state (wifi/obstacles_rx: over the link)
+    obstacles_reliability: reliable
     cmd_reliability: reliable    # QoS of /wifi/cmd_vel_tx
     command_kind: twist          # twist | twist_stamped | plan (wifi_nmpc_common.wire.COMMAND_KINDS)

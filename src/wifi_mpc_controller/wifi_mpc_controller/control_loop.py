@@ -7,7 +7,10 @@
   tick uses the newest one stamped at or before it (a replayed bag can deliver
   odometry ahead of its clock; a tick never uses a measurement from its future);
 - tick 0 happens at t0 once the odometry of t0 is there; later ticks come from
-  the node's timer (:meth:`ControlLoop.on_timer`);
+  the node's timer (:meth:`ControlLoop.on_timer`). With ``skip_without_odometry``
+  (simulated time, odometry over the link: the batch loop's rule) tick 0 is at t0
+  whatever arrives later, and a tick with no odometry yet is skipped: a status
+  (fallback :data:`NO_ODOMETRY`, no send time), no command;
 - a tick whose odometry is older than ``max_odom_age`` waits for a fresher one
   up to ``odom_wait_timeout`` wall seconds (:meth:`ControlLoop.on_wait_check`);
   still older then, it brakes (zero command; status ERROR, fallback ``brake``,
@@ -16,7 +19,13 @@
 - the command leaves ``send_offset`` after its tick: at once when that time
   has come, else from the outbox when the clock reaches it
   (:meth:`ControlLoop.on_clock`);
-- no tick before the node's publishers are matched (``matched`` of each event).
+- no tick before the node's publishers are matched (``matched`` of each event);
+- moving discs (``moving``: their state at t0 from the world section, which the
+  controller holds until a message comes, as the batch loop's perception feed):
+  their states arrive by :meth:`ControlLoop.on_obstacles`; a tick predicts them over
+  its horizon from the newest stamped at or before it
+  (:func:`~wifi_nmpc_common.world.moving.horizon_centres`) and waits, like the
+  odometry, for one no older than ``max_obstacle_age`` (then solves with what it has).
 
 Each event returns the :class:`SendCommand`, :class:`PublishStatus` and
 :class:`Log` actions the node carries out, in order. Clocks are given as
@@ -45,15 +54,19 @@ from wifi_mpc_controller.odometry import (
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
     COMMAND_KINDS,
+    MOVING_OBSTACLES_TOPIC,
     ODOM_TOPIC,
     RELIABILITY_CHOICES,
     ControllerStatus,
     ns_to_seconds,
     seconds_to_ns,
 )
+from wifi_nmpc_common.world.moving import ObstacleObservation, horizon_centres
 
 FloatArray = NDArray[np.float64]
 ODOM_BUFFER = 16  # odometry messages held (0.3 s at 50 Hz)
+NO_ODOMETRY = "no_odometry"
+"""``fallback`` of a tick skipped before any odometry arrived (no solve, no command)."""
 
 
 @dataclass(frozen=True)
@@ -70,6 +83,16 @@ class ControllerNodeConfig(Section):
     )
     odom_wait_timeout: float = setting(
         0.05, "wall time to wait for fresh odometry", "s", low=0.0, high=60.0, dynamic=True
+    )
+    max_obstacle_age: float = setting(
+        0.05,
+        "moving-obstacle state older than this at a tick is waited for",
+        "s",
+        low=0.0,
+        high=10.0,
+    )
+    skip_without_odometry: bool = setting(
+        False, "tick 0 at t0 and a status for each tick skipped without odometry (batch rule)"
     )
     send_offset: float = setting(
         0.0, "send the command this long after the tick", "s", low=0.0, high=1.0
@@ -89,6 +112,10 @@ class ControllerNodeConfig(Section):
     odom_topic: str = setting(ODOM_TOPIC, "odometry in")
     odom_reliability: str = setting(
         "reliable", "QoS of the odometry in", choices=RELIABILITY_CHOICES
+    )
+    obstacles_topic: str = setting(MOVING_OBSTACLES_TOPIC, "moving discs' state in")
+    obstacles_reliability: str = setting(
+        "reliable", "QoS of the moving discs' state in", choices=RELIABILITY_CHOICES
     )
     cmd_reliability: str = setting(
         "reliable", "QoS of the command out", choices=RELIABILITY_CHOICES
@@ -165,6 +192,7 @@ class ControlLoop:
         dt: control period h [s]; horizon: N.
         settings: the node's timing parameters.
         clock: the node's clock [ns]; wall: a monotonic wall clock [s].
+        moving: the moving discs' state at t0 (None: no moving discs).
     """
 
     def __init__(
@@ -176,6 +204,7 @@ class ControlLoop:
         settings: ControllerNodeConfig,
         clock: Callable[[], int],
         wall: Callable[[], float],
+        moving: ObstacleObservation | None = None,
     ) -> None:
         self.controller = controller
         self.reference = reference
@@ -191,6 +220,10 @@ class ControlLoop:
         self.ticks = 0
         self._u_prev = np.zeros(2)
         self._outbox: list[tuple[int, SendCommand]] = []
+        self._first = False  # tick 0 requested
+        self._moving = moving
+        self._obstacles: deque[tuple[int, FloatArray, FloatArray]] = deque(maxlen=ODOM_BUFFER)
+        self._offsets = dt * np.arange(1, horizon + 1, dtype=float)  # as the batch loop
 
     # -- events ---------------------------------------------------------------------------
     def on_path(self, t0_ns: int, matched: bool) -> list[Action]:
@@ -199,6 +232,8 @@ class ControlLoop:
         if self.t0_ns != t0_ns:
             self.t0_ns = t0_ns
             actions.append(Log(f"reference time origin t0 = {ns_to_seconds(t0_ns):.3f} s"))
+            if self._moving is not None and not self._obstacles:  # what is known at t0
+                self._obstacles.append((t0_ns, self._moving.centres, self._moving.velocities))
         return actions + self._maybe_first_tick(matched)
 
     def on_odometry(self, stamp_ns: int, state: FloatArray, matched: bool) -> list[Action]:
@@ -206,9 +241,26 @@ class ControlLoop:
         self._odoms.append((stamp_ns, np.asarray(state, dtype=float)))
         return self._maybe_first_tick(matched) + self._try_solve()
 
+    def on_obstacles(
+        self, stamp_ns: int, centres: FloatArray, velocities: FloatArray
+    ) -> list[Action]:
+        """The moving discs' ``centres`` (M, 2) [m], ``velocities`` [m/s] true at ``stamp_ns``."""
+        count = 0 if self._moving is None else len(self._moving.radii)
+        centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+        if centres.shape[0] != count:
+            return [
+                Log(f"obstacle state of {centres.shape[0]} discs ignored: {count} expected", True)
+            ]
+        if not (self._obstacles and self._obstacles[-1][0] >= stamp_ns):  # not a repeat
+            velocities = np.asarray(velocities, dtype=float).reshape(-1, 2)
+            self._obstacles.append((stamp_ns, centres, velocities))
+        return self._try_solve()
+
     def on_timer(self, matched: bool) -> list[Action]:
         """The period-h timer fired: a tick at the node clock's now."""
-        if self.t0_ns is None or not self._odoms or not matched:
+        if self.t0_ns is None or not matched:
+            return []
+        if not self._odoms and not self.settings.skip_without_odometry:
             return []
         return self._request_tick(self._clock())
 
@@ -216,9 +268,9 @@ class ControlLoop:
         """Periodic wall-clock check of a tick waiting for fresh odometry."""
         return self._try_solve() if self._pending is not None else []
 
-    def on_clock(self, now_ns: int) -> list[Action]:
-        """The clock reached ``now_ns`` [ns]: the commands due by then leave."""
-        actions: list[Action] = []
+    def on_clock(self, now_ns: int, matched: bool) -> list[Action]:
+        """The clock reached ``now_ns`` [ns]: tick 0 if due, the commands due by then leave."""
+        actions: list[Action] = self._maybe_first_tick(matched)
         while self._outbox and self._outbox[0][0] <= now_ns:
             actions.append(self._outbox.pop(0)[1])
         return actions
@@ -231,9 +283,16 @@ class ControlLoop:
     # -- decisions ------------------------------------------------------------------------
     def _maybe_first_tick(self, matched: bool) -> list[Action]:
         """Tick 0 as soon as the time origin and an odometry are known (and we are heard)."""
-        if self.ticks or self._pending is not None:
+        if self.ticks or self._first or self._pending is not None:
             return []
-        if self.t0_ns is None or not self._odoms or not matched:
+        if self.t0_ns is None or not matched:
+            return []
+        if self.settings.skip_without_odometry:  # at t0 on what has arrived by then
+            if self._clock() < self.t0_ns:
+                return []
+            self._first = True
+            return self._request_tick(self.t0_ns)
+        if not self._odoms:
             return []
         # at t0 itself when the odometry is the one of t0 (exact in simulated time);
         # otherwise the timer starts the ticks
@@ -258,19 +317,24 @@ class ControlLoop:
         return actions + self._try_solve()
 
     def _try_solve(self) -> list[Action]:
-        if self._pending is None or not self._odoms or self.t0_ns is None:
+        if self._pending is None or self.t0_ns is None:
             return []
         tick_ns = self._pending
+        if not self._odoms:
+            return self._skip(tick_ns) if self.settings.skip_without_odometry else []
         stamp, state = self._odom_for(tick_ns)
+        waited = self._wall() - self._pending_since
         verdict = odometry_verdict(
             tick_ns,
             stamp,
             seconds_to_ns(self.settings.max_odom_age),
-            self._wall() - self._pending_since,
+            waited,
             self.settings.odom_wait_timeout,
         )
         if verdict is OdomVerdict.WAIT:
             return []
+        if not self._obstacles_fresh(tick_ns) and waited < self.settings.odom_wait_timeout:
+            return []  # the moving discs' state of this tick is not there yet
         self._pending = None
         when = f"tick {ns_to_seconds(tick_ns):.3f} s"
         if verdict is OdomVerdict.STALE:
@@ -294,10 +358,42 @@ class ControlLoop:
             self.reference.states(times),
             self.reference.inputs(times[:-1]),
             self._u_prev,
+            moving_centres=self._predicted(tick_ns),
             now=t,
             measured_at=ns_to_seconds(odom_ns - self.t0_ns),
         )
         return self._act(tick_ns, odom_ns, result)
+
+    def _obstacles_for(self, tick_ns: int) -> tuple[int, FloatArray, FloatArray] | None:
+        """The newest moving-disc state stamped at or before ``tick_ns`` (None: none)."""
+        return next((entry for entry in reversed(self._obstacles) if entry[0] <= tick_ns), None)
+
+    def _obstacles_fresh(self, tick_ns: int) -> bool:
+        if self._moving is None:
+            return True
+        entry = self._obstacles_for(tick_ns)
+        return entry is not None and tick_ns - entry[0] <= seconds_to_ns(
+            self.settings.max_obstacle_age
+        )
+
+    def _predicted(self, tick_ns: int) -> FloatArray | None:
+        """(N, M, 2) centres of the moving discs over the horizon (None: no moving discs)."""
+        entry = self._obstacles_for(tick_ns) if self._moving is not None else None
+        if entry is None:
+            return None
+        stamp_ns, centres, velocities = entry
+        return horizon_centres(
+            centres, velocities, ns_to_seconds(tick_ns - stamp_ns), self._offsets
+        )
+
+    def _skip(self, tick_ns: int) -> list[Action]:
+        """A tick before any odometry: its status (no send time), no command."""
+        assert self.t0_ns is not None
+        self._pending = None
+        tick = round(ns_to_seconds(tick_ns - self.t0_ns) / self.dt)
+        nan = math.nan
+        status = ControllerStatus(tick, tick_ns, None, None, nan, False, NO_ODOMETRY, nan, 0.0, 0.0)
+        return [PublishStatus(status, Level.WARN, "no odometry yet: tick skipped")]
 
     def _act(self, tick_ns: int, odom_ns: int, result: ControlResult) -> list[Action]:
         """The status and the command of one tick's ``result``."""

@@ -1,12 +1,9 @@
 """ROS 2 node ``controller``: NMPC / delay-compensated NMPC / Tube-MPC at period h.
 
 A timer at h on the node's clock (simulated time with ``use_sim_time``) drives
-:class:`~wifi_mpc_controller.control_loop.ControlLoop`, which solves
-:meth:`wifi_mpc_controller.controller.Controller.solve` for the odometry of
-each tick against the time-indexed reference, whose time origin t0 is the
-header stamp of the latched ``/reference_path`` (the tick rules: see that
-module). This node turns messages into the loop's events and its actions into
-messages.
+:class:`~wifi_mpc_controller.control_loop.ControlLoop` (the tick rules), which solves
+for each tick's odometry (and the moving discs' state on ``obstacles_topic``) against
+the reference, whose time origin t0 is the stamp of the latched ``reference_path``.
 
 Out: the command (``command_kind``, :data:`wifi_nmpc_common.wire.COMMAND_KINDS`:
 Twist / TwistStamped on ``wifi/cmd_vel_tx`` or the plan on ``wifi/plan_tx``), sent
@@ -31,6 +28,7 @@ from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from wifi_mpc_controller import ros_messages as msgs
 from wifi_mpc_controller.config import ControllerConfig
@@ -44,7 +42,7 @@ from wifi_mpc_controller.control_loop import (
 )
 from wifi_mpc_controller.controller import make_controller
 from wifi_mpc_controller.online import node_monitor
-from wifi_nmpc_common.ros_node import run_node
+from wifi_nmpc_common.ros_node import run_node, take_pending
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
 from wifi_nmpc_common.ros_types import make_qos, qos_profile
 from wifi_nmpc_common.wire import (
@@ -54,6 +52,7 @@ from wifi_nmpc_common.wire import (
     LATCHED_QOS,
     LATENCY_QOS,
     LATENCY_TOPIC,
+    MOVING_OBSTACLES_QOS,
     NS,
     REFERENCE_PATH_TOPIC,
     STATUS_QOS,
@@ -62,6 +61,7 @@ from wifi_nmpc_common.wire import (
     stamp_to_ns,
     yaw_of,
 )
+from wifi_nmpc_common.world.moving import observe
 from wifi_nmpc_common.world.world import World, WorldConfig
 
 
@@ -75,8 +75,10 @@ class ControllerNode(Node):
         settings = declare_section(self, ControllerNodeConfig, on_change=self._on_settings)
         self.config = ControllerConfig.from_dict(sections["controller"], "controller")
         world = World(WorldConfig.from_dict(sections["world"], "world"))
+        moving = observe(world.moving_obstacles, 0.0) if world.moving_obstacles else None
+        radii = [] if moving is None else moving.radii.tolist()
         self.controller = make_controller(
-            self.config, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
+            self.config, world.obstacle_tuples(), world.robot_radius, moving_radii=radii
         )
         # the latency monitor (section monitor): the robot's echoes, or the link's records
         self.online = node_monitor(sections["monitor"], self.controller)
@@ -96,24 +98,25 @@ class ControllerNode(Node):
             settings,
             clock=lambda: self.get_clock().now().nanoseconds,
             wall=time.monotonic,
+            moving=moving,
         )
         self._wait_cmd = settings.wait_for_cmd_subscribers
         self._wait_status = settings.wait_for_status_subscribers
         self._kind = settings.command_kind
-        self._cmd_pub = self.create_publisher(
-            msgs.MESSAGE_TYPES[self._kind],
-            command_topics(self._kind)[0],
-            make_qos(settings.cmd_reliability, 10),
-        )
+        cmd_type, cmd_qos = msgs.MESSAGE_TYPES[self._kind], make_qos(settings.cmd_reliability, 10)
+        self._cmd_pub = self.create_publisher(cmd_type, command_topics(self._kind)[0], cmd_qos)
         self._status_pub = self.create_publisher(
             DiagnosticArray, STATUS_TOPIC, qos_profile(STATUS_QOS)
         )
         odom_qos = make_qos(settings.odom_reliability, 10)
-        self.create_subscription(Odometry, settings.odom_topic, self._on_odom, odom_qos)
-        self.create_subscription(
-            Path, REFERENCE_PATH_TOPIC, self._on_path, qos_profile(LATCHED_QOS)
-        )
-        self.create_timer(self.config.dt, lambda: self._do(self.loop.on_timer(self._matched())))
+        sub = self.create_subscription
+        self._subs = [sub(Odometry, settings.odom_topic, self._on_odom, odom_qos)]
+        if moving is not None:  # the moving discs' state (plant, or the perception link)
+            qos = make_qos(settings.obstacles_reliability, MOVING_OBSTACLES_QOS.depth)
+            on = self._on_obstacles
+            self._subs.append(sub(MultiDOFJointTrajectory, settings.obstacles_topic, on, qos))
+        sub(Path, REFERENCE_PATH_TOPIC, self._on_path, qos_profile(LATCHED_QOS))
+        self.create_timer(self.config.dt, self._on_timer)
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.005, lambda: self._do(self.loop.on_wait_check()), clock=steady)
         # commands waiting for their send time (send_offset > 0) leave from the /clock
@@ -129,11 +132,11 @@ class ControllerNode(Node):
 
     def _matched(self) -> bool:
         """Our publishers reach the link, the recorder (and the clock owner)."""
-        cmd, status = (
-            self._cmd_pub.get_subscription_count(),
-            self._status_pub.get_subscription_count(),
+        cmd, status = self._cmd_pub, self._status_pub
+        return bool(
+            cmd.get_subscription_count() >= self._wait_cmd
+            and status.get_subscription_count() >= self._wait_status
         )
-        return bool(cmd >= self._wait_cmd and status >= self._wait_status)
 
     def _on_path(self, message: Path) -> None:
         self._do(self.loop.on_path(stamp_to_ns(message.header.stamp), self._matched()))
@@ -147,14 +150,30 @@ class ControllerNode(Node):
         stamp = stamp_to_ns(message.header.stamp)
         self._do(self.loop.on_odometry(stamp, state, self._matched()))
 
+    def _on_obstacles(self, message: MultiDOFJointTrajectory) -> None:
+        try:
+            stamp, centres, velocities = msgs.obstacle_state(message)
+        except ValueError as error:
+            self.get_logger().warning(f"obstacle state ignored: {error}")
+            return
+        self._do(self.loop.on_obstacles(stamp, np.array(centres), np.array(velocities)))
+
+    def _on_timer(self) -> None:
+        # first every odometry and obstacle state already delivered (the executor would
+        # run this timer before their callbacks): the tick sees all that came before it
+        for subscription in self._subs:
+            for message in take_pending(subscription):
+                subscription.callback(message)
+        self._do(self.loop.on_timer(self._matched()))
+
     def _on_echo(self, m: TwistStamped) -> None:
         self.online.echoed(m.twist.linear.x, m.twist.angular.z, stamp_to_ns(m.header.stamp) / NS)
 
     def _on_clock(self, message: Clock) -> None:
-        self._do(self.loop.on_clock(stamp_to_ns(message.clock)))
+        self._do(self.loop.on_clock(stamp_to_ns(message.clock), self._matched()))
 
     def _on_send_timer(self) -> None:
-        self._do(self.loop.on_clock(self.get_clock().now().nanoseconds))
+        self._do(self.loop.on_clock(self.get_clock().now().nanoseconds, self._matched()))
 
     def _do(self, actions: list[Action]) -> None:
         for action in actions:

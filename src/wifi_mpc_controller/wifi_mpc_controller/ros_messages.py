@@ -1,7 +1,8 @@
-"""The controller's outgoing messages built from core values (ROS layer, imports message types).
+"""The controller's messages and core values (ROS layer, imports message types).
 
-The controller node publishes what these return; the values come from the ROS-free
-:mod:`wifi_mpc_controller.control_loop`.
+The controller node publishes what these return (the values come from the ROS-free
+:mod:`wifi_mpc_controller.control_loop`) and reads the moving discs' state with
+:func:`obstacle_state` (layout: :mod:`wifi_nmpc_common.wire`).
 """
 
 from __future__ import annotations
@@ -23,8 +24,28 @@ from wifi_nmpc_common.wire import (
     STATUS_NAME,
     ControllerStatus,
     ns_to_sec_nanosec,
+    read_obstacles,
     seconds_to_ns,
+    stamp_to_ns,
 )
+
+
+def obstacle_state(
+    message: MultiDOFJointTrajectory,
+) -> tuple[int, list[tuple[float, float]], list[tuple[float, float]]]:
+    """``(stamp [ns], centres [m], velocities [m/s])`` of an ``obstacles/state`` message.
+
+    Raises:
+        ValueError: not one point in the layout of ``wire.read_obstacles``.
+    """
+    if len(message.points) != 1:
+        raise ValueError(f"expected one trajectory point, got {len(message.points)}")
+    point = message.points[0]
+    centres = [(t.translation.x, t.translation.y) for t in point.transforms]
+    velocities = [(v.linear.x, v.linear.y) for v in point.velocities]
+    rows = read_obstacles(list(message.joint_names), centres, velocities)
+    return stamp_to_ns(message.header.stamp), *rows
+
 
 MESSAGE_TYPES = {"twist": Twist, "twist_stamped": TwistStamped, "plan": MultiDOFJointTrajectory}
 

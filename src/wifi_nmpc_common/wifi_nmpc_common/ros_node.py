@@ -27,6 +27,7 @@ import sys
 import threading
 from collections.abc import Callable
 from types import FrameType
+from typing import Any
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -38,6 +39,7 @@ from rclpy.executors import (
 )
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 
 from wifi_nmpc_common.errors import EXIT_BAD_INPUT, RunFailedError, WifiNmpcError
 
@@ -87,6 +89,22 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
             signal.signal(sig, handler)
     if exit_code:
         sys.exit(exit_code)
+
+
+def take_pending(subscription: Subscription) -> list[Any]:
+    """The messages already in ``subscription``'s queue, taken now (oldest first).
+
+    rclpy's executor runs ready timers before subscriptions and takes one message per
+    subscription per wait: a timer callback that must see every message already
+    delivered (the controller's tick in simulated time) takes them itself.
+    """
+    taken: list[Any] = []
+    while True:
+        with subscription.handle:
+            item = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+        if item is None:
+            return taken
+        taken.append(item[0])
 
 
 def _drain(executor: SingleThreadedExecutor) -> None:

@@ -10,9 +10,11 @@ position or by a literal key:
 - ``/controller/status``: the key/value pairs of the controller's diagnostic
   status (:class:`StatusKey`, :class:`ControllerStatus`);
 - ``/wifi/latency``: the per-packet record of the link emulator
-  (:class:`PacketRecord`, field order :data:`PACKET_RECORD_FIELDS`);
-- QoS profiles as plain values (:class:`QosSpec`); ``wifi_nmpc_common.ros_types``
-  turns them into ``rclpy`` profiles.
+  (:class:`PacketRecord`, field order :data:`PACKET_RECORD_FIELDS`; :func:`link_names`);
+- ``obstacles/state``: the moving discs' state (:func:`read_obstacles`);
+- the topics' QoS profiles (``*_QOS``: :class:`~wifi_nmpc_common.qos.QosSpec`, re-exported
+  here with the request-offer rules); ``wifi_nmpc_common.ros_types`` turns them into
+  ``rclpy`` profiles.
 
 Message objects are read duck-typed (anything with ``sec``/``nanosec``, or
 ``x``/``y``/``z``/``w``), so the module imports no ROS package.
@@ -29,6 +31,11 @@ from enum import IntEnum, StrEnum
 from typing import Protocol
 
 from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.qos import DURABILITY_CHOICES as DURABILITY_CHOICES  # noqa: PLC0414
+from wifi_nmpc_common.qos import RELIABILITY_CHOICES as RELIABILITY_CHOICES  # noqa: PLC0414
+from wifi_nmpc_common.qos import QosSpec as QosSpec  # noqa: PLC0414
+from wifi_nmpc_common.qos import qos_compatible as qos_compatible  # noqa: PLC0414
+from wifi_nmpc_common.qos import recording_qos as recording_qos  # noqa: PLC0414
 
 NS = 1_000_000_000  # nanoseconds per second
 
@@ -50,6 +57,10 @@ CMD_RECEIVED_TOPIC = "plant/cmd_received"
 STATUS_TOPIC = "controller/status"
 OBSTACLES_TOPIC = "obstacles"
 REFERENCE_PATH_TOPIC = "reference_path"
+# the moving discs' state (plant -> controller or the perception link; layout: read_obstacles)
+MOVING_OBSTACLES_TOPIC = "obstacles/state"
+MOVING_OBSTACLES_RX_TOPIC = "wifi/obstacles_rx"  # link -> controller (world.perception_link)
+MOVING_OBSTACLES_TYPE = "trajectory_msgs/msg/MultiDOFJointTrajectory"
 
 _NAME_TOKEN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
@@ -108,6 +119,12 @@ def command_topics(kind: str) -> tuple[str, str]:
 
 CMD_LINK = 0  # link_index of the command link in the /wifi/latency records
 ODOM_LINK = 1  # link_index of the odometry link (graph.link_odom)
+
+
+def link_names(link_odom: bool, perception_link: bool) -> list[str]:
+    """The link emulator's flows in order (a record's ``link_index`` is the position):
+    ``cmd``, then ``odom`` (graph.link_odom), then ``obstacles`` (world.perception_link)."""
+    return ["cmd", *(["odom"] * link_odom), *(["obstacles"] * perception_link)]
 
 
 # -- time ----------------------------------------------------------------------------------
@@ -197,7 +214,8 @@ class ControllerStatus:
     """One tick of the controller as ``/controller/status`` carries it.
 
     Attributes:
-        tick: control step k [-]; tick_ns, send_ns, odom_ns: node-clock times [ns].
+        tick: control step k [-]; tick_ns, send_ns, odom_ns: node-clock times [ns]
+            (send_ns, odom_ns None: a tick skipped without odometry, no command).
         solve_time: [s]; success: solver converged; fallback: "" or its kind.
         cost: objective; v [m/s], omega [rad/s]: the command.
         margin_obstacle [m], margin_v [m/s], margin_omega [rad/s]: tube margins.
@@ -205,8 +223,8 @@ class ControllerStatus:
 
     tick: int
     tick_ns: int
-    send_ns: int
-    odom_ns: int
+    send_ns: int | None
+    odom_ns: int | None
     solve_time: float
     success: bool
     fallback: str
@@ -222,8 +240,8 @@ class ControllerStatus:
         values = {
             StatusKey.TICK: str(self.tick),
             StatusKey.TICK_TIME: f"{ns_to_seconds(self.tick_ns):.9f}",
-            StatusKey.SEND_TIME: f"{ns_to_seconds(self.send_ns):.9f}",
-            StatusKey.ODOM_STAMP: f"{ns_to_seconds(self.odom_ns):.9f}",
+            StatusKey.SEND_TIME: _seconds_text(self.send_ns),
+            StatusKey.ODOM_STAMP: _seconds_text(self.odom_ns),
             StatusKey.SOLVE_TIME: f"{self.solve_time:.9f}",
             StatusKey.SUCCESS: "true" if self.success else "false",
             StatusKey.FALLBACK: str(self.fallback),
@@ -235,6 +253,10 @@ class ControllerStatus:
             StatusKey.MARGIN_OMEGA: f"{self.margin_omega:.9g}",
         }
         return {key.value: value for key, value in values.items()}
+
+
+def _seconds_text(ns: int | None) -> str:
+    return "nan" if ns is None else f"{ns_to_seconds(ns):.9f}"
 
 
 def _finite_float(text: object) -> float | None:
@@ -324,15 +346,9 @@ def monitor_advice(values: Mapping[str, str]) -> tuple[float, float, float] | No
     """
     if values.get(MonitorKey.ADVICE_NEEDED) != "true":
         return None
+    keys = (MonitorKey.ADVICE_INTERVAL, MonitorKey.ADVICE_WAKE_TIME, MonitorKey.ADVICE_DURATION)
     try:
-        advice = tuple(
-            float(values[key])
-            for key in (
-                MonitorKey.ADVICE_INTERVAL,
-                MonitorKey.ADVICE_WAKE_TIME,
-                MonitorKey.ADVICE_DURATION,
-            )
-        )
+        advice = tuple(float(values[key]) for key in keys)
     except (KeyError, ValueError):
         return None
     interval, wake, duration = advice
@@ -450,51 +466,35 @@ class PacketRecord:
 PACKET_RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(PacketRecord))
 
 
-# -- QoS -----------------------------------------------------------------------------------
-RELIABILITY_CHOICES = ("reliable", "best_effort")
-DURABILITY_CHOICES = ("volatile", "transient_local")
+# -- obstacles/state -----------------------------------------------------------------------
+# trajectory_msgs/MultiDOFJointTrajectory: header.stamp = the instant the state is true;
+# joint_names = obstacle_names(M) (world.moving_obstacles' order); one point, time_from_start
+# 0, transforms[i].translation = disc i's centre (x, y) [m] (rotation identity) and
+# velocities[i].linear = its velocity (x, y) [m/s]. The radii are the world section's.
+def obstacle_names(count: int) -> list[str]:
+    """``joint_names`` of ``count`` moving obstacles."""
+    return [f"moving_{i}" for i in range(count)]
 
 
-@dataclass(frozen=True)
-class QosSpec:
-    """A keep-last QoS profile as plain values (``ros_types.qos_profile`` builds it)."""
+def read_obstacles(
+    names: Sequence[str], centres: Sequence[Sequence[float]], velocities: Sequence[Sequence[float]]
+) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
+    """Check a message's names and (x, y) rows; its centres [m] and velocities [m/s].
 
-    reliability: str = "reliable"  # one of RELIABILITY_CHOICES
-    depth: int = 10
-    durability: str = "volatile"  # one of DURABILITY_CHOICES
-
-
-def qos_compatible(offered: QosSpec, requested: QosSpec) -> bool:
-    """Whether a subscription requesting ``requested`` receives from a publisher offering
-    ``offered`` (the DDS request-offer rule for reliability and durability)."""
-    if requested.reliability == "reliable" and offered.reliability != "reliable":
-        return False
-    return not (
-        requested.durability == "transient_local" and offered.durability != "transient_local"
-    )
-
-
-def recording_qos(offered: Sequence[QosSpec], depth: int = 100) -> QosSpec:
-    """The QoS a recorder requests for a topic with publishers ``offered`` (rosbag2's rule).
-
-    As ``ros2 bag record`` (rosbag2_transport ``adapt_request_to_offers``):
-    reliable when every publisher offers reliable, else best effort (which
-    matches every publisher); transient-local when every publisher offers it,
-    else volatile. With no publisher known yet: reliable, volatile (rosbag2's
-    default request), which a recorder must re-adapt once publishers appear.
+    Raises:
+        ValueError: names not ``obstacle_names(M)``, or lists of different lengths.
     """
-    if not offered:
-        return QosSpec("reliable", depth, "volatile")
-    reliable = all(q.reliability == "reliable" for q in offered)
-    transient = all(q.durability == "transient_local" for q in offered)
-    return QosSpec(
-        "reliable" if reliable else "best_effort",
-        depth,
-        "transient_local" if transient else "volatile",
-    )
+    if list(names) != obstacle_names(len(names)):
+        raise ValueError(f"obstacle names must be moving_0 .. moving_M-1, got {list(names)}")
+    if not len(centres) == len(velocities) == len(names):
+        raise ValueError(f"{len(names)} obstacles, {len(centres)} / {len(velocities)} values")
+    rows = [[(float(r[0]), float(r[1])) for r in block] for block in (centres, velocities)]
+    return rows[0], rows[1]
 
 
+# -- QoS (the profiles as plain values: wifi_nmpc_common.qos) -------------------------------
 LATCHED_QOS = QosSpec("reliable", 1, "transient_local")  # /reference_path, /obstacles
 STATUS_QOS = QosSpec("reliable", 100)  # /controller/status
 CLOCK_QOS = QosSpec("reliable", 100)  # /clock
 LATENCY_QOS = QosSpec("reliable", 1000)  # /wifi/latency
+MOVING_OBSTACLES_QOS = QosSpec("reliable", 100)  # obstacles/state

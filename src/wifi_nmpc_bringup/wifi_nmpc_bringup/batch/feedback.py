@@ -40,6 +40,7 @@ from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.world.moving import (
     MovingObstacle,
     ObstacleObservation,
+    horizon_centres,
     true_centres,
 )
 
@@ -126,7 +127,10 @@ class OdometryFeed:
             measurement = plant.measure()
             self._in_flight.append((self._flow.arrival(stamp), stamp, measurement))
             self._next += 1
-        plant.advance_to(tick)
+        if tick - plant.time > _STAMP_TOLERANCE:
+            # (an odometry instant within float rounding of the tick is the tick: no
+            # segment of 1e-17 s, whose process-noise draw the graph's plant has not)
+            plant.advance_to(tick)
         remaining = []
         for arrival, stamp, measurement in self._in_flight:
             if arrival <= tick:
@@ -202,17 +206,14 @@ class PerceptionFeed:
     def horizon_centres(self, index: int, horizon: int) -> FloatArray:
         """(N, M, 2) centres at ``t_k + (j+1) dt`` predicted from the newest observation.
 
-        Constant velocity from the observation's stamp (as
-        :func:`~wifi_nmpc_common.world.moving.predict_centres`).
+        Constant velocity from the observation's stamp
+        (:func:`~wifi_nmpc_common.world.moving.horizon_centres`, as the controller node).
         """
         held = self.held_at(index * self._dt, index)
         if self._offsets is None or self._offsets.size != horizon:
             self._offsets = self._dt * np.arange(1, horizon + 1, dtype=float)
-        lead = (index - held) * self._dt + self._offsets
-        result: FloatArray = (
-            self._centres[held][None, :, :] + lead[:, None, None] * self._velocities[held][None]
-        )
-        return result
+        lead = (index - held) * self._dt
+        return horizon_centres(self._centres[held], self._velocities[held], lead, self._offsets)
 
 
 class FeedbackPath:

@@ -52,15 +52,20 @@ from wifi_nmpc_common.wire import (
     COMMAND_TYPES,
     GROUND_TRUTH_TOPIC,
     LATENCY_TOPIC,
+    MOVING_OBSTACLES_RX_TOPIC,
+    MOVING_OBSTACLES_TOPIC,
+    MOVING_OBSTACLES_TYPE,
     OBSTACLES_TOPIC,
     ODOM_RX_TOPIC,
     ODOM_TOPIC,
     REFERENCE_PATH_TOPIC,
     STATUS_TOPIC,
     command_topics,
+    link_names,
     normalise_namespace,
     resolve_topic,
 )
+from wifi_nmpc_common.world.world import WorldConfig
 
 NODE_NAMES = ("recorder", "link_emulator", "controller", "plant")
 
@@ -131,9 +136,20 @@ def send_offset_of(scenario: Scenario, graph: GraphConfig) -> float:
     return 0.0 if isinstance(compute, str) else float(compute)
 
 
-def topics_of(graph: GraphConfig) -> dict[str, str]:
-    """Topic -> type of every topic the graph of ``graph`` publishes."""
+def _feedback(world: WorldConfig | None) -> tuple[bool, bool]:
+    """``(moving discs, their state over the perception link)`` of ``world``."""
+    moving = world is not None and bool(world.moving_obstacles)
+    return moving, moving and world is not None and world.perception_link
+
+
+def topics_of(graph: GraphConfig, world: WorldConfig | None = None) -> dict[str, str]:
+    """Topic -> type of every topic the graph of ``graph`` (and ``world``) publishes."""
     topics = dict(GRAPH_TOPICS)
+    moving, perception_link = _feedback(world)
+    if moving:
+        topics[MOVING_OBSTACLES_TOPIC] = MOVING_OBSTACLES_TYPE
+    if perception_link:
+        topics[MOVING_OBSTACLES_RX_TOPIC] = MOVING_OBSTACLES_TYPE
     for topic in command_topics(graph.command):
         topics[topic] = COMMAND_TYPES[graph.command]
     if graph.command == "plan":  # the plant echoes Twist commands only, not plans
@@ -145,13 +161,15 @@ def topics_of(graph: GraphConfig) -> dict[str, str]:
     return topics
 
 
-def resolved_topics_of(graph: GraphConfig, namespace: str = "/") -> dict[str, str]:
+def resolved_topics_of(
+    graph: GraphConfig, namespace: str = "/", world: WorldConfig | None = None
+) -> dict[str, str]:
     """:func:`topics_of` with each name resolved in ``namespace`` (no remaps; ``/clock``
     as :func:`graph_remaps` moves it): the names a bag of the run holds."""
     moved = dict(graph_remaps(namespace, graph))
     return {
         moved.get(name, resolve_topic(name, namespace)): kind
-        for name, kind in topics_of(graph).items()
+        for name, kind in topics_of(graph, world).items()
     }
 
 
@@ -163,7 +181,7 @@ def graph_remaps(namespace: str, graph: GraphConfig) -> list[tuple[str, str]]:
     return [(CLOCK_TOPIC, resolve_topic(CLOCK_TOPIC.lstrip("/"), namespace))]
 
 
-def required_subscribers(graph: GraphConfig) -> list[str]:
+def required_subscribers(graph: GraphConfig, world: WorldConfig | None = None) -> list[str]:
     """``topic=node`` pairs the plant waits for before it starts the run."""
     pairs = [
         f"{ODOM_RX_TOPIC if graph.link_odom else ODOM_TOPIC}=controller",
@@ -179,6 +197,12 @@ def required_subscribers(graph: GraphConfig) -> list[str]:
         pairs += [f"{CLOCK_TOPIC}={node}" for node in ("controller", "link_emulator", "recorder")]
     if graph.link_odom:
         pairs += [f"{ODOM_TOPIC}=link_emulator", f"{ODOM_RX_TOPIC}=recorder"]
+    moving, perception_link = _feedback(world)
+    if moving:
+        first = "link_emulator" if perception_link else "controller"
+        pairs += [f"{MOVING_OBSTACLES_TOPIC}={first}", f"{MOVING_OBSTACLES_TOPIC}=recorder"]
+    if perception_link:
+        pairs += [f"{MOVING_OBSTACLES_RX_TOPIC}={n}" for n in ("controller", "recorder")]
     return pairs
 
 
@@ -208,7 +232,9 @@ def node_parameters(
     if run_length <= 0.0:
         raise ConfigError("duration", f"must be in (0, inf) s, got {run_length:g}")
     common = {"use_sim_time": sim}
-    links = ["cmd", "odom"] if graph.link_odom else ["cmd"]
+    world = scenario.world
+    perception_link = _feedback(world)[1]
+    links = link_names(graph.link_odom, perception_link)
     link: dict[str, Any] = {
         **common,
         "config_file": str(node_files["link_emulator"]),
@@ -233,6 +259,13 @@ def node_parameters(
             "message_type": "",  # from the graph: any type works
             "reliability": "best_effort",
         }
+    if perception_link:
+        link["obstacles"] = {
+            "input_topic": MOVING_OBSTACLES_TOPIC,
+            "output_topic": MOVING_OBSTACLES_RX_TOPIC,
+            "message_type": MOVING_OBSTACLES_TYPE,
+            "reliability": "best_effort",
+        }
     controller = {
         **common,
         "config_file": str(node_files["controller"]),
@@ -248,11 +281,22 @@ def node_parameters(
             if graph.link_odom
             else (0.0 if sim else max(2.0 / graph.odom_rate, float(scenario.dt)))
         ),
-        "odom_wait_timeout": (
-            0.0 if graph.link_odom else (graph.lockstep_timeout if sim else 0.02)
-        ),
+        # sim: the wait of a tick for its odometry (and for the discs' state of that tick)
+        "odom_wait_timeout": graph.lockstep_timeout if sim else 0.02,
+        # sim, odometry over the link: the batch loop's rule (tick 0 at t0; a tick before
+        # any odometry arrived is skipped, reported by a status)
+        "skip_without_odometry": sim and graph.link_odom,
         # the lossy link delivers odometry best effort
         "odom_reliability": "best_effort" if graph.link_odom else "reliable",
+        # the discs' state: the tick's own (sim; real time: as the odometry), or over the
+        # perception link whatever it delivered last
+        "obstacles_topic": MOVING_OBSTACLES_RX_TOPIC if perception_link else MOVING_OBSTACLES_TOPIC,
+        "max_obstacle_age": (
+            10.0
+            if perception_link
+            else (0.0 if sim else max(2.0 / graph.odom_rate, float(scenario.dt)))
+        ),
+        "obstacles_reliability": "best_effort" if perception_link else "reliable",
         # no tick before the command reaches the link and the recorder, and the status
         # the recorder (and, in simulated time, the plant's lockstep)
         "wait_for_cmd_subscribers": 2,
@@ -266,23 +310,24 @@ def node_parameters(
         "odom_rate": graph.odom_rate,
         "publish_clock": sim,
         "odom_through_link": graph.link_odom,
+        "obstacles_through_link": perception_link,
         "lockstep_timeout": graph.lockstep_timeout,
         "end_time": run_length,
         "wait_for_subscribers": 1,
         # start only when the controller and the recorder listen (nothing of the run is lost)
-        "required_subscribers": required_subscribers(graph),
+        "required_subscribers": required_subscribers(graph, world),
     }
     recorder = {
         **common,
         "output": str(bag_path),
-        "expected_topics": [f"{topic}={kind}" for topic, kind in topics_of(graph).items()],
+        "expected_topics": [f"{t}={kind}" for t, kind in topics_of(graph, world).items()],
         # only the run's topics: a peer on the domain cannot fill the disk
-        "topics": list(topics_of(graph)),
+        "topics": list(topics_of(graph, world)),
         "exclude": ["/parameter_events"],
         "flush_period": graph.flush_period,
     }
     if normalise_namespace(namespace) != "/":
-        recorder["topics"] = list(topics_of(graph))  # resolved by the recorder: its robot's
+        recorder["topics"] = list(topics_of(graph, world))  # resolved by the recorder: its own
     return {
         "recorder": recorder,
         "link_emulator": link,

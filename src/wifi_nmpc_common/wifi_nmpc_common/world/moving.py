@@ -217,6 +217,20 @@ def predict_centres(observation: ObstacleObservation, times: FloatArray) -> Floa
     return result
 
 
+def horizon_centres(
+    centres: FloatArray, velocities: FloatArray, lead: float, offsets: FloatArray
+) -> FloatArray:
+    """The controller's prediction of the discs over its horizon: (N, M, 2) [m].
+
+    Constant velocity from an observation of ``centres`` (M, 2) [m] and ``velocities``
+    (M, 2) [m/s] taken ``lead`` [s] before the tick, at ``offsets`` (N,) [s] after the
+    tick (``h * (1 .. N)``): the one prediction of the batch loop and the controller node.
+    """
+    ahead = lead + np.asarray(offsets, dtype=float)
+    result: FloatArray = centres[None, :, :] + ahead[:, None, None] * velocities[None]
+    return result
+
+
 def true_centres(obstacles: Sequence[MovingObstacle], times: FloatArray) -> FloatArray:
     """Exact centres of ``obstacles`` at ``times`` [s]: (n, m, 2) [m]."""
     t = np.asarray(times, dtype=float).reshape(-1)
