@@ -19,7 +19,10 @@ generator passed in:
 
 - process noise: a Wiener increment added to the state over each integrated
   segment, standard deviation ``process_noise_density * sqrt(duration)``
-  per component ([m/sqrt(s)], [m/sqrt(s)], [rad/sqrt(s)]);
+  per component ([m/sqrt(s)], [m/sqrt(s)], [rad/sqrt(s)]); none for a segment
+  shorter than half a nanosecond (:data:`NOISE_MIN_SEGMENT`: two instants that
+  differ by float rounding only, e.g. a tick ``k * dt`` and an odometry instant
+  ``j / rate``, are one instant, as on the graph's integer-ns clock);
 - odometry noise: Gaussian noise on :meth:`UnicyclePlant.measure`
   (standard deviations [m], [m], [rad]).
 
@@ -42,6 +45,7 @@ from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.world.dynamics import arc_step
 
 FloatArray = NDArray[np.float64]
+NOISE_MIN_SEGMENT = 0.5e-9  # [s] shorter segments draw no process noise (see the docstring)
 
 
 @dataclass(frozen=True)
@@ -352,7 +356,7 @@ class UnicyclePlant:
         self._px, self._py, self._theta = arc_step(
             self._px, self._py, self._theta, self._v, self._omega, duration
         )
-        if self._has_process_noise:
+        if self._has_process_noise and duration >= NOISE_MIN_SEGMENT:
             noise = self._rng.normal(0.0, 1.0, 3) * math.sqrt(duration)
             self._px += float(noise[0]) * self._process_sigma[0]
             self._py += float(noise[1]) * self._process_sigma[1]

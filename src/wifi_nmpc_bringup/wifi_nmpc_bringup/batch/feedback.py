@@ -117,20 +117,7 @@ class OdometryFeed:
 
         None while no odometry has arrived (the controller node does not tick then).
         """
-        plant = self._plant
-        while True:
-            stamp = self._next / self._rate  # j / rate: exact where the graph's ns are
-            if stamp > tick + _STAMP_TOLERANCE:
-                break
-            stamp = min(stamp, tick)
-            plant.advance_to(stamp)
-            measurement = plant.measure()
-            self._in_flight.append((self._flow.arrival(stamp), stamp, measurement))
-            self._next += 1
-        if tick - plant.time > _STAMP_TOLERANCE:
-            # (an odometry instant within float rounding of the tick is the tick: no
-            # segment of 1e-17 s, whose process-noise draw the graph's plant has not)
-            plant.advance_to(tick)
+        self.publish_up_to(tick)
         remaining = []
         for arrival, stamp, measurement in self._in_flight:
             if arrival <= tick:
@@ -144,6 +131,24 @@ class OdometryFeed:
             return None
         self.ages.append(tick - self._held[0])
         return self._held[1]
+
+    def publish_up_to(self, tick: float) -> None:
+        """Measure and send every odometry instant up to ``tick`` [s]; the plant is at ``tick``.
+
+        After the last tick the loop calls it with the end of the run, as the plant node
+        publishes odometry up to its end (the same segments and noise draws).
+        """
+        plant = self._plant
+        while True:
+            stamp = self._next / self._rate  # j / rate: exact where the graph's ns are
+            if stamp > tick + _STAMP_TOLERANCE:
+                break
+            stamp = min(stamp, tick)
+            plant.advance_to(stamp)
+            measurement = plant.measure()
+            self._in_flight.append((self._flow.arrival(stamp), stamp, measurement))
+            self._next += 1
+        plant.advance_to(tick)
 
 
 class PerceptionFeed:

@@ -407,7 +407,9 @@ def run_rollout(
             else:
                 plant.submit(k, send_time, send_time + delay, float(u[0]), float(u[1]))
         u_prev = np.array(u, dtype=float)
-    plant.advance_to(steps * dt)
+    if feedback.odometry is not None:
+        feedback.odometry.publish_up_to(steps * dt)  # the plant publishes up to the end
+    plant.advance_to(max(steps * dt, plant.time))
     states[steps] = plant.state
     applied[steps] = plant.applied_input
     applied_seq[steps] = plant.applied_seq
