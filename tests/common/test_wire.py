@@ -9,13 +9,17 @@ import pytest
 
 from wifi_nmpc_common.wire import (
     NS,
+    ODOM_LINK,
     PACKET_RECORD_FIELDS,
     ControllerStatus,
     PacketRecord,
     StatusKey,
+    link_names,
     ns_to_sec_nanosec,
     ns_to_seconds,
+    obstacle_names,
     quaternion_of_yaw,
+    read_obstacles,
     seconds_to_ns,
     stamp_to_ns,
     status_float,
@@ -115,3 +119,28 @@ def test_yaw_round_trips_through_the_quaternion(yaw: float) -> None:
     assert q.x == 0.0 and q.y == 0.0
     assert math.isclose(q.z**2 + q.w**2, 1.0)
     assert yaw_of(q) == pytest.approx(yaw, abs=1e-12)
+
+
+def test_obstacle_state_layout_is_checked_names_and_lengths() -> None:
+    names = obstacle_names(2)
+    assert names == ["moving_0", "moving_1"]
+    centres, velocities = read_obstacles(names, [(1.0, 2.0), (3, 4)], [(0.1, 0.2), (0.3, 0.4)])
+    assert centres == [(1.0, 2.0), (3.0, 4.0)] and velocities == [(0.1, 0.2), (0.3, 0.4)]
+    with pytest.raises(ValueError, match=r"moving_0 \.\. moving_M-1"):
+        read_obstacles(["disc", "moving_1"], [(0, 0)] * 2, [(0, 0)] * 2)
+    with pytest.raises(ValueError, match="2 obstacles, 1 / 2 values"):
+        read_obstacles(names, [(0, 0)], [(0, 0)] * 2)
+
+
+def test_link_names_give_the_record_indices() -> None:
+    assert link_names(False, False) == ["cmd"]
+    assert link_names(True, False).index("odom") == ODOM_LINK
+    assert link_names(False, True) == ["cmd", "obstacles"]
+    assert link_names(True, True) == ["cmd", "odom", "obstacles"]
+
+
+def test_a_skipped_tick_has_no_send_time_or_odometry_stamp() -> None:
+    status = ControllerStatus(3, 300, None, None, math.nan, False, "no_odometry", math.nan, 0, 0)
+    values = status.to_values()
+    assert values[StatusKey.SEND_TIME] == "nan" and values[StatusKey.ODOM_STAMP] == "nan"
+    assert status_tick(values) == (3, None)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from wifi_mpc_controller.control_loop import (
+    NO_ODOMETRY,
     ControllerNodeConfig,
     ControlLoop,
     Level,
@@ -16,7 +17,13 @@ from wifi_mpc_controller.control_loop import (
 )
 from wifi_mpc_controller.controller import ControlResult
 from wifi_nmpc_common.errors import ConfigError
-from wifi_nmpc_common.wire import NS
+from wifi_nmpc_common.wire import NS, status_tick
+from wifi_nmpc_common.world.moving import (
+    MovingObstacle,
+    ObstacleObservation,
+    horizon_centres,
+    observe,
+)
 from wifi_nmpc_common.world.reference import Lemniscate
 
 MS = NS // 1000
@@ -70,7 +77,12 @@ class _Clocks:
         self.wall = 0.0
 
 
-def _loop(controller: _Controller, clocks: _Clocks, **settings: float) -> ControlLoop:
+def _loop(
+    controller: _Controller,
+    clocks: _Clocks,
+    moving: ObstacleObservation | None = None,
+    **settings: float,
+) -> ControlLoop:
     return ControlLoop(
         controller,
         Lemniscate(),
@@ -79,6 +91,7 @@ def _loop(controller: _Controller, clocks: _Clocks, **settings: float) -> Contro
         ControllerNodeConfig.from_dict(settings),
         clock=lambda: clocks.node_ns,
         wall=lambda: clocks.wall,
+        moving=moving,
     )
 
 
@@ -199,3 +212,80 @@ def test_node_settings_validate() -> None:
         ControllerNodeConfig.from_dict({"send_offset": 3.0}, "controller")
     with pytest.raises(ConfigError, match=r"odom_reliability.*one of"):
         ControllerNodeConfig.from_dict({"odom_reliability": "maybe"})
+
+
+# -- moving discs (obstacles/state) -----------------------------------------------------------
+DISC = MovingObstacle.from_dict({"radius": 0.1, "start": [1.0, -0.5], "velocity": [0.0, 0.3]})
+
+
+def test_moving_discs_are_predicted_over_the_horizon_as_the_batch_loop_does() -> None:
+    controller, clocks = _Controller(), _Clocks()
+    loop = _loop(controller, clocks, observe([DISC], 0.0), max_obstacle_age=0.0)
+    loop.on_path(0, True)
+    loop.on_odometry(0, _state(0.0), True)  # tick 0: the discs' state known at t0
+    offsets = H * np.arange(1, 11)
+    assert np.array_equal(
+        controller.moving[0],
+        horizon_centres(np.array([[1.0, -0.5]]), np.array([[0.0, 0.3]]), 0.0, offsets),
+    )
+    # tick 1 waits for the discs' state of its own instant (max_obstacle_age 0) ...
+    clocks.node_ns = 100 * MS
+    loop.on_odometry(100 * MS, _state(1.0), True)
+    assert loop.on_timer(True) == []
+    seen = observe([DISC], 0.1)
+    actions = loop.on_obstacles(100 * MS, seen.centres, seen.velocities)
+    assert [type(a) for a in actions] == [PublishStatus, SendCommand]
+    expected = horizon_centres(seen.centres, seen.velocities, 0.0, offsets)
+    assert np.array_equal(controller.moving[1], expected)
+
+
+def test_an_old_disc_state_is_predicted_from_its_stamp() -> None:
+    """Over the perception link: the newest state delivered, predicted from its stamp."""
+    controller, clocks = _Controller(), _Clocks()
+    loop = _loop(controller, clocks, observe([DISC], 0.0), max_obstacle_age=10.0)
+    loop.on_path(0, True)
+    loop.on_odometry(0, _state(0.0), True)
+    later = observe([DISC], 0.1)
+    loop.on_obstacles(100 * MS, later.centres, later.velocities)
+    loop.on_obstacles(0, later.centres + 5.0, later.velocities)  # older than held: ignored
+    clocks.node_ns = 300 * MS
+    loop.on_odometry(300 * MS, _state(1.0), True)
+    loop.on_timer(True)
+    lead = 0.2
+    expected = horizon_centres(later.centres, later.velocities, lead, H * np.arange(1, 11))
+    assert np.allclose(controller.moving[-1], expected, atol=1e-15)
+
+
+def test_a_disc_state_of_the_wrong_size_is_ignored_with_a_warning() -> None:
+    loop = _loop(_Controller(), _Clocks(), observe([DISC], 0.0))
+    actions = loop.on_obstacles(0, np.zeros((2, 2)), np.zeros((2, 2)))
+    assert (
+        isinstance(actions[0], Log) and actions[0].warning and "2 discs ignored" in actions[0].text
+    )
+
+
+# -- the batch loop's rule in simulated time with odometry over the link -----------------------
+def test_skip_without_odometry_reports_tick_0_at_t0_and_never_solves_it_late() -> None:
+    controller, clocks = _Controller(), _Clocks()
+    loop = _loop(controller, clocks, skip_without_odometry=True, max_odom_age=10.0)
+    actions = loop.on_path(0, True)
+    status = actions[-1]
+    assert isinstance(status, PublishStatus) and status.status.fallback == NO_ODOMETRY
+    assert status.status.send_ns is None and status.level == Level.WARN
+    values = status.status.to_values()
+    assert status_tick(values) == (0, None)  # no send time: the lockstep waits for no record
+    # the odometry of t0 delivered later does not make a tick 0
+    clocks.node_ns = 90 * MS
+    assert loop.on_odometry(0, _state(1.0), True) == []
+    assert loop.on_clock(90 * MS, True) == []
+    clocks.node_ns = 100 * MS
+    actions = loop.on_timer(True)
+    assert [type(a) for a in actions] == [PublishStatus, SendCommand]
+    assert actions[0].status.tick == 1  # type: ignore[union-attr]
+    assert len(controller.states) == 1 and controller.states[0][0] == 1.0
+
+
+def test_without_skip_a_tick_before_any_odometry_is_silent() -> None:
+    loop = _loop(_Controller(), _Clocks())
+    loop.on_path(0, True)
+    assert loop.on_timer(True) == []

@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 import yaml
 
+from wifi_mpc_controller.control_loop import NO_ODOMETRY
 from wifi_nmpc_bringup.bags.analysis import analyse_bag, read_bag_data
 from wifi_nmpc_bringup.bags.bagfile import read_messages
-from wifi_nmpc_bringup.batch.loop import run_rollout
+from wifi_nmpc_bringup.batch.loop import RolloutResult, run_rollout
 from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import load_scenario
-from wifi_nmpc_bringup.graph.orchestrate import run_graph
+from wifi_nmpc_bringup.graph.orchestrate import GraphRunResult, run_graph
 from wifi_nmpc_bringup.graph.params import resolved_topics_of
 from wifi_nmpc_common.wire import ODOM_LINK
 
@@ -122,9 +123,12 @@ def test_odometry_over_a_second_link(tmp_path: Path, ros_domain_id: int) -> None
     assert len(odom_records) >= 0.9 * bag.topic_counts["/odom"]
     assert bag.topic_counts["/wifi/odom_rx"] >= 0.9 * len(odom_records)
     # the controller sees the odometry only after the link delivered it: always older
-    ages = [float(s["tick_time"]) - float(s["odom_stamp"]) for s in bag.status[1:]]
+    solved = [s for s in bag.status if s["fallback"] != NO_ODOMETRY]
+    ages = [float(s["tick_time"]) - float(s["odom_stamp"]) for s in solved]
     assert ages and min(ages) > 0.0
+    # one status per tick, those skipped before the first odometry arrived too (no command)
     assert len(bag.status) == 20
+    assert bag.topic_counts["/wifi/cmd_vel_tx"] == len(solved)
 
 
 # timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
@@ -175,3 +179,93 @@ def test_twist_stamped_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domai
     scenario, _ = calibrated_scenario(result.run.scenario.replace(steps=steps))
     batch = run_rollout(scenario, 0)
     assert np.max(np.abs(analysis.states - batch.states[1:])) < 1e-6
+
+
+def _graph_equals_batch(result: GraphRunResult, steps: int) -> tuple[float, RolloutResult]:
+    """Max |state - batch state| [m] of a graph run over ``steps`` ticks, and the batch run."""
+    analysis = analyse_bag(result.bag_path)
+    scenario, _ = calibrated_scenario(result.run.scenario.replace(steps=steps))
+    batch = run_rollout(scenario, 0)
+    sent = np.isfinite(batch.send_times)
+    difference = np.max(np.abs(analysis.states - batch.states[1:]), axis=1)
+    first = int(np.argmax(difference > 1e-6)) + 1 if np.any(difference > 1e-6) else 0
+    where = f"max {np.max(difference):.3g} m, first sample off by > 1e-6 m: {first}"
+    assert np.allclose(analysis.delays, batch.delays[sent], equal_nan=True), where
+    assert math.isclose(analysis.metrics.rmse, batch.metrics.rmse, rel_tol=1e-6), where
+    return float(np.max(difference)), batch
+
+
+# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
+@pytest.mark.flaky(reruns=2, reruns_delay=2)
+def test_odometry_link_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
+    """graph.link_odom: the handshake draws nothing, tick 0 is the batch loop's, the
+    controller has every odometry delivered before its tick (was 0.18 m off)."""
+    data = load_scenario("S3").to_dict()
+    data["graph"] = {"link_odom": True}
+    scenario_file = tmp_path / "S3_odom_link.yaml"
+    scenario_file.write_text(yaml.safe_dump(data))
+    result = run_graph(
+        scenario_file, tmp_path, "sim", duration=DURATION, domain_id=ros_domain_id, progress=None
+    )
+    assert result.success, {n: p.read_text()[-2000:] for n, p in result.log_paths.items()}
+    steps = round(DURATION / result.run.scenario.dt)
+    difference, _ = _graph_equals_batch(result, steps)
+    assert difference < 1e-9
+
+
+# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
+@pytest.mark.flaky(reruns=2, reruns_delay=2)
+def test_moving_disc_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
+    """A disc crossing the path: its state on obstacles/state (recorded), the controller's
+    prediction and the run are the batch loop's."""
+    data = load_scenario("S2").to_dict()
+    # crosses the path at t ~ 2 s: the robot swerves (the disc changes the solves)
+    data["world"]["moving_obstacles"] = [
+        {"radius": 0.1, "start": [0.97, -0.2], "velocity": [0.0, 0.29]}
+    ]
+    scenario_file = tmp_path / "S2_moving.yaml"
+    scenario_file.write_text(yaml.safe_dump(data))
+    result = run_graph(
+        scenario_file, tmp_path, "sim", duration=DURATION, domain_id=ros_domain_id, progress=None
+    )
+    assert result.success, {n: p.read_text()[-2000:] for n, p in result.log_paths.items()}
+    run = result.run
+    types = resolved_topics_of(run.graph, world=run.scenario.world)
+    assert types["/obstacles/state"] == "trajectory_msgs/msg/MultiDOFJointTrajectory"
+    _check_bag(result.bag_path, types)
+    steps = round(DURATION / run.scenario.dt)
+    bag = read_bag_data(result.bag_path)
+    assert bag.topic_counts["/obstacles/state"] == steps  # one per tick, none repeated
+    difference, batch = _graph_equals_batch(result, steps)
+    assert difference < 1e-12
+    still = calibrated_scenario(load_scenario("S2").replace(steps=steps))[0]
+    assert np.max(np.abs(run_rollout(still, 0).states - batch.states)) > 0.05  # it mattered
+
+
+# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
+@pytest.mark.flaky(reruns=2, reruns_delay=2)
+@pytest.mark.parametrize("controller", ["nmpc", "wireless_aware"])
+def test_stress_scenario_graph_reproduces_the_batch_loop(
+    tmp_path: Path, ros_domain_id: int, controller: str
+) -> None:
+    """The stress suite's file, 40 steps: odometry and the discs' state each over their
+    own flow of the link, bursts, process and odometry noise, two crossing discs."""
+    duration = 4.0
+    result = run_graph(
+        f"stress/{controller}", tmp_path, "sim", duration, domain_id=ros_domain_id, progress=None
+    )
+    assert result.success, {n: p.read_text()[-2000:] for n, p in result.log_paths.items()}
+    run = result.run
+    assert run.scenario.world.perception_link and run.graph.link_odom
+    types = resolved_topics_of(run.graph, world=run.scenario.world)
+    _check_bag(result.bag_path, types)
+    bag = read_bag_data(result.bag_path)
+    steps = round(duration / run.scenario.dt)
+    assert bag.topic_counts["/obstacles/state"] == steps
+    assert bag.topic_counts["/controller/status"] == steps
+    obstacle_records = [r for r in bag.records if r.link_index == 2]
+    assert len(obstacle_records) == steps  # one draw per tick, as the batch loop's flow
+    difference, _ = _graph_equals_batch(result, steps)
+    # the graph's clock is integer ns: each command takes effect up to 0.5 ns off the
+    # batch loop's float instant (|du| ~ 0.5 m/s over 0.5 ns: a few 1e-10 m)
+    assert difference < 2e-9

@@ -146,3 +146,38 @@ def test_a_namespaced_run_keys_its_nodes_and_moves_its_clock(tmp_path: Path) -> 
     assert real.remaps == ()
     with pytest.raises(ConfigError, match="namespace"):
         prepare_run(load_scenario("S2"), tmp_path / "bad", "sim", namespace="robot-1")
+
+
+def test_moving_discs_and_the_perception_link_in_the_params(tmp_path: Path) -> None:
+    """stress/nmpc: odometry and the discs' state each over their own flow of the link."""
+    run = prepare_run(load_scenario("stress/nmpc"), tmp_path / "run", "sim", duration=1.0)
+    document = yaml.safe_load(run.params_file.read_text())
+    link = document["link_emulator"]["ros__parameters"]
+    assert link["links"] == ["cmd", "odom", "obstacles"]  # record link_index 2: the discs
+    assert link["obstacles"]["input_topic"] == "obstacles/state"
+    assert link["obstacles"]["output_topic"] == "wifi/obstacles_rx"
+    controller = document["controller"]["ros__parameters"]
+    assert controller["obstacles_topic"] == "wifi/obstacles_rx"
+    assert controller["skip_without_odometry"] is True  # the batch loop's tick rule
+    plant = document["plant"]["ros__parameters"]
+    assert plant["obstacles_through_link"] is True and plant["odom_through_link"] is True
+    assert "wifi/obstacles_rx=controller" in plant["required_subscribers"]
+    assert "obstacles/state=link_emulator" in plant["required_subscribers"]
+    topics = topics_of(run.graph, run.scenario.world)
+    kind = "trajectory_msgs/msg/MultiDOFJointTrajectory"
+    assert topics["obstacles/state"] == topics["wifi/obstacles_rx"] == kind
+    recorder = document["recorder"]["ros__parameters"]
+    assert set(recorder["topics"]) == set(topics)  # both recorded
+    # without the perception link: the plant's state straight to the controller, the tick's own
+    direct = load_scenario("stress/nmpc")
+    direct = direct.replace(
+        world=WorldConfig.from_dict({**direct.world.to_dict(), "perception_link": False})
+    )
+    run = prepare_run(direct, tmp_path / "direct", "sim", duration=1.0)
+    document = yaml.safe_load(run.params_file.read_text())
+    controller = document["controller"]["ros__parameters"]
+    assert (
+        controller["obstacles_topic"] == "obstacles/state" and controller["max_obstacle_age"] == 0
+    )
+    assert document["link_emulator"]["ros__parameters"]["links"] == ["cmd", "odom"]
+    assert "wifi/obstacles_rx" not in topics_of(run.graph, run.scenario.world)

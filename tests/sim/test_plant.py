@@ -188,3 +188,20 @@ def test_the_plant_reports_every_command_that_reached_it() -> None:
     plant.advance_to(0.4)
     assert [(r.seq, r.arrival_time) for r in plant.received] == [(0, 0.05), (2, 0.21), (1, 0.3)]
     assert plant.discarded == [1]
+
+
+def test_float_rounding_twins_of_one_instant_draw_no_extra_process_noise() -> None:
+    """3 * 0.1 and 6 / 20 are one instant (0.3 s): stopping at both draws noise once."""
+    config = PlantConfig(process_noise_density=(0.02, 0.02, 0.02))
+
+    def run(stops: list[float]) -> np.ndarray:
+        plant = UnicyclePlant(config, np.zeros(3), child_rng(4, "twins"))
+        plant.submit(0, 0.0, 0.0, 0.5, 0.3)
+        for stop in stops:
+            plant.advance_to(stop)
+        return plant.state
+
+    assert 3 * 0.1 != 6 / 20
+    once, twice = run([6 / 20, 0.5]), run([6 / 20, 3 * 0.1, 0.5])
+    assert np.allclose(once, twice, atol=1e-15)
+    assert not np.allclose(run([0.25, 0.5]), once)  # a real stop draws its own increment

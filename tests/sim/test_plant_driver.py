@@ -13,6 +13,7 @@ from unicycle_sim.actions import (
     Finish,
     LogProgress,
     PublishClock,
+    PublishObstacles,
     PublishOdometry,
     ReportCommand,
     Start,
@@ -29,7 +30,7 @@ from unicycle_sim.plant_driver import (
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.wire import NS
-from wifi_nmpc_common.world.world import World
+from wifi_nmpc_common.world.world import World, WorldConfig
 
 MS = NS // 1000
 
@@ -158,3 +159,37 @@ def test_lockstep_steps_on_the_awaited_event_not_on_a_timer() -> None:
     assert PublishClock(20 * MS) in actions  # on to the next odometry instant (50 Hz)
     # a deadline passes without the event: the slow timer's wall time makes a step due
     assert lockstep.due(0.0) is False and lockstep.due(1e6) is True
+
+
+def test_the_plant_is_integrated_where_its_state_is_needed_and_measured_once_per_instant() -> None:
+    """Lockstep: the clock's stops do not split the plant's segments (its noise draws)."""
+    config = PlantConfig.from_dict(
+        {"process_noise_density": [0.02, 0.02, 0.02], "odometry_noise_std": [0.01, 0.01, 0.01]}
+    )
+    plant = UnicyclePlant(config, np.zeros(3), child_rng(0, "test", "plant"), record_segments=True)
+    settings = PlantNodeConfig.from_dict({"publish_clock": True})
+    driver = PlantDriver(plant, settings, Lockstep(settings.lockstep_config(100 * MS)))
+    driver.on_lockstep_timer(0.0, lambda: True)
+    assert driver._carry_out([AdvanceTo(5 * MS), AdvanceTo(7 * MS)]) == []
+    assert plant.time == 0.0  # a stop of the clock alone does not integrate
+    truth, measured = driver.odometry_at(20 * MS)
+    assert plant.time == pytest.approx(0.02) and len(plant.segments) == 1
+    again = driver.odometry_at(20 * MS)  # the handshake's repeat: the same measurement
+    assert np.array_equal(again[1], measured) and np.array_equal(again[0], truth)
+    assert not np.array_equal(driver.odometry_at(40 * MS)[1], measured)
+
+
+def test_moving_discs_state_is_their_true_state_at_plant_time() -> None:
+    raw = [{"radius": 0.1, "start": [0.0, 0.0], "velocity": [1.0, 0.5]}]
+    disc = WorldConfig.from_dict({"moving_obstacles": raw}).moving_obstacles
+    plant = UnicyclePlant(PlantConfig(), np.zeros(3), child_rng(0, "test", "plant"))
+    driver = PlantDriver(plant, PlantNodeConfig(), None, disc)
+    actions = driver.on_realtime_tick(NS, lambda: True)
+    assert actions[1:] == [PublishObstacles(NS), PublishOdometry(NS)]  # with every odometry
+    seen = driver.obstacle_state(NS + 200 * MS)
+    assert np.allclose(seen.centres, [[0.2, 0.1]]) and np.allclose(seen.velocities, [[1.0, 0.5]])
+    settings = PlantNodeConfig.from_dict(
+        {"odom_through_link": True, "obstacles_through_link": True}
+    )
+    timing = settings.lockstep_config(100 * MS, moving=True)
+    assert timing.moving_obstacles and timing.obstacles_link == 2  # cmd, odom, obstacles

@@ -34,7 +34,7 @@ from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig
 from wifi_nmpc_common import wire
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.ros_graph import receives
-from wifi_nmpc_common.ros_node import run_node
+from wifi_nmpc_common.ros_node import run_node, wait_acked
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section
 from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
 from wifi_nmpc_common.run import RunConfig
@@ -186,6 +186,7 @@ class PlantNode(Node):
                     if failure := self.driver.run_failure():
                         self.get_logger().error(failure)
                         self.exit_code = 1
+                    wait_acked(self)  # the recorder gets the last messages before we go
                     self.context.try_shutdown()
 
 

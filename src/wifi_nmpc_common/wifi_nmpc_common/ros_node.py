@@ -30,6 +30,7 @@ from types import FrameType
 from typing import Any
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import (
     ExternalShutdownException,
@@ -48,6 +49,7 @@ EXIT_RUN_FAILED = 1
 SPIN_SLICE = 0.05  # [s] longest wait of one spin: the latency of a stop request
 DRAIN_LIMIT = 10_000  # most callbacks run after a stop request (a flood cannot hold it up)
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+ACK_TIMEOUT = 2.0  # [s] wall: longest wait for one publisher's acknowledgements at the end
 
 
 def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> None:
@@ -89,6 +91,14 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
             signal.signal(sig, handler)
     if exit_code:
         sys.exit(exit_code)
+
+
+def wait_acked(node: Node, timeout: float = ACK_TIMEOUT) -> None:
+    """Before a node ends its own run: wait until every reliable publisher's messages are
+    acknowledged (up to ``timeout`` [s] wall each). A writer destroyed with samples still
+    unacknowledged loses them: the recorder missed the plant's last 0.1 s of a run."""
+    for publisher in node.publishers:
+        publisher.wait_for_all_acked(Duration(seconds=timeout))
 
 
 def take_pending(subscription: Subscription) -> list[Any]:

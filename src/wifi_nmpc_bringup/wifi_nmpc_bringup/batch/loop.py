@@ -34,6 +34,7 @@ from unicycle_sim.plant import UnicyclePlant
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.schedule import ScheduledLink
 from wifi6_link_emulator.streams import contention_tables
+from wifi_mpc_controller.control_loop import NO_ODOMETRY
 from wifi_mpc_controller.controller import (
     Controller,
     SolvingController,
@@ -50,8 +51,6 @@ from wifi_nmpc_common.world.clearance import continuous_safety
 from wifi_nmpc_common.world.world import World
 
 FloatArray = NDArray[np.float64]
-NO_ODOMETRY = "no_odometry"
-"""``fallback`` of a tick before the first odometry arrived (no solve, no command)."""
 
 
 @dataclass

@@ -34,7 +34,8 @@ import yaml
 
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.streams import contention_tables
-from wifi_nmpc_bringup.batch.loop import NO_ODOMETRY, build_controller, run_rollout
+from wifi_mpc_controller.control_loop import NO_ODOMETRY
+from wifi_nmpc_bringup.batch.loop import build_controller, run_rollout
 from wifi_nmpc_bringup.batch.residuals import batch_calibrated
 from wifi_nmpc_bringup.batch.workers import single_threaded_blas
 from wifi_nmpc_bringup.config.scenario import scenario_from_dict, scenario_path
