@@ -27,8 +27,10 @@ import sys
 import threading
 from collections.abc import Callable
 from types import FrameType
+from typing import Any
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import (
     ExternalShutdownException,
@@ -38,6 +40,7 @@ from rclpy.executors import (
 )
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.subscription import Subscription
 
 from wifi_nmpc_common.errors import EXIT_BAD_INPUT, RunFailedError, WifiNmpcError
 
@@ -46,6 +49,7 @@ EXIT_RUN_FAILED = 1
 SPIN_SLICE = 0.05  # [s] longest wait of one spin: the latency of a stop request
 DRAIN_LIMIT = 10_000  # most callbacks run after a stop request (a flood cannot hold it up)
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+ACK_TIMEOUT = 2.0  # [s] wall: longest wait for one publisher's acknowledgements at the end
 
 
 def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> None:
@@ -87,6 +91,30 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
             signal.signal(sig, handler)
     if exit_code:
         sys.exit(exit_code)
+
+
+def wait_acked(node: Node, timeout: float = ACK_TIMEOUT) -> None:
+    """Before a node ends its own run: wait until every reliable publisher's messages are
+    acknowledged (up to ``timeout`` [s] wall each). A writer destroyed with samples still
+    unacknowledged loses them: the recorder missed the plant's last 0.1 s of a run."""
+    for publisher in node.publishers:
+        publisher.wait_for_all_acked(Duration(seconds=timeout))
+
+
+def take_pending(subscription: Subscription) -> list[Any]:
+    """The messages already in ``subscription``'s queue, taken now (oldest first).
+
+    rclpy's executor runs ready timers before subscriptions and takes one message per
+    subscription per wait: a timer callback that must see every message already
+    delivered (the controller's tick in simulated time) takes them itself.
+    """
+    taken: list[Any] = []
+    while True:
+        with subscription.handle:
+            item = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+        if item is None:
+            return taken
+        taken.append(item[0])
 
 
 def _drain(executor: SingleThreadedExecutor) -> None:

@@ -41,6 +41,7 @@ from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.world.moving import (
     MovingObstacle,
     ObstacleObservation,
+    horizon_centres,
     true_centres,
 )
 
@@ -117,17 +118,7 @@ class OdometryFeed:
 
         None while no odometry has arrived (the controller node does not tick then).
         """
-        plant = self._plant
-        while True:
-            stamp = self._next / self._rate  # j / rate: exact where the graph's ns are
-            if stamp > tick + _STAMP_TOLERANCE:
-                break
-            stamp = min(stamp, tick)
-            plant.advance_to(stamp)
-            measurement = plant.measure()
-            self._in_flight.append((self._flow.arrival(stamp), stamp, measurement))
-            self._next += 1
-        plant.advance_to(tick)
+        self.publish_up_to(tick)
         remaining = []
         for arrival, stamp, measurement in self._in_flight:
             if arrival <= tick:
@@ -141,6 +132,24 @@ class OdometryFeed:
             return None
         self.ages.append(tick - self._held[0])
         return self._held[1]
+
+    def publish_up_to(self, tick: float) -> None:
+        """Measure and send every odometry instant up to ``tick`` [s]; the plant is at ``tick``.
+
+        After the last tick the loop calls it with the end of the run, as the plant node
+        publishes odometry up to its end (the same segments and noise draws).
+        """
+        plant = self._plant
+        while True:
+            stamp = self._next / self._rate  # j / rate: exact where the graph's ns are
+            if stamp > tick + _STAMP_TOLERANCE:
+                break
+            stamp = min(stamp, tick)
+            plant.advance_to(stamp)
+            measurement = plant.measure()
+            self._in_flight.append((self._flow.arrival(stamp), stamp, measurement))
+            self._next += 1
+        plant.advance_to(tick)
 
 
 class PerceptionFeed:
@@ -203,17 +212,14 @@ class PerceptionFeed:
     def horizon_centres(self, index: int, horizon: int) -> FloatArray:
         """(N, M, 2) centres at ``t_k + (j+1) dt`` predicted from the newest observation.
 
-        Constant velocity from the observation's stamp (as
-        :func:`~wifi_nmpc_common.world.moving.predict_centres`).
+        Constant velocity from the observation's stamp
+        (:func:`~wifi_nmpc_common.world.moving.horizon_centres`, as the controller node).
         """
         held = self.held_at(index * self._dt, index)
         if self._offsets is None or self._offsets.size != horizon:
             self._offsets = self._dt * np.arange(1, horizon + 1, dtype=float)
-        lead = (index - held) * self._dt + self._offsets
-        result: FloatArray = (
-            self._centres[held][None, :, :] + lead[:, None, None] * self._velocities[held][None]
-        )
-        return result
+        lead = (index - held) * self._dt
+        return horizon_centres(self._centres[held], self._velocities[held], lead, self._offsets)
 
 
 class FeedbackPath:

@@ -39,7 +39,7 @@ from unicycle_sim.plant import UnicyclePlant
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.schedule import ScheduledLink
 from wifi6_link_emulator.streams import contention_tables
-from wifi_mpc_controller.control_loop import tick_level
+from wifi_mpc_controller.control_loop import NO_ODOMETRY, tick_level
 from wifi_mpc_controller.controller import (
     Controller,
     SolvingController,
@@ -56,8 +56,6 @@ from wifi_nmpc_common.world.clearance import continuous_safety, disc_clearance
 from wifi_nmpc_common.world.world import World
 
 FloatArray = NDArray[np.float64]
-NO_ODOMETRY = "no_odometry"
-"""``fallback`` of a tick before the first odometry arrived (no solve, no command)."""
 
 
 @dataclass
@@ -421,7 +419,9 @@ def run_rollout(
             else:
                 plant.submit(k, send_time, send_time + delay, float(u[0]), float(u[1]))
         u_prev = np.array(u, dtype=float)
-    plant.advance_to(steps * dt)
+    if feedback.odometry is not None:
+        feedback.odometry.publish_up_to(steps * dt)  # the plant publishes up to the end
+    plant.advance_to(max(steps * dt, plant.time))
     states[steps] = plant.state
     applied[steps] = plant.applied_input
     applied_seq[steps] = plant.applied_seq
