@@ -50,7 +50,8 @@ from wifi_nmpc_bringup.config.scenario import load_scenario
 SPEED_TARGET = 10.0  # [-] robot time / wall time
 SOLVE_RATIO_TARGET = 1.2  # [-] graph / standalone, median and P99
 EXACT_TARGET = 1e-6  # [m]
-NODES = ("recorder_node", "link_emulator_node", "controller_node", "plant_node")
+NODES = ("recorder_node", "link_emulator_node", "controller_node", "plant_node", "graph_nodes")
+MODES = {"separate": "separate processes", "one": "one process (orchestrate --one-process)"}
 _TICK = os.sysconf("SC_CLK_TCK")
 
 
@@ -143,6 +144,7 @@ class GraphFigures:
     state_diff: float  # [m]
     cpu: dict[str, float]  # [%]
     load: tuple[float, float]  # 1-min load average before, after
+    waits: str  # the plant's "waits per tick [ms]: ..." (where the wall time goes)
 
     @property
     def speed(self) -> float:
@@ -163,7 +165,9 @@ def _mark(ok: bool) -> str:
     return "meets" if ok else "MISSES"
 
 
-def run_once(scenario_name: str, duration: float, output: Path, timeout: float) -> GraphFigures:
+def run_once(
+    scenario_name: str, duration: float, output: Path, timeout: float, one_process: bool = False
+) -> GraphFigures:
     """One graph run and the batch loop after it (see the module docstring)."""
     load_before = os.getloadavg()[0]
     command = [
@@ -177,6 +181,7 @@ def run_once(scenario_name: str, duration: float, output: Path, timeout: float) 
         f"{duration:g}",
         "--output",
         str(output),
+        *(["--one-process"] if one_process else []),
     ]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     sampler = CpuSampler(process.pid)
@@ -189,8 +194,9 @@ def run_once(scenario_name: str, duration: float, output: Path, timeout: float) 
         lines.append(line.rstrip())
         found = re.search(r"run directory (\S+)", line)
         if found:
-            plant_log = Path(found.group(1)) / "logs" / "plant.log"
-        if "plant up" in line and plant_log is not None:
+            name = "nodes" if one_process else "plant"
+            plant_log = Path(found.group(1)) / "logs" / f"{name}.log"
+        if re.search(r"\] (plant|nodes) up", line) and plant_log is not None:
             _watch_start(plant_log, sampler, process)
     code = process.wait(timeout=timeout)
     sampler.done.set()
@@ -201,7 +207,9 @@ def run_once(scenario_name: str, duration: float, output: Path, timeout: float) 
     if code != 0 or bag is None or wall is None:
         raise SystemExit(f"bench_graph: orchestrate failed (exit {code}):\n{text[-3000:]}")
     assert plant_log is not None
-    run_wall = _run_wall(plant_log.read_text(errors="replace"))
+    plant_text = plant_log.read_text(errors="replace")
+    run_wall = _run_wall(plant_text)
+    waits = re.search(r"waits per tick \[ms\]: .*$", plant_text, re.MULTILINE)
     analysis = analyse_bag(Path(bag.group(1)))
     scenario = load_scenario(scenario_name)
     steps = round(duration / scenario.dt)
@@ -221,6 +229,7 @@ def run_once(scenario_name: str, duration: float, output: Path, timeout: float) 
         state_diff=diff,
         cpu=sampler.shares(),
         load=(load_before, os.getloadavg()[0]),
+        waits=waits.group(0) if waits else "waits per tick [ms]: (not in the log)",
     )
 
 
@@ -273,9 +282,9 @@ def _watch_start(plant_log: Path, sampler: CpuSampler, process: subprocess.Popen
     threading.Thread(target=watch, daemon=True).start()
 
 
-def report(figures: GraphFigures, scenario: str) -> str:
-    """The printed table: each figure against its target, ratios from this run."""
-    rows = [f"scenario {scenario}, load average {figures.load[0]:.2f} -> {figures.load[1]:.2f}"]
+def report(figures: GraphFigures, label: str) -> str:
+    """The printed table of one run: each figure against its target, ratios from this run."""
+    rows = [f"[{label}] load average {figures.load[0]:.2f} -> {figures.load[1]:.2f}"]
     for name, (graph, alone, paced) in figures.solve_figures().items():
         ratio = graph / alone
         rows.append(
@@ -293,12 +302,25 @@ def report(figures: GraphFigures, scenario: str) -> str:
         f"graph==batch: max |state diff| {figures.state_diff:.2e} m (target < {EXACT_TARGET:g}: "
         f"{_mark(figures.state_diff < EXACT_TARGET)})"
     )
+    rows.append(figures.waits)
     cpu = figures.cpu
-    order = ["plant_node", "controller_node", "link_emulator_node", "recorder_node", "orchestrate"]
+    order = ["plant_node", "controller_node", "link_emulator_node", "graph_nodes"]
+    order += ["recorder_node", "orchestrate"]
     shares = ", ".join(f"{k} {cpu[k]:.0f} %" for k in order if k in cpu)
     total = sum(cpu.values())
     rows.append(f"CPU (% of one core while the robot runs): {shares}; sum {total:.0f} %")
     return "\n".join(rows)
+
+
+def compare(base: GraphFigures, new: GraphFigures) -> str:
+    """One process against separate processes, same run: the ratios of the headline figures."""
+    (bm, _, _), (nm, _, _) = base.solve_figures()["median"], new.solve_figures()["median"]
+    (bp, _, _), (np99, _, _) = base.solve_figures()["P99"], new.solve_figures()["P99"]
+    return (
+        f"one process / separate processes (same run): speed {new.speed / base.speed:.2f}x, "
+        f"solve median {nm / bm:.2f}, solve P99 {np99 / bp:.2f}, "
+        f"CPU sum {sum(new.cpu.values()) / max(sum(base.cpu.values()), 1e-9):.2f}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -308,6 +330,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=None, help="robot time [s]")
     parser.add_argument("--quick", action="store_true", help="2 s of robot time")
     parser.add_argument("--output", type=Path, default=None, help="run directory parent")
+    parser.add_argument(
+        "--mode",
+        choices=("both", *MODES),
+        default="both",
+        help="separate processes, one process, or both in this run (default)",
+    )
     args = parser.parse_args(argv)
     duration = args.duration if args.duration is not None else (2.0 if args.quick else None)
     if duration is None:
@@ -316,10 +344,18 @@ def main(argv: list[str] | None = None) -> int:
     if not duration > 0.0:
         print(f"bench_graph: --duration must be in (0, inf) s, got {duration}", file=sys.stderr)
         return 2
+    modes = list(MODES) if args.mode == "both" else [args.mode]
+    runs: dict[str, GraphFigures] = {}
     with tempfile.TemporaryDirectory(prefix="bench_graph_") as scratch:
         output = args.output or Path(scratch)
-        figures = run_once(args.scenario, duration, output, timeout=60.0 + 20.0 * duration)
-    print(report(figures, args.scenario))
+        for mode in modes:
+            timeout = 60.0 + 20.0 * duration
+            runs[mode] = run_once(args.scenario, duration, output, timeout, mode == "one")
+    print(f"scenario {args.scenario}, {duration:g} s robot time")
+    for mode, figures in runs.items():
+        print(report(figures, MODES[mode]))
+    if len(runs) == 2:
+        print(compare(runs["separate"], runs["one"]))
     return 0
 
 

@@ -88,20 +88,27 @@ def test_handshake_repeats_clock_and_odometry_of_zero_until_tick_0_is_answered()
     assert lockstep.waiting == Wait("record", 1)
 
 
-def test_one_control_period_send_record_delivery_odometry_tick() -> None:
-    lockstep, _ = _started()
+@pytest.mark.parametrize("clock_at_odometry", [False, True])
+def test_one_control_period_send_record_delivery_odometry_tick(clock_at_odometry: bool) -> None:
+    lockstep, _ = _started(clock_at_odometry=clock_at_odometry)
+    # at an odometry instant alone nobody waits: /clock there only when asked for
+    odom_20, odom_40, odom_60 = (
+        [("odom", t), ("clock", t)] if clock_at_odometry else [("odom", t)]
+        for t in (20 * MS, 40 * MS, 60 * MS)
+    )
     _status(lockstep, 0)
     lockstep.step(0.0)  # send instant
     assert lockstep.step(0.01) == []  # no record yet: the clock stays
     assert lockstep.on_record(0, 0, 50 * MS) == []
-    assert _published(lockstep.step(0.02)) == [("odom", 20 * MS), ("clock", 20 * MS)]
-    assert _published(lockstep.step(0.03)) == [("odom", 40 * MS), ("clock", 40 * MS)]
+    assert _published(lockstep.step(0.02)) == odom_20
+    assert lockstep.due(0.02)  # no wait there: the next step follows at once
+    assert _published(lockstep.step(0.03)) == odom_40
     # the delivery: the clock alone, then the Twist is waited for
     assert lockstep.step(0.04) == [AdvanceTo(50 * MS), PublishClock(50 * MS)]
     assert lockstep.waiting == Wait("delivery", 1)
     assert lockstep.step(0.05) == []
     lockstep.on_command()
-    assert _published(lockstep.step(0.06)) == [("odom", 60 * MS), ("clock", 60 * MS)]
+    assert _published(lockstep.step(0.06)) == odom_60
     lockstep.step(0.07)
     # tick 1: odometry before the clock, then the status is waited for
     assert lockstep.step(0.08) == [AdvanceTo(H), PublishOdometry(H), PublishClock(H)]
@@ -126,7 +133,7 @@ def test_a_missing_answer_ends_with_a_warning_after_the_timeout() -> None:
     actions = lockstep.step(12.0)
     assert isinstance(actions[0], Warn)
     assert "no ('record', 1) within 2 s at t = 0.002 s; going on" in actions[0].message
-    assert _published(actions[1:]) == [("odom", 20 * MS), ("clock", 20 * MS)]
+    assert _published(actions[1:]) == [("odom", 20 * MS)]
     assert lockstep.timeouts == 1  # counted: the plant fails such a run (exit 1)
 
 
@@ -136,7 +143,7 @@ def test_a_late_delivery_is_reported_and_not_waited_for() -> None:
     lockstep.step(0.0)
     (warning,) = lockstep.on_record(0, 0, 1 * MS)
     assert isinstance(warning, Warn) and "announced too late" in warning.message
-    assert _published(lockstep.step(0.01)) == [("odom", 20 * MS), ("clock", 20 * MS)]
+    assert _published(lockstep.step(0.01)) == [("odom", 20 * MS)]
 
 
 def test_deliveries_of_a_further_link_stop_the_clock_without_a_wait() -> None:
@@ -147,7 +154,7 @@ def test_deliveries_of_a_further_link_stop_the_clock_without_a_wait() -> None:
     lockstep.on_record(2, 0, 7 * MS)
     assert lockstep.step(0.01) == [AdvanceTo(7 * MS), PublishClock(7 * MS)]
     assert lockstep.waiting is None
-    assert _published(lockstep.step(0.02)) == [("odom", 20 * MS), ("clock", 20 * MS)]
+    assert _published(lockstep.step(0.02)) == [("odom", 20 * MS)]
 
 
 def test_the_run_ends_at_end_time_with_a_last_odometry_and_no_clock() -> None:

@@ -18,7 +18,7 @@ from unicycle_sim.actions import (
     Start,
     Warn,
 )
-from unicycle_sim.lockstep import Lockstep
+from unicycle_sim.lockstep import Lockstep, Wait
 from unicycle_sim.plant import PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import (
     PlantDriver,
@@ -155,6 +155,8 @@ def test_lockstep_steps_on_the_awaited_event_not_on_a_timer() -> None:
     assert PublishClock(3 * MS) in driver.on_record(0, 0, 3 * MS, 0.0)
     actions = driver.on_command((0.5, 0.0, 0.0), (0.0, 0.0, 0.0), lockstep.now_ns, wall=0.0)
     assert driver.commands == 1
-    assert PublishClock(20 * MS) in actions  # on to the next odometry instant (50 Hz)
+    # on through the odometry instants (50 Hz; no /clock there) to tick 1
+    assert PublishOdometry(20 * MS) in actions and PublishClock(20 * MS) not in actions
+    assert PublishClock(100 * MS) in actions and lockstep.waiting == Wait("status", 1)
     # a deadline passes without the event: the slow timer's wall time makes a step due
     assert lockstep.due(0.0) is False and lockstep.due(1e6) is True

@@ -12,6 +12,7 @@ plant:
     publish_clock: false         # own /clock (simulated time, lockstep)
     lockstep_timeout: 2.0        # [s] wall time the lockstep waits for an event
     odom_through_link: false     # lockstep: the odometry crosses link 1 (graph.link_odom)
+    clock_at_odometry: false     # lockstep: /clock also at odometry instants between events
     odom_link_topic: wifi/odom_rx   # link 1's odometry output, watched by the lockstep
     wait_for_subscribers: 1      # [-] /odom subscribers needed to start
     required_subscribers: [""]   # 'topic=node' pairs needed to start

@@ -17,8 +17,10 @@ The instants, on the simulated clock (every time an integer in [ns]):
   of every command sent so far (one per status);
 - **delivery** of a command (the record's ``delivery_time``): ``/clock``; wait
   for the Twist to reach the plant;
-- **odometry** instants (every ``odom_period``): odometry and ``/clock``; deliveries
-  announced on further links: ``/clock`` only.
+- **odometry** instants (every ``odom_period``): odometry, and ``/clock`` only with
+  ``clock_at_odometry`` or odometry over the link (nobody waits at an odometry
+  instant: without, the clock jumps from event to event); further links'
+  deliveries: ``/clock`` only.
 
 With ``odom_through_link`` the odometry crosses link 1 before it reaches the
 controller. Then the clock stops at each odometry instant until link 1's
@@ -76,6 +78,7 @@ class LockstepConfig:
         handshake_period: wall time between the handshake's repeats [s].
         handshake_timeout: wall time the start may wait for the controller [s].
         progress_every: a :class:`LogProgress` every this many ticks.
+        clock_at_odometry: also publish ``/clock`` at odometry instants between events.
     """
 
     dt_ns: int
@@ -86,6 +89,7 @@ class LockstepConfig:
     handshake_period: float = 0.2
     handshake_timeout: float = 30.0
     progress_every: int = 20
+    clock_at_odometry: bool = False
 
     def __post_init__(self) -> None:
         if self.dt_ns <= 0:
@@ -161,12 +165,10 @@ class Lockstep:
         self._next_odom_ns = 0
         self._waiting: Wait | None = None
         self._wait_timeout = config.timeout
-        self._wait_deadline = 0.0
+        self._wait_deadline = self._handshake_next = 0.0
         self.timeouts = 0  # waits that ended by their timeout (the run is not lockstep then)
         self._pending_send: tuple[int, int] | None = None  # (send time [ns], tick)
-        self._handshake_next = 0.0
 
-    # -- state ------------------------------------------------------------------------------
     @property
     def started(self) -> bool:
         """The run has started (plant time 0 = simulated time 0)."""
@@ -187,7 +189,6 @@ class Lockstep:
         """What the lockstep waits for (None: nothing, the next poll moves on)."""
         return self._waiting
 
-    # -- events -----------------------------------------------------------------------------
     def on_status(self, tick: int, send_ns: int | None) -> None:
         """The controller reported tick ``tick``, its command leaving at ``send_ns`` [ns]."""
         self._statuses_seen += 1  # one status per command sent
@@ -241,7 +242,6 @@ class Lockstep:
         else:
             self._odom_early[stamp_ns] += 1
 
-    # -- decisions --------------------------------------------------------------------------
     def due(self, wall: float) -> bool:
         """After the start: a :meth:`step` at wall time ``wall`` [s] acts (no need to poll)."""
         if not self._started or self._finished:
@@ -315,7 +315,6 @@ class Lockstep:
         actions += self._next_event(wall)
         return actions
 
-    # -- internals --------------------------------------------------------------------------
     def _start(self, wall: float) -> list[Action]:
         self._started = True
         self._now_ns = 0
@@ -473,11 +472,12 @@ class Lockstep:
             self._waiting = Wait("record", self._statuses_seen)
             return actions
         if event_ns in (self._next_odom_ns, tick_ns):
-            if config.odom_through_link:
-                # the clock first: the link stamps the odometry's arrival with it
+            if config.odom_through_link:  # the clock first: the link stamps the arrival with it
                 actions += [PublishClock(event_ns), self._odometry(event_ns)]
-            else:
+            elif event_ns == tick_ns or config.clock_at_odometry:
                 actions += [self._odometry(event_ns), PublishClock(event_ns)]
+            else:  # an odometry instant alone: nobody waits for the clock there
+                actions.append(self._odometry(event_ns))
             while self._next_odom_ns <= event_ns:
                 self._next_odom_ns += config.odom_period_ns
         else:

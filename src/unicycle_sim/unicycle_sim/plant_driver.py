@@ -39,9 +39,10 @@ from unicycle_sim.actions import (
     Start,
     Warn,
 )
-from unicycle_sim.lockstep import Lockstep, LockstepConfig
+from unicycle_sim.lockstep import Lockstep, LockstepConfig, Wait
 from unicycle_sim.plan_buffer import PlanError, StampedPlan
 from unicycle_sim.plant import UnicyclePlant
+from unicycle_sim.wait_profile import WaitProfile
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
@@ -100,6 +101,9 @@ class PlantNodeConfig(Section):
     odom_through_link: bool = setting(
         False, "lockstep: the odometry goes through link 1; wait for its record and delivery"
     )
+    clock_at_odometry: bool = setting(
+        False, "lockstep: /clock also at odometry instants between events (nobody waits there)"
+    )
     odom_link_topic: str = setting(
         ODOM_RX_TOPIC,
         "lockstep with odom_through_link: link 1's odometry output, watched for deliveries",
@@ -149,6 +153,7 @@ class PlantNodeConfig(Section):
             end_ns=round(self.end_time * NS) if self.end_time > 0.0 else None,
             timeout=self.lockstep_timeout,
             odom_through_link=self.odom_through_link,
+            clock_at_odometry=self.clock_at_odometry,
         )
 
 
@@ -199,6 +204,7 @@ class PlantDriver:
         self.t0_ns = 0
         self.commands = 0
         self.rejected = 0
+        self.profile = WaitProfile()  # lockstep: where the run's wall time goes
 
     def plant_time(self, ns: int) -> float:
         """Plant time [s] of node time ``ns`` [ns]."""
@@ -327,8 +333,14 @@ class PlantDriver:
         One step (the start, a deadline, a handshake repeat), then every step
         that is due (:meth:`steps`).
         """
-        assert self.lockstep is not None
-        actions = self._carry_out(self.lockstep.step(wall, self.lockstep.started or ready()))
+        lockstep = self.lockstep
+        assert lockstep is not None
+        acts = lockstep.due(wall) or not lockstep.started
+        if acts:
+            self.profile.end(wall)
+        actions = self._carry_out(lockstep.step(wall, lockstep.started or ready()))
+        if acts and lockstep.started:
+            self._profile_begin(wall)
         return actions + self.steps(wall)
 
     def steps(self, wall: float) -> list[Action]:
@@ -340,8 +352,24 @@ class PlantDriver:
         assert self.lockstep is not None
         actions: list[Action] = []
         while self.lockstep.due(wall):
+            self.profile.end(wall)
             actions += self._carry_out(self.lockstep.step(wall))
+            self._profile_begin(wall)
         return actions
+
+    def _profile_begin(self, wall: float) -> None:
+        assert self.lockstep is not None
+        waiting = self.lockstep.waiting
+        kind = None if waiting is None else waiting.kind
+        # the first status (or the handshake) waits for discovery too: its own kind
+        start = waiting in (Wait("status", 0), Wait("handshake", 0))
+        self.profile.begin("start" if start else kind, wall)
+
+    def profile_line(self) -> str:
+        """Lockstep: the wall time per tick of each kind of wait (:class:`WaitProfile`)."""
+        assert self.lockstep is not None
+        ticks = self.lockstep.now_ns // self.lockstep.config.dt_ns
+        return self.profile.line(int(ticks))
 
     def on_record(
         self, link_index: int, seq: int, delivery_ns: int | None, wall: float = 0.0
@@ -382,11 +410,12 @@ class PlantDriver:
         return out
 
     def finish_line(self) -> str:
-        """The node's last log line."""
-        return (
+        """The node's last log line (in lockstep with the waits per tick)."""
+        line = (
             f"finished at plant time {self.plant.time:.3f} s: {self.commands} commands applied "
             f"or discarded, {self.rejected} rejected, {len(self.plant.timeouts)} timeouts"
         )
+        return line if self.lockstep is None else f"{line}; {self.profile_line()}"
 
     def run_failure(self) -> str | None:
         """Why the finished run is not the scenario's run (lockstep timeouts), or None."""

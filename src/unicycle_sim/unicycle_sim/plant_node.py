@@ -43,6 +43,9 @@ from wifi_nmpc_common.world.world import World, WorldConfig
 class PlantNode(Node):
     """The simulated robot: exact unicycle, delayed commands, odometry, world, clock."""
 
+    shutdown_on_finish = True  # False: only set run_over (one process: the others drain)
+    run_over = False
+
     def __init__(self) -> None:
         super().__init__("plant")
         sections = declare_config_file(self, ("run", "plant", "world"))
@@ -169,7 +172,9 @@ class PlantNode(Node):
                     if failure := self.driver.run_failure():
                         self.get_logger().error(failure)
                         self.exit_code = 1
-                    self.context.try_shutdown()
+                    self.run_over = True
+                    if self.shutdown_on_finish:
+                        self.context.try_shutdown()
 
 
 def main(args: list[str] | None = None) -> None:

@@ -25,12 +25,13 @@ from __future__ import annotations
 import signal
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from types import FrameType
 
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import (
+    Executor,
     ExternalShutdownException,
     ShutdownException,
     SingleThreadedExecutor,
@@ -45,11 +46,33 @@ EXIT_RUN_FAILED = 1
 
 SPIN_SLICE = 0.05  # [s] longest wait of one spin: the latency of a stop request
 DRAIN_LIMIT = 10_000  # most callbacks run after a stop request (a flood cannot hold it up)
+DRAIN_EVENTS = 1_000  # EventsExecutor: events run after a stop request
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
-def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> None:
+def run_node(
+    node_factory: Callable[[], Node],
+    args: list[str] | None = None,
+    executor_factory: Callable[[], Executor] = SingleThreadedExecutor,
+) -> None:
     """Initialise rclpy, build the node, spin until a signal or shutdown and clean up."""
+    run_nodes((node_factory,), args, executor_factory)
+
+
+def run_nodes(
+    factories: Sequence[Callable[[], Node]],
+    args: list[str] | None = None,
+    executor_factory: Callable[[], Executor] = SingleThreadedExecutor,
+) -> None:
+    """:func:`run_node` for several nodes in one process: one context, one executor.
+
+    The nodes are built in order and spin in one executor (``executor_factory``);
+    the process ends on a signal, when a node shuts the context down, or when a node
+    sets its ``run_over`` attribute (the plant at the end of its run, told not to
+    shut down): then the callbacks already due still run (the recorder stores the
+    last messages) before the nodes are destroyed. Exits with the first non-zero
+    ``exit_code`` of a node.
+    """
     stop = threading.Event()
 
     def request_stop(_signum: int, _frame: FrameType | None) -> None:
@@ -57,30 +80,31 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
 
     previous = {sig: signal.signal(sig, request_stop) for sig in STOP_SIGNALS}
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node: Node | None = None
+    nodes: list[Node] = []
     exit_code = 0
     try:
-        node = node_factory()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():  # a node may shut the context down itself
+        executor = executor_factory()
+        for factory in factories:
+            nodes.append(factory())
+            executor.add_node(nodes[-1])
+        # a node may shut the context down itself, or end the run
+        while not stop.is_set() and rclpy.ok() and not _run_over(nodes):
             executor.spin_once(timeout_sec=SPIN_SLICE)
         _drain(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RunFailedError as error:
-        name = getattr(node, "get_name", lambda: "node")()
-        print(f"[{name}] run failed: {error}", file=sys.stderr, flush=True)
+        print(f"[{_name(nodes)}] run failed: {error}", file=sys.stderr, flush=True)
         exit_code = EXIT_RUN_FAILED
     except (WifiNmpcError, ParameterException, OSError) as error:
         # a bad parameter: ours (ConfigError), rclpy's range/type checks, an unusable path
-        name = getattr(node, "get_name", lambda: "node")()
         text = " ".join(str(error).split())
-        print(f"[{name}] refusing to start: {text}", file=sys.stderr, flush=True)
+        print(f"[{_name(nodes)}] refusing to start: {text}", file=sys.stderr, flush=True)
         exit_code = EXIT_BAD_INPUT
     finally:
-        if node is not None:
+        for node in nodes:
             exit_code = exit_code or int(getattr(node, "exit_code", 0))
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous.items():
@@ -89,8 +113,25 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
         sys.exit(exit_code)
 
 
-def _drain(executor: SingleThreadedExecutor) -> None:
+def _run_over(nodes: Sequence[Node]) -> bool:
+    """A node has ended the run (its ``run_over`` attribute)."""
+    return any(getattr(node, "run_over", False) for node in nodes)
+
+
+def _name(nodes: Sequence[Node]) -> str:
+    """The running nodes' names ("node" while the first is being built)."""
+    return ", ".join(node.get_name() for node in nodes) or "node"
+
+
+def _drain(executor: Executor) -> None:
     """Run the callbacks whose messages have already arrived (no waiting for new ones)."""
+    if not hasattr(executor, "wait_for_ready_callbacks"):
+        # rclpy's EventsExecutor: no ready-callback query; run what is queued, briefly
+        for _ in range(DRAIN_EVENTS):
+            if not rclpy.ok():
+                return
+            executor.spin_once(timeout_sec=0.0)
+        return
     for _ in range(DRAIN_LIMIT):
         if not rclpy.ok():
             return

@@ -8,10 +8,13 @@
     orchestrate S2 --dry-run            # write the run's files only (to start nodes by hand)
     orchestrate S2 --namespace /robot1                 # the robot's topics under /robot1
     orchestrate S2 --remap /cmd_vel:=/robot/cmd_vel    # a remap for every node
+    orchestrate S2 --one-process        # every node in one process (fast simulated time)
 
 Starts the recorder, the link emulator, the controller and the plant as
 separate processes (the executables ``ros2 run`` starts, found in the ament
-index), with ``--ros-args --params-file <run>/params.yaml`` generated from the
+index; with ``--one-process`` all four in one process,
+:mod:`wifi_nmpc_bringup.graph.graph_nodes`, the fast simulated-time graph), with
+``--ros-args --params-file <run>/params.yaml`` generated from the
 scenario (:mod:`wifi_nmpc_bringup.graph.params`). The plant ends the run after the
 scenario's duration on its clock; then every process is stopped (SIGINT, then
 SIGTERM, then SIGKILL). Exit status 0 when every node ran and exited cleanly,
@@ -52,6 +55,9 @@ GRAPH_PROCESSES = (
     ("controller", "wifi_mpc_controller", "controller_node", "ready;"),
     ("plant", "unicycle_sim", "plant_node", "ready;"),
 )
+# --one-process: every node in one process (wifi_nmpc_bringup.graph.graph_nodes)
+ONE_PROCESS = ("nodes", "wifi_nmpc_bringup", "graph_nodes", "[recorder]: recording to ")
+ONE_PROCESS_NODES = ("recorder", "link_emulator", "controller", "plant")  # logs: nodes.log
 # nice value added per process: the recorder is off the control path (nobody waits for
 # it; reliable QoS, it catches up), so it yields the CPU to the solver and the clock
 NICENESS = {"recorder": 10}
@@ -103,6 +109,11 @@ def run_directory(output: Path, name: str, time_mode: str | None, namespace: str
     return Path(output) / f"{label}_{time_mode or 'scenario'}_{stamp}_{os.getpid()}"
 
 
+def graph_processes(one_process: bool = False) -> tuple[tuple[str, str, str, str], ...]:
+    """(process name, package, executable, ready line) of each process, in start order."""
+    return (ONE_PROCESS,) if one_process else GRAPH_PROCESSES
+
+
 def prepare_graph_run(
     scenario_name: str | Path,
     output: Path,
@@ -152,6 +163,7 @@ def run_graph(
     progress: Callable[[str], None] | None = print,
     namespace: str = "/",
     remaps: Sequence[tuple[str, str]] = (),
+    one_process: bool = False,
 ) -> GraphRunResult:
     """Run a scenario through the graph, recording it; see the module docstring.
 
@@ -168,19 +180,22 @@ def run_graph(
         progress: receives one-line progress messages (None: quiet).
         namespace: the robot's namespace ("/": none): its topics resolve under it.
         remaps: ``(from, to)`` topic remaps passed to every node (``-r from:=to``).
+        one_process: every node in one process (:mod:`~wifi_nmpc_bringup.graph.graph_nodes`).
     """
     say = progress or (lambda _text: None)
     run = prepare_graph_run(scenario_name, output, time_mode, duration, rollout, namespace, remaps)
     if timeout is None:
         run_length = float(run.parameters["plant"]["end_time"])
         timeout = run_length * (1.5 if run.graph.time_mode == "real" else 20.0) + 60.0
-    executables = {name: find_executable(pkg, exe) for name, pkg, exe, _ in GRAPH_PROCESSES}
+    processes = graph_processes(one_process)
+    executables = {name: find_executable(pkg, exe) for name, pkg, exe, _ in processes}
     with owned_domain(domain_id) as domain, cli.stop_signals_interrupt():
-        return _run_processes(run, executables, domain, timeout, say)
+        return _run_processes(run, processes, executables, domain, timeout, say)
 
 
 def _run_processes(
     run: PreparedRun,
+    processes: Sequence[tuple[str, str, str, str]],
     executables: dict[str, Path],
     domain: int,
     timeout: float,
@@ -199,10 +214,12 @@ def _run_processes(
         f"ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID', '0')}, run directory {directory}"
     )
     try:
-        for name, _pkg, _exe, ready in GRAPH_PROCESSES:
+        for name, _pkg, _exe, ready in processes:
             _check_domain(domain, started)
             log_path = directory / "logs" / f"{name}.log"
             result.log_paths[name] = log_path
+            if name == ONE_PROCESS[0]:  # each node's log is the process's
+                result.log_paths.update(dict.fromkeys(ONE_PROCESS_NODES, log_path))
             command = [str(executables[name]), "--ros-args", *run.ros_arguments()]
             niceness = NICENESS.get(name, 0)
             process = start_process(name, command, env=env, log_path=log_path, niceness=niceness)
@@ -291,6 +308,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="FROM:=TO",
         help="topic remap for every node, e.g. /cmd_vel:=/robot/cmd_vel (repeatable)",
     )
+    parser.add_argument(
+        "--one-process",
+        action="store_true",
+        help="run every node in one process (fast simulated time)",
+    )
     args = parser.parse_args(argv)
     remaps = []
     for rule in args.remap:
@@ -346,6 +368,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.timeout,
             namespace=args.namespace,
             remaps=remaps,
+            one_process=args.one_process,
         )
     except WifiNmpcError as error:
         print(f"orchestrate: {error}", file=sys.stderr)

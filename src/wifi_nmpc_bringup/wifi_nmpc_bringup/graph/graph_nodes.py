@@ -1,0 +1,114 @@
+"""``graph_nodes``: every node of a run in one process (``orchestrate --one-process``).
+
+::
+
+    graph_nodes --ros-args --params-file <run>/params.yaml   # orchestrate --one-process
+    graph_nodes --executor single --ros-args ...             # SingleThreadedExecutor
+
+The link emulator, the controller, the plant and the recorder are the nodes
+``ros2 run`` starts one by one (same classes, same parameters: each takes its own
+section of the params file by its name), built in this order (:data:`NODES`) into
+one context and spun by one executor (:func:`wifi_nmpc_common.ros_node.run_nodes`). The plant
+ends the run by setting ``run_over`` instead of shutting the context down, so the
+messages still queued (the recorder's last ones) are handled before the nodes
+are destroyed and the bag closed.
+
+Why: in simulated time each tick of the lockstep is a chain of messages (``/clock``
+-> the controller's status -> ``/clock`` of the send -> the command -> the link's
+record -> ``/clock`` of the delivery -> the command at the plant). Between processes
+every hop is a DDS transport hop and the wake-up of another Python process on a
+shared core; in one process Fast DDS delivers intra-process, inside the
+publisher's call (the sample is in each subscriber's queue when ``publish``
+returns), and the executor runs the next callback at once.
+
+The executor is rclpy's ``EventsExecutor`` (``--executor events``, the default):
+it runs the events in the order they arrived, from C++ (~45 us per callback
+here), so the recorder's callbacks keep pace with the graph. rclpy's
+``SingleThreadedExecutor`` rebuilds a wait set of every entity of the nodes
+(their parameter services included) for each callback (~0.5 ms here), slower
+than four processes, and the recorder falls behind its queues.
+Timers on the simulated clock (the controller's tick) fire on each ``/clock``
+jump past their due time under the EventsExecutor in this rclpy (tested:
+``tests/graph/test_one_process.py``).
+
+The same ordering makes the link emulator's ``sim_settle`` unnecessary: the
+``/clock`` of a send is in the link's queue (delivered in the plant's ``publish``)
+before the controller is even called back with it, so the link's drain of its
+``/clock`` queue always finds it. ``sim_settle`` is set to 0 here
+(:data:`OVERRIDES`, after the params file); graph == batch stays exact.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+
+from unicycle_sim.plant_node import PlantNode
+from wifi6_link_emulator.link_emulator_node import LinkEmulatorNode
+from wifi_mpc_controller.controller_node import ControllerNode
+from wifi_nmpc_bringup.graph.recorder_node import RecorderNode
+from wifi_nmpc_common.errors import EXIT_BAD_INPUT, ConfigError
+from wifi_nmpc_common.ros_node import run_nodes
+
+
+def plant_node() -> PlantNode:
+    """The plant, ending the run without shutting the context down (the others drain)."""
+    node = PlantNode()
+    node.shutdown_on_finish = False
+    return node
+
+
+# built in this order, all before the executor spins (nothing is published before): the
+# recorder last, so it subscribes with the QoS its publishers offer and never subscribes
+# anew (destroying a subscription under rclpy 7.1.5's EventsExecutor can leave an event
+# of it queued: InvalidHandle)
+NODES: tuple[Callable[[], Node], ...] = (LinkEmulatorNode, ControllerNode, plant_node, RecorderNode)
+OVERRIDES = ("sim_settle:=0.0",)  # [s] -p overrides for every node (only the link has it)
+
+
+EXECUTORS: dict[str, Callable[[], Executor]] = {
+    "events": EventsExecutor,
+    "single": SingleThreadedExecutor,
+}
+
+
+def arguments(argv: list[str]) -> tuple[str, list[str]]:
+    """(executor name, rclpy's arguments) of the command line ``argv``.
+
+    ``--executor NAME`` (before ``--ros-args``) picks the executor; :data:`OVERRIDES`
+    are appended to the rest as a ``--ros-args`` section of their own.
+
+    Raises:
+        ConfigError: an unknown executor.
+    """
+    rest, executor = list(argv), "events"
+    ros = rest.index("--ros-args") if "--ros-args" in rest else len(rest)
+    if "--executor" in rest[:ros]:
+        at = rest.index("--executor")
+        value = rest[at + 1] if at + 1 < ros else ""
+        if value not in EXECUTORS:
+            raise ConfigError(
+                "graph_nodes.--executor", f"must be one of {sorted(EXECUTORS)}, got {value!r}"
+            )
+        executor = value
+        del rest[at : at + 2]
+    extra = [word for override in OVERRIDES for word in ("-p", override)]
+    return executor, [*rest, "--ros-args", *extra]
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``ros2 run wifi_nmpc_bringup graph_nodes``."""
+    try:
+        executor, ros_args = arguments(list(sys.argv if args is None else args))
+    except ConfigError as error:
+        print(f"graph_nodes: {error}", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+    run_nodes(NODES, ros_args, EXECUTORS[executor])
+
+
+if __name__ == "__main__":
+    main()
