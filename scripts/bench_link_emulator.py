@@ -70,6 +70,7 @@ class Condition:
     node_trend_ms: float = float("nan")
     receiver: bool = True  # measure at the receiver too (10 Hz only: Python cannot take 2 kHz)
     priority: int = 0  # realtime_priority of the node's delivery thread
+    executor: str = "events"  # the node's rclpy executor (parameter executor)
 
 
 def _config_file(directory: Path, model: str) -> Path:
@@ -103,6 +104,8 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
         "cmd.depth:=1000",
         "-p",
         f"realtime_priority:={condition.priority}",
+        "-p",
+        f"executor:={condition.executor}",
     ]
     log = directory / f"link_{condition.label}.log"
     process = start_process("link_emulator", command, env=env, log_path=log)
@@ -214,6 +217,11 @@ def main(argv: list[str] | None = None) -> int:
         Condition(
             "1 kHz, S2 model, SCHED_FIFO 50", 1000.0, fast, "model", receiver=False, priority=50
         ),
+        # the baseline of the same run: the node on rclpy's SingleThreadedExecutor
+        Condition("10 Hz, S2 model, single executor", 10.0, slow, "model", executor="single"),
+        Condition(
+            "1 kHz, S2 model, single executor", 1000.0, fast, "model", False, executor="single"
+        ),
     ]
     with tempfile.TemporaryDirectory() as scratch:
         for condition in conditions:
@@ -244,6 +252,16 @@ def main(argv: list[str] | None = None) -> int:
         f"receiver side: P99 at 10 Hz {conditions[0].p99_ms:.3f} ms (target <= 1 ms: "
         f"{rx_verdict}), transport floor P50 {conditions[1].p50_ms:.3f} ms; node CPU at "
         f"1 kHz {conditions[2].cpu_percent:.1f} % of a core (target < 50 %: {cpu_verdict})"
+    )
+    events, single = (conditions[0], conditions[2]), (conditions[5], conditions[6])
+    cpu_ratio = events[1].cpu_percent / single[1].cpu_percent
+    print(
+        f"EventsExecutor / SingleThreadedExecutor (same run): receiver P99 at 10 Hz "
+        f"{events[0].p99_ms / single[0].p99_ms:.2f} ({events[0].p99_ms:.3f} / "
+        f"{single[0].p99_ms:.3f} ms), node P99 at 10 Hz {events[0].node_p99_ms:.3f} / "
+        f"{single[0].node_p99_ms:.3f} ms, CPU at 1 kHz {cpu_ratio:.2f} "
+        f"({events[1].cpu_percent:.1f} / {single[1].cpu_percent:.1f} %), lag trend at 1 kHz "
+        f"{events[1].node_trend_ms:+.3f} / {single[1].node_trend_ms:+.3f} ms"
     )
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     if args.json is not None:

@@ -40,15 +40,18 @@ def _finite(pattern: str, text: str) -> list[float]:
 # DDS discovery on 2 shared cores: a rerun, not a looser check
 @pytest.mark.flaky(reruns=1, reruns_delay=2)
 def test_bench_graph_quick_prints_finite_figures(ros_env: dict[str, str]) -> None:
-    out = _run("bench_graph.py", ros_env, "--quick")
-    _finite(rf"solve median: graph +{_NUMBER} ms, standalone +{_NUMBER} ms", out)
+    out = _run("bench_graph.py", ros_env, "--quick")  # both: separate processes, one process
+    assert len(_finite(rf"solve median: graph +{_NUMBER} ms, standalone +{_NUMBER} ms", out)) == 4
     _finite(rf"solve P99 +: graph +{_NUMBER} ms, standalone +{_NUMBER} ms", out)
     _finite(rf"ratio +{_NUMBER}", out)
-    _finite(rf"{_NUMBER}x real time", out)
-    (diff,) = _finite(rf"max \|state diff\| {_NUMBER} m", out)
-    assert diff < 1e-6  # graph == batch (an exactness check, not a timing)
+    assert len(_finite(rf"{_NUMBER}x real time", out)) == 2
+    diffs = _finite(rf"max \|state diff\| {_NUMBER} m", out)
+    assert len(diffs) == 2 and max(diffs) < 1e-6  # graph == batch (exactness, not timing)
+    assert len(_finite(rf"waits per tick \[ms\]: \w+ {_NUMBER}", out)) == 2
     shares = _finite(rf"_node {_NUMBER} %", out)
-    assert len(shares) == 4
+    assert len(shares) == 4  # separate processes
+    _finite(rf"graph_nodes {_NUMBER} %", out)  # one process
+    _finite(rf"one process / separate processes \(same run\): speed {_NUMBER}x", out)
 
 
 @pytest.mark.flaky(reruns=1, reruns_delay=2)

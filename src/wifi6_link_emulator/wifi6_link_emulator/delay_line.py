@@ -32,6 +32,7 @@ from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
     CMD_TX_TOPIC,
     CMD_VEL_TOPIC,
+    EXECUTOR_CHOICES,
     LATENCY_TOPIC,
     ODOM_RX_TOPIC,
     ODOM_TOPIC,
@@ -101,6 +102,12 @@ class LinkNodeConfig(Section):
         "needs CAP_SYS_NICE); with it the thread spins only the last 0.1 ms",
         low=0,
         high=99,
+    )
+    executor: str = setting(
+        "events",
+        "real time: the node's rclpy executor (events: EventsExecutor, ~10x less work per "
+        "callback; single: SingleThreadedExecutor); simulated time: always single",
+        choices=EXECUTOR_CHOICES,
     )
 
     def check(self, field: str) -> None:

@@ -12,7 +12,7 @@ and, with ``follow_twt_advice``, the controller's TWT advice on ``controller/sta
 
 Timing: with ``use_sim_time`` deliveries happen in the ``/clock`` callback when the
 clock reaches them (deterministic); in real time a delivery thread sleeps until shortly
-before the due time and spins the rest (``scripts/bench_link_emulator.py``: accuracy).
+before the due time and spins the rest; ``executor`` (``scripts/bench_link_emulator.py``).
 """
 
 from __future__ import annotations
@@ -65,13 +65,11 @@ class LinkEmulatorNode(Node):
         self.settings = declare_section(self, LinkNodeConfig)
         model = LinkConfig.from_dict(sections["link"], "link")
         self._sim_time = use_sim_time(self)
-        self._hops = [
-            declare_section(self, HopConfig, f"{name}.", hop_defaults(name))
-            for name in self.settings.links
-        ]
+        self.executor_kind = "single" if self._sim_time else self.settings.executor  # run_node
+        names = self.settings.links  # the batch loop's streams: packet by packet the same
+        self._hops = [declare_section(self, HopConfig, f"{n}.", hop_defaults(n)) for n in names]
         scenario_run = bool(self.get_parameter("config_file").value)  # not standalone defaults
         seed = RunConfig.of_node(sections["run"], draws=model.enabled and scenario_run).seed
-        names = self.settings.links  # the batch loop's streams: packet by packet the same
         schedulers = hop_schedulers(
             model, sections["link_changes"], seed, self.settings.rollout, names
         )
@@ -107,9 +105,9 @@ class LinkEmulatorNode(Node):
             # GIL over every 5 ms by default, which would be the delivery jitter.
             sys.setswitchinterval(_GIL_SWITCH_INTERVAL)
             self.releaser.start(self.settings.realtime_priority, self.get_logger().warning)
-        hops_text = (f"{h.input_topic} -> {h.output_topic}" for h in self._hops)
+        hops_text = ", ".join(f"{h.input_topic} -> {h.output_topic}" for h in self._hops)
         state = "enabled" if model.enabled else "ideal (disabled)"
-        self.get_logger().info(f"ready; model {state}; {', '.join(hops_text)}")
+        self.get_logger().info(f"ready; model {state}; {hops_text}; {self.executor_kind}")
 
     def _on_status(self, message: DiagnosticArray) -> None:
         """The controller's TWT advice: renegotiate the command link's schedule."""

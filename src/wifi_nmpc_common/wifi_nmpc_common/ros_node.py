@@ -37,6 +37,7 @@ from rclpy.executors import (
     SingleThreadedExecutor,
     TimeoutException,
 )
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -48,30 +49,37 @@ SPIN_SLICE = 0.05  # [s] longest wait of one spin: the latency of a stop request
 DRAIN_LIMIT = 10_000  # most callbacks run after a stop request (a flood cannot hold it up)
 DRAIN_EVENTS = 1_000  # EventsExecutor: events run after a stop request
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# the executors by name (wifi_nmpc_common.wire.EXECUTOR_CHOICES): rclpy's wait-set executor,
+# or its EventsExecutor (dispatches from C++; ~10x less work per callback here)
+EXECUTORS: dict[str, Callable[[], Executor]] = {
+    "single": SingleThreadedExecutor,
+    "events": EventsExecutor,
+}
 
 
-def run_node(
-    node_factory: Callable[[], Node],
-    args: list[str] | None = None,
-    executor_factory: Callable[[], Executor] = SingleThreadedExecutor,
-) -> None:
-    """Initialise rclpy, build the node, spin until a signal or shutdown and clean up."""
-    run_nodes((node_factory,), args, executor_factory)
+def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> None:
+    """Initialise rclpy, build the node, spin until a signal or shutdown and clean up.
+
+    The executor is rclpy's ``SingleThreadedExecutor``, or its ``EventsExecutor`` when
+    the node's ``executor_kind`` attribute says ``"events"`` (:data:`EXECUTORS`).
+    """
+    run_nodes((node_factory,), args)
 
 
 def run_nodes(
     factories: Sequence[Callable[[], Node]],
     args: list[str] | None = None,
-    executor_factory: Callable[[], Executor] = SingleThreadedExecutor,
+    executor: str | None = None,
 ) -> None:
     """:func:`run_node` for several nodes in one process: one context, one executor.
 
-    The nodes are built in order and spin in one executor (``executor_factory``);
-    the process ends on a signal, when a node shuts the context down, or when a node
-    sets its ``run_over`` attribute (the plant at the end of its run, told not to
-    shut down): then the callbacks already due still run (the recorder stores the
-    last messages) before the nodes are destroyed. Exits with the first non-zero
-    ``exit_code`` of a node.
+    The nodes are built in order and spin in one executor: ``executor`` (a name of
+    :data:`EXECUTORS`), or when None the one every node's ``executor_kind`` names
+    (``SingleThreadedExecutor`` unless all say ``"events"``). The process ends on a
+    signal, when a node shuts the context down, or when a node sets its ``run_over``
+    attribute (the plant at the end of its run, told not to shut down): then the
+    callbacks already due still run (the recorder stores the last messages) before
+    the nodes are destroyed. Exits with the first non-zero ``exit_code`` of a node.
     """
     stop = threading.Event()
 
@@ -83,14 +91,16 @@ def run_nodes(
     nodes: list[Node] = []
     exit_code = 0
     try:
-        executor = executor_factory()
         for factory in factories:
             nodes.append(factory())
-            executor.add_node(nodes[-1])
+        kinds = {getattr(node, "executor_kind", "single") for node in nodes}
+        spinner = EXECUTORS[executor or ("events" if kinds == {"events"} else "single")]()
+        for node in nodes:
+            spinner.add_node(node)
         # a node may shut the context down itself, or end the run
         while not stop.is_set() and rclpy.ok() and not _run_over(nodes):
-            executor.spin_once(timeout_sec=SPIN_SLICE)
-        _drain(executor)
+            spinner.spin_once(timeout_sec=SPIN_SLICE)
+        _drain(spinner)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RunFailedError as error:

@@ -453,6 +453,9 @@ PACKET_RECORD_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields
 # -- QoS -----------------------------------------------------------------------------------
 RELIABILITY_CHOICES = ("reliable", "best_effort")
 DURABILITY_CHOICES = ("volatile", "transient_local")
+# rclpy executors a node's process can spin on (wifi_nmpc_common.ros_node.EXECUTORS):
+# rclpy's SingleThreadedExecutor, or rclpy.experimental's EventsExecutor
+EXECUTOR_CHOICES = ("single", "events")
 
 
 @dataclass(frozen=True)

@@ -43,8 +43,6 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 
-from rclpy.executors import Executor, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from unicycle_sim.plant_node import PlantNode
@@ -52,7 +50,7 @@ from wifi6_link_emulator.link_emulator_node import LinkEmulatorNode
 from wifi_mpc_controller.controller_node import ControllerNode
 from wifi_nmpc_bringup.graph.recorder_node import RecorderNode
 from wifi_nmpc_common.errors import EXIT_BAD_INPUT, ConfigError
-from wifi_nmpc_common.ros_node import run_nodes
+from wifi_nmpc_common.ros_node import EXECUTORS, run_nodes
 
 
 def plant_node() -> PlantNode:
@@ -68,12 +66,6 @@ def plant_node() -> PlantNode:
 # of it queued: InvalidHandle)
 NODES: tuple[Callable[[], Node], ...] = (LinkEmulatorNode, ControllerNode, plant_node, RecorderNode)
 OVERRIDES = ("sim_settle:=0.0",)  # [s] -p overrides for every node (only the link has it)
-
-
-EXECUTORS: dict[str, Callable[[], Executor]] = {
-    "events": EventsExecutor,
-    "single": SingleThreadedExecutor,
-}
 
 
 def arguments(argv: list[str]) -> tuple[str, list[str]]:
@@ -107,7 +99,7 @@ def main(args: list[str] | None = None) -> None:
     except ConfigError as error:
         print(f"graph_nodes: {error}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
-    run_nodes(NODES, ros_args, EXECUTORS[executor])
+    run_nodes(NODES, ros_args, executor)
 
 
 if __name__ == "__main__":
