@@ -220,7 +220,12 @@ def main(argv: list[str] | None = None) -> int:
         # the baseline of the same run: the node on rclpy's SingleThreadedExecutor
         Condition("10 Hz, S2 model, single executor", 10.0, slow, "model", executor="single"),
         Condition(
-            "1 kHz, S2 model, single executor", 1000.0, fast, "model", False, executor="single"
+            "1 kHz, S2 model, single executor",
+            1000.0,
+            fast,
+            "model",
+            receiver=False,
+            executor="single",
         ),
     ]
     with tempfile.TemporaryDirectory() as scratch:
