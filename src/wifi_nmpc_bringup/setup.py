@@ -31,7 +31,7 @@ setup(
             "wireless_report = wifi_nmpc_bringup.experiments.wireless:main",
             "orchestrate = wifi_nmpc_bringup.graph.orchestrate:main",
             "recorder_node = wifi_nmpc_bringup.graph.recorder_node:main",
-            "graph_nodes = wifi_nmpc_bringup.graph.graph_nodes:main",
+            "graph_nodes = wifi_nmpc_bringup.graph.ros_one_process:main",
             "replay = wifi_nmpc_bringup.graph.ros_replay:main",
             "analyse = wifi_nmpc_bringup.bags.analysis:main",
             "recover_bag = wifi_nmpc_bringup.bags.recovery:main",

@@ -19,9 +19,9 @@ import pytest
 from wifi_nmpc_bringup.bags.analysis import analyse_bag, read_bag_data
 from wifi_nmpc_bringup.batch.loop import run_rollout
 from wifi_nmpc_bringup.config.calibration import calibrated_scenario
-from wifi_nmpc_bringup.graph.graph_nodes import arguments
 from wifi_nmpc_bringup.graph.orchestrate import main as orchestrate_main
 from wifi_nmpc_bringup.graph.orchestrate import run_graph
+from wifi_nmpc_bringup.graph.ros_one_process import arguments
 from wifi_nmpc_common.errors import ConfigError
 
 DURATION = 3.0  # [s] simulated

@@ -13,7 +13,7 @@
 Starts the recorder, the link emulator, the controller and the plant as
 separate processes (the executables ``ros2 run`` starts, found in the ament
 index; with ``--one-process`` all four in one process,
-:mod:`wifi_nmpc_bringup.graph.graph_nodes`, the fast simulated-time graph), with
+:mod:`wifi_nmpc_bringup.graph.ros_one_process`, the fast simulated-time graph), with
 ``--ros-args --params-file <run>/params.yaml`` generated from the
 scenario (:mod:`wifi_nmpc_bringup.graph.params`). The plant ends the run after the
 scenario's duration on its clock; then every process is stopped (SIGINT, then
@@ -55,7 +55,7 @@ GRAPH_PROCESSES = (
     ("controller", "wifi_mpc_controller", "controller_node", "ready;"),
     ("plant", "unicycle_sim", "plant_node", "ready;"),
 )
-# --one-process: every node in one process (wifi_nmpc_bringup.graph.graph_nodes)
+# --one-process: every node in one process (wifi_nmpc_bringup.graph.ros_one_process)
 ONE_PROCESS = ("nodes", "wifi_nmpc_bringup", "graph_nodes", "[recorder]: recording to ")
 ONE_PROCESS_NODES = ("recorder", "link_emulator", "controller", "plant")  # logs: nodes.log
 # nice value added per process: the recorder is off the control path (nobody waits for
@@ -180,7 +180,7 @@ def run_graph(
         progress: receives one-line progress messages (None: quiet).
         namespace: the robot's namespace ("/": none): its topics resolve under it.
         remaps: ``(from, to)`` topic remaps passed to every node (``-r from:=to``).
-        one_process: every node in one process (:mod:`~wifi_nmpc_bringup.graph.graph_nodes`).
+        one_process: every node in one process (:mod:`~wifi_nmpc_bringup.graph.ros_one_process`).
     """
     say = progress or (lambda _text: None)
     run = prepare_graph_run(scenario_name, output, time_mode, duration, rollout, namespace, remaps)
