@@ -1,14 +1,12 @@
 """ROS 2 node ``plant``: the unicycle robot, its world, and (optionally) the clock.
 
-Runs :class:`~unicycle_sim.plant_driver.PlantDriver` (the exact unicycle; ``cmd_vel``
-commands, or plans with ``command_kind``, applied on arrival, malformed ones rejected;
-start, real-time and lockstep rules: that module). Publishes ``odom`` and
-``plant/ground_truth`` (Odometry) at ``odom_rate``, latched ``obstacles`` (MarkerArray)
-and ``reference_path`` (Path, stamp = the reference's time origin t0), each Twist that
-reached the robot on ``plant/cmd_received`` (TwistStamped, stamped on arrival), the moving
-discs' state on ``obstacles/state`` (wire layout) at each tick, and with ``publish_clock``
-``/clock``, the lockstep fed the statuses, ``wifi/latency`` records and the delivered
-odometry and disc states. A lockstep run with timeouts ends with exit status 1."""
+Runs :class:`~unicycle_sim.plant_driver.PlantDriver` (the exact unicycle; commands or plans
+applied on arrival, malformed ones rejected; start, real-time and lockstep rules). Publishes
+``odom`` and ``plant/ground_truth`` (Odometry, at ``odom_rate``), latched ``obstacles``
+(MarkerArray) and ``reference_path`` (Path, stamp = the time origin t0), what reached the
+robot on ``plant/cmd_received`` (TwistStamped, stamped on arrival), the moving discs' state
+on ``obstacles/state`` at each tick, and with ``publish_clock`` ``/clock`` (the lockstep fed
+the statuses, records and delivered messages; a run with timeouts exits with status 1)."""
 
 from __future__ import annotations
 
@@ -44,6 +42,9 @@ from wifi_nmpc_common.world.world import World, WorldConfig
 class PlantNode(Node):
     """The simulated robot: exact unicycle, delayed commands, odometry, world, clock."""
 
+    shutdown_on_finish = True  # False: only set run_over (one process: the others drain)
+    run_over = False
+
     def __init__(self) -> None:
         super().__init__("plant")
         sections = declare_config_file(self, ("run", "plant", "world"))
@@ -69,8 +70,8 @@ class PlantNode(Node):
             qos, topic = qos_profile(wire.MOVING_OBSTACLES_QOS), wire.MOVING_OBSTACLES_TOPIC
             self._moving_pub = self.create_publisher(MultiDOFJointTrajectory, topic, qos)
         if lockstep is not None:
-            clock_qos = qos_profile(wire.CLOCK_QOS)
-            self._clock_pub = self.create_publisher(Clock, wire.CLOCK_TOPIC, clock_qos)
+            qos = qos_profile(wire.CLOCK_QOS)
+            self._clock_pub = self.create_publisher(Clock, wire.CLOCK_TOPIC, qos)
         cmd_qos = make_qos(s.cmd_reliability, 10)
         kinds = {"twist": Twist, "twist_stamped": TwistStamped, "plan": MultiDOFJointTrajectory}
         on = {  # a TwistStamped's / a plan's header stamp is its sequence number
@@ -112,8 +113,8 @@ class PlantNode(Node):
         )
 
     def _now_ns(self) -> int:
-        lockstep = self.driver.lockstep
-        return lockstep.now_ns if lockstep is not None else self.get_clock().now().nanoseconds
+        step = self.driver.lockstep
+        return self.get_clock().now().nanoseconds if step is None else step.now_ns
 
     def _odometry(self, state: FloatArray, ns: int) -> Odometry:
         s, applied = self.settings, self.driver.plant.applied_input
@@ -167,8 +168,7 @@ class PlantNode(Node):
                     self._truth_pub.publish(self._odometry(truth, ns))
                     self._odom_pub.publish(self._odometry(measured, ns))
                 case act.PublishObstacles(time_ns=ns):
-                    seen = self.driver.obstacle_state(ns)
-                    frame = self.settings.frame_id
+                    seen, frame = self.driver.obstacle_state(ns), self.settings.frame_id
                     self._moving_pub.publish(msgs.obstacles_state(ns, frame, seen))
                 case act.PublishClock(time_ns=ns):
                     self._clock_pub.publish(Clock(clock=time_msg(ns)))
@@ -187,7 +187,9 @@ class PlantNode(Node):
                         self.get_logger().error(failure)
                         self.exit_code = 1
                     wait_acked(self)  # the recorder gets the last messages before we go
-                    self.context.try_shutdown()
+                    self.run_over = True
+                    if self.shutdown_on_finish:
+                        self.context.try_shutdown()
 
 
 def main(args: list[str] | None = None) -> None:

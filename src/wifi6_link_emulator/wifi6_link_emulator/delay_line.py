@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.qos import EXECUTOR_CHOICES
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
     CMD_TX_TOPIC,
@@ -114,6 +115,12 @@ class LinkNodeConfig(Section):
         "needs CAP_SYS_NICE); with it the thread spins only the last 0.1 ms",
         low=0,
         high=99,
+    )
+    executor: str = setting(
+        "events",
+        "real time: the node's rclpy executor (events: EventsExecutor, ~10x less work per "
+        "callback; single: SingleThreadedExecutor); simulated time: always single",
+        choices=EXECUTOR_CHOICES,
     )
 
     def check(self, field: str) -> None:

@@ -12,6 +12,9 @@ from dataclasses import dataclass
 
 RELIABILITY_CHOICES = ("reliable", "best_effort")
 DURABILITY_CHOICES = ("volatile", "transient_local")
+# rclpy executors a node's process can spin on (wifi_nmpc_common.ros_node.EXECUTORS):
+# rclpy's SingleThreadedExecutor, or rclpy.experimental's EventsExecutor
+EXECUTOR_CHOICES = ("single", "events")
 
 
 @dataclass(frozen=True)
