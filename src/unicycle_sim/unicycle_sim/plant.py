@@ -156,7 +156,8 @@ class UnicyclePlant:
         self._has_odometry_noise = bool(np.any(self._odometry_sigma > 0.0))
         self.applied: list[AppliedCommand] = []
         self.received: list[ReceivedCommand] = []
-        """Every command that reached the plant, in arrival order (what the robot reports)."""
+        """Every command (or plan) that reached the plant, in arrival order (what the robot
+        reports)."""
         self.discarded: list[int] = []
         self.timeouts: list[float] = []
         self._record_segments = bool(record_segments)
@@ -292,6 +293,7 @@ class UnicyclePlant:
             True if it was accepted, False if it was stale and discarded.
         """
         buffer = self._ensure_buffer()
+        self.received.append(ReceivedCommand(plan.seq, self._time))
         accepted = buffer.accept(plan, self._time)
         if not accepted:
             self.discarded.append(plan.seq)
@@ -327,6 +329,7 @@ class UnicyclePlant:
             self._time = event_time
             while self._pending_plans and self._pending_plans[0][0] <= self._time:
                 _, _, plan = heapq.heappop(self._pending_plans)
+                self.received.append(ReceivedCommand(plan.seq, self._time))
                 if not buffer.accept(plan, self._time):
                     self.discarded.append(plan.seq)
             self._play(buffer)

@@ -248,6 +248,14 @@ class ControllerConfig(Section):
         low=0.0,
     )
     residual_heading: float = setting(0.0, "the same for the heading", "rad", low=0.0)
+    reference_lead_min: int = setting(
+        0,
+        "least reference lead of wireless_aware (room for an online retune of its timing to a "
+        "longer TWT wait, e.g. by the latency monitor; it only caps the effect slot)",
+        "steps",
+        low=0,
+        high=500,
+    )
     timing: LinkTiming = subsection(
         LinkTiming, "the link's schedule and service times (filled by calibrate: true)"
     )
@@ -264,7 +272,8 @@ class ControllerConfig(Section):
         if self.variant != "wireless_aware":
             return 0
         worst = self.timing.worst_delay() if self.delay_prediction == "twt" else self.nominal_delay
-        return max(0, min(self.horizon, math.floor(worst / self.dt + 1e-9)))
+        lead = max(math.floor(worst / self.dt + 1e-9), self.reference_lead_min)
+        return max(0, min(self.horizon, lead))
 
     @property
     def hold_stages(self) -> int:

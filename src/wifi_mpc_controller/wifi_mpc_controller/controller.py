@@ -197,8 +197,8 @@ class Controller:
             )
         self.config = config
         self._apply_margins(tube_margins(config))
-        if self._playback is not None:  # its timing may differ (e.g. the TWT phase)
-            self._playback = Playback(config)
+        if self._playback is not None:  # its timing may differ; an online retune keeps the plans
+            self._playback = Playback(config) if reset else self._playback.retimed(config)
         if reset:
             self.reset()
 

@@ -192,6 +192,11 @@ class LatencyMonitor:
         self._window_start = -math.inf
         self._refit_every = max(config.min_samples, round(config.window / self.dt / 2))
 
+    @property
+    def last_send(self) -> float:
+        """The latest send time seen [s] (NaN: none yet)."""
+        return self._last_send
+
     # -- observations ----------------------------------------------------------------
     def sent(self, seq: int, send_time: float) -> None:
         """Command ``seq`` left at ``send_time`` [s]."""

@@ -10,6 +10,7 @@ The advice is given once ``advice_after`` seconds have passed since the first ti
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from collections.abc import Mapping, Sequence
@@ -17,16 +18,16 @@ from typing import Any
 
 import numpy as np
 
-from wifi_mpc_controller.adaptation import (
-    ControllerRetuner,
-    DelayFigures,
-    LatencyAdapter,
-    LatencyRetunable,
-)
+from wifi_mpc_controller.adaptation import DelayFigures, LatencyAdapter, LatencyRetunable
 from wifi_mpc_controller.advice import TwtAdvice, twt_advice
 from wifi_mpc_controller.controller import Controller
 from wifi_mpc_controller.monitor import LatencyEstimate, LatencyMonitor
 from wifi_mpc_controller.monitor_config import MonitorConfig
+from wifi_mpc_controller.timing_adaptation import (
+    TimingAdapter,
+    TimingRetunable,
+    retuner_for,
+)
 from wifi_nmpc_common.wire import CMD_LINK, MonitorKey, PacketRecord, monitor_values
 
 SEND_HISTORY = 200
@@ -40,7 +41,9 @@ class OnlineMonitor:
         config: section ``monitor``.
         control_period: h [s].
         initial: the delay figures the controller starts with [s].
-        retunable: the controller's retuning interface (None: estimate only).
+        retunable: the controller's retuning interface (None: estimate only); one that
+            is also a :class:`~wifi_mpc_controller.timing_adaptation.TimingRetunable`
+            (the wireless-aware controller) has its link timing retuned too.
     """
 
     def __init__(
@@ -57,6 +60,11 @@ class OnlineMonitor:
         self.retunable = retunable if config.adapt else None
         if self.retunable is not None and self.retunable.current() != initial:
             self.retunable.retune_latency(initial)
+        self.timed: TimingRetunable | None = None
+        self.timing_adapter: TimingAdapter | None = None
+        if isinstance(self.retunable, TimingRetunable):
+            self.timed = self.retunable
+            self.timing_adapter = TimingAdapter(config, self.retunable.current_timing())
         self._offsets: deque[float] = deque(maxlen=SEND_HISTORY)
         self._by_command: dict[tuple[float, float], int] = {}
         self._first_tick = math.nan
@@ -124,6 +132,7 @@ class OnlineMonitor:
         if figures is not None and self.retunable is not None:
             self.retunable.retune_latency(figures)
             self.retunes += 1
+        self._retime(now, estimate)
         self.estimate = estimate
         if now - self._first_tick >= self.config.advice_after and estimate.valid:
             offsets = np.array(self._offsets, dtype=float)
@@ -131,6 +140,28 @@ class OnlineMonitor:
             tolerance = self.config.advice_tolerance
             self.advice = twt_advice(estimate, self.dt, offsets, margin, self._origin, tolerance)
         return estimate
+
+    def _retime(self, now: float, estimate: LatencyEstimate) -> None:
+        """The wireless-aware controller's timing from the estimate (schedule and service)."""
+        if self.timing_adapter is None or self.timed is None:
+            return
+        last = self.monitor.last_send
+        count = max(1, round(self.config.window / self.dt))
+        steps = np.arange(1, count + 1, dtype=np.float64)
+        sends = (last if math.isfinite(last) else now) + self.dt * steps
+        timing = self.timing_adapter.step(now, estimate, sends)
+        if timing is None:
+            return
+        if not self.timed.retune_timing(timing):  # the schedule needs a longer lead
+            in_use = self.timing_adapter.timing
+            service = (timing.service_mean, timing.service_spread)
+            if service == (in_use.service_mean, in_use.service_spread):
+                return
+            timing = dataclasses.replace(in_use, service_mean=service[0], service_spread=service[1])
+            if not self.timed.retune_timing(timing):
+                return
+        self.timing_adapter.adopted(timing)
+        self.retunes += 1
 
     def tick_status(self, now: float) -> dict[str, str] | None:
         """The node's tick: :meth:`tick` at ``now`` [s], then the status as wire strings
@@ -160,6 +191,17 @@ class OnlineMonitor:
             MonitorKey.USED_DELTA_P99: used.delta_p99,
             MonitorKey.USED_TAU_MAX: used.tau_max,
         }
+        if self.timing_adapter is not None:
+            timing = self.timing_adapter.timing
+            values.update(
+                {
+                    MonitorKey.USED_WAKE_INTERVAL: timing.wake_interval,
+                    MonitorKey.USED_WAKE_PHASE: timing.phase,
+                    MonitorKey.USED_WAKE_DURATION: timing.wake_duration,
+                    MonitorKey.USED_SERVICE_MEAN: timing.service_mean,
+                    MonitorKey.USED_SERVICE_SPREAD: timing.service_spread,
+                }
+            )
         if e is not None:
             values.update(
                 {
@@ -206,5 +248,5 @@ def node_monitor(section: Mapping[str, Any], controller: Controller) -> OnlineMo
     config = MonitorConfig.from_dict(section, "monitor")
     settings = controller.config
     initial = DelayFigures(settings.nominal_delay, settings.delta_p99, settings.tau_max)
-    retunable = ControllerRetuner(controller) if config.adapt and config.enabled else None
+    retunable = retuner_for(controller) if config.adapt and config.enabled else None
     return OnlineMonitor(config, settings.dt, initial, retunable)

@@ -9,7 +9,8 @@ among the local maxima of ``R`` at or above ``coherence`` the largest interval
 (every divisor ``T/m`` of the true interval lines the deliveries up as well, its
 multiples do not), refined on a grid ten times finer. The phase is the earliest
 delivery of the cluster (the wake start plus the shortest service time), the
-duration the latest send offset after the wake start that went out at once.
+duration half way from the latest send offset after the wake start that went out
+at once to the next offset that waited (the window ends between the two).
 
 What the control stream cannot tell: with sends every h and an interval that
 divides h, every command sees the same point of the schedule; then the interval
@@ -156,6 +157,12 @@ def fit_twt(
         earliest = float(send_offsets[immediate].min())
         if earliest < 0.0:
             wake_start += earliest
-        duration = float(send_offsets[immediate].max()) - min(earliest, 0.0) + _TIME_TOLERANCE
+        latest = float(send_offsets[immediate].max())
+        # the window ends between the latest offset that went at once and the next one
+        # that waited: half way (an offset seen only at once is not put at the edge)
+        waited = send_offsets[~immediate]
+        beyond = waited[waited > latest]
+        end = 0.5 * (latest + float(beyond.min())) if beyond.size else latest
+        duration = end - min(earliest, 0.0) + _TIME_TOLERANCE
     coherence_at = float(resultant_lengths(relative, np.array([interval]))[0])
     return TwtFit(interval, wake_start, duration, coherence_at, bool(aliased))

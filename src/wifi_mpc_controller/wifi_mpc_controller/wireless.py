@@ -92,6 +92,11 @@ class Playback:
         self._plans.clear()
         self._busy_until = -math.inf
 
+    def retimed(self, config: ControllerConfig) -> Playback:
+        """This buffer under ``config`` (new timing figures), the plans sent kept."""
+        self.config = config
+        return self
+
     def effect_time(self, now: float) -> float:
         """Predicted effect time [s] of a plan computed at tick ``now`` [s]."""
         config = self.config

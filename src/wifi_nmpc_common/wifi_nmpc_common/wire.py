@@ -295,6 +295,11 @@ class MonitorKey(StrEnum):
     USED_NOMINAL_DELAY = "used_nominal_delay"  # the figures the controller uses
     USED_DELTA_P99 = "used_delta_p99"
     USED_TAU_MAX = "used_tau_max"
+    USED_WAKE_INTERVAL = "used_wake_interval"  # wireless_aware: the timing it predicts with
+    USED_WAKE_PHASE = "used_wake_phase"  # a wake start of that schedule, node clock
+    USED_WAKE_DURATION = "used_wake_duration"
+    USED_SERVICE_MEAN = "used_service_mean"  # effect time = release + this
+    USED_SERVICE_SPREAD = "used_service_spread"  # the residual tube's timing error
     ADVICE_INTERVAL = "advice_interval"  # TWT advice (absent: none yet)
     ADVICE_WAKE_OFFSET = "advice_wake_offset"  # after the tick
     ADVICE_WAKE_TIME = "advice_wake_time"  # an advised wake start, node clock

@@ -12,14 +12,16 @@ used) goes into ``RolloutResult.extra["monitor"]``.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from unicycle_sim.plant import UnicyclePlant
 from wifi6_link_emulator.schedule import ScheduledLink
-from wifi_mpc_controller.adaptation import ControllerRetuner, DelayFigures, LatencyRetunable
+from wifi_mpc_controller.adaptation import DelayFigures, LatencyRetunable
 from wifi_mpc_controller.controller import Controller
 from wifi_mpc_controller.monitor import LatencyEstimate
 from wifi_mpc_controller.online import OnlineMonitor
+from wifi_mpc_controller.timing_adaptation import retuner_for
 from wifi_nmpc_bringup.config.scenario import Scenario
 
 TRACE_FIELDS = (
@@ -37,17 +39,24 @@ TRACE_FIELDS = (
     "burst_p",
     "twt_interval",
     "twt_phase",
+    "twt_wake_start",
+    "residual_mean",
+    "residual_delta_p99",
     "samples",
     "valid",
 )
 
+TIMING_TRACE = ("wake_interval", "phase", "wake_duration", "service_mean", "service_spread")
+"""The wireless-aware controller's timing figures in use, traced as ``used_<name>``."""
+
 
 def retunable_of(controller: object) -> LatencyRetunable | None:
-    """The controller's :class:`LatencyRetunable` (its own, or :class:`ControllerRetuner`)."""
+    """The controller's :class:`LatencyRetunable` (its own, or
+    :func:`~wifi_mpc_controller.timing_adaptation.retuner_for`'s)."""
     if hasattr(controller, "retune_latency") and hasattr(controller, "current"):
         return controller
     if isinstance(controller, Controller):
-        return ControllerRetuner(controller)
+        return retuner_for(controller)
     return None
 
 
@@ -68,6 +77,8 @@ class RolloutMonitor:
         self.trace: dict[str, list[Any]] = {name: [] for name in TRACE_FIELDS}
         for name in ("time", "used_nominal_delay", "used_delta_p99", "used_tau_max"):
             self.trace[name] = []
+        for name in TIMING_TRACE:
+            self.trace[f"used_{name}"] = []
 
     def tick(
         self, now: float, plant: UnicyclePlant, link: ScheduledLink | None = None
@@ -95,6 +106,10 @@ class RolloutMonitor:
         self.trace["used_nominal_delay"].append(used.nominal_delay)
         self.trace["used_delta_p99"].append(used.delta_p99)
         self.trace["used_tau_max"].append(used.tau_max)
+        adapter = self.online.timing_adapter
+        for name in TIMING_TRACE:
+            value = math.nan if adapter is None else getattr(adapter.timing, name)
+            self.trace[f"used_{name}"].append(value)
         return estimate
 
     def sent(self, seq: int, send_time: float, delay: float, delivered: bool) -> None:
@@ -111,6 +126,7 @@ class RolloutMonitor:
             "trace": self.trace,
             "change_times": list(self.online.monitor.change_times),
             "retunes": self.online.retunes,
+            "timing_refused": getattr(self.online.timed, "refused", 0),
             "advice": None if advice is None else advice.to_dict(),
             "renegotiations": list(self.renegotiations),
         }

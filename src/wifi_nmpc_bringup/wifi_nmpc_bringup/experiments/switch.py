@@ -41,6 +41,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from wifi6_link_emulator.config import LinkConfig
+from wifi_mpc_controller.config import ControllerConfig
 from wifi_nmpc_bringup.batch.loop import RolloutResult, build_controller, run_rollout
 from wifi_nmpc_bringup.config.calibration import Calibration, calibrate, calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import Scenario, load_scenario
@@ -57,13 +58,39 @@ def segment_truth(scenario: Scenario) -> list[Calibration]:
     return [calibrate(scenario.replace(link=config)) for config in scenario.link_schedule.configs]
 
 
+BASELINE_FIELDS = (
+    "packetized",
+    "tube",
+    "tightening",
+    "delay_prediction",
+    "slew_limit",
+    "coverage",
+    "residual_position",
+    "residual_heading",
+    "reference_lead_min",
+    "timing",
+    "detour_margin",
+)
+"""Controller fields the no-delay baseline takes at their defaults (S1's values): a
+wireless-aware scenario's baseline is the standard NMPC of S1, not a packetized one."""
+
+
 def _worst(scenario: Scenario, truths: Sequence[Calibration]) -> Scenario:
     worst = max(range(len(truths)), key=lambda i: truths[i].delta_p99)
     figures = truths[worst]
     controller = scenario.controller.with_latency(
         figures.nominal_delay, figures.delta_p99, figures.tau_max
     )
+    if figures.timing is not None:  # wireless-aware: the worst segment's schedule throughout
+        timing = figures.timing
+        controller = controller.with_timing(timing)
     return scenario.replace(controller=controller, monitor=_watch_only(scenario))
+
+
+def _baseline_controller(config: ControllerConfig) -> ControllerConfig:
+    defaults = ControllerConfig().to_dict()
+    data = {**config.to_dict(), **{name: defaults[name] for name in BASELINE_FIELDS}}
+    return ControllerConfig.from_dict({**data, "variant": "nmpc"}).with_latency(0.0, 0.0, 0.0)
 
 
 def _watch_only(scenario: Scenario) -> Any:
@@ -77,9 +104,9 @@ def conditions(scenario: Scenario, truths: Sequence[Calibration]) -> dict[str, S
     baseline = adaptive.replace(
         link=baseline_link,
         link_changes=(),
-        controller=adaptive.controller.with_latency(0.0, 0.0, 0.0),
+        controller=_baseline_controller(adaptive.controller),
         monitor=type(scenario.monitor)(),
-    ).with_controller(variant="nmpc")
+    )
     advised = type(scenario.monitor).from_dict({**adaptive.monitor.to_dict(), "apply_advice": True})
     return {
         "adaptive": adaptive,
@@ -115,6 +142,31 @@ def convergence_times(
                 break
         found.append(converged)
     return found
+
+
+def _effect_error(result: RolloutResult, since: float) -> float:
+    """P99 of |predicted effect time - arrival| of the plans sent from ``since`` [s] on
+    (the wireless-aware controller's prediction error; NaN for the others)."""
+    predicted = result.extra.get("effect_times")
+    if predicted is None:
+        return math.nan
+    arrival = result.send_times + result.delays
+    chosen = (result.send_times >= since) & result.delivered & np.isfinite(predicted)
+    if not np.any(chosen):
+        return math.nan
+    return float(np.percentile(np.abs(np.asarray(predicted)[chosen] - arrival[chosen]), 99.0))
+
+
+def _estimate_error(
+    result: RolloutResult, scenario: Scenario, truths: Sequence[Calibration], since: float
+) -> float:
+    """Mean relative error of the TWT-structured delta_P99 after ``since`` [s] (last segment)."""
+    trace = result.extra["monitor"]["trace"]
+    times = np.asarray(trace["time"], dtype=float)
+    estimate = np.asarray(trace["predicted_delta_p99"], dtype=float)
+    truth = truths[-1].delta_p99
+    chosen = times >= max(since, scenario.link_changes[-1].at)
+    return float(np.nanmean(np.abs(estimate[chosen] - truth) / truth))
 
 
 def _interval(values: Sequence[float]) -> tuple[float, float]:
@@ -163,7 +215,13 @@ def run_switch(scenario: Scenario, rollouts: int, out: Path) -> dict[str, Any]:
         first = scenario.link_changes[0].at
         late = [float(np.nanmean(r.delays[r.send_times >= first + 2.0])) for r in rows]
         entry["mean_delay_from_change_plus_2s"] = _interval(late)
+        effect = [_effect_error(r, first + 2.0) for r in rows]
+        if all(math.isfinite(e) for e in effect):
+            entry["effect_error_p99_from_change_plus_2s"] = _interval(effect)
         if rows[0].extra.get("monitor"):
+            entry["delta_p99_error_from_change_plus_2s"] = _interval(
+                [_estimate_error(r, scenario, truths, first + 2.0) for r in rows]
+            )
             entry["convergence_s"] = [convergence_times(r, runs[name], truths) for r in rows]
             entry["convergence_window_s"] = [
                 convergence_times(r, runs[name], truths, "delta_p99") for r in rows
@@ -188,7 +246,10 @@ def estimate_figure(
     times = np.asarray(trace["time"], dtype=float)
     starts = [0.0] + [c.at for c in scenario.link_changes]
     ends = [*starts[1:], float(result.times[-1])]
-    figure, (upper, lower) = plt.subplots(2, 1, figsize=(8.0, 6.0), sharex=True)
+    timed = bool(np.any(np.isfinite(np.asarray(trace.get("used_wake_interval", [math.nan])))))
+    rows = 3 if timed else 2
+    figure, axes_list = plt.subplots(rows, 1, figsize=(8.0, 3.0 * rows), sharex=True)
+    upper, lower = axes_list[0], axes_list[1]
     ms = 1e3
     for start, end, truth in zip(starts, ends, truths, strict=True):
         upper.hlines(ms * truth.delta_p99, start, end, colors="k", linewidth=2.0)
@@ -201,7 +262,9 @@ def estimate_figure(
         lower.hlines(ms * truth.nominal_delay, start, end, colors="k", linewidth=2.0)
     upper.plot(times, ms * np.asarray(trace["delta_p99"]), "C0", label="window estimate")
     upper.plot(times, ms * np.asarray(trace["predicted_delta_p99"]), "C1", label="TWT-structured")
-    upper.plot(times, ms * np.asarray(trace["used_delta_p99"]), "C2--", label="used by the tube")
+    if not timed:
+        used = ms * np.asarray(trace["used_delta_p99"])
+        upper.plot(times, used, "C2--", label="used by the tube")
     upper.plot([], [], "k", linewidth=2.0, label="link model (truth), +-10 % band")
     upper.set_ylabel("delta_P99 [ms]")
     upper.legend(fontsize=7, loc="upper left")
@@ -209,10 +272,12 @@ def estimate_figure(
     lower.plot(times, ms * np.asarray(trace["d_bar"]), "C0", label="window d_bar")
     lower.plot(times, ms * np.asarray(trace["predicted_d_bar"]), "C1", label="predicted d_bar")
     lower.set_ylabel("delay [ms]")
-    lower.set_xlabel("time [s]")
+    axes_list[-1].set_xlabel("time [s]")
     lower.legend(fontsize=7, loc="upper left")
+    if timed:
+        _timing_panel(axes_list[2], trace, starts, ends, truths)
     for start in starts[1:]:
-        for axes in (upper, lower):
+        for axes in axes_list:
             axes.axvline(start, color="r", linestyle=":")
     upper.set_title(
         f"{scenario.name}: monitor ({scenario.monitor.source}) vs link model, rollout "
@@ -224,6 +289,36 @@ def estimate_figure(
     figure.savefig(path, dpi=130)
     plt.close(figure)
     return path
+
+
+def _timing_panel(
+    axes: Any,
+    trace: dict[str, Any],
+    starts: Sequence[float],
+    ends: Sequence[float],
+    truths: Sequence[Calibration],
+) -> None:
+    """The wireless-aware controller's timing: TWT interval and service spread in use."""
+    ms = 1e3
+    times = np.asarray(trace["time"], dtype=float)
+    spread_axes = axes.twinx()
+    for start, end, truth in zip(starts, ends, truths, strict=True):
+        if truth.timing is not None:
+            axes.hlines(ms * truth.timing.wake_interval, start, end, colors="k", linewidth=2.0)
+            spread_axes.hlines(
+                ms * truth.timing.service_spread, start, end, colors="0.5", linestyles=":"
+            )
+    axes.plot(times, ms * np.asarray(trace["twt_interval"]), "C1", label="fitted interval")
+    axes.plot(times, ms * np.asarray(trace["used_wake_interval"]), "C2--", label="used interval")
+    axes.plot([], [], "k", linewidth=2.0, label="configured interval (truth)")
+    spread_axes.plot(
+        times, ms * np.asarray(trace["used_service_spread"]), "C3", label="used service spread"
+    )
+    spread_axes.plot([], [], color="0.5", linestyle=":", label="calibrated spread (model)")
+    axes.set_ylabel("TWT interval [ms]")
+    spread_axes.set_ylabel("service spread [ms]")
+    axes.legend(fontsize=7, loc="upper left")
+    spread_axes.legend(fontsize=7, loc="lower right")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

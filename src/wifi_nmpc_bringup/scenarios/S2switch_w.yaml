@@ -1,0 +1,149 @@
+# Scenario S2switch_w: S2switch's link (8 STAs, TWT SP = 100 ms = h, aligned; 190 ms from
+# t = 10 s) with S3w's wireless-aware controller (packetized plan, TWT-aware effect time,
+# slew limits, residual tube), calibrated on the first link; the latency monitor retunes its
+# timing online from the robot's reports: the fitted TWT schedule feeds the effect-time
+# prediction, the delays' residual spread the residual tube (issue 12).
+# Every parameter of the condition, explicit (as the other scenario files); the new sections:
+#   link_changes: wifi6_link_emulator.schedule (overrides merged into the link in force)
+#   monitor: wifi_mpc_controller.monitor_config.MonitorConfig
+name: S2switch_w
+description: wireless-aware NMPC retuned online, 8 STAs, TWT SP 100 ms switching to 190 ms at 10 s
+seed: 12
+steps: 200
+dt: 0.1
+rollouts: 8
+link:
+  enabled: true
+  phy:
+    mcs: 7
+    bandwidth_mhz: 20
+    guard_interval_us: 0.8
+    he_ltf: 2
+    coding: bcc
+    spatial_streams: 1
+    payload_bytes: 200
+    mac_header_bytes: 26
+    ack: ack
+    ack_rate_mbps: 24.0
+    carrier_frequency_ghz: 5.2
+  contention:
+    n_stations: 8
+    access_category: custom
+    cw_min: 16
+    cw_max: 128
+    aifsn: 2
+    retry_limit: 7
+    other_traffic: periodic
+    other_load_hz: 10.0
+  channel:
+    snr_db: 20.0
+    per_model: model_d_esm
+    delay_spread_ns: 50.0
+    channel_realisations: 2000
+    rx_antennas: 2
+    phase_noise_deg: 1.0
+    cfo_ppm: 10.0
+    cfo_residual: 0.01
+    iq_amplitude_db: 0.1
+    iq_phase_deg: 0.0
+    agc_settling_us: 3.0
+  twt:
+    enabled: true
+    wake_interval: 0.1
+    wake_duration: 0.005
+    phase: 0.0
+  traffic:
+    control_period: 0.1
+    compute_time: 0.002
+    compute_jitter: 0.0
+  burst:
+    model: none
+    p: 0.128
+    p_good_to_bad: 0.02
+    p_bad_to_good: 0.128
+    bad_snr_drop_db: 10.0
+controller:
+  variant: wireless_aware
+  horizon: 10
+  dt: 0.1
+  Q: [[10.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, 1.0]]
+  R: [[1.0, 0.0], [0.0, 0.5]]
+  Q_terminal: null
+  v_max: 0.8
+  omega_max: 2.0
+  backend: rti
+  integrator: rk4
+  input_cost: deviation
+  nominal_delay: 0.0
+  tau_max: 0.0
+  delta_p99: 0.0
+  tightening: residual
+  # wireless-aware (S3w's): the whole plan goes to the plant's plan buffer; its effect time is
+  # predicted from the TWT schedule (timing: filled by calibrate, then retuned by the monitor)
+  packetized: true
+  tube: true
+  delay_prediction: twt
+  slew_limit: [0.15, 0.75]
+  coverage: 0.99
+  residual_position: 0.0
+  residual_heading: 0.0
+  # the plan may start up to 2 slots after its tick: room for a retune to waits up to ~0.2 s
+  # (the 100 ms link alone needs 0; the 190 ms one 1)
+  reference_lead_min: 2
+  # near-hard obstacle constraints (exact penalty); the deadlock in front of the on-path
+  # obstacles is removed by the reference detour (docs/controller.md)
+  obstacle_slack_weight: 1000.0
+  clearance_buffer: 0.005
+  max_iterations: 200
+  rti_qp_solver: daqp
+  rti_iterations: 1
+  rti_step_tolerance: 1.0e-10
+  stall_speed: 0.05
+  reference_detour: true
+  detour_margin: 0.05  # S3w's (the plan acts from its effect time: start the detour earlier)
+  calibrate: true
+plant:
+  command_timeout: 0.5
+  initial_state: null
+  initial_offset: [0.0, 0.0, 0.0]
+  process_noise_density: [0.0, 0.0, 0.0]
+  odometry_noise_std: [0.0, 0.0, 0.0]
+world:
+  robot_radius: 0.1  # paper silent: our choice
+  reference:
+    type: lemniscate
+    a: 1.5
+    period: 20.0
+    phase: 0.0
+  obstacles:  # on the path: the crossing, right lobe at s = pi/4, left lobe at s = 3 pi/4
+  - {x: 0.0, y: 0.0, radius: 0.15}
+  - {x: 0.7071067811865476, y: 0.5, radius: 0.15}
+  - {x: -0.7071067811865476, y: -0.5, radius: 0.15}
+batch:
+  # send offset after each tick [s] (fixed: bit-for-bit reproducible; 'measured': solve time)
+  compute_time: 0.002
+  calibration_packets: 2000
+  lap_tolerance: 0.5
+link_changes:
+- at: 10.0  # [s] on the link's clock (the control timeline's t = 0 in the batch loop)
+  link: {twt: {wake_interval: 0.19}}
+monitor:
+  enabled: true
+  source: feedback  # the robot's reports of the commands it received; oracle: /wifi/latency
+  window: 4.0
+  min_samples: 6
+  confidence: 0.95
+  loss_timeout: 0.5
+  interval_min: 0.01
+  interval_max: 0.5
+  interval_step: 0.0005
+  coherence: 0.95
+  change_threshold: 4.0
+  change_count: 3
+  change_floor: 0.002
+  adapt: true
+  rate_up: 0.2
+  rate_down: 0.05
+  hysteresis: 0.1
+  hysteresis_abs: 0.001
+  advice_margin: 0.0005
