@@ -24,11 +24,37 @@ the last detected change):
   fit, the empirical figures);
 * the burst parameter ``p = 1 - rho_1`` of those residuals over consecutive
   commands (lag-1 autocorrelation; the paper's Geometric(p), Assumption 1);
-* change detection: each new delivery is compared with the prediction for its own
-  send time; ``change_count`` consecutive deviations of one sign beyond
-  ``change_threshold`` robust standard deviations (1.4826 MAD of the window's
-  residuals, at least ``change_floor``) declare a change at the first of them, and
-  the window restarts there. Loss-rate changes are not tested.
+* change detection, two tests on each new delivery's residual against the fit
+  (``d - wait(s)``):
+
+  - outlier run (large jumps, e.g. a new TWT interval): ``change_count``
+    consecutive deviations of one sign from the window's residual median beyond
+    ``change_threshold`` robust standard deviations (1.4826 MAD, at least
+    ``change_floor``);
+  - exceedance (a shift of the distribution, however small against the floor,
+    e.g. 8 -> 32 stations): of the last ``change_block`` residuals, the count
+    above the upper confidence bound (level ``confidence``) of the reference's
+    ``change_quantile`` quantile, or below the lower bound of its ``1 -
+    change_quantile`` quantile; the reference is the window less that block.
+    While nothing changed each residual exceeds with probability at most ``1 -
+    change_quantile`` (distribution-free), so a count whose binomial tail is
+    below ``change_alpha`` declares a change. No absolute floor: the bounds are
+    the window's own. Bursts correlate the residuals: with the window's burst
+    parameter p a residual counts as ``p / (2 - p)`` of an independent one (the
+    AR(1) effective sample size), and the block grows to ``change_block`` such
+    (at most half the window).
+
+  Either declares a change at the first deviating delivery, and the window
+  restarts there. Loss-rate changes are not tested.
+
+Cost (``scripts/bench_monitor.py``): the window is numpy arrays appended to and
+trimmed by mask; quantiles are index arithmetic on sorted arrays; the TWT fit (a
+grid of ~1000 candidate intervals, whose phasor sums
+:class:`~wifi_mpc_controller.twt_estimate.PhasorSums` keeps as deliveries enter and
+leave) runs only when due: once the window's deliveries grew by a quarter since the
+last attempt (often after a change, rarely later), after a delivery the fit does not
+explain (an outlier), and at most every ``fit_every`` seconds otherwise. Between fits
+the residuals use the last fit.
 
 All times [s].
 """
@@ -45,22 +71,40 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wifi_mpc_controller.monitor_config import MonitorConfig
-from wifi_mpc_controller.twt_estimate import TwtFit, candidate_intervals, fit_twt
+from wifi_mpc_controller.monitor_stats import (
+    binomial_critical_count,
+    lag1_burst_p,
+    order_statistic_bounds,
+    sorted_quantile,
+    wilson_interval,
+)
+from wifi_mpc_controller.twt_estimate import PhasorSums, TwtFit, candidate_intervals, fit_twt
 from wifi_nmpc_common.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
 
+__all__ = [
+    "PREDICTION_WINDOWS",
+    "LatencyEstimate",
+    "LatencyMonitor",
+    "lag1_burst_p",
+    "order_statistic_bounds",
+    "wilson_interval",
+]
+
 PREDICTION_WINDOWS = 1.0
 """The TWT-structured prediction covers the next sends over this many windows."""
 
+FIT_GROWTH = 1.25
+"""A fit is due when the window's deliveries grew by this factor since the last attempt."""
+
+STALE_SHARE = 8
+"""Besides ``fit_every``, a refit waits for 1/STALE_SHARE of the window to be new."""
+
+PENDING_MARGIN = 2
+"""An exceedance count this close to the critical one marks a change as pending."""
+
 _MAD_TO_SIGMA = 1.4826
-
-
-@dataclass(frozen=True)
-class _Sample:
-    seq: int
-    send: float
-    delay: float  # NaN: lost
 
 
 @dataclass(frozen=True)
@@ -113,52 +157,6 @@ class LatencyEstimate:
         return asdict(self)
 
 
-def order_statistic_bounds(
-    sorted_values: FloatArray, quantile: float, confidence: float
-) -> tuple[float, float]:
-    """Distribution-free bounds of a quantile from sorted samples (normal approx. to ranks)."""
-    n = sorted_values.size
-    if n == 0:
-        return math.nan, math.nan
-    z = NormalDist().inv_cdf(0.5 + confidence / 2.0)
-    spread = z * math.sqrt(n * quantile * (1.0 - quantile))
-    # 1-based ranks j <= k with P(X_(j) <= x_q <= X_(k)) ~ confidence
-    low_rank = math.floor(n * quantile - spread)
-    high_rank = math.ceil(n * quantile + spread)
-    low = float(sorted_values[low_rank - 1]) if low_rank >= 1 else -math.inf
-    high = float(sorted_values[high_rank - 1]) if high_rank <= n else math.inf
-    return low, high
-
-
-def wilson_interval(successes: int, trials: int, confidence: float) -> tuple[float, float]:
-    """Wilson score interval of a proportion [-]."""
-    if trials == 0:
-        return math.nan, math.nan
-    z = NormalDist().inv_cdf(0.5 + confidence / 2.0)
-    phat = successes / trials
-    denominator = 1.0 + z * z / trials
-    centre = (phat + z * z / (2 * trials)) / denominator
-    half = z * math.sqrt(phat * (1 - phat) / trials + z * z / (4 * trials * trials)) / denominator
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
-def lag1_burst_p(seqs: NDArray[np.int64], values: FloatArray) -> float:
-    """``1 - rho_1`` over consecutive sequence numbers, clipped to (0, 1]; NaN if < 3 pairs."""
-    if seqs.size < 2:
-        return math.nan
-    order = np.argsort(seqs)
-    s, v = seqs[order], values[order]
-    pairs = np.flatnonzero(np.diff(s) == 1)
-    if pairs.size < 3:
-        return math.nan
-    a, b = v[pairs], v[pairs + 1]
-    sa, sb = float(a.std()), float(b.std())
-    if sa == 0.0 or sb == 0.0:
-        return math.nan
-    rho = float(np.mean((a - a.mean()) * (b - b.mean()))) / (sa * sb)
-    return float(min(1.0, max(1e-6, 1.0 - rho)))
-
-
 class LatencyMonitor:
     """Sliding-window latency estimates from the control loop's own observations.
 
@@ -179,18 +177,40 @@ class LatencyMonitor:
             config.interval_min, config.interval_max, config.interval_step
         )
         self._pending: dict[int, float] = {}
-        self._samples: deque[_Sample] = deque()
-        self._fresh: list[_Sample] = []
+        self._fresh: list[tuple[int, float, float]] = []
+        self._seq = np.empty(0, dtype=np.int64)
+        self._send = np.empty(0)
+        self._delay = np.empty(0)  # NaN: lost
+        self._delivered = 0
+        self._phasors = PhasorSums(self._candidates)  # of the window's arrivals
         self._last_send = math.nan
-        self._fit: TwtFit | None = None
-        self._residual_median = 0.0
-        self._residual_scale = config.change_floor
-        self._run: list[_Sample] = []
-        self._run_sign = 0
+        self._critical = binomial_critical_count(
+            config.change_block, 1.0 - config.change_quantile, config.change_alpha
+        )
         self.changes = 0
         self.change_times: list[float] = []
+        self.fits = 0
+        """TWT fits attempted (the expensive step; see the module docstring)."""
         self._window_start = -math.inf
-        self._refit_every = max(config.min_samples, round(config.window / self.dt / 2))
+        # the exceedance block never takes more than half the window's commands
+        self._block_capacity = max(config.change_block, round(config.window / self.dt / 2))
+        self._forget_fit()
+
+    def _forget_fit(self) -> None:
+        """No fit, no reference, no deviations under way (start, change, restart)."""
+        self._fit: TwtFit | None = None
+        self._fit_time = -math.inf
+        self._fit_count = 0
+        self._since_fit = 0  # deliveries appended since the last fit
+        self._misfit = False  # the latest delivery was an outlier under the fit
+        self._residual_median = 0.0
+        self._residual_scale = self.config.change_floor
+        self._bounds = (-math.inf, math.inf)
+        self._run: list[float] = []  # send times of the outliers under way
+        self._run_sign = 0
+        self._block: deque[tuple[int, float]] = deque(maxlen=self._block_capacity)
+        self._independence = 1.0  # effective independent samples per delivery
+        self._block_length = self.config.change_block
 
     @property
     def last_send(self) -> float:
@@ -208,22 +228,44 @@ class LatencyMonitor:
         send = self._pending.pop(int(seq), None)
         if send is None or not math.isfinite(arrival_time):
             return
-        self._fresh.append(_Sample(int(seq), send, max(0.0, float(arrival_time) - send)))
+        self._fresh.append((int(seq), send, max(0.0, float(arrival_time) - send)))
 
     def observe(self, seq: int, send_time: float, arrival_time: float | None) -> None:
         """One resolved command at once (oracle records, bags): ``None`` arrival = lost."""
         self._last_send = float(send_time)
         delay = math.nan if arrival_time is None else max(0.0, arrival_time - send_time)
-        self._fresh.append(_Sample(int(seq), float(send_time), delay))
+        self._fresh.append((int(seq), float(send_time), delay))
 
     def restart(self, time: float) -> None:
         """A known change at ``time`` [s] (e.g. a renegotiated schedule): the window restarts."""
         self._window_start = time
-        self._samples = deque(s for s in self._samples if s.send >= time)
-        self._fit = None
-        self._residual_median = 0.0
-        self._residual_scale = self.config.change_floor
-        self._run = []
+        self._keep(self._send >= time)
+        self._forget_fit()
+
+    # -- the window ------------------------------------------------------------------
+    def _keep(self, mask: NDArray[np.bool_]) -> None:
+        ok = np.isfinite(self._delay)
+        leaving = ok & ~mask
+        if np.count_nonzero(leaving) <= np.count_nonzero(ok & mask):
+            self._phasors.remove(self._send[leaving] + self._delay[leaving])
+        else:  # most of the window goes (a change): rebuild from what stays
+            self._phasors.reset(self._send[ok & mask] + self._delay[ok & mask])
+        self._seq, self._send, self._delay = self._seq[mask], self._send[mask], self._delay[mask]
+        self._delivered = int(np.count_nonzero(np.isfinite(self._delay)))
+
+    def _append(self, seq: int, send: float, delay: float) -> None:
+        self._seq = np.append(self._seq, seq)
+        self._send = np.append(self._send, send)
+        self._delay = np.append(self._delay, delay)
+        if math.isfinite(delay):
+            self._delivered += 1
+            self._since_fit += 1
+            self._phasors.add(np.array([send + delay]))
+
+    def _trim(self, now: float) -> None:
+        start = max(now - self.config.window, self._window_start)
+        if self._send.size and float(self._send.min()) < start:
+            self._keep(self._send >= start)
 
     # -- estimation ------------------------------------------------------------------
     def update(self, now: float) -> LatencyEstimate:
@@ -232,100 +274,150 @@ class LatencyMonitor:
         for seq, send in list(self._pending.items()):
             if send + timeout < now:
                 del self._pending[seq]
-                self._fresh.append(_Sample(seq, send, math.nan))
-        fresh, self._fresh = sorted(self._fresh, key=lambda s: s.seq), []
-        since_fit = 0
-        for sample in fresh:
-            self._test_change(sample)
-            self._samples.append(sample)
-            since_fit += 1
-            # many samples at once (a bag, the oracle): the test's prediction keeps up
-            due = self.config.min_samples if self._fit is None else self._refit_every
-            if since_fit >= due and sample is not fresh[-1]:
-                self._trim(sample.send)
-                self._refit()
-                since_fit = 0
+                self._fresh.append((seq, send, math.nan))
+        fresh, self._fresh = sorted(self._fresh), []
+        for seq, send, delay in fresh:
+            self._test_change(send, delay)
+            self._append(seq, send, delay)
+            # many samples at once (a bag, the oracle): the fit keeps up as they come
+            self._trim(send)
+            self._refit_if_due(send)
         self._trim(now)
+        self._refit_if_due(now)
         return self._estimate(now)
 
-    def _trim(self, now: float) -> None:
-        start = max(now - self.config.window, self._window_start)
-        while self._samples and self._samples[0].send < start:
-            self._samples.popleft()
+    def _refit_if_due(self, now: float) -> None:
+        grown = self._delivered >= max(self._fit_count + 1, FIT_GROWTH * self._fit_count)
+        # at most every fit_every, and once an eighth of the window is new (a long window
+        # read at once from a bag or the oracle does not refit every few samples)
+        stale = now - self._fit_time >= self.config.fit_every and self._since_fit >= max(
+            1, self._fit_count // STALE_SHARE
+        )
+        if grown or stale or self._misfit:
+            self._refit(now)
 
-    def _refit(self) -> tuple[TwtFit | None, FloatArray, FloatArray]:
-        """Fit the schedule to the window; (fit, send times, residuals) of its deliveries."""
-        delivered = [s for s in self._samples if math.isfinite(s.delay)]
-        sends = np.array([s.send for s in delivered], dtype=float)
-        delays = np.array([s.delay for s in delivered], dtype=float)
-        fit = fit_twt(sends, delays, self._candidates, self.config.coherence, self.dt)
-        self._fit = fit
-        residuals = delays - (fit.wait(sends) if fit is not None else 0.0)
-        if residuals.size:
-            self._residual_median = float(np.median(residuals))
-            mad = float(np.median(np.abs(residuals - self._residual_median)))
-            self._residual_scale = max(self.config.change_floor, _MAD_TO_SIGMA * mad)
-        return fit, sends, residuals
+    def _delivered_arrays(self) -> tuple[NDArray[np.int64], FloatArray, FloatArray]:
+        ok = np.isfinite(self._delay)
+        return self._seq[ok], self._send[ok], self._delay[ok]
 
-    def _predict(self, send: float) -> float:
-        wait = float(self._fit.wait(np.array([send]))[0]) if self._fit is not None else 0.0
-        return wait + self._residual_median
+    def _waits(self, sends: FloatArray) -> FloatArray:
+        if self._fit is None:
+            return np.zeros_like(sends)
+        return self._fit.wait(sends)
 
-    def _test_change(self, sample: _Sample) -> None:
-        delivered = sum(1 for s in self._samples if math.isfinite(s.delay))
-        if math.isnan(sample.delay) or delivered < self.config.min_samples:
+    def _refit(self, now: float) -> None:
+        """Fit the schedule to the window; the change tests' reference from its residuals."""
+        _, sends, delays = self._delivered_arrays()
+        self.fits += 1
+        self._fit_time, self._fit_count, self._since_fit = now, int(delays.size), 0
+        self._misfit = False
+        lengths = self._phasors.lengths() if self._phasors.count == delays.size else None
+        self._fit = fit_twt(
+            sends, delays, self._candidates, self.config.coherence, self.dt, lengths
+        )
+        residuals = delays - self._waits(sends)
+        if residuals.size == 0:
             return
-        deviation = sample.delay - self._predict(sample.send)
+        self._residual_median = float(np.median(residuals))
+        mad = float(np.median(np.abs(residuals - self._residual_median)))
+        self._residual_scale = max(self.config.change_floor, _MAD_TO_SIGMA * mad)
+        # bursts (lag-1 correlation rho = 1 - p): a residual carries p / (2 - p) of an
+        # independent one (AR(1)); the block spans change_block independent ones. p from
+        # the residuals before the latest block (a shift under way would correlate them);
+        # a correlation within the noise of an independent sample's (2 / sqrt(n)) is none
+        older = max(0, residuals.size - self._block_length)
+        seqs = self._delivered_arrays()[0]
+        burst = lag1_burst_p(seqs[:older], residuals[:older])
+        significant = not math.isnan(burst) and 1.0 - burst > 2.0 / math.sqrt(max(1, older))
+        self._independence = burst / (2.0 - burst) if significant else 1.0
+        self._block_length = min(
+            self._block_capacity, math.ceil(self.config.change_block / self._independence)
+        )
+        reference = np.sort(residuals[: max(0, residuals.size - self._block_length)])
+        q, confidence = self.config.change_quantile, self.config.confidence
+        self._bounds = (
+            order_statistic_bounds(reference, 1.0 - q, confidence)[0],
+            order_statistic_bounds(reference, q, confidence)[1],
+        )
+        if reference.size == 0:
+            self._bounds = (-math.inf, math.inf)
+
+    def _test_change(self, send: float, delay: float) -> None:
+        if math.isnan(delay) or self._delivered < self.config.min_samples:
+            return
+        residual = delay - float(self._waits(np.array([send]))[0])
+        # outlier run
+        deviation = residual - self._residual_median
         limit = self.config.change_threshold * self._residual_scale
         sign = (deviation > limit) - (deviation < -limit)
+        self._misfit = sign != 0
         if sign == 0 or (self._run and sign != self._run_sign):
             self._run = []
-        if sign == 0:
-            return
-        self._run.append(sample)
-        self._run_sign = sign
-        if len(self._run) >= self.config.change_count:
-            first = self._run[0]
-            self.changes += 1
-            self.change_times.append(first.send)
-            self._window_start = first.send
-            kept = [s for s in self._samples if s.send >= first.send]
-            self._samples = deque(kept)
-            self._fit = None
-            self._residual_median = 0.0
-            self._residual_scale = self.config.change_floor
-            self._run = []
+        if sign != 0:
+            self._run.append(send)
+            self._run_sign = sign
+            if len(self._run) >= self.config.change_count:
+                self._declare(self._run[0])
+                return
+        # exceedance count against the reference's quantile bounds
+        low, high = self._bounds
+        self._block.append(((residual > high) - (residual < low), send))
+        latest = list(self._block)[-self._block_length :]
+        for side in (1, -1):
+            flagged = [s for flag, s in latest if flag == side]
+            if len(flagged) * self._independence >= self._critical:
+                self._declare(flagged[0])
+                return
+
+    def _declare(self, first: float) -> None:
+        """A change whose first deviating delivery was sent at ``first`` [s]."""
+        self.changes += 1
+        self.change_times.append(first)
+        self._window_start = first
+        self._keep(self._send >= first)
+        self._forget_fit()
+
+    def _pending_change(self) -> bool:
+        if self._run:
+            return True
+        near = max(1, self._critical - PENDING_MARGIN)
+        latest = list(self._block)[-self._block_length :]
+        return any(
+            sum(1 for flag, _ in latest if flag == side) * self._independence >= near
+            for side in (1, -1)
+        )
+
+    def _last_change(self) -> float:
+        return self.change_times[-1] if self.change_times else math.nan
 
     def _estimate(self, now: float) -> LatencyEstimate:
         config = self.config
-        samples = list(self._samples)
-        delays = np.array([s.delay for s in samples], dtype=float)
-        ok = np.isfinite(delays)
-        d = delays[ok]
-        seqs = np.array([s.seq for s in samples], dtype=np.int64)[ok]
-        n, lost = int(d.size), int(np.count_nonzero(~ok))
+        seqs, sends, d = self._delivered_arrays()
+        n, lost = int(d.size), int(self._delay.size - d.size)
         nan = math.nan
         loss_low, loss_high = wilson_interval(lost, n + lost, config.confidence)
         loss_rate = lost / (n + lost) if n + lost else nan
+        pending = self._pending_change()
         if n == 0:
             empty: dict[str, Any] = {f.name: nan for f in fields(LatencyEstimate)}
             empty.update(time=now, source=config.source, valid=False, samples=0, lost=lost)
             empty.update(loss_rate=loss_rate, loss_low=loss_low, loss_high=loss_high)
             empty.update(twt_aliased=False, changes=self.changes, last_change=self._last_change())
-            empty.update(change_pending=bool(self._run))
+            empty.update(change_pending=pending)
             return LatencyEstimate(**empty)
         mean = float(d.mean())
         z = NormalDist().inv_cdf(0.5 + config.confidence / 2.0)
         half = z * float(d.std(ddof=1)) / math.sqrt(n) if n > 1 else math.inf
         ordered = np.sort(d)
-        p50, p99 = (float(v) for v in np.percentile(d, [50.0, 99.0]))
+        p50, p99 = sorted_quantile(ordered, 0.5), sorted_quantile(ordered, 0.99)
         p99_low, p99_high = order_statistic_bounds(ordered, 0.99, config.confidence)
         deviations = np.sort(np.abs(d - mean))
-        delta = float(np.percentile(deviations, 99.0))
+        delta = sorted_quantile(deviations, 0.99)
         delta_low, delta_high = order_statistic_bounds(deviations, 0.99, config.confidence)
-        fit, _, residuals = self._refit()
+        fit = self._fit
+        residuals = d - self._waits(sends)
         residual_mean = float(residuals.mean())
-        residual_delta = float(np.percentile(np.abs(residuals - residual_mean), 99.0))
+        residual_delta = sorted_quantile(np.sort(np.abs(residuals - residual_mean)), 0.99)
         predicted = (mean, p99, delta)
         if fit is not None:
             predicted = self._predicted(fit, residuals, now)
@@ -361,11 +453,8 @@ class LatencyMonitor:
             residual_delta_p99=residual_delta,
             changes=self.changes,
             last_change=self._last_change(),
-            change_pending=bool(self._run),
+            change_pending=pending,
         )
-
-    def _last_change(self) -> float:
-        return self.change_times[-1] if self.change_times else math.nan
 
     def _predicted(
         self, fit: TwtFit, residuals: FloatArray, now: float
@@ -375,9 +464,9 @@ class LatencyMonitor:
         count = max(1, round(PREDICTION_WINDOWS * self.config.window / self.dt))
         future = last + self.dt * np.arange(1, count + 1, dtype=float)
         # each distinct wait once: repeating the residuals for equal waits would only
-        # move numpy's interpolated percentiles towards the extremes
+        # move the interpolated percentiles towards the extremes
         waits = np.unique(np.round(fit.wait(future), 9))
-        delays = (waits[:, None] + residuals[None, :]).ravel()
+        delays = np.sort((waits[:, None] + residuals[None, :]).ravel())
         mean = float(delays.mean())
-        p99 = float(np.percentile(delays, 99.0))
-        return mean, p99, float(np.percentile(np.abs(delays - mean), 99.0))
+        p99 = sorted_quantile(delays, 0.99)
+        return mean, p99, sorted_quantile(np.sort(np.abs(delays - mean)), 0.99)

@@ -66,8 +66,24 @@ class MonitorConfig(Section):
         3, "consecutive outliers of one sign that declare a change", low=1, high=1000
     )
     change_floor: float = setting(
-        0.002, "least deviation scale of the change test", "s", low=0.0, high=1.0
+        0.002, "least deviation scale of the outlier-run change test", "s", low=0.0, high=1.0
     )
+    change_quantile: float = setting(
+        0.75, "the exceedance test compares new residuals with this quantile's confidence "
+        "bounds in the window (and those of 1 - it)", low=0.5, high=0.99, low_open=True,
+    )  # fmt: skip
+    change_block: int = setting(
+        10, "the exceedance test counts over this many latest deliveries", low=3, high=1000
+    )
+    change_alpha: float = setting(
+        1e-4, "false-alarm level of one exceedance count (binomial tail)", low=0.0, high=0.5,
+        low_open=True,
+    )  # fmt: skip
+    fit_every: float = setting(
+        1.0, "refit the TWT schedule at most this often once it fits (and whenever the "
+        "delivered commands in the window grew by half since the last fit)", "s", low=0.0,
+        high=600.0,
+    )  # fmt: skip
     adapt: bool = setting(True, "retune the controller from the estimates")
     rate_up: float = setting(
         0.2, "largest rate at which the used delay figures rise", "s/s", low=0.0, high=1000.0

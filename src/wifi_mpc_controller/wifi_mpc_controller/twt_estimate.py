@@ -84,6 +84,54 @@ def resultant_lengths(times: FloatArray, intervals: FloatArray) -> FloatArray:
     return lengths
 
 
+class PhasorSums:
+    """``sum_i exp(2 pi i a_i / T)`` over a changing set of arrivals, per candidate T.
+
+    Adding or removing one arrival costs one phasor per candidate (instead of the
+    whole window's); ``lengths`` is :func:`resultant_lengths` of the set. Rounding
+    accumulates slowly; the monitor rebuilds the sums whenever its window restarts.
+    Angles are taken from the first arrival ever added (the lengths do not depend on
+    the origin; epoch clocks would cost digits).
+    """
+
+    def __init__(self, candidates: FloatArray) -> None:
+        self._frequencies = (2.0 * math.pi) / np.asarray(candidates, dtype=float)
+        self._sum = np.zeros(self._frequencies.size, dtype=complex)
+        self._origin = math.nan
+        self.count = 0
+
+    def _phasors(self, arrivals: FloatArray) -> NDArray[np.complex128]:
+        times = np.asarray(arrivals, dtype=float)
+        if math.isnan(self._origin):
+            self._origin = float(times[0])
+        angles = np.outer(times - self._origin, self._frequencies)
+        total: NDArray[np.complex128] = np.exp(1j * angles).sum(axis=0)
+        return total
+
+    def add(self, arrivals: FloatArray) -> None:
+        """Arrivals [s] joining the set."""
+        if len(arrivals):
+            self._sum += self._phasors(arrivals)
+            self.count += len(arrivals)
+
+    def remove(self, arrivals: FloatArray) -> None:
+        """Arrivals [s] leaving the set (each added before)."""
+        if len(arrivals):
+            self._sum -= self._phasors(arrivals)
+            self.count -= len(arrivals)
+
+    def reset(self, arrivals: FloatArray) -> None:
+        """The set is exactly ``arrivals`` [s] (sums rebuilt)."""
+        self._sum[:] = 0.0
+        self.count = 0
+        self.add(arrivals)
+
+    def lengths(self) -> FloatArray:
+        """Mean resultant length per candidate, in [0, 1] (zeros for an empty set)."""
+        result: FloatArray = np.abs(self._sum) / max(1, self.count)
+        return result
+
+
 def candidate_intervals(low: float, high: float, step: float) -> FloatArray:
     """The grid ``low, low + step, ..., high`` of candidate wake intervals [s]."""
     count = math.floor((high - low) / step + 1e-9) + 1
@@ -97,6 +145,7 @@ def fit_twt(
     candidates: FloatArray,
     coherence: float,
     control_period: float,
+    lengths: FloatArray | None = None,
 ) -> TwtFit | None:
     """The wake schedule of delivered commands (see the module docstring); None if none fits.
 
@@ -106,6 +155,9 @@ def fit_twt(
         candidates: increasing candidate intervals [s] (:func:`candidate_intervals`).
         coherence: least mean resultant length of a fit, in (0, 1).
         control_period: h [s] (for ``aliased``).
+        lengths: ``resultant_lengths`` of the arrivals ``send_times + delays`` over
+            ``candidates`` when the caller keeps them (the monitor sums the phasors
+            incrementally, :class:`PhasorSums`); None: computed here.
     """
     sends = np.asarray(send_times, dtype=float)
     arrivals = sends + np.asarray(delays, dtype=float)
@@ -115,7 +167,8 @@ def fit_twt(
     # error of the interval has moved it least
     origin = float(arrivals.max())
     relative = arrivals - origin
-    lengths = resultant_lengths(relative, candidates)
+    if lengths is None:
+        lengths = resultant_lengths(relative, candidates)
     padded = np.concatenate([[-1.0], lengths, [-1.0]])
     peaks = np.flatnonzero(
         (lengths >= coherence) & (lengths >= padded[:-2]) & (lengths >= padded[2:])
