@@ -35,14 +35,17 @@ the last detected change):
     e.g. 8 -> 32 stations): of the last ``change_block`` residuals, the count
     above the upper confidence bound (level ``confidence``) of the reference's
     ``change_quantile`` quantile, or below the lower bound of its ``1 -
-    change_quantile`` quantile; the reference is the window less that block.
+    change_quantile`` quantile; the reference is the residuals tested since the
+    last change (at most ``change_reference`` seconds; each against the fit in
+    force when it came) less that block, the residuals rounded to
+    ``change_resolution`` (float noise of the stamps is no deviation).
     While nothing changed each residual exceeds with probability at most ``1 -
     change_quantile`` (distribution-free), so a count whose binomial tail is
     below ``change_alpha`` declares a change. No absolute floor: the bounds are
     the window's own. Bursts correlate the residuals: with the window's burst
     parameter p a residual counts as ``p / (2 - p)`` of an independent one (the
     AR(1) effective sample size), and the block grows to ``change_block`` such
-    (at most half the window).
+    (at most half the reference).
 
   Either declares a change at the first deviating delivery, and the window
   restarts there. Loss-rate changes are not tested.
@@ -192,8 +195,10 @@ class LatencyMonitor:
         self.fits = 0
         """TWT fits attempted (the expensive step; see the module docstring)."""
         self._window_start = -math.inf
-        # the exceedance block never takes more than half the window's commands
-        self._block_capacity = max(config.change_block, round(config.window / self.dt / 2))
+        # the exceedance block never takes more than half the reference's commands
+        self._block_capacity = max(
+            config.change_block, round(config.change_reference / self.dt / 2)
+        )
         self._forget_fit()
 
     def _forget_fit(self) -> None:
@@ -206,6 +211,9 @@ class LatencyMonitor:
         self._residual_median = 0.0
         self._residual_scale = self.config.change_floor
         self._bounds = (-math.inf, math.inf)
+        # the exceedance test's reference: (seq, send, residual) of the deliveries tested
+        # since the last change, each against the fit in force when it came
+        self._reference: deque[tuple[int, float, float]] = deque()
         self._run: list[float] = []  # send times of the outliers under way
         self._run_sign = 0
         self._block: deque[tuple[int, float]] = deque(maxlen=self._block_capacity)
@@ -277,7 +285,7 @@ class LatencyMonitor:
                 self._fresh.append((seq, send, math.nan))
         fresh, self._fresh = sorted(self._fresh), []
         for seq, send, delay in fresh:
-            self._test_change(send, delay)
+            self._test_change(seq, send, delay)
             self._append(seq, send, delay)
             # many samples at once (a bag, the oracle): the fit keeps up as they come
             self._trim(send)
@@ -321,12 +329,23 @@ class LatencyMonitor:
         self._residual_median = float(np.median(residuals))
         mad = float(np.median(np.abs(residuals - self._residual_median)))
         self._residual_scale = max(self.config.change_floor, _MAD_TO_SIGMA * mad)
+        self._update_reference(now)
+
+    def _update_reference(self, now: float) -> None:
+        """The exceedance test's bounds and block from the reference (module docstring)."""
+        start = max(now - self.config.change_reference, self._window_start)
+        while self._reference and self._reference[0][1] < start:
+            self._reference.popleft()
+        if not self._reference:
+            self._bounds = (-math.inf, math.inf)
+            return
+        seqs = np.fromiter((r[0] for r in self._reference), dtype=np.int64)
+        residuals = np.fromiter((r[2] for r in self._reference), dtype=float)
         # bursts (lag-1 correlation rho = 1 - p): a residual carries p / (2 - p) of an
         # independent one (AR(1)); the block spans change_block independent ones. p from
         # the residuals before the latest block (a shift under way would correlate them);
         # a correlation within the noise of an independent sample's (2 / sqrt(n)) is none
         older = max(0, residuals.size - self._block_length)
-        seqs = self._delivered_arrays()[0]
         burst = lag1_burst_p(seqs[:older], residuals[:older])
         significant = not math.isnan(burst) and 1.0 - burst > 2.0 / math.sqrt(max(1, older))
         self._independence = burst / (2.0 - burst) if significant else 1.0
@@ -342,10 +361,14 @@ class LatencyMonitor:
         if reference.size == 0:
             self._bounds = (-math.inf, math.inf)
 
-    def _test_change(self, send: float, delay: float) -> None:
+    def _test_change(self, seq: int, send: float, delay: float) -> None:
         if math.isnan(delay) or self._delivered < self.config.min_samples:
             return
         residual = delay - float(self._waits(np.array([send]))[0])
+        # to the clocks' resolution: float noise of the stamps is no deviation
+        resolution = self.config.change_resolution
+        if resolution > 0.0:
+            residual = round(residual / resolution) * resolution
         # outlier run
         deviation = residual - self._residual_median
         limit = self.config.change_threshold * self._residual_scale
@@ -362,6 +385,8 @@ class LatencyMonitor:
         # exceedance count against the reference's quantile bounds
         low, high = self._bounds
         self._block.append(((residual > high) - (residual < low), send))
+        if self._fit_count >= self.config.min_samples:  # a model of the link is in force
+            self._reference.append((seq, send, residual))
         latest = list(self._block)[-self._block_length :]
         for side in (1, -1):
             flagged = [s for flag, s in latest if flag == side]

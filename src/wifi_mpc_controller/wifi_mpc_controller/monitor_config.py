@@ -79,6 +79,15 @@ class MonitorConfig(Section):
         1e-4, "false-alarm level of one exceedance count (binomial tail)", low=0.0, high=0.5,
         low_open=True,
     )  # fmt: skip
+    change_reference: float = setting(
+        60.0, "the exceedance test's reference: the deliveries since the last change, at "
+        "most this long (long enough to have seen the link's bursts)", "s", low=0.0,
+        high=3600.0, low_open=True,
+    )  # fmt: skip
+    change_resolution: float = setting(
+        1e-6, "residuals are rounded to this before the exceedance test (clock resolution)",
+        "s", low=0.0, high=0.01,
+    )  # fmt: skip
     fit_every: float = setting(
         1.0, "refit the TWT schedule at most this often once it fits (and whenever the "
         "delivered commands in the window grew by half since the last fit)", "s", low=0.0,
