@@ -4,6 +4,7 @@
     design --stas 8 --twt-interval 0.1            # statistics from wifi6_link_emulator
     design --paper                                # the paper's two configurations (Table I)
     design --from-bag results/graph/S2_real_.../bag  # monitor + TWT advice from a recorded run
+    design --from-bag BAG --oracle                   # the same from the emulator's records
 
 Given d_bar, delta_P99 (and optionally the absolute P99 and the burst parameter
 p) it prints L_u, the feasibility verdict of eq. (8), the tube margins of both
@@ -289,7 +290,10 @@ def _parser() -> cli.ArgumentParser:
     )
     parser.add_argument("--scenario", help="the bag's scenario (default <bag>/../scenario.yaml)")
     parser.add_argument(
-        "--source", default="oracle", help="monitor source for --from-bag (oracle: /wifi/latency)"
+        "--oracle",
+        action="store_true",
+        help="--from-bag from the emulator's /wifi/latency records (the oracle) instead of "
+        "what the controller side observes (its sends and the robot's echoes)",
     )
     parser.add_argument("--omega-max", type=float, default=2.0, help="[rad/s]")
     parser.add_argument("--v-max", type=float, default=0.8, help="[m/s]")
@@ -302,7 +306,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         require_int("--packets", args.packets, 1, 10_000_000)
         if args.from_bag is not None:
-            report = advise_from_bag(args.from_bag, args.scenario, args.source, args.packets)
+            source = "oracle" if args.oracle else "feedback"
+            report = advise_from_bag(args.from_bag, args.scenario, source, args.packets)
             print(format_bag_advice(report))
             return 0
         config = ControllerConfig.from_dict(

@@ -9,9 +9,11 @@ sent at the run's own send offsets after the tick, the calibration's packets and
 statistics) over one interval of offsets; the expected figures are the model's
 at the advised point and at the measured schedule.
 
-Sources: ``oracle`` reads the emulator's ``/wifi/latency`` records of the command
-link (what the run's link did; labelled so), ``feedback`` the plant's reports of
-the commands it received (``/plant/cmd_reports``, when the run recorded them).
+Sources: ``feedback`` (the default) what the controller side observes
+(:mod:`wifi_nmpc_bringup.bags.commands`: its own sends on ``wifi/cmd_vel_tx`` and the
+robot's echoes on ``plant/cmd_received``, matched by value); ``oracle``
+(``design --from-bag BAG --oracle``) the emulator's ``/wifi/latency`` records of the
+command link (what the run's link did; labelled so in the report).
 
 All times [s].
 """
@@ -35,6 +37,7 @@ from wifi_mpc_controller.advice import TwtAdvice, twt_advice
 from wifi_mpc_controller.monitor import LatencyEstimate, LatencyMonitor
 from wifi_mpc_controller.monitor_config import MonitorConfig
 from wifi_nmpc_bringup.bags.analysis import read_bag_data, scenario_for_bag
+from wifi_nmpc_bringup.bags.commands import feedback_commands
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.errors import BagError
 from wifi_nmpc_common.rng import child_rng
@@ -144,12 +147,19 @@ def monitor_from_records(
 def bag_commands(path: Path, source: str) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(send times, arrival times or NaN, tick times) of a bag's commands, node clock [s].
 
-    The ticks are the controller's status ``tick_time`` (in real time its timer, not
-    ``t0 + k h``).
+    ``feedback``: :func:`~wifi_nmpc_bringup.bags.commands.feedback_commands`;
+    ``oracle``: the ``/wifi/latency`` records. The ticks are the controller's status
+    ``tick_time`` (in real time its timer, not ``t0 + k h``).
+
+    Raises:
+        BagError: the bag lacks what the source needs, or ``source`` is unknown.
     """
-    data = read_bag_data(path)
+    if source == "feedback":
+        log = feedback_commands(path)
+        return log.sends, log.arrivals, log.ticks
     if source != "oracle":
-        raise BagError(f"{path}: monitor.source {source!r} from a bag: only 'oracle' is recorded")
+        raise BagError(f"{path}: monitor source must be 'feedback' or 'oracle', got {source!r}")
+    data = read_bag_data(path)
     records = sorted((r for r in data.records if r.link_index == CMD_LINK), key=lambda r: r.seq)
     ticks = np.array(
         sorted(float(s[StatusKey.TICK_TIME]) for s in data.status if StatusKey.TICK_TIME in s)
@@ -168,7 +178,7 @@ def advise_from_commands(
     arrivals: FloatArray,
     ticks: FloatArray,
     scenario: Scenario,
-    source: str = "oracle",
+    source: str = "feedback",
     packets: int = 1000,
 ) -> BagAdvice:
     """The monitor's estimate, its advice and the model's figures for a run's commands.
@@ -201,7 +211,7 @@ def advise_from_commands(
 def advise_from_bag(
     path: Path,
     scenario: Scenario | str | Path | None = None,
-    source: str = "oracle",
+    source: str = "feedback",
     packets: int = 1000,
 ) -> BagAdvice:
     """:func:`advise_from_commands` for a recorded run (its scenario beside the bag)."""
@@ -215,7 +225,11 @@ def format_bag_advice(report: BagAdvice) -> str:
     """The report as text."""
     e, ms = report.estimate, 1e3
     offsets = report.send_offsets
-    label = "oracle: the emulator's records" if report.source == "oracle" else report.source
+    label = (
+        "oracle: the emulator's /wifi/latency records"
+        if report.source == "oracle"
+        else "feedback: the controller's sends and the robot's echoes"
+    )
     lines = [
         f"== latency monitor ({label}): {report.commands} commands, last window "
         f"{e.samples} delivered, {e.lost} lost",

@@ -1,0 +1,137 @@
+"""A recorded run's commands as the controller side saw them: sends, echoes, ticks.
+
+What a real deployment has without the emulator's records (``design --from-bag``'s
+default, source ``feedback``):
+
+* the controller's own sends: each command on ``wifi/cmd_vel_tx`` (controller ->
+  link), timed by the recorder's receipt (the bag's log time: the publish instant
+  plus the DDS latency to the recorder, which the link's own receipt shares); when
+  that topic is not in the bag, the status's ``send_time`` (the tick plus the
+  nominal send offset, not the publish instant) and its command (9 digits);
+* the robot's echo of each command it received (``plant/cmd_received``,
+  TwistStamped stamped at the arrival, node clock), matched to the send by the
+  command's values as the controller node does (floats cross the link bit for bit;
+  of two equal commands in flight the older counts as lost);
+* the controller's ticks (the status's ``tick_time``).
+
+Packetized runs (``graph.command: plan``) have no echo: the plant echoes Twist
+commands only.
+
+All times [s] on the node clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from wifi_nmpc_bringup.bags.bagfile import bag_namespace, bag_topics, read_messages
+from wifi_nmpc_common.errors import BagError
+from wifi_nmpc_common.wire import (
+    CMD_RECEIVED_TOPIC,
+    CMD_TX_TOPIC,
+    NS,
+    STATUS_TOPIC,
+    StatusKey,
+    resolve_topic,
+    stamp_to_ns,
+)
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CommandLog:
+    """Sends, arrivals (NaN: no echo) and ticks of a run's commands [s]; ``send_clock``
+    says where the send times come from (``recorder`` or ``status``)."""
+
+    sends: FloatArray
+    arrivals: FloatArray
+    ticks: FloatArray
+    send_clock: str
+
+
+def _twist_values(message: object) -> tuple[float, float]:
+    twist = getattr(message, "twist", message)  # TwistStamped or Twist
+    return float(twist.linear.x), float(twist.angular.z)  # type: ignore[attr-defined]
+
+
+def _digits(value: float) -> float:
+    """``value`` as the status writes it (9 significant digits)."""
+    return float(f"{value:.9g}")
+
+
+def match_echoes(
+    sends: list[tuple[float, tuple[float, float]]], echoes: list[tuple[float, tuple[float, float]]]
+) -> FloatArray:
+    """Arrival time of each send (NaN: lost) from echoes matched by value [s].
+
+    An echo belongs to the newest send of its values before the echo's arrival not
+    matched yet; older sends of the same values still waiting are lost.
+    """
+    arrivals = np.full(len(sends), math.nan)
+    waiting: dict[tuple[float, float], int] = {}
+    events = [(t, 0, i) for i, (t, _) in enumerate(sends)]
+    events += [(t, 1, i) for i, (t, _) in enumerate(echoes)]
+    for _, kind, index in sorted(events):
+        if kind == 0:
+            waiting[sends[index][1]] = index
+        else:
+            arrival, values = echoes[index]
+            seq = waiting.pop(values, None)
+            if seq is not None:
+                arrivals[seq] = arrival
+    return arrivals
+
+
+def feedback_commands(path: Path) -> CommandLog:
+    """The run's commands from its sends and the robot's echoes (module docstring).
+
+    Raises:
+        BagError: the bag has no echoes or no statuses (names what is missing).
+    """
+    topics = bag_topics(path)
+    namespace = bag_namespace(topics)
+    tx, echo, status = (
+        resolve_topic(name, namespace) for name in (CMD_TX_TOPIC, CMD_RECEIVED_TOPIC, STATUS_TOPIC)
+    )
+    if echo not in topics:
+        raise BagError(
+            f"{path}: no robot echoes ({echo}; a packetized run has none): "
+            "use --oracle for the emulator's records"
+        )
+    sends: list[tuple[float, tuple[float, float]]] = []
+    echoes: list[tuple[float, tuple[float, float]]] = []
+    statuses: list[tuple[float, float, tuple[float, float]]] = []  # tick, send, values
+    for item in read_messages(path, [tx, echo, status]):
+        if item.topic == tx:
+            sends.append((item.timestamp_ns / NS, _twist_values(item.message)))
+        elif item.topic == echo:
+            stamp = stamp_to_ns(item.message.header.stamp) / NS
+            echoes.append((stamp, _twist_values(item.message)))
+        else:
+            for entry in item.message.status:
+                values = {kv.key: kv.value for kv in entry.values}
+                try:
+                    tick = float(values[StatusKey.TICK_TIME])
+                    send = float(values[StatusKey.SEND_TIME])
+                    command = (float(values[StatusKey.V]), float(values[StatusKey.OMEGA]))
+                except (KeyError, ValueError):
+                    continue  # the monitor's status, or a forged one
+                statuses.append((tick, send, command))
+    if not statuses:
+        raise BagError(f"{path}: needs the controller's statuses ({status}) with tick times")
+    ticks = np.array(sorted(s[0] for s in statuses))
+    clock = "recorder"
+    if not sends:  # the tx topic was not recorded: the statuses' nominal send times,
+        # whose commands are written to 9 digits: the echoes are compared so too
+        sends, clock = [(send, command) for _, send, command in statuses], "status"
+        echoes = [(t, (_digits(v), _digits(w))) for t, (v, w) in echoes]
+    sends.sort(key=lambda s: s[0])
+    arrivals = match_echoes(sends, echoes)
+    times = np.array([t for t, _ in sends], dtype=float)
+    return CommandLog(times, arrivals, ticks, clock)
