@@ -139,3 +139,21 @@ def test_the_monitor_retunes_the_effect_time_prediction_after_a_switch() -> None
     status = online.status_values()
     assert status[MonitorKey.USED_WAKE_INTERVAL] == used.wake_interval
     assert status[MonitorKey.USED_SERVICE_SPREAD] == used.service_spread
+
+
+def test_a_renegotiated_schedule_is_predicted_at_once() -> None:
+    controller = make_controller(wireless(), [(0.0, 0.0, 0.15)], 0.1)
+    config = dataclasses.replace(CONFIG, advice_after=1.0)
+    online = OnlineMonitor(config, H, DelayFigures(SERVICE, 0.001, 0.001), retuner_for(controller))
+    link = dataclasses.replace(ALIGNED, phase=0.04)  # misaligned: every command waits
+    for k in range(40):
+        now = k * H
+        online.tick(now)
+        online.sent(k, now + SEND)
+        online.received(k, link.release_time(now + SEND) + SERVICE)
+    advice = online.advice
+    assert advice is not None and not advice.aligned_now
+    online.renegotiated(4.0)
+    used = controller.config.timing
+    assert used.wake_interval == advice.interval and used.phase == advice.wake_time
+    assert used.release_time(4.1 + SEND) == pytest.approx(4.1 + SEND)  # goes at once

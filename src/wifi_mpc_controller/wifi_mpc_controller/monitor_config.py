@@ -76,7 +76,7 @@ class MonitorConfig(Section):
         10, "the exceedance test counts over this many latest deliveries", low=3, high=1000
     )
     change_alpha: float = setting(
-        1e-4, "false-alarm level of one exceedance count (binomial tail)", low=0.0, high=0.5,
+        1e-5, "false-alarm level of one exceedance count (binomial tail)", low=0.0, high=0.5,
         low_open=True,
     )  # fmt: skip
     change_reference: float = setting(

@@ -172,10 +172,25 @@ class OnlineMonitor:
         return monitor_values(self.status_values())
 
     def renegotiated(self, time: float) -> None:
-        """The link's schedule changed at ``time`` [s] (the advice was applied): start over."""
+        """The link's schedule changed at ``time`` [s] (the advice was applied): start over.
+
+        A wireless-aware controller predicts with the advised schedule at once (the
+        station asked for it), until the restarted monitor measures it.
+        """
         self.monitor.restart(time)
         self._first_tick = time
-        self.advice = None
+        advice, self.advice = self.advice, None
+        if advice is None or self.timing_adapter is None or self.timed is None:
+            return
+        timing = dataclasses.replace(
+            self.timing_adapter.timing,
+            wake_interval=advice.interval,
+            wake_duration=advice.duration,
+            phase=max(0.0, advice.wake_time),
+        )
+        if self.timed.retune_timing(timing):
+            self.timing_adapter.adopted(timing)
+            self.retunes += 1
 
     @property
     def figures(self) -> DelayFigures:
