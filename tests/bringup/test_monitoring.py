@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,8 @@ from wifi_nmpc_bringup.batch.loop import run_rollout
 from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.experiments.switch import convergence_times, segment_truth
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "src" / "wifi_nmpc_bringup" / "scenarios"
 
 
 @pytest.mark.parametrize("source", ["feedback", "oracle"])
@@ -47,3 +51,28 @@ def test_a_watching_monitor_changes_nothing_in_the_run() -> None:
     assert np.array_equal(plain.states, seen.states)
     assert np.array_equal(plain.delays, seen.delays, equal_nan=True)
     assert "monitor" in seen.extra and "monitor" not in plain.extra
+
+
+def test_the_wireless_aware_controller_predicts_with_the_measured_schedule() -> None:
+    """S2switch_w: after the switch the controller's timing is the link's 190 ms schedule,
+    its effect-time prediction error falls from a whole wait to the service spread."""
+    scenario = load_scenario(SCENARIOS / "S2switch_w.yaml").replace(steps=160)
+    resolved, _ = calibrated_scenario(scenario)
+    result = run_rollout(resolved, 0)
+    watch = result.extra["monitor"]
+    trace = {name: np.asarray(values) for name, values in watch["trace"].items()}
+    before = trace["time"] < 10.0
+    assert np.all(trace["used_wake_interval"][before] == pytest.approx(0.1))
+    assert trace["used_wake_interval"][-1] == pytest.approx(0.19, abs=5e-4)
+    assert watch["timing_refused"] == 0 and watch["retunes"] >= 1
+    arrival = result.send_times + result.delays
+    error = np.abs(result.extra["effect_times"] - arrival)
+    late = (result.send_times >= 12.0) & result.delivered
+    assert float(np.max(error[late])) < 0.01  # was a wait of up to 188 ms unretuned
+    fixed = resolved.replace(
+        monitor=MonitorConfig.from_dict({**resolved.monitor.to_dict(), "adapt": False})
+    )
+    unretuned = run_rollout(fixed, 0)
+    error_fixed = np.abs(unretuned.extra["effect_times"] - unretuned.send_times - unretuned.delays)
+    assert float(np.max(error_fixed[late])) > 0.1
+    assert result.metrics.violation_rate == 0.0
