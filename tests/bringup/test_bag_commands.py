@@ -23,6 +23,7 @@ STAMPED = "geometry_msgs/msg/TwistStamped"
 DIAGNOSTICS = "diagnostic_msgs/msg/DiagnosticArray"
 SEND_OFFSET = 0.002
 ORIGIN = 100.0  # [s] the node clock at the first tick
+SOLVE = 0.001  # [s] the solve time the statuses carry
 
 
 class _Messages:
@@ -54,7 +55,7 @@ class _Messages:
         pair = self.types["diagnostic_msgs/msg/KeyValue"]
         status = ControllerStatus(
             tick=k, tick_ns=round(tick * NS), send_ns=round(send * NS), odom_ns=round(tick * NS),
-            solve_time=0.001, success=True, fallback="", cost=0.0, v=v, omega=omega,
+            solve_time=SOLVE, success=True, fallback="", cost=0.0, v=v, omega=omega,
         )  # fmt: skip
         values = status.to_values()
         entry = self.types["diagnostic_msgs/msg/DiagnosticStatus"](
@@ -85,21 +86,26 @@ def model_run(commands: int = 120) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     return ticks, sends, arrivals, values
 
 
-def write_run(path: Path, echoes: bool = True, tx: bool = True) -> tuple[np.ndarray, ...]:
+def write_run(
+    path: Path, echoes: bool = True, nominal: float | None = None, clock: bool = False
+) -> tuple[np.ndarray, ...]:
+    """The model run as a bag: statuses (send_time: the send, or tick + ``nominal``),
+    the commands on the tx topic (logged late, as a loaded recorder does) and echoes."""
     ticks, sends, arrivals, values = model_run()
     messages = _Messages()
     writer = BagWriter(path)
     writer.add_topic("/controller/status", DIAGNOSTICS)
-    if tx:
-        writer.add_topic("/wifi/cmd_vel_tx", TWIST)
+    writer.add_topic("/wifi/cmd_vel_tx", TWIST)
+    if clock:  # a simulated-time run (no message needed: the topic says it)
+        writer.add_topic("/clock", "rosgraph_msgs/msg/Clock")
     if echoes:
         writer.add_topic("/plant/cmd_received", STAMPED)
     events = []
     for k, (tick, send, arrival) in enumerate(zip(ticks, sends, arrivals, strict=True)):
         v, omega = (float(x) for x in values[k])
-        events.append((tick, "/controller/status", messages.status(k, tick, send, v, omega)))
-        if tx:
-            events.append((send, "/wifi/cmd_vel_tx", messages.twist(v, omega)))
+        stated = send if nominal is None else tick + nominal
+        events.append((tick, "/controller/status", messages.status(k, tick, stated, v, omega)))
+        events.append((send + 0.03, "/wifi/cmd_vel_tx", messages.twist(v, omega)))
         if echoes and math.isfinite(arrival):
             events.append((arrival, "/plant/cmd_received", messages.echo(v, omega, arrival)))
     for time, topic, data in sorted(events, key=lambda e: e[0]):
@@ -111,7 +117,6 @@ def write_run(path: Path, echoes: bool = True, tx: bool = True) -> tuple[np.ndar
 def test_the_sends_and_echoes_of_a_bag_give_the_runs_delays(tmp_path: Path) -> None:
     ticks, sends, arrivals = write_run(tmp_path / "bag")
     log = feedback_commands(tmp_path / "bag")
-    assert log.send_clock == "recorder"
     assert np.allclose(log.sends, sends, atol=1e-9, rtol=0.0)
     assert np.array_equal(np.isnan(log.arrivals), np.isnan(arrivals))
     assert np.allclose(log.arrivals, arrivals, atol=1e-9, rtol=0.0, equal_nan=True)
@@ -127,13 +132,15 @@ def test_the_sends_and_echoes_of_a_bag_give_the_runs_delays(tmp_path: Path) -> N
     assert from_bag.estimate.d_bar > 0.03  # the commands waited for the schedule
 
 
-def test_without_the_tx_topic_the_status_send_times_serve(tmp_path: Path) -> None:
-    _, sends, arrivals = write_run(tmp_path / "bag", tx=False)
-    log = feedback_commands(tmp_path / "bag")
-    assert log.send_clock == "status"  # the statuses' send times
-    assert np.allclose(log.sends, sends, atol=1e-9, rtol=0.0)
-    # the status carries the command to 9 digits: the echoes still find their sends
+def test_the_send_is_the_solve_when_later_than_the_nominal_send(tmp_path: Path) -> None:
+    """Real time: the status's send_time is the tick; the command leaves after the solve."""
+    ticks, _, arrivals = write_run(tmp_path / "real", nominal=0.0)
+    log = feedback_commands(tmp_path / "real")
+    assert np.allclose(log.sends, ticks + SOLVE, atol=1e-9, rtol=0.0)
     assert np.array_equal(np.isnan(log.arrivals), np.isnan(arrivals))
+    # simulated time (the bag has /clock): the nominal send time, whatever the solve took
+    ticks, _, _ = write_run(tmp_path / "sim", nominal=0.0, clock=True)
+    assert np.allclose(feedback_commands(tmp_path / "sim").sends, ticks, atol=1e-9, rtol=0.0)
 
 
 def test_a_bag_without_echoes_names_the_oracle(

@@ -3,17 +3,20 @@
 What a real deployment has without the emulator's records (``design --from-bag``'s
 default, source ``feedback``):
 
-* the controller's own sends: each command on ``wifi/cmd_vel_tx`` (controller ->
-  link), timed by the recorder's receipt (the bag's log time: the publish instant
-  plus the DDS latency to the recorder, which the link's own receipt shares); when
-  that topic is not in the bag, the status's ``send_time`` (the tick plus the
-  nominal send offset, not the publish instant) and its command (9 digits);
+* the controller's own sends, from its status of each tick: the command (``v``,
+  ``omega``, written to 9 digits) and when it left: in simulated time (the bag has
+  ``/clock``) its ``send_time`` (the command waits for it, and the clock waits for
+  the solve); in real time ``max(send_time, tick_time + solve_time)`` (it leaves
+  when the solve is done, ``send_time`` being the tick);
 * the robot's echo of each command it received (``plant/cmd_received``,
   TwistStamped stamped at the arrival, node clock), matched to the send by the
-  command's values as the controller node does (floats cross the link bit for bit;
+  command's values as the controller node does (compared to the status's 9 digits;
   of two equal commands in flight the older counts as lost);
 * the controller's ticks (the status's ``tick_time``).
 
+Not the recorder's receipt of the commands on ``wifi/cmd_vel_tx``: the recorder runs
+at a lower priority and, in simulated time, stamps a command with the clock it reads
+when the message reaches it (measured on an S3 graph bag: up to tens of ms late).
 Packetized runs (``graph.command: plan``) have no echo: the plant echoes Twist
 commands only.
 
@@ -32,8 +35,8 @@ from numpy.typing import NDArray
 from wifi_nmpc_bringup.bags.bagfile import bag_namespace, bag_topics, read_messages
 from wifi_nmpc_common.errors import BagError
 from wifi_nmpc_common.wire import (
+    CLOCK_TOPIC,
     CMD_RECEIVED_TOPIC,
-    CMD_TX_TOPIC,
     NS,
     STATUS_TOPIC,
     StatusKey,
@@ -46,13 +49,11 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class CommandLog:
-    """Sends, arrivals (NaN: no echo) and ticks of a run's commands [s]; ``send_clock``
-    says where the send times come from (``recorder`` or ``status``)."""
+    """Sends, arrivals (NaN: no echo) and ticks of a run's commands [s]."""
 
     sends: FloatArray
     arrivals: FloatArray
     ticks: FloatArray
-    send_clock: str
 
 
 def _twist_values(message: object) -> tuple[float, float]:
@@ -96,42 +97,37 @@ def feedback_commands(path: Path) -> CommandLog:
     """
     topics = bag_topics(path)
     namespace = bag_namespace(topics)
-    tx, echo, status = (
-        resolve_topic(name, namespace) for name in (CMD_TX_TOPIC, CMD_RECEIVED_TOPIC, STATUS_TOPIC)
-    )
+    echo, status = (resolve_topic(name, namespace) for name in (CMD_RECEIVED_TOPIC, STATUS_TOPIC))
+    simulated = CLOCK_TOPIC in topics  # the graph's clock: recorded in simulated time only
     if echo not in topics:
         raise BagError(
             f"{path}: no robot echoes ({echo}; a packetized run has none): "
             "use --oracle for the emulator's records"
         )
-    sends: list[tuple[float, tuple[float, float]]] = []
     echoes: list[tuple[float, tuple[float, float]]] = []
-    statuses: list[tuple[float, float, tuple[float, float]]] = []  # tick, send, values
-    for item in read_messages(path, [tx, echo, status]):
-        if item.topic == tx:
-            sends.append((item.timestamp_ns / NS, _twist_values(item.message)))
-        elif item.topic == echo:
-            stamp = stamp_to_ns(item.message.header.stamp) / NS
-            echoes.append((stamp, _twist_values(item.message)))
-        else:
-            for entry in item.message.status:
-                values = {kv.key: kv.value for kv in entry.values}
-                try:
-                    tick = float(values[StatusKey.TICK_TIME])
-                    send = float(values[StatusKey.SEND_TIME])
-                    command = (float(values[StatusKey.V]), float(values[StatusKey.OMEGA]))
-                except (KeyError, ValueError):
-                    continue  # the monitor's status, or a forged one
-                statuses.append((tick, send, command))
-    if not statuses:
+    sends: list[tuple[float, tuple[float, float]]] = []
+    ticks: list[float] = []
+    for item in read_messages(path, [echo, status]):
+        if item.topic == echo:
+            v, omega = _twist_values(item.message)
+            arrival = stamp_to_ns(item.message.header.stamp) / NS
+            echoes.append((arrival, (_digits(v), _digits(omega))))
+            continue
+        for entry in item.message.status:
+            values = {kv.key: kv.value for kv in entry.values}
+            try:
+                tick = float(values[StatusKey.TICK_TIME])
+                left = float(values[StatusKey.SEND_TIME])
+                if not simulated:
+                    left = max(left, tick + float(values[StatusKey.SOLVE_TIME]))
+                command = (float(values[StatusKey.V]), float(values[StatusKey.OMEGA]))
+            except (KeyError, ValueError):
+                continue  # the monitor's status, or a forged one
+            ticks.append(tick)
+            sends.append((left, command))
+    if not sends:
         raise BagError(f"{path}: needs the controller's statuses ({status}) with tick times")
-    ticks = np.array(sorted(s[0] for s in statuses))
-    clock = "recorder"
-    if not sends:  # the tx topic was not recorded: the statuses' nominal send times,
-        # whose commands are written to 9 digits: the echoes are compared so too
-        sends, clock = [(send, command) for _, send, command in statuses], "status"
-        echoes = [(t, (_digits(v), _digits(w))) for t, (v, w) in echoes]
     sends.sort(key=lambda s: s[0])
     arrivals = match_echoes(sends, echoes)
     times = np.array([t for t, _ in sends], dtype=float)
-    return CommandLog(times, arrivals, ticks, clock)
+    return CommandLog(times, arrivals, np.array(sorted(ticks)))
