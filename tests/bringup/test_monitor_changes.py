@@ -5,7 +5,7 @@ contention and service alone) sampled on the control timeline, fed to the monito
 tick by tick as the robot's reports come back. The 8 -> 32 STA switch moves the
 delays from d_bar 0.23 ms to 4.1 ms (delta_P99 1.2 -> 6 ms), below the outlier
 test's 2 ms floor; the exceedance test finds it. Measured on this model
-(docs/controller.md, "Change detection"): declared 0.8-1.6 s after the switch in 12
+(docs/controller.md, "Change detection"): declared 1.1-1.3 s after the switch in 12
 of 12 draws; in one hour of each stationary stream (8 STAs, 32 STAs,
 8 STAs with Geometric bursts): 0, 0 and 1 false alarms, at most one per hour.
 """
@@ -25,8 +25,8 @@ from wifi_nmpc_common.rng import child_rng
 
 H = 0.1
 SEND_OFFSET = 0.002
-DETECTION_DELAY = 2.0
-"""Largest time from the switch to the declaration allowed here [s] (measured 0.8-1.6)."""
+DETECTION_DELAY = 1.5
+"""Largest time from the switch to the declaration allowed here [s] (measured 1.1-1.3)."""
 
 
 def link_delays(changes: dict, count: int, seed: int, tag: str) -> np.ndarray:

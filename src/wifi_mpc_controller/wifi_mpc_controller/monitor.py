@@ -33,19 +33,11 @@ the last detected change):
     ``change_floor``);
   - exceedance (a shift of the distribution, however small against the floor,
     e.g. 8 -> 32 stations): of the last ``change_block`` residuals, the count
-    above the upper confidence bound (level ``confidence``) of the reference's
-    ``change_quantile`` quantile, or below the lower bound of its ``1 -
-    change_quantile`` quantile; the reference is the residuals tested since the
-    last change (at most ``change_reference`` seconds; each against the fit in
-    force when it came) less that block, the residuals rounded to
-    ``change_resolution`` (float noise of the stamps is no deviation).
-    While nothing changed each residual exceeds with probability at most ``1 -
-    change_quantile`` (distribution-free), so a count whose binomial tail is
-    below ``change_alpha`` declares a change. No absolute floor: the bounds are
-    the window's own. Bursts correlate the residuals: with the window's burst
-    parameter p a residual counts as ``p / (2 - p)`` of an independent one (the
-    AR(1) effective sample size), and the block grows to ``change_block`` such
-    (at most half the reference).
+    beyond the confidence bounds of the reference's ``change_quantile`` and ``1 -
+    change_quantile`` quantiles, its binomial tail against ``change_alpha``; no
+    absolute floor (docs/controller.md, "Change detection": the reference, the
+    rounding to ``change_resolution``, the burst correction, the freeze while a
+    count is near the critical one).
 
   Either declares a change at the first deviating delivery, and the window
   restarts there. Loss-rate changes are not tested.
@@ -336,6 +328,8 @@ class LatencyMonitor:
         start = max(now - self.config.change_reference, self._window_start)
         while self._reference and self._reference[0][1] < start:
             self._reference.popleft()
+        if self._exceedance_pending():  # a shift under way would enter the reference
+            return
         if not self._reference:
             self._bounds = (-math.inf, math.inf)
             return
@@ -403,8 +397,9 @@ class LatencyMonitor:
         self._forget_fit()
 
     def _pending_change(self) -> bool:
-        if self._run:
-            return True
+        return bool(self._run) or self._exceedance_pending()
+
+    def _exceedance_pending(self) -> bool:
         near = max(1, self._critical - PENDING_MARGIN)
         latest = list(self._block)[-self._block_length :]
         return any(

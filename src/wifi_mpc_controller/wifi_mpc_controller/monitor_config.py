@@ -73,7 +73,7 @@ class MonitorConfig(Section):
         "bounds in the window (and those of 1 - it)", low=0.5, high=0.99, low_open=True,
     )  # fmt: skip
     change_block: int = setting(
-        10, "the exceedance test counts over this many latest deliveries", low=3, high=1000
+        14, "the exceedance test counts over this many latest deliveries", low=3, high=1000
     )
     change_alpha: float = setting(
         1e-5, "false-alarm level of one exceedance count (binomial tail)", low=0.0, high=0.5,
@@ -85,7 +85,8 @@ class MonitorConfig(Section):
         high=3600.0, low_open=True,
     )  # fmt: skip
     change_resolution: float = setting(
-        1e-6, "residuals are rounded to this before the exceedance test (clock resolution)",
+        1e-4, "residuals are rounded to this before the exceedance test: shifts below it do "
+        "not matter to the controller (its figures are ms)",
         "s", low=0.0, high=0.01,
     )  # fmt: skip
     fit_every: float = setting(

@@ -127,10 +127,10 @@ monitor:
   change_floor: 0.002
   # the exceedance test (shifts below the floor, e.g. 8 -> 32 STAs) and the fit's rate
   change_quantile: 0.75
-  change_block: 10
+  change_block: 14
   change_alpha: 1.0e-5
   change_reference: 60.0
-  change_resolution: 1.0e-6
+  change_resolution: 1.0e-4
   fit_every: 1.0
   adapt: false  # the standard NMPC has no delay figures to retune
   rate_up: 0.2
