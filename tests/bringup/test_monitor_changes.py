@@ -63,9 +63,10 @@ def test_eight_to_thirty_two_stations_is_declared_within_the_stated_delay(seed: 
     after = link_delays({"contention": {"n_stations": 32}}, 100, seed, "after")
     monitor, declared = declarations(np.concatenate([before, after]))
     assert monitor.changes == 1 and len(declared) == 1
-    # placed at the first deviating delivery of the count: the switch, a tick or so
-    # before it (an 8-STA delay above the bound), or later ones of the new link
-    assert switch - 0.3 <= monitor.change_times[0] <= declared[0]
+    # placed at the first exceedance of the count: the switch, or within the block
+    # before it (an 8-STA delay above the bound)
+    block = MonitorConfig().change_block * H
+    assert switch - block <= monitor.change_times[0] <= declared[0]
     assert 0.0 < declared[0] - switch <= DETECTION_DELAY
     # the window then holds the new link alone (sends of the last 4 s, the last one
     # not reported yet)
