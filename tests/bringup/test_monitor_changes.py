@@ -7,7 +7,7 @@ delays from d_bar 0.23 ms to 4.1 ms (delta_P99 1.2 -> 6 ms), below the outlier
 test's 2 ms floor; the exceedance test finds it. Measured on this model
 (docs/controller.md, "Change detection"): declared 1.1-1.3 s after the switch in 12
 of 12 draws; in one hour of each stationary stream (8 STAs, 32 STAs,
-8 STAs with Geometric bursts): 0, 0 and 1 false alarms, at most one per hour.
+8 STAs with Geometric bursts): 0, 1 and 1 false alarms, at most one per hour.
 """
 
 from __future__ import annotations
@@ -91,6 +91,6 @@ def test_a_stationary_stream_raises_no_false_alarm(changes: dict, minutes: int) 
     ids=["8sta", "32sta", "8sta-geometric-bursts"],
 )
 def test_an_hour_of_a_stationary_stream_raises_at_most_one_false_alarm(changes: dict) -> None:
-    """The stated rate: at most one false alarm per hour (measured: 0, 0 and 1)."""
+    """The stated rate: at most one false alarm per hour (measured: 0, 1 and 1)."""
     monitor, _ = declarations(link_delays(changes, round(3600 / H), 5, "hour"))
     assert monitor.changes <= 1
