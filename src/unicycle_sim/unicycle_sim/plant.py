@@ -160,7 +160,8 @@ class UnicyclePlant:
         self._has_odometry_noise = bool(np.any(self._odometry_sigma > 0.0))
         self.applied: list[AppliedCommand] = []
         self.received: list[ReceivedCommand] = []
-        """Every command that reached the plant, in arrival order (what the robot reports)."""
+        """Every command (or plan) that reached the plant, in arrival order (what the robot
+        reports)."""
         self.discarded: list[int] = []
         self.timeouts: list[float] = []
         self._record_segments = bool(record_segments)

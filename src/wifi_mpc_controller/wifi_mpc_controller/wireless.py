@@ -134,6 +134,11 @@ class Playback:
                 playing.append(plan)
         self._playing = playing
 
+    def retimed(self, config: ControllerConfig) -> Playback:
+        """This buffer under ``config`` (new timing figures), the plans sent kept."""
+        self.config = config
+        return self
+
     def effect_time(self, now: float) -> float:
         """Predicted effect time [s] of a plan computed at tick ``now`` [s]."""
         config = self.config
