@@ -11,7 +11,7 @@ link_emulator:
     sim_settle: 0.002            # [s] simulated time: wall wait before stamping an arrival
     max_clock_step: 1.0          # [s] simulated time: largest /clock step (larger, or back: exit 1)
     realtime_priority: 0         # [-] real time: SCHED_FIFO priority of the delivery thread (0: off)
-    executor: events             # real time: rclpy executor, events | single (simulated time: single)
+    executor: single             # real time: rclpy executor, single | events (simulated time: single)
     follow_twt_advice: false     # renegotiate the command link's TWT to the controller's advice
     advice_tolerance: 0.002      # [s] advice this close to the schedule in force is ignored
     cmd:

@@ -117,9 +117,10 @@ class LinkNodeConfig(Section):
         high=99,
     )
     executor: str = setting(
-        "events",
-        "real time: the node's rclpy executor (events: EventsExecutor, ~10x less work per "
-        "callback; single: SingleThreadedExecutor); simulated time: always single",
+        "single",
+        "real time: the node's rclpy executor (single: SingleThreadedExecutor; events: "
+        "rclpy's EventsExecutor, ~10x less work per callback, but in rclpy 7.1.5 it cannot "
+        "deliver the message info the input-overflow count reads); simulated time: always single",
         choices=EXECUTOR_CHOICES,
     )
 
