@@ -71,6 +71,8 @@ def test_graph_nodes_arguments_pick_the_executor_and_override_the_settle() -> No
         "--ros-args",
         "-p",
         "sim_settle:=0.0",
+        "-p",
+        "executor:=events",
     ]
     executor, ros_args = arguments(["graph_nodes", "--executor", "single", "--ros-args"])
     assert executor == "single" and "--executor" not in ros_args

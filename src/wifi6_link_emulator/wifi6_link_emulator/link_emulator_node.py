@@ -1,9 +1,8 @@
 """ROS 2 node ``link_emulator``: an emulated 802.11ax hop for any message type.
 
-Each link takes messages from ``<link>.input_topic`` as serialized bytes (the
-type from ``<link>.message_type`` or, when empty, from the graph) and hands
-them to the :class:`~wifi6_link_emulator.delay_line.DelayLine`, which asks the
-latency model (:class:`~wifi6_link_emulator.scheduler.LinkScheduler`) for the
+Each link takes messages from ``<link>.input_topic`` as serialized bytes (the type from
+``<link>.message_type`` or, when empty, from the graph) and hands them to the
+:class:`~wifi6_link_emulator.delay_line.DelayLine`, which asks the latency model for the
 packet's fate at its actual arrival time on the node's clock (so the TWT phase
 is the real one); the same bytes leave on ``<link>.output_topic`` at
 ``arrival + delay`` or are dropped; a PacketRecord (wire) per packet on ``record_topic``
@@ -20,6 +19,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock as RosClock
@@ -67,6 +67,7 @@ class LinkEmulatorNode(Node):
         model = LinkConfig.from_dict(sections["link"], "link")
         self._sim_time = use_sim_time(self)
         self.executor_kind = "single" if self._sim_time else self.settings.executor  # run_node
+        self._info = self.settings.executor != "events"  # rclpy 7.1.5's: without message info
         names = self.settings.links  # the batch loop's streams: packet by packet the same
         self._hops = [declare_section(self, HopConfig, f"{n}.", hop_defaults(n)) for n in names]
         scenario_run = bool(self.get_parameter("config_file").value)  # not standalone defaults
@@ -109,7 +110,8 @@ class LinkEmulatorNode(Node):
             self.releaser.start(self.settings.realtime_priority, self.get_logger().warning)
         hops_text = ", ".join(f"{h.input_topic} -> {h.output_topic}" for h in self._hops)
         state = "enabled" if model.enabled else "ideal (disabled)"
-        self.get_logger().info(f"ready; model {state}; {hops_text}; {self.executor_kind}")
+        count = "" if self._info else "; input overflow not counted (EventsExecutor)"
+        self.get_logger().info(f"ready; model {state}; {hops_text}; {self.executor_kind}{count}")
 
     def _on_status(self, message: DiagnosticArray) -> None:
         """The controller's TWT advice: renegotiate the command link's schedule."""
@@ -126,13 +128,13 @@ class LinkEmulatorNode(Node):
         self._outputs[index] = self.create_publisher(
             cls, hop.output_topic, make_qos(hop.reliability, hop.depth)
         )
-        self.create_subscription(
-            cls,
-            hop.input_topic,
-            lambda data, info, index=index: self._on_message(index, data, info),
-            make_qos(hop.input_reliability, hop.depth),
-            raw=True,
+        on: Callable[..., None] = (  # rclpy passes the info to a callback of two arguments
+            (lambda data, info, index=index: self._on_message(index, data, info))
+            if self._info
+            else (lambda data, index=index: self._on_message(index, data, {}))
         )
+        qos = make_qos(hop.input_reliability, hop.depth)
+        self.create_subscription(cls, hop.input_topic, on, qos, raw=True)
 
     def _resolve_types(self) -> None:
         topics = dict(self.get_topic_names_and_types())

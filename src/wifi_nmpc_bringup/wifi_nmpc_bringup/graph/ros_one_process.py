@@ -88,7 +88,9 @@ def arguments(argv: list[str]) -> tuple[str, list[str]]:
             )
         executor = value
         del rest[at : at + 2]
-    extra = [word for override in OVERRIDES for word in ("-p", override)]
+    # the link takes no message info on the EventsExecutor (rclpy 7.1.5 cannot pass it)
+    overrides = (*OVERRIDES, f"executor:={executor}")
+    extra = [word for override in overrides for word in ("-p", override)]
     return executor, [*rest, "--ros-args", *extra]
 
 
