@@ -95,8 +95,14 @@ def test_real_time_graph_records_model_delays(tmp_path: Path, ros_domain_id: int
     analysis = analyse_bag(result.bag_path)
     counts = analysis.topic_counts
     ticks = duration / result.run.scenario.dt
-    # the controller ticks on its own timer until it is stopped, a little after the plant
-    assert 0.8 * ticks <= counts["/controller/status"] <= ticks + 15
+    # the controller ticks on its own timer, from the start of the run until it is
+    # stopped (a little after the plant's end, however long stopping takes): count the
+    # ticks inside the run, one per period
+    data = read_bag_data(result.bag_path)
+    assert data.t0_ns is not None
+    begin, end = data.t0_ns / 1e9, data.t0_ns / 1e9 + duration
+    in_run = [s for s in data.status if begin <= float(s["tick_time"]) <= end]
+    assert 0.8 * ticks <= len(in_run) <= ticks + 1
     assert 0.8 * 50 * duration <= counts["/odom"] <= 50 * duration + 5
     assert analysis.model_check is not None
     # same stream, same arrival times: the emulator applied exactly the model's delays

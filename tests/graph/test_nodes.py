@@ -283,8 +283,10 @@ def test_controller_runs_on_a_replayed_bag(
 ) -> None:
     """Record a run, then drive a fresh controller with the bag's odometry, path and clock."""
     from wifi_nmpc_bringup.bags.analysis import read_bag_data
+    from wifi_nmpc_bringup.bags.bagfile import read_messages
     from wifi_nmpc_bringup.graph.orchestrate import run_graph
     from wifi_nmpc_bringup.graph.ros_replay import replay_bag
+    from wifi_nmpc_common.wire import NS, stamp_to_ns
 
     run = run_graph("S2", tmp_path, "sim", duration=3.0, domain_id=ros_domain_id, progress=None)
     assert run.success
@@ -304,6 +306,8 @@ def test_controller_runs_on_a_replayed_bag(
             "use_sim_time:=true",
             "-p",
             f"config_file:={run.run.node_files['controller']}",
+            "-p",
+            "wait_for_status_subscribers:=1",  # no tick before the recorder hears it
         ],
     )
     deadline = time.monotonic() + 60.0
@@ -312,16 +316,27 @@ def test_controller_runs_on_a_replayed_bag(
     ):
         time.sleep(0.05)
     monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain_id))
+    # play once the controller and the recorder are matched on every replayed topic
     result = replay_bag(
-        run.bag_path, rate=2.0, topics=["/odom", "/reference_path", "/clock"], delay=2.0
+        run.bag_path,
+        rate=1.0,
+        topics=["/odom", "/reference_path", "/clock"],
+        delay=60.0,
+        subscribers=2,
     )
     assert result.messages > 100
-    time.sleep(0.5)
     assert stop_process(controller) == 0
     assert stop_process(recorder) == 0
+    recorded = read_bag_data(run.bag_path)
+    clock = {stamp_to_ns(m.message.clock) for m in read_messages(run.bag_path, ["/clock"])}
     replayed = read_bag_data(copy)
-    ticks = [float(s["tick_time"]) for s in replayed.status]
-    # the controller ticked on the recorded clock, with the recorded odometry
-    assert len(ticks) >= 20
-    assert max(ticks) <= 3.0 + 1e-9
-    assert all(float(s["odom_stamp"]) <= float(s["tick_time"]) + 1e-9 for s in replayed.status)
+    ticks = [round(float(s["tick_time"]) * 1e9) for s in replayed.status]
+    odometry = [round(float(s["odom_stamp"]) * 1e9) for s in replayed.status]
+    # the controller ticked on the recorded clock (each tick at a recorded /clock
+    # instant), each with a recorded odometry not from its future. The replay is paced
+    # by the wall clock, not a lockstep: a starved controller may miss a tick (the
+    # load decides how many), so the count asks for half of the 30
+    assert ticks[0] == 0 and all(t in clock for t in ticks), ticks
+    assert set(odometry) <= set(recorded.odom_times)
+    assert all(o <= t for o, t in zip(odometry, ticks, strict=True))
+    assert len(ticks) >= 15 and max(ticks) <= 3 * NS

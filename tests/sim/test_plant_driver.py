@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 import pytest
@@ -119,25 +118,52 @@ def test_lockstep_timeouts_fail_the_run() -> None:
 
 
 def test_ready_to_start_needs_every_part_of_the_graph() -> None:
-    driver = _driver(required_subscribers=["odom=controller"], command_kind="plan")
-    graph: dict[str, Any] = {"subscribers": 1, "nodes": {"controller"}, "publishers": {"plan": 1}}
+    driver = _driver(
+        required_subscribers=["odom=controller", "odom=recorder", "wifi/plan_tx=recorder"],
+        command_kind="plan",
+    )
+    # the plant's own endpoints: publishers (matched subscriptions), subscriptions
+    # (matched publishers); the graph: who subscribes where
+    reach: dict[str, int] = {"odom": 2}
+    hear: dict[str, int] = {"plan": 1}
+    nodes = {("odom", "controller"), ("odom", "recorder"), ("wifi/plan_tx", "recorder")}
 
     def ready() -> bool:
         return driver.ready_to_start(
-            lambda: int(graph["subscribers"]),
-            lambda topic, node: topic == "odom" and node in graph["nodes"],
-            lambda topic: int(graph["publishers"].get(topic, 0)),
+            reach.get,
+            lambda topic: hear.get(topic, 0),
+            lambda topic, node: (topic, node) in nodes,
         )
 
     assert ready()
-    graph["subscribers"] = 0
-    assert not ready()  # no odometry subscriber yet
-    graph["subscribers"], graph["nodes"] = 1, {"recorder"}
-    assert not ready()  # the controller has not subscribed
-    graph["nodes"], graph["publishers"] = {"controller"}, {"cmd_vel": 1}
-    assert not ready()  # a publisher, but not of this command kind's topic
+    reach["odom"] = 1
+    assert not ready()  # both required nodes subscribe, but one is not matched yet
+    reach["odom"] = 2
+    nodes.discard(("odom", "recorder"))
+    assert not ready()  # the recorder has not subscribed
+    nodes.add(("odom", "recorder"))
+    hear.pop("plan")
+    hear["cmd_vel"] = 1
+    assert not ready()  # a publisher heard, but not on this command kind's topic
+    hear["plan"] = 1
+    assert ready()  # plan_tx: not the plant's topic, so only the graph counts there
     idle = _driver(wait_for_subscribers=0)
-    assert idle.ready_to_start(lambda: 0, lambda _t, _n: False, lambda _: 0)
+    assert idle.ready_to_start(lambda _t: None, lambda _t: 0, lambda _t, _n: False)
+
+
+def test_lockstep_start_waits_for_the_inputs_it_steps_on() -> None:
+    settings = PlantNodeConfig.from_dict({"publish_clock": True, "odom_through_link": True})
+    driver = _driver(Lockstep(settings.lockstep_config(100 * MS)), **settings.to_dict())
+    hear = {"cmd_vel": 1, "controller/status": 1, "wifi/latency": 1, "wifi/odom_rx": 1}
+
+    def ready() -> bool:
+        return driver.ready_to_start(lambda _t: 1, lambda t: hear.get(t, 0), lambda _t, _n: True)
+
+    assert ready()
+    for topic in list(hear):
+        hear[topic] = 0
+        assert not ready(), topic  # the lockstep would wait on this input in vain
+        hear[topic] = 1
 
 
 def test_lockstep_steps_on_the_awaited_event_not_on_a_timer() -> None:

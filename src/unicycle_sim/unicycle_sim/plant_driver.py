@@ -23,6 +23,7 @@ stopping) comes back as :mod:`unicycle_sim.actions`.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -46,9 +47,12 @@ from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
     COMMAND_KINDS,
+    LATENCY_TOPIC,
     NS,
     ODOM_RX_TOPIC,
+    ODOM_TOPIC,
     RELIABILITY_CHOICES,
+    STATUS_TOPIC,
     command_topics,
     ns_to_seconds,
     seconds_to_ns,
@@ -206,29 +210,47 @@ class PlantDriver:
 
     def ready_to_start(
         self,
-        odom_subscribers: Callable[[], int],
+        reached: Callable[[str], int | None],
+        heard: Callable[[str], int],
         receives: Callable[[str, str], bool],
-        publishers: Callable[[str], int],
     ) -> bool:
-        """Whether the graph is up: ``wait_for_subscribers`` matched on the odometry, every
-        required ``(topic, node)`` subscription able to receive, the link's odometry
-        output (lockstep with odometry over the link) and a command publisher (unless
-        waiting for none).
+        """Whether the graph is up, counted on matched endpoints (never on time):
+
+        - the odometry publisher matched ``wait_for_subscribers`` subscriptions;
+        - every required ``(topic, node)``: ``node`` subscribes to ``topic`` with a QoS
+          its publishers serve, and where the plant publishes ``topic`` its publisher
+          has matched as many subscriptions as there are required nodes on it (a
+          publisher sends only to the subscriptions it has matched: a message
+          published before the match is lost to that subscriber);
+        - the command subscription has matched its publisher (the link's best-effort
+          output: both sides must match), and in lockstep so have the subscriptions the
+          lockstep waits on (status, records; with ``odom_through_link`` the link's
+          odometry output); none of this when waiting for no subscriber.
 
         Args: the node's graph queries on topic names as configured (the node resolves
-        them against its namespace and remaps): matched odometry subscriptions,
-        whether ``node`` has a subscription on ``topic`` that receives its publishers,
-        and the publisher count of ``topic``.
+        them against its namespace and remaps): ``reached(topic)``, the subscriptions
+        the plant's publisher on ``topic`` has matched (None: no such publisher);
+        ``heard(topic)``, the publishers its subscription on ``topic`` has matched;
+        ``receives(topic, node)``.
         """
         s = self.settings
-        if odom_subscribers() < s.wait_for_subscribers:
+        if (reached(ODOM_TOPIC) or 0) < s.wait_for_subscribers:
             return False
-        if not all(receives(topic, node) for topic, node in s.required_pairs()):
+        pairs = s.required_pairs()
+        if not all(receives(topic, node) for topic, node in pairs):
             return False
-        if self.lockstep is not None and s.odom_through_link and publishers(s.odom_link_topic) < 1:
-            return False  # the link's odometry output is not up yet
-        command_topic = command_topics(s.command_kind)[1]
-        return s.wait_for_subscribers == 0 or publishers(command_topic) >= 1
+        for topic, nodes in Counter(topic for topic, _node in set(pairs)).items():
+            count = reached(topic)
+            if count is not None and count < nodes:
+                return False
+        if s.wait_for_subscribers == 0:
+            return True
+        inputs = [command_topics(s.command_kind)[1]]
+        if self.lockstep is not None:
+            inputs += [STATUS_TOPIC, LATENCY_TOPIC]
+            if s.odom_through_link:
+                inputs.append(s.odom_link_topic)
+        return all(heard(topic) >= 1 for topic in inputs)
 
     def on_command(
         self,

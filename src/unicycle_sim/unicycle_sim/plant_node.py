@@ -32,7 +32,7 @@ from unicycle_sim.plant import FloatArray, PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig
 from wifi_nmpc_common import wire
 from wifi_nmpc_common.rng import child_rng
-from wifi_nmpc_common.ros_graph import receives
+from wifi_nmpc_common.ros_graph import heard, reached, receives
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section
 from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
@@ -98,9 +98,9 @@ class PlantNode(Node):
     def _ready_to_start(self) -> bool:
         resolve = self.resolve_topic_name
         return self.driver.ready_to_start(
-            self._odom_pub.get_subscription_count,
+            lambda topic: reached(self, resolve(topic)),
+            lambda topic: heard(self, resolve(topic)),
             lambda topic, node: receives(self, resolve(topic), node),
-            lambda topic: self.count_publishers(resolve(topic)),
         )
 
     def _now_ns(self) -> int:
@@ -169,7 +169,7 @@ class PlantNode(Node):
                     if failure := self.driver.run_failure():
                         self.get_logger().error(failure)
                         self.exit_code = 1
-                    self.context.try_shutdown()
+                    self.run_complete = True  # run_node stops, then flushes
 
 
 def main(args: list[str] | None = None) -> None:

@@ -7,6 +7,7 @@ link_emulator:
     rollout: 0                   # [-] random stream, as the batch loop's rollout index
     links: [cmd]                 # one entry per emulated hop; add `odom` for the odometry path
     record_topic: wifi/latency   # per-packet records (std_msgs/Float64MultiArray)
+    wait_for_record_subscribers: 0   # [-] no hop takes input before the records matched this many
     max_queue: 10000             # [-] packets in flight before new ones are dropped
     sim_settle: 0.002            # [s] simulated time: wall wait before stamping an arrival
     max_clock_step: 1.0          # [s] simulated time: largest /clock step (larger, or back: exit 1)
@@ -19,6 +20,7 @@ link_emulator:
       message_type: geometry_msgs/msg/Twist   # empty: taken from the graph
       reliability: best_effort   # output QoS (the lossy link)
       input_reliability: reliable
+      wait_for_subscribers: 0    # [-] the input opens once the output matched this many
       depth: 1000
     odom:                        # used only when `links` names it
       input_topic: odom
@@ -26,4 +28,5 @@ link_emulator:
       message_type: ""           # from the graph (nav_msgs/msg/Odometry)
       reliability: best_effort
       input_reliability: reliable
+      wait_for_subscribers: 0    # [-] the input opens once the output matched this many
       depth: 1000

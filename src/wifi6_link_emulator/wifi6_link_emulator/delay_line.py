@@ -68,6 +68,9 @@ class LinkNodeConfig(Section):
         ("cmd",), "names of the links to emulate (each has <name>.* parameters)"
     )
     record_topic: str = setting(LATENCY_TOPIC, "topic of the per-packet records")
+    wait_for_record_subscribers: int = setting(
+        0, "no hop takes input before the records' publisher matched this many", low=0, high=100
+    )
     max_queue: int = setting(
         10_000, "packets in flight before new ones drop", low=1, high=10_000_000
     )
@@ -121,6 +124,9 @@ class HopConfig(Section):
     )
     input_reliability: str = setting(
         "reliable", "QoS reliability of the link's input subscription", choices=RELIABILITY_CHOICES
+    )
+    wait_for_subscribers: int = setting(
+        0, "no input subscription before the output matched this many", low=0, high=100
     )
     depth: int = setting(
         1000,

@@ -26,7 +26,7 @@ from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.delay_line import (
@@ -62,51 +62,46 @@ class LinkEmulatorNode(Node):
     def __init__(self) -> None:
         super().__init__("link_emulator")
         sections = declare_config_file(self, ("run", "link", "link_changes"))
-        self.settings = declare_section(self, LinkNodeConfig)
+        s = self.settings = declare_section(self, LinkNodeConfig)
         model = LinkConfig.from_dict(sections["link"], "link")
         self._sim_time = use_sim_time(self)
-        self._hops = [
-            declare_section(self, HopConfig, f"{name}.", hop_defaults(name))
-            for name in self.settings.links
-        ]
+        names = s.links  # the batch loop's streams: packet by packet the same
+        self._hops = [declare_section(self, HopConfig, f"{n}.", hop_defaults(n)) for n in names]
         scenario_run = bool(self.get_parameter("config_file").value)  # not standalone defaults
         seed = RunConfig.of_node(sections["run"], draws=model.enabled and scenario_run).seed
-        names = self.settings.links  # the batch loop's streams: packet by packet the same
-        schedulers = hop_schedulers(
-            model, sections["link_changes"], seed, self.settings.rollout, names
-        )
+        schedulers = hop_schedulers(model, sections["link_changes"], seed, s.rollout, names)
         hops = [Hop(i, name, schedulers[i]) for i, name in enumerate(names)]
         self._origin_ns = 0 if self._sim_time else self.get_clock().now().nanoseconds
-        line = DelayLine(hops, self.settings.max_queue, self._origin_ns)
+        line = DelayLine(hops, s.max_queue, self._origin_ns)
         self._cmd = hops[0].scheduler
-        if self.settings.follow_twt_advice and isinstance(self._cmd, ScheduledLink):
+        if s.follow_twt_advice and isinstance(self._cmd, ScheduledLink):
             self.create_subscription(DiagnosticArray, STATUS_TOPIC, self._on_status, 10)
         self.releaser = Releaser(line, self._send, measure=not self._sim_time)
         self._outputs: list[Publisher | None] = [None] * len(hops)
         self._types = [hop.message_type for hop in self._hops]
-        self._records = self.create_publisher(
-            Float64MultiArray, self.settings.record_topic, qos_profile(LATENCY_QOS)
-        )
+        record_qos = qos_profile(LATENCY_QOS)
+        self._records = self.create_publisher(Float64MultiArray, s.record_topic, record_qos)
         fields = ",".join(PACKET_RECORD_FIELDS)
-        self._layout = [MultiArrayDimension(label=fields, size=len(PACKET_RECORD_FIELDS), stride=1)]
+        dim = MultiArrayDimension(label=fields, size=len(PACKET_RECORD_FIELDS), stride=1)
+        self._layout = MultiArrayLayout(dim=[dim])
         self._sim_clock_ns = 0
-        self._clock_guard = ClockGuard(seconds_to_ns(self.settings.max_clock_step))
+        self._clock_guard = ClockGuard(seconds_to_ns(s.max_clock_step))
+        self._closed: dict[int, type] = {}  # hop -> message class: input not open yet
         for index, type_name in enumerate(self._types):
             if type_name:
                 self._connect(index, type_name)
+        steady = RosClock(clock_type=ClockType.STEADY_TIME)  # sim time: no /clock before us
+        self._gate_timer = self.create_timer(0.02, self._open_inputs, clock=steady)
         if not all(self._types):
-            # a wall-clock timer: in simulated time no /clock may flow before we subscribe
-            steady = RosClock(clock_type=ClockType.STEADY_TIME)
             self._graph_timer = self.create_timer(0.2, self._resolve_types, clock=steady)
         if self._sim_time:
-            self._clock_sub = self.create_subscription(
-                Clock, CLOCK_TOPIC, self._on_clock, qos_profile(CLOCK_QOS)
-            )
+            q = qos_profile(CLOCK_QOS)
+            self._clock_sub = self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, q)
         else:
             # The release thread shares the GIL with the executor; Python hands the
             # GIL over every 5 ms by default, which would be the delivery jitter.
             sys.setswitchinterval(_GIL_SWITCH_INTERVAL)
-            self.releaser.start(self.settings.realtime_priority, self.get_logger().warning)
+            self.releaser.start(s.realtime_priority, self.get_logger().warning)
         hops_text = (f"{h.input_topic} -> {h.output_topic}" for h in self._hops)
         state = "enabled" if model.enabled else "ideal (disabled)"
         self.get_logger().info(f"ready; model {state}; {', '.join(hops_text)}")
@@ -119,20 +114,28 @@ class LinkEmulatorNode(Node):
             self.get_logger().info(f"TWT renegotiated (interval, phase, duration): {applied}")
 
     def _connect(self, index: int, type_name: str) -> None:
-        hop = self._hops[index]
-        name = self.settings.links[index]
+        hop, name = self._hops[index], self.settings.links[index]
         cls = message_class(type_name, field=f"link_emulator.{name}.message_type")
         self._types[index] = type_name
-        self._outputs[index] = self.create_publisher(
-            cls, hop.output_topic, make_qos(hop.reliability, hop.depth)
-        )
-        self.create_subscription(
-            cls,
-            hop.input_topic,
-            lambda data, index=index: self._on_message(index, data),
-            make_qos(hop.input_reliability, hop.depth),
-            raw=True,
-        )
+        qos = make_qos(hop.reliability, hop.depth)
+        self._outputs[index] = self.create_publisher(cls, hop.output_topic, qos)
+        self._closed[index] = cls
+        self._open_inputs()
+
+    def _open_inputs(self) -> None:
+        """A hop's input opens once its output and the records matched ``wait_for_*subscribers``:
+        nothing is lost to an unmatched subscriber, and a match of the input means heard outputs."""
+        if self._records.get_subscription_count() < self.settings.wait_for_record_subscribers:
+            return
+        for index, cls in list(self._closed.items()):
+            hop, output = self._hops[index], self._outputs[index]
+            if output is None or output.get_subscription_count() < hop.wait_for_subscribers:
+                continue
+            del self._closed[index]
+            on_message = lambda data, index=index: self._on_message(index, data)  # noqa: E731
+            qos = make_qos(hop.input_reliability, hop.depth)
+            self.create_subscription(cls, hop.input_topic, on_message, qos, raw=True)
+            self.get_logger().info(f"{self.settings.links[index]}: input open, outputs matched")
 
     def _resolve_types(self) -> None:
         topics = dict(self.get_topic_names_and_types())
@@ -158,10 +161,7 @@ class LinkEmulatorNode(Node):
         else:
             now_ns = self.get_clock().now().nanoseconds
         arrival = self.releaser.arrive(index, data, now_ns)
-        record = Float64MultiArray()
-        record.layout.dim = self._layout
-        record.data = arrival.record.to_data()
-        self._records.publish(record)
+        self._records.publish(Float64MultiArray(layout=self._layout, data=arrival.record.to_data()))
         if arrival.send_now:
             self._send(index, data)
 

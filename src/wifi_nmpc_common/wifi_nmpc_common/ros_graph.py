@@ -50,3 +50,18 @@ def receives(node: Node, topic: str, subscriber: str) -> bool:
         and all(qos_compatible(o, qos_spec_of(info.qos_profile)) for o in offered)
         for info in node.get_subscriptions_info_by_topic(topic)
     )
+
+
+def reached(node: Node, topic: str) -> int | None:
+    """Subscriptions matched by ``node``'s publisher(s) on resolved ``topic`` (None: none).
+
+    A match is what a publisher sends to: a message published before a
+    subscription is matched never reaches it (volatile durability).
+    """
+    counts = [p.get_subscription_count() for p in node.publishers if p.topic_name == topic]
+    return sum(counts) if counts else None
+
+
+def heard(node: Node, topic: str) -> int:
+    """Publishers matched by ``node``'s subscription(s) on resolved ``topic`` (0: none)."""
+    return sum(s.get_publisher_count() for s in node.subscriptions if s.topic_name == topic)

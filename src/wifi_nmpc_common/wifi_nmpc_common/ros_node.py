@@ -9,15 +9,21 @@ so Ctrl-C, SIGTERM, an external shutdown and a bad parameter end the process
 the same way in every node: a bad parameter logs one line naming it and exits
 with 2; a signal ends the spin loop between two callbacks and exits with 0; a
 :class:`~wifi_nmpc_common.errors.RunFailedError` (a clock jump) or a node's own
-``exit_code`` attribute set non-zero (lockstep timeouts) exits with 1.
+``exit_code`` attribute set non-zero (lockstep timeouts) exits with 1. A node
+ends its own run by setting its ``run_complete`` attribute true (the plant at its
+end time): the loop stops as on a signal.
 
 Signals: rclpy's own handler would shut the context down at once, under a
 callback that may be publishing (``RCLError: publisher's context is invalid``)
 or an executor building its wait set (``failed to initialize wait set``). Here
 SIGINT and SIGTERM only ask the loop to stop; the loop spins in short slices,
 sees the request between callbacks, takes what already waits in its
-subscriptions (a recorder must not lose the last messages it was sent), destroys
-the node while the context is still valid, and only then shuts rclpy down.
+subscriptions (a recorder must not lose the last messages it was sent), waits
+(at most ``ACK_TIMEOUT``) until its reliable publishers' last messages are
+acknowledged by their subscribers (a writer destroyed with unacknowledged
+samples takes them with it: the recorder would miss a stopped node's last
+odometry or status), destroys the node while the context is still valid, and
+only then shuts rclpy down.
 """
 
 from __future__ import annotations
@@ -25,10 +31,12 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable
 from types import FrameType
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import (
     ExternalShutdownException,
@@ -45,6 +53,7 @@ EXIT_RUN_FAILED = 1
 
 SPIN_SLICE = 0.05  # [s] longest wait of one spin: the latency of a stop request
 DRAIN_LIMIT = 10_000  # most callbacks run after a stop request (a flood cannot hold it up)
+ACK_TIMEOUT = 2.0  # [s] longest wait, over all publishers, for the last acknowledgements
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
@@ -63,9 +72,11 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
         node = node_factory()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():  # a node may shut the context down itself
+        # a node may end the run itself (run_complete) or shut the context down
+        while not stop.is_set() and rclpy.ok() and not getattr(node, "run_complete", False):
             executor.spin_once(timeout_sec=SPIN_SLICE)
         _drain(executor)
+        _wait_for_acknowledgements(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RunFailedError as error:
@@ -102,3 +113,19 @@ def _drain(executor: SingleThreadedExecutor) -> None:
         error = handler.exception()
         if error is not None:
             raise error
+
+
+def _wait_for_acknowledgements(node: Node, timeout: float = ACK_TIMEOUT) -> None:
+    """Wait until every reliable publisher's samples are acknowledged (``timeout`` [s] in all).
+
+    A subscriber that went away unannounced (SIGKILL) never acknowledges: the
+    wait ends at the deadline, and the node is destroyed anyway.
+    """
+    if not rclpy.ok():
+        return  # the context is gone: its publishers can no longer be asked
+    deadline = time.monotonic() + timeout
+    for publisher in node.publishers:
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            return
+        publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))

@@ -163,8 +163,13 @@ def graph_remaps(namespace: str, graph: GraphConfig) -> list[tuple[str, str]]:
     return [(CLOCK_TOPIC, resolve_topic(CLOCK_TOPIC.lstrip("/"), namespace))]
 
 
-def required_subscribers(graph: GraphConfig) -> list[str]:
-    """``topic=node`` pairs the plant waits for before it starts the run."""
+def required_subscribers(graph: GraphConfig, echo_to_controller: bool = False) -> list[str]:
+    """``topic=node`` pairs the plant waits for before it starts the run.
+
+    On the plant's own topics it also waits until its publisher has matched that
+    many subscriptions (``PlantDriver.ready_to_start``). ``echo_to_controller``:
+    the controller's latency monitor reads the plant's command echoes.
+    """
     pairs = [
         f"{ODOM_RX_TOPIC if graph.link_odom else ODOM_TOPIC}=controller",
         f"{ODOM_TOPIC}=recorder",
@@ -175,6 +180,10 @@ def required_subscribers(graph: GraphConfig) -> list[str]:
         f"{LATENCY_TOPIC}=recorder",
         f"{STATUS_TOPIC}=recorder",
     ]
+    if graph.command != "plan":  # the plant echoes Twist commands only
+        pairs.append(f"{CMD_RECEIVED_TOPIC}=recorder")
+    if echo_to_controller:
+        pairs.append(f"{CMD_RECEIVED_TOPIC}=controller")
     if graph.time_mode == "sim":
         pairs += [f"{CLOCK_TOPIC}={node}" for node in ("controller", "link_emulator", "recorder")]
     if graph.link_odom:
@@ -209,6 +218,11 @@ def node_parameters(
         raise ConfigError("duration", f"must be in (0, inf) s, got {run_length:g}")
     common = {"use_sim_time": sim}
     links = ["cmd", "odom"] if graph.link_odom else ["cmd"]
+    monitor = scenario.monitor
+    echoes = monitor.enabled and monitor.source == "feedback"  # the controller reads echoes
+    advice = monitor.enabled and monitor.apply_advice
+    # the link reads the controller's status (its advice) when it has a schedule to renegotiate
+    advice_in = advice and scenario.rollout_link_schedule(rollout).enabled
     link: dict[str, Any] = {
         **common,
         "config_file": str(node_files["link_emulator"]),
@@ -217,13 +231,18 @@ def node_parameters(
         # real time: SCHED_FIFO delivery thread where permitted (the node warns otherwise)
         "realtime_priority": 0 if sim else 50,
         # the controller's TWT advice renegotiates the command link (monitor.apply_advice)
-        "follow_twt_advice": scenario.monitor.enabled and scenario.monitor.apply_advice,
-        "advice_tolerance": scenario.monitor.advice_tolerance,
+        "follow_twt_advice": advice,
+        "advice_tolerance": monitor.advice_tolerance,
+        # a hop takes input only once its output and the records reach every subscriber
+        # (the controller's gate on its command publisher then covers the link's outputs):
+        # the records go to the recorder, the plant's lockstep, the oracle monitor
+        "wait_for_record_subscribers": 1 + int(sim) + int(monitor.enabled and not echoes),
         "cmd": {
             "input_topic": command_topics(graph.command)[0],
             "output_topic": command_topics(graph.command)[1],
             "message_type": COMMAND_TYPES[graph.command],
             "reliability": "best_effort",
+            "wait_for_subscribers": 2,  # the plant and the recorder
         },
     }
     if graph.link_odom:
@@ -232,6 +251,8 @@ def node_parameters(
             "output_topic": ODOM_RX_TOPIC,
             "message_type": "",  # from the graph: any type works
             "reliability": "best_effort",
+            # the controller, the recorder and (lockstep) the plant
+            "wait_for_subscribers": 2 + int(sim),
         }
     controller = {
         **common,
@@ -254,9 +275,9 @@ def node_parameters(
         # the lossy link delivers odometry best effort
         "odom_reliability": "best_effort" if graph.link_odom else "reliable",
         # no tick before the command reaches the link and the recorder, and the status
-        # the recorder (and, in simulated time, the plant's lockstep)
+        # the recorder (and the plant's lockstep in simulated time, the link with advice)
         "wait_for_cmd_subscribers": 2,
-        "wait_for_status_subscribers": 2 if sim else 1,
+        "wait_for_status_subscribers": 1 + int(sim) + int(advice_in),
     }
     plant = {
         **common,
@@ -270,7 +291,7 @@ def node_parameters(
         "end_time": run_length,
         "wait_for_subscribers": 1,
         # start only when the controller and the recorder listen (nothing of the run is lost)
-        "required_subscribers": required_subscribers(graph),
+        "required_subscribers": required_subscribers(graph, echoes),
     }
     recorder = {
         **common,

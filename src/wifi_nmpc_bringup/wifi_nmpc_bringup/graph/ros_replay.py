@@ -5,6 +5,7 @@
     replay results/graph/S2_sim_.../bag                       # recorded speed
     replay <bag> --rate 4 --topics /odom /reference_path      # 4x, two topics
     replay <bag> --exclude /cmd_vel /clock --clock 100        # own /clock from bag time at 100 Hz
+    replay <bag> --subscribers 2 --delay 30      # play once each topic has 2 matched subscribers
 
 Each topic is published with its recorded type and the QoS its publishers
 offered (reliability, durability, depth), as serialized CDR bytes, so any
@@ -12,6 +13,10 @@ message type plays back unchanged. Message ``i`` leaves at
 ``start + (t_i - t_first) / rate`` on the wall clock. ``--clock HZ`` publishes
 the bag's time on ``/clock`` (scaled with ``rate``) and skips a recorded
 ``/clock``, so nodes started with ``use_sim_time:=true`` run on recorded time.
+Playing starts ``--delay`` seconds after the publishers are made, or, with
+``--subscribers N``, as soon as every publisher has matched N subscriptions
+(refused after ``--delay`` seconds): a message published before a
+subscription is matched never reaches it.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
@@ -71,6 +77,7 @@ def replay_bag(
     clock_hz: float = 0.0,
     delay: float = 1.0,
     on_message: Callable[[str, int], None] | None = None,
+    subscribers: int = 0,
 ) -> ReplayResult:
     """Republish bag ``path``; see the module docstring.
 
@@ -80,12 +87,20 @@ def replay_bag(
         exclude: never these topics.
         clock_hz: publish bag time on ``/clock`` at this rate [Hz] (0: no).
         delay: wall time between creating the publishers and the first message [s]
-            (discovery).
+            (discovery); with ``subscribers`` the longest such wait.
+        subscribers: start as soon as every publisher has matched this many
+            subscriptions (a message published before a subscription is matched
+            never reaches it); 0: after ``delay``.
+
+    Raises:
+        WifiNmpcError: bad arguments, or fewer than ``subscribers`` matched after ``delay``.
     """
     if not rate > 0.0:
         raise WifiNmpcError(f"rate must be in (0, inf), got {rate}")
     if clock_hz < 0.0:
         raise WifiNmpcError(f"clock must be in [0, inf) Hz, got {clock_hz}")
+    if subscribers < 0:
+        raise WifiNmpcError(f"subscribers must be in [0, inf), got {subscribers}")
     infos, messages = read_raw(Path(path))
     wanted = set(topics) if topics else None
     skipped = set(exclude) | ({CLOCK_TOPIC} if clock_hz > 0.0 else set())
@@ -109,7 +124,8 @@ def replay_bag(
             if clock_hz > 0.0
             else None
         )
-        time.sleep(max(0.0, delay))
+        everyone = [*publishers.values(), *([clock_pub] if clock_pub is not None else [])]
+        _wait_for_subscribers(everyone, subscribers, delay)
         if not messages:
             return ReplayResult(0, len(selected), 0.0, 0.0, 0.0)
         first = messages[0][1]
@@ -151,6 +167,23 @@ def replay_bag(
         rclpy.try_shutdown(context=context)
 
 
+def _wait_for_subscribers(publishers: Sequence[Publisher], count: int, timeout: float) -> None:
+    """Wait until each publisher matched ``count`` subscriptions (0: wait ``timeout`` [s])."""
+    if count == 0:
+        time.sleep(max(0.0, timeout))  # no one to wait for: the discovery time asked for
+        return
+    deadline = time.monotonic() + timeout
+    while True:
+        matched = min((p.get_subscription_count() for p in publishers), default=count)
+        if matched >= count:
+            return
+        if time.monotonic() > deadline:
+            raise WifiNmpcError(
+                f"only {matched} of {count} subscribers matched after {timeout:g} s (--delay)"
+            )
+        time.sleep(0.01)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse the command line and replay the bag."""
     parser = cli.ArgumentParser(prog="replay", description=__doc__.splitlines()[0])
@@ -160,9 +193,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--exclude", nargs="*", default=[], help="not these topics")
     parser.add_argument("--clock", type=float, default=0.0, help="publish /clock at HZ")
     parser.add_argument("--delay", type=float, default=1.0, help="wait before playing [s]")
+    parser.add_argument(
+        "--subscribers",
+        type=int,
+        default=0,
+        help="play once each topic has this many matched subscribers (at most --delay s)",
+    )
     args = parser.parse_args(argv)
     try:
-        result = replay_bag(args.bag, args.rate, args.topics, args.exclude, args.clock, args.delay)
+        result = replay_bag(
+            args.bag,
+            args.rate,
+            args.topics,
+            args.exclude,
+            args.clock,
+            args.delay,
+            subscribers=args.subscribers,
+        )
     except KeyboardInterrupt:
         return 0
     except WifiNmpcError as error:
