@@ -104,6 +104,8 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
         "-p",
         f"realtime_priority:={condition.priority}",
     ]
+    if condition.receiver:  # the node's input opens once its outputs have matched us
+        command += ["-p", "cmd.wait_for_subscribers:=1", "-p", "wait_for_record_subscribers:=1"]
     log = directory / f"link_{condition.label}.log"
     process = start_process("link_emulator", command, env=env, log_path=log)
     context = Context()
@@ -111,6 +113,7 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
     received: dict[int, int] = {}
     intended: dict[int, int] = {}
     delays: list[float] = []
+    records: list[int] = []
     try:
         deadline = time.monotonic() + 60.0
         while "ready;" not in process.log_text() and time.monotonic() < deadline:
@@ -123,6 +126,7 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
 
         def on_record(message: Float64MultiArray) -> None:
             record = PacketRecord.from_data(list(message.data))
+            records.append(0 if record is None else record.seq)
             due_ns = None if record is None else record.delivery_ns()
             if record is not None and due_ns is not None:
                 intended[record.seq] = due_ns
@@ -136,9 +140,10 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
         executor.add_node(node)
         spinner = threading.Thread(target=executor.spin, daemon=True)
         spinner.start()
+        # the node's input matched us; with a receiver it opened only once its output
+        # and record publishers had matched our subscriptions (no packet lost to us)
         while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
             time.sleep(0.05)
-        time.sleep(1.0)  # let the node's output and record publishers match us too
         period = 1.0 / condition.rate_hz
         count = round(condition.duration * condition.rate_hz)
         cpu_start = _cpu_seconds(process.popen.pid)
@@ -155,7 +160,14 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
         condition.cpu_percent = (
             100.0 * (_cpu_seconds(process.popen.pid) - cpu_start) / (time.monotonic() - start)
         )
-        time.sleep(1.0)
+        if condition.receiver:  # every record in, every delivered packet received
+            deadline = time.monotonic() + 10.0
+            while time.monotonic() < deadline and (
+                len(records) < count or not set(intended) <= set(received)
+            ):
+                time.sleep(0.05)
+        else:
+            time.sleep(1.0)  # the packets still in flight leave (no figure waits on them)
         executor.shutdown(timeout_sec=2.0)
         spinner.join(timeout=2.0)
         node.destroy_node()

@@ -37,8 +37,6 @@ def _finite(pattern: str, text: str) -> list[float]:
     return values
 
 
-# DDS discovery on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=1, reruns_delay=2)
 def test_bench_graph_quick_prints_finite_figures(ros_env: dict[str, str]) -> None:
     out = _run("bench_graph.py", ros_env, "--quick")
     _finite(rf"solve median: graph +{_NUMBER} ms, standalone +{_NUMBER} ms", out)
@@ -51,7 +49,6 @@ def test_bench_graph_quick_prints_finite_figures(ros_env: dict[str, str]) -> Non
     assert len(shares) == 4
 
 
-@pytest.mark.flaky(reruns=1, reruns_delay=2)
 def test_bench_link_emulator_quick_prints_finite_figures(ros_env: dict[str, str]) -> None:
     out = _run("bench_link_emulator.py", ros_env, "--quick")
     _finite(rf"receiver side: P99 at 10 Hz {_NUMBER} ms", out)

@@ -35,8 +35,6 @@ def _check_bag(bag: Path, expected_types: dict[str, str]) -> dict[str, list[int]
     return data.bag_times
 
 
-# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_sim_time_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
     result = run_graph(
         "S2", tmp_path, "sim", duration=DURATION, domain_id=ros_domain_id, progress=None
@@ -80,8 +78,6 @@ def test_sim_time_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id:
     assert sum(1 for _ in read_messages(result.bag_path, ["/clock"])) == counts["/clock"]
 
 
-# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 @pytest.mark.slow
 def test_real_time_graph_records_model_delays(tmp_path: Path, ros_domain_id: int) -> None:
     duration = 6.0
@@ -133,8 +129,6 @@ def test_odometry_over_a_second_link(tmp_path: Path, ros_domain_id: int) -> None
     assert len(bag.status) == 20
 
 
-# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_packetized_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
     """S3w: plans over the link to the plant's plan buffer; the graph is the batch loop."""
     result = run_graph(
@@ -161,8 +155,6 @@ def test_packetized_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_i
     assert math.isclose(analysis.metrics.rmse, batch.metrics.rmse, rel_tol=1e-6)
 
 
-# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_twist_stamped_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
     """graph.command twist_stamped: the stamp orders commands, stale ones are discarded."""
     data = load_scenario("S3").to_dict()

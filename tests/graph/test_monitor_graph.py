@@ -20,8 +20,6 @@ pytestmark = pytest.mark.ros
 DURATION = 5.0  # [s] simulated
 
 
-# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_the_advice_renegotiates_a_misaligned_schedule(tmp_path: Path, ros_domain_id: int) -> None:
     scenario = load_scenario("S2advice")
     data = scenario.to_dict()

@@ -68,8 +68,6 @@ def test_plant_start_check_follows_a_remap(processes: ProcessPool, ros_domain_id
         rclpy.try_shutdown(context=context)
 
 
-# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_remapped_graph_runs(tmp_path: Path, ros_domain_id: int) -> None:
     """The docs' example remap on every node: the run starts, the command moves topic."""
     result = run_graph(
@@ -90,7 +88,6 @@ def test_remapped_graph_runs(tmp_path: Path, ros_domain_id: int) -> None:
     assert data.topic_counts["/robot/cmd_vel"] >= steps - 2
 
 
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_namespaced_graph_is_the_same_robot(tmp_path: Path, ros_domain_id: int) -> None:
     """--namespace /robot1: every topic (and the sim clock) under it; the same rollout."""
     result = run_graph(

@@ -214,10 +214,10 @@ def test_replay_republishes_at_scaled_speed(
     deadline = time.monotonic() + 30.0
     _wait_for_recording(recorder, deadline)
     monkeypatch.setenv("ROS_DOMAIN_ID", processes.env["ROS_DOMAIN_ID"])
-    result = replay_bag(source, rate=2.0, delay=1.5)
+    # play once the recorder is matched; the replay waits for its acknowledgements
+    result = replay_bag(source, rate=2.0, delay=30.0, subscribers=1)
     assert result.messages == count
     assert 0.9 <= result.wall_time <= 1.5  # 1.9 s of bag time at 2x
-    time.sleep(0.5)
     assert stop_process(recorder) == 0
     replayed = list(read_messages(copy, ["/cmd_vel"]))
     assert [m.message.linear.x for m in replayed] == [float(i) for i in range(count)]
@@ -250,10 +250,11 @@ def test_killed_recorder_bag_is_recovered(processes: ProcessPool, ros_domain_id:
     sent = 0
     try:
         node = Node("probe", context=context)
-        publisher = node.create_publisher(Twist, "/probe", 10)
+        # keep every sample (150 are sent) until the recorder acknowledges it: when the
+        # recorder's side matches us later than ours matched it, the first ones are repaired
+        publisher = node.create_publisher(Twist, "/probe", 1000)
         while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
             time.sleep(0.05)
-        time.sleep(0.5)
         start = time.monotonic()
         while time.monotonic() - start < 3.0:
             message = Twist()
@@ -275,8 +276,6 @@ def test_killed_recorder_bag_is_recovered(processes: ProcessPool, ros_domain_id:
     assert len(values) >= sent - 50
 
 
-# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 @pytest.mark.slow
 def test_controller_runs_on_a_replayed_bag(
     processes: ProcessPool, tmp_path: Path, ros_domain_id: int, monkeypatch: pytest.MonkeyPatch

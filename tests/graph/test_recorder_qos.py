@@ -32,6 +32,7 @@ def test_recorder_matches_publishers_that_appear_after_it(
     import rclpy
     from geometry_msgs.msg import Twist
     from rclpy.context import Context
+    from rclpy.duration import Duration
     from rclpy.node import Node
 
     from wifi_nmpc_common.ros_types import make_qos, qos_spec_of
@@ -97,7 +98,10 @@ def test_recorder_matches_publishers_that_appear_after_it(
                 message.linear.x = float(i)
                 publisher.publish(message)
             time.sleep(0.05)
-        time.sleep(0.5)
+        # the reliable messages acknowledged: the recorder holds them, and the best-effort
+        # ones, sent before each round's reliable ones on the same socket, came first
+        for publisher in publishers.values():
+            publisher.wait_for_all_acked(Duration(seconds=30))
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
