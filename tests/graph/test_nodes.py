@@ -148,7 +148,7 @@ def test_plant_rejects_malformed_twists(processes: ProcessPool, ros_domain_id: i
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.02)
 
-        deadline = time.monotonic() + 30.0
+        deadline = time.monotonic() + 60.0
         while (not poses or publisher.get_subscription_count() == 0) and (
             time.monotonic() < deadline
         ):
@@ -170,15 +170,21 @@ def test_plant_rejects_malformed_twists(processes: ProcessPool, ros_domain_id: i
             for message in bad:
                 publisher.publish(message)
             spin_for(0.1)
-        spin_for(0.5)
+        # every one of the 20 rejected (reliable: none lost), then a pose taken after them
+        while plant.log_text().count("rejected cmd_vel") < 20 and time.monotonic() < deadline:
+            spin_for(0.05)
+        assert plant.log_text().count("rejected cmd_vel") == 20, plant.log_text()
+        seen = len(poses)
+        while len(poses) < seen + 3 and time.monotonic() < deadline:
+            spin_for(0.05)
         assert math.dist(poses[-1], start) < 1e-12, "a rejected Twist moved the robot"
-        assert plant.log_text().count("rejected cmd_vel") >= 4
         good = Twist()
         good.linear.x = 0.3
         for _ in range(5):
             publisher.publish(good)
             spin_for(0.1)
-        spin_for(0.3)
+        while math.dist(poses[-1], start) <= 0.05 and time.monotonic() < deadline:
+            spin_for(0.05)
         assert math.dist(poses[-1], start) > 0.05, "a valid Twist did not move the robot"
         node.destroy_node()
     finally:
