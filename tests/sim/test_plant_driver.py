@@ -132,7 +132,7 @@ def test_ready_to_start_needs_every_part_of_the_graph() -> None:
         return driver.ready_to_start(
             reach.get,
             lambda topic: hear.get(topic, 0),
-            lambda topic, node: (topic, node) in nodes,
+            lambda topic, node: int((topic, node) in nodes),
         )
 
     assert ready()
@@ -147,8 +147,21 @@ def test_ready_to_start_needs_every_part_of_the_graph() -> None:
     assert not ready()  # a publisher heard, but not on this command kind's topic
     hear["plan"] = 1
     assert ready()  # plan_tx: not the plant's topic, so only the graph counts there
+
+
+def test_ready_to_start_counts_every_subscription_of_a_required_node() -> None:
+    """A node on simulated time has two /clock subscriptions: the publisher must match both."""
+    driver = _driver(required_subscribers=["/clock=controller"], wait_for_subscribers=0)
+    reach = {"/clock": 1}
+
+    def ready() -> bool:
+        return driver.ready_to_start(reach.get, lambda _t: 0, lambda _t, _n: 2)
+
+    assert not ready()  # the controller's time source or its own subscription unmatched
+    reach["/clock"] = 2
+    assert ready()
     idle = _driver(wait_for_subscribers=0)
-    assert idle.ready_to_start(lambda _t: None, lambda _t: 0, lambda _t, _n: False)
+    assert idle.ready_to_start(lambda _t: None, lambda _t: 0, lambda _t, _n: 0)
 
 
 def test_lockstep_start_waits_for_the_inputs_it_steps_on() -> None:
@@ -157,7 +170,7 @@ def test_lockstep_start_waits_for_the_inputs_it_steps_on() -> None:
     hear = {"cmd_vel": 1, "controller/status": 1, "wifi/latency": 1, "wifi/odom_rx": 1}
 
     def ready() -> bool:
-        return driver.ready_to_start(lambda _t: 1, lambda t: hear.get(t, 0), lambda _t, _n: True)
+        return driver.ready_to_start(lambda _t: 1, lambda t: hear.get(t, 0), lambda _t, _n: 1)
 
     assert ready()
     for topic in list(hear):

@@ -23,7 +23,6 @@ stopping) comes back as :mod:`unicycle_sim.actions`.
 from __future__ import annotations
 
 import math
-from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -212,15 +211,15 @@ class PlantDriver:
         self,
         reached: Callable[[str], int | None],
         heard: Callable[[str], int],
-        receives: Callable[[str, str], bool],
+        subscriptions: Callable[[str, str], int],
     ) -> bool:
         """Whether the graph is up, counted on matched endpoints (never on time):
 
         - the odometry publisher matched ``wait_for_subscribers`` subscriptions;
         - every required ``(topic, node)``: ``node`` subscribes to ``topic`` with a QoS
           its publishers serve, and where the plant publishes ``topic`` its publisher
-          has matched as many subscriptions as there are required nodes on it (a
-          publisher sends only to the subscriptions it has matched: a message
+          has matched at least as many subscriptions as the required nodes hold there
+          (a publisher sends only to the subscriptions it has matched: a message
           published before the match is lost to that subscriber);
         - the command subscription has matched its publisher (the link's best-effort
           output: both sides must match), and in lockstep so have the subscriptions the
@@ -231,17 +230,21 @@ class PlantDriver:
         them against its namespace and remaps): ``reached(topic)``, the subscriptions
         the plant's publisher on ``topic`` has matched (None: no such publisher);
         ``heard(topic)``, the publishers its subscription on ``topic`` has matched;
-        ``receives(topic, node)``.
+        ``subscriptions(topic, node)``, the QoS-compatible subscriptions ``node`` has
+        on ``topic`` in the graph.
         """
         s = self.settings
         if (reached(ODOM_TOPIC) or 0) < s.wait_for_subscribers:
             return False
-        pairs = s.required_pairs()
-        if not all(receives(topic, node) for topic, node in pairs):
-            return False
-        for topic, nodes in Counter(topic for topic, _node in set(pairs)).items():
-            count = reached(topic)
-            if count is not None and count < nodes:
+        needed: dict[str, int] = {}
+        for topic, node in dict.fromkeys(s.required_pairs()):
+            count = subscriptions(topic, node)
+            if count < 1:
+                return False
+            needed[topic] = needed.get(topic, 0) + count
+        for topic, count in needed.items():
+            matched = reached(topic)
+            if matched is not None and matched < count:
                 return False
         if s.wait_for_subscribers == 0:
             return True

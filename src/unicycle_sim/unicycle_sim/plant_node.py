@@ -32,7 +32,7 @@ from unicycle_sim.plant import FloatArray, PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig
 from wifi_nmpc_common import wire
 from wifi_nmpc_common.rng import child_rng
-from wifi_nmpc_common.ros_graph import heard, reached, receives
+from wifi_nmpc_common.ros_graph import heard, reached, receiving_subscriptions
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section
 from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
@@ -100,7 +100,7 @@ class PlantNode(Node):
         return self.driver.ready_to_start(
             lambda topic: reached(self, resolve(topic)),
             lambda topic: heard(self, resolve(topic)),
-            lambda topic, node: receives(self, resolve(topic), node),
+            lambda topic, node: receiving_subscriptions(self, resolve(topic), node),
         )
 
     def _now_ns(self) -> int:

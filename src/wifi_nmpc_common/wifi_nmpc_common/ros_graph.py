@@ -44,11 +44,22 @@ def receives(node: Node, topic: str, subscriber: str) -> bool:
     whose request no publisher of the topic can meet (e.g. reliable against a
     best-effort publisher) does not count: it would receive nothing.
     """
+    return receiving_subscriptions(node, topic, subscriber) > 0
+
+
+def receiving_subscriptions(node: Node, topic: str, subscriber: str) -> int:
+    """How many subscriptions node ``subscriber`` has on ``topic`` that its publishers serve.
+
+    As :func:`receives`, counted: a node on simulated time has two ``/clock``
+    subscriptions (rclpy's time source, best effort, and maybe its own), each of
+    which a publisher must match.
+    """
     offered = [qos_spec_of(i.qos_profile) for i in node.get_publishers_info_by_topic(topic)]
-    return any(
-        info.node_name == subscriber
-        and all(qos_compatible(o, qos_spec_of(info.qos_profile)) for o in offered)
+    return sum(
+        1
         for info in node.get_subscriptions_info_by_topic(topic)
+        if info.node_name == subscriber
+        and all(qos_compatible(o, qos_spec_of(info.qos_profile)) for o in offered)
     )
 
 
