@@ -17,7 +17,7 @@ from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.orchestrate import run_graph
 from wifi_nmpc_bringup.graph.params import resolved_topics_of
-from wifi_nmpc_common.wire import ODOM_LINK
+from wifi_nmpc_common.wire import CMD_LINK, ODOM_LINK
 
 pytestmark = pytest.mark.ros
 
@@ -61,6 +61,11 @@ def test_sim_time_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id:
     assert np.allclose(np.diff(stamps), 1e9 / odom_rate)
     # header stamps of the odometry never go back
     assert all(b >= a for a, b in zip(data.odom_times, data.odom_times[1:], strict=False))
+    # each command entered the link at its send instant, the lockstep's clock then (a
+    # late /clock at the link would stamp an earlier arrival: another delay than the batch's)
+    sends = [float(s["send_time"]) for s in data.status]
+    arrivals = [r.arrival_time for r in data.records if r.link_index == CMD_LINK]
+    assert np.allclose(arrivals, sends, rtol=0.0, atol=1e-9), (arrivals, sends)
     # the recorded delays are exactly the model's at the recorded arrival times
     analysis = analyse_bag(result.bag_path)
     assert analysis.model_check is not None
