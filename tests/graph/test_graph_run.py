@@ -18,7 +18,7 @@ from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.orchestrate import GraphRunResult, run_graph
 from wifi_nmpc_bringup.graph.params import resolved_topics_of
-from wifi_nmpc_common.wire import ODOM_LINK
+from wifi_nmpc_common.wire import CMD_LINK, ODOM_LINK
 
 pytestmark = pytest.mark.ros
 
@@ -36,8 +36,6 @@ def _check_bag(bag: Path, expected_types: dict[str, str]) -> dict[str, list[int]
     return data.bag_times
 
 
-# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_sim_time_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
     result = run_graph(
         "S2", tmp_path, "sim", duration=DURATION, domain_id=ros_domain_id, progress=None
@@ -64,6 +62,11 @@ def test_sim_time_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id:
     assert np.allclose(np.diff(stamps), 1e9 / odom_rate)
     # header stamps of the odometry never go back
     assert all(b >= a for a, b in zip(data.odom_times, data.odom_times[1:], strict=False))
+    # each command entered the link at its send instant, the lockstep's clock then (a
+    # late /clock at the link would stamp an earlier arrival: another delay than the batch's)
+    sends = [float(s["send_time"]) for s in data.status]
+    arrivals = [r.arrival_time for r in data.records if r.link_index == CMD_LINK]
+    assert np.allclose(arrivals, sends, rtol=0.0, atol=1e-9), (arrivals, sends)
     # the recorded delays are exactly the model's at the recorded arrival times
     analysis = analyse_bag(result.bag_path)
     assert analysis.model_check is not None
@@ -81,8 +84,6 @@ def test_sim_time_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id:
     assert sum(1 for _ in read_messages(result.bag_path, ["/clock"])) == counts["/clock"]
 
 
-# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 @pytest.mark.slow
 def test_real_time_graph_records_model_delays(tmp_path: Path, ros_domain_id: int) -> None:
     duration = 6.0
@@ -96,8 +97,14 @@ def test_real_time_graph_records_model_delays(tmp_path: Path, ros_domain_id: int
     analysis = analyse_bag(result.bag_path)
     counts = analysis.topic_counts
     ticks = duration / result.run.scenario.dt
-    # the controller ticks on its own timer until it is stopped, a little after the plant
-    assert 0.8 * ticks <= counts["/controller/status"] <= ticks + 15
+    # the controller ticks on its own timer, from the start of the run until it is
+    # stopped (a little after the plant's end, however long stopping takes): count the
+    # ticks inside the run, one per period
+    data = read_bag_data(result.bag_path)
+    assert data.t0_ns is not None
+    begin, end = data.t0_ns / 1e9, data.t0_ns / 1e9 + duration
+    in_run = [s for s in data.status if begin <= float(s["tick_time"]) <= end]
+    assert 0.8 * ticks <= len(in_run) <= ticks + 1
     assert 0.8 * 50 * duration <= counts["/odom"] <= 50 * duration + 5
     assert analysis.model_check is not None
     # same stream, same arrival times: the emulator applied exactly the model's delays
@@ -131,8 +138,6 @@ def test_odometry_over_a_second_link(tmp_path: Path, ros_domain_id: int) -> None
     assert bag.topic_counts["/wifi/cmd_vel_tx"] == len(solved)
 
 
-# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_packetized_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
     """S3w: plans over the link to the plant's plan buffer; the graph is the batch loop."""
     result = run_graph(
@@ -159,8 +164,6 @@ def test_packetized_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_i
     assert math.isclose(analysis.metrics.rmse, batch.metrics.rmse, rel_tol=1e-6)
 
 
-# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_twist_stamped_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
     """graph.command twist_stamped: the stamp orders commands, stale ones are discarded."""
     data = load_scenario("S3").to_dict()
@@ -196,7 +199,6 @@ def _graph_equals_batch(result: GraphRunResult, steps: int) -> tuple[float, Roll
 
 
 # timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_odometry_link_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
     """graph.link_odom: the handshake draws nothing, tick 0 is the batch loop's, the
     controller has every odometry delivered before its tick (was 0.18 m off)."""
@@ -214,7 +216,6 @@ def test_odometry_link_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domai
 
 
 # timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_moving_disc_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
     """A disc crossing the path: its state on obstacles/state (recorded), the controller's
     prediction and the run are the batch loop's."""
@@ -243,7 +244,6 @@ def test_moving_disc_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_
 
 
 # timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 @pytest.mark.parametrize("controller", ["nmpc", "wireless_aware"])
 def test_stress_scenario_graph_reproduces_the_batch_loop(
     tmp_path: Path, ros_domain_id: int, controller: str

@@ -148,7 +148,7 @@ def test_plant_rejects_malformed_twists(processes: ProcessPool, ros_domain_id: i
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.02)
 
-        deadline = time.monotonic() + 30.0
+        deadline = time.monotonic() + 60.0
         while (not poses or publisher.get_subscription_count() == 0) and (
             time.monotonic() < deadline
         ):
@@ -170,15 +170,21 @@ def test_plant_rejects_malformed_twists(processes: ProcessPool, ros_domain_id: i
             for message in bad:
                 publisher.publish(message)
             spin_for(0.1)
-        spin_for(0.5)
+        # every one of the 20 rejected (reliable: none lost), then a pose taken after them
+        while plant.log_text().count("rejected cmd_vel") < 20 and time.monotonic() < deadline:
+            spin_for(0.05)
+        assert plant.log_text().count("rejected cmd_vel") == 20, plant.log_text()
+        seen = len(poses)
+        while len(poses) < seen + 3 and time.monotonic() < deadline:
+            spin_for(0.05)
         assert math.dist(poses[-1], start) < 1e-12, "a rejected Twist moved the robot"
-        assert plant.log_text().count("rejected cmd_vel") >= 4
         good = Twist()
         good.linear.x = 0.3
         for _ in range(5):
             publisher.publish(good)
             spin_for(0.1)
-        spin_for(0.3)
+        while math.dist(poses[-1], start) <= 0.05 and time.monotonic() < deadline:
+            spin_for(0.05)
         assert math.dist(poses[-1], start) > 0.05, "a valid Twist did not move the robot"
         node.destroy_node()
     finally:
@@ -214,10 +220,10 @@ def test_replay_republishes_at_scaled_speed(
     deadline = time.monotonic() + 30.0
     _wait_for_recording(recorder, deadline)
     monkeypatch.setenv("ROS_DOMAIN_ID", processes.env["ROS_DOMAIN_ID"])
-    result = replay_bag(source, rate=2.0, delay=1.5)
+    # play once the recorder is matched; the replay waits for its acknowledgements
+    result = replay_bag(source, rate=2.0, delay=30.0, subscribers=1)
     assert result.messages == count
     assert 0.9 <= result.wall_time <= 1.5  # 1.9 s of bag time at 2x
-    time.sleep(0.5)
     assert stop_process(recorder) == 0
     replayed = list(read_messages(copy, ["/cmd_vel"]))
     assert [m.message.linear.x for m in replayed] == [float(i) for i in range(count)]
@@ -250,10 +256,11 @@ def test_killed_recorder_bag_is_recovered(processes: ProcessPool, ros_domain_id:
     sent = 0
     try:
         node = Node("probe", context=context)
-        publisher = node.create_publisher(Twist, "/probe", 10)
+        # keep every sample (150 are sent) until the recorder acknowledges it: when the
+        # recorder's side matches us later than ours matched it, the first ones are repaired
+        publisher = node.create_publisher(Twist, "/probe", 1000)
         while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
             time.sleep(0.05)
-        time.sleep(0.5)
         start = time.monotonic()
         while time.monotonic() - start < 3.0:
             message = Twist()
@@ -275,16 +282,16 @@ def test_killed_recorder_bag_is_recovered(processes: ProcessPool, ros_domain_id:
     assert len(values) >= sent - 50
 
 
-# timing of DDS discovery and of the OS scheduler on 2 shared cores: a rerun, not a looser check
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 @pytest.mark.slow
 def test_controller_runs_on_a_replayed_bag(
     processes: ProcessPool, tmp_path: Path, ros_domain_id: int, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Record a run, then drive a fresh controller with the bag's odometry, path and clock."""
     from wifi_nmpc_bringup.bags.analysis import read_bag_data
+    from wifi_nmpc_bringup.bags.bagfile import read_messages
     from wifi_nmpc_bringup.graph.orchestrate import run_graph
     from wifi_nmpc_bringup.graph.ros_replay import replay_bag
+    from wifi_nmpc_common.wire import NS, stamp_to_ns
 
     run = run_graph("S2", tmp_path, "sim", duration=3.0, domain_id=ros_domain_id, progress=None)
     assert run.success
@@ -304,6 +311,8 @@ def test_controller_runs_on_a_replayed_bag(
             "use_sim_time:=true",
             "-p",
             f"config_file:={run.run.node_files['controller']}",
+            "-p",
+            "wait_for_status_subscribers:=1",  # no tick before the recorder hears it
         ],
     )
     deadline = time.monotonic() + 60.0
@@ -312,16 +321,27 @@ def test_controller_runs_on_a_replayed_bag(
     ):
         time.sleep(0.05)
     monkeypatch.setenv("ROS_DOMAIN_ID", str(ros_domain_id))
+    # play once the controller and the recorder are matched on every replayed topic
     result = replay_bag(
-        run.bag_path, rate=2.0, topics=["/odom", "/reference_path", "/clock"], delay=2.0
+        run.bag_path,
+        rate=1.0,
+        topics=["/odom", "/reference_path", "/clock"],
+        delay=60.0,
+        subscribers=2,
     )
     assert result.messages > 100
-    time.sleep(0.5)
     assert stop_process(controller) == 0
     assert stop_process(recorder) == 0
+    recorded = read_bag_data(run.bag_path)
+    clock = {stamp_to_ns(m.message.clock) for m in read_messages(run.bag_path, ["/clock"])}
     replayed = read_bag_data(copy)
-    ticks = [float(s["tick_time"]) for s in replayed.status]
-    # the controller ticked on the recorded clock, with the recorded odometry
-    assert len(ticks) >= 20
-    assert max(ticks) <= 3.0 + 1e-9
-    assert all(float(s["odom_stamp"]) <= float(s["tick_time"]) + 1e-9 for s in replayed.status)
+    ticks = [round(float(s["tick_time"]) * 1e9) for s in replayed.status]
+    odometry = [round(float(s["odom_stamp"]) * 1e9) for s in replayed.status]
+    # the controller ticked on the recorded clock (each tick at a recorded /clock
+    # instant), each with a recorded odometry not from its future. The replay is paced
+    # by the wall clock, not a lockstep: a starved controller may miss a tick (the
+    # load decides how many), so the count asks for half of the 30
+    assert ticks[0] == 0 and all(t in clock for t in ticks), ticks
+    assert set(odometry) <= set(recorded.odom_times)
+    assert all(o <= t for o, t in zip(odometry, ticks, strict=True))
+    assert len(ticks) >= 15 and max(ticks) <= 3 * NS

@@ -99,7 +99,6 @@ def test_events_executor_fires_a_sim_time_timer_at_each_clock_step(
 
 
 @pytest.mark.ros
-@pytest.mark.flaky(reruns=2, reruns_delay=2)  # DDS discovery on 2 shared cores
 def test_one_process_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id: int) -> None:
     result = run_graph(
         "S2",

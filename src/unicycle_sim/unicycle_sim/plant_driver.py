@@ -56,10 +56,13 @@ from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
     COMMAND_KINDS,
+    LATENCY_TOPIC,
     MOVING_OBSTACLES_RX_TOPIC,
     NS,
     ODOM_RX_TOPIC,
+    ODOM_TOPIC,
     RELIABILITY_CHOICES,
+    STATUS_TOPIC,
     command_topics,
     link_names,
     ns_to_seconds,
@@ -253,32 +256,54 @@ class PlantDriver:
 
     def ready_to_start(
         self,
-        odom_subscribers: Callable[[], int],
-        receives: Callable[[str, str], bool],
-        publishers: Callable[[str], int],
+        reached: Callable[[str], int | None],
+        heard: Callable[[str], int],
+        subscriptions: Callable[[str, str], int],
     ) -> bool:
-        """Whether the graph is up: ``wait_for_subscribers`` matched on the odometry, every
-        required ``(topic, node)`` subscription able to receive, the link's odometry
-        output (lockstep with odometry over the link) and a command publisher (unless
-        waiting for none).
+        """Whether the graph is up, counted on matched endpoints (never on time):
+
+        - the odometry publisher matched ``wait_for_subscribers`` subscriptions;
+        - every required ``(topic, node)``: ``node`` subscribes to ``topic`` with a QoS
+          its publishers serve, and where the plant publishes ``topic`` its publisher
+          has matched at least as many subscriptions as the required nodes hold there
+          (a publisher sends only to the subscriptions it has matched: a message
+          published before the match is lost to that subscriber);
+        - the command subscription has matched its publisher (the link's best-effort
+          output: both sides must match), and in lockstep so have the subscriptions the
+          lockstep waits on (status, records; with ``odom_through_link`` /
+          ``obstacles_through_link`` the link's odometry / perception output); none of
+          this when waiting for no subscriber.
 
         Args: the node's graph queries on topic names as configured (the node resolves
-        them against its namespace and remaps): matched odometry subscriptions,
-        whether ``node`` has a subscription on ``topic`` that receives its publishers,
-        and the publisher count of ``topic``.
+        them against its namespace and remaps): ``reached(topic)``, the subscriptions
+        the plant's publisher on ``topic`` has matched (None: no such publisher);
+        ``heard(topic)``, the publishers its subscription on ``topic`` has matched;
+        ``subscriptions(topic, node)``, the QoS-compatible subscriptions ``node`` has
+        on ``topic`` in the graph.
         """
         s = self.settings
-        if odom_subscribers() < s.wait_for_subscribers:
+        if (reached(ODOM_TOPIC) or 0) < s.wait_for_subscribers:
             return False
-        if not all(receives(topic, node) for topic, node in s.required_pairs()):
-            return False
-        if self.lockstep is not None and s.odom_through_link and publishers(s.odom_link_topic) < 1:
-            return False  # the link's odometry output is not up yet
-        link = s.obstacles_through_link and self.lockstep is not None
-        if link and publishers(s.obstacles_link_topic) < 1:
-            return False  # the perception link's output is not up yet
-        command_topic = command_topics(s.command_kind)[1]
-        return s.wait_for_subscribers == 0 or publishers(command_topic) >= 1
+        needed: dict[str, int] = {}
+        for topic, node in dict.fromkeys(s.required_pairs()):
+            count = subscriptions(topic, node)
+            if count < 1:
+                return False
+            needed[topic] = needed.get(topic, 0) + count
+        for topic, count in needed.items():
+            matched = reached(topic)
+            if matched is not None and matched < count:
+                return False
+        if s.wait_for_subscribers == 0:
+            return True
+        inputs = [command_topics(s.command_kind)[1]]
+        if self.lockstep is not None:
+            inputs += [STATUS_TOPIC, LATENCY_TOPIC]
+            if s.odom_through_link:
+                inputs.append(s.odom_link_topic)
+            if s.obstacles_through_link:  # the perception link's output
+                inputs.append(s.obstacles_link_topic)
+        return all(heard(topic) >= 1 for topic in inputs)
 
     def on_command(
         self,

@@ -31,8 +31,8 @@ from unicycle_sim.plant import FloatArray, PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig
 from wifi_nmpc_common import wire
 from wifi_nmpc_common.rng import child_rng
-from wifi_nmpc_common.ros_graph import receives
-from wifi_nmpc_common.ros_node import run_node, wait_acked
+from wifi_nmpc_common.ros_graph import heard, reached, receiving_subscriptions
+from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section
 from wifi_nmpc_common.ros_types import make_qos, qos_profile, time_msg
 from wifi_nmpc_common.run import RunConfig
@@ -42,8 +42,7 @@ from wifi_nmpc_common.world.world import World, WorldConfig
 class PlantNode(Node):
     """The simulated robot: exact unicycle, delayed commands, odometry, world, clock."""
 
-    shutdown_on_finish = True  # False: only set run_over (one process: the others drain)
-    run_over = False
+    run_over = False  # the run has ended (run_node stops: one process, the others drain)
 
     def __init__(self) -> None:
         super().__init__("plant")
@@ -107,9 +106,9 @@ class PlantNode(Node):
     def _ready_to_start(self) -> bool:
         resolve = self.resolve_topic_name
         return self.driver.ready_to_start(
-            self._odom_pub.get_subscription_count,
-            lambda topic, node: receives(self, resolve(topic), node),
-            lambda topic: self.count_publishers(resolve(topic)),
+            lambda topic: reached(self, resolve(topic)),
+            lambda topic: heard(self, resolve(topic)),
+            lambda topic, node: receiving_subscriptions(self, resolve(topic), node),
         )
 
     def _now_ns(self) -> int:
@@ -186,10 +185,7 @@ class PlantNode(Node):
                     if failure := self.driver.run_failure():
                         self.get_logger().error(failure)
                         self.exit_code = 1
-                    wait_acked(self)  # the recorder gets the last messages before we go
-                    self.run_over = True
-                    if self.shutdown_on_finish:
-                        self.context.try_shutdown()
+                    self.run_over = True  # run_node stops, drains, flushes (acknowledgements)
 
 
 def main(args: list[str] | None = None) -> None:

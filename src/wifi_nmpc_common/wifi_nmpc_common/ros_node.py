@@ -9,15 +9,21 @@ so Ctrl-C, SIGTERM, an external shutdown and a bad parameter end the process
 the same way in every node: a bad parameter logs one line naming it and exits
 with 2; a signal ends the spin loop between two callbacks and exits with 0; a
 :class:`~wifi_nmpc_common.errors.RunFailedError` (a clock jump) or a node's own
-``exit_code`` attribute set non-zero (lockstep timeouts) exits with 1.
+``exit_code`` attribute set non-zero (lockstep timeouts) exits with 1. A node
+ends its own run by setting its ``run_over`` attribute true (the plant at its
+end time): the loop stops as on a signal.
 
 Signals: rclpy's own handler would shut the context down at once, under a
 callback that may be publishing (``RCLError: publisher's context is invalid``)
 or an executor building its wait set (``failed to initialize wait set``). Here
 SIGINT and SIGTERM only ask the loop to stop; the loop spins in short slices,
 sees the request between callbacks, takes what already waits in its
-subscriptions (a recorder must not lose the last messages it was sent), destroys
-the node while the context is still valid, and only then shuts rclpy down.
+subscriptions (a recorder must not lose the last messages it was sent), waits
+(at most ``ACK_TIMEOUT``) until its reliable publishers' last messages are
+acknowledged by their subscribers (a writer destroyed with unacknowledged
+samples takes them with it: the recorder would miss a stopped node's last
+odometry or status), destroys the node while the context is still valid, and
+only then shuts rclpy down.
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from types import FrameType
 from typing import Any
@@ -51,8 +58,8 @@ EXIT_RUN_FAILED = 1
 SPIN_SLICE = 0.05  # [s] longest wait of one spin: the latency of a stop request
 DRAIN_LIMIT = 10_000  # most callbacks run after a stop request (a flood cannot hold it up)
 DRAIN_EVENTS = 1_000  # EventsExecutor: events run after a stop request
+ACK_TIMEOUT = 2.0  # [s] longest wait, over all publishers, for the last acknowledgements
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-ACK_TIMEOUT = 2.0  # [s] wall: longest wait for one publisher's acknowledgements at the end
 # the executors by name (wifi_nmpc_common.qos.EXECUTOR_CHOICES): rclpy's wait-set executor,
 # or its EventsExecutor (dispatches from C++; ~10x less work per callback here)
 EXECUTORS: dict[str, Callable[[], Executor]] = {
@@ -81,7 +88,7 @@ def run_nodes(
     :data:`EXECUTORS`), or when None the one every node's ``executor_kind`` names
     (``SingleThreadedExecutor`` unless all say ``"events"``). The process ends on a
     signal, when a node shuts the context down, or when a node sets its ``run_over``
-    attribute (the plant at the end of its run, told not to shut down): then the
+    attribute (the plant at the end of its run): then the
     callbacks already due still run (the recorder stores the last messages) before
     the nodes are destroyed. Exits with the first non-zero ``exit_code`` of a node.
     """
@@ -105,6 +112,8 @@ def run_nodes(
         while not stop.is_set() and rclpy.ok() and not _run_over(nodes):
             spinner.spin_once(timeout_sec=SPIN_SLICE)
         _drain(spinner)
+        for node in nodes:
+            _wait_for_acknowledgements(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RunFailedError as error:
@@ -127,14 +136,6 @@ def run_nodes(
         sys.exit(exit_code)
 
 
-def wait_acked(node: Node, timeout: float = ACK_TIMEOUT) -> None:
-    """Before a node ends its own run: wait until every reliable publisher's messages are
-    acknowledged (up to ``timeout`` [s] wall each). A writer destroyed with samples still
-    unacknowledged loses them: the recorder missed the plant's last 0.1 s of a run."""
-    for publisher in node.publishers:
-        publisher.wait_for_all_acked(Duration(seconds=timeout))
-
-
 def take_pending(subscription: Subscription) -> list[Any]:
     """The messages already in ``subscription``'s queue, taken now (oldest first).
 
@@ -152,7 +153,7 @@ def take_pending(subscription: Subscription) -> list[Any]:
 
 
 def _run_over(nodes: Sequence[Node]) -> bool:
-    """A node has ended the run (its ``run_over`` attribute)."""
+    """A node has ended the run (its ``run_over`` attribute: the plant at its end time)."""
     return any(getattr(node, "run_over", False) for node in nodes)
 
 
@@ -181,3 +182,19 @@ def _drain(executor: Executor) -> None:
         error = handler.exception()
         if error is not None:
             raise error
+
+
+def _wait_for_acknowledgements(node: Node, timeout: float = ACK_TIMEOUT) -> None:
+    """Wait until every reliable publisher's samples are acknowledged (``timeout`` [s] in all).
+
+    A subscriber that went away unannounced (SIGKILL) never acknowledges: the
+    wait ends at the deadline, and the node is destroyed anyway.
+    """
+    if not rclpy.ok():
+        return  # the context is gone: its publishers can no longer be asked
+    deadline = time.monotonic() + timeout
+    for publisher in node.publishers:
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            return
+        publisher.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))

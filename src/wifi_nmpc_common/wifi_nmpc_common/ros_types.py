@@ -22,10 +22,12 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
+from std_msgs.msg import MultiArrayDimension, MultiArrayLayout
 
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.wire import (
     DURABILITY_CHOICES,
+    PACKET_RECORD_FIELDS,
     RELIABILITY_CHOICES,
     QosSpec,
     ns_to_sec_nanosec,
@@ -153,3 +155,11 @@ def qos_spec_of(qos: QoSProfile) -> QosSpec:
 def subscription_qos_for(offered: list[QoSProfile], depth: int = 100) -> QoSProfile:
     """The QoS ``ros2 bag record`` requests for publishers ``offered`` (:func:`recording_qos`)."""
     return qos_profile(recording_qos([qos_spec_of(q) for q in offered], depth))
+
+
+def record_layout() -> MultiArrayLayout:
+    """The layout of a ``wifi/latency`` record (std_msgs/Float64MultiArray): one dimension
+    labelled with :data:`~wifi_nmpc_common.wire.PACKET_RECORD_FIELDS`."""
+    fields = PACKET_RECORD_FIELDS
+    dim = MultiArrayDimension(label=",".join(fields), size=len(fields), stride=1)
+    return MultiArrayLayout(dim=[dim])

@@ -52,19 +52,11 @@ from wifi_nmpc_bringup.graph.recorder_node import RecorderNode
 from wifi_nmpc_common.errors import EXIT_BAD_INPUT, ConfigError
 from wifi_nmpc_common.ros_node import EXECUTORS, run_nodes
 
-
-def plant_node() -> PlantNode:
-    """The plant, ending the run without shutting the context down (the others drain)."""
-    node = PlantNode()
-    node.shutdown_on_finish = False
-    return node
-
-
 # built in this order, all before the executor spins (nothing is published before): the
 # recorder last, so it subscribes with the QoS its publishers offer and never subscribes
 # anew (destroying a subscription under rclpy 7.1.5's EventsExecutor can leave an event
 # of it queued: InvalidHandle)
-NODES: tuple[Callable[[], Node], ...] = (LinkEmulatorNode, ControllerNode, plant_node, RecorderNode)
+NODES: tuple[Callable[[], Node], ...] = (LinkEmulatorNode, ControllerNode, PlantNode, RecorderNode)
 OVERRIDES = ("sim_settle:=0.0",)  # [s] -p overrides for every node (only the link has it)
 
 
