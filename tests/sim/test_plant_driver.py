@@ -234,3 +234,13 @@ def test_moving_discs_state_is_their_true_state_at_plant_time() -> None:
     )
     timing = settings.lockstep_config(100 * MS, moving=True)
     assert timing.moving_obstacles and timing.obstacles_link == 2  # cmd, odom, obstacles
+
+
+def test_a_plan_is_echoed_by_its_first_slot() -> None:
+    # the latency monitor matches echoes to sent commands by value: a plan's echo is
+    # the command the controller applies first (its first slot), stamped on arrival
+    driver = _driver()
+    driver.on_realtime_tick(1 * NS, lambda: True)
+    twists = [((0.25, 0.0, 0.0), (0.0, 0.0, 0.5)), ((0.3, 0.0, 0.0), (0.0, 0.0, 0.0))]
+    echo = driver.on_plan(NS, [0.0, 0.1], twists, NS + 20 * MS)
+    assert echo == [ReportCommand(NS + 20 * MS, 0.25, 0.5)]

@@ -358,7 +358,8 @@ class PlantDriver:
             return []
         self.plant.advance_to(max(self.plant_time(now_ns), self.plant.time))
         self.plant.apply_plan_now(plan)
-        return self._taken(wall)
+        # the echo of a plan is its first slot: the command the controller applies first
+        return self._taken(wall, [ReportCommand(now_ns, *inputs[0])] if inputs else None)
 
     def on_plan_message(self, message: Any, now_ns: int, wall: float = 0.0) -> list[Action]:
         """:meth:`on_plan` of a trajectory_msgs/MultiDOFJointTrajectory (read duck-typed)."""

@@ -17,8 +17,8 @@ default, source ``feedback``):
 Not the recorder's receipt of the commands on ``wifi/cmd_vel_tx``: the recorder runs
 at a lower priority and, in simulated time, stamps a command with the clock it reads
 when the message reaches it (on an S3 graph bag: 4.8 ms late on average, up to ~25 ms).
-Packetized runs (``graph.command: plan``) have no echo: the plant echoes Twist
-commands only.
+Packetized runs (``graph.command: plan``): the plant echoes a plan by its first slot,
+the command the controller applies first (``u = predicted_inputs[0]``, bit for bit).
 
 All times [s] on the node clock.
 """

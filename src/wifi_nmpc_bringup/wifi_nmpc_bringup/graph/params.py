@@ -152,8 +152,6 @@ def topics_of(graph: GraphConfig, world: WorldConfig | None = None) -> dict[str,
         topics[MOVING_OBSTACLES_RX_TOPIC] = MOVING_OBSTACLES_TYPE
     for topic in command_topics(graph.command):
         topics[topic] = COMMAND_TYPES[graph.command]
-    if graph.command == "plan":  # the plant echoes Twist commands only, not plans
-        topics.pop(CMD_RECEIVED_TOPIC)
     if graph.time_mode == "real":
         topics.pop(CLOCK_TOPIC)
     if graph.link_odom:
@@ -201,8 +199,7 @@ def required_subscribers(
         f"{LATENCY_TOPIC}=recorder",
         f"{STATUS_TOPIC}=recorder",
     ]
-    if graph.command != "plan":  # the plant echoes Twist commands only
-        pairs.append(f"{CMD_RECEIVED_TOPIC}=recorder")
+    pairs.append(f"{CMD_RECEIVED_TOPIC}=recorder")  # the echoes (a plan's: its first slot)
     if echo_to_controller:
         pairs.append(f"{CMD_RECEIVED_TOPIC}=controller")
     if graph.time_mode == "sim":
