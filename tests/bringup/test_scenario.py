@@ -8,12 +8,14 @@ from typing import Any
 import pytest
 import yaml
 
+from unicycle_sim.plant import PlantConfig
 from wifi_nmpc_bringup.config.scenario import (
     PAPER_CONDITIONS,
     load_scenario,
     scenario_from_dict,
     shipped_scenarios,
 )
+from wifi_nmpc_bringup.graph.params import node_sections
 from wifi_nmpc_common.errors import ConfigError
 
 
@@ -145,3 +147,20 @@ def test_link_changes_apply_to_each_rollouts_drawn_twt_phase() -> None:
         assert switched.twt.phase == base.twt.phase  # the change keeps the rollout's phase
         phases.add(base.twt.phase)
     assert len(phases) == 3
+
+
+def test_stress_plans_play_to_run_out_and_the_plant_node_gets_the_rule() -> None:
+    # the stress suite's plant rule (docs/experiments.md): plans are played until they run
+    # out; every file has the same plant section (paired draws); the plant node's config
+    # file carries it, and the paper conditions keep the default (command_timeout)
+    names = ("baseline", "nmpc", "tube_paper", "delay_comp", "tube_state", "wireless_aware")
+    plants = {load_scenario(f"stress/{name}").plant for name in names}
+    assert len(plants) == 1
+    (plant,) = plants
+    assert plant.plan_timeout == "run_out" and plant.command_timeout == 0.5
+    assert plant.plan_command_timeout is None
+    node_plant = node_sections(load_scenario("stress/nmpc"))["plant"]["plant"]
+    assert node_plant["plan_timeout"] == "run_out"
+    assert PlantConfig.from_dict(node_plant, "plant") == plant
+    s3 = load_scenario("S3").plant
+    assert s3.plan_timeout == "command_timeout" and s3.plan_command_timeout == 0.5

@@ -9,6 +9,7 @@ import pytest
 
 from unicycle_sim.plan_buffer import PlanBuffer, PlanError, StampedPlan
 from unicycle_sim.plant import PlantConfig, PlantError, UnicyclePlant
+from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.world.dynamics import arc_step
 
 DT = 0.1
@@ -117,3 +118,42 @@ def test_plan_from_wire_point_times() -> None:
         StampedPlan.from_points(7, 2.0, [0.0, 0.1, 0.25], [[0.1, 0.0]] * 3)  # not uniform
     with pytest.raises(PlanError):
         StampedPlan.from_points(7, 2.0, [0.0], [[0.1, 0.0]])  # no slot length
+
+
+def test_plan_timeout_run_out_plays_through_a_long_gap_and_brakes_at_run_out() -> None:
+    # plant.plan_timeout: run_out: a plan is played to its end (N h) through a gap far
+    # longer than command_timeout; the braking comes at the run-out, not the timeout
+    config = PlantConfig.from_dict({"command_timeout": 0.5, "plan_timeout": "run_out"})
+    assert config.plan_command_timeout is None
+    plant = UnicyclePlant(config, [0.0, 0.0, 0.0])
+    plant.submit_plan(plan(0, 0.0, [[0.3, 0.0]] * 20), 0.0)  # 2 s of plan, then nothing
+    plant.advance_to(1.5)  # 1.5 s without a plan: three command timeouts long
+    assert plant.timeouts == [] and not plant.braked
+    np.testing.assert_allclose(plant.applied_input, [0.3, 0.0])
+    plant.advance_to(3.0)
+    assert plant.braked and plant.timeouts == []
+    assert plant.plan_buffer is not None and plant.plan_buffer.run_outs == [pytest.approx(2.0)]
+    np.testing.assert_allclose(plant.state, [0.6, 0.0, 0.0], atol=1e-12)  # 0.3 m/s for 2 s
+
+
+def test_plan_timeout_default_is_the_command_timeout() -> None:
+    # the default keeps every earlier result: a plan brakes command_timeout after it arrived
+    config = PlantConfig()
+    assert config.plan_timeout == "command_timeout"
+    assert config.plan_command_timeout == config.command_timeout == 0.5
+    plant = UnicyclePlant(config, [0.0, 0.0, 0.0])
+    plant.submit_plan(plan(0, 0.0, [[0.3, 0.0]] * 20), 0.1)
+    plant.advance_to(3.0)
+    assert plant.timeouts == [pytest.approx(0.6)]
+    np.testing.assert_allclose(plant.state, [0.15, 0.0, 0.0], atol=1e-12)
+    assert PlantConfig.from_dict({"command_timeout": None}).plan_command_timeout is None
+
+
+def test_plan_timeout_leaves_single_commands_alone_and_rejects_other_values() -> None:
+    config = PlantConfig.from_dict({"command_timeout": 0.5, "plan_timeout": "run_out"})
+    plant = UnicyclePlant(config, [0.0, 0.0, 0.0])
+    plant.submit(0, 0.0, 0.0, 0.2, 0.0)
+    plant.advance_to(2.0)
+    assert plant.timeouts == [pytest.approx(0.5)]  # a Twist keeps command_timeout
+    with pytest.raises(ConfigError, match=r"plant\.plan_timeout: .*command_timeout.*run_out"):
+        PlantConfig.from_dict({"plan_timeout": "never"}, "plant")

@@ -13,7 +13,9 @@ Semantics (``../shared/DESIGN.md``, Shared definitions, packetized plan):
 - the buffer brakes (``[0, 0]``) when the plan runs out (``t >= stamp + n dt``) or
   when no plan has arrived for ``command_timeout`` seconds (diff_drive_controller's
   ``cmd_vel_timeout``; only plans that are accepted refresh the timer); the next
-  accepted plan ends the braking.
+  accepted plan ends the braking. With ``command_timeout=None`` only the run-out
+  brakes (the plant's ``plan_timeout: run_out``: packetized predictive control,
+  where the buffer's run-out is the loss-safety rule).
 
 The buffer has no clock of its own: :meth:`PlanBuffer.accept` and
 :meth:`PlanBuffer.input_at` take the time [s], and :meth:`PlanBuffer.next_change`

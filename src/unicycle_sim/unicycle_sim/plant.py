@@ -12,6 +12,11 @@ Semantics (``../shared/DESIGN.md``, delayed input, paper eq. 2):
   that takes effect ends the braking. Only commands that take effect refresh
   the timer (a discarded stale one does not). Before the first command the
   input is ``[0, 0]``.
+- packetized plans (:mod:`unicycle_sim.plan_buffer`) are played by the plan
+  buffer; ``plan_timeout`` says how long: ``command_timeout`` (default, as single
+  commands: brake ``command_timeout`` after the last accepted plan or at its
+  run-out, whichever is first) or ``run_out`` (a plan is a time-stamped trajectory
+  valid until its end: brake only when it runs out).
 
 Between events the input is constant and the state advances by the exact arc
 (:func:`wifi_nmpc_common.world.dynamics.arc_step`). Optional noise, drawn from the
@@ -43,6 +48,11 @@ from wifi_nmpc_common.world.dynamics import arc_step
 
 FloatArray = NDArray[np.float64]
 
+PLAN_TIMEOUT_COMMAND = "command_timeout"
+PLAN_TIMEOUT_RUN_OUT = "run_out"
+PLAN_TIMEOUTS = (PLAN_TIMEOUT_COMMAND, PLAN_TIMEOUT_RUN_OUT)
+"""The choices of ``plant.plan_timeout``."""
+
 
 @dataclass(frozen=True)
 class PlantConfig(Section):
@@ -57,6 +67,14 @@ class PlantConfig(Section):
         "s",
         low=0.0,
         low_open=True,
+    )
+    plan_timeout: str = setting(
+        PLAN_TIMEOUT_COMMAND,
+        "how long a received plan may be played: 'command_timeout' (until the plan runs out "
+        "or command_timeout after the last accepted plan, whichever is first) or 'run_out' "
+        "(until the plan runs out: a plan is valid over its horizon); single commands "
+        "always use command_timeout",
+        choices=PLAN_TIMEOUTS,
     )
     initial_state: tuple[float, float, float] | None = setting(
         None, "[px, py, theta] at t = 0; null starts on the reference at t = 0", "m, m, rad"
@@ -73,6 +91,11 @@ class PlantConfig(Section):
     odometry_noise_std: tuple[float, float, float] = setting(
         (0.0, 0.0, 0.0), "[x, y, theta] measurement noise", "m, m, rad", low=0.0
     )
+
+    @property
+    def plan_command_timeout(self) -> float | None:
+        """The plan buffer's timeout after the last accepted plan [s] (None: run-out only)."""
+        return None if self.plan_timeout == PLAN_TIMEOUT_RUN_OUT else self.command_timeout
 
     def start_state(self, reference_start: Sequence[float] | FloatArray) -> FloatArray:
         """The initial state: ``initial_state`` (or the reference's) plus the offset."""
@@ -267,7 +290,7 @@ class UnicyclePlant:
         if self._buffer is None:
             if self._applied_seq >= 0 or self._pending:
                 raise PlantError("a plant that played single commands cannot also play plans")
-            self._buffer = PlanBuffer(self.config.command_timeout)
+            self._buffer = PlanBuffer(self.config.plan_command_timeout)
         return self._buffer
 
     def submit_plan(self, plan: StampedPlan, arrival_time: float) -> None:

@@ -60,7 +60,8 @@ class LinkTiming(Section):
     loss_rate: float = setting(0.0, "share of packets lost (records)", low=0.0, high=1.0)
     actuator_timeout: float = setting(
         0.0,
-        "the actuator's plan-buffer timeout (plant.command_timeout): it brakes when no plan "
+        "the actuator's plan-buffer timeout (plant.command_timeout unless plant.plan_timeout "
+        "is run_out): it brakes when no plan "
         "was accepted for this long; 0: none",
         "s",
         low=0.0,

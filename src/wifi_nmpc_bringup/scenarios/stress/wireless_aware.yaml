@@ -112,6 +112,7 @@ controller:
   calibrate: true
 plant:
   command_timeout: 0.5
+  plan_timeout: run_out  # a plan is played until it runs out (N h); command_timeout: single Twists (docs/experiments.md)
   initial_state: null
   initial_offset: [0.0, 0.0, 0.0]
   process_noise_density: [0.02, 0.02, 0.02]  # [m/sqrt(s), m/sqrt(s), rad/sqrt(s)]

@@ -181,7 +181,7 @@ def calibrate(scenario: Scenario, contention: ContentionModel | None = None) -> 
         compute_time=compute,
         timing=dataclasses.replace(
             link_timing(scenario.link, samples, compute, scenario.controller.coverage),
-            actuator_timeout=scenario.plant.command_timeout or 0.0,
+            actuator_timeout=scenario.plant.plan_command_timeout or 0.0,
         )
         if wireless
         else None,
