@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import Protocol
@@ -47,6 +47,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.controller import ControlResult, Fallback, SolvingController
 from wifi_mpc_controller.odometry import (
     OdomVerdict,
@@ -185,6 +186,30 @@ def status_level(fallback: str) -> Level:
     if fallback == Fallback.BRAKE:
         return Level.ERROR
     return Level.WARN if fallback else Level.OK
+
+
+def ready_logs(config: ControllerConfig, margins: Mapping[str, float]) -> list[Action]:
+    """The node's start-up lines: what it runs; a warning where the graph differs from batch.
+
+    ``playback: acknowledged`` reads the robot's plan reports, which the batch loop passes
+    with each odometry (``batch.feedback.PlanReports``); the controller node does not
+    receive them yet, so in the graph that playback stays the predicted one.
+    """
+    logs: list[Action] = [
+        Log(
+            f"ready; {config.variant} / {config.backend}, N = {config.horizon}, "
+            f"h = {config.dt:g} s, margins {dict(margins)}"
+        )
+    ]
+    if config.playback == "acknowledged":
+        logs.append(
+            Log(
+                "playback 'acknowledged': the robot's plan reports are not passed to the "
+                "controller node yet; the graph predicts the playback (differs from batch)",
+                warning=True,
+            )
+        )
+    return logs
 
 
 def tick_level(fallback: str, status: str, clearance: float) -> tuple[Level, str]:

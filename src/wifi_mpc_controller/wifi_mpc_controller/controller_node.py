@@ -39,6 +39,7 @@ from wifi_mpc_controller.control_loop import (
     Log,
     PublishStatus,
     SendCommand,
+    ready_logs,
 )
 from wifi_mpc_controller.controller import make_controller
 from wifi_mpc_controller.online import node_monitor
@@ -125,10 +126,7 @@ class ControllerNode(Node):
             self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, qos_profile(CLOCK_QOS))
         elif settings.send_offset > 0.0:
             self.create_timer(0.001, self._on_send_timer, clock=steady)
-        self.get_logger().info(
-            f"ready; {self.config.variant} / {self.config.backend}, N = {self.config.horizon}, "
-            f"h = {self.config.dt:g} s, margins {self.controller.margins.to_dict()}"
-        )
+        self._do(ready_logs(self.config, self.controller.margins.to_dict()))
 
     def _matched(self) -> bool:
         """Our publishers reach the link, the recorder (and the clock owner)."""
