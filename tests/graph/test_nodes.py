@@ -239,6 +239,7 @@ def test_killed_recorder_bag_is_recovered(processes: ProcessPool, ros_domain_id:
     import rclpy
     from geometry_msgs.msg import Twist
     from rclpy.context import Context
+    from rclpy.duration import Duration
     from rclpy.node import Node
 
     from wifi_nmpc_bringup.bags.bagfile import read_messages
@@ -268,6 +269,11 @@ def test_killed_recorder_bag_is_recovered(processes: ProcessPool, ros_domain_id:
             publisher.publish(message)
             sent += 1
             time.sleep(0.02)
+        # every sample acknowledged before the kill: the recorder has them all (the bag
+        # loses only what it had not flushed), and the writer holds none for a dead reader
+        # (destroying a writer with samples pending to a SIGKILLed reader crashed Fast DDS
+        # 2.14 once in a full run: a segfault in destroy_node)
+        publisher.wait_for_all_acked(Duration(seconds=10.0))
         os.killpg(recorder.popen.pid, signal.SIGKILL)
         recorder.popen.wait()
         node.destroy_node()
