@@ -70,7 +70,12 @@ def test_link_input_opens_once_its_outputs_are_matched(
         while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
             time.sleep(0.05)
         assert publisher.get_subscription_count() == 1, link.log_text()
-        assert "cmd: input open, outputs matched" in link.log_text()
+        # the log line follows the subscription (the process's output reaches its log
+        # file after DDS has matched us): wait for it, it says why the input opened
+        opened = "cmd: input open, outputs matched"
+        while opened not in link.log_text() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert opened in link.log_text(), link.log_text()
         # the input's match means our subscriptions are matched: the first message arrives
         message = Twist()
         message.linear.x = 0.25
