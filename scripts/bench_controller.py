@@ -73,6 +73,37 @@ class BackendFigures:
     backend_p99: float = float("nan")
     backend_cpu_median: float = float("nan")  # CPU (thread) time of those calls
 
+    @classmethod
+    def of(
+        cls,
+        backend: str,
+        repeats: Sequence[np.ndarray],
+        rmse: float,
+        violation_rate: float,
+        failures: int,
+        solver: str,
+        backend_times: Sequence[float],
+        backend_cpu: Sequence[float],
+    ) -> BackendFigures:
+        """The figures from each repeat's per-step solve times [s] and the backend's calls."""
+        raw = np.concatenate(list(repeats))
+        minima = np.min(np.vstack(list(repeats)), axis=0)
+        inner = np.asarray(backend_times)
+        return cls(
+            backend=backend,
+            median=float(np.median(raw)),
+            p99=float(np.percentile(raw, 99)),
+            max=float(np.max(raw)),
+            min_p99=float(np.percentile(minima, 99)),
+            rmse=rmse,
+            violation_rate=violation_rate,
+            failures=failures,
+            solver=solver,
+            backend_median=float(np.median(inner)),
+            backend_p99=float(np.percentile(inner, 99)),
+            backend_cpu_median=float(np.median(backend_cpu)),
+        )
+
 
 @dataclass(frozen=True)
 class HorizonFigures:
@@ -147,25 +178,17 @@ def benchmark(
         record = records[0]
         if any(not np.allclose(r.states, record.states, atol=1e-9) for r in records[1:]):
             raise WifiNmpcError(f"backend {backend}: repeats of the closed loop differ")
-        raw = np.concatenate([r.solve_times for r in records])
-        inner = np.asarray(backend_times)
-        minima = np.min(np.vstack([r.solve_times for r in records]), axis=0)
         violations = np.mean([world.violates(state) for state in record.states[1:]])  # type: ignore[attr-defined]
-        solver = _describe(controller.backend)
         figures.append(
-            BackendFigures(
-                backend=backend,
-                median=float(np.median(raw)),
-                p99=float(np.percentile(raw, 99)),
-                max=float(np.max(raw)),
-                min_p99=float(np.percentile(minima, 99)),
-                rmse=record.rmse,
-                violation_rate=float(violations),
-                failures=int(np.sum(~record.success)),
-                solver=solver,
-                backend_median=float(np.median(inner)),
-                backend_p99=float(np.percentile(inner, 99)),
-                backend_cpu_median=float(np.median(backend_cpu)),
+            BackendFigures.of(
+                backend,
+                [r.solve_times for r in records],
+                record.rmse,
+                float(violations),
+                int(np.sum(~record.success)),
+                _describe(controller.backend),
+                backend_times,
+                backend_cpu,
             )
         )
     return figures
@@ -261,26 +284,19 @@ def wireless_benchmark(
         first = timed[0][2]
         if any(not np.allclose(r[2], first, atol=1e-9) for r in timed[1:]):
             raise WifiNmpcError(f"backend {backend}: repeats of the wireless loop differ")
-        raw = np.concatenate([t for t, _, _ in timed])
-        minima = np.min(np.vstack([t for t, _, _ in timed]), axis=0)
         reference_path = reference.states(np.arange(steps + 1, dtype=float) * dt)
         errors = np.linalg.norm(first[:, :2] - reference_path[:, :2], axis=1)
         violations = np.mean([world.violates(state) for state in first[1:]])  # type: ignore[attr-defined]
-        inner = np.asarray(backend_times)
         figures.append(
-            BackendFigures(
-                backend=backend,
-                median=float(np.median(raw)),
-                p99=float(np.percentile(raw, 99)),
-                max=float(np.max(raw)),
-                min_p99=float(np.percentile(minima, 99)),
-                rmse=float(np.sqrt(np.mean(errors**2))),
-                violation_rate=float(violations),
-                failures=int(np.sum(~timed[0][1])),
-                solver=_describe(controller.backend),
-                backend_median=float(np.median(inner)),
-                backend_p99=float(np.percentile(inner, 99)),
-                backend_cpu_median=float(np.median(backend_cpu)),
+            BackendFigures.of(
+                backend,
+                [t for t, _, _ in timed],
+                float(np.sqrt(np.mean(errors**2))),
+                float(violations),
+                int(np.sum(~timed[0][1])),
+                _describe(controller.backend),
+                backend_times,
+                backend_cpu,
             )
         )
     return figures
