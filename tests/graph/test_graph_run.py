@@ -57,9 +57,10 @@ def test_sim_time_graph_reproduces_the_batch_loop(tmp_path: Path, ros_domain_id:
     # odometry at odom_rate on the simulated clock (plus the handshake's t = 0 repeats)
     expected_odom = odom_rate * DURATION + 1
     assert expected_odom <= counts["/odom"] <= expected_odom + 20
-    assert counts["/plant/ground_truth"] == counts["/odom"]
-    stamps = sorted(set(data.truth_times))
+    stamps = sorted(set(data.odom_times))
     assert np.allclose(np.diff(stamps), 1e9 / odom_rate)
+    # the ground truth at each odometry instant, and where each piece of the path began
+    assert set(stamps) < set(data.truth_times)
     # header stamps of the odometry never go back
     assert all(b >= a for a, b in zip(data.odom_times, data.odom_times[1:], strict=False))
     # each command entered the link at its send instant, the lockstep's clock then (a

@@ -189,8 +189,27 @@ class UnicyclePlant:
         self.timeouts: list[float] = []
         self._record_segments = bool(record_segments)
         self.segments: list[tuple[float, float, float, float, float, float, float]] = []
+        self._last_truth: tuple[float, ...] | None = None  # take_truth's last entry
         self._buffer: PlanBuffer | None = None
         self._pending_plans: list[tuple[float, int, StampedPlan]] = []
+
+    def take_truth(self) -> list[tuple[float, FloatArray, FloatArray]]:
+        """The ground truth since the last call (a plant built with ``record_segments``):
+        ``(time [s], state [m, m, rad], input [m/s, rad/s])`` at the start of every piece of
+        the path integrated since (the pieces are handed over: removed from :attr:`segments`).
+
+        Each piece holds one input and ends in its process-noise jump, so these entries
+        and the state now give the exact path; a piece that starts where the last call
+        left the plant (same time, state and input: the caller's truth then) is left out.
+        """
+        out = [
+            (t, np.array((px, py, theta)), np.array((v, omega)))
+            for t, px, py, theta, v, omega, _ in self.segments
+            if (t, px, py, theta, v, omega) != self._last_truth
+        ]
+        self.segments = []
+        self._last_truth = (self._time, self._px, self._py, self._theta, self._v, self._omega)
+        return out
 
     # -- state -----------------------------------------------------------------------
     @property

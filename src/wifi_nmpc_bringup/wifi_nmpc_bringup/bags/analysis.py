@@ -11,6 +11,10 @@ the time-indexed reference, the obstacles and the solve times of
 ``/controller/status`` go through :func:`wifi_nmpc_bringup.experiments.metrics.rollout_metrics`
 (the batch loop's function, over samples ``t_1 .. t_steps``); the delays of
 ``/wifi/latency`` go through :func:`wifi6_link_emulator.statistics.latency_statistics`.
+The continuous-time safety (``safety``: minimum clearance along the exact arcs,
+penetration, time in violation, collisions; moving discs included) is the batch
+loop's :func:`~wifi_nmpc_common.world.clearance.continuous_safety` along the ground
+truth's path (:mod:`wifi_nmpc_bringup.bags.truth`), from t0 to the last sample.
 
 The recorded delays are also checked against the model: a fresh
 :class:`~wifi6_link_emulator.scheduler.LinkScheduler` with the run's random
@@ -56,7 +60,8 @@ from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
 from wifi_nmpc_bringup.bags.bagfile import bag_namespace, bag_topics, read_messages
-from wifi_nmpc_bringup.bags.report import draw_figures, metrics_table
+from wifi_nmpc_bringup.bags.report import draw_figures, metrics_table, safety_table
+from wifi_nmpc_bringup.bags.truth import sample_states, truth_safety
 from wifi_nmpc_bringup.batch.loop import lap_checkpoints
 from wifi_nmpc_bringup.config.calibration import calibrate
 from wifi_nmpc_bringup.config.scenario import Scenario, load_scenario
@@ -81,6 +86,7 @@ from wifi_nmpc_common.wire import (
     status_tick,
     yaw_of,
 )
+from wifi_nmpc_common.world.clearance import ContinuousSafety
 from wifi_nmpc_common.world.world import World
 
 FloatArray = NDArray[np.float64]
@@ -96,6 +102,7 @@ class BagData:
     t0_ns: int | None = None
     truth_times: list[int] = field(default_factory=list)  # [ns] header stamps
     truth_states: list[tuple[float, float, float]] = field(default_factory=list)
+    truth_inputs: list[tuple[float, float]] = field(default_factory=list)  # [m/s, rad/s]
     odom_times: list[int] = field(default_factory=list)
     odom_states: list[tuple[float, float, float]] = field(default_factory=list)
     status: list[dict[str, str]] = field(default_factory=list)
@@ -138,6 +145,8 @@ def read_bag_data(path: Path, namespace: str | None = None) -> BagData:
             else:
                 data.truth_times.append(stamp_to_ns(message.header.stamp))
                 data.truth_states.append(state)
+                twist = message.twist.twist
+                data.truth_inputs.append((float(twist.linear.x), float(twist.angular.z)))
         elif item.topic == status_topic:
             for status in message.status:
                 values = {kv.key: kv.value for kv in status.values}
@@ -149,29 +158,6 @@ def read_bag_data(path: Path, namespace: str | None = None) -> BagData:
             if record is not None:
                 data.records.append(record)
     return data
-
-
-def sample_states(
-    times_ns: Sequence[int], states: Sequence[tuple[float, float, float]], at_ns: FloatArray
-) -> FloatArray:
-    """States at ``at_ns`` by linear interpolation (heading unwrapped) [m, m, rad].
-
-    Samples outside the recorded span take NaN.
-    """
-    if not times_ns:
-        return np.full((len(at_ns), 3), math.nan)
-    order = np.argsort(np.asarray(times_ns, dtype=np.int64), kind="stable")
-    t = np.asarray(times_ns, dtype=float)[order]
-    s = np.asarray(states, dtype=float)[order]
-    t, unique = np.unique(t, return_index=True)
-    s = s[unique]
-    heading = np.unwrap(s[:, 2])
-    out = np.column_stack(
-        [np.interp(at_ns, t, s[:, 0]), np.interp(at_ns, t, s[:, 1]), np.interp(at_ns, t, heading)]
-    )
-    outside = (at_ns < t[0] - 1.0) | (at_ns > t[-1] + 1.0)
-    out[outside] = math.nan
-    return out
 
 
 @dataclass(frozen=True)
@@ -233,6 +219,7 @@ class BagAnalysis:
     input_overflow: int = 0  # commands lost in the link's DDS input (records INPUT_OVERFLOW)
     link_in: int = 0  # commands the link numbered (taken in + input overflow)
     in_obstacle_ticks: int = 0  # ticks whose odometry put the robot's disc in an obstacle
+    safety: ContinuousSafety | None = None  # along the ground truth's exact path (None: none)
 
     def one_line(self) -> str:
         """The run in one line (orchestrate prints it)."""
@@ -244,6 +231,12 @@ class BagAnalysis:
             f"solver median {1e3 * m.solver_median:.2f} ms / P99 {1e3 * m.solver_p99:.2f} ms, "
             f"delay mean {1e3 * self.latency.mean:.2f} ms / P99 {1e3 * self.latency.p99:.2f} ms, "
             f"loss {100 * self.latency.loss_rate:.1f} %, lap {'yes' if m.lap_completed else 'no'}"
+            + (
+                f", continuous: min clearance {1e3 * c.min_clearance:.1f} mm, in violation "
+                f"{c.time_in_violation:.2f} s, {c.collisions} collisions"
+                if (c := self.safety) is not None
+                else ""
+            )
             + (f", {self.missing_records} link records MISSING" if self.missing_records else "")
             + (f", {self.input_overflow} INPUT OVERFLOW" if self.input_overflow else "")
             + (f", {self.in_obstacle_ticks} ticks IN OBSTACLE" if self.in_obstacle_ticks else "")
@@ -279,6 +272,7 @@ class BagAnalysis:
             "input_overflow": self.input_overflow,
             "not_counted": self.not_counted,
             "in_obstacle_ticks": self.in_obstacle_ticks,
+            "safety": None if self.safety is None else self.safety.to_dict(),
         }
 
 
@@ -398,6 +392,9 @@ def analyse_bag(
         times=times,
         moving=world.moving_obstacles,
     )
+    end = float(last_k) * resolved.dt  # the batch loop's path: from t0 to the last sample
+    truth = (data.truth_times, data.truth_states, data.truth_inputs)
+    safety = truth_safety(*truth, world, t0, end) if data.truth_times else None
     cmd = sorted(
         {r.seq: r for r in data.records if r.link_index == CMD_LINK}.values(), key=lambda r: r.seq
     )
@@ -436,6 +433,7 @@ def analyse_bag(
         input_overflow=overflow,
         link_in=link_in,
         in_obstacle_ticks=sum(1 for s in status if status_float(s, StatusKey.CLEARANCE) < 0.0),
+        safety=safety,
     )
 
 
@@ -474,6 +472,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"analyse: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     print(metrics_table(analyses))
+    if any(a.safety is not None for a in analyses):
+        print(f"\ncontinuous time (the ground truth's exact path):\n{safety_table(analyses)}")
     for a in analyses:
         if a.model_check is not None:
             c = a.model_check

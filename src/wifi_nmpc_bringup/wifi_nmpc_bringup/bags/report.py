@@ -36,6 +36,25 @@ def metrics_table(analyses: Sequence[BagAnalysis]) -> str:
     return "\n".join(lines)
 
 
+def safety_table(analyses: Sequence[BagAnalysis]) -> str:
+    """A markdown table of the continuous-time safety along the ground truth's path (the
+    batch loop's ``safety``: static and moving discs), one row per bag that has it."""
+    lines = [
+        "| run | mode | duration [s] | min clearance [mm] | max penetration [mm] | penetration "
+        "integral [mm s] | time in violation [s] | episodes | collision time [s] | collisions |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for a in analyses:
+        if (c := a.safety) is not None:
+            lines.append(
+                f"| {a.scenario} | {a.time_mode} | {c.duration:.2f} | {1e3 * c.min_clearance:.2f} "
+                f"| {1e3 * c.max_penetration:.2f} | {1e3 * c.penetration_integral:.3f} | "
+                f"{c.time_in_violation:.3f} | {c.violation_episodes} | {c.collision_time:.3f} | "
+                f"{c.collisions} |"
+            )
+    return "\n".join(lines)
+
+
 def draw_figures(analyses: Sequence[BagAnalysis], output: Path, scenario: Scenario) -> list[Path]:
     """The batch experiments' figures (trajectories, error CDF, violations, solve times)."""
     world = World(scenario.world)
