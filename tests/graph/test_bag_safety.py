@@ -66,4 +66,7 @@ def test_bag_safety_equals_the_batch_loops(tmp_path: Path, ros_domain_id: int) -
     truth = (bag.truth_times, bag.truth_states, bag.truth_inputs)
     assert truth_safety(*truth, static, bag.t0_ns, duration).min_clearance > 0.0
     assert math.isclose(analysis.metrics.rmse, batch.metrics.rmse, rel_tol=1e-6)
+    # the model check runs the rollout's link (its TWT phase drawn from the seed): it
+    # read the file's unpinned phase before and was 0.17 s off on this bag
+    assert analysis.model_check is not None and analysis.model_check.max_abs_diff < 1e-9
     assert analysis.to_dict()["safety"]["violation_episodes"] == ours.violation_episodes

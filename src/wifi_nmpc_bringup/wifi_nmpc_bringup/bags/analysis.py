@@ -17,9 +17,10 @@ loop's :func:`~wifi_nmpc_common.world.clearance.continuous_safety` along the gro
 truth's path (:mod:`wifi_nmpc_bringup.bags.truth`), from t0 to the last sample.
 
 The recorded delays are also checked against the model: a fresh
-:class:`~wifi6_link_emulator.scheduler.LinkScheduler` with the run's random
-stream, fed the recorded arrival times, must give the same delays
-(``model_max_abs_diff``), and the statistics are set beside the model's own
+:class:`~wifi6_link_emulator.schedule.ScheduledLink` (the rollout's link: its TWT
+phase and changes) with the run's random stream, fed the recorded arrival times,
+must give the same delays (``model_max_abs_diff``), and the statistics are set
+beside the model's own
 calibration statistics on the control timeline.
 
 A bag of a namespaced robot (``orchestrate --namespace /robot1``) holds its
@@ -56,9 +57,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from wifi6_link_emulator.scheduler import LinkScheduler
+from wifi6_link_emulator.schedule import ScheduledLink
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
-from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
+from wifi6_link_emulator.streams import contention_tables
 from wifi_nmpc_bringup.bags.bagfile import bag_namespace, bag_topics, read_messages
 from wifi_nmpc_bringup.bags.report import draw_figures, metrics_table, safety_table
 from wifi_nmpc_bringup.bags.truth import sample_states, truth_safety
@@ -318,9 +319,12 @@ def model_check(
     if not scenario.link.enabled:
         diff = float(np.nanmax(np.abs(delays))) if delays.size and np.any(~dropped) else 0.0
         return ModelCheck(arrivals.size, diff, int(np.sum(dropped)), model, phase, at_phase)
-    scheduler = LinkScheduler(
-        scenario.link,
-        rollout_link_rng(scenario.seed, rollout),
+    # the batch loop's link of this rollout: its TWT phase (drawn from the seed unless
+    # pinned) and its changes
+    scheduler = ScheduledLink(
+        scenario.rollout_link_schedule(rollout),
+        scenario.seed,
+        rollout,
         contention_tables(scenario.link, scenario.seed),
     )
     expected = np.full(arrivals.size, math.nan)
