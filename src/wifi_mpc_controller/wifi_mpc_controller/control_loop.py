@@ -472,6 +472,7 @@ class ControlLoop:
             margin_v=float(margins.get("v", 0.0)),
             margin_omega=float(margins.get("omega", 0.0)),
             clearance=gap,
+            obstacle_ns=None if (seen := self._obstacles_for(tick_ns)) is None else seen[0],
         )
         plan: tuple[tuple[float, float], ...] = ()
         lead = 0

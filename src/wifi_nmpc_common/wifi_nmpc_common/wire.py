@@ -3,21 +3,16 @@
 One home for what travels between processes, so no side reads a message by
 position or by a literal key:
 
-- time: ``NS`` and the conversions between integer nanoseconds (ROS stamps,
-  ``rclpy`` clocks) and float seconds;
-- pose: yaw [rad] <-> the planar quaternion of ``geometry_msgs/Quaternion``;
-- topics: the fixed topic names of the graph;
-- ``/controller/status``: the key/value pairs of the controller's diagnostic
-  status (:class:`StatusKey`, :class:`ControllerStatus`);
+- time: ``NS``, integer nanoseconds (ROS stamps, clocks) <-> float seconds; pose: yaw
+  [rad] <-> the planar quaternion of ``geometry_msgs/Quaternion``; the graph's topics;
+- ``/controller/status``: its key/value pairs (:class:`StatusKey`, :class:`ControllerStatus`);
 - ``/wifi/latency``: the per-packet record of the link emulator
   (:class:`PacketRecord`, field order :data:`PACKET_RECORD_FIELDS`; :func:`link_names`);
 - ``obstacles/state``: the moving discs' state (:func:`read_obstacles`);
-- the topics' QoS profiles (``*_QOS``: :class:`~wifi_nmpc_common.qos.QosSpec`, re-exported
-  here with the request-offer rules); ``wifi_nmpc_common.ros_types`` turns them into
-  ``rclpy`` profiles.
+- the topics' QoS (``*_QOS``: :class:`~wifi_nmpc_common.qos.QosSpec`, re-exported with the
+  request-offer rules); ``wifi_nmpc_common.ros_types`` makes ``rclpy`` profiles of them.
 
-Message objects are read duck-typed (anything with ``sec``/``nanosec``, or
-``x``/``y``/``z``/``w``), so the module imports no ROS package.
+Messages are read duck-typed (``sec``/``nanosec``, ``x``/``y``/``z``/``w``): no ROS import.
 """
 
 from __future__ import annotations
@@ -202,6 +197,7 @@ class StatusKey(StrEnum):
     MARGIN_V = "margin_v"  # [m/s]
     MARGIN_OMEGA = "margin_omega"  # [rad/s]
     CLEARANCE = "clearance"  # [m] robot disc to the nearest obstacle disc at the odometry (< 0: in)
+    OBSTACLE_STAMP = "obstacle_stamp"  # [s] stamp of the moving discs' state predicted from
 
 
 @dataclass(frozen=True)
@@ -216,6 +212,8 @@ class ControllerStatus:
         margin_obstacle [m], margin_v [m/s], margin_omega [rad/s]: tube margins.
         clearance: the robot's disc to the nearest obstacle disc at the odometry used [m]
             (moving ones where they were then; < 0: inside, level ERROR, :data:`IN_OBSTACLE`).
+        obstacle_ns: stamp of the moving discs' state the tick predicted from [ns] (its
+            age: tick_ns - obstacle_ns); None: no moving discs.
     """
 
     tick: int
@@ -232,6 +230,7 @@ class ControllerStatus:
     margin_v: float = 0.0
     margin_omega: float = 0.0
     clearance: float = math.inf
+    obstacle_ns: int | None = None
 
     def to_values(self) -> dict[str, str]:
         """The key/value pairs, formatted as the status message carries them."""
@@ -250,6 +249,7 @@ class ControllerStatus:
             StatusKey.MARGIN_V: f"{self.margin_v:.9g}",
             StatusKey.MARGIN_OMEGA: f"{self.margin_omega:.9g}",
             StatusKey.CLEARANCE: f"{self.clearance:.9g}",
+            StatusKey.OBSTACLE_STAMP: _seconds_text(self.obstacle_ns),
         }
         return {key.value: value for key, value in values.items()}
 
