@@ -18,7 +18,13 @@ from wifi_nmpc_bringup.experiments.cells import (
     tables_key,
 )
 from wifi_nmpc_bringup.experiments.executors import DaskExecutor, LocalExecutor, run_cells
-from wifi_nmpc_bringup.experiments.sweep import main, parse_spec, run_sweep
+from wifi_nmpc_bringup.experiments.sweep import (
+    main,
+    parse_spec,
+    run_sweep,
+    solve_shares,
+    target_line,
+)
 from wifi_nmpc_common.errors import ConfigError
 
 SMALL = {"steps": 6, "rollouts": 2}
@@ -136,3 +142,20 @@ def test_cells_sharing_link_tables_give_the_results_they_give_alone() -> None:
             [reproducible(r) for r in alone["records"]]
         )
         assert result["calibration"] == alone["calibration"]
+
+
+def test_throughput_against_the_targets_and_the_solve_share_per_scenario() -> None:
+    speed = {"ratio_to_solve_bound": 0.26, "rollouts_per_minute": 282.0}
+    assert target_line(speed) == (
+        "targets: 26% of the solve bound (target >= 80%: NOT met); 1000 rollouts in 3.5 min "
+        "at this rate (target < 10 min: met)"
+    )
+    fast = {"ratio_to_solve_bound": 0.85, "rollouts_per_minute": 50.0}
+    assert "(target >= 80%: met)" in target_line(fast) and "20.0 min" in target_line(fast)
+    results = [
+        {"name": "a", "ran": True, "solve_time": 1.0, "wall_time": 4.0},
+        {"name": "a", "ran": True, "solve_time": 3.0, "wall_time": 4.0},
+        {"name": "b", "ran": True, "solve_time": 1.0, "wall_time": 10.0},
+        {"name": "c", "ran": False, "solve_time": 1.0, "wall_time": 1.0},  # resumed: not timed
+    ]
+    assert solve_shares(results) == {"a": 0.5, "b": 0.1}

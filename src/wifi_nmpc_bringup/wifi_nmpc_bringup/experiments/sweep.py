@@ -247,6 +247,36 @@ def throughput(results: Sequence[Mapping[str, Any]], workers: int, wall: float) 
     }
 
 
+SOLVE_BOUND_TARGET = 0.8  # issue 10: throughput >= 80 % of the solve-bound throughput
+ROLLOUTS_TARGET = (1000, 10.0)  # issue 10: 1000 rollouts under 10 minutes [-, min]
+
+
+def solve_shares(results: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+    """Per scenario name: its cells' solve time over their wall time (the solve-bound
+    ratio of those cells alone; what is not solving: link tables built on first use,
+    calibration rollouts, controller builds, waiting for a core)."""
+    busy: dict[str, list[float]] = {}
+    for r in results:
+        if r.get("ran") and r["wall_time"] > 0:
+            entry = busy.setdefault(str(r["name"]), [0.0, 0.0])
+            entry[0] += float(r["solve_time"])
+            entry[1] += float(r["wall_time"])
+    return {name: solve / wall for name, (solve, wall) in busy.items()}
+
+
+def target_line(speed: Mapping[str, float]) -> str:
+    """The throughput against the issue's two targets, as ``sweep`` prints it."""
+    ratio, per_minute = speed["ratio_to_solve_bound"], speed["rollouts_per_minute"]
+    rollouts, limit = ROLLOUTS_TARGET
+    minutes = rollouts / per_minute if per_minute > 0 else math.inf
+    return (
+        f"targets: {100 * ratio:.0f}% of the solve bound (target >= "
+        f"{100 * SOLVE_BOUND_TARGET:.0f}%: {'met' if ratio >= SOLVE_BOUND_TARGET else 'NOT met'}); "
+        f"{rollouts} rollouts in {minutes:.1f} min at this rate (target < {limit:g} min: "
+        f"{'met' if minutes < limit else 'NOT met'})"
+    )
+
+
 def spec_path(name: str) -> Path:
     """A sweep spec file: a path, or a shipped name such as ``regime_map``."""
     path = Path(name)
@@ -316,6 +346,7 @@ def run_sweep(
         "skipped": skipped,
         "executor": run.executor,
         "throughput": speed,
+        "solve_shares": solve_shares(results),
         "errors": errors,
     }
     (output / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
@@ -332,6 +363,9 @@ def run_sweep(
             f"{speed['steps_per_cpu_second']:.0f} steps per CPU-second (the workers had "
             f"{100 * speed['cpu_share_of_wall']:.0f}% of a core: shared machine)"
         )
+        report(target_line(speed))
+        shares = ", ".join(f"{n} {100 * v:.0f}%" for n, v in summary["solve_shares"].items())
+        report(f"solve share of the cells' wall time: {shares}")
     for error_id, message in errors.items():
         report(f"cell {error_id}: not run: {message}")
     for name, path in {"results": output / "results.csv", **figures}.items():
