@@ -334,6 +334,7 @@ def run_sweep(
     )
     figures = draw_maps(output, spec, rows) if draw_figures else {}
     speed = throughput(results, run.workers, wall)
+    shares = solve_shares(results)
     errors = {str(r["id"]): str(r["error"]) for r in results if r.get("error")}
     summary = {
         "spec": {
@@ -346,7 +347,7 @@ def run_sweep(
         "skipped": skipped,
         "executor": run.executor,
         "throughput": speed,
-        "solve_shares": solve_shares(results),
+        "solve_shares": shares,
         "errors": errors,
     }
     (output / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
@@ -364,8 +365,8 @@ def run_sweep(
             f"{100 * speed['cpu_share_of_wall']:.0f}% of a core: shared machine)"
         )
         report(target_line(speed))
-        shares = ", ".join(f"{n} {100 * v:.0f}%" for n, v in summary["solve_shares"].items())
-        report(f"solve share of the cells' wall time: {shares}")
+        listed = ", ".join(f"{name} {100 * share:.0f}%" for name, share in shares.items())
+        report(f"solve share of the cells' wall time: {listed}")
     for error_id, message in errors.items():
         report(f"cell {error_id}: not run: {message}")
     for name, path in {"results": output / "results.csv", **figures}.items():
