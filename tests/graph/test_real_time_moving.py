@@ -86,9 +86,16 @@ def test_moving_discs_cross_the_perception_link_in_real_time(
     used = {round(status_float(s, StatusKey.OBSTACLE_STAMP) * 1e9) for s in ticks}
     after_t0 = {u for u in used if u > t0}  # (at t0: the world's state, known beforehand)
     assert after_t0, "the controller never used a delivered disc state"
-    # each one a delivered state's stamp (the status carries node-clock seconds as text:
-    # about 1.8e9 s, so a float with ~0.2 us resolution)
-    assert all(min(abs(u - d) for d in delivered) < 1000 for u in after_t0)
+
+    # each one the stamp of a state the plant published (the status carries node-clock
+    # seconds as text: about 1.8e9 s, a float with ~0.2 us resolution) that came through
+    # the link (the recorder hears the link's best-effort output as the controller does,
+    # so it may miss one the controller had: most, not all)
+    def near(stamp: int, stamps: set[int]) -> bool:
+        return min(abs(stamp - other) for other in stamps) < 1000
+
+    assert all(near(u, set(sent)) for u in after_t0)
+    assert sum(near(u, delivered) for u in after_t0) >= 0.9 * len(after_t0)
     ages = [
         status_float(s, StatusKey.TICK_TIME) - status_float(s, StatusKey.OBSTACLE_STAMP)
         for s in ticks
