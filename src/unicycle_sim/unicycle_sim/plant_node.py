@@ -1,12 +1,12 @@
 """ROS 2 node ``plant``: the unicycle robot, its world, and (optionally) the clock.
 
 Runs :class:`~unicycle_sim.plant_driver.PlantDriver` (the exact unicycle; commands or plans
-applied on arrival, malformed ones rejected; start, real-time, lockstep rules). Publishes
-``odom`` and ``plant/ground_truth`` (Odometry at ``odom_rate``; the truth also where each
-piece of the path began), latched ``obstacles`` (MarkerArray), ``reference_path`` (Path,
-stamp = time origin t0), what reached the robot on ``plant/cmd_received`` (TwistStamped,
-stamped on arrival), the moving discs' state on ``obstacles/state`` at each tick, with
-``publish_clock`` ``/clock`` (the lockstep fed the statuses, records, delivered messages)."""
+applied on arrival, malformed ones rejected; start, real-time and lockstep rules). Publishes
+``odom`` and ``plant/ground_truth`` (Odometry, at ``odom_rate``), latched ``obstacles``
+(MarkerArray) and ``reference_path`` (Path, stamp = the time origin t0), what reached the
+robot on ``plant/cmd_received`` (TwistStamped, stamped on arrival), the moving discs' state
+on ``obstacles/state`` at each tick, and with ``publish_clock`` ``/clock`` (the lockstep fed
+the statuses, records and delivered messages; a run with timeouts exits with status 1)."""
 
 from __future__ import annotations
 
@@ -115,8 +115,8 @@ class PlantNode(Node):
         step = self.driver.lockstep
         return self.get_clock().now().nanoseconds if step is None else step.now_ns
 
-    def _odometry(self, state: FloatArray, ns: int, u: FloatArray | None = None) -> Odometry:
-        s, applied = self.settings, self.driver.plant.applied_input if u is None else u
+    def _odometry(self, state: FloatArray, ns: int) -> Odometry:
+        s, applied = self.settings, self.driver.plant.applied_input
         return msgs.odometry_message(state, applied, ns, s.frame_id, s.child_frame_id)
 
     def _publish_world(self) -> None:
@@ -163,11 +163,8 @@ class PlantNode(Node):
         for action in actions:
             match action:
                 case act.PublishOdometry(time_ns=ns):
-                    truth, measured = self.driver.odometry_at(ns)
-                    t0 = self.driver.t0_ns  # the truth where each piece of the path began
-                    for t, x, u in self.driver.plant.take_truth():
-                        self._truth_pub.publish(self._odometry(x, t0 + wire.seconds_to_ns(t), u))
-                    self._truth_pub.publish(self._odometry(truth, ns))
+                    _, measured = self.driver.odometry_at(ns)  # the truth: every input's too
+                    msgs.publish_ground_truth(self._truth_pub, self.driver, ns, self.settings)
                     self._odom_pub.publish(self._odometry(measured, ns))
                 case act.PublishObstacles(time_ns=ns):
                     seen, frame = self.driver.obstacle_state(ns), self.settings.frame_id

@@ -9,11 +9,12 @@ from __future__ import annotations
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Transform, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
+from rclpy.publisher import Publisher
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 from unicycle_sim.plant import FloatArray
-from unicycle_sim.plant_driver import reference_poses
+from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig, reference_poses
 from wifi_nmpc_common import wire
 from wifi_nmpc_common.ros_types import time_msg
 from wifi_nmpc_common.world.moving import ObstacleObservation
@@ -36,6 +37,23 @@ def odometry_message(
     message.twist.twist.linear.x = float(applied[0])
     message.twist.twist.angular.z = float(applied[1])
     return message
+
+
+def publish_ground_truth(
+    publisher: Publisher, driver: PlantDriver, ns: int, settings: PlantNodeConfig
+) -> None:
+    """Publish ``plant/ground_truth`` up to node time ``ns`` [ns] (after
+    ``driver.odometry_at(ns)``): an Odometry (pose: the true state, twist: the input in
+    effect) where each piece of the plant's path integrated since the last call began
+    (:meth:`~unicycle_sim.plant.UnicyclePlant.take_truth`: an arrival, a plan slot, a
+    timeout; stamped t0 + its plant time), then at ``ns``. Consecutive messages are the
+    plant's exact segments, its process-noise jumps included
+    (``wifi_nmpc_bringup.bags.truth``)."""
+    plant, frames = driver.plant, (settings.frame_id, settings.child_frame_id)
+    for t, state, applied in plant.take_truth():
+        stamp = driver.t0_ns + wire.seconds_to_ns(t)
+        publisher.publish(odometry_message(state, applied, stamp, *frames))
+    publisher.publish(odometry_message(plant.state, plant.applied_input, ns, *frames))
 
 
 def command_echo(ns: int, v: float, omega: float) -> TwistStamped:
