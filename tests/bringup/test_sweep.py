@@ -159,3 +159,20 @@ def test_throughput_against_the_targets_and_the_solve_share_per_scenario() -> No
         {"name": "c", "ran": False, "solve_time": 1.0, "wall_time": 1.0},  # resumed: not timed
     ]
     assert solve_shares(results) == {"a": 0.5, "b": 0.1}
+
+
+def test_explicit_output_wins_over_the_spec_output(tmp_path: Path) -> None:
+    spec = tmp_path / "spec.yaml"
+    spec_output = tmp_path / "from_spec"
+    spec.write_text(
+        "scenarios: [stress/nmpc]\n"
+        "grid: {link.twt.wake_interval: [0.1]}\n"
+        f"rollouts: 1\nsteps: 3\noutput: {spec_output}\n",
+        encoding="utf-8",
+    )
+    explicit = tmp_path / "explicit"
+    argv = ["--spec", str(spec), "--workers", "1", "--no-figures", "--quiet"]
+    assert main([*argv, "--output", str(explicit)]) == 0
+    assert (explicit / "results.csv").is_file() and not spec_output.exists()
+    assert main(argv) == 0
+    assert (spec_output / "results.csv").is_file()

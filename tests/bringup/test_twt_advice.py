@@ -15,13 +15,13 @@ from wifi_mpc_controller.monitor_config import MonitorConfig
 from wifi_mpc_controller.online import OnlineMonitor
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.twt_advice import advise_from_commands, best_point, model_point, twt_sweep
-from wifi_nmpc_common.wire import (
+from wifi_nmpc_common.monitor_wire import (
     MONITOR_STATUS_NAME,
-    NS,
     MonitorKey,
     monitor_advice,
     monitor_values,
 )
+from wifi_nmpc_common.wire import NS
 
 SEND_OFFSET = 0.002  # [s] after each tick
 

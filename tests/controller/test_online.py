@@ -12,7 +12,8 @@ from wifi_mpc_controller.controller import make_controller
 from wifi_mpc_controller.monitor_config import MonitorConfig
 from wifi_mpc_controller.online import OnlineMonitor, node_monitor
 from wifi_nmpc_common.errors import ConfigError
-from wifi_nmpc_common.wire import CMD_LINK, MonitorKey, PacketRecord, monitor_values
+from wifi_nmpc_common.monitor_wire import MonitorKey, monitor_values
+from wifi_nmpc_common.wire import CMD_LINK, PacketRecord
 
 START = DelayFigures(0.0, 0.0, 0.0)
 

@@ -22,7 +22,7 @@ from wifi_mpc_controller.timing_adaptation import (
     retuner_for,
 )
 from wifi_nmpc_common.errors import ConfigError
-from wifi_nmpc_common.wire import MonitorKey
+from wifi_nmpc_common.monitor_wire import MonitorKey
 from wifi_nmpc_common.world.reference import Lemniscate
 
 H = 0.1

@@ -13,7 +13,8 @@ from wifi_nmpc_bringup.batch.loop import run_rollout
 from wifi_nmpc_bringup.config.calibration import calibrated_scenario
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.orchestrate import run_graph
-from wifi_nmpc_common.wire import CMD_LINK, CMD_RECEIVED_TOPIC, MonitorKey, resolve_topic
+from wifi_nmpc_common.monitor_wire import MonitorKey
+from wifi_nmpc_common.wire import CMD_LINK, CMD_RECEIVED_TOPIC, resolve_topic
 
 pytestmark = pytest.mark.ros
 

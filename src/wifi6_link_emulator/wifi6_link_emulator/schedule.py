@@ -32,9 +32,10 @@ from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.scheduler import LinkScheduler, PacketOutcome
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
 from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.monitor_wire import MONITOR_STATUS_NAME, monitor_advice
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.validation import reject_unknown_keys, require_mapping, require_range
-from wifi_nmpc_common.wire import MONITOR_STATUS_NAME, NS, monitor_advice
+from wifi_nmpc_common.wire import NS
 
 
 @dataclass(frozen=True)
@@ -230,7 +231,7 @@ def follow_advice(
 
     Args:
         statuses: name -> key/values of a ``/controller/status`` message; the advice is
-            in ``latency_monitor`` (``wifi_nmpc_common.wire.MonitorKey``).
+            in ``latency_monitor`` (``wifi_nmpc_common.monitor_wire.MonitorKey``).
         now_ns: the node clock [ns]; origin_ns: its model timeline's 0 [ns].
         tolerance: see :meth:`ScheduledLink.renegotiate` [s].
 

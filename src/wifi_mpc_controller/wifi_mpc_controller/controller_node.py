@@ -11,7 +11,7 @@ Twist / TwistStamped on ``wifi/cmd_vel_tx`` or the plan on ``wifi/plan_tx``), se
 ``controller/status`` (diagnostic_msgs/DiagnosticArray) per tick: header stamp = tick
 time, one status ``controller`` (level and message: :func:`.control_loop.tick_level`;
 keys :class:`wifi_nmpc_common.wire.StatusKey`); with section ``monitor``
-enabled a second status ``latency_monitor`` (:class:`~wifi_nmpc_common.wire.MonitorKey`)
+enabled a second status ``latency_monitor`` (:class:`~wifi_nmpc_common.monitor_wire.MonitorKey`)
 from :class:`~wifi_mpc_controller.online.OnlineMonitor`.
 """
 

@@ -4,7 +4,7 @@ Used by the batch loop (``wifi_nmpc_bringup.batch.monitoring``) and the controll
 node: observations in (:meth:`OnlineMonitor.sent`, :meth:`~OnlineMonitor.received`,
 :meth:`~OnlineMonitor.observe`), one :meth:`~OnlineMonitor.tick` per control tick
 (estimate, retune through the :class:`~wifi_mpc_controller.adaptation.LatencyRetunable`,
-advice), and the monitor's status key/values (``wifi_nmpc_common.wire.MonitorKey``).
+advice), and the monitor's status key/values (``wifi_nmpc_common.monitor_wire.MonitorKey``).
 The advice is given once ``advice_after`` seconds have passed since the first tick.
 """
 
@@ -28,7 +28,8 @@ from wifi_mpc_controller.timing_adaptation import (
     TimingRetunable,
     retuner_for,
 )
-from wifi_nmpc_common.wire import CMD_LINK, MonitorKey, PacketRecord, monitor_values
+from wifi_nmpc_common.monitor_wire import MonitorKey, monitor_values
+from wifi_nmpc_common.wire import CMD_LINK, PacketRecord
 
 SEND_HISTORY = 200
 """Send offsets after the tick kept for the advice."""
@@ -165,7 +166,7 @@ class OnlineMonitor:
 
     def tick_status(self, now: float) -> dict[str, str] | None:
         """The node's tick: :meth:`tick` at ``now`` [s], then the status as wire strings
-        (``wifi_nmpc_common.wire.monitor_values``); None when the monitor is disabled."""
+        (``wifi_nmpc_common.monitor_wire.monitor_values``); None when the monitor is disabled."""
         if not self.config.enabled:
             return None
         self.tick(now)
@@ -198,7 +199,7 @@ class OnlineMonitor:
         return self.adapter.figures
 
     def status_values(self) -> dict[MonitorKey, float | int | bool | str]:
-        """The monitor's status (``wifi_nmpc_common.wire.monitor_values`` formats it)."""
+        """The monitor's status (``wifi_nmpc_common.monitor_wire.monitor_values`` formats it)."""
         e, used = self.estimate, self.figures
         values: dict[MonitorKey, float | int | bool | str] = {
             MonitorKey.SOURCE: self.config.source,

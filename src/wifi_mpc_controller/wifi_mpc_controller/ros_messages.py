@@ -16,9 +16,9 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from wifi_mpc_controller.control_loop import Level, SendCommand
+from wifi_nmpc_common.monitor_wire import MONITOR_STATUS_NAME
 from wifi_nmpc_common.ros_types import time_msg
 from wifi_nmpc_common.wire import (
-    MONITOR_STATUS_NAME,
     PLAN_JOINT,
     STATUS_HARDWARE_ID,
     STATUS_NAME,
@@ -87,7 +87,7 @@ def status_message(
     """One ``controller/status`` array: the status ``controller`` of tick ``status.tick_ns``.
 
     With ``monitor`` (the latency monitor's wire strings) a second status
-    ``latency_monitor`` (keys :class:`wifi_nmpc_common.wire.MonitorKey`).
+    ``latency_monitor`` (keys :class:`wifi_nmpc_common.monitor_wire.MonitorKey`).
     """
     entry = DiagnosticStatus(name=STATUS_NAME, hardware_id=STATUS_HARDWARE_ID, message=text)
     entry.level = LEVELS[level]

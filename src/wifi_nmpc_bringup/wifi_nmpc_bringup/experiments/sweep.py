@@ -59,6 +59,7 @@ from wifi_nmpc_common.rng import child_rng
 
 SWEEP_SUBDIRECTORY = "sweeps"
 """Of share/wifi_nmpc_bringup/: the sweep specs shipped with the package (``regime_map``)."""
+DEFAULT_OUTPUT = "results/sweeps/sweep"
 SPEC_KEYS = ("scenarios", "grid", "rollouts", "steps", "reference", "output")
 SUMMARY_FIELDS = (
     "violation_time_share",
@@ -385,7 +386,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--rollouts", type=int, help="rollouts per cell [default: 16]")
     parser.add_argument("--steps", type=int, help="steps per rollout [default: the files']")
     parser.add_argument("--reference", help="controller the difference maps are taken to")
-    parser.add_argument("--output", type=Path, default=Path("results/sweeps/sweep"))
+    parser.add_argument(
+        "--output",
+        type=Path,
+        help="output directory [default: the spec's, else results/sweeps/sweep]",
+    )
     parser.add_argument("--executor", default="local", help="local (process pool) or dask")
     parser.add_argument("--scheduler", help="Dask scheduler address (implies --executor dask)")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
@@ -400,7 +405,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             if not isinstance(loaded, Mapping):
                 raise ConfigError("--spec", "must hold a mapping (scenarios, grid, rollouts)")
             data.update(loaded)
-        output = Path(data.pop("output", args.output))
+        spec_output = Path(data.pop("output", DEFAULT_OUTPUT))
+        output = args.output if args.output is not None else spec_output  # explicit wins
         if args.scenarios:
             data["scenarios"] = args.scenarios
         if args.grid:
