@@ -60,6 +60,7 @@ SCENARIOS = (
     "stress/wireless_aware",
 )
 Record = dict[str, Any]
+Loop = tuple[list[Record], np.ndarray, dict[str, int]]  # calls, plant states, counters
 
 
 def _recording(controller: Any, calls: list[Record]) -> None:
@@ -88,7 +89,11 @@ def _recording(controller: Any, calls: list[Record]) -> None:
     controller.solve = recorded
 
 
-def _rollout(name: str, steps: int) -> tuple[list[Record], np.ndarray]:
+def _counters(controller: Any) -> dict[str, int]:
+    return {"reseeds": controller.reseeds, "reseeds_taken": controller.reseeds_taken}
+
+
+def _rollout(name: str, steps: int) -> Loop:
     from wifi_nmpc_bringup.batch.loop import build_controller, run_rollout
     from wifi_nmpc_bringup.config.calibration import calibrated_scenario
     from wifi_nmpc_bringup.config.scenario import load_scenario
@@ -99,12 +104,10 @@ def _rollout(name: str, steps: int) -> tuple[list[Record], np.ndarray]:
     calls: list[Record] = []
     _recording(controller, calls)
     result = run_rollout(scenario, 0, controller)
-    return calls, np.asarray(result.states)
+    return calls, np.asarray(result.states), _counters(controller)
 
 
-def _reference_loop(
-    overrides: dict[str, object], steps: int, corrupt_at: int = -1
-) -> tuple[list[Record], np.ndarray]:
+def _reference_loop(overrides: dict[str, object], steps: int, corrupt_at: int = -1) -> Loop:
     from wifi_mpc_controller.config import ControllerConfig
     from wifi_mpc_controller.controller import make_controller
     from wifi_nmpc_common.world.dynamics import integrate_arc
@@ -125,16 +128,18 @@ def _reference_loop(
     for k in range(steps):
         times = (k + np.arange(n + 1, dtype=float)) * config.dt
         measured = np.full(3, np.nan) if k == corrupt_at else state
-        result = controller.solve(measured, reference.states(times), reference.inputs(times[:n]), u_prev)
+        result = controller.solve(
+            measured, reference.states(times), reference.inputs(times[:n]), u_prev
+        )
         state = np.asarray(integrate_arc(state, result.u[0], result.u[1], config.dt), dtype=float)
         u_prev = result.u
         states.append(state)
-    return calls, np.array(states)
+    return calls, np.array(states), _counters(controller)
 
 
-def loops(steps: int) -> dict[str, Callable[[], tuple[list[Record], np.ndarray]]]:
+def loops(steps: int) -> dict[str, Callable[[], Loop]]:
     """Every compared loop by name."""
-    table: dict[str, Callable[[], tuple[list[Record], np.ndarray]]] = {
+    table: dict[str, Callable[[], Loop]] = {
         f"rollout {name}": (lambda name=name: _rollout(name, steps)) for name in SCENARIOS
     }
     table["reference ipopt"] = lambda: _reference_loop({"backend": "ipopt"}, min(steps, 60))
@@ -165,10 +170,10 @@ def _equal(a: Any, b: Any) -> bool:
     return bool(a == b)
 
 
-def first_difference(before: tuple[list[Record], np.ndarray], now: tuple[list[Record], np.ndarray]) -> str:
-    """"" when identical (but the times), else where they first differ."""
-    calls_before, states_before = before
-    calls_now, states_now = now
+def first_difference(before: Loop, now: Loop) -> str:
+    """ "" when identical (but the times), else where they first differ."""
+    calls_before, states_before, counters_before = before
+    calls_now, states_now, counters_now = now
     if len(calls_before) != len(calls_now):
         return f"{len(calls_before)} calls before, {len(calls_now)} now"
     for index, (old, new) in enumerate(zip(calls_before, calls_now, strict=True)):
@@ -177,6 +182,8 @@ def first_difference(before: tuple[list[Record], np.ndarray], now: tuple[list[Re
                 return f"call {index}: {key} differs ({old[key]!r} -> {new[key]!r})"
     if not _equal(states_before, states_now):
         return "plant states differ"
+    if counters_before != counters_now:
+        return f"counters differ ({counters_before} -> {counters_now})"
     return ""
 
 
@@ -226,7 +233,9 @@ def main(argv: list[str] | None = None) -> int:
         try:
             env_before = _export(args.before, directory)
         except subprocess.CalledProcessError:
-            print(f"compare_controller: --before {args.before}: not a git revision", file=sys.stderr)
+            print(
+                f"compare_controller: --before {args.before}: not a git revision", file=sys.stderr
+            )
             return 2
         start = time.perf_counter()
         before = _run_worker(env_before, directory / "before.pickle", args.steps)
@@ -237,13 +246,17 @@ def main(argv: list[str] | None = None) -> int:
         f"({now.pop('origin')}), {args.steps} steps per loop, {wall:.0f} s, load average "
         f"{os.getloadavg()[0]:.1f}"
     )
-    print(f"{'loop':<34} {'calls':>6} {'identical':>9} {'median ms before':>17} {'now':>7}")
+    print(
+        f"{'loop':<34} {'calls':>6} {'re-seeds':>8} {'identical':>9} {'median ms before':>17} "
+        f"{'now':>7}"
+    )
     different = 0
     for name, result in now.items():
         difference = first_difference(before[name], result)
         different += bool(difference)
         print(
-            f"{name:<34} {len(result[0]):>6d} {'yes' if not difference else 'NO':>9} "
+            f"{name:<34} {len(result[0]):>6d} {result[2]['reseeds']:>8d} "
+            f"{'yes' if not difference else 'NO':>9} "
             f"{_median_ms(before[name][0]):>17.3f} {_median_ms(result[0]):>7.3f}"
             + (f"  {difference}" if difference else "")
         )

@@ -226,32 +226,22 @@ class RtiBackend:
         )
         self.iterations = config.rti_iterations
         self.step_tolerance = config.rti_step_tolerance
-        self._lam_x = np.zeros(self.layout.size)
-        self._lam_a = np.zeros(self.layout.rows)
-        self._lam_a_valid = self.layout.lam_a_shift >= 0
-        self._lam_a_source = np.maximum(self.layout.lam_a_shift, 0)
-        size, rows = self.layout.size, self.layout.rows
-        self._packed = np.zeros(2 * size + rows + model.parameter_size())
-        self._p_slice = slice(size, size + model.parameter_size())
-        self._lam_x_slice = slice(self._p_slice.stop, self._p_slice.stop + size)
-        self._lam_a_slice = slice(self._lam_x_slice.stop, self._lam_x_slice.stop + rows)
-        n, nz, nu, ns = model.horizon, model.nz, model.nu, model.ns
-        # stage blocks of a fixed stride (as rti.build_tick lays them out): a plan moves
-        # in and out of w through reshaped views, not index arrays
-        self._u_first = int(self.layout.u_index[0, 0])
-        self._block = (size - (nz if self.layout.z_index is not None else 0)) // n
-        self._nz, self._nu, self._ns = nz, nu, ns
-        stages = self._stages(self._packed[:size])
-        assert np.array_equal(
-            self.layout.u_index,
-            (np.arange(n)[:, None] * self._block + self._u_first + np.arange(nu)),
-        )
-        self._guess_stages = stages
-
-    def _stages(self, w: FloatArray) -> FloatArray:
-        """(N, block) view of the stage blocks of the variable vector ``w``."""
-        n = self.model.horizon
-        return w[: n * self._block].reshape(n, self._block)
+        layout = self.layout
+        size, rows = layout.size, layout.rows
+        parameters = model.parameter_size()
+        # packed tick input [w, p, lam_x, lam_a]; the multipliers [lam_x, lam_a] are
+        # contiguous in it and in the tick's output, so the shift of the last QP's
+        # multipliers by one stage is one gather (and zeros where a row has no source)
+        self._packed = np.zeros(2 * size + rows + parameters)
+        self._p_slice = slice(size, size + parameters)
+        self._lam_slice = slice(size + parameters, 2 * size + rows + parameters)
+        self._lam_out = slice(size + 3, 2 * size + 3 + rows)
+        self._lam_source = np.concatenate(
+            [layout.lam_x_shift, size + np.maximum(layout.lam_a_shift, 0)]
+        ).astype(np.int64)
+        self._lam_zero = self._lam_slice.start + size + np.flatnonzero(layout.lam_a_shift < 0)
+        self._lam = np.zeros(size + rows)
+        self._states_out = slice(2 * size + 3 + rows, None)
 
     @property
     def transcription(self) -> str:
@@ -265,72 +255,59 @@ class RtiBackend:
 
     def reset(self) -> None:
         """Forget the multipliers of the last QP."""
-        self._lam_x = np.zeros_like(self._lam_x)
-        self._lam_a = np.zeros_like(self._lam_a)
+        self._lam = np.zeros_like(self._lam)
 
     def save_warm_start(self) -> object:
-        """The QP multipliers of the last solve."""
-        return (self._lam_x, self._lam_a)
+        """The QP multipliers of the last solve (never changed in place)."""
+        return self._lam
 
     def restore_warm_start(self, data: object) -> None:
         """Put back multipliers from :meth:`save_warm_start`."""
-        assert isinstance(data, tuple)
-        self._lam_x, self._lam_a = data
+        assert isinstance(data, np.ndarray) and data.shape == self._lam.shape
+        self._lam = data
 
     def solve(
         self, parameters: FloatArray, guess: Plan, iterations: int | None = None
     ) -> BackendOutcome:
         """Run ``iterations`` (default ``rti_iterations``) QP steps from the guess."""
         layout = self.layout
-        size, rows = layout.size, layout.rows
-        nz, nu, u_first = self._nz, self._nu, self._u_first
+        size = layout.size
         packed = self._packed
-        stages = self._guess_stages
         if layout.z_index is not None:
-            stages[:, :nz] = guess.states[:-1]
-            packed[size - nz : size] = guess.states[-1]
-        stages[:, u_first : u_first + nu] = guess.inputs
-        stages[:, u_first + nu : u_first + nu + self._ns] = guess.slacks
+            packed[layout.z_index] = guess.states
+        packed[layout.u_index] = guess.inputs
+        packed[layout.s_index] = guess.slacks
         packed[self._p_slice] = parameters
         # the multipliers of the last QP, shifted one stage
-        packed[self._lam_x_slice] = self._lam_x[layout.lam_x_shift]
-        packed[self._lam_a_slice] = np.where(
-            self._lam_a_valid, self._lam_a[self._lam_a_source], 0.0
-        )
+        packed[self._lam_slice] = self._lam[self._lam_source]
+        packed[self._lam_zero] = 0.0
         success = True
         status = "QP_Solved"
         cost = float("nan")
         states: FloatArray = guess.states
-        w_next = packed[:size].copy()
-        lam_x, lam_a = self._lam_x, self._lam_a
+        w_next: FloatArray | None = None
+        lam = self._lam
         for _ in range(self.iterations if iterations is None else iterations):
             out = self.tick(packed)
             w_next = out[:size]
             cost, step, violation = out[size], out[size + 1], out[size + 2]
-            lam_x = out[size + 3 : 2 * size + 3]
-            lam_a = out[2 * size + 3 : 2 * size + 3 + rows]
-            states = out[2 * size + 3 + rows :].reshape(layout.states_shape)  # column-major vec
-            success = bool(violation <= _QP_FEASIBILITY_TOLERANCE)
-            status = "QP_Solved" if success else f"QP_Infeasible (violation {violation:.2e})"
-            if not success or not np.isfinite(w_next).all():
+            lam = out[self._lam_out]
+            states = out[self._states_out].reshape(layout.states_shape)  # column-major vec
+            if not violation <= _QP_FEASIBILITY_TOLERANCE:
+                success = False
+                status = f"QP_Infeasible (violation {violation:.2e})"
+                break
+            if not np.isfinite(w_next).all():
                 success = False
                 break
             if step < self.step_tolerance:
                 break
             packed[:size] = w_next
-            packed[self._lam_x_slice] = lam_x
-            packed[self._lam_a_slice] = lam_a
-        if success:
-            self._lam_x, self._lam_a = lam_x, lam_a
-        else:
-            self._lam_x = np.zeros(size)
-            self._lam_a = np.zeros(rows)
-        plan_stages = self._stages(w_next)
-        plan = Plan(
-            states=states,
-            inputs=plan_stages[:, u_first : u_first + nu],
-            slacks=plan_stages[:, u_first + nu : u_first + nu + self._ns],
-        )
+            packed[self._lam_slice] = lam
+        if w_next is None:  # no iteration: the guess as it was packed
+            w_next = packed[:size].copy()
+        self._lam = lam if success else np.zeros_like(self._lam)
+        plan = Plan(states=states, inputs=w_next[layout.u_index], slacks=w_next[layout.s_index])
         return BackendOutcome(success=success, status=status, cost=float(cost), plan=plan)
 
 

@@ -26,15 +26,19 @@ from numpy.typing import ArrayLike, NDArray
 
 from wifi_mpc_controller.backends import Backend, BackendOutcome, Plan, make_backend
 from wifi_mpc_controller.config import ControllerConfig, structure_differences
-from wifi_mpc_controller.detour import detour_reference, pursuit_inputs, stalled, validate_obstacles
+from wifi_mpc_controller.detour import detour_reference, stalled, validate_obstacles
 from wifi_mpc_controller.margins import Margins, tube_margins
 from wifi_mpc_controller.ocp import INPUT_SIZE, STATE_SIZE, StageModel, make_obstacle_set
+from wifi_mpc_controller.tick_inputs import (
+    PlanShift,
+    continuous_reference,
+    near_discs,
+    pursuit_plan,
+)
 from wifi_mpc_controller.wireless import Playback, TickPrediction
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 
 FloatArray = NDArray[np.float64]
-
-_TWO_PI = 2.0 * math.pi
 
 RESEED_ITERATIONS = 5
 """Least SQP iterations (RTI backend) from a re-seed: its answer is compared by cost with
@@ -142,8 +146,10 @@ class Controller:
         self._plan: Plan | None = None
         self._plan_age = 0
         self._u_limit = np.array([config.v_max, config.omega_max])
+        self._u_floor = -self._u_limit
+        self._rollout = self.model.step.mapaccum(config.horizon)  # the seeds' rollout
+        self._plan_shift = PlanShift(config.horizon, self.model.nz, INPUT_SIZE, self.model.ns)
         self._detour_sides: dict[int, float] = {}
-        self._rollout = self.model.step.mapaccum(config.horizon)
         self._playback = Playback(config) if self.model.wireless else None
         self._tick = 0
         self._seq = 0
@@ -166,12 +172,20 @@ class Controller:
         self.margins = margins
         self._tightening = self.model.tightening_parameters(margins)
         self._input_lower, self._input_upper = self.model.input_bounds(margins)
+        self._input_bounds = (self._input_lower, self._input_upper)
         self._obstacle_rows = [
             (float(c[0]), float(c[1]), float(r) + margins.obstacle)
             for c, r in zip(
                 self.model.obstacles.centres, self.model.obstacles.clearance, strict=True
             )
         ]
+        # the detour's discs as detour_reference tests them: (x, y, radius^2) [m, m, m^2]
+        margin = self.config.detour_margin
+        self._detour_discs = [
+            (cx, cy, (clearance + margin) * (clearance + margin))
+            for cx, cy, clearance in self._obstacle_rows
+        ]
+        self._rows = self.config.reference_rows
 
     def retune(self, config: ControllerConfig, reset: bool = True) -> None:
         """Switch to ``config`` without rebuilding the solver, and reset (unless not ``reset``).
@@ -258,26 +272,24 @@ class Controller:
                 plans it sent, to the effect time; the other variants ignore it.
         """
         start = time.perf_counter()
-        tick_time = self._tick * self.config.dt if now is None else float(now)
+        dt = self.config.dt
+        tick_time = self._tick * dt if now is None else float(now)
         self._now = tick_time  # seq: the tick's control step (as the loop and the robot count)
-        self._seq = self._tick if now is None else round(tick_time / self.config.dt)
+        self._seq = self._tick if now is None else round(tick_time / dt)
         self._tick += 1
         self._prediction = None
         n = self.config.horizon
         x = _array("state", state, (STATE_SIZE,))
-        rows = self.config.reference_rows
-        x_ref = _array("reference_states", reference_states, (rows, STATE_SIZE)).copy()
+        rows = self._rows
+        x_ref = _array("reference_states", reference_states, (rows, STATE_SIZE))
         u_ref = _array("reference_inputs", reference_inputs, (rows - 1, INPUT_SIZE))
         u_last = _array("u_prev", u_prev, (INPUT_SIZE,))
-        if not np.isfinite(x.sum() + x_ref.sum() + u_ref.sum() + u_last.sum()):
+        if not math.isfinite(x.sum() + x_ref.sum() + u_ref.sum() + u_last.sum()):
             self._forget()
             return self._brake(x, start, "invalid_input: non-finite state, reference or u_prev")
         # headings: make the reference continuous and within pi of the measured heading
-        headings = x_ref[:, 2]
-        jumps = np.diff(headings)
-        headings[1:] -= _TWO_PI * np.cumsum(np.round(jumps / _TWO_PI))
-        headings += _TWO_PI * round((x[2] - headings[0]) / _TWO_PI)
-        hold = np.zeros(0)
+        x_ref = continuous_reference(x_ref, float(x[2]))
+        hold = self._no_centres
         side_state = x  # the detour's side: from where the new plan starts acting
         if self._playback is not None:
             stamp = tick_time if measured_at is None else min(float(measured_at), tick_time)
@@ -316,13 +328,19 @@ class Controller:
             first_line = str(error).strip().splitlines()[0] if str(error).strip() else ""
             return self._fall_back(x, start, f"solver_error: {first_line}")
         plan = outcome.plan
-        finite = bool(np.all(np.isfinite(plan.inputs)) and np.all(np.isfinite(plan.states)))
-        if outcome.success and finite:
+        if outcome.success and np.isfinite(plan.inputs).all() and np.isfinite(plan.states).all():
             self._plan = plan
             self._plan_age = 0
-            inputs = np.clip(plan.inputs, -self._u_limit, self._u_limit)
-            return self._result(start, inputs, plan.states, outcome.status, outcome.cost)
+            return self._result(
+                start, self._clipped(plan.inputs), plan.states, outcome.status, outcome.cost
+            )
         return self._fall_back(x, start, outcome.status)
+
+    def _clipped(self, inputs: FloatArray) -> FloatArray:
+        """``inputs`` within the (untightened) input limits, a new array (as ``np.clip``:
+        max then min)."""
+        clipped: FloatArray = np.minimum(np.maximum(inputs, self._u_floor), self._u_limit)
+        return clipped
 
     def _result(
         self,
@@ -342,14 +360,14 @@ class Controller:
             self._playback.record(self._seq, prediction, inputs)
             self._plan_stamp = prediction.stamp
             effect = prediction.effect
-        return ControlResult(
-            u=np.array(inputs[0], dtype=float),
+        return ControlResult(  # inputs: a new array of the caller's (record copies its own)
+            u=inputs[0].copy(),
             success=fallback == Fallback.NONE,
             status=status,
             fallback=fallback,
             cost=cost,
             predicted_states=states[:, :STATE_SIZE].copy(),
-            predicted_inputs=inputs.copy(),
+            predicted_inputs=inputs,
             margins=self.margins.to_dict(),
             plan_stamp=stamp,
             effect_time=effect,
@@ -362,39 +380,18 @@ class Controller:
         """The warm start stands still while the reference moves (wifi_mpc_controller.detour)."""
         return self._plan is not None and stalled(guess.inputs, u_ref, self.config.stall_speed)
 
-    def _pursuit_guess(self, z_init: FloatArray, targets: FloatArray) -> Plan:
-        """Inputs steering from ``z_init`` through the points ``targets`` (N, 2) [m].
-
-        Pure pursuit, one target per step: turn towards the next point (rate within the
-        tightened omega bound) and drive at the speed that reaches it in one step (within
-        the v bound, scaled by the cosine of the heading error), on the exact unicycle
-        arc. The states are the model's rollout of those inputs, so the guess is
-        dynamically consistent and moves (v > 0), where the unicycle linearisation is
-        controllable.
-        """
-        lower, upper = self._input_lower, self._input_upper
-        dt = self.config.dt
-        n = self.config.horizon
-        # how long each stage's input acts (wireless-aware: the hold stages' a_k)
-        acting = [dt] * n
-        if self._prediction is not None:
-            for k, duration in enumerate(self._prediction.hold[0::2].tolist()):
-                acting[k] = duration
-        held = z_init[STATE_SIZE:] if self.model.augmented else np.zeros(INPUT_SIZE)
-        inputs = pursuit_inputs(z_init[:STATE_SIZE], held, targets, acting, dt, lower, upper)
-        if self._prediction is None:
-            trajectory = np.asarray(self._rollout(z_init, inputs.T), dtype=float).T
-            states = np.vstack([z_init, trajectory])
-        else:
-            states = self.model.rollout(z_init, inputs, self._prediction.hold)
-        slacks = np.zeros((n, self.model.ns))
-        return Plan(states=states, inputs=inputs, slacks=slacks)
-
     def _detoured(self, x: FloatArray, x_ref: FloatArray) -> FloatArray:
-        """``x_ref`` with rows 1..N pushed round the obstacles (wifi_mpc_controller.detour)."""
-        return detour_reference(
-            x, x_ref, self._obstacle_rows, self.config.detour_margin, self._detour_sides
-        )
+        """``x_ref`` with rows 1..N pushed round the obstacles (wifi_mpc_controller.detour).
+
+        When no detour disc reaches rows 1..N at all (:func:`near_discs`), the result
+        is ``x_ref`` with no side kept, without the per-row tests.
+        """
+        if near_discs(x_ref, self._detour_discs):
+            return detour_reference(
+                x, x_ref, self._obstacle_rows, self.config.detour_margin, self._detour_sides
+            )
+        self._detour_sides.clear()
+        return x_ref
 
     def _solve_from(
         self,
@@ -416,7 +413,10 @@ class Controller:
         warm = self.backend.solve(parameters, guess)
         warm_data = self.backend.save_warm_start()
         self.backend.restore_warm_start(before)
-        seed = self._pursuit_guess(z_init, x_ref[1:, :2])
+        hold = None if self._prediction is None else self._prediction.hold
+        seed = pursuit_plan(
+            self.model, self._rollout, z_init, x_ref[1:, :2], self._input_bounds, hold
+        )
         iterations = max(self.config.rti_iterations, RESEED_ITERATIONS)
         seeded = self.backend.solve(parameters, seed, iterations=iterations)
         self.reseeds += 1
@@ -435,21 +435,18 @@ class Controller:
         return min(max(slots, 0), self.config.horizon - 1)
 
     def _shifted(self, plan: Plan) -> Plan:
-        k = self._shift()
-        states = np.vstack([plan.states[k:], np.repeat(plan.states[-1:], k, axis=0)])
-        inputs = np.vstack([plan.inputs[k:], np.repeat(plan.inputs[-1:], k, axis=0)])
-        slacks = np.vstack([plan.slacks[k:], np.repeat(plan.slacks[-1:], k, axis=0)])
-        return Plan(states=states, inputs=inputs, slacks=slacks)
+        """``plan`` moved :meth:`_shift` slots earlier (new arrays)."""
+        return self._plan_shift(plan, self._shift())
 
     def _warm_start(self, z_init: FloatArray, x_ref: FloatArray, u_ref: FloatArray) -> Plan:
         lower, upper = self._input_lower, self._input_upper
         if self._plan is not None:
-            guess = self._shifted(self._plan)
-            states = guess.states.copy()
+            guess = self._shifted(self._plan)  # new arrays: changed in place here
+            states = guess.states
             turns = round((z_init[2] - states[0, 2]) / (2.0 * math.pi))
             states[:, 2] += 2.0 * math.pi * turns
             states[0] = z_init
-            return Plan(states=states, inputs=guess.inputs, slacks=guess.slacks)
+            return guess
         inputs = np.clip(u_ref, lower, upper)
         states = x_ref.copy()
         if self.model.augmented:
@@ -464,7 +461,7 @@ class Controller:
             shifted = self._shifted(self._plan)
             self._plan = shifted
             self._plan_age += 1
-            inputs = np.clip(shifted.inputs, -self._u_limit, self._u_limit)
+            inputs = self._clipped(shifted.inputs)
             fallback = Fallback.SHIFTED_PLAN
             return self._result(start, inputs, shifted.states, status, math.nan, fallback)
         self._forget()  # the sent plans stay: the brake plan is recorded as sent too
