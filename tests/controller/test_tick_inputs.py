@@ -14,7 +14,7 @@ import pytest
 
 from wifi_mpc_controller.backends import Plan
 from wifi_mpc_controller.detour import detour_reference
-from wifi_mpc_controller.tick_inputs import PlanShift, continuous_reference, near_discs
+from wifi_mpc_controller.tick_inputs import PlanShift, clip_inputs, continuous_reference, near
 
 _TWO_PI = 2.0 * math.pi
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "compare_controller.py"
@@ -71,7 +71,7 @@ def test_plan_shift_equals_vstack_and_repeat(horizon: int) -> None:
                 assert not np.shares_memory(got, array)
 
 
-def test_near_discs_is_false_only_where_the_detour_moves_nothing() -> None:
+def test_near_is_false_only_where_the_detour_moves_nothing() -> None:
     rng = np.random.default_rng(3)
     clear = 0
     for _ in range(3000):
@@ -82,13 +82,21 @@ def test_near_discs_is_false_only_where_the_detour_moves_nothing() -> None:
         obstacles = [(float(x), float(y), float(r)) for x, y, r in rng.uniform(-1, 1, (3, 3))]
         obstacles = [(x, y, 0.1 + 0.3 * abs(r)) for x, y, r in obstacles]
         margin = 0.03
-        discs = [(x, y, (r + margin) * (r + margin)) for x, y, r in obstacles]
         sides = {0: 1.0, 2: -1.0}
         detoured = detour_reference(reference[0], reference, obstacles, margin, sides)
-        if not near_discs(reference, discs):
+        if not near(reference, obstacles, margin):
             clear += 1
             assert detoured is reference and sides == {}
     assert 100 < clear < 2900  # both cases occur
+
+
+def test_clip_inputs_is_np_clip() -> None:
+    values = np.random.default_rng(5).normal(0.0, 2.0, (10, 2))
+    values[0] = [-0.0, 0.0]
+    lower, upper = np.array([-0.5, -1.0]), np.array([0.5, 1.0])
+    got = clip_inputs(values, lower, upper)
+    expected = np.clip(values, lower, upper)
+    assert np.array_equal(got, expected) and np.array_equal(np.signbit(got), np.signbit(expected))
 
 
 def _load_compare() -> ModuleType:

@@ -26,15 +26,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from wifi_mpc_controller.backends import Backend, BackendOutcome, Plan, make_backend
 from wifi_mpc_controller.config import ControllerConfig, structure_differences
-from wifi_mpc_controller.detour import detour_reference, stalled, validate_obstacles
+from wifi_mpc_controller.detour import detour_reference, pursuit_inputs, stalled, validate_obstacles
 from wifi_mpc_controller.margins import Margins, tube_margins
 from wifi_mpc_controller.ocp import INPUT_SIZE, STATE_SIZE, StageModel, make_obstacle_set
-from wifi_mpc_controller.tick_inputs import (
-    PlanShift,
-    continuous_reference,
-    near_discs,
-    pursuit_plan,
-)
+from wifi_mpc_controller.tick_inputs import PlanShift, clip_inputs, continuous_reference, near
 from wifi_mpc_controller.wireless import Playback, TickPrediction
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 
@@ -147,9 +142,9 @@ class Controller:
         self._plan_age = 0
         self._u_limit = np.array([config.v_max, config.omega_max])
         self._u_floor = -self._u_limit
-        self._rollout = self.model.step.mapaccum(config.horizon)  # the seeds' rollout
         self._plan_shift = PlanShift(config.horizon, self.model.nz, INPUT_SIZE, self.model.ns)
         self._detour_sides: dict[int, float] = {}
+        self._rollout = self.model.step.mapaccum(config.horizon)
         self._playback = Playback(config) if self.model.wireless else None
         self._tick = 0
         self._seq = 0
@@ -172,18 +167,11 @@ class Controller:
         self.margins = margins
         self._tightening = self.model.tightening_parameters(margins)
         self._input_lower, self._input_upper = self.model.input_bounds(margins)
-        self._input_bounds = (self._input_lower, self._input_upper)
         self._obstacle_rows = [
             (float(c[0]), float(c[1]), float(r) + margins.obstacle)
             for c, r in zip(
                 self.model.obstacles.centres, self.model.obstacles.clearance, strict=True
             )
-        ]
-        # the detour's discs as detour_reference tests them: (x, y, radius^2) [m, m, m^2]
-        margin = self.config.detour_margin
-        self._detour_discs = [
-            (cx, cy, (clearance + margin) * (clearance + margin))
-            for cx, cy, clearance in self._obstacle_rows
         ]
         self._rows = self.config.reference_rows
 
@@ -331,16 +319,9 @@ class Controller:
         if outcome.success and np.isfinite(plan.inputs).all() and np.isfinite(plan.states).all():
             self._plan = plan
             self._plan_age = 0
-            return self._result(
-                start, self._clipped(plan.inputs), plan.states, outcome.status, outcome.cost
-            )
+            inputs = clip_inputs(plan.inputs, self._u_floor, self._u_limit)
+            return self._result(start, inputs, plan.states, outcome.status, outcome.cost)
         return self._fall_back(x, start, outcome.status)
-
-    def _clipped(self, inputs: FloatArray) -> FloatArray:
-        """``inputs`` within the (untightened) input limits, a new array (as ``np.clip``:
-        max then min)."""
-        clipped: FloatArray = np.minimum(np.maximum(inputs, self._u_floor), self._u_limit)
-        return clipped
 
     def _result(
         self,
@@ -380,17 +361,41 @@ class Controller:
         """The warm start stands still while the reference moves (wifi_mpc_controller.detour)."""
         return self._plan is not None and stalled(guess.inputs, u_ref, self.config.stall_speed)
 
-    def _detoured(self, x: FloatArray, x_ref: FloatArray) -> FloatArray:
-        """``x_ref`` with rows 1..N pushed round the obstacles (wifi_mpc_controller.detour).
+    def _pursuit_guess(self, z_init: FloatArray, targets: FloatArray) -> Plan:
+        """Inputs steering from ``z_init`` through the points ``targets`` (N, 2) [m].
 
-        When no detour disc reaches rows 1..N at all (:func:`near_discs`), the result
-        is ``x_ref`` with no side kept, without the per-row tests.
+        Pure pursuit, one target per step: turn towards the next point (rate within the
+        tightened omega bound) and drive at the speed that reaches it in one step (within
+        the v bound, scaled by the cosine of the heading error), on the exact unicycle
+        arc. The states are the model's rollout of those inputs, so the guess is
+        dynamically consistent and moves (v > 0), where the unicycle linearisation is
+        controllable.
         """
-        if near_discs(x_ref, self._detour_discs):
-            return detour_reference(
-                x, x_ref, self._obstacle_rows, self.config.detour_margin, self._detour_sides
-            )
-        self._detour_sides.clear()
+        lower, upper = self._input_lower, self._input_upper
+        dt = self.config.dt
+        n = self.config.horizon
+        # how long each stage's input acts (wireless-aware: the hold stages' a_k)
+        acting = [dt] * n
+        if self._prediction is not None:
+            for k, duration in enumerate(self._prediction.hold[0::2].tolist()):
+                acting[k] = duration
+        held = z_init[STATE_SIZE:] if self.model.augmented else np.zeros(INPUT_SIZE)
+        inputs = pursuit_inputs(z_init[:STATE_SIZE], held, targets, acting, dt, lower, upper)
+        if self._prediction is None:
+            trajectory = np.asarray(self._rollout(z_init, inputs.T), dtype=float).T
+            states = np.vstack([z_init, trajectory])
+        else:
+            states = self.model.rollout(z_init, inputs, self._prediction.hold)
+        slacks = np.zeros((n, self.model.ns))
+        return Plan(states=states, inputs=inputs, slacks=slacks)
+
+    def _detoured(self, x: FloatArray, x_ref: FloatArray) -> FloatArray:
+        """``x_ref`` with rows 1..N pushed round the obstacles (wifi_mpc_controller.detour;
+        skipped, keeping no side, when no disc is :func:`~.tick_inputs.near` them)."""
+        rows, margin, sides = self._obstacle_rows, self.config.detour_margin, self._detour_sides
+        if near(x_ref, rows, margin):
+            return detour_reference(x, x_ref, rows, margin, sides)
+        sides.clear()
         return x_ref
 
     def _solve_from(
@@ -413,10 +418,7 @@ class Controller:
         warm = self.backend.solve(parameters, guess)
         warm_data = self.backend.save_warm_start()
         self.backend.restore_warm_start(before)
-        hold = None if self._prediction is None else self._prediction.hold
-        seed = pursuit_plan(
-            self.model, self._rollout, z_init, x_ref[1:, :2], self._input_bounds, hold
-        )
+        seed = self._pursuit_guess(z_init, x_ref[1:, :2])
         iterations = max(self.config.rti_iterations, RESEED_ITERATIONS)
         seeded = self.backend.solve(parameters, seed, iterations=iterations)
         self.reseeds += 1
@@ -461,7 +463,7 @@ class Controller:
             shifted = self._shifted(self._plan)
             self._plan = shifted
             self._plan_age += 1
-            inputs = self._clipped(shifted.inputs)
+            inputs = clip_inputs(shifted.inputs, self._u_floor, self._u_limit)
             fallback = Fallback.SHIFTED_PLAN
             return self._result(start, inputs, shifted.states, status, math.nan, fallback)
         self._forget()  # the sent plans stay: the brake plan is recorded as sent too

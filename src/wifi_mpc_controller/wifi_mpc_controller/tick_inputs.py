@@ -9,10 +9,10 @@ numpy formula it replaces (tests/controller/test_tick_inputs.py compares them):
   the measured heading;
 * :class:`PlanShift`: a plan moved k slots earlier, its last row repeated (the warm
   start and the shifted-plan fallback);
-* :func:`near_discs`: whether any detour disc reaches the reference's rows 1..N at all
-  (the detour itself, :func:`wifi_mpc_controller.detour.detour_reference`, is skipped
-  when none does);
-* :func:`pursuit_plan`: the moving seed of a stalled warm start (re-seeding).
+* :func:`near`: whether any detour disc reaches the reference's rows 1..N at all (the
+  detour itself, :func:`wifi_mpc_controller.detour.detour_reference`, is skipped when
+  none does);
+* :func:`clip_inputs`: the command within its limits.
 """
 
 from __future__ import annotations
@@ -20,13 +20,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
 from wifi_mpc_controller.backends import Plan
-from wifi_mpc_controller.detour import pursuit_inputs
-from wifi_mpc_controller.ocp import INPUT_SIZE, STATE_SIZE, StageModel
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -65,22 +62,33 @@ def continuous_reference(reference_states: FloatArray, heading: float) -> FloatA
     return continuous
 
 
-def near_discs(reference_states: FloatArray, discs: Sequence[tuple[float, float, float]]) -> bool:
-    """Some disc (x [m], y [m], radius^2 [m^2]) comes nearer than its radius to the
-    bounding box of rows 1..N of ``reference_states``.
+def near(
+    reference_states: FloatArray, discs: Sequence[tuple[float, float, float]], margin: float
+) -> bool:
+    """Some disc (x [m], y [m], clearance radius [m]), inflated by ``margin`` [m], comes
+    nearer than that radius to the bounding box of rows 1..N of ``reference_states``.
 
-    False means no row is strictly inside any disc: a row's squared distance to a
-    centre is at least the box's (floating-point subtraction and squaring are
-    monotone), so the test is conservative.
+    False means no row is strictly inside any inflated disc (the test of
+    :func:`~wifi_mpc_controller.detour.detour_reference`, on the same squared radius): a
+    row's squared distance to a centre is at least the box's (floating-point subtraction
+    and squaring are monotone), so the test is conservative.
     """
     xs, ys = reference_states[1:, 0].tolist(), reference_states[1:, 1].tolist()
     low_x, high_x, low_y, high_y = min(xs), max(xs), min(ys), max(ys)
-    for cx, cy, radius_squared in discs:
+    for cx, cy, clearance in discs:
+        radius = clearance + margin
         dx = max(low_x - cx, 0.0, cx - high_x)
         dy = max(low_y - cy, 0.0, cy - high_y)
-        if dx * dx + dy * dy < radius_squared:
+        if dx * dx + dy * dy < radius * radius:
             return True
     return False
+
+
+def clip_inputs(inputs: FloatArray, lower: FloatArray, upper: FloatArray) -> FloatArray:
+    """``inputs`` within [lower, upper] per column, a new array: the floats of
+    ``np.clip`` (max, then min), with two ufunc calls instead of its wrapper."""
+    clipped: FloatArray = np.minimum(np.maximum(inputs, lower), upper)
+    return clipped
 
 
 def _shift_rows(rows: int, width: int, k: int) -> IntArray:
@@ -113,40 +121,3 @@ class PlanShift:
             for array, index in zip((plan.states, plan.inputs, plan.slacks), indices, strict=True)
         )
         return Plan(states=states, inputs=inputs, slacks=slacks)
-
-
-def pursuit_plan(
-    model: StageModel,
-    rollout: ca.Function,
-    z_init: FloatArray,
-    targets: FloatArray,
-    bounds: tuple[FloatArray, FloatArray],
-    hold: FloatArray | None = None,
-) -> Plan:
-    """Inputs steering from ``z_init`` through the points ``targets`` (N, 2) [m].
-
-    Pure pursuit, one target per step: turn towards the next point (rate within the
-    tightened omega bound) and drive at the speed that reaches it in one step (within
-    the v bound, scaled by the cosine of the heading error), on the exact unicycle
-    arc. The states are the model's rollout of those inputs, so the guess is
-    dynamically consistent and moves (v > 0), where the unicycle linearisation is
-    controllable. ``rollout``: ``model.step.mapaccum(N)`` (built once by the caller);
-    ``bounds``: the tightened input box (lower, upper) [m/s, rad/s];
-    ``hold``: the wireless-aware tick's hold parameters (None: every stage acts for h).
-    """
-    lower, upper = bounds
-    config = model.config
-    dt, n = config.dt, config.horizon
-    # how long each stage's input acts (wireless-aware: the hold stages' a_k)
-    acting = [dt] * n
-    if hold is not None:
-        for k, duration in enumerate(hold[0::2].tolist()):
-            acting[k] = duration
-    held = z_init[STATE_SIZE:] if model.augmented else np.zeros(INPUT_SIZE)
-    inputs = pursuit_inputs(z_init[:STATE_SIZE], held, targets, acting, dt, lower, upper)
-    if hold is None:
-        trajectory = np.asarray(rollout(z_init, inputs.T), dtype=float).T
-        states = np.vstack([z_init, trajectory])
-    else:
-        states = model.rollout(z_init, inputs, hold)
-    return Plan(states=states, inputs=inputs, slacks=np.zeros((n, model.ns)))
