@@ -1,0 +1,306 @@
+#!/usr/bin/env python3
+"""The controller's solve inside the graph against the same controller standalone, and why.
+
+    python scripts/bench_graph_solve.py [--scenario S2] [--duration 20] [--quick]
+
+Runs, in one run: ``orchestrate SCENARIO --time-mode sim`` in four processes and
+with ``--one-process``, then in this process the batch loop of the same scenario
+and rollout (the same controller config on the same states, graph == batch) back
+to back, and paced (sleeping the graph's median wall time between two solves
+before each one: the graph's idle-then-solve rhythm without its other processes).
+
+Every ``Controller.solve`` of every one of them is probed the same way (in the
+graph's processes through a ``sitecustomize`` on ``PYTHONPATH`` that wraps it when
+``WIFI_NMPC_SOLVE_PROBE`` names a directory): its ``solve_time`` (the figure the
+status carries; the bag's are checked against it), its thread CPU time, the garbage
+collections inside it, its voluntary (waits: the GIL, a lock) and involuntary
+(preemption) context switches, and the idle wall time since the previous solve.
+Printed per run: median and P99 of the solve time and of its CPU time, the share of
+solves that were preempted, that waited, that ran a collection; then the graph /
+standalone ratios of the median and the P99 (target <= 1.2 each) and the
+CPU-time ratios (cold caches show there; preemption and waits show only in the wall
+time). The machine is shared: read the ratios, and the load average printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+PROBE_ENV = "WIFI_NMPC_SOLVE_PROBE"
+SOLVE_RATIO_TARGET = 1.2  # graph / standalone, median and P99
+COLUMNS = ("solve", "wall", "cpu", "gc", "gc_ns", "involuntary", "voluntary", "gap")
+
+# The probe (written to a temporary directory put first on PYTHONPATH): it wraps
+# Controller.solve when wifi_mpc_controller.controller is imported and appends one
+# line per call, written after the call, to <probe dir>/<program>.<pid>.txt.
+SITECUSTOMIZE = """
+import os
+
+if os.environ.get("WIFI_NMPC_SOLVE_PROBE"):
+    import gc
+    import importlib.abc
+    import importlib.util
+    import resource
+    import sys
+    import time
+
+    def _patch(module):
+        directory = os.environ["WIFI_NMPC_SOLVE_PROBE"]
+        solve = module.Controller.solve
+        state = {"inside": False, "count": 0, "ns": 0, "start": 0, "last": 0}
+        program = os.path.basename(sys.argv[0] if sys.argv and sys.argv[0] else "python")
+        out = open(os.path.join(directory, f"{program}.{os.getpid()}.txt"), "a", buffering=1)
+
+        def collected(phase, info):
+            if state["inside"]:
+                if phase == "start":
+                    state["start"] = time.perf_counter_ns()
+                else:
+                    state["count"] += 1
+                    state["ns"] += time.perf_counter_ns() - state["start"]
+
+        gc.callbacks.append(collected)
+        usage = resource.getrusage
+        thread = resource.RUSAGE_THREAD
+
+        def probed(self, *args, **kwargs):
+            before = usage(thread)
+            state["inside"], state["count"], state["ns"] = True, 0, 0
+            cpu0, wall0 = time.thread_time_ns(), time.perf_counter_ns()
+            result = solve(self, *args, **kwargs)
+            wall1, cpu1 = time.perf_counter_ns(), time.thread_time_ns()
+            state["inside"] = False
+            after = usage(thread)
+            gap = wall0 - state["last"] if state["last"] else -1
+            state["last"] = wall1
+            out.write(
+                f"{result.solve_time!r} {wall1 - wall0} {cpu1 - cpu0} {state['count']} "
+                f"{state['ns']} {after.ru_nivcsw - before.ru_nivcsw} "
+                f"{after.ru_nvcsw - before.ru_nvcsw} {gap}\\n"
+            )
+            return result
+
+        probed.probed = True
+        module.Controller.solve = probed
+
+    class _Finder(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path, target=None):
+            if name != "wifi_mpc_controller.controller":
+                return None
+            sys.meta_path.remove(self)
+            spec = importlib.util.find_spec(name)
+            run = spec.loader.exec_module
+
+            def exec_module(module):
+                run(module)
+                _patch(module)
+
+            spec.loader.exec_module = exec_module
+            return spec
+
+    sys.meta_path.insert(0, _Finder())
+"""
+
+
+def _read_probe(directory: Path, pattern: str = "*.txt") -> np.ndarray:
+    """The probed calls (rows: COLUMNS; times [s], counts) of the processes in ``directory``
+    whose file matches ``pattern``."""
+    rows = []
+    for path in sorted(directory.glob(pattern)):
+        for line in path.read_text().splitlines():
+            values = [float(v) for v in line.split()]
+            if len(values) == len(COLUMNS):
+                rows.append(values)
+    table = np.array(rows, dtype=float).reshape(-1, len(COLUMNS))
+    for column in ("wall", "cpu", "gc_ns", "gap"):
+        index = COLUMNS.index(column)
+        table[:, index] = np.where(table[:, index] >= 0, table[:, index] * 1e-9, np.nan)
+    return table
+
+
+def run_graph(scenario: str, duration: float, scratch: Path, one_process: bool) -> dict[str, Any]:
+    """One ``orchestrate`` run with the probe; its probed calls and the bag's solve times."""
+    from wifi_nmpc_bringup.bags.analysis import analyse_bag
+
+    label = "one" if one_process else "four"
+    program = "graph_nodes" if one_process else "controller_node"
+    probe_dir = scratch / f"probe_{label}"
+    probe_dir.mkdir()
+    env = dict(os.environ)
+    env[PROBE_ENV] = str(probe_dir)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(scratch), env.get("PYTHONPATH", "")]))
+    command = [
+        sys.executable,
+        "-m",
+        "wifi_nmpc_bringup.graph.orchestrate",
+        scenario,
+        "--time-mode",
+        "sim",
+        "--duration",
+        f"{duration:g}",
+        "--output",
+        str(scratch / f"runs_{label}"),
+        *(["--one-process"] if one_process else []),
+    ]
+    load = os.getloadavg()[0]
+    completed = subprocess.run(
+        command,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120 + 30 * duration,
+        check=False,
+    )
+    text = completed.stdout + completed.stderr
+    bag = re.search(r"^bag: (\S+)", text, re.MULTILINE)
+    if completed.returncode != 0 or bag is None:
+        raise SystemExit(f"bench_graph_solve: orchestrate failed:\n{text[-3000:]}")
+    analysis = analyse_bag(Path(bag.group(1)))
+    return {
+        "probe": _read_probe(probe_dir, f"{program}.*.txt"),
+        "status": np.asarray(analysis.solve_times, dtype=float),
+        "load": (load, os.getloadavg()[0]),
+    }
+
+
+def run_standalone(
+    scenario_name: str, duration: float, probe_dir: Path, pause: float
+) -> np.ndarray:
+    """The batch loop of the same scenario and rollout in this process, probed (``pause`` [s]
+    slept before each solve, outside it; 0: back to back)."""
+    import importlib
+
+    from wifi_nmpc_bringup.batch.loop import build_controller, run_rollout
+    from wifi_nmpc_bringup.config.calibration import calibrated_scenario
+    from wifi_nmpc_bringup.config.scenario import load_scenario
+
+    probe = importlib.import_module("sitecustomize")  # the probe, from the scratch directory
+    module = importlib.import_module("wifi_mpc_controller.controller")
+    if not getattr(module.Controller.solve, "probed", False):  # imported before the probe
+        probe._patch(module)
+    done = len(_read_probe(probe_dir))
+    scenario = load_scenario(scenario_name)
+    steps = round(duration / scenario.dt)
+    calibrated, _ = calibrated_scenario(scenario.replace(steps=steps))
+    controller = build_controller(calibrated)
+    if pause > 0.0:
+        solve = controller.solve
+
+        def paced(*args: Any, **kwargs: Any) -> Any:
+            time.sleep(pause)
+            return solve(*args, **kwargs)
+
+        controller.solve = paced  # type: ignore[method-assign]
+    run_rollout(calibrated, 0, controller)
+    return _read_probe(probe_dir)[done:]
+
+
+def _figures(table: np.ndarray) -> dict[str, float]:
+    column = {name: table[:, i] for i, name in enumerate(COLUMNS)}
+    solve, cpu = column["solve"], column["cpu"]
+    return {
+        "calls": float(len(solve)),
+        "median": float(np.median(solve)),
+        "p99": float(np.percentile(solve, 99)),
+        "cpu_median": float(np.median(cpu)),
+        "cpu_p99": float(np.percentile(cpu, 99)),
+        "preempted": float(np.mean(column["involuntary"] > 0)),
+        "waited": float(np.mean(column["voluntary"] > 0)),
+        "collected": float(np.mean(column["gc"] > 0)),
+        "gc_ms": float(1e3 * np.sum(column["gc_ns"])),
+        "gap": float(np.nanmedian(column["gap"])) if np.isfinite(column["gap"]).any() else 0.0,
+        "wall_minus_cpu_p99": float(np.percentile(solve - cpu, 99)),
+    }
+
+
+def _row(label: str, f: dict[str, float]) -> str:
+    return (
+        f"{label:<22} {f['calls']:>5.0f} {1e3 * f['median']:>8.3f} {1e3 * f['p99']:>8.3f} "
+        f"{1e3 * f['cpu_median']:>8.3f} {1e3 * f['cpu_p99']:>8.3f} "
+        f"{1e3 * f['wall_minus_cpu_p99']:>9.3f} {100 * f['preempted']:>6.1f} "
+        f"{100 * f['waited']:>6.1f} {100 * f['collected']:>5.1f} {f['gc_ms']:>7.2f} "
+        f"{1e3 * f['gap']:>8.2f}"
+    )
+
+
+def _mark(ok: bool) -> str:
+    return "meets" if ok else "MISSES"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse the command line, run everything, print the table and the ratios."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="S2", help="scenario file or shipped name")
+    parser.add_argument("--duration", type=float, default=20.0, help="robot time [s], > 0")
+    parser.add_argument("--quick", action="store_true", help="2 s of robot time")
+    args = parser.parse_args(argv)
+    duration = 2.0 if args.quick else args.duration
+    if not duration > 0.0:
+        print("bench_graph_solve: --duration must be in (0, inf) [s]", file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory(prefix="bench_graph_solve_") as name:
+        scratch = Path(name)
+        (scratch / "sitecustomize.py").write_text(SITECUSTOMIZE)
+        graphs = {
+            "graph, four processes": run_graph(args.scenario, duration, scratch, False),
+            "graph, one process": run_graph(args.scenario, duration, scratch, True),
+        }
+        sys.path.insert(0, str(scratch))
+        probe_dir = scratch / "probe_standalone"
+        probe_dir.mkdir()
+        os.environ[PROBE_ENV] = str(probe_dir)
+        alone = run_standalone(args.scenario, duration, probe_dir, 0.0)
+        gaps = graphs["graph, four processes"]["probe"][:, COLUMNS.index("gap")]
+        paced = run_standalone(args.scenario, duration, probe_dir, float(np.nanmedian(gaps)))
+    tables = {label: run["probe"] for label, run in graphs.items()}
+    tables["standalone, back to back"] = alone
+    tables["standalone, paced"] = paced
+    figures = {label: _figures(table) for label, table in tables.items()}
+    loads = ", ".join(f"{run['load'][0]:.1f} -> {run['load'][1]:.1f}" for run in graphs.values())
+    print(
+        f"scenario {args.scenario}, {duration:g} s robot time, simulated time; load average "
+        f"during the graph runs {loads}, after {os.getloadavg()[0]:.1f} (shared machine)"
+    )
+    print(
+        f"{'run':<22} {'calls':>5} {'med ms':>8} {'P99 ms':>8} {'CPU med':>8} {'CPU P99':>8} "
+        f"{'wall-CPU':>9} {'preem%':>6} {'wait%':>6} {'gc%':>5} {'gc ms':>7} {'gap ms':>8}"
+    )
+    for label, f in figures.items():
+        print(_row(label, f))
+    for label, run in graphs.items():
+        probe_solve = run["probe"][:, 0]
+        same = len(run["status"]) == len(probe_solve) and np.allclose(
+            np.sort(run["status"]), np.sort(probe_solve), rtol=1e-6, atol=1e-9
+        )
+        print(
+            f"{label}: /controller/status solve_time in the bag {len(run['status'])} ticks, "
+            f"median {1e3 * float(np.median(run['status'])):.3f} ms; the probe's values: "
+            + ("equal" if same else "DIFFER")
+        )
+    base = figures["standalone, back to back"]
+    for label in graphs:
+        f = figures[label]
+        ratios = [f["median"] / base["median"], f["p99"] / base["p99"]]
+        cpu = [f["cpu_median"] / base["cpu_median"], f["cpu_p99"] / base["cpu_p99"]]
+        print(
+            f"target, {label} / standalone: median {ratios[0]:.2f}, P99 {ratios[1]:.2f} "
+            f"(<= {SOLVE_RATIO_TARGET:g}: {_mark(max(ratios) <= SOLVE_RATIO_TARGET)}); CPU time "
+            f"median {cpu[0]:.2f}, P99 {cpu[1]:.2f}; against the paced loop: median "
+            f"{f['median'] / figures['standalone, paced']['median']:.2f}, P99 "
+            f"{f['p99'] / figures['standalone, paced']['p99']:.2f}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,50 @@
+"""scripts/bench_graph_solve.py in its quick mode: it runs, prints, its figures are finite.
+
+No timing is asserted (the machine is shared): only that each figure is printed, is a
+finite number, and that the probe saw the solves the status topic carried.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "bench_graph_solve.py"
+_NUMBER = r"([-+0-9.eE]+|nan|inf)"
+
+
+def test_bench_graph_solve_quick_prints_finite_figures(ros_env: dict[str, str]) -> None:
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT), "--quick"],
+        check=False,
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    out = done.stdout
+    rows = re.findall(
+        rf"^(graph, \w+ process(?:es)?|standalone, [\w ]+?) +(\d+)((?: +{_NUMBER}){{11}})$",
+        out,
+        re.M,
+    )
+    assert [row[0] for row in rows] == [
+        "graph, four processes",
+        "graph, one process",
+        "standalone, back to back",
+        "standalone, paced",
+    ], out
+    for _label, calls, figures, *_ in rows:
+        assert int(calls) == 20  # 2 s of robot time at h = 0.1 s
+        assert all(math.isfinite(float(v)) for v in figures.split()), out
+    assert out.count("the probe's values: equal") == 2, out
+    ratios = re.findall(rf"median {_NUMBER}, P99 {_NUMBER} \(<= 1.2", out)
+    assert len(ratios) == 2 and all(math.isfinite(float(v)) for pair in ratios for v in pair), out
