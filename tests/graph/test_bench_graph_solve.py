@@ -31,20 +31,18 @@ def test_bench_graph_solve_quick_prints_finite_figures(ros_env: dict[str, str]) 
     )
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     out = done.stdout
-    rows = re.findall(
-        rf"^(graph, \w+ process(?:es)?|standalone, [\w ]+?) +(\d+)((?: +{_NUMBER}){{11}})$",
-        out,
-        re.M,
-    )
-    assert [row[0] for row in rows] == [
+    labels = (
         "graph, four processes",
         "graph, one process",
         "standalone, back to back",
         "standalone, paced",
-    ], out
-    for _label, calls, figures, *_ in rows:
-        assert int(calls) == 20  # 2 s of robot time at h = 0.1 s
-        assert all(math.isfinite(float(v)) for v in figures.split()), out
+    )
+    for label in labels:
+        line = next((row for row in out.splitlines() if row.startswith(label + " ")), None)
+        assert line is not None, out
+        calls, *figures = line[len(label) :].split()
+        assert int(calls) == 20 and len(figures) == 10, line  # 2 s of robot time at h = 0.1 s
+        assert all(math.isfinite(float(v)) for v in figures), line
     assert out.count("the probe's values: equal") == 2, out
     ratios = re.findall(rf"median {_NUMBER}, P99 {_NUMBER} \(<= 1.2", out)
     assert len(ratios) == 2 and all(math.isfinite(float(v)) for pair in ratios for v in pair), out
