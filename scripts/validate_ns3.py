@@ -100,7 +100,18 @@ CASES = (
     Case("A", 8, 0.0),
     Case("B", 8, 2.0),
     Case("C", 8, 1.0, 1.0),
-    Case("D", 8, 4.0, saturated=True, mac_lifetime_ms=NO_LIFETIME_MS),
+    # D and G: the robot's tail comes from rare long services (6-7 attempts, about
+    # 0.3 per second of its traffic): 55 s measured, not 2.5-17 s (G's P99 was the
+    # 3rd largest of 250 delays: 33 ms, against 63 ms over 55 s)
+    Case(
+        "D",
+        8,
+        4.0,
+        saturated=True,
+        sim_time=60.0,
+        yans=True,
+        mac_lifetime_ms=NO_LIFETIME_MS,
+    ),
     Case("E", 32, 0.25, sim_time=12.0, robot_period=0.01),
     # F's median sits on the edge of the immediate-access atom (~55 % of the
     # frames): 36.5 s measured (3650 packets) to resolve it
@@ -111,7 +122,7 @@ CASES = (
         0.0,
         kind="saturated",
         saturated=True,
-        sim_time=8.0,
+        sim_time=60.0,
         robot_period=0.01,
         yans=True,
         mac_lifetime_ms=NO_LIFETIME_MS,
@@ -193,9 +204,16 @@ def run_ns3(case: Case, seed: int, rerun: bool) -> Path:
         f"--macLifetimeMs={case.mac_lifetime_ms:g}",
         f"--out={out}.part",
     ]
+    if case.saturated:  # every station's attempts, for the service-time analysis
+        args.append(f"--serviceOut={service_trace(case, seed)}")
     subprocess.run(args, check=True, capture_output=True, text=True)
     Path(f"{out}.part").rename(out)
     return out
+
+
+def service_trace(case: Case, seed: int) -> Path:
+    """ns-3's per-station attempt trace of ``case`` (``--serviceOut``; saturated cases)."""
+    return RUNS / f"{case.name}_seed{seed}_service.txt"
 
 
 def read_ns3(path: Path) -> tuple[np.ndarray[Any, Any], float]:

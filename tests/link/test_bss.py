@@ -155,6 +155,16 @@ def test_light_background_leaves_the_median_at_the_airtime(load: float) -> None:
     assert math.isclose(float(s.contenders.min()), 1.0)
 
 
+def test_a_collider_with_the_shorter_frame_resumes_when_the_longer_one_ends() -> None:
+    # the robot (50 us PPDU) and the other station (100 us) collide at AIFS; each
+    # waits its ACK timeout (45 us) from the end of its own PPDU: the robot's ends
+    # while the other frame is on the air, so it resumes AIFS after that frame's end
+    # (100 us), 5 slots before the other station (145 us): its retry goes out alone
+    run = window_run(since=0.0, buffered=1.0, retry_limit=3)
+    assert np.allclose(run.delay, AIFS + 100e-6 + AIFS + 50e-6)
+    assert np.all(run.attempts == 2) and not run.dropped.any()
+
+
 def test_after_a_collision_the_other_stations_defer_eifs() -> None:
     # two other stations collide at AIFS (busy: longest PPDU + ACK timeout, 145 us);
     # the robot, arriving during it, heard the collision: its grid starts EIFS later,

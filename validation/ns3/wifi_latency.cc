@@ -209,6 +209,49 @@ RobotState(Time start, Time duration, WifiPhyState state)
     }
 }
 
+// --serviceOut: every station's data-frame attempts (PPDU start), acknowledged and dropped
+// MPDUs, one line "time_s station event" (T attempt, A acked, D dropped), within the
+// measurement; the per-frame service times and attempt counts of every station
+FILE* g_service = nullptr;
+
+void
+StaPsduTx(uint32_t sta, WifiConstPsduMap psdus, WifiTxVector, double)
+{
+    double now = Simulator::Now().GetSeconds();
+    if (g_service == nullptr || now < g_measureFrom)
+    {
+        return;
+    }
+    for (const auto& [staId, psdu] : psdus)
+    {
+        if (psdu->GetHeader(0).IsQosData())
+        {
+            std::fprintf(g_service, "%.9f %u T\n", now, sta);
+            return;
+        }
+    }
+}
+
+void
+StaAcked(uint32_t sta, Ptr<const WifiMpdu> mpdu)
+{
+    double now = Simulator::Now().GetSeconds();
+    if (g_service != nullptr && now >= g_measureFrom && mpdu->GetHeader().IsQosData())
+    {
+        std::fprintf(g_service, "%.9f %u A\n", now, sta);
+    }
+}
+
+void
+StaDropped(uint32_t sta, WifiMacDropReason, Ptr<const WifiMpdu> mpdu)
+{
+    double now = Simulator::Now().GetSeconds();
+    if (g_service != nullptr && now >= g_measureFrom && mpdu->GetHeader().IsQosData())
+    {
+        std::fprintf(g_service, "%.9f %u D\n", now, sta);
+    }
+}
+
 } // namespace
 
 int
@@ -225,6 +268,7 @@ main(int argc, char* argv[])
     uint32_t robotBytes = 200;
     double robotPeriod = 0.1;
     std::string out = "";
+    std::string serviceOut = "";
     double accessReqMs = 0.0;
     bool yans = false;
     bool airtimeStats = false;
@@ -249,6 +293,9 @@ main(int argc, char* argv[])
     cmd.AddValue("airtime", "print PPDU counts/airtime by format and the robot's PHY states",
                  airtimeStats);
     cmd.AddValue("out", "per-packet output file (default stdout)", out);
+    cmd.AddValue("serviceOut",
+                 "every station's data attempts / acked / dropped MPDUs (file; default none)",
+                 serviceOut);
     cmd.Parse(argc, argv);
     g_robotBytes = robotBytes;
 
@@ -420,8 +467,26 @@ main(int argc, char* argv[])
         robotDev->GetPhy()->GetState()->TraceConnectWithoutContext("State",
                                                                    MakeCallback(&RobotState));
     }
+    if (!serviceOut.empty())
+    {
+        g_service = std::fopen(serviceOut.c_str(), "w");
+        for (uint32_t i = 0; i < nSta; ++i)
+        {
+            Ptr<WifiNetDevice> dev = DynamicCast<WifiNetDevice>(staDevs.Get(i));
+            dev->GetPhy()->TraceConnectWithoutContext("PhyTxPsduBegin",
+                                                      MakeBoundCallback(&StaPsduTx, i));
+            dev->GetMac()->TraceConnectWithoutContext("AckedMpdu",
+                                                      MakeBoundCallback(&StaAcked, i));
+            dev->GetMac()->TraceConnectWithoutContext("DroppedMpdu",
+                                                      MakeBoundCallback(&StaDropped, i));
+        }
+    }
     Simulator::Stop(Seconds(simTime + 1.0));
     Simulator::Run();
+    if (g_service != nullptr)
+    {
+        std::fclose(g_service);
+    }
 
     FILE* file = out.empty() ? stdout : std::fopen(out.c_str(), "w");
     std::fprintf(file,

@@ -48,7 +48,6 @@ Two kinds of episode:
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -57,8 +56,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wifi6_link_emulator.bss_mu import MuAccessPoint, MuTimes, mu_times
+from wifi6_link_emulator.bss_times import FrameTimes, eifs_slots, frame_times
 from wifi6_link_emulator.config import LinkConfig
-from wifi6_link_emulator.phy import ACK_BYTES, airtime, non_ht_duration
 
 if TYPE_CHECKING:
     from wifi6_link_emulator.contention import EdcaParameters
@@ -69,19 +68,6 @@ PROBES_PER_ROW = 16  # probes of a steady episode per row [1]
 PROBE_GAP = 5e-3  # minimum gap between the end of a probe and the next probe [s]
 WARM_UP = 0.05  # steady episodes: simulated time before the first probe [s]
 MAX_WARM_UP = 1.0  # ... at most, near saturation (WARM_UP / (1 - load)) [s]
-
-
-@dataclass(frozen=True)
-class FrameTimes:
-    """Channel times of frame sizes (index 0: the robot's frame) [s]."""
-
-    ppdu: NDArray[np.float64]
-    success: NDArray[np.float64]
-    """PPDU + SIFS + ACK."""
-    failure: NDArray[np.float64]
-    """PPDU + ACK timeout."""
-    mix: NDArray[np.float64]
-    """Probabilities of the other stations' sizes (indices 1..)."""
 
 
 @dataclass(frozen=True)
@@ -220,12 +206,19 @@ def simulate_bss(
     out_tries = np.zeros((rows, probes), dtype=np.int64)
     out_backlog = np.zeros((rows, probes), dtype=np.int64)
 
+    # a lower bound of every arrival time ahead (nxt.min()): no arrival test below it
+    next_floor = float(nxt.min())
+
     def arrive(
-        upto: NDArray[np.float64], draw_if_ready: bool, in_service: NDArray[np.int64] | None = None
+        upto: NDArray[np.float64], draw_if_ready: bool, emptied: NDArray[np.bool_] | None = None
     ) -> None:
-        """Queue the arrivals up to ``upto`` (``in_service``: others the exchange emptied)."""
-        nonlocal probe_at, backlog_at
+        """Queue the arrivals up to ``upto`` (``emptied``: stations whose exchange just ended)."""
+        nonlocal probe_at, backlog_at, next_floor
+        if not upto.size or upto.max() < next_floor:
+            return
         due = nxt <= upto[:, None]
+        # others the exchange emptied (with the queues before these arrivals)
+        in_service = None if emptied is None else (emptied[:, 1:] & (q[:, 1:] == 0)).sum(axis=1)
         while due.any():
             if draw_if_ready:  # the medium is busy: backoff for a frame at an idle EDCAF
                 ready = due & (q == 0) & (c == 0)
@@ -256,19 +249,33 @@ def simulate_bss(
             new[new >= horizon] = np.inf
             nxt[rows_due, cols_due] = new
             due = nxt <= upto[:, None]
+        next_floor = float(nxt.min())
 
     ppdu, success, failure = times.ppdu, times.success, times.failure
     size_cdf = times.mix.cumsum()
     size_cdf /= size_cdf[-1]
     mu_ap = MuAccessPoint(mu, R, S, S - 1) if mu is not None and has_ap else None
+    shifted = False  # some station defers EIFS (shift != 0)
+    # frame sizes a slot or more apart: a collider of a short frame resumes earlier
+    mixed = bool(times.ppdu.max() - times.ppdu.min() >= slot)
     while R:
         empty = q == 0
         # after a collision the stations that only heard it defer EIFS: their slot
-        # grid starts ``shift`` slots later (0 for everyone after a success)
-        rel = nxt - (tb[:, None] + aifs + shift * slot)
-        with np.errstate(invalid="ignore"):
-            m_arr = np.where(rel <= 0.0, 0.0, np.floor(rel / slot) + 1.0) + shift
-        txidx = np.where(empty, np.maximum(c + shift, m_arr), c + shift)
+        # grid starts ``shift`` slots later (0 for everyone after a success; the
+        # unshifted branches below compute the same values without adding zeros)
+        counter = c + shift if shifted else c
+        if next_floor == math.inf:  # no arrival ahead: an empty station cannot send
+            txidx = np.where(empty, math.inf, counter)
+        else:
+            if shifted:
+                rel = nxt - (tb[:, None] + aifs + shift * slot)
+            else:
+                rel = nxt - (tb + aifs)[:, None]
+            with np.errstate(invalid="ignore"):
+                m_arr = np.where(rel <= 0.0, 0.0, np.floor(rel / slot) + 1.0)
+            if shifted:
+                m_arr += shift
+            txidx = np.where(empty, np.maximum(counter, m_arr), counter)
         e = txidx.min(axis=1)
         if not np.isfinite(e).all():
             raise RuntimeError("bss: a row has no station left to transmit")
@@ -278,26 +285,47 @@ def simulate_bss(
         n_tx = tx.sum(axis=1)
         lone = n_tx == 1
         ok = lone & (rng.random(R) >= per)
-        busy = np.where(
-            ok,
-            np.where(tx, success[size], 0.0).sum(axis=1),
-            np.where(tx, failure[size], 0.0).max(axis=1),
-        )
+        # a lone transmitter's exchange; the longest failed one where several collide
+        first_size = size[np.arange(R), tx.argmax(axis=1)]
+        busy = failure[first_size]
+        if not lone.all():
+            both = ~lone
+            busy[both] = np.where(tx[both], failure[size[both]], 0.0).max(axis=1)
+        busy = np.where(ok, success[first_size], busy)
         if mu_ap is not None:  # the AP's lone TXOPs: a DL MU PPDU or a Basic Trigger
             won = ok & tx[:, -1]
             served = mu_ap.serve(won, start, q, size, per, rng)
             busy = np.where(won, served.busy, busy)
         # idle slots on each station's own grid, +1 at the AIFS boundary if it was reached
-        elapsed = e[:, None] - shift
-        c = np.where(tx, c, np.maximum(c - np.where(elapsed >= 0.0, elapsed + 1.0, 0.0), 0.0))
-        if eifs_slots:
-            shift = np.where((n_tx > 1)[:, None] & ~tx, float(eifs_slots), 0.0)
+        # (the transmitters' counters are drawn anew below)
+        if shifted:
+            elapsed = e[:, None] - shift
+            c -= np.where(elapsed >= 0.0, elapsed + 1.0, 0.0)
+        else:
+            c -= (e + 1.0)[:, None]
+        np.maximum(c, 0.0, out=c)
+        if eifs_slots or mixed:
+            collided = n_tx > 1
+            shifted = bool(collided.any())
+            shift = np.where(collided[:, None] & ~tx, float(eifs_slots), 0.0)
+            if shifted and mixed:  # colliders' ACK timeouts run from their own PPDU ends
+                hit = np.flatnonzero(collided)
+                txr, sizes = tx[hit], size[hit]
+                longest = np.where(txr, ppdu[sizes], 0.0).max(axis=1)
+                # whole slots a collider with a shorter frame resumes before the
+                # longest frame's ACK timeout ends (from the end of the longest PPDU)
+                resume = np.maximum(failure[sizes], longest[:, None])
+                ahead = np.where(txr, np.floor((busy[hit, None] - resume) / slot + 1e-9), 0.0)
+                lead = ahead.max(axis=1)
+                shift[hit] += lead[:, None] - ahead
+                busy[hit] -= lead * slot
         tries += tx
         robot_tries = tries[:, 0].copy()
         tries_before = tries.copy() if pool else tries
         failed = tx & ~ok[:, None]
         finished = tx & (ok[:, None] | (tries >= retry_limit))
-        stage = np.where(finished, 0, stage + failed)
+        stage += failed
+        stage[finished] = 0
         tries[finished] = 0
         q -= finished & (q < SATURATED)
         if mu_ap is not None:  # frames the MU exchange took (the AP: its DL frames)
@@ -350,7 +378,8 @@ def simulate_bss(
             r = r[done[r] < probes]
             if r.size:
                 nxt[r, 0] = tb[r] + PROBE_GAP + rng.exponential(PROBE_GAP, r.size)
-        arrive(tb, draw_if_ready=True, in_service=(finished[:, 1:] & (q[:, 1:] == 0)).sum(axis=1))
+                next_floor = min(next_floor, float(nxt[r, 0].min()))
+        arrive(tb, draw_if_ready=True, emptied=finished)
         live = pending.any(axis=1) if pool else done < probes
         if not live.all():
             q, stage, tries, size = q[live], stage[live], tries[live], size[live]
@@ -375,34 +404,6 @@ def simulate_bss(
         dropped=out_drop.ravel()[:n_samples],
         attempts=out_tries.ravel()[:n_samples],
         backlog=out_backlog.ravel()[:n_samples],
-    )
-
-
-def eifs_slots(config: LinkConfig, slot: float) -> int:
-    """EIFS beyond the transmitters' deferral after a collision, in whole slots.
-
-    EIFS = SIFS + ACK at the lowest rate (6 Mb/s) + AIFS from the end of the
-    frame heard in error (IEEE 802.11-2020 10.3.2.3.7); the colliding
-    stations defer AIFS after their ACK timeout (SIFS + slot + 20 us) instead.
-    The difference (15 us at 5 GHz) is rounded up to slots.
-    """
-    robot = airtime(config.phy)
-    ack_low = non_ht_duration(ACK_BYTES, 6.0)
-    extra = robot.sifs + ack_low - (robot.failed_exchange - robot.ppdu)
-    return max(0, math.ceil(extra / slot - 1e-9))
-
-
-def frame_times(config: LinkConfig) -> FrameTimes:
-    """Channel times of the robot's frame and of the other stations' frame mix."""
-    robot = airtime(config.phy)
-    sizes, weights = config.contention.other_frame_mix(config.phy.payload_bytes)
-    others = [airtime(dataclasses.replace(config.phy, payload_bytes=b)) for b in sizes]
-    every = [robot, *others]
-    return FrameTimes(
-        ppdu=np.array([a.ppdu for a in every]),
-        success=np.array([a.exchange for a in every]),
-        failure=np.array([a.failed_exchange for a in every]),
-        mix=np.array(weights),
     )
 
 
