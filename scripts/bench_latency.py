@@ -8,7 +8,9 @@ background load per station, the build time of the access tables (packet-level
 BSS simulation) of each, the wall time of the Table I sweep (7 points x 2000
 packets, broadcast and individual TWT) and of the full Fig. 2 sweep (5 ms
 steps, 8 and 32 STAs), each including the construction of the tables, best of
-``--repeats``; and the per-call time of the event-driven scheduler; the same for OFDMA
+``--repeats`` (the Fig. 2 sweep with its tables built in ``--workers`` processes,
+and serially in the same run with its CPU time, the outputs compared bit for bit);
+and the per-call time of the event-driven scheduler; the same for OFDMA
 (``link.access.mode: ofdma``: sampler, and the scheduler at 8 and 64 STAs,
 which steps each episode Trigger by Trigger). The
 machine is shared: figures are noisy; targets are reported, never asserted.
@@ -20,6 +22,8 @@ import argparse
 import sys
 import time
 from collections.abc import Callable, Sequence
+
+import numpy as np
 
 from wifi6_link_emulator.characterise import INDIVIDUAL_OFFSETS, run_sweep, sweep_intervals_ms
 from wifi6_link_emulator.config import LinkConfig
@@ -49,6 +53,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--packets", type=int, default=1_000_000)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument(
+        "--workers", type=int, default=2, help="processes building the Fig. 2 sweep's tables"
+    )
     args = parser.parse_args(argv)
     base = LinkConfig.from_dict({})
 
@@ -75,11 +82,30 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"(target < 1 s: {'ok' if t1 < 1 else 'MISSED'})"
     )
 
+    # the Fig. 2 sweep with its access tables built in worker processes, and serially;
+    # the same tables either way: the outputs must be equal bit for bit
     intervals = sweep_intervals_ms(50, 200, 5)
-    t2 = best_time(lambda: run_sweep(base, intervals, [8, 32], 2000, 1), args.repeats)
+    sweeps = {}
+    times = {}
+    for workers in dict.fromkeys((args.workers, 1)):
+
+        def sweep(w: int = workers) -> None:
+            sweeps[w] = run_sweep(base, intervals, [8, 32], 2000, 1, workers=w)
+
+        times[workers] = best_time(sweep, args.repeats)
+    cpu = time.process_time()
+    sweeps[1] = run_sweep(base, intervals, [8, 32], 2000, 1)
+    cpu = time.process_time() - cpu
+    t2 = times[args.workers]
+    same = all(
+        np.array_equal(a.delays, b.delays, equal_nan=True)
+        for a, b in zip(sweeps[args.workers].points, sweeps[1].points, strict=True)
+    )
     print(
-        f"Fig. 2 sweep ({2 * len(intervals)} points x 2000): {t2:.3f} s "
-        f"(target < 5 s: {'ok' if t2 < 5 else 'MISSED'})"
+        f"Fig. 2 sweep ({2 * len(intervals)} points x 2000, tables in {args.workers} "
+        f"processes): {t2:.3f} s (target < 5 s: {'ok' if t2 < 5 else 'MISSED'}); serial "
+        f"{times[1]:.3f} s in the same run (CPU {cpu:.3f} s); outputs bit-identical: "
+        f"{'yes' if same else 'NO'}"
     )
 
     scheduler = LinkScheduler(base.updated({"twt": {"wake_interval": 0.19}}), child_rng(1, "bench"))

@@ -69,6 +69,7 @@ def test_same_seed_same_numbers() -> None:
         (["--min-ms", "0"], "--min-ms"),
         (["--min-ms", "100", "--max-ms", "50"], "--max-ms"),
         (["--stations", "0"], "--stations"),
+        (["--workers", "0"], "--workers"),
     ],
 )
 def test_cli_bad_input_exits_2_with_one_line(
@@ -92,3 +93,32 @@ def test_cli_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     )
     out = capsys.readouterr().out
     assert "Resonance ratio" in out and "wrote" in out
+
+
+def test_tables_built_in_worker_processes_give_the_same_sweep() -> None:
+    from wifi6_link_emulator.contention import ContentionModel
+    from wifi6_link_emulator.prebuild import control_requests, prebuild_tables
+    from wifi_nmpc_common.rng import child_rng
+
+    base = LinkConfig.from_dict({})
+    serial = run_sweep(base, [95, 100], [8], 300, 3)
+    parallel = run_sweep(base, [95, 100], [8], 300, 3, workers=2)
+    for a, b in zip(serial.points, parallel.points, strict=True):
+        assert a.delays.tobytes() == b.delays.tobytes()
+    # SP 95 ms: of the 19 phases the 10 Hz packets meet, the SP start and the
+    # window's end (5 ms, twice, apart by float rounding) are inside the wake window
+    config = base.updated({"twt": {"wake_interval": 0.095}})
+    requests = control_requests(config, 300)
+    assert [round(since, 6) for _, since, _ in requests] == [0.0, 0.005, 0.005]
+    model = ContentionModel(config, child_rng(3, "t"))
+    assert prebuild_tables([(model, requests)], 1) == 0  # one process: built on first use
+    assert prebuild_tables([(model, requests)], 2) == 2  # the two 5 ms instants share one
+    assert model.missing_access_keys(requests) == []
+
+
+def test_prebuild_rejects_a_bad_worker_count() -> None:
+    from wifi6_link_emulator.prebuild import prebuild_tables
+    from wifi_nmpc_common.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="workers"):
+        prebuild_tables([], 0)

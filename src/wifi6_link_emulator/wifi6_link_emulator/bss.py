@@ -24,7 +24,10 @@ EDCA as IEEE 802.11-2020 10.23.2 (and ns-3's ChannelAccessManager):
   a success or a drop (post-backoff when the queue is then empty), from the
   next stage after a failure; ``retry_limit`` attempts drop the frame.
 * A successful exchange keeps the medium busy for PPDU + SIFS + ACK, a failed
-  one (collision or frame error) for the longest PPDU + ACK timeout.
+  one for its PPDU + ACK timeout; in a collision each transmitter's ACK
+  timeout runs from the end of its own PPDU, so one whose frame is shorter by
+  more than the timeout resumes AIFS after the longest PPDU ends (in whole
+  slots; the others later, EIFS for those that only heard it).
 
 Traffic per station: "periodic" (CBR, random phase), "poisson" or "saturated"
 (the queue never empties). The robot's frame is a probe: its delay runs from

@@ -35,6 +35,7 @@ from wifi6_link_emulator.ofdma_density import (
     run_density,
     write_density,
 )
+from wifi6_link_emulator.prebuild import control_requests, prebuild_tables
 from wifi6_link_emulator.statistics import LatencyStatistics, latency_statistics
 from wifi_nmpc_common import cli
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
@@ -108,14 +109,18 @@ def run_sweep(
     n_packets: int,
     seed: int,
     twt_changes: dict[str, Any] | None = None,
+    workers: int = 1,
 ) -> Characterisation:
     """Sample ``n_packets`` at every (interval, station count); seeded per point.
 
     ``twt_changes``: TWT fields set at every point (e.g. individual agreements).
+    ``workers`` > 1: the access tables are built first in that many processes
+    (:mod:`.prebuild`; the same tables, so the same results bit for bit).
     """
     start = time.perf_counter()
     points: list[SweepPoint] = []
     intervals = list(intervals_ms)
+    runs: list[tuple[int, int, LinkConfig, ContentionModel]] = []
     for n in station_counts:
         config_n = base.updated({"contention": {"n_stations": n}})
         tables = ContentionModel(config_n, child_rng(seed, "characterise", "contention", n))
@@ -127,11 +132,14 @@ def run_sweep(
                 "phase": math.fmod(base.twt.phase, interval),
                 **(twt_changes or {}),
             }
-            config = config_n.updated({"twt": twt})
-            rng = child_rng(seed, "characterise", "sample", n, sp_ms)
-            samples = LatencyModel(config, rng, tables).sample(n_packets)
-            stats = latency_statistics(samples.delay, samples.dropped)
-            points.append(SweepPoint(sp_ms, n, stats, samples.delay))
+            runs.append((n, sp_ms, config_n.updated({"twt": twt}), tables))
+    work = [(tables, control_requests(config, n_packets)) for _, _, config, tables in runs]
+    prebuild_tables(work, workers)
+    for n, sp_ms, config, tables in runs:
+        rng = child_rng(seed, "characterise", "sample", n, sp_ms)
+        samples = LatencyModel(config, rng, tables).sample(n_packets)
+        stats = latency_statistics(samples.delay, samples.dropped)
+        points.append(SweepPoint(sp_ms, n, stats, samples.delay))
     return Characterisation(
         seed, n_packets, base, tuple(points), elapsed=time.perf_counter() - start
     )
@@ -361,19 +369,21 @@ def characterise(
     station_counts: Sequence[int] = (8, 32),
     figures: bool = True,
     individual_offsets: int = INDIVIDUAL_OFFSETS,
+    workers: int = 1,
 ) -> tuple[Characterisation, list[Path]]:
     """Run the sweep and write every output; the typed function behind the CLI.
 
     ``individual_offsets`` > 0 adds Table I's points with individual TWT
-    agreements over that many wake offsets (0: none).
+    agreements over that many wake offsets (0: none); ``workers``: processes
+    building the sweep's access tables (the same results).
     """
     intervals = sweep_intervals_ms(low_ms, high_ms, step_ms)
-    result = run_sweep(base, intervals, station_counts, n_packets, seed)
+    result = run_sweep(base, intervals, station_counts, n_packets, seed, workers=workers)
     individual = None
     if individual_offsets > 0:
         table = [sp for sp in TABLE_I_INTERVALS_MS if sp in intervals]
         changes = {"agreement": "individual", "wake_offsets": individual_offsets}
-        individual = run_sweep(base, table, station_counts, n_packets, seed, changes)
+        individual = run_sweep(base, table, station_counts, n_packets, seed, changes, workers)
         individual = dataclasses.replace(individual, config=base.updated({"twt": changes}))
     return result, write_outputs(result, out_dir, figures, individual)
 
@@ -407,6 +417,9 @@ def _parser() -> cli.ArgumentParser:
         "the density sweep, density.md and fig_ofdma_density.png",
     )
     parser.add_argument("--density-stations", type=int, nargs="+", default=list(DENSITY_STATIONS))
+    parser.add_argument(
+        "--workers", type=int, default=1, help="processes building the access tables (1-64)"
+    )
     return parser
 
 
@@ -421,6 +434,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for n in args.stations:
             require_int("--stations", n, 1, 1024)
         require_int("--individual-offsets", args.individual_offsets, 0, 1024)
+        require_int("--workers", args.workers, 1, 64)
         accesses = parse_access(args.access)
         for n in args.density_stations:
             require_int("--density-stations", n, 1, 1024)
@@ -437,6 +451,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             station_counts=args.stations,
             figures=not args.no_figures,
             individual_offsets=args.individual_offsets,
+            workers=args.workers,
         )
         density = None
         if accesses != ["su"]:

@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import zlib
 from bisect import bisect_left
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -216,6 +216,47 @@ def simulate_contention(
     return ContentionRun(service, dropped, attempt_counts, n_attempts, n_collided)
 
 
+AccessJob = tuple[LinkConfig, "EdcaParameters", float, int, int, tuple[object, ...]]
+
+
+def build_access_table(
+    config: LinkConfig,
+    edca: EdcaParameters,
+    per: float,
+    samples: int,
+    entropy: int,
+    key: tuple[object, ...],
+) -> DelayTable:
+    """The access table of ``key`` (:meth:`ContentionModel.access_key`) from its own stream.
+
+    A function of its arguments only (a worker process may build it): the stream
+    is seeded by (``entropy``, channel state, the key's CRC-32).
+    """
+    state = int(key[-1])  # type: ignore[call-overload]
+    seed = [entropy, 1 + state, zlib.crc32(repr(key).encode())]
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    window = key[0] == "window"
+    run = robot_access(
+        config,
+        edca,
+        per,
+        rng,
+        samples,
+        doze=float(key[2]) if window else None,  # type: ignore[arg-type]
+        stations=int(key[1]) if window else config.contention.n_stations,  # type: ignore[call-overload]
+        wake_duration=float(key[3]) if window else math.inf,  # type: ignore[arg-type]
+        since=float(key[4]) if window else 0.0,  # type: ignore[arg-type]
+    )
+    order = np.lexsort((run.delay, run.dropped))
+    return DelayTable(
+        run.delay[order],
+        run.dropped[order],
+        run.attempts[order],
+        run.sender[order],
+        run.backlog[order] + 1,
+    )
+
+
 class ContentionModel:
     """Access-delay distributions of a link configuration, built lazily and cached.
 
@@ -299,32 +340,26 @@ class ContentionModel:
         """
         key = self.access_key(twt, since, state)
         cached = self._access.get(key)
-        if cached is not None:
-            return cached
-        seed = [self._table_entropy, 1 + state, zlib.crc32(repr(key).encode())]
-        rng = np.random.default_rng(np.random.SeedSequence(seed))
-        window = key[0] == "window"
-        run = robot_access(
-            self.config,
-            self.edca,
-            self.per[state],
-            rng,
-            self._samples,
-            doze=float(key[2]) if window else None,  # type: ignore[arg-type]
-            stations=int(key[1]) if window else self.config.contention.n_stations,  # type: ignore[call-overload]
-            wake_duration=float(key[3]) if window else math.inf,  # type: ignore[arg-type]
-            since=float(key[4]) if window else 0.0,  # type: ignore[arg-type]
-        )
-        order = np.lexsort((run.delay, run.dropped))
-        table = DelayTable(
-            run.delay[order],
-            run.dropped[order],
-            run.attempts[order],
-            run.sender[order],
-            run.backlog[order] + 1,
-        )
+        if cached is None:
+            cached = build_access_table(*self.access_job(key))
+            self._access[key] = cached
+        return cached
+
+    def access_job(self, key: tuple[object, ...]) -> AccessJob:
+        """The arguments of :func:`build_access_table` for the table of ``key``."""
+        state = int(key[-1])  # type: ignore[call-overload]
+        return (self.config, self.edca, self.per[state], self._samples, self._table_entropy, key)
+
+    def missing_access_keys(
+        self, requests: Iterable[tuple[TwtConfig, float, int]]
+    ) -> list[tuple[object, ...]]:
+        """Keys of the (twt, since, state) ``requests`` whose tables are not built yet."""
+        keys = dict.fromkeys(self.access_key(*request) for request in requests)
+        return [key for key in keys if key not in self._access]
+
+    def adopt_access_table(self, key: tuple[object, ...], table: DelayTable) -> None:
+        """Keep ``table``, built elsewhere by :func:`build_access_table` for ``key``."""
         self._access[key] = table
-        return table
 
     def draw_access(
         self,
