@@ -54,6 +54,7 @@ IPOPT_RATIO_TARGET = 20.0  # IPOPT's raw P99 / RTI's raw P99, same run
 RMSE_TOLERANCE = 0.05  # relative RMSE difference to IPOPT's
 HORIZON_TIME_RATIO_TARGET = 10.0  # raw P99 at the largest N / at the smallest N
 HORIZON_MEMORY_RATIO_TARGET = 2.0  # peak RSS at the largest N / at the smallest N
+WIRELESS_RATIO_TARGET = 1.5  # wireless-aware / standard NMPC, raw P99 and median, same run
 
 
 @dataclass(frozen=True)
@@ -306,21 +307,43 @@ def format_wireless_table(
     standard: Sequence[BackendFigures], wireless: Sequence[BackendFigures]
 ) -> str:
     """The wireless-aware controller's raw solve times against the standard NMPC's (same
-    run), per backend; the per-step-minimum P99s as the secondary figure."""
+    run), per backend: the raw P99 ratio and the raw median ratio, each against the
+    1.5x target; the per-step-minimum P99 ratio as the secondary figure."""
+    target = f"<= {WIRELESS_RATIO_TARGET:g}x"
     lines = [
-        f"{'backend':<8} {'std raw P99':>11} {'new raw P99':>11} {'ratio':>7} "
-        f"{'std raw med':>11} {'new raw med':>11} {'min-rep ratio':>13} {'new RMSE m':>10} "
-        f"{'viol %':>7} {'<= 1.5x':>8}"
+        f"{'backend':<8} {'std raw P99':>11} {'new raw P99':>11} {'P99 ratio':>9} "
+        f"{'std raw med':>11} {'new raw med':>11} {'med ratio':>9} {'min-rep ratio':>13} "
+        f"{'new RMSE m':>10} {'viol %':>7} {'P99 ' + target:>12} {'med ' + target:>12}"
     ]
     for std, new in zip(standard, wireless, strict=True):
-        ratio = new.p99 / std.p99
+        ratio, median_ratio = new.p99 / std.p99, new.median / std.median
         lines.append(
-            f"{new.backend:<8} {1e3 * std.p99:>11.3f} {1e3 * new.p99:>11.3f} {ratio:>6.2f}x "
-            f"{1e3 * std.median:>11.3f} {1e3 * new.median:>11.3f} "
+            f"{new.backend:<8} {1e3 * std.p99:>11.3f} {1e3 * new.p99:>11.3f} {ratio:>8.2f}x "
+            f"{1e3 * std.median:>11.3f} {1e3 * new.median:>11.3f} {median_ratio:>8.2f}x "
             f"{new.min_p99 / std.min_p99:>12.2f}x {new.rmse:>10.4f} "
-            f"{100 * new.violation_rate:>7.1f} {_mark(ratio <= 1.5):>8}"
+            f"{100 * new.violation_rate:>7.1f} {_mark(ratio <= WIRELESS_RATIO_TARGET):>12} "
+            f"{_mark(median_ratio <= WIRELESS_RATIO_TARGET):>12}"
         )
     return "\n".join(lines)
+
+
+def _standard_section(name: str) -> dict[str, object]:
+    """The controller section of scenario ``name`` (its backend left to --backends)."""
+    from wifi_nmpc_bringup.config.scenario import load_scenario
+
+    section = load_scenario(name).controller
+    if section.variant != "nmpc":
+        raise WifiNmpcError(f"--standard {name}: its controller is not variant nmpc")
+    data = section.to_dict()
+    data.pop("backend")
+    return data
+
+
+def _plan_slots(name: str) -> int:
+    """Slots of the plan the wireless-aware controller of scenario ``name`` sends."""
+    from wifi_nmpc_bringup.config.scenario import load_scenario
+
+    return load_scenario(name).controller.plan_slots
 
 
 def format_table(figures: Sequence[BackendFigures]) -> str:
@@ -492,6 +515,18 @@ def main(argv: list[str] | None = None) -> int:
         metavar="SCENARIO",
         help="also run this scenario's wireless-aware controller (e.g. S3w) per backend",
     )
+    parser.add_argument(
+        "--standard",
+        metavar="SCENARIO",
+        help="the standard NMPC's controller section from this scenario (e.g. stress/nmpc; "
+        "variant nmpc); default: the config's defaults",
+    )
+    parser.add_argument(
+        "--equal-preview",
+        action="store_true",
+        help="with --wireless: also compare with the standard NMPC at N = the wireless plan's "
+        "slots (the same preview; secondary)",
+    )
     args = parser.parse_args(argv)
     if args.horizon_worker is not None:  # internal: one horizon point, JSON on stdout
         point = horizon_point(args.horizon_worker, args.steps, json.loads(args.overrides))
@@ -536,6 +571,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.condensing_horizon is not None:
         overrides["rti_condensing_horizon"] = args.condensing_horizon
     try:
+        if args.standard:
+            overrides = {**_standard_section(args.standard), **overrides}
         figures = benchmark(
             args.backends, args.steps, args.variant, args.repeats, overrides, args.delay, args.idle
         )
@@ -550,12 +587,21 @@ def main(argv: list[str] | None = None) -> int:
             if args.wireless
             else None
         )
+        preview = None
+        if args.wireless and args.equal_preview:
+            slots = _plan_slots(args.wireless)
+            longer = {**overrides, "horizon": slots, "rti_condensing_horizon": slots}
+            preview = (
+                slots,
+                benchmark(args.backends, args.steps, args.variant, args.repeats, longer),
+            )
     except WifiNmpcError as error:
         print(f"bench_controller: {error}", file=sys.stderr)
         return 2
+    described = f"the controller of {args.standard}" if args.standard else overrides or ""
     print(
         f"reference closed loop: lemniscate a=1.5 m, 3 obstacles, {args.steps} steps, h=0.1 s, "
-        f"delay {args.delay:g} s, variant {args.variant} {overrides or ''}; raw times: every "
+        f"delay {args.delay:g} s, variant {args.variant} {described}; raw times: every "
         f"call of {args.repeats} repeats, each timed once in the loop"
         + (f" (idle {args.idle:g} s after each tick)" if args.idle > 0.0 else " (back to back)")
     )
@@ -569,6 +615,16 @@ def main(argv: list[str] | None = None) -> int:
             f"{args.repeats} repeats"
         )
         print(format_wireless_table(figures, wireless))
+        print(
+            "headline: the standard NMPC above (the suite's reference controller, as configured; "
+            "the target compares against it)"
+        )
+    if wireless is not None and preview is not None:
+        print(
+            f"secondary: against the standard NMPC at N = {preview[0]} (the wireless plan's "
+            "preview, condensed), same run"
+        )
+        print(format_wireless_table(preview[1], wireless))
     for settings, points in series:
         print(
             f"horizon scaling, rti, {args.horizon_steps} steps per N, each N in a fresh process "

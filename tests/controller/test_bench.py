@@ -62,3 +62,23 @@ def test_horizon_scaling_runs_each_horizon_in_a_fresh_process() -> None:
 def test_bad_arguments_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert load_script().main(argv) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_wireless_table_prints_both_ratios_against_the_target() -> None:
+    bench = load_script()
+
+    def figures(median: float, p99: float) -> object:
+        return bench.BackendFigures("rti", median, p99, 2 * p99, p99, 0.2, 0.0, 0)
+
+    table = bench.format_wireless_table([figures(1e-4, 2e-4)], [figures(1.6e-4, 2.8e-4)])
+    header, row = table.splitlines()
+    assert "P99 ratio" in header and "med ratio" in header and "<= 1.5x" in header
+    assert "1.40x" in row and "1.60x" in row  # P99 1.4x (met), median 1.6x (not met)
+    assert row.split()[-2:] == ["yes", "NO"]
+
+
+def test_standard_must_be_a_standard_nmpc(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["--standard", "stress/wireless_aware", "--backends", "rti", "--horizons", "none"]
+    assert load_script().main(argv) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "not variant nmpc" in error[0]

@@ -1,4 +1,5 @@
-"""The wireless-aware controller: effect-time prediction, slew limits, unsound combinations."""
+"""The wireless-aware controller: effect-time prediction, slew limits, unsound combinations,
+the OCP on a coarser step (``plan_step``)."""
 
 from __future__ import annotations
 
@@ -11,11 +12,14 @@ from unicycle_sim.plan_buffer import PlanBuffer, StampedPlan
 from unicycle_sim.plant import PlantConfig, UnicyclePlant
 from wifi6_link_emulator.config import TwtConfig
 from wifi6_link_emulator.twt import twt_wait_scalar
+from wifi_mpc_controller.backends import Plan
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.controller import make_controller
 from wifi_mpc_controller.margins import residual_bound, tube_margins
+from wifi_mpc_controller.plan_grid import PlanGrid
 from wifi_mpc_controller.timing import LinkTiming
 from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.world.dynamics import arc_step
 from wifi_nmpc_common.world.world import World
 
 TIMING = {
@@ -221,3 +225,97 @@ def test_sound_combinations_are_accepted() -> None:
     config = wireless_config()
     assert config.reference_lead == 1  # worst delay 0.194 s: the effect slot is 0 or 1
     assert config.reference_rows == config.horizon + 2
+
+
+def test_grid_places_stages_on_slots() -> None:
+    grid = PlanGrid.of(wireless_config(horizon=4, plan_step=3))
+    assert grid.starts.tolist() == [0, 1, 4, 7, 10]
+    assert grid.counts.tolist() == [1, 3, 3, 3]
+    assert grid.slots == 10 == wireless_config(horizon=4, plan_step=3).plan_slots
+    stages = np.arange(8.0).reshape(4, 2)
+    fine = grid.expand(stages)
+    assert fine.shape == (10, 2)
+    assert fine[:, 0].tolist() == [0, 2, 2, 2, 4, 4, 4, 6, 6, 6]
+    # moved 2 slots later: stage k now starts at old slot starts[k] + 2
+    assert grid.shifted(stages, 2)[:, 0].tolist() == [2, 2, 4, 6]
+    nodes = np.arange(5.0).reshape(5, 1)  # node k at slot starts[k]
+    assert grid.shifted_nodes(nodes, 2)[:, 0].tolist() == [1, 1, 2, 3, 4]
+    states, inputs = grid.stage_reference(np.arange(14.0)[:, None], np.arange(13.0)[:, None], 1)
+    assert states[:, 0].tolist() == [1, 2, 5, 8, 11]
+    assert inputs[:, 0].tolist() == [1, 2, 5, 8]
+    assert grid.centre_rows(1).tolist() == [1, 4, 7, 10]
+
+
+def test_one_slot_grid_is_the_old_shift() -> None:
+    """plan_step 1: the maps are the identity and the warm start is the plan shifted by
+    whole stages, its last stage repeated (the controller's path before plan_step)."""
+    grid = PlanGrid.of(wireless_config(horizon=5))
+    assert not grid.coarse and grid.slots == 5
+    rng = np.random.default_rng(3)
+    plan = Plan(
+        states=rng.normal(size=(6, 5)), inputs=rng.normal(size=(5, 2)), slacks=np.ones((5, 1))
+    )
+    assert grid.expand(plan.inputs) is plan.inputs
+    for k in (0, 1, 3, 4):
+        moved = grid.shifted_plan(plan, k)
+        for old, new in ((plan.states, moved.states), (plan.inputs, moved.inputs)):
+            expected = np.vstack([old[k:], np.repeat(old[-1:], k, axis=0)])
+            assert np.array_equal(new, expected)
+
+
+def test_coarse_plans_are_played_as_predicted_and_honour_the_slew_limit() -> None:
+    config = wireless_config(horizon=6, plan_step=2)
+    assert config.plan_slots == 11
+    plans, worst = run_packetized(config, 30)
+    limit = np.array([0.15, 0.75]) + 1e-6
+    for inputs in plans:  # row 0: the input in effect, then the 11 slots
+        assert inputs.shape == (12, 2)
+        assert np.all(np.abs(np.diff(inputs, axis=0)) <= limit)
+        assert np.array_equal(inputs[2::2], inputs[3::2])  # a stage's two slots agree
+    assert worst < 1e-6  # the controller's playback plays the expanded plan
+
+
+def test_coarse_stage_nodes_are_where_the_plan_takes_the_robot() -> None:
+    """Node k of the OCP lies at slot starts[k] of the plan: the exact arcs of the plan
+    sent, from the predicted state at the effect time, reach the nodes (RK4 error)."""
+    config = wireless_config(horizon=6, plan_step=3, slew_limit=None, tightening="quantile")
+    world = World()
+    controller = make_controller(config, world.obstacle_tuples(), world.robot_radius)
+    reference = world.reference
+    grid = PlanGrid.of(config)
+    now = 0.3
+    times = now + np.arange(config.reference_rows) * config.dt
+    state = reference.state(now)
+    result = controller.solve(
+        state, reference.states(times), reference.inputs(times[:-1]), np.zeros(2), now=now
+    )
+    assert result.success and result.predicted_inputs.shape == (config.plan_slots, 2)
+    start = controller.predict_state(state, now, result.effect_time)
+    nodes = result.predicted_states
+    assert np.allclose(nodes[0], start, atol=1e-9)
+    px, py, theta = start
+    time = result.effect_time
+    for k in range(config.horizon):
+        for slot in range(int(grid.starts[k]), int(grid.starts[k + 1])):
+            end = result.plan_stamp + (slot + 1) * config.dt
+            v, omega = result.predicted_inputs[slot]
+            px, py, theta = arc_step(px, py, theta, float(v), float(omega), end - time)
+            time = end
+        assert np.allclose(nodes[k + 1], (px, py, theta), atol=2e-3)
+
+
+def test_plan_step_is_for_the_plan_buffer_only() -> None:
+    with pytest.raises(ConfigError, match="plan buffer") as caught:
+        ControllerConfig.from_dict({"variant": "nmpc", "plan_step": 2})
+    assert caught.value.field == "controller.plan_step"
+    with pytest.raises(ConfigError, match="plan_step"):
+        wireless_config(plan_step=0)
+    coarse = wireless_config(horizon=10, plan_step=2)
+    assert coarse.reference_rows == coarse.plan_slots + 1 + coarse.reference_lead == 21
+
+
+def test_plan_step_changes_the_build() -> None:
+    world = World()
+    controller = make_controller(wireless_config(), world.obstacle_tuples(), world.robot_radius)
+    with pytest.raises(ConfigError, match="plan_step"):
+        controller.retune(wireless_config(plan_step=2))

@@ -256,6 +256,15 @@ class ControllerConfig(Section):
         low=0.0,
     )
     residual_heading: float = setting(0.0, "the same for the heading", "rad", low=0.0)
+    plan_step: int = setting(
+        1,
+        "wireless_aware: slots (control periods h) each OCP stage after the first spans; the "
+        "plan sent repeats each stage's input over its slots (1 + (N - 1) plan_step slots: a "
+        "longer plan for the same stages)",
+        "slots",
+        low=1,
+        high=50,
+    )
     reference_lead_min: int = setting(
         0,
         "least reference lead of wireless_aware (room for an online retune of its timing to a "
@@ -290,10 +299,15 @@ class ControllerConfig(Section):
         return 1 if self.variant == "wireless_aware" else 0
 
     @property
+    def plan_slots(self) -> int:
+        """Slots of the plan sent: N, or with ``plan_step`` m: 1 + (N - 1) m [steps]."""
+        return 1 + (self.horizon - 1) * self.plan_step
+
+    @property
     def reference_rows(self) -> int:
-        """Reference states ``Controller.solve`` takes: N + 1 + :attr:`reference_lead`
-        (the plan starts at the slot of its predicted effect time)."""
-        return self.horizon + 1 + self.reference_lead
+        """Reference states ``Controller.solve`` takes: :attr:`plan_slots` + 1 +
+        :attr:`reference_lead` (the plan starts at the slot of its predicted effect time)."""
+        return self.plan_slots + 1 + self.reference_lead
 
     @property
     def terminal_weight(self) -> Matrix:
@@ -355,6 +369,7 @@ def unsound_combination(config: ControllerConfig) -> tuple[str, str] | None:
     * ``residual``/``quantile`` tightening outside ``wireless_aware``: they size the
       error left after the effect time is predicted; without the prediction a
       command is late by the whole delay d, not by the residual.
+    * ``plan_step`` > 1 outside ``wireless_aware``: one command plays one slot.
     * ``residual`` without ``slew_limit``: the bound is the slew limit times the
       timing residual; with no limit the input may jump by 2 v_max (the ``state`` rule).
     """
@@ -370,6 +385,12 @@ def unsound_combination(config: ControllerConfig) -> tuple[str, str] | None:
             "packetized",
             "must be true for variant wireless_aware: a single command cannot carry the "
             "inputs after its predicted effect time (use variant delay_compensated)",
+        )
+    if config.plan_step > 1 and config.variant != "wireless_aware":
+        return (
+            "plan_step",
+            "must be 1 unless variant is wireless_aware: only a plan buffer plays the "
+            "stages' inputs over their slots",
         )
     if config.tube and config.variant in ("nmpc", "tube"):
         return ("tube", "is for delay_compensated / wireless_aware; use variant: tube")

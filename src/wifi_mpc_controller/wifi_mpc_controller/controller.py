@@ -29,6 +29,7 @@ from wifi_mpc_controller.config import ControllerConfig, structure_differences
 from wifi_mpc_controller.detour import detour_reference, pursuit_inputs, stalled, validate_obstacles
 from wifi_mpc_controller.margins import Margins, tube_margins
 from wifi_mpc_controller.ocp import INPUT_SIZE, STATE_SIZE, StageModel, make_obstacle_set
+from wifi_mpc_controller.plan_grid import PlanGrid
 from wifi_mpc_controller.wireless import Playback, TickPrediction
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 
@@ -68,7 +69,8 @@ class ControlResult:
         cost: optimal cost of the solved problem (NaN on fallback).
         solve_time: wall time of the whole call [s].
         predicted_states: (N+1, 3) [px m, py m, theta rad] of the plan in use.
-        predicted_inputs: (N, 2) [m/s, rad/s] of the plan in use.
+        predicted_inputs: (plan slots, 2) [m/s, rad/s] of the plan in use (N, or
+            ``config.plan_slots`` for wireless_aware: the stages' inputs over their slots).
         margins: tightening used: "obstacle" [m], "v" [m/s], "omega" [rad/s].
         plan_stamp: start of the plan's slot 0 [s] (the tick); NaN unless packetized.
         effect_time: predicted time the plan takes effect [s] (wireless_aware; else NaN).
@@ -145,6 +147,7 @@ class Controller:
         self._detour_sides: dict[int, float] = {}
         self._rollout = self.model.step.mapaccum(config.horizon)
         self._playback = Playback(config) if self.model.wireless else None
+        self._grid = PlanGrid.of(config)  # the stages' slots in the plan (plan_step)
         self._tick = 0
         self._seq = 0
         self._now = 0.0
@@ -283,10 +286,9 @@ class Controller:
             stamp = tick_time if measured_at is None else min(float(measured_at), tick_time)
             self._prediction = self._playback.prepare(x, tick_time, stamp)
             side_state = self._prediction.state
-        lead = 0  # the plan starts at the slot of its predicted effect time
-        if rows > n + 1:
-            lead = 0 if self._prediction is None else self._prediction.slot
-            x_ref, u_ref = x_ref[lead : lead + n + 1], u_ref[lead : lead + n]
+        lead = 0 if self._prediction is None else self._prediction.slot  # the effect slot
+        if rows > n + 1:  # the plan starts at the slot of its predicted effect time
+            x_ref, u_ref = self._grid.stage_reference(x_ref, u_ref, lead)
         if self.config.reference_detour and self.model.obstacles.count:
             x_ref = self._detoured(side_state, x_ref)
         if self._prediction is not None:
@@ -300,7 +302,7 @@ class Controller:
         if self.model.moving_count:
             shape = (rows - 1, self.model.moving_count, 2)
             given = np.full(shape, np.nan) if moving_centres is None else moving_centres
-            stages = _array("moving_centres", given, shape)[lead : lead + n]
+            stages = _array("moving_centres", given, shape)[self._grid.centre_rows(lead)]
             centres = stages.ravel()
             if not np.isfinite(centres.sum()):
                 self._forget()
@@ -333,8 +335,10 @@ class Controller:
         cost: float,
         fallback: Fallback = Fallback.NONE,
     ) -> ControlResult:
-        """The call's result; a wireless-aware plan is recorded as sent."""
+        """The call's result (the stages' inputs over their slots); a wireless-aware plan is
+        recorded as sent."""
         prediction = self._prediction
+        inputs = self._grid.expand(inputs)
         stamp = effect = math.nan
         if self.config.packetized:
             stamp = self._now if prediction is None else prediction.stamp
@@ -376,7 +380,7 @@ class Controller:
         dt = self.config.dt
         n = self.config.horizon
         # how long each stage's input acts (wireless-aware: the hold stages' a_k)
-        acting = [dt] * n
+        acting = (dt * self._grid.counts).tolist()
         if self._prediction is not None:
             for k, duration in enumerate(self._prediction.hold[0::2].tolist()):
                 acting[k] = duration
@@ -432,14 +436,10 @@ class Controller:
         if self._prediction is None or math.isnan(self._plan_stamp):
             return 1
         slots = round((self._prediction.stamp - self._plan_stamp) / self.config.dt)
-        return min(max(slots, 0), self.config.horizon - 1)
+        return min(max(slots, 0), self._grid.slots - 1)
 
     def _shifted(self, plan: Plan) -> Plan:
-        k = self._shift()
-        states = np.vstack([plan.states[k:], np.repeat(plan.states[-1:], k, axis=0)])
-        inputs = np.vstack([plan.inputs[k:], np.repeat(plan.inputs[-1:], k, axis=0)])
-        slacks = np.vstack([plan.slacks[k:], np.repeat(plan.slacks[-1:], k, axis=0)])
-        return Plan(states=states, inputs=inputs, slacks=slacks)
+        return self._grid.shifted_plan(plan, self._shift())
 
     def _warm_start(self, z_init: FloatArray, x_ref: FloatArray, u_ref: FloatArray) -> Plan:
         lower, upper = self._input_lower, self._input_upper

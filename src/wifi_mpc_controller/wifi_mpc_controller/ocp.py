@@ -27,7 +27,8 @@ first state reached when the command lands only after tau_max.
 The wireless-aware variant (packetized plans played by the actuator's buffer)
 augments the state with the input in effect, [px, py, theta, v_in, omega_in],
 and its first stage (``hold_stages`` = 1) takes two per-tick parameters: the
-time ``a_0`` [s] (in [0, h]) for which its input acts, and ``c_0`` (1: it acts).
+time ``a_0`` [s] (in [0, h]) for which its input acts, and ``c_0`` (1: it acts); the
+later stages span ``plan_step`` slots of h each (:mod:`wifi_mpc_controller.plan_grid`).
 ``z_init`` is the state predicted at the plan's effect time t_e (the previous
 plans played up to it); the plan starts at the slot of t_e, so stage 0 acts
 from t_e to that slot's end and the later stages for h. With ``slew_limit`` =
@@ -45,6 +46,7 @@ The two transcriptions of the problem (multiple and single shooting) are in
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -212,8 +214,9 @@ class StageModel:
     def _step(self, z: ca.SX, u: ca.SX, delay: float) -> ca.SX:
         dt = self.config.dt
         integrator = self.config.integrator
-        if self.wireless:
-            return ca.vertcat(integrate(z[:STATE_SIZE], u, dt, integrator), u)
+        if self.wireless:  # the stages after the hold stage span plan_step slots
+            span = dt * self.config.plan_step
+            return ca.vertcat(integrate(z[:STATE_SIZE], u, span, integrator), u)
         if not self.delay_compensated:
             return integrate(z, u, dt, integrator)
         hold = min(delay, dt)  # a delay of a step or more: the new input acts next step
@@ -270,12 +273,16 @@ class StageModel:
     def residual_at(
         self, stage: int, z: ca.SX, u: ca.SX, x_ref: ca.SX, u_ref: ca.SX, p: ca.SX
     ) -> ca.SX:
-        """Stage residual; a hold stage splits its input weight by its acting share
+        """Stage residual (times sqrt(plan_step) after the hold stage: the cost of a stage
+        of m slots approximates that of m one-slot stages); a hold stage splits its input
+        weight by its acting share
         w = a_k / h: sqrt(w) R (u - u_ref) while it acts, sqrt(1 - w) R (u - u_in) for the
         rest of its slot (an input that never acts stays at the input in effect, so an
         early or late effect changes little)."""
         if stage >= self.hold_stages:
-            return self.stage_residual(z, u, x_ref, u_ref)
+            residual = self.stage_residual(z, u, x_ref, u_ref)
+            step = self.config.plan_step  # a stage of m slots weighs as m stages of one
+            return residual if step == 1 else math.sqrt(step) * residual
         share = self.hold_parameters(p)[stage][0] / self.config.dt
         r_root = ca.DM(matrix_square_root(np.array(self.config.R)))
         q_root = ca.DM(matrix_square_root(np.array(self.config.Q)))
