@@ -236,10 +236,12 @@ def test_grid_places_stages_on_slots() -> None:
     fine = grid.expand(stages)
     assert fine.shape == (10, 2)
     assert fine[:, 0].tolist() == [0, 2, 2, 2, 4, 4, 4, 6, 6, 6]
-    # moved 2 slots later: stage k now starts at old slot starts[k] + 2
-    assert grid.shifted(stages, 2)[:, 0].tolist() == [2, 2, 4, 6]
-    nodes = np.arange(5.0).reshape(5, 1)  # node k at slot starts[k]
-    assert grid.shifted_nodes(nodes, 2)[:, 0].tolist() == [1, 1, 2, 3, 4]
+    # moved 2 slots later: each new stage (node) reads the old one holding its start slot
+    moved = grid.shifted_plan(
+        Plan(states=np.arange(5.0)[:, None], inputs=stages, slacks=np.zeros((4, 1))), 2
+    )
+    assert moved.inputs[:, 0].tolist() == [2, 2, 4, 6]
+    assert moved.states[:, 0].tolist() == [1, 1, 2, 3, 4]
     states, inputs = grid.stage_reference(np.arange(14.0)[:, None], np.arange(13.0)[:, None], 1)
     assert states[:, 0].tolist() == [1, 2, 5, 8, 11]
     assert inputs[:, 0].tolist() == [1, 2, 5, 8]

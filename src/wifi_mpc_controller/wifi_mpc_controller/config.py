@@ -8,6 +8,7 @@ robot) and is documented in ``docs/controller.md``.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -282,10 +283,11 @@ class ControllerConfig(Section):
         """Whether the tube's margins apply (``variant: tube`` or ``tube: true``)."""
         return self.variant == "tube" or self.tube
 
-    @property
+    @functools.cached_property
     def reference_lead(self) -> int:
         """Slots by which a wireless-aware plan may start after its tick [steps]: the
-        predicted effect time falls at most this many slots later (0 for the others)."""
+        predicted effect time falls at most this many slots later (0 for the others;
+        computed once per config: the controller reads it every tick)."""
         if self.variant != "wireless_aware":
             return 0
         worst = self.timing.worst_delay() if self.delay_prediction == "twt" else self.nominal_delay

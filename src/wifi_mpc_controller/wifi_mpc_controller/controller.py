@@ -246,8 +246,8 @@ class Controller:
         Args:
             state: (3,) measured state [m, m, rad].
             reference_states: (R, 3) reference over the horizon, first row at now;
-                R = ``config.reference_rows`` (N + 1, or for ``wireless_aware`` N + 1 +
-                its ``reference_lead``: the plan starts at its effect slot).
+                R = ``config.reference_rows`` (N + 1, or for ``wireless_aware`` its plan's
+                slots + 1 + its ``reference_lead``: the plan starts at its effect slot).
             reference_inputs: (R - 1, 2) feed-forward inputs [m/s, rad/s].
             u_prev: (2,) the last command sent [m/s, rad/s] (``wireless_aware`` uses
                 its own prediction of the input in effect instead).

@@ -28,7 +28,9 @@ The wireless-aware variant (packetized plans played by the actuator's buffer)
 augments the state with the input in effect, [px, py, theta, v_in, omega_in],
 and its first stage (``hold_stages`` = 1) takes two per-tick parameters: the
 time ``a_0`` [s] (in [0, h]) for which its input acts, and ``c_0`` (1: it acts); the
-later stages span ``plan_step`` slots of h each (:mod:`wifi_mpc_controller.plan_grid`).
+later stages span ``plan_step`` slots of h each (:mod:`wifi_mpc_controller.plan_grid`):
+one integrator step per slot, the static obstacle rows at every slot's end (the
+moving discs' at the stage's end).
 ``z_init`` is the state predicted at the plan's effect time t_e (the previous
 plans played up to it); the plan starts at the slot of t_e, so stage 0 acts
 from t_e to that slot's end and the later stages for h. With ``slew_limit`` =
@@ -165,10 +167,16 @@ class StageModel:
         u = ca.SX.sym("u", self.nu)
         s = ca.SX.sym("s", self.ns)
         margin = ca.SX.sym("obstacle_margin")
-        z_next = self._step(z, u, config.nominal_delay)
+        z_next, inner = (
+            self._slots(z, u) if self.wireless else (self._step(z, u, config.nominal_delay), [])
+        )
         self.step = ca.Function("step", [z, u], [z_next])
         self.obstacle_count = obstacles.count
-        clearance = ca.vertcat(self._clearance(z_next[:2], s, margin), self._slew_rows(z, u))
+        # a stage of m slots: its static obstacle rows at every slot's end (the plant can
+        # be at any of them when the next plan lands), the last one z_next's
+        static = [self._clearance(position, s, margin) for position in inner]
+        static.append(self._clearance(z_next[:2], s, margin))
+        clearance = ca.vertcat(*static, self._slew_rows(z, u))
         self.stage_constraint = ca.Function("stage_constraint", [z, u, s, margin], [clearance])
         hold = ca.SX.sym("hold", HOLD_SIZE)
         acting = integrate_for(z[:STATE_SIZE], u, hold[0], config.integrator)
@@ -211,12 +219,21 @@ class StageModel:
             rows.append(row)
         return ca.vertcat(*rows)
 
+    def _slots(self, z: ca.SX, u: ca.SX) -> tuple[ca.SX, list[ca.SX]]:
+        """A wireless-aware stage after the hold stage: ``plan_step`` slots of h (one
+        integrator step each); z_next and the positions at the inner slots' ends."""
+        state, inner = z[:STATE_SIZE], []
+        for slot in range(self.config.plan_step):
+            if slot:
+                inner.append(state[:2])
+            state = integrate(state, u, self.config.dt, self.config.integrator)
+        return ca.vertcat(state, u), inner
+
     def _step(self, z: ca.SX, u: ca.SX, delay: float) -> ca.SX:
         dt = self.config.dt
         integrator = self.config.integrator
-        if self.wireless:  # the stages after the hold stage span plan_step slots
-            span = dt * self.config.plan_step
-            return ca.vertcat(integrate(z[:STATE_SIZE], u, span, integrator), u)
+        if self.wireless:
+            return self._slots(z, u)[0]
         if not self.delay_compensated:
             return integrate(z, u, dt, integrator)
         hold = min(delay, dt)  # a delay of a step or more: the new input acts next step
@@ -374,7 +391,7 @@ class StageModel:
         count = self.stage_constraint_size(stage)
         lower, upper = [0.0] * count, [np.inf] * count
         if self.slew is not None:
-            start = self.obstacle_count  # the slew rows follow the stage's static obstacle rows
+            start = self._static_rows(stage)  # the slew rows follow the static obstacle rows
             for i, limit in enumerate(self.slew):
                 lower[start + i], upper[start + i] = -limit, limit
         return lower, upper
@@ -384,7 +401,13 @@ class StageModel:
         slew = 0 if self.slew is None else INPUT_SIZE
         if stage == 0 and self.guard_active:
             return 2 * self.obstacle_count + slew + self.moving_count
-        return self.obstacle_count + slew + self.moving_count
+        return self._static_rows(stage) + slew + self.moving_count
+
+    def _static_rows(self, stage: int) -> int:
+        """Static obstacle rows of ``stage``: one set per slot it spans (``plan_step``
+        after the hold stage of wireless_aware, else one)."""
+        slots = self.config.plan_step if stage >= self.hold_stages else 1
+        return self.obstacle_count * slots
 
     def constraint_at(
         self, stage: int, z: ca.SX, u: ca.SX, s: ca.SX, margin: ca.SX, p: ca.SX | None = None

@@ -30,22 +30,35 @@ IntArray = NDArray[np.int64]
 
 @dataclass(frozen=True)
 class PlanGrid:
-    """The stages' slots: ``starts`` (N + 1,) [slots] and ``counts`` (N,) slots per stage."""
+    """The stages' slots: ``starts`` (N + 1,) [slots], ``counts`` (N,) slots per stage;
+    ``coarse``: a stage spans more than one slot (plan_step > 1). ``stage_shift[k]`` and
+    ``node_shift[k]``: for a plan moved k slots later, the old stage (node) each new
+    stage (node) reads (the one holding its start slot; the last past the end)."""
 
     starts: IntArray
     counts: IntArray
+    coarse: bool
+    stage_shift: tuple[IntArray, ...]
+    node_shift: tuple[IntArray, ...]
 
     @classmethod
     def of(cls, config: ControllerConfig) -> PlanGrid:
         """The grid of ``config`` (its ``horizon`` and ``plan_step``)."""
         n, step = config.horizon, config.plan_step
         starts = np.array([0] + [1 + (k - 1) * step for k in range(1, n + 1)], dtype=np.int64)
-        return cls(starts=starts, counts=np.diff(starts))
+        slots = int(starts[-1])
 
-    @property
-    def coarse(self) -> bool:
-        """Whether any stage spans more than one slot (plan_step > 1)."""
-        return bool(np.any(self.counts > 1))
+        def holder(targets: IntArray, last: int) -> IntArray:
+            index = np.searchsorted(starts, targets, side="right") - 1
+            return np.asarray(np.clip(index, 0, last), dtype=np.int64)
+
+        return cls(
+            starts=starts,
+            counts=np.diff(starts),
+            coarse=step > 1 and n > 1,
+            stage_shift=tuple(holder(starts[:-1] + k, n - 1) for k in range(slots)),
+            node_shift=tuple(holder(starts + k, n) for k in range(slots)),
+        )
 
     @property
     def slots(self) -> int:
@@ -69,25 +82,14 @@ class PlanGrid:
             return values
         return np.repeat(values, self.counts, axis=0)
 
-    def shifted(self, values: FloatArray, slots: int) -> FloatArray:
-        """Per-stage rows of a plan moved ``slots`` later on the slot grid: the slot each
-        stage now starts at, read from the old plan (its last row past the end)."""
-        fine = self.expand(values)
-        index = np.minimum(self.starts[:-1] + slots, fine.shape[0] - 1)
-        return np.asarray(fine[index])
-
-    def shifted_nodes(self, states: FloatArray, slots: int) -> FloatArray:
-        """Node states (N + 1, ...) moved ``slots`` later: each new node takes the old node
-        at or before its slot (a warm start's linearisation point, not a prediction)."""
-        targets = self.starts + slots
-        index = np.searchsorted(self.starts, targets, side="right") - 1
-        return np.asarray(states[np.clip(index, 0, states.shape[0] - 1)])
-
     def shifted_plan(self, plan: Plan, slots: int) -> Plan:
-        """A warm start: ``plan`` moved ``slots`` later (with m = 1 the plan shifted by
-        ``slots`` stages, its last stage repeated)."""
+        """A warm start: ``plan`` moved ``slots`` (0 .. plan slots - 1) later; each new
+        stage and node takes the old one holding its start slot (with m = 1: the plan
+        shifted by ``slots`` stages, its last stage repeated). The nodes are a warm
+        start's linearisation point, not a prediction."""
+        stages = self.stage_shift[slots]
         return Plan(
-            states=self.shifted_nodes(plan.states, slots),
-            inputs=self.shifted(plan.inputs, slots),
-            slacks=self.shifted(plan.slacks, slots),
+            states=plan.states[self.node_shift[slots]],
+            inputs=plan.inputs[stages],
+            slacks=plan.slacks[stages],
         )

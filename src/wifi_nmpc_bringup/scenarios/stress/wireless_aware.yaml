@@ -73,7 +73,7 @@ link:
     bad_snr_drop_db: 10.0
 controller:
   variant: wireless_aware
-  horizon: 20  # 2 s: the ablations on design seed 11 (docs/experiments.md): 0.453 -> 0.368 m
+  horizon: 7  # 7 stages: the hold stage, then 6 of 3 slots (plan_step): a 1.9 s plan (19 slots)
   dt: 0.1
   Q: [[10.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, 1.0]]
   R: [[1.0, 0.0], [0.0, 0.5]]
@@ -94,6 +94,7 @@ controller:
   delay_prediction: twt
   playback: acknowledged  # the robot's reports of the plans it received (with its odometry)
   slew_limit: null  # on the ideal link the S3 limits cost +0.11 m RMSE (ablation)
+  plan_step: 3  # chosen on design seed 11 from N = 20 x 1, 10 x 2, 11 x 2, 7 x 3 (docs/experiments.md)
   coverage: 0.7  # chosen on design seed 11 from {0.5, 0.7, 0.85, 0.95}
   residual_position: 0.0
   residual_heading: 0.0
@@ -104,7 +105,6 @@ controller:
   max_iterations: 200
   rti_qp_solver: daqp
   rti_iterations: 1
-  rti_condensing_horizon: 20  # N = 20 stays the condensed, compiled RTI tick
   rti_step_tolerance: 1.0e-10
   stall_speed: 0.05
   reference_detour: true
