@@ -1,6 +1,7 @@
 # Scenario S3wa: Beyond the paper: the wireless-aware NMPC as configured for the stress suite
-# (stress/wireless_aware.yaml's controller section: N = 20, no slew limit, the robot's plan
-# reports, quantile tube at coverage 0.7), 8 STAs, TWT-worst SP = 190 ms (S3's link)
+# (stress/wireless_aware.yaml's controller section: N = 7 stages at plan_step 3, a 1.9 s plan;
+# no slew limit, the robot's plan reports, quantile tube at coverage 0.7), 8 STAs, TWT-worst
+# SP = 190 ms (S3's link)
 # Every parameter of the condition, explicit (the loader validates each section with its
 # package's config and rejects unknown keys). Units: times [s], lengths [m], angles [rad],
 # speeds [m/s], [rad/s]; link times in seconds, fields named *_us / *_ns / *_db / *_mhz say so.
@@ -67,7 +68,7 @@ link:
     bad_snr_drop_db: 10.0
 controller:
   variant: wireless_aware
-  horizon: 20
+  horizon: 7
   dt: 0.1
   Q: [[10.0, 0.0, 0.0], [0.0, 10.0, 0.0], [0.0, 0.0, 1.0]]
   R: [[1.0, 0.0], [0.0, 0.5]]
@@ -88,6 +89,7 @@ controller:
   delay_prediction: twt
   playback: acknowledged
   slew_limit: null
+  plan_step: 3
   coverage: 0.7
   residual_position: 0.0
   residual_heading: 0.0
@@ -98,7 +100,7 @@ controller:
   max_iterations: 200
   rti_qp_solver: daqp
   rti_iterations: 1
-  rti_condensing_horizon: 20
+  rti_condensing_horizon: 12
   rti_step_tolerance: 1.0e-10
   stall_speed: 0.05
   reference_detour: true
