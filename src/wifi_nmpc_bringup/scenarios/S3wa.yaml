@@ -11,7 +11,7 @@
 #     tau_max, delta_p99 from the link model before the run)
 #   plant: unicycle_sim PlantConfig; world: unicycle_sim WorldConfig; batch: BatchConfig
 name: S3wa
-description: 'Beyond the paper: wireless-aware NMPC as on the stress suite (N = 20, no slew limit, plan reports, quantile tube), calibrated, 8 STAs, TWT-worst SP = 190 ms (the link of S3)'
+description: 'Beyond the paper: wireless-aware NMPC as on the stress suite (N = 7 x 3 slots, no slew limit, plan reports, quantile tube), calibrated, 8 STAs, TWT-worst SP = 190 ms (the link of S3)'
 seed: 3  # the seed of S3: the same link delay draws (paired comparison)
 steps: 200
 dt: 0.1
