@@ -13,8 +13,10 @@ import numpy as np
 import pytest
 
 from wifi_mpc_controller.backends import Plan
+from wifi_mpc_controller.config import ControllerConfig
 from wifi_mpc_controller.detour import detour_reference
-from wifi_mpc_controller.tick_inputs import PlanShift, clip_inputs, continuous_reference, near
+from wifi_mpc_controller.plan_grid import PlanGrid
+from wifi_mpc_controller.tick_inputs import clip_inputs, continuous_reference, near
 
 _TWO_PI = 2.0 * math.pi
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "compare_controller.py"
@@ -54,7 +56,7 @@ def test_continuous_reference_gives_the_numpy_formulas_floats_bit_for_bit() -> N
 @pytest.mark.parametrize("horizon", [1, 3, 10])
 def test_plan_shift_equals_vstack_and_repeat(horizon: int) -> None:
     rng = np.random.default_rng(horizon)
-    shift = PlanShift(horizon, 5, 2, 1)
+    grid = PlanGrid.of(ControllerConfig.from_dict({"horizon": horizon}))
     plan = Plan(
         states=rng.normal(size=(horizon + 1, 5)),
         inputs=rng.normal(size=(horizon, 4))[:, 1:3],  # a strided view, as a backend may give
@@ -62,7 +64,7 @@ def test_plan_shift_equals_vstack_and_repeat(horizon: int) -> None:
     )
     for k in range(horizon):
         for _ in range(2):  # built, then from the cache
-            shifted = shift(plan, k)
+            shifted = grid.shifted_plan(plan, k)
             for name in ("states", "inputs", "slacks"):
                 array = getattr(plan, name)
                 expected = np.vstack([array[k:], np.repeat(array[-1:], k, axis=0)])

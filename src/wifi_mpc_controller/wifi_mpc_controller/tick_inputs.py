@@ -1,14 +1,11 @@
 """The controller's per-tick preparation of the OCP's inputs, on the solve path.
 
 Used by :meth:`wifi_mpc_controller.controller.Controller.solve` every tick, so each
-is written for a few microseconds at N ~ 10 (plain Python on the few scalars, or one
-numpy gather through indices built once) and gives the same floats as the plain
-numpy formula it replaces (tests/controller/test_tick_inputs.py compares them):
+is written for a few microseconds at N ~ 10 (plain Python on the few scalars) and
+gives the same floats as the plain numpy formula it replaces (tests/controller/test_tick_inputs.py compares them):
 
 * :func:`continuous_reference`: reference headings made continuous and within pi of
   the measured heading;
-* :class:`PlanShift`: a plan moved k slots earlier, its last row repeated (the warm
-  start and the shifted-plan fallback);
 * :func:`near`: whether any detour disc reaches the reference's rows 1..N at all (the
   detour itself, :func:`wifi_mpc_controller.detour.detour_reference`, is skipped when
   none does);
@@ -23,10 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from wifi_mpc_controller.backends import Plan
-
 FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -91,33 +85,5 @@ def clip_inputs(inputs: FloatArray, lower: FloatArray, upper: FloatArray) -> Flo
     return clipped
 
 
-def _shift_rows(rows: int, width: int, k: int) -> IntArray:
-    """Flat indices (rows, width) into a C-ordered (rows, width) array of its rows
-    k, k+1, ..., rows-1 followed by the last row k times."""
-    source = np.minimum(np.arange(rows) + k, rows - 1)
-    index: IntArray = (source[:, None] * width + np.arange(width)).astype(np.intp)
-    return index
-
-
-class PlanShift:
-    """Plans of a horizon moved k slots earlier (the last row repeated k times).
-
-    The same arrays as ``vstack([a[k:], repeat(a[-1:], k, axis=0)])`` for the states,
-    inputs and slacks, each by one gather through flat indices built once per k.
-    """
-
-    def __init__(self, horizon: int, state_size: int, input_size: int, slack_size: int) -> None:
-        self._shapes = ((horizon + 1, state_size), (horizon, input_size), (horizon, slack_size))
-        self._indices: dict[int, tuple[IntArray, ...]] = {}
-
-    def __call__(self, plan: Plan, k: int) -> Plan:
-        """``plan`` shifted by ``k`` >= 0 slots, as new (contiguous) arrays."""
-        indices = self._indices.get(k)
-        if indices is None:
-            indices = tuple(_shift_rows(rows, width, k) for rows, width in self._shapes)
-            self._indices[k] = indices
-        states, inputs, slacks = (
-            np.ascontiguousarray(array).ravel()[index]
-            for array, index in zip((plan.states, plan.inputs, plan.slacks), indices, strict=True)
-        )
-        return Plan(states=states, inputs=inputs, slacks=slacks)
+# The warm start's shift (one flat gather per array, indices built once per shift) is
+# :meth:`wifi_mpc_controller.plan_grid.PlanGrid.shifted_plan`: one home for every plan_step.
