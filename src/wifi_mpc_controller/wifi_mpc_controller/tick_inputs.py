@@ -2,7 +2,8 @@
 
 Used by :meth:`wifi_mpc_controller.controller.Controller.solve` every tick, so each
 is written for a few microseconds at N ~ 10 (plain Python on the few scalars) and
-gives the same floats as the plain numpy formula it replaces (tests/controller/test_tick_inputs.py compares them):
+gives the same floats as the plain numpy formula it replaces
+(tests/controller/test_tick_inputs.py compares them):
 
 * :func:`continuous_reference`: reference headings made continuous and within pi of
   the measured heading;
