@@ -248,13 +248,11 @@ def test_stress_scenario_graph_reproduces_the_batch_loop(
     """The stress suite's file, 40 steps: odometry and the discs' state each over their
     own flow of the link, bursts, process and odometry noise, two crossing discs.
 
-    The wireless-aware file's ``playback: acknowledged`` reads the robot's plan reports,
-    which the controller node does not receive yet (it warns, and predicts the playback):
-    the graph is compared with the batch loop on ``playback: predicted``."""
+    The wireless-aware file's ``playback: acknowledged``: the controller node reads the
+    robot's plan reports from the echoes on ``plant/cmd_received``, up to the stamp of
+    the odometry it holds, as the batch loop passes ``UnicyclePlant.received``."""
     duration = 4.0
     data = load_scenario(f"stress/{controller}").to_dict()
-    if data["controller"].get("playback") == "acknowledged":
-        data["controller"]["playback"] = "predicted"
     scenario_file = tmp_path / f"stress_{controller}.yaml"
     scenario_file.write_text(yaml.safe_dump(data))
     result = run_graph(
@@ -275,3 +273,9 @@ def test_stress_scenario_graph_reproduces_the_batch_loop(
     # the graph's clock is integer ns: each command takes effect up to 0.5 ns off the
     # batch loop's float instant (|du| ~ 0.5 m/s over 0.5 ns: a few 1e-10 m)
     assert difference < 2e-9
+    if run.scenario.controller.playback == "acknowledged":  # the reports were used: the
+        # batch loop without them (predicted playback) is 6e-5 m away
+        predicted = run.scenario.with_controller(playback="predicted").replace(steps=steps)
+        batch = run_rollout(calibrated_scenario(predicted)[0], 0)
+        analysis = analyse_bag(result.bag_path)
+        assert np.max(np.abs(analysis.states - batch.states[1:])) > 1e-6

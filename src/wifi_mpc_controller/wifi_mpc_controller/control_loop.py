@@ -55,6 +55,7 @@ from wifi_mpc_controller.odometry import (
     stale_brake,
     stale_status,
 )
+from wifi_mpc_controller.plan_reports import PlanReports
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (
     COMMAND_KINDS,
@@ -189,27 +190,14 @@ def status_level(fallback: str) -> Level:
 
 
 def ready_logs(config: ControllerConfig, margins: Mapping[str, float]) -> list[Action]:
-    """The node's start-up lines: what it runs; a warning where the graph differs from batch.
-
-    ``playback: acknowledged`` reads the robot's plan reports, which the batch loop passes
-    with each odometry (``batch.feedback.PlanReports``); the controller node does not
-    receive them yet, so in the graph that playback stays the predicted one.
-    """
-    logs: list[Action] = [
+    """The node's start-up line: what it runs."""
+    playback = f", playback {config.playback}" if config.packetized else ""
+    return [
         Log(
             f"ready; {config.variant} / {config.backend}, N = {config.horizon}, "
-            f"h = {config.dt:g} s, margins {dict(margins)}"
+            f"h = {config.dt:g} s{playback}, margins {dict(margins)}"
         )
     ]
-    if config.playback == "acknowledged":
-        logs.append(
-            Log(
-                "playback 'acknowledged': the robot's plan reports are not passed to the "
-                "controller node yet; the graph predicts the playback (differs from batch)",
-                warning=True,
-            )
-        )
-    return logs
 
 
 def tick_level(fallback: str, status: str, clearance: float) -> tuple[Level, str]:
@@ -239,6 +227,9 @@ class ControlLoop:
         clearance: the robot disc's gap to the obstacles [m] at a state at reference time
             t [s] (``World.clearance_at``); None: not checked.
         moving: the moving discs' state at t0 (None: no moving discs).
+        reports: the robot's plan reports (``playback: acknowledged``; None: not used):
+            each plan sent is noted, each echo (:meth:`on_echo`) matched, and each solve
+            acknowledges the receptions up to its odometry's stamp.
     """
 
     def __init__(
@@ -252,8 +243,10 @@ class ControlLoop:
         wall: Callable[[], float],
         clearance: Callable[[FloatArray, float], float] | None = None,
         moving: ObstacleObservation | None = None,
+        reports: PlanReports | None = None,
     ) -> None:
         self.controller = controller
+        self.reports = reports
         self._clearance = clearance
         self.reference = reference
         self.dt = dt
@@ -303,6 +296,12 @@ class ControlLoop:
             velocities = np.asarray(velocities, dtype=float).reshape(-1, 2)
             self._obstacles.append((stamp_ns, centres, velocities))
         return self._try_solve()
+
+    def on_echo(self, v: float, omega: float, arrival_ns: int) -> None:
+        """The robot echoes the plan (first slot ``v`` [m/s], ``omega`` [rad/s]) it received
+        at ``arrival_ns`` [ns] (``plant/cmd_received``); used with ``reports`` only."""
+        if self.reports is not None and self.t0_ns is not None:
+            self.reports.echoed(v, omega, ns_to_seconds(arrival_ns - self.t0_ns))
 
     def on_timer(self, matched: bool) -> list[Action]:
         """The period-h timer fired: a tick at the node clock's now."""
@@ -401,6 +400,8 @@ class ControlLoop:
         odom_ns, state = self._odom_for(tick_ns)
         t = ns_to_seconds(tick_ns - self.t0_ns)
         times = t + self.dt * np.arange(self.horizon + 1)
+        if self.reports is not None:  # what the robot reported up to the odometry's stamp
+            self.reports.known_until(ns_to_seconds(odom_ns - self.t0_ns))
         result = self.controller.solve(
             state,
             self.reference.states(times),
@@ -478,6 +479,8 @@ class ControlLoop:
         if math.isfinite(result.plan_stamp):  # packetized: the plan, from its effect slot
             plan = tuple((float(v), float(w)) for v, w in result.predicted_inputs.tolist())
             lead = round(result.plan_stamp / self.dt) - round(t / self.dt)
+            if self.reports is not None:
+                self.reports.sent(status.tick, plan[0])
         command = SendCommand(float(result.u[0]), float(result.u[1]), tick_ns, plan, lead)
         actions: list[Action] = [
             PublishStatus(status, *tick_level(result.fallback, str(result.status), gap))

@@ -1,8 +1,9 @@
 """ROS 2 node ``controller``: NMPC / delay-compensated NMPC / Tube-MPC at period h.
 
 A timer at h on the node's clock (simulated time with ``use_sim_time``) drives
-:class:`~wifi_mpc_controller.control_loop.ControlLoop` (the tick rules), which solves
-for each tick's odometry (and the moving discs' state on ``obstacles_topic``) against
+:class:`~wifi_mpc_controller.control_loop.ControlLoop` (the tick rules), which solves for
+each tick's odometry (the moving discs' state on ``obstacles_topic``; with ``playback:
+acknowledged`` the plan echoes on ``plant/cmd_received``, :mod:`.plan_reports`) against
 the reference, whose time origin t0 is the stamp of the latched ``reference_path``.
 
 Out: the command (``command_kind``, :data:`wifi_nmpc_common.wire.COMMAND_KINDS`:
@@ -43,6 +44,7 @@ from wifi_mpc_controller.control_loop import (
 )
 from wifi_mpc_controller.controller import make_controller
 from wifi_mpc_controller.online import node_monitor
+from wifi_mpc_controller.plan_reports import plan_reports
 from wifi_nmpc_common.ros_node import run_node, take_pending
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
 from wifi_nmpc_common.ros_types import make_qos, qos_profile
@@ -82,14 +84,13 @@ class ControllerNode(Node):
         self.controller = make_controller(self.config, obstacles, radius, moving_radii=radii)
         # the latency monitor (section monitor): the robot's echoes, or the link's records
         self.online = node_monitor(sections["monitor"], self.controller)
-        if self.online.config.enabled and self.online.config.source == "feedback":
-            self.create_subscription(TwistStamped, CMD_RECEIVED_TOPIC, self._on_echo, 100)
-        elif self.online.config.enabled:
-            qos = qos_profile(LATENCY_QOS)
-            on_record = self.online.record
-            self.create_subscription(
-                Float64MultiArray, LATENCY_TOPIC, lambda m: on_record(list(m.data)), qos
-            )
+        sub, monitor = self.create_subscription, self.online.config
+        if monitor.enabled and monitor.source != "feedback":
+            record, qos = self.online.record, qos_profile(LATENCY_QOS)
+            sub(Float64MultiArray, LATENCY_TOPIC, lambda m: record(list(m.data)), qos)
+        # the robot's echoes also report the plans it received (playback 'acknowledged')
+        reports = plan_reports(self.config, self.controller.acknowledge)
+        echoes = reports is not None or (monitor.enabled and monitor.source == "feedback")
         self.loop = ControlLoop(
             self.controller,
             world.reference,
@@ -100,18 +101,16 @@ class ControllerNode(Node):
             wall=time.monotonic,
             clearance=world.clearance_at,  # status ERROR while the robot is in an obstacle
             moving=moving,
+            reports=reports,
         )
-        self._wait_cmd = settings.wait_for_cmd_subscribers
-        self._wait_status = settings.wait_for_status_subscribers
         self._kind = settings.command_kind
         cmd_type, cmd_qos = msgs.MESSAGE_TYPES[self._kind], make_qos(settings.cmd_reliability, 10)
         self._cmd_pub = self.create_publisher(cmd_type, command_topics(self._kind)[0], cmd_qos)
-        self._status_pub = self.create_publisher(
-            DiagnosticArray, STATUS_TOPIC, qos_profile(STATUS_QOS)
-        )
+        status_qos = qos_profile(STATUS_QOS)
+        self._status_pub = self.create_publisher(DiagnosticArray, STATUS_TOPIC, status_qos)
         odom_qos = make_qos(settings.odom_reliability, 10)
-        sub = self.create_subscription
-        self._subs = [sub(Odometry, settings.odom_topic, self._on_odom, odom_qos)]
+        self._subs = [sub(TwistStamped, CMD_RECEIVED_TOPIC, self._on_echo, 100)] if echoes else []
+        self._subs.append(sub(Odometry, settings.odom_topic, self._on_odom, odom_qos))
         if moving is not None:  # the moving discs' state (plant, or the perception link)
             qos = make_qos(settings.obstacles_reliability, MOVING_OBSTACLES_QOS.depth)
             on = self._on_obstacles
@@ -130,10 +129,10 @@ class ControllerNode(Node):
 
     def _matched(self) -> bool:
         """Our publishers reach the link, the recorder (and the clock owner)."""
-        cmd, status = self._cmd_pub, self._status_pub
+        cmd, status, wait = self._cmd_pub, self._status_pub, self.loop.settings
         return bool(
-            cmd.get_subscription_count() >= self._wait_cmd
-            and status.get_subscription_count() >= self._wait_status
+            cmd.get_subscription_count() >= wait.wait_for_cmd_subscribers
+            and status.get_subscription_count() >= wait.wait_for_status_subscribers
         )
 
     def _on_path(self, message: Path) -> None:
@@ -164,8 +163,10 @@ class ControllerNode(Node):
                 subscription.callback(message)
         self._do(self.loop.on_timer(self._matched()))
 
-    def _on_echo(self, m: TwistStamped) -> None:
-        self.online.echoed(m.twist.linear.x, m.twist.angular.z, stamp_to_ns(m.header.stamp) / NS)
+    def _on_echo(self, m: TwistStamped) -> None:  # drained before the odometry at a tick
+        v, omega, arrival_ns = m.twist.linear.x, m.twist.angular.z, stamp_to_ns(m.header.stamp)
+        self.online.echoed(v, omega, arrival_ns / NS)
+        self.loop.on_echo(v, omega, arrival_ns)
 
     def _on_clock(self, message: Clock) -> None:
         self._do(self.loop.on_clock(stamp_to_ns(message.clock), self._matched()))

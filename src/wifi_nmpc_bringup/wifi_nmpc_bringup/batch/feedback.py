@@ -36,6 +36,7 @@ from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.scheduler import LinkScheduler
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
 from wifi_mpc_controller.controller import Controller
+from wifi_mpc_controller.plan_reports import PlanReports as ReceptionReports
 from wifi_nmpc_bringup.config.graph import GraphConfig
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.world.moving import (
@@ -285,24 +286,21 @@ def feedback_path(
 class PlanReports:
     """The robot's reports of the plans it received, passed to the controller with its odometry.
 
-    The batch counterpart of the graph's ``plant/cmd_received`` echoes: the reports
-    travel with the odometry, so the controller knows the receptions up to the
-    stamp of the odometry it has (``controller.playback: acknowledged``).
+    The plant's :attr:`~unicycle_sim.plant.UnicyclePlant.received` fed to the controller by
+    :class:`wifi_mpc_controller.plan_reports.PlanReports`, the rule the controller node
+    follows with the graph's ``plant/cmd_received`` echoes: the controller knows the
+    receptions up to the stamp of the odometry it has (``controller.playback: acknowledged``).
     """
 
     def __init__(self, plant: UnicyclePlant, controller: Controller) -> None:
         self._plant = plant
-        self._controller = controller
-        self._reported = 0
+        self._reports = ReceptionReports(controller.acknowledge)
+        self._taken = 0
 
     def known_until(self, measured_at: float) -> None:
         """Acknowledge every reception that arrived by ``measured_at`` [s]."""
         received = self._plant.received
-        known = self._reported
-        while known < len(received) and received[known].arrival_time <= measured_at:
-            known += 1
-        self._controller.acknowledge(
-            [(report.seq, report.arrival_time) for report in received[self._reported : known]],
-            measured_at,
-        )
-        self._reported = known
+        for report in received[self._taken :]:
+            self._reports.received(report.seq, report.arrival_time)
+        self._taken = len(received)
+        self._reports.known_until(measured_at)

@@ -38,6 +38,7 @@ from typing import Any
 
 import yaml
 
+from wifi_mpc_controller.plan_reports import uses_reports
 from wifi_nmpc_bringup.config.calibration import (
     Calibration,
     calibrated_scenario,
@@ -187,7 +188,8 @@ def required_subscribers(
     On the plant's own topics it also waits until its publisher has matched that
     many subscriptions (``PlantDriver.ready_to_start``). ``world``: its moving discs'
     state topics (and the perception link's). ``echo_to_controller``: the
-    controller's latency monitor reads the plant's command echoes.
+    controller reads the plant's command echoes (its latency monitor, or its plan
+    reports: ``controller.playback: acknowledged``).
     """
     pairs = [
         f"{ODOM_RX_TOPIC if graph.link_odom else ODOM_TOPIC}=controller",
@@ -338,7 +340,10 @@ def node_parameters(
         "end_time": run_length,
         "wait_for_subscribers": 1,
         # start only when the controller and the recorder listen (nothing of the run is lost)
-        "required_subscribers": required_subscribers(graph, world, echoes),
+        # the controller reads the echoes: its latency monitor, or its plan reports
+        "required_subscribers": required_subscribers(
+            graph, world, echoes or uses_reports(scenario.controller)
+        ),
     }
     recorder = {
         **common,
