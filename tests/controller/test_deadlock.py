@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from wifi_mpc_controller.config import ControllerConfig
-from wifi_mpc_controller.controller import make_controller
+from wifi_mpc_controller.controller import RESEED_ITERATIONS, make_controller
 from wifi_mpc_controller.rollout import LoopRecord, run_closed_loop
 from wifi_nmpc_common.world.dynamics import integrate_arc
 from wifi_nmpc_common.world.world import World
@@ -125,3 +125,36 @@ def test_stalled_warm_start_is_reseeded() -> None:
     off.solve(state, reference.states(times), reference.inputs(times[:-1]), np.zeros(2))
     off.solve(state, reference.states(times), reference.inputs(times[:-1]), np.zeros(2))
     assert off.reseeds == 0
+
+
+def test_a_stalled_tick_iterates_the_warm_start_as_far_as_the_reseed() -> None:
+    """Both answers of a stalled tick get ``RESEED_ITERATIONS`` RTI steps before their
+    costs are compared: one step from a plan at rest does not converge (S4d rollout 7
+    parked 4.5 s on the crossing disc's tightened boundary with the one-step answer,
+    cost 15.0, while five steps from the same warm start drive on, cost 7.9)."""
+    world = World()
+    config = ControllerConfig.from_dict({"reference_detour": False, "rti_iterations": 1})
+    controller = make_controller(
+        config, obstacles=world.obstacle_tuples(), robot_radius=world.robot_radius
+    )
+    reference = world.reference
+    times = np.arange(config.horizon + 1) * config.dt + 2.5
+    state = np.array([0.961, 0.523, math.pi + 0.1])
+    controller.solve(state, reference.states(times), reference.inputs(times[:-1]), np.zeros(2))
+    assert controller._plan is not None
+    controller._plan.inputs[:, 0] = 0.0  # a stalled plan
+    calls: list[int | None] = []
+    solve = controller.backend.solve
+
+    def counting(parameters, guess, iterations=None):  # type: ignore[no-untyped-def]
+        calls.append(iterations)
+        return solve(parameters, guess, iterations=iterations)
+
+    controller.backend.solve = counting  # type: ignore[method-assign]
+    controller.solve(state, reference.states(times), reference.inputs(times[:-1]), np.zeros(2))
+    assert controller.reseeds == 1
+    assert calls == [RESEED_ITERATIONS, RESEED_ITERATIONS]  # the warm start, the seed
+    calls.clear()
+    controller._plan.inputs[:, 0] = 0.3  # a moving plan: not stalled, one RTI step
+    controller.solve(state, reference.states(times), reference.inputs(times[:-1]), np.zeros(2))
+    assert controller.reseeds == 1 and calls == [None]

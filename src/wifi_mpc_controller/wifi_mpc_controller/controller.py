@@ -37,8 +37,9 @@ FloatArray = NDArray[np.float64]
 _TWO_PI = 2.0 * math.pi
 
 RESEED_ITERATIONS = 5
-"""Least SQP iterations (RTI backend) from a re-seed: its answer is compared by cost with
-the stalled warm start's, which has had many ticks to converge."""
+"""Least SQP iterations (RTI backend) of both answers of a stalled tick, the re-seed's and
+the warm start's: their costs are compared, and one RTI step from a plan at rest does not
+converge (S4d rollout 7 parked on it: docs/controller.md, "The stall rule")."""
 
 
 class Fallback(StrEnum):
@@ -406,18 +407,19 @@ class Controller:
     ) -> BackendOutcome:
         """Solve from the warm start; from a stalled one, also from a moving seed.
 
-        The seed is pure pursuit of the reference (rolled out through the model). Of
-        the successful answers the lower-cost one is kept (both solve the same
-        problem, so their costs compare); the backend's warm-start data follow it.
+        The seed is pure pursuit of the reference (rolled out through the model). Both
+        get ``RESEED_ITERATIONS`` (RTI): of the successful answers the lower-cost one is
+        kept (both solve the same problem, so their costs compare); the backend's
+        warm-start data follow it.
         """
         if not self._stalled(guess, u_ref):
             return self.backend.solve(parameters, guess)
+        iterations = max(self.config.rti_iterations, RESEED_ITERATIONS)
         before = self.backend.save_warm_start()
-        warm = self.backend.solve(parameters, guess)
+        warm = self.backend.solve(parameters, guess, iterations=iterations)
         warm_data = self.backend.save_warm_start()
         self.backend.restore_warm_start(before)
         seed = self._pursuit_guess(z_init, x_ref[1:, :2])
-        iterations = max(self.config.rti_iterations, RESEED_ITERATIONS)
         seeded = self.backend.solve(parameters, seed, iterations=iterations)
         self.reseeds += 1
         if seeded.success and (not warm.success or seeded.cost < warm.cost):
