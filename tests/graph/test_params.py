@@ -181,3 +181,15 @@ def test_moving_discs_and_the_perception_link_in_the_params(tmp_path: Path) -> N
     )
     assert document["link_emulator"]["ros__parameters"]["links"] == ["cmd", "odom"]
     assert "wifi/obstacles_rx" not in topics_of(run.graph, run.scenario.world)
+
+
+@pytest.mark.parametrize(("playback", "waits"), [("acknowledged", True), ("predicted", False)])
+def test_the_plant_waits_for_the_controllers_echo_subscription_when_it_reads_plan_reports(
+    tmp_path: Path, playback: str, waits: bool
+) -> None:
+    """``playback: acknowledged``: the controller reads the plan echoes (its plan reports),
+    so the plant starts only once they reach it (none is published before the match)."""
+    scenario = load_scenario("stress/wireless_aware").with_controller(playback=playback)
+    run = prepare_run(scenario, tmp_path / "run", "sim", duration=1.0)
+    plant = yaml.safe_load(run.params_file.read_text())["plant"]["ros__parameters"]
+    assert ("plant/cmd_received=controller" in plant["required_subscribers"]) is waits
