@@ -1,9 +1,9 @@
 """S4d rollout 7 (32 STAs, SP = 190 ms, the tube): the stall rule's regression case.
 
-With the stalled warm start's answer taken after one RTI step, this rollout parked on the
+With the stalled warm start's answer kept after one RTI step, this rollout parked on the
 crossing disc's tube-tightened boundary from step 142 to 190 and missed its lap (RMSE
-0.742 m, max error 1.97 m). Both answers of a stalled tick now get the re-seed's
-iterations (``controller.RESEED_ITERATIONS``); the rollout completes its lap.
+0.742 m, max error 1.97 m). The answer kept from a stalled warm start now gets the
+re-seed's iterations (``controller.RESEED_ITERATIONS``); the rollout completes its lap.
 """
 
 from __future__ import annotations

@@ -128,10 +128,10 @@ def test_stalled_warm_start_is_reseeded() -> None:
 
 
 def test_a_stalled_tick_iterates_the_warm_start_as_far_as_the_reseed() -> None:
-    """Both answers of a stalled tick get ``RESEED_ITERATIONS`` RTI steps before their
-    costs are compared: one step from a plan at rest does not converge (S4d rollout 7
-    parked 4.5 s on the crossing disc's tightened boundary with the one-step answer,
-    cost 15.0, while five steps from the same warm start drive on, cost 7.9)."""
+    """On a stalled tick the warm start's answer that is kept gets ``RESEED_ITERATIONS``
+    RTI steps, as the re-seed: one step from a plan at rest does not converge (S4d
+    rollout 7 parked 4.5 s on the crossing disc's tightened boundary with the one-step
+    answer, cost 15.0, while five steps from the same warm start drive on, cost 7.9)."""
     world = World()
     config = ControllerConfig.from_dict({"reference_detour": False, "rti_iterations": 1})
     controller = make_controller(
@@ -152,8 +152,9 @@ def test_a_stalled_tick_iterates_the_warm_start_as_far_as_the_reseed() -> None:
 
     controller.backend.solve = counting  # type: ignore[method-assign]
     controller.solve(state, reference.states(times), reference.inputs(times[:-1]), np.zeros(2))
-    assert controller.reseeds == 1
-    assert calls == [RESEED_ITERATIONS, RESEED_ITERATIONS]  # the warm start, the seed
+    assert controller.reseeds == 1 and controller.reseeds_taken == 0  # the warm start kept
+    # its usual answer (compared with the seed's), the seed, the kept answer iterated
+    assert calls == [None, RESEED_ITERATIONS, RESEED_ITERATIONS]
     calls.clear()
     controller._plan.inputs[:, 0] = 0.3  # a moving plan: not stalled, one RTI step
     controller.solve(state, reference.states(times), reference.inputs(times[:-1]), np.zeros(2))

@@ -37,9 +37,9 @@ FloatArray = NDArray[np.float64]
 _TWO_PI = 2.0 * math.pi
 
 RESEED_ITERATIONS = 5
-"""Least SQP iterations (RTI backend) of both answers of a stalled tick, the re-seed's and
-the warm start's: their costs are compared, and one RTI step from a plan at rest does not
-converge (S4d rollout 7 parked on it: docs/controller.md, "The stall rule")."""
+"""Least SQP iterations (RTI backend) from a re-seed, and of the warm start's answer kept on
+a stalled tick: one RTI step from a plan at rest does not converge (S4d rollout 7 parked on
+it: docs/controller.md, "the stall rule")."""
 
 
 class Fallback(StrEnum):
@@ -407,17 +407,17 @@ class Controller:
     ) -> BackendOutcome:
         """Solve from the warm start; from a stalled one, also from a moving seed.
 
-        The seed is pure pursuit of the reference (rolled out through the model). Both
-        get ``RESEED_ITERATIONS`` (RTI): of the successful answers the lower-cost one is
-        kept (both solve the same problem, so their costs compare); the backend's
-        warm-start data follow it.
+        The seed is pure pursuit of the reference (rolled out through the model), solved
+        with ``RESEED_ITERATIONS`` (RTI). It is kept if it succeeds at a lower cost than
+        the warm start's usual answer (both solve the same problem, so their costs
+        compare); else the warm start's answer is solved again with as many iterations
+        and kept. The backend's warm-start data follow the answer kept.
         """
         if not self._stalled(guess, u_ref):
             return self.backend.solve(parameters, guess)
         iterations = max(self.config.rti_iterations, RESEED_ITERATIONS)
         before = self.backend.save_warm_start()
-        warm = self.backend.solve(parameters, guess, iterations=iterations)
-        warm_data = self.backend.save_warm_start()
+        warm = self.backend.solve(parameters, guess)
         self.backend.restore_warm_start(before)
         seed = self._pursuit_guess(z_init, x_ref[1:, :2])
         seeded = self.backend.solve(parameters, seed, iterations=iterations)
@@ -425,8 +425,8 @@ class Controller:
         if seeded.success and (not warm.success or seeded.cost < warm.cost):
             self.reseeds_taken += 1
             return seeded
-        self.backend.restore_warm_start(warm_data)
-        return warm
+        self.backend.restore_warm_start(before)
+        return self.backend.solve(parameters, guess, iterations=iterations)
 
     def _shift(self) -> int:
         """Slots from the previous plan's grid to this one's: 1 (a tick), or for the
