@@ -26,8 +26,10 @@ waits ~8 steps per obstacle). Two remedies, each a config option:
 * ``stall_speed`` (> 0 on): if the warm start is stalled (every planned speed
   below it while the reference moves faster), the controller also solves from a
   moving seed (pure pursuit of the, possibly detoured, reference, rolled out
-  through the model: v > 0, controllable) and keeps the lower-cost answer.
-  Both run on every backend.
+  through the model: v > 0, controllable) and keeps the lower-cost answer; a
+  warm-start answer kept on a stalled tick is solved with the seed's iterations
+  (``controller.RESEED_ITERATIONS``: one RTI step from a plan at rest does not
+  converge). Both run on every backend.
 """
 
 from __future__ import annotations
