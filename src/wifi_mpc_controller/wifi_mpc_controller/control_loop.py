@@ -29,6 +29,10 @@
   its horizon from the newest stamped at or before it
   (:func:`~wifi_nmpc_common.world.moving.horizon_centres`) and waits, like the
   odometry, for one no older than ``max_obstacle_age`` (then solves with what it has).
+- the robot's plan reports (``reports``, ``playback: acknowledged``;
+  :mod:`wifi_mpc_controller.plan_reports`): each plan sent is noted, each echo
+  (:meth:`ControlLoop.on_echo`) credited to its plan, and each solve acknowledges the
+  receptions that arrived by its odometry's stamp, as the batch loop.
 
 Each event returns the :class:`SendCommand`, :class:`PublishStatus` and
 :class:`Log` actions the node carries out, in order. Clocks are given as
