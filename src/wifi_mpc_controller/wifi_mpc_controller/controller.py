@@ -376,8 +376,7 @@ class Controller:
         controllable.
         """
         lower, upper = self._input_lower, self._input_upper
-        dt = self.config.dt
-        n = self.config.horizon
+        dt, n = self.config.dt, self.config.horizon
         # how long each stage's input acts (wireless-aware: the hold stages' a_k)
         acting = (dt * self._grid.counts).tolist()
         if self._prediction is not None:
@@ -434,8 +433,7 @@ class Controller:
         return self.backend.solve(parameters, guess, iterations=iterations)
 
     def _shift(self) -> int:
-        """Slots from the previous plan's grid to this one's: 1 (a tick), or for the
-        wireless-aware plan the change of its stamp (0, 1, 2, ...)."""
+        """Slots from the last plan's grid to this one's: 1, or its stamp's change (0, 1, ...)."""
         if self._prediction is None or math.isnan(self._plan_stamp):
             return 1
         slots = round((self._prediction.stamp - self._plan_stamp) / self.config.dt)
