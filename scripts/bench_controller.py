@@ -10,15 +10,9 @@ raw-P99 ratio against IPOPT in the same run, tracking RMSE and its difference to
 IPOPT's. Secondary column: the P99 of the per-step minimum over the repeats (the
 loop is deterministic, so the minimum removes preemption by other processes).
 
-Then the horizon scaling (``--horizons``, default 10,20,40,80; ``none`` skips):
-each N runs the RTI backend on the same loop (``--horizon-steps``, default 100)
-in a fresh subprocess and reports its raw P99 and peak resident memory, with the
-ratios to the first (smallest) N; once with the config as given (short horizons
-condensed) and, unless ``--condensing-horizon`` is set, once with the
-stage-structured (hpipm) QP at every N.
+The RTI horizon scaling (N = 10..80, time and memory) is ``scripts/bench_horizon.py``.
 
     python scripts/bench_controller.py [--steps 200] [--backends rti fatrop ipopt]
-    python scripts/bench_controller.py --integrator rk4 --horizons 10,20,40,80
     python scripts/bench_controller.py --wireless S3w   # + the wireless-aware controller
 
 With ``--wireless SCENARIO`` each backend also runs the wireless-aware controller of
@@ -31,13 +25,10 @@ and a second table prints its raw P99 against the standard NMPC's on the same ba
 from __future__ import annotations
 
 import argparse
-import json
-import resource
-import subprocess
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -52,8 +43,6 @@ from wifi_nmpc_common.world.world import World
 RAW_P99_TARGET = 0.25e-3  # [s] the issue's target for the RTI backend's raw P99
 IPOPT_RATIO_TARGET = 20.0  # IPOPT's raw P99 / RTI's raw P99, same run
 RMSE_TOLERANCE = 0.05  # relative RMSE difference to IPOPT's
-HORIZON_TIME_RATIO_TARGET = 10.0  # raw P99 at the largest N / at the smallest N
-HORIZON_MEMORY_RATIO_TARGET = 2.0  # peak RSS at the largest N / at the smallest N
 WIRELESS_RATIO_TARGET = 1.5  # wireless-aware / standard NMPC, raw P99 and median, same run
 
 
@@ -104,21 +93,6 @@ class BackendFigures:
             backend_p99=float(np.percentile(inner, 99)),
             backend_cpu_median=float(np.median(backend_cpu)),
         )
-
-
-@dataclass(frozen=True)
-class HorizonFigures:
-    """RTI figures at one horizon, from a fresh process (times [s], memory [MB])."""
-
-    horizon: int
-    median: float  # raw
-    p99: float  # raw
-    peak_rss_mb: float  # the process's peak resident set (VmHWM)
-    rmse: float
-    failures: int
-    solver: str = ""
-    backend_median: float = float("nan")  # raw, of the backend's solve calls alone
-    backend_cpu_median: float = float("nan")  # CPU (thread) time of those calls
 
 
 def benchmark(
@@ -321,8 +295,8 @@ def format_wireless_table(
             f"{new.backend:<8} {1e3 * std.p99:>11.3f} {1e3 * new.p99:>11.3f} {ratio:>8.2f}x "
             f"{1e3 * std.median:>11.3f} {1e3 * new.median:>11.3f} {median_ratio:>8.2f}x "
             f"{new.min_p99 / std.min_p99:>12.2f}x {new.rmse:>10.4f} "
-            f"{100 * new.violation_rate:>7.1f} {_mark(ratio <= WIRELESS_RATIO_TARGET):>12} "
-            f"{_mark(median_ratio <= WIRELESS_RATIO_TARGET):>12}"
+            f"{100 * new.violation_rate:>7.1f} {mark(ratio <= WIRELESS_RATIO_TARGET):>12} "
+            f"{mark(median_ratio <= WIRELESS_RATIO_TARGET):>12}"
         )
     return "\n".join(lines)
 
@@ -366,7 +340,8 @@ def format_table(figures: Sequence[BackendFigures]) -> str:
     return "\n".join(lines)
 
 
-def _mark(ok: bool) -> str:
+def mark(ok: bool) -> str:
+    """A target's verdict as printed."""
     return "yes" if ok else "NO"
 
 
@@ -375,98 +350,18 @@ def target_verdict(figures: Sequence[BackendFigures]) -> str:
     baseline = next((f for f in figures if f.backend == "ipopt"), None)
     subject = next((f for f in figures if f.backend == "rti"), min(figures, key=lambda f: f.p99))
     head = f"target, backend {subject.backend}: raw P99 {1e3 * subject.p99:.3f} ms <= 0.25 ms: "
-    head += _mark(subject.p99 <= RAW_P99_TARGET)
+    head += mark(subject.p99 <= RAW_P99_TARGET)
     if baseline is None or subject is baseline:
         return head + " (no IPOPT baseline to compare)"
     ratio = baseline.p99 / subject.p99
     rmse_change = abs(subject.rmse / baseline.rmse - 1.0)
     checks = [
         head,
-        f"{ratio:.1f}x below IPOPT's raw P99 (>= 20x): {_mark(ratio >= IPOPT_RATIO_TARGET)}",
+        f"{ratio:.1f}x below IPOPT's raw P99 (>= 20x): {mark(ratio >= IPOPT_RATIO_TARGET)}",
         f"RMSE within 5 % of IPOPT's ({100 * rmse_change:.1f} %): "
-        f"{_mark(rmse_change <= RMSE_TOLERANCE)}",
+        f"{mark(rmse_change <= RMSE_TOLERANCE)}",
     ]
     return "; ".join(checks)
-
-
-def horizon_point(horizon: int, steps: int, overrides: dict[str, object]) -> HorizonFigures:
-    """RTI on the reference closed loop at ``horizon``, once; peak RSS of this process."""
-    figures = benchmark(["rti"], steps, repeats=1, overrides={**overrides, "horizon": horizon})[0]
-    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # [KiB] on Linux
-    return HorizonFigures(
-        horizon=horizon,
-        median=figures.median,
-        p99=figures.p99,
-        peak_rss_mb=peak_kb / 1024.0,
-        rmse=figures.rmse,
-        failures=figures.failures,
-        solver=figures.solver,
-        backend_median=figures.backend_median,
-        backend_cpu_median=figures.backend_cpu_median,
-    )
-
-
-def horizon_scaling(
-    horizons: Sequence[int], steps: int, overrides: dict[str, object]
-) -> list[HorizonFigures]:
-    """:func:`horizon_point` for each N, each in a fresh Python process."""
-    results = []
-    for horizon in horizons:
-        command = [
-            sys.executable,
-            __file__,
-            "--horizon-worker",
-            str(horizon),
-            "--steps",
-            str(steps),
-            "--overrides",
-            json.dumps(overrides),
-        ]
-        completed = subprocess.run(command, capture_output=True, text=True, check=False)
-        if completed.returncode != 0:
-            last = (completed.stderr.strip().splitlines() or ["no output"])[-1]
-            raise WifiNmpcError(f"horizon {horizon}: worker failed: {last}")
-        results.append(HorizonFigures(**json.loads(completed.stdout.strip().splitlines()[-1])))
-    return results
-
-
-def format_horizons(points: Sequence[HorizonFigures]) -> str:
-    """The horizon table with the ratios to the smallest N and the verdict."""
-    first = points[0]
-    lines = [
-        f"{'N':>4} {'raw med ms':>10} {'raw P99 ms':>10} {'P99 / N0':>9} "
-        f"{'peak RSS MB':>12} {'RSS / N0':>9} {'RMSE m':>8} {'fails':>6} {'solver med ms':>14} "
-        f"{'solver CPU ms':>14}  solver"
-    ]
-    for p in points:
-        lines.append(
-            f"{p.horizon:>4d} {1e3 * p.median:>10.3f} {1e3 * p.p99:>10.3f} "
-            f"{p.p99 / first.p99:>9.2f} {p.peak_rss_mb:>12.1f} "
-            f"{p.peak_rss_mb / first.peak_rss_mb:>9.2f} {p.rmse:>8.4f} {p.failures:>6d} "
-            f"{1e3 * p.backend_median:>14.3f} {1e3 * p.backend_cpu_median:>14.3f}  {p.solver}"
-        )
-    last = points[-1]
-    time_ratio = last.p99 / first.p99
-    memory_ratio = last.peak_rss_mb / first.peak_rss_mb
-    lines.append(
-        f"target, N = {last.horizon} against N = {first.horizon}: raw P99 ratio "
-        f"{time_ratio:.2f} <= 10: {_mark(time_ratio <= HORIZON_TIME_RATIO_TARGET)}; "
-        f"peak RSS ratio {memory_ratio:.2f} <= 2: "
-        f"{_mark(memory_ratio <= HORIZON_MEMORY_RATIO_TARGET)} "
-        f"(median ratio {last.median / first.median:.2f}, solver CPU-time ratio "
-        f"{last.backend_cpu_median / first.backend_cpu_median:.2f})"
-    )
-    return "\n".join(lines)
-
-
-def _parse_horizons(text: str) -> list[int] | None:
-    try:
-        values = [int(item) for item in text.split(",") if item.strip()]
-    except ValueError:
-        return None
-    if not values or any(not 1 <= value <= 500 for value in values):
-        return None
-    return sorted(values)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -497,19 +392,8 @@ def main(argv: list[str] | None = None) -> int:
         "idles between ticks; default 0 = back to back)",
     )
     parser.add_argument(
-        "--horizons",
-        default="10,20,40,80",
-        help="comma-separated horizons N in [1, 500] for the RTI scaling table, each N in "
-        "a fresh process (default 10,20,40,80); 'none' skips it",
-    )
-    parser.add_argument(
         "--condensing-horizon", type=int, help="rti_condensing_horizon (default: the config's)"
     )
-    parser.add_argument(
-        "--horizon-steps", type=int, default=100, help="closed-loop steps per horizon (>= 1)"
-    )
-    parser.add_argument("--horizon-worker", type=int, help=argparse.SUPPRESS)
-    parser.add_argument("--overrides", default="{}", help=argparse.SUPPRESS)
     parser.add_argument(
         "--wireless",
         metavar="SCENARIO",
@@ -528,15 +412,8 @@ def main(argv: list[str] | None = None) -> int:
         "slots (the same preview; secondary)",
     )
     args = parser.parse_args(argv)
-    if args.horizon_worker is not None:  # internal: one horizon point, JSON on stdout
-        point = horizon_point(args.horizon_worker, args.steps, json.loads(args.overrides))
-        print(json.dumps(asdict(point)))
-        return 0
-    if args.steps < 1 or args.horizon_steps < 1:
-        print(
-            "bench_controller: --steps/--horizon-steps must be integers in [1, inf)",
-            file=sys.stderr,
-        )
+    if args.steps < 1:
+        print("bench_controller: --steps must be an integer in [1, inf)", file=sys.stderr)
         return 2
     if args.repeats < 1:
         print("bench_controller: --repeats must be an integer in [1, inf)", file=sys.stderr)
@@ -545,15 +422,6 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         print(f"bench_controller: --backends must be in {list(BACKENDS)}", file=sys.stderr)
         return 2
-    horizons = None
-    if args.horizons.strip().lower() != "none":
-        horizons = _parse_horizons(args.horizons)
-        if horizons is None:
-            print(
-                "bench_controller: --horizons must be comma-separated integers in [1, 500]",
-                file=sys.stderr,
-            )
-            return 2
     if not 0.0 <= args.delay < 0.1:
         print("bench_controller: --delay must be in [0, 0.1) [s]", file=sys.stderr)
         return 2
@@ -576,12 +444,6 @@ def main(argv: list[str] | None = None) -> int:
         figures = benchmark(
             args.backends, args.steps, args.variant, args.repeats, overrides, args.delay, args.idle
         )
-        series: list[tuple[dict[str, object], list[HorizonFigures]]] = []
-        if horizons:
-            series.append((overrides, horizon_scaling(horizons, args.horizon_steps, overrides)))
-            if args.condensing_horizon is None:  # and the stage-structured QP at every N
-                sparse = {**overrides, "rti_condensing_horizon": 0}
-                series.append((sparse, horizon_scaling(horizons, args.horizon_steps, sparse)))
         wireless = (
             wireless_benchmark(args.backends, args.steps, args.wireless, args.repeats)
             if args.wireless
@@ -625,12 +487,6 @@ def main(argv: list[str] | None = None) -> int:
             "preview, condensed), same run"
         )
         print(format_wireless_table(preview[1], wireless))
-    for settings, points in series:
-        print(
-            f"horizon scaling, rti, {args.horizon_steps} steps per N, each N in a fresh process "
-            f"{settings or '(default config)'}:"
-        )
-        print(format_horizons(points))
     return 0
 
 

@@ -10,11 +10,11 @@ from types import ModuleType
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "bench_controller.py"
+SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 
 
-def load_script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("bench_controller", SCRIPT)
+def load_script(name: str = "bench_controller") -> ModuleType:
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module  # dataclasses look their module up there
@@ -37,7 +37,7 @@ def test_short_benchmark_reports_every_backend() -> None:
 
 
 def test_horizon_scaling_runs_each_horizon_in_a_fresh_process() -> None:
-    bench = load_script()
+    bench = load_script("bench_horizon")
     points = bench.horizon_scaling([4, 16], steps=3, overrides={})
     assert [p.horizon for p in points] == [4, 16]
     for p in points:
@@ -55,13 +55,18 @@ def test_horizon_scaling_runs_each_horizon_in_a_fresh_process() -> None:
         ["--repeats", "0"],
         ["--delay", "0.2"],
         ["--idle", "-1"],
-        ["--horizons", "10,x"],
-        ["--horizons", "0,10"],
     ],
 )
 def test_bad_arguments_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     assert load_script().main(argv) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("argv", [["--horizons", "10,x"], ["--horizons", "0,10"], ["--steps", "0"]])
+def test_bad_horizon_arguments_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    assert load_script("bench_horizon").main(argv) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith("bench_horizon: ") and len(error.splitlines()) == 1
 
 
 def test_wireless_table_prints_both_ratios_against_the_target() -> None:
@@ -78,7 +83,7 @@ def test_wireless_table_prints_both_ratios_against_the_target() -> None:
 
 
 def test_standard_must_be_a_standard_nmpc(capsys: pytest.CaptureFixture[str]) -> None:
-    argv = ["--standard", "stress/wireless_aware", "--backends", "rti", "--horizons", "none"]
+    argv = ["--standard", "stress/wireless_aware", "--backends", "rti"]
     assert load_script().main(argv) == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "not variant nmpc" in error[0]
