@@ -5,14 +5,20 @@ Starts ``link_emulator_node`` (the executable ``ros2 run`` starts) on the wall
 clock with a link model, publishes ``std_msgs/Header`` packets through it at
 10 Hz and at 1 kHz from this process, and compares, per delivered packet, the
 time this process receives it with the intended delivery time the node
-announced on ``/wifi/latency`` (``clock_origin + delivery_time``). The error
-therefore includes the DDS hop from the node to the receiver and this
-process's own executor latency; the ideal-link run (model disabled: zero delay,
-immediate republish) measures that transport floor in the same conditions.
+announced on ``/wifi/latency`` (``clock_origin + delivery_time``). This
+process receives both topics as the link does (``ros_realtime.RawInputThread``:
+raw bytes with their message info, on a thread of its own, no executor) at two
+instants: **rx DDS**, when Fast DDS received the sample in this process (the
+info's ``received_timestamp``: the node's lateness plus the DDS hop), and **rx
+take**, when the receiving Python thread woke and took it (plus this process's
+own wake-up, which a receiver written in C++ or on a busy core would not pay).
+The ideal-link run (model disabled: zero delay, immediate republish) measures
+the transport floor in the same conditions.
 
 Figures: P50 / P99 / max of |actual - intended| [ms], and the lag trend at
 1 kHz (median error of the last fifth minus the first fifth: a growing lag
-would show here). Target: P99 <= 1 ms at 10 Hz; no growing lag at 1 kHz.
+would show here). Targets: receiver-side P99 <= 1 ms at 10 Hz; at 1 kHz the
+node under 50 % of a core and no growing lag.
 
     python scripts/bench_link_emulator.py            # 30 s at 10 Hz, 10 s at 1 kHz
     python scripts/bench_link_emulator.py --quick    # 10 s and 3 s
@@ -26,7 +32,6 @@ import os
 import re
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -35,11 +40,12 @@ import numpy as np
 import rclpy
 import yaml
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray, Header
 
+from wifi6_link_emulator.ros_realtime import RawInputThread
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.params import node_sections
 from wifi_nmpc_common.ament import find_executable
@@ -58,19 +64,21 @@ class Condition:
     sent: int = 0
     delivered: int = 0
     matched: int = 0
-    p50_ms: float = float("nan")
+    p50_ms: float = float("nan")  # rx DDS: the reception instant in this process
     p99_ms: float = float("nan")
     max_ms: float = float("nan")
+    take_p50_ms: float = float("nan")  # rx take: the receiving thread took it
+    take_p99_ms: float = float("nan")
     mean_delay_ms: float = float("nan")
     cpu_percent: float = float("nan")  # the node's CPU time / wall time while sending [%]
+    cpu_us_per_packet: float = float("nan")  # the node's CPU time per packet sent, to the end [us]
     lag_trend_ms: float = float("nan")
     node_p50_ms: float = float("nan")
     node_p99_ms: float = float("nan")
     node_max_ms: float = float("nan")
     node_trend_ms: float = float("nan")
-    receiver: bool = True  # measure at the receiver too (10 Hz only: Python cannot take 2 kHz)
     priority: int = 0  # realtime_priority of the node's delivery thread
-    executor: str = "events"  # the node's rclpy executor (parameter executor)
+    executor: str = "single"  # the node's rclpy executor (parameter executor; its default)
 
 
 def _config_file(directory: Path, model: str) -> Path:
@@ -83,9 +91,17 @@ def _config_file(directory: Path, model: str) -> Path:
     return path
 
 
-def run_condition(condition: Condition, domain_id: int, directory: Path) -> Condition:
-    """Start the node, send packets at the condition's rate, measure delivery errors."""
+def run_condition(
+    condition: Condition, domain_id: int, directory: Path, node_src: Path | None = None
+) -> Condition:
+    """Start the node, send packets at the condition's rate, measure delivery errors.
+
+    ``node_src``: a source tree whose ``src/*`` packages the node runs (PYTHONPATH).
+    """
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "PYTHONUNBUFFERED": "1"}
+    if node_src is not None:
+        paths = [str(p) for p in sorted((node_src / "src").iterdir()) if p.is_dir()]
+        env["PYTHONPATH"] = os.pathsep.join([*paths, env.get("PYTHONPATH", "")])
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     command = [
         str(find_executable("wifi6_link_emulator", "link_emulator_node")),
@@ -106,14 +122,18 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
         f"realtime_priority:={condition.priority}",
         "-p",
         f"executor:={condition.executor}",
+        # the node's input opens once its outputs have matched us
+        "-p",
+        "cmd.wait_for_subscribers:=1",
+        "-p",
+        "wait_for_record_subscribers:=1",
     ]
-    if condition.receiver:  # the node's input opens once its outputs have matched us
-        command += ["-p", "cmd.wait_for_subscribers:=1", "-p", "wait_for_record_subscribers:=1"]
     log = directory / f"link_{condition.label}.log"
     process = start_process("link_emulator", command, env=env, log_path=log)
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
-    received: dict[int, int] = {}
+    received: dict[int, int] = {}  # seq -> DDS reception instant [ns]
+    taken: dict[int, int] = {}  # seq -> when the receiving thread took it [ns]
     intended: dict[int, int] = {}
     delays: list[float] = []
     records: list[int] = []
@@ -124,10 +144,12 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
         node = Node("bench_link_emulator", context=context)
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
-        def on_out(message: Header) -> None:
-            received[int(message.frame_id)] = time.time_ns()
-
-        def on_record(message: Float64MultiArray) -> None:
+        def on_message(index: int, data: bytes, received_ns: int, _seq: int | None) -> None:
+            if index == 0:  # /bench/out: the packet's index is in its frame_id
+                seq = int(deserialize_message(data, Header).frame_id)
+                received[seq], taken[seq] = received_ns, time.time_ns()
+                return
+            message = deserialize_message(data, Float64MultiArray)
             record = PacketRecord.from_data(list(message.data))
             records.append(0 if record is None else record.seq)
             due_ns = None if record is None else record.delivery_ns()
@@ -135,14 +157,10 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
                 intended[record.seq] = due_ns
                 delays.append(record.delay)
 
-        if condition.receiver:
-            node.create_subscription(Header, "/bench/out", on_out, qos)
-            node.create_subscription(Float64MultiArray, LATENCY_TOPIC, on_record, qos)
+        receiver = RawInputThread(node, on_message)  # no executor in this process
+        receiver.add(0, Header, "/bench/out", qos)
+        receiver.add(1, Float64MultiArray, LATENCY_TOPIC, qos)
         publisher = node.create_publisher(Header, "/bench/in", qos)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        spinner = threading.Thread(target=executor.spin, daemon=True)
-        spinner.start()
         # the node's input matched us; with a receiver it opened only once its output
         # and record publishers had matched our subscriptions (no packet lost to us)
         while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
@@ -163,16 +181,13 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
         condition.cpu_percent = (
             100.0 * (_cpu_seconds(process.popen.pid) - cpu_start) / (time.monotonic() - start)
         )
-        if condition.receiver:  # every record in, every delivered packet received
-            deadline = time.monotonic() + 10.0
-            while time.monotonic() < deadline and (
-                len(records) < count or not set(intended) <= set(received)
-            ):
-                time.sleep(0.05)
-        else:
-            time.sleep(1.0)  # the packets still in flight leave (no figure waits on them)
-        executor.shutdown(timeout_sec=2.0)
-        spinner.join(timeout=2.0)
+        deadline = time.monotonic() + 10.0  # every record in, every delivered packet received
+        while time.monotonic() < deadline and (
+            len(records) < count or not set(intended) <= set(received)
+        ):
+            time.sleep(0.05)
+        condition.cpu_us_per_packet = 1e6 * (_cpu_seconds(process.popen.pid) - cpu_start) / count
+        receiver.stop()
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
@@ -191,6 +206,7 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
         ) = (float(v) for v in found.groups())
     common = sorted(set(received) & set(intended))
     errors = np.array([(received[i] - intended[i]) / 1e6 for i in common])  # [ms]
+    take_errors = np.array([(taken[i] - intended[i]) / 1e6 for i in common])  # [ms]
     condition.delivered = len(received)
     condition.matched = len(common)
     if errors.size:
@@ -198,6 +214,8 @@ def run_condition(condition: Condition, domain_id: int, directory: Path) -> Cond
         condition.p50_ms = float(np.percentile(magnitude, 50))
         condition.p99_ms = float(np.percentile(magnitude, 99))
         condition.max_ms = float(np.max(magnitude))
+        condition.take_p50_ms = float(np.percentile(np.abs(take_errors), 50))
+        condition.take_p99_ms = float(np.percentile(np.abs(take_errors), 99))
         fifth = max(1, errors.size // 5)
         condition.lag_trend_ms = float(np.median(errors[-fifth:]) - np.median(errors[:fifth]))
     if delays:
@@ -219,66 +237,80 @@ def main(argv: list[str] | None = None) -> int:
     default_domain = int(os.environ.get("ROS_DOMAIN_ID", 190 + os.getpid() % 30))
     parser.add_argument("--domain-id", type=int, default=default_domain)
     parser.add_argument("--json", type=Path, default=None, help="write the figures here")
+    parser.add_argument(
+        "--node-src",
+        type=Path,
+        default=None,
+        help="run the node from this source tree's src/* (a before/after comparison)",
+    )
     args = parser.parse_args(argv)
     slow, fast = (10.0, 3.0) if args.quick else (30.0, 10.0)
     conditions = [
         Condition("10 Hz, S2 link model", 10.0, slow, "model"),
         Condition("10 Hz, ideal link (transport floor)", 10.0, slow, "ideal"),
-        Condition("1 kHz, S2 link model", 1000.0, fast, "model", receiver=False),
+        Condition("1 kHz, S2 link model", 1000.0, fast, "model"),
         Condition("10 Hz, S2 model, SCHED_FIFO 50", 10.0, slow, "model", priority=50),
-        Condition(
-            "1 kHz, S2 model, SCHED_FIFO 50", 1000.0, fast, "model", receiver=False, priority=50
-        ),
-        # the baseline of the same run: the node on rclpy's SingleThreadedExecutor
-        Condition("10 Hz, S2 model, single executor", 10.0, slow, "model", executor="single"),
-        Condition(
-            "1 kHz, S2 model, single executor",
-            1000.0,
-            fast,
-            "model",
-            receiver=False,
-            executor="single",
-        ),
+        Condition("1 kHz, S2 model, SCHED_FIFO 50", 1000.0, fast, "model", priority=50),
+        # the same node on rclpy's EventsExecutor (its inputs are off the executor either way)
+        Condition("10 Hz, S2 model, events executor", 10.0, slow, "model", executor="events"),
+        Condition("1 kHz, S2 model, events executor", 1000.0, fast, "model", executor="events"),
     ]
     with tempfile.TemporaryDirectory() as scratch:
         for condition in conditions:
-            run_condition(condition, args.domain_id, Path(scratch))
+            run_condition(condition, args.domain_id, Path(scratch), args.node_src)
     print("link emulator timing in real time, |actual - intended delivery time| [ms]")
-    print("  node: the node's publish instant; receiver: arrival in this process (+ DDS hop)")
+    print(
+        "  node: the node's hand-over to DDS; rx DDS: reception in this process (DDS hop "
+        "included); rx take: this process's thread took it"
+    )
     print(
         f"{'condition':37s} {'sent':>5s} {'rx':>5s} | {'node P50':>8s} {'P99':>6s} "
-        f"{'max':>6s} {'trend':>7s} | {'rx P50':>6s} {'P99':>6s} {'max':>6s} | {'CPU %':>5s}"
+        f"{'max':>6s} {'trend':>7s} | {'DDS P50':>7s} {'P99':>6s} {'max':>6s} {'trend':>7s} | "
+        f"{'take P50':>8s} {'P99':>6s} | {'CPU %':>5s} {'us/pkt':>6s}"
     )
     for c in conditions:
         print(
             f"{c.label:37s} {c.sent:5d} {c.matched:5d} | {c.node_p50_ms:8.3f} "
             f"{c.node_p99_ms:6.3f} {c.node_max_ms:6.3f} {c.node_trend_ms:+7.3f} | "
-            f"{c.p50_ms:6.3f} {c.p99_ms:6.3f} {c.max_ms:6.3f} | {c.cpu_percent:5.1f}"
+            f"{c.p50_ms:7.3f} {c.p99_ms:6.3f} {c.max_ms:6.3f} {c.lag_trend_ms:+7.3f} | "
+            f"{c.take_p50_ms:8.3f} {c.take_p99_ms:6.3f} | {c.cpu_percent:5.1f} "
+            f"{c.cpu_us_per_packet:6.0f}"
         )
+
+    def verdict(met: bool) -> str:
+        return "met" if met else "NOT met"
+
     for slow_run, fast_run in ((conditions[0], conditions[2]), (conditions[3], conditions[4])):
         scheduling = "SCHED_FIFO 50" if slow_run.priority else "normal scheduling"
-        verdict = "met" if slow_run.node_p99_ms <= 1.0 else "NOT met"
         print(
-            f"{scheduling}: P99 at 10 Hz {slow_run.node_p99_ms:.3f} ms (target <= 1 ms: "
-            f"{verdict}); lag trend at 1 kHz (median lateness, last fifth - first fifth) "
-            f"{fast_run.node_trend_ms:+.3f} ms"
+            f"{scheduling}: node P99 at 10 Hz {slow_run.node_p99_ms:.3f} ms (target <= 1 ms: "
+            f"{verdict(slow_run.node_p99_ms <= 1.0)}); lag trend at 1 kHz (median lateness, "
+            f"last fifth - first fifth) node {fast_run.node_trend_ms:+.3f} ms, "
+            f"rx {fast_run.lag_trend_ms:+.3f} ms"
         )
-    rx_verdict = "met" if conditions[0].p99_ms <= 1.0 else "NOT met"
-    cpu_verdict = "met" if conditions[2].cpu_percent < 50.0 else "NOT met"
+    model, ideal, kilo = conditions[0], conditions[1], conditions[2]
     print(
-        f"receiver side: P99 at 10 Hz {conditions[0].p99_ms:.3f} ms (target <= 1 ms: "
-        f"{rx_verdict}), transport floor P50 {conditions[1].p50_ms:.3f} ms; node CPU at "
-        f"1 kHz {conditions[2].cpu_percent:.1f} % of a core (target < 50 %: {cpu_verdict})"
+        f"receiver side: P99 at 10 Hz {model.p99_ms:.3f} ms at the DDS reception (target "
+        f"<= 1 ms: {verdict(model.p99_ms <= 1.0)}), {model.take_p99_ms:.3f} ms at the take "
+        f"({verdict(model.take_p99_ms <= 1.0)}); transport floor P50 {ideal.p50_ms:.3f} ms "
+        f"(take {ideal.take_p50_ms:.3f} ms)"
     )
-    events, single = (conditions[0], conditions[2]), (conditions[5], conditions[6])
-    cpu_ratio = events[1].cpu_percent / single[1].cpu_percent
+    no_lag = abs(kilo.node_trend_ms) < 1.0 and kilo.node_p99_ms < 5.0
+    print(
+        f"1 kHz: node CPU {kilo.cpu_percent:.1f} % of a core (target < 50 %: "
+        f"{verdict(kilo.cpu_percent < 50.0)}; {kilo.cpu_us_per_packet:.0f} us per packet, "
+        f"{kilo.cpu_us_per_packet / 10:.1f} % at 1 kHz); {kilo.matched} of {kilo.sent} "
+        f"received; node "
+        f"lateness P99 {kilo.node_p99_ms:.3f} ms, trend {kilo.node_trend_ms:+.3f} ms (no "
+        f"growing lag, |trend| < 1 ms and P99 < 5 ms: {verdict(no_lag)})"
+    )
+    events, single = (conditions[5], conditions[6]), (conditions[0], conditions[2])
     print(
         f"EventsExecutor / SingleThreadedExecutor (same run): receiver P99 at 10 Hz "
         f"{events[0].p99_ms / single[0].p99_ms:.2f} ({events[0].p99_ms:.3f} / "
-        f"{single[0].p99_ms:.3f} ms), node P99 at 10 Hz {events[0].node_p99_ms:.3f} / "
-        f"{single[0].node_p99_ms:.3f} ms, CPU at 1 kHz {cpu_ratio:.2f} "
-        f"({events[1].cpu_percent:.1f} / {single[1].cpu_percent:.1f} %), lag trend at 1 kHz "
-        f"{events[1].node_trend_ms:+.3f} / {single[1].node_trend_ms:+.3f} ms"
+        f"{single[0].p99_ms:.3f} ms), CPU at 1 kHz "
+        f"{events[1].cpu_percent / single[1].cpu_percent:.2f} ({events[1].cpu_percent:.1f} / "
+        f"{single[1].cpu_percent:.1f} %)"
     )
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     if args.json is not None:

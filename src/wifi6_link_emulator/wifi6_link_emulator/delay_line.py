@@ -25,8 +25,9 @@ for that hop (``ambiguous``).
 
 :class:`Releaser` puts a lock in front of the line and releases its packets
 either from a clock callback (simulated time: exactly when the clock reaches
-them) or from a thread on the wall clock (real time: it sleeps until shortly
-before a due time and spins the rest, measuring the lateness of each hand-over).
+them) or from a thread on the wall clock (real time: it sleeps until a learnt
+margin before a due time, ``wall_clock.SleepMargin``, and spins the rest,
+measuring the lateness of each hand-over).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from wifi6_link_emulator.wall_clock import SleepMargin, set_timer_slack
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.qos import EXECUTOR_CHOICES
 from wifi_nmpc_common.schema import Section, setting
@@ -115,9 +117,15 @@ class LinkNodeConfig(Section):
     realtime_priority: int = setting(
         0,
         "real time: SCHED_FIFO priority of the delivery thread (0: normal scheduling; "
-        "needs CAP_SYS_NICE); with it the thread spins only the last 0.1 ms",
+        "needs CAP_SYS_NICE); with it the learnt spin margin may go down to 20 us",
         low=0,
         high=99,
+    )
+    warm_tables: bool = setting(
+        False,
+        "real time: build every access table of the command link before the inputs open "
+        "(S2: 102 tables, ~0.1 s each; otherwise a packet at a new TWT offset waits for its "
+        "table: a jittered 1 kHz stream falls seconds behind); draws unchanged (warmup)",
     )
     executor: str = setting(
         "single",
@@ -367,8 +375,8 @@ def lateness_report(lateness_ns: Sequence[int]) -> str:
     )
 
 
-SPIN_WINDOW_NS = 1_000_000  # the release thread spins the last 1 ms before a due time
-RT_SPIN_WINDOW_NS = 100_000  # ... the last 0.1 ms when it runs with SCHED_FIFO
+SPIN_WINDOW_NS = 300_000  # the release thread spins at most the last 0.3 ms before a due time
+RT_SPIN_WINDOW_NS = 20_000  # ... and at least 20 us with SCHED_FIFO, 50 us without (wall_clock)
 MAX_LATENESS_SAMPLES = 1_000_000
 
 
@@ -392,15 +400,23 @@ class Releaser:
         self._lock = threading.Condition()
         self._running = True
         self._thread: threading.Thread | None = None
+        self.margin = SleepMargin(high_ns=SPIN_WINDOW_NS)  # the release thread's (wall_clock)
 
     def arrive(
         self, hop_index: int, payload: bytes, now_ns: int, sender_seq: int | None = None
     ) -> Arrival:
         """:meth:`DelayLine.arrive` under the lock (wakes the release thread)."""
         with self._lock:
+            head = self.line.next_due_ns()
             arrival = self.line.arrive(hop_index, payload, now_ns, sender_seq)
-            self._lock.notify()
+            if self.line.next_due_ns() != head:  # due before the one the thread waits for
+                self._lock.notify()
         return arrival
+
+    @property
+    def lock(self) -> threading.Condition:
+        """The line's lock: hold it to change a hop's scheduler while packets arrive."""
+        return self._lock
 
     def release(self, now_ns: int) -> None:
         """Send every packet due at ``now_ns`` [ns] (the clock callback calls it)."""
@@ -419,11 +435,12 @@ class Releaser:
 
     def _loop(self, priority: int, warn: Callable[[str], None]) -> None:
         # time.time_ns() is the node's clock in real time (cheaper than Clock.now()).
-        spin_window = SPIN_WINDOW_NS
+        margin = self.margin
+        set_timer_slack()
         if priority > 0:
             try:
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-                spin_window = RT_SPIN_WINDOW_NS
+                margin.low_ns = RT_SPIN_WINDOW_NS
             except (PermissionError, OSError) as error:
                 warn(f"realtime_priority not applied: {error}")
         while self._running:
@@ -433,10 +450,11 @@ class Releaser:
                 due_ns = self.line.next_due_ns()
                 if not self._running or due_ns is None:
                     return
-                wait_ns = due_ns - time.time_ns()
-                if wait_ns > spin_window:
-                    # sleep most of it (woken early by a packet due sooner)
-                    self._lock.wait(ns_to_seconds(wait_ns - spin_window))
+                wake_ns = due_ns - margin.ns
+                if wake_ns > time.time_ns():
+                    # sleep until the margin (woken early by a packet due sooner)
+                    if not self._lock.wait(ns_to_seconds(wake_ns - time.time_ns())):
+                        margin.observe(time.time_ns() - wake_ns)
                     continue
             while time.time_ns() < due_ns:
                 pass
@@ -450,4 +468,6 @@ class Releaser:
         if self._thread is not None:
             self._thread.join(timeout=1.0)
         report = [lateness_report(self.lateness_ns)] if self.lateness_ns else []
+        if self._thread is not None:
+            report.append(self.margin.report())
         return report + self.line.summary()

@@ -10,17 +10,13 @@ is the real one); the same bytes leave on ``<link>.output_topic`` at
 The command link follows ``link_changes`` (:class:`~wifi6_link_emulator.schedule.ScheduledLink`)
 and, with ``follow_twt_advice``, the controller's TWT advice on ``controller/status``.
 
-Timing: with ``use_sim_time`` deliveries happen in the ``/clock`` callback when the
-clock reaches them (deterministic); in real time a delivery thread sleeps until shortly
-before the due time and spins the rest; ``executor`` (``scripts/bench_link_emulator.py``).
+Timing: ``use_sim_time``: deliveries in the ``/clock`` callback (deterministic). Real time: inputs
+taken off the executor at their DDS reception (``ros_realtime``), released by ``wall_clock``.
 """
 
 from __future__ import annotations
 
-import sys
 import time
-from collections.abc import Callable
-from functools import partial
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock as RosClock
@@ -39,7 +35,9 @@ from wifi6_link_emulator.delay_line import (
     Releaser,
     hop_defaults,
 )
+from wifi6_link_emulator.ros_realtime import ExecutorInputs, RawInputThread
 from wifi6_link_emulator.schedule import ScheduledLink, follow_advice, hop_schedulers
+from wifi6_link_emulator.warmup import warm_access_tables
 from wifi_nmpc_common.clock_guard import ClockGuard
 from wifi_nmpc_common.ros_node import run_node, take_pending
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
@@ -54,8 +52,6 @@ from wifi_nmpc_common.wire import (
     stamp_to_ns,
 )
 
-_GIL_SWITCH_INTERVAL = 0.0001  # [s]
-
 
 class LinkEmulatorNode(Node):
     """Carries messages over emulated 802.11ax links with model delays and losses."""
@@ -67,12 +63,13 @@ class LinkEmulatorNode(Node):
         model = LinkConfig.from_dict(sections["link"], "link")
         self._sim_time = use_sim_time(self)
         self.executor_kind = "single" if self._sim_time else s.executor  # run_node
-        self._info = s.executor != "events"  # rclpy 7.1.5's: without message info
+        self._info = not self._sim_time or s.executor != "events"  # rclpy 7.1.5's: no info
         names = s.links  # the batch loop's streams: packet by packet the same
         self._hops = [declare_section(self, HopConfig, f"{n}.", hop_defaults(n)) for n in names]
         scenario_run = bool(self.get_parameter("config_file").value)  # not standalone defaults
         seed = RunConfig.of_node(sections["run"], draws=model.enabled and scenario_run).seed
         schedulers = hop_schedulers(model, sections["link_changes"], seed, s.rollout, names)
+        warmed = warm_access_tables(schedulers) if s.warm_tables and not self._sim_time else 0
         hops = [Hop(i, name, schedulers[i]) for i, name in enumerate(names)]
         self._origin_ns = 0 if self._sim_time else self.get_clock().now().nanoseconds
         line = DelayLine(hops, s.max_queue, self._origin_ns)
@@ -85,26 +82,24 @@ class LinkEmulatorNode(Node):
         records = (Float64MultiArray, s.record_topic, qos_profile(LATENCY_QOS))
         self._records = self.create_publisher(*records)
         self._layout = record_layout()
-        self._sim_clock_ns = 0
-        self._clock_guard = ClockGuard(seconds_to_ns(s.max_clock_step))
+        self._sim_clock_ns, self._clock_guard = 0, ClockGuard(seconds_to_ns(s.max_clock_step))
         self._closed: dict[int, type] = {}  # hop -> message class: input not open yet
+        inputs = RawInputThread(self, self._arrive) if not self._sim_time else None  # real time
+        self._inputs = inputs or ExecutorInputs(self, self._on_message, self._info)
+        steady = RosClock(clock_type=ClockType.STEADY_TIME)  # sim time: no /clock before us
+        self._gate_timer = self.create_timer(0.02, self._open_inputs, clock=steady)
         for index, type_name in enumerate(self._types):
             if type_name:
                 self._connect(index, type_name)
-        steady = RosClock(clock_type=ClockType.STEADY_TIME)  # sim time: no /clock before us
-        self._gate_timer = self.create_timer(0.02, self._open_inputs, clock=steady)
         if not all(self._types):
             self._graph_timer = self.create_timer(0.2, self._resolve_types, clock=steady)
         if self._sim_time:
             q = qos_profile(CLOCK_QOS)
             self._clock_sub = self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, q)
         else:
-            # The release thread shares the GIL with the executor; Python hands the
-            # GIL over every 5 ms by default, which would be the delivery jitter.
-            sys.setswitchinterval(_GIL_SWITCH_INTERVAL)
             self.releaser.start(s.realtime_priority, self.get_logger().warning)
         hops_text = ", ".join(f"{h.input_topic} -> {h.output_topic}" for h in self._hops)
-        state = "enabled" if model.enabled else "ideal (disabled)"
+        state = ("enabled" if model.enabled else "ideal (disabled)") + f", {warmed} tables built"
         count = "" if self._info else "; input overflow not counted (EventsExecutor)"
         self.get_logger().info(f"ready; model {state}; {hops_text}; {self.executor_kind}{count}")
 
@@ -112,7 +107,9 @@ class LinkEmulatorNode(Node):
         """The controller's TWT advice: renegotiate the command link's schedule."""
         named = {s.name: {kv.key: kv.value for kv in s.values} for s in message.status}
         now_ns, tolerance = self.get_clock().now().nanoseconds, self.settings.advice_tolerance
-        if applied := follow_advice(self._cmd, named, now_ns, self._origin_ns, tolerance):
+        with self.releaser.lock:  # the input thread calls the scheduler
+            applied = follow_advice(self._cmd, named, now_ns, self._origin_ns, tolerance)
+        if applied:
             self.get_logger().info(f"TWT renegotiated (interval, phase, duration): {applied}")
 
     def _connect(self, index: int, type_name: str) -> None:
@@ -134,12 +131,11 @@ class LinkEmulatorNode(Node):
             if output is None or output.get_subscription_count() < hop.wait_for_subscribers:
                 continue
             del self._closed[index]
-            on: Callable[..., None] = partial(self._on_message, index)  # (data, info)
-            if not self._info:  # rclpy passes the info to a callback of two arguments
-                on = lambda data, index=index: self._on_message(index, data, {})  # noqa: E731
             qos = make_qos(hop.input_reliability, hop.depth)
-            self.create_subscription(cls, hop.input_topic, on, qos, raw=True)
+            self._inputs.add(index, cls, hop.input_topic, qos)
             self.get_logger().info(f"{self.settings.links[index]}: input open, outputs matched")
+        if not self._closed and all(self._types):
+            self._gate_timer.cancel()
 
     def _resolve_types(self) -> None:
         topics = dict(self.get_topic_names_and_types())
@@ -164,7 +160,10 @@ class LinkEmulatorNode(Node):
             now_ns = max(self.get_clock().now().nanoseconds, self._sim_clock_ns)
         else:
             now_ns = self.get_clock().now().nanoseconds
-        arrival = self.releaser.arrive(index, data, now_ns, info.get("publication_sequence_number"))
+        self._arrive(index, data, now_ns, info.get("publication_sequence_number"))
+
+    def _arrive(self, index: int, data: bytes, now_ns: int, sender_seq: int | None) -> None:
+        arrival = self.releaser.arrive(index, data, now_ns, sender_seq)
         for each in (*arrival.overflow, arrival.record):
             self._records.publish(Float64MultiArray(layout=self._layout, data=each.to_data()))
         if arrival.send_now:
@@ -185,7 +184,8 @@ class LinkEmulatorNode(Node):
         self.releaser.release(now_ns)
 
     def destroy_node(self) -> None:
-        """Stop the release thread, report the counters, destroy the node."""
+        """Stop the input and release threads, report the counters, destroy the node."""
+        self._inputs.stop()
         for line in self.releaser.stop():
             print(f"[link_emulator] {line}", flush=True)
         super().destroy_node()

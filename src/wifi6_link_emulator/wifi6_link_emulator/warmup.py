@@ -1,0 +1,43 @@
+"""Build a link's access tables before its first packet (pure; the real-time link emulator).
+
+The single-user scheduler (:class:`~wifi6_link_emulator.scheduler.LinkScheduler`) takes
+each packet's access delay from a table of its TWT offset bucket (the release instant
+after a service-period start, on ``SINCE_STEP``) and burst state, built from the
+packet-level BSS simulation on first use: ~0.1 s each here. With TWT there is one
+table per 0.1 ms of the wake duration and state (S2: 51 x 2), so a real-time stream
+whose arrivals fall at new offsets (any jittered 1 kHz stream) stalls ~0.1 s at each
+until all exist: 48 builds, 6 s, in the first 3 s of such a stream, the node seconds
+behind. :func:`warm_access_tables` builds them all up front instead.
+
+The draws are unchanged: a table is built from its own stream, seeded by its cache key
+(``ContentionModel.access_table``), so the order tables are built in does not matter
+(``tests/link/test_warmup.py`` compares every outcome of a warmed link with a cold one).
+Only segment 0 of a scheduled link (the configuration in force at the start) is warmed;
+OFDMA links (their own tables) and links without TWT (one table) are left as they are.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from wifi6_link_emulator.contention import SINCE_STEP
+from wifi6_link_emulator.schedule import ScheduledLink
+from wifi6_link_emulator.scheduler import LinkScheduler
+
+
+def warm_access_tables(schedulers: Sequence[object | None]) -> int:
+    """Build every access table the hops' schedulers can ask for at the start; how many."""
+    built = 0
+    for scheduler in schedulers:
+        link = scheduler.scheduler(0) if isinstance(scheduler, ScheduledLink) else scheduler
+        if not isinstance(link, LinkScheduler) or link.config.access.scheduled_triggers:
+            continue  # OFDMA: its own tables
+        twt = link.config.twt
+        if not link.config.enabled or not twt.enabled or twt.wake_duration >= twt.wake_interval:
+            continue
+        buckets = round(twt.wake_duration / SINCE_STEP) + 1
+        for state in range(len(link.contention.per)):
+            for k in range(buckets):
+                link.contention.access_table(twt, k * SINCE_STEP, state)
+                built += 1
+    return built

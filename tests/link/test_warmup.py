@@ -1,0 +1,38 @@
+"""warm_access_tables: every table built up front, and every outcome unchanged."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from wifi6_link_emulator.config import LinkConfig
+from wifi6_link_emulator.schedule import hop_schedulers
+from wifi6_link_emulator.warmup import warm_access_tables
+from wifi_nmpc_bringup.config.scenario import load_scenario
+from wifi_nmpc_bringup.graph.params import node_sections
+
+
+def _schedulers() -> list[object | None]:
+    sections = node_sections(load_scenario("S2"))["link_emulator"]
+    model = LinkConfig.from_dict(sections["link"], "link")
+    return list(hop_schedulers(model, sections.get("link_changes", {}), 11, 0, ("cmd",)))
+
+
+def test_a_warmed_link_gives_the_same_outcomes_as_a_cold_one() -> None:
+    cold, warm = _schedulers()[0], _schedulers()[0]
+    built = warm_access_tables([warm, None])
+    assert built > 2  # one per TWT offset bucket and burst state
+    arrivals = 1.0 + np.cumsum(0.001 + np.random.default_rng(3).uniform(0, 2e-4, 400))
+    for t in arrivals:
+        a, b = cold.transmit(float(t)), warm.transmit(float(t))  # type: ignore[union-attr]
+        assert a.delivered == b.delivered
+        assert a.delay == b.delay or (math.isnan(a.delay) and math.isnan(b.delay))
+
+
+def test_nothing_to_warm_without_twt() -> None:
+    sections = node_sections(load_scenario("S2"))["link_emulator"]
+    sections["link"]["twt"] = {**sections["link"].get("twt", {}), "enabled": False}
+    model = LinkConfig.from_dict(sections["link"], "link")
+    schedulers = hop_schedulers(model, sections.get("link_changes", {}), 11, 0, ("cmd",))
+    assert warm_access_tables(list(schedulers)) == 0
