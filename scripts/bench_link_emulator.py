@@ -79,6 +79,7 @@ class Condition:
     node_trend_ms: float = float("nan")
     priority: int = 0  # realtime_priority of the node's delivery thread
     executor: str = "single"  # the node's rclpy executor (parameter executor; its default)
+    warm: bool = False  # warm_tables: the access tables built before the inputs open
 
 
 def _config_file(directory: Path, model: str) -> Path:
@@ -122,6 +123,8 @@ def run_condition(
         f"realtime_priority:={condition.priority}",
         "-p",
         f"executor:={condition.executor}",
+        "-p",
+        f"warm_tables:={str(condition.warm).lower()}",
         # the node's input opens once its outputs have matched us
         "-p",
         "cmd.wait_for_subscribers:=1",
@@ -248,12 +251,16 @@ def main(argv: list[str] | None = None) -> int:
     conditions = [
         Condition("10 Hz, S2 link model", 10.0, slow, "model"),
         Condition("10 Hz, ideal link (transport floor)", 10.0, slow, "ideal"),
-        Condition("1 kHz, S2 link model", 1000.0, fast, "model"),
+        # 1 kHz: the access tables built first (warm_tables; a jittered 1 kHz stream hits
+        # every TWT offset bucket in its first seconds, ~0.1 s per table otherwise)
+        Condition("1 kHz, S2 link model", 1000.0, fast, "model", warm=True),
         Condition("10 Hz, S2 model, SCHED_FIFO 50", 10.0, slow, "model", priority=50),
-        Condition("1 kHz, S2 model, SCHED_FIFO 50", 1000.0, fast, "model", priority=50),
+        Condition("1 kHz, S2 model, SCHED_FIFO 50", 1000.0, fast, "model", priority=50, warm=True),
         # the same node on rclpy's EventsExecutor (its inputs are off the executor either way)
         Condition("10 Hz, S2 model, events executor", 10.0, slow, "model", executor="events"),
-        Condition("1 kHz, S2 model, events executor", 1000.0, fast, "model", executor="events"),
+        Condition(
+            "1 kHz, S2 model, events executor", 1000.0, fast, "model", executor="events", warm=True
+        ),
     ]
     with tempfile.TemporaryDirectory() as scratch:
         for condition in conditions:

@@ -54,7 +54,9 @@ def test_bench_graph_quick_prints_finite_figures(ros_env: dict[str, str]) -> Non
 
 def test_bench_link_emulator_quick_prints_finite_figures(ros_env: dict[str, str]) -> None:
     out = _run("bench_link_emulator.py", ros_env, "--quick")
-    _finite(rf"receiver side: P99 at 10 Hz {_NUMBER} ms", out)
+    _finite(rf"receiver side: P99 at 10 Hz {_NUMBER} ms at the DDS reception", out)
+    _finite(rf"{_NUMBER} ms at the take", out)
     _finite(rf"transport floor P50 {_NUMBER} ms", out)
-    _finite(rf"1 kHz {_NUMBER} % of a core", out)
+    _finite(rf"1 kHz: node CPU {_NUMBER} % of a core", out)
+    _finite(rf"{_NUMBER} us per packet", out)
     _finite(rf"load average {_NUMBER}", out)
