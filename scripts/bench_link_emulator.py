@@ -302,14 +302,14 @@ def main(argv: list[str] | None = None) -> int:
         f"({verdict(model.take_p99_ms <= 1.0)}); transport floor P50 {ideal.p50_ms:.3f} ms "
         f"(take {ideal.take_p50_ms:.3f} ms)"
     )
-    no_lag = abs(kilo.node_trend_ms) < 1.0 and kilo.node_p99_ms < 5.0
+    no_lag = abs(kilo.node_trend_ms) < 1.0 and abs(kilo.lag_trend_ms) < 1.0
     print(
         f"1 kHz: node CPU {kilo.cpu_percent:.1f} % of a core (target < 50 %: "
         f"{verdict(kilo.cpu_percent < 50.0)}; {kilo.cpu_us_per_packet:.0f} us per packet, "
-        f"{kilo.cpu_us_per_packet / 10:.1f} % at 1 kHz); {kilo.matched} of {kilo.sent} "
-        f"received; node "
-        f"lateness P99 {kilo.node_p99_ms:.3f} ms, trend {kilo.node_trend_ms:+.3f} ms (no "
-        f"growing lag, |trend| < 1 ms and P99 < 5 ms: {verdict(no_lag)})"
+        f"incl. the drain after sending); {kilo.matched} of {kilo.sent} received; lateness "
+        f"P99 node {kilo.node_p99_ms:.3f} / rx {kilo.p99_ms:.3f} ms, trend node "
+        f"{kilo.node_trend_ms:+.3f} / rx {kilo.lag_trend_ms:+.3f} ms (no growing lag, "
+        f"|trend| < 1 ms at both: {verdict(no_lag)})"
     )
     events, single = (conditions[5], conditions[6]), (conditions[0], conditions[2])
     print(
