@@ -130,7 +130,8 @@ def test_releaser_sends_on_the_clock_and_from_its_thread() -> None:
     assert sent[-1] == (0, b"q")
     assert (
         lines[0].startswith("delivery lateness")
-        and "cmd: 1 in = 1 delivered + 0 dropped" in lines[1]
+        and lines[1].startswith("release spin margin")
+        and "cmd: 1 in = 1 delivered + 0 dropped" in lines[2]
     )
 
 
