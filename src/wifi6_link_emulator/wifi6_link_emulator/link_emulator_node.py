@@ -84,8 +84,8 @@ class LinkEmulatorNode(Node):
         self._layout = record_layout()
         self._sim_clock_ns, self._clock_guard = 0, ClockGuard(seconds_to_ns(s.max_clock_step))
         self._closed: dict[int, type] = {}  # hop -> message class: input not open yet
-        inputs = RawInputThread(self, self._arrive) if not self._sim_time else None  # real time
-        self._inputs = inputs or ExecutorInputs(self, self._on_message, self._info)
+        rt = None if self._sim_time else RawInputThread(self, self._arrive, s.realtime_priority)
+        self._inputs = rt or ExecutorInputs(self, self._on_message, self._info)  # rt: off executor
         steady = RosClock(clock_type=ClockType.STEADY_TIME)  # sim time: no /clock before us
         self._gate_timer = self.create_timer(0.02, self._open_inputs, clock=steady)
         for index, type_name in enumerate(self._types):

@@ -28,6 +28,8 @@ subscription that no executor takes from.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
 import threading
 import time
@@ -85,11 +87,15 @@ class RawInputThread:
     Args:
         node: the node the subscriptions belong to (never spun for them).
         on_message: called in the thread for each message, in take order per input.
+        priority: SCHED_FIFO priority of the thread (0: normal scheduling). The link's
+            release thread needs the GIL this thread holds while it handles a packet:
+            at normal priority a preempted holder would stall a SCHED_FIFO release.
     """
 
-    def __init__(self, node: Node, on_message: OnMessage) -> None:
+    def __init__(self, node: Node, on_message: OnMessage, priority: int = 0) -> None:
         self._node = node
         self._on_message = on_message
+        self._priority = priority
         self._inputs: list[_Input] = []
         self._lock = threading.Lock()
         self._running = True
@@ -117,6 +123,9 @@ class RawInputThread:
         return sum(h.get_publisher_count() for h in handles)
 
     def _loop(self) -> None:
+        if self._priority > 0:  # where not permitted: normal scheduling (the releaser says so)
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._priority))
         context = self._node.context
         while self._running:
             with self._lock:
