@@ -295,12 +295,13 @@ def main(argv: list[str] | None = None) -> int:
             f"last fifth - first fifth) node {fast_run.node_trend_ms:+.3f} ms, "
             f"rx {fast_run.lag_trend_ms:+.3f} ms"
         )
-    model, ideal, kilo = conditions[0], conditions[1], conditions[2]
+    model, ideal, kilo, fifo = conditions[0], conditions[1], conditions[2], conditions[3]
     print(
         f"receiver side: P99 at 10 Hz {model.p99_ms:.3f} ms at the DDS reception (target "
         f"<= 1 ms: {verdict(model.p99_ms <= 1.0)}), {model.take_p99_ms:.3f} ms at the take "
-        f"({verdict(model.take_p99_ms <= 1.0)}); transport floor P50 {ideal.p50_ms:.3f} ms "
-        f"(take {ideal.take_p50_ms:.3f} ms)"
+        f"({verdict(model.take_p99_ms <= 1.0)}); with SCHED_FIFO 50 (orchestrate's real-time "
+        f"setting) {fifo.p99_ms:.3f} ms ({verdict(fifo.p99_ms <= 1.0)}); transport floor P50 "
+        f"{ideal.p50_ms:.3f} ms (take {ideal.take_p50_ms:.3f} ms)"
     )
     no_lag = abs(kilo.node_trend_ms) < 1.0 and abs(kilo.lag_trend_ms) < 1.0
     print(
