@@ -116,12 +116,6 @@ class RawInputThread:
             self._thread.start()
         self._wake.trigger_guard_condition()
 
-    def publisher_count(self, index: int) -> int:
-        """Publishers matched by input ``index`` (0 if it does not exist yet)."""
-        with self._lock:
-            handles = [i.handle for i in self._inputs if i.index == index]
-        return sum(h.get_publisher_count() for h in handles)
-
     def _loop(self) -> None:
         if self._priority > 0:  # where not permitted: normal scheduling (the releaser says so)
             with contextlib.suppress(OSError):
