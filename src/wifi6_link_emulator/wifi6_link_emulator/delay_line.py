@@ -116,8 +116,8 @@ class LinkNodeConfig(Section):
     )
     realtime_priority: int = setting(
         0,
-        "real time: SCHED_FIFO priority of the delivery thread (0: normal scheduling; "
-        "needs CAP_SYS_NICE); with it the learnt spin margin may go down to 20 us",
+        "real time: SCHED_FIFO priority of the delivery and input threads (0: normal "
+        "scheduling; needs CAP_SYS_NICE); with it the learnt spin margin may go down to 20 us",
         low=0,
         high=99,
     )
