@@ -9,6 +9,7 @@ import pytest
 from unicycle_sim.actions import (
     Action,
     AdvanceTo,
+    AnnounceSend,
     Finish,
     LogProgress,
     PublishClock,
@@ -84,8 +85,9 @@ def test_handshake_repeats_clock_and_odometry_of_zero_until_tick_0_is_answered()
     assert lockstep.step(0.2) == [PublishOdometry(0), PublishClock(0)]
     assert lockstep.step(0.3) == []
     _status(lockstep, 0)
-    # answered: the clock moves to the command's send instant, and waits for its record
-    assert lockstep.step(0.31) == [AdvanceTo(SEND), PublishClock(SEND)]
+    # answered: the clock moves to the command's send instant (announced to the link: it
+    # stamps command 0 with it), and waits for its record
+    assert lockstep.step(0.31) == [AdvanceTo(SEND), AnnounceSend(0, 0, SEND), PublishClock(SEND)]
     assert lockstep.waiting == Wait("record", 1)
 
 
@@ -190,7 +192,7 @@ def test_odometry_link_start_publishes_the_odometry_of_t0_once_and_repeats_the_c
     """The handshake: no repeat of the odometry through the link (it would draw again)."""
     lockstep, actions = _started(odom_through_link=True)
     # the clock first (the link stamps the arrival with it), then the odometry of t0
-    assert actions == [Start(0), PublishClock(0), PublishOdometry(0)]
+    assert actions == [Start(0), PublishClock(0), AnnounceSend(1, 0, 0), PublishOdometry(0)]
     assert lockstep.waiting == Wait("status", 0)
     assert lockstep.step(0.1) == []
     assert lockstep.step(0.2) == [PublishClock(0)]  # the clock alone
@@ -199,7 +201,8 @@ def test_odometry_link_start_publishes_the_odometry_of_t0_once_and_repeats_the_c
     assert lockstep.step(0.25) == []  # the odometry's record is not in yet
     lockstep.on_record(1, 0, 90 * MS)
     # nothing sent at tick 0: straight on to the odometry of 20 ms
-    assert lockstep.step(0.3) == [AdvanceTo(ODOM), PublishClock(ODOM), PublishOdometry(ODOM)]
+    odometry = [AnnounceSend(1, 1, ODOM), PublishOdometry(ODOM)]  # its send instant first
+    assert lockstep.step(0.3) == [AdvanceTo(ODOM), PublishClock(ODOM), *odometry]
     assert lockstep.waiting == Wait("flow_record", 2)
 
 
@@ -229,7 +232,8 @@ def test_odometry_link_clock_stops_at_a_delivery_until_the_plant_sees_it() -> No
     for wall in (0.1, 0.5, 1.9):
         assert lockstep.step(wall) == []  # not past the delivery before the plant sees it
     lockstep.on_odometry_delivered(80 * MS)
-    assert lockstep.step(1.95) == [AdvanceTo(H), PublishClock(H), PublishOdometry(H)]
+    odometry = [AnnounceSend(1, 5, H), PublishOdometry(H)]
+    assert lockstep.step(1.95) == [AdvanceTo(H), PublishClock(H), *odometry]
     assert lockstep.waiting == Wait("status", 1)
 
 
@@ -240,7 +244,8 @@ def test_odometry_link_tick_waits_for_every_odometry_record_and_delivery() -> No
     assert lockstep.step(0.0) == []  # status there, the odometry's record not
     lockstep.on_record(1, 1, 150 * MS)
     actions = lockstep.step(0.0)
-    assert actions[:2] == [AdvanceTo(SEND + H), PublishClock(SEND + H)]  # tick 1's send
+    send = [AdvanceTo(SEND + H), AnnounceSend(0, 0, SEND + H), PublishClock(SEND + H)]
+    assert actions[:3] == send  # tick 1's send: the first command
     lockstep.on_record(0, 0, None)
     assert lockstep.step(0.0) == [AdvanceTo(150 * MS), PublishClock(150 * MS)]
     lockstep.on_odometry_delivered(H)
@@ -311,11 +316,11 @@ def test_moving_discs_state_goes_out_once_at_the_start_and_after_each_ticks_cloc
 
 def test_perception_link_waits_for_the_states_record_and_its_delivery() -> None:
     lockstep, actions = _started(odom_period_ns=H, moving_obstacles=True, obstacles_link=1)
-    assert actions[:2] == [Start(0), PublishObstacles(0)]
+    assert actions[:3] == [Start(0), AnnounceSend(1, 0, 0), PublishObstacles(0)]
     _status(lockstep, 0)
     assert lockstep.step(0.0) == []  # tick 0 answered, the state's record not in
     lockstep.on_record(1, 0, 40 * MS)
-    assert lockstep.step(0.0) == [AdvanceTo(SEND), PublishClock(SEND)]
+    assert lockstep.step(0.0) == [AdvanceTo(SEND), AnnounceSend(0, 0, SEND), PublishClock(SEND)]
     lockstep.on_record(0, 0, None)
     assert lockstep.step(0.0) == [AdvanceTo(40 * MS), PublishClock(40 * MS)]
     assert lockstep.waiting == Wait("flow_delivery", 1)
@@ -333,3 +338,20 @@ def test_without_odometry_link_its_deliveries_are_not_waited_for() -> None:
     lockstep.on_record(1, 0, 5 * MS)  # link 1 is just a further link here
     assert lockstep.step(0.0) == [AdvanceTo(5 * MS), PublishClock(5 * MS)]
     assert lockstep.waiting is None
+
+
+def test_every_command_and_flow_message_is_announced_with_its_number_and_instant() -> None:
+    """The link stamps packet n of a link at the instant announced for n (send_instants)."""
+    lockstep, actions = _started(odom_period_ns=H, odom_through_link=True)
+    announced = [a for a in actions if isinstance(a, AnnounceSend)]
+    for tick in range(3):
+        lockstep.on_record(1, tick, None)  # the odometry of the tick: dropped
+        _status(lockstep, tick)
+        actions = lockstep.step(0.0)
+        lockstep.on_record(0, tick, None)  # the command: dropped
+        actions += lockstep.step(0.0)
+        announced += [a for a in actions if isinstance(a, AnnounceSend)]
+    commands = [(a.count, a.time_ns) for a in announced if a.link_index == 0]
+    odometry = [(a.count, a.time_ns) for a in announced if a.link_index == 1]
+    assert commands == [(k, k * H + SEND) for k in range(3)]
+    assert odometry == [(k, k * H) for k in range(4)]

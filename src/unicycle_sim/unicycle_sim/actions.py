@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from wifi_nmpc_common.send_instants import SendInstant
+
 
 @dataclass(frozen=True)
 class Start:
@@ -46,6 +48,13 @@ class PublishClock:
 
 
 @dataclass(frozen=True)
+class AnnounceSend(SendInstant):
+    """Tell the link emulator that packet ``count`` (0, 1, ...) of link ``link_index`` is
+    sent at ``time_ns`` [ns] (:mod:`wifi_nmpc_common.send_instants`: it stamps its arrival
+    with that instant)."""
+
+
+@dataclass(frozen=True)
 class LogProgress:
     """Log the run's progress."""
 
@@ -78,6 +87,7 @@ Action = (
     | PublishOdometry
     | PublishObstacles
     | PublishClock
+    | AnnounceSend
     | LogProgress
     | Warn
     | Finish

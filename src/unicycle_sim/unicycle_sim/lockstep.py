@@ -45,6 +45,7 @@ from typing import Literal
 from unicycle_sim.actions import (
     Action,
     AdvanceTo,
+    AnnounceSend,
     Finish,
     LogProgress,
     PublishClock,
@@ -161,6 +162,7 @@ class Lockstep:
         self._wait_deadline = self._handshake_next = 0.0
         self.timeouts = 0  # waits that ended by their timeout (the run is not lockstep then)
         self._pending_send: tuple[int, int] | None = None  # (send time [ns], tick)
+        self._sends = 0  # commands sent so far (their send instants announced)
 
     @property
     def started(self) -> bool:
@@ -270,7 +272,7 @@ class Lockstep:
             # handshake: keep clock 0 (and odometry 0 unless it crosses the link: a repeat
             # would draw from its stream) coming until the controller answered tick 0
             link = self.config.odom_through_link
-            actions += [PublishClock(0)] if link else [self._odometry(0), PublishClock(0)]
+            actions += [PublishClock(0)] if link else [*self._odometry(0), PublishClock(0)]
             self._handshake_next = wall + self.config.handshake_period
         if not self._wait_done():
             if wall < self._wait_deadline:
@@ -300,10 +302,10 @@ class Lockstep:
         if self.config.odom_through_link:
             # once, the clock first (the link stamps the arrival with it); the handshake
             # repeats only the clock
-            actions += [PublishClock(0), self._odometry(0)]
+            actions += [PublishClock(0), *self._odometry(0)]
             self._handshake_next = wall + self.config.handshake_period
         if self.config.moving_obstacles:
-            actions.append(self._obstacles(0))
+            actions += self._obstacles(0)
         self._waiting = Wait("status", 0)
         self._set_deadline(wall, self.config.handshake_timeout)
         self._next_tick = 1
@@ -314,16 +316,24 @@ class Lockstep:
         self._wait_timeout = timeout
         self._wait_deadline = wall + timeout
 
-    def _odometry(self, time_ns: int) -> PublishOdometry:
+    def _odometry(self, time_ns: int) -> list[Action]:
+        """The odometry of ``time_ns`` (over the link: its send instant announced first)."""
         self._last_odom_ns = time_ns
-        if self.config.odom_through_link:
-            self._flows[ODOM_LINK].publish(time_ns)
-        return PublishOdometry(time_ns)
+        announce = self._publish_on(ODOM_LINK if self.config.odom_through_link else None, time_ns)
+        return [*announce, PublishOdometry(time_ns)]
 
-    def _obstacles(self, time_ns: int) -> PublishObstacles:
-        if self.config.obstacles_link is not None:
-            self._flows[self.config.obstacles_link].publish(time_ns)
-        return PublishObstacles(time_ns)
+    def _obstacles(self, time_ns: int) -> list[Action]:
+        """The discs' state of ``time_ns`` (over the link: its send instant announced first)."""
+        return [*self._publish_on(self.config.obstacles_link, time_ns), PublishObstacles(time_ns)]
+
+    def _publish_on(self, link_index: int | None, time_ns: int) -> list[Action]:
+        """A feedback message of ``time_ns`` goes into flow ``link_index`` (None: no flow)."""
+        if link_index is None:
+            return []
+        flow = self._flows[link_index]
+        count = flow.published
+        flow.publish(time_ns)
+        return [AnnounceSend(link_index, count, time_ns)]
 
     def _flows_settled(self) -> bool:
         """Every feedback message published is recorded, every one due is delivered."""
@@ -374,7 +384,7 @@ class Lockstep:
             if self._last_odom_ns != end_ns:
                 # the last sample; no /clock at end_time, so no tick happens there
                 # (ticks 0 .. steps-1, as in the batch loop)
-                actions.append(self._odometry(end_ns))
+                actions += self._odometry(end_ns)
             self._finished = True
             actions.append(Finish())
             return actions
@@ -408,24 +418,26 @@ class Lockstep:
                 return actions
         if send is not None and send[0] == event_ns:
             self._pending_send = None
-            actions.append(PublishClock(event_ns))
+            # the link stamps the command with this instant (it may see the clock later)
+            actions += [AnnounceSend(CMD_LINK, self._sends, event_ns), PublishClock(event_ns)]
+            self._sends += 1
             # the link's record of every command sent so far (one per status)
             self._waiting = Wait("record", self._statuses_seen)
             return actions
         if event_ns in (self._next_odom_ns, tick_ns):
             if config.odom_through_link:  # the clock first: the link stamps the arrival with it
-                actions += [PublishClock(event_ns), self._odometry(event_ns)]
+                actions += [PublishClock(event_ns), *self._odometry(event_ns)]
             elif event_ns == tick_ns or config.clock_at_odometry:
-                actions += [self._odometry(event_ns), PublishClock(event_ns)]
+                actions += [*self._odometry(event_ns), PublishClock(event_ns)]
             else:  # an odometry instant alone: nobody waits for the clock there
-                actions.append(self._odometry(event_ns))
+                actions += self._odometry(event_ns)
             while self._next_odom_ns <= event_ns:
                 self._next_odom_ns += config.odom_period_ns
         else:
             actions.append(PublishClock(event_ns))
         if event_ns == tick_ns:
             if config.moving_obstacles:
-                actions.append(self._obstacles(event_ns))  # after the clock, as the odometry
+                actions += self._obstacles(event_ns)  # after the clock, as the odometry
             # the controller answers every tick (a status for a tick it skips too)
             self._waiting = Wait("status", self._next_tick)
         elif self._flows:

@@ -4,9 +4,9 @@ Runs :class:`~unicycle_sim.plant_driver.PlantDriver` (the exact unicycle; comman
 applied on arrival, malformed ones rejected; start, real-time and lockstep rules). Publishes
 ``odom`` and ``plant/ground_truth`` (Odometry, at ``odom_rate``), latched ``obstacles``
 (MarkerArray) and ``reference_path`` (Path, stamp = the time origin t0), what reached the
-robot on ``plant/cmd_received`` (TwistStamped, stamped on arrival), the moving discs' state
-on ``obstacles/state`` at each tick, and with ``publish_clock`` ``/clock`` (the lockstep fed
-the statuses, records and delivered messages; a run with timeouts exits with status 1)."""
+robot on ``plant/cmd_received`` (TwistStamped, stamped on arrival), the discs' state on
+``obstacles/state`` at each tick, with ``publish_clock`` ``/clock`` and the send instants (the
+lockstep, fed statuses, records and deliveries; a run with timeouts exits with status 1)."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Int64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -29,6 +29,7 @@ from unicycle_sim import ros_messages as msgs
 from unicycle_sim.lockstep import Lockstep
 from unicycle_sim.plant import FloatArray, PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig
+from wifi_nmpc_common import send_instants as sends
 from wifi_nmpc_common import wire
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.ros_graph import heard, reached, receiving_subscriptions
@@ -68,10 +69,6 @@ class PlantNode(Node):
         if moving:
             qos, topic = qos_profile(wire.MOVING_OBSTACLES_QOS), wire.MOVING_OBSTACLES_TOPIC
             self._moving_pub = self.create_publisher(MultiDOFJointTrajectory, topic, qos)
-        if lockstep is not None:
-            qos = qos_profile(wire.CLOCK_QOS)
-            self._clock_pub = self.create_publisher(Clock, wire.CLOCK_TOPIC, qos)
-        cmd_qos = make_qos(s.cmd_reliability, 10)
         kinds = {"twist": Twist, "twist_stamped": TwistStamped, "plan": MultiDOFJointTrajectory}
         on = {  # a TwistStamped's / a plan's header stamp is its sequence number
             "twist": self._on_cmd,
@@ -81,9 +78,13 @@ class PlantNode(Node):
             ),
         }
         sub, kind = self.create_subscription, s.command_kind
-        sub(kinds[kind], wire.command_topics(kind)[1], on[kind], cmd_qos)
+        sub(kinds[kind], wire.command_topics(kind)[1], on[kind], make_qos(s.cmd_reliability, 10))
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
-        if lockstep is not None:
+        if lockstep is not None:  # on the EventsExecutor (run_node): ~10x less per callback
+            self.executor_kind, pub = "events", self.create_publisher
+            self._clock_pub = pub(Clock, wire.CLOCK_TOPIC, qos_profile(wire.CLOCK_QOS))
+            qos, topic = qos_profile(sends.SEND_INSTANTS_QOS), sends.SEND_INSTANTS_TOPIC
+            self._sends_pub = pub(Int64MultiArray, topic, qos)
             status_qos, record_qos = qos_profile(wire.STATUS_QOS), qos_profile(wire.LATENCY_QOS)
             sub(DiagnosticArray, wire.STATUS_TOPIC, self._on_status, status_qos)
             sub(Float64MultiArray, wire.LATENCY_TOPIC, self._on_record, record_qos)
@@ -171,6 +172,8 @@ class PlantNode(Node):
                     self._moving_pub.publish(msgs.obstacles_state(ns, frame, seen))
                 case act.PublishClock(time_ns=ns):
                     self._clock_pub.publish(Clock(clock=time_msg(ns)))
+                case act.AnnounceSend():
+                    self._sends_pub.publish(Int64MultiArray(data=sends.to_data([action])))
                 case act.Start(time_ns=ns):
                     self._publish_world()
                     self.get_logger().info(f"started: t0 = {wire.ns_to_seconds(ns):.3f} s")

@@ -88,10 +88,16 @@ class LinkNodeConfig(Section):
     max_queue: int = setting(
         10_000, "packets in flight before new ones drop", low=1, high=10_000_000
     )
+    lockstep_links: tuple[str, ...] = setting(
+        (),
+        "simulated time: the links whose send instants the plant's lockstep announces "
+        "(lockstep/send_instants); each packet is stamped at its announced instant",
+    )
     sim_settle: float = setting(
         0.002,
-        "simulated time: wall time a packet waits, taking /clock updates, before its "
-        "arrival is stamped (the update that released it is seen first)",
+        "simulated time, links not in lockstep_links: wall time a packet waits, taking "
+        "/clock updates, before it is stamped with the clock (a guess at the update that "
+        "released it)",
         "s",
         low=0.0,
         high=1.0,
@@ -123,14 +129,19 @@ class LinkNodeConfig(Section):
         "single",
         "real time: the node's rclpy executor (single: SingleThreadedExecutor; events: "
         "rclpy's EventsExecutor, ~10x less work per callback, but in rclpy 7.1.5 it cannot "
-        "deliver the message info the input-overflow count reads); simulated time: always single",
+        "deliver the message info the input-overflow count reads)",
         choices=EXECUTOR_CHOICES,
     )
 
     def check(self, field: str) -> None:
-        """At least one link."""
+        """At least one link; the announced links are among them."""
         if not self.links:
             raise ConfigError(f"{field}.links", "must name at least one link")
+        for name in self.lockstep_links:
+            if name not in self.links:
+                raise ConfigError(
+                    f"{field}.lockstep_links", f"{name!r} is not one of links {list(self.links)}"
+                )
 
 
 @dataclass(frozen=True)

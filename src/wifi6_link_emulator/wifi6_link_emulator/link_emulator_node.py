@@ -10,15 +10,16 @@ is the real one); the same bytes leave on ``<link>.output_topic`` at
 The command link follows ``link_changes`` (:class:`~wifi6_link_emulator.schedule.ScheduledLink`)
 and, with ``follow_twt_advice``, the controller's TWT advice on ``controller/status``.
 
-Timing: with ``use_sim_time`` deliveries happen in the ``/clock`` callback when the
-clock reaches them (deterministic); in real time a delivery thread sleeps until shortly
-before the due time and spins the rest; ``executor`` (``scripts/bench_link_emulator.py``).
+Timing: with ``use_sim_time`` (:class:`~wifi6_link_emulator.ros_sim_input.SimTimeInput`) a packet
+of a link in ``lockstep_links`` is stamped at the send instant the lockstep announces, and
+deliveries happen in the ``/clock`` callback when the clock reaches them (deterministic);
+in real time a delivery thread sleeps until shortly before the due time and spins the rest;
+``executor`` (``scripts/bench_link_emulator.py``).
 """
 
 from __future__ import annotations
 
 import sys
-import time
 from collections.abc import Callable
 from functools import partial
 
@@ -27,7 +28,6 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
 from wifi6_link_emulator.config import LinkConfig
@@ -39,20 +39,13 @@ from wifi6_link_emulator.delay_line import (
     Releaser,
     hop_defaults,
 )
+from wifi6_link_emulator.ros_sim_input import SimTimeInput
 from wifi6_link_emulator.schedule import ScheduledLink, follow_advice, hop_schedulers
-from wifi_nmpc_common.clock_guard import ClockGuard
-from wifi_nmpc_common.ros_node import run_node, take_pending
+from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
 from wifi_nmpc_common.ros_types import make_qos, message_class, qos_profile, record_layout
 from wifi_nmpc_common.run import RunConfig
-from wifi_nmpc_common.wire import (
-    CLOCK_QOS,
-    CLOCK_TOPIC,
-    LATENCY_QOS,
-    STATUS_TOPIC,
-    seconds_to_ns,
-    stamp_to_ns,
-)
+from wifi_nmpc_common.wire import LATENCY_QOS, STATUS_TOPIC
 
 _GIL_SWITCH_INTERVAL = 0.0001  # [s]
 
@@ -66,7 +59,7 @@ class LinkEmulatorNode(Node):
         s = self.settings = declare_section(self, LinkNodeConfig)
         model = LinkConfig.from_dict(sections["link"], "link")
         self._sim_time = use_sim_time(self)
-        self.executor_kind = "single" if self._sim_time else s.executor  # run_node
+        self.executor_kind = s.executor  # run_node
         self._info = s.executor != "events"  # rclpy 7.1.5's: without message info
         names = s.links  # the batch loop's streams: packet by packet the same
         self._hops = [declare_section(self, HopConfig, f"{n}.", hop_defaults(n)) for n in names]
@@ -85,8 +78,7 @@ class LinkEmulatorNode(Node):
         records = (Float64MultiArray, s.record_topic, qos_profile(LATENCY_QOS))
         self._records = self.create_publisher(*records)
         self._layout = record_layout()
-        self._sim_clock_ns = 0
-        self._clock_guard = ClockGuard(seconds_to_ns(s.max_clock_step))
+        self._sim: SimTimeInput | None = None
         self._closed: dict[int, type] = {}  # hop -> message class: input not open yet
         for index, type_name in enumerate(self._types):
             if type_name:
@@ -96,8 +88,7 @@ class LinkEmulatorNode(Node):
         if not all(self._types):
             self._graph_timer = self.create_timer(0.2, self._resolve_types, clock=steady)
         if self._sim_time:
-            q = qos_profile(CLOCK_QOS)
-            self._clock_sub = self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, q)
+            self._sim = SimTimeInput(self, s, self.releaser, self._ingest)
         else:
             # The release thread shares the GIL with the executor; Python hands the
             # GIL over every 5 ms by default, which would be the delivery jitter.
@@ -152,19 +143,15 @@ class LinkEmulatorNode(Node):
             self._graph_timer.cancel()
 
     def _on_message(self, index: int, data: bytes, info: dict[str, int]) -> None:
-        if self._sim_time:
-            # In simulated time the /clock update that released this packet may still
-            # wait in our queue (or be a moment behind it on the wire): take every
-            # pending /clock message for ``sim_settle`` wall seconds, then stamp.
-            settle_end = time.monotonic() + self.settings.sim_settle
-            self._drain_clock()
-            while time.monotonic() < settle_end:
-                time.sleep(0.0002)
-                self._drain_clock()
-            now_ns = max(self.get_clock().now().nanoseconds, self._sim_clock_ns)
+        sender_seq = info.get("publication_sequence_number")
+        if self._sim is not None:  # stamped at its send instant (or the clock)
+            self._sim.on_message(index, data, sender_seq)
         else:
-            now_ns = self.get_clock().now().nanoseconds
-        arrival = self.releaser.arrive(index, data, now_ns, info.get("publication_sequence_number"))
+            self._ingest(index, data, sender_seq, self.get_clock().now().nanoseconds)
+
+    def _ingest(self, index: int, data: bytes, sender_seq: int | None, now_ns: int) -> None:
+        """The packet enters the delay line at ``now_ns`` [ns]: its record; now or later out."""
+        arrival = self.releaser.arrive(index, data, now_ns, sender_seq)
         for each in (*arrival.overflow, arrival.record):
             self._records.publish(Float64MultiArray(layout=self._layout, data=each.to_data()))
         if arrival.send_now:
@@ -175,18 +162,9 @@ class LinkEmulatorNode(Node):
         assert output is not None, "a hop sends only once its type is known"
         output.publish(payload)
 
-    def _drain_clock(self) -> None:
-        """Take /clock updates that reached us but wait in the executor's queue."""
-        for message in take_pending(self._clock_sub):
-            self._on_clock(message)
-
-    def _on_clock(self, message: Clock) -> None:
-        self._sim_clock_ns = now_ns = self._clock_guard.observe(stamp_to_ns(message.clock))
-        self.releaser.release(now_ns)
-
     def destroy_node(self) -> None:
         """Stop the release thread, report the counters, destroy the node."""
-        for line in self.releaser.stop():
+        for line in self.releaser.stop() + (self._sim.summary() if self._sim else []):
             print(f"[link_emulator] {line}", flush=True)
         super().destroy_node()
 

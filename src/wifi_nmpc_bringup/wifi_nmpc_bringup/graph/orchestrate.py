@@ -58,9 +58,12 @@ GRAPH_PROCESSES = (
 # --one-process: every node in one process (wifi_nmpc_bringup.graph.ros_one_process)
 ONE_PROCESS = ("nodes", "wifi_nmpc_bringup", "graph_nodes", "[recorder]: recording to ")
 ONE_PROCESS_NODES = ("recorder", "link_emulator", "controller", "plant")  # logs: nodes.log
-# nice value added per process: the recorder is off the control path (nobody waits for
-# it; reliable QoS, it catches up), so it yields the CPU to the solver and the clock
+# nice value added per process in real time: the recorder is off the control path (nobody
+# waits for it; reliable QoS, it catches up), so it yields the CPU to the solver. Not in
+# simulated time: there the graph outruns a niced recorder, whose DDS threads then no longer
+# take in what they are sent (the bag lost 10-20 % of its messages at load ~10)
 NICENESS = {"recorder": 10}
+SIM_NICENESS: dict[str, int] = {}
 _PROGRESS = re.compile(r"progress: (.*)$", re.MULTILINE)
 
 
@@ -221,7 +224,7 @@ def _run_processes(
             if name == ONE_PROCESS[0]:  # each node's log is the process's
                 result.log_paths.update(dict.fromkeys(ONE_PROCESS_NODES, log_path))
             command = [str(executables[name]), "--ros-args", *run.ros_arguments()]
-            niceness = NICENESS.get(name, 0)
+            niceness = (SIM_NICENESS if mode == "sim" else NICENESS).get(name, 0)
             process = start_process(name, command, env=env, log_path=log_path, niceness=niceness)
             started.append(process)
             if not _wait_for_line(process, ready, run.graph.startup_timeout):

@@ -46,6 +46,7 @@ from wifi_nmpc_bringup.config.calibration import (
 from wifi_nmpc_bringup.config.graph import GraphConfig
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.send_instants import SEND_INSTANTS_TOPIC, SEND_INSTANTS_TYPE
 from wifi_nmpc_common.wire import (
     CLOCK_TOPIC,
     CMD_RECEIVED_TOPIC,
@@ -79,6 +80,7 @@ GRAPH_TOPICS = {
     STATUS_TOPIC: "diagnostic_msgs/msg/DiagnosticArray",
     OBSTACLES_TOPIC: "visualization_msgs/msg/MarkerArray",
     REFERENCE_PATH_TOPIC: "nav_msgs/msg/Path",
+    SEND_INSTANTS_TOPIC: SEND_INSTANTS_TYPE,  # simulated time: the lockstep's, to the link
 }
 
 
@@ -154,6 +156,7 @@ def topics_of(graph: GraphConfig, world: WorldConfig | None = None) -> dict[str,
         topics[topic] = COMMAND_TYPES[graph.command]
     if graph.time_mode == "real":
         topics.pop(CLOCK_TOPIC)
+        topics.pop(SEND_INSTANTS_TOPIC)
     if graph.link_odom:
         topics[ODOM_RX_TOPIC] = "nav_msgs/msg/Odometry"
     return topics
@@ -204,6 +207,7 @@ def required_subscribers(
         pairs.append(f"{CMD_RECEIVED_TOPIC}=controller")
     if graph.time_mode == "sim":
         pairs += [f"{CLOCK_TOPIC}={node}" for node in ("controller", "link_emulator", "recorder")]
+        pairs += [f"{SEND_INSTANTS_TOPIC}={node}" for node in ("link_emulator", "recorder")]
     if graph.link_odom:
         pairs += [f"{ODOM_TOPIC}=link_emulator", f"{ODOM_RX_TOPIC}=recorder"]
     moving, perception_link = _feedback(world)
@@ -256,6 +260,9 @@ def node_parameters(
         "links": links,
         # real time: SCHED_FIFO delivery thread where permitted (the node warns otherwise)
         "realtime_priority": 0 if sim else 50,
+        # simulated time: every link's packets are stamped at the lockstep's announced send
+        # instants (no input overflow to count there: the EventsExecutor, ~10x less per callback)
+        **({"lockstep_links": list(links), "executor": "events"} if sim else {}),
         # the controller's TWT advice renegotiates the command link (monitor.apply_advice)
         "follow_twt_advice": advice,
         "advice_tolerance": monitor.advice_tolerance,

@@ -90,7 +90,7 @@ class RecorderNode(Node):
         if topic in self._recordings or not self.settings.wanted(topic):
             return
         cls = message_class(type_name, field=f"type of {topic}")
-        qos = recording_qos(self._offered(topic))
+        qos = recording_qos(self._offered(topic), self.settings.depth)
         subscription = self._raw_subscription(cls, topic, type_name, qos)
         self._recordings[topic] = _Recording(subscription, type_name, qos)
         self.get_logger().info(
@@ -100,7 +100,7 @@ class RecorderNode(Node):
     def _adapt(self, topic: str, recording: _Recording) -> None:
         """Subscribe anew when the publishers' offers call for another QoS (rosbag2's rule)."""
         offered = self._offered(topic)
-        wanted = recording_qos(offered)
+        wanted = recording_qos(offered, self.settings.depth)
         if not offered or wanted == recording.qos:
             return
         self.destroy_subscription(recording.subscription)

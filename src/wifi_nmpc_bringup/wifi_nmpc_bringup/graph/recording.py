@@ -24,6 +24,13 @@ class RecorderConfig(Section):
     )
     discovery_period: float = setting(0.5, "graph discovery period", "s", low=0.05, high=10.0)
     flush_period: float = setting(0.5, "bag flush period", "s", low=0.01, high=60.0)
+    depth: int = setting(
+        10_000,
+        "history depth of each recording subscription: what the recorder buffers per topic "
+        "while it is behind (simulated time outruns it; it catches up, and drains at the end)",
+        low=1,
+        high=1_000_000,
+    )
 
     def check(self, field: str) -> None:
         """An output directory; well-formed expected topics."""
