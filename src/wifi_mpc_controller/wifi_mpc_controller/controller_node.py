@@ -1,6 +1,6 @@
 """ROS 2 node ``controller``: NMPC / delay-compensated NMPC / Tube-MPC at period h.
 
-A timer at h on the node's clock (simulated time with ``use_sim_time``) drives
+Ticks at h on the node's clock (a timer; with ``use_sim_time`` each ``/clock``) drive
 :class:`~wifi_mpc_controller.control_loop.ControlLoop` (the tick rules), which solves
 for each tick's odometry (and the moving discs' state on ``obstacles_topic``) against
 the reference, whose time origin t0 is the stamp of the latched ``reference_path``.
@@ -43,6 +43,7 @@ from wifi_mpc_controller.control_loop import (
 )
 from wifi_mpc_controller.controller import make_controller
 from wifi_mpc_controller.online import node_monitor
+from wifi_mpc_controller.sim_ticks import SimTicks
 from wifi_nmpc_common.ros_node import run_node, take_pending
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
 from wifi_nmpc_common.ros_types import make_qos, qos_profile
@@ -96,7 +97,7 @@ class ControllerNode(Node):
             float(self.config.dt),
             int(self.config.reference_rows) - 1,  # N (+ the wireless plan's lead)
             settings,
-            clock=lambda: self.get_clock().now().nanoseconds,
+            clock=lambda: self._ticks.now(self.get_clock().now().nanoseconds),
             wall=time.monotonic,
             clearance=world.clearance_at,  # status ERROR while the robot is in an obstacle
             moving=moving,
@@ -106,10 +107,8 @@ class ControllerNode(Node):
         self._kind = settings.command_kind
         cmd_type, cmd_qos = msgs.MESSAGE_TYPES[self._kind], make_qos(settings.cmd_reliability, 10)
         self._cmd_pub = self.create_publisher(cmd_type, command_topics(self._kind)[0], cmd_qos)
-        self._status_pub = self.create_publisher(
-            DiagnosticArray, STATUS_TOPIC, qos_profile(STATUS_QOS)
-        )
-        odom_qos = make_qos(settings.odom_reliability, 10)
+        status_qos, odom_qos = qos_profile(STATUS_QOS), make_qos(settings.odom_reliability, 10)
+        self._status_pub = self.create_publisher(DiagnosticArray, STATUS_TOPIC, status_qos)
         sub = self.create_subscription
         self._subs = [sub(Odometry, settings.odom_topic, self._on_odom, odom_qos)]
         if moving is not None:  # the moving discs' state (plant, or the perception link)
@@ -117,15 +116,16 @@ class ControllerNode(Node):
             on = self._on_obstacles
             self._subs.append(sub(MultiDOFJointTrajectory, settings.obstacles_topic, on, qos))
         sub(Path, REFERENCE_PATH_TOPIC, self._on_path, qos_profile(LATCHED_QOS))
-        self.create_timer(self.config.dt, self._on_timer)
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.005, lambda: self._do(self.loop.on_wait_check()), clock=steady)
-        # commands waiting for their send time (send_offset > 0) leave from the /clock
-        # callback in simulated time (exact), from a 1 ms timer on the wall clock otherwise
-        if use_sim_time(self):
+        self._ticks = SimTicks(round(self.config.dt * NS))
+        if use_sim_time(self):  # ticks and due commands from /clock (sim_ticks), else timers
+            self.executor_kind = "events"
             self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, qos_profile(CLOCK_QOS))
-        elif settings.send_offset > 0.0:
-            self.create_timer(0.001, self._on_send_timer, clock=steady)
+        else:
+            self.create_timer(self.config.dt, self._on_timer)
+            if settings.send_offset > 0.0:
+                self.create_timer(0.001, self._on_send_timer, clock=steady)
         self._do(ready_logs(self.config, self.controller.margins.to_dict()))
 
     def _matched(self) -> bool:
@@ -168,7 +168,9 @@ class ControllerNode(Node):
         self.online.echoed(m.twist.linear.x, m.twist.angular.z, stamp_to_ns(m.header.stamp) / NS)
 
     def _on_clock(self, message: Clock) -> None:
-        self._do(self.loop.on_clock(stamp_to_ns(message.clock), self._matched()))
+        if self._ticks.on_clock(stamp_to_ns(message.clock)):  # as the timer at h would fire
+            self._on_timer()
+        self._do(self.loop.on_clock(self._ticks.now_ns, self._matched()))
 
     def _on_send_timer(self) -> None:
         self._do(self.loop.on_clock(self.get_clock().now().nanoseconds, self._matched()))
@@ -178,7 +180,7 @@ class ControllerNode(Node):
             match action:
                 case SendCommand(v=v, omega=omega):
                     self._cmd_pub.publish(msgs.command_message(self._kind, action, self.config.dt))
-                    now = self.get_clock().now().nanoseconds / NS
+                    now = self._ticks.now(self.get_clock().now().nanoseconds) / NS
                     self.online.sent(self.loop.ticks, now, (v, omega))
                 case PublishStatus(status=status, level=level, message=text):
                     values = self.online.tick_status(status.tick_ns / NS)
