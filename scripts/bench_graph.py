@@ -145,6 +145,8 @@ class GraphFigures:
     cpu: dict[str, float]  # [%]
     load: tuple[float, float]  # 1-min load average before, after
     waits: str  # the plant's "waits per tick [ms]: ..." (where the wall time goes)
+    bag_states: int = 0  # tick states in the bag (a recorder that lost messages: fewer)
+    steps: int = 0  # ticks of the run
 
     @property
     def speed(self) -> float:
@@ -230,6 +232,8 @@ def run_once(
         cpu=sampler.shares(),
         load=(load_before, os.getloadavg()[0]),
         waits=waits.group(0) if waits else "waits per tick [ms]: (not in the log)",
+        bag_states=len(analysis.states),
+        steps=steps,
     )
 
 
@@ -298,9 +302,11 @@ def report(figures: GraphFigures, label: str) -> str:
         f"{_mark(figures.speed >= SPEED_TARGET)}); with discovery (orchestrate's wall) "
         f"{figures.wall_time:.2f} s, {figures.robot_time / figures.wall_time:.2f}x"
     )
+    complete = figures.bag_states >= figures.steps
     rows.append(
         f"graph==batch: max |state diff| {figures.state_diff:.2e} m (target < {EXACT_TARGET:g}: "
-        f"{_mark(figures.state_diff < EXACT_TARGET)})"
+        f"{_mark(figures.state_diff < EXACT_TARGET)}); bag {figures.bag_states} of "
+        f"{figures.steps} tick states{'' if complete else ' (INCOMPLETE: the diff is by index)'}"
     )
     rows.append(figures.waits)
     cpu = figures.cpu
@@ -320,6 +326,21 @@ def compare(base: GraphFigures, new: GraphFigures) -> str:
         f"one process / separate processes (same run): speed {new.speed / base.speed:.2f}x, "
         f"solve median {nm / bm:.2f}, solve P99 {np99 / bp:.2f}, "
         f"CPU sum {sum(new.cpu.values()) / max(sum(base.cpu.values()), 1e-9):.2f}"
+    )
+
+
+def headline(runs: dict[str, GraphFigures]) -> str:
+    """The real-time factor of each mode of this run against the target, in one line."""
+    parts = [
+        f"{name} {runs[mode].speed:.2f}x ({_mark(runs[mode].speed >= SPEED_TARGET)}, "
+        f"exact: {_mark(runs[mode].state_diff < EXACT_TARGET)})"
+        for mode, name in (("separate", "four processes"), ("one", "one process"))
+        if mode in runs
+    ]
+    load = max(f.load[1] for f in runs.values())
+    return (
+        f"real-time factor (target >= {SPEED_TARGET:g}x, same run, load <= {load:.1f}): "
+        + "; ".join(parts)
     )
 
 
@@ -356,6 +377,7 @@ def main(argv: list[str] | None = None) -> int:
         print(report(figures, MODES[mode]))
     if len(runs) == 2:
         print(compare(runs["separate"], runs["one"]))
+    print(headline(runs))
     return 0
 
 

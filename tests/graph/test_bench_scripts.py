@@ -50,6 +50,9 @@ def test_bench_graph_quick_prints_finite_figures(ros_env: dict[str, str]) -> Non
     assert len(shares) == 4  # separate processes
     _finite(rf"graph_nodes {_NUMBER} %", out)  # one process
     _finite(rf"one process / separate processes \(same run\): speed {_NUMBER}x", out)
+    _finite(rf"real-time factor \(target >= 10x, .*\): four processes {_NUMBER}x", out)
+    _finite(rf"; one process {_NUMBER}x", out)
+    assert len(_finite(rf"bag {_NUMBER} of {_NUMBER} tick states", out)) == 4
 
 
 def test_bench_link_emulator_quick_prints_finite_figures(ros_env: dict[str, str]) -> None:

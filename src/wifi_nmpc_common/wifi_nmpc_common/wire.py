@@ -498,7 +498,7 @@ def read_obstacles(
 
 # -- QoS (the profiles as plain values: wifi_nmpc_common.qos) -------------------------------
 LATCHED_QOS = QosSpec("reliable", 1, "transient_local")  # /reference_path, /obstacles
-STATUS_QOS = QosSpec("reliable", 100)  # /controller/status
-CLOCK_QOS = QosSpec("reliable", 100)  # /clock
+STATUS_QOS = QosSpec("reliable", 1000)  # /controller/status (deep: a recorder may lag)
+CLOCK_QOS = QosSpec("reliable", 1000)  # /clock (the lockstep's: 3 per tick of S2)
 LATENCY_QOS = QosSpec("reliable", 1000)  # /wifi/latency
 MOVING_OBSTACLES_QOS = QosSpec("reliable", 100)  # obstacles/state
