@@ -355,3 +355,26 @@ def test_every_command_and_flow_message_is_announced_with_its_number_and_instant
     odometry = [(a.count, a.time_ns) for a in announced if a.link_index == 1]
     assert commands == [(k, k * H + SEND) for k in range(3)]
     assert odometry == [(k, k * H) for k in range(4)]
+
+
+def test_a_status_after_its_timeout_announces_its_command_at_once_keeping_the_numbering() -> None:
+    """A late status (its wait timed out): the command is announced when the status comes,
+    so packet n at the link still pairs with announcement n (no cascade of timeouts)."""
+    lockstep, _ = _started()
+    _status(lockstep, 0)
+    lockstep.step(0.0)  # send of command 0
+    lockstep.on_record(0, 0, None)
+    while lockstep.waiting != Wait("status", 1):  # the odometry instants, then tick 1
+        lockstep.step(0.0)
+    actions = lockstep.step(2.5)  # no status of tick 1 within the timeout: going on
+    assert any(isinstance(a, Warn) for a in actions)
+    now = lockstep.now_ns
+    _status(lockstep, 1)  # late: the controller sends command 1 now
+    assert lockstep.due(2.6)
+    late = [a for a in lockstep.step(2.6) if isinstance(a, AnnounceSend)]
+    assert late == [AnnounceSend(0, 1, now)]
+    lockstep.on_record(0, 1, None)
+    while lockstep.waiting != Wait("status", 2):
+        lockstep.step(2.7)
+    _status(lockstep, 2)
+    assert AnnounceSend(0, 2, 2 * H + SEND) in lockstep.step(2.8)  # command 2 is number 2

@@ -163,6 +163,8 @@ class Lockstep:
         self.timeouts = 0  # waits that ended by their timeout (the run is not lockstep then)
         self._pending_send: tuple[int, int] | None = None  # (send time [ns], tick)
         self._sends = 0  # commands sent so far (their send instants announced)
+        self._given_up: set[int] = set()  # ticks whose status wait timed out
+        self._late: list[Action] = []  # announcements of late commands, for the next step
 
     @property
     def started(self) -> bool:
@@ -186,10 +188,20 @@ class Lockstep:
 
     def on_status(self, tick: int, send_ns: int | None) -> None:
         """The controller reported tick ``tick``, its command leaving at ``send_ns`` [ns]
-        (None: a tick skipped without odometry, nothing sent)."""
+        (None: a tick skipped without odometry, nothing sent).
+
+        A status that comes after its wait timed out: its command leaves late, its send
+        instant is announced at once (the link pairs packets and instants by number).
+        """
         self._last_status_tick = max(self._last_status_tick, tick)
-        if send_ns is not None:
-            self._statuses_seen += 1  # one per command sent
+        if send_ns is None:
+            return
+        self._statuses_seen += 1  # one per command sent
+        if tick in self._given_up:
+            self._given_up.discard(tick)
+            self._late.append(AnnounceSend(CMD_LINK, self._sends, max(send_ns, self._now_ns)))
+            self._sends += 1
+        else:
             self._status_send_ns[tick] = send_ns
 
     def on_record(self, link_index: int, seq: int, delivery_ns: int | None) -> list[Action]:
@@ -240,7 +252,8 @@ class Lockstep:
         """After the start: a :meth:`step` at wall time ``wall`` [s] acts (no need to poll)."""
         if not self._started or self._finished:
             return False
-        return self._wait_done() or wall >= self._wait_deadline or self._repeat_due(wall)
+        done = self._wait_done() or bool(self._late)
+        return done or wall >= self._wait_deadline or self._repeat_due(wall)
 
     def _repeat_due(self, wall: float) -> bool:
         """The handshake publishes clock and odometry 0 again (the controller has not answered)."""
@@ -268,6 +281,7 @@ class Lockstep:
             actions += self._start(wall)
         if self._finished:
             return actions
+        actions, self._late = actions + self._late, []  # late commands' send instants
         if self._repeat_due(wall):
             # handshake: keep clock 0 (and odometry 0 unless it crosses the link: a repeat
             # would draw from its stream) coming until the controller answered tick 0
@@ -358,6 +372,8 @@ class Lockstep:
             return
         if waiting.kind == "delivery":
             self._cmds_received = max(self._cmds_received, waiting.value)
+        if waiting.kind == "status" and self._last_status_tick < waiting.value:
+            self._given_up.add(waiting.value)
         if waiting.kind != "record":
             for flow in self._flows.values():
                 flow.give_up()

@@ -31,11 +31,11 @@ Timers on the simulated clock (the controller's tick) fire on each ``/clock``
 jump past their due time under the EventsExecutor in this rclpy (tested:
 ``tests/graph/test_one_process.py``).
 
-The same ordering makes the link emulator's ``sim_settle`` unnecessary: the
-``/clock`` of a send is in the link's queue (delivered in the plant's ``publish``)
-before the controller is even called back with it, so the link's drain of its
-``/clock`` queue always finds it. ``sim_settle`` is set to 0 here
-(:data:`OVERRIDES`, after the params file); graph == batch stays exact.
+The link stamps each packet at the send instant the plant's lockstep announces
+(``lockstep/send_instants``), as in four processes; ``sim_settle`` (the wait of a
+packet of a link the lockstep does not announce) is set to 0 here (:data:`OVERRIDES`,
+after the params file): the ``/clock`` of a send is in the link's queue (delivered in
+the plant's ``publish``) before the controller is even called back with it.
 """
 
 from __future__ import annotations
