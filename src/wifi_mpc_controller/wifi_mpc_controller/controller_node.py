@@ -1,19 +1,19 @@
 """ROS 2 node ``controller``: NMPC / delay-compensated NMPC / Tube-MPC at period h.
 
-A timer at h on the node's clock (simulated time with ``use_sim_time``) drives
-:class:`~wifi_mpc_controller.control_loop.ControlLoop` (the tick rules), which solves for
-each tick's odometry (the moving discs' state on ``obstacles_topic``; with ``playback:
-acknowledged`` the plan echoes on ``plant/cmd_received``, :mod:`.plan_reports`) against
-the reference, whose time origin t0 is the stamp of the latched ``reference_path``.
+Ticks at h on the node's clock (a timer; with ``use_sim_time`` each ``/clock``) drive
+:class:`~wifi_mpc_controller.control_loop.ControlLoop` (the tick rules), which solves for each
+tick's odometry (the moving discs' state on ``obstacles_topic``; with ``playback:
+acknowledged`` the plan echoes on ``plant/cmd_received``, :mod:`.plan_reports`) against the
+reference, whose time origin t0 is the stamp of the latched ``reference_path``.
 
-Out: the command (``command_kind``, :data:`wifi_nmpc_common.wire.COMMAND_KINDS`:
-Twist / TwistStamped on ``wifi/cmd_vel_tx`` or the plan on ``wifi/plan_tx``), sent
-``send_offset`` [s] after the tick on the node clock (0: at once), and one
-``controller/status`` (diagnostic_msgs/DiagnosticArray) per tick: header stamp = tick
-time, one status ``controller`` (level and message: :func:`.control_loop.tick_level`;
-keys :class:`wifi_nmpc_common.wire.StatusKey`); with section ``monitor``
-enabled a second status ``latency_monitor`` (:class:`~wifi_nmpc_common.monitor_wire.MonitorKey`)
-from :class:`~wifi_mpc_controller.online.OnlineMonitor`.
+Out: the command (``command_kind``, :data:`wifi_nmpc_common.wire.COMMAND_KINDS`: Twist /
+TwistStamped on ``wifi/cmd_vel_tx`` or the plan on ``wifi/plan_tx``), sent ``send_offset`` [s]
+after the tick on the node clock (0: at once), and one ``controller/status``
+(diagnostic_msgs/DiagnosticArray) per tick: header stamp = tick time, one status ``controller``
+(level and message: :func:`.control_loop.tick_level`; keys
+:class:`wifi_nmpc_common.wire.StatusKey`); with section ``monitor`` enabled a second status
+``latency_monitor`` (:class:`~wifi_nmpc_common.monitor_wire.MonitorKey`) from
+:class:`~wifi_mpc_controller.online.OnlineMonitor`.
 """
 
 from __future__ import annotations
@@ -45,6 +45,7 @@ from wifi_mpc_controller.control_loop import (
 from wifi_mpc_controller.controller import make_controller
 from wifi_mpc_controller.online import node_monitor
 from wifi_mpc_controller.plan_reports import plan_reports
+from wifi_mpc_controller.sim_ticks import SimTicks
 from wifi_nmpc_common.ros_node import run_node, take_pending
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
 from wifi_nmpc_common.ros_types import make_qos, qos_profile
@@ -97,7 +98,7 @@ class ControllerNode(Node):
             float(self.config.dt),
             int(self.config.reference_rows) - 1,  # N (+ the wireless plan's lead)
             settings,
-            clock=lambda: self.get_clock().now().nanoseconds,
+            clock=lambda: self._ticks.now(self.get_clock().now().nanoseconds),
             wall=time.monotonic,
             clearance=world.clearance_at,  # status ERROR while the robot is in an obstacle
             moving=moving,
@@ -106,9 +107,8 @@ class ControllerNode(Node):
         self._kind = settings.command_kind
         cmd_type, cmd_qos = msgs.MESSAGE_TYPES[self._kind], make_qos(settings.cmd_reliability, 10)
         self._cmd_pub = self.create_publisher(cmd_type, command_topics(self._kind)[0], cmd_qos)
-        status_qos = qos_profile(STATUS_QOS)
+        status_qos, odom_qos = qos_profile(STATUS_QOS), make_qos(settings.odom_reliability, 10)
         self._status_pub = self.create_publisher(DiagnosticArray, STATUS_TOPIC, status_qos)
-        odom_qos = make_qos(settings.odom_reliability, 10)
         self._subs = [sub(TwistStamped, CMD_RECEIVED_TOPIC, self._on_echo, 100)] if echoes else []
         self._subs.append(sub(Odometry, settings.odom_topic, self._on_odom, odom_qos))
         if moving is not None:  # the moving discs' state (plant, or the perception link)
@@ -116,15 +116,16 @@ class ControllerNode(Node):
             on = self._on_obstacles
             self._subs.append(sub(MultiDOFJointTrajectory, settings.obstacles_topic, on, qos))
         sub(Path, REFERENCE_PATH_TOPIC, self._on_path, qos_profile(LATCHED_QOS))
-        self.create_timer(self.config.dt, self._on_timer)
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.005, lambda: self._do(self.loop.on_wait_check()), clock=steady)
-        # commands waiting for their send time (send_offset > 0) leave from the /clock
-        # callback in simulated time (exact), from a 1 ms timer on the wall clock otherwise
-        if use_sim_time(self):
+        self._ticks = SimTicks(round(self.config.dt * NS))
+        if use_sim_time(self):  # ticks and due commands from /clock (sim_ticks), else timers
+            self.executor_kind = "events"
             self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, qos_profile(CLOCK_QOS))
-        elif settings.send_offset > 0.0:
-            self.create_timer(0.001, self._on_send_timer, clock=steady)
+        else:
+            self.create_timer(self.config.dt, self._on_timer)
+            if settings.send_offset > 0.0:
+                self.create_timer(0.001, self._on_send_timer, clock=steady)
         self._do(ready_logs(self.config, self.controller.margins.to_dict()))
 
     def _matched(self) -> bool:
@@ -144,8 +145,7 @@ class ControllerNode(Node):
     def _on_odom(self, message: Odometry) -> None:
         pose = message.pose.pose
         state = np.array([pose.position.x, pose.position.y, yaw_of(pose.orientation)])
-        stamp = stamp_to_ns(message.header.stamp)
-        self._do(self.loop.on_odometry(stamp, state, self._matched()))
+        self._do(self.loop.on_odometry(stamp_to_ns(message.header.stamp), state, self._matched()))
 
     def _on_obstacles(self, message: MultiDOFJointTrajectory) -> None:
         try:
@@ -156,8 +156,7 @@ class ControllerNode(Node):
         self._do(self.loop.on_obstacles(stamp, np.array(centres), np.array(velocities)))
 
     def _on_timer(self) -> None:
-        # first every odometry and obstacle state already delivered (the executor would
-        # run this timer before their callbacks): the tick sees all that came before it
+        # first all delivered messages (the executor may run us first): the tick sees them
         for subscription in self._subs:
             for message in take_pending(subscription):
                 subscription.callback(message)
@@ -169,7 +168,9 @@ class ControllerNode(Node):
         self.loop.on_echo(v, omega, arrival_ns)
 
     def _on_clock(self, message: Clock) -> None:
-        self._do(self.loop.on_clock(stamp_to_ns(message.clock), self._matched()))
+        if self._ticks.on_clock(stamp_to_ns(message.clock)):  # as the timer at h would fire
+            self._on_timer()
+        self._do(self.loop.on_clock(self._ticks.now_ns, self._matched()))
 
     def _on_send_timer(self) -> None:
         self._do(self.loop.on_clock(self.get_clock().now().nanoseconds, self._matched()))
@@ -179,7 +180,7 @@ class ControllerNode(Node):
             match action:
                 case SendCommand(v=v, omega=omega):
                     self._cmd_pub.publish(msgs.command_message(self._kind, action, self.config.dt))
-                    now = self.get_clock().now().nanoseconds / NS
+                    now = self._ticks.now(self.get_clock().now().nanoseconds) / NS
                     self.online.sent(self.loop.ticks, now, (v, omega))
                 case PublishStatus(status=status, level=level, message=text):
                     values = self.online.tick_status(status.tick_ns / NS)
