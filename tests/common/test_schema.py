@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from unicycle_sim.plant import PlantConfig
-from unicycle_sim.plant_driver import PlantNodeConfig
+from unicycle_sim.plant_settings import PlantNodeConfig
 from wifi6_link_emulator.access import AccessConfig
 from wifi6_link_emulator.config import (
     BurstConfig,

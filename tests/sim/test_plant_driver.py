@@ -22,10 +22,10 @@ from unicycle_sim.lockstep import Lockstep, Wait
 from unicycle_sim.plant import PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import (
     PlantDriver,
-    PlantNodeConfig,
     reference_poses,
     twist_problem,
 )
+from unicycle_sim.plant_settings import PlantNodeConfig
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.wire import NS

@@ -6,7 +6,8 @@ import pytest
 
 from unicycle_sim.lockstep import Lockstep
 from unicycle_sim.plant import PlantConfig, UnicyclePlant
-from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig
+from unicycle_sim.plant_driver import PlantDriver
+from unicycle_sim.plant_settings import PlantNodeConfig
 from unicycle_sim.wait_profile import WaitProfile
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.wire import NS

@@ -28,7 +28,8 @@ from unicycle_sim import plant_driver as drv
 from unicycle_sim import ros_messages as msgs
 from unicycle_sim.lockstep import Lockstep
 from unicycle_sim.plant import FloatArray, PlantConfig, UnicyclePlant
-from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig
+from unicycle_sim.plant_driver import PlantDriver
+from unicycle_sim.plant_settings import PlantNodeConfig
 from wifi_nmpc_common import send_instants as sends
 from wifi_nmpc_common import wire
 from wifi_nmpc_common.rng import child_rng

@@ -14,7 +14,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from unicycle_sim.plant import FloatArray
-from unicycle_sim.plant_driver import PlantDriver, PlantNodeConfig, reference_poses
+from unicycle_sim.plant_driver import PlantDriver, reference_poses
+from unicycle_sim.plant_settings import PlantNodeConfig
 from wifi_nmpc_common import wire
 from wifi_nmpc_common.ros_types import time_msg
 from wifi_nmpc_common.world.moving import ObstacleObservation

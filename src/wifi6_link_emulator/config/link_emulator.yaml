@@ -9,10 +9,11 @@ link_emulator:
     record_topic: wifi/latency   # per-packet records (std_msgs/Float64MultiArray)
     wait_for_record_subscribers: 0   # [-] no hop takes input before the records matched this many
     max_queue: 10000             # [-] packets in flight before new ones are dropped
-    lockstep_links: []           # simulated time: links stamped at the lockstep's announced send instants
+    lockstep_links: [""]         # simulated time: links stamped at the lockstep's announced send instants ([""]: none; rcl's parser refuses [])
     sim_settle: 0.002            # [s] simulated time, other links: wall wait before stamping with the clock
     max_clock_step: 1.0          # [s] simulated time: largest /clock step (larger, or back: exit 1)
-    realtime_priority: 0         # [-] real time: SCHED_FIFO priority of the delivery thread (0: off)
+    realtime_priority: 0         # [-] real time: SCHED_FIFO priority of the delivery and input threads (0: off)
+    warm_tables: false           # real time: build every access table of the command link before the inputs open
     executor: single             # rclpy executor, single | events (events: no input-overflow count)
     follow_twt_advice: false     # renegotiate the command link's TWT to the controller's advice
     advice_tolerance: 0.002      # [s] advice this close to the schedule in force is ignored
