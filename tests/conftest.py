@@ -10,11 +10,13 @@ test's domain, shut down at teardown.
 
 from __future__ import annotations
 
+import importlib.util
 import itertools
 import os
 import sys
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import pytest
@@ -161,3 +163,28 @@ def ros_probe(ros_domain_id: int) -> Iterator[RosProbe]:
         yield probe
     finally:
         probe.close()
+
+
+ScriptLoader = Callable[[str], ModuleType]
+
+
+@pytest.fixture(scope="session")
+def load_script() -> ScriptLoader:
+    """A loader of ``scripts/<name>.py`` as a module (scripts/ on ``sys.path`` for the
+    scripts that import a sibling; registered in ``sys.modules``, where dataclasses look
+    their module up)."""
+    scripts = Path(__file__).resolve().parents[1] / "scripts"
+
+    def load(name: str) -> ModuleType:
+        if name in sys.modules:
+            return sys.modules[name]
+        if str(scripts) not in sys.path:
+            sys.path.insert(0, str(scripts))
+        spec = importlib.util.spec_from_file_location(name, scripts / f"{name}.py")
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        return module
+
+    return load

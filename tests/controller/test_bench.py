@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 
@@ -13,17 +12,8 @@ import pytest
 SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 
 
-def load_script(name: str = "bench_controller") -> ModuleType:
-    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_short_benchmark_reports_every_backend() -> None:
-    bench = load_script()
+def test_short_benchmark_reports_every_backend(load_script: Callable[[str], ModuleType]) -> None:
+    bench = load_script("bench_controller")
     figures = bench.benchmark(["rti", "ipopt"], steps=5, repeats=2)
     assert [f.backend for f in figures] == ["rti", "ipopt"]
     for f in figures:
@@ -36,7 +26,9 @@ def test_short_benchmark_reports_every_backend() -> None:
     assert verdict.startswith("target, backend rti: raw P99") and "below IPOPT's raw P99" in verdict
 
 
-def test_horizon_scaling_runs_each_horizon_in_a_fresh_process() -> None:
+def test_horizon_scaling_runs_each_horizon_in_a_fresh_process(
+    load_script: Callable[[str], ModuleType],
+) -> None:
     bench = load_script("bench_horizon")
     points = bench.horizon_scaling([4, 16], steps=3, overrides={})
     assert [p.horizon for p in points] == [4, 16]
@@ -57,20 +49,26 @@ def test_horizon_scaling_runs_each_horizon_in_a_fresh_process() -> None:
         ["--idle", "-1"],
     ],
 )
-def test_bad_arguments_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
-    assert load_script().main(argv) == 2
+def test_bad_arguments_exit_2(
+    argv: list[str], capsys: pytest.CaptureFixture[str], load_script: Callable[[str], ModuleType]
+) -> None:
+    assert load_script("bench_controller").main(argv) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize("argv", [["--horizons", "10,x"], ["--horizons", "0,10"], ["--steps", "0"]])
-def test_bad_horizon_arguments_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_horizon_arguments_exit_2(
+    argv: list[str], capsys: pytest.CaptureFixture[str], load_script: Callable[[str], ModuleType]
+) -> None:
     assert load_script("bench_horizon").main(argv) == 2
     error = capsys.readouterr().err.strip()
     assert error.startswith("bench_horizon: ") and len(error.splitlines()) == 1
 
 
-def test_wireless_table_prints_both_ratios_against_the_target() -> None:
-    bench = load_script()
+def test_wireless_table_prints_both_ratios_against_the_target(
+    load_script: Callable[[str], ModuleType],
+) -> None:
+    bench = load_script("bench_controller")
 
     def figures(median: float, p99: float) -> object:
         return bench.BackendFigures("rti", median, p99, 2 * p99, p99, 0.2, 0.0, 0)
@@ -82,8 +80,10 @@ def test_wireless_table_prints_both_ratios_against_the_target() -> None:
     assert row.split()[-2:] == ["yes", "NO"]
 
 
-def test_standard_must_be_a_standard_nmpc(capsys: pytest.CaptureFixture[str]) -> None:
+def test_standard_must_be_a_standard_nmpc(
+    capsys: pytest.CaptureFixture[str], load_script: Callable[[str], ModuleType]
+) -> None:
     argv = ["--standard", "stress/wireless_aware", "--backends", "rti"]
-    assert load_script().main(argv) == 2
+    assert load_script("bench_controller").main(argv) == 2
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "not variant nmpc" in error[0]

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
 import re
 import subprocess
-import sys
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 
@@ -14,16 +13,9 @@ import pytest
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "bench_monitor.py"
 
 
-def load_script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("bench_monitor", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_before_and_now_find_the_same_switch(capsys: pytest.CaptureFixture) -> None:
+def test_before_and_now_find_the_same_switch(
+    capsys: pytest.CaptureFixture, load_script: Callable[[str], ModuleType]
+) -> None:
     found = subprocess.run(
         ["git", "-C", str(SCRIPT.parent), "cat-file", "-t", "05f2450"],
         capture_output=True,
@@ -31,7 +23,7 @@ def test_before_and_now_find_the_same_switch(capsys: pytest.CaptureFixture) -> N
     )
     if found.returncode != 0:
         pytest.skip("no git history with revision 05f2450 (an exported tree)")
-    bench = load_script()
+    bench = load_script("bench_monitor")
     # the revision before issue 12's session 2 still has the old monitor
     assert bench.main(["--ticks", "120", "--repeats", "1", "--before", "05f2450"]) == 0
     out = capsys.readouterr().out
@@ -43,7 +35,9 @@ def test_before_and_now_find_the_same_switch(capsys: pytest.CaptureFixture) -> N
     assert "before/now (same run)" in out
 
 
-def test_bad_arguments_exit_two(capsys: pytest.CaptureFixture) -> None:
-    bench = load_script()
+def test_bad_arguments_exit_two(
+    capsys: pytest.CaptureFixture, load_script: Callable[[str], ModuleType]
+) -> None:
+    bench = load_script("bench_monitor")
     assert bench.main(["--ticks", "5"]) == 2
     assert "--ticks" in capsys.readouterr().err

@@ -3,9 +3,8 @@ and the comparison script finds a changed result."""
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 
@@ -101,17 +100,8 @@ def test_clip_inputs_is_np_clip() -> None:
     assert np.array_equal(got, expected) and np.array_equal(np.signbit(got), np.signbit(expected))
 
 
-def _load_compare() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("compare_controller", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_the_comparison_finds_a_changed_result() -> None:
-    compare = _load_compare()
+def test_the_comparison_finds_a_changed_result(load_script: Callable[[str], ModuleType]) -> None:
+    compare = load_script("compare_controller")
     calls, states, counters = compare._reference_loop({}, 3)
     same = ([dict(call) for call in calls], states.copy(), dict(counters))
     for call in same[0]:
