@@ -27,7 +27,7 @@ from unicycle_sim import actions as act
 from unicycle_sim import plant_driver as drv
 from unicycle_sim import ros_messages as msgs
 from unicycle_sim.lockstep import Lockstep
-from unicycle_sim.plant import FloatArray, PlantConfig, UnicyclePlant
+from unicycle_sim.plant import PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import PlantDriver
 from unicycle_sim.plant_settings import PlantNodeConfig
 from wifi_nmpc_common import send_instants as sends
@@ -118,10 +118,6 @@ class PlantNode(Node):
         step = self.driver.lockstep
         return self.get_clock().now().nanoseconds if step is None else step.now_ns
 
-    def _odometry(self, state: FloatArray, ns: int) -> Odometry:
-        s, applied = self.settings, self.driver.plant.applied_input
-        return msgs.odometry_message(state, applied, ns, s.frame_id, s.child_frame_id)
-
     def _publish_world(self) -> None:
         started, t0_ns = self.driver.started, self.driver.t0_ns
         stamp = time_msg(t0_ns if started else self._now_ns())  # markers: any time
@@ -167,7 +163,9 @@ class PlantNode(Node):
                 case act.PublishOdometry(time_ns=ns):
                     _, measured = self.driver.odometry_at(ns)  # the truth: every input's too
                     msgs.publish_ground_truth(self._truth_pub, self.driver, ns, self.settings)
-                    self._odom_pub.publish(self._odometry(measured, ns))
+                    self._odom_pub.publish(
+                        msgs.measured_odometry(self.driver, measured, ns, self.settings)
+                    )
                 case act.PublishObstacles(time_ns=ns):
                     seen, frame = self.driver.obstacle_state(ns), self.settings.frame_id
                     self._moving_pub.publish(msgs.obstacles_state(ns, frame, seen))

@@ -40,6 +40,15 @@ def odometry_message(
     return message
 
 
+def measured_odometry(
+    driver: PlantDriver, measured: FloatArray, ns: int, settings: PlantNodeConfig
+) -> Odometry:
+    """``odom`` at ``ns`` [ns]: the measured pose ``measured`` (from
+    ``driver.odometry_at(ns)``) with the input in effect as its twist."""
+    frames = (settings.frame_id, settings.child_frame_id)
+    return odometry_message(measured, driver.plant.applied_input, ns, *frames)
+
+
 def publish_ground_truth(
     publisher: Publisher, driver: PlantDriver, ns: int, settings: PlantNodeConfig
 ) -> None:
