@@ -14,6 +14,7 @@ import importlib.util
 import itertools
 import os
 import sys
+import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from types import ModuleType
@@ -188,3 +189,21 @@ def load_script() -> ScriptLoader:
         return module
 
     return load
+
+
+WaitFor = Callable[[Callable[[], object], float, str], None]
+
+
+@pytest.fixture(scope="session")
+def wait_for() -> WaitFor:
+    """``wait_for(predicate, timeout, what)``: poll ``predicate`` every 50 ms until it is
+    true; AssertionError naming ``what`` after ``timeout`` [s]."""
+
+    def wait(predicate: Callable[[], object], timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out waiting for {what}")
+            time.sleep(0.05)
+
+    return wait

@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -98,14 +99,6 @@ while rclpy.ok():
 """
 
 
-def _wait_for(predicate, timeout: float, what: str) -> None:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.1)
-
-
 def _alive(pids: set[int]) -> set[int]:
     alive = set()
     for pid in pids:
@@ -136,12 +129,15 @@ def _log(tmp_path: Path) -> str:
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
 def test_stop_signal_to_orchestrate_stops_every_child_and_closes_the_bag(
-    sig: signal.Signals, tmp_path: Path, ros_env: dict[str, str]
+    sig: signal.Signals,
+    tmp_path: Path,
+    ros_env: dict[str, str],
+    wait_for: Callable[[Callable[[], object], float, str], None],
 ) -> None:
     # no --domain-id: the run picks a free domain of its own
     run = _orchestrate(tmp_path, ros_env, "S2", "--duration", "60", "--output", str(tmp_path))
     try:
-        _wait_for(lambda: "plant up" in _log(tmp_path), 120.0, "the graph to come up")
+        wait_for(lambda: "plant up" in _log(tmp_path), 120.0, "the graph to come up")
         children = process_tree([run.pid]) - {run.pid}
         assert len(children) >= 4  # recorder, link, controller, plant
         run.send_signal(sig)
@@ -155,7 +151,9 @@ def test_stop_signal_to_orchestrate_stops_every_child_and_closes_the_bag(
     assert len(bags) == 1 and (bags[0] / "metadata.yaml").is_file()  # closed as by Ctrl-C
 
 
-def test_sigterm_to_experiment_stops_its_workers(tmp_path: Path) -> None:
+def test_sigterm_to_experiment_stops_its_workers(
+    tmp_path: Path, wait_for: Callable[[Callable[[], object], float, str], None]
+) -> None:
     run = subprocess.Popen(
         # long enough (about 10^5 solves) that the signal always finds it running
         [sys.executable, "-m", "wifi_nmpc_bringup.experiments.run", "--scenarios", "S2",
@@ -164,7 +162,7 @@ def test_sigterm_to_experiment_stops_its_workers(tmp_path: Path) -> None:
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
     )  # fmt: skip
     try:
-        _wait_for(lambda: len(process_tree([run.pid])) >= 3, 60.0, "the workers")
+        wait_for(lambda: len(process_tree([run.pid])) >= 3, 60.0, "the workers")
         workers = process_tree([run.pid]) - {run.pid}
         time.sleep(1.0)  # the workers are busy (calibration, rollouts)
         run.send_signal(signal.SIGTERM)
@@ -174,16 +172,20 @@ def test_sigterm_to_experiment_stops_its_workers(tmp_path: Path) -> None:
             os.killpg(run.pid, signal.SIGKILL)
     assert run.returncode == 130, err
     assert "Traceback" not in err
-    _wait_for(lambda: not _alive(workers), 10.0, "the workers to end")
+    wait_for(lambda: not _alive(workers), 10.0, "the workers to end")
 
 
 def test_a_domain_with_foreign_participants_is_refused(
-    processes: ProcessPool, tmp_path: Path, watched_env: dict[str, str], watched_domain: int
+    processes: ProcessPool,
+    tmp_path: Path,
+    watched_env: dict[str, str],
+    watched_domain: int,
+    wait_for: Callable[[Callable[[], object], float, str], None],
 ) -> None:
     foreign = processes.start(
         "foreign", [sys.executable, "-c", _PUBLISHER, "idle"], ROS_DOMAIN_ID=str(watched_domain)
     )
-    _wait_for(lambda: "forger ready" in foreign.log_text(), 30.0, "the foreign participant")
+    wait_for(lambda: "forger ready" in foreign.log_text(), 30.0, "the foreign participant")
     done = subprocess.run(
         [sys.executable, "-m", "wifi_nmpc_bringup.graph.orchestrate", "S2", "--duration", "2",
          "--output", str(tmp_path), "--domain-id", str(watched_domain)],
@@ -196,7 +198,12 @@ def test_a_domain_with_foreign_participants_is_refused(
 
 @pytest.mark.parametrize(("low", "high"), [(101, 214), (215, 232)])
 def test_a_foreign_participant_on_a_domain_above_100_is_refused(
-    low: int, high: int, processes: ProcessPool, tmp_path: Path, ros_env: dict[str, str]
+    low: int,
+    high: int,
+    processes: ProcessPool,
+    tmp_path: Path,
+    ros_env: dict[str, str],
+    wait_for: Callable[[Callable[[], object], float, str], None],
 ) -> None:
     # 101..214: ports among the ephemeral ones (the participant's unicast pair counts)
     with owned_domain(None, low, high) as domain:
@@ -204,7 +211,7 @@ def test_a_foreign_participant_on_a_domain_above_100_is_refused(
     foreign = processes.start(
         "foreign", [sys.executable, "-c", _PUBLISHER, "idle"], ROS_DOMAIN_ID=str(domain)
     )
-    _wait_for(lambda: "forger ready" in foreign.log_text(), 30.0, "the foreign participant")
+    wait_for(lambda: "forger ready" in foreign.log_text(), 30.0, "the foreign participant")
     done = subprocess.run(
         [sys.executable, "-m", "wifi_nmpc_bringup.graph.orchestrate", "S2", "--duration", "2",
          "--output", str(tmp_path), "--domain-id", str(domain)],
@@ -216,14 +223,18 @@ def test_a_foreign_participant_on_a_domain_above_100_is_refused(
 
 
 def test_a_foreign_participant_joining_fails_the_run(
-    processes: ProcessPool, tmp_path: Path, watched_env: dict[str, str], watched_domain: int
+    processes: ProcessPool,
+    tmp_path: Path,
+    watched_env: dict[str, str],
+    watched_domain: int,
+    wait_for: Callable[[Callable[[], object], float, str], None],
 ) -> None:
     run = _orchestrate(
         tmp_path, watched_env, "S2", "--duration", "60", "--output", str(tmp_path),
         "--domain-id", str(watched_domain),
     )  # fmt: skip
     try:
-        _wait_for(lambda: "plant up" in _log(tmp_path), 120.0, "the graph to come up")
+        wait_for(lambda: "plant up" in _log(tmp_path), 120.0, "the graph to come up")
         processes.start(
             "foreign", [sys.executable, "-c", _PUBLISHER, "idle"], ROS_DOMAIN_ID=str(watched_domain)
         )
@@ -240,24 +251,30 @@ def _node_command(tmp_path: Path, package: str, executable: str) -> list[str]:
             str(run.params_file)]  # fmt: skip
 
 
-def test_a_clock_jump_ends_the_link_emulator(processes: ProcessPool, tmp_path: Path) -> None:
+def test_a_clock_jump_ends_the_link_emulator(
+    processes: ProcessPool,
+    tmp_path: Path,
+    wait_for: Callable[[Callable[[], object], float, str], None],
+) -> None:
     link = processes.start(
         "link", _node_command(tmp_path, "wifi6_link_emulator", "link_emulator_node")
     )
-    _wait_for(lambda: "ready;" in link.log_text(), 60.0, "the link emulator")
+    wait_for(lambda: "ready;" in link.log_text(), 60.0, "the link emulator")
     processes.python("forger", "-c", _PUBLISHER, "clock")
-    _wait_for(lambda: link.returncode is not None, 60.0, "the link emulator to end")
+    wait_for(lambda: link.returncode is not None, 60.0, "the link emulator to end")
     assert link.returncode == 1, link.log_text()
     assert "/clock jumped" in link.log_text() and "Traceback" not in link.log_text()
 
 
 def test_forged_records_and_statuses_do_not_crash_the_plant(
-    processes: ProcessPool, tmp_path: Path
+    processes: ProcessPool,
+    tmp_path: Path,
+    wait_for: Callable[[Callable[[], object], float, str], None],
 ) -> None:
     plant = processes.start("plant", _node_command(tmp_path, "unicycle_sim", "plant_node"))
-    _wait_for(lambda: "ready;" in plant.log_text(), 60.0, "the plant")
+    wait_for(lambda: "ready;" in plant.log_text(), 60.0, "the plant")
     forger = processes.python("forger", "-c", _PUBLISHER, "records")
-    _wait_for(lambda: "forger ready" in forger.log_text(), 30.0, "the forger")
+    wait_for(lambda: "forger ready" in forger.log_text(), 30.0, "the forger")
     time.sleep(3.0)  # ~60 forged records and statuses
     assert plant.returncode is None, plant.log_text()
     assert "Traceback" not in plant.log_text()
@@ -274,9 +291,11 @@ def _udp_addresses(pid: int) -> set[str]:
     return found
 
 
-def test_nodes_bind_only_loopback(processes: ProcessPool) -> None:
+def test_nodes_bind_only_loopback(
+    processes: ProcessPool, wait_for: Callable[[Callable[[], object], float, str], None]
+) -> None:
     node = processes.python("probe", "-c", _PUBLISHER, "records")
-    _wait_for(lambda: "forger ready" in node.log_text(), 30.0, "the node")
+    wait_for(lambda: "forger ready" in node.log_text(), 30.0, "the node")
     time.sleep(1.0)
     addresses = _udp_addresses(node.popen.pid)
     assert addresses
@@ -286,7 +305,9 @@ def test_nodes_bind_only_loopback(processes: ProcessPool) -> None:
         assert first_octet == 127 or 224 <= first_octet <= 239, addresses
 
 
-def test_input_overflow_is_recorded_and_the_counters_reconcile(processes: ProcessPool) -> None:
+def test_input_overflow_is_recorded_and_the_counters_reconcile(
+    processes: ProcessPool, wait_for: Callable[[Callable[[], object], float, str], None]
+) -> None:
     count = 3000
     # in simulated time each arrival waits sim_settle: the link takes in at most 200 per s
     link = processes.start(
@@ -294,9 +315,9 @@ def test_input_overflow_is_recorded_and_the_counters_reconcile(processes: Proces
         [str(find_executable("wifi6_link_emulator", "link_emulator_node")), "--ros-args",
          "-p", "cmd.depth:=1", "-p", "use_sim_time:=true", "-p", "sim_settle:=0.005"],
     )  # fmt: skip
-    _wait_for(lambda: "ready;" in link.log_text(), 60.0, "the link emulator")
+    wait_for(lambda: "ready;" in link.log_text(), 60.0, "the link emulator")
     burst = processes.python("burst", "-c", _BURST, str(count))
-    _wait_for(lambda: "burst done" in burst.log_text(), 90.0, "the burst")
+    wait_for(lambda: "burst done" in burst.log_text(), 90.0, "the burst")
     seen = json.loads(burst.log_text().split("burst done", 1)[1].splitlines()[0])
     assert stop_process(link) == 0
     # the link's own counters: every packet sent is in, as taken in or as input overflow

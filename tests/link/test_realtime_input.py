@@ -12,6 +12,7 @@ import json
 import re
 import signal
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -60,17 +61,12 @@ while rclpy.ok():
 """
 
 
-def _wait_for(predicate, timeout: float, what: str) -> None:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.05)
-
-
 @pytest.mark.parametrize("executor", ["single", "events"])
 def test_real_time_input_overflow_is_counted_on_either_executor(
-    processes: ProcessPool, tmp_path: Path, executor: str
+    processes: ProcessPool,
+    tmp_path: Path,
+    executor: str,
+    wait_for: Callable[[Callable[[], object], float, str], None],
 ) -> None:
     count = 500
     link = processes.start(
@@ -78,19 +74,19 @@ def test_real_time_input_overflow_is_counted_on_either_executor(
         [str(find_executable("wifi6_link_emulator", "link_emulator_node")), "--ros-args",
          "-p", "cmd.depth:=1", "-p", f"executor:={executor}"],
     )  # fmt: skip
-    _wait_for(lambda: "ready;" in link.log_text(), 60.0, "the link emulator")
+    wait_for(lambda: "ready;" in link.log_text(), 60.0, "the link emulator")
     assert "input overflow not counted" not in link.log_text()
     go = tmp_path / "go"
     sender = processes.python("sender", "-c", _SENDER, str(count), str(go))
-    _wait_for(lambda: "base taken" in sender.log_text(), 60.0, "the first packet")
+    wait_for(lambda: "base taken" in sender.log_text(), 60.0, "the first packet")
     link.popen.send_signal(signal.SIGSTOP)
     try:
         go.touch()
-        _wait_for(lambda: "sent" in sender.log_text(), 30.0, "the burst")
+        wait_for(lambda: "sent" in sender.log_text(), 30.0, "the burst")
         time.sleep(0.5)
     finally:
         link.popen.send_signal(signal.SIGCONT)
-    _wait_for(lambda: "sender done" in sender.log_text(), 60.0, "the records")
+    wait_for(lambda: "sender done" in sender.log_text(), 60.0, "the records")
     seen = json.loads(sender.log_text().split("sender done", 1)[1].splitlines()[0])
     assert stop_process(link) == 0
     summary = re.search(
