@@ -21,7 +21,9 @@ from types import ModuleType
 from typing import Any
 
 import pytest
+import yaml
 
+from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_common.ament import confined_environment, find_executable
 from wifi_nmpc_common.dds_domain import domain_sockets
 from wifi_nmpc_common.processes import ManagedProcess, start_process, stop_process
@@ -207,3 +209,19 @@ def wait_for() -> WaitFor:
             time.sleep(0.05)
 
     return wait
+
+
+@pytest.fixture
+def crossing_stress_file(tmp_path: Path) -> Path:
+    """``stress/nmpc`` with its first moving disc crossing the reference where the robot
+    is at t ~ 2.5 s (x ~ 0.3 m): the robot's disc enters it in three episodes, up to 62 mm
+    deep (batch loop, seed 10). Written to this test's ``tmp_path``."""
+    data = load_scenario("stress/nmpc").to_dict()
+    data["world"]["moving_obstacles"][0] = {
+        "radius": 0.1,
+        "start": [0.30, -0.85],
+        "velocity": [0.0, 0.3],
+    }
+    path = tmp_path / "stress_crossing.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path

@@ -8,34 +8,26 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from wifi_nmpc_bringup.bags.analysis import analyse_bag, read_bag_data
 from wifi_nmpc_bringup.bags.truth import truth_safety
 from wifi_nmpc_bringup.batch.loop import run_rollout
 from wifi_nmpc_bringup.config.calibration import calibrated_scenario
-from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.orchestrate import run_graph
 from wifi_nmpc_common.world.world import World
 
 pytestmark = pytest.mark.ros
 
-# a disc crossing the stress reference where the robot is at t ~ 2.5 s (x ~ 0.3 m):
-# the robot's disc enters it in three episodes, up to 62 mm deep (batch loop, seed 10)
-CROSSING = {"radius": 0.1, "start": [0.30, -0.85], "velocity": [0.0, 0.3]}
 
-
-def test_bag_safety_equals_the_batch_loops(tmp_path: Path, ros_domain_id: int) -> None:
+def test_bag_safety_equals_the_batch_loops(
+    tmp_path: Path, ros_domain_id: int, crossing_stress_file: Path
+) -> None:
     """The stress suite's standard-NMPC file (odometry and perception links, bursts,
     process and odometry noise) with a crossing disc, 4 s in simulated time: the bag's
     continuous-time safety, from the ground truth alone, is the batch loop's."""
     duration = 4.0
-    data = load_scenario("stress/nmpc").to_dict()
-    data["world"]["moving_obstacles"][0] = CROSSING
-    scenario_file = tmp_path / "stress_crossing.yaml"
-    scenario_file.write_text(yaml.safe_dump(data))
     result = run_graph(
-        scenario_file, tmp_path, "sim", duration, domain_id=ros_domain_id, progress=None
+        crossing_stress_file, tmp_path, "sim", duration, domain_id=ros_domain_id, progress=None
     )
     assert result.success, {n: p.read_text()[-2000:] for n, p in result.log_paths.items()}
     steps = round(duration / result.run.scenario.dt)

@@ -13,11 +13,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from wifi_nmpc_bringup.bags.analysis import analyse_bag, read_bag_data
 from wifi_nmpc_bringup.bags.bagfile import read_messages
-from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.orchestrate import run_graph
 from wifi_nmpc_bringup.graph.params import resolved_topics_of
 from wifi_nmpc_common.wire import (
@@ -35,19 +33,13 @@ from wifi_nmpc_common.world.world import World
 
 pytestmark = pytest.mark.ros
 
-CROSSING = {"radius": 0.1, "start": [0.30, -0.85], "velocity": [0.0, 0.3]}  # at ~2.5 s
-
 
 def test_moving_discs_cross_the_perception_link_in_real_time(
-    tmp_path: Path, ros_domain_id: int
+    tmp_path: Path, ros_domain_id: int, crossing_stress_file: Path
 ) -> None:
     duration = 4.0
-    data = load_scenario("stress/nmpc").to_dict()
-    data["world"]["moving_obstacles"][0] = CROSSING
-    scenario_file = tmp_path / "stress_crossing.yaml"
-    scenario_file.write_text(yaml.safe_dump(data))
     result = run_graph(
-        scenario_file, tmp_path, "real", duration, domain_id=ros_domain_id, progress=None
+        crossing_stress_file, tmp_path, "real", duration, domain_id=ros_domain_id, progress=None
     )
     assert result.success, {n: p.read_text()[-2000:] for n, p in result.log_paths.items()}
     run = result.run
