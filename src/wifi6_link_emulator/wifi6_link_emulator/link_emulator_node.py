@@ -75,10 +75,15 @@ class LinkEmulatorNode(Node):
         records = (Float64MultiArray, s.record_topic, qos_profile(LATENCY_QOS))
         self._records = self.create_publisher(*records)
         self._layout = record_layout()
-        self._sim: SimTimeInput | None = None
         self._closed: dict[int, type] = {}  # hop -> message class: input not open yet
-        rt = None if self._sim_time else RawInputThread(self, self._arrive, s.realtime_priority)
-        self._inputs = rt or ExecutorInputs(self, self._on_message, self._info)  # rt: off executor
+        # simulated time: inputs on the executor, stamped at their announced send instants;
+        # real time: taken off the executor at their DDS reception
+        self._sim = SimTimeInput(self, s, self.releaser, self._arrive) if self._sim_time else None
+        self._inputs: ExecutorInputs | RawInputThread = (
+            ExecutorInputs(self, self._on_message, self._info)
+            if self._sim_time
+            else RawInputThread(self, self._arrive, s.realtime_priority)
+        )
         steady = RosClock(clock_type=ClockType.STEADY_TIME)  # sim time: no /clock before us
         self._gate_timer = self.create_timer(0.02, self._open_inputs, clock=steady)
         for index, type_name in enumerate(self._types):
@@ -86,9 +91,7 @@ class LinkEmulatorNode(Node):
                 self._connect(index, type_name)
         if not all(self._types):
             self._graph_timer = self.create_timer(0.2, self._resolve_types, clock=steady)
-        if self._sim_time:
-            self._sim = SimTimeInput(self, s, self.releaser, self._arrive)
-        else:
+        if not self._sim_time:
             self.releaser.start(s.realtime_priority, self.get_logger().warning)
         hops_text = ", ".join(f"{h.input_topic} -> {h.output_topic}" for h in self._hops)
         state = ("enabled" if model.enabled else "ideal (disabled)") + f", {warmed} tables built"
@@ -140,11 +143,9 @@ class LinkEmulatorNode(Node):
             self._graph_timer.cancel()
 
     def _on_message(self, index: int, data: bytes, info: dict[str, int]) -> None:
-        sender_seq = info.get("publication_sequence_number")
-        if self._sim is not None:  # stamped at its send instant (or the clock)
-            self._sim.on_message(index, data, sender_seq)
-        else:
-            self._arrive(index, data, self.get_clock().now().nanoseconds, sender_seq)
+        """Simulated time (:class:`ExecutorInputs`): stamped at its send instant (or the clock)."""
+        assert self._sim is not None
+        self._sim.on_message(index, data, info.get("publication_sequence_number"))
 
     def _arrive(self, index: int, data: bytes, now_ns: int, sender_seq: int | None) -> None:
         """The packet enters the delay line at ``now_ns`` [ns]: its record; now or later out."""
