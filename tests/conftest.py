@@ -13,6 +13,8 @@ from __future__ import annotations
 import importlib.util
 import itertools
 import os
+import shutil
+import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -225,3 +227,27 @@ def crossing_stress_file(tmp_path: Path) -> Path:
     path = tmp_path / "stress_crossing.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
+
+
+ColconBuild = Callable[..., Path]
+
+
+@pytest.fixture(scope="session")
+def colcon_build() -> ColconBuild:
+    """``colcon_build(workspace, base, *options, timeout=...)``: ``colcon build`` of
+    ``workspace`` with its log, build and install bases under ``base`` and the extra
+    ``options`` (e.g. ``--merge-install``); asserts success and returns the install base."""
+
+    def build(workspace: Path, base: Path, *options: str, timeout: float = 900.0) -> Path:
+        colcon = shutil.which("colcon", path=str(Path(sys.executable).parent))
+        assert colcon is not None, "colcon is not installed in the venv"
+        command = [colcon, "--log-base", str(base / "log"), "build", *options]
+        command += ["--build-base", str(base / "build"), "--install-base", str(base / "install")]
+        command += ["--event-handlers", "console_direct-"]
+        result = subprocess.run(
+            command, cwd=workspace, capture_output=True, text=True, check=False, timeout=timeout
+        )
+        assert result.returncode == 0, result.stdout + result.stderr
+        return base / "install"
+
+    return build

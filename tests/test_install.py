@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
-import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -24,7 +24,9 @@ pytestmark = [pytest.mark.slow, pytest.mark.ros]
 
 
 @pytest.fixture(scope="module")
-def plain_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def plain_install(
+    tmp_path_factory: pytest.TempPathFactory, colcon_build: Callable[..., Path]
+) -> Path:
     """`colcon build --merge-install` of a copy of src/, the copy deleted; the install base."""
     base = tmp_path_factory.mktemp("plain_colcon")
     workspace = base / "ws"
@@ -33,32 +35,10 @@ def plain_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
         workspace / "src",
         ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "build"),
     )
-    colcon = shutil.which("colcon", path=str(Path(sys.executable).parent))
-    assert colcon is not None, "colcon is not installed in the venv"
-    result = subprocess.run(
-        [
-            colcon,
-            "--log-base",
-            str(base / "log"),
-            "build",
-            "--merge-install",
-            "--build-base",
-            str(base / "build"),
-            "--install-base",
-            str(base / "install"),
-            "--event-handlers",
-            "console_direct-",
-        ],
-        cwd=workspace,
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=900,
-    )
-    assert result.returncode == 0, result.stdout + result.stderr
+    install = colcon_build(workspace, base, "--merge-install", timeout=900.0)
     shutil.rmtree(workspace)
     shutil.rmtree(base / "build")
-    return base / "install"
+    return install
 
 
 def _in_install(install: Path, command: str, env: dict[str, str], cwd: Path) -> str:

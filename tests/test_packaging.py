@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import shutil
-import subprocess
-import sys
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -35,32 +33,12 @@ def test_package_xml_is_format_3_ament_python(package: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def colcon_install(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def colcon_install(
+    tmp_path_factory: pytest.TempPathFactory, colcon_build: Callable[..., Path]
+) -> Path:
     """`colcon build` of ros2_ws into a temporary directory; returns the install base."""
     base = tmp_path_factory.mktemp("colcon")
-    colcon = shutil.which("colcon", path=str(Path(sys.executable).parent))
-    assert colcon is not None, "colcon is not installed in the venv"
-    result = subprocess.run(
-        [
-            colcon,
-            "--log-base",
-            str(base / "log"),
-            "build",
-            "--build-base",
-            str(base / "build"),
-            "--install-base",
-            str(base / "install"),
-            "--event-handlers",
-            "console_direct-",
-        ],
-        cwd=REPO_ROOT / "ros2_ws",
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=600,
-    )
-    assert result.returncode == 0, result.stdout + result.stderr
-    return base / "install"
+    return colcon_build(REPO_ROOT / "ros2_ws", base, timeout=600.0)
 
 
 @pytest.mark.parametrize("package", PACKAGES)
