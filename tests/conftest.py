@@ -13,6 +13,7 @@ from __future__ import annotations
 import importlib.util
 import itertools
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -251,3 +252,24 @@ def colcon_build() -> ColconBuild:
         return base / "install"
 
     return build
+
+
+LinkCounters = Callable[[str], tuple[int, ...]]
+
+
+@pytest.fixture(scope="session")
+def cmd_link_counters() -> LinkCounters:
+    """``cmd_link_counters(log)``: the command flow's exit counters from a link emulator's
+    log (``DelayLine.summary``'s line, with no packet sent before the first arrival):
+    (in, delivered, dropped, model, queue_cap, input_overflow, in flight at exit)."""
+    pattern = re.compile(
+        r"cmd: (\d+) in = (\d+) delivered \+ (\d+) dropped \((\d+) model, (\d+) queue_cap, "
+        r"(\d+) input_overflow\) \+ (\d+) in flight at exit; 0 sent before the first arrival"
+    )
+
+    def counters(log: str) -> tuple[int, ...]:
+        found = pattern.search(log)
+        assert found is not None, log
+        return tuple(map(int, found.groups()))
+
+    return counters

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -306,7 +305,9 @@ def test_nodes_bind_only_loopback(
 
 
 def test_input_overflow_is_recorded_and_the_counters_reconcile(
-    processes: ProcessPool, wait_for: Callable[[Callable[[], object], float, str], None]
+    processes: ProcessPool,
+    wait_for: Callable[[Callable[[], object], float, str], None],
+    cmd_link_counters: Callable[[str], tuple[int, ...]],
 ) -> None:
     count = 3000
     # in simulated time each arrival waits sim_settle: the link takes in at most 200 per s
@@ -321,13 +322,7 @@ def test_input_overflow_is_recorded_and_the_counters_reconcile(
     seen = json.loads(burst.log_text().split("burst done", 1)[1].splitlines()[0])
     assert stop_process(link) == 0
     # the link's own counters: every packet sent is in, as taken in or as input overflow
-    summary = re.search(
-        r"cmd: (\d+) in = (\d+) delivered \+ (\d+) dropped \((\d+) model, (\d+) queue_cap, "
-        r"(\d+) input_overflow\) \+ (\d+) in flight at exit; 0 sent before the first arrival",
-        link.log_text(),
-    )
-    assert summary is not None, link.log_text()
-    taken_in, delivered, dropped, model, cap, overflow, flight = map(int, summary.groups())
+    taken_in, delivered, dropped, model, cap, overflow, flight = cmd_link_counters(link.log_text())
     assert taken_in == count == delivered + dropped + flight  # (no /clock: delayed ones wait)
     assert dropped == model + cap + overflow and cap == 0
     assert overflow > count // 2, "the burst did not overflow the input (depth 1)"

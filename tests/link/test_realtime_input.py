@@ -9,7 +9,6 @@ thread takes it itself). The loss is made certain, not timed: the link is stoppe
 from __future__ import annotations
 
 import json
-import re
 import signal
 import time
 from collections.abc import Callable
@@ -67,6 +66,7 @@ def test_real_time_input_overflow_is_counted_on_either_executor(
     tmp_path: Path,
     executor: str,
     wait_for: Callable[[Callable[[], object], float, str], None],
+    cmd_link_counters: Callable[[str], tuple[int, ...]],
 ) -> None:
     count = 500
     link = processes.start(
@@ -89,13 +89,7 @@ def test_real_time_input_overflow_is_counted_on_either_executor(
     wait_for(lambda: "sender done" in sender.log_text(), 60.0, "the records")
     seen = json.loads(sender.log_text().split("sender done", 1)[1].splitlines()[0])
     assert stop_process(link) == 0
-    summary = re.search(
-        r"cmd: (\d+) in = (\d+) delivered \+ (\d+) dropped \((\d+) model, (\d+) queue_cap, "
-        r"(\d+) input_overflow\) \+ (\d+) in flight at exit; 0 sent before the first arrival",
-        link.log_text(),
-    )
-    assert summary is not None, link.log_text()
-    taken_in, delivered, dropped, model, cap, overflow, flight = map(int, summary.groups())
+    taken_in, delivered, dropped, model, cap, overflow, flight = cmd_link_counters(link.log_text())
     # every packet sent is in: taken (at most the writer's 10 after the stop) or overflow
     assert taken_in == count == delivered + dropped + flight
     assert overflow >= count - 1 - 10 and dropped == model + cap + overflow
