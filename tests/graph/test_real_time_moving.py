@@ -97,14 +97,21 @@ def test_moving_discs_cross_the_perception_link_in_real_time(
     analysis = analyse_bag(result.bag_path)
     safety = analysis.safety
     assert safety is not None and safety.duration > 0.5 * duration
-    sampled = disc_clearance(
-        analysis.states,
-        analysis.times,
+    # the exact path passes through every recorded true state (each starts a piece of
+    # it): its minimum is at most theirs. (Not the analysis' samples at the ticks: in real
+    # time those are interpolated between true states, on the chord, not on the arc.)
+    # (of entries sharing a stamp the last recorded starts the piece, as in truth_segments)
+    last = dict(zip(bag.truth_times, bag.truth_states, strict=True))
+    stamps = np.array(sorted(last), dtype=np.int64)
+    on_path = (stamps >= t0) & (stamps - t0 <= round(safety.duration * 1e9))
+    assert on_path.sum() >= 10
+    at_truth = disc_clearance(
+        np.array([last[int(t)] for t in stamps[on_path]]),
+        (stamps[on_path] - t0) / 1e9,
         np.array(world.obstacle_tuples()).reshape(-1, 3),
         world.moving_obstacles,
         world.robot_radius,
     )
-    # the exact path passes every sample: its minimum is at most the samples'
-    assert safety.min_clearance <= float(np.min(sampled)) + 1e-9
+    assert safety.min_clearance <= float(np.min(at_truth)) + 1e-9
     assert math.isfinite(safety.min_clearance)
     assert analysis.to_dict()["safety"]["duration"] == safety.duration
