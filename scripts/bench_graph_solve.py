@@ -2,6 +2,7 @@
 """The controller's solve inside the graph against the same controller standalone, and why.
 
     python scripts/bench_graph_solve.py [--scenario S2] [--duration 20] [--quick]
+    python scripts/bench_graph_solve.py --cpu-placement auto   # + the graph runs placed
 
 Runs, in one run: ``orchestrate SCENARIO --time-mode sim`` in four processes and
 with ``--one-process``, then in this process the batch loop of the same scenario
@@ -20,6 +21,11 @@ solves that were preempted, that waited, that ran a collection; then the graph /
 standalone ratios of the median and the P99 (target <= 1.2 each) and the
 CPU-time ratios (cold caches show there; preemption and waits show only in the wall
 time). The machine is shared: read the ratios, and the load average printed.
+
+With ``--cpu-placement SPEC`` (``orchestrate --cpu-placement``), the four-process and
+one-process graphs also run placed, after the unplaced ones, in the same run. Each
+graph run's ratios are printed against both references, each against the 1.2
+target: the back-to-back loop (the issue's headline) and the paced loop.
 """
 
 from __future__ import annotations
@@ -128,11 +134,13 @@ def _read_probe(directory: Path, pattern: str = "*.txt") -> np.ndarray:
     return table
 
 
-def run_graph(scenario: str, duration: float, scratch: Path, one_process: bool) -> dict[str, Any]:
+def run_graph(
+    scenario: str, duration: float, scratch: Path, one_process: bool, placement: str = "off"
+) -> dict[str, Any]:
     """One ``orchestrate`` run with the probe; its probed calls and the bag's solve times."""
     from wifi_nmpc_bringup.bags.analysis import analyse_bag
 
-    label = "one" if one_process else "four"
+    label = ("one" if one_process else "four") + ("" if placement == "off" else "_placed")
     program = "graph_nodes" if one_process else "controller_node"
     probe_dir = scratch / f"probe_{label}"
     probe_dir.mkdir()
@@ -151,6 +159,7 @@ def run_graph(scenario: str, duration: float, scratch: Path, one_process: bool) 
         "--output",
         str(scratch / f"runs_{label}"),
         *(["--one-process"] if one_process else []),
+        *(["--cpu-placement", placement] if placement != "off" else []),
     ]
     load = os.getloadavg()[0]
     completed = subprocess.run(
@@ -243,10 +252,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default="S2", help="scenario file or shipped name")
     parser.add_argument("--duration", type=float, default=20.0, help="robot time [s], > 0")
     parser.add_argument("--quick", action="store_true", help="2 s of robot time")
+    parser.add_argument(
+        "--cpu-placement",
+        default="off",
+        metavar="SPEC",
+        help="also run both graphs with orchestrate --cpu-placement SPEC (auto, 1:0)",
+    )
     args = parser.parse_args(argv)
     duration = 2.0 if args.quick else args.duration
     if not duration > 0.0:
         print("bench_graph_solve: --duration must be in (0, inf) [s]", file=sys.stderr)
+        return 2
+    from wifi_nmpc_bringup.graph.placement import parse_placement
+    from wifi_nmpc_common.errors import ConfigError
+
+    try:
+        placement = parse_placement(args.cpu_placement, field="--cpu-placement")
+    except ConfigError as error:
+        print(f"bench_graph_solve: {error}", file=sys.stderr)
         return 2
     with tempfile.TemporaryDirectory(prefix="bench_graph_solve_") as name:
         scratch = Path(name)
@@ -255,6 +278,12 @@ def main(argv: list[str] | None = None) -> int:
             "graph, four processes": run_graph(args.scenario, duration, scratch, False),
             "graph, one process": run_graph(args.scenario, duration, scratch, True),
         }
+        if placement is not None:
+            spec = placement.spec()
+            graphs[f"four processes, {spec}"] = run_graph(
+                args.scenario, duration, scratch, False, spec
+            )
+            graphs[f"one process, {spec}"] = run_graph(args.scenario, duration, scratch, True, spec)
         sys.path.insert(0, str(scratch))
         probe_dir = scratch / "probe_standalone"
         probe_dir.mkdir()
@@ -287,18 +316,19 @@ def main(argv: list[str] | None = None) -> int:
             f"median {1e3 * float(np.median(run['status'])):.3f} ms; the probe's values: "
             + ("equal" if same else "DIFFER")
         )
-    base = figures["standalone, back to back"]
+    references = {"standalone": "standalone, back to back", "paced": "standalone, paced"}
     for label in graphs:
         f = figures[label]
-        ratios = [f["median"] / base["median"], f["p99"] / base["p99"]]
-        cpu = [f["cpu_median"] / base["cpu_median"], f["cpu_p99"] / base["cpu_p99"]]
-        print(
-            f"target, {label} / standalone: median {ratios[0]:.2f}, P99 {ratios[1]:.2f} "
-            f"(<= {SOLVE_RATIO_TARGET:g}: {_mark(max(ratios) <= SOLVE_RATIO_TARGET)}); CPU time "
-            f"median {cpu[0]:.2f}, P99 {cpu[1]:.2f}; against the paced loop: median "
-            f"{f['median'] / figures['standalone, paced']['median']:.2f}, P99 "
-            f"{f['p99'] / figures['standalone, paced']['p99']:.2f}"
-        )
+        for name, reference in references.items():
+            base = figures[reference]
+            ratios = [f["median"] / base["median"], f["p99"] / base["p99"]]
+            cpu = [f["cpu_median"] / base["cpu_median"], f["cpu_p99"] / base["cpu_p99"]]
+            headline = "target" if name == "standalone" else "        against the paced loop"
+            print(
+                f"{headline}, {label} / {name}: median {ratios[0]:.2f}, P99 {ratios[1]:.2f} "
+                f"(<= {SOLVE_RATIO_TARGET:g}: {_mark(max(ratios) <= SOLVE_RATIO_TARGET)}); "
+                f"CPU time median {cpu[0]:.2f}, P99 {cpu[1]:.2f}"
+            )
     return 0
 
 

@@ -5,6 +5,7 @@
     ros2 launch wifi_nmpc_bringup scenario.launch.py scenario:=S2
     ros2 launch wifi_nmpc_bringup scenario.launch.py scenario:=S3 time_mode:=real duration:=20
     ros2 launch wifi_nmpc_bringup scenario.launch.py scenario:=S2 namespace:=robot1,robot2
+    ros2 launch wifi_nmpc_bringup scenario.launch.py scenario:=S2 cpu_placement:=auto
 
 The launch counterpart of ``orchestrate``: the same params file per robot
 (``wifi_nmpc_bringup.graph.orchestrate.prepare_robots``), the recorder, the
@@ -13,10 +14,14 @@ link emulator, the controller and the plant of each robot started as
 starts one robot per entry, robot i on rollout ``rollout + i``). The launch
 shuts down once every plant has finished its run; each recorder then closes
 its bag under ``<output>/<scenario>_<robot>_<mode>_<stamp>_<pid>/bag``.
+``cpu_placement`` (``off``, ``auto``, ``CONTROLLER[:OTHERS]``: the rule of
+``wifi_nmpc_bringup.graph.placement``) starts each node through that module's exec
+prefix on its CPU set: the controllers on theirs, every other node on the others'.
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from launch import LaunchContext, LaunchDescription
@@ -33,6 +38,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from wifi_nmpc_bringup.graph.orchestrate import GRAPH_PROCESSES, prepare_robots
+from wifi_nmpc_bringup.graph.placement import format_cpus, parse_placement
 from wifi_nmpc_common.errors import WifiNmpcError
 
 # name, default, description
@@ -43,6 +49,7 @@ ARGUMENTS = (
     ("duration", "", "run length [s]; empty: the scenario's steps * dt"),
     ("rollout", "0", "rollout index of the first robot (random streams)"),
     ("output", "results/launch", "run directories are created under it"),
+    ("cpu_placement", "off", "off | auto | CONTROLLER[:OTHERS] CPU lists (graph.placement)"),
 )
 
 
@@ -58,6 +65,7 @@ def _robots(context: LaunchContext) -> list:
             float(values["duration"]) if values["duration"] else None,
             int(values["rollout"]),
         )
+        placement = parse_placement(values["cpu_placement"], field="cpu_placement")
     except (WifiNmpcError, ValueError) as error:
         return [
             LogInfo(msg=f"[scenario.launch.py] refusing to start: {error}"),
@@ -68,7 +76,14 @@ def _robots(context: LaunchContext) -> list:
     for run in runs:
         actions.append(LogInfo(msg=f"[scenario.launch.py] {run.namespace}: {run.directory}"))
         for name, package, executable, _ready in GRAPH_PROCESSES:
+            prefix = (
+                None
+                if placement is None
+                else f"{sys.executable} -m wifi_nmpc_bringup.graph.placement "
+                f"{format_cpus(placement.cpus_of(name))} --"
+            )
             node = Node(
+                prefix=prefix,
                 package=package,
                 executable=executable,
                 name=name,

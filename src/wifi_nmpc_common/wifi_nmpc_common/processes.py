@@ -12,7 +12,7 @@ import contextlib
 import os
 import signal
 import subprocess
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -39,8 +39,9 @@ class ManagedProcess:
         return self.log_path.read_text(errors="replace")
 
 
-def _child_setup(niceness: int) -> Callable[[], None]:
-    """What the child runs before exec: SIGINT back to its default action, then ``nice``.
+def _child_setup(niceness: int, cpus: Collection[int] | None = None) -> Callable[[], None]:
+    """What the child runs before exec: SIGINT back to its default action, ``nice``, and
+    the CPUs it may run on (``cpus``; None: unchanged).
 
     A shell without job control starts background commands with SIGINT ignored,
     and an ignored signal stays ignored across exec: the child (a node, Python)
@@ -51,6 +52,8 @@ def _child_setup(niceness: int) -> Callable[[], None]:
         signal.signal(signal.SIGINT, signal.SIG_DFL)
         if niceness:
             os.nice(niceness)
+        if cpus is not None:
+            os.sched_setaffinity(0, set(cpus))
 
     return setup
 
@@ -62,10 +65,12 @@ def start_process(
     log_path: Path | None = None,
     cwd: Path | None = None,
     niceness: int = 0,
+    cpus: Collection[int] | None = None,
 ) -> ManagedProcess:
     """Start ``command`` in a new session; stdout and stderr go to ``log_path``.
 
-    ``niceness`` [0, 19] is added to the child's nice value (lower CPU priority).
+    ``niceness`` [0, 19] is added to the child's nice value (lower CPU priority);
+    ``cpus``: the CPUs it and its threads may run on (None: as this process's).
     """
     log_file: IO[bytes] | None = None
     if log_path is not None:
@@ -79,7 +84,7 @@ def start_process(
         stdout=log_file if log_file is not None else subprocess.DEVNULL,
         stderr=subprocess.STDOUT if log_file is not None else subprocess.DEVNULL,
         start_new_session=True,
-        preexec_fn=_child_setup(niceness),  # noqa: PLW1509 - a signal disposition and nice
+        preexec_fn=_child_setup(niceness, cpus),  # noqa: PLW1509 - signal, nice, affinity
     )
     return ManagedProcess(name=name, popen=popen, log_path=log_path, log_file=log_file)
 

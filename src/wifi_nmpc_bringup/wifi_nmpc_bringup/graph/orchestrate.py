@@ -9,6 +9,7 @@
     orchestrate S2 --namespace /robot1                 # the robot's topics under /robot1
     orchestrate S2 --remap /cmd_vel:=/robot/cmd_vel    # a remap for every node
     orchestrate S2 --one-process        # every node in one process (fast simulated time)
+    orchestrate S2 --cpu-placement auto # the controller on a CPU of its own (graph.placement)
 
 Starts the recorder, the link emulator, the controller and the plant as
 separate processes (the executables ``ros2 run`` starts, found in the ament
@@ -39,6 +40,12 @@ from pathlib import Path
 
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.params import PreparedRun, prepare_run
+from wifi_nmpc_bringup.graph.placement import (
+    ONE_PROCESS_NAME,
+    Placement,
+    parse_placement,
+    pin_thread,
+)
 from wifi_nmpc_common import cli
 from wifi_nmpc_common.ament import confined_environment, find_executable
 from wifi_nmpc_common.dds_domain import DomainError, domain_sockets, owned_domain
@@ -56,7 +63,7 @@ GRAPH_PROCESSES = (
     ("plant", "unicycle_sim", "plant_node", "ready;"),
 )
 # --one-process: every node in one process (wifi_nmpc_bringup.graph.ros_one_process)
-ONE_PROCESS = ("nodes", "wifi_nmpc_bringup", "graph_nodes", "[recorder]: recording to ")
+ONE_PROCESS = (ONE_PROCESS_NAME, "wifi_nmpc_bringup", "graph_nodes", "[recorder]: recording to ")
 ONE_PROCESS_NODES = ("recorder", "link_emulator", "controller", "plant")  # logs: nodes.log
 # nice value added per process in real time: the recorder is off the control path (nobody
 # waits for it; reliable QoS, it catches up), so it yields the CPU to the solver. Not in
@@ -167,6 +174,7 @@ def run_graph(
     namespace: str = "/",
     remaps: Sequence[tuple[str, str]] = (),
     one_process: bool = False,
+    placement: Placement | None = None,
 ) -> GraphRunResult:
     """Run a scenario through the graph, recording it; see the module docstring.
 
@@ -184,6 +192,9 @@ def run_graph(
         namespace: the robot's namespace ("/": none): its topics resolve under it.
         remaps: ``(from, to)`` topic remaps passed to every node (``-r from:=to``).
         one_process: every node in one process (:mod:`~wifi_nmpc_bringup.graph.ros_one_process`).
+        placement: CPU sets of the controller and the other nodes (orchestrate's own
+            thread runs on the others' during the run); None: the scheduler's
+            (:mod:`~wifi_nmpc_bringup.graph.placement`).
     """
     say = progress or (lambda _text: None)
     run = prepare_graph_run(scenario_name, output, time_mode, duration, rollout, namespace, remaps)
@@ -192,8 +203,14 @@ def run_graph(
         timeout = run_length * (1.5 if run.graph.time_mode == "real" else 20.0) + 60.0
     processes = graph_processes(one_process)
     executables = {name: find_executable(pkg, exe) for name, pkg, exe, _ in processes}
+    own_cpus = os.sched_getaffinity(0)
     with owned_domain(domain_id) as domain, cli.stop_signals_interrupt():
-        return _run_processes(run, processes, executables, domain, timeout, say)
+        try:
+            if placement is not None:
+                pin_thread(placement.others)
+            return _run_processes(run, processes, executables, domain, timeout, say, placement)
+        finally:
+            pin_thread(own_cpus)
 
 
 def _run_processes(
@@ -203,6 +220,7 @@ def _run_processes(
     domain: int,
     timeout: float,
     say: Callable[[str], None],
+    placement: Placement | None = None,
 ) -> GraphRunResult:
     scenario, directory = run.scenario, run.directory
     mode = run.graph.time_mode
@@ -224,8 +242,13 @@ def _run_processes(
             if name == ONE_PROCESS[0]:  # each node's log is the process's
                 result.log_paths.update(dict.fromkeys(ONE_PROCESS_NODES, log_path))
             command = [str(executables[name]), "--ros-args", *run.ros_arguments()]
+            cpus = None if placement is None else placement.cpus_of(name)
+            if placement is not None and name == ONE_PROCESS_NAME:  # it places its threads
+                command[1:1] = ["--cpu-placement", placement.spec()]
             niceness = (SIM_NICENESS if mode == "sim" else NICENESS).get(name, 0)
-            process = start_process(name, command, env=env, log_path=log_path, niceness=niceness)
+            process = start_process(
+                name, command, env=env, log_path=log_path, niceness=niceness, cpus=cpus
+            )
             started.append(process)
             if not _wait_for_line(process, ready, run.graph.startup_timeout):
                 result.failed.append(name)
@@ -316,6 +339,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         action="store_true",
         help="run every node in one process (fast simulated time)",
     )
+    parser.add_argument(
+        "--cpu-placement",
+        default="off",
+        metavar="SPEC",
+        help="off (default) | auto | CONTROLLER[:OTHERS] CPU lists, e.g. 1:0: the controller "
+        "on CPUs of its own (wifi_nmpc_bringup.graph.placement)",
+    )
     args = parser.parse_args(argv)
     remaps = []
     for rule in args.remap:
@@ -339,6 +369,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.rollout < 0:
         print(f"orchestrate: --rollout must be in [0, inf), got {args.rollout}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    try:
+        placement = parse_placement(args.cpu_placement, field="--cpu-placement")
+    except WifiNmpcError as error:
+        return cli.fail("orchestrate", str(error))
     if args.dry_run:
         try:
             cli.check_output_directory("--output", args.output)
@@ -372,6 +406,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             namespace=args.namespace,
             remaps=remaps,
             one_process=args.one_process,
+            placement=placement,
         )
     except WifiNmpcError as error:
         print(f"orchestrate: {error}", file=sys.stderr)

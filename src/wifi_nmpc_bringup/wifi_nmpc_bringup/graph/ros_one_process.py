@@ -4,6 +4,7 @@
 
     graph_nodes --ros-args --params-file <run>/params.yaml   # orchestrate --one-process
     graph_nodes --executor single --ros-args ...             # SingleThreadedExecutor
+    graph_nodes --cpu-placement 1:0 --ros-args ...           # executor thread on CPU 1
 
 The link emulator, the controller, the plant and the recorder are the nodes
 ``ros2 run`` starts one by one (same classes, same parameters: each takes its own
@@ -48,6 +49,7 @@ from rclpy.node import Node
 from unicycle_sim.plant_node import PlantNode
 from wifi6_link_emulator.link_emulator_node import LinkEmulatorNode
 from wifi_mpc_controller.controller_node import ControllerNode
+from wifi_nmpc_bringup.graph.placement import Placement, parse_placement, pin_thread
 from wifi_nmpc_bringup.graph.recorder_node import RecorderNode
 from wifi_nmpc_common.errors import EXIT_BAD_INPUT, ConfigError
 from wifi_nmpc_common.ros_node import EXECUTORS, run_nodes
@@ -86,14 +88,49 @@ def arguments(argv: list[str]) -> tuple[str, list[str]]:
     return executor, [*rest, "--ros-args", *extra]
 
 
+def placement_argument(argv: list[str]) -> tuple[Placement | None, list[str]]:
+    """(the placement of ``--cpu-placement SPEC`` before ``--ros-args``, the rest).
+
+    Raises:
+        ConfigError: a bad spec (:func:`~wifi_nmpc_bringup.graph.placement.parse_placement`).
+    """
+    rest = list(argv)
+    ros = rest.index("--ros-args") if "--ros-args" in rest else len(rest)
+    if "--cpu-placement" not in rest[:ros]:
+        return None, rest
+    at = rest.index("--cpu-placement")
+    value = rest[at + 1] if at + 1 < ros else ""
+    del rest[at : at + 2]
+    return parse_placement(value, field="graph_nodes.--cpu-placement"), rest
+
+
+def placed_nodes(placement: Placement | None) -> tuple[Callable[[], Node], ...]:
+    """:data:`NODES`, the last one's factory moving the calling thread (the executor's) to
+    the controller's CPUs once every node is built: the middleware's threads, started
+    while they are built (after :func:`pin_thread` to the others'), stay on the others'."""
+    if placement is None:
+        return NODES
+    *first, last = NODES
+
+    def last_then_pin() -> Node:
+        node = last()
+        pin_thread(placement.controller)
+        return node
+
+    return (*first, last_then_pin)
+
+
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run wifi_nmpc_bringup graph_nodes``."""
     try:
-        executor, ros_args = arguments(list(sys.argv if args is None else args))
+        placement, rest = placement_argument(list(sys.argv if args is None else args))
+        executor, ros_args = arguments(rest)
     except ConfigError as error:
         print(f"graph_nodes: {error}", file=sys.stderr)
         sys.exit(EXIT_BAD_INPUT)
-    run_nodes(NODES, ros_args, executor)
+    if placement is not None:
+        pin_thread(placement.others)  # rclpy's and Fast DDS's threads inherit it
+    run_nodes(placed_nodes(placement), ros_args, executor)
 
 
 if __name__ == "__main__":
