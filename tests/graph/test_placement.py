@@ -145,7 +145,9 @@ def test_graph_nodes_splits_threads_the_middleware_on_the_others(
         ["graph_nodes", "--ros-args"],
     )
     pinned: list[frozenset[int]] = []
-    monkeypatch.setattr(ros_one_process, "pin_thread", lambda cpus: pinned.append(frozenset(cpus)))
+    monkeypatch.setattr(
+        ros_one_process, "take_controller_cpus", lambda p: pinned.append(p.controller)
+    )
     built: list[str] = []
     monkeypatch.setattr(
         ros_one_process, "NODES", (lambda: built.append("a"), lambda: built.append("b"))
@@ -161,3 +163,31 @@ def test_graph_nodes_refuses_a_bad_spec() -> None:
     with pytest.raises(ConfigError, match=r"graph_nodes\.--cpu-placement"):
         ros_one_process.placement_argument(["graph_nodes", "--cpu-placement", "999"])
     assert placement_module.main(["1"]) == 2  # usage
+
+
+@pytest.mark.skipif(len(MINE) < 2, reason="needs 2 CPUs")
+def test_split_threads_leaves_the_caller_on_the_controller_and_the_rest_on_the_others() -> None:
+    import threading
+
+    placed = Placement(frozenset({MINE[-1]}), frozenset({MINE[0]}))
+    release = threading.Event()
+    seen: dict[str, set[int]] = {}
+
+    def worker(name: str) -> None:
+        release.wait(30)
+        seen[name] = os.sched_getaffinity(0)
+
+    before = threading.Thread(target=worker, args=("before",))
+    before.start()  # started before the block: moved to the others' at its end
+    try:
+        with placement_module.split_threads(placed):
+            inside = threading.Thread(target=worker, args=("inside",))
+            inside.start()  # inherits the others'
+        assert os.sched_getaffinity(0) == {MINE[-1]}
+    finally:
+        release.set()
+        before.join()
+        inside.join()
+        os.sched_setaffinity(0, set(MINE))
+        placement_module.pin_other_threads(MINE)  # the test process's threads as they were
+    assert seen == {"before": {MINE[0]}, "inside": {MINE[0]}}

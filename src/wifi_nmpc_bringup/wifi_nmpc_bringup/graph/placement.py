@@ -24,9 +24,10 @@ Separate processes: each node's process is started with its CPU set (every threa
 it creates inherits it). One process (``graph_nodes``, every node on one executor
 thread): per thread, since the controller shares its executor thread with the other
 nodes' callbacks. The threads the middleware starts while the nodes are built
-(Fast DDS's receive and event threads) get the others' CPUs, and the executor
-thread, which runs every callback and the solve, gets the controller's
-(:func:`split_threads`).
+(Fast DDS's receive and event threads) and every other thread there is then (the
+BLAS pool's) get the others' CPUs, and the executor thread, which runs every
+callback and the solve, gets the controller's (:func:`split_threads`; the
+executor's own helper threads, started after, stay with it).
 
 Off by default: on this 2-core VM the placement made the solve no faster and the
 simulated-time graph slower (docs/performance.md, "The solve inside the graph").
@@ -35,8 +36,10 @@ This module does not import rclpy.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
+import threading
 from collections.abc import Collection, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -155,17 +158,36 @@ def pin_thread(cpus: Collection[int]) -> None:
     os.sched_setaffinity(0, set(cpus))  # Linux: pid 0 is the calling thread
 
 
+def pin_other_threads(cpus: Collection[int]) -> int:
+    """Run every thread of this process but the calling one on ``cpus``; how many."""
+    me = threading.get_native_id()
+    moved = 0
+    for name in os.listdir("/proc/self/task"):
+        if name.isdigit() and int(name) != me:
+            with contextlib.suppress(ProcessLookupError):  # ended meanwhile
+                os.sched_setaffinity(int(name), set(cpus))
+                moved += 1
+    return moved
+
+
+def take_controller_cpus(placement: Placement) -> None:
+    """The calling thread (the executor's) on the controller's CPUs, every other thread of
+    the process on the others'."""
+    pin_other_threads(placement.others)
+    pin_thread(placement.controller)
+
+
 @contextmanager
 def split_threads(placement: Placement | None) -> Iterator[None]:
-    """Threads started inside the block run on ``placement.others``; the calling thread
-    then runs on ``placement.controller`` (``graph_nodes``: the nodes are built inside,
-    the executor spins after). None: nothing changes."""
+    """Threads started inside the block run on ``placement.others``; then the calling
+    thread takes the controller's CPUs (:func:`take_controller_cpus`). None: nothing
+    changes."""
     if placement is None:
         yield
         return
     pin_thread(placement.others)
     yield
-    pin_thread(placement.controller)
+    take_controller_cpus(placement)
 
 
 def exec_placed(cpus: Collection[int], command: Sequence[str]) -> None:

@@ -49,7 +49,12 @@ from rclpy.node import Node
 from unicycle_sim.plant_node import PlantNode
 from wifi6_link_emulator.link_emulator_node import LinkEmulatorNode
 from wifi_mpc_controller.controller_node import ControllerNode
-from wifi_nmpc_bringup.graph.placement import Placement, parse_placement, pin_thread
+from wifi_nmpc_bringup.graph.placement import (
+    Placement,
+    parse_placement,
+    pin_thread,
+    take_controller_cpus,
+)
 from wifi_nmpc_bringup.graph.recorder_node import RecorderNode
 from wifi_nmpc_common.errors import EXIT_BAD_INPUT, ConfigError
 from wifi_nmpc_common.ros_node import EXECUTORS, run_nodes
@@ -106,15 +111,15 @@ def placement_argument(argv: list[str]) -> tuple[Placement | None, list[str]]:
 
 def placed_nodes(placement: Placement | None) -> tuple[Callable[[], Node], ...]:
     """:data:`NODES`, the last one's factory moving the calling thread (the executor's) to
-    the controller's CPUs once every node is built: the middleware's threads, started
-    while they are built (after :func:`pin_thread` to the others'), stay on the others'."""
+    the controller's CPUs once every node is built, and every other thread (the
+    middleware's, started while they are built) to the others'."""
     if placement is None:
         return NODES
     *first, last = NODES
 
     def last_then_pin() -> Node:
         node = last()
-        pin_thread(placement.controller)
+        take_controller_cpus(placement)
         return node
 
     return (*first, last_then_pin)
