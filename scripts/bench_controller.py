@@ -103,6 +103,7 @@ def benchmark(
     overrides: dict[str, object] | None = None,
     delay: float = 0.0,
     idle: float = 0.0,
+    spin: bool = False,
 ) -> list[BackendFigures]:
     """Run the reference closed loop ``repeats`` times per backend and collect the figures.
 
@@ -114,6 +115,7 @@ def benchmark(
 
     ``idle`` [s]: the loop sleeps this long after each tick (outside the timed call),
     as a periodic control loop idles between ticks; 0 runs the ticks back to back.
+    ``spin``: spend ``idle`` in a busy loop instead (the CPU is never released).
     """
     world = World()
     reference = world.reference
@@ -122,7 +124,10 @@ def benchmark(
     calls_per_step = 2 if delay > 0.0 else 1  # the plant runs the held input, then the new
 
     def plant(x: np.ndarray, v: float, w: float, t: float) -> np.ndarray:
-        if idle > 0.0:
+        end = time.perf_counter() + idle / calls_per_step
+        while spin and time.perf_counter() < end:
+            pass
+        if idle > 0.0 and not spin:
             time.sleep(idle / calls_per_step)
         return np.asarray(integrate_arc(x, v, w, t), dtype=float)  # type: ignore[operator]
 
@@ -391,6 +396,7 @@ def main(argv: list[str] | None = None) -> int:
         help="sleep after each tick [s] in [0, 1] (a paced loop, as a periodic controller "
         "idles between ticks; default 0 = back to back)",
     )
+    parser.add_argument("--spin", action="store_true", help="spend --idle in a busy loop")
     parser.add_argument(
         "--condensing-horizon", type=int, help="rti_condensing_horizon (default: the config's)"
     )
@@ -441,9 +447,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.standard:
             overrides = {**_standard_section(args.standard), **overrides}
-        figures = benchmark(
-            args.backends, args.steps, args.variant, args.repeats, overrides, args.delay, args.idle
-        )
+        pace = (args.delay, args.idle, args.spin)
+        figures = benchmark(args.backends, args.steps, args.variant, args.repeats, overrides, *pace)
         wireless = (
             wireless_benchmark(args.backends, args.steps, args.wireless, args.repeats)
             if args.wireless
@@ -465,7 +470,8 @@ def main(argv: list[str] | None = None) -> int:
         f"reference closed loop: lemniscate a=1.5 m, 3 obstacles, {args.steps} steps, h=0.1 s, "
         f"delay {args.delay:g} s, variant {args.variant} {described}; raw times: every "
         f"call of {args.repeats} repeats, each timed once in the loop"
-        + (f" (idle {args.idle:g} s after each tick)" if args.idle > 0.0 else " (back to back)")
+        + (f" (idle {args.idle:g} s after each tick" if args.idle > 0.0 else " (back to back")
+        + (", spinning)" if args.spin and args.idle > 0.0 else ")")
     )
     print(format_table(figures))
     print("; ".join(f"{f.backend}: {f.solver}" for f in figures if f.backend == "rti"))

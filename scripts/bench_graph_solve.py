@@ -26,6 +26,10 @@ With ``--cpu-placement SPEC`` (``orchestrate --cpu-placement``), the four-proces
 one-process graphs also run placed, after the unplaced ones, in the same run. Each
 graph run's ratios are printed against both references, each against the 1.2
 target: the back-to-back loop (the issue's headline) and the paced loop.
+
+Last, the compiled RTI tick alone (one call of the compiled Function on a fixed input,
+no Python around it) after idles of 0, 0.5, 3 and 20 ms slept and 3 ms spun: what an
+idle costs a computation whose code and data do not change (on this VM ~3x after 3 ms).
 """
 
 from __future__ import annotations
@@ -184,9 +188,9 @@ def run_graph(
 
 def run_standalone(
     scenario_name: str, duration: float, probe_dir: Path, pause: float
-) -> np.ndarray:
+) -> tuple[np.ndarray, Any]:
     """The batch loop of the same scenario and rollout in this process, probed (``pause`` [s]
-    slept before each solve, outside it; 0: back to back)."""
+    slept before each solve, outside it; 0: back to back); and its controller."""
     import importlib
 
     from wifi_nmpc_bringup.batch.loop import build_controller, run_rollout
@@ -211,7 +215,36 @@ def run_standalone(
 
         controller.solve = paced  # type: ignore[method-assign]
     run_rollout(calibrated, 0, controller)
-    return _read_probe(probe_dir)[done:]
+    return _read_probe(probe_dir)[done:], controller
+
+
+TICK_IDLES = ((0.0, False), (0.0005, False), (0.003, False), (0.003, True), (0.02, False))
+"""(idle [s], spun) before each call of the compiled tick alone (:func:`tick_after_idle`)."""
+
+
+def tick_after_idle(controller: Any, calls: int) -> list[tuple[float, bool, float]]:
+    """The RTI tick alone (one call of the compiled Function on the last packed input of
+    ``controller``'s backend: no Python around it) after each idle of :data:`TICK_IDLES`,
+    slept or spun: (idle [s], spun, median wall time [s]). What an idle costs the code
+    and data of a computation that does not change."""
+    backend = controller.backend
+    if not hasattr(backend, "tick"):  # not the RTI backend
+        return []
+    packed = backend._packed.copy()  # the last tick's input (a benchmark may look inside)
+    results = []
+    for idle, spun in TICK_IDLES:
+        times = []
+        for _ in range(calls if idle < 0.01 else max(calls // 4, 5)):
+            end = time.perf_counter() + idle
+            while spun and time.perf_counter() < end:
+                pass
+            if idle > 0.0 and not spun:
+                time.sleep(idle)
+            start = time.perf_counter()
+            backend.tick(packed)
+            times.append(time.perf_counter() - start)
+        results.append((idle, spun, float(np.median(times))))
+    return results
 
 
 def _figures(table: np.ndarray) -> dict[str, float]:
@@ -288,9 +321,10 @@ def main(argv: list[str] | None = None) -> int:
         probe_dir = scratch / "probe_standalone"
         probe_dir.mkdir()
         os.environ[PROBE_ENV] = str(probe_dir)
-        alone = run_standalone(args.scenario, duration, probe_dir, 0.0)
+        alone, controller = run_standalone(args.scenario, duration, probe_dir, 0.0)
         gaps = graphs["graph, four processes"]["probe"][:, COLUMNS.index("gap")]
-        paced = run_standalone(args.scenario, duration, probe_dir, float(np.nanmedian(gaps)))
+        paced, _ = run_standalone(args.scenario, duration, probe_dir, float(np.nanmedian(gaps)))
+        ticks = tick_after_idle(controller, 40 if args.quick else 400)
     tables = {label: run["probe"] for label, run in graphs.items()}
     tables["standalone, back to back"] = alone
     tables["standalone, paced"] = paced
@@ -329,6 +363,16 @@ def main(argv: list[str] | None = None) -> int:
                 f"(<= {SOLVE_RATIO_TARGET:g}: {_mark(max(ratios) <= SOLVE_RATIO_TARGET)}); "
                 f"CPU time median {cpu[0]:.2f}, P99 {cpu[1]:.2f}"
             )
+    if ticks:
+        hot = ticks[0][2]
+        print(
+            "the compiled RTI tick alone (same input, no Python around it), median after an "
+            "idle of: "
+            + "; ".join(
+                f"{1e3 * idle:g} ms {'spun' if spun else 'slept'} {1e6 * t:.1f} us ({t / hot:.2f}x)"
+                for idle, spun, t in ticks
+            )
+        )
     return 0
 
 

@@ -54,3 +54,6 @@ def test_bench_graph_solve_quick_prints_finite_figures(ros_env: dict[str, str]) 
     assert len(ratios) == 2 * graphs and all(
         math.isfinite(float(v)) for pair in ratios for v in pair
     ), out
+    ticks = next(row for row in out.splitlines() if row.startswith("the compiled RTI tick alone"))
+    times = re.findall(rf"(?:slept|spun) {_NUMBER} us \({_NUMBER}x\)", ticks)
+    assert len(times) == 5 and all(math.isfinite(float(v)) for pair in times for v in pair), ticks
