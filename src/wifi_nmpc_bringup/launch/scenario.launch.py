@@ -38,7 +38,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from wifi_nmpc_bringup.graph.orchestrate import GRAPH_PROCESSES, prepare_robots
-from wifi_nmpc_bringup.graph.placement import format_cpus, parse_placement
+from wifi_nmpc_bringup.graph.placement import OFF, format_cpus, parse_placement
 from wifi_nmpc_common.errors import WifiNmpcError
 
 # name, default, description
@@ -49,14 +49,15 @@ ARGUMENTS = (
     ("duration", "", "run length [s]; empty: the scenario's steps * dt"),
     ("rollout", "0", "rollout index of the first robot (random streams)"),
     ("output", "results/launch", "run directories are created under it"),
-    ("cpu_placement", "off", "off | auto | CONTROLLER[:OTHERS] CPU lists (graph.placement)"),
+    ("cpu_placement", OFF, "off | auto | CONTROLLER[:OTHERS] CPU lists (graph.placement)"),
 )
 
 
 def _robots(context: LaunchContext) -> list:
     values = {name: LaunchConfiguration(name).perform(context) for name, _, _ in ARGUMENTS}
     namespaces = [n.strip() for n in values["namespace"].split(",")] or ["/"]
-    try:
+    try:  # the placement first: a bad spec creates no run directory
+        placement = parse_placement(values["cpu_placement"], field="cpu_placement")
         runs = prepare_robots(
             values["scenario"],
             Path(values["output"]),
@@ -65,7 +66,6 @@ def _robots(context: LaunchContext) -> list:
             float(values["duration"]) if values["duration"] else None,
             int(values["rollout"]),
         )
-        placement = parse_placement(values["cpu_placement"], field="cpu_placement")
     except (WifiNmpcError, ValueError) as error:
         return [
             LogInfo(msg=f"[scenario.launch.py] refusing to start: {error}"),

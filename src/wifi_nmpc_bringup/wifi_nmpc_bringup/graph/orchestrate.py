@@ -41,6 +41,7 @@ from pathlib import Path
 from wifi_nmpc_bringup.config.scenario import load_scenario
 from wifi_nmpc_bringup.graph.params import PreparedRun, prepare_run
 from wifi_nmpc_bringup.graph.placement import (
+    OFF,
     ONE_PROCESS_NAME,
     Placement,
     parse_placement,
@@ -341,7 +342,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument(
         "--cpu-placement",
-        default="off",
+        default=OFF,
         metavar="SPEC",
         help="off (default) | auto | CONTROLLER[:OTHERS] CPU lists, e.g. 1:0: the controller "
         "on CPUs of its own (wifi_nmpc_bringup.graph.placement)",
