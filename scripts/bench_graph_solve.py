@@ -2,6 +2,7 @@
 """The controller's solve inside the graph against the same controller standalone, and why.
 
     python scripts/bench_graph_solve.py [--scenario S2] [--duration 20] [--quick]
+    python scripts/bench_graph_solve.py --cpu-placement auto   # + the graph runs placed
 
 Runs, in one run: ``orchestrate SCENARIO --time-mode sim`` in four processes and
 with ``--one-process``, then in this process the batch loop of the same scenario
@@ -20,6 +21,15 @@ solves that were preempted, that waited, that ran a collection; then the graph /
 standalone ratios of the median and the P99 (target <= 1.2 each) and the
 CPU-time ratios (cold caches show there; preemption and waits show only in the wall
 time). The machine is shared: read the ratios, and the load average printed.
+
+With ``--cpu-placement SPEC`` (``orchestrate --cpu-placement``), the four-process and
+one-process graphs also run placed, after the unplaced ones, in the same run. Each
+graph run's ratios are printed against both references, each against the 1.2
+target: the back-to-back loop (the issue's headline) and the paced loop.
+
+Last, the compiled RTI tick alone (one call of the compiled Function on a fixed input,
+no Python around it) after idles of 0, 0.5, 3 and 20 ms slept and 3 ms spun: what an
+idle costs a computation whose code and data do not change (on this VM ~3x after 3 ms).
 """
 
 from __future__ import annotations
@@ -128,11 +138,13 @@ def _read_probe(directory: Path, pattern: str = "*.txt") -> np.ndarray:
     return table
 
 
-def run_graph(scenario: str, duration: float, scratch: Path, one_process: bool) -> dict[str, Any]:
+def run_graph(
+    scenario: str, duration: float, scratch: Path, one_process: bool, placement: str = "off"
+) -> dict[str, Any]:
     """One ``orchestrate`` run with the probe; its probed calls and the bag's solve times."""
     from wifi_nmpc_bringup.bags.analysis import analyse_bag
 
-    label = "one" if one_process else "four"
+    label = ("one" if one_process else "four") + ("" if placement == "off" else "_placed")
     program = "graph_nodes" if one_process else "controller_node"
     probe_dir = scratch / f"probe_{label}"
     probe_dir.mkdir()
@@ -151,6 +163,7 @@ def run_graph(scenario: str, duration: float, scratch: Path, one_process: bool) 
         "--output",
         str(scratch / f"runs_{label}"),
         *(["--one-process"] if one_process else []),
+        *(["--cpu-placement", placement] if placement != "off" else []),
     ]
     load = os.getloadavg()[0]
     completed = subprocess.run(
@@ -175,9 +188,9 @@ def run_graph(scenario: str, duration: float, scratch: Path, one_process: bool) 
 
 def run_standalone(
     scenario_name: str, duration: float, probe_dir: Path, pause: float
-) -> np.ndarray:
+) -> tuple[np.ndarray, Any]:
     """The batch loop of the same scenario and rollout in this process, probed (``pause`` [s]
-    slept before each solve, outside it; 0: back to back)."""
+    slept before each solve, outside it; 0: back to back); and its controller."""
     import importlib
 
     from wifi_nmpc_bringup.batch.loop import build_controller, run_rollout
@@ -202,7 +215,36 @@ def run_standalone(
 
         controller.solve = paced  # type: ignore[method-assign]
     run_rollout(calibrated, 0, controller)
-    return _read_probe(probe_dir)[done:]
+    return _read_probe(probe_dir)[done:], controller
+
+
+TICK_IDLES = ((0.0, False), (0.0005, False), (0.003, False), (0.003, True), (0.02, False))
+"""(idle [s], spun) before each call of the compiled tick alone (:func:`tick_after_idle`)."""
+
+
+def tick_after_idle(controller: Any, calls: int) -> list[tuple[float, bool, float]]:
+    """The RTI tick alone (one call of the compiled Function on the last packed input of
+    ``controller``'s backend: no Python around it) after each idle of :data:`TICK_IDLES`,
+    slept or spun: (idle [s], spun, median wall time [s]). What an idle costs the code
+    and data of a computation that does not change."""
+    backend = controller.backend
+    if not hasattr(backend, "tick"):  # not the RTI backend
+        return []
+    packed = backend._packed.copy()  # the last tick's input (a benchmark may look inside)
+    results = []
+    for idle, spun in TICK_IDLES:
+        times = []
+        for _ in range(calls if idle < 0.01 else max(calls // 4, 5)):
+            end = time.perf_counter() + idle
+            while spun and time.perf_counter() < end:
+                pass
+            if idle > 0.0 and not spun:
+                time.sleep(idle)
+            start = time.perf_counter()
+            backend.tick(packed)
+            times.append(time.perf_counter() - start)
+        results.append((idle, spun, float(np.median(times))))
+    return results
 
 
 def _figures(table: np.ndarray) -> dict[str, float]:
@@ -243,10 +285,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", default="S2", help="scenario file or shipped name")
     parser.add_argument("--duration", type=float, default=20.0, help="robot time [s], > 0")
     parser.add_argument("--quick", action="store_true", help="2 s of robot time")
+    parser.add_argument(
+        "--cpu-placement",
+        default="off",
+        metavar="SPEC",
+        help="also run both graphs with orchestrate --cpu-placement SPEC (auto, 1:0)",
+    )
     args = parser.parse_args(argv)
     duration = 2.0 if args.quick else args.duration
     if not duration > 0.0:
         print("bench_graph_solve: --duration must be in (0, inf) [s]", file=sys.stderr)
+        return 2
+    from wifi_nmpc_bringup.graph.placement import parse_placement
+    from wifi_nmpc_common.errors import ConfigError
+
+    try:
+        placement = parse_placement(args.cpu_placement, field="--cpu-placement")
+    except ConfigError as error:
+        print(f"bench_graph_solve: {error}", file=sys.stderr)
         return 2
     with tempfile.TemporaryDirectory(prefix="bench_graph_solve_") as name:
         scratch = Path(name)
@@ -255,13 +311,20 @@ def main(argv: list[str] | None = None) -> int:
             "graph, four processes": run_graph(args.scenario, duration, scratch, False),
             "graph, one process": run_graph(args.scenario, duration, scratch, True),
         }
+        if placement is not None:
+            spec = placement.spec()
+            graphs[f"four processes, {spec}"] = run_graph(
+                args.scenario, duration, scratch, False, spec
+            )
+            graphs[f"one process, {spec}"] = run_graph(args.scenario, duration, scratch, True, spec)
         sys.path.insert(0, str(scratch))
         probe_dir = scratch / "probe_standalone"
         probe_dir.mkdir()
         os.environ[PROBE_ENV] = str(probe_dir)
-        alone = run_standalone(args.scenario, duration, probe_dir, 0.0)
+        alone, controller = run_standalone(args.scenario, duration, probe_dir, 0.0)
         gaps = graphs["graph, four processes"]["probe"][:, COLUMNS.index("gap")]
-        paced = run_standalone(args.scenario, duration, probe_dir, float(np.nanmedian(gaps)))
+        paced, _ = run_standalone(args.scenario, duration, probe_dir, float(np.nanmedian(gaps)))
+        ticks = tick_after_idle(controller, 40 if args.quick else 400)
     tables = {label: run["probe"] for label, run in graphs.items()}
     tables["standalone, back to back"] = alone
     tables["standalone, paced"] = paced
@@ -287,17 +350,28 @@ def main(argv: list[str] | None = None) -> int:
             f"median {1e3 * float(np.median(run['status'])):.3f} ms; the probe's values: "
             + ("equal" if same else "DIFFER")
         )
-    base = figures["standalone, back to back"]
+    references = {"standalone": "standalone, back to back", "paced": "standalone, paced"}
     for label in graphs:
         f = figures[label]
-        ratios = [f["median"] / base["median"], f["p99"] / base["p99"]]
-        cpu = [f["cpu_median"] / base["cpu_median"], f["cpu_p99"] / base["cpu_p99"]]
+        for name, reference in references.items():
+            base = figures[reference]
+            ratios = [f["median"] / base["median"], f["p99"] / base["p99"]]
+            cpu = [f["cpu_median"] / base["cpu_median"], f["cpu_p99"] / base["cpu_p99"]]
+            headline = "target" if name == "standalone" else "        against the paced loop"
+            print(
+                f"{headline}, {label} / {name}: median {ratios[0]:.2f}, P99 {ratios[1]:.2f} "
+                f"(<= {SOLVE_RATIO_TARGET:g}: {_mark(max(ratios) <= SOLVE_RATIO_TARGET)}); "
+                f"CPU time median {cpu[0]:.2f}, P99 {cpu[1]:.2f}"
+            )
+    if ticks:
+        hot = ticks[0][2]
         print(
-            f"target, {label} / standalone: median {ratios[0]:.2f}, P99 {ratios[1]:.2f} "
-            f"(<= {SOLVE_RATIO_TARGET:g}: {_mark(max(ratios) <= SOLVE_RATIO_TARGET)}); CPU time "
-            f"median {cpu[0]:.2f}, P99 {cpu[1]:.2f}; against the paced loop: median "
-            f"{f['median'] / figures['standalone, paced']['median']:.2f}, P99 "
-            f"{f['p99'] / figures['standalone, paced']['p99']:.2f}"
+            "the compiled RTI tick alone (same input, no Python around it), median after an "
+            "idle of: "
+            + "; ".join(
+                f"{1e3 * idle:g} ms {'spun' if spun else 'slept'} {1e6 * t:.1f} us ({t / hot:.2f}x)"
+                for idle, spun, t in ticks
+            )
         )
     return 0
 
