@@ -27,21 +27,29 @@ def test_odometry_feed_uses_the_newest_delivered_stamp() -> None:
     contention = contention_tables(scenario.link, scenario.seed)
     plant = UnicyclePlant(PlantConfig(command_timeout=None), [0.0, 0.0, 0.0])
     plant.submit(0, 0.0, 0.0, 0.5, 0.0)
-    feed = OdometryFeed(plant, link, scenario.seed, 0, 50.0, contention)
-    # the same flow, replayed by hand: stream "odom", the messages at j / 50 s
+    feed = OdometryFeed(plant, link, scenario.seed, 0, 50.0, contention, 0.1, 11)
+    # the same flow, replayed by hand: stream "odom", the messages at j / 50 s up to 1.1 s
     replay = LinkScheduler(link, rollout_link_rng(scenario.seed, 0, "odom"), contention)
     arrivals = []
-    for j in range(51):
+    for j in range(56):
         outcome = replay.transmit(j / 50.0)
         arrivals.append(j / 50.0 + outcome.delay if outcome.delivered else math.inf)
-    for tick in (0.1, 0.3, 0.5, 0.7, 1.0):
-        measurement = feed.measurement_at(tick)
-        arrived = [j for j in range(51) if j / 50.0 <= tick + 1e-12 and arrivals[j] <= tick]
-        stamp = max(arrived) / 50.0 if arrived else 0.0
-        assert abs(feed.ages[-1] - (tick - stamp)) < 1e-12
+    for k in (1, 3, 5, 7, 10):
+        tick = k * 0.1
+        measurement = feed.measurement_at(k)
+        arrived = [j for j in range(56) if j / 50.0 <= tick + 1e-12 and arrivals[j] <= tick]
+        if not arrived:
+            assert measurement is None and math.isnan(feed.ages[k])
+            continue
+        stamp = max(arrived) / 50.0
+        assert measurement is not None and feed.held_stamp == stamp
+        assert abs(feed.ages[k] - (tick - stamp)) < 1e-12
         # noise-free plant at 0.5 m/s along x: the measurement is the state at its stamp
         assert abs(measurement[0] - 0.5 * stamp) < 1e-12
-    assert feed.lost == sum(1 for a in arrivals[:51] if math.isinf(a))
+        assert plant.time == tick
+    assert feed.lost == sum(1 for a in arrivals if math.isinf(a))
+    feed.publish_rest(11)
+    assert plant.time == 11 * 0.1
 
 
 def test_ideal_link_odometry_is_the_tick_measurement() -> None:

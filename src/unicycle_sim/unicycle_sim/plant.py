@@ -51,6 +51,10 @@ from wifi_nmpc_common.world.dynamics import arc_step
 
 FloatArray = NDArray[np.float64]
 NOISE_MIN_SEGMENT = 0.5e-9  # [s] shorter segments draw no process noise (see the docstring)
+NOISE_BLOCK = 384
+"""Standard normals drawn per refill of the noise buffer: the plant owns its generator, and
+``rng.normal(0, 1, n)`` gives the draws of n calls ``rng.normal(0, 1, 1)`` in order, so
+buffering changes no value, only how far the generator has run ahead."""
 
 PLAN_TIMEOUT_COMMAND = "command_timeout"
 PLAN_TIMEOUT_RUN_OUT = "run_out"
@@ -179,8 +183,9 @@ class UnicyclePlant:
         self._pending: list[_Pending] = []
         self._process_sigma = tuple(float(s) for s in config.process_noise_density)
         self._has_process_noise = any(s > 0.0 for s in self._process_sigma)
-        self._odometry_sigma = np.asarray(config.odometry_noise_std, dtype=float)
-        self._has_odometry_noise = bool(np.any(self._odometry_sigma > 0.0))
+        self._odometry_sigma = tuple(float(s) for s in config.odometry_noise_std)
+        self._has_odometry_noise = any(s > 0.0 for s in self._odometry_sigma)
+        self._normals: list[float] = []  # buffered standard normals, taken from the end
         self.applied: list[AppliedCommand] = []
         self.received: list[ReceivedCommand] = []
         """Every command (or plan) that reached the plant, in arrival order (what the robot
@@ -237,12 +242,26 @@ class UnicyclePlant:
         """True while the command timeout holds the robot at ``[0, 0]``."""
         return self._braked
 
+    def snapshot(self) -> tuple[float, float, float, float, float, int]:
+        """``(px, py, theta, v, omega, applied_seq)`` now, as plain numbers (the batch
+        loop's record of each tick)."""
+        return (self._px, self._py, self._theta, self._v, self._omega, self._applied_seq)
+
+    def _normal3(self) -> tuple[float, float, float]:
+        """The generator's next three standard normals (from the buffer, see NOISE_BLOCK)."""
+        normals = self._normals
+        if len(normals) < 3:
+            # reversed, so that pop() hands them out in the generator's order
+            normals[:0] = self._rng.normal(0.0, 1.0, NOISE_BLOCK).tolist()[::-1]
+        return normals.pop(), normals.pop(), normals.pop()
+
     def measure(self) -> FloatArray:
         """Odometry: the state plus optional Gaussian noise ([m], [m], [rad])."""
-        measurement = self.state
-        if self._has_odometry_noise:
-            measurement = measurement + self._rng.normal(0.0, 1.0, 3) * self._odometry_sigma
-        return measurement
+        if not self._has_odometry_noise:
+            return self.state
+        n0, n1, n2 = self._normal3()
+        s0, s1, s2 = self._odometry_sigma
+        return np.array((self._px + n0 * s0, self._py + n1 * s1, self._theta + n2 * s2))
 
     # -- commands --------------------------------------------------------------------
     def submit(
@@ -402,10 +421,12 @@ class UnicyclePlant:
             self._px, self._py, self._theta, self._v, self._omega, duration
         )
         if self._has_process_noise and duration >= NOISE_MIN_SEGMENT:
-            noise = self._rng.normal(0.0, 1.0, 3) * math.sqrt(duration)
-            self._px += float(noise[0]) * self._process_sigma[0]
-            self._py += float(noise[1]) * self._process_sigma[1]
-            self._theta += float(noise[2]) * self._process_sigma[2]
+            n0, n1, n2 = self._normal3()
+            root = math.sqrt(duration)
+            s0, s1, s2 = self._process_sigma
+            self._px += n0 * root * s0
+            self._py += n1 * root * s1
+            self._theta += n2 * root * s2
 
     def advance_to(self, time: float) -> None:
         """Integrate exactly up to ``time`` [s], applying every event on the way.

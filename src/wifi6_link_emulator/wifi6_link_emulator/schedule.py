@@ -219,6 +219,27 @@ class ScheduledLink:
         """Send a packet handed to the MAC at ``arrival_time`` [s] (the link's clock)."""
         return self.scheduler(self.segment(arrival_time)).transmit(arrival_time)
 
+    def transmit_times(self, arrival_times: Sequence[float]) -> tuple[list[float], list[bool]]:
+        """:meth:`transmit` of every packet in turn: ``(delays [s], delivered)``.
+
+        Each run of packets in one segment goes to its scheduler's
+        :meth:`LinkScheduler.transmit_times` (the same outcomes bit for bit).
+        """
+        delays: list[float] = []
+        delivered: list[bool] = []
+        start = 0
+        arrivals = list(arrival_times)
+        while start < len(arrivals):
+            segment = self.segment(arrivals[start])
+            end = start + 1
+            while end < len(arrivals) and self.segment(arrivals[end]) == segment:
+                end += 1
+            chunk = self.scheduler(segment).transmit_times(arrivals[start:end])
+            delays += chunk[0]
+            delivered += chunk[1]
+            start = end
+        return delays, delivered
+
 
 def follow_advice(
     link: object,

@@ -17,13 +17,16 @@ starts a new clock).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from wifi6_link_emulator.contention import SINCE_STEP, DelayTable
 from wifi6_link_emulator.draws import UniformBlocks
 from wifi6_link_emulator.model import COMPONENTS, StationLink
-from wifi6_link_emulator.twt import twt_wait_scalar
+from wifi6_link_emulator.twt import twt_wait, twt_wait_scalar
 from wifi_nmpc_common.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -129,3 +132,76 @@ class LinkScheduler(StationLink["OfdmaScheduler"]):
         return PacketOutcome(
             True, queue + twt + service + imp, parts, k, attempts, sender - service
         )
+
+    def transmit_times(self, arrival_times: Sequence[float]) -> tuple[list[float], list[bool]]:
+        """:meth:`transmit` of every packet in turn, answering only ``(delays, delivered)``.
+
+        The batch loop's path for a whole flow at once: the same draws in the same
+        order (the burst model's, one packet after the other), the same tables and
+        the same floats, so the same outcomes bit for bit and the link's state
+        (queue, burst state, clock) continues as after the per-packet calls. The
+        TWT wait of every packet comes from the vectorised :func:`~.twt.twt_wait`
+        (the same operations as the scalar form) and each table is read once per
+        group of packets; only the queue (behind the previous frame) runs packet by
+        packet.
+
+        Args:
+            arrival_times: when each packet is handed to the MAC [s], finite and
+                not decreasing (nor below the last call's).
+
+        Returns:
+            Each packet's delay [s] (NaN if dropped) and whether it was delivered.
+
+        Raises:
+            ConfigError: an arrival time is not finite or decreases (before any
+                packet is sent).
+        """
+        arrivals = [float(value) for value in arrival_times]
+        if not self.config.enabled or self._ofdma is not None or not arrivals:
+            outcomes = [self.transmit(arrival) for arrival in arrivals]
+            return [outcome.delay for outcome in outcomes], [o.delivered for o in outcomes]
+        previous = self._last_arrival
+        for arrival in arrivals:
+            if not math.isfinite(arrival):
+                raise ConfigError("arrival_time", f"must be finite [s], got {arrival!r}")
+            if arrival < previous:
+                raise ConfigError(
+                    "arrival_time",
+                    f"must not decrease (previous {previous!r} s, got {arrival!r} s); "
+                    "reset() starts a new clock",
+                )
+            previous = arrival
+        self._last_arrival = previous
+        wait = twt_wait(np.array(arrivals), self.config.twt)
+        waits: list[float] = wait.wait.tolist()
+        since: list[float] = wait.since_start.tolist()
+        step, uniform = self._burst.step, self._uniform
+        draws = [step(uniform) for _ in arrivals]  # (quantile, channel state) per packet
+        count = len(arrivals)
+        service = [0.0] * count
+        sender = [0.0] * count
+        dropped = [False] * count
+        attempts = [0] * count
+        groups: dict[tuple[float, int], list[int]] = {}
+        for index, (_, state) in enumerate(draws):
+            groups.setdefault((since[index], state), []).append(index)
+        for (start, state), members in groups.items():
+            table = self._table(start, state)
+            quantiles = np.array([draws[index][0] for index in members])
+            found = table.lookup_access(quantiles)
+            for index, s, r, d, a in zip(
+                members, *(column.tolist() for column in found[:4]), strict=True
+            ):
+                service[index], sender[index], dropped[index], attempts[index] = s, r, d, a
+        delays: list[float] = []
+        busy = self._busy_until
+        agc, nan = self._agc_settling, math.nan
+        for index, arrival in enumerate(arrivals):
+            twt = waits[index]
+            queue = max(0.0, busy - (arrival + twt))
+            busy = arrival + twt + queue + sender[index]
+            delays.append(
+                nan if dropped[index] else queue + twt + service[index] + attempts[index] * agc
+            )
+        self._busy_until = busy
+        return delays, [not value for value in dropped]

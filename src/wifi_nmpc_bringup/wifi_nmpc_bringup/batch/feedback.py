@@ -52,39 +52,58 @@ PERCEPTION_FLOW = "obstacles"
 _STAMP_TOLERANCE = 1e-9  # [s] an odometry instant this close to a tick belongs to it
 
 
-class _Flow:
-    """One uplink flow: a scheduler on its own stream, or an ideal hop."""
+def flow_arrivals(
+    link: LinkConfig,
+    seed: int,
+    rollout: int,
+    name: str,
+    contention: ContentionModel | None,
+    send_times: Sequence[float],
+) -> list[float]:
+    """When each message of the uplink flow ``name`` arrives (inf: lost) [s].
 
-    def __init__(
-        self,
-        link: LinkConfig,
-        seed: int,
-        rollout: int,
-        name: str,
-        contention: ContentionModel | None,
-    ) -> None:
-        self._scheduler = (
-            LinkScheduler(link, rollout_link_rng(seed, rollout, name), contention)
-            if link.enabled
-            else None
-        )
-        self.sent = 0
-        self.lost = 0
+    The flow's scheduler on its own stream (``child_rng(seed, "rollout", r, name)``)
+    sends every message at once (:meth:`LinkScheduler.transmit_times`: the same
+    outcomes as one call per message); an ideal link delivers at the send time.
+    """
+    if not link.enabled:
+        return [float(t) for t in send_times]
+    scheduler = LinkScheduler(link, rollout_link_rng(seed, rollout, name), contention)
+    delays, delivered = scheduler.transmit_times(send_times)
+    return [
+        t + delay if ok and math.isfinite(delay) else math.inf
+        for t, delay, ok in zip(send_times, delays, delivered, strict=True)
+    ]
 
-    def arrival(self, send_time: float) -> float:
-        """When a message sent at ``send_time`` [s] arrives (inf: lost)."""
-        self.sent += 1
-        if self._scheduler is None:
-            return send_time
-        outcome = self._scheduler.transmit(send_time)
-        if not outcome.delivered or not math.isfinite(outcome.delay):
-            self.lost += 1
-            return math.inf
-        return send_time + float(outcome.delay)
+
+def newest_arrived(arrivals: Sequence[float], ticks: FloatArray) -> NDArray[np.int64]:
+    """Per tick, the index of the newest message that arrived by it (-1: none yet).
+
+    ``arrivals`` [s] of messages in send order (inf: lost); ``ticks`` [s] ascending.
+    A message arriving exactly at a tick counts for it.
+    """
+    count = ticks.shape[0]
+    best = np.full(count, -1, dtype=np.int64)
+    if len(arrivals):
+        first = np.searchsorted(ticks, np.asarray(arrivals, dtype=float), side="left")
+        index = np.arange(first.size, dtype=np.int64)
+        inside = first < count
+        np.maximum.at(best, first[inside], index[inside])
+    held: NDArray[np.int64] = np.maximum.accumulate(best)
+    return held
 
 
 class OdometryFeed:
-    """Odometry at ``rate`` [Hz] over the ``odom`` flow (see the module docstring)."""
+    """Odometry at ``rate`` [Hz] over the ``odom`` flow (see the module docstring).
+
+    The instants, their ticks and the flow's arrivals do not depend on the robot, so
+    they are run once, here; each tick then measures the plant at the instants it
+    publishes (the same segments and noise draws) and reads which one it holds.
+
+    Args:
+        plant: the rollout's plant; link, seed, rollout, contention: the flow's link.
+        rate: odometry rate [Hz]; dt: tick period [s]; steps: ticks of the rollout.
+    """
 
     def __init__(
         self,
@@ -94,70 +113,91 @@ class OdometryFeed:
         rollout: int,
         rate: float,
         contention: ContentionModel | None,
+        dt: float,
+        steps: int,
     ) -> None:
         self._plant = plant
-        self._flow = _Flow(link, seed, rollout, ODOM_FLOW, contention)
-        self._rate = rate
-        self._next = 0  # index of the next odometry instant j / rate
-        self._in_flight: list[tuple[float, float, FloatArray]] = []  # (arrival, stamp, z)
-        self._held: tuple[float, FloatArray] | None = None
-        self.ages: list[float] = []
-        """Age of the measurement used at each tick, ``t_k - stamp`` [s]."""
+        self._dt = dt
+        stamps: list[float] = []
+        ticks_of: list[int] = []  # the tick index that publishes each instant
+        j = 0
+        for k in range(steps + 1):  # the ticks, then the end of the run
+            tick = k * dt
+            while True:
+                stamp = j / rate  # j / rate: exact where the graph's ns are
+                if stamp > tick + _STAMP_TOLERANCE:
+                    break
+                stamps.append(min(stamp, tick))
+                ticks_of.append(k)
+                j += 1
+        self._stamps = stamps
+        self._ticks_of = ticks_of
+        arrivals = flow_arrivals(link, seed, rollout, ODOM_FLOW, contention, stamps)
+        self.lost = sum(1 for arrival in arrivals if math.isinf(arrival))
+        """Odometry messages the link dropped."""
+        ticks = np.arange(steps, dtype=float) * dt
+        self._held = newest_arrived(arrivals, ticks)
+        self._held_list: list[int] = self._held.tolist()
+        self._ages: list[float] = np.where(
+            self._held >= 0, ticks - np.asarray([*stamps, math.nan])[self._held], math.nan
+        ).tolist()
+        self._measured: list[FloatArray | None] = [None] * len(stamps)
+        self._next = 0  # index of the next instant to publish
+        self._current = -1  # the odometry held at the last tick
 
     @property
-    def lost(self) -> int:
-        """Odometry messages the link dropped."""
-        return self._flow.lost
+    def ages(self) -> list[float]:
+        """Age of the measurement used at each tick, ``t_k - stamp`` [s] (NaN: none yet)."""
+        return list(self._ages)
+
+    @property
+    def first_tick(self) -> int:
+        """The first tick that holds an odometry message (the steps before it do not tick)."""
+        ticked = np.flatnonzero(self._held >= 0)
+        return int(ticked[0]) if ticked.size else len(self._held_list)
 
     @property
     def held_stamp(self) -> float | None:
         """The stamp [s] of the odometry the controller holds (None: none yet)."""
-        return None if self._held is None else self._held[0]
+        return None if self._current < 0 else self._stamps[self._current]
 
-    def measurement_at(self, tick: float) -> FloatArray | None:
-        """Publish every odometry instant up to ``tick`` [s]; the one the controller has.
+    def measurement_at(self, k: int) -> FloatArray | None:
+        """Publish every odometry instant up to tick ``k`` (``k * dt`` [s]); the one held.
 
         None while no odometry has arrived (the controller node does not tick then).
         """
-        self.publish_up_to(tick)
-        remaining = []
-        for arrival, stamp, measurement in self._in_flight:
-            if arrival <= tick:
-                if self._held is None or stamp > self._held[0]:
-                    self._held = (stamp, measurement)
-            elif math.isfinite(arrival):
-                remaining.append((arrival, stamp, measurement))
-        self._in_flight = remaining
-        if self._held is None:
-            self.ages.append(math.nan)
-            return None
-        self.ages.append(tick - self._held[0])
-        return self._held[1]
+        self._publish(k)
+        self._current = held = self._held_list[k]
+        return None if held < 0 else self._measured[held]
 
-    def publish_up_to(self, tick: float) -> None:
-        """Measure and send every odometry instant up to ``tick`` [s]; the plant is at ``tick``.
+    def publish_rest(self, steps: int) -> None:
+        """After the last tick: publish up to the end of the run, ``steps * dt`` [s], as the
+        plant node publishes odometry up to its end (the same segments and noise draws)."""
+        self._publish(steps)
 
-        After the last tick the loop calls it with the end of the run, as the plant node
-        publishes odometry up to its end (the same segments and noise draws).
-        """
-        plant = self._plant
-        while True:
-            stamp = self._next / self._rate  # j / rate: exact where the graph's ns are
-            if stamp > tick + _STAMP_TOLERANCE:
-                break
-            stamp = min(stamp, tick)
-            plant.advance_to(stamp)
-            measurement = plant.measure()
-            self._in_flight.append((self._flow.arrival(stamp), stamp, measurement))
-            self._next += 1
-        plant.advance_to(tick)
+    def _publish(self, k: int) -> None:
+        plant, stamps, ticks_of, measured = (
+            self._plant,
+            self._stamps,
+            self._ticks_of,
+            self._measured,
+        )
+        j = self._next
+        while j < len(stamps) and ticks_of[j] <= k:
+            plant.advance_to(stamps[j])
+            measured[j] = plant.measure()
+            j += 1
+        self._next = j
+        plant.advance_to(k * self._dt)
 
 
 class PerceptionFeed:
     """The moving discs' observations, over the ``obstacles`` flow when ``over_link``.
 
-    The discs' true states at the ticks ``k * dt`` are computed at once (they do
-    not depend on the robot); each tick's observation is sent at the tick.
+    The discs' true states at the ticks ``k * dt``, the flow's arrivals (each tick's
+    observation is sent at the tick) and so the observation held at each tick do not
+    depend on the robot: they are computed at once, here, and the horizon centres of
+    every tick with them (:meth:`horizon_centres`).
     """
 
     def __init__(
@@ -176,17 +216,22 @@ class PerceptionFeed:
         self._centres = true_centres(obstacles, ticks)
         self._velocities = np.stack([o.velocity_at(ticks) for o in obstacles], axis=1)
         self._radii = np.array([o.radius for o in obstacles], dtype=float)
-        self._flow = _Flow(link, seed, rollout, PERCEPTION_FLOW, contention) if over_link else None
-        self._in_flight: list[tuple[float, int]] = []  # (arrival, tick index)
-        self._held = 0  # tick index of the observation the controller has
-        self._offsets: FloatArray | None = None
-        self.ages: list[float] = []
-        """Age of the observation used at each tick [s]."""
-
-    @property
-    def lost(self) -> int:
+        sends = ticks[:steps]
+        if over_link:
+            arrivals = flow_arrivals(
+                link, seed, rollout, PERCEPTION_FLOW, contention, [k * dt for k in range(steps)]
+            )
+            lost = sum(1 for arrival in arrivals if math.isinf(arrival))
+            held = np.maximum(newest_arrived(arrivals, sends), 0)  # before any: tick 0's
+        else:
+            lost = 0
+            held = np.arange(steps, dtype=np.int64)
+        self.lost = lost
         """Observations the link dropped."""
-        return 0 if self._flow is None else self._flow.lost
+        self._held = held
+        self.ages: list[float] = (sends - held * dt).tolist()
+        """Age of the observation used at each tick [s]."""
+        self._table: FloatArray | None = None
 
     def observation(self, index: int) -> ObstacleObservation:
         """The observation taken at tick ``index`` (stamp ``index * dt``)."""
@@ -194,33 +239,24 @@ class PerceptionFeed:
             index * self._dt, self._centres[index], self._velocities[index], self._radii
         )
 
-    def held_at(self, tick: float, index: int) -> int:
-        """Observe at tick ``index`` (time ``tick`` [s]); the tick of the newest one delivered."""
-        if self._flow is None:
-            self._held = index
-        else:
-            self._in_flight.append((self._flow.arrival(tick), index))
-            remaining = []
-            for arrival, sent in self._in_flight:
-                if arrival <= tick:
-                    self._held = max(self._held, sent)
-                elif math.isfinite(arrival):
-                    remaining.append((arrival, sent))
-            self._in_flight = remaining
-        self.ages.append(tick - self._held * self._dt)
-        return self._held
-
     def horizon_centres(self, index: int, horizon: int) -> FloatArray:
         """(N, M, 2) centres at ``t_k + (j+1) dt`` predicted from the newest observation.
 
         Constant velocity from the observation's stamp
-        (:func:`~wifi_nmpc_common.world.moving.horizon_centres`, as the controller node).
+        (:func:`~wifi_nmpc_common.world.moving.horizon_centres`, as the controller node),
+        for every tick at the first call (a view into that table: read only).
         """
-        held = self.held_at(index * self._dt, index)
-        if self._offsets is None or self._offsets.size != horizon:
-            self._offsets = self._dt * np.arange(1, horizon + 1, dtype=float)
-        lead = (index - held) * self._dt
-        return horizon_centres(self._centres[held], self._velocities[held], lead, self._offsets)
+        table = self._table
+        if table is None or table.shape[1] != horizon:
+            held = self._held
+            offsets = self._dt * np.arange(1, horizon + 1, dtype=float)
+            lead = np.asarray((np.arange(held.size) - held) * self._dt, dtype=np.float64)
+            table = horizon_centres(
+                self._centres[held], self._velocities[held], lead[:, None], offsets
+            )
+            self._table = table
+        centres: FloatArray = table[index]
+        return centres
 
 
 class FeedbackPath:
@@ -263,7 +299,11 @@ def feedback_path(
         contention = contention_tables(scenario.link, scenario.seed)
     link_odom, rate = odometry_settings(scenario.graph)
     odometry = (
-        OdometryFeed(plant, link, scenario.seed, rollout, rate, contention) if link_odom else None
+        OdometryFeed(
+            plant, link, scenario.seed, rollout, rate, contention, scenario.dt, scenario.steps
+        )
+        if link_odom
+        else None
     )
     moving = scenario.world.moving_obstacles
     perception = (

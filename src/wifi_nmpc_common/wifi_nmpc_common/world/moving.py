@@ -218,16 +218,20 @@ def predict_centres(observation: ObstacleObservation, times: FloatArray) -> Floa
 
 
 def horizon_centres(
-    centres: FloatArray, velocities: FloatArray, lead: float, offsets: FloatArray
+    centres: FloatArray, velocities: FloatArray, lead: float | FloatArray, offsets: FloatArray
 ) -> FloatArray:
     """The controller's prediction of the discs over its horizon: (N, M, 2) [m].
 
     Constant velocity from an observation of ``centres`` (M, 2) [m] and ``velocities``
     (M, 2) [m/s] taken ``lead`` [s] before the tick, at ``offsets`` (N,) [s] after the
     tick (``h * (1 .. N)``): the one prediction of the batch loop and the controller node.
+    Many ticks at once: ``centres`` and ``velocities`` (K, M, 2), ``lead`` (K, 1) give
+    (K, N, M, 2), each tick's the same floats as alone.
     """
     ahead = lead + np.asarray(offsets, dtype=float)
-    result: FloatArray = centres[None, :, :] + ahead[:, None, None] * velocities[None]
+    result: FloatArray = (
+        centres[..., None, :, :] + ahead[..., :, None, None] * velocities[..., None, :, :]
+    )
     return result
 
 
