@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from wifi_nmpc_common.world.clearance import arc_points, continuous_safety
+from wifi_nmpc_common.world.clearance import _gaps, _PathGap, arc_points, continuous_safety
 from wifi_nmpc_common.world.dynamics import integrate_arc
 from wifi_nmpc_common.world.moving import MovingObstacle
 
@@ -120,3 +120,49 @@ def test_pruned_grid_matches_a_brute_force_grid() -> None:
     dt = np.diff(times_all)
     brute_time = float(np.sum(dt[(gaps[:-1] < 0) & (gaps[1:] < 0) & (dt > 0)]))
     assert pruned.time_in_violation == pytest.approx(brute_time, rel=2e-3, abs=1e-4)
+
+
+def test_the_refinement_gap_is_the_grid_gap_bit_for_bit() -> None:
+    """The golden-section search's one-instant gap (floats) against the grid's arrays."""
+    rng = np.random.default_rng(11)
+    static = np.array([[0.3, 0.2, 0.15], [-0.5, 0.1, 0.2], [0.0, -0.4, 0.1]])
+    moving = (
+        MovingObstacle.from_dict({"radius": 0.12, "start": [0.6, -1.3], "velocity": [0.0, 0.18]}),
+        MovingObstacle.from_dict(
+            {"radius": 0.1, "waypoints": [[-1.3, 0.45], [1.3, -0.45]], "speed": 0.22, "loop": True}
+        ),
+    )
+    rows = np.column_stack(
+        [
+            rng.uniform(0.0, 20.0, 40),
+            rng.uniform(-1.0, 1.0, (40, 3)),
+            rng.uniform(-0.8, 0.8, 40),
+            np.concatenate([rng.uniform(-2.0, 2.0, 30), np.full(5, 1e-8), np.zeros(5)]),
+            rng.uniform(0.0, 0.1, 40),
+        ]
+    )
+    for obstacles in ((static, moving), (static, ()), (np.zeros((0, 3)), moving)):
+        for index in range(rows.shape[0]):
+            gap = _PathGap(rows[index], obstacles[0], obstacles[1], 0.1)
+            for tau in rng.uniform(0.0, rows[index, 6], 5).tolist():
+                chosen = np.array([index])
+                point = arc_points(rows, chosen, np.array([tau]))
+                grid = _gaps(point, rows[chosen, 0] + tau, obstacles[0], obstacles[1], 0.1)
+                assert gap(tau) == float(np.min(grid))
+
+
+def test_a_disc_centre_at_one_instant_is_the_array_one_bit_for_bit() -> None:
+    discs = (
+        MovingObstacle.from_dict({"radius": 0.1, "start": [0.6, -1.3], "velocity": [0.03, 0.18]}),
+        MovingObstacle.from_dict(
+            {"radius": 0.1, "waypoints": [[-1.3, 0.45], [1.3, -0.45], [0, 1]], "speed": 0.22}
+        ),
+        MovingObstacle.from_dict(
+            {"radius": 0.1, "waypoints": [[-1.3, 0.45], [1.3, -0.45]], "speed": 0.3, "loop": True}
+        ),
+    )
+    times = np.concatenate([[0.0, 1e-12], np.random.default_rng(3).uniform(0.0, 60.0, 300)])
+    for disc in discs:
+        expected = disc.centre(times)
+        found = np.array([disc.centre_at(t) for t in times.tolist()])
+        assert np.array_equal(found, expected)

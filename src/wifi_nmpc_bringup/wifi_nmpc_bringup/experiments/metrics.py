@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from wifi_nmpc_common.errors import ConfigError
-from wifi_nmpc_common.world.clearance import disc_clearance
+from wifi_nmpc_common.world.clearance import disc_clearance, row_min
 from wifi_nmpc_common.world.moving import MovingObstacle
 
 FloatArray = NDArray[np.float64]
@@ -77,7 +77,7 @@ def clearances(states: ArrayLike, obstacles: ArrayLike, robot_radius: float) -> 
         return np.full(positions.shape[0], np.inf)
     offsets = positions[:, None, :] - rows[None, :, :2]
     gaps = np.hypot(offsets[..., 0], offsets[..., 1]) - rows[None, :, 2] - robot_radius
-    result: FloatArray = np.min(gaps, axis=1)
+    result: FloatArray = row_min(gaps)
     return result
 
 

@@ -63,6 +63,22 @@ class ContinuousSafety:
         return asdict(self)
 
 
+def row_min(values: FloatArray) -> FloatArray:
+    """``np.min(values, axis=1)`` of an (n, m) array, column after column (m >= 1).
+
+    The same values (a minimum is exact): numpy's reduction along a short row is
+    slow (about 30x on (3000, 5)), an element-wise minimum over the columns is not.
+    """
+    columns = values.shape[1]
+    if columns == 0:
+        empty: FloatArray = np.min(values, axis=1)  # numpy's own error for an empty row
+        return empty
+    smallest: FloatArray = np.array(values[:, 0], dtype=float)
+    for column in range(1, columns):
+        np.minimum(smallest, values[:, column], out=smallest)
+    return smallest
+
+
 def arc_points(segments: FloatArray, index: NDArray[np.int64], tau: FloatArray) -> FloatArray:
     """Positions (n, 2) [m] at ``tau`` [s] into segments ``index`` (exact arcs)."""
     seg = segments[index]
@@ -115,8 +131,7 @@ def disc_clearance(
     gaps = _gaps(at, np.asarray(times, dtype=float).reshape(-1), static, moving, robot_radius)
     if gaps.shape[1] == 0:
         return np.full(at.shape[0], math.inf)
-    smallest: FloatArray = np.min(gaps, axis=1)
-    return smallest
+    return row_min(gaps)
 
 
 def _episodes_and_time(
@@ -160,7 +175,7 @@ def _candidates(
     speeds = np.concatenate([np.zeros(static.shape[0]), [speed_of(o) for o in moving]])
     rate = np.abs(seg[:, 4])[:, None] + speeds[None, :]
     bound = 0.5 * (ends[:count] + ends[count:]) - 0.5 * rate * seg[:, 6:7]
-    lowest = np.min(bound, axis=1)
+    lowest = row_min(bound)
     threshold = max(0.0, float(np.min(ends)))
     result: NDArray[np.bool_] = lowest < threshold + 1e-12
     return result
@@ -197,8 +212,8 @@ def continuous_safety(
     times = seg[index, 0] + tau
     points = arc_points(seg, index, tau)
     per_disc = _gaps(points, times, static, moving_obstacles, robot_radius)
-    gap = np.min(per_disc, axis=1)
-    centre_gap = np.min(per_disc + robot_radius, axis=1)
+    gap = row_min(per_disc)
+    centre_gap = row_min(per_disc + robot_radius)
     same = index[1:] == index[:-1]
     joined = index[1:] - index[:-1] <= 1
     violation_time, episodes = _episodes_and_time(gap, tau, same, joined)
@@ -221,6 +236,49 @@ def continuous_safety(
     )
 
 
+class _PathGap:
+    """The gap :func:`_gaps` gives at one instant ``tau`` [s] into one segment, as a function.
+
+    The golden-section search calls it one instant at a time, so it does the arithmetic
+    of :func:`arc_points` on Python floats (the same operations in the same order, and
+    numpy's own ``sin`` and ``cos``) and the hypotenuses with numpy, disc group by disc
+    group as :func:`_gaps` does: the same floats, without the small arrays' overhead.
+    """
+
+    def __init__(
+        self,
+        row: FloatArray,
+        static: FloatArray,
+        moving: Sequence[MovingObstacle],
+        robot_radius: float,
+    ) -> None:
+        self._t0, self._px, self._py, self._theta, self._v, self._omega = row[:6].tolist()
+        self._static = static
+        self._centre_at = [obstacle.centre_at for obstacle in moving]
+        self._radii = np.array([o.radius for o in moving])
+        self._robot_radius = robot_radius
+
+    def __call__(self, tau: float) -> float:
+        half = 0.5 * self._omega * tau
+        sin, cos = np.sin, np.cos
+        sinc = 1.0 - half * half / 6.0 if abs(half) < _SMALL_TURN else float(sin(half)) / half
+        chord = self._v * tau * sinc
+        direction = self._theta + half
+        x = self._px + chord * float(cos(direction))
+        y = self._py + chord * float(sin(direction))
+        smallest = math.inf
+        static = self._static
+        if static.shape[0]:
+            gaps = np.hypot(x - static[:, 0], y - static[:, 1]) - static[:, 2]
+            smallest = min((gaps - self._robot_radius).tolist())
+        if self._centre_at:
+            time = self._t0 + tau
+            xs, ys = zip(*(centre_at(time) for centre_at in self._centre_at), strict=True)
+            gaps = np.hypot(x - np.array(xs), y - np.array(ys)) - self._radii
+            smallest = min(smallest, *(gaps - self._robot_radius).tolist())
+        return float(smallest)
+
+
 def _refine(
     seg: FloatArray,
     index: NDArray[np.int64],
@@ -235,11 +293,7 @@ def _refine(
     low_i = best - 1 if best > 0 and index[best - 1] == segment else best
     high_i = best + 1 if best + 1 < index.size and index[best + 1] == segment else best
     low, high = float(tau[low_i]), float(tau[high_i])
-    chosen = np.array([segment], dtype=np.int64)
-
-    def gap_at(t: float) -> float:
-        point = arc_points(seg, chosen, np.array([t]))
-        return float(np.min(_gaps(point, seg[chosen, 0] + t, static, moving, robot_radius)))
+    gap_at = _PathGap(seg[segment], static, moving, robot_radius)
 
     a, b = low, high
     c = b - _GOLDEN * (b - a)

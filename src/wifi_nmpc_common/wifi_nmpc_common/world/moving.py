@@ -21,6 +21,7 @@ the instant.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -117,6 +118,11 @@ class MovingObstacle:
             "loop": self.loop,
         }
 
+    @functools.cached_property
+    def _track(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """:meth:`_polyline`, computed once per disc (the fields are frozen)."""
+        return self._polyline()
+
     def _polyline(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """(corners (closed when looping), legs, leg lengths, arc length at each corner) [m]."""
         points = np.asarray(self.waypoints, dtype=float)
@@ -135,7 +141,7 @@ class MovingObstacle:
                 :, None
             ] * np.asarray(self.velocity, dtype=float)
             return moved
-        points, _legs, _lengths, arc = self._polyline()
+        points, _legs, _lengths, arc = self._track
         total = float(arc[-1])
         s = np.maximum(t, 0.0) * self.speed
         s = np.mod(s, total) if self.loop and total > 0.0 else np.minimum(s, total)
@@ -143,12 +149,25 @@ class MovingObstacle:
         y = np.interp(s, arc, points[:, 1])
         return np.stack([x, y], axis=1)
 
+    def centre_at(self, time: float) -> tuple[float, float]:
+        """:meth:`centre` at one instant ``time`` [s] on floats (the same operations) [m]."""
+        if self.velocity is not None:
+            return (
+                self.start[0] + time * self.velocity[0],
+                self.start[1] + time * self.velocity[1],
+            )
+        points, _legs, _lengths, arc = self._track
+        total = float(arc[-1])
+        s = max(time, 0.0) * self.speed
+        s = float(np.mod(s, total)) if self.loop and total > 0.0 else min(s, total)
+        return float(np.interp(s, arc, points[:, 0])), float(np.interp(s, arc, points[:, 1]))
+
     def velocity_at(self, times: FloatArray | Sequence[float]) -> FloatArray:
         """Velocities at ``times`` [s] as an (n, 2) array [m/s] (0 once a polyline ends)."""
         t = np.asarray(times, dtype=float).reshape(-1)
         if self.velocity is not None:
             return np.tile(np.asarray(self.velocity, dtype=float), (t.size, 1))
-        _points, legs, lengths, arc = self._polyline()
+        _points, legs, lengths, arc = self._track
         total = float(arc[-1])
         s = np.maximum(t, 0.0) * self.speed
         moving = np.ones(t.size, dtype=bool)
