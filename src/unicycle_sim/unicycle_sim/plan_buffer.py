@@ -196,6 +196,19 @@ class PlanBuffer:
             return (0.0, 0.0)
         return self.plan.inputs[self.plan.slot_at(time)]
 
+    def played(self, time: float) -> tuple[float, float, str]:
+        """``(*input_at(time), brake_reason(time))`` at once (the plant's per-event call)."""
+        plan = self.plan
+        if plan is None:
+            return 0.0, 0.0, BRAKE_RUN_OUT
+        if time >= self.timeout_time():
+            return 0.0, 0.0, BRAKE_TIMEOUT
+        slot = plan.slot_at(time)
+        if slot >= plan.slots:
+            return 0.0, 0.0, BRAKE_RUN_OUT
+        v, omega = plan.inputs[slot]
+        return v, omega, BRAKE_NONE
+
     def next_change(self, time: float) -> float:
         """The first instant after ``time`` at which :meth:`input_at` may change [s].
 

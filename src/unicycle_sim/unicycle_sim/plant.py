@@ -367,11 +367,11 @@ class UnicyclePlant:
 
     def _play(self, buffer: PlanBuffer) -> None:
         """Set the input to what the buffer plays now (and record changes)."""
-        v, omega = buffer.input_at(self._time)
-        braking = bool(buffer.brake_reason(self._time))
+        v, omega, reason = buffer.played(self._time)
+        braking = bool(reason)
         if braking and not self._braked and buffer.plan is not None:
             buffer.note_brake(self._time)
-            if buffer.brake_reason(self._time) == "timeout":
+            if reason == "timeout":
                 self.timeouts.append(self._time)
         self._braked = braking and buffer.plan is not None
         seq = buffer.seq

@@ -102,6 +102,9 @@ class Playback:
         self._arrivals: dict[int, float] = {}
         self._known_until = -math.inf
         self._playing: list[SentPlan] = []  # the plans as they play (see _update)
+        # seq -> (the plan sent, its reported arrival, the plan retimed to it): _update
+        # retimes a plan once per report, not once per tick
+        self._retimed: dict[int, tuple[SentPlan, float, SentPlan]] = {}
 
     def reset(self) -> None:
         """Forget the plans sent and the robot's reports (a new run)."""
@@ -110,6 +113,7 @@ class Playback:
         self._arrivals.clear()
         self._known_until = -math.inf
         self._playing = []
+        self._retimed.clear()
 
     def acknowledge(self, receptions: Iterable[tuple[int, float]], known_until: float) -> None:
         """The robot's report: plans ``(seq, arrival [s])`` it received, complete up to
@@ -126,13 +130,19 @@ class Playback:
         """The plans as the buffer plays them: reported arrivals, lost plans dropped."""
         playing = []
         grace = self.config.timing.service_spread
+        retimed: dict[int, tuple[SentPlan, float, SentPlan]] = {}
         for plan in self._plans:
             arrival = self._arrivals.get(plan.seq)
             if arrival is not None:
-                playing.append(dataclasses.replace(plan, effect=arrival))
+                kept = self._retimed.get(plan.seq)
+                if kept is None or kept[0] is not plan or kept[1] != arrival:
+                    kept = (plan, arrival, dataclasses.replace(plan, effect=arrival))
+                retimed[plan.seq] = kept
+                playing.append(kept[2])
             elif plan.effect + grace >= self._known_until:
                 playing.append(plan)
         self._playing = playing
+        self._retimed = retimed
 
     def retimed(self, config: ControllerConfig) -> Playback:
         """This buffer under ``config`` (new timing figures), the plans sent kept."""
