@@ -137,7 +137,7 @@ def _export(revision: str, directory: Path) -> dict[str, str]:
 
 def _run(env: dict[str, str], path: Path, rollouts: int, cell_rollouts: int) -> dict[str, Any]:
     command = [sys.executable, __file__, "--worker", str(path), "--rollouts", str(rollouts)]
-    command += ["--cells-rollouts", str(cell_rollouts)]
+    command += ["--cells-rollouts", str(cell_rollouts)] if cell_rollouts else ["--no-cells"]
     completed = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
     if completed.returncode != 0:
         raise SystemExit(f"bench_sweep: worker failed:\n{completed.stderr[-3000:]}")

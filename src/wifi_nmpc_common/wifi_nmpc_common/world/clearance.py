@@ -102,14 +102,13 @@ def _gaps(
 ) -> FloatArray:
     """(n, m) gaps of the robot disc at ``points`` to every disc at ``times``."""
     columns = []
+    x, y = points[:, 0, None], points[:, 1, None]
     if static.shape[0]:
-        offsets = points[:, None, :] - static[None, :, :2]
-        columns.append(np.hypot(offsets[..., 0], offsets[..., 1]) - static[None, :, 2])
+        columns.append(np.hypot(x - static[:, 0], y - static[:, 1]) - static[None, :, 2])
     if moving:
         centres = true_centres(moving, times)
-        offsets = points[:, None, :] - centres
         radii = np.array([o.radius for o in moving])
-        columns.append(np.hypot(offsets[..., 0], offsets[..., 1]) - radii[None, :])
+        columns.append(np.hypot(x - centres[..., 0], y - centres[..., 1]) - radii[None, :])
     if not columns:
         return np.full((points.shape[0], 0), np.inf)
     return np.concatenate(columns, axis=1) - robot_radius
@@ -240,9 +239,9 @@ class _PathGap:
     """The gap :func:`_gaps` gives at one instant ``tau`` [s] into one segment, as a function.
 
     The golden-section search calls it one instant at a time, so it does the arithmetic
-    of :func:`arc_points` on Python floats (the same operations in the same order, and
-    numpy's own ``sin`` and ``cos``) and the hypotenuses with numpy, disc group by disc
-    group as :func:`_gaps` does: the same floats, without the small arrays' overhead.
+    of :func:`arc_points` and :func:`_gaps` on Python floats (the same operations in the
+    same order, with numpy's own ``sin``, ``cos`` and ``hypot`` on each number): the
+    same floats, without the small arrays' overhead.
     """
 
     def __init__(
@@ -253,9 +252,11 @@ class _PathGap:
         robot_radius: float,
     ) -> None:
         self._t0, self._px, self._py, self._theta, self._v, self._omega = row[:6].tolist()
-        self._static = static
+        self._static: list[tuple[float, float, float]] = [
+            (float(cx), float(cy), float(radius)) for cx, cy, radius in static.tolist()
+        ]
         self._centre_at = [obstacle.centre_at for obstacle in moving]
-        self._radii = np.array([o.radius for o in moving])
+        self._radii = [float(o.radius) for o in moving]
         self._robot_radius = robot_radius
 
     def __call__(self, tau: float) -> float:
@@ -266,17 +267,16 @@ class _PathGap:
         direction = self._theta + half
         x = self._px + chord * float(cos(direction))
         y = self._py + chord * float(sin(direction))
+        hypot, robot = np.hypot, self._robot_radius
         smallest = math.inf
-        static = self._static
-        if static.shape[0]:
-            gaps = np.hypot(x - static[:, 0], y - static[:, 1]) - static[:, 2]
-            smallest = min((gaps - self._robot_radius).tolist())
+        for cx, cy, radius in self._static:
+            smallest = min(smallest, float(hypot(x - cx, y - cy)) - radius - robot)
         if self._centre_at:
             time = self._t0 + tau
-            xs, ys = zip(*(centre_at(time) for centre_at in self._centre_at), strict=True)
-            gaps = np.hypot(x - np.array(xs), y - np.array(ys)) - self._radii
-            smallest = min(smallest, *(gaps - self._robot_radius).tolist())
-        return float(smallest)
+            for centre_at, radius in zip(self._centre_at, self._radii, strict=True):
+                cx, cy = centre_at(time)
+                smallest = min(smallest, float(hypot(x - cx, y - cy)) - radius - robot)
+        return smallest
 
 
 def _refine(
