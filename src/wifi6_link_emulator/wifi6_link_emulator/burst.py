@@ -160,3 +160,19 @@ class BurstProcess:
             u = uniform() if uniform is not None else float(self._rng.random())
         state = self._ge.step(uniform) if self._ge else 0
         return u, state
+
+    def steps(self, count: int, uniform: Callable[[], float]) -> list[tuple[float, int]]:
+        """``count`` calls of :meth:`step` with ``uniform``: the same draws in the same order,
+        the Gilbert-Elliott chain run on local floats (the scheduler's whole-flow path)."""
+        ge = self._ge
+        if self._geometric is not None or ge is None:
+            return [self.step(uniform) for _ in range(count)]
+        state, leave_good, leave_bad = ge._state, ge.p_gb, ge.p_bg
+        out = []
+        for _ in range(count):
+            u = uniform()
+            if uniform() < (leave_good if state == 0 else leave_bad):
+                state = 1 - state
+            out.append((u, state))
+        ge._state = state
+        return out

@@ -175,8 +175,7 @@ class LinkScheduler(StationLink["OfdmaScheduler"]):
         wait = twt_wait(np.array(arrivals), self.config.twt)
         waits: list[float] = wait.wait.tolist()
         since: list[float] = wait.since_start.tolist()
-        step, uniform = self._burst.step, self._uniform
-        draws = [step(uniform) for _ in arrivals]  # (quantile, channel state) per packet
+        draws = self._burst.steps(len(arrivals), self._uniform)  # (quantile, state) per packet
         count = len(arrivals)
         service = [0.0] * count
         sender = [0.0] * count
