@@ -86,11 +86,13 @@ class StampedPlan:
         rows = np.asarray(inputs, dtype=float)
         if rows.ndim != 2 or rows.shape[1] != 2 or rows.shape[0] < 1:
             raise PlanError(f"plan {seq}: inputs must have shape (n >= 1, 2), got {rows.shape}")
-        if not np.all(np.isfinite(rows)) or not math.isfinite(stamp):
+        values: list[list[float]] = rows.tolist()  # Python floats
+        finite = math.isfinite
+        if not all(finite(v) and finite(w) for v, w in values) or not finite(stamp):
             raise PlanError(f"plan {seq}: stamp and inputs must be finite")
-        if not (math.isfinite(dt) and dt > 0.0):
+        if not (finite(dt) and dt > 0.0):
             raise PlanError(f"plan {seq}: dt must be in (0, inf) [s], got {dt!r}")
-        table = tuple((float(v), float(w)) for v, w in rows.tolist())
+        table = tuple((v, w) for v, w in values)
         return cls(int(seq), float(stamp), float(dt), table, float(send_time))
 
     @classmethod
