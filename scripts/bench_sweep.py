@@ -149,28 +149,32 @@ def _median(runs: list[dict[str, Any]], pick: Any) -> float:
     return statistics.median(pick(run) for run in runs)
 
 
+def _figures(entry: dict[str, float]) -> dict[str, float]:
+    """One run's per-step figures [us] and the loop's own work over the solve [-]."""
+    per_step = 1e6 / entry["steps"]
+    own = entry["wall"] - entry["solve"]
+    return {
+        "solve": entry["solve"] * per_step,
+        "loop": (entry["loop"] - entry["solve"]) * per_step,
+        "outside": (entry["wall"] - entry["loop"]) * per_step,
+        "own": own * per_step,
+        "ratio": own / entry["solve"],
+        "share": entry["solve"] / entry["wall"],
+    }
+
+
 def _per_step_rows(side: str, runs: list[dict[str, Any]]) -> list[str]:
     rows = []
     for name in SCENARIOS:
+        figures = [_figures(run["per_step"][name]) for run in runs]
 
-        def figure(key: str, name: str = name) -> float:
-            def pick(run: dict[str, Any]) -> float:
-                entry = run["per_step"][name]
-                values = {
-                    "solve": entry["solve"],
-                    "loop": entry["loop"] - entry["solve"],
-                    "outside": entry["wall"] - entry["loop"],
-                    "own": entry["wall"] - entry["solve"],
-                }
-                return 1e6 * values[key] / entry["steps"]
+        def median(key: str, figures: list[dict[str, float]] = figures) -> float:
+            return statistics.median(figure[key] for figure in figures)
 
-            return _median(runs, pick)
-
-        solve, own = figure("solve"), figure("own")
         rows.append(
-            f"{name:<24} {side:<7} {solve:>9.1f} {figure('loop'):>9.1f} "
-            f"{figure('outside'):>11.1f} {own:>8.1f} {100 * own / solve:>9.0f}% "
-            f"{100 * solve / (solve + own):>7.0f}%"
+            f"{name:<24} {side:<7} {median('solve'):>9.1f} {median('loop'):>9.1f} "
+            f"{median('outside'):>11.1f} {median('own'):>8.1f} {100 * median('ratio'):>9.0f}% "
+            f"{100 * median('share'):>7.0f}%"
         )
     return rows
 
@@ -223,20 +227,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"{'scenario':<24} {'side':<7} {'solve':>9} {'in loop':>9} {'before+after':>11} "
-        f"{'own':>8} {'own/solve':>10} {'solve share':>8}"
+        f"{'own':>8} {'own/solve':>10} {'solve share':>8}  (medians over the runs)"
     )
     for side, runs in sides.items():
         for row in _per_step_rows(side, runs):
             print(row)
     now = sides["now"]
     worst = max(
-        _median(
-            now,
-            lambda run, name=name: (
-                (run["per_step"][name]["wall"] - run["per_step"][name]["solve"])
-                / run["per_step"][name]["solve"]
-            ),
-        )
+        statistics.median(_figures(run["per_step"][name])["ratio"] for run in now)
         for name in SCENARIOS
     )
     print(
