@@ -37,8 +37,9 @@ def per_step_costs(backend: str, rollouts: int = 6) -> None:
     """Per-step cost [us] of loop, link, plant and solver in this process.
 
     S1: ideal link. S3: the loop as the experiment runs it (link outcomes run
-    before the rollout, the loop reads them), and the loop running the link
-    scheduler itself (``measured`` compute time, or no outcomes given).
+    before the rollout, the loop reads them), and ``run_rollout`` running the command
+    link itself (the whole flow at once before its loop; packet by packet in the loop
+    only with a ``measured`` compute time or a link that follows the TWT advice).
     """
     for name in ("S1", "S3"):
         scenario, _ = calibrated_scenario(load_scenario(name).with_controller(backend=backend))
@@ -53,7 +54,7 @@ def per_step_costs(backend: str, rollouts: int = 6) -> None:
         )
         link_time = time.perf_counter() - link_start
         run_rollout(scenario, 0, controller, tables)  # warm caches
-        modes = [("link scheduler in the loop", False)]
+        modes = [("command link run by run_rollout", False)]
         if outcomes is not None:
             modes.insert(0, ("link outcomes run before", True))
         for label, precomputed in modes:
