@@ -2,6 +2,7 @@
 """Every field of the batch rollouts of this tree against a git revision's, bit for bit.
 
     python scripts/compare_rollouts.py [--before 83816cd] [--rollouts 2] [--steps 0]
+                                       [--scenarios S1 S2switch ...]
 
 Runs the same batch rollouts twice, each in a fresh Python process: once on the
 packages of ``--before`` (exported with ``git archive`` and put first on
@@ -111,12 +112,12 @@ def _scenario_runs(name: str, rollouts: int, steps: int) -> dict[str, Any]:
     return runs
 
 
-def dump(path: Path, rollouts: int, steps: int) -> None:
+def dump(path: Path, rollouts: int, steps: int, scenarios: list[str]) -> None:
     """Run every scenario in this process and pickle the records to ``path``."""
     import wifi_nmpc_bringup
 
     out: dict[str, Any] = {"origin": str(Path(wifi_nmpc_bringup.__file__).resolve())}
-    for name in SCENARIOS:
+    for name in scenarios:
         start = time.perf_counter()
         out[name] = (_scenario_runs(name, rollouts, steps), time.perf_counter() - start)
     path.write_bytes(pickle.dumps(out))
@@ -168,9 +169,11 @@ def _export(revision: str, directory: Path) -> dict[str, str]:
     return env
 
 
-def _run_worker(env: dict[str, str], path: Path, rollouts: int, steps: int) -> dict[str, Any]:
+def _run_worker(
+    env: dict[str, str], path: Path, rollouts: int, steps: int, scenarios: list[str]
+) -> dict[str, Any]:
     command = [sys.executable, __file__, "--dump", str(path)]
-    command += ["--rollouts", str(rollouts), "--steps", str(steps)]
+    command += ["--rollouts", str(rollouts), "--steps", str(steps), "--scenarios", *scenarios]
     completed = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
     if completed.returncode != 0:
         raise SystemExit(f"compare_rollouts: worker failed:\n{completed.stderr[-3000:]}")
@@ -184,6 +187,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--before", default="main", help="git revision to compare with")
     parser.add_argument("--rollouts", type=int, default=2, help="rollouts per scenario, >= 1")
     parser.add_argument("--steps", type=int, default=0, help="steps per rollout (0: the file's)")
+    parser.add_argument(
+        "--scenarios", nargs="+", default=list(SCENARIOS), help="shipped names or paths"
+    )
     parser.add_argument("--dump", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.rollouts < 1 or args.steps < 0:
@@ -193,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         return 2
     if args.dump:
-        dump(Path(args.dump), args.rollouts, args.steps)
+        dump(Path(args.dump), args.rollouts, args.steps, args.scenarios)
         return 0
     with tempfile.TemporaryDirectory() as scratch:
         directory = Path(scratch)
@@ -203,8 +209,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"compare_rollouts: --before {args.before}: not a git revision", file=sys.stderr)
             return 2
         start = time.perf_counter()
-        before = _run_worker(env_before, directory / "before.pickle", args.rollouts, args.steps)
-        now = _run_worker(dict(os.environ), directory / "now.pickle", args.rollouts, args.steps)
+        sides = (args.rollouts, args.steps, args.scenarios)
+        before = _run_worker(env_before, directory / "before.pickle", *sides)
+        now = _run_worker(dict(os.environ), directory / "now.pickle", *sides)
         wall = time.perf_counter() - start
     print(
         f"batch rollouts, {args.before} ({before.pop('origin')}) against this tree "
