@@ -86,11 +86,13 @@ class StampedPlan:
         rows = np.asarray(inputs, dtype=float)
         if rows.ndim != 2 or rows.shape[1] != 2 or rows.shape[0] < 1:
             raise PlanError(f"plan {seq}: inputs must have shape (n >= 1, 2), got {rows.shape}")
-        if not np.all(np.isfinite(rows)) or not math.isfinite(stamp):
+        values: list[list[float]] = rows.tolist()  # Python floats
+        finite = math.isfinite
+        if not all(finite(v) and finite(w) for v, w in values) or not finite(stamp):
             raise PlanError(f"plan {seq}: stamp and inputs must be finite")
-        if not (math.isfinite(dt) and dt > 0.0):
+        if not (finite(dt) and dt > 0.0):
             raise PlanError(f"plan {seq}: dt must be in (0, inf) [s], got {dt!r}")
-        table = tuple((float(v), float(w)) for v, w in rows.tolist())
+        table = tuple((v, w) for v, w in values)
         return cls(int(seq), float(stamp), float(dt), table, float(send_time))
 
     @classmethod
@@ -195,6 +197,19 @@ class PlanBuffer:
         if self.brake_reason(time) or self.plan is None:
             return (0.0, 0.0)
         return self.plan.inputs[self.plan.slot_at(time)]
+
+    def played(self, time: float) -> tuple[float, float, str]:
+        """``(*input_at(time), brake_reason(time))`` at once (the plant's per-event call)."""
+        plan = self.plan
+        if plan is None:
+            return 0.0, 0.0, BRAKE_RUN_OUT
+        if time >= self.timeout_time():
+            return 0.0, 0.0, BRAKE_TIMEOUT
+        slot = plan.slot_at(time)
+        if slot >= plan.slots:
+            return 0.0, 0.0, BRAKE_RUN_OUT
+        v, omega = plan.inputs[slot]
+        return v, omega, BRAKE_NONE
 
     def next_change(self, time: float) -> float:
         """The first instant after ``time`` at which :meth:`input_at` may change [s].
