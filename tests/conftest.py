@@ -23,7 +23,9 @@ from typing import Any
 import pytest
 import yaml
 
+from wifi_mpc_controller import codegen
 from wifi_nmpc_bringup.config.scenario import load_scenario
+from wifi_nmpc_common import cache
 from wifi_nmpc_common.ament import confined_environment, find_executable
 from wifi_nmpc_common.dds_domain import domain_sockets
 from wifi_nmpc_common.processes import ManagedProcess, start_process, stop_process
@@ -31,6 +33,21 @@ from wifi_nmpc_common.processes import ManagedProcess, start_process, stop_proce
 REPO_ROOT = Path(__file__).resolve().parents[1]
 # Fast DDS maps domain ids to UDP ports; ids up to 232 are valid on Linux.
 _DOMAIN_LOW, _DOMAIN_HIGH = 1, 232
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _private_stores(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """The table and calibration stores in a directory of this session, not the user's
+    (the compiled ticks stay in the user's codegen cache: the same for every test)."""
+    saved = {name: os.environ.get(name) for name in (cache.ROOT_ENV, codegen.CACHE_ENV)}
+    os.environ[codegen.CACHE_ENV] = str(codegen.cache_directory())
+    os.environ[cache.ROOT_ENV] = str(tmp_path_factory.mktemp("cache_root"))
+    yield
+    for name, value in saved.items():
+        if value is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = value
 
 
 @pytest.fixture(scope="session")

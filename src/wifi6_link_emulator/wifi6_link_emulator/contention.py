@@ -23,7 +23,6 @@ a table of access delays sorted ascending; samplers index it with a uniform
 from __future__ import annotations
 
 import math
-import zlib
 from bisect import bisect_left
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -32,11 +31,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from wifi6_link_emulator.analytic import bianchi_fixed_point
-from wifi6_link_emulator.bss import robot_access
 from wifi6_link_emulator.channel import packet_error_rate
 from wifi6_link_emulator.config import ContentionConfig, LinkConfig, TwtConfig
 from wifi6_link_emulator.episodes import simulate_episodes
 from wifi6_link_emulator.phy import Airtime, airtime, psdu_bytes
+from wifi6_link_emulator.table_store import (
+    AccessJob,
+    TableStats,
+    TableStore,
+    build_access_table,
+    obtain_table,
+)
 from wifi6_link_emulator.tables import DelayTable
 from wifi_nmpc_common.validation import require_int, require_range
 
@@ -216,47 +221,6 @@ def simulate_contention(
     return ContentionRun(service, dropped, attempt_counts, n_attempts, n_collided)
 
 
-AccessJob = tuple[LinkConfig, "EdcaParameters", float, int, int, tuple[object, ...]]
-
-
-def build_access_table(
-    config: LinkConfig,
-    edca: EdcaParameters,
-    per: float,
-    samples: int,
-    entropy: int,
-    key: tuple[object, ...],
-) -> DelayTable:
-    """The access table of ``key`` (:meth:`ContentionModel.access_key`) from its own stream.
-
-    A function of its arguments only (a worker process may build it): the stream
-    is seeded by (``entropy``, channel state, the key's CRC-32).
-    """
-    state = int(key[-1])  # type: ignore[call-overload]
-    seed = [entropy, 1 + state, zlib.crc32(repr(key).encode())]
-    rng = np.random.default_rng(np.random.SeedSequence(seed))
-    window = key[0] == "window"
-    run = robot_access(
-        config,
-        edca,
-        per,
-        rng,
-        samples,
-        doze=float(key[2]) if window else None,  # type: ignore[arg-type]
-        stations=int(key[1]) if window else config.contention.n_stations,  # type: ignore[call-overload]
-        wake_duration=float(key[3]) if window else math.inf,  # type: ignore[arg-type]
-        since=float(key[4]) if window else 0.0,  # type: ignore[arg-type]
-    )
-    order = np.lexsort((run.delay, run.dropped))
-    return DelayTable(
-        run.delay[order],
-        run.dropped[order],
-        run.attempts[order],
-        run.sender[order],
-        run.backlog[order] + 1,
-    )
-
-
 class ContentionModel:
     """Access-delay distributions of a link configuration, built lazily and cached.
 
@@ -264,13 +228,18 @@ class ContentionModel:
     stations that all start together (or, with saturated other traffic, the
     saturated service time of ``n_stations``); ``state`` 1 is the bad state of
     the Gilbert-Elliott channel. Sharing one model between configurations that
-    differ only in TWT/traffic settings reuses the tables.
+    differ only in TWT/traffic settings reuses the tables. ``store``: access
+    tables are looked up there first and kept there (:mod:`.table_store`).
     """
 
     def __init__(
-        self, config: LinkConfig, rng: np.random.Generator, samples_per_table: int = 4096
+        self,
+        config: LinkConfig,
+        rng: np.random.Generator,
+        samples_per_table: int = 4096,
+        store: TableStore | None = None,
     ) -> None:
-        self.config = config
+        self.config, self.store, self.stats = config, store, TableStats()
         self.airtime = airtime(config.phy)
         self.edca = EdcaParameters.from_config(config.contention, self.airtime)
         self._samples = samples_per_table
@@ -336,12 +305,13 @@ class ContentionModel:
         ``since`` inf: no TWT, the frame arrives at a random instant of the
         stationary BSS; finite: released ``since`` [s] after the start of an SP
         of ``twt`` (0: buffered during the doze; rounded to ``SINCE_STEP``).
-        Built on first use, from its own stream (the cache key's).
+        Built on first use, from its own stream (the cache key's), or loaded from ``store``.
         """
         key = self.access_key(twt, since, state)
         cached = self._access.get(key)
         if cached is None:
-            cached = build_access_table(*self.access_job(key))
+            job = self.access_job(key)
+            cached = obtain_table(job, self.key_of(self.config), self.store, self.stats)
             self._access[key] = cached
         return cached
 
@@ -494,5 +464,6 @@ __all__ = [
     "DelayTable",
     "EdcaParameters",
     "bianchi_fixed_point",
+    "build_access_table",
     "simulate_contention",
 ]

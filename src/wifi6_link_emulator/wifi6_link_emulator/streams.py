@@ -17,16 +17,21 @@ import numpy as np
 
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
+from wifi6_link_emulator.table_store import TableStore
 from wifi_nmpc_common.rng import child_rng
 
 
-def contention_tables(config: LinkConfig, seed: int) -> ContentionModel:
+def contention_tables(
+    config: LinkConfig, seed: int, store: TableStore | None = None
+) -> ContentionModel:
     """The scenario's contention delay tables, from ``child_rng(seed, "link", "tables")``.
 
     Each table comes from its own stream, so one model serves every rollout and
     a rollout's result does not depend on which tables were built before.
+    ``store``: access tables are loaded from it and kept in it
+    (:mod:`.table_store`; the same tables bit for bit).
     """
-    return ContentionModel(config, child_rng(seed, "link", "tables"))
+    return ContentionModel(config, child_rng(seed, "link", "tables"), store=store)
 
 
 def rollout_link_rng(seed: int, rollout: int, link_name: str = "link") -> np.random.Generator:

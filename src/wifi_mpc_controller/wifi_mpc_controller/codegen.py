@@ -8,7 +8,8 @@ call costs a copy in, the compiled code, and a copy out: no CasADi virtual
 machine and no per-call conversion of arguments.
 
 The shared object is cached under ``$WIFI_NMPC_CACHE_DIR`` (default
-``~/.cache/wifi_nmpc/codegen``), keyed by the SHA-256 of the generated source,
+``codegen`` in the project's cache root, :func:`wifi_nmpc_common.cache.cache_root`:
+``~/.cache/wifi-nmpc/codegen``), keyed by the SHA-256 of the generated source,
 the compiler command and the CasADi version: the same problem structure
 (horizon, model, obstacles, weights) is compiled once per machine, and any
 change to it gives a new key. Writes are atomic (compile to a temporary name,
@@ -36,12 +37,15 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from wifi_nmpc_common.cache import cache_root
+
 FloatArray = NDArray[np.float64]
 
 CODEGEN_ENV = "WIFI_NMPC_CODEGEN"
 """Set to ``0`` to skip compilation (the CasADi virtual machine runs the tick)."""
+CODEGEN_SUBDIRECTORY = "codegen"
 CACHE_ENV = "WIFI_NMPC_CACHE_DIR"
-"""Directory of the compiled shared objects (default ``~/.cache/wifi_nmpc/codegen``)."""
+"""Directory of the compiled shared objects (default ``<cache root>/codegen``)."""
 COMPILE_FLAGS = ("-O2", "-shared", "-fPIC", "-std=c99")
 SOLVER_LIBRARIES: dict[str, tuple[str, ...]] = {"daqp": ("daqp",), "qrqp": ()}
 """The QP solvers whose generated C is used, and the libraries it links. Not hpipm:
@@ -140,11 +144,11 @@ class CompiledFunction:
 
 
 def cache_directory() -> Path:
-    """Where compiled shared objects are kept (``$WIFI_NMPC_CACHE_DIR`` or the user cache)."""
+    """Where compiled shared objects are kept (``$WIFI_NMPC_CACHE_DIR`` or the cache root's)."""
     configured = os.environ.get(CACHE_ENV, "")
     if configured:
         return Path(configured)
-    return Path.home() / ".cache" / "wifi_nmpc" / "codegen"
+    return cache_root() / CODEGEN_SUBDIRECTORY
 
 
 def compiler() -> str | None:

@@ -21,7 +21,8 @@ from scipy import stats
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.streams import contention_tables
 from wifi_mpc_controller.config import ControllerConfig
-from wifi_nmpc_bringup.batch.loop import run_rollout
+from wifi_mpc_controller.controller import Controller
+from wifi_nmpc_bringup.batch.loop import build_controller, run_rollout
 from wifi_nmpc_bringup.config.calibration import (
     Calibration,
     ResidualCalibration,
@@ -119,9 +120,15 @@ def batch_calibrated(
     if calibration is None or not needs_residuals(calibrated):
         return calibrated, calibration
     tables = contention or contention_tables(calibrated.link, calibrated.seed)
+    # one controller per config for every calibration rollout (reset by run_rollout,
+    # as the evaluated rollouts share theirs): one build and compile, not one per rollout
+    controllers: dict[ControllerConfig, Controller] = {}
 
     def run(index: int, config: ControllerConfig) -> tuple[FloatArray, FloatArray]:
-        result = run_rollout(calibrated.replace(controller=config), index, contention=tables)
+        scenario = calibrated.replace(controller=config)
+        if config not in controllers:
+            controllers[config] = build_controller(scenario)
+        result = run_rollout(scenario, index, controllers[config], contention=tables)
         return result.states, result.extra["predicted_next"]
 
     residuals = calibrate_residuals(calibrated.controller, calibrated.batch.residual_rollouts, run)

@@ -35,11 +35,12 @@ import yaml
 
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.streams import contention_tables
+from wifi6_link_emulator.table_store import TableStore
 from wifi_mpc_controller.control_loop import NO_ODOMETRY
 from wifi_nmpc_bringup.batch.loop import build_controller, run_rollout
-from wifi_nmpc_bringup.batch.residuals import batch_calibrated
 from wifi_nmpc_bringup.batch.workers import single_threaded_blas
 from wifi_nmpc_bringup.config.scenario import scenario_from_dict, scenario_path
+from wifi_nmpc_bringup.experiments.calibrations import CalibrationStore, stored_calibrated
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.world.reference import Lemniscate, ReferenceConfig
 
@@ -126,35 +127,48 @@ def run_cell_group(cells: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
     """Run cells of one :func:`tables_key` in turn, sharing the link's delay tables.
 
     The tables' content does not depend on which cell built them first, so each
-    cell's result is the one :func:`run_cell` gives it alone.
+    cell's result is the one :func:`run_cell` gives it alone. The stores of
+    access tables and calibrations are the cache root's
+    (:mod:`wifi_nmpc_common.cache`; none with ``WIFI_NMPC_CACHE=0``).
     """
     shared: ContentionModel | None = None
+    tables = TableStore.from_environment()
+    calibrations = CalibrationStore.from_environment(code_version())
     results = []
     for raw in cells:
         scenario = scenario_from_dict(raw)
         if scenario.link.enabled and shared is None:
-            shared = contention_tables(scenario.link, scenario.seed)
-        results.append(run_cell(raw, shared if scenario.link.enabled else None))
+            shared = contention_tables(scenario.link, scenario.seed, tables)
+        results.append(run_cell(raw, shared if scenario.link.enabled else None, calibrations))
     return results
 
 
-def run_cell(raw: Mapping[str, Any], contention: ContentionModel | None = None) -> dict[str, Any]:
+def run_cell(
+    raw: Mapping[str, Any],
+    contention: ContentionModel | None = None,
+    calibrations: CalibrationStore | None = None,
+) -> dict[str, Any]:
     """Run every rollout of the cell ``raw`` (a scenario mapping) and reduce them to records.
 
     ``contention``: the link's delay tables, shared with other cells of the same
-    :func:`tables_key` (built here if None).
+    :func:`tables_key` (built here if None, without a store). ``calibrations``:
+    the calibration is taken from there when it holds this cell's (and kept there).
 
     Returns:
         ``{"id", "name", "records": [per-rollout dict], "calibration", "error",
         "build_time", "wall_time", "cpu_time" (the worker's CPU time [s]; on a
         shared machine the wall time includes waiting for a core), "steps",
-        "solve_time"}``; ``error`` is the
+        "solve_time", "calibration_time", "calibration_stored", "tables_built",
+        "table_build_time", "tables_loaded", "table_load_time"}`` (the tables the
+        cell's rollouts and calibration built or loaded, and the wall time it
+        took: part of ``wall_time``); ``error`` is the
         calibration's message when the controller cannot be calibrated on this
         link (then there are no records).
     """
     start = time.perf_counter()
     cpu_start = time.process_time()
     scenario = scenario_from_dict(raw)
+    before = contention.stats.as_dict() if contention is not None else None
     result: dict[str, Any] = {
         "id": cell_id(raw),
         "name": scenario.name,
@@ -168,15 +182,19 @@ def run_cell(raw: Mapping[str, Any], contention: ContentionModel | None = None) 
     with single_threaded_blas():
         if scenario.link.enabled and contention is None:
             contention = contention_tables(scenario.link, scenario.seed)
+            before = contention.stats.as_dict()
         try:
-            scenario, calibration = batch_calibrated(scenario, contention)
+            scenario, calibration, stored = stored_calibrated(
+                raw, scenario, contention, calibrations
+            )
         except ConfigError as error:
             result["error"] = str(error)
-            result["wall_time"] = time.perf_counter() - start
-            result["cpu_time"] = time.process_time() - cpu_start
+            _finish(result, start, cpu_start, contention, before)
             return result
-        result["calibration"] = None if calibration is None else calibration.to_dict()
+        result["calibration"] = calibration
+        result["calibration_stored"] = stored
         built = time.perf_counter()
+        result["calibration_time"] = built - start
         controller = build_controller(scenario)
         # one set of delay tables for every rollout and flow (their content does not
         # depend on the order they are built in: the same results as fresh ones)
@@ -186,9 +204,23 @@ def run_cell(raw: Mapping[str, Any], contention: ContentionModel | None = None) 
             result["records"].append(rollout_record(outcome))
             result["steps"] += scenario.steps
             result["solve_time"] += outcome.solver_time_total
+    _finish(result, start, cpu_start, contention, before)
+    return result
+
+
+def _finish(
+    result: dict[str, Any],
+    start: float,
+    cpu_start: float,
+    contention: ContentionModel | None,
+    before: Mapping[str, float] | None,
+) -> None:
+    """The cell's wall and CPU time, and what its tables cost (``before``: the stats then)."""
+    if contention is not None and before is not None:
+        now = contention.stats.as_dict()
+        result.update({key: now[key] - before[key] for key in now})
     result["wall_time"] = time.perf_counter() - start
     result["cpu_time"] = time.process_time() - cpu_start
-    return result
 
 
 def rollout_record(outcome: Any) -> dict[str, Any]:

@@ -25,6 +25,12 @@ cells' steps over the time the workers spent on them) against the
 solve-bound throughput (the same steps over their solve times alone), and the
 steps per CPU-second with the workers' share of a core (on a shared machine
 the wall clock includes the time spent waiting for one).
+
+The BSS access tables and the calibrations come from the cache's stores
+(:mod:`wifi_nmpc_common.cache`: ``$WIFI_NMPC_CACHE_ROOT``, default
+``$XDG_CACHE_HOME/wifi-nmpc``; ``--cache-dir`` / ``--no-cache``) when a run
+before built them, bit for bit what a build gives. ``sweep`` prints how much
+of the cells' time went on building tables and how much was loaded.
 """
 
 from __future__ import annotations
@@ -53,6 +59,14 @@ from wifi_nmpc_bringup.experiments.cells import (
 from wifi_nmpc_bringup.experiments.executors import run_stored_cells
 from wifi_nmpc_bringup.experiments.stats import bootstrap_ci
 from wifi_nmpc_bringup.experiments.stress_figures import draw_heatmap
+from wifi_nmpc_bringup.experiments.sweep_speed import (
+    cache_figures,
+    cache_line,
+    cache_settings,
+    solve_shares,
+    target_line,
+    throughput,
+)
 from wifi_nmpc_common.ament import share_directory
 from wifi_nmpc_common.errors import EXIT_BAD_INPUT, ConfigError, WifiNmpcError
 from wifi_nmpc_common.rng import child_rng
@@ -224,60 +238,6 @@ def draw_maps(output: Path, spec: SweepSpec, rows: Sequence[Mapping[str, Any]]) 
     return paths
 
 
-def throughput(results: Sequence[Mapping[str, Any]], workers: int, wall: float) -> dict[str, float]:
-    """Rollout-steps per second per worker, solve-bound, their ratio, and wall figures."""
-    ran = [r for r in results if r.get("ran")]
-    steps = float(sum(r["steps"] for r in ran))
-    busy = float(sum(r["wall_time"] for r in ran))
-    solve = float(sum(r["solve_time"] for r in ran))
-    cpu = float(sum(r.get("cpu_time", math.nan) for r in ran))
-    per_worker = steps / busy if busy > 0 else math.nan
-    bound = steps / solve if solve > 0 else math.nan
-    rollouts = float(sum(len(r["records"]) for r in ran))
-    return {
-        "rollouts_run": rollouts,
-        "rollout_steps": steps,
-        "wall_time": wall,
-        "workers": float(workers),
-        "steps_per_second_per_worker": per_worker,
-        "steps_per_cpu_second": steps / cpu if cpu > 0 else math.nan,
-        "cpu_share_of_wall": cpu / busy if busy > 0 else math.nan,
-        "solve_bound_steps_per_second": bound,
-        "ratio_to_solve_bound": per_worker / bound if bound > 0 else math.nan,
-        "rollouts_per_minute": 60.0 * rollouts / wall if wall > 0 else math.nan,
-    }
-
-
-SOLVE_BOUND_TARGET = 0.8  # issue 10: throughput >= 80 % of the solve-bound throughput
-ROLLOUTS_TARGET = (1000, 10.0)  # issue 10: 1000 rollouts under 10 minutes [-, min]
-
-
-def solve_shares(results: Sequence[Mapping[str, Any]]) -> dict[str, float]:
-    """Per scenario name: its cells' solve time over their wall time (the solve-bound
-    ratio of those cells alone; what is not solving: link tables built on first use,
-    calibration rollouts, controller builds, waiting for a core)."""
-    busy: dict[str, list[float]] = {}
-    for r in results:
-        if r.get("ran") and r["wall_time"] > 0:
-            entry = busy.setdefault(str(r["name"]), [0.0, 0.0])
-            entry[0] += float(r["solve_time"])
-            entry[1] += float(r["wall_time"])
-    return {name: solve / wall for name, (solve, wall) in busy.items()}
-
-
-def target_line(speed: Mapping[str, float]) -> str:
-    """The throughput against the issue's two targets, as ``sweep`` prints it."""
-    ratio, per_minute = speed["ratio_to_solve_bound"], speed["rollouts_per_minute"]
-    rollouts, limit = ROLLOUTS_TARGET
-    minutes = rollouts / per_minute if per_minute > 0 else math.inf
-    return (
-        f"targets: {100 * ratio:.0f}% of the solve bound (target >= "
-        f"{100 * SOLVE_BOUND_TARGET:.0f}%: {'met' if ratio >= SOLVE_BOUND_TARGET else 'NOT met'}); "
-        f"{rollouts} rollouts in {minutes:.1f} min at this rate (target < {limit:g} min: "
-        f"{'met' if minutes < limit else 'NOT met'})"
-    )
-
-
 def spec_path(name: str) -> Path:
     """A sweep spec file: a path, or a shipped name such as ``regime_map``."""
     path = Path(name)
@@ -310,17 +270,24 @@ def run_sweep(
     draw_figures: bool = True,
     progress: Any = sys.stderr,
     report: Any = print,
+    cache_dir: Path | None = None,
+    cache: bool = True,
 ) -> dict[str, Any]:
-    """Validate every cell, run those not done yet, write the table and maps, report."""
+    """Validate every cell, run those not done yet, write the table and maps, report.
+
+    ``cache_dir``: the stores' root for this sweep (None: the environment's);
+    ``cache`` False: no table or calibration store.
+    """
     cells = sweep_cells(spec)
-    run = run_stored_cells(
-        [raw for _c, _p, raw in cells],
-        output / "cells",
-        executor_kind,
-        workers,
-        scheduler,
-        progress,
-    )
+    with cache_settings(cache_dir, cache) as store:
+        run = run_stored_cells(
+            [raw for _c, _p, raw in cells],
+            output / "cells",
+            executor_kind,
+            workers,
+            scheduler,
+            progress,
+        )
     results, skipped, wall = run.results, run.skipped, run.wall
     output.mkdir(parents=True, exist_ok=True)
     rows = tidy_rows(cells, results)
@@ -336,6 +303,7 @@ def run_sweep(
     figures = draw_maps(output, spec, rows) if draw_figures else {}
     speed = throughput(results, run.workers, wall)
     shares = solve_shares(results)
+    cached = cache_figures(results)
     errors = {str(r["id"]): str(r["error"]) for r in results if r.get("error")}
     summary = {
         "spec": {
@@ -349,6 +317,7 @@ def run_sweep(
         "executor": run.executor,
         "throughput": speed,
         "solve_shares": shares,
+        "cache": {"store": store, **cached},
         "errors": errors,
     }
     (output / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
@@ -368,6 +337,7 @@ def run_sweep(
         report(target_line(speed))
         listed = ", ".join(f"{name} {100 * share:.0f}%" for name, share in shares.items())
         report(f"solve share of the cells' wall time: {listed}")
+        report(f"{cache_line(cached)}; store: {store}")
     for error_id, message in errors.items():
         report(f"cell {error_id}: not run: {message}")
     for name, path in {"results": output / "results.csv", **figures}.items():
@@ -394,6 +364,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--executor", default="local", help="local (process pool) or dask")
     parser.add_argument("--scheduler", help="Dask scheduler address (implies --executor dask)")
     parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
+    parser.add_argument(
+        "--cache-dir",
+        type=Path,
+        help="root of the table, calibration and codegen stores "
+        "[default: $WIFI_NMPC_CACHE_ROOT, else $XDG_CACHE_HOME/wifi-nmpc]",
+    )
+    parser.add_argument(
+        "--no-cache", action="store_true", help="build every table and calibration anew"
+    )
     parser.add_argument("--no-figures", action="store_true")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
     args = parser.parse_args(argv)
@@ -423,6 +402,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             args.scheduler,
             not args.no_figures,
             None if args.quiet else sys.stderr,
+            cache_dir=args.cache_dir,
+            cache=not args.no_cache,
         )
     except WifiNmpcError as error:
         print(f"sweep: error: {error}", file=sys.stderr)

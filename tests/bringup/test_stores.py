@@ -1,0 +1,81 @@
+"""The sweep's stores of access tables and calibrations: the same records, bit for bit."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from wifi_nmpc_bringup.batch.residuals import batch_calibrated
+from wifi_nmpc_bringup.config.scenario import scenario_from_dict
+from wifi_nmpc_bringup.experiments.calibrations import CalibrationStore, stored_calibrated
+from wifi_nmpc_bringup.experiments.cells import (
+    apply_overrides,
+    load_raw,
+    reproducible,
+    run_cell_group,
+)
+from wifi_nmpc_bringup.experiments.sweep_speed import cache_figures, cache_line
+from wifi_nmpc_common import cache
+from wifi_nmpc_common.errors import ConfigError
+
+SMALL = {"steps": 6, "rollouts": 2, "link.contention.n_stations": 8}
+
+
+def _cell(name: str) -> dict[str, Any]:
+    return apply_overrides(load_raw(name), SMALL)
+
+
+def _records(results: list[dict[str, Any]]) -> list[list[dict[str, Any]]]:
+    return [[reproducible(r) for r in result["records"]] for result in results]
+
+
+def test_cells_from_the_stores_give_the_records_of_a_fresh_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cells = [_cell("stress/nmpc"), _cell("stress/wireless_aware")]
+    monkeypatch.setenv(cache.ENABLED_ENV, "0")
+    fresh = run_cell_group(cells)
+    monkeypatch.setenv(cache.ENABLED_ENV, "1")
+    monkeypatch.setenv(cache.ROOT_ENV, str(tmp_path))
+    cold = run_cell_group(cells)
+    warm = run_cell_group(cells)
+    assert _records(fresh) == _records(cold) == _records(warm)
+    assert [r["calibration"] for r in fresh] == [r["calibration"] for r in warm]
+    assert sum(r["tables_built"] for r in cold) > 0
+    assert sum(r["tables_loaded"] for r in cold) == 0
+    assert sum(r["tables_built"] for r in warm) == 0
+    # (fewer: a stored calibration runs no calibration rollouts, whose phases are their own)
+    assert 0 < sum(r["tables_loaded"] for r in warm) <= sum(r["tables_built"] for r in cold)
+    assert [r.get("calibration_stored") for r in cold] == [False, False]
+    assert [r.get("calibration_stored") for r in warm] == [False, True]  # nmpc: none to store
+    line = cache_line(cache_figures([{**r, "ran": True} for r in warm]))
+    assert "0 built" in line and "1 from the store" in line
+
+
+def test_a_stored_calibration_is_the_calibrated_scenario(tmp_path: Path) -> None:
+    raw = _cell("stress/wireless_aware")
+    scenario = scenario_from_dict(raw)
+    expected, calibration = batch_calibrated(scenario)
+    assert calibration is not None
+    store = CalibrationStore(tmp_path, code="test")
+    first, mapping, stored = stored_calibrated(raw, scenario, None, store)
+    assert not stored and first == expected and mapping == calibration.to_dict()
+    again, mapping_again, stored_again = stored_calibrated(raw, scenario, None, store)
+    assert stored_again and again == expected and mapping_again == mapping
+    # another rollout count is the same calibration; another code is not
+    more = apply_overrides(raw, {"rollouts": 5})
+    assert stored_calibrated(more, scenario_from_dict(more), None, store)[2]
+    assert CalibrationStore(tmp_path, code="other").load(raw) is None
+
+
+def test_a_stored_calibration_error_is_raised_again(tmp_path: Path) -> None:
+    raw = _cell("stress/wireless_aware")
+    store = CalibrationStore(tmp_path, code="test")
+    store.save(raw, {"error": "does not fit (delta_p99)", "field": "controller.calibrate"})
+    with pytest.raises(ConfigError, match=r"^controller.calibrate: does not fit \(delta_p99\)$"):
+        stored_calibrated(raw, scenario_from_dict(raw), None, store)
+    (entry,) = tmp_path.glob("*.json")
+    entry.write_text("{ truncated")
+    assert store.load(raw) is None
