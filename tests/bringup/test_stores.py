@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 from pathlib import Path
 from typing import Any
 
@@ -11,11 +12,13 @@ from wifi_nmpc_bringup.batch.residuals import batch_calibrated
 from wifi_nmpc_bringup.config.scenario import scenario_from_dict
 from wifi_nmpc_bringup.experiments.calibrations import CalibrationStore, stored_calibrated
 from wifi_nmpc_bringup.experiments.cells import (
+    TIMING_FIELDS,
     apply_overrides,
     load_raw,
     reproducible,
     run_cell_group,
 )
+from wifi_nmpc_bringup.experiments.sweep import parse_spec, run_sweep
 from wifi_nmpc_bringup.experiments.sweep_speed import cache_figures, cache_line
 from wifi_nmpc_common import cache
 from wifi_nmpc_common.errors import ConfigError
@@ -79,3 +82,52 @@ def test_a_stored_calibration_error_is_raised_again(tmp_path: Path) -> None:
     (entry,) = tmp_path.glob("*.json")
     entry.write_text("{ truncated")
     assert store.load(raw) is None
+
+
+def test_a_sweep_builds_its_tables_up_front_and_gives_the_same_rollouts(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    spec = parse_spec(
+        {
+            "scenarios": ["stress/nmpc", "stress/tube_paper"],
+            "grid": {"link.contention.n_stations": [8], "link.twt.wake_interval": [0.13, 0.19]},
+            "rollouts": 2,
+            "steps": 6,
+        }
+    )
+    lines: list[str] = []
+    plain = run_sweep(
+        spec,
+        tmp_path / "plain",
+        workers=2,
+        draw_figures=False,
+        progress=None,
+        report=lines.append,
+        cache=False,
+    )
+    assert plain["cache"]["store"] == "off" and plain["cache"]["tables_prebuilt"] == 0
+    monkeypatch.setenv(cache.ROOT_ENV, str(tmp_path / "unused"))
+    ahead = run_sweep(
+        spec,
+        tmp_path / "ahead",
+        workers=2,
+        draw_figures=False,
+        progress=None,
+        report=lines.append,
+        cache_dir=tmp_path / "store",
+    )
+    assert ahead["cache"]["store"] == str(tmp_path / "store")
+    assert ahead["cache"]["tables_prebuilt"] > 0
+    # the cells built what the list of nominal send instants could not foresee, if anything
+    assert ahead["cache"]["tables_built"] < ahead["cache"]["tables_prebuilt"]
+    assert not (tmp_path / "unused").exists()
+    assert any("built up front in every worker" in line for line in lines)
+    assert _rows(tmp_path / "plain") == _rows(tmp_path / "ahead")
+
+
+def _rows(output: Path) -> list[dict[str, str]]:
+    with (output / "rollouts.csv").open(encoding="utf-8") as handle:
+        return [
+            {k: v for k, v in row.items() if k not in TIMING_FIELDS}
+            for row in csv.DictReader(handle)
+        ]

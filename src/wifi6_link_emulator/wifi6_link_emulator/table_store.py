@@ -163,6 +163,10 @@ class TableStore:
         directory = cache_subdirectory(SUBDIRECTORY)
         return None if directory is None else cls(directory)
 
+    def digest(self, inputs: tuple[object, ...]) -> str:
+        """The entry name of ``inputs`` (:func:`table_digest` under this store's code)."""
+        return table_digest(self.code, inputs)[0]
+
     def path_of(self, digest: str) -> Path:
         """The entry of ``digest``."""
         return self.directory / digest[:2] / f"{digest}.npz"

@@ -22,10 +22,12 @@ import multiprocessing
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, TextIO
 
+from wifi6_link_emulator.table_store import TableStore
+from wifi_nmpc_bringup.experiments.calibrations import CalibrationStore
 from wifi_nmpc_bringup.experiments.cells import (
     code_version,
     run_cell_group,
@@ -33,6 +35,7 @@ from wifi_nmpc_bringup.experiments.cells import (
     stored_cell,
     tables_key,
 )
+from wifi_nmpc_bringup.experiments.table_prebuild import prebuild_cell_tables
 from wifi_nmpc_common.errors import ConfigError
 
 Cell = Mapping[str, Any]
@@ -205,6 +208,8 @@ class StoredRun:
     """The executor's name (e.g. ``local pool (2 processes)``)."""
     workers: int
     """Its worker count."""
+    prebuild: dict[str, float] = field(default_factory=dict)
+    """The tables built up front (:func:`~.table_prebuild.prebuild_cell_tables`)."""
 
 
 def run_stored_cells(
@@ -215,12 +220,36 @@ def run_stored_cells(
     scheduler: str | None = None,
     progress: TextIO | None = None,
 ) -> StoredRun:
-    """Make the executor (:func:`make_executor`), :func:`run_cells` on it, close it, time it."""
+    """Make the executor (:func:`make_executor`), :func:`run_cells` on it, close it, time it.
+
+    On the local pool, the access tables of the cells to run are first built in
+    ``workers`` processes into the table store (:mod:`.table_prebuild`; the same
+    results); the wall time includes it.
+    """
     executor = make_executor(kind, workers, scheduler)
     start = time.perf_counter()
     try:
+        prebuild: dict[str, float] = {}
+        if isinstance(executor, LocalExecutor):
+            code = code_version()
+            todo = [cell for cell in cells if stored_cell(store, cell, code) is None]
+            by_key: dict[str, list[Cell]] = {}
+            for cell in todo:
+                by_key.setdefault(tables_key(cell), []).append(cell)
+            prebuild = prebuild_cell_tables(
+                list(by_key.values()),
+                executor.workers,
+                TableStore.from_environment(),
+                CalibrationStore.from_environment(code),
+            )
+            if progress is not None and prebuild["tables_prebuilt"]:
+                print(
+                    f"access tables: {int(prebuild['tables_prebuilt'])} built up front in "
+                    f"{prebuild['prebuild_time']:.1f} s",
+                    file=progress,
+                )
         results, skipped = run_cells(cells, executor, store, progress)
     finally:
         executor.close()
     wall = time.perf_counter() - start
-    return StoredRun(results, skipped, wall, executor.name, executor.workers)
+    return StoredRun(results, skipped, wall, executor.name, executor.workers, prebuild)

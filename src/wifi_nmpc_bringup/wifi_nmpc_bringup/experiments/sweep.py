@@ -301,9 +301,9 @@ def run_sweep(
         ],
     )
     figures = draw_maps(output, spec, rows) if draw_figures else {}
-    speed = throughput(results, run.workers, wall)
+    speed = throughput(results, run.workers, wall, run.prebuild.get("prebuild_time", 0.0))
     shares = solve_shares(results)
-    cached = cache_figures(results)
+    cached = {**cache_figures(results), **run.prebuild}
     errors = {str(r["id"]): str(r["error"]) for r in results if r.get("error")}
     summary = {
         "spec": {

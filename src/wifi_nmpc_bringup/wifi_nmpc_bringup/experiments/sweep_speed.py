@@ -19,11 +19,17 @@ from typing import Any
 from wifi_nmpc_common.cache import ENABLED_ENV, ROOT_ENV, cache_root, caching_enabled
 
 
-def throughput(results: Sequence[Mapping[str, Any]], workers: int, wall: float) -> dict[str, float]:
-    """Rollout-steps per second per worker, solve-bound, their ratio, and wall figures."""
+def throughput(
+    results: Sequence[Mapping[str, Any]], workers: int, wall: float, prebuild: float = 0.0
+) -> dict[str, float]:
+    """Rollout-steps per second per worker, solve-bound, their ratio, and wall figures.
+
+    ``prebuild``: wall time [s] of the tables built up front, while every worker
+    was building (counted as ``workers`` times that in the workers' busy time).
+    """
     ran = [r for r in results if r.get("ran")]
     steps = float(sum(r["steps"] for r in ran))
-    busy = float(sum(r["wall_time"] for r in ran))
+    busy = float(sum(r["wall_time"] for r in ran)) + workers * prebuild
     solve = float(sum(r["solve_time"] for r in ran))
     cpu = float(sum(r.get("cpu_time", math.nan) for r in ran))
     per_worker = steps / busy if busy > 0 else math.nan
@@ -104,8 +110,14 @@ def cache_line(figures: Mapping[str, float]) -> str:
     def share(key: str) -> str:
         return f"{100 * figures[key] / wall:.0f}%" if wall > 0 else "n/a"
 
+    ahead = ""
+    if figures.get("tables_prebuilt"):
+        ahead = (
+            f"{int(figures['tables_prebuilt'])} built up front in every worker in "
+            f"{figures['prebuild_time']:.1f} s wall, "
+        )
     return (
-        f"access tables: {int(figures['tables_built'])} built in "
+        f"access tables: {ahead}{int(figures['tables_built'])} built in the cells in "
         f"{figures['table_build_time']:.1f} s ({share('table_build_time')} of the cells' "
         f"wall time), {int(figures['tables_loaded'])} from the store in "
         f"{figures['table_load_time']:.1f} s; calibrations: "
