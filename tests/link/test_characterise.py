@@ -105,14 +105,16 @@ def test_tables_built_in_worker_processes_give_the_same_sweep() -> None:
     parallel = run_sweep(base, [95, 100], [8], 300, 3, workers=2)
     for a, b in zip(serial.points, parallel.points, strict=True):
         assert a.delays.tobytes() == b.delays.tobytes()
-    # SP 95 ms: of the 19 phases the 10 Hz packets meet, the SP start and the
-    # window's end (5 ms, twice, apart by float rounding) are inside the wake window
-    config = base.updated({"twt": {"wake_interval": 0.095}})
+    # SP 95 ms, sent 2 ms after the tick: of the 19 phases the 10 Hz packets meet, only
+    # 2 ms after the SP start is inside the wake window (7 ms and more: after it), so
+    # the tables are the SP start's (the others wait for it) and 2 ms's (a few floats
+    # apart by rounding, one table)
+    config = base.updated({"twt": {"wake_interval": 0.095}, "traffic": {"compute_time": 0.002}})
     requests = control_requests(config, 300)
-    assert [round(since, 6) for _, since, _ in requests] == [0.0, 0.005, 0.005]
+    assert sorted({round(since, 6) for _, since, _ in requests}) == [0.0, 0.002]
     model = ContentionModel(config, child_rng(3, "t"))
     assert prebuild_tables([(model, requests)], 1) == 0  # one process: built on first use
-    assert prebuild_tables([(model, requests)], 2) == 2  # the two 5 ms instants share one
+    assert prebuild_tables([(model, requests)], 2) == 2
     assert model.missing_access_keys(requests) == []
 
 

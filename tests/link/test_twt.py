@@ -6,7 +6,7 @@ import numpy as np
 from scipy import stats
 
 from wifi6_link_emulator.config import TwtConfig
-from wifi6_link_emulator.twt import twt_wait, twt_wait_cdf
+from wifi6_link_emulator.twt import twt_wait, twt_wait_cdf, twt_wait_scalar
 
 H = 0.1
 CONTROL = np.arange(2000) * H
@@ -53,3 +53,27 @@ def test_inside_window_and_disabled() -> None:
     assert list(wait.at_window_start) == [False, True, True]
     off = twt_wait(np.array([0.5]), TwtConfig(False, 0.1, 0.01, 0.0))
     assert off.wait[0] == 0.0 and not off.at_window_start[0]
+
+
+def test_an_arrival_on_the_window_end_waits_whichever_way_it_rounds() -> None:
+    """k h against SPs of 50-200 ms: ``100 k mod SP = 5`` ms is exactly the window's end
+    (half-open: after it); as floats some compute a hair before 5 ms, some after."""
+    k = np.arange(2000)
+    arrival = k * 0.1
+    rounded_in = 0
+    for sp_ms in range(50, 201, 5):
+        config = TwtConfig(wake_interval=sp_ms * 1e-3, wake_duration=0.005)
+        on_end = (100 * k) % sp_ms == 5
+        on_start = (100 * k) % sp_ms == 0
+        interval = config.wake_interval
+        offset = arrival - np.floor(arrival / interval) * interval
+        rounded_in += int(np.sum(on_end & (offset < 0.005)))
+        wait = twt_wait(arrival, config)
+        assert np.all(wait.wait[on_end] > 0.0) and np.all(wait.since_start[on_end] == 0.0)
+        assert np.all(wait.wait[on_start] == 0.0) and np.all(wait.since_start[on_start] == 0.0)
+        for i in np.flatnonzero(on_end | on_start)[:20]:
+            assert twt_wait_scalar(float(arrival[i]), config) == (
+                float(wait.wait[i]),
+                float(wait.since_start[i]),
+            )
+    assert rounded_in > 100  # the rounding this is about: inside 5 ms without the tolerance

@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
-from wifi6_link_emulator.twt import WINDOW_START_TOLERANCE
+from wifi6_link_emulator.twt import WINDOW_EDGE_TOLERANCE
 
 
 def round_period(config: LinkConfig) -> float:
@@ -32,8 +32,8 @@ def round_phase(config: LinkConfig) -> float:
 def round_wait(release: NDArray[np.float64], period: float, phase: float) -> NDArray[np.float64]:
     """Wait from ``release`` [s] to the next round start (0 at a start) [s]."""
     offset = np.mod(release - phase, period)
-    wait = np.where(offset > WINDOW_START_TOLERANCE, period - offset, 0.0)
-    result: NDArray[np.float64] = np.where(wait < WINDOW_START_TOLERANCE, 0.0, wait)
+    wait = np.where(offset > WINDOW_EDGE_TOLERANCE, period - offset, 0.0)
+    result: NDArray[np.float64] = np.where(wait < WINDOW_EDGE_TOLERANCE, 0.0, wait)
     return result
 
 

@@ -34,7 +34,7 @@ from wifi6_link_emulator.ofdma import (
 )
 from wifi6_link_emulator.scheduler import PacketOutcome
 from wifi6_link_emulator.tables import DelayTable
-from wifi6_link_emulator.twt import WINDOW_START_TOLERANCE, twt_wait_scalar
+from wifi6_link_emulator.twt import WINDOW_EDGE_TOLERANCE, twt_wait_scalar
 
 
 @dataclass(frozen=True)
@@ -267,8 +267,8 @@ class OfdmaScheduler:
         if self._uora:
             period = self.tables.period
             offset = math.fmod(arrival + twt - self._phase, period) % period
-            extra = period - offset if offset > WINDOW_START_TOLERANCE else 0.0
-            extra = 0.0 if extra < WINDOW_START_TOLERANCE else extra
+            extra = period - offset if offset > WINDOW_EDGE_TOLERANCE else 0.0
+            extra = 0.0 if extra < WINDOW_EDGE_TOLERANCE else extra
             since = 0.0
         release = arrival + twt + extra
         queue = max(0.0, self._busy_until - release)

@@ -4,6 +4,14 @@ Window m covers ``[phase + m * interval, phase + m * interval + duration)``. A
 packet that arrives inside a window is sent at once; one that arrives in the
 doze part waits for the next window start, where every station of the shared
 schedule wakes and contends together. All times [s].
+
+Both edges of a window are taken with :data:`WINDOW_EDGE_TOLERANCE`: the
+times are decimal figures held as binary floats, so an arrival that is exactly
+on an edge in exact arithmetic (``k h`` with ``h`` = 0.1 s against windows
+of 0.005 s every 0.105 s lands on the window end every 21st packet) computes a
+hair before or after it. At the start such an arrival counts as at the start;
+at the end it counts as after the window (the window is half-open), whichever
+side the rounding put it on.
 """
 
 from __future__ import annotations
@@ -16,8 +24,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from wifi6_link_emulator.config import TwtConfig
 
-# arrivals within this of a window start count as "at the start" (float rounding) [s]
-WINDOW_START_TOLERANCE = 1e-9
+WINDOW_EDGE_TOLERANCE = 1e-9
+"""Arrivals within this of a window edge count as on it (float rounding; module doc) [s]."""
 
 
 @dataclass(frozen=True)
@@ -45,14 +53,15 @@ def twt_wait(arrival_times: ArrayLike, config: TwtConfig) -> TwtWait:
     index = np.floor(rel / interval)
     offset = rel - index * interval
     # rounding: an arrival a hair before the next start belongs to that start
-    wrap = offset > interval - WINDOW_START_TOLERANCE
+    wrap = offset > interval - WINDOW_EDGE_TOLERANCE
     index = np.where(wrap, index + 1.0, index)
     offset = np.where(wrap, 0.0, offset)
-    inside = offset < config.wake_duration
+    # on the window's end (within the tolerance): after it, as in exact arithmetic
+    inside = offset < config.wake_duration - WINDOW_EDGE_TOLERANCE
     start = config.phase + index * interval
     wait = np.where(inside, 0.0, interval - offset)
     window_start = np.where(inside, start, start + interval)
-    at_start = ~inside | (offset <= WINDOW_START_TOLERANCE)
+    at_start = ~inside | (offset <= WINDOW_EDGE_TOLERANCE)
     since = np.where(at_start, 0.0, offset)
     return TwtWait(wait, at_start, window_start, since)
 
@@ -73,10 +82,10 @@ def twt_wait_scalar(arrival_time: float, config: TwtConfig) -> tuple[float, floa
     index = float(math.floor(rel / interval))
     offset = rel - index * interval
     # rounding: an arrival a hair before the next start belongs to that start
-    if offset > interval - WINDOW_START_TOLERANCE:
+    if offset > interval - WINDOW_EDGE_TOLERANCE:
         offset = 0.0
-    if offset < config.wake_duration:
-        return 0.0, (0.0 if offset <= WINDOW_START_TOLERANCE else offset)
+    if offset < config.wake_duration - WINDOW_EDGE_TOLERANCE:
+        return 0.0, (0.0 if offset <= WINDOW_EDGE_TOLERANCE else offset)
     return interval - offset, 0.0
 
 

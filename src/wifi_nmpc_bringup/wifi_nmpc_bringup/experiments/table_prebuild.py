@@ -2,14 +2,15 @@
 
 Without this, the first cell of each link configuration builds its tables in
 its rollouts, one after the other in one worker. Here the tables the cells'
-links will look up at their nominal send instants (every rollout's TWT phase,
-the calibration's packets and rollouts) are listed first
+links will look up at their nominal send instants (every rollout's TWT phase:
+commands, odometry, perception; the calibration's packets and rollouts; the
+bad channel state too under the Gilbert-Elliott model) are listed first
 (:func:`cell_requests`) and built by ``workers`` processes into the table store
 (:func:`~wifi6_link_emulator.prebuild.prebuild_into_store`); the cells then
 load them. A table is a function of its key and its own stream, so this changes
 when tables are built, never what they hold: the cells' records are the same
-bit for bit. What cannot be foreseen (frames queued behind another, the burst
-model's bad state, the odometry link's flow) is built on first use.
+bit for bit. What cannot be foreseen (frames queued behind another, released
+at a later instant) is built on first use.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.prebuild import Request, prebuild_into_store, release_requests
 from wifi6_link_emulator.streams import contention_tables
 from wifi6_link_emulator.table_store import TableStore
+from wifi_nmpc_bringup.batch.feedback import odometry_settings
 from wifi_nmpc_bringup.batch.residuals import CALIBRATION_ROLLOUT_BASE, needs_residuals
 from wifi_nmpc_bringup.config.calibration import nominal_compute_time
 from wifi_nmpc_bringup.config.scenario import Scenario, scenario_from_dict
@@ -39,19 +41,30 @@ def cell_requests(scenario: Scenario, calibration_stored: bool = False) -> list[
     if not scenario.link.enabled:
         return []
     compute = nominal_compute_time(scenario)
-    sends = np.arange(scenario.steps, dtype=np.float64) * scenario.dt + compute
+    ticks = np.arange(scenario.steps + 1, dtype=np.float64) * scenario.dt
+    sends = [ticks[:-1] + compute]  # the commands (batch/loop.py)
+    link_odom, rate = odometry_settings(scenario.graph)
+    if link_odom:  # j / rate up to the end of the run (batch/feedback.py)
+        count = int(np.floor(scenario.steps * scenario.dt * rate + 1e-9)) + 1
+        sends.append(np.arange(count, dtype=np.float64) / rate)
+    if scenario.world.moving_obstacles and scenario.world.perception_link:
+        sends.append(ticks)
+    instants = np.concatenate(sends)
+    rollouts: list[int | str] = list(range(scenario.rollouts))
     requests: list[Request] = []
-    for rollout in range(scenario.rollouts):
-        requests += release_requests(scenario.rollout_link(rollout), sends)
     if scenario.calibrate and not calibration_stored:
         packets = np.arange(scenario.batch.calibration_packets, dtype=np.float64)
         requests += release_requests(
             scenario.rollout_link("calibration"), packets * scenario.dt + compute
         )
         if needs_residuals(scenario):
-            for index in range(scenario.batch.residual_rollouts):
-                link = scenario.rollout_link(CALIBRATION_ROLLOUT_BASE + index)
-                requests += release_requests(link, sends)
+            rollouts += [
+                CALIBRATION_ROLLOUT_BASE + i for i in range(scenario.batch.residual_rollouts)
+            ]
+    for rollout in rollouts:
+        requests += release_requests(scenario.rollout_link(rollout), instants)
+    if scenario.link.burst.model == "gilbert_elliott":  # the bad state's tables too
+        requests += [(twt, since, 1) for twt, since, _state in requests]
     return requests
 
 
