@@ -6,7 +6,9 @@ stream (:func:`~.contention.build_access_table`), so building them in other
 processes gives the same tables, bit for bit, as building them lazily one after
 the other: :func:`prebuild_tables` only changes when they are built. What it
 cannot foresee (jittered send times, the burst model's bad state) is still built
-on first use.
+on first use. :func:`prebuild_into_store` builds into a table store instead
+(:mod:`.table_store`), for models in other processes (the sweep's cells,
+:mod:`wifi_nmpc_bringup.experiments.table_prebuild`).
 """
 
 from __future__ import annotations
