@@ -371,7 +371,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "[default: $WIFI_NMPC_CACHE_ROOT, else $XDG_CACHE_HOME/wifi-nmpc]",
     )
     parser.add_argument(
-        "--no-cache", action="store_true", help="build every table and calibration anew"
+        "--no-cache",
+        action="store_true",
+        help="build every access table and calibration anew, store nothing (compiled ticks stay "
+        "cached)",
     )
     parser.add_argument("--no-figures", action="store_true")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
