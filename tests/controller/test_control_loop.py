@@ -16,7 +16,9 @@ from wifi_mpc_controller.control_loop import (
     status_level,
 )
 from wifi_mpc_controller.controller import ControlResult
+from wifi_mpc_controller.tick_gate import TickGate
 from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.tick_manifest import TickManifest
 from wifi_nmpc_common.wire import NS, status_tick
 from wifi_nmpc_common.world.moving import (
     MovingObstacle,
@@ -289,3 +291,88 @@ def test_without_skip_a_tick_before_any_odometry_is_silent() -> None:
     loop = _loop(_Controller(), _Clocks())
     loop.on_path(0, True)
     assert loop.on_timer(True) == []
+
+
+# -- simulated time: each tick waits for the lockstep's manifest (tick_gate) ------------------
+def _gated(controller: _Controller, clocks: _Clocks, echoes: bool = False) -> ControlLoop:
+    loop = ControlLoop(
+        controller,
+        Lemniscate(),
+        H,
+        10,
+        ControllerNodeConfig.from_dict(
+            {"max_odom_age": 10.0, "skip_without_odometry": True, "manifest_timeout": 0.5}
+        ),
+        clock=lambda: clocks.node_ns,
+        wall=lambda: clocks.wall,
+        reports=None,
+        gate=TickGate(echoes),
+    )
+    loop.on_path(0, matched=True)  # tick 0 asked for at t0
+    return loop
+
+
+def test_a_tick_solves_only_once_its_manifest_and_what_it_names_are_held() -> None:
+    """The race of the graph: the odometry the plant saw delivered is still on its way to
+    the controller when the tick fires. The manifest names it; the tick waits for it."""
+    controller, clocks = _Controller(), _Clocks()
+    loop = _gated(controller, clocks)
+    loop.on_odometry(0, _state(1.0), matched=True)
+    # tick 0 at t0 must hold the odometry of 0 (delivered at 0); no manifest yet: no solve
+    assert controller.states == []
+    actions = loop.on_manifest(TickManifest(0, 0, None, 0))
+    assert [type(a) for a in actions] == [PublishStatus, SendCommand]
+    clocks.node_ns = 100 * MS
+    # tick 1: the manifest names the odometry of 80 ms, which has not reached us yet
+    assert loop.on_manifest(TickManifest(100 * MS, 80 * MS, None, 0)) == []
+    assert loop.on_timer(matched=True) == []
+    assert loop.on_odometry(60 * MS, _state(2.0), matched=True) == []  # older: still waiting
+    actions = loop.on_odometry(80 * MS, _state(3.0), matched=True)  # the reception re-tries
+    assert [type(a) for a in actions] == [PublishStatus, SendCommand]
+    assert [s[0] for s in controller.states] == [1.0, 3.0]  # solved on the named odometry
+
+
+def test_a_tick_before_any_delivery_is_skipped_only_once_its_manifest_says_so() -> None:
+    controller, clocks = _Controller(), _Clocks()
+    loop = _gated(controller, clocks)
+    assert loop.on_wait_check() == []  # the manifest of tick 0 is not in: no skip yet
+    (status,) = loop.on_manifest(TickManifest(0, None, None, 0))
+    assert isinstance(status, PublishStatus) and status.status.fallback == NO_ODOMETRY
+
+
+def test_a_tick_waits_for_the_echoes_its_manifest_counts() -> None:
+    controller, clocks = _Controller(), _Clocks()
+    loop = _gated(controller, clocks, echoes=True)
+    loop.on_odometry(0, _state(1.0), matched=True)
+    assert loop.on_manifest(TickManifest(0, 0, None, 2)) == []
+    assert loop.on_echo(0.1, 0.0, 0) == []
+    assert [type(a) for a in loop.on_echo(0.2, 0.0, 0)] == [PublishStatus, SendCommand]
+
+
+def test_a_missing_manifest_falls_back_after_its_timeout_naming_what_was_missing() -> None:
+    controller, clocks = _Controller(), _Clocks()
+    loop = _gated(controller, clocks)
+    loop.on_odometry(0, _state(1.0), matched=True)
+    clocks.wall = 0.4
+    assert loop.on_wait_check() == []  # within manifest_timeout: still waiting
+    clocks.wall = 0.5
+    warning, status, command = loop.on_wait_check()
+    assert isinstance(warning, Log) and warning.warning
+    assert "tick 0.000 s: missing the manifest of tick 0.000 s after 0.5 s" in warning.text
+    assert isinstance(status, PublishStatus) and isinstance(command, SendCommand)
+    # a manifest that names a message never received: the warning names it
+    clocks.node_ns, clocks.wall = 100 * MS, 1.0
+    loop.on_manifest(TickManifest(100 * MS, 80 * MS, None, 0))
+    assert loop.on_timer(matched=True) == []
+    clocks.wall = 1.6
+    warning, *_ = loop.on_wait_check()
+    assert isinstance(warning, Log)
+    assert "odometry stamped 0.080 s (newest held: 0.000 s)" in warning.text
+    assert loop.on_wait_check() == []  # decided: logged once
+
+
+def test_without_a_gate_a_manifest_is_ignored_and_echoes_retry_nothing() -> None:
+    controller, clocks = _Controller(), _Clocks()
+    loop = _loop(controller, clocks)
+    assert loop.on_manifest(TickManifest(0, 0, None, 0)) == []
+    assert loop.on_echo(0.1, 0.0, 0) == []

@@ -280,3 +280,29 @@ def test_stress_scenario_graph_reproduces_the_batch_loop(
         batch = run_rollout(calibrated_scenario(predicted)[0], 0)
         analysis = analyse_bag(result.bag_path)
         assert np.max(np.abs(analysis.states - batch.states[1:])) > 1e-6
+
+
+def test_zero_delay_feedback_is_seen_by_the_tick_it_arrives_at(
+    tmp_path: Path, ros_domain_id: int
+) -> None:
+    """The ideal link (zero delay): the odometry and the discs' state of tick k arrive at
+    ``k h`` itself, so tick k uses them (the batch loop's ``arrival <= t_k``); the tick's
+    manifest names them, and the controller waits until it holds them."""
+    duration = 3.0
+    data = load_scenario("stress/nmpc").to_dict()
+    data["link"]["enabled"] = False
+    scenario_file = tmp_path / "stress_ideal.yaml"
+    scenario_file.write_text(yaml.safe_dump(data))
+    result = run_graph(
+        scenario_file, tmp_path, "sim", duration, domain_id=ros_domain_id, progress=None
+    )
+    assert result.success, {n: p.read_text()[-2000:] for n, p in result.log_paths.items()}
+    steps = round(duration / result.run.scenario.dt)
+    bag = read_bag_data(result.bag_path)
+    solved = [s for s in bag.status if s["fallback"] != NO_ODOMETRY]
+    assert len(solved) == steps  # tick 0 too: the odometry of t0 arrived at t0
+    # every tick solved on its own odometry and discs' state (delivered at the tick)
+    assert all(float(s["odom_stamp"]) == float(s["tick_time"]) for s in solved)
+    assert all(float(s["obstacle_stamp"]) == float(s["tick_time"]) for s in solved)
+    difference, _ = _graph_equals_batch(result, steps)
+    assert difference < 2e-9

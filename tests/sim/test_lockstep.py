@@ -13,13 +13,16 @@ from unicycle_sim.actions import (
     Finish,
     LogProgress,
     PublishClock,
+    PublishManifest,
     PublishObstacles,
     PublishOdometry,
     Start,
     Warn,
 )
-from unicycle_sim.lockstep import Lockstep, LockstepConfig, Wait
+from unicycle_sim.lockstep import Lockstep
+from unicycle_sim.lockstep_config import LockstepConfig, Wait
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
+from wifi_nmpc_common.tick_manifest import TickManifest
 from wifi_nmpc_common.wire import NS
 
 MS = NS // 1000
@@ -44,6 +47,13 @@ def _published(actions: list[Action]) -> list[tuple[str, int]]:
         elif isinstance(action, PublishClock):
             out.append(("clock", action.time_ns))
     return out
+
+
+def _manifest(
+    tick: int, odom: int | None, obstacles: int | None = None, echoes: int = 0
+) -> PublishManifest:
+    """The manifest of tick ``tick``: what the controller must hold before it solves it."""
+    return PublishManifest(TickManifest(tick * H, odom, obstacles, echoes))
 
 
 def _status(lockstep: Lockstep, tick: int) -> None:
@@ -79,10 +89,11 @@ def test_config_rejects_bad_values_naming_the_field(field: str, value: object) -
 # -- odometry straight to the controller ---------------------------------------------------
 def test_handshake_repeats_clock_and_odometry_of_zero_until_tick_0_is_answered() -> None:
     lockstep, actions = _started()
-    assert actions == [Start(0), PublishOdometry(0), PublishClock(0)]
+    # the odometry and the clock of 0, then the manifest of tick 0: it must hold that odometry
+    assert actions == [Start(0), PublishOdometry(0), PublishClock(0), _manifest(0, 0)]
     assert lockstep.waiting == Wait("status", 0)
     assert lockstep.step(0.1) == []  # within the handshake period: nothing
-    assert lockstep.step(0.2) == [PublishOdometry(0), PublishClock(0)]
+    assert lockstep.step(0.2) == [PublishOdometry(0), PublishClock(0), _manifest(0, 0)]
     assert lockstep.step(0.3) == []
     _status(lockstep, 0)
     # answered: the clock moves to the command's send instant (announced to the link: it
@@ -110,11 +121,13 @@ def test_one_control_period_send_record_delivery_odometry_tick(clock_at_odometry
     assert lockstep.step(0.04) == [AdvanceTo(50 * MS), PublishClock(50 * MS)]
     assert lockstep.waiting == Wait("delivery", 1)
     assert lockstep.step(0.05) == []
-    lockstep.on_command()
+    lockstep.on_command(echoed=True)
     assert _published(lockstep.step(0.06)) == odom_60
     lockstep.step(0.07)
-    # tick 1: odometry before the clock, then the status is waited for
-    assert lockstep.step(0.08) == [AdvanceTo(H), PublishOdometry(H), PublishClock(H)]
+    # tick 1: odometry before the clock, the manifest (the odometry of the tick, the echo of
+    # the command delivered), then the status is waited for
+    tick_1 = [AdvanceTo(H), PublishOdometry(H), PublishClock(H), _manifest(1, H, echoes=1)]
+    assert lockstep.step(0.08) == tick_1
     assert lockstep.waiting == Wait("status", 1)
     assert lockstep.now_ns == H
 
@@ -193,13 +206,15 @@ def test_odometry_link_start_publishes_the_odometry_of_t0_once_and_repeats_the_c
     lockstep, actions = _started(odom_through_link=True)
     # the clock first (the link stamps the arrival with it), then the odometry of t0
     assert actions == [Start(0), PublishClock(0), AnnounceSend(1, 0, 0), PublishOdometry(0)]
-    assert lockstep.waiting == Wait("status", 0)
+    # the manifest of tick 0 waits for the odometry's record (a delay of 0 would be seen)
+    assert lockstep.waiting == Wait("flow_record", 1)
     assert lockstep.step(0.1) == []
-    assert lockstep.step(0.2) == [PublishClock(0)]  # the clock alone
+    lockstep.on_record(1, 0, 90 * MS)
+    assert lockstep.step(0.15) == [_manifest(0, None)]  # nothing delivered by t0
+    assert lockstep.waiting == Wait("status", 0)
+    assert lockstep.step(0.2) == [PublishClock(0), _manifest(0, None)]  # no odometry again
     # the controller skips tick 0 (no odometry arrived by t0): a status without send time
     lockstep.on_status(0, None)
-    assert lockstep.step(0.25) == []  # the odometry's record is not in yet
-    lockstep.on_record(1, 0, 90 * MS)
     # nothing sent at tick 0: straight on to the odometry of 20 ms
     odometry = [AnnounceSend(1, 1, ODOM), PublishOdometry(ODOM)]  # its send instant first
     assert lockstep.step(0.3) == [AdvanceTo(ODOM), PublishClock(ODOM), *odometry]
@@ -211,6 +226,7 @@ def _past_handshake(**changes: object) -> Lockstep:
     lockstep, _ = _started(odom_through_link=True, **changes)
     lockstep.on_status(0, None)
     lockstep.on_record(1, 0, 1 * MS)
+    assert lockstep.step(0.0) == [_manifest(0, None)]
     assert lockstep.step(0.0) == [AdvanceTo(1 * MS), PublishClock(1 * MS)]
     lockstep.on_odometry_delivered(0)
     return lockstep
@@ -234,6 +250,10 @@ def test_odometry_link_clock_stops_at_a_delivery_until_the_plant_sees_it() -> No
     lockstep.on_odometry_delivered(80 * MS)
     odometry = [AnnounceSend(1, 5, H), PublishOdometry(H)]
     assert lockstep.step(1.95) == [AdvanceTo(H), PublishClock(H), *odometry]
+    assert lockstep.waiting == Wait("flow_record", 6)  # the tick's odometry: its record
+    lockstep.on_record(1, 5, 150 * MS)
+    # tick 1 must hold the odometry of 80 ms, delivered 1 ms before it
+    assert lockstep.step(1.96) == [_manifest(1, 80 * MS)]
     assert lockstep.waiting == Wait("status", 1)
 
 
@@ -243,6 +263,7 @@ def test_odometry_link_tick_waits_for_every_odometry_record_and_delivery() -> No
     _status(lockstep, 1)
     assert lockstep.step(0.0) == []  # status there, the odometry's record not
     lockstep.on_record(1, 1, 150 * MS)
+    assert lockstep.step(0.0) == [_manifest(1, 0)]  # the odometry of t0 (delivered at 1 ms)
     actions = lockstep.step(0.0)
     send = [AdvanceTo(SEND + H), AnnounceSend(0, 0, SEND + H), PublishClock(SEND + H)]
     assert actions[:3] == send  # tick 1's send: the first command
@@ -250,6 +271,38 @@ def test_odometry_link_tick_waits_for_every_odometry_record_and_delivery() -> No
     assert lockstep.step(0.0) == [AdvanceTo(150 * MS), PublishClock(150 * MS)]
     lockstep.on_odometry_delivered(H)
     assert _published(lockstep.step(0.0)) == [("clock", 2 * H), ("odom", 2 * H)]
+    lockstep.on_record(1, 2, None)
+    assert lockstep.step(0.0) == [_manifest(2, H)]
+
+
+def test_odometry_link_a_delivery_at_the_tick_itself_is_seen_by_that_tick() -> None:
+    """Zero delay (an ideal link): the odometry of tick k delivered at k h is in tick k's
+    manifest, once the plant saw it (the batch loop's rule: arrival <= t_k)."""
+    lockstep = _past_handshake(odom_period_ns=H)
+    assert _published(lockstep.step(0.0)) == [("clock", H), ("odom", H)]
+    lockstep.on_record(1, 1, H)  # delivered at the tick
+    assert lockstep.step(0.0) == []  # no manifest before the plant sees it
+    assert lockstep.waiting == Wait("flow_delivery", 2)
+    assert lockstep.step(0.5) == []
+    lockstep.on_odometry_delivered(H)
+    assert lockstep.step(0.6) == [_manifest(1, H)]
+    assert lockstep.waiting == Wait("status", 1)
+
+
+def test_manifest_counts_the_echoes_published_before_it() -> None:
+    lockstep, _ = _started(odom_period_ns=H)
+    _status(lockstep, 0)
+    lockstep.step(0.0)  # the send of command 0
+    lockstep.on_record(0, 0, 50 * MS)
+    assert lockstep.step(0.0) == [AdvanceTo(50 * MS), PublishClock(50 * MS)]
+    lockstep.on_command(echoed=True)  # applied, its echo published
+    assert lockstep.step(0.0)[-1] == _manifest(1, H, echoes=1)
+    _status(lockstep, 1)
+    lockstep.step(0.0)
+    lockstep.on_record(0, 1, 150 * MS)
+    lockstep.step(0.0)
+    lockstep.on_command()  # rejected: no echo
+    assert lockstep.step(0.0)[-1] == _manifest(2, 2 * H, echoes=1)
 
 
 def test_odometry_link_a_dropped_odometry_is_not_waited_for() -> None:
@@ -273,9 +326,11 @@ def test_odometry_link_every_tick_waits_for_its_status_skipped_ones_too() -> Non
     lockstep, _ = _started(odom_through_link=True, odom_period_ns=H)
     lockstep.on_status(0, None)
     lockstep.on_record(1, 0, 150 * MS)  # the odometry of t0 takes longer than h
+    assert lockstep.step(0.0) == [_manifest(0, None)]
     assert _published(lockstep.step(0.0)) == [("clock", H), ("odom", H)]
-    assert lockstep.waiting == Wait("status", 1)
     lockstep.on_record(1, 1, 160 * MS)
+    assert lockstep.step(0.0) == [_manifest(1, None)]  # still none delivered
+    assert lockstep.waiting == Wait("status", 1)
     assert lockstep.step(0.0) == []  # no status of tick 1 yet
     lockstep.on_status(1, None)  # skipped: nothing is sent, no record to wait for
     assert lockstep.step(0.0) == [AdvanceTo(150 * MS), PublishClock(150 * MS)]
@@ -285,6 +340,7 @@ def test_odometry_link_every_tick_waits_for_its_status_skipped_ones_too() -> Non
 def test_odometry_link_handshake_gives_up_after_its_timeout() -> None:
     lockstep, _ = _started(odom_through_link=True, handshake_timeout=1.0)
     lockstep.on_record(1, 0, None)
+    assert lockstep.step(0.0) == [_manifest(0, None)]
     wall = 0.0
     while True:
         wall += 0.1
@@ -301,7 +357,8 @@ def test_odometry_link_handshake_gives_up_after_its_timeout() -> None:
 # -- the moving discs' state (world.moving_obstacles) ---------------------------------------
 def test_moving_discs_state_goes_out_once_at_the_start_and_after_each_ticks_clock() -> None:
     lockstep, actions = _started(odom_period_ns=H, moving_obstacles=True)
-    assert actions[:2] == [Start(0), PublishObstacles(0)]
+    start = [Start(0), PublishOdometry(0), PublishClock(0), PublishObstacles(0)]
+    assert actions == [*start, _manifest(0, 0, 0)]  # the tick's own odometry and discs' state
     assert PublishObstacles(0) not in lockstep.step(0.2)  # not repeated by the handshake
     _status(lockstep, 0)
     lockstep.step(0.3)  # send instant
@@ -311,15 +368,18 @@ def test_moving_discs_state_goes_out_once_at_the_start_and_after_each_ticks_cloc
         PublishOdometry(H),
         PublishClock(H),
         PublishObstacles(H),
+        _manifest(1, H, H),
     ]
 
 
 def test_perception_link_waits_for_the_states_record_and_its_delivery() -> None:
     lockstep, actions = _started(odom_period_ns=H, moving_obstacles=True, obstacles_link=1)
-    assert actions[:3] == [Start(0), AnnounceSend(1, 0, 0), PublishObstacles(0)]
+    start = [Start(0), PublishOdometry(0), PublishClock(0), AnnounceSend(1, 0, 0)]
+    assert actions == [*start, PublishObstacles(0)]
     _status(lockstep, 0)
     assert lockstep.step(0.0) == []  # tick 0 answered, the state's record not in
     lockstep.on_record(1, 0, 40 * MS)
+    assert lockstep.step(0.0) == [_manifest(0, 0, None)]  # no state delivered by t0
     assert lockstep.step(0.0) == [AdvanceTo(SEND), AnnounceSend(0, 0, SEND), PublishClock(SEND)]
     lockstep.on_record(0, 0, None)
     assert lockstep.step(0.0) == [AdvanceTo(40 * MS), PublishClock(40 * MS)]
@@ -327,6 +387,8 @@ def test_perception_link_waits_for_the_states_record_and_its_delivery() -> None:
     assert lockstep.step(0.1) == []  # until the plant sees the delivered state
     lockstep.on_delivered(1, 0)
     assert lockstep.step(0.2)[-1] == PublishObstacles(H)
+    lockstep.on_record(1, 1, None)
+    assert lockstep.step(0.3) == [_manifest(1, H, 0)]  # the state of t0, delivered at 40 ms
 
 
 def test_without_odometry_link_its_deliveries_are_not_waited_for() -> None:
@@ -347,6 +409,7 @@ def test_every_command_and_flow_message_is_announced_with_its_number_and_instant
     for tick in range(3):
         lockstep.on_record(1, tick, None)  # the odometry of the tick: dropped
         _status(lockstep, tick)
+        assert lockstep.step(0.0) == [_manifest(tick, None)]
         actions = lockstep.step(0.0)
         lockstep.on_record(0, tick, None)  # the command: dropped
         actions += lockstep.step(0.0)

@@ -18,7 +18,8 @@ from unicycle_sim.actions import (
     Start,
     Warn,
 )
-from unicycle_sim.lockstep import Lockstep, Wait
+from unicycle_sim.lockstep import Lockstep
+from unicycle_sim.lockstep_config import Wait
 from unicycle_sim.plant import PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import (
     PlantDriver,

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from wifi_nmpc_common.send_instants import SendInstant
+from wifi_nmpc_common.tick_manifest import TickManifest
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,14 @@ class AnnounceSend(SendInstant):
 
 
 @dataclass(frozen=True)
+class PublishManifest:
+    """Publish the manifest of a tick: what the controller must hold before it solves it
+    (:mod:`wifi_nmpc_common.tick_manifest`)."""
+
+    manifest: TickManifest
+
+
+@dataclass(frozen=True)
 class LogProgress:
     """Log the run's progress."""
 
@@ -88,6 +97,7 @@ Action = (
     | PublishObstacles
     | PublishClock
     | AnnounceSend
+    | PublishManifest
     | LogProgress
     | Warn
     | Finish

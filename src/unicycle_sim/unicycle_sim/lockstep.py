@@ -10,11 +10,15 @@ slow timer for the start and deadlines); a step returns the actions to carry out
 
 The instants, on the simulated clock (every time an integer in [ns]):
 - **tick** k (k h): odometry and ``/clock`` at k h (then, with ``moving_obstacles``,
-  the discs' state of k h); wait for the controller's status of tick k (it reports
-  a tick it skips without odometry too). Before the first tick the clock stays at
-  0 and the odometry and clock of 0 are repeated every ``handshake_period`` until
-  the controller answers tick 0 (the handshake; with odometry over the link only
-  the clock: a repeat through the link would draw from its stream);
+  the discs' state of k h); once every feedback flow is accounted for (below), the
+  tick's manifest (:class:`~unicycle_sim.actions.PublishManifest`: the newest odometry
+  and disc-state stamps delivered by k h and the echoes published; the controller
+  solves the tick only once it holds them); wait for the controller's status of
+  tick k (it reports a tick it skips without odometry too). Before the first tick
+  the clock stays at 0 and the odometry, clock and manifest of 0 are repeated every
+  ``handshake_period`` until the controller answers tick 0 (the handshake; with
+  odometry over the link only the clock and the manifest: a repeat through the link
+  would draw from its stream);
 - **send** (the status's ``send_time``): ``/clock``; wait for the link's record
   of every command sent so far (one per status);
 - **delivery** of a command (the record's ``delivery_time``): ``/clock``; wait
@@ -29,7 +33,10 @@ the discs' state that link, before it reaches the controller (the clock first at
 an instant: the link stamps the arrival with it). Each is a
 :class:`~unicycle_sim.flows.FeedbackFlow`: the clock stops at each publication
 until the link's record arrives, and at each delivery until the plant sees the
-delivered message; it moves past a tick only once every flow is accounted for.
+delivered message. At a tick it waits for the records of the tick's own messages and,
+if one is delivered at the tick itself (zero delay), until the plant sees it, before
+the manifest: a message delivered at ``k h`` is seen by tick k (the batch loop's rule,
+``arrival <= t_k``).
 
 Each wait ends after ``timeout`` (``handshake_timeout``) wall seconds with a
 :class:`Warn`: a lost message cannot hang the run.
@@ -38,9 +45,6 @@ Each wait ends after ``timeout`` (``handshake_timeout``) wall seconds with a
 from __future__ import annotations
 
 import bisect
-import math
-from dataclasses import dataclass
-from typing import Literal
 
 from unicycle_sim.actions import (
     Action,
@@ -49,83 +53,16 @@ from unicycle_sim.actions import (
     Finish,
     LogProgress,
     PublishClock,
+    PublishManifest,
     PublishObstacles,
     PublishOdometry,
     Start,
     Warn,
 )
-from unicycle_sim.flows import FeedbackFlow
-from wifi_nmpc_common.errors import ConfigError
+from unicycle_sim.flows import FeedbackFlows
+from unicycle_sim.lockstep_config import LockstepConfig, Wait
+from wifi_nmpc_common.tick_manifest import TickManifest
 from wifi_nmpc_common.wire import CMD_LINK, ODOM_LINK, ns_to_seconds
-
-WaitKind = Literal["status", "record", "delivery", "flow_record", "flow_delivery"]
-
-
-@dataclass(frozen=True)
-class LockstepConfig:
-    """Timing of the lockstep.
-
-    Attributes:
-        dt_ns: control period h [ns] (ticks at k h).
-        odom_period_ns: odometry period [ns].
-        end_ns: end of the run [ns] on the simulated clock; None: never.
-        timeout: wall time one wait may last before the lockstep goes on [s].
-        odom_through_link: the odometry reaches the controller over link 1.
-        moving_obstacles: publish the moving discs' state at each tick.
-        obstacles_link: the link index their state crosses (None: none).
-        handshake_period: wall time between the handshake's repeats [s].
-        handshake_timeout: wall time the start may wait for the controller [s].
-        progress_every: a :class:`LogProgress` every this many ticks.
-        clock_at_odometry: also publish ``/clock`` at odometry instants between events.
-    """
-
-    dt_ns: int
-    odom_period_ns: int
-    end_ns: int | None = None
-    timeout: float = 2.0
-    odom_through_link: bool = False
-    moving_obstacles: bool = False
-    obstacles_link: int | None = None
-    handshake_period: float = 0.2
-    handshake_timeout: float = 30.0
-    progress_every: int = 20
-    clock_at_odometry: bool = False
-
-    def __post_init__(self) -> None:
-        if self.dt_ns <= 0:
-            raise ConfigError("lockstep.dt_ns", f"must be in (0, inf) ns, got {self.dt_ns}")
-        if self.odom_period_ns <= 0:
-            raise ConfigError(
-                "lockstep.odom_period_ns", f"must be in (0, inf) ns, got {self.odom_period_ns}"
-            )
-        if self.end_ns is not None and self.end_ns <= 0:
-            raise ConfigError("lockstep.end_ns", f"must be in (0, inf) ns, got {self.end_ns}")
-        for name in ("timeout", "handshake_period", "handshake_timeout"):
-            value = float(getattr(self, name))
-            if not (math.isfinite(value) and value > 0.0):
-                raise ConfigError(f"lockstep.{name}", f"must be in (0, inf) s, got {value:g}")
-        if self.progress_every < 1:
-            raise ConfigError(
-                "lockstep.progress_every", f"must be in [1, inf), got {self.progress_every}"
-            )
-
-
-@dataclass(frozen=True)
-class Wait:
-    """What the lockstep waits for before the clock moves on.
-
-    ``status``: the controller's status of tick ``value``; ``record``: the
-    command link's records of ``value`` commands; ``delivery``: ``value``
-    Twists at the plant; ``flow_record`` / ``flow_delivery``: every feedback message
-    published so far recorded by its link and every one due so far delivered
-    (``value``: messages published / deliveries due, for the log).
-    """
-
-    kind: WaitKind
-    value: int
-
-    def __str__(self) -> str:
-        return f"({self.kind!r}, {self.value})"
 
 
 class Lockstep:
@@ -146,12 +83,12 @@ class Lockstep:
         self._cmds_received = 0
         self._deliveries: list[int] = []  # due times [ns] of announced command deliveries
         self._deliveries_passed = 0
-        # feedback flows over the link: link index -> flow (odometry: link 1)
-        self._flows: dict[int, FeedbackFlow] = {}
-        if config.odom_through_link:
-            self._flows[ODOM_LINK] = FeedbackFlow()
-        if config.obstacles_link is not None:
-            self._flows[config.obstacles_link] = FeedbackFlow()
+        self._echoes = 0  # command echoes the plant published (the robot's reports)
+        # feedback flows over the link, by link index (odometry: link 1)
+        links = [ODOM_LINK] if config.odom_through_link else []
+        self._flows = FeedbackFlows(links + [i for i in [config.obstacles_link] if i is not None])
+        self._manifest_tick: int | None = None  # the tick whose manifest is still to come
+        self._manifest_zero: PublishManifest | None = None  # tick 0's (the handshake repeats)
         # further links: stop the clock at their deliveries, wait for nobody
         self._other_deliveries: list[int] = []
         # schedule
@@ -233,9 +170,11 @@ class Lockstep:
             bisect.insort(self._other_deliveries, delivery_ns)
         return []
 
-    def on_command(self) -> None:
-        """A Twist reached the plant (applied or rejected)."""
+    def on_command(self, echoed: bool = False) -> None:
+        """A Twist reached the plant (applied or rejected; ``echoed``: its echo was published
+        before the step that follows, the manifest counts it)."""
         self._cmds_received += 1
+        self._echoes += int(echoed)
 
     def on_odometry_delivered(self, stamp_ns: int) -> None:
         """The plant saw the odometry stamped ``stamp_ns`` [ns] on link 1's output."""
@@ -287,6 +226,7 @@ class Lockstep:
             # would draw from its stream) coming until the controller answered tick 0
             link = self.config.odom_through_link
             actions += [PublishClock(0)] if link else [*self._odometry(0), PublishClock(0)]
+            actions += [self._manifest_zero] if self._manifest_zero is not None else []
             self._handshake_next = wall + self.config.handshake_period
         if not self._wait_done():
             if wall < self._wait_deadline:
@@ -306,6 +246,8 @@ class Lockstep:
             if send_ns is not None:
                 self._pending_send = (max(send_ns, self._now_ns), tick)
         self._waiting = None
+        if self._manifest_tick is not None:  # the tick's feedback is out: its manifest next
+            return actions + self._manifest_step(wall)
         actions += self._next_event(wall)
         return actions
 
@@ -317,14 +259,45 @@ class Lockstep:
             # once, the clock first (the link stamps the arrival with it); the handshake
             # repeats only the clock
             actions += [PublishClock(0), *self._odometry(0)]
-            self._handshake_next = wall + self.config.handshake_period
+        else:
+            actions += [*self._odometry(0), PublishClock(0)]
+        self._handshake_next = wall + self.config.handshake_period
         if self.config.moving_obstacles:
             actions += self._obstacles(0)
-        self._waiting = Wait("status", 0)
-        self._set_deadline(wall, self.config.handshake_timeout)
         self._next_tick = 1
         self._next_odom_ns = self.config.odom_period_ns
-        return actions
+        self._manifest_tick = 0
+        return actions + self._manifest_step(wall)
+
+    def _manifest_step(self, wall: float) -> list[Action]:
+        """After tick k's feedback went out: wait until every flow is accounted for (records
+        in; a delivery at the tick itself seen), then the manifest; then wait for the status.
+        """
+        tick = self._manifest_tick
+        assert tick is not None
+        timeout = self.config.handshake_timeout if tick == 0 else self.config.timeout
+        self._set_deadline(wall, timeout)
+        if not self._flows.settled():
+            self._waiting = Wait("flow_record", self._flows.published)
+            return []
+        if self._flows.take_due(self._now_ns):  # zero delay: seen by the tick (arrival <= t_k)
+            self._waiting = Wait("flow_delivery", self._flows.due)
+            return []
+        self._manifest_tick = None
+        config = self.config
+        odometry = (
+            self._flows.newest_delivered(ODOM_LINK) if config.odom_through_link else self._now_ns
+        )
+        obstacles = None
+        if config.moving_obstacles:
+            link = config.obstacles_link
+            obstacles = self._now_ns if link is None else self._flows.newest_delivered(link)
+        manifest = TickManifest(self._now_ns, odometry, obstacles, self._echoes)
+        action = PublishManifest(manifest)
+        if tick == 0:
+            self._manifest_zero = action  # the handshake repeats it with the clock
+        self._waiting = Wait("status", tick)
+        return [action]
 
     def _set_deadline(self, wall: float, timeout: float) -> None:
         self._wait_timeout = timeout
@@ -342,27 +315,18 @@ class Lockstep:
 
     def _publish_on(self, link_index: int | None, time_ns: int) -> list[Action]:
         """A feedback message of ``time_ns`` goes into flow ``link_index`` (None: no flow)."""
-        if link_index is None:
-            return []
-        flow = self._flows[link_index]
-        count = flow.published
-        flow.publish(time_ns)
-        return [AnnounceSend(link_index, count, time_ns)]
-
-    def _flows_settled(self) -> bool:
-        """Every feedback message published is recorded, every one due is delivered."""
-        return all(flow.settled() for flow in self._flows.values())
+        return [] if link_index is None else [self._flows.publish(link_index, time_ns)]
 
     def _wait_done(self) -> bool:
         waiting = self._waiting
         if waiting is None:
             return True
         if waiting.kind == "status":
-            return self._last_status_tick >= waiting.value and self._flows_settled()
+            return self._last_status_tick >= waiting.value and self._flows.settled()
         if waiting.kind == "record":
             return self._records_seen >= waiting.value
         if waiting.kind in ("flow_record", "flow_delivery"):
-            return self._flows_settled()
+            return self._flows.settled()
         return self._cmds_received >= waiting.value  # "delivery"
 
     def _give_up(self) -> None:
@@ -375,8 +339,7 @@ class Lockstep:
         if waiting.kind == "status" and self._last_status_tick < waiting.value:
             self._given_up.add(waiting.value)
         if waiting.kind != "record":
-            for flow in self._flows.values():
-                flow.give_up()
+            self._flows.give_up()
 
     def _next_event(self, wall: float) -> list[Action]:
         config = self.config
@@ -387,7 +350,7 @@ class Lockstep:
             candidates.append(send[0])
         if self._deliveries:
             candidates.append(self._deliveries[0])
-        flow_due = [due for flow in self._flows.values() if (due := flow.next_due()) is not None]
+        flow_due = self._flows.next_due()
         candidates += flow_due
         while self._other_deliveries and self._other_deliveries[0] <= self._now_ns:
             self._other_deliveries.pop(0)
@@ -419,11 +382,9 @@ class Lockstep:
         if event_ns in flow_due:
             # the link publishes these messages when it sees this clock: the clock stays
             # until the plant sees them too (the controller then has them as well)
-            for flow in self._flows.values():
-                flow.take_due(event_ns)
+            self._flows.take_due(event_ns)
             actions.append(PublishClock(event_ns))
-            due = sum(flow.due for flow in self._flows.values())
-            self._waiting = Wait("flow_delivery", due)
+            self._waiting = Wait("flow_delivery", self._flows.due)
             return actions
         if self._other_deliveries and self._other_deliveries[0] == event_ns:
             self._other_deliveries.pop(0)
@@ -454,15 +415,16 @@ class Lockstep:
         if event_ns == tick_ns:
             if config.moving_obstacles:
                 actions += self._obstacles(event_ns)  # after the clock, as the odometry
-            # the controller answers every tick (a status for a tick it skips too)
-            self._waiting = Wait("status", self._next_tick)
-        elif self._flows:
-            # know when the link delivers what was published before the clock moves on
-            self._waiting = Wait("flow_record", sum(f.published for f in self._flows.values()))
-        if event_ns == tick_ns:
             if self._next_tick % config.progress_every == 0:
                 actions.append(LogProgress())
+            # the tick's manifest, then its status (the controller answers every tick, a
+            # tick it skips too)
+            self._manifest_tick = self._next_tick
             self._next_tick += 1
+            return actions + self._manifest_step(wall)
+        if self._flows:
+            # know when the link delivers what was published before the clock moves on
+            self._waiting = Wait("flow_record", self._flows.published)
         return actions
 
     def _advance(self, time_ns: int) -> AdvanceTo:

@@ -47,7 +47,8 @@ from unicycle_sim.actions import (
     Start,
     Warn,
 )
-from unicycle_sim.lockstep import Lockstep, Wait
+from unicycle_sim.lockstep import Lockstep
+from unicycle_sim.lockstep_config import Wait
 from unicycle_sim.plan_buffer import PlanError, StampedPlan
 from unicycle_sim.plant import FloatArray, UnicyclePlant
 from unicycle_sim.plant_settings import PlantNodeConfig
@@ -286,7 +287,7 @@ class PlantDriver:
         self.commands += 1
         if self.lockstep is None:
             return echo
-        self.lockstep.on_command()
+        self.lockstep.on_command(echoed=bool(echo))  # published before the steps' actions
         return [*echo, *self.steps(wall)]
 
     def on_realtime_tick(self, now_ns: int, ready: Callable[[], bool]) -> list[Action]:

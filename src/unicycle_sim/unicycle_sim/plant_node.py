@@ -5,21 +5,19 @@ applied on arrival, malformed ones rejected; start, real-time and lockstep rules
 ``odom`` and ``plant/ground_truth`` (Odometry, at ``odom_rate``), latched ``obstacles``
 (MarkerArray) and ``reference_path`` (Path, stamp = the time origin t0), what reached the robot
 on ``plant/cmd_received`` (TwistStamped, stamped on arrival), the discs' state on
-``obstacles/state`` at each tick, with ``publish_clock`` ``/clock`` and the send instants (the
-lockstep, fed statuses, records and deliveries; a run with timeouts exits with status 1)."""
+``obstacles/state`` at each tick, with ``publish_clock`` ``/clock``, the send instants and the
+tick manifests (the lockstep, fed statuses, records and deliveries: :mod:`.ros_lockstep`; a run
+with timeouts exits with status 1)."""
 
 from __future__ import annotations
 
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray, Int64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -30,7 +28,7 @@ from unicycle_sim.lockstep import Lockstep
 from unicycle_sim.plant import PlantConfig, UnicyclePlant
 from unicycle_sim.plant_driver import PlantDriver
 from unicycle_sim.plant_settings import PlantNodeConfig
-from wifi_nmpc_common import send_instants as sends
+from unicycle_sim.ros_lockstep import LockstepWiring
 from wifi_nmpc_common import wire
 from wifi_nmpc_common.rng import child_rng
 from wifi_nmpc_common.ros_graph import heard, reached, receiving_subscriptions
@@ -82,20 +80,10 @@ class PlantNode(Node):
         sub, kind = self.create_subscription, s.command_kind
         sub(kinds[kind], wire.command_topics(kind)[1], on[kind], make_qos(s.cmd_reliability, 10))
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
+        self._lockstep: LockstepWiring | None = None
         if lockstep is not None:  # on the EventsExecutor (run_node): ~10x less per callback
-            self.executor_kind, pub = "events", self.create_publisher
-            self._clock_pub = pub(Clock, wire.CLOCK_TOPIC, qos_profile(wire.CLOCK_QOS))
-            qos, topic = qos_profile(sends.SEND_INSTANTS_QOS), sends.SEND_INSTANTS_TOPIC
-            self._sends_pub = pub(Int64MultiArray, topic, qos)
-            status_qos, record_qos = qos_profile(wire.STATUS_QOS), qos_profile(wire.LATENCY_QOS)
-            sub(DiagnosticArray, wire.STATUS_TOPIC, self._on_status, status_qos)
-            sub(Float64MultiArray, wire.LATENCY_TOPIC, self._on_record, record_qos)
-            qos = make_qos("best_effort", 100)  # matches the link's output whatever its QoS
-            if s.odom_through_link:
-                sub(Odometry, s.odom_link_topic, self._on_odometry_delivered, qos)
-            if s.obstacles_through_link:
-                sub(MultiDOFJointTrajectory, s.obstacles_link_topic, self._on_seen, qos)
-            self.create_timer(PlantDriver.TIMER_PERIOD, self._on_lockstep_timer, clock=steady)
+            self.executor_kind = "events"
+            self._lockstep = LockstepWiring(self, self.driver, s, self._do, self._ready_to_start)
         else:
             self.create_timer(1.0 / s.odom_rate, self._on_realtime_timer)
         self.create_timer(s.marker_period, self._publish_world, clock=steady)
@@ -134,31 +122,10 @@ class PlantNode(Node):
     def _on_realtime_timer(self) -> None:
         self._do(self.driver.on_realtime_tick(self._now_ns(), self._ready_to_start))
 
-    def _on_lockstep_timer(self) -> None:
-        self._do(self.driver.on_lockstep_timer(time.monotonic(), self._ready_to_start))
-
-    def _on_status(self, message: DiagnosticArray) -> None:
-        for status in message.status:
-            tick = wire.status_tick({kv.key: kv.value for kv in status.values})
-            if tick is not None:
-                self._do(self.driver.on_status(*tick, time.monotonic()))
-
-    def _on_record(self, message: Float64MultiArray) -> None:
-        record = wire.PacketRecord.from_data(list(message.data))
-        if record is not None:
-            link, seq, delivery = record.link_index, record.seq, record.delivery_ns()
-            self._do(self.driver.on_record(link, seq, delivery, time.monotonic()))
-
-    def _on_odometry_delivered(self, message: Odometry) -> None:
-        stamp = wire.stamp_to_ns(message.header.stamp)
-        self._do(self.driver.on_odometry_delivered(stamp, time.monotonic()))
-
-    def _on_seen(self, message: MultiDOFJointTrajectory) -> None:  # the perception link's
-        stamp = wire.stamp_to_ns(message.header.stamp)
-        self._do(self.driver.on_obstacles_delivered(stamp, time.monotonic()))
-
     def _do(self, actions: list[act.Action]) -> None:
         for action in actions:
+            if self._lockstep is not None and self._lockstep.publish(action):
+                continue  # the lockstep's own: /clock, a send instant, a tick manifest
             match action:
                 case act.PublishOdometry(time_ns=ns):
                     _, measured = self.driver.odometry_at(ns)  # the truth: every input's too
@@ -169,10 +136,6 @@ class PlantNode(Node):
                 case act.PublishObstacles(time_ns=ns):
                     seen, frame = self.driver.obstacle_state(ns), self.settings.frame_id
                     self._moving_pub.publish(msgs.obstacles_state(ns, frame, seen))
-                case act.PublishClock(time_ns=ns):
-                    self._clock_pub.publish(Clock(clock=time_msg(ns)))
-                case act.AnnounceSend():
-                    self._sends_pub.publish(Int64MultiArray(data=sends.to_data([action])))
                 case act.Start(time_ns=ns):
                     self._publish_world()
                     self.get_logger().info(f"started: t0 = {wire.ns_to_seconds(ns):.3f} s")

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from unicycle_sim.lockstep import LockstepConfig
+from unicycle_sim.lockstep_config import LockstepConfig
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.schema import Section, setting
 from wifi_nmpc_common.wire import (

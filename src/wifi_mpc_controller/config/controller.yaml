@@ -17,3 +17,5 @@ controller:
     obstacles_reliability: reliable
     cmd_reliability: reliable    # QoS of /wifi/cmd_vel_tx
     command_kind: twist          # twist | twist_stamped | plan (wifi_nmpc_common.wire.COMMAND_KINDS)
+    tick_manifest: false         # sim: a tick solves once the lockstep's manifest of it is held (orchestrate: true)
+    manifest_timeout: 1.0        # [s] wall wait for the manifest and what it names; then warn and solve

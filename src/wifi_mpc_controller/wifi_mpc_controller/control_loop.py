@@ -33,6 +33,11 @@
   :mod:`wifi_mpc_controller.plan_reports`): each plan sent is noted, each echo
   (:meth:`ControlLoop.on_echo`) credited to its plan, and each solve acknowledges the
   receptions that arrived by its odometry's stamp, as the batch loop.
+- simulated time with ``tick_manifest`` (``gate``: :mod:`wifi_mpc_controller.tick_gate`): a
+  tick solves only once the lockstep's manifest of it is in (:meth:`ControlLoop.on_manifest`)
+  and every message it names has been received; each reception re-tries the waiting tick.
+  After ``manifest_timeout`` wall seconds the tick goes on with what it holds and logs a
+  warning naming what was missing (a lost message cannot hang the run).
 
 Each event returns the :class:`SendCommand`, :class:`PublishStatus` and
 :class:`Log` actions the node carries out, in order. Clocks are given as
@@ -43,16 +48,24 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
-from enum import IntEnum
+from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from wifi_mpc_controller.config import ControllerConfig
-from wifi_mpc_controller.controller import ControlResult, Fallback, SolvingController
+from wifi_mpc_controller.controller import ControlResult, SolvingController
+from wifi_mpc_controller.loop_actions import (
+    Action,
+    Level,
+    Log,
+    PublishStatus,
+    SendCommand,
+    ready_logs,
+    status_level,
+    tick_level,
+)
+from wifi_mpc_controller.loop_settings import ControllerNodeConfig
 from wifi_mpc_controller.odometry import (
     OdomVerdict,
     odometry_verdict,
@@ -60,122 +73,30 @@ from wifi_mpc_controller.odometry import (
     stale_status,
 )
 from wifi_mpc_controller.plan_reports import PlanReports
-from wifi_nmpc_common.schema import Section, setting
-from wifi_nmpc_common.wire import (
-    COMMAND_KINDS,
-    IN_OBSTACLE,
-    MOVING_OBSTACLES_TOPIC,
-    ODOM_TOPIC,
-    RELIABILITY_CHOICES,
-    ControllerStatus,
-    ns_to_seconds,
-    seconds_to_ns,
-)
+from wifi_mpc_controller.tick_gate import TickGate
+from wifi_nmpc_common.tick_manifest import TickManifest
+from wifi_nmpc_common.wire import ControllerStatus, ns_to_seconds, seconds_to_ns
 from wifi_nmpc_common.world.moving import ObstacleObservation, horizon_centres
+
+# the tick logic's public names (settings and actions have their own modules)
+__all__ = [
+    "NO_ODOMETRY",
+    "Action",
+    "ControlLoop",
+    "ControllerNodeConfig",
+    "Level",
+    "Log",
+    "PublishStatus",
+    "SendCommand",
+    "ready_logs",
+    "status_level",
+    "tick_level",
+]
 
 FloatArray = NDArray[np.float64]
 ODOM_BUFFER = 16  # odometry messages held (0.3 s at 50 Hz)
 NO_ODOMETRY = "no_odometry"
 """``fallback`` of a tick skipped before any odometry arrived (no solve, no command)."""
-
-
-@dataclass(frozen=True)
-class ControllerNodeConfig(Section):
-    """Parameters of the ``controller`` node."""
-
-    max_odom_age: float = setting(
-        0.05,
-        "odometry older than this is waited for; still older after the wait: brake",
-        "s",
-        low=0.0,
-        high=10.0,
-        dynamic=True,
-    )
-    odom_wait_timeout: float = setting(
-        0.05, "wall time to wait for fresh odometry", "s", low=0.0, high=60.0, dynamic=True
-    )
-    max_obstacle_age: float = setting(
-        0.05,
-        "moving-obstacle state older than this at a tick is waited for",
-        "s",
-        low=0.0,
-        high=10.0,
-    )
-    skip_without_odometry: bool = setting(
-        False, "tick 0 at t0 and a status for each tick skipped without odometry (batch rule)"
-    )
-    send_offset: float = setting(
-        0.0, "send the command this long after the tick", "s", low=0.0, high=1.0
-    )
-    wait_for_cmd_subscribers: int = setting(
-        0,
-        "no tick before the command publisher has matched this many subscriptions",
-        low=0,
-        high=100,
-    )
-    wait_for_status_subscribers: int = setting(
-        0,
-        "no tick before the status publisher has matched this many subscriptions",
-        low=0,
-        high=100,
-    )
-    odom_topic: str = setting(ODOM_TOPIC, "odometry in")
-    odom_reliability: str = setting(
-        "reliable", "QoS of the odometry in", choices=RELIABILITY_CHOICES
-    )
-    obstacles_topic: str = setting(MOVING_OBSTACLES_TOPIC, "moving discs' state in")
-    obstacles_reliability: str = setting(
-        "reliable", "QoS of the moving discs' state in", choices=RELIABILITY_CHOICES
-    )
-    cmd_reliability: str = setting(
-        "reliable", "QoS of the command out", choices=RELIABILITY_CHOICES
-    )
-    command_kind: str = setting(
-        "twist",
-        "what the controller sends: twist, twist_stamped or plan (wire.COMMAND_KINDS)",
-        choices=COMMAND_KINDS,
-    )
-
-
-class Level(IntEnum):
-    """Level of the status (``diagnostic_msgs/DiagnosticStatus``: OK, WARN, ERROR)."""
-
-    OK = 0
-    WARN = 1
-    ERROR = 2
-
-
-@dataclass(frozen=True)
-class SendCommand:
-    """Publish the command ``v`` [m/s], ``omega`` [rad/s] of the tick ``tick_ns`` [ns]; a
-    packetized controller's whole plan (``plan``: (v, omega) per slot, slot j starting
-    ``(lead + j) h`` after the tick)."""
-
-    v: float
-    omega: float
-    tick_ns: int = 0
-    plan: tuple[tuple[float, float], ...] = ()
-    lead: int = 0
-
-
-@dataclass(frozen=True)
-class PublishStatus:
-    """Publish the tick's status (header stamp = ``status.tick_ns``)."""
-
-    status: ControllerStatus
-    level: Level
-    message: str
-
-
-@dataclass(frozen=True)
-class Log:
-    """Log ``text`` (``warning``: at warning level)."""
-
-    text: str
-    warning: bool = False
-
-
-Action = SendCommand | PublishStatus | Log
 
 
 class Reference(Protocol):
@@ -184,39 +105,6 @@ class Reference(Protocol):
     def states(self, times: ArrayLike) -> FloatArray: ...
 
     def inputs(self, times: ArrayLike) -> FloatArray: ...
-
-
-def status_level(fallback: str) -> Level:
-    """ERROR on a brake, WARN on any other fallback, else OK."""
-    if fallback == Fallback.BRAKE:
-        return Level.ERROR
-    return Level.WARN if fallback else Level.OK
-
-
-def ready_logs(config: ControllerConfig, margins: Mapping[str, float]) -> list[Action]:
-    """The node's start-up line: what it runs."""
-    playback = f", playback {config.playback}" if config.packetized else ""
-    return [
-        Log(
-            f"ready; {config.variant} / {config.backend}, N = {config.horizon}, "
-            f"h = {config.dt:g} s{playback}, margins {dict(margins)}"
-        )
-    ]
-
-
-def tick_level(fallback: str, status: str, clearance: float) -> tuple[Level, str]:
-    """The level and message of a tick: ERROR, ``in_obstacle: ...`` while the robot's disc
-    overlaps an obstacle's (``clearance`` < 0 [m]); else :func:`status_level`, ``status``.
-
-    ROS diagnostics: ERROR is a fault of the component's function (here: the robot is
-    in collision with the world), WARN a degraded one (a fallback plan).
-    """
-    if clearance < 0.0:
-        return (
-            Level.ERROR,
-            f"{IN_OBSTACLE}: robot disc {-clearance:.3f} m into an obstacle; {status}",
-        )
-    return status_level(fallback), status
 
 
 class ControlLoop:
@@ -234,6 +122,8 @@ class ControlLoop:
         reports: the robot's plan reports (``playback: acknowledged``; None: not used):
             each plan sent is noted, each echo (:meth:`on_echo`) matched, and each solve
             acknowledges the receptions up to its odometry's stamp.
+        gate: simulated time with ``tick_manifest``: each tick waits for its manifest and
+            what it names (None: no manifests).
     """
 
     def __init__(
@@ -248,8 +138,11 @@ class ControlLoop:
         clearance: Callable[[FloatArray, float], float] | None = None,
         moving: ObstacleObservation | None = None,
         reports: PlanReports | None = None,
+        gate: TickGate | None = None,
     ) -> None:
         self.controller = controller
+        self.gate = gate
+        self._gate_warned: int | None = None  # the tick whose missing manifest was logged
         self.reports = reports
         self._clearance = clearance
         self.reference = reference
@@ -284,6 +177,8 @@ class ControlLoop:
     def on_odometry(self, stamp_ns: int, state: FloatArray, matched: bool) -> list[Action]:
         """An odometry ``state`` [m, m, rad] stamped ``stamp_ns`` [ns] arrived."""
         self._odoms.append((stamp_ns, np.asarray(state, dtype=float)))
+        if self.gate is not None:
+            self.gate.on_odometry(stamp_ns)
         return self._maybe_first_tick(matched) + self._try_solve()
 
     def on_obstacles(
@@ -299,13 +194,27 @@ class ControlLoop:
         if not (self._obstacles and self._obstacles[-1][0] >= stamp_ns):  # not a repeat
             velocities = np.asarray(velocities, dtype=float).reshape(-1, 2)
             self._obstacles.append((stamp_ns, centres, velocities))
+        if self.gate is not None:
+            self.gate.on_obstacles(stamp_ns)
         return self._try_solve()
 
-    def on_echo(self, v: float, omega: float, arrival_ns: int) -> None:
+    def on_echo(self, v: float, omega: float, arrival_ns: int) -> list[Action]:
         """The robot echoes the plan (first slot ``v`` [m/s], ``omega`` [rad/s]) it received
-        at ``arrival_ns`` [ns] (``plant/cmd_received``); used with ``reports`` only."""
+        at ``arrival_ns`` [ns] (``plant/cmd_received``); used with ``reports`` (and counted
+        against the tick's manifest)."""
         if self.reports is not None and self.t0_ns is not None:
             self.reports.echoed(v, omega, ns_to_seconds(arrival_ns - self.t0_ns))
+        if self.gate is None:
+            return []
+        self.gate.on_echo()
+        return self._try_solve()
+
+    def on_manifest(self, manifest: TickManifest) -> list[Action]:
+        """The lockstep's manifest of a tick arrived (used with ``gate`` only)."""
+        if self.gate is None:
+            return []
+        self.gate.on_manifest(manifest)
+        return self._try_solve()
 
     def on_timer(self, matched: bool) -> list[Action]:
         """The period-h timer fired: a tick at the node clock's now."""
@@ -371,10 +280,13 @@ class ControlLoop:
         if self._pending is None or self.t0_ns is None:
             return []
         tick_ns = self._pending
-        if not self._odoms:
-            return self._skip(tick_ns) if self.settings.skip_without_odometry else []
-        stamp, state = self._odom_for(tick_ns)
         waited = self._wall() - self._pending_since
+        notes = self._gate_notes(tick_ns, waited)
+        if notes is None:
+            return []  # the manifest of the tick, or a message it names, is not in yet
+        if not self._odoms:
+            return [*notes, *self._skip(tick_ns)] if self.settings.skip_without_odometry else notes
+        stamp, state = self._odom_for(tick_ns)
         verdict = odometry_verdict(
             tick_ns,
             stamp,
@@ -383,21 +295,46 @@ class ControlLoop:
             self.settings.odom_wait_timeout,
         )
         if verdict is OdomVerdict.WAIT:
-            return []
+            return notes
         if not self._obstacles_fresh(tick_ns) and waited < self.settings.odom_wait_timeout:
-            return []  # the moving discs' state of this tick is not there yet
-        self._pending = None
+            return notes  # the moving discs' state of this tick is not there yet
+        self._decided(tick_ns)
         when = f"tick {ns_to_seconds(tick_ns):.3f} s"
         if verdict is OdomVerdict.STALE:
             text = stale_status(ns_to_seconds(tick_ns - stamp), self.settings.max_odom_age)
             self.controller.reset()  # the warm start belongs to a state no longer known
             result = stale_brake(state, self.horizon, text)
-            return [Log(f"{when}: {text}", True), *self._act(tick_ns, stamp, result)]
-        actions: list[Action] = []
+            return [*notes, Log(f"{when}: {text}", True), *self._act(tick_ns, stamp, result)]
+        actions = notes
         if verdict is OdomVerdict.AHEAD:
             ahead_ms = (stamp - tick_ns) / 1e6
             actions.append(Log(f"{when}: odometry {ahead_ms:.1f} ms ahead; solving with it", True))
         return actions + self._solve(tick_ns)
+
+    def _gate_notes(self, tick_ns: int, waited: float) -> list[Action] | None:
+        """The manifest's verdict on the tick: None = wait; else the log lines (a warning
+        once the wait for what was missing ran out, ``manifest_timeout``)."""
+        if self.gate is None:
+            return []
+        missing = self.gate.missing(tick_ns)
+        if not missing:
+            return []
+        timeout = self.settings.manifest_timeout
+        if waited < timeout:
+            return None
+        if self._gate_warned == tick_ns:
+            return []
+        self._gate_warned = tick_ns
+        when = f"tick {ns_to_seconds(tick_ns):.3f} s"
+        return [
+            Log(f"{when}: missing {missing} after {timeout:g} s; solving with what it holds", True)
+        ]
+
+    def _decided(self, tick_ns: int) -> None:
+        """The pending tick is decided (solved, braked or skipped)."""
+        self._pending = None
+        if self.gate is not None:
+            self.gate.solved(tick_ns)
 
     def _solve(self, tick_ns: int) -> list[Action]:
         assert self._odoms and self.t0_ns is not None
@@ -442,7 +379,7 @@ class ControlLoop:
     def _skip(self, tick_ns: int) -> list[Action]:
         """A tick before any odometry: its status (no send time), no command."""
         assert self.t0_ns is not None
-        self._pending = None
+        self._decided(tick_ns)
         tick = round(ns_to_seconds(tick_ns - self.t0_ns) / self.dt)
         nan = math.nan
         status = ControllerStatus(tick, tick_ns, None, None, nan, False, NO_ODOMETRY, nan, 0.0, 0.0)

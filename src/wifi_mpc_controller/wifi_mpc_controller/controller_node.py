@@ -1,6 +1,7 @@
 """ROS 2 node ``controller``: NMPC / delay-compensated NMPC / Tube-MPC at period h.
 
-Ticks at h on the node's clock (a timer; with ``use_sim_time`` each ``/clock``) drive
+Ticks at h on the node's clock (a timer; with ``use_sim_time`` each ``/clock``, and with
+``tick_manifest`` the lockstep's manifest of the tick: :mod:`.ros_sim_inputs`) drive
 :class:`~wifi_mpc_controller.control_loop.ControlLoop` (the tick rules), which solves for each
 tick's odometry (the moving discs' state on ``obstacles_topic``; with ``playback:
 acknowledged`` the plan echoes on ``plant/cmd_received``, :mod:`.plan_reports`) against the
@@ -27,31 +28,25 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from wifi_mpc_controller import loop_actions as acts
 from wifi_mpc_controller import ros_messages as msgs
 from wifi_mpc_controller.config import ControllerConfig
-from wifi_mpc_controller.control_loop import (
-    Action,
-    ControllerNodeConfig,
-    ControlLoop,
-    Log,
-    PublishStatus,
-    SendCommand,
-    ready_logs,
-)
+from wifi_mpc_controller.control_loop import ControlLoop
 from wifi_mpc_controller.controller import make_controller
+from wifi_mpc_controller.loop_settings import ControllerNodeConfig
 from wifi_mpc_controller.online import node_monitor
 from wifi_mpc_controller.plan_reports import plan_reports
+from wifi_mpc_controller.ros_sim_inputs import SimTimeInputs
 from wifi_mpc_controller.sim_ticks import SimTicks
+from wifi_mpc_controller.tick_gate import TickGate
 from wifi_nmpc_common.ros_node import run_node, take_pending
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
 from wifi_nmpc_common.ros_types import make_qos, qos_profile
+from wifi_nmpc_common.tick_manifest import TickManifest
 from wifi_nmpc_common.wire import (
-    CLOCK_QOS,
-    CLOCK_TOPIC,
     CMD_RECEIVED_TOPIC,
     LATCHED_QOS,
     LATENCY_QOS,
@@ -92,6 +87,8 @@ class ControllerNode(Node):
         # the robot's echoes also report the plans it received (playback 'acknowledged')
         reports = plan_reports(self.config, self.controller.acknowledge)
         echoes = reports is not None or (monitor.enabled and monitor.source == "feedback")
+        sim = use_sim_time(self)  # with tick_manifest each tick waits for its manifest
+        gate = TickGate(echoes) if sim and settings.tick_manifest else None
         self.loop = ControlLoop(
             self.controller,
             world.reference,
@@ -103,6 +100,7 @@ class ControllerNode(Node):
             clearance=world.clearance_at,  # status ERROR while the robot is in an obstacle
             moving=moving,
             reports=reports,
+            gate=gate,
         )
         self._kind = settings.command_kind
         cmd_type, cmd_qos = msgs.MESSAGE_TYPES[self._kind], make_qos(settings.cmd_reliability, 10)
@@ -119,14 +117,15 @@ class ControllerNode(Node):
         steady = RosClock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.005, lambda: self._do(self.loop.on_wait_check()), clock=steady)
         self._ticks = SimTicks(round(self.config.dt * NS))
-        if use_sim_time(self):  # ticks and due commands from /clock (sim_ticks), else timers
+        if sim:  # ticks and due commands from /clock (sim_ticks), else timers
             self.executor_kind = "events"
-            self.create_subscription(Clock, CLOCK_TOPIC, self._on_clock, qos_profile(CLOCK_QOS))
+            manifest = None if gate is None else self._on_manifest
+            SimTimeInputs(self, self._ticks, self._on_timer, self._on_send_timer, manifest)
         else:
             self.create_timer(self.config.dt, self._on_timer)
             if settings.send_offset > 0.0:
                 self.create_timer(0.001, self._on_send_timer, clock=steady)
-        self._do(ready_logs(self.config, self.controller.margins.to_dict()))
+        self._do(acts.ready_logs(self.config, self.controller.margins.to_dict()))
 
     def _matched(self) -> bool:
         """Our publishers reach the link, the recorder (and the clock owner)."""
@@ -165,29 +164,28 @@ class ControllerNode(Node):
     def _on_echo(self, m: TwistStamped) -> None:  # drained before the odometry at a tick
         v, omega, arrival_ns = m.twist.linear.x, m.twist.angular.z, stamp_to_ns(m.header.stamp)
         self.online.echoed(v, omega, arrival_ns / NS)
-        self.loop.on_echo(v, omega, arrival_ns)
+        self._do(self.loop.on_echo(v, omega, arrival_ns))
 
-    def _on_clock(self, message: Clock) -> None:
-        if self._ticks.on_clock(stamp_to_ns(message.clock)):  # as the timer at h would fire
-            self._on_timer()
-        self._do(self.loop.on_clock(self._ticks.now_ns, self._matched()))
+    def _on_manifest(self, manifest: TickManifest) -> None:
+        self._do(self.loop.on_manifest(manifest))
 
-    def _on_send_timer(self) -> None:
-        self._do(self.loop.on_clock(self.get_clock().now().nanoseconds, self._matched()))
+    def _on_send_timer(self, now_ns: int | None = None) -> None:  # sim time: the newest /clock
+        now_ns = self.get_clock().now().nanoseconds if now_ns is None else now_ns
+        self._do(self.loop.on_clock(now_ns, self._matched()))
 
-    def _do(self, actions: list[Action]) -> None:
+    def _do(self, actions: list[acts.Action]) -> None:
         for action in actions:
             match action:
-                case SendCommand(v=v, omega=omega):
+                case acts.SendCommand(v=v, omega=omega):
                     self._cmd_pub.publish(msgs.command_message(self._kind, action, self.config.dt))
                     now = self._ticks.now(self.get_clock().now().nanoseconds) / NS
                     self.online.sent(self.loop.ticks, now, (v, omega))
-                case PublishStatus(status=status, level=level, message=text):
+                case acts.PublishStatus(status=status, level=level, message=text):
                     values = self.online.tick_status(status.tick_ns / NS)
                     self._status_pub.publish(msgs.status_message(status, level, text, values))
-                case Log(text=text, warning=True):  # rclpy: one severity per call site
+                case acts.Log(text=text, warning=True):  # rclpy: one severity per call site
                     self.get_logger().warning(text)
-                case Log(text=text):
+                case acts.Log(text=text):
                     self.get_logger().info(text)
 
 

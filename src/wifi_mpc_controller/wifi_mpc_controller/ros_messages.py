@@ -15,7 +15,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from wifi_mpc_controller.control_loop import Level, SendCommand
+from wifi_mpc_controller.loop_actions import Level, SendCommand
 from wifi_nmpc_common.monitor_wire import MONITOR_STATUS_NAME
 from wifi_nmpc_common.ros_types import time_msg
 from wifi_nmpc_common.wire import (

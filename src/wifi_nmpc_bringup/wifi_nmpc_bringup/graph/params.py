@@ -48,6 +48,7 @@ from wifi_nmpc_bringup.config.graph import GraphConfig
 from wifi_nmpc_bringup.config.scenario import Scenario
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.send_instants import SEND_INSTANTS_TOPIC, SEND_INSTANTS_TYPE
+from wifi_nmpc_common.tick_manifest import TICK_MANIFEST_TOPIC, TICK_MANIFEST_TYPE
 from wifi_nmpc_common.wire import (
     CLOCK_TOPIC,
     CMD_RECEIVED_TOPIC,
@@ -82,6 +83,7 @@ GRAPH_TOPICS = {
     OBSTACLES_TOPIC: "visualization_msgs/msg/MarkerArray",
     REFERENCE_PATH_TOPIC: "nav_msgs/msg/Path",
     SEND_INSTANTS_TOPIC: SEND_INSTANTS_TYPE,  # simulated time: the lockstep's, to the link
+    TICK_MANIFEST_TOPIC: TICK_MANIFEST_TYPE,  # simulated time: the lockstep's, to the controller
 }
 
 
@@ -158,6 +160,7 @@ def topics_of(graph: GraphConfig, world: WorldConfig | None = None) -> dict[str,
     if graph.time_mode == "real":
         topics.pop(CLOCK_TOPIC)
         topics.pop(SEND_INSTANTS_TOPIC)
+        topics.pop(TICK_MANIFEST_TOPIC)
     if graph.link_odom:
         topics[ODOM_RX_TOPIC] = "nav_msgs/msg/Odometry"
     return topics
@@ -210,6 +213,7 @@ def required_subscribers(
     if graph.time_mode == "sim":
         pairs += [f"{CLOCK_TOPIC}={node}" for node in ("controller", "link_emulator", "recorder")]
         pairs += [f"{SEND_INSTANTS_TOPIC}={node}" for node in ("link_emulator", "recorder")]
+        pairs += [f"{TICK_MANIFEST_TOPIC}={node}" for node in ("controller", "recorder")]
     if graph.link_odom:
         pairs += [f"{ODOM_TOPIC}=link_emulator", f"{ODOM_RX_TOPIC}=recorder"]
     moving, perception_link = _feedback(world)
@@ -329,6 +333,11 @@ def node_parameters(
             else (0.0 if sim else max(2.0 / graph.odom_rate, float(scenario.dt)))
         ),
         "obstacles_reliability": "best_effort" if perception_link else "reliable",
+        # sim: a tick solves once the lockstep's manifest of it is in and what it names is
+        # held (the feedback delivered by the tick); past half the lockstep's wait it warns
+        # and solves with what it holds
+        "tick_manifest": sim,
+        "manifest_timeout": 0.5 * graph.lockstep_timeout,
         # no tick before the command reaches the link and the recorder, and the status
         # the recorder (and the plant's lockstep in simulated time, the link with advice)
         "wait_for_cmd_subscribers": 2,
