@@ -119,8 +119,9 @@ class ControllerNode(Node):
         self._ticks = SimTicks(round(self.config.dt * NS))
         if sim:  # ticks and due commands from /clock (sim_ticks), else timers
             self.executor_kind = "events"
-            manifest = None if gate is None else self._on_manifest
-            SimTimeInputs(self, self._ticks, self._on_timer, self._on_send_timer, manifest)
+            manifest = None if gate is None else self._on_manifest  # once the feeds matched
+            inputs = (self._ticks, self._on_timer, self._on_send_timer, manifest, self._subs)
+            SimTimeInputs(self, *inputs)
         else:
             self.create_timer(self.config.dt, self._on_timer)
             if settings.send_offset > 0.0:

@@ -6,13 +6,24 @@ with ``tick_manifest``, the lockstep's manifest of each tick from ``lockstep/tic
 (:mod:`wifi_nmpc_common.tick_manifest`), which the tick logic waits for before it solves
 (:mod:`wifi_mpc_controller.tick_gate`). :class:`SimTimeInputs` makes both subscriptions on
 the node and turns each message into a call of the node's.
+
+The manifest subscription is also the controller's start signal: it is made only once each
+feedback subscription (``feeds``: the odometry, the discs' state, the echoes) has matched a
+publisher.
+The plant starts the run only once the controller subscribes to the manifests
+(``required_subscribers``), so nothing the link delivers best effort at the start (the
+odometry of t0 over an ideal link, at once) reaches a reader that has not yet matched the
+link's output, which would lose it: a DDS writer and reader match each other independently.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Int64MultiArray
 
@@ -32,6 +43,8 @@ class SimTimeInputs:
         on_tick: a tick is due (the node's timer callback).
         on_clock: the clock reached ``now`` [ns] (commands due, tick 0).
         on_manifest: a tick's manifest arrived (None: manifests are not read).
+        feeds: the feedback subscriptions that must have matched a publisher before the
+            manifests are subscribed to (the start signal).
     """
 
     def __init__(
@@ -41,13 +54,25 @@ class SimTimeInputs:
         on_tick: Callable[[], None],
         on_clock: Callable[[int], None],
         on_manifest: Callable[[TickManifest], None] | None,
+        feeds: Sequence[Subscription] = (),
     ) -> None:
         self._ticks, self._on_tick, self._now = ticks, on_tick, on_clock
-        self._on_manifest, self._logger = on_manifest, node.get_logger()
+        self._node, self._on_manifest, self._logger = node, on_manifest, node.get_logger()
+        self._feeds = list(feeds)
         node.create_subscription(Clock, CLOCK_TOPIC, self._clock, qos_profile(CLOCK_QOS))
         if on_manifest is not None:
-            qos, topic = qos_profile(manifests.TICK_MANIFEST_QOS), manifests.TICK_MANIFEST_TOPIC
-            node.create_subscription(Int64MultiArray, topic, self._manifest, qos)
+            steady = RosClock(clock_type=ClockType.STEADY_TIME)  # no /clock before the start
+            self._gate = node.create_timer(0.02, self._open_manifests, clock=steady)
+            self._open_manifests()
+
+    def _open_manifests(self) -> None:
+        """Subscribe to the manifests once every feed has matched a publisher."""
+        if any(feed.get_publisher_count() < 1 for feed in self._feeds):
+            return
+        self._gate.cancel()
+        qos, topic = qos_profile(manifests.TICK_MANIFEST_QOS), manifests.TICK_MANIFEST_TOPIC
+        self._node.create_subscription(Int64MultiArray, topic, self._manifest, qos)
+        self._logger.info("tick manifests: subscribed, feedback inputs matched")
 
     def _clock(self, message: Clock) -> None:
         if self._ticks.on_clock(stamp_to_ns(message.clock)):  # as the timer at h would fire
