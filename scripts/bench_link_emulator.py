@@ -80,6 +80,7 @@ class Condition:
     priority: int = 0  # realtime_priority of the node's delivery thread
     executor: str = "single"  # the node's rclpy executor (parameter executor; its default)
     warm: bool = False  # warm_tables: the access tables built before the inputs open
+    worst: str = ""  # the packets of the three largest rx DDS errors: "index:error [ms]"
 
 
 def _config_file(directory: Path, model: str) -> Path:
@@ -219,6 +220,8 @@ def run_condition(
         condition.max_ms = float(np.max(magnitude))
         condition.take_p50_ms = float(np.percentile(np.abs(take_errors), 50))
         condition.take_p99_ms = float(np.percentile(np.abs(take_errors), 99))
+        order = np.argsort(magnitude)[::-1][:3]
+        condition.worst = " ".join(f"{common[i]}:{magnitude[i]:.2f}" for i in order)
         fifth = max(1, errors.size // 5)
         condition.lag_trend_ms = float(np.median(errors[-fifth:]) - np.median(errors[:fifth]))
     if delays:
@@ -246,6 +249,14 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="run the node from this source tree's src/* (a before/after comparison)",
     )
+    parser.add_argument(
+        "--only",
+        default="",
+        help="run only the conditions whose label contains this text (no verdicts)",
+    )
+    parser.add_argument(
+        "--warm", action="store_true", help="warm_tables on every condition (not only 1 kHz)"
+    )
     args = parser.parse_args(argv)
     slow, fast = (10.0, 3.0) if args.quick else (30.0, 10.0)
     conditions = [
@@ -262,6 +273,11 @@ def main(argv: list[str] | None = None) -> int:
             "1 kHz, S2 model, events executor", 1000.0, fast, "model", executor="events", warm=True
         ),
     ]
+    if args.only:
+        conditions = [c for c in conditions if args.only in c.label]
+    if args.warm:
+        for c in conditions:
+            c.warm = True
     with tempfile.TemporaryDirectory() as scratch:
         for condition in conditions:
             run_condition(condition, args.domain_id, Path(scratch), args.node_src)
@@ -283,6 +299,11 @@ def main(argv: list[str] | None = None) -> int:
             f"{c.take_p50_ms:8.3f} {c.take_p99_ms:6.3f} | {c.cpu_percent:5.1f} "
             f"{c.cpu_us_per_packet:6.0f}"
         )
+
+    if args.only:
+        print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+        _write_json(args.json, conditions)
+        return 0
 
     def verdict(met: bool) -> str:
         return "met" if met else "NOT met"
@@ -321,10 +342,14 @@ def main(argv: list[str] | None = None) -> int:
         f"{single[1].cpu_percent:.1f} %)"
     )
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
-    if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps([asdict(c) for c in conditions], indent=2))
+    _write_json(args.json, conditions)
     return 0
+
+
+def _write_json(path: Path | None, conditions: list[Condition]) -> None:
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps([asdict(c) for c in conditions], indent=2))
 
 
 if __name__ == "__main__":

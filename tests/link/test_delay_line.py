@@ -135,6 +135,39 @@ def test_releaser_sends_on_the_clock_and_from_its_thread() -> None:
     )
 
 
+def test_releaser_warms_the_hop_before_a_release_after_idle_and_sends_nothing_else() -> None:
+    events: list[tuple[str, int]] = []
+    done = threading.Event()
+
+    def send(hop: int, payload: bytes) -> None:
+        events.append(("send", hop))
+        done.set()
+
+    hops = [Hop(0, "cmd", _Script([(True, 0.3)])), Hop(1, "odom", _Script([(True, 0.3)]))]
+    releaser = Releaser(
+        DelayLine(hops, 10), send, measure=True, warm=lambda hop: events.append(("warm", hop))
+    )
+    releaser.start()
+    releaser.arrive(1, b"o", time.time_ns())  # due in 0.3 s, after an idle start
+    assert done.wait(5.0)
+    lines = releaser.stop()
+    assert events == [("warm", 1), ("send", 1)]
+    assert releaser.warmups == 1 and "1 warm-ups" in lines[1]
+    # a packet due sooner than the warm-up needs: released without one
+    done.clear()
+    events.clear()
+    quick = Releaser(
+        DelayLine([Hop(0, "cmd", _Script([(True, 0.0001)]))], 10),
+        send,
+        warm=lambda hop: events.append(("warm", hop)),
+    )
+    quick.start()
+    quick.arrive(0, b"q", time.time_ns())
+    assert done.wait(5.0)
+    quick.stop()
+    assert events == [("send", 0)]
+
+
 def test_lateness_report_gives_percentiles_and_trend() -> None:
     text = lateness_report([1 * MS] * 50 + [3 * MS] * 50)
     assert "P50 3.000 ms" in text and "max 3.000 ms" in text and "trend +2.000 ms" in text

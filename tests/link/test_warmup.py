@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.schedule import hop_schedulers
@@ -19,9 +20,10 @@ def _schedulers() -> list[object | None]:
     return list(hop_schedulers(model, sections.get("link_changes", {}), 11, 0, ("cmd",)))
 
 
-def test_a_warmed_link_gives_the_same_outcomes_as_a_cold_one() -> None:
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_warmed_link_gives_the_same_outcomes_as_a_cold_one(workers: int) -> None:
     cold, warm = _schedulers()[0], _schedulers()[0]
-    built = warm_access_tables([warm, None])
+    built = warm_access_tables([warm, None], workers)
     assert built > 2  # one per TWT offset bucket and burst state
     arrivals = 1.0 + np.cumsum(0.001 + np.random.default_rng(3).uniform(0, 2e-4, 400))
     for t in arrivals:

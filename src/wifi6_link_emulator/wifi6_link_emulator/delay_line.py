@@ -27,7 +27,7 @@ for that hop (``ambiguous``).
 either from a clock callback (simulated time: exactly when the clock reaches
 them) or from a thread on the wall clock (real time: it sleeps until a learnt
 margin before a due time, ``wall_clock.SleepMargin``, and spins the rest,
-measuring the lateness of each hand-over).
+measuring the lateness of each hand-over; after idle it warms the path first).
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from wifi6_link_emulator.wall_clock import SleepMargin, set_timer_slack
+from wifi6_link_emulator.wall_clock import SleepMargin, lateness_report, set_timer_slack
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.qos import EXECUTOR_CHOICES
 from wifi_nmpc_common.schema import Section, setting
@@ -323,6 +323,10 @@ class DelayLine:
         """Due time of the next packet in flight [ns]; None when none is."""
         return self._queue[0].due_ns if self._queue else None
 
+    def next_hop(self) -> int | None:
+        """Hop index of the next packet in flight; None when none is."""
+        return self._queue[0].hop if self._queue else None
+
     def pop_due(self, now_ns: int) -> list[tuple[int, bytes, int]]:
         """Every packet due at ``now_ns`` [ns], in due order: ``(hop index, payload, due_ns)``."""
         out = []
@@ -368,27 +372,14 @@ class DelayLine:
         return lines
 
 
-def lateness_report(lateness_ns: Sequence[int]) -> str:
-    """The delivery lateness (hand-over - due) [ns] in one line: P50, P99, max, trend [ms].
-
-    The trend is the last fifth's median lateness minus the first fifth's: a
-    growing lag shows as a positive trend.
-    """
-    series = list(lateness_ns)
-    late = sorted(abs(v) for v in series)
-    p50 = late[len(late) // 2] / 1e6
-    p99 = late[min(len(late) - 1, int(0.99 * len(late)))] / 1e6
-    fifth = max(1, len(series) // 5)
-    trend = (sorted(series[-fifth:])[fifth // 2] - sorted(series[:fifth])[fifth // 2]) / 1e6
-    return (
-        f"delivery lateness (hand-over to DDS - due) over {len(late)} packets: "
-        f"P50 {p50:.3f} ms, P99 {p99:.3f} ms, max {late[-1] / 1e6:.3f} ms, trend {trend:+.3f} ms"
-    )
-
-
 SPIN_WINDOW_NS = 300_000  # the release thread spins at most the last 0.3 ms before a due time
 RT_SPIN_WINDOW_NS = 20_000  # ... and at least 20 us with SCHED_FIFO, 50 us without (wall_clock)
 MAX_LATENESS_SAMPLES = 1_000_000
+# after WARM_IDLE_NS without a release the publish path is cold (docs/performance.md): the
+# thread runs ``warm(hop)`` WARM_LEAD_NS before the due time (if WARM_MIN_NS are left)
+WARM_IDLE_NS = 10_000_000
+WARM_LEAD_NS = 1_000_000
+WARM_MIN_NS = 500_000
 
 
 class Releaser:
@@ -399,14 +390,23 @@ class Releaser:
         send: hands a due packet to the transport (the node's publisher).
         measure: record each release's lateness ``time.time_ns() - due`` [ns]
             (real time, where the node clock is the system clock).
+        warm: called with the hop's index before a release after idle (real time; it
+            must send nothing on the hop's output); None: no warm-up.
     """
 
     def __init__(
-        self, line: DelayLine, send: Callable[[int, bytes], None], measure: bool = False
+        self,
+        line: DelayLine,
+        send: Callable[[int, bytes], None],
+        measure: bool = False,
+        warm: Callable[[int], None] | None = None,
     ) -> None:
         self.line = line
         self._send = send
         self._measure = measure
+        self._warm = warm
+        self._last_release_ns = 0  # the release thread's last hand-over [ns]
+        self.warmups = 0  # warm-up calls made
         self.lateness_ns: list[int] = []
         self._lock = threading.Condition()
         self._running = True
@@ -434,9 +434,11 @@ class Releaser:
         with self._lock:
             due = self.line.pop_due(now_ns)
         for hop_index, payload, due_ns in due:
+            now = time.time_ns()
             if self._measure and len(self.lateness_ns) < MAX_LATENESS_SAMPLES:
                 # the release instant: the hand-over to the transport
-                self.lateness_ns.append(time.time_ns() - due_ns)
+                self.lateness_ns.append(now - due_ns)
+            self._last_release_ns = now
             self._send(hop_index, payload)
 
     def start(self, priority: int = 0, warn: Callable[[str], None] = print) -> None:
@@ -454,19 +456,33 @@ class Releaser:
                 margin.low_ns = RT_SPIN_WINDOW_NS
             except (PermissionError, OSError) as error:
                 warn(f"realtime_priority not applied: {error}")
+        warmed_for = -1  # the due time of the last warm-up [ns]
         while self._running:
+            warm_hop: int | None = None
             with self._lock:
                 while self._running and self.line.next_due_ns() is None:
                     self._lock.wait(0.5)
                 due_ns = self.line.next_due_ns()
                 if not self._running or due_ns is None:
                     return
-                wake_ns = due_ns - margin.ns
-                if wake_ns > time.time_ns():
-                    # sleep until the margin (woken early by a packet due sooner)
-                    if not self._lock.wait(ns_to_seconds(wake_ns - time.time_ns())):
-                        margin.observe(time.time_ns() - wake_ns)
-                    continue
+                now = time.time_ns()
+                cold = now - self._last_release_ns > WARM_IDLE_NS and warmed_for != due_ns
+                if self._warm is not None and cold and due_ns - now >= WARM_MIN_NS:
+                    if due_ns - WARM_LEAD_NS > now:  # sleep to the warm-up (or a sooner packet)
+                        self._lock.wait(ns_to_seconds(due_ns - WARM_LEAD_NS - now))
+                        continue
+                    warm_hop, warmed_for = self.line.next_hop(), due_ns
+                else:
+                    wake_ns = due_ns - margin.ns
+                    if wake_ns > now:
+                        # sleep until the margin (woken early by a packet due sooner)
+                        if not self._lock.wait(ns_to_seconds(wake_ns - now)):
+                            margin.observe(time.time_ns() - wake_ns)
+                        continue
+            if warm_hop is not None and self._warm is not None:
+                self._warm(warm_hop)  # outside the lock: arrivals go on
+                self.warmups += 1
+                continue
             while time.time_ns() < due_ns:
                 pass
             self.release(time.time_ns())
@@ -480,5 +496,5 @@ class Releaser:
             self._thread.join(timeout=1.0)
         report = [lateness_report(self.lateness_ns)] if self.lateness_ns else []
         if self._thread is not None:
-            report.append(self.margin.report())
+            report.append(f"{self.margin.report()}; {self.warmups} warm-ups")
         return report + self.line.summary()

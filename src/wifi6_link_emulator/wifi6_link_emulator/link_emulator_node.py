@@ -35,13 +35,19 @@ from wifi6_link_emulator.delay_line import (
     Releaser,
     hop_defaults,
 )
-from wifi6_link_emulator.ros_realtime import ExecutorInputs, RawInputThread
+from wifi6_link_emulator.ros_realtime import ExecutorInputs, RawInputThread, Warmers
 from wifi6_link_emulator.ros_sim_input import SimTimeInput
 from wifi6_link_emulator.schedule import ScheduledLink, follow_advice, hop_schedulers
-from wifi6_link_emulator.warmup import warm_access_tables
+from wifi6_link_emulator.warmup import WARM_WORKERS, warm_access_tables
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
-from wifi_nmpc_common.ros_types import make_qos, message_class, qos_profile, record_layout
+from wifi_nmpc_common.ros_types import (
+    RecordBytes,
+    make_qos,
+    message_class,
+    qos_profile,
+    record_layout,
+)
 from wifi_nmpc_common.run import RunConfig
 from wifi_nmpc_common.wire import LATENCY_QOS, STATUS_TOPIC
 
@@ -62,15 +68,19 @@ class LinkEmulatorNode(Node):
         scenario_run = bool(self.get_parameter("config_file").value)  # not standalone defaults
         seed = RunConfig.of_node(sections["run"], draws=model.enabled and scenario_run).seed
         schedulers = hop_schedulers(model, sections["link_changes"], seed, s.rollout, names)
-        warmed = warm_access_tables(schedulers) if s.warm_tables and not self._sim_time else 0
+        prebuild = s.warm_tables and not self._sim_time
+        warmed = warm_access_tables(schedulers, WARM_WORKERS) if prebuild else 0
         hops = [Hop(i, name, schedulers[i]) for i, name in enumerate(names)]
         self._origin_ns = 0 if self._sim_time else self.get_clock().now().nanoseconds
         line = DelayLine(hops, s.max_queue, self._origin_ns)
         self._cmd = hops[0].scheduler
         if s.follow_twt_advice and isinstance(self._cmd, ScheduledLink):
             self.create_subscription(DiagnosticArray, STATUS_TOPIC, self._on_status, 10)
-        self.releaser = Releaser(line, self._send, measure=not self._sim_time)
+        self._warmers = None if self._sim_time else Warmers(self)
+        warm = None if self._warmers is None else self._warmers.warm
+        self.releaser = Releaser(line, self._send, measure=not self._sim_time, warm=warm)
         self._outputs: list[Publisher | None] = [None] * len(hops)
+        self._record_bytes = RecordBytes()
         self._types = [hop.message_type for hop in self._hops]
         records = (Float64MultiArray, s.record_topic, qos_profile(LATENCY_QOS))
         self._records = self.create_publisher(*records)
@@ -82,7 +92,7 @@ class LinkEmulatorNode(Node):
         self._inputs: ExecutorInputs | RawInputThread = (
             ExecutorInputs(self, self._on_message, self._info)
             if self._sim_time
-            else RawInputThread(self, self._arrive, s.realtime_priority)
+            else RawInputThread(self, self._arrive_now, s.realtime_priority)
         )
         steady = RosClock(clock_type=ClockType.STEADY_TIME)  # sim time: no /clock before us
         self._gate_timer = self.create_timer(0.02, self._open_inputs, clock=steady)
@@ -113,6 +123,8 @@ class LinkEmulatorNode(Node):
         self._types[index] = type_name
         qos = make_qos(hop.reliability, hop.depth)
         self._outputs[index] = self.create_publisher(cls, hop.output_topic, qos)
+        if self._warmers is not None:
+            self._warmers.add(index, cls, name)
         self._closed[index] = cls
         self._open_inputs()
 
@@ -154,6 +166,14 @@ class LinkEmulatorNode(Node):
             self._records.publish(Float64MultiArray(layout=self._layout, data=each.to_data()))
         if arrival.send_now:
             self._send(index, data)
+
+    def _arrive_now(self, index: int, data: bytes, now_ns: int, sender_seq: int | None) -> None:
+        """Real time: as :meth:`_arrive`, but a packet leaving at once goes before its records."""
+        arrival = self.releaser.arrive(index, data, now_ns, sender_seq)
+        if arrival.send_now:
+            self._send(index, data)
+        for each in (*arrival.overflow, arrival.record):
+            self._records.publish(self._record_bytes.encode(each.to_data()))
 
     def _send(self, index: int, payload: bytes) -> None:
         output = self._outputs[index]

@@ -40,7 +40,9 @@ from typing import Any
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.publisher import Publisher
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from rclpy.type_support import check_is_valid_msg_type
 
 OnMessage = Callable[[int, bytes, int, "int | None"], None]
@@ -71,6 +73,29 @@ class ExecutorInputs:
 
     def stop(self) -> None:
         """Nothing to stop: the node destroys its subscriptions."""
+
+
+class Warmers:
+    """Per hop, a publisher of the hop's type on a hidden topic no one subscribes to
+    (``~/_warmup_<hop>``), for the release thread to warm the publish path before a
+    release after idle (``delay_line.Releaser``, ``warm``): an empty message goes through
+    rclpy, rcl, the rmw and Fast DDS's writer, and no packet moves or leaves early."""
+
+    def __init__(self, node: Node) -> None:
+        self._node = node
+        self._publishers: dict[int, tuple[Publisher, bytes]] = {}
+
+    def add(self, index: int, message_type: type, name: str) -> None:
+        """A warm-up publisher for hop ``index`` (``name``) carrying ``message_type``."""
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        publisher = self._node.create_publisher(message_type, f"~/_warmup_{name}", qos)
+        self._publishers[index] = (publisher, serialize_message(message_type()))
+
+    def warm(self, index: int) -> None:
+        """Publish hop ``index``'s empty message on its warm-up topic (none: nothing)."""
+        entry = self._publishers.get(index)
+        if entry is not None:
+            entry[0].publish(entry[1])
 
 
 @dataclass

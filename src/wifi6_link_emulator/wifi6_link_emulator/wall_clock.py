@@ -13,7 +13,8 @@ never learns), goes up at once when wake-ups get late (load) and back down once 
 late ones have left the window, so the spin stays as long as it needs to be.
 
 :func:`set_timer_slack` asks Linux to wake the calling thread's timed sleeps without
-the default 50 us of timer slack (``prctl(PR_SET_TIMERSLACK)``).
+the default 50 us of timer slack (``prctl(PR_SET_TIMERSLACK)``); :func:`lateness_report`
+gives the hand-overs' lateness in one line.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 from collections import deque
+from collections.abc import Sequence
 
 PR_SET_TIMERSLACK = 29  # linux/prctl.h
 
@@ -67,3 +69,21 @@ def set_timer_slack(slack_ns: int = 1) -> bool:
         return int(libc.prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(slack_ns), 0, 0, 0)) == 0
     except (OSError, AttributeError):
         return False
+
+
+def lateness_report(lateness_ns: Sequence[int]) -> str:
+    """The delivery lateness (hand-over - due) [ns] in one line: P50, P99, max, trend [ms].
+
+    The trend is the last fifth's median lateness minus the first fifth's: a
+    growing lag shows as a positive trend.
+    """
+    series = list(lateness_ns)
+    late = sorted(abs(v) for v in series)
+    p50 = late[len(late) // 2] / 1e6
+    p99 = late[min(len(late) - 1, int(0.99 * len(late)))] / 1e6
+    fifth = max(1, len(series) // 5)
+    trend = (sorted(series[-fifth:])[fifth // 2] - sorted(series[:fifth])[fifth // 2]) / 1e6
+    return (
+        f"delivery lateness (hand-over to DDS - due) over {len(late)} packets: "
+        f"P50 {p50:.3f} ms, P99 {p99:.3f} ms, max {late[-1] / 1e6:.3f} ms, trend {trend:+.3f} ms"
+    )

@@ -10,7 +10,8 @@ rosbag2 (version 9) metadata; :func:`qos_profile` builds the profiles of
 from __future__ import annotations
 
 import importlib
-from collections.abc import Mapping
+import struct
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from builtin_interfaces.msg import Time as TimeMsg
@@ -22,9 +23,10 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
-from std_msgs.msg import MultiArrayDimension, MultiArrayLayout
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from wifi_nmpc_common.errors import ConfigError
+from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
 from wifi_nmpc_common.wire import (
     DURABILITY_CHOICES,
     PACKET_RECORD_FIELDS,
@@ -163,3 +165,24 @@ def record_layout() -> MultiArrayLayout:
     fields = PACKET_RECORD_FIELDS
     dim = MultiArrayDimension(label=",".join(fields), size=len(fields), stride=1)
     return MultiArrayLayout(dim=[dim])
+
+
+class RecordBytes:
+    """``wifi/latency`` records as serialized ``Float64MultiArray`` bytes, without rclpy's
+    message conversion (a record's layout and length are fixed: the CDR bytes are a
+    constant prefix and the values as little-endian doubles). The prefix is taken from
+    rclpy's own serialization and checked against it once, here."""
+
+    def __init__(self) -> None:
+        count = len(PACKET_RECORD_FIELDS)
+        zeros = Float64MultiArray(layout=record_layout(), data=[0.0] * count)
+        template: bytes = serialize_message(zeros)
+        self._prefix, self._format = template[: -8 * count], f"<{count}d"
+        probe = [float(i) + 0.5 for i in range(count)]
+        expected = serialize_message(Float64MultiArray(layout=record_layout(), data=probe))
+        if template[-8 * count :] != bytes(8 * count) or self.encode(probe) != expected:
+            raise WifiNmpcError("Float64MultiArray's CDR is not prefix + little-endian doubles")
+
+    def encode(self, data: Sequence[float]) -> bytes:
+        """The serialized message of a record's ``to_data()``."""
+        return self._prefix + struct.pack(self._format, *data)
