@@ -18,10 +18,14 @@ the transport floor in the same conditions.
 Figures: P50 / P99 / max of |actual - intended| [ms], and the lag trend at
 1 kHz (median error of the last fifth minus the first fifth: a growing lag
 would show here). Targets: receiver-side P99 <= 1 ms at 10 Hz; at 1 kHz the
-node under 50 % of a core and no growing lag.
+node under 50 % of a core and no growing lag. Every condition warms the access tables
+first (``warm_tables``; ``--cold-tables``: not at 10 Hz, the node's default, where a
+table built during the run stalls its packet ~0.1 s); the last two hold a PM QoS
+request for polling idle CPUs (``cpu_latency`` 0: ``wall_clock.request_cpu_latency``).
 
     python scripts/bench_link_emulator.py            # 30 s at 10 Hz, 10 s at 1 kHz
     python scripts/bench_link_emulator.py --quick    # 10 s and 3 s
+    python scripts/bench_link_emulator.py --only "ideal;1 kHz, S2 link"   # some rows
 """
 
 from __future__ import annotations
@@ -79,7 +83,8 @@ class Condition:
     node_trend_ms: float = float("nan")
     priority: int = 0  # realtime_priority of the node's delivery thread
     executor: str = "single"  # the node's rclpy executor (parameter executor; its default)
-    warm: bool = False  # warm_tables: the access tables built before the inputs open
+    warm: bool = True  # warm_tables: the access tables built before the inputs open
+    cpu_latency: int = -1  # the node's PM QoS CPU wake-up latency request [us] (-1: none)
     worst: str = ""  # the packets of the three largest rx DDS errors: "index:error [ms]"
 
 
@@ -126,6 +131,8 @@ def run_condition(
         f"executor:={condition.executor}",
         "-p",
         f"warm_tables:={str(condition.warm).lower()}",
+        "-p",
+        f"cpu_latency:={condition.cpu_latency}",  # a node before it ignores it
         # the node's input opens once its outputs have matched us
         "-p",
         "cmd.wait_for_subscribers:=1",
@@ -252,32 +259,38 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--only",
         default="",
-        help="run only the conditions whose label contains this text (no verdicts)",
+        help="run only the conditions whose label contains one of these ';'-separated texts "
+        "(no verdicts)",
     )
     parser.add_argument(
-        "--warm", action="store_true", help="warm_tables on every condition (not only 1 kHz)"
+        "--cold-tables",
+        action="store_true",
+        help="10 Hz rows without warm_tables (the node's default; a table built during the "
+        "run stalls its packet ~0.1 s)",
     )
     args = parser.parse_args(argv)
     slow, fast = (10.0, 3.0) if args.quick else (30.0, 10.0)
     conditions = [
         Condition("10 Hz, S2 link model", 10.0, slow, "model"),
         Condition("10 Hz, ideal link (transport floor)", 10.0, slow, "ideal"),
-        # 1 kHz: the access tables built first (warm_tables; a jittered 1 kHz stream hits
-        # every TWT offset bucket in its first seconds, ~0.1 s per table otherwise)
-        Condition("1 kHz, S2 link model", 1000.0, fast, "model", warm=True),
+        Condition("1 kHz, S2 link model", 1000.0, fast, "model"),
         Condition("10 Hz, S2 model, SCHED_FIFO 50", 10.0, slow, "model", priority=50),
-        Condition("1 kHz, S2 model, SCHED_FIFO 50", 1000.0, fast, "model", priority=50, warm=True),
+        Condition("1 kHz, S2 model, SCHED_FIFO 50", 1000.0, fast, "model", priority=50),
         # the same node on rclpy's EventsExecutor (its inputs are off the executor either way)
         Condition("10 Hz, S2 model, events executor", 10.0, slow, "model", executor="events"),
+        Condition("1 kHz, S2 model, events executor", 1000.0, fast, "model", executor="events"),
+        # idle CPUs poll instead of halting while the node runs (cpu_latency 0, wall_clock)
         Condition(
-            "1 kHz, S2 model, events executor", 1000.0, fast, "model", executor="events", warm=True
+            "10 Hz, S2 model, FIFO 50, idle poll", 10.0, slow, "model", priority=50, cpu_latency=0
         ),
+        Condition("10 Hz, ideal link, idle poll", 10.0, slow, "ideal", cpu_latency=0),
     ]
     if args.only:
-        conditions = [c for c in conditions if args.only in c.label]
-    if args.warm:
+        wanted = [text.strip() for text in args.only.split(";")]
+        conditions = [c for c in conditions if any(text in c.label for text in wanted)]
+    if args.cold_tables:
         for c in conditions:
-            c.warm = True
+            c.warm = c.rate_hz > 100.0
     with tempfile.TemporaryDirectory() as scratch:
         for condition in conditions:
             run_condition(condition, args.domain_id, Path(scratch), args.node_src)
@@ -323,6 +336,15 @@ def main(argv: list[str] | None = None) -> int:
         f"({verdict(model.take_p99_ms <= 1.0)}); with SCHED_FIFO 50 (orchestrate's real-time "
         f"setting) {fifo.p99_ms:.3f} ms ({verdict(fifo.p99_ms <= 1.0)}); transport floor P50 "
         f"{ideal.p50_ms:.3f} ms (take {ideal.take_p50_ms:.3f} ms)"
+    )
+    poll, poll_ideal = conditions[7], conditions[8]
+    print(
+        f"idle CPUs polling (cpu_latency 0, SCHED_FIFO 50): receiver P99 at 10 Hz "
+        f"{poll.p99_ms:.3f} ms at the DDS reception (target <= 1 ms: "
+        f"{verdict(poll.p99_ms <= 1.0)}), P50 {poll.p50_ms:.3f} against {fifo.p50_ms:.3f} ms "
+        f"without ({poll.p50_ms / fifo.p50_ms:.2f}x, same run); transport floor P50 "
+        f"{poll_ideal.p50_ms:.3f} against {ideal.p50_ms:.3f} ms "
+        f"({poll_ideal.p50_ms / ideal.p50_ms:.2f}x)"
     )
     no_lag = abs(kilo.node_trend_ms) < 1.0 and abs(kilo.lag_trend_ms) < 1.0
     print(

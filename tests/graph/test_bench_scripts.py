@@ -63,3 +63,16 @@ def test_bench_link_emulator_quick_prints_finite_figures(ros_env: dict[str, str]
     _finite(rf"1 kHz: node CPU {_NUMBER} % of a core", out)
     _finite(rf"{_NUMBER} us per packet", out)
     _finite(rf"load average {_NUMBER}", out)
+
+
+def test_bench_dds_hop_quick_prints_finite_figures(ros_env: dict[str, str]) -> None:
+    out = _run("bench_dds_hop.py", ros_env, "--quick")
+    rows = re.findall(r"^loopback \+ shm \(shipped\) .*$", out, flags=re.MULTILINE)
+    assert len(rows) == 6, out  # 2 rates x 3 modes
+    for row in rows:
+        received, sent = _finite(rf"{_NUMBER}/{_NUMBER} \|", row)
+        assert received == sent  # every message through
+        assert len(_finite(rf"\| +{_NUMBER} +{_NUMBER}", row)) == 10  # 5 parts x P50, P99
+    _finite(rf"hop P50 at 10 Hz / at 1 kHz \(same run, serialized\): {_NUMBER} / {_NUMBER} us", out)
+    _finite(rf"with the warm-up at 10 Hz: {_NUMBER} us", out)
+    _finite(rf"load average {_NUMBER}", out)

@@ -1,8 +1,13 @@
-"""SleepMargin: the release thread's spin margin follows its own sleeps' overshoots."""
+"""SleepMargin: the release thread's spin margin follows its own sleeps' overshoots; the
+CPU latency request is written to its device and held."""
 
 from __future__ import annotations
 
-from wifi6_link_emulator.wall_clock import SleepMargin, set_timer_slack
+import os
+import struct
+from pathlib import Path
+
+from wifi6_link_emulator.wall_clock import SleepMargin, request_cpu_latency, set_timer_slack
 
 
 def test_margin_starts_short_rises_at_once_and_comes_back_down() -> None:
@@ -24,3 +29,13 @@ def test_margin_starts_short_rises_at_once_and_comes_back_down() -> None:
 def test_timer_slack_can_be_set_on_linux() -> None:
     assert set_timer_slack(1) is True
     assert set_timer_slack(50_000) is True  # back to the kernel's default
+
+
+def test_cpu_latency_request_is_written_and_held(tmp_path: Path) -> None:
+    device = tmp_path / "cpu_dma_latency"
+    device.write_bytes(b"")
+    handle = request_cpu_latency(0, str(device))
+    assert handle is not None
+    os.close(handle)
+    assert struct.unpack("i", device.read_bytes()) == (0,)
+    assert request_cpu_latency(0, str(tmp_path / "missing" / "device")) is None

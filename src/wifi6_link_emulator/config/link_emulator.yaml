@@ -13,6 +13,7 @@ link_emulator:
     sim_settle: 0.002            # [s] simulated time, other links: wall wait before stamping with the clock
     max_clock_step: 1.0          # [s] simulated time: largest /clock step (larger, or back: exit 1)
     realtime_priority: 0         # [-] real time: SCHED_FIFO priority of the delivery and input threads (0: off)
+    cpu_latency: -1              # [us] real time: PM QoS CPU wake-up latency held while running (-1: none; 0: idle CPUs poll)
     warm_tables: false           # real time: build every access table of the command link before the inputs open
     executor: single             # rclpy executor, single | events (events: no input-overflow count)
     follow_twt_advice: false     # renegotiate the command link's TWT to the controller's advice

@@ -102,7 +102,7 @@ class LinkEmulatorNode(Node):
         if not all(self._types):
             self._graph_timer = self.create_timer(0.2, self._resolve_types, clock=steady)
         if not self._sim_time:
-            self.releaser.start(s.realtime_priority, self.get_logger().warning)
+            self.releaser.start(s.realtime_priority, self.get_logger().warning, s.cpu_latency)
         hops_text = ", ".join(f"{h.input_topic} -> {h.output_topic}" for h in self._hops)
         state = ("enabled" if model.enabled else "ideal (disabled)") + f", {warmed} tables built"
         count = "" if self._info else "; input overflow not counted (EventsExecutor)"
