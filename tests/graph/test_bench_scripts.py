@@ -60,6 +60,8 @@ def test_bench_link_emulator_quick_prints_finite_figures(ros_env: dict[str, str]
     _finite(rf"receiver side: P99 at 10 Hz {_NUMBER} ms at the DDS reception", out)
     _finite(rf"{_NUMBER} ms at the take", out)
     _finite(rf"transport floor P50 {_NUMBER} ms", out)
+    _finite(rf"idle CPUs polling \(cpu_latency 0, .*\): receiver P99 at 10 Hz {_NUMBER}", out)
+    _finite(rf"transport floor P50 {_NUMBER} against {_NUMBER} ms", out)
     _finite(rf"1 kHz: node CPU {_NUMBER} % of a core", out)
     _finite(rf"{_NUMBER} us per packet", out)
     _finite(rf"load average {_NUMBER}", out)
