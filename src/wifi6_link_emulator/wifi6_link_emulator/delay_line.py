@@ -27,7 +27,7 @@ for that hop (``ambiguous``).
 either from a clock callback (simulated time: exactly when the clock reaches
 them) or from a thread on the wall clock (real time: it sleeps until a learnt
 margin before a due time, ``wall_clock.SleepMargin``, and spins the rest,
-measuring the lateness of each hand-over).
+measuring the lateness of each hand-over; after idle it warms the path first).
 """
 
 from __future__ import annotations
@@ -41,22 +41,34 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from wifi6_link_emulator.wall_clock import SleepMargin, set_timer_slack
-from wifi_nmpc_common.errors import ConfigError
-from wifi_nmpc_common.qos import EXECUTOR_CHOICES
-from wifi_nmpc_common.schema import Section, setting
+from wifi6_link_emulator.node_settings import HopConfig, LinkNodeConfig, hop_defaults
+from wifi6_link_emulator.wall_clock import (
+    CPU_LATENCY_DEVICE,
+    SleepMargin,
+    lateness_report,
+    request_cpu_latency,
+    set_timer_slack,
+)
 from wifi_nmpc_common.wire import (
-    CMD_TX_TOPIC,
-    CMD_VEL_TOPIC,
-    LATENCY_TOPIC,
-    ODOM_RX_TOPIC,
-    ODOM_TOPIC,
-    RELIABILITY_CHOICES,
     DropReason,
     PacketRecord,
     ns_to_seconds,
     seconds_to_ns,
 )
+
+# the node's settings live in node_settings and are importable from here as before
+__all__ = [
+    "Arrival",
+    "DelayLine",
+    "Hop",
+    "HopConfig",
+    "LinkNodeConfig",
+    "Outcome",
+    "Releaser",
+    "Scheduler",
+    "hop_defaults",
+    "lateness_report",
+]
 
 
 class Outcome(Protocol):
@@ -73,118 +85,6 @@ class Scheduler(Protocol):
     """The latency model of one hop (``scheduler.LinkScheduler``)."""
 
     def transmit(self, arrival_time: float) -> Outcome: ...
-
-
-@dataclass(frozen=True)
-class LinkNodeConfig(Section):
-    """Parameters of the ``link_emulator`` node (each hop adds :class:`HopConfig`)."""
-
-    rollout: int = setting(0, "rollout index selecting the random stream", low=0, high=1_000_000)
-    links: tuple[str, ...] = setting(
-        ("cmd",), "names of the links to emulate (each has <name>.* parameters)"
-    )
-    record_topic: str = setting(LATENCY_TOPIC, "topic of the per-packet records")
-    wait_for_record_subscribers: int = setting(
-        0, "no hop takes input before the records' publisher matched this many", low=0, high=100
-    )
-    max_queue: int = setting(
-        10_000, "packets in flight before new ones drop", low=1, high=10_000_000
-    )
-    lockstep_links: tuple[str, ...] = setting(
-        (),
-        "simulated time: the links whose send instants the plant's lockstep announces "
-        "(lockstep/send_instants); each packet is stamped at its announced instant",
-    )
-    sim_settle: float = setting(
-        0.002,
-        "simulated time, links not in lockstep_links: wall time a packet waits, taking "
-        "/clock updates, before it is stamped with the clock (a guess at the update that "
-        "released it)",
-        "s",
-        low=0.0,
-        high=1.0,
-    )
-    max_clock_step: float = setting(
-        1.0,
-        "simulated time: largest forward step of /clock between two messages; a larger "
-        "step or any step backwards ends the node (the run fails)",
-        "s",
-        low=0.001,
-        high=3600.0,
-    )
-    follow_twt_advice: bool = setting(
-        False,
-        "renegotiate the command link's TWT schedule to the controller's advice "
-        "(scenario monitor.apply_advice)",
-    )
-    advice_tolerance: float = setting(
-        0.002, "ignore advice this close to the schedule in force", "s", low=0.0, high=1.0
-    )
-    realtime_priority: int = setting(
-        0,
-        "real time: SCHED_FIFO priority of the delivery and input threads (0: normal "
-        "scheduling; needs CAP_SYS_NICE); with it the learnt spin margin may go down to 20 us",
-        low=0,
-        high=99,
-    )
-    warm_tables: bool = setting(
-        False,
-        "real time: build every access table of the command link before the inputs open "
-        "(S2: 102 tables, ~0.1 s each; otherwise a packet at a new TWT offset waits for its "
-        "table: a jittered 1 kHz stream falls seconds behind); draws unchanged (warmup)",
-    )
-    executor: str = setting(
-        "single",
-        "real time: the node's rclpy executor (single: SingleThreadedExecutor; events: "
-        "rclpy's EventsExecutor, ~10x less work per callback, but in rclpy 7.1.5 it cannot "
-        "deliver the message info the input-overflow count reads)",
-        choices=EXECUTOR_CHOICES,
-    )
-
-    def check(self, field: str) -> None:
-        """At least one link; the announced links are among them."""
-        if not self.links:
-            raise ConfigError(f"{field}.links", "must name at least one link")
-        for name in self.lockstep_links:
-            if name not in self.links:
-                raise ConfigError(
-                    f"{field}.lockstep_links", f"{name!r} is not one of links {list(self.links)}"
-                )
-
-
-@dataclass(frozen=True)
-class HopConfig(Section):
-    """Parameters ``<name>.*`` of one emulated hop (defaults: :func:`hop_defaults`)."""
-
-    input_topic: str = setting("", "topic into the link")
-    output_topic: str = setting("", "topic out of the link")
-    message_type: str = setting("", "pkg/msg/Type carried; empty: taken from the graph")
-    reliability: str = setting(
-        "best_effort", "QoS reliability of the link's output", choices=RELIABILITY_CHOICES
-    )
-    input_reliability: str = setting(
-        "reliable", "QoS reliability of the link's input subscription", choices=RELIABILITY_CHOICES
-    )
-    wait_for_subscribers: int = setting(
-        0, "no input subscription before the output matched this many", low=0, high=100
-    )
-    depth: int = setting(
-        1000,
-        "QoS history depth of the input and output (deep: at 10 the input lost 16 % of a "
-        "1 kHz stream in DDS history overwrites; each is recorded as input_overflow)",
-        low=1,
-        high=10_000,
-    )
-
-
-def hop_defaults(name: str) -> dict[str, str]:
-    """Default topics and type of hop ``name``: ``cmd`` and ``odom`` are known, others generic."""
-    known = {
-        "cmd": (CMD_TX_TOPIC, CMD_VEL_TOPIC, "geometry_msgs/msg/Twist"),
-        "odom": (ODOM_TOPIC, ODOM_RX_TOPIC, "nav_msgs/msg/Odometry"),
-    }
-    source, sink, kind = known.get(name, (f"wifi/{name}_tx", f"wifi/{name}_rx", ""))
-    return {"input_topic": source, "output_topic": sink, "message_type": kind}
 
 
 _UNKNOWN_SEQ = 2**64 - 1  # rmw's RMW_MESSAGE_INFO_SEQUENCE_NUMBER_UNSUPPORTED
@@ -323,6 +223,10 @@ class DelayLine:
         """Due time of the next packet in flight [ns]; None when none is."""
         return self._queue[0].due_ns if self._queue else None
 
+    def next_hop(self) -> int | None:
+        """Hop index of the next packet in flight; None when none is."""
+        return self._queue[0].hop if self._queue else None
+
     def pop_due(self, now_ns: int) -> list[tuple[int, bytes, int]]:
         """Every packet due at ``now_ns`` [ns], in due order: ``(hop index, payload, due_ns)``."""
         out = []
@@ -368,27 +272,14 @@ class DelayLine:
         return lines
 
 
-def lateness_report(lateness_ns: Sequence[int]) -> str:
-    """The delivery lateness (hand-over - due) [ns] in one line: P50, P99, max, trend [ms].
-
-    The trend is the last fifth's median lateness minus the first fifth's: a
-    growing lag shows as a positive trend.
-    """
-    series = list(lateness_ns)
-    late = sorted(abs(v) for v in series)
-    p50 = late[len(late) // 2] / 1e6
-    p99 = late[min(len(late) - 1, int(0.99 * len(late)))] / 1e6
-    fifth = max(1, len(series) // 5)
-    trend = (sorted(series[-fifth:])[fifth // 2] - sorted(series[:fifth])[fifth // 2]) / 1e6
-    return (
-        f"delivery lateness (hand-over to DDS - due) over {len(late)} packets: "
-        f"P50 {p50:.3f} ms, P99 {p99:.3f} ms, max {late[-1] / 1e6:.3f} ms, trend {trend:+.3f} ms"
-    )
-
-
 SPIN_WINDOW_NS = 300_000  # the release thread spins at most the last 0.3 ms before a due time
 RT_SPIN_WINDOW_NS = 20_000  # ... and at least 20 us with SCHED_FIFO, 50 us without (wall_clock)
 MAX_LATENESS_SAMPLES = 1_000_000
+# after WARM_IDLE_NS without a release the publish path is cold (docs/performance.md): the
+# thread runs ``warm(hop)`` WARM_LEAD_NS before the due time (if WARM_MIN_NS are left)
+WARM_IDLE_NS = 10_000_000
+WARM_LEAD_NS = 1_000_000
+WARM_MIN_NS = 500_000
 
 
 class Releaser:
@@ -399,14 +290,24 @@ class Releaser:
         send: hands a due packet to the transport (the node's publisher).
         measure: record each release's lateness ``time.time_ns() - due`` [ns]
             (real time, where the node clock is the system clock).
+        warm: called with the hop's index before a release after idle (real time; it
+            must send nothing on the hop's output); None: no warm-up.
     """
 
     def __init__(
-        self, line: DelayLine, send: Callable[[int, bytes], None], measure: bool = False
+        self,
+        line: DelayLine,
+        send: Callable[[int, bytes], None],
+        measure: bool = False,
+        warm: Callable[[int], None] | None = None,
     ) -> None:
         self.line = line
         self._send = send
         self._measure = measure
+        self._warm = warm
+        self._last_release_ns = 0  # the release thread's last hand-over [ns]
+        self.warmups = 0  # warm-up calls made
+        self._latency_fd: int | None = None  # the CPU latency request held (wall_clock)
         self.lateness_ns: list[int] = []
         self._lock = threading.Condition()
         self._running = True
@@ -434,13 +335,22 @@ class Releaser:
         with self._lock:
             due = self.line.pop_due(now_ns)
         for hop_index, payload, due_ns in due:
+            now = time.time_ns()
             if self._measure and len(self.lateness_ns) < MAX_LATENESS_SAMPLES:
                 # the release instant: the hand-over to the transport
-                self.lateness_ns.append(time.time_ns() - due_ns)
+                self.lateness_ns.append(now - due_ns)
+            self._last_release_ns = now
             self._send(hop_index, payload)
 
-    def start(self, priority: int = 0, warn: Callable[[str], None] = print) -> None:
-        """Release on the wall clock from a thread (SCHED_FIFO ``priority`` if > 0)."""
+    def start(
+        self, priority: int = 0, warn: Callable[[str], None] = print, cpu_latency: int = -1
+    ) -> None:
+        """Release on the wall clock from a thread (SCHED_FIFO ``priority`` if > 0), holding a
+        CPU wake-up latency request of ``cpu_latency`` [us] until :meth:`stop` (>= 0)."""
+        if cpu_latency >= 0:
+            self._latency_fd = request_cpu_latency(cpu_latency)
+            if self._latency_fd is None:
+                warn(f"cpu_latency not applied: {CPU_LATENCY_DEVICE} not writable")
         self._thread = threading.Thread(target=self._loop, args=(priority, warn), daemon=True)
         self._thread.start()
 
@@ -454,19 +364,33 @@ class Releaser:
                 margin.low_ns = RT_SPIN_WINDOW_NS
             except (PermissionError, OSError) as error:
                 warn(f"realtime_priority not applied: {error}")
+        warmed_for = -1  # the due time of the last warm-up [ns]
         while self._running:
+            warm_hop: int | None = None
             with self._lock:
                 while self._running and self.line.next_due_ns() is None:
                     self._lock.wait(0.5)
                 due_ns = self.line.next_due_ns()
                 if not self._running or due_ns is None:
                     return
-                wake_ns = due_ns - margin.ns
-                if wake_ns > time.time_ns():
-                    # sleep until the margin (woken early by a packet due sooner)
-                    if not self._lock.wait(ns_to_seconds(wake_ns - time.time_ns())):
-                        margin.observe(time.time_ns() - wake_ns)
-                    continue
+                now = time.time_ns()
+                cold = now - self._last_release_ns > WARM_IDLE_NS and warmed_for != due_ns
+                if self._warm is not None and cold and due_ns - now >= WARM_MIN_NS:
+                    if due_ns - WARM_LEAD_NS > now:  # sleep to the warm-up (or a sooner packet)
+                        self._lock.wait(ns_to_seconds(due_ns - WARM_LEAD_NS - now))
+                        continue
+                    warm_hop, warmed_for = self.line.next_hop(), due_ns
+                else:
+                    wake_ns = due_ns - margin.ns
+                    if wake_ns > now:
+                        # sleep until the margin (woken early by a packet due sooner)
+                        if not self._lock.wait(ns_to_seconds(wake_ns - now)):
+                            margin.observe(time.time_ns() - wake_ns)
+                        continue
+            if warm_hop is not None and self._warm is not None:
+                self._warm(warm_hop)  # outside the lock: arrivals go on
+                self.warmups += 1
+                continue
             while time.time_ns() < due_ns:
                 pass
             self.release(time.time_ns())
@@ -478,7 +402,10 @@ class Releaser:
             self._lock.notify_all()
         if self._thread is not None:
             self._thread.join(timeout=1.0)
+        if self._latency_fd is not None:  # drop the CPU latency request
+            os.close(self._latency_fd)
+            self._latency_fd = None
         report = [lateness_report(self.lateness_ns)] if self.lateness_ns else []
         if self._thread is not None:
-            report.append(self.margin.report())
+            report.append(f"{self.margin.report()}; {self.warmups} warm-ups")
         return report + self.line.summary()
