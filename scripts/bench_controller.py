@@ -15,11 +15,10 @@ The RTI horizon scaling (N = 10..80, time and memory) is ``scripts/bench_horizon
     python scripts/bench_controller.py [--steps 200] [--backends rti fatrop ipopt]
     python scripts/bench_controller.py --wireless S3w   # + the wireless-aware controller
 
-With ``--wireless SCENARIO`` each backend also runs the wireless-aware controller of
-that scenario (calibrated from its link): its plans are played by the plant's plan
-buffer from their predicted effect times (the TWT schedule of the scenario's link),
-and a second table prints its raw P99 against the standard NMPC's on the same backend
-(same run), with the per-step-minimum P99s as the secondary figure.
+With ``--wireless SCENARIO`` each backend also runs that scenario's wireless-aware
+controller (calibrated from its link; plans played from their predicted effect times);
+a second table gives its raw P99 against the standard NMPC's, same backend, same run.
+``--cpu-latency 0`` holds idle CPUs polling for the run (wifi_nmpc_common.cpu_latency).
 """
 
 from __future__ import annotations
@@ -36,6 +35,7 @@ from wifi_mpc_controller.backends import RtiBackend
 from wifi_mpc_controller.config import BACKENDS, ControllerConfig
 from wifi_mpc_controller.controller import make_controller
 from wifi_mpc_controller.rollout import LoopRecord, run_closed_loop
+from wifi_nmpc_common.cpu_latency import CPU_LATENCY_RANGE, held_cpu_latency
 from wifi_nmpc_common.errors import WifiNmpcError
 from wifi_nmpc_common.world.dynamics import integrate_arc
 from wifi_nmpc_common.world.world import World
@@ -397,14 +397,13 @@ def main(argv: list[str] | None = None) -> int:
         "idles between ticks; default 0 = back to back)",
     )
     parser.add_argument("--spin", action="store_true", help="spend --idle in a busy loop")
+    latency_help = "hold a CPU wake-up latency request [us] (0: idle CPUs poll; -1: none)"
+    parser.add_argument("--cpu-latency", type=int, default=-1, help=latency_help)
     parser.add_argument(
         "--condensing-horizon", type=int, help="rti_condensing_horizon (default: the config's)"
     )
-    parser.add_argument(
-        "--wireless",
-        metavar="SCENARIO",
-        help="also run this scenario's wireless-aware controller (e.g. S3w) per backend",
-    )
+    wireless_help = "also run this scenario's wireless-aware controller (e.g. S3w) per backend"
+    parser.add_argument("--wireless", metavar="SCENARIO", help=wireless_help)
     parser.add_argument(
         "--standard",
         metavar="SCENARIO",
@@ -418,22 +417,19 @@ def main(argv: list[str] | None = None) -> int:
         "slots (the same preview; secondary)",
     )
     args = parser.parse_args(argv)
-    if args.steps < 1:
-        print("bench_controller: --steps must be an integer in [1, inf)", file=sys.stderr)
-        return 2
-    if args.repeats < 1:
-        print("bench_controller: --repeats must be an integer in [1, inf)", file=sys.stderr)
-        return 2
-    unknown = [b for b in args.backends if b not in BACKENDS]
-    if unknown:
-        print(f"bench_controller: --backends must be in {list(BACKENDS)}", file=sys.stderr)
-        return 2
-    if not 0.0 <= args.delay < 0.1:
-        print("bench_controller: --delay must be in [0, 0.1) [s]", file=sys.stderr)
-        return 2
-    if not 0.0 <= args.idle <= 1.0:
-        print("bench_controller: --idle must be in [0, 1] [s]", file=sys.stderr)
-        return 2
+    low, high = CPU_LATENCY_RANGE
+    problems = [
+        (args.steps < 1, "--steps must be an integer in [1, inf)"),
+        (args.repeats < 1, "--repeats must be an integer in [1, inf)"),
+        (any(b not in BACKENDS for b in args.backends), f"--backends must be in {list(BACKENDS)}"),
+        (not 0.0 <= args.delay < 0.1, "--delay must be in [0, 0.1) [s]"),
+        (not 0.0 <= args.idle <= 1.0, "--idle must be in [0, 1] [s]"),
+        (not low <= args.cpu_latency <= high, f"--cpu-latency must be in [{low}, {high}] [us]"),
+    ]
+    for problem, message in problems:
+        if problem:
+            print(f"bench_controller: {message}", file=sys.stderr)
+            return 2
     overrides: dict[str, object] = {}
     if args.slack_weight is not None:
         overrides["obstacle_slack_weight"] = args.slack_weight
@@ -448,7 +444,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.standard:
             overrides = {**_standard_section(args.standard), **overrides}
         pace = (args.delay, args.idle, args.spin)
-        figures = benchmark(args.backends, args.steps, args.variant, args.repeats, overrides, *pace)
+        with held_cpu_latency(args.cpu_latency) as held:
+            figures = benchmark(
+                args.backends, args.steps, args.variant, args.repeats, overrides, *pace
+            )
         wireless = (
             wireless_benchmark(args.backends, args.steps, args.wireless, args.repeats)
             if args.wireless
@@ -466,12 +465,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench_controller: {error}", file=sys.stderr)
         return 2
     described = f"the controller of {args.standard}" if args.standard else overrides or ""
+    latency = f"; cpu_latency {args.cpu_latency} us: {'held' if held else 'NOT applied'}"
     print(
         f"reference closed loop: lemniscate a=1.5 m, 3 obstacles, {args.steps} steps, h=0.1 s, "
         f"delay {args.delay:g} s, variant {args.variant} {described}; raw times: every "
         f"call of {args.repeats} repeats, each timed once in the loop"
         + (f" (idle {args.idle:g} s after each tick" if args.idle > 0.0 else " (back to back")
         + (", spinning)" if args.spin and args.idle > 0.0 else ")")
+        + (latency if args.cpu_latency >= 0 else "")
     )
     print(format_table(figures))
     print("; ".join(f"{f.backend}: {f.solver}" for f in figures if f.backend == "rti"))
@@ -480,13 +481,10 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"wireless-aware controller of {args.wireless} (plans played from their predicted "
             f"effect times) against the standard NMPC above, same backend, same run, "
-            f"{args.repeats} repeats"
+            f"{args.repeats} repeats; headline: the standard NMPC above (the suite's reference "
+            "controller, as configured; the target compares against it)"
         )
         print(format_wireless_table(figures, wireless))
-        print(
-            "headline: the standard NMPC above (the suite's reference controller, as configured; "
-            "the target compares against it)"
-        )
     if wireless is not None and preview is not None:
         print(
             f"secondary: against the standard NMPC at N = {preview[0]} (the wireless plan's "

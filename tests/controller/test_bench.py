@@ -47,6 +47,7 @@ def test_horizon_scaling_runs_each_horizon_in_a_fresh_process(
         ["--repeats", "0"],
         ["--delay", "0.2"],
         ["--idle", "-1"],
+        ["--cpu-latency", "-2"],
     ],
 )
 def test_bad_arguments_exit_2(

@@ -8,6 +8,7 @@ import struct
 from pathlib import Path
 
 from wifi6_link_emulator.wall_clock import SleepMargin, request_cpu_latency, set_timer_slack
+from wifi_nmpc_common.cpu_latency import held_cpu_latency
 
 
 def test_margin_starts_short_rises_at_once_and_comes_back_down() -> None:
@@ -39,3 +40,14 @@ def test_cpu_latency_request_is_written_and_held(tmp_path: Path) -> None:
     os.close(handle)
     assert struct.unpack("i", device.read_bytes()) == (0,)
     assert request_cpu_latency(0, str(tmp_path / "missing" / "device")) is None
+
+
+def test_held_cpu_latency_holds_the_request_for_the_block_only(tmp_path: Path) -> None:
+    device = tmp_path / "cpu_dma_latency"
+    device.write_bytes(b"")
+    with held_cpu_latency(5, str(device)) as held:
+        assert held and struct.unpack("i", device.read_bytes()) == (5,)
+    with held_cpu_latency(-1, str(device)) as held:
+        assert not held  # -1: nothing requested
+    with held_cpu_latency(0, str(tmp_path / "missing")) as held:
+        assert not held  # no device: the block runs without a request

@@ -16,7 +16,8 @@ late ones have left the window, so the spin stays as long as it needs to be.
 the default 50 us of timer slack (``prctl(PR_SET_TIMERSLACK)``); :func:`lateness_report`
 gives the hand-overs' lateness in one line.
 
-:func:`request_cpu_latency` holds a PM QoS request for the CPUs' wake-up latency
+:func:`request_cpu_latency` (:mod:`wifi_nmpc_common.cpu_latency`) holds a PM QoS
+request for the CPUs' wake-up latency
 (``/dev/cpu_dma_latency``, as ``cyclictest`` does): with 0 the idle CPUs poll instead
 of halting. On this machine (a VM whose idle driver is ``haltpoll`` with
 ``guest_halt_poll_ns=0``) an idle vCPU halts at once, and every wake-up of a thread
@@ -28,10 +29,10 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
-import os
-import struct
 from collections import deque
 from collections.abc import Sequence
+
+from wifi_nmpc_common.cpu_latency import CPU_LATENCY_DEVICE, request_cpu_latency
 
 PR_SET_TIMERSLACK = 29  # linux/prctl.h
 
@@ -98,22 +99,10 @@ def lateness_report(lateness_ns: Sequence[int]) -> str:
     )
 
 
-CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
-
-
-def request_cpu_latency(latency_us: int, device: str = CPU_LATENCY_DEVICE) -> int | None:
-    """Hold a PM QoS CPU wake-up latency request of ``latency_us`` [us] (see the module).
-
-    Returns the file descriptor that holds it (close it to drop the request), or None
-    where it cannot be made (no such device, not permitted).
-    """
-    try:
-        handle = os.open(device, os.O_WRONLY)
-    except OSError:
-        return None
-    try:
-        os.write(handle, struct.pack("i", latency_us))
-    except OSError:
-        os.close(handle)
-        return None
-    return handle
+__all__ = [
+    "CPU_LATENCY_DEVICE",
+    "SleepMargin",
+    "lateness_report",
+    "request_cpu_latency",
+    "set_timer_slack",
+]
