@@ -35,20 +35,13 @@ import os
 import statistics
 import subprocess
 import sys
-import tarfile
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = (
-    "wifi_nmpc_common",
-    "wifi6_link_emulator",
-    "unicycle_sim",
-    "wifi_mpc_controller",
-    "wifi_nmpc_bringup",
-)
+from revision_compare import revision_environment
+
 SCENARIOS = ("stress/baseline", "stress/nmpc", "stress/wireless_aware", "S3")
 CELL_SCENARIOS = ("stress/baseline", "stress/nmpc", "stress/wireless_aware")
 CELL_INTERVALS = (0.1, 0.19)
@@ -118,21 +111,6 @@ def worker(path: Path, rollouts: int, cell_rollouts: int) -> None:
     if cell_rollouts:
         out["cells"] = cells(cell_rollouts)
     path.write_text(json.dumps(out))
-
-
-def _export(revision: str, directory: Path) -> dict[str, str]:
-    """The environment whose PYTHONPATH puts ``revision``'s packages first."""
-    archive = directory / "src.tar"
-    with archive.open("wb") as handle:
-        subprocess.run(
-            ["git", "-C", str(ROOT), "archive", revision, "src"], stdout=handle, check=True
-        )
-    with tarfile.open(archive) as tar:
-        tar.extractall(directory, filter="data")
-    paths = [str(directory / "src" / package) for package in PACKAGES]
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([*paths, env.get("PYTHONPATH", "")])
-    return env
 
 
 def _run(env: dict[str, str], path: Path, rollouts: int, cell_rollouts: int) -> dict[str, Any]:
@@ -207,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         envs = {"now": dict(os.environ)}
         if args.before != "none":
             try:
-                envs = {"before": _export(args.before, directory), **envs}
+                envs = {"before": revision_environment(args.before, directory), **envs}
             except subprocess.CalledProcessError:
                 print(f"bench_sweep: --before {args.before}: not a git revision", file=sys.stderr)
                 return 2

@@ -30,7 +30,6 @@ import os
 import pickle
 import subprocess
 import sys
-import tarfile
 import tempfile
 import time
 from collections.abc import Callable
@@ -38,15 +37,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from revision_compare import exactly_equal, revision_environment
 
-ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = (
-    "wifi_nmpc_common",
-    "wifi6_link_emulator",
-    "unicycle_sim",
-    "wifi_mpc_controller",
-    "wifi_nmpc_bringup",
-)
 SCENARIOS = (
     "S1",
     "S2",
@@ -159,17 +151,6 @@ def dump(path: Path, steps: int) -> None:
     path.write_bytes(pickle.dumps(out))
 
 
-def _equal(a: Any, b: Any) -> bool:
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        a, b = np.asarray(a), np.asarray(b)
-        return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
-    if isinstance(a, float) and isinstance(b, float):
-        return a == b or (math.isnan(a) and math.isnan(b))
-    if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
-    return bool(a == b)
-
-
 def first_difference(before: Loop, now: Loop) -> str:
     """ "" when identical (but the times), else where they first differ."""
     calls_before, states_before, counters_before = before
@@ -178,28 +159,13 @@ def first_difference(before: Loop, now: Loop) -> str:
         return f"{len(calls_before)} calls before, {len(calls_now)} now"
     for index, (old, new) in enumerate(zip(calls_before, calls_now, strict=True)):
         for key in old:
-            if key != "solve_time" and not _equal(old[key], new[key]):
+            if key != "solve_time" and not exactly_equal(old[key], new[key]):
                 return f"call {index}: {key} differs ({old[key]!r} -> {new[key]!r})"
-    if not _equal(states_before, states_now):
+    if not exactly_equal(states_before, states_now):
         return "plant states differ"
     if counters_before != counters_now:
         return f"counters differ ({counters_before} -> {counters_now})"
     return ""
-
-
-def _export(revision: str, directory: Path) -> dict[str, str]:
-    """The environment whose PYTHONPATH puts ``revision``'s packages first."""
-    archive = directory / "src.tar"
-    with archive.open("wb") as handle:
-        subprocess.run(
-            ["git", "-C", str(ROOT), "archive", revision, "src"], stdout=handle, check=True
-        )
-    with tarfile.open(archive) as tar:
-        tar.extractall(directory, filter="data")
-    paths = [str(directory / "src" / package) for package in PACKAGES]
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([*paths, env.get("PYTHONPATH", "")])
-    return env
 
 
 def _run_worker(env: dict[str, str], path: Path, steps: int) -> dict[str, Any]:
@@ -231,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as scratch:
         directory = Path(scratch)
         try:
-            env_before = _export(args.before, directory)
+            env_before = revision_environment(args.before, directory)
         except subprocess.CalledProcessError:
             print(
                 f"compare_controller: --before {args.before}: not a git revision", file=sys.stderr

@@ -28,27 +28,17 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import os
 import pickle
 import subprocess
 import sys
-import tarfile
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from revision_compare import exactly_equal, revision_environment
 
-ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = (
-    "wifi_nmpc_common",
-    "wifi6_link_emulator",
-    "unicycle_sim",
-    "wifi_mpc_controller",
-    "wifi_nmpc_bringup",
-)
 SCENARIOS = (
     "S1",
     "S2",
@@ -123,19 +113,6 @@ def dump(path: Path, rollouts: int, steps: int, scenarios: list[str]) -> None:
     path.write_bytes(pickle.dumps(out))
 
 
-def _equal(a: Any, b: Any) -> bool:
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        a, b = np.asarray(a), np.asarray(b)
-        return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=True)
-    if isinstance(a, float) and isinstance(b, float):
-        return a == b or (math.isnan(a) and math.isnan(b))
-    if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
-    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
-        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b, strict=True))
-    return type(a) is type(b) and bool(a == b)
-
-
 def first_difference(before: dict[str, Any], now: dict[str, Any]) -> str:
     """ "" when every run is identical, else the first field that differs."""
     if before.keys() != now.keys():
@@ -149,24 +126,9 @@ def first_difference(before: dict[str, Any], now: dict[str, Any]) -> str:
             if old.keys() != new.keys():
                 return f"{run}: {part}fields {sorted(old)} -> {sorted(new)}"
             for key in old:
-                if not _equal(old[key], new[key]):
+                if not exactly_equal(old[key], new[key]):
                     return f"{run}: {part}{key} differs"
     return ""
-
-
-def _export(revision: str, directory: Path) -> dict[str, str]:
-    """The environment whose PYTHONPATH puts ``revision``'s packages first."""
-    archive = directory / "src.tar"
-    with archive.open("wb") as handle:
-        subprocess.run(
-            ["git", "-C", str(ROOT), "archive", revision, "src"], stdout=handle, check=True
-        )
-    with tarfile.open(archive) as tar:
-        tar.extractall(directory, filter="data")
-    paths = [str(directory / "src" / package) for package in PACKAGES]
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([*paths, env.get("PYTHONPATH", "")])
-    return env
 
 
 def _run_worker(
@@ -204,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as scratch:
         directory = Path(scratch)
         try:
-            env_before = _export(args.before, directory)
+            env_before = revision_environment(args.before, directory)
         except subprocess.CalledProcessError:
             print(f"compare_rollouts: --before {args.before}: not a git revision", file=sys.stderr)
             return 2

@@ -24,21 +24,19 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import math
-import os
-import tempfile
 import time
 import zipfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 
 from wifi6_link_emulator.bss import robot_access
 from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.tables import DelayTable
-from wifi_nmpc_common.cache import cache_subdirectory
+from wifi_nmpc_common.cache import cache_subdirectory, write_atomically
 
 if TYPE_CHECKING:
     from wifi6_link_emulator.contention import EdcaParameters
@@ -205,21 +203,12 @@ class TableStore:
             "contenders": table.contenders,
         }
         checksum = _arrays_digest(arrays)
-        path = self.path_of(digest)
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-            try:
-                payload = {"key": np.array(text), "checksum": np.array(checksum), **arrays}
-                with os.fdopen(handle, "wb") as stream:
-                    np.savez(stream, **payload)  # type: ignore[arg-type]
-                os.replace(temporary, path)
-            finally:
-                if os.path.exists(temporary):
-                    os.unlink(temporary)
-        except OSError:
-            return False
-        return True
+        payload = {"key": np.array(text), "checksum": np.array(checksum), **arrays}
+
+        def write(stream: BinaryIO) -> None:
+            np.savez(stream, **payload)  # type: ignore[arg-type]
+
+        return write_atomically(self.path_of(digest), write)
 
 
 def timed_load(

@@ -17,7 +17,10 @@ and ``--no-cache`` set these for their workers.
 from __future__ import annotations
 
 import os
+import tempfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 ROOT_ENV = "WIFI_NMPC_CACHE_ROOT"
 """Directory of every cache (default ``$XDG_CACHE_HOME/wifi-nmpc``)."""
@@ -47,6 +50,25 @@ def cache_subdirectory(name: str) -> Path | None:
     return cache_root() / name if caching_enabled() else None
 
 
+def write_atomically(path: Path, write: Callable[[BinaryIO], object]) -> bool:
+    """Write ``path`` by ``write`` on a temporary file beside it, renamed into place (a
+    reader sees the old entry or the whole new one, never a part); False when it cannot
+    be written (the temporary file is removed)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        try:
+            with os.fdopen(handle, "wb") as stream:
+                write(stream)
+            os.replace(temporary, path)
+        finally:
+            if os.path.exists(temporary):
+                os.unlink(temporary)
+    except OSError:
+        return False
+    return True
+
+
 __all__ = [
     "APP_DIRECTORY",
     "ENABLED_ENV",
@@ -54,4 +76,5 @@ __all__ = [
     "cache_root",
     "cache_subdirectory",
     "caching_enabled",
+    "write_atomically",
 ]

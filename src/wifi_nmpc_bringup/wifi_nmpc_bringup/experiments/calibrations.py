@@ -20,8 +20,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -30,7 +28,7 @@ from wifi6_link_emulator.contention import ContentionModel
 from wifi_mpc_controller.config import ControllerConfig
 from wifi_nmpc_bringup.batch.residuals import batch_calibrated
 from wifi_nmpc_bringup.config.scenario import Scenario
-from wifi_nmpc_common.cache import cache_subdirectory
+from wifi_nmpc_common.cache import cache_subdirectory, write_atomically
 from wifi_nmpc_common.errors import ConfigError
 
 SUBDIRECTORY = "calibrations"
@@ -75,20 +73,8 @@ class CalibrationStore:
     def save(self, raw: Mapping[str, Any], entry: Mapping[str, Any]) -> bool:
         """Keep ``entry`` for cell ``raw`` atomically; False when it cannot be written."""
         digest, text = calibration_key(raw, self.code)
-        path = self._path(digest)
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-            try:
-                with os.fdopen(handle, "w", encoding="utf-8") as stream:
-                    json.dump({**entry, "key": text}, stream)
-                os.replace(temporary, path)
-            finally:
-                if os.path.exists(temporary):
-                    os.unlink(temporary)
-        except OSError:
-            return False
-        return True
+        data = json.dumps({**entry, "key": text}).encode("utf-8")
+        return write_atomically(self._path(digest), lambda stream: stream.write(data))
 
 
 def stored_calibrated(
