@@ -38,6 +38,7 @@ from wifi6_link_emulator.delay_line import (
 from wifi6_link_emulator.ros_realtime import ExecutorInputs, RawInputThread, Warmers
 from wifi6_link_emulator.ros_sim_input import SimTimeInput
 from wifi6_link_emulator.schedule import ScheduledLink, follow_advice, hop_schedulers
+from wifi6_link_emulator.table_store import TableStore
 from wifi6_link_emulator.warmup import WARM_WORKERS, warm_access_tables
 from wifi_nmpc_common.ros_node import run_node
 from wifi_nmpc_common.ros_params import declare_config_file, declare_section, use_sim_time
@@ -67,8 +68,9 @@ class LinkEmulatorNode(Node):
         self._hops = [declare_section(self, HopConfig, f"{n}.", hop_defaults(n)) for n in names]
         scenario_run = bool(self.get_parameter("config_file").value)  # not standalone defaults
         seed = RunConfig.of_node(sections["run"], draws=model.enabled and scenario_run).seed
-        schedulers = hop_schedulers(model, sections["link_changes"], seed, s.rollout, names)
-        prebuild = s.warm_tables and not self._sim_time
+        prebuild = s.warm_tables and not self._sim_time  # (from the cache's table store)
+        store = TableStore.from_environment() if prebuild else None
+        schedulers = hop_schedulers(model, sections["link_changes"], seed, s.rollout, names, store)
         warmed = warm_access_tables(schedulers, WARM_WORKERS) if prebuild else 0
         hops = [Hop(i, name, schedulers[i]) for i, name in enumerate(names)]
         self._origin_ns = 0 if self._sim_time else self.get_clock().now().nanoseconds

@@ -31,6 +31,7 @@ from wifi6_link_emulator.config import LinkConfig
 from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.scheduler import LinkScheduler, PacketOutcome
 from wifi6_link_emulator.streams import contention_tables, rollout_link_rng
+from wifi6_link_emulator.table_store import TableStore
 from wifi_nmpc_common.errors import ConfigError
 from wifi_nmpc_common.monitor_wire import MONITOR_STATUS_NAME, monitor_advice
 from wifi_nmpc_common.rng import child_rng
@@ -277,15 +278,18 @@ def hop_schedulers(
     seed: int,
     rollout: int,
     names: Sequence[str],
+    store: TableStore | None = None,
 ) -> list[ScheduledLink | LinkScheduler | None]:
     """The link emulator's model of each hop (None: an ideal hop).
 
     The first hop (the command link) follows ``changes`` (section ``link_changes``:
     ``{"changes": [...]}``) as a :class:`ScheduledLink`; the others are plain
     schedulers on their own streams (``rollout_link_rng(seed, rollout, name)``).
+    ``store``: the access tables of the configuration in force at the start are loaded
+    from it and kept in it (bit for bit the built ones).
     """
     schedule = LinkSchedule.from_list(model, changes.get("changes"), "link_changes.changes")
-    tables = contention_tables(model, seed)
+    tables = contention_tables(model, seed, store)
     hops: list[ScheduledLink | LinkScheduler | None] = []
     for index, name in enumerate(names):
         if index == 0 and schedule.enabled:

@@ -11,7 +11,10 @@ behind. At 10 Hz the same happens a few times a run (a 0.3 ms jitter of the send
 9 new buckets in 300 packets): each such packet leaves ~0.1 s late, and the release
 thread waits for the GIL meanwhile, so packets already in flight can be late too.
 :func:`warm_access_tables` builds them all up front instead, in ``workers`` processes
-(:func:`~wifi6_link_emulator.prebuild.prebuild_tables`: the same tables, bit for bit).
+(:func:`~wifi6_link_emulator.prebuild.prebuild_tables`: the same tables, bit for bit);
+a link whose contention model has a table store (:mod:`.table_store`) builds only what
+the store lacks, into it, and loads the rest, so a second run warms in a fraction of
+a second.
 
 The draws are unchanged: a table is built from its own stream, seeded by its cache key
 (``ContentionModel.access_table``), so the order tables are built in does not matter
@@ -26,7 +29,7 @@ from collections.abc import Sequence
 
 from wifi6_link_emulator.config import TwtConfig
 from wifi6_link_emulator.contention import SINCE_STEP, ContentionModel
-from wifi6_link_emulator.prebuild import prebuild_tables
+from wifi6_link_emulator.prebuild import prebuild_into_store, prebuild_tables
 from wifi6_link_emulator.schedule import ScheduledLink
 from wifi6_link_emulator.scheduler import LinkScheduler
 
@@ -51,7 +54,10 @@ def warm_access_tables(schedulers: Sequence[object | None], workers: int = 1) ->
         work.append(
             (link.contention, [(twt, k * SINCE_STEP, j) for j in states for k in range(buckets)])
         )
-    prebuild_tables(work, workers)
+    for contention, requests in work:  # with a store: built into it, loaded from it below
+        if contention.store is not None:
+            prebuild_into_store([(contention, requests)], workers, contention.store)
+    prebuild_tables([(c, requests) for c, requests in work if c.store is None], workers)
     built = 0
     for contention, requests in work:  # what the workers did not build, here
         for request in requests:

@@ -23,7 +23,7 @@ from rclpy.qos import (
     QoSProfile,
     ReliabilityPolicy,
 )
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from wifi_nmpc_common.errors import ConfigError, WifiNmpcError
@@ -171,7 +171,10 @@ class RecordBytes:
     """``wifi/latency`` records as serialized ``Float64MultiArray`` bytes, without rclpy's
     message conversion (a record's layout and length are fixed: the CDR bytes are a
     constant prefix and the values as little-endian doubles). The prefix is taken from
-    rclpy's own serialization and checked against it once, here."""
+    rclpy's own serialization and checked once, here, by reading a probe back with rclpy
+    (not byte for byte: the CDR alignment padding after the layout's label is not
+    initialised by the serializer, so two serializations of one message may differ in
+    those bytes, which every reader skips)."""
 
     def __init__(self) -> None:
         count = len(PACKET_RECORD_FIELDS)
@@ -179,8 +182,15 @@ class RecordBytes:
         template: bytes = serialize_message(zeros)
         self._prefix, self._format = template[: -8 * count], f"<{count}d"
         probe = [float(i) + 0.5 for i in range(count)]
-        expected = serialize_message(Float64MultiArray(layout=record_layout(), data=probe))
-        if template[-8 * count :] != bytes(8 * count) or self.encode(probe) != expected:
+        expected = len(serialize_message(Float64MultiArray(layout=record_layout(), data=probe)))
+        encoded = self.encode(probe)
+        read = deserialize_message(encoded, Float64MultiArray)
+        if (
+            template[-8 * count :] != bytes(8 * count)
+            or len(encoded) != expected
+            or list(read.data) != probe
+            or read.layout != record_layout()
+        ):
             raise WifiNmpcError("Float64MultiArray's CDR is not prefix + little-endian doubles")
 
     def encode(self, data: Sequence[float]) -> bytes:
