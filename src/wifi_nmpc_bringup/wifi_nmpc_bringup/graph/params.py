@@ -264,11 +264,8 @@ def node_parameters(
         "config_file": str(node_files["link_emulator"]),
         "rollout": rollout,
         "links": links,
-        # real time: SCHED_FIFO delivery thread where permitted (the node warns otherwise),
-        # and every access table built (or loaded from the cache's store) before the inputs
-        # open: one built on first use stalls its packet ~0.1 s (docs/performance.md)
+        # real time: SCHED_FIFO delivery thread where permitted (the node warns otherwise)
         "realtime_priority": 0 if sim else 50,
-        "warm_tables": not sim,
         # simulated time: every link's packets are stamped at the lockstep's announced send
         # instants (no input overflow to count there: the EventsExecutor, ~10x less per callback)
         **({"lockstep_links": list(links), "executor": "events"} if sim else {}),
