@@ -93,6 +93,29 @@ def newest_arrived(arrivals: Sequence[float], ticks: FloatArray) -> NDArray[np.i
     return held
 
 
+def odometry_instants(rate: float, dt: float, steps: int) -> tuple[list[float], list[int]]:
+    """The odometry instants of a rollout (``j / rate`` up to the end of the run) [s],
+    and the index of the tick that publishes each (an instant within
+    ``_STAMP_TOLERANCE`` of a tick is that tick's, stamped with it).
+
+    Args:
+        rate: odometry rate [Hz]; dt: tick period [s]; steps: ticks of the rollout.
+    """
+    stamps: list[float] = []
+    ticks_of: list[int] = []
+    j = 0
+    for k in range(steps + 1):  # the ticks, then the end of the run
+        tick = k * dt
+        while True:
+            stamp = j / rate  # j / rate: exact where the graph's ns are
+            if stamp > tick + _STAMP_TOLERANCE:
+                break
+            stamps.append(min(stamp, tick))
+            ticks_of.append(k)
+            j += 1
+    return stamps, ticks_of
+
+
 class OdometryFeed:
     """Odometry at ``rate`` [Hz] over the ``odom`` flow (see the module docstring).
 
@@ -118,18 +141,7 @@ class OdometryFeed:
     ) -> None:
         self._plant = plant
         self._dt = dt
-        stamps: list[float] = []
-        ticks_of: list[int] = []  # the tick index that publishes each instant
-        j = 0
-        for k in range(steps + 1):  # the ticks, then the end of the run
-            tick = k * dt
-            while True:
-                stamp = j / rate  # j / rate: exact where the graph's ns are
-                if stamp > tick + _STAMP_TOLERANCE:
-                    break
-                stamps.append(min(stamp, tick))
-                ticks_of.append(k)
-                j += 1
+        stamps, ticks_of = odometry_instants(rate, dt, steps)
         self._stamps = stamps
         self._ticks_of = ticks_of
         arrivals = flow_arrivals(link, seed, rollout, ODOM_FLOW, contention, stamps)

@@ -32,6 +32,15 @@ def command_sends(scenario: Scenario, first: int = 0) -> list[float]:
     return [k * dt + fixed for k in range(first, scenario.steps)]
 
 
+def nominal_command_sends(scenario: Scenario) -> NDArray[np.float64]:
+    """The send instants ``k * dt + compute_time`` of steps ``0 .. steps - 1`` [s], at the
+    batch's nominal compute time (``measured``: its nominal value): where the link's tables
+    are looked up before the rollouts run."""
+    steps = np.arange(scenario.steps, dtype=np.float64)
+    sends: NDArray[np.float64] = steps * scenario.dt + nominal_compute_time(scenario)
+    return sends
+
+
 def command_flow(
     scenario: Scenario, rollout: int, contention: ContentionModel, first: int = 0
 ) -> tuple[list[float], list[bool]]:
@@ -119,7 +128,7 @@ def warm_link_tables(scenario: Scenario, contention: ContentionModel) -> int:
     """
     if not scenario.link_schedule.enabled:
         return 0
-    sends = np.arange(scenario.steps, dtype=float) * scenario.dt + nominal_compute_time(scenario)
+    sends = nominal_command_sends(scenario)
     for rollout in range(scenario.rollouts):
         scheduler = ScheduledLink(
             scenario.rollout_link_schedule(rollout), scenario.seed, rollout, contention

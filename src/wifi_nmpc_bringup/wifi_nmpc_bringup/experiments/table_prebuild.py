@@ -25,7 +25,8 @@ from wifi6_link_emulator.contention import ContentionModel
 from wifi6_link_emulator.prebuild import Request, prebuild_into_store, release_requests
 from wifi6_link_emulator.streams import contention_tables
 from wifi6_link_emulator.table_store import TableStore
-from wifi_nmpc_bringup.batch.feedback import odometry_settings
+from wifi_nmpc_bringup.batch.feedback import odometry_instants, odometry_settings
+from wifi_nmpc_bringup.batch.link_outcomes import nominal_command_sends
 from wifi_nmpc_bringup.batch.residuals import CALIBRATION_ROLLOUT_BASE, needs_residuals
 from wifi_nmpc_bringup.config.calibration import nominal_compute_time
 from wifi_nmpc_bringup.config.scenario import Scenario, scenario_from_dict
@@ -41,14 +42,13 @@ def cell_requests(scenario: Scenario, calibration_stored: bool = False) -> list[
     if not scenario.link.enabled:
         return []
     compute = nominal_compute_time(scenario)
-    ticks = np.arange(scenario.steps + 1, dtype=np.float64) * scenario.dt
-    sends = [ticks[:-1] + compute]  # the commands (batch/loop.py)
+    sends = [nominal_command_sends(scenario)]  # the commands (batch/link_outcomes.py)
     link_odom, rate = odometry_settings(scenario.graph)
-    if link_odom:  # j / rate up to the end of the run (batch/feedback.py)
-        count = int(np.floor(scenario.steps * scenario.dt * rate + 1e-9)) + 1
-        sends.append(np.arange(count, dtype=np.float64) / rate)
+    if link_odom:  # the odometry flow's instants (batch/feedback.py)
+        stamps, _ticks = odometry_instants(rate, scenario.dt, scenario.steps)
+        sends.append(np.asarray(stamps, dtype=np.float64))
     if scenario.world.moving_obstacles and scenario.world.perception_link:
-        sends.append(ticks)
+        sends.append(np.arange(scenario.steps + 1, dtype=np.float64) * scenario.dt)
     instants = np.concatenate(sends)
     rollouts: list[int | str] = list(range(scenario.rollouts))
     requests: list[Request] = []
