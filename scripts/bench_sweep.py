@@ -40,7 +40,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from revision_compare import revision_environment
+from revision_compare import revision_environment, run_worker
 
 SCENARIOS = ("stress/baseline", "stress/nmpc", "stress/wireless_aware", "S3")
 CELL_SCENARIOS = ("stress/baseline", "stress/nmpc", "stress/wireless_aware")
@@ -114,11 +114,9 @@ def worker(path: Path, rollouts: int, cell_rollouts: int) -> None:
 
 
 def _run(env: dict[str, str], path: Path, rollouts: int, cell_rollouts: int) -> dict[str, Any]:
-    command = [sys.executable, __file__, "--worker", str(path), "--rollouts", str(rollouts)]
-    command += ["--cells-rollouts", str(cell_rollouts)] if cell_rollouts else ["--no-cells"]
-    completed = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
-    if completed.returncode != 0:
-        raise SystemExit(f"bench_sweep: worker failed:\n{completed.stderr[-3000:]}")
+    arguments = ["--worker", str(path), "--rollouts", str(rollouts)]
+    arguments += ["--cells-rollouts", str(cell_rollouts)] if cell_rollouts else ["--no-cells"]
+    run_worker(__file__, arguments, env)
     loaded: dict[str, Any] = json.loads(path.read_text())
     return loaded
 

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from revision_compare import exactly_equal, revision_environment
+from revision_compare import exactly_equal, revision_environment, run_worker
 
 SCENARIOS = (
     "S1",
@@ -169,10 +169,7 @@ def first_difference(before: Loop, now: Loop) -> str:
 
 
 def _run_worker(env: dict[str, str], path: Path, steps: int) -> dict[str, Any]:
-    command = [sys.executable, __file__, "--dump", str(path), "--steps", str(steps)]
-    completed = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
-    if completed.returncode != 0:
-        raise SystemExit(f"compare_controller: worker failed:\n{completed.stderr[-3000:]}")
+    run_worker(__file__, ["--dump", str(path), "--steps", str(steps)], env)
     loaded: dict[str, Any] = pickle.loads(path.read_bytes())
     return loaded
 

@@ -37,7 +37,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from revision_compare import exactly_equal, revision_environment
+from revision_compare import exactly_equal, revision_environment, run_worker
 
 SCENARIOS = (
     "S1",
@@ -134,11 +134,8 @@ def first_difference(before: dict[str, Any], now: dict[str, Any]) -> str:
 def _run_worker(
     env: dict[str, str], path: Path, rollouts: int, steps: int, scenarios: list[str]
 ) -> dict[str, Any]:
-    command = [sys.executable, __file__, "--dump", str(path)]
-    command += ["--rollouts", str(rollouts), "--steps", str(steps), "--scenarios", *scenarios]
-    completed = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
-    if completed.returncode != 0:
-        raise SystemExit(f"compare_rollouts: worker failed:\n{completed.stderr[-3000:]}")
+    arguments = ["--dump", str(path), "--rollouts", str(rollouts), "--steps", str(steps)]
+    run_worker(__file__, [*arguments, "--scenarios", *scenarios], env)
     loaded: dict[str, Any] = pickle.loads(path.read_bytes())
     return loaded
 

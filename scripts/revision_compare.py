@@ -3,8 +3,9 @@
 ``compare_controller.py``, ``compare_rollouts.py`` and ``bench_sweep.py`` run the same
 code on ``--before REV``'s packages and on this tree's, each in a fresh process; this
 module is the one home of how the before side is made (``git archive REV src``,
-unpacked into a scratch directory, each package's directory put first) and of what
-"identical" means for their results (:func:`exactly_equal`).
+unpacked into a scratch directory, each package's directory put first), of how a side
+runs (:func:`run_worker`) and of what "identical" means for their results
+(:func:`exactly_equal`).
 """
 
 from __future__ import annotations
@@ -12,7 +13,9 @@ from __future__ import annotations
 import math
 import os
 import subprocess
+import sys
 import tarfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +45,16 @@ def revision_environment(revision: str, directory: Path) -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([*paths, env.get("PYTHONPATH", "")])
     return env
+
+
+def run_worker(script: str, arguments: Sequence[str], env: dict[str, str]) -> None:
+    """Run ``script`` (a path) with ``arguments`` in a fresh Python process with ``env``;
+    SystemExit naming the script, with the end of its stderr, when it fails."""
+    command = [sys.executable, script, *arguments]
+    completed = subprocess.run(command, env=env, capture_output=True, text=True, check=False)
+    if completed.returncode != 0:
+        name = Path(script).stem
+        raise SystemExit(f"{name}: worker failed:\n{completed.stderr[-3000:]}")
 
 
 def exactly_equal(a: Any, b: Any) -> bool:
