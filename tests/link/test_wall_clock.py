@@ -7,8 +7,8 @@ import os
 import struct
 from pathlib import Path
 
-from wifi6_link_emulator.wall_clock import SleepMargin, request_cpu_latency, set_timer_slack
-from wifi_nmpc_common.cpu_latency import held_cpu_latency
+from wifi6_link_emulator.wall_clock import SleepMargin, set_timer_slack
+from wifi_nmpc_common.cpu_latency import held_cpu_latency, request_cpu_latency
 
 
 def test_margin_starts_short_rises_at_once_and_comes_back_down() -> None:

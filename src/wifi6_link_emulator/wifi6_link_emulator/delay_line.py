@@ -42,13 +42,8 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from wifi6_link_emulator.node_settings import HopConfig, LinkNodeConfig, hop_defaults
-from wifi6_link_emulator.wall_clock import (
-    CPU_LATENCY_DEVICE,
-    SleepMargin,
-    lateness_report,
-    request_cpu_latency,
-    set_timer_slack,
-)
+from wifi6_link_emulator.wall_clock import SleepMargin, lateness_report, set_timer_slack
+from wifi_nmpc_common.cpu_latency import CPU_LATENCY_DEVICE, request_cpu_latency
 from wifi_nmpc_common.wire import (
     DropReason,
     PacketRecord,

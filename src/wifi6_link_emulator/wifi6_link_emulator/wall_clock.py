@@ -16,8 +16,8 @@ late ones have left the window, so the spin stays as long as it needs to be.
 the default 50 us of timer slack (``prctl(PR_SET_TIMERSLACK)``); :func:`lateness_report`
 gives the hand-overs' lateness in one line.
 
-:func:`request_cpu_latency` (:mod:`wifi_nmpc_common.cpu_latency`) holds a PM QoS
-request for the CPUs' wake-up latency
+The release thread can also hold a PM QoS request for the CPUs' wake-up latency
+(:mod:`wifi_nmpc_common.cpu_latency`, the node's ``cpu_latency``)
 (``/dev/cpu_dma_latency``, as ``cyclictest`` does): with 0 the idle CPUs poll instead
 of halting. On this machine (a VM whose idle driver is ``haltpoll`` with
 ``guest_halt_poll_ns=0``) an idle vCPU halts at once, and every wake-up of a thread
@@ -31,8 +31,6 @@ import ctypes
 import ctypes.util
 from collections import deque
 from collections.abc import Sequence
-
-from wifi_nmpc_common.cpu_latency import CPU_LATENCY_DEVICE, request_cpu_latency
 
 PR_SET_TIMERSLACK = 29  # linux/prctl.h
 
@@ -99,10 +97,4 @@ def lateness_report(lateness_ns: Sequence[int]) -> str:
     )
 
 
-__all__ = [
-    "CPU_LATENCY_DEVICE",
-    "SleepMargin",
-    "lateness_report",
-    "request_cpu_latency",
-    "set_timer_slack",
-]
+__all__ = ["SleepMargin", "lateness_report", "set_timer_slack"]
